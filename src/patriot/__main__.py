@@ -1,0 +1,5 @@
+import sys
+
+from patriot.cli import main
+
+sys.exit(main())

@@ -1,0 +1,166 @@
+"""Data the whole system shares: the deck and its zones, camera rigs, aircraft models and keypoints.
+
+Everything here is read from JSON files in this folder (one per deck, rig and aircraft type), so
+heads, decoders, painters, solvers, the renderer and the board all read the same numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from patriot.errors import PatriotError
+from patriot.geometry.camera import Camera, cameras_from_json, load_cameras
+from patriot.io import read_json
+
+ASSETS_DIR = Path(str(resources.files("patriot") / "assets"))
+
+
+@dataclass(frozen=True)
+class Zone:
+    """A named deck zone: polygon (n, 2) in deck metres."""
+
+    name: str
+    polygon: np.ndarray
+
+    def contains(self, points_xy: np.ndarray) -> np.ndarray:
+        """(m, 2) deck points → (m,) bool, inside the polygon (boundary counts as inside)."""
+        from matplotlib.path import Path as PolygonPath
+
+        return PolygonPath(self.polygon).contains_points(np.asarray(points_xy).reshape(-1, 2), radius=1e-9)
+
+
+@dataclass(frozen=True)
+class Deck:
+    """The flight deck (SPEC 2) in the deck frame. Polygons are (n, 2) arrays, metres."""
+
+    name: str
+    outline: np.ndarray
+    island_footprint: np.ndarray
+    island_height: float
+    zones: tuple[Zone, ...]
+    raw: dict[str, Any]
+
+    def zone(self, name: str) -> Zone:
+        for zone in self.zones:
+            if zone.name == name:
+                return zone
+        raise KeyError(name)
+
+    def zones_at(self, x: float, y: float) -> list[str]:
+        """Names of every zone containing the deck point (x, y)."""
+        return [z.name for z in self.zones if z.contains(np.array([[x, y]]))[0]]
+
+
+@dataclass(frozen=True)
+class AircraftModel:
+    """An aircraft type's 17 named keypoints and their 3D model coordinates.
+
+    points_spread / points_folded: (17, 3) metres in the model frame (origin at the reference point,
+    +x to the nose, +y to the left wing, +z up). skeleton and flip_pairs are index pairs.
+    """
+
+    class_name: str
+    keypoint_names: tuple[str, ...]
+    points_spread: np.ndarray
+    points_folded: np.ndarray
+    skeleton: tuple[tuple[int, int], ...]
+    flip_pairs: tuple[tuple[int, int], ...]
+    sigmas: np.ndarray
+    length: float
+    span: float
+    height: float
+    raw: dict[str, Any]
+
+    def points(self, wings: str = "spread") -> np.ndarray:
+        """(17, 3) model keypoints for ``wings`` = "spread" or "folded"."""
+        if wings == "spread":
+            return self.points_spread
+        if wings == "folded":
+            return self.points_folded
+        raise PatriotError(f"wings must be 'spread' or 'folded', got {wings!r}")
+
+
+def load_deck(name: str = "nimitz") -> Deck:
+    """Load a deck file from ``assets/deck/<name>.json``."""
+    path = ASSETS_DIR / "deck" / f"{name}.json"
+    if not path.exists():
+        raise PatriotError(f"unknown deck {name!r} (no {path.name} in {path.parent})")
+    return _load_deck_cached(str(path))
+
+
+@lru_cache(maxsize=8)
+def _load_deck_cached(path: str) -> Deck:
+    data = read_json(path)
+    zones = tuple(Zone(z["name"], np.asarray(z["polygon"], dtype=float)) for z in data["zones"])
+    return Deck(
+        name=data["name"],
+        outline=np.asarray(data["outline"], dtype=float),
+        island_footprint=np.asarray(data["island"]["footprint"], dtype=float),
+        island_height=float(data["island"]["height"]),
+        zones=zones,
+        raw=data,
+    )
+
+
+def rig_names() -> list[str]:
+    """Names of the camera rig presets shipped in ``assets/rigs``."""
+    return sorted(p.stem for p in (ASSETS_DIR / "rigs").glob("*.json"))
+
+
+def load_rig(rig: str | dict[str, Any] | Path) -> list[Camera]:
+    """A camera rig: a preset name (``"island"``), a camera-file path, or an inline camera file dict."""
+    if isinstance(rig, dict):
+        return cameras_from_json(rig, "inline rig")
+    rig_path = Path(rig)
+    if rig_path.suffix == ".json" or rig_path.exists():
+        return load_cameras(rig_path)
+    preset = ASSETS_DIR / "rigs" / f"{rig}.json"
+    if not preset.exists():
+        raise PatriotError(f"unknown rig {rig!r} (presets: {', '.join(rig_names())})")
+    return load_cameras(preset)
+
+
+def aircraft_classes() -> list[str]:
+    """Class names of the aircraft types with a keypoint file in ``assets/aircraft``."""
+    return sorted(p.stem for p in (ASSETS_DIR / "aircraft").glob("*.json"))
+
+
+@lru_cache(maxsize=16)
+def load_aircraft(class_name: str) -> AircraftModel:
+    """Load an aircraft type's keypoint file ``assets/aircraft/<class_name>.json``."""
+    path = ASSETS_DIR / "aircraft" / f"{class_name}.json"
+    if not path.exists():
+        raise PatriotError(f"unknown aircraft class {class_name!r} (known: {', '.join(aircraft_classes())})")
+    data = read_json(path)
+    names = tuple(data["keypoints"])
+    index = {n: i for i, n in enumerate(names)}
+    where = path.name
+    try:
+        spread = np.array([data["points_spread"][n] for n in names], dtype=float)
+    except KeyError as exc:
+        raise PatriotError(f"{where}: points_spread lacks keypoint {exc.args[0]!r}") from None
+    folded = spread.copy()
+    for n, p in data.get("points_folded", {}).items():
+        if n not in index:
+            raise PatriotError(f"{where}: points_folded names unknown keypoint {n!r}")
+        folded[index[n]] = p
+    pairs = lambda key: tuple((index[a], index[b]) for a, b in data[key])  # noqa: E731
+    return AircraftModel(
+        class_name=data["class"],
+        keypoint_names=names,
+        points_spread=spread,
+        points_folded=folded,
+        skeleton=pairs("skeleton"),
+        flip_pairs=pairs("flip_pairs"),
+        sigmas=np.asarray(data["sigmas"], dtype=float),
+        length=float(data["length"]),
+        span=float(data["span"]),
+        height=float(data["height"]),
+        raw=data,
+    )

@@ -1,0 +1,60 @@
+"""The ``patriot`` command: one verb per job (SPEC 4), each in its own module under ``commands/``.
+
+A command module defines ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``.
+Bad input raises :class:`patriot.errors.PatriotError`, printed here as one line with exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from patriot import __version__
+from patriot.errors import PatriotError
+
+# Verb → module under patriot.commands, in the order of the data flow. Add a verb when it works.
+COMMANDS: tuple[str, ...] = ()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="patriot",
+        description="PATRIOT: track aircraft, people and equipment on a carrier flight deck from the "
+        "ship's cameras and keep a digital Ouija board live.",
+        epilog="Run 'patriot VERB --help' for what each verb does, its inputs and outputs.",
+    )
+    parser.add_argument("--version", action="version", version=f"patriot {__version__}")
+    verbs = parser.add_subparsers(dest="verb", metavar="VERB")
+    for name in COMMANDS:
+        module = importlib.import_module(f"patriot.commands.{name}")
+        sub = verbs.add_parser(
+            name,
+            help=module.HELP,
+            description=module.__doc__,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        module.add_arguments(sub)
+        sub.set_defaults(run=module.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "run", None) is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args.run(args) or 0)
+    except PatriotError as exc:
+        print(f"patriot {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"patriot {args.verb}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

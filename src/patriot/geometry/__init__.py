@@ -1,0 +1,1 @@
+"""Geometry core: camera model, rays on the deck, DLT calibration, pose solvers."""

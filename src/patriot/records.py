@@ -1,0 +1,154 @@
+"""The records passed between stages: frames → detections → keypoints → poses → tracks → board.
+
+Units: pixels for image quantities, metres and degrees on the deck (radians only inside code).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from patriot.errors import PatriotError
+
+
+def wrap_deg(angle: float) -> float:
+    """Wrap an angle in degrees to (-180, 180]."""
+    wrapped = math.fmod(angle + 180.0, 360.0)
+    if wrapped <= 0.0:
+        wrapped += 360.0
+    return wrapped - 180.0
+
+
+@dataclass
+class Detections:
+    """Objects found in one camera image.
+
+    boxes: (n, 4) float, [x0, y0, x1, y1] in pixels; confidence: (n,) in [0, 1];
+    class_names: n class names (``"fa18"``, ``"person"``, ...).
+    """
+
+    camera: str
+    boxes: np.ndarray
+    confidence: np.ndarray
+    class_names: list[str]
+
+    def __post_init__(self) -> None:
+        self.boxes = np.asarray(self.boxes, dtype=float).reshape(-1, 4)
+        self.confidence = np.asarray(self.confidence, dtype=float).reshape(-1)
+        if not (len(self.boxes) == len(self.confidence) == len(self.class_names)):
+            raise ValueError("Detections: boxes, confidence and class_names differ in length")
+
+    def __len__(self) -> int:
+        return len(self.boxes)
+
+    def __getitem__(self, mask: np.ndarray) -> Detections:
+        index = np.flatnonzero(np.asarray(mask)) if np.asarray(mask).dtype == bool else np.asarray(mask)
+        return Detections(
+            self.camera, self.boxes[index], self.confidence[index], [self.class_names[i] for i in index]
+        )
+
+
+@dataclass
+class Keypoints:
+    """The keypoints of one asset in one camera image.
+
+    xy: (k, 2) pixel coordinates (SPEC 1 pixel convention); confidence: (k,) in [0, 1], 0 for a
+    keypoint that was not found. ``asset_id`` is the truth id (oracle) or a detection index.
+    """
+
+    camera: str
+    class_name: str
+    xy: np.ndarray
+    confidence: np.ndarray
+    asset_id: str | None = None
+    box: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.xy = np.asarray(self.xy, dtype=float).reshape(-1, 2)
+        self.confidence = np.asarray(self.confidence, dtype=float).reshape(-1)
+        if len(self.xy) != len(self.confidence):
+            raise ValueError("Keypoints: xy and confidence differ in length")
+
+
+@dataclass
+class DeckPose:
+    """One asset's pose on the deck (SPEC 1): reference point (x, y) in metres, yaw in degrees.
+
+    ``yaw_deg`` is None when the pipeline cannot tell the heading (e.g. a person).
+    ``covariance`` is the optional (3, 3) covariance of (x [m], y [m], yaw [rad]).
+    """
+
+    id: str
+    class_name: str
+    x: float
+    y: float
+    yaw_deg: float | None
+    confidence: float = 1.0
+    covariance: np.ndarray | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        record: dict[str, Any] = {
+            "id": self.id,
+            "class": self.class_name,
+            "x": round(float(self.x), 4),
+            "y": round(float(self.y), 4),
+            "yaw_deg": None if self.yaw_deg is None else round(wrap_deg(float(self.yaw_deg)), 4),
+            "confidence": round(float(self.confidence), 4),
+        }
+        record.update(self.extra)
+        return record
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any], where: str = "pose") -> DeckPose:
+        try:
+            yaw = data["yaw_deg"]
+            known = {"id", "class", "x", "y", "yaw_deg", "confidence"}
+            return cls(
+                id=str(data["id"]),
+                class_name=str(data["class"]),
+                x=float(data["x"]),
+                y=float(data["y"]),
+                yaw_deg=None if yaw is None else float(yaw),
+                confidence=float(data.get("confidence", 1.0)),
+                extra={k: v for k, v in data.items() if k not in known},
+            )
+        except KeyError as exc:
+            raise PatriotError(f"{where}: missing field {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise PatriotError(f"{where}: bad value ({exc})") from None
+
+
+@dataclass
+class PosesRecord:
+    """One line of a poses file (SPEC 3): every asset's pose at one frame."""
+
+    frame: int
+    t: float
+    camera: str | None
+    assets: list[DeckPose]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "frame": int(self.frame),
+            "t": round(float(self.t), 6),
+            "camera": self.camera,
+            "assets": [pose.to_json() for pose in self.assets],
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any], where: str = "poses") -> PosesRecord:
+        try:
+            return cls(
+                frame=int(data["frame"]),
+                t=float(data["t"]),
+                camera=data.get("camera"),
+                assets=[DeckPose.from_json(a, f"{where}: asset {i}") for i, a in enumerate(data["assets"])],
+            )
+        except KeyError as exc:
+            raise PatriotError(f"{where}: missing field {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise PatriotError(f"{where}: bad value ({exc})") from None
