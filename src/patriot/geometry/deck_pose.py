@@ -1,0 +1,269 @@
+"""Deck-constrained pose: only (x, y, yaw) free, the aircraft level on the deck, all cameras at once.
+
+An aircraft on deck stands on its gear (z = 0, level), so of the 6 degrees of freedom of a PnP pose
+only three are unknown. :func:`solve_deck_pose` estimates them from the keypoints of every camera
+that saw the aircraft together:
+
+1. **Closed-form seed** (when ``init`` is None). Each keypoint's pixel ray is intersected with the
+   horizontal plane at that keypoint's model height (:func:`pixel_rays`), giving a deck point that
+   corresponds to the model keypoint's (x, y). A pair of such correspondences fixes a 2D rigid motion;
+   pairs are scored MSAC-style by their truncated reprojection error over all keypoints of all
+   cameras (RANSAC on pairs, robust to wrong keypoints), and the best pair's consensus set is
+   aligned by weighted 2D Procrustes (:func:`patriot.geometry.pose.align_rigid`).
+2. **Robust refinement**: ``scipy.optimize.least_squares`` (trust-region reflective, analytic
+   Jacobian) of the reprojection residuals ``sqrt(weight)·(project(R_z(yaw)·M + [x, y, 0]) − pixel)``
+   with a Cauchy (or Huber, ...) loss of scale ``f_scale_px``.
+3. **Outliers**: keypoints whose weighted error exceeds ``max(3·f_scale_px, 3.5·σ̂)`` (σ̂ the
+   median-based noise scale) are rejected and the fit is repeated on the inliers; the covariance is
+   σ²·(JᵀJ)⁻¹ over the inliers.
+
+Example::
+
+    observations = [KeypointObservation(camera, pixels, confidence) for camera, pixels, ... in views]
+    solution = solve_deck_pose(observations, load_aircraft("fa18").points("spread"))
+    if solution.success:
+        print(solution.x, solution.y, solution.yaw_deg, solution.covariance)
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from patriot.geometry.camera import pixel_rays
+from patriot.geometry.pose import (
+    KeypointObservation,
+    ObservationRows,
+    PoseSolution,
+    align_rigid,
+    covariance_from_jacobian,
+    planar_pose_to_deck,
+    project_rows,
+    validate_model_points,
+    wrap_rad,
+)
+
+METHOD = "deck"
+SEED_THRESHOLD_PX = 10.0  # truncation of the MSAC score of seed hypotheses
+MAX_SEED_PAIRS = 160  # all pairs when there are fewer, else a seeded random sample
+MIN_PAIR_BASELINE_M = 1.0  # model keypoints closer than this in (x, y) give no usable heading
+RAYLEIGH_MEDIAN = math.sqrt(2 * math.log(2))  # median of ‖e‖ for 2D Gaussian e with unit σ
+
+
+def solve_deck_pose(
+    observations: list[KeypointObservation],
+    model_points: np.ndarray,
+    *,
+    init: tuple[float, float, float] | None = None,
+    loss: str = "cauchy",
+    f_scale_px: float = 1.5,
+    min_keypoints: int = 4,
+) -> PoseSolution:
+    """Solve (x m, y m, yaw rad) of a level aircraft on the deck from keypoints in any cameras.
+
+    observations: one per camera; model_points: (k, 3) model-frame keypoints (metres).
+    init: optional (x, y, yaw) start (e.g. a tracker's prediction) instead of the closed-form seed.
+    loss: a ``scipy.optimize.least_squares`` loss ("cauchy", "huber", "soft_l1", "linear", ...);
+    f_scale_px: its inlier scale in pixels. Fewer than ``min_keypoints`` used (or inlier) keypoint
+    rows, no seed, points behind a camera, or no convergence give ``success=False``.
+    """
+    model_points = validate_model_points(model_points, observations)
+    if min_keypoints < 2:
+        raise ValueError("min_keypoints must be at least 2")
+    rows = ObservationRows.stack(observations)
+    if len(rows) < min_keypoints:
+        return PoseSolution.failed(METHOD, observations, f"{len(rows)} keypoints used, need {min_keypoints}")
+    if init is None:
+        seed = seed_deck_pose(observations, rows, model_points)
+        if seed is None:
+            return PoseSolution.failed(METHOD, observations, "no seed: keypoint rays miss the deck")
+    else:
+        seed = np.asarray(init, dtype=float).reshape(3)
+
+    everything = np.ones(len(rows), dtype=bool)
+    fit = _refine(rows, model_points, seed, everything, loss, f_scale_px)
+    errors = _weighted_errors(rows, model_points, fit.x)
+    sigma_px = float(np.median(errors)) / RAYLEIGH_MEDIAN
+    threshold_px = max(3.0 * f_scale_px, 3.5 * sigma_px)
+    inlier = errors <= threshold_px
+    if not inlier.all() and inlier.sum() >= min_keypoints:
+        fit = _refine(rows, model_points, fit.x, inlier, loss, f_scale_px)
+        inlier = _weighted_errors(rows, model_points, fit.x) <= threshold_px
+    if fit.status <= 0:
+        return PoseSolution.failed(METHOD, observations, f"least squares did not converge ({fit.message})")
+    if inlier.sum() < min_keypoints:
+        return PoseSolution.failed(
+            METHOD, observations, f"{inlier.sum()} inlier keypoints, need {min_keypoints}"
+        )
+
+    x, y, yaw = (float(v) for v in fit.x)
+    residuals, jacobian, depth = _residuals_and_jacobian(rows, model_points, fit.x)
+    if np.any(depth[inlier] <= 0):
+        return PoseSolution.failed(METHOD, observations, "inlier keypoints behind the camera")
+    pixel_errors = np.linalg.norm(residuals.reshape(-1, 2), axis=1) / np.sqrt(rows.weights)
+    inlier_components = np.repeat(inlier, 2)
+    covariance = covariance_from_jacobian(jacobian[inlier_components], residuals[inlier_components])
+    return PoseSolution(
+        x=x,
+        y=y,
+        yaw=wrap_rad(yaw),
+        covariance=covariance,
+        residuals_px=pixel_errors,
+        inlier_mask=rows.inlier_masks(observations, inlier),
+        rms_px=float(np.sqrt(np.mean(pixel_errors[inlier] ** 2))),
+        success=bool(np.all(np.isfinite(covariance))),
+        method=METHOD,
+        extra={
+            "seed": [float(v) for v in seed],
+            "n_used": len(rows),
+            "n_inliers": int(inlier.sum()),
+            "sigma_px": sigma_px,
+            "inlier_threshold_px": threshold_px,
+            "nfev": int(fit.nfev),
+            **({} if np.all(np.isfinite(covariance)) else {"reason": "singular Jacobian"}),
+        },
+    )
+
+
+def seed_deck_pose(
+    observations: list[KeypointObservation],
+    rows: ObservationRows,
+    model_points: np.ndarray,
+    rng: np.random.Generator | None = None,
+) -> np.ndarray | None:
+    """Closed-form (x, y, yaw) start: rays ∩ keypoint-height planes, RANSAC on pairs, 2D Procrustes.
+
+    Returns (3,) or None when fewer than two rays meet their plane in front of the camera.
+    """
+    deck_xy = _rays_on_keypoint_planes(observations, rows, model_points)
+    valid = np.flatnonzero(np.all(np.isfinite(deck_xy), axis=1))
+    if len(valid) < 2:
+        return None
+    pairs = np.array(list(itertools.combinations(valid, 2)))
+    baseline = np.linalg.norm(
+        model_points[rows.keypoint[pairs[:, 1]], :2] - model_points[rows.keypoint[pairs[:, 0]], :2], axis=1
+    )
+    pairs = pairs[baseline >= MIN_PAIR_BASELINE_M]
+    if len(pairs) == 0:
+        return None
+    if len(pairs) > MAX_SEED_PAIRS:
+        rng = np.random.default_rng(0) if rng is None else rng
+        pairs = pairs[rng.choice(len(pairs), MAX_SEED_PAIRS, replace=False)]
+
+    model_xy = model_points[rows.keypoint, :2]
+    source_delta = model_xy[pairs[:, 1]] - model_xy[pairs[:, 0]]
+    target_delta = deck_xy[pairs[:, 1]] - deck_xy[pairs[:, 0]]
+    yaw = np.arctan2(
+        source_delta[:, 0] * target_delta[:, 1] - source_delta[:, 1] * target_delta[:, 0],
+        np.sum(source_delta * target_delta, axis=1),
+    )
+    c, s = np.cos(yaw), np.sin(yaw)
+    source_mid = 0.5 * (model_xy[pairs[:, 0]] + model_xy[pairs[:, 1]])
+    target_mid = 0.5 * (deck_xy[pairs[:, 0]] + deck_xy[pairs[:, 1]])
+    tx = target_mid[:, 0] - (c * source_mid[:, 0] - s * source_mid[:, 1])
+    ty = target_mid[:, 1] - (s * source_mid[:, 0] + c * source_mid[:, 1])
+    hypotheses = np.column_stack([tx, ty, yaw])
+
+    costs, inliers = _msac_scores(rows, model_points, hypotheses)
+    best = int(np.argmin(costs))
+    consensus = np.flatnonzero(inliers[best] & np.all(np.isfinite(deck_xy), axis=1))
+    if len(consensus) < 2:
+        return hypotheses[best]
+    R, t = align_rigid(model_xy[consensus], deck_xy[consensus], rows.weights[consensus])
+    procrustes = np.array([t[0], t[1], math.atan2(R[1, 0], R[0, 0])])
+    procrustes_cost, _ = _msac_scores(rows, model_points, procrustes[None, :])
+    return procrustes if procrustes_cost[0] <= costs[best] else hypotheses[best]
+
+
+def _rays_on_keypoint_planes(
+    observations: list[KeypointObservation], rows: ObservationRows, model_points: np.ndarray
+) -> np.ndarray:
+    """(n, 2) deck (x, y) where each row's pixel ray meets the plane z = its model keypoint's height."""
+    origins, directions = [], []
+    for observation in observations:
+        used = observation.used
+        origin, rays = pixel_rays(observation.camera, observation.pixels[used])
+        origins.append(np.broadcast_to(origin, rays.shape))
+        directions.append(rays)
+    origin = np.concatenate(origins) if origins else np.zeros((0, 3))
+    direction = np.concatenate(directions) if directions else np.zeros((0, 3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (model_points[rows.keypoint, 2] - origin[:, 2]) / direction[:, 2]
+    s = np.where(np.isfinite(s) & (s > 0), s, np.nan)
+    return origin[:, :2] + s[:, None] * direction[:, :2]
+
+
+def _msac_scores(
+    rows: ObservationRows, model_points: np.ndarray, hypotheses: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Truncated weighted squared reprojection error (H,) of (H, 3) poses, and their (H, n) inliers."""
+    n, h = len(rows), len(hypotheses)
+    c, s = np.cos(hypotheses[:, 2]), np.sin(hypotheses[:, 2])
+    model = model_points[rows.keypoint]  # (n, 3)
+    points = np.empty((h, n, 3))
+    points[..., 0] = c[:, None] * model[:, 0] - s[:, None] * model[:, 1] + hypotheses[:, 0:1]
+    points[..., 1] = s[:, None] * model[:, 0] + c[:, None] * model[:, 1] + hypotheses[:, 1:2]
+    points[..., 2] = model[:, 2]
+    tiled = rows.take(np.tile(np.arange(n), h))
+    pixels, depth, _ = project_rows(tiled, points.reshape(-1, 3), with_jacobian=False)
+    squared = np.sum((pixels - tiled.pixels) ** 2, axis=1).reshape(h, n)
+    squared = np.where((depth.reshape(h, n) > 0) & np.isfinite(squared), squared, np.inf)
+    inliers = squared < SEED_THRESHOLD_PX**2
+    costs = np.minimum(squared, SEED_THRESHOLD_PX**2) @ rows.weights
+    return costs, inliers
+
+
+def _residuals_and_jacobian(
+    rows: ObservationRows, model_points: np.ndarray, params: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Weighted residuals (2n,), their Jacobian (2n, 3) w.r.t. (x, y, yaw), and depth (n,)."""
+    x, y, yaw = params
+    rotated = planar_pose_to_deck(model_points[rows.keypoint], 0.0, 0.0, yaw)
+    pixels, depth, d_pixel = project_rows(rows, rotated + np.array([x, y, 0.0]))
+    sqrt_w = np.sqrt(rows.weights)[:, None]
+    residuals = (pixels - rows.pixels) * sqrt_w
+    d_yaw = np.column_stack([-rotated[:, 1], rotated[:, 0], np.zeros(len(rotated))])  # dX/dyaw
+    jacobian = np.stack([d_pixel[:, :, 0], d_pixel[:, :, 1], np.einsum("nij,nj->ni", d_pixel, d_yaw)], axis=2)
+    return residuals.reshape(-1), (jacobian * sqrt_w[:, :, None]).reshape(-1, 3), depth
+
+
+def _weighted_errors(rows: ObservationRows, model_points: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """(n,) sqrt(weight)·‖reprojection error‖ px; inf behind the camera."""
+    residuals, _, depth = _residuals_and_jacobian(rows, model_points, params)
+    errors = np.linalg.norm(residuals.reshape(-1, 2), axis=1)
+    return np.where((depth > 0) & np.isfinite(errors), errors, np.inf)
+
+
+def _refine(
+    rows: ObservationRows,
+    model_points: np.ndarray,
+    start: np.ndarray,
+    subset: np.ndarray,
+    loss: str,
+    f_scale_px: float,
+):
+    """Robust least squares of the reprojection residuals of the rows in ``subset`` from ``start``."""
+    chosen = rows.take(np.flatnonzero(subset))
+
+    def residuals(params: np.ndarray) -> np.ndarray:
+        return _residuals_and_jacobian(chosen, model_points, params)[0]
+
+    def jacobian(params: np.ndarray) -> np.ndarray:
+        return _residuals_and_jacobian(chosen, model_points, params)[1]
+
+    return least_squares(
+        residuals,
+        np.asarray(start, dtype=float),
+        jac=jacobian,
+        method="trf",
+        loss=loss,
+        f_scale=f_scale_px,
+        x_scale="jac",
+        ftol=1e-12,
+        xtol=1e-12,
+        gtol=1e-12,
+        max_nfev=200,
+    )
