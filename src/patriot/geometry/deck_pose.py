@@ -17,12 +17,15 @@ that saw the aircraft together:
    median-based noise scale) are rejected and the fit is repeated on the inliers; the covariance is
    σ²·(JᵀJ)⁻¹ over the inliers.
 
-Example::
+Example (``observe_keypoints`` makes noise-free views; a pipeline passes its detected keypoints)::
 
-    observations = [KeypointObservation(camera, pixels, confidence) for camera, pixels, ... in views]
-    solution = solve_deck_pose(observations, load_aircraft("fa18").points("spread"))
-    if solution.success:
-        print(solution.x, solution.y, solution.yaw_deg, solution.covariance)
+    >>> from patriot.assets import load_aircraft, load_rig
+    >>> from patriot.geometry.pose import observe_keypoints
+    >>> model = load_aircraft("fa18").points("spread")
+    >>> views = observe_keypoints(load_rig("island"), model, 150.0, 5.0, 0.5)
+    >>> solution = solve_deck_pose(views, model)
+    >>> solution.success, round(solution.x, 6), round(solution.y, 6), round(solution.yaw_deg, 4)
+    (True, 150.0, 5.0, 28.6479)
 """
 
 from __future__ import annotations
@@ -201,16 +204,15 @@ def _msac_scores(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Truncated weighted squared reprojection error (H,) of (H, 3) poses, and their (H, n) inliers."""
     n, h = len(rows), len(hypotheses)
-    c, s = np.cos(hypotheses[:, 2]), np.sin(hypotheses[:, 2])
+    c, s = np.cos(hypotheses[:, 2:3]), np.sin(hypotheses[:, 2:3])
     model = model_points[rows.keypoint]  # (n, 3)
     points = np.empty((h, n, 3))
-    points[..., 0] = c[:, None] * model[:, 0] - s[:, None] * model[:, 1] + hypotheses[:, 0:1]
-    points[..., 1] = s[:, None] * model[:, 0] + c[:, None] * model[:, 1] + hypotheses[:, 1:2]
+    points[..., 0] = c * model[:, 0] - s * model[:, 1] + hypotheses[:, 0:1]
+    points[..., 1] = s * model[:, 0] + c * model[:, 1] + hypotheses[:, 1:2]
     points[..., 2] = model[:, 2]
-    tiled = rows.take(np.tile(np.arange(n), h))
-    pixels, depth, _ = project_rows(tiled, points.reshape(-1, 3), with_jacobian=False)
-    squared = np.sum((pixels - tiled.pixels) ** 2, axis=1).reshape(h, n)
-    squared = np.where((depth.reshape(h, n) > 0) & np.isfinite(squared), squared, np.inf)
+    pixels, depth, _ = project_rows(rows, points, with_jacobian=False)
+    squared = np.sum((pixels - rows.pixels) ** 2, axis=-1)
+    squared = np.where((depth > 0) & np.isfinite(squared), squared, np.inf)
     inliers = squared < SEED_THRESHOLD_PX**2
     costs = np.minimum(squared, SEED_THRESHOLD_PX**2) @ rows.weights
     return costs, inliers
@@ -247,12 +249,20 @@ def _refine(
 ):
     """Robust least squares of the reprojection residuals of the rows in ``subset`` from ``start``."""
     chosen = rows.take(np.flatnonzero(subset))
+    last: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def evaluate(params: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        key = params.tobytes()  # least_squares asks for f and J at the same point: compute once
+        if key not in last:
+            last.clear()
+            last[key] = _residuals_and_jacobian(chosen, model_points, params)
+        return last[key]
 
     def residuals(params: np.ndarray) -> np.ndarray:
-        return _residuals_and_jacobian(chosen, model_points, params)[0]
+        return evaluate(params)[0]
 
     def jacobian(params: np.ndarray) -> np.ndarray:
-        return _residuals_and_jacobian(chosen, model_points, params)[1]
+        return evaluate(params)[1]
 
     return least_squares(
         residuals,

@@ -23,8 +23,13 @@ the poses are fused by their covariances (information-weighted mean, yaw on the 
 
 Example::
 
-    solution = solve_pnp_svd(KeypointObservation(camera, pixels, confidence), model_points)
-    print(solution.x, solution.y, solution.yaw_deg, solution.extra["height_m"])
+    >>> from patriot.assets import load_aircraft, load_rig
+    >>> from patriot.geometry.pose import observe_keypoints
+    >>> model = load_aircraft("fa18").points("folded")
+    >>> views = observe_keypoints(load_rig("island"), model, 120.0, -10.0, -2.0, min_visible=17)
+    >>> solution = solve_pnp_svd(views[0], model)
+    >>> round(solution.x, 6), round(solution.y, 6), round(solution.yaw_deg, 4), round(solution.extra["height_m"], 6)
+    (120.0, -10.0, -114.5916, 0.0)
 """
 
 from __future__ import annotations

@@ -59,6 +59,8 @@ class KeypointObservation:
     @classmethod
     def from_keypoints(cls, keypoints: Keypoints, camera: Camera) -> KeypointObservation:
         """Wrap a :class:`patriot.records.Keypoints` (confidence becomes the weight)."""
+        if keypoints.camera != camera.name:
+            raise ValueError(f"keypoints are from camera {keypoints.camera!r}, not {camera.name!r}")
         return cls(camera, keypoints.xy, keypoints.confidence)
 
 
@@ -250,18 +252,19 @@ class ObservationRows:
 def project_rows(
     rows: ObservationRows, points_deck: np.ndarray, with_jacobian: bool = True
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Project row i's deck point (n, 3) into row i's camera, with the Jacobian.
+    """Project row i's deck point into row i's camera, with the Jacobian.
 
-    Returns pixels (n, 2), depth (n,) metres and d pixel / d X_deck (n, 2, 3) (None unless
-    ``with_jacobian``). The camera model is
-    SPEC 1's (OpenCV's k1, k2, p1, p2, k3 distortion, skew applied as K·x), vectorized over rows of
-    different cameras; the Jacobian is the chain K · d(distort)/d(x/z, y/z) · d(x/z, y/z)/dX_cam · R.
+    points_deck: (n, 3), or (h, n, 3) for h poses at once (then ``with_jacobian`` must be False).
+    Returns pixels (..., n, 2), depth (..., n) metres and d pixel / d X_deck (n, 2, 3) (None unless
+    ``with_jacobian``). The camera model is SPEC 1's (OpenCV's k1, k2, p1, p2, k3 distortion, skew
+    applied as K·x), vectorized over rows of different cameras; the Jacobian is the chain
+    K · d(distort)/d(x/z, y/z) · d(x/z, y/z)/dX_cam · R.
     """
-    cam = np.einsum("nij,nj->ni", rows.R, points_deck) + rows.t
-    z = cam[:, 2]
+    cam = np.einsum("nij,...nj->...ni", rows.R, points_deck) + rows.t
+    z = cam[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         inv_z = 1.0 / z
-    xn, yn = cam[:, 0] * inv_z, cam[:, 1] * inv_z
+    xn, yn = cam[..., 0] * inv_z, cam[..., 1] * inv_z
     k1, k2, p1, p2, k3 = rows.dist.T
     r2 = xn * xn + yn * yn
     radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -270,9 +273,11 @@ def project_rows(
     yd = yn * radial + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
     fx, skew, cx = rows.K[:, 0, 0], rows.K[:, 0, 1], rows.K[:, 0, 2]
     fy, cy = rows.K[:, 1, 1], rows.K[:, 1, 2]
-    pixels = np.stack([fx * xd + skew * yd + cx, fy * yd + cy], axis=1)
+    pixels = np.stack([fx * xd + skew * yd + cx, fy * yd + cy], axis=-1)
     if not with_jacobian:
         return pixels, z, None
+    if points_deck.ndim != 2:
+        raise ValueError("project_rows: the Jacobian needs (n, 3) points")
 
     cross = 2 * xn * yn * d_radial + 2 * p1 * xn + 2 * p2 * yn
     d_distort = np.empty((len(z), 2, 2))  # d(xd, yd) / d(xn, yn)
