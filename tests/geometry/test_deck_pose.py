@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from patriot.geometry.camera import Camera, look_at_rotation, project_points
-from patriot.geometry.deck_pose import solve_deck_pose
+from patriot.geometry.deck_pose import _residuals_and_jacobian, solve_deck_pose
 from patriot.geometry.pose import (
     KeypointObservation,
     ObservationRows,
@@ -110,6 +110,21 @@ def test_row_projection_and_jacobian_match_opencv_and_finite_differences(rig, fa
     )
     rows = ObservationRows.stack([KeypointObservation(camera_no_skew, np.zeros((17, 2)), np.ones(17))])
     np.testing.assert_allclose(project_rows(rows, points)[0], opencv.reshape(-1, 2), atol=1e-6)
+
+
+def test_pose_jacobian_matches_finite_differences(rig, fa18, rng):
+    model = fa18.points("folded")
+    pose = (200.0, 12.0, 2.5)
+    observations = views(rig, model, pose, rng, noise_px=1.0)
+    rows = ObservationRows.stack(observations)
+    params = np.array([200.3, 11.8, 2.49])
+    _, jacobian, _ = _residuals_and_jacobian(rows, model, params)
+    for axis, step in enumerate([1e-6, 1e-6, 1e-8]):
+        delta = np.zeros(3)
+        delta[axis] = step
+        plus = _residuals_and_jacobian(rows, model, params + delta)[0]
+        minus = _residuals_and_jacobian(rows, model, params - delta)[0]
+        np.testing.assert_allclose(jacobian[:, axis], (plus - minus) / (2 * step), rtol=1e-5, atol=1e-4)
 
 
 @pytest.mark.parametrize("wings", ["spread", "folded"])

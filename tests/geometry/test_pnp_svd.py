@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from patriot.geometry.camera import project_points
 from patriot.geometry.pnp_svd import solve_pnp_svd, solve_pnp_svd_multi
 from patriot.geometry.pose import KeypointObservation, align_rigid, observe_keypoints
 
@@ -163,6 +164,26 @@ def test_covariance_is_positive_definite_and_scales_with_noise(rig, fa18, rng):
     assert np.median(ratios) == pytest.approx(2.0, rel=0.05)
     print(f"pnp-svd: mean squared Mahalanobis error {np.mean(squared_mahalanobis):.2f} (χ²(3) mean 3)")
     assert 1.5 < np.mean(squared_mahalanobis) < 5.0
+
+
+def test_covariance_matches_a_finite_difference_jacobian(rig, fa18, rng):
+    """σ²(JᵀJ)⁻¹ with J by central differences of project_points over (t, δ), R = exp([δ]×)·R₀."""
+    model = fa18.points("spread")
+    _, observation = random_view(rig, model, rng, noise_px=1.0)
+    solution = solve_pnp_svd(observation, model)
+    R0, t0 = np.array(solution.extra["R_deck_model"]), np.array(solution.extra["t_deck_model"])
+
+    def residuals(params):
+        R = Rotation.from_rotvec(params[3:]).as_matrix() @ R0
+        return (
+            project_points(observation.camera, model @ R.T + t0 + params[:3])[0] - observation.pixels
+        ).ravel()
+
+    step = 1e-6
+    jacobian = np.column_stack([(residuals(step * e) - residuals(-step * e)) / (2 * step) for e in np.eye(6)])
+    r = residuals(np.zeros(6))
+    expected = (r @ r) / (len(r) - 6) * np.linalg.inv(jacobian.T @ jacobian)
+    np.testing.assert_allclose(solution.extra["covariance_6dof"], expected, rtol=1e-4, atol=1e-14)
 
 
 def test_fusion_is_tighter_than_each_camera_and_handles_the_yaw_wrap(rig, fa18, rng):
