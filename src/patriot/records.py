@@ -152,3 +152,64 @@ class PosesRecord:
             raise PatriotError(f"{where}: missing field {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
             raise PatriotError(f"{where}: bad value ({exc})") from None
+
+
+TRACK_STATES = ("tentative", "confirmed", "coasting")
+
+
+@dataclass
+class Track:
+    """One asset followed over time on the deck: a snapshot of the tracker's state for it.
+
+    ``x``, ``y`` in metres and ``yaw_deg`` in degrees (None while the heading is unknown, e.g. a
+    person) are the filtered pose at ``t``; ``velocity`` is (vx [m/s], vy [m/s], yaw rate [deg/s]);
+    ``covariance`` the (3, 3) covariance of (x [m], y [m], yaw [rad]) (``[2, 2]`` is ``inf`` when the
+    heading is unknown). ``state`` is one of :data:`TRACK_STATES`: ``"tentative"`` until confirmed,
+    ``"confirmed"`` while measured, ``"coasting"`` while confirmed but unseen (the pose is predicted).
+    ``hits`` counts the measurements used; ``stationary`` is the filter's parked flag.
+    """
+
+    id: str
+    class_name: str
+    state: str
+    t: float
+    x: float
+    y: float
+    yaw_deg: float | None
+    velocity: np.ndarray
+    covariance: np.ndarray
+    confidence: float
+    born_t: float
+    last_seen_t: float
+    hits: int
+    stationary: bool = False
+
+    def __post_init__(self) -> None:
+        if self.state not in TRACK_STATES:
+            raise ValueError(f"Track {self.id}: state {self.state!r} is not one of {TRACK_STATES}")
+        self.velocity = np.asarray(self.velocity, dtype=float).reshape(3)
+        self.covariance = np.asarray(self.covariance, dtype=float).reshape(3, 3)
+
+    @property
+    def predicted(self) -> bool:
+        """True when the pose at ``t`` is a prediction (no measurement at this time)."""
+        return self.last_seen_t < self.t
+
+    def to_pose(self) -> DeckPose:
+        """The track as a :class:`DeckPose` (id = track id) with the SPEC track fields in ``extra``."""
+        return DeckPose(
+            id=self.id,
+            class_name=self.class_name,
+            x=self.x,
+            y=self.y,
+            yaw_deg=None if self.yaw_deg is None else wrap_deg(self.yaw_deg),
+            confidence=self.confidence,
+            covariance=self.covariance.copy(),
+            extra={
+                "state": self.state,
+                "predicted": self.predicted,
+                "last_seen_t": round(float(self.last_seen_t), 6),
+                "age_s": round(float(self.t - self.born_t), 6),
+                "stationary": bool(self.stationary),
+            },
+        )

@@ -1,0 +1,24 @@
+"""Multi-camera fusion and the deck tracker: per-camera poses → fused poses → tracks with stable ids.
+
+- :mod:`~patriot.tracking.fusion`: ``cluster_camera_poses``, ``fuse_cluster``, ``fuse_camera_poses``
+- :mod:`~patriot.tracking.filters`: the per-asset Kalman filter (filterpy) with a parked mode
+- :mod:`~patriot.tracking.association`: gated costs and the Hungarian assignment
+- :mod:`~patriot.tracking.tracker`: ``DeckTracker``, ``TrackerConfig``
+- :mod:`~patriot.tracking.metrics`: ``tracking_metrics`` (MOTA, IDF1, ID switches via py-motmetrics)
+"""
+
+from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseFilter, PoseMeasurement
+from patriot.tracking.fusion import cluster_camera_poses, fuse_camera_poses, fuse_cluster
+from patriot.tracking.tracker import DeckTracker, TrackerConfig
+
+__all__ = [
+    "ConstantVelocityPoseFilter",
+    "DeckTracker",
+    "FilterConfig",
+    "PoseFilter",
+    "PoseMeasurement",
+    "TrackerConfig",
+    "cluster_camera_poses",
+    "fuse_camera_poses",
+    "fuse_cluster",
+]

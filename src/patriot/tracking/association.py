@@ -1,0 +1,91 @@
+"""Track ↔ detection association on the deck plane: gated costs and the Hungarian method.
+
+The cost of pairing a track's predicted pose with a detection is the normalized squared error
+``(d / gate_m)^2 + (dyaw / gate_deg)^2`` (d: deck distance in metres, dyaw: wrapped heading
+difference in degrees, left out when either heading is unknown). A pair is allowed only for the same
+class, ``dyaw <= gate_deg`` and ``d <= gate``, where the distance gate widens with the track's
+uncertainty: ``gate = clip(gate_sigmas * sqrt(largest eigenvalue of the position covariance),
+gate_m, max_gate_m)``, so a track coasting through an occlusion is found again where it went. The
+assignment itself is ``scipy.optimize.linear_sum_assignment``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from patriot.records import DeckPose, wrap_deg
+
+_FORBIDDEN = 1e9  # finite stand-in for a gated-out pair, so the assignment always exists
+
+
+@dataclass
+class Gate:
+    """Association gates: distance in metres (base, per-sigma growth, cap) and heading in degrees."""
+
+    gate_m: float = 3.0
+    gate_deg: float = 45.0
+    gate_sigmas: float = 4.0
+    max_gate_m: float = 12.0
+
+    def distance_gate(self, position_covariance: np.ndarray | None) -> float:
+        """The distance gate in metres for a track with this (2, 2) position covariance."""
+        if position_covariance is None:
+            return self.gate_m
+        largest = float(np.max(np.linalg.eigvalsh(np.asarray(position_covariance, dtype=float))))
+        grown = self.gate_sigmas * math.sqrt(max(largest, 0.0))
+        return float(np.clip(grown, self.gate_m, max(self.max_gate_m, self.gate_m)))
+
+
+@dataclass
+class Assignment:
+    """Result of :func:`assign`: matched (row, column) pairs and what was left on each side."""
+
+    matches: list[tuple[int, int]]
+    unmatched_rows: list[int]
+    unmatched_cols: list[int]
+
+
+def association_cost(tracks: list[DeckPose], detections: list[DeckPose], gate: Gate) -> np.ndarray:
+    """(n_tracks, n_detections) cost matrix (module doc); ``inf`` where the pair is gated out.
+
+    tracks: predicted track poses (their ``covariance`` [:2, :2] widens the gate when given).
+    """
+    cost = np.full((len(tracks), len(detections)), np.inf)
+    for row, track in enumerate(tracks):
+        position_cov = None if track.covariance is None else np.asarray(track.covariance)[:2, :2]
+        distance_gate = gate.distance_gate(position_cov)
+        for col, detection in enumerate(detections):
+            if detection.class_name != track.class_name:
+                continue
+            distance = math.hypot(detection.x - track.x, detection.y - track.y)
+            if distance > distance_gate:
+                continue
+            value = (distance / gate.gate_m) ** 2
+            if track.yaw_deg is not None and detection.yaw_deg is not None:
+                heading_error = abs(wrap_deg(detection.yaw_deg - track.yaw_deg))
+                if heading_error > gate.gate_deg:
+                    continue
+                value += (heading_error / gate.gate_deg) ** 2
+            cost[row, col] = value
+    return cost
+
+
+def assign(cost: np.ndarray) -> Assignment:
+    """Minimum-cost one-to-one assignment (Hungarian, SciPy) ignoring ``inf`` (gated-out) pairs."""
+    cost = np.asarray(cost, dtype=float)
+    n_rows, n_cols = cost.shape
+    matches: list[tuple[int, int]] = []
+    if n_rows and n_cols:
+        rows, cols = linear_sum_assignment(np.where(np.isfinite(cost), cost, _FORBIDDEN))
+        matches = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if np.isfinite(cost[r, c])]
+    matched_rows = {r for r, _ in matches}
+    matched_cols = {c for _, c in matches}
+    return Assignment(
+        matches=matches,
+        unmatched_rows=[r for r in range(n_rows) if r not in matched_rows],
+        unmatched_cols=[c for c in range(n_cols) if c not in matched_cols],
+    )

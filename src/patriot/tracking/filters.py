@@ -1,0 +1,333 @@
+"""The per-asset filter: (x, y, yaw) on the deck with velocities, on filterpy's Kalman filter.
+
+State ``s = [x, y, yaw, vx, vy, yaw_rate]`` in (m, m, rad, m/s, m/s, rad/s), deck frame (SPEC 1).
+Motion model: constant velocity and constant yaw rate, with white-noise acceleration
+(``filterpy.common.Q_discrete_white_noise`` per axis). Measurements are (x, y, yaw) or, for assets
+whose heading is unknown (people), (x, y) alone. The yaw innovation is wrapped to (-pi, pi] by
+moving the measured yaw onto the branch of the predicted one before ``KalmanFilter.update``.
+
+The process noise is kept low (smooth poses, short-term predictions through occlusion) and
+raised only where the data ask for it, by a **bias test**: an exponentially weighted mean (weight
+``bias_ewma_alpha``) of the whitened prior innovations, zero-mean with variance
+``alpha / (2 - alpha)`` while the model fits, compared with the chi-square quantile of a false-alarm
+rate. A change of motion is a persistent bias that crosses it within a few frames.
+
+- **moving** (``manoeuvre_false_alarm``): a biased position (yaw) widens the velocity (yaw-rate)
+  uncertainty by ``manoeuvre_*_sigma`` before the update, so the filter follows a turn or a stop.
+  A track whose velocity stays below ``stationary_speed_mps`` and ``stationary_yaw_rate_dps``, or
+  not significantly different from zero (chi-square at ``still_confidence``), for
+  ``stationary_after_s`` becomes
+- **stationary** (parked aircraft must neither jitter nor drift): velocity set to zero and decaying
+  (time constant ``velocity_decay_s``), process noise scaled by ``stationary_noise_scale``: the pose
+  becomes a long running mean (low jitter) and a prediction through occlusion stays put (no
+  drift). The bias test at the much smaller ``parked_false_alarm`` ends the mode: the pose and rate
+  uncertainty are re-inflated before the update and the filter catches up with the moving asset.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter
+from scipy.stats import chi2
+
+_POSITION_H = np.hstack([np.eye(2), np.zeros((2, 4))])  # (2, 6): measures x, y
+_POSE_H = np.hstack([np.eye(3), np.zeros((3, 3))])  # (3, 6): measures x, y, yaw
+
+
+def wrap_rad(angle: float) -> float:
+    """Wrap an angle in radians to (-pi, pi]."""
+    wrapped = math.fmod(angle + math.pi, 2.0 * math.pi)
+    if wrapped <= 0.0:
+        wrapped += 2.0 * math.pi
+    return wrapped - math.pi
+
+
+@dataclass
+class FilterConfig:
+    """Process noise and the parked/moving rules of :class:`ConstantVelocityPoseFilter`."""
+
+    accel_sigma_mps2: float = 0.3
+    yaw_accel_sigma_dps2: float = 1.0
+    initial_speed_sigma_mps: float = 3.0
+    initial_yaw_rate_sigma_dps: float = 10.0
+    stationary_speed_mps: float = 0.2
+    stationary_yaw_rate_dps: float = 1.0
+    stationary_after_s: float = 1.0
+    stationary_noise_scale: float = 0.02
+    velocity_decay_s: float = 0.5
+    manoeuvre_speed_sigma_mps: float = 1.0
+    manoeuvre_yaw_rate_sigma_dps: float = 5.0
+    bias_ewma_alpha: float = 0.3
+    parked_false_alarm: float = 1e-5
+    manoeuvre_false_alarm: float = 1e-3
+    still_confidence: float = 0.99
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"FilterConfig.{name} must be a finite number >= 0, got {value!r}")
+        if not 0.0 < self.bias_ewma_alpha <= 1.0:
+            raise ValueError("FilterConfig.bias_ewma_alpha must be in (0, 1]")
+        if not 0.0 < self.still_confidence < 1.0:
+            raise ValueError("FilterConfig.still_confidence must be in (0, 1)")
+        for name in ("parked_false_alarm", "manoeuvre_false_alarm"):
+            if not 0.0 < getattr(self, name) < 1.0:
+                raise ValueError(f"FilterConfig.{name} must be in (0, 1)")
+
+
+@dataclass
+class PoseMeasurement:
+    """One measured pose for a filter: deck position in metres, yaw in radians or None.
+
+    ``covariance`` is the (3, 3) covariance of (x, y, yaw); only ``[:2, :2]`` is used when
+    ``yaw_rad`` is None.
+    """
+
+    x: float
+    y: float
+    yaw_rad: float | None
+    covariance: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+    def __post_init__(self) -> None:
+        self.covariance = np.asarray(self.covariance, dtype=float).reshape(3, 3)
+
+
+class PoseFilter(Protocol):
+    """What the tracker needs from a per-asset filter (swap it with ``filter_factory``)."""
+
+    def predict(self, dt: float) -> None:
+        """Advance the state by ``dt`` seconds (dt <= 0 does nothing)."""
+
+    def update(self, measurement: PoseMeasurement) -> None:
+        """Correct the state with one measured pose."""
+
+    @property
+    def mean(self) -> np.ndarray:
+        """(3,) x [m], y [m], yaw [rad] (NaN while the heading is unknown)."""
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """(3, 3) covariance of (x, y, yaw); yaw variance ``inf`` while the heading is unknown."""
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """(3,) vx [m/s], vy [m/s], yaw rate [rad/s]."""
+
+    @property
+    def has_yaw(self) -> bool:
+        """True once a heading has been measured."""
+
+    @property
+    def stationary(self) -> bool:
+        """True while the filter treats the asset as parked."""
+
+
+def _white_noise_q(dt: float, position_var: float, yaw_var: float) -> np.ndarray:
+    """(6, 6) process noise of the state order [x, y, yaw, vx, vy, yaw_rate]."""
+    q = np.zeros((6, 6))
+    for axis, var in ((0, position_var), (1, position_var), (2, yaw_var)):
+        block = Q_discrete_white_noise(dim=2, dt=dt, var=var)  # order (position, rate)
+        index = [axis, axis + 3]
+        q[np.ix_(index, index)] = block
+    return q
+
+
+class ConstantVelocityPoseFilter:
+    """Constant-velocity + yaw-rate Kalman filter (filterpy) with a parked mode; see module doc.
+
+    >>> f = ConstantVelocityPoseFilter(PoseMeasurement(10.0, 2.0, 0.5, np.eye(3) * 0.01))
+    >>> f.predict(0.1); f.update(PoseMeasurement(10.1, 2.0, 0.5, np.eye(3) * 0.01))
+    >>> bool(abs(f.mean[0] - 10.05) < 0.05)
+    True
+    """
+
+    def __init__(self, first: PoseMeasurement, config: FilterConfig | None = None) -> None:
+        self.config = config or FilterConfig()
+        cfg = self.config
+        self._kf = KalmanFilter(dim_x=6, dim_z=3)
+        self._kf.x = np.array([first.x, first.y, 0.0, 0.0, 0.0, 0.0])
+        self._kf.P = np.zeros((6, 6))
+        self._kf.P[:2, :2] = first.covariance[:2, :2]
+        self._kf.P[3, 3] = self._kf.P[4, 4] = cfg.initial_speed_sigma_mps**2
+        self._kf.P[2, 2] = 1.0
+        self._kf.P[5, 5] = math.radians(cfg.initial_yaw_rate_sigma_dps) ** 2
+        self._has_yaw = False
+        if first.yaw_rad is not None:
+            self._start_yaw(first.yaw_rad, first.covariance[2, 2])
+        self._stationary = False
+        self._still_s = 0.0
+        self._since_update_s = 0.0
+        self._bias_position = np.zeros(2)
+        self._bias_yaw = 0.0
+        ewma_var = cfg.bias_ewma_alpha / (2.0 - cfg.bias_ewma_alpha)
+        # (position, yaw) thresholds of the bias tests, for leaving the parked mode and for manoeuvres
+        self._parked_gate = tuple(float(chi2.ppf(1 - cfg.parked_false_alarm, df) * ewma_var) for df in (2, 1))
+        self._manoeuvre_gate = tuple(
+            float(chi2.ppf(1 - cfg.manoeuvre_false_alarm, df) * ewma_var) for df in (2, 1)
+        )
+        # velocity "not significant": chi-square quantile for 2 (x, y) or 3 (with yaw rate) rates
+        self._still_gate = {df: float(chi2.ppf(cfg.still_confidence, df=df)) for df in (2, 3)}
+
+    # --- state -------------------------------------------------------------------------------
+    @property
+    def mean(self) -> np.ndarray:
+        x = self._kf.x
+        return np.array([x[0], x[1], x[2] if self._has_yaw else math.nan])
+
+    @property
+    def covariance(self) -> np.ndarray:
+        cov = self._kf.P[:3, :3].copy()
+        if not self._has_yaw:
+            cov[2, :] = cov[:, 2] = 0.0
+            cov[2, 2] = math.inf
+        return cov
+
+    @property
+    def velocity(self) -> np.ndarray:
+        v = self._kf.x[3:6].copy()
+        if not self._has_yaw:
+            v[2] = 0.0
+        return v
+
+    @property
+    def has_yaw(self) -> bool:
+        return self._has_yaw
+
+    @property
+    def stationary(self) -> bool:
+        return self._stationary
+
+    # --- predict / update --------------------------------------------------------------------
+    def predict(self, dt: float) -> None:
+        if dt <= 0.0:
+            return
+        cfg = self.config
+        transition = np.eye(6)
+        noise_scale = 1.0
+        if self._stationary:
+            tau = cfg.velocity_decay_s
+            decay = math.exp(-dt / tau) if tau > 0 else 0.0
+            travel = tau * (1.0 - decay)  # exact integral of a velocity decaying with time constant tau
+            transition[0, 3] = transition[1, 4] = transition[2, 5] = travel
+            transition[3, 3] = transition[4, 4] = transition[5, 5] = decay
+            noise_scale = cfg.stationary_noise_scale
+        else:
+            transition[0, 3] = transition[1, 4] = transition[2, 5] = dt
+        yaw_var = math.radians(cfg.yaw_accel_sigma_dps2 * noise_scale) ** 2 if self._has_yaw else 0.0
+        q = _white_noise_q(dt, (cfg.accel_sigma_mps2 * noise_scale) ** 2, yaw_var)
+        if not self._has_yaw:  # the yaw states are unused: keep them constant
+            transition[2, 5] = 0.0
+        self._kf.predict(F=transition, Q=q)
+        self._kf.x[2] = wrap_rad(self._kf.x[2])
+        self._since_update_s += dt
+
+    def update(self, measurement: PoseMeasurement) -> None:
+        cov = measurement.covariance
+        if measurement.yaw_rad is not None and self._has_yaw:
+            predicted_yaw = self._kf.x[2]
+            yaw_on_branch = predicted_yaw + wrap_rad(measurement.yaw_rad - predicted_yaw)
+            z, R, H = np.array([measurement.x, measurement.y, yaw_on_branch]), cov, _POSE_H
+        else:
+            z, R, H = np.array([measurement.x, measurement.y]), cov[:2, :2], _POSITION_H
+        # the bias tests run on the prior innovation, so a detected change already counts fully now
+        position_biased, yaw_biased = self._bias_detected(z - H @ self._kf.x, H @ self._kf.P @ H.T + R)
+        if self._stationary and (position_biased or yaw_biased):
+            self._leave_stationary(R)
+        elif position_biased or yaw_biased:
+            self._manoeuvre(R, position_biased, yaw_biased)
+        self._kf.update(z, R=R, H=H)
+        if measurement.yaw_rad is not None and not self._has_yaw:
+            self._start_yaw(measurement.yaw_rad, cov[2, 2])
+        self._kf.x[2] = wrap_rad(self._kf.x[2])
+        elapsed, self._since_update_s = self._since_update_s, 0.0
+        if not self._stationary:
+            self._still_s = self._still_s + elapsed if self._looks_still() else 0.0
+            if self._still_s >= self.config.stationary_after_s:
+                self._enter_stationary()
+
+    # --- internals ---------------------------------------------------------------------------
+    def _start_yaw(self, yaw_rad: float, yaw_var: float) -> None:
+        """Take the first measured heading as the yaw state (uncorrelated with the rest)."""
+        P = self._kf.P
+        P[2, :] = P[:, 2] = P[5, :] = P[:, 5] = 0.0
+        P[2, 2] = yaw_var
+        P[5, 5] = math.radians(self.config.initial_yaw_rate_sigma_dps) ** 2
+        self._kf.x[2] = wrap_rad(yaw_rad)
+        self._kf.x[5] = 0.0
+        self._has_yaw = True
+
+    def _bias_detected(self, innovation: np.ndarray, innovation_cov: np.ndarray) -> tuple[bool, bool]:
+        """The bias tests (module doc) on one prior innovation (m,) with covariance (m, m).
+
+        Returns (position biased, yaw biased); a component that fires starts its average afresh.
+        """
+        alpha = self.config.bias_ewma_alpha
+        chol = np.linalg.cholesky(innovation_cov[:2, :2])
+        white_position = np.linalg.solve(chol, innovation[:2])
+        self._bias_position = alpha * white_position + (1.0 - alpha) * self._bias_position
+        gate = self._parked_gate if self._stationary else self._manoeuvre_gate
+        position_biased = float(self._bias_position @ self._bias_position) > gate[0]
+        yaw_biased = False
+        if len(innovation) == 3:
+            white_yaw = innovation[2] / math.sqrt(innovation_cov[2, 2])
+            self._bias_yaw = alpha * white_yaw + (1.0 - alpha) * self._bias_yaw
+            yaw_biased = self._bias_yaw**2 > gate[1]
+        if position_biased:
+            self._bias_position = np.zeros(2)
+        if yaw_biased:
+            self._bias_yaw = 0.0
+        return position_biased, yaw_biased
+
+    def _manoeuvre(self, measurement_cov: np.ndarray, position: bool, yaw: bool) -> None:
+        """A moving asset changed its motion: widen the rate (and pose) uncertainty that is biased."""
+        cfg = self.config
+        P = self._kf.P
+        if position:
+            P[:2, :2] += measurement_cov[:2, :2]
+            P[3, 3] += cfg.manoeuvre_speed_sigma_mps**2
+            P[4, 4] += cfg.manoeuvre_speed_sigma_mps**2
+        if yaw:
+            P[2, 2] += measurement_cov[2, 2]
+            P[5, 5] += math.radians(cfg.manoeuvre_yaw_rate_sigma_dps) ** 2
+
+    def _looks_still(self) -> bool:
+        """Speed and yaw rate below the parked thresholds, or not significantly different from zero."""
+        cfg = self.config
+        rates = slice(3, 6) if self._has_yaw else slice(3, 5)
+        velocity = self._kf.x[rates]
+        significance = float(velocity @ np.linalg.solve(self._kf.P[rates, rates], velocity))
+        if significance < self._still_gate[velocity.size]:
+            return True
+        speed = float(np.hypot(velocity[0], velocity[1]))
+        yaw_rate = abs(math.degrees(velocity[2])) if self._has_yaw else 0.0
+        return speed < cfg.stationary_speed_mps and yaw_rate < cfg.stationary_yaw_rate_dps
+
+    def _enter_stationary(self) -> None:
+        """Parked: zero the rates (small, uncorrelated uncertainty); the motion test starts afresh."""
+        cfg = self.config
+        P = self._kf.P
+        self._kf.x[3:6] = 0.0
+        P[3:6, :] = P[:, 3:6] = 0.0
+        P[3, 3] = P[4, 4] = (cfg.stationary_speed_mps / 2.0) ** 2
+        P[5, 5] = math.radians(cfg.stationary_yaw_rate_dps / 2.0) ** 2
+        self._stationary = True
+        self._bias_position = np.zeros(2)
+        self._bias_yaw = 0.0
+
+    def _leave_stationary(self, measurement_cov: np.ndarray) -> None:
+        """Back to moving: re-inflate the pose (by R: the running mean lags) and rate uncertainty."""
+        cfg = self.config
+        P = self._kf.P
+        size = len(measurement_cov)
+        P[:size, :size] += measurement_cov
+        P[3, 3] += cfg.initial_speed_sigma_mps**2
+        P[4, 4] += cfg.initial_speed_sigma_mps**2
+        if self._has_yaw:
+            P[5, 5] += math.radians(cfg.initial_yaw_rate_sigma_dps) ** 2
+        self._stationary = False
+        self._still_s = 0.0

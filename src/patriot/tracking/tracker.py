@@ -1,0 +1,257 @@
+"""The deck tracker: fused poses per time step → tracks with stable ids, through occlusion.
+
+Each :meth:`DeckTracker.update` call (one time step):
+
+1. predicts every track to ``t`` with its filter (:mod:`patriot.tracking.filters`);
+2. drops detections under ``low_confidence``; splits the rest at ``high_confidence``;
+3. first pass: all tracks ↔ high-confidence detections (Hungarian, gated,
+   :mod:`patriot.tracking.association`);
+4. second pass (ByteTrack, Zhang et al. 2022): confirmed tracks left unmatched ↔ low-confidence
+   detections, so a poorly seen aircraft keeps its track, while a low-confidence detection alone
+   never starts one;
+5. updates matched tracks, starts a tentative track for each unmatched high-confidence detection;
+6. lifecycle: a tentative track is confirmed after ``confirm_hits`` hits within its first
+   ``confirm_window`` steps and deleted as soon as it can no longer make it; a confirmed track
+   without a measurement is ``coasting`` (pose predicted, ``predicted=True``) and is deleted after
+   ``max_coast_s`` unseen (``max_coast_stationary_s`` for a parked one: an aircraft hidden behind
+   the island or another aircraft keeps its id).
+
+Measurement noise is each detection's ``covariance`` when it has one, else ``sigma / confidence``
+(``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
+
+Example::
+
+    tracker = DeckTracker(TrackerConfig(max_coast_s=8.0))
+    for record in fused_records:                      # PosesRecord per frame
+        tracked = tracker.update(record.t, record.assets)
+        out.append(PosesRecord(record.frame, record.t, None, tracked))
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from patriot.errors import PatriotError
+from patriot.records import DeckPose, Track, wrap_deg
+from patriot.tracking.association import Gate, assign, association_cost
+from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseFilter, PoseMeasurement
+from patriot.tracking.fusion import pose_covariance
+
+FilterFactory = Callable[[PoseMeasurement, FilterConfig], PoseFilter]
+
+
+@dataclass
+class TrackerConfig:
+    """Every rule of :class:`DeckTracker`; distances in metres, angles in degrees, times in seconds.
+
+    ``confirm_hits`` / ``confirm_window`` are counted in update steps (frames).
+    """
+
+    gate_m: float = 3.0
+    gate_deg: float = 45.0
+    gate_sigmas: float = 4.0
+    max_gate_m: float = 12.0
+    high_confidence: float = 0.5
+    low_confidence: float = 0.1
+    confirm_hits: int = 3
+    confirm_window: int = 5
+    max_coast_s: float = 10.0
+    max_coast_stationary_s: float = 60.0
+    report_tentative: bool = False
+    position_only_classes: tuple[str, ...] = ("person",)
+    default_position_sigma_m: float = 0.5
+    default_yaw_sigma_deg: float = 2.0
+    confidence_smoothing: float = 0.3
+    coast_confidence_half_life_s: float = 2.0
+    id_prefix: str = "T"
+    filter: FilterConfig = field(default_factory=FilterConfig)
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            value = getattr(self, item.name)
+            is_number = isinstance(value, float | int) and not isinstance(value, bool)
+            if is_number and not (math.isfinite(value) and value >= 0):
+                raise PatriotError(f"tracker config: {item.name} must be a number >= 0, got {value!r}")
+        if not 0.0 <= self.low_confidence <= self.high_confidence <= 1.0:
+            raise PatriotError("tracker config: need 0 <= low_confidence <= high_confidence <= 1")
+        if not 1 <= self.confirm_hits <= self.confirm_window:
+            raise PatriotError("tracker config: need 1 <= confirm_hits <= confirm_window")
+        if not (self.gate_m > 0 and self.gate_deg > 0):
+            raise PatriotError("tracker config: gate_m and gate_deg must be > 0")
+        if not 0.0 < self.confidence_smoothing <= 1.0:
+            raise PatriotError("tracker config: confidence_smoothing must be in (0, 1]")
+
+    @property
+    def gate(self) -> Gate:
+        return Gate(self.gate_m, self.gate_deg, self.gate_sigmas, self.max_gate_m)
+
+
+@dataclass
+class _TrackEntry:
+    """The tracker's own bookkeeping for one track (the public snapshot is :class:`Track`)."""
+
+    id: str
+    class_name: str
+    filter: PoseFilter
+    born_t: float
+    last_seen_t: float
+    confidence: float
+    state: str = "tentative"
+    hits: int = 1
+    steps: int = 1
+
+
+def _default_filter_factory(first: PoseMeasurement, config: FilterConfig) -> PoseFilter:
+    return ConstantVelocityPoseFilter(first, config)
+
+
+class DeckTracker:
+    """Multi-asset tracker on the deck plane (module doc). ``update`` once per time step."""
+
+    def __init__(
+        self, config: TrackerConfig | None = None, filter_factory: FilterFactory | None = None
+    ) -> None:
+        self.config = config or TrackerConfig()
+        self.filter_factory: FilterFactory = filter_factory or _default_filter_factory
+        self._entries: list[_TrackEntry] = []
+        self._next_number = 1
+        self._t: float | None = None
+
+    @property
+    def tracks(self) -> list[Track]:
+        """Snapshots of every live track (tentative ones included), in order of their ids."""
+        return [self._snapshot(entry) for entry in self._entries]
+
+    def update(self, t: float, detections: list[DeckPose]) -> list[DeckPose]:
+        """Advance to time ``t`` [s] with this step's (fused) detections; return the reported tracks.
+
+        Returns one :class:`DeckPose` per confirmed or coasting track (and tentative ones when
+        ``report_tentative``): id = track id, filtered pose, covariance, and ``extra`` with
+        ``state``, ``predicted`` (no measurement this step), ``last_seen_t``, ``age_s``, ``stationary``.
+        """
+        t = float(t)
+        if not math.isfinite(t) or (self._t is not None and t < self._t):
+            raise PatriotError(f"tracker: time t={t} is not after the previous step t={self._t}")
+        dt = 0.0 if self._t is None else t - self._t
+        self._t = t
+        cfg = self.config
+        for entry in self._entries:
+            entry.filter.predict(dt)
+            entry.steps += 1
+
+        usable = [self._checked(d, i) for i, d in enumerate(detections) if d.confidence >= cfg.low_confidence]
+        high = [d for d in usable if d.confidence >= cfg.high_confidence]
+        low = [d for d in usable if d.confidence < cfg.high_confidence]
+
+        predicted = [self._snapshot(entry).to_pose() for entry in self._entries]
+        first = assign(association_cost(predicted, high, cfg.gate))
+        matched = {row for row, _ in first.matches}
+        for row, col in first.matches:
+            self._correct(self._entries[row], high[col], t)
+
+        waiting = [row for row in first.unmatched_rows if self._entries[row].state != "tentative"]
+        second = assign(association_cost([predicted[row] for row in waiting], low, cfg.gate))
+        for sub_row, col in second.matches:
+            matched.add(waiting[sub_row])
+            self._correct(self._entries[waiting[sub_row]], low[col], t)
+
+        survivors = []
+        for row, entry in enumerate(self._entries):
+            if row not in matched and not self._miss(entry, t):
+                continue
+            survivors.append(entry)
+        self._entries = survivors
+        for col in first.unmatched_cols:
+            self._entries.append(self._birth(high[col], t))
+
+        reported = [
+            self._snapshot(entry).to_pose()
+            for entry in self._entries
+            if cfg.report_tentative or entry.state != "tentative"
+        ]
+        return reported
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def _checked(self, detection: DeckPose, index: int) -> DeckPose:
+        """Reject unusable detections in one line; drop the heading of position-only classes."""
+        values = [detection.x, detection.y, detection.confidence]
+        if detection.yaw_deg is not None:
+            values.append(detection.yaw_deg)
+        if not all(math.isfinite(float(v)) for v in values):
+            raise PatriotError(f"tracker: detection {index} ({detection.id!r}) has a non-finite value")
+        if detection.class_name in self.config.position_only_classes and detection.yaw_deg is not None:
+            return DeckPose(
+                detection.id, detection.class_name, detection.x, detection.y, None,
+                detection.confidence, detection.covariance, dict(detection.extra),
+            )  # fmt: skip
+        return detection
+
+    def _measurement(self, detection: DeckPose) -> PoseMeasurement:
+        cfg = self.config
+        cov = pose_covariance(detection, cfg.default_position_sigma_m, cfg.default_yaw_sigma_deg)
+        yaw = None if detection.yaw_deg is None else math.radians(detection.yaw_deg)
+        return PoseMeasurement(detection.x, detection.y, yaw, np.where(np.isfinite(cov), cov, 0.0))
+
+    def _birth(self, detection: DeckPose, t: float) -> _TrackEntry:
+        track_id = f"{self.config.id_prefix}{self._next_number:03d}"
+        self._next_number += 1
+        entry = _TrackEntry(
+            id=track_id,
+            class_name=detection.class_name,
+            filter=self.filter_factory(self._measurement(detection), self.config.filter),
+            born_t=t,
+            last_seen_t=t,
+            confidence=float(detection.confidence),
+        )
+        if self.config.confirm_hits <= 1:
+            entry.state = "confirmed"
+        return entry
+
+    def _correct(self, entry: _TrackEntry, detection: DeckPose, t: float) -> None:
+        cfg = self.config
+        entry.filter.update(self._measurement(detection))
+        entry.hits += 1
+        entry.last_seen_t = t
+        alpha = cfg.confidence_smoothing
+        entry.confidence = alpha * float(detection.confidence) + (1.0 - alpha) * entry.confidence
+        if entry.state == "coasting" or (entry.state == "tentative" and entry.hits >= cfg.confirm_hits):
+            entry.state = "confirmed"
+
+    def _miss(self, entry: _TrackEntry, t: float) -> bool:
+        """Apply a missed step to ``entry``; return False when the track is to be deleted."""
+        cfg = self.config
+        if entry.state == "tentative":
+            steps_left = cfg.confirm_window - entry.steps
+            return entry.hits + steps_left >= cfg.confirm_hits
+        entry.state = "coasting"
+        limit = cfg.max_coast_stationary_s if entry.filter.stationary else cfg.max_coast_s
+        return t - entry.last_seen_t <= limit
+
+    def _snapshot(self, entry: _TrackEntry) -> Track:
+        cfg = self.config
+        t = self._t if self._t is not None else entry.born_t
+        mean = entry.filter.mean
+        velocity = entry.filter.velocity
+        unseen_s = t - entry.last_seen_t
+        half_life = cfg.coast_confidence_half_life_s
+        fade = 0.5 ** (unseen_s / half_life) if half_life > 0 else 1.0
+        return Track(
+            id=entry.id,
+            class_name=entry.class_name,
+            state=entry.state,
+            t=t,
+            x=float(mean[0]),
+            y=float(mean[1]),
+            yaw_deg=wrap_deg(math.degrees(mean[2])) if entry.filter.has_yaw else None,
+            velocity=np.array([velocity[0], velocity[1], math.degrees(velocity[2])]),
+            covariance=entry.filter.covariance,
+            confidence=float(entry.confidence * fade),
+            born_t=entry.born_t,
+            last_seen_t=entry.last_seen_t,
+            hits=entry.hits,
+            stationary=entry.filter.stationary,
+        )

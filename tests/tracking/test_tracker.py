@@ -1,0 +1,258 @@
+"""The deck tracker: identities through occlusion and crossings, birth/death, ByteTrack, parking."""
+
+from __future__ import annotations
+
+import math
+
+import motmetrics
+import numpy as np
+import pytest
+
+from patriot.errors import PatriotError
+from patriot.records import DeckPose, wrap_deg
+from patriot.tracking import ConstantVelocityPoseFilter, DeckTracker, TrackerConfig
+
+FPS = 10.0
+
+
+def times(duration_s: float) -> np.ndarray:
+    return np.arange(round(duration_s * FPS)) / FPS
+
+
+def by_id(reported: list[DeckPose]) -> dict[str, DeckPose]:
+    return {pose.id: pose for pose in reported}
+
+
+def test_occlusion_gap_keeps_the_id_and_predicts_the_straight_path(trajectory, measure):
+    path = trajectory(
+        [
+            (0, 100, -5, 20),
+            (15, 100 + 45 * math.cos(math.radians(20)), -5 + 45 * math.sin(math.radians(20)), 20),
+        ]
+    )
+    tracker = DeckTracker(TrackerConfig(max_coast_s=5.0))
+    ids, gap_errors = set(), []
+    for t in times(15):
+        hidden = 6.0 <= t < 9.0  # behind the island
+        reported = tracker.update(t, [] if hidden else [measure(path(t))])
+        if t < 0.25:
+            continue
+        assert len(reported) == 1
+        (track,) = reported
+        ids.add(track.id)
+        x, y, yaw = path(t)
+        if hidden:
+            assert track.extra["predicted"] is True and track.extra["state"] == "coasting"
+            assert track.extra["last_seen_t"] == pytest.approx(5.9)
+            gap_errors.append((math.hypot(track.x - x, track.y - y), abs(wrap_deg(track.yaw_deg - yaw))))
+        else:
+            assert track.extra["predicted"] is False and track.extra["state"] == "confirmed"
+    assert len(ids) == 1
+    gap_errors = np.array(gap_errors)
+    assert len(gap_errors) == 30
+    assert gap_errors[:, 0].max() < 2.0  # metres, after 3 s unseen at 3 m/s
+    assert gap_errors[:, 1].max() < 2.0  # degrees
+
+
+@pytest.mark.parametrize("crossing_deg", [30.0, 12.0])
+def test_crossing_paths_keep_their_ids(trajectory, measure, crossing_deg):
+    speed, meet_t, meet = 4.0, 10.0, np.array([150.0, 0.0])
+    heading = math.radians(crossing_deg)
+    along = np.array([speed * meet_t, 0.0])
+    a = trajectory([(0, *(meet - along), 0.0), (20, *(meet + along), 0.0)])
+    offset = np.array([0.0, 1.8])  # closest approach ~1.8 m (centre to centre)
+    direction = np.array([math.cos(heading), math.sin(heading)]) * speed * meet_t
+    b = trajectory(
+        [(0, *(meet + offset - direction), crossing_deg), (20, *(meet + offset + direction), crossing_deg)]
+    )
+
+    tracker = DeckTracker()
+    accumulator = motmetrics.MOTAccumulator(auto_id=True)
+    numbers: dict[str, int] = {}
+    closest = np.inf
+    for t in times(20):
+        truth = {1: a(t), 2: b(t)}
+        closest = min(closest, math.dist(truth[1][:2], truth[2][:2]))
+        reported = tracker.update(t, [measure(truth[1]), measure(truth[2])])
+        truth_xy = np.array([truth[1][:2], truth[2][:2]])
+        track_xy = np.array([[p.x, p.y] for p in reported]).reshape(-1, 2)
+        distances = motmetrics.distances.norm2squared_matrix(truth_xy, track_xy, max_d2=1.0)
+        accumulator.update([1, 2], [numbers.setdefault(p.id, len(numbers)) for p in reported], distances)
+    assert closest < 2.0
+    summary = motmetrics.metrics.create().compute(
+        accumulator, metrics=["num_switches", "mota", "num_false_positives"], name="crossing"
+    )
+    assert summary["num_switches"].iloc[0] == 0
+    assert summary["num_false_positives"].iloc[0] == 0
+    assert summary["mota"].iloc[0] > 0.98  # only the frames before confirmation are missed
+    assert len(numbers) == 2
+
+
+def test_birth_needs_confirmation_and_a_spurious_detection_never_confirms(trajectory, measure, rng):
+    tracker = DeckTracker(TrackerConfig(confirm_hits=3, confirm_window=5))
+    parked = trajectory([(0, 60, 10, 90)])
+    confirmed_at = None
+    for step, t in enumerate(times(6)):
+        detections = [measure(parked(t))]
+        if step in (10, 30, 31):  # clutter: single or paired flukes at random places
+            detections.append(measure((rng.uniform(150, 250), rng.uniform(-20, 20), 0.0), confidence=0.95))
+        reported = tracker.update(t, detections)
+        if step < 2:
+            assert reported == []
+            assert [track.state for track in tracker.tracks] == ["tentative"]
+        elif confirmed_at is None:
+            confirmed_at = step
+        if step >= 2:
+            assert len(reported) == 1 and reported[0].extra["state"] == "confirmed"
+            assert math.hypot(reported[0].x - 60, reported[0].y - 10) < 0.5
+    assert confirmed_at == 2
+    # the flukes were tentative for a few steps and then dropped
+    assert [track.state for track in tracker.tracks] == ["confirmed"]
+    assert len({track.id for track in tracker.tracks}) == 1
+
+    cluttered = DeckTracker()
+    for t in times(10):  # a fresh random fluke every frame, nowhere twice
+        flukes = [
+            measure((rng.uniform(0, 300), rng.uniform(-35, 35), 0.0), confidence=0.99) for _ in range(3)
+        ]
+        assert cluttered.update(t, flukes) == []
+    assert all(track.state == "tentative" for track in cluttered.tracks)
+    assert len(cluttered.tracks) <= 3 * 3  # none outlives its confirmation window
+
+
+@pytest.mark.parametrize("moving", [True, False])
+def test_death_after_the_maximum_coast_time(trajectory, measure, moving):
+    config = TrackerConfig(max_coast_s=2.0, max_coast_stationary_s=4.0)
+    end = (130, 0, 0) if moving else (100, 0, 0)
+    path = trajectory([(0, 100, 0, 0), (10, *end)])
+    tracker = DeckTracker(config)
+    for t in times(5):
+        tracker.update(t, [measure(path(t), sigma_m=0.05, sigma_deg=0.1)])
+    assert tracker.tracks[0].stationary is (not moving)
+    limit = config.max_coast_s if moving else config.max_coast_stationary_s
+    last_seen = times(5)[-1]
+    for t in np.arange(5.0, 12.0, 0.1):
+        reported = tracker.update(t, [])
+        if t - last_seen <= limit - 1e-9:
+            assert len(reported) == 1 and reported[0].extra["state"] == "coasting"
+            assert reported[0].confidence < 0.9  # fades while unseen
+        elif t - last_seen > limit + 1e-9:
+            assert reported == [] and tracker.tracks == []
+
+
+def test_bytetrack_second_pass_keeps_a_track_but_never_starts_one(trajectory, measure):
+    path = trajectory([(0, 80, 0, 0), (30, 170, 0, 0)])
+    elsewhere = trajectory([(0, 250, 20, 180)])
+
+    def run(config: TrackerConfig) -> tuple[list[list[DeckPose]], DeckTracker]:
+        tracker, history = DeckTracker(config), []
+        for t in times(20):
+            confidence = 0.9 if t < 3.0 else 0.3  # the aircraft becomes hard to see
+            detections = [measure(path(t), confidence=confidence), measure(elsewhere(t), confidence=0.3)]
+            history.append(tracker.update(t, detections))
+        return history, tracker
+
+    history, tracker = run(TrackerConfig(max_coast_s=2.0, high_confidence=0.5, low_confidence=0.1))
+    assert all(len(reported) == 1 for reported in history[3:])
+    assert len({reported[0].id for reported in history[3:]}) == 1
+    assert all(reported[0].extra["predicted"] is False for reported in history[3:])
+    assert [track.state for track in tracker.tracks] == ["confirmed"]  # the 0.3 one never started one
+    final = history[-1][0]
+    assert math.hypot(final.x - path(times(20)[-1])[0], final.y) < 1.0
+
+    # without the second pass (low detections dropped), the same track dies after coasting 2 s
+    history, tracker = run(TrackerConfig(max_coast_s=2.0, high_confidence=0.5, low_confidence=0.5))
+    assert history[-1] == [] and tracker.tracks == []
+
+
+def test_parked_aircraft_neither_jitters_nor_drifts(trajectory, measure):
+    parked = trajectory([(0, 210.0, -14.0, 135.0)])
+    tracker = DeckTracker(TrackerConfig(max_coast_s=2.0, max_coast_stationary_s=60.0))
+    raw, filtered = [], []
+    for t in times(20):
+        detection = measure(parked(t), sigma_m=0.3, sigma_deg=1.0)
+        reported = tracker.update(t, [detection])
+        if t >= 4.0:  # settled
+            raw.append([detection.x, detection.y, detection.yaw_deg])
+            filtered.append([reported[0].x, reported[0].y, reported[0].yaw_deg])
+    raw, filtered = np.array(raw), np.array(filtered)
+    truth = np.array(parked(0.0))
+    assert tracker.tracks[0].stationary
+    np.testing.assert_array_less(filtered.std(axis=0), 0.2 * raw.std(axis=0))  # >= 5x less jitter
+    assert np.abs(filtered[:, :2] - truth[:2]).max() < 0.3  # never farther off than one raw sigma
+    assert np.abs(filtered[:, 2] - truth[2]).max() < 1.0
+
+    last = filtered[-1]
+    track_id = tracker.tracks[0].id
+    for t in np.arange(20.0, 30.05, 0.1):  # 10 s hidden (e.g. behind another aircraft)
+        (coasting,) = tracker.update(t, [])
+        assert coasting.id == track_id and coasting.extra["predicted"] is True
+        assert math.hypot(coasting.x - last[0], coasting.y - last[1]) < 0.02
+        assert abs(wrap_deg(coasting.yaw_deg - last[2])) < 0.05
+
+
+def test_a_parked_aircraft_that_starts_to_taxi_is_followed(trajectory, measure):
+    path = trajectory([(0, 100, 0, 0), (8, 100, 0, 0), (16, 124, 0, 0)])
+    tracker = DeckTracker()
+    errors = []
+    for t in times(16):
+        (track,) = tracker.update(t, [measure(path(t), sigma_m=0.1, sigma_deg=0.2)]) or (None,)
+        if t == pytest.approx(7.9):
+            assert tracker.tracks[0].stationary
+        if track is not None:
+            errors.append(math.hypot(track.x - path(t)[0], track.y - path(t)[1]))
+    assert not tracker.tracks[0].stationary
+    assert tracker.tracks[0].velocity[0] == pytest.approx(3.0, abs=0.3)
+    assert max(errors) < 1.0
+
+
+def test_yaw_is_filtered_through_plus_minus_180(trajectory, measure):
+    # pivoting on the spot through 180 deg at 15 deg/s
+    path = trajectory([(0, 50, 5, 120), (16, 50, 5, 120 + 240)])
+    tracker = DeckTracker()
+    for t in times(16):
+        reported = tracker.update(t, [measure(path(t), sigma_m=0.05, sigma_deg=0.2)])
+        if t >= 1.0:
+            assert -180.0 < reported[0].yaw_deg <= 180.0
+            assert abs(wrap_deg(reported[0].yaw_deg - path(t)[2])) < 1.0
+
+
+def test_people_are_tracked_by_position_only(trajectory, measure, rng):
+    walk = trajectory([(0, 150, 0, 0), (10, 160, 5, 0)])
+    tracker = DeckTracker()
+    for t in times(10):
+        person = measure(walk(t), sigma_m=0.2, class_name="person")
+        person.yaw_deg = float(rng.uniform(-180, 180))  # headings of people are noise
+        reported = tracker.update(t, [person])
+    (track,) = reported
+    assert track.class_name == "person" and track.yaw_deg is None
+    assert math.hypot(track.x - 160, track.y - 5) < 0.5
+    assert math.isinf(track.covariance[2, 2])
+    assert track.to_json()["yaw_deg"] is None
+
+
+def test_custom_filter_factory_is_used(measure):
+    made = []
+
+    def factory(first, config):
+        made.append(first)
+        return ConstantVelocityPoseFilter(first, config)
+
+    tracker = DeckTracker(filter_factory=factory)
+    tracker.update(0.0, [measure((10, 0, 0)), measure((40, 0, 0))])
+    assert [round(m.x, -1) for m in made] == [10, 40]
+
+
+def test_bad_input_is_reported_in_one_line(measure):
+    tracker = DeckTracker()
+    tracker.update(1.0, [measure((10, 0, 0))])
+    with pytest.raises(PatriotError, match="time"):
+        tracker.update(0.5, [])
+    bad = measure((10, 0, 0))
+    bad.x = math.nan
+    with pytest.raises(PatriotError, match="detection 0"):
+        tracker.update(2.0, [bad])
+    with pytest.raises(PatriotError, match="confirm_hits"):
+        TrackerConfig(confirm_hits=6, confirm_window=5)
+    with pytest.raises(PatriotError, match="max_coast_s"):
+        TrackerConfig(max_coast_s=-1.0)
