@@ -1,0 +1,191 @@
+"""Train one model of the top-down pipelines from a SPEC 3 dataset directory.
+
+MODEL is one of:
+  detector  Faster R-CNN MobileNetV3-FPN: boxes + classes (each aircraft type, person, tractor, ...:
+            the dataset's categories). Validation: COCO box mAP.
+  hrnet     HRNet-W18-small-v2 top-down keypoint heatmaps on box crops. Validation: COCO keypoint
+            OKS AP with the keypoint file's sigmas, and keypoint pixel errors (DARK decoding).
+  encdec    encoder-decoder yaw bins + offset on square box crops. Validation: yaw error vs truth.
+
+Input: --data DIR (and optionally --val DIR) as written by `patriot synth` / `patriot render`:
+DIR/annotations.json (COCO keypoints), DIR/frames/..., DIR/cameras.json. Output: the checkpoint
+CKPT (weights + model config + keypoint set + classes + data + this command + metrics), written
+atomically every --checkpoint-every steps, every --checkpoint-minutes and at each epoch's end, and
+CKPT.log.jsonl (loss per --log-every steps, validation per epoch). Ctrl-C or SIGTERM stops after
+the current step with a checkpoint; the same command with --resume continues exactly (model,
+optimizer, scheduler, RNG, data order, step). The device is picked automatically (cuda if present).
+
+examples:
+  patriot train hrnet --data runs/synth/train --val runs/synth/val --out runs/hrnet.pt
+  patriot train detector --data DIR --out det.pt --epochs 12 --batch-size 4 --resume
+  patriot train encdec --data DIR --out encdec.pt --export src/patriot/weights/encdec.pt
+See references/README.md for the recipes that made the shipped weights.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+from pathlib import Path
+
+import torch
+
+from patriot.errors import PatriotError
+
+HELP = "train the detector, the HRNet keypoint model or the encoder-decoder; checkpoints + resume"
+
+# per-model defaults: (epochs, batch size, learning rate, crop/input size)
+DEFAULTS = {
+    "detector": (12, 4, 3e-4, None),
+    "hrnet": (30, 16, 1e-3, 256),
+    "encdec": (30, 32, 1e-3, 128),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("model", choices=sorted(DEFAULTS), help="which network to train")
+    parser.add_argument("--data", type=Path, required=True, help="training dataset directory")
+    parser.add_argument("--out", type=Path, required=True, help="checkpoint file to write (.pt)")
+    parser.add_argument("--val", type=Path, help="validation dataset directory (default: a subset of --data)")
+    parser.add_argument("--epochs", type=int, help="epochs (default: detector 12, hrnet 30, encdec 30)")
+    parser.add_argument(
+        "--batch-size", type=int, help="batch size (default: detector 4, hrnet 16, encdec 32)"
+    )
+    parser.add_argument(
+        "--lr", type=float, help="peak learning rate of AdamW (default: 3e-4 detector, 1e-3 others)"
+    )
+    parser.add_argument("--weight-decay", type=float, default=1e-4, help="AdamW weight decay (default 1e-4)")
+    parser.add_argument("--warmup-steps", type=int, default=100, help="linear warm-up steps (default 100)")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of weights, data order and augmentation (default 0)"
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="continue CKPT exactly (starts afresh if CKPT is absent)"
+    )
+    parser.add_argument(
+        "--device", default="auto", help="auto (cuda if available, else cpu), cpu, cuda, cuda:1, ..."
+    )
+    parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--workers", type=int, default=0, help="data-loading worker processes (default 0)")
+    parser.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=200,
+        metavar="N",
+        help="steps between checkpoints (default 200)",
+    )
+    parser.add_argument(
+        "--checkpoint-minutes",
+        type=float,
+        default=5.0,
+        metavar="M",
+        help="minutes between checkpoints (default 5)",
+    )
+    parser.add_argument(
+        "--log-every", type=int, default=10, metavar="N", help="steps between log lines (default 10)"
+    )
+    parser.add_argument(
+        "--max-steps", type=int, help="stop after this many steps in all (smoke runs, timing)"
+    )
+    parser.add_argument(
+        "--val-limit", type=int, default=200, help="validation images/crops per epoch (default 200)"
+    )
+    parser.add_argument("--no-val", action="store_true", help="skip validation")
+    parser.add_argument(
+        "--input-size", type=int, help="crop side in px (hrnet default 256, encdec default 128)"
+    )
+    parser.add_argument(
+        "--min-size", type=int, default=360, help="detector input short side in px (default 360)"
+    )
+    parser.add_argument(
+        "--max-size", type=int, default=640, help="detector input long side in px (default 640)"
+    )
+    parser.add_argument(
+        "--export", type=Path, metavar="PATH", help="also write a shipping copy (float16, no training state)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (logs still written)")
+
+
+def canonical_command(args: argparse.Namespace, config, size: int | None) -> str:
+    """The full command line with every resolved option (recorded in the checkpoint)."""
+    parts = ["patriot", "train", args.model, "--data", str(args.data), "--out", str(args.out)]
+    if args.val:
+        parts += ["--val", str(args.val)]
+    parts += [
+        "--epochs",
+        str(config.epochs),
+        "--batch-size",
+        str(config.batch_size),
+        "--lr",
+        f"{config.lr:g}",
+        "--seed",
+        str(config.seed),
+    ]
+    parts += ["--weight-decay", f"{config.weight_decay:g}", "--warmup-steps", str(config.warmup_steps)]
+    if size is not None:
+        parts += ["--input-size", str(size)]
+    if args.model == "detector":
+        parts += ["--min-size", str(args.min_size), "--max-size", str(args.max_size)]
+    if config.max_steps is not None:
+        parts += ["--max-steps", str(config.max_steps)]
+    return shlex.join(parts)
+
+
+def build_task(args: argparse.Namespace, size: int | None):
+    from patriot.data.coco_dataset import load_coco
+    from patriot.models.detector import DetectorConfig
+    from patriot.models.encdec import EncDecConfig
+    from patriot.models.hrnet import HRNetConfig
+    from patriot.training.tasks import DetectorTask, KeypointTask, YawTask
+
+    train_data = load_coco(args.data)
+    val_data = load_coco(args.val) if args.val else None
+    if args.model == "detector":
+        config = DetectorConfig(tuple(train_data.class_names), min_size=args.min_size, max_size=args.max_size)
+        return DetectorTask(train_data, val_data, config=config, seed=args.seed)
+    if args.model == "hrnet":
+        config = HRNetConfig(num_keypoints=len(train_data.keypoint_names), input_size=(size, size))
+        return KeypointTask(train_data, val_data, config=config, seed=args.seed)
+    return YawTask(train_data, val_data, config=EncDecConfig(input_size=size), seed=args.seed)
+
+
+def run(args: argparse.Namespace) -> int:
+    from patriot.models.checkpoint import export_checkpoint
+    from patriot.training.engine import TrainConfig, train
+
+    epochs, batch_size, lr, size = DEFAULTS[args.model]
+    size = args.input_size or size
+    if size is not None and (size < 32 or size % 32):
+        raise PatriotError(f"--input-size {size}: must be a multiple of 32, at least 32")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = TrainConfig(
+        epochs=args.epochs or epochs,
+        batch_size=args.batch_size or batch_size,
+        lr=args.lr or lr,
+        weight_decay=args.weight_decay,
+        warmup_steps=args.warmup_steps,
+        seed=args.seed,
+        device=args.device,
+        workers=args.workers,
+        checkpoint_every=args.checkpoint_every,
+        checkpoint_minutes=args.checkpoint_minutes,
+        log_every=args.log_every,
+        max_steps=args.max_steps,
+        val_limit=args.val_limit,
+        validate=not args.no_val,
+        progress=not args.no_progress,
+    )
+    if config.epochs < 1 or config.batch_size < 1:
+        raise PatriotError("--epochs and --batch-size must be at least 1")
+    task = build_task(args, size)
+    checkpoint = train(
+        task, config, args.out, resume=args.resume, command=canonical_command(args, config, size)
+    )
+    done = bool(checkpoint.training and checkpoint.training.get("finished"))
+    summary = ", ".join(f"{k}={v}" for k, v in checkpoint.metrics.items())
+    print(f"wrote {args.out}" + (f" ({summary})" if summary else ""))
+    if args.export and done:
+        export_checkpoint(args.out, args.export)
+        print(f"wrote {args.export} (shipping copy)")
+    return 0

@@ -1,0 +1,353 @@
+"""The training loop shared by every model: progress bar with loss and ETA (tqdm), validation each
+epoch, a checkpoint every N steps, every few minutes and at each epoch's end, and an exact
+``--resume``.
+
+Exactness: the data order of epoch e is ``default_rng([seed, e]).permutation(n)``, each sample's
+augmentation is seeded by (seed, epoch, index) (:mod:`patriot.data.augment`), the DataLoader has
+its own generator (it draws nothing from torch's global RNG), and a checkpoint stores the weights,
+optimizer, scheduler, torch RNG and (epoch, batch, step). So a run of N steps and a run of k steps +
+resume + N − k steps end with identical weights (on one device and thread count).
+
+SIGINT/SIGTERM ask the loop to stop after the current step; it then writes a checkpoint and
+returns, so ``--resume`` continues exactly (that is how training survives the end of a session).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import DataLoader, Dataset
+from tqdm import tqdm
+
+from patriot.errors import PatriotError
+from patriot.models.checkpoint import Checkpoint, load_checkpoint, load_weights, save_checkpoint
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Options of one training run (stored in its checkpoint). ``lr`` is the peak learning rate of
+    a linear warm-up then cosine decay to ``lr · final_lr_fraction``; ``max_steps`` stops early
+    (smoke tests, timing); ``val_limit`` caps the validation items."""
+
+    epochs: int = 10
+    batch_size: int = 8
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    warmup_steps: int = 100
+    final_lr_fraction: float = 0.02
+    grad_clip: float = 10.0
+    seed: int = 0
+    device: str = "auto"
+    workers: int = 0
+    checkpoint_every: int = 200
+    checkpoint_minutes: float = 5.0
+    log_every: int = 10
+    max_steps: int | None = None
+    val_limit: int = 200
+    validate: bool = True
+    progress: bool = True
+
+    # options that must match for a resume to be exact
+    RESUME_FIELDS = (
+        "epochs",
+        "batch_size",
+        "lr",
+        "weight_decay",
+        "warmup_steps",
+        "final_lr_fraction",
+        "seed",
+    )
+
+
+class TrainingTask(Protocol):
+    """One trainable model with its data (see :mod:`patriot.training.tasks`)."""
+
+    name: str
+    train_set: Dataset
+
+    def model_config(self) -> Any: ...
+
+    def build_model(self) -> nn.Module: ...
+
+    def collate(self, samples: list[Any]) -> Any: ...
+
+    def loss(
+        self, model: nn.Module, batch: Any, device: torch.device
+    ) -> tuple[torch.Tensor, dict[str, float]]: ...
+
+    def validate(
+        self, model: nn.Module, device: torch.device, limit: int, progress: bool
+    ) -> dict[str, Any]: ...
+
+    def metadata(self) -> dict[str, Any]: ...
+
+    def final_config(self, model_config: Any, metrics: dict[str, Any]) -> Any: ...
+
+
+class WarmupCosine:
+    """LambdaLR factor: linear warm-up over ``warmup`` steps, then cosine decay to ``floor``.
+    A callable object (not a lambda) so LambdaLR's state dict keeps it."""
+
+    def __init__(self, total: int, warmup: int, floor: float):
+        self.total, self.warmup, self.floor = int(total), int(warmup), float(floor)
+
+    def __call__(self, step: int) -> float:
+        if step < self.warmup:
+            return (step + 1) / self.warmup
+        progress = min(1.0, (step - self.warmup) / max(1, self.total - self.warmup))
+        return self.floor + (1.0 - self.floor) * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
+def pick_device(name: str) -> torch.device:
+    """``auto`` → cuda when available, else cpu; otherwise the named device."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise PatriotError(f"--device {name}: CUDA is not available here")
+    return torch.device(name)
+
+
+def epoch_batches(n: int, batch_size: int, seed: int, epoch: int) -> list[list[int]]:
+    """The batches of sample indices of one epoch (the last partial batch dropped unless it is the only one)."""
+    order = np.random.default_rng([int(seed), int(epoch)]).permutation(n)
+    if n <= batch_size:
+        return [order.tolist()]
+    return [order[i : i + batch_size].tolist() for i in range(0, n - batch_size + 1, batch_size)]
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[threading.Event]:
+    """An event set by SIGINT/SIGTERM while inside (main thread only; elsewhere never set)."""
+    event = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield event
+        return
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    for sig in previous:
+        signal.signal(sig, lambda *_: event.set())
+    try:
+        yield event
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+class LogFile:
+    """JSON-lines training log next to the checkpoint (``CKPT.log.jsonl``), one record per line."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        path.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(self, record: dict[str, Any]) -> None:
+        with open(self.path, "a") as handle:
+            handle.write(json.dumps(record, separators=(",", ":")) + "\n")
+
+
+def log_path(out: Path) -> Path:
+    return out.with_name(out.name + ".log.jsonl")
+
+
+def train(
+    task: TrainingTask, config: TrainConfig, out: str | Path, *, resume: bool = False, command: str = ""
+) -> Checkpoint:
+    """Train ``task`` by ``config`` into the checkpoint ``out``; returns the last checkpoint written.
+
+    ``resume``: continue ``out`` exactly (a missing ``out`` starts afresh, so one command line
+    can be rerun until done). Without ``resume`` an existing ``out`` is an error.
+    """
+    out = Path(out)
+    if out.exists() and not resume:
+        raise PatriotError(f"{out}: exists; pass --resume to continue it or remove it to start over")
+    device = pick_device(config.device)
+    torch.manual_seed(config.seed)
+    model = task.build_model().to(device)
+    model_config = task.model_config()
+    parameters = [p for p in model.parameters() if p.requires_grad]
+    optimizer = torch.optim.AdamW(parameters, lr=config.lr, weight_decay=config.weight_decay)
+    n = len(task.train_set)
+    if n == 0:
+        raise PatriotError(f"no training samples for {task.name} in the data")
+    steps_per_epoch = len(epoch_batches(n, config.batch_size, config.seed, 0))
+    total_steps = steps_per_epoch * config.epochs
+    if config.max_steps is not None:
+        total_steps = min(total_steps, config.max_steps)
+    schedule = WarmupCosine(
+        steps_per_epoch * config.epochs,
+        min(config.warmup_steps, total_steps // 5 + 1),
+        config.final_lr_fraction,
+    )
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, schedule)
+    step, epoch, batch_in_epoch, elapsed = 0, 0, 0, 0.0
+    history: list[dict[str, Any]] = []
+    metrics: dict[str, Any] = {}
+    if resume and out.exists():
+        state = load_checkpoint(out, task.name)
+        if state.training is None:
+            raise PatriotError(f"{out}: a shipped checkpoint without training state cannot be resumed")
+        saved = state.training["config"]
+        for key in TrainConfig.RESUME_FIELDS:
+            if saved.get(key) != getattr(config, key):
+                raise PatriotError(
+                    f"{out}: --resume with {key}={getattr(config, key)!r}, but it was trained with {saved.get(key)!r}"
+                )
+        if state.config != model_config.to_json():
+            raise PatriotError(f"{out}: --resume with a different {task.name} model configuration")
+        load_weights(model, state.state_dict, str(out))
+        optimizer.load_state_dict(state.training["optimizer"])
+        scheduler.load_state_dict(state.training["scheduler"])
+        torch.set_rng_state(state.training["torch_rng"])
+        if device.type == "cuda" and state.training.get("cuda_rng"):
+            torch.cuda.set_rng_state_all(state.training["cuda_rng"])
+        step, epoch = state.training["step"], state.training["epoch"]
+        batch_in_epoch, elapsed = state.training["batch_in_epoch"], state.training["elapsed_s"]
+        history, metrics = state.history, state.metrics
+    log = LogFile(log_path(out))
+    if step == 0:
+        log.write({"event": "start", "task": task.name, "command": command, "config": _config_json(config)})
+    else:
+        log.write({"event": "resume", "step": step, "epoch": epoch, "command": command})
+
+    def save(final_config: Any = None) -> Checkpoint:
+        checkpoint = Checkpoint(
+            model_name=task.name,
+            config=(final_config or model_config).to_json(),
+            state_dict=model.state_dict(),
+            command=command,
+            metrics=metrics,
+            history=history,
+            training={
+                "config": _config_json(config),
+                "optimizer": optimizer.state_dict(),
+                "scheduler": scheduler.state_dict(),
+                "torch_rng": torch.get_rng_state(),
+                "cuda_rng": torch.cuda.get_rng_state_all() if device.type == "cuda" else [],
+                "step": step,
+                "epoch": epoch,
+                "batch_in_epoch": batch_in_epoch,
+                "elapsed_s": elapsed,
+                "finished": step >= total_steps or epoch >= config.epochs,
+            },
+            **task.metadata(),
+        )
+        save_checkpoint(out, checkpoint)
+        return checkpoint
+
+    bar = tqdm(
+        total=total_steps,
+        initial=step,
+        desc=f"train {task.name}",
+        unit="step",
+        disable=not config.progress,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+    last_save, smoothed = time.monotonic(), None
+    checkpoint: Checkpoint | None = None
+    with stop_on_signals() as stop:
+        while step < total_steps and epoch < config.epochs:
+            batches = epoch_batches(n, config.batch_size, config.seed, epoch)
+            keys = [[(epoch, i) for i in batch] for batch in batches[batch_in_epoch:]]
+            loader = DataLoader(
+                task.train_set,
+                batch_sampler=keys,
+                collate_fn=task.collate,
+                num_workers=config.workers,
+                generator=torch.Generator().manual_seed(config.seed),
+            )
+            model.train()
+            for batch in loader:
+                started = time.monotonic()
+                loss, parts = task.loss(model, batch, device)
+                if not torch.isfinite(loss):
+                    raise PatriotError(
+                        f"train {task.name}: loss became {float(loss)} at step {step} (lower --lr)"
+                    )
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(parameters, config.grad_clip)
+                optimizer.step()
+                scheduler.step()
+                step += 1
+                batch_in_epoch += 1
+                elapsed += time.monotonic() - started
+                value = float(loss)
+                smoothed = value if smoothed is None else 0.9 * smoothed + 0.1 * value
+                bar.update(1)
+                bar.set_postfix(loss=f"{smoothed:.4g}", lr=f"{scheduler.get_last_lr()[0]:.2e}", epoch=epoch)
+                if step % config.log_every == 0 or step == total_steps:
+                    log.write(
+                        {
+                            "step": step,
+                            "epoch": epoch,
+                            "loss": round(value, 6),
+                            "lr": scheduler.get_last_lr()[0],
+                            **_round(parts),
+                        }
+                    )
+                due = (
+                    step % config.checkpoint_every == 0
+                    or time.monotonic() - last_save > 60 * config.checkpoint_minutes
+                )
+                if stop.is_set() or step >= total_steps:
+                    break
+                if due:
+                    checkpoint, last_save = save(), time.monotonic()
+            if stop.is_set():
+                checkpoint = save()
+                log.write({"event": "stopped", "step": step})
+                bar.close()
+                print(f"train {task.name}: stopped at step {step}; continue with --resume", file=sys.stderr)
+                return checkpoint
+            if batch_in_epoch >= len(batches):
+                metrics = {"epoch": epoch, "step": step}
+                if config.validate:
+                    metrics.update(task.validate(model, device, config.val_limit, config.progress))
+                history.append(metrics)
+                log.write({"event": "validation", **metrics})
+                bar.write(f"epoch {epoch}: " + ", ".join(f"{k}={v}" for k, v in metrics.items()))
+                epoch, batch_in_epoch = epoch + 1, 0
+            checkpoint, last_save = save(), time.monotonic()
+    bar.close()
+    if config.validate and metrics.get("step") != step:  # stopped by max_steps inside an epoch
+        metrics = {
+            "epoch": epoch,
+            "step": step,
+            **task.validate(model, device, config.val_limit, config.progress),
+        }
+        history.append(metrics)
+        log.write({"event": "validation", **metrics})
+        checkpoint = save()
+    final = task.final_config(model_config, metrics)
+    if final != model_config:
+        checkpoint = save(final)
+    log.write({"event": "done", "step": step, "metrics": metrics})
+    assert checkpoint is not None
+    return checkpoint
+
+
+def _config_json(config: TrainConfig) -> dict[str, Any]:
+    return asdict(config)
+
+
+def _round(values: dict[str, float]) -> dict[str, float]:
+    return {k: round(float(v), 6) for k, v in values.items()}
+
+
+def default_threads() -> int:
+    """Torch intra-op threads for CPU training: ``PATRIOT_THREADS`` or all cores."""
+    return int(os.environ.get("PATRIOT_THREADS", os.cpu_count() or 1))

@@ -1,0 +1,323 @@
+"""The three trainable models as :class:`~patriot.training.engine.TrainingTask`: each knows its
+network, dataset, loss and validation metrics.
+
+- ``detector``: Faster R-CNN losses (torchvision's own); validation: COCO box mAP.
+- ``hrnet``: heatmap MSE on ground-truth-box crops; validation: COCO keypoint OKS AP (sigmas from
+  the keypoint file) and keypoint pixel errors, decoded with DARK.
+- ``encdec``: reconstruction + bin + offset losses; validation: yaw error (relative to the crop's
+  viewing ray), % within 0.5° and 2°, reconstruction MSE.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from patriot.assets import aircraft_classes, load_aircraft
+from patriot.data.augment import Augmentation
+from patriot.data.coco_dataset import (
+    CocoSet,
+    DetectionDataset,
+    KeypointCropDataset,
+    YawCropDataset,
+    detection_collate,
+)
+from patriot.data.codecs import HeatmapCodec, YawBinCodec, wrap_degrees
+from patriot.data.crops import apply_affine, invert_affine
+from patriot.models.detector import DetectorConfig, build_detector
+from patriot.models.encdec import EncDecConfig, EncoderDecoder, encdec_loss
+from patriot.models.hrnet import HRNetConfig, HRNetKeypoints, heatmap_loss
+from patriot.training.validation import bbox_map, keypoint_ap, pixel_errors
+
+DETECTOR_AUGMENTATION = Augmentation(scale=(0.8, 1.6), shift=0.15, rotation_deg=0.0)
+KEYPOINT_AUGMENTATION = Augmentation()
+YAW_AUGMENTATION = Augmentation(scale=(0.9, 1.1), shift=0.05, rotation_deg=0.0, flip=0.0)
+
+
+def data_record(train: CocoSet, val: CocoSet | None) -> dict[str, Any]:
+    """Which data a model was trained on: paths, sizes and the annotation file's SHA-256 prefix."""
+
+    def describe(data: CocoSet) -> dict[str, Any]:
+        digest = hashlib.sha256((data.root / "annotations.json").read_bytes()).hexdigest()[:16]
+        return {
+            "path": str(data.root.resolve()),
+            "images": len(data.images),
+            "annotations": sum(len(a) for a in data.annotations.values()),
+            "annotations_sha256": digest,
+        }
+
+    return {"train": describe(train), "val": describe(val) if val is not None else None}
+
+
+def aircraft_category_names(data: CocoSet) -> list[str]:
+    """The dataset's aircraft categories (those with a keypoint file), in category-id order."""
+    return [name for name in data.class_names if name in aircraft_classes()]
+
+
+def spread(items: list[Any], limit: int) -> list[Any]:
+    """At most ``limit`` items evenly spaced through ``items`` (validation subsets)."""
+    if len(items) <= limit:
+        return list(items)
+    return [items[i] for i in np.linspace(0, len(items) - 1, limit).round().astype(int)]
+
+
+def stack(samples: list[dict[str, Any]]) -> dict[str, Any]:
+    """Collate dict samples: tensors stacked, numbers to tensors."""
+    return {
+        k: torch.stack([s[k] for s in samples])
+        if torch.is_tensor(samples[0][k])
+        else torch.tensor([s[k] for s in samples])
+        for k in samples[0]
+    }
+
+
+class DetectorTask:
+    name = "detector"
+
+    def __init__(
+        self,
+        train: CocoSet,
+        val: CocoSet | None = None,
+        *,
+        config: DetectorConfig | None = None,
+        augmentation: Augmentation = DETECTOR_AUGMENTATION,
+        seed: int = 0,
+    ):
+        self.train_data, self.val_data = train, val
+        self.config = config or DetectorConfig(tuple(train.class_names))
+        self.classes = list(self.config.class_names)
+        sizes = {"min_size": self.config.min_size, "max_size": self.config.max_size}
+        self.train_set = DetectionDataset(train, self.classes, augmentation=augmentation, seed=seed, **sizes)
+        self._sizes = sizes
+
+    def model_config(self) -> DetectorConfig:
+        return self.config
+
+    def build_model(self) -> nn.Module:
+        return build_detector(self.config)
+
+    def collate(self, samples: list[Any]) -> Any:
+        return detection_collate(samples)
+
+    def loss(
+        self, model: nn.Module, batch: Any, device: torch.device
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        images, targets = batch
+        images = [image.to(device) for image in images]
+        targets = [{"boxes": t["boxes"].to(device), "labels": t["labels"].to(device)} for t in targets]
+        losses = model(images, targets)
+        return sum(losses.values()), {k.removeprefix("loss_"): v.item() for k, v in losses.items()}
+
+    @torch.no_grad()
+    def validate(self, model: nn.Module, device: torch.device, limit: int, progress: bool) -> dict[str, Any]:
+        data = self.val_data or self.train_data
+        dataset = DetectionDataset(data, self.classes, **self._sizes)
+        category_of = {c["name"]: k for k, c in data.categories.items()}
+        indices = spread(list(range(len(dataset))), limit)
+        results = []
+        model.eval()
+        for index in tqdm(indices, desc="validate detector", leave=False, disable=not progress):
+            image, target = dataset[(0, index)]
+            output = model([image.to(device)])[0]
+            inverse = invert_affine(target["affine"].numpy())
+            boxes = apply_affine(inverse, output["boxes"].cpu().numpy().reshape(-1, 2, 2)).reshape(-1, 4)
+            for box, label, score in zip(
+                boxes, output["labels"].tolist(), output["scores"].tolist(), strict=True
+            ):
+                category = category_of.get(self.classes[label - 1])
+                if category is not None:
+                    x0, y0, x1, y1 = (float(v) for v in box)
+                    results.append(
+                        {
+                            "image_id": int(target["image_id"]),
+                            "category_id": category,
+                            "bbox": [x0, y0, x1 - x0, y1 - y0],
+                            "score": float(score),
+                        }
+                    )
+        model.train()
+        image_ids = [dataset.image_ids[i] for i in indices]
+        return {"val_on": "val" if self.val_data else "train", **bbox_map(data, image_ids, results)}
+
+    def metadata(self) -> dict[str, Any]:
+        return {"classes": self.classes, "keypoints": [], "data": data_record(self.train_data, self.val_data)}
+
+    def final_config(self, model_config: DetectorConfig, metrics: dict[str, Any]) -> DetectorConfig:
+        return model_config
+
+
+class KeypointTask:
+    name = "hrnet"
+
+    def __init__(
+        self,
+        train: CocoSet,
+        val: CocoSet | None = None,
+        *,
+        config: HRNetConfig | None = None,
+        augmentation: Augmentation = KEYPOINT_AUGMENTATION,
+        seed: int = 0,
+    ):
+        self.train_data, self.val_data = train, val
+        self.keypoint_names = train.keypoint_names
+        self.config = config or HRNetConfig(num_keypoints=len(self.keypoint_names))
+        self.codec = HeatmapCodec(self.config.input_size, self.config.stride, self.config.sigma)
+        self.train_set = KeypointCropDataset(train, self.codec, augmentation=augmentation, seed=seed)
+        self.sigmas = load_aircraft(aircraft_category_names(train)[0]).sigmas
+
+    def model_config(self) -> HRNetConfig:
+        return self.config
+
+    def build_model(self) -> nn.Module:
+        return HRNetKeypoints(self.config)
+
+    def collate(self, samples: list[Any]) -> Any:
+        return stack(samples)
+
+    def loss(
+        self, model: nn.Module, batch: Any, device: torch.device
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        predicted = model(batch["image"].to(device))
+        loss = heatmap_loss(predicted, batch["heatmaps"].to(device), batch["weights"].to(device))
+        return loss, {}
+
+    @torch.no_grad()
+    def validate(
+        self, model: nn.Module, device: torch.device, limit: int, progress: bool, batch_size: int = 16
+    ) -> dict[str, Any]:
+        data = self.val_data or self.train_data
+        dataset = KeypointCropDataset(data, self.codec)
+        indices = spread(list(range(len(dataset))), limit)
+        results, errors, image_ids = [], [], set()
+        model.eval()
+        for start in tqdm(
+            range(0, len(indices), batch_size), desc="validate hrnet", leave=False, disable=not progress
+        ):
+            batch = stack([dataset[(0, i)] for i in indices[start : start + batch_size]])
+            heatmaps = model(batch["image"].to(device)).float().cpu().numpy()
+            crop_xy, confidence = self.codec.decode(heatmaps, "dark")
+            for j in range(len(crop_xy)):
+                xy = apply_affine(invert_affine(batch["affine"][j].numpy()), crop_xy[j])
+                truth = batch["keypoints"][j].numpy()
+                visible = truth[:, 2] == 2
+                errors.extend(np.linalg.norm(xy[visible] - truth[visible, :2], axis=1).tolist())
+                ann = dataset.annotations[indices[start + j]]
+                image_ids.add(int(ann["image_id"]))
+                flat = np.column_stack([xy, confidence[j]]).reshape(-1)
+                results.append(
+                    {
+                        "image_id": int(ann["image_id"]),
+                        "category_id": int(ann["category_id"]),
+                        "keypoints": flat.tolist(),
+                        "score": float(confidence[j].mean()),
+                    }
+                )
+        model.train()
+        metrics = keypoint_ap(data, sorted(image_ids), results, self.sigmas)
+        return {"val_on": "val" if self.val_data else "train", **metrics, **pixel_errors(np.array(errors))}
+
+    def metadata(self) -> dict[str, Any]:
+        classes = aircraft_category_names(self.train_data)
+        return {
+            "classes": classes,
+            "keypoints": self.keypoint_names,
+            "data": data_record(self.train_data, self.val_data),
+        }
+
+    def final_config(self, model_config: HRNetConfig, metrics: dict[str, Any]) -> HRNetConfig:
+        return model_config
+
+
+class YawTask:
+    name = "encdec"
+
+    def __init__(
+        self,
+        train: CocoSet,
+        val: CocoSet | None = None,
+        *,
+        config: EncDecConfig | None = None,
+        augmentation: Augmentation = YAW_AUGMENTATION,
+        seed: int = 0,
+    ):
+        self.train_data, self.val_data = train, val
+        self.config = config or EncDecConfig()
+        self.codec = YawBinCodec(self.config.num_bins, self.config.overlap)
+        self.train_set = YawCropDataset(
+            train, self.codec, input_size=self.config.input_size, augmentation=augmentation, seed=seed
+        )
+
+    def model_config(self) -> EncDecConfig:
+        return self.config
+
+    def build_model(self) -> nn.Module:
+        return EncoderDecoder(self.config)
+
+    def collate(self, samples: list[Any]) -> Any:
+        return stack(samples)
+
+    def loss(
+        self, model: nn.Module, batch: Any, device: torch.device
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        images = batch["image"].to(device)
+        outputs = model(images)
+        return encdec_loss(
+            outputs,
+            images,
+            batch["label"].to(device),
+            batch["covered"].to(device),
+            batch["offset"].to(device),
+            self.config.loss_weights,
+        )
+
+    @torch.no_grad()
+    def validate(
+        self, model: nn.Module, device: torch.device, limit: int, progress: bool, batch_size: int = 32
+    ) -> dict[str, Any]:
+        data = self.val_data or self.train_data
+        dataset = YawCropDataset(data, self.codec, input_size=self.config.input_size)
+        indices = spread(list(range(len(dataset))), limit)
+        errors, mse = [], []
+        model.eval()
+        for start in tqdm(
+            range(0, len(indices), batch_size), desc="validate encdec", leave=False, disable=not progress
+        ):
+            batch = stack([dataset[(0, i)] for i in indices[start : start + batch_size]])
+            images = batch["image"].to(device)
+            outputs = model(images)
+            yaw, _ = self.codec.decode(
+                outputs["bin_logits"].cpu().numpy(), outputs["bin_offsets"].cpu().numpy()
+            )
+            errors.extend(np.abs(wrap_degrees(yaw - batch["yaw_rel"].numpy())).tolist())
+            mse.extend(((outputs["reconstruction"] - images) ** 2).mean(dim=(1, 2, 3)).cpu().tolist())
+        model.train()
+        errors_array = np.array(errors)
+        return {
+            "val_on": "val" if self.val_data else "train",
+            "yaw_median_deg": round(float(np.median(errors_array)), 4),
+            "yaw_p95_deg": round(float(np.percentile(errors_array, 95)), 4),
+            "yaw_within_0.5deg": round(float((errors_array <= 0.5).mean()), 4),
+            "yaw_within_2deg": round(float((errors_array <= 2.0).mean()), 4),
+            "rec_mse_median": round(float(np.median(mse)), 6),
+        }
+
+    def metadata(self) -> dict[str, Any]:
+        return {
+            "classes": aircraft_category_names(self.train_data),
+            "keypoints": [],
+            "data": data_record(self.train_data, self.val_data),
+        }
+
+    def final_config(self, model_config: EncDecConfig, metrics: dict[str, Any]) -> EncDecConfig:
+        """Record the validation reconstruction MSE as the confidence scale."""
+        scale = metrics.get("rec_mse_median")
+        if not scale:
+            return model_config
+        values = model_config.to_json()
+        values["reconstruction_scale"] = float(scale)
+        return EncDecConfig.from_json(values)
