@@ -25,8 +25,6 @@ def test_frames_keypoints_and_truth(tmp_path, rig):
     assert frame.truth.assets[0].x == pytest.approx(100.8)
     seen = [kp for kp in frame.keypoints if kp.asset_id == "AC1"]
     assert seen and all(kp.xy.shape == (17, 2) for kp in seen)
-    observable = dataset.observable(min_visible=6)
-    assert observable[(0, "AC1")] is True
 
 
 def test_unknown_camera_is_named(tmp_path, rig):

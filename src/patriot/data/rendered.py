@@ -7,7 +7,6 @@ malformed dataset is one clear error before any pipeline runs.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -65,6 +64,7 @@ class RenderedDataset:
 
     def _load_annotations(self, path: Path) -> None:
         coco = read_json(path)
+        self.coco: dict[str, Any] = coco
         if not isinstance(coco, dict):
             raise PatriotError(f"{path}: expected a COCO object")
         for key in ("images", "annotations", "categories"):
@@ -121,12 +121,3 @@ class RenderedDataset:
 
     def frames(self) -> list[FrameSet]:
         return self._frames
-
-    def observable(self, min_visible: int = 6) -> dict[tuple[int, str], bool]:
-        """(frame, asset id) → whether some camera sees at least ``min_visible`` of its keypoints."""
-        best: dict[tuple[int, str], int] = defaultdict(int)
-        for frame_set in self._frames:
-            for kp in frame_set.keypoints:
-                key = (frame_set.frame, kp.asset_id)
-                best[key] = max(best[key], int((kp.visibility == 2).sum()))
-        return {key: count >= min_visible for key, count in best.items()}

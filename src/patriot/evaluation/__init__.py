@@ -4,7 +4,7 @@
 - :mod:`~patriot.evaluation.pose_metrics`: in-spec %, distance/angle error percentiles, timings,
   false positives, per asset and per pipeline.
 - :mod:`~patriot.evaluation.keypoint_metrics`: keypoint pixel error per keypoint name.
-- :mod:`~patriot.evaluation.experiment`: observability masks and truth keypoints from COCO files.
+- :mod:`~patriot.evaluation.coco_truth`: observability masks and truth keypoints from COCO files.
 - :mod:`~patriot.evaluation.report`: ``report.md``, ``metrics.json`` and plots; the terminal table.
 - :mod:`~patriot.evaluation.paper`: the published prototype's numbers, for comparison.
 """

@@ -1,95 +1,113 @@
-"""Inputs of the evaluation read from a rendered folder's COCO ``annotations.json`` (SPEC 3).
-
-- :func:`observable_from_coco`: (frame, asset id) → whether the asset shows at least
-  ``min_visible`` visible keypoints (v = 2) in some camera — the mask for "% in spec while
-  observable" and for the shaded spans of the error plots.
-- :func:`truth_keypoints_from_coco`: the truth keypoints per (frame, camera) as
-  :class:`~patriot.records.Keypoints`, confidence 1 where the keypoint counts, for
-  :func:`~patriot.evaluation.keypoint_metrics.keypoint_pixel_errors`.
-
-Malformed files raise a one-line :class:`~patriot.errors.PatriotError` naming the field.
-"""
+"""The evaluation experiment (SPEC 5): run pipelines on a dataset and score them against the truth."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from typing import Any
+from dataclasses import dataclass
+from pathlib import Path
 
-import numpy as np
-
-from patriot.errors import PatriotError
-from patriot.records import Keypoints
-
-
-def _annotations(coco: dict[str, Any], where: str) -> Iterator[tuple[int, str, str, str, np.ndarray]]:
-    """Yield (frame, camera, class name, asset id, (k, 3) keypoints [x, y, v]) per annotation."""
-    try:
-        images = {image["id"]: image for image in coco["images"]}
-        categories = {category["id"]: category["name"] for category in coco["categories"]}
-        annotations = coco["annotations"]
-    except (KeyError, TypeError) as exc:
-        raise PatriotError(f"{where}: missing or malformed field {exc}") from None
-    for index, annotation in enumerate(annotations):
-        label = f"{where}: annotations[{index}]"
-        try:
-            image = images[annotation["image_id"]]
-            frame, camera = int(image["frame"]), str(image["camera"])
-            class_name = categories[annotation["category_id"]]
-            asset_id = str(annotation["asset_id"])
-            keypoints = np.asarray(annotation["keypoints"], dtype=float).reshape(-1, 3)
-        except KeyError as exc:
-            raise PatriotError(f"{label}: missing or unknown {exc.args[0]!r}") from None
-        except (TypeError, ValueError) as exc:
-            raise PatriotError(f"{label}: bad value ({exc})") from None
-        yield frame, camera, class_name, asset_id, keypoints
+from patriot.assets import aircraft_classes, load_aircraft
+from patriot.data.rendered import RenderedDataset
+from patriot.evaluation.coco_truth import observable_from_coco, truth_keypoints_from_coco
+from patriot.evaluation.keypoint_metrics import keypoint_pixel_errors
+from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluate_poses
+from patriot.evaluation.report import write_report
+from patriot.pipelines.registry import build_pipeline
+from patriot.pipelines.runner import RunResult, run_pipeline
+from patriot.records import PosesRecord
+from patriot.tracking.metrics import tracking_metrics
 
 
-def observable_from_coco(
-    coco: dict[str, Any], min_visible: int = 6, where: str = "annotations.json"
-) -> dict[tuple[int, str], bool]:
-    """(frame, asset id) → True when some camera sees ≥ ``min_visible`` keypoints with v = 2.
+@dataclass(frozen=True)
+class Variant:
+    """One row group of the report: a pipeline with its solver (and the oracle's noise)."""
 
-    Every annotated (frame, asset) gets an entry; an asset with no annotation in a frame (outside
-    every image) has none, which :func:`~patriot.evaluation.pose_metrics.evaluate_poses` reads as
-    not observable.
-    """
-    observable: dict[tuple[int, str], bool] = {}
-    for frame, _camera, _class_name, asset_id, keypoints in _annotations(coco, where):
-        visible = int(np.count_nonzero(keypoints[:, 2] == 2))
-        key = (frame, asset_id)
-        observable[key] = observable.get(key, False) or visible >= min_visible
-    return observable
+    pipeline: str
+    solver: str
+    noise_px: float | None = None
+
+    @property
+    def label(self) -> str:
+        noise = f" σ={self.noise_px:g}px" if self.noise_px is not None else ""
+        return f"{self.pipeline}{noise} [{self.solver}]"
 
 
-def truth_keypoints_from_coco(
-    coco: dict[str, Any], include_occluded: bool = False, where: str = "annotations.json"
-) -> list[tuple[int, Keypoints]]:
-    """The truth keypoints of every annotation as (frame, Keypoints) pairs.
+def variants(pipelines: list[str], solvers: list[str], oracle_noise: list[float]) -> list[Variant]:
+    out = []
+    for name in pipelines:
+        for solver in solvers:
+            if name == "oracle":
+                out.extend(Variant(name, solver, noise) for noise in oracle_noise)
+            else:
+                out.append(Variant(name, solver))
+    return out
 
-    xy: (k, 2) pixels as annotated; confidence: 1 for v = 2 (and for v = 1 with
-    ``include_occluded``), else 0. ``asset_id`` is the annotation's; ``box`` its ``bbox`` turned
-    into [x0, y0, x1, y1] when present.
-    """
-    boxes = {}
-    for index, annotation in enumerate(coco.get("annotations", [])):
-        bbox = annotation.get("bbox") if isinstance(annotation, dict) else None
-        if bbox is not None and len(bbox) == 4:
-            x, y, w, h = (float(v) for v in bbox)
-            boxes[index] = np.array([x, y, x + w, y + h])
-    pairs = []
-    for index, (frame, camera, class_name, asset_id, keypoints) in enumerate(_annotations(coco, where)):
-        counted = (keypoints[:, 2] == 2) | (include_occluded & (keypoints[:, 2] == 1))
-        pairs.append(
-            (
-                frame,
-                Keypoints(
-                    camera=camera,
-                    class_name=class_name,
-                    xy=keypoints[:, :2],
-                    confidence=counted.astype(float),
-                    asset_id=asset_id,
-                    box=boxes.get(index),
-                ),
-            )
+
+def aircraft_truth(dataset: RenderedDataset) -> list[PosesRecord]:
+    """Truth records restricted to aircraft: the classes every pose pipeline estimates."""
+    classes = set(aircraft_classes())
+    return [
+        PosesRecord(r.frame, r.t, None, [a for a in r.assets if a.class_name in classes])
+        for r in sorted(dataset.truth.values(), key=lambda r: r.frame)
+    ]
+
+
+def run_variant(
+    dataset: RenderedDataset, variant: Variant, seed: int = 0, progress: bool = True
+) -> RunResult:
+    options = {"seed": seed}
+    if variant.noise_px is not None:
+        options["noise_px"] = variant.noise_px
+    pipeline = build_pipeline(variant.pipeline, solver=variant.solver, **options)
+    return run_pipeline(dataset, pipeline, progress=progress)
+
+
+def frame_timings(run: RunResult) -> list[FrameTiming]:
+    return [
+        FrameTiming(frame=record.frame, seconds=timing["total"], stages=dict(timing))
+        for record, timing in zip(run.tracked, run.timings, strict=True)
+    ]
+
+
+def evaluate_dataset(
+    dataset_dir: Path,
+    out_dir: Path,
+    variants_to_run: list[Variant],
+    *,
+    seed: int = 0,
+    progress: bool = True,
+) -> tuple[dict[str, PipelineResult], dict[str, RunResult]]:
+    """Run each variant, score it, write REPORT_DIR (report.md, metrics.json, plots/)."""
+    dataset = RenderedDataset(dataset_dir)
+    truth = aircraft_truth(dataset)
+    where = str(dataset.root / "annotations.json")
+    observable = observable_from_coco(dataset.coco, min_visible=6, where=where)
+    true_keypoints = truth_keypoints_from_coco(dataset.coco, where=where)
+    keypoint_names = load_aircraft("fa18").keypoint_names
+    results: dict[str, PipelineResult] = {}
+    runs: dict[str, RunResult] = {}
+    tracking: dict[str, dict] = {}
+    keypoint_errors: dict[str, dict] = {}
+    for variant in variants_to_run:
+        run = run_variant(dataset, variant, seed=seed, progress=progress)
+        runs[variant.label] = run
+        results[variant.label] = evaluate_poses(
+            truth, run.tracked, timings=frame_timings(run), observable=observable
         )
-    return pairs
+        tracking[variant.label] = tracking_metrics(truth, run.tracked, gate_m=1.0)
+        estimated = [(frame, kp) for frame, sets in run.keypoints.items() for kp in sets]
+        keypoint_errors[variant.label] = keypoint_pixel_errors(true_keypoints, estimated, keypoint_names)
+    notes = [
+        f"Dataset: {dataset_dir} ({len(dataset)} time steps × {len(dataset.cameras)} cameras).",
+        "Poses are scored for aircraft; an asset counts as observable in a frame when some camera sees "
+        "≥ 6 of its keypoints.",
+        "Times are per time step (all cameras) on this machine, from reading the frames to the tracker's output.",
+    ]
+    write_report(
+        out_dir,
+        results,
+        scenario_name=dataset_dir.name,
+        tracking=tracking,
+        keypoint_errors=keypoint_errors,
+        notes=notes,
+    )
+    return results, runs

@@ -3,7 +3,7 @@ the pose errors, since yaw within 0.5° needs keypoints to about half a pixel).
 
 Instances are given as ``(frame, Keypoints)`` pairs. A truth keypoint counts where its confidence is
 > 0 (build truth with confidence 1 for visible keypoints, COCO v = 2, and 0 otherwise:
-:func:`patriot.evaluation.experiment.truth_keypoints_from_coco` does that); an estimated keypoint
+:func:`patriot.evaluation.coco_truth.truth_keypoints_from_coco` does that); an estimated keypoint
 counts where its confidence is > 0. In each (frame, camera, class) the estimated instances are
 matched to the truth instances by :func:`~patriot.evaluation.matching.gated_assignment` on the
 median pixel distance over the keypoints valid in both, divided by the truth instance's size (the

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from patriot.errors import PatriotError
-from patriot.evaluation.experiment import observable_from_coco, truth_keypoints_from_coco
+from patriot.evaluation.coco_truth import observable_from_coco, truth_keypoints_from_coco
 
 
 def annotation(ann_id, image_id, asset_id, visibilities):

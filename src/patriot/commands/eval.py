@@ -1,0 +1,63 @@
+"""The evaluation experiment (SPEC 5): run pipelines on a rendered dataset and score them.
+
+Per frame, estimates are matched to the truth (Hungarian on distance, 5 m gate, same class); an
+aircraft is in spec when estimated within 1 m and 0.5°, and a missed aircraft is out of spec.
+Writes REPORT_DIR/report.md (per pipeline and aircraft: % of frames in spec, median and p95
+distance and angle errors, time per frame, false positives per frame, tracking metrics, and the
+published prototype's rows), REPORT_DIR/metrics.json and REPORT_DIR/plots/ (error over time).
+
+examples:
+  patriot eval runs/demo/render --pipelines oracle --out runs/report
+  patriot eval DIR --pipelines oracle --solvers deck --oracle-noise 0.5,1,2 --out REPORT_DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from patriot.errors import PatriotError
+from patriot.pipelines.registry import BUILDERS
+from patriot.pipelines.solving import SOLVERS
+
+HELP = "score pipelines against the renderer's truth; writes report.md, metrics.json, plots"
+
+
+def comma_list(text: str) -> list[str]:
+    return [part.strip() for part in text.split(",") if part.strip()]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", type=Path, help="dataset directory (from patriot render)")
+    parser.add_argument(
+        "--pipelines", required=True, type=comma_list, help=f"comma-separated names ({', '.join(BUILDERS)})"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="report directory to write")
+    parser.add_argument(
+        "--solvers", type=comma_list, default=list(SOLVERS), help="comma-separated (default: deck,pnp-svd)"
+    )
+    parser.add_argument(
+        "--oracle-noise",
+        type=lambda s: [float(x) for x in comma_list(s)],
+        default=[0.5, 1.0],
+        help="oracle keypoint noise levels σ in px (default: 0.5,1)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed for the oracle's noise (default 0)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from patriot.evaluation.experiment import evaluate_dataset, variants
+    from patriot.evaluation.report import format_table
+
+    for name in args.pipelines:
+        if name not in BUILDERS:
+            raise PatriotError(f"unknown pipeline {name!r} (available: {', '.join(BUILDERS)})")
+    for solver in args.solvers:
+        if solver not in SOLVERS:
+            raise PatriotError(f"unknown solver {solver!r} (choose from {', '.join(SOLVERS)})")
+    results, _ = evaluate_dataset(
+        args.input, args.out, variants(args.pipelines, args.solvers, args.oracle_noise), seed=args.seed
+    )
+    print(format_table(results))
+    print(f"\nreport: {args.out / 'report.md'}")
+    return 0

@@ -1,0 +1,81 @@
+"""Run a pipeline on a rendered dataset and write fused, tracked deck poses.
+
+INPUT is a dataset directory as written by `patriot render` / `patriot synth` (cameras.json,
+frames/, truth.jsonl, annotations.json). Each time step's camera frames go through the pipeline
+(keypoints → pose solver per camera → fusion across cameras → deck tracker); the output is a SPEC
+poses file with one line per time step (camera null) holding every tracked asset, track id, state
+(tentative / confirmed / coasting) and whether the pose is predicted through an occlusion.
+Stage timings go to OUT with the suffix .timings.json.
+
+examples:
+  patriot track runs/demo/render --pipeline oracle --out runs/poses.jsonl
+  patriot track DIR --pipeline oracle --noise-px 1.0 --solver pnp-svd --out poses.jsonl
+  patriot track DIR --pipeline oracle --out poses.jsonl --board http://127.0.0.1:8000 --board-token TOKEN
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from patriot.data.rendered import RenderedDataset
+from patriot.errors import PatriotError
+from patriot.geometry.camera import load_cameras
+from patriot.io import write_json, write_jsonl
+from patriot.pipelines.registry import BUILDERS, build_pipeline
+from patriot.pipelines.solving import SOLVERS
+
+HELP = "run a pipeline on camera frames: fused, tracked deck poses per frame"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", type=Path, help="dataset directory (from patriot render/synth)")
+    parser.add_argument("--pipeline", default="oracle", choices=sorted(BUILDERS), help="default: oracle")
+    parser.add_argument(
+        "--cameras",
+        type=Path,
+        help="camera file to use instead of INPUT/cameras.json (e.g. a calibrated one)",
+    )
+    parser.add_argument("--out", type=Path, required=True, help="poses file to write (JSON lines)")
+    parser.add_argument("--solver", choices=SOLVERS, help="pose solver (default: deck)")
+    parser.add_argument(
+        "--noise-px", type=float, default=0.5, help="oracle keypoint noise σ in px (default 0.5)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed for the oracle's noise (default 0)")
+    parser.add_argument(
+        "--board", metavar="URL", help="also post each tracked frame to a running `patriot board`"
+    )
+    parser.add_argument(
+        "--board-token", metavar="TOKEN", help="board write token (default: $PATRIOT_BOARD_TOKEN)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from patriot.pipelines.runner import run_pipeline
+
+    dataset = RenderedDataset(args.input)
+    if args.cameras is not None:
+        cameras = load_cameras(args.cameras)
+        missing = set(dataset.camera_by_name) - {c.name for c in cameras}
+        if missing:
+            raise PatriotError(
+                f"{args.cameras}: no camera named {sorted(missing)[0]!r} (used by {args.input})"
+            )
+        dataset.camera_by_name = {c.name: c for c in cameras}
+    pipeline = build_pipeline(args.pipeline, solver=args.solver, noise_px=args.noise_px, seed=args.seed)
+    on_record = None
+    if args.board:
+        from patriot.board.client import BoardClient
+
+        token = args.board_token or os.environ.get("PATRIOT_BOARD_TOKEN")
+        if not token:
+            raise PatriotError("--board needs --board-token or $PATRIOT_BOARD_TOKEN")
+        client = BoardClient(args.board, token)
+        on_record = lambda record: client.post_poses(record.to_json())  # noqa: E731
+    result = run_pipeline(dataset, pipeline, on_record=on_record)
+    write_jsonl(args.out, [record.to_json() for record in result.tracked])
+    timings_path = args.out.with_suffix(".timings.json")
+    write_json(timings_path, {"pipeline": pipeline.name, "frames": result.timings})
+    print(f"wrote {args.out} ({len(result.tracked)} frames) and {timings_path}")
+    return 0

@@ -1,0 +1,63 @@
+"""The ``oracle`` pipeline: the true keypoints (visible ones only) plus Gaussian pixel noise, through
+the same solvers as the networks — the accuracy limit of the geometry (SPEC 5)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from patriot.assets import aircraft_classes
+from patriot.data.rendered import FrameSet
+from patriot.geometry.camera import Camera
+from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.solving import solve_keypoint_sets
+from patriot.records import Keypoints
+
+
+class OraclePipeline:
+    """True visible keypoints + N(0, noise_px²) per coordinate → solver → poses.
+
+    The noise is drawn from a generator seeded per frame, so a run is reproducible.
+    """
+
+    needs_images = False
+
+    def __init__(self, noise_px: float = 0.5, solver: str = "deck", seed: int = 0, min_keypoints: int = 4):
+        self.noise_px = float(noise_px)
+        self.solver = solver
+        self.seed = int(seed)
+        self.min_keypoints = int(min_keypoints)
+        self.name = "oracle"
+        self._aircraft = set(aircraft_classes())
+
+    def keypoints(self, frame_set: FrameSet) -> list[Keypoints]:
+        """The frame's noisy visible true keypoints, one set per aircraft per camera."""
+        rng = np.random.default_rng([self.seed, frame_set.frame])
+        sets = []
+        for truth in frame_set.keypoints:
+            if truth.class_name not in self._aircraft:
+                continue
+            visible = truth.visibility == 2
+            if visible.sum() < self.min_keypoints:
+                continue
+            xy = truth.xy + rng.normal(0.0, self.noise_px, truth.xy.shape)
+            sets.append(Keypoints(truth.camera, truth.class_name, xy, visible.astype(float), truth.asset_id))
+        return sets
+
+    def process(
+        self, frame_set: FrameSet, cameras: dict[str, Camera], images: dict[str, np.ndarray] | None = None
+    ) -> FrameEstimate:
+        start = time.perf_counter()
+        keypoint_sets = self.keypoints(frame_set)
+        solve_start = time.perf_counter()
+        poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, self.solver)
+        end = time.perf_counter()
+        return FrameEstimate(
+            frame=frame_set.frame,
+            t=frame_set.t,
+            poses=poses,
+            camera_poses=camera_poses,
+            keypoints=keypoint_sets,
+            stage_seconds={"keypoints": solve_start - start, "solver+fusion": end - solve_start},
+        )

@@ -1,0 +1,31 @@
+"""Pipeline name → builder. The names are SPEC 5's ``--pipeline`` values."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from patriot.errors import PatriotError
+from patriot.pipelines.base import Pipeline
+from patriot.pipelines.oracle import OraclePipeline
+from patriot.pipelines.solving import SOLVERS
+
+
+def build_oracle(*, solver: str = "deck", noise_px: float = 0.5, seed: int = 0, **_: Any) -> Pipeline:
+    return OraclePipeline(noise_px=noise_px, solver=solver, seed=seed)
+
+
+# Add the network pipelines (hrnet, encdec, higherhrnet, pifpaf) here as their checkpoints ship.
+BUILDERS: dict[str, Callable[..., Pipeline]] = {"oracle": build_oracle}
+
+DEFAULT_SOLVER = "deck"  # the deck-constrained solve beats PnP+SVD in `patriot eval` (see README)
+
+
+def build_pipeline(name: str, *, solver: str | None = None, **options: Any) -> Pipeline:
+    """Build a pipeline by its SPEC name; an unknown name or solver is a one-line error."""
+    if name not in BUILDERS:
+        raise PatriotError(f"unknown pipeline {name!r} (available: {', '.join(BUILDERS)})")
+    solver = solver or DEFAULT_SOLVER
+    if solver not in SOLVERS:
+        raise PatriotError(f"unknown solver {solver!r} (choose from {', '.join(SOLVERS)})")
+    return BUILDERS[name](solver=solver, **options)

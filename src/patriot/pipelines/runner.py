@@ -1,0 +1,76 @@
+"""Run a pipeline over a dataset: per-camera estimates → fused poses → tracker → poses records."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from patriot.data.rendered import RenderedDataset
+from patriot.errors import PatriotError
+from patriot.pipelines.base import FrameEstimate, Pipeline
+from patriot.records import Keypoints, PosesRecord
+from patriot.tracking.tracker import DeckTracker
+
+
+@dataclass
+class RunResult:
+    """A pipeline's run: tracked records (the SPEC poses file), the untracked fused records, the
+    per-frame stage timings (seconds) and the keypoint estimates (for keypoint errors)."""
+
+    pipeline: str
+    tracked: list[PosesRecord] = field(default_factory=list)
+    fused: list[PosesRecord] = field(default_factory=list)
+    timings: list[dict[str, float]] = field(default_factory=list)
+    keypoints: dict[int, list[Keypoints]] = field(default_factory=dict)
+
+
+def load_images(paths: dict[str, object]) -> dict[str, np.ndarray]:
+    """Read each camera's frame; a missing or unreadable image is a one-line error."""
+    images = {}
+    for camera, path in paths.items():
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if image is None:
+            raise PatriotError(f"{path}: missing or unreadable image (camera {camera})")
+        images[camera] = image
+    return images
+
+
+def run_pipeline(
+    dataset: RenderedDataset,
+    pipeline: Pipeline,
+    *,
+    tracker: DeckTracker | None = None,
+    on_record: Callable[[PosesRecord], None] | None = None,
+    progress: bool = True,
+) -> RunResult:
+    """Process every time step of ``dataset`` in order; ``on_record`` gets each tracked record."""
+    tracker = tracker or DeckTracker()
+    cameras = dataset.camera_by_name
+    result = RunResult(pipeline.name)
+    for frame_set in tqdm(
+        dataset.frames(), desc=f"track [{pipeline.name}]", unit="frame", disable=not progress
+    ):
+        start = time.perf_counter()
+        images = load_images(frame_set.image_paths) if pipeline.needs_images else None
+        loaded = time.perf_counter()
+        estimate: FrameEstimate = pipeline.process(frame_set, cameras, images)
+        processed = time.perf_counter()
+        for index, pose in enumerate(estimate.poses):
+            pose.id = pose.id or f"D{index}"
+        tracked = tracker.update(estimate.t, estimate.poses)
+        done = time.perf_counter()
+        record = PosesRecord(estimate.frame, estimate.t, None, tracked)
+        result.tracked.append(record)
+        result.fused.append(PosesRecord(estimate.frame, estimate.t, None, estimate.poses))
+        result.keypoints[estimate.frame] = estimate.keypoints
+        timing = {"total": done - loaded, "read_images": loaded - start, "tracking": done - processed}
+        timing.update(estimate.stage_seconds)
+        result.timings.append(timing)
+        if on_record is not None:
+            on_record(record)
+    return result

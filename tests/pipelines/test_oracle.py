@@ -1,0 +1,91 @@
+"""The oracle pipeline end to end on a labels-only dataset: keypoints → solver → fusion → tracker."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from patriot.cli import main
+from patriot.data.rendered import RenderedDataset
+from patriot.errors import PatriotError
+from patriot.pipelines.registry import build_pipeline
+from patriot.pipelines.runner import run_pipeline
+from tests.label_dataset import write_label_dataset
+
+
+def taxiing(t: float) -> tuple[float, float, float]:
+    return (90.0 + 4.0 * t, -5.0 + 0.5 * t, math.degrees(math.atan2(0.5, 4.0)))
+
+
+def parked(t: float) -> tuple[float, float, float]:
+    return (240.0, 20.0, 175.0)
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(tmp_path_factory, rig):
+    root = tmp_path_factory.mktemp("labels") / "ds"
+    return write_label_dataset(root, rig, {"AC1": taxiing, "AC2": parked}, frames=12)
+
+
+@pytest.mark.parametrize("solver", ["deck", "pnp-svd"])
+def test_noise_free_oracle_recovers_truth(dataset_dir, solver):
+    dataset = RenderedDataset(dataset_dir)
+    pipeline = build_pipeline("oracle", solver=solver, noise_px=0.0)
+    frame_set = dataset.frames()[3]
+    estimate = pipeline.process(frame_set, dataset.camera_by_name)
+    assert len(estimate.poses) == 2  # one fused pose per aircraft, however many cameras see it
+    for truth in frame_set.truth.assets:
+        nearest = min(estimate.poses, key=lambda p: math.hypot(p.x - truth.x, p.y - truth.y))
+        assert math.hypot(nearest.x - truth.x, nearest.y - truth.y) < 1e-4
+        assert abs((nearest.yaw_deg - truth.yaw_deg + 180) % 360 - 180) < 1e-4
+        assert nearest.extra["wings"] == "spread"
+
+
+def test_tracked_run_keeps_ids(dataset_dir):
+    dataset = RenderedDataset(dataset_dir)
+    result = run_pipeline(dataset, build_pipeline("oracle", noise_px=0.5), progress=False)
+    assert len(result.tracked) == len(dataset)
+    ids_by_asset: dict[str, set[str]] = {"AC1": set(), "AC2": set()}
+    for record in result.tracked[3:]:
+        truth = dataset.truth[record.frame]
+        for true_pose in truth.assets:
+            nearest = min(record.assets, key=lambda p: math.hypot(p.x - true_pose.x, p.y - true_pose.y))
+            assert math.hypot(nearest.x - true_pose.x, nearest.y - true_pose.y) < 0.5
+            ids_by_asset[true_pose.id].add(nearest.id)
+    assert all(len(ids) == 1 for ids in ids_by_asset.values())
+    assert ids_by_asset["AC1"] != ids_by_asset["AC2"]
+    assert all(np.isfinite(t["total"]) for t in result.timings)
+
+
+def test_track_verb_writes_spec_poses(dataset_dir, tmp_path):
+    out = tmp_path / "poses.jsonl"
+    assert main(["track", str(dataset_dir), "--pipeline", "oracle", "--out", str(out)]) == 0
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(lines) == 12
+    assert all(line["camera"] is None for line in lines)
+    last = lines[-1]["assets"]
+    assert {"id", "class", "x", "y", "yaw_deg", "confidence"} <= set(last[0])
+    assert json.loads(out.with_suffix(".timings.json").read_text())["pipeline"] == "oracle"
+
+
+def test_eval_verb_writes_report(dataset_dir, tmp_path, capsys):
+    out = tmp_path / "report"
+    args = ["eval", str(dataset_dir), "--pipelines", "oracle", "--solvers", "deck", "--out", str(out)]
+    assert main(args) == 0
+    assert "oracle" in capsys.readouterr().out
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["pipelines"]) == {"oracle σ=0.5px [deck]", "oracle σ=1px [deck]"}
+    assert "oracle" in (out / "report.md").read_text()
+
+
+def test_unknown_pipeline_and_solver_are_one_line_errors(dataset_dir, tmp_path, capsys):
+    with pytest.raises(PatriotError, match="unknown pipeline 'nope'"):
+        build_pipeline("nope")
+    with pytest.raises(PatriotError, match="unknown solver"):
+        build_pipeline("oracle", solver="magic")
+    code = main(["eval", str(dataset_dir), "--pipelines", "nope", "--out", str(tmp_path / "r")])
+    assert code == 2 and "unknown pipeline 'nope'" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
