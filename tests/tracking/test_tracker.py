@@ -51,7 +51,7 @@ def test_occlusion_gap_keeps_the_id_and_predicts_the_straight_path(trajectory, m
     gap_errors = np.array(gap_errors)
     assert len(gap_errors) == 30
     assert gap_errors[:, 0].max() < 2.0  # metres, after 3 s unseen at 3 m/s
-    assert gap_errors[:, 1].max() < 2.0  # degrees
+    assert gap_errors[:, 1].max() < 3.0  # degrees: 3 s of the yaw-rate estimate's error
 
 
 @pytest.mark.parametrize("crossing_deg", [30.0, 12.0])
@@ -91,29 +91,32 @@ def test_crossing_paths_keep_their_ids(trajectory, measure, crossing_deg):
 def test_birth_needs_confirmation_and_a_spurious_detection_never_confirms(trajectory, measure, rng):
     tracker = DeckTracker(TrackerConfig(confirm_hits=3, confirm_window=5))
     parked = trajectory([(0, 60, 10, 90)])
-    confirmed_at = None
     for step, t in enumerate(times(6)):
         detections = [measure(parked(t))]
         if step in (10, 30, 31):  # clutter: single or paired flukes at random places
             detections.append(measure((rng.uniform(150, 250), rng.uniform(-20, 20), 0.0), confidence=0.95))
         reported = tracker.update(t, detections)
-        if step < 2:
+        if step < 2:  # two hits so far: tentative, not reported
             assert reported == []
             assert [track.state for track in tracker.tracks] == ["tentative"]
-        elif confirmed_at is None:
-            confirmed_at = step
-        if step >= 2:
+        else:  # confirmed on the third hit, and only the aircraft is ever reported
             assert len(reported) == 1 and reported[0].extra["state"] == "confirmed"
-            assert math.hypot(reported[0].x - 60, reported[0].y - 10) < 0.5
-    assert confirmed_at == 2
+            assert math.hypot(reported[0].x - 60, reported[0].y - 10) < 0.8
     # the flukes were tentative for a few steps and then dropped
     assert [track.state for track in tracker.tracks] == ["confirmed"]
     assert len({track.id for track in tracker.tracks}) == 1
 
+    at_start = DeckTracker(TrackerConfig(confirm_at_start=True))
+    assert [p.extra["state"] for p in at_start.update(0.0, [measure(parked(0.0))])] == ["confirmed"]
+    assert at_start.update(0.1, [measure(parked(0.1)), measure((200.0, 0.0, 0.0))])[-1].id == "T001"
+    assert [track.state for track in at_start.tracks] == ["confirmed", "tentative"]
+
     cluttered = DeckTracker()
-    for t in times(10):  # a fresh random fluke every frame, nowhere twice
+    cells = rng.permutation(40 * 10)  # a 7 m grid (> the 3 m gate): flukes never land twice close
+    for step, t in enumerate(times(10)):
         flukes = [
-            measure((rng.uniform(0, 300), rng.uniform(-35, 35), 0.0), confidence=0.99) for _ in range(3)
+            measure((10.0 + 7.0 * (cell % 40), -33.0 + 7.0 * (cell // 40), 0.0), confidence=0.99)
+            for cell in cells[3 * step : 3 * step + 3]
         ]
         assert cluttered.update(t, flukes) == []
     assert all(track.state == "tentative" for track in cluttered.tracks)

@@ -63,7 +63,7 @@ class FilterConfig:
     manoeuvre_speed_sigma_mps: float = 1.0
     manoeuvre_yaw_rate_sigma_dps: float = 5.0
     bias_ewma_alpha: float = 0.3
-    parked_false_alarm: float = 1e-5
+    parked_false_alarm: float = 1e-6
     manoeuvre_false_alarm: float = 1e-3
     still_confidence: float = 0.99
 

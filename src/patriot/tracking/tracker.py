@@ -4,12 +4,13 @@ Each :meth:`DeckTracker.update` call (one time step):
 
 1. predicts every track to ``t`` with its filter (:mod:`patriot.tracking.filters`);
 2. drops detections under ``low_confidence``; splits the rest at ``high_confidence``;
-3. first pass: all tracks ↔ high-confidence detections (Hungarian, gated,
+3. first pass: confirmed and coasting tracks ↔ high-confidence detections (Hungarian, gated,
    :mod:`patriot.tracking.association`);
-4. second pass (ByteTrack, Zhang et al. 2022): confirmed tracks left unmatched ↔ low-confidence
+4. second pass (ByteTrack, Zhang et al. 2022): those tracks left unmatched ↔ low-confidence
    detections, so a poorly seen aircraft keeps its track, while a low-confidence detection alone
    never starts one;
-5. updates matched tracks, starts a tentative track for each unmatched high-confidence detection;
+5. tentative tracks ↔ the high-confidence detections left; each one still left starts a
+   tentative track;
 6. lifecycle: a tentative track is confirmed after ``confirm_hits`` hits within its first
    ``confirm_window`` steps and deleted as soon as it can no longer make it; a confirmed track
    without a measurement is ``coasting`` (pose predicted, ``predicted=True``) and is deleted after
@@ -49,6 +50,9 @@ class TrackerConfig:
     """Every rule of :class:`DeckTracker`; distances in metres, angles in degrees, times in seconds.
 
     ``confirm_hits`` / ``confirm_window`` are counted in update steps (frames).
+    ``confirm_at_start``: tracks born at the very first step are confirmed at once (as ByteTrack
+    does), so the assets on deck when tracking starts are reported from the first frame.
+    ``report_tentative``: also report tentative tracks (``extra["state"] == "tentative"``).
     """
 
     gate_m: float = 3.0
@@ -62,6 +66,7 @@ class TrackerConfig:
     max_coast_s: float = 10.0
     max_coast_stationary_s: float = 60.0
     report_tentative: bool = False
+    confirm_at_start: bool = False
     position_only_classes: tuple[str, ...] = ("person",)
     default_position_sigma_m: float = 0.5
     default_yaw_sigma_deg: float = 2.0
@@ -136,37 +141,44 @@ class DeckTracker:
         t = float(t)
         if not math.isfinite(t) or (self._t is not None and t < self._t):
             raise PatriotError(f"tracker: time t={t} is not after the previous step t={self._t}")
-        dt = 0.0 if self._t is None else t - self._t
+        first_step = self._t is None
+        dt = 0.0 if first_step else t - self._t
         self._t = t
         cfg = self.config
         for entry in self._entries:
             entry.filter.predict(dt)
             entry.steps += 1
 
-        usable = [self._checked(d, i) for i, d in enumerate(detections) if d.confidence >= cfg.low_confidence]
-        high = [d for d in usable if d.confidence >= cfg.high_confidence]
-        low = [d for d in usable if d.confidence < cfg.high_confidence]
+        checked = [self._checked(detection, index) for index, detection in enumerate(detections)]
+        high = [d for d in checked if d.confidence >= cfg.high_confidence]
+        low = [d for d in checked if cfg.low_confidence <= d.confidence < cfg.high_confidence]
 
         predicted = [self._snapshot(entry).to_pose() for entry in self._entries]
-        first = assign(association_cost(predicted, high, cfg.gate))
-        matched = {row for row, _ in first.matches}
-        for row, col in first.matches:
-            self._correct(self._entries[row], high[col], t)
+        established = [row for row, entry in enumerate(self._entries) if entry.state != "tentative"]
+        tentative = [row for row, entry in enumerate(self._entries) if entry.state == "tentative"]
+        for row in tentative:  # a tentative track's velocity is a guess: no gate growth from it
+            predicted[row].covariance = None
+        matched: set[int] = set()
 
-        waiting = [row for row in first.unmatched_rows if self._entries[row].state != "tentative"]
-        second = assign(association_cost([predicted[row] for row in waiting], low, cfg.gate))
-        for sub_row, col in second.matches:
-            matched.add(waiting[sub_row])
-            self._correct(self._entries[waiting[sub_row]], low[col], t)
+        def match(rows: list[int], pool: list[DeckPose], columns: list[int]) -> list[int]:
+            """Assign ``pool[columns]`` to the tracks ``rows``; correct them; return the columns left."""
+            result = assign(
+                association_cost([predicted[r] for r in rows], [pool[c] for c in columns], cfg.gate)
+            )
+            for sub_row, sub_col in result.matches:
+                matched.add(rows[sub_row])
+                self._correct(self._entries[rows[sub_row]], pool[columns[sub_col]], t)
+            return [columns[c] for c in result.unmatched_cols]
 
-        survivors = []
-        for row, entry in enumerate(self._entries):
-            if row not in matched and not self._miss(entry, t):
-                continue
-            survivors.append(entry)
-        self._entries = survivors
-        for col in first.unmatched_cols:
-            self._entries.append(self._birth(high[col], t))
+        # ByteTrack order: established tracks take the high, then the low detections; tentative
+        # tracks only compete for the high ones left; the high ones still left start tracks
+        high_left = match(established, high, list(range(len(high))))
+        match([row for row in established if row not in matched], low, list(range(len(low))))
+        high_left = match(tentative, high, high_left)
+
+        self._entries = [e for row, e in enumerate(self._entries) if row in matched or self._miss(e, t)]
+        confirm_now = first_step and cfg.confirm_at_start
+        self._entries += [self._birth(high[col], t, confirmed=confirm_now) for col in high_left]
 
         reported = [
             self._snapshot(entry).to_pose()
@@ -196,7 +208,7 @@ class DeckTracker:
         yaw = None if detection.yaw_deg is None else math.radians(detection.yaw_deg)
         return PoseMeasurement(detection.x, detection.y, yaw, np.where(np.isfinite(cov), cov, 0.0))
 
-    def _birth(self, detection: DeckPose, t: float) -> _TrackEntry:
+    def _birth(self, detection: DeckPose, t: float, confirmed: bool) -> _TrackEntry:
         track_id = f"{self.config.id_prefix}{self._next_number:03d}"
         self._next_number += 1
         entry = _TrackEntry(
@@ -207,7 +219,7 @@ class DeckTracker:
             last_seen_t=t,
             confidence=float(detection.confidence),
         )
-        if self.config.confirm_hits <= 1:
+        if confirmed or self.config.confirm_hits <= 1:
             entry.state = "confirmed"
         return entry
 
