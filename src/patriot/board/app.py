@@ -1,0 +1,198 @@
+"""The Ouija board web app (SPEC 4a): FastAPI routes over a :class:`BoardService`.
+
+Reading is open: ``GET /`` (the page), ``/api/state``, ``/api/derived``, ``/api/history?t=``,
+``/api/deck``, ``/api/classes`` and the ``/ws`` WebSocket, which sends the current picture at once
+and then every change. Every write needs ``Authorization: Bearer TOKEN`` (401 without, 403 with a
+wrong token, compared in constant time): ``POST /api/poses``, ``POST /api/assets/{id}/label``,
+``POST /api/assets/{id}/markers``, ``POST /api/auth`` (checks a token). The token is checked before
+the body is read; bodies over ``max_body_bytes`` get 413, malformed JSON or fields 422.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+from fastapi import Depends, FastAPI, HTTPException, Query, Request, WebSocket, WebSocketDisconnect
+from fastapi import Path as PathParam
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel, ValidationError
+
+from patriot.board.schemas import (
+    ASSET_ID_PATTERN,
+    ClassInfo,
+    DerivedOut,
+    LabelIn,
+    MarkersIn,
+    PosesIn,
+    StateOut,
+)
+from patriot.board.service import BoardService, UnknownAsset
+from patriot.board.state import class_info
+
+STATIC_DIR = Path(str(resources.files("patriot") / "board" / "static"))
+MAX_BODY_BYTES = 1_000_000
+
+_SECURITY_HEADERS = {
+    "X-Content-Type-Options": "nosniff",
+    "X-Frame-Options": "DENY",
+    "Referrer-Policy": "no-referrer",
+    "Content-Security-Policy": "default-src 'self'; connect-src 'self'; img-src 'self' data:; "
+    "frame-ancestors 'none'",
+}
+
+
+ModelT = TypeVar("ModelT", bound=BaseModel)
+AssetIdPath = Annotated[str, PathParam(pattern=ASSET_ID_PATTERN, description="track id")]
+
+
+_bearer = HTTPBearer(auto_error=False)
+
+
+class TokenCheck:
+    """The write guard: 401 without a bearer token, 403 with a wrong one (constant-time compare)."""
+
+    def __init__(self, token: str) -> None:
+        self._expected = token.encode()
+
+    def __call__(self, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> None:
+        if credentials is None:
+            raise HTTPException(
+                401, "write access needs 'Authorization: Bearer TOKEN'", {"WWW-Authenticate": "Bearer"}
+            )
+        if not hmac.compare_digest(credentials.credentials.encode(), self._expected):
+            raise HTTPException(403, "wrong board token")
+
+
+def _parse_body(model: type[ModelT], body: bytes) -> ModelT:
+    """Validate a JSON body with pydantic; any problem is FastAPI's 422 with the field named."""
+    try:
+        return model.model_validate_json(body)
+    except ValidationError as exc:
+        problems = [
+            {"type": e["type"], "loc": ["body", *e["loc"]], "msg": e["msg"]}
+            for e in exc.errors(include_url=False, include_context=False, include_input=False)
+        ]
+        raise RequestValidationError(problems) from None
+
+
+def create_app(
+    service: BoardService, token: str, max_body_bytes: int = MAX_BODY_BYTES, title: str = "PATRIOT board"
+) -> FastAPI:
+    """The board app over ``service``; writes need ``token``. ``app.state.board`` is the service."""
+    if not token:
+        raise ValueError("the board needs a non-empty token")
+    app = FastAPI(title=title, max_body_size=max_body_bytes, docs_url="/api/docs", redoc_url=None)
+    app.state.board = service
+
+    operator = [Depends(TokenCheck(token))]
+
+    @app.middleware("http")
+    async def security_headers(request: Request, call_next: Any) -> Response:
+        response = await call_next(request)
+        for name, value in _SECURITY_HEADERS.items():
+            response.headers.setdefault(name, value)
+        return response
+
+    @app.get("/", include_in_schema=False)
+    def page() -> FileResponse:
+        return FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
+
+    app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+
+    @app.get("/api/state", response_model=StateOut, response_model_by_alias=True)
+    def get_state() -> dict[str, Any]:
+        """The current deck picture: assets with pose, track state, labels, markers; derived facts."""
+        return service.state()
+
+    @app.get("/api/derived", response_model=DerivedOut)
+    def get_derived() -> dict[str, Any]:
+        """Zone occupancy, catapults and elevators occupied or free, the foul-deck alert."""
+        return service.state()["derived"]
+
+    @app.get("/api/history", response_model=StateOut, response_model_by_alias=True)
+    def get_history(t: Annotated[float, Query(allow_inf_nan=False, description="board time [s]")]) -> Any:
+        """The deck picture at past board time ``t``, replayed from the event log."""
+        return service.history(t)
+
+    @app.get("/api/deck")
+    def get_deck() -> dict[str, Any]:
+        """The deck data file the page draws (outline, island, landing area, catapults, zones)."""
+        return service.deck.raw
+
+    @app.get("/api/classes", response_model=dict[str, ClassInfo])
+    def get_classes(names: Annotated[str, Query(max_length=2000, pattern=r"^[A-Za-z0-9_,\-]*$")] = "") -> Any:
+        """Drawing sizes [m] of the asset classes now on the deck (and of ``names``, comma-separated)."""
+        wanted = {a["class"] for a in service.state()["assets"]} | {n for n in names.split(",") if n}
+        return {name: class_info(name) for name in sorted(wanted)}
+
+    @app.post("/api/auth", status_code=204, dependencies=operator)
+    def check_token() -> None:
+        """204 when the bearer token is the board's (the page's operator sign-in)."""
+
+    @app.post("/api/poses", dependencies=operator)
+    async def post_poses(request: Request) -> dict[str, int]:
+        """Log and show one poses record (SPEC 3); committed before the reply."""
+        record = _parse_body(PosesIn, await request.body())
+        return {"seq": await asyncio.to_thread(service.ingest_poses, record)}
+
+    @app.post("/api/assets/{asset_id}/label", dependencies=operator)
+    async def post_label(request: Request, asset_id: AssetIdPath) -> dict[str, int]:
+        """Attach a side number / squadron to a track id; it then follows the id."""
+        label = _parse_body(LabelIn, await request.body())
+        return {"seq": await _operator(service.set_label, asset_id, label)}
+
+    @app.post("/api/assets/{asset_id}/markers", dependencies=operator)
+    async def post_markers(request: Request, asset_id: AssetIdPath) -> dict[str, int]:
+        """Set status markers (down, fuel, ordnance, launch_wave, chained, engine_turning)."""
+        markers = _parse_body(MarkersIn, await request.body())
+        return {"seq": await _operator(service.set_markers, asset_id, markers)}
+
+    @app.websocket("/ws")
+    async def push(websocket: WebSocket) -> None:
+        """The current picture at once, then each change: ``{"type": "state", "state": {...}}``."""
+        await websocket.accept()
+        subscriber = service.hub.subscribe()
+        receiver: asyncio.Task[None] | None = None
+        try:
+            sent = service.seq
+            await websocket.send_text(service.message())
+            receiver = asyncio.create_task(_drain(websocket))
+            while not receiver.done():
+                waiter = asyncio.create_task(subscriber.next_message(sent))
+                await asyncio.wait({waiter, receiver}, return_when=asyncio.FIRST_COMPLETED)
+                if waiter.done():
+                    sent, text = waiter.result()
+                    await websocket.send_text(text)
+                else:
+                    waiter.cancel()
+        except (WebSocketDisconnect, RuntimeError):
+            pass
+        finally:
+            service.hub.unsubscribe(subscriber)
+            if receiver is not None:
+                receiver.cancel()
+
+    @app.exception_handler(UnknownAsset)
+    async def unknown_asset(_: Request, exc: UnknownAsset) -> JSONResponse:
+        return JSONResponse({"detail": f"no asset {exc.args[0]!r} has been on this board"}, status_code=404)
+
+    return app
+
+
+async def _operator(action: Any, asset_id: str, fields: BaseModel) -> int:
+    return await asyncio.to_thread(action, asset_id, fields)
+
+
+async def _drain(websocket: WebSocket) -> None:
+    """Read (and ignore) what a page sends until it disconnects."""
+    while True:
+        message = await websocket.receive()
+        if message["type"] == "websocket.disconnect":
+            return

@@ -1,0 +1,87 @@
+"""Posting poses to a running board over HTTP (``patriot track --board URL --board-token TOKEN``).
+
+>>> board = BoardClient("http://127.0.0.1:8000", token="...")   # doctest: +SKIP
+>>> board.post_poses({"frame": 0, "t": 0.0, "camera": None, "assets": []})   # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from types import TracebackType
+from typing import Any
+
+import httpx
+
+from patriot.errors import PatriotError
+
+
+class BoardClient:
+    """A connection to one board at ``url`` (e.g. ``http://127.0.0.1:8000``) writing with ``token``.
+
+    Every failure is a one-line :class:`PatriotError`: board unreachable, token missing or rejected,
+    record rejected (with the board's reason).
+    """
+
+    def __init__(self, url: str, token: str, timeout_s: float = 5.0) -> None:
+        if not url.startswith(("http://", "https://")):
+            raise PatriotError(f"board URL {url!r} must start with http:// or https://")
+        if not token:
+            raise PatriotError(
+                f"board {url}: a token is needed to post (--board-token or PATRIOT_BOARD_TOKEN)"
+            )
+        self.url = url.rstrip("/")
+        self._http = httpx.Client(
+            base_url=self.url, timeout=timeout_s, headers={"Authorization": f"Bearer {token}"}
+        )
+
+    def post_poses(self, record: dict[str, Any]) -> None:
+        """POST one poses record (SPEC 3) to ``/api/poses``; returns once the board committed it."""
+        self._post("/api/poses", record)
+
+    def set_label(self, asset_id: str, side_number: str | None = None, squadron: str | None = None) -> None:
+        """Attach a side number and/or squadron to track ``asset_id``."""
+        body = {k: v for k, v in {"side_number": side_number, "squadron": squadron}.items() if v is not None}
+        self._post(f"/api/assets/{asset_id}/label", body)
+
+    def state(self) -> dict[str, Any]:
+        """The board's current picture (``GET /api/state``)."""
+        return self._send("GET", "/api/state", None).json()
+
+    def _post(self, path: str, body: dict[str, Any]) -> None:
+        self._send("POST", path, body)
+
+    def _send(self, method: str, path: str, body: dict[str, Any] | None) -> httpx.Response:
+        try:
+            response = self._http.request(method, path, json=body)
+        except httpx.TransportError as exc:
+            raise PatriotError(f"board {self.url}: unreachable ({type(exc).__name__}: {exc})") from None
+        except (TypeError, ValueError) as exc:
+            raise PatriotError(f"board {self.url}: record is not JSON-serialisable ({exc})") from None
+        if response.status_code in (401, 403):
+            raise PatriotError(f"board {self.url}: token rejected (HTTP {response.status_code})")
+        if response.status_code >= 400:
+            raise PatriotError(f"board {self.url}{path}: HTTP {response.status_code}: {_reason(response)}")
+        return response
+
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> BoardClient:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, value: BaseException | None, traceback: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def _reason(response: httpx.Response) -> str:
+    """The first validation problem (field path and message) or the board's detail text."""
+    try:
+        detail = response.json().get("detail")
+    except ValueError:
+        return response.text[:200]
+    if isinstance(detail, list) and detail:
+        first = detail[0]
+        where = ".".join(str(part) for part in first.get("loc", ()) if part != "body")
+        return f"{where}: {first.get('msg')}" if where else str(first.get("msg"))
+    return str(detail)

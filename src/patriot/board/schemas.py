@@ -1,0 +1,175 @@
+"""Pydantic models for everything that crosses the board's HTTP interface (SPEC 3 and 4a).
+
+Inputs are strict about what matters (finite numbers, bounded sizes, ids that are safe in a URL
+path) and lenient about what the SPEC allows to grow: a poses record or asset may carry extra
+optional fields, which the board ignores. Operator inputs forbid unknown fields, so a typo in a
+marker name is a 422 rather than a silent no-op.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator, model_validator
+
+from patriot.records import wrap_deg
+
+#: Track and asset ids: safe inside a URL path segment and an SVG attribute.
+ASSET_ID_PATTERN = r"^[A-Za-z0-9_.:\-]{1,64}$"
+AssetId = Annotated[str, Field(pattern=ASSET_ID_PATTERN)]
+ClassName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_\-]{1,32}$")]
+#: Deck coordinates are metres; anything beyond 10 km of the round-down is not on this ship.
+DeckMetres = Annotated[float, Field(allow_inf_nan=False, ge=-10_000.0, le=10_000.0)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+
+TrackState = Literal["tentative", "confirmed", "coasting"]
+FuelState = Literal["unknown", "low", "fueling", "full"]
+OrdnanceState = Literal["none", "loaded", "armed"]
+
+MAX_ASSETS_PER_RECORD = 1000
+
+
+class AssetPoseIn(BaseModel):
+    """One asset of a poses record (SPEC 3), plus the optional track fields a tracker may add."""
+
+    model_config = ConfigDict(extra="ignore", populate_by_name=True)
+
+    id: AssetId
+    class_name: ClassName = Field(alias="class")
+    x: DeckMetres
+    y: DeckMetres
+    yaw_deg: FiniteFloat | None
+    confidence: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 1.0
+    state: TrackState | None = None
+    predicted: StrictBool | None = None
+    last_seen_t: FiniteFloat | None = None
+    wings: Literal["spread", "folded"] | None = None
+
+    @field_validator("yaw_deg")
+    @classmethod
+    def _wrap_yaw(cls, value: float | None) -> float | None:
+        return None if value is None else wrap_deg(value)
+
+
+class PosesIn(BaseModel):
+    """One poses record (SPEC 3): every asset's pose at one frame. ``camera`` null = fused."""
+
+    model_config = ConfigDict(extra="ignore")
+
+    frame: Annotated[int, Field(ge=0)]
+    t: FiniteFloat
+    camera: Annotated[str, Field(max_length=64)] | None = None
+    assets: Annotated[list[AssetPoseIn], Field(max_length=MAX_ASSETS_PER_RECORD)]
+
+    @model_validator(mode="after")
+    def _unique_ids(self) -> PosesIn:
+        seen: set[str] = set()
+        for asset in self.assets:
+            if asset.id in seen:
+                raise ValueError(f"asset id {asset.id!r} appears twice in one record")
+            seen.add(asset.id)
+        return self
+
+    def to_event(self) -> dict:
+        """The record as stored in the event log (SPEC 3 field names, extras dropped)."""
+        return self.model_dump(by_alias=True)
+
+
+class LabelIn(BaseModel):
+    """Operator label for a track. A field left out (or null) is unchanged; "" clears it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    side_number: Annotated[str, Field(pattern=r"^[A-Za-z0-9\-]{0,8}$")] | None = None
+    squadron: Annotated[str, Field(pattern=r"^[A-Za-z0-9 /\-]{0,32}$")] | None = None
+
+
+class MarkersIn(BaseModel):
+    """Status markers like the real Ouija board's nuts and bolts; left out (or null) = unchanged.
+
+    ``launch_wave`` 0 means no wave assigned.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    down: StrictBool | None = None
+    fuel: FuelState | None = None
+    ordnance: OrdnanceState | None = None
+    launch_wave: Annotated[int, Field(ge=0, le=9, strict=True)] | None = None
+    chained: StrictBool | None = None
+    engine_turning: StrictBool | None = None
+
+
+class Markers(BaseModel):
+    """The full marker set of one asset as shown on the board."""
+
+    down: bool = False
+    fuel: FuelState = "unknown"
+    ordnance: OrdnanceState = "none"
+    launch_wave: int = 0
+    chained: bool = False
+    engine_turning: bool = False
+
+
+class AssetOut(BaseModel):
+    """One asset in ``GET /api/state``: the poses-record fields, track state and operator fields.
+
+    x, y in deck metres, yaw in degrees (SPEC 1); ``stale`` is true when the asset is predicted or
+    was last seen more than the board's stale time ago; ``zones`` are the deck zones holding its
+    reference point.
+    """
+
+    model_config = ConfigDict(populate_by_name=True)
+
+    id: str
+    class_name: str = Field(alias="class", serialization_alias="class")
+    x: float
+    y: float
+    yaw_deg: float | None
+    confidence: float
+    state: TrackState
+    predicted: bool
+    stale: bool
+    last_seen_t: float
+    wings: Literal["spread", "folded"] | None = None
+    zones: list[str]
+    side_number: str = ""
+    squadron: str = ""
+    markers: Markers
+
+
+class Occupancy(BaseModel):
+    occupied: bool
+    assets: list[str]
+
+
+class DerivedOut(BaseModel):
+    """Facts derived from positions: zone → asset ids, catapults and elevators, the foul deck."""
+
+    zones: dict[str, list[str]]
+    catapults: dict[str, Occupancy]
+    elevators: dict[str, Occupancy]
+    foul_deck: bool
+    foul_assets: list[str]
+
+
+class StateOut(BaseModel):
+    """``GET /api/state`` and ``GET /api/history``: the deck picture at board time ``t`` (seconds)."""
+
+    t: float
+    frame: int | None
+    seq: int
+    t_first: float | None
+    t_last: float | None
+    assets: list[AssetOut]
+    derived: DerivedOut
+
+
+class ClassInfo(BaseModel):
+    """Drawing size of one asset class: footprint length (along the nose) and width, metres."""
+
+    category: Literal["aircraft", "person", "equipment"]
+    shape: str
+    length: float
+    span: float
+    span_folded: float

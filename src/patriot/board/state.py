@@ -1,0 +1,251 @@
+"""The board's picture of the deck, built by replaying the event log, and the facts derived from it.
+
+:class:`BoardState` applies events (poses records, operator labels and markers) in log order.
+A fused poses record (``camera`` null) is the whole picture at its time: assets it does not list
+leave the deck. A per-camera record updates only the assets it lists; those not updated for
+``drop_after_s`` of board time leave. Operator labels and markers are keyed by the track id and are
+kept when the asset leaves, so they follow the id when it comes back.
+
+:func:`derive_facts` turns positions into what the deck crew asks: which zone holds what, each
+catapult and elevator occupied or free, and the foul deck (any asset's footprint overlapping the
+landing area). Zone tests use matplotlib's ``Path`` (point-in-polygon and polygon overlap).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from matplotlib.path import Path as PolygonPath
+
+from patriot.assets import Deck, aircraft_classes, load_aircraft
+from patriot.board.schemas import ClassInfo, Markers
+from patriot.board.store import Event
+
+#: Board time [s] after which an asset not seen (or only predicted) is drawn as stale.
+STALE_AFTER_S = 1.0
+#: Board time [s] after which an asset no per-camera record updated leaves the deck.
+DROP_AFTER_S = 60.0
+
+PERSON_CLASSES = {"person", "crew", "deck_crew"}
+#: Footprints (length along the front, width) in metres of support equipment without a model file.
+EQUIPMENT_SIZES = {
+    "tow_tractor": (3.6, 2.2),
+    "tractor": (3.6, 2.2),
+    "fuel_truck": (7.5, 2.5),
+    "crash_crane": (9.0, 3.5),
+    "forklift": (3.2, 1.3),
+}
+GENERIC_EQUIPMENT_SIZE = (3.0, 2.0)
+PERSON_SIZE = (0.6, 0.6)
+
+
+@lru_cache(maxsize=64)
+def class_info(class_name: str) -> ClassInfo:
+    """Drawing footprint of an asset class: aircraft from their model file, others from tables."""
+    if class_name in aircraft_classes():
+        model = load_aircraft(class_name)
+        shape = model.raw.get("shape")
+        if shape is None:
+            lowered = class_name.lower()
+            shape = "helicopter" if lowered.startswith(("mh60", "sh60", "heli")) else "fighter"
+            shape = "turboprop" if lowered.startswith(("e2", "c2")) else shape
+        return ClassInfo(
+            category="aircraft",
+            shape=str(shape),
+            length=model.length,
+            span=model.span,
+            span_folded=float(model.raw.get("span_folded", model.span)),
+        )
+    if class_name in PERSON_CLASSES:
+        length, span = PERSON_SIZE
+        return ClassInfo(category="person", shape="person", length=length, span=span, span_folded=span)
+    length, span = EQUIPMENT_SIZES.get(class_name, GENERIC_EQUIPMENT_SIZE)
+    return ClassInfo(category="equipment", shape="equipment", length=length, span=span, span_folded=span)
+
+
+def footprint(class_name: str, x: float, y: float, yaw_deg: float | None, wings: str | None) -> np.ndarray:
+    """(4, 2) deck-frame corners [m] of the asset's bounding rectangle at its pose."""
+    info = class_info(class_name)
+    half_length = info.length / 2.0
+    half_span = (info.span_folded if wings == "folded" else info.span) / 2.0
+    corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float) * [half_length, half_span]
+    yaw = math.radians(yaw_deg or 0.0)
+    rotation = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    return corners @ rotation.T + [x, y]
+
+
+@dataclass
+class LiveAsset:
+    """An asset on the deck now: pose (x, y [m], yaw [deg]) and its track state."""
+
+    id: str
+    class_name: str
+    x: float
+    y: float
+    yaw_deg: float | None
+    confidence: float
+    state: str
+    predicted: bool
+    last_seen_t: float
+    updated_t: float
+    wings: str | None = None
+
+
+@dataclass
+class BoardState:
+    """The deck picture after the events up to ``seq``; ``t`` is the board time [s] of the last."""
+
+    t: float | None = None
+    frame: int | None = None
+    seq: int = 0
+    assets: dict[str, LiveAsset] = field(default_factory=dict)
+    labels: dict[str, dict[str, str]] = field(default_factory=dict)
+    markers: dict[str, dict[str, Any]] = field(default_factory=dict)
+    known_ids: set[str] = field(default_factory=set)
+
+    def copy(self) -> BoardState:
+        return copy.deepcopy(self)
+
+    def apply(self, event: Event) -> None:
+        """Apply one logged event (events must come in ``seq`` order)."""
+        self.seq = event.seq
+        self.t = event.t if self.t is None else max(self.t, event.t)
+        if event.kind == "poses":
+            self._apply_poses(event.payload)
+        elif event.kind == "label":
+            label = self.labels.setdefault(event.payload["id"], {"side_number": "", "squadron": ""})
+            label.update({k: v for k, v in event.payload.items() if k != "id"})
+        elif event.kind == "markers":
+            marks = self.markers.setdefault(event.payload["id"], Markers().model_dump())
+            marks.update({k: v for k, v in event.payload.items() if k != "id"})
+
+    def _apply_poses(self, record: dict[str, Any]) -> None:
+        t = float(record["t"])
+        self.frame = int(record["frame"])
+        fused = record.get("camera") is None
+        listed = set()
+        for pose in record["assets"]:
+            listed.add(pose["id"])
+            self.known_ids.add(pose["id"])
+            predicted = bool(pose.get("predicted") or False)
+            previous = self.assets.get(pose["id"])
+            last_seen = pose.get("last_seen_t")
+            if last_seen is None:
+                last_seen = previous.last_seen_t if (predicted and previous) else t
+            self.assets[pose["id"]] = LiveAsset(
+                id=pose["id"],
+                class_name=pose["class"],
+                x=float(pose["x"]),
+                y=float(pose["y"]),
+                yaw_deg=pose.get("yaw_deg"),
+                confidence=float(pose.get("confidence", 1.0)),
+                state=pose.get("state") or ("coasting" if predicted else "confirmed"),
+                predicted=predicted,
+                last_seen_t=float(last_seen),
+                updated_t=t,
+                wings=pose.get("wings"),
+            )
+        for asset_id in list(self.assets):
+            gone = asset_id not in listed and (fused or t - self.assets[asset_id].updated_t > DROP_AFTER_S)
+            if gone:
+                del self.assets[asset_id]
+
+
+def _zone_paths(deck: Deck) -> dict[str, PolygonPath]:
+    return {zone.name: PolygonPath(zone.polygon) for zone in deck.zones}
+
+
+def _named(deck: Deck, key: str) -> list[str]:
+    return [item["name"] for item in deck.raw.get(key, [])]
+
+
+def derive_facts(assets: list[LiveAsset], deck: Deck) -> tuple[dict[str, Any], dict[str, list[str]]]:
+    """Zone occupancy (by reference point), catapults/elevators occupied, foul deck (by footprint).
+
+    Returns the ``derived`` object of ``GET /api/state`` (see :class:`schemas.DerivedOut`) and,
+    for each asset id, the names of the zones holding its reference point.
+    """
+    paths = _zone_paths(deck)
+    zones: dict[str, list[str]] = {name: [] for name in paths}
+    zones_of: dict[str, list[str]] = {}
+    if assets:
+        points = np.array([[a.x, a.y] for a in assets])
+        for name, path in paths.items():
+            inside = path.contains_points(points, radius=1e-9)
+            zones[name] = [a.id for a, hit in zip(assets, inside, strict=True) if hit]
+    for name, ids in zones.items():
+        for asset_id in ids:
+            zones_of.setdefault(asset_id, []).append(name)
+
+    def occupancy(names: list[str]) -> dict[str, dict[str, Any]]:
+        return {n: {"occupied": bool(zones.get(n)), "assets": zones.get(n, [])} for n in names}
+
+    landing = paths.get("landing area")
+    if landing is None and "landing_area" in deck.raw:
+        landing = PolygonPath(np.asarray(deck.raw["landing_area"]["polygon"], dtype=float))
+    foul = []
+    if landing is not None:
+        for a in assets:
+            corners = footprint(a.class_name, a.x, a.y, a.yaw_deg, a.wings)
+            rectangle = PolygonPath(np.vstack([corners, corners[:1]]), closed=True)
+            if landing.intersects_path(rectangle, filled=True):
+                foul.append(a.id)
+    return {
+        "zones": zones,
+        "catapults": occupancy(_named(deck, "catapults")),
+        "elevators": occupancy(_named(deck, "elevators")),
+        "foul_deck": bool(foul),
+        "foul_assets": foul,
+    }, zones_of
+
+
+def snapshot(
+    state: BoardState,
+    deck: Deck,
+    time_range: tuple[float | None, float | None],
+    stale_after_s: float = STALE_AFTER_S,
+    at_t: float | None = None,
+) -> dict[str, Any]:
+    """The JSON picture of ``GET /api/state`` (see :class:`schemas.StateOut`).
+
+    ``at_t`` [s] is the board time the picture is for (a history query); default the last event's.
+    """
+    live = sorted(state.assets.values(), key=lambda a: a.id)
+    derived, zones_of = derive_facts(live, deck)
+    t = at_t if at_t is not None else (state.t if state.t is not None else 0.0)
+    assets = []
+    for a in live:
+        label = state.labels.get(a.id, {})
+        assets.append(
+            {
+                "id": a.id,
+                "class": a.class_name,
+                "x": a.x,
+                "y": a.y,
+                "yaw_deg": a.yaw_deg,
+                "confidence": a.confidence,
+                "state": a.state,
+                "predicted": a.predicted,
+                "stale": a.predicted or (t - a.last_seen_t) > stale_after_s,
+                "last_seen_t": a.last_seen_t,
+                "wings": a.wings,
+                "zones": zones_of.get(a.id, []),
+                "side_number": label.get("side_number", ""),
+                "squadron": label.get("squadron", ""),
+                "markers": state.markers.get(a.id, Markers().model_dump()),
+            }
+        )
+    return {
+        "t": t,
+        "frame": state.frame,
+        "seq": state.seq,
+        "t_first": time_range[0],
+        "t_last": time_range[1],
+        "assets": assets,
+        "derived": derived,
+    }

@@ -1,0 +1,545 @@
+// PATRIOT Ouija board page: draws the deck from /api/deck, assets from /ws pushes (or
+// /api/history in history mode), and posts operator actions with the token kept in sessionStorage.
+//
+// Frames: deck x forward (bow), y to port (SPEC 1). The SVG user unit is one metre with
+// svg_x = deck_x and svg_y = -deck_y, so the bow is to the right and port is up. An asset's
+// group is transform="translate(x, -y) rotate(-yaw_deg)" around its model-frame drawing
+// (model +x nose, +y port, drawn with svg y = -model y).
+"use strict";
+
+const SVG_NS = "http://www.w3.org/2000/svg";
+const TOKEN_KEY = "patriot-board-token";
+const DEFAULT_VIEW = [-8, -50, 350, 86];
+
+const board = {
+  deck: null,
+  classes: {},
+  live: null,        // the latest pushed picture
+  shown: null,       // the picture on screen (live or history)
+  history: false,
+  selected: null,
+  token: sessionStorage.getItem(TOKEN_KEY) || "",
+  operator: false,
+  view: DEFAULT_VIEW.slice(),
+};
+
+const $ = (id) => document.getElementById(id);
+
+function svgEl(tag, attrs = {}, parent = null) {
+  const el = document.createElementNS(SVG_NS, tag);
+  for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, v);
+  if (parent) parent.appendChild(el);
+  return el;
+}
+
+function pointsAttr(polygon) {
+  return polygon.map(([x, y]) => `${x},${-y}`).join(" ");
+}
+
+function centroid(polygon) {
+  let x = 0, y = 0;
+  for (const p of polygon) { x += p[0]; y += p[1]; }
+  return [x / polygon.length, y / polygon.length];
+}
+
+function fmt(value, digits = 1) {
+  return value === null || value === undefined ? "—" : Number(value).toFixed(digits);
+}
+
+// ---------------------------------------------------------------- deck drawing
+
+function drawDeck(deck) {
+  const layer = $("deck-layer");
+  layer.replaceChildren();
+  svgEl("polygon", { points: pointsAttr(deck.outline), class: "deck-surface" }, layer);
+  const special = new Set(["landing area", ...deck.catapults.map((c) => c.name),
+    ...deck.elevators.map((e) => e.name)]);
+  for (const zone of deck.zones) {
+    if (special.has(zone.name)) continue;
+    svgEl("polygon", { points: pointsAttr(zone.polygon), class: "zone", "data-zone": zone.name }, layer);
+    const [cx, cy] = centroid(zone.polygon);
+    svgEl("text", { x: cx, y: -cy, class: "zone-name" }, layer).textContent = zone.name.toUpperCase();
+  }
+  svgEl("polygon", { points: pointsAttr(deck.landing_area.polygon), id: "landing-area",
+    class: "landing-area" }, layer);
+  if (deck.markings && deck.markings.landing_centerline) {
+    const [a, b] = deck.markings.landing_centerline;
+    svgEl("line", { x1: a[0], y1: -a[1], x2: b[0], y2: -b[1], class: "landing-centerline" }, layer);
+  }
+  for (const el of deck.elevators) {
+    svgEl("polygon", { points: pointsAttr(el.polygon), class: "elevator", "data-elevator": el.name }, layer);
+    const [cx, cy] = centroid(el.polygon);
+    svgEl("text", { x: cx, y: -cy, class: "fixture-name" }, layer).textContent =
+      el.name.replace("elevator", "EL ");
+  }
+  for (const cat of deck.catapults) {
+    const [a, b] = [cat.start, cat.end];
+    svgEl("line", { x1: a[0], y1: -a[1], x2: b[0], y2: -b[1], class: "catapult", "data-catapult": cat.name },
+      layer);
+    svgEl("circle", { cx: b[0], cy: -b[1], r: 1.2, class: "catapult-end" }, layer);
+    const angle = Math.atan2(-(b[1] - a[1]), b[0] - a[0]) * 180 / Math.PI;
+    svgEl("text", { x: a[0] + 2, y: -a[1] - 1.2, class: "fixture-name cat-name",
+      transform: `rotate(${angle} ${a[0]} ${-a[1]})` }, layer).textContent = cat.name.replace("cat", "CAT ");
+  }
+  const island = deck.island.footprint;
+  svgEl("polygon", { points: pointsAttr(island), class: "island" }, layer);
+  const [ix, iy] = centroid(island);
+  svgEl("text", { x: ix, y: -iy, class: "island-name" }, layer).textContent = "ISLAND";
+  svgEl("text", { x: deck.length - 2, y: -deck.width / 2 - 4, class: "compass" }, layer).textContent =
+    "BOW ▶";
+  svgEl("text", { x: 2, y: -deck.width / 2 - 4, class: "compass start" }, layer).textContent =
+    "▲ PORT   ◀ FANTAIL";
+  svgEl("text", { x: 2, y: 34, class: "compass start" }, layer).textContent = "▼ STARBOARD";
+  const bar = svgEl("g", { class: "scale-bar", transform: "translate(250 32)" }, layer);
+  svgEl("line", { x1: 0, y1: 0, x2: 50, y2: 0 }, bar);
+  svgEl("line", { x1: 0, y1: -1, x2: 0, y2: 1 }, bar);
+  svgEl("line", { x1: 50, y1: -1, x2: 50, y2: 1 }, bar);
+  svgEl("text", { x: 25, y: -1.5 }, bar).textContent = "50 m";
+}
+
+// ---------------------------------------------------------------- asset symbols
+
+// Planforms in model metres (port half, nose to tail) of a reference airframe, scaled per class to
+// its length and span and mirrored to starboard. Folded wings clamp |y| to span_folded / 2.
+const PLANFORMS = {
+  fighter: { length: 17.1, span: 12.3, half: [[8.55, 0], [7.0, 0.45], [5.0, 0.75], [3.5, 1.0],
+    [1.5, 1.6], [0.8, 2.0], [-1.0, 6.15], [-2.6, 6.15], [-3.2, 2.3], [-4.6, 2.0], [-5.6, 2.1],
+    [-7.2, 3.3], [-8.0, 3.3], [-7.6, 1.2], [-8.55, 0.9], [-8.55, 0]] },
+  turboprop: { length: 17.2, span: 24.6, half: [[8.6, 0], [7.8, 0.9], [3.2, 1.1], [2.2, 12.3],
+    [0.4, 12.3], [0.0, 1.1], [-6.0, 0.7], [-6.6, 3.9], [-8.6, 3.9], [-8.4, 0]] },
+};
+
+function planformPath(planform, length, span, spanFolded, folded) {
+  const kx = length / planform.length, ky = span / planform.span;
+  const limit = folded ? spanFolded / 2 : Infinity;
+  const port = planform.half.map(([x, y]) => [x * kx, Math.min(y * ky, limit)]);
+  const starboard = port.slice().reverse().map(([x, y]) => [x, -y]);
+  const pts = port.concat(starboard);
+  return "M" + pts.map(([x, y]) => `${x.toFixed(2)},${(-y).toFixed(2)}`).join("L") + "Z";
+}
+
+function classInfo(name) {
+  return board.classes[name] || { category: "equipment", shape: "equipment", length: 3, span: 2,
+    span_folded: 2 };
+}
+
+function buildSymbol(group, asset) {
+  const info = classInfo(asset.class);
+  group.replaceChildren();
+  const folded = asset.wings === "folded";
+  if (info.category === "aircraft" && info.shape === "helicopter") {
+    svgEl("circle", { r: info.span / 2, class: "rotor" }, group);
+    svgEl("ellipse", { rx: info.length * 0.22, ry: 1.4, cx: info.length * 0.2, class: "body" }, group);
+    svgEl("rect", { x: -info.length / 2, y: -0.35, width: info.length * 0.55, height: 0.7, class: "body" },
+      group);
+  } else if (info.category === "aircraft") {
+    const planform = PLANFORMS[info.shape] || PLANFORMS.fighter;
+    svgEl("path", { d: planformPath(planform, info.length, info.span, info.span_folded, folded),
+      class: "body" }, group);
+    svgEl("path", { d: `M${(info.length * 0.36).toFixed(2)},0 L${(info.length * 0.16).toFixed(2)},0`,
+      class: "canopy" }, group);
+  } else if (info.category === "person") {
+    svgEl("circle", { r: 1.1, class: "body" }, group);
+    if (asset.yaw_deg !== null) svgEl("path", { d: "M1.1,0 L2.3,0", class: "heading" }, group);
+  } else {
+    const l = info.length, w = info.span;
+    svgEl("rect", { x: -l / 2, y: -w / 2, width: l, height: w, rx: 0.4, class: "body" }, group);
+    svgEl("path", { d: `M${l / 2 - 0.9},${-w / 2 + 0.3} L${l / 2 - 0.2},0 L${l / 2 - 0.9},${w / 2 - 0.3}`,
+      class: "heading" }, group);
+  }
+  group.dataset.shapeKey = `${asset.class}/${asset.wings || ""}/${info.length}`;
+}
+
+function markerNuts(asset) {
+  const m = asset.markers || {};
+  const nuts = [];
+  if (m.down) nuts.push(["D", "down", "down for maintenance"]);
+  if (m.fuel === "low") nuts.push(["F", "fuel-low", "fuel low"]);
+  if (m.fuel === "fueling") nuts.push(["F", "fuel-fueling", "fueling"]);
+  if (m.fuel === "full") nuts.push(["F", "fuel-full", "fueled"]);
+  if (m.ordnance === "loaded") nuts.push(["O", "ord-loaded", "ordnance loaded"]);
+  if (m.ordnance === "armed") nuts.push(["O", "ord-armed", "ordnance armed"]);
+  if (m.launch_wave) nuts.push([String(m.launch_wave), "wave", `launch wave ${m.launch_wave}`]);
+  if (m.chained) nuts.push(["C", "chained", "chained"]);
+  if (m.engine_turning) nuts.push(["E", "engine", "engine turning"]);
+  return nuts;
+}
+
+function drawTag(tag, asset) {
+  const info = classInfo(asset.class);
+  tag.replaceChildren();
+  const big = info.category === "aircraft";
+  const title = asset.side_number || (big ? asset.id : "");
+  const below = big ? Math.max(info.span, info.length) / 2 * 0.62 + 2.2 : 2.8;
+  if (title) {
+    svgEl("text", { y: 1.1, class: big ? "side-number" : "small-id" }, tag).textContent = title;
+  }
+  const sub = big ? `${asset.class.toUpperCase()} ${Math.round(asset.confidence * 100)}%` : asset.id;
+  svgEl("text", { y: below + 1.5, class: "sub-tag" }, tag).textContent =
+    asset.stale ? `${sub} · ${asset.predicted ? "PRED" : "STALE"}` : sub;
+  const nuts = markerNuts(asset);
+  nuts.forEach(([text, kind, tip], i) => {
+    const g = svgEl("g", { class: `nut ${kind}`, transform: `translate(${(i - (nuts.length - 1) / 2) * 3.1} ${below + 4.2})` }, tag);
+    svgEl("title", {}, g).textContent = tip;
+    svgEl("circle", { r: 1.35 }, g);
+    svgEl("text", { y: 0.55 }, g).textContent = text;
+  });
+}
+
+function renderAssets(picture) {
+  const layer = $("asset-layer"), tags = $("tag-layer");
+  const present = new Set();
+  for (const asset of picture.assets) {
+    present.add(asset.id);
+    let group = layer.querySelector(`g.asset[data-id="${CSS.escape(asset.id)}"]`);
+    let tag = tags.querySelector(`g.tag[data-id="${CSS.escape(asset.id)}"]`);
+    if (!group) {
+      group = svgEl("g", { "data-id": asset.id }, layer);
+      group.addEventListener("click", () => select(asset.id));
+      tag = svgEl("g", { "data-id": asset.id, class: "tag" }, tags);
+    }
+    const info = classInfo(asset.class);
+    if (group.dataset.shapeKey !== `${asset.class}/${asset.wings || ""}/${info.length}`) {
+      buildSymbol(group, asset);
+    }
+    const yaw = asset.yaw_deg === null ? 0 : asset.yaw_deg;
+    group.setAttribute("transform",
+      `translate(${asset.x.toFixed(3)} ${(-asset.y).toFixed(3)}) rotate(${(-yaw).toFixed(3)})`);
+    const classes = ["asset", info.category, `shape-${info.shape}`];
+    if (asset.stale) classes.push("stale");
+    if (asset.predicted) classes.push("predicted");
+    if (asset.markers && asset.markers.down) classes.push("is-down");
+    if (picture.derived.foul_assets.includes(asset.id)) classes.push("fouling");
+    if (asset.id === board.selected) classes.push("selected");
+    group.setAttribute("class", classes.join(" "));
+    tag.setAttribute("transform", `translate(${asset.x.toFixed(3)} ${(-asset.y).toFixed(3)})`);
+    tag.setAttribute("class", `tag ${info.category}${asset.stale ? " stale" : ""}`);
+    drawTag(tag, asset);
+  }
+  for (const el of [...layer.children, ...tags.children]) {
+    if (!present.has(el.dataset.id)) el.remove();
+  }
+}
+
+// ---------------------------------------------------------------- panels
+
+function tile(parent, name, occupancy, picture) {
+  const div = document.createElement("div");
+  const who = occupancy.assets.map((id) => {
+    const a = picture.assets.find((x) => x.id === id);
+    return a && a.side_number ? a.side_number : id;
+  });
+  div.className = `tile ${occupancy.occupied ? "occupied" : "free"}`;
+  div.dataset.name = name;
+  div.innerHTML = "<b></b><span></span>";
+  div.firstChild.textContent = name.replace("cat", "CAT ").replace("elevator", "EL ");
+  div.lastChild.textContent = occupancy.occupied ? who.join(", ") : "FREE";
+  parent.appendChild(div);
+}
+
+function renderPanels(picture) {
+  const d = picture.derived;
+  const foul = $("foul");
+  const alert = $("deck-alert");
+  if (d.foul_deck) {
+    const who = d.foul_assets.map((id) => {
+      const a = picture.assets.find((x) => x.id === id);
+      return a && a.side_number ? a.side_number : id;
+    });
+    foul.className = "foul fouled";
+    foul.textContent = `FOUL DECK — ${who.join(", ")} IN LANDING AREA`;
+    alert.className = "pill alarm";
+    alert.textContent = "FOUL DECK";
+  } else {
+    foul.className = "foul clear";
+    foul.textContent = "DECK CLEAR — LANDING AREA OPEN";
+    alert.className = "pill ok";
+    alert.textContent = "DECK CLEAR";
+  }
+  $("landing-area")?.classList.toggle("fouled", d.foul_deck);
+  const cats = $("catapults"), els = $("elevators");
+  cats.replaceChildren(); els.replaceChildren();
+  for (const [name, occ] of Object.entries(d.catapults)) tile(cats, name, occ, picture);
+  for (const [name, occ] of Object.entries(d.elevators)) tile(els, name, occ, picture);
+  const zones = $("zones");
+  zones.replaceChildren();
+  const skip = new Set([...Object.keys(d.catapults), ...Object.keys(d.elevators)]);
+  for (const [name, ids] of Object.entries(d.zones)) {
+    if (skip.has(name)) continue;
+    const li = document.createElement("li");
+    li.className = ids.length ? "busy" : "";
+    li.innerHTML = "<b></b><span></span>";
+    li.firstChild.textContent = name;
+    li.lastChild.textContent = ids.length ? String(ids.length) : "·";
+    zones.appendChild(li);
+  }
+  renderTable(picture);
+  renderSelected(picture);
+}
+
+function renderTable(picture) {
+  const body = $("asset-rows");
+  body.replaceChildren();
+  const order = { aircraft: 0, equipment: 1, person: 2 };
+  const assets = picture.assets.slice().sort((a, b) =>
+    (order[classInfo(a.class).category] - order[classInfo(b.class).category]) || a.id.localeCompare(b.id));
+  for (const a of assets) {
+    const tr = document.createElement("tr");
+    tr.dataset.id = a.id;
+    tr.className = [a.stale ? "stale" : "", a.id === board.selected ? "selected" : ""].join(" ");
+    const zone = a.zones.filter((z) => z !== "landing area").join(", ") || (a.zones.length ? "" : "—");
+    const cells = [a.side_number || "—", a.id, a.class, a.squadron || "", 
+      (a.zones.includes("landing area") ? "LANDING AREA " : "") + zone, a.state + (a.predicted ? " (pred)" : ""),
+      `${Math.round(a.confidence * 100)}%`, fmt(a.x), fmt(a.y), fmt(a.yaw_deg, 0),
+      markerNuts(a).map((n) => n[2]).join(", ")];
+    for (const text of cells) {
+      const td = document.createElement("td");
+      td.textContent = text;
+      tr.appendChild(td);
+    }
+    tr.addEventListener("click", () => select(a.id));
+    body.appendChild(tr);
+  }
+}
+
+function renderSelected(picture) {
+  const a = picture.assets.find((x) => x.id === board.selected);
+  const facts = $("sel-facts");
+  facts.replaceChildren();
+  const editable = board.operator && !board.history && !!a;
+  for (const el of document.querySelectorAll("#label-form input, #label-form button, #marker-form input, #marker-form select")) {
+    el.disabled = !editable;
+  }
+  if (!a) {
+    $("sel-title").textContent = board.selected ? `${board.selected} (not on deck)` : "— click an asset";
+    return;
+  }
+  $("sel-title").textContent = `${a.side_number || a.id} · ${a.class.toUpperCase()}`;
+  const rows = [["TRACK", a.id], ["STATE", a.state + (a.predicted ? ", predicted" : "")],
+    ["POSITION", `x ${fmt(a.x)} m, y ${fmt(a.y)} m`], ["HEADING", `${fmt(a.yaw_deg)}°`],
+    ["CONFIDENCE", `${Math.round(a.confidence * 100)}%`], ["LAST SEEN", `t = ${fmt(a.last_seen_t)} s`],
+    ["ZONES", a.zones.join(", ") || "—"]];
+  for (const [k, v] of rows) {
+    const dt = document.createElement("dt"), dd = document.createElement("dd");
+    dt.textContent = k; dd.textContent = v;
+    facts.append(dt, dd);
+  }
+  const side = $("label-side"), squadron = $("label-squadron");
+  if (document.activeElement !== side && document.activeElement !== squadron &&
+      $("label-form").dataset.dirty !== "1") {
+    side.value = a.side_number; squadron.value = a.squadron;
+  }
+  for (const el of document.querySelectorAll("#marker-form [data-marker]")) {
+    const value = a.markers[el.dataset.marker];
+    if (el.type === "checkbox") el.checked = !!value; else el.value = String(value);
+  }
+}
+
+function render(picture) {
+  board.shown = picture;
+  renderAssets(picture);
+  renderPanels(picture);
+  $("board-time").textContent = `${fmt(picture.t, 1)} s`;
+  const slider = $("history-slider");
+  const live = board.live || picture;
+  if (live.t_first !== null) {
+    slider.min = live.t_first;
+    slider.max = live.t_last;
+    if (!board.history) slider.value = live.t_last;
+  }
+  $("history-time").textContent = board.history ? `t = ${fmt(picture.t)} s` : "live";
+  $("mode").textContent = board.history ? "HISTORY" : "LIVE";
+  $("mode").className = `pill ${board.history ? "history" : "ok"}`;
+  document.body.classList.toggle("history-mode", board.history);
+}
+
+function select(id) {
+  board.selected = id;
+  $("label-form").dataset.dirty = "0";
+  if (board.shown) render(board.shown);
+}
+
+// ---------------------------------------------------------------- data: deck, classes, live feed
+
+async function ensureClasses(picture) {
+  const missing = [...new Set(picture.assets.map((a) => a.class))].filter((c) => !(c in board.classes));
+  if (!missing.length) return;
+  const reply = await fetch(`/api/classes?names=${encodeURIComponent(missing.join(","))}`);
+  if (reply.ok) Object.assign(board.classes, await reply.json());
+}
+
+async function onPicture(picture) {
+  await ensureClasses(picture);
+  board.live = picture;
+  if (!board.history) render(picture);
+  else render(board.shown);
+}
+
+function connect(delay = 500) {
+  const scheme = location.protocol === "https:" ? "wss" : "ws";
+  const socket = new WebSocket(`${scheme}://${location.host}/ws`);
+  const status = $("connection");
+  socket.onopen = () => { status.textContent = "FEED LIVE"; status.className = "pill ok"; delay = 500; };
+  socket.onmessage = (event) => {
+    const message = JSON.parse(event.data);
+    if (message.type === "state") onPicture(message.state);
+  };
+  socket.onclose = () => {
+    status.textContent = "FEED LOST — RETRYING";
+    status.className = "pill alarm";
+    setTimeout(() => connect(Math.min(delay * 2, 8000)), delay);
+  };
+}
+
+let historyTimer = null;
+function onSlider() {
+  board.history = true;
+  clearTimeout(historyTimer);
+  historyTimer = setTimeout(async () => {
+    const t = $("history-slider").value;
+    const reply = await fetch(`/api/history?t=${encodeURIComponent(t)}`);
+    if (!reply.ok) return;
+    const picture = await reply.json();
+    await ensureClasses(picture);
+    if (board.history) render(picture);
+  }, 80);
+}
+
+function goLive() {
+  board.history = false;
+  if (board.live) render(board.live);
+}
+
+// ---------------------------------------------------------------- operator actions
+
+function opStatus(text, bad = false) {
+  const p = $("op-status");
+  p.textContent = text;
+  p.className = `op-status ${bad ? "bad" : "good"}`;
+}
+
+async function authorised(path, body) {
+  const reply = await fetch(path, {
+    method: "POST",
+    headers: { "Authorization": `Bearer ${board.token}`, "Content-Type": "application/json" },
+    body: JSON.stringify(body),
+  });
+  if (reply.status === 401 || reply.status === 403) {
+    setOperator(false, "token rejected — sign in again");
+    return null;
+  }
+  if (!reply.ok) {
+    let detail = `HTTP ${reply.status}`;
+    try {
+      const data = await reply.json();
+      detail = Array.isArray(data.detail) ? data.detail.map((d) => `${d.loc.slice(1).join(".")}: ${d.msg}`).join("; ")
+        : String(data.detail);
+    } catch (_) { /* keep the status */ }
+    opStatus(detail, true);
+    return null;
+  }
+  return reply;
+}
+
+function setOperator(ok, message = "", forget = true) {
+  board.operator = ok;
+  if (!ok && forget) { board.token = ""; sessionStorage.removeItem(TOKEN_KEY); }
+  $("role").textContent = ok ? "OPERATOR" : "READ-ONLY";
+  $("role").className = `role ${ok ? "operator" : ""}`;
+  $("token").hidden = ok;
+  $("sign-in").hidden = ok;
+  $("sign-out").hidden = !ok;
+  if (message) opStatus(message, !ok);
+  if (board.shown) renderSelected(board.shown);
+}
+
+async function signIn(token) {
+  board.token = token;
+  const reply = await fetch("/api/auth", { method: "POST", headers: { "Authorization": `Bearer ${token}` } });
+  if (reply.status === 204) {
+    sessionStorage.setItem(TOKEN_KEY, token);
+    setOperator(true, "signed in: edits are logged");
+  } else {
+    setOperator(false, reply.status === 403 ? "wrong token" : `sign-in failed (HTTP ${reply.status})`);
+  }
+}
+
+async function saveLabel(event) {
+  event.preventDefault();
+  if (!board.selected) return;
+  const body = { side_number: $("label-side").value.trim(), squadron: $("label-squadron").value.trim() };
+  const reply = await authorised(`/api/assets/${encodeURIComponent(board.selected)}/label`, body);
+  if (reply) { $("label-form").dataset.dirty = "0"; opStatus(`label saved for ${board.selected}`); }
+}
+
+async function saveMarker(event) {
+  const el = event.target;
+  if (!board.selected || !el.dataset.marker) return;
+  let value = el.type === "checkbox" ? el.checked : el.value;
+  if (el.dataset.marker === "launch_wave") value = Number(value);
+  const reply = await authorised(`/api/assets/${encodeURIComponent(board.selected)}/markers`,
+    { [el.dataset.marker]: value });
+  if (reply) opStatus(`${el.dataset.marker.replace("_", " ")} set for ${board.selected}`);
+}
+
+// ---------------------------------------------------------------- zoom and pan
+
+function applyView() {
+  $("deck").setAttribute("viewBox", board.view.map((v) => v.toFixed(2)).join(" "));
+}
+
+function zoom(factor, cx = null, cy = null) {
+  const [x, y, w, h] = board.view;
+  const px = cx === null ? x + w / 2 : cx, py = cy === null ? y + h / 2 : cy;
+  const nw = Math.min(Math.max(w * factor, 20), DEFAULT_VIEW[2] * 1.5);
+  const k = nw / w;
+  board.view = [px - (px - x) * k, py - (py - y) * k, w * k, h * k];
+  applyView();
+}
+
+function setUpZoom() {
+  const svg = $("deck");
+  svg.addEventListener("wheel", (event) => {
+    event.preventDefault();
+    const p = svg.createSVGPoint();
+    p.x = event.clientX; p.y = event.clientY;
+    const q = p.matrixTransform(svg.getScreenCTM().inverse());
+    zoom(event.deltaY > 0 ? 1.15 : 1 / 1.15, q.x, q.y);
+  }, { passive: false });
+  let drag = null;
+  svg.addEventListener("pointerdown", (event) => {
+    if (event.target.closest("g.asset")) return;
+    drag = { x: event.clientX, y: event.clientY, view: board.view.slice() };
+  });
+  window.addEventListener("pointerup", () => { drag = null; });
+  window.addEventListener("pointermove", (event) => {
+    if (!drag) return;
+    const scale = board.view[2] / svg.getBoundingClientRect().width;
+    board.view = [drag.view[0] - (event.clientX - drag.x) * scale, drag.view[1] - (event.clientY - drag.y) * scale,
+      drag.view[2], drag.view[3]];
+    applyView();
+  });
+  $("zoom-in").addEventListener("click", () => zoom(1 / 1.4));
+  $("zoom-out").addEventListener("click", () => zoom(1.4));
+  $("zoom-fit").addEventListener("click", () => { board.view = DEFAULT_VIEW.slice(); applyView(); });
+}
+
+// ---------------------------------------------------------------- start
+
+async function start() {
+  board.deck = await (await fetch("/api/deck")).json();
+  drawDeck(board.deck);
+  setUpZoom();
+  $("auth").addEventListener("submit", (event) => { event.preventDefault(); signIn($("token").value.trim()); });
+  $("sign-out").addEventListener("click", () => setOperator(false, "signed out"));
+  $("label-form").addEventListener("submit", saveLabel);
+  $("label-form").addEventListener("input", () => { $("label-form").dataset.dirty = "1"; });
+  $("marker-form").addEventListener("change", saveMarker);
+  $("history-slider").addEventListener("input", onSlider);
+  $("go-live").addEventListener("click", goLive);
+  setOperator(false, "", false);
+  if (board.token) signIn(board.token);
+  connect();
+}
+
+document.addEventListener("DOMContentLoaded", start);

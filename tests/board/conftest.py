@@ -1,0 +1,103 @@
+"""Board fixtures: an in-process app with FastAPI's test client, and a real `patriot board` process."""
+
+from __future__ import annotations
+
+import os
+import queue
+import re
+import signal
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from patriot.board.app import create_app
+from patriot.board.service import BoardService
+from patriot.board.store import EventStore
+
+TOKEN = "test-token-9f2c"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+def pose(asset_id: str, x: float, y: float, yaw: float | None = 0.0, cls: str = "fa18", **extra) -> dict:
+    return {"id": asset_id, "class": cls, "x": x, "y": y, "yaw_deg": yaw, "confidence": 0.9, **extra}
+
+
+def record(frame: int, t: float, *assets: dict, camera: str | None = None) -> dict:
+    return {"frame": frame, "t": t, "camera": camera, "assets": list(assets)}
+
+
+@pytest.fixture
+def db_path(tmp_path: Path) -> Path:
+    return tmp_path / "board.sqlite3"
+
+
+@pytest.fixture
+def service(db_path: Path, deck) -> Iterator[BoardService]:
+    board = BoardService(EventStore(db_path), deck=deck)
+    yield board
+    board.store.close()
+
+
+@pytest.fixture
+def client(service: BoardService) -> Iterator[TestClient]:
+    """The test client entered as a context manager: one event loop for HTTP and WebSockets."""
+    with TestClient(create_app(service, TOKEN)) as test_client:
+        yield test_client
+
+
+class BoardProcess:
+    """`python -m patriot board` in a subprocess on a free port (``--port 0``, URL read from stdout)."""
+
+    def __init__(
+        self, db: Path, *extra_args: str, token: str | None = TOKEN, env_token: str | None = None
+    ) -> None:
+        args = [sys.executable, "-m", "patriot", "board", "--db", str(db), "--port", "0", *extra_args]
+        if token is not None:
+            args += ["--token", token]
+        env = {k: v for k, v in os.environ.items() if k != "PATRIOT_BOARD_TOKEN"}
+        if env_token is not None:
+            env["PATRIOT_BOARD_TOKEN"] = env_token
+        self.proc = subprocess.Popen(
+            args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
+        )
+        self._lines: queue.Queue[str] = queue.Queue()
+        self._pump_thread = threading.Thread(target=self._pump, daemon=True)
+        self._pump_thread.start()
+        first = self.read_line(timeout_s=30.0)
+        match = re.search(r"(http://127\.0\.0\.1:\d+)/", first)
+        if match is None:
+            self.kill()
+            raise RuntimeError(f"board did not start: {first!r} {self.proc.stderr.read()[-2000:]}")
+        self.url = match.group(1)
+
+    def read_line(self, timeout_s: float = 10.0) -> str:
+        """The next line the board printed, or "" if none came within ``timeout_s``."""
+        try:
+            return self._lines.get(timeout=timeout_s)
+        except queue.Empty:
+            return ""
+
+    def _pump(self) -> None:
+        for line in self.proc.stdout:
+            self._lines.put(line)
+
+    def kill(self) -> None:
+        """SIGKILL: no clean shutdown, no chance to flush anything."""
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(timeout=10)
+        self._pump_thread.join(timeout=5)
+        for stream in (self.proc.stdout, self.proc.stderr):
+            stream.close()
+
+
+@pytest.fixture
+def board_process(tmp_path: Path) -> Iterator[BoardProcess]:
+    process = BoardProcess(tmp_path / "live.sqlite3")
+    yield process
+    process.kill()
