@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from patriot.records import DeckPose, PosesRecord
-from patriot.tracking.metrics import tracking_metrics
+from patriot.tracking.metrics import HEADLINE_KEYS, headline, tracking_metrics
 
 
 def record(frame: int, assets: list[tuple[str, float, float]], cls: str = "fa18") -> PosesRecord:
@@ -31,6 +33,8 @@ def test_perfect_tracking_scores_one():
     assert report["id_switches"] == 0 and report["false_positives"] == 0 and report["misses"] == 0
     assert report["num_frames"] == 20 and report["num_objects"] == 40
     assert report["motp_m"] == pytest.approx(0.35)
+    assert json.loads(json.dumps(report)) == report  # plain data, ready for metrics.json
+    assert list(headline(report)) == list(HEADLINE_KEYS) and headline(report)["mota"] == report["mota"]
     assert report["per_asset"]["AC101"] == {
         "frames": 20, "tracked_frames": 20, "tracked_fraction": 1.0,
         "id_switches": 0, "fragmentations": 0, "track_ids": ["T001"],

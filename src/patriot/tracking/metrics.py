@@ -45,6 +45,14 @@ _SUMMARY = {
 }
 
 
+HEADLINE_KEYS = ("mota", "idf1", "id_switches", "fragmentations", "false_positives", "misses", "motp_m")
+
+
+def headline(report: dict[str, Any]) -> dict[str, Any]:
+    """The scalar headline scores of a :func:`tracking_metrics` report, for a one-row table."""
+    return {key: report.get(key) for key in HEADLINE_KEYS}
+
+
 def _plain(value: Any) -> float | int | None:
     """A JSON-friendly number: ints stay ints, NaN becomes None."""
     if isinstance(value, int | np.integer):
