@@ -1,0 +1,63 @@
+"""Render a scripted scenario: every camera of its rig at every frame, with truth and COCO labels.
+
+Input: a scenario file (SPEC 3; see patriot.synth.scenario for every key and its default) or the
+name of a built-in scenario (two-aircraft-occlusion).
+
+Output directory (built in a temporary sibling, moved into place when complete):
+  DIR/cameras.json                     the cameras as calibrated (scaled with --scale)
+  DIR/frames/<camera>/<frame:06d>.png  the images
+  DIR/truth.jsonl                      every asset's true pose, one line per frame
+  DIR/annotations.json                 COCO keypoints: visible boxes, amodal boxes, 17 keypoints
+                                       per aircraft as float [x, y, v] (v: 0 outside the image,
+                                       1 occluded, 2 visible), pose and asset id per annotation
+
+Pixel coordinates follow SPEC 1 (pixel (0, 0) is the centre of the top-left pixel). Camera effects
+(noise, blur, exposure, JPEG, calibration jitter) come from the scenario's "effects" and are off by
+default; calibration jitter moves the camera that takes the pictures, never cameras.json.
+
+Example:
+  patriot render two-aircraft-occlusion --out runs/demo --scale 0.5
+  patriot render my_scenario.json --out runs/mine --cameras pano_2 pano_3 --max-frames 10
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from patriot.synth.dataset import RenderOptions, render_scenario
+from patriot.synth.scenario import builtin_scenarios, load_scenario
+
+HELP = "render a scripted scenario into frames, truth.jsonl and COCO annotations"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        help=f"scenario JSON file, or a built-in name ({', '.join(builtin_scenarios())})",
+    )
+    parser.add_argument(
+        "--out", required=True, metavar="DIR", help="output dataset directory (replaced if it exists)"
+    )
+    parser.add_argument(
+        "--scale",
+        type=float,
+        default=1.0,
+        help="resolution scale, e.g. 0.5 renders the 1920×1080 rig at 960×540 with K scaled to match (default 1)",
+    )
+    parser.add_argument("--cameras", nargs="+", metavar="NAME", help="render only these cameras of the rig")
+    parser.add_argument("--max-frames", type=int, metavar="N", help="render only the first N frames")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    options = RenderOptions(
+        scale=args.scale, cameras=args.cameras, max_frames=args.max_frames, progress=not args.quiet
+    )
+    summary = render_scenario(scenario, args.out, options)
+    print(
+        f"rendered {summary.frames} frames × {len(summary.cameras)} cameras = {summary.images} images, "
+        f"{summary.annotations} annotations → {summary.out_dir}"
+    )
+    return 0

@@ -1,0 +1,262 @@
+"""Render scenarios into a dataset directory (SPEC 3 "Rendered frames").
+
+``DIR/cameras.json`` (the nominal calibration, scaled), ``DIR/frames/<camera>/<frame:06d>.png``,
+``DIR/truth.jsonl`` (every asset's true pose per frame, camera null, confidence 1) and
+``DIR/annotations.json`` (COCO keypoints, see :mod:`patriot.synth.coco`). The directory is built in a
+temporary sibling and moved into place when complete (:func:`patriot.io.atomic_directory`).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from patriot.assets import load_aircraft
+from patriot.errors import PatriotError
+from patriot.geometry.camera import Camera, save_cameras
+from patriot.io import atomic_directory, write_json, write_jsonl
+from patriot.records import DeckPose, PosesRecord
+from patriot.synth import coco
+from patriot.synth.cameras import jitter_camera, scale_camera
+from patriot.synth.effects import apply_effects
+from patriot.synth.gl_renderer import GLRenderer, RenderOutput
+from patriot.synth.meshes import asset_mesh
+from patriot.synth.scenario import Effects, Environment, Scenario, ScenarioAsset
+from patriot.synth.scene import FIRST_ASSET_ID, asset_mesh_key, build_scene, pose_matrix
+from patriot.synth.visibility import amodal_box, keypoint_labels, visible_boxes
+
+PNG_COMPRESSION = 1  # zlib level: fast to write, ~2× larger than level 9
+
+
+@dataclass
+class AssetLabel:
+    """One asset's labels in one image (SPEC 1 pixels)."""
+
+    asset: ScenarioAsset
+    pose: DeckPose
+    box: Any
+    area: int
+    amodal: Any
+    keypoints: list[float]
+
+
+@dataclass
+class CameraView:
+    """One camera's rendered image (after effects) and the labels of the assets visible in it."""
+
+    camera: Camera
+    image: np.ndarray
+    labels: list[AssetLabel]
+    render: RenderOutput | None = None
+
+
+class FrameLabeller:
+    """Renders one instant through several cameras and labels what each camera sees."""
+
+    def __init__(self, renderer: GLRenderer) -> None:
+        self.renderer = renderer
+        self._vertices: dict[tuple[Any, ...], np.ndarray] = {}
+
+    def _mesh_vertices(self, key: tuple[Any, ...]) -> np.ndarray:
+        if key not in self._vertices:
+            self._vertices[key] = np.unique(asset_mesh(*key).positions.astype(np.float64), axis=0)
+        return self._vertices[key]
+
+    def render(
+        self,
+        assets: Sequence[ScenarioAsset],
+        poses: Sequence[DeckPose],
+        environment: Environment,
+        cameras: Sequence[Camera],
+        effects: Effects,
+        rngs: Sequence[np.random.Generator],
+        deck: str = "nimitz",
+        keep_render: bool = False,
+    ) -> list[CameraView]:
+        """Render and label; ``cameras`` are the cameras that *really* take the pictures (jittered)."""
+        self.renderer.prepare(build_scene(assets, poses, environment, deck))
+        placed = []
+        for asset, pose in zip(assets, poses, strict=True):
+            model = pose_matrix(pose.x, pose.y, pose.yaw_deg or 0.0)
+            vertices = self._mesh_vertices(asset_mesh_key(asset)) @ model[:3, :3].T + model[:3, 3]
+            keypoints = None
+            if asset.is_aircraft:
+                keypoints = (
+                    load_aircraft(asset.class_name).points(asset.wings) @ model[:3, :3].T + model[:3, 3]
+                )
+            placed.append((asset, pose, vertices, keypoints))
+        ids = [FIRST_ASSET_ID + i for i in range(len(assets))]
+        views = []
+        for camera, rng in zip(cameras, rngs, strict=True):
+            output = self.renderer.render(camera)
+            boxes = visible_boxes(output.instance_id, ids)
+            labels = []
+            for instance_id, (asset, pose, vertices, keypoints) in zip(ids, placed, strict=True):
+                if instance_id not in boxes:
+                    continue
+                box, area = boxes[instance_id]
+                triplets: list[float] = []
+                if keypoints is not None:
+                    pixels, visibility = keypoint_labels(camera, keypoints, output.depth)
+                    triplets = coco.keypoint_triplets(pixels, visibility)
+                labels.append(AssetLabel(asset, pose, box, area, amodal_box(camera, vertices), triplets))
+            image = apply_effects(output.color, effects, rng)
+            views.append(CameraView(camera, image, labels, output if keep_render else None))
+        return views
+
+
+class DatasetWriter:
+    """Collects frames, images and labels of a dataset under ``root`` and writes the JSON at the end.
+
+    PNGs are written by a small thread pool (OpenCV releases the GIL), overlapping with rendering.
+    """
+
+    def __init__(self, root: Path, cameras: Sequence[Camera], info: dict[str, Any] | None = None) -> None:
+        self.root = Path(root)
+        self.cameras = list(cameras)
+        self.info = info or {}
+        self.images: list[dict[str, Any]] = []
+        self.annotations: list[dict[str, Any]] = []
+        self.truth: list[dict[str, Any]] = []
+        self._pool = ThreadPoolExecutor(max_workers=2)
+        self._pending: list[Future[bool]] = []
+        for camera in self.cameras:
+            (self.root / "frames" / camera.name).mkdir(parents=True, exist_ok=True)
+
+    def add_truth(self, frame: int, t: float, poses: Sequence[DeckPose]) -> None:
+        self.truth.append(PosesRecord(frame, t, None, list(poses)).to_json())
+
+    def add_view(self, frame: int, t: float, view: CameraView, **image_extra: Any) -> None:
+        name = f"frames/{view.camera.name}/{frame:06d}.png"
+        image_id = len(self.images) + 1
+        height, width = view.image.shape[:2]
+        self.images.append(
+            coco.image_record(image_id, name, width, height, view.camera.name, frame, t, **image_extra)
+        )
+        for label in view.labels:
+            pose = label.pose
+            self.annotations.append(
+                coco.annotation_record(
+                    len(self.annotations) + 1,
+                    image_id,
+                    label.asset.class_name,
+                    label.asset.id,
+                    (pose.x, pose.y, pose.yaw_deg or 0.0),
+                    label.box,
+                    label.area,
+                    label.amodal,
+                    label.keypoints,
+                    label.asset.wings if label.asset.is_aircraft else None,
+                )
+            )
+        self._write_png(self.root / name, view.image)
+
+    def _write_png(self, path: Path, image: np.ndarray) -> None:
+        while len(self._pending) > 6:
+            self._pending.pop(0).result()
+        self._pending.append(
+            self._pool.submit(cv2.imwrite, str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION])
+        )
+
+    def close(self) -> None:
+        """Wait for the images, then write cameras.json, truth.jsonl and annotations.json."""
+        for future in self._pending:
+            if not future.result():
+                raise PatriotError(f"{self.root}: could not write a PNG (disk full?)")
+        self._pending.clear()
+        self._pool.shutdown()
+        save_cameras(self.root / "cameras.json", self.cameras)
+        write_jsonl(self.root / "truth.jsonl", self.truth)
+        write_json(
+            self.root / "annotations.json",
+            coco.coco_document(self.images, self.annotations, self.info),
+            indent=None,
+        )
+
+
+@dataclass
+class RenderOptions:
+    """How to render a scenario: resolution ``scale``, a subset of ``cameras``, a frame limit."""
+
+    scale: float = 1.0
+    cameras: list[str] | None = None
+    max_frames: int | None = None
+    progress: bool = True
+    effects: Effects | None = None  # overrides the scenario's effects when given
+
+
+@dataclass
+class RenderSummary:
+    out_dir: Path
+    frames: int
+    images: int
+    annotations: int
+    cameras: list[str] = field(default_factory=list)
+
+
+def select_cameras(
+    cameras: Sequence[Camera], names: list[str] | None, where: str = "--cameras"
+) -> list[Camera]:
+    if not names:
+        return list(cameras)
+    by_name = {c.name: c for c in cameras}
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        raise PatriotError(f"{where}: unknown camera {unknown[0]!r} (rig has: {', '.join(by_name)})")
+    return [by_name[n] for n in names]
+
+
+def render_scenario(
+    scenario: Scenario, out_dir: str | Path, options: RenderOptions | None = None
+) -> RenderSummary:
+    """Render every frame of ``scenario`` through every (selected) camera into ``out_dir``."""
+    options = options or RenderOptions()
+    if options.scale <= 0 or options.scale > 4:
+        raise PatriotError(f"--scale must be in (0, 4], got {options.scale}")
+    cameras = [scale_camera(c, options.scale) for c in select_cameras(scenario.cameras, options.cameras)]
+    effects = options.effects or scenario.effects
+    # a per-camera calibration error, fixed for the whole scenario (cameras.json keeps the nominal one)
+    jitter_rng = np.random.default_rng([scenario.seed, 1])
+    shooting = [
+        jitter_camera(c, effects.calibration_jitter_deg, effects.calibration_jitter_focal, jitter_rng)
+        for c in cameras
+    ]
+    times = scenario.frame_times()
+    if options.max_frames is not None:
+        times = times[: options.max_frames]
+    info = {"scenario": scenario.name, "scale": options.scale, "seed": scenario.seed, "renderer": "gl"}
+    with atomic_directory(out_dir) as tmp, GLRenderer(scenario.deck) as renderer:
+        writer = DatasetWriter(tmp, cameras, info)
+        labeller = FrameLabeller(renderer)
+        bar = tqdm(
+            total=len(times) * len(cameras),
+            desc="render",
+            unit="img",
+            file=sys.stderr,
+            disable=not options.progress,
+        )
+        for frame, t in enumerate(times):
+            poses = scenario.poses_at(float(t))
+            writer.add_truth(frame, float(t), poses)
+            rngs = [np.random.default_rng([scenario.seed, 2, frame, i]) for i in range(len(cameras))]
+            views = labeller.render(
+                scenario.assets, poses, scenario.environment, shooting, effects, rngs, scenario.deck
+            )
+            for nominal, view in zip(cameras, views, strict=True):
+                view.camera = nominal  # files and records carry the nominal camera's name and size
+                writer.add_view(frame, float(t), view)
+                bar.update(1)
+        bar.close()
+        writer.close()
+        summary = RenderSummary(
+            Path(out_dir), len(times), len(writer.images), len(writer.annotations), [c.name for c in cameras]
+        )
+    return summary
