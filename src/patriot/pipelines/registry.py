@@ -15,8 +15,20 @@ def build_oracle(*, solver: str = "deck", noise_px: float = 0.5, seed: int = 0, 
     return OraclePipeline(noise_px=noise_px, solver=solver, seed=seed)
 
 
+def build_hrnet(**options: Any) -> Pipeline:
+    from patriot.pipelines.hrnet import build_hrnet_pipeline  # torch loads only when used
+
+    return build_hrnet_pipeline(**options)
+
+
+def build_encdec(**options: Any) -> Pipeline:
+    from patriot.pipelines.encdec import build_encdec_pipeline
+
+    return build_encdec_pipeline(**options)
+
+
 # Add the network pipelines (hrnet, encdec, higherhrnet, pifpaf) here as their checkpoints ship.
-BUILDERS: dict[str, Callable[..., Pipeline]] = {"oracle": build_oracle}
+BUILDERS: dict[str, Callable[..., Pipeline]] = {"oracle": build_oracle, "hrnet": build_hrnet, "encdec": build_encdec}
 
 DEFAULT_SOLVER = "deck"  # the deck-constrained solve beats PnP+SVD in `patriot eval` (see README)
 
