@@ -28,8 +28,6 @@ import argparse
 import shlex
 from pathlib import Path
 
-import torch
-
 from patriot.errors import PatriotError
 
 HELP = "train the detector, the HRNet keypoint model or the encoder-decoder; checkpoints + resume"
@@ -150,6 +148,8 @@ def build_task(args: argparse.Namespace, size: int | None):
 
 
 def run(args: argparse.Namespace) -> int:
+    import torch
+
     from patriot.models.checkpoint import export_checkpoint
     from patriot.training.engine import TrainConfig, train
 

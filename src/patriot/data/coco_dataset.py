@@ -295,7 +295,7 @@ def ray_azimuth_deg(camera: Camera, pixel: np.ndarray) -> float:
 class YawCropDataset(Dataset):
     """Square crops for the encoder-decoder. Item ``(epoch, index)`` → dict with "image"
     (3, S, S) float RGB in [0, 1], "label" int, "covered" (B,), "offset" (B,), "yaw_rel" float deg,
-    "image_id", "ann_id".
+    "affine" (2, 3) image→crop, "image_id", "ann_id".
 
     The target is the yaw *relative to the viewing ray through the crop centre*:
     yaw_rel = yaw − azimuth(ray through the crop centre pixel). The network sees appearance, which
@@ -354,6 +354,7 @@ class YawCropDataset(Dataset):
             "covered": torch.from_numpy(covered[0]),
             "offset": torch.from_numpy(offset[0]),
             "yaw_rel": yaw_rel,
+            "affine": torch.from_numpy(affine),
             "image_id": int(ann["image_id"]),
             "ann_id": int(ann["id"]),
         }

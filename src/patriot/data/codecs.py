@@ -90,25 +90,30 @@ class HeatmapCodec:
         peak_y, peak_x = np.divmod(index, width)
         confidence = flat.reshape(len(flat), -1).max(axis=1)
         cells = np.stack([peak_x, peak_y], axis=1).astype(float)
-        if refine == "dark":
-            cells += _dark_offsets(flat, peak_x, peak_y, self.sigma)
-        elif refine == "quadratic":
-            cells += _quadratic_offsets(flat, peak_x, peak_y)
+        if refine != "argmax" and height >= 3 and width >= 3:
+            # the 3×3 stencil around the peak, moved inside at the border (exact for a Gaussian anyway)
+            centre_x, centre_y = np.clip(peak_x, 1, width - 2), np.clip(peak_y, 1, height - 2)
+            refined = (
+                _dark_offsets(flat, centre_x, centre_y, self.sigma)
+                if refine == "dark"
+                else _quadratic_offsets(flat, centre_x, centre_y)
+            )
+            cells = np.stack([centre_x, centre_y], axis=1) + refined
         xy = self.from_heatmap(cells).reshape(*lead, 2)
         return xy, np.clip(confidence, 0.0, 1.0).reshape(lead)
 
 
-def _neighbourhood(maps: np.ndarray, peak_x: np.ndarray, peak_y: np.ndarray) -> np.ndarray:
-    """The 3×3 values around each peak, (n, 3, 3), with edge replication at the border."""
-    padded = np.pad(maps, ((0, 0), (1, 1), (1, 1)), mode="edge")
-    rows = peak_y[:, None, None] + np.arange(3)[None, :, None]
-    cols = peak_x[:, None, None] + np.arange(3)[None, None, :]
-    return padded[np.arange(len(maps))[:, None, None], rows, cols]
+def _neighbourhood(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndarray) -> np.ndarray:
+    """The 3×3 values around each centre (n, 3, 3); centres lie at least one cell inside."""
+    rows = centre_y[:, None, None] + np.arange(-1, 2)[None, :, None]
+    cols = centre_x[:, None, None] + np.arange(-1, 2)[None, None, :]
+    return maps[np.arange(len(maps))[:, None, None], rows, cols]
 
 
-def _quadratic_offsets(maps: np.ndarray, peak_x: np.ndarray, peak_y: np.ndarray) -> np.ndarray:
-    """Per-axis parabola vertex through the peak value and its two neighbours, (n, 2) cells."""
-    patch = _neighbourhood(maps, peak_x, peak_y).astype(float)
+def _quadratic_offsets(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndarray) -> np.ndarray:
+    """Per-axis parabola vertex through the centre value and its two neighbours, (n, 2) cells from
+    the centre."""
+    patch = _neighbourhood(maps, centre_x, centre_y).astype(float)
     offsets = np.zeros((len(maps), 2))
     for axis, (before, centre, after) in enumerate(
         ((patch[:, 1, 0], patch[:, 1, 1], patch[:, 1, 2]), (patch[:, 0, 1], patch[:, 1, 1], patch[:, 2, 1]))
@@ -116,14 +121,15 @@ def _quadratic_offsets(maps: np.ndarray, peak_x: np.ndarray, peak_y: np.ndarray)
         curvature = before - 2 * centre + after
         with np.errstate(divide="ignore", invalid="ignore"):
             step = np.where(curvature < 0, 0.5 * (before - after) / curvature, 0.0)
-        offsets[:, axis] = np.clip(step, -0.5, 0.5)
+        offsets[:, axis] = np.clip(step, -1.5, 1.5)
     return offsets
 
 
-def _dark_offsets(maps: np.ndarray, peak_x: np.ndarray, peak_y: np.ndarray, sigma: float) -> np.ndarray:
+def _dark_offsets(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndarray, sigma: float) -> np.ndarray:
     """DARK: smooth each map with the training Gaussian (OpenCV), take the log and one Newton step
-    ``−H⁻¹∇`` from the integer peak, with central differences; (n, 2) offsets in cells. Peaks
-    closer to the border than the kernel's radius use the unsmoothed map.
+    ``−H⁻¹∇`` from the stencil centre (the integer peak, moved inside at the border), with central
+    differences; (n, 2) offsets in cells. Peaks closer to the border than the kernel's radius use
+    the unsmoothed map.
 
     On a noise-free Gaussian heatmap the log is an exact quadratic, so the step lands on the centre.
     """
@@ -137,11 +143,14 @@ def _dark_offsets(maps: np.ndarray, peak_x: np.ndarray, peak_y: np.ndarray, sigm
     radius = kernel // 2
     height, width = maps.shape[1:]
     near_border = (
-        (peak_x < radius) | (peak_y < radius) | (peak_x >= width - radius) | (peak_y >= height - radius)
+        (centre_x < radius)
+        | (centre_y < radius)
+        | (centre_x >= width - radius)
+        | (centre_y >= height - radius)
     )
     smoothed[near_border] = maps[near_border]
     log_maps = np.log(np.maximum(smoothed.astype(float), 1e-10))
-    p = _neighbourhood(log_maps, peak_x, peak_y)
+    p = _neighbourhood(log_maps, centre_x, centre_y)
     dx = 0.5 * (p[:, 1, 2] - p[:, 1, 0])
     dy = 0.5 * (p[:, 2, 1] - p[:, 0, 1])
     dxx = p[:, 1, 2] - 2 * p[:, 1, 1] + p[:, 1, 0]
@@ -152,7 +161,7 @@ def _dark_offsets(maps: np.ndarray, peak_x: np.ndarray, peak_y: np.ndarray, sigm
     safe = np.where(good, det, 1.0)
     step_x = np.where(good, -(dyy * dx - dxy * dy) / safe, 0.0)
     step_y = np.where(good, -(dxx * dy - dxy * dx) / safe, 0.0)
-    return np.clip(np.stack([step_x, step_y], axis=1), -1.0, 1.0)
+    return np.clip(np.stack([step_x, step_y], axis=1), -1.5, 1.5)
 
 
 def wrap_degrees(angles: np.ndarray) -> np.ndarray:

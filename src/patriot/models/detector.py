@@ -7,6 +7,10 @@ Changes to torchvision's ``fasterrcnn_mobilenet_v3_large_fpn``, each for this pr
   800 px input doubles the CPU time, issue 4);
 - smaller anchors (16–256 px instead of 32–512: aircraft are 20–200 px and people a few px at that
   input size), still 5 sizes × 3 aspect ratios so the RPN head is torchvision's own;
+- ``test_proposals`` (300 instead of 1000) region proposals per image at inference: a deck frame
+  holds tens of objects, and the box head's CPU time grows with the proposals;
+- ``rois_per_image``: the region proposals sampled per training image for the box head (torchvision's
+  512 by default; fewer make a CPU step faster);
 - a box head of ``representation_size`` (256 instead of 1024) features: the stock head alone has
   13.9 M parameters, this one 3.3 M, so a checkpoint stays within the issue's 25 MB.
 
@@ -38,6 +42,8 @@ class DetectorConfig:
     representation_size: int = 256
     score_threshold: float = 0.05
     detections_per_image: int = 50
+    test_proposals: int = 300
+    rois_per_image: int = 512
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -61,6 +67,9 @@ def build_detector(config: DetectorConfig) -> FasterRCNN:
         max_size=config.max_size,
         box_score_thresh=config.score_threshold,
         box_detections_per_img=config.detections_per_image,
+        rpn_pre_nms_top_n_test=max(config.test_proposals, 1000),
+        rpn_post_nms_top_n_test=config.test_proposals,
+        box_batch_size_per_image=config.rois_per_image,
     )
     feature_maps = len(model.rpn.anchor_generator.sizes)
     model.rpn.anchor_generator = AnchorGenerator(

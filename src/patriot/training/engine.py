@@ -34,7 +34,7 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from patriot.errors import PatriotError
-from patriot.models.checkpoint import Checkpoint, load_checkpoint, load_weights, save_checkpoint
+from patriot.models.checkpoint import Checkpoint, load_checkpoint, load_weights, plain, save_checkpoint
 
 
 @dataclass(frozen=True)
@@ -186,10 +186,9 @@ def train(
     total_steps = steps_per_epoch * config.epochs
     if config.max_steps is not None:
         total_steps = min(total_steps, config.max_steps)
+    schedule_steps = steps_per_epoch * config.epochs  # independent of max_steps, so resuming fits
     schedule = WarmupCosine(
-        steps_per_epoch * config.epochs,
-        min(config.warmup_steps, total_steps // 5 + 1),
-        config.final_lr_fraction,
+        schedule_steps, min(config.warmup_steps, schedule_steps // 5 + 1), config.final_lr_fraction
     )
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, schedule)
     step, epoch, batch_in_epoch, elapsed = 0, 0, 0, 0.0
@@ -205,7 +204,7 @@ def train(
                 raise PatriotError(
                     f"{out}: --resume with {key}={getattr(config, key)!r}, but it was trained with {saved.get(key)!r}"
                 )
-        if state.config != model_config.to_json():
+        if state.config != plain(model_config.to_json()):
             raise PatriotError(f"{out}: --resume with a different {task.name} model configuration")
         load_weights(model, state.state_dict, str(out))
         optimizer.load_state_dict(state.training["optimizer"])
@@ -285,7 +284,7 @@ def train(
                 step += 1
                 batch_in_epoch += 1
                 elapsed += time.monotonic() - started
-                value = float(loss)
+                value = loss.item()
                 smoothed = value if smoothed is None else 0.9 * smoothed + 0.1 * value
                 bar.update(1)
                 bar.set_postfix(loss=f"{smoothed:.4g}", lr=f"{scheduler.get_last_lr()[0]:.2e}", epoch=epoch)
@@ -318,7 +317,7 @@ def train(
                 if config.validate:
                     metrics.update(task.validate(model, device, config.val_limit, config.progress))
                 history.append(metrics)
-                log.write({"event": "validation", **metrics})
+                log.write({"event": "epoch", **metrics})
                 bar.write(f"epoch {epoch}: " + ", ".join(f"{k}={v}" for k, v in metrics.items()))
                 epoch, batch_in_epoch = epoch + 1, 0
             checkpoint, last_save = save(), time.monotonic()

@@ -1,0 +1,201 @@
+"""The ``encdec`` pipeline (SPEC 5, the paper's second pipeline): Faster R-CNN → the
+encoder-decoder's yaw bins on each aircraft crop, position from the box on the deck → per-camera
+poses → fusion across cameras (:func:`patriot.tracking.fusion.cluster_camera_poses`,
+:func:`~patriot.tracking.fusion.fuse_cluster`).
+
+Position (``position=``):
+
+- ``"center"`` (the paper): the DLT ray of the box centre intersected with the deck, z = 0. The box
+  centre is a point on the aircraft about half its height up, so this lands behind the aircraft.
+- ``"bottom"``: the ray of the box's bottom-centre (the lowest visible point, near the ground
+  contact) intersected with z = 0.
+- ``"center-plane"``: the box-centre ray intersected with the plane z = ``plane_fraction`` × the
+  aircraft's height (the box centre's typical height).
+
+Yaw: the network predicts the yaw relative to the viewing ray through the crop centre
+(:class:`patriot.data.coco_dataset.YawCropDataset`); the ray's deck azimuth is added back.
+Each per-camera pose carries a covariance: the position from ``σ_px = box_sigma × box size``
+through the pixel→deck Jacobian (finite differences of :func:`patriot.geometry.camera.pixels_to_deck`),
+the yaw from ``yaw_sigma_deg / confidence``. The confidence is detection score × winning-bin
+probability × reconstruction confidence (:func:`patriot.models.encdec.reconstruction_confidence`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from patriot.assets import load_aircraft
+from patriot.data.coco_dataset import ray_azimuth_deg
+from patriot.data.codecs import YawBinCodec, wrap_degrees
+from patriot.data.rendered import FrameSet
+from patriot.geometry.camera import Camera, pixels_to_deck
+from patriot.models.encdec import EncDecConfig, reconstruction_confidence
+from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.topdown import (
+    Crop,
+    DetectorStage,
+    crop_detections,
+    crops_tensor,
+    load_network,
+    resolve_device,
+)
+from patriot.records import DeckPose
+from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster
+
+POSITION_MODES = ("center", "bottom", "center-plane")
+
+
+def box_reference_pixel(box: np.ndarray, mode: str) -> np.ndarray:
+    """The pixel (2,) of a box [x0, y0, x1, y1] whose ray gives the position in ``mode``."""
+    x0, y0, x1, y1 = (float(v) for v in box)
+    if mode == "bottom":
+        return np.array([(x0 + x1) / 2, y1])
+    return np.array([(x0 + x1) / 2, (y0 + y1) / 2])
+
+
+def box_position(
+    camera: Camera, box: np.ndarray, mode: str = "center", plane_height: float = 0.0, box_sigma: float = 0.1
+) -> tuple[np.ndarray, np.ndarray]:
+    """A box → the deck position (2,) in metres and its (2, 2) covariance (m²).
+
+    ``plane_height`` is the height (m) of the plane the ray meets (used by "center-plane"; the
+    other modes meet the deck, z = 0). The pixel's σ is ``box_sigma`` × the box width / height.
+    """
+    if mode not in POSITION_MODES:
+        raise ValueError(f"position must be one of {POSITION_MODES}, got {mode!r}")
+    z = plane_height if mode == "center-plane" else 0.0
+    pixel = box_reference_pixel(box, mode)
+    step = 0.5
+    probes = pixel + np.array([[0, 0], [step, 0], [-step, 0], [0, step], [0, -step]])
+    deck = pixels_to_deck(camera, probes, z)[:, :2]
+    jacobian = np.column_stack([(deck[1] - deck[2]) / (2 * step), (deck[3] - deck[4]) / (2 * step)])
+    width, height = max(box[2] - box[0], 1.0), max(box[3] - box[1], 1.0)
+    pixel_cov = np.diag([(box_sigma * width) ** 2, (box_sigma * height) ** 2])
+    return deck[0], jacobian @ pixel_cov @ jacobian.T
+
+
+class EncDecPipeline:
+    """Detector → encoder-decoder yaw + box position → per-camera poses → fusion."""
+
+    needs_images = True
+
+    def __init__(
+        self,
+        detector: DetectorStage,
+        model: torch.nn.Module,
+        config: EncDecConfig,
+        *,
+        position: str = "center",
+        plane_fraction: float = 0.4,
+        padding: float = 1.15,
+        box_sigma: float = 0.1,
+        yaw_sigma_deg: float = 3.0,
+        gate_m: float = 5.0,
+        batch_size: int = 64,
+    ):
+        if position not in POSITION_MODES:
+            raise ValueError(f"position must be one of {POSITION_MODES}, got {position!r}")
+        self.name = "encdec"
+        self.detector, self.model, self.config = detector, model.eval(), config
+        self.codec = YawBinCodec(config.num_bins, config.overlap)
+        self.position, self.plane_fraction, self.padding = position, plane_fraction, padding
+        self.box_sigma, self.yaw_sigma_deg, self.gate_m = box_sigma, yaw_sigma_deg, gate_m
+        self.batch_size = batch_size
+
+    @torch.no_grad()
+    def camera_poses(
+        self, images: dict[str, np.ndarray], cameras: dict[str, Camera]
+    ) -> tuple[list[DeckPose], dict[str, float]]:
+        """Per-camera poses (``extra["camera"]`` set) of the detected aircraft, and stage seconds."""
+        start = time.perf_counter()
+        detections = self.detector(images)
+        detected = time.perf_counter()
+        side = self.config.input_size
+        crops = crop_detections(images, detections, (side, side), self.padding)
+        poses: list[DeckPose] = []
+        for first in range(0, len(crops), self.batch_size):
+            chunk = crops[first : first + self.batch_size]
+            tensor = crops_tensor(chunk, self.detector.device)
+            outputs = self.model(tensor)
+            relative, bin_probability = self.codec.decode(
+                outputs["bin_logits"].float().cpu().numpy(), outputs["bin_offsets"].float().cpu().numpy()
+            )
+            rec_conf = (
+                reconstruction_confidence(outputs, tensor, self.config.reconstruction_scale).cpu().numpy()
+            )
+            for k, crop in enumerate(chunk):
+                pose = self._pose(crop, cameras[crop.camera], relative[k], bin_probability[k] * rec_conf[k])
+                if pose is not None:  # None: the ray misses the deck (box above the horizon)
+                    poses.append(pose)
+        done = time.perf_counter()
+        return poses, {"detector": detected - start, "yaw": done - detected}
+
+    def _pose(
+        self, crop: Crop, camera: Camera, yaw_relative: float, yaw_confidence: float
+    ) -> DeckPose | None:
+        height = load_aircraft(crop.class_name).height * self.plane_fraction
+        xy, position_cov = box_position(camera, crop.box, self.position, height, self.box_sigma)
+        if not (np.isfinite(xy).all() and np.isfinite(position_cov).all()):
+            return None
+        centre = np.array([(crop.box[0] + crop.box[2]) / 2, (crop.box[1] + crop.box[3]) / 2])
+        yaw = float(wrap_degrees(yaw_relative + ray_azimuth_deg(camera, centre)))
+        confidence = float(crop.score * yaw_confidence)
+        covariance = np.zeros((3, 3))
+        covariance[:2, :2] = position_cov
+        covariance[2, 2] = math.radians(min(self.yaw_sigma_deg / max(yaw_confidence, 0.05), 90.0)) ** 2
+        return DeckPose(
+            id=f"{crop.camera}#{crop.index}",
+            class_name=crop.class_name,
+            x=float(xy[0]),
+            y=float(xy[1]),
+            yaw_deg=yaw,
+            confidence=confidence,
+            covariance=covariance,
+            extra={"camera": crop.camera, "box": [round(float(v), 2) for v in crop.box]},
+        )
+
+    def process(
+        self, frame_set: FrameSet, cameras: dict[str, Camera], images: dict[str, np.ndarray] | None
+    ) -> FrameEstimate:
+        if images is None:
+            raise ValueError("the encdec pipeline needs the camera images")
+        camera_poses, stages = self.camera_poses(images, cameras)
+        fuse_start = time.perf_counter()
+        fused = [
+            fuse_cluster([camera_poses[i] for i in cluster])
+            for cluster in cluster_camera_poses(camera_poses, gate_m=self.gate_m)
+        ]
+        stages["fusion"] = time.perf_counter() - fuse_start
+        return FrameEstimate(
+            frame=frame_set.frame, t=frame_set.t, poses=fused, camera_poses=camera_poses, stage_seconds=stages
+        )
+
+
+def build_encdec_pipeline(
+    *,
+    checkpoint: str | Path | None = None,
+    detector_checkpoint: str | Path | None = None,
+    device: str = "auto",
+    position: str = "center",
+    score_threshold: float = 0.3,
+    max_detections: int = 10,
+    batch_cameras: bool = True,
+    **_: object,
+) -> EncDecPipeline:
+    """The ``encdec`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/encdec.pt``)
+    or the given checkpoints. It solves no keypoints, so the ``solver`` option is ignored."""
+    torch_device = resolve_device(device)
+    detector = DetectorStage.load(
+        detector_checkpoint,
+        torch_device,
+        score_threshold=score_threshold,
+        max_detections=max_detections,
+        batch_cameras=batch_cameras,
+    )
+    model, saved = load_network("encdec", checkpoint, torch_device)
+    return EncDecPipeline(detector, model, saved.model_config(), position=position)

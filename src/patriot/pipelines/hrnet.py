@@ -1,0 +1,129 @@
+"""The ``hrnet`` pipeline (SPEC 5): Faster R-CNN → HRNet top-down keypoints on each aircraft crop →
+the keypoint solver (``deck`` or the paper's ``pnp-svd``) → fusion across cameras.
+
+Per time step: one detector pass over all cameras, one HRNet pass over all crops, heatmaps decoded
+with DARK sub-pixel refinement (:class:`patriot.data.codecs.HeatmapCodec`), keypoints mapped back
+through each crop's affine; each keypoint's heatmap peak is its confidence (the solver's weight),
+keypoints below ``min_keypoint_confidence`` are dropped, sets with fewer than ``min_keypoints`` left
+are dropped. Then :func:`patriot.pipelines.solving.solve_keypoint_sets`.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from patriot.data.codecs import HeatmapCodec
+from patriot.data.crops import apply_affine, invert_affine
+from patriot.data.rendered import FrameSet
+from patriot.geometry.camera import Camera
+from patriot.models.hrnet import HRNetConfig
+from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.solving import solve_keypoint_sets
+from patriot.pipelines.topdown import (
+    DetectorStage,
+    crop_detections,
+    crops_tensor,
+    load_network,
+    resolve_device,
+)
+from patriot.records import Keypoints
+
+
+class HRNetPipeline:
+    """Detector → HRNet keypoints → solver. ``refine`` picks the heatmap decoder ("dark",
+    "quadratic", "argmax"); ``batch_size`` bounds the crops per HRNet forward pass."""
+
+    needs_images = True
+
+    def __init__(
+        self,
+        detector: DetectorStage,
+        keypoint_model: torch.nn.Module,
+        config: HRNetConfig,
+        *,
+        solver: str = "deck",
+        refine: str = "dark",
+        padding: float = 1.25,
+        min_keypoint_confidence: float = 0.2,
+        min_keypoints: int = 4,
+        batch_size: int = 32,
+    ):
+        self.name = "hrnet"
+        self.detector, self.model, self.config = detector, keypoint_model.eval(), config
+        self.codec = HeatmapCodec(config.input_size, config.stride, config.sigma)
+        self.solver, self.refine, self.padding = solver, refine, padding
+        self.min_keypoint_confidence, self.min_keypoints = min_keypoint_confidence, min_keypoints
+        self.batch_size = batch_size
+
+    @torch.no_grad()
+    def keypoints(self, images: dict[str, np.ndarray]) -> tuple[list[Keypoints], dict[str, float]]:
+        """Each camera's image (BGR uint8) → keypoint sets in image pixels, and stage seconds."""
+        start = time.perf_counter()
+        detections = self.detector(images)
+        detected = time.perf_counter()
+        crops = crop_detections(images, detections, self.config.input_size, self.padding)
+        sets: list[Keypoints] = []
+        for first in range(0, len(crops), self.batch_size):
+            chunk = crops[first : first + self.batch_size]
+            heatmaps = self.model(crops_tensor(chunk, self.detector.device)).float().cpu().numpy()
+            crop_xy, confidence = self.codec.decode(heatmaps, self.refine)
+            for crop, xy, conf in zip(chunk, crop_xy, confidence, strict=True):
+                conf = np.where(conf >= self.min_keypoint_confidence, conf, 0.0)
+                if (conf > 0).sum() < self.min_keypoints:
+                    continue
+                image_xy = apply_affine(invert_affine(crop.affine), xy)
+                sets.append(
+                    Keypoints(
+                        crop.camera, crop.class_name, image_xy, conf, f"{crop.camera}#{crop.index}", crop.box
+                    )
+                )
+        done = time.perf_counter()
+        return sets, {"detector": detected - start, "keypoints": done - detected}
+
+    def process(
+        self, frame_set: FrameSet, cameras: dict[str, Camera], images: dict[str, np.ndarray] | None
+    ) -> FrameEstimate:
+        if images is None:
+            raise ValueError("the hrnet pipeline needs the camera images")
+        keypoint_sets, stages = self.keypoints(images)
+        solve_start = time.perf_counter()
+        poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, self.solver)
+        stages["solver+fusion"] = time.perf_counter() - solve_start
+        return FrameEstimate(
+            frame=frame_set.frame,
+            t=frame_set.t,
+            poses=poses,
+            camera_poses=camera_poses,
+            keypoints=keypoint_sets,
+            stage_seconds=stages,
+        )
+
+
+def build_hrnet_pipeline(
+    *,
+    solver: str = "deck",
+    checkpoint: str | Path | None = None,
+    detector_checkpoint: str | Path | None = None,
+    device: str = "auto",
+    score_threshold: float = 0.3,
+    max_detections: int = 10,
+    batch_cameras: bool = True,
+    refine: str = "dark",
+    **_: object,
+) -> HRNetPipeline:
+    """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
+    or the given checkpoints; a missing file is a one-line error naming the `patriot train` command."""
+    torch_device = resolve_device(device)
+    detector = DetectorStage.load(
+        detector_checkpoint,
+        torch_device,
+        score_threshold=score_threshold,
+        max_detections=max_detections,
+        batch_cameras=batch_cameras,
+    )
+    model, saved = load_network("hrnet", checkpoint, torch_device)
+    return HRNetPipeline(detector, model, saved.model_config(), solver=solver, refine=refine)

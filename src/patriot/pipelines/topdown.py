@@ -1,0 +1,132 @@
+"""What the two top-down pipelines (``hrnet``, ``encdec``) share: the shipped weights, the detector
+stage (all cameras of a time step in one batch) and the crops around detected aircraft.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from patriot.assets import aircraft_classes
+from patriot.data.crops import box_to_centre_size, crop_affine, image_to_tensor_layout, warp_crop
+from patriot.errors import PatriotError
+from patriot.models.checkpoint import Checkpoint, load_model
+from patriot.models.detector import DetectorConfig, detect
+from patriot.records import Detections
+from patriot.training.engine import pick_device
+
+WEIGHTS_DIR = Path(str(resources.files("patriot"))) / "weights"
+
+TRAIN_COMMANDS = {
+    "detector": "patriot train detector --data DIR --out runs/detector.pt --export src/patriot/weights/detector.pt",
+    "hrnet": "patriot train hrnet --data DIR --out runs/hrnet.pt --export src/patriot/weights/hrnet.pt",
+    "encdec": "patriot train encdec --data DIR --out runs/encdec.pt --export src/patriot/weights/encdec.pt",
+}
+
+
+def weights_path(model_name: str, given: str | Path | None = None) -> Path:
+    """``given`` if set, else the shipped ``weights/<model_name>.pt``; a missing file is a one-line
+    error that names the command which makes it."""
+    path = Path(given) if given is not None else WEIGHTS_DIR / f"{model_name}.pt"
+    if not path.is_file():
+        raise PatriotError(
+            f"no {model_name} weights at {path}; make them with `{TRAIN_COMMANDS[model_name]}`"
+        )
+    return path
+
+
+def load_network(
+    model_name: str, given: str | Path | None, device: torch.device
+) -> tuple[torch.nn.Module, Checkpoint]:
+    return load_model(weights_path(model_name, given), model_name, device)
+
+
+@dataclass
+class DetectorStage:
+    """Faster R-CNN over a time step's images: aircraft (and, when asked, other classes) above
+    ``score_threshold``, at most ``max_detections`` per camera. ``batch_cameras`` runs all cameras
+    in one forward pass (False: one pass per camera, for the timing comparison)."""
+
+    model: torch.nn.Module
+    config: DetectorConfig
+    device: torch.device
+    score_threshold: float = 0.3
+    max_detections: int = 10
+    batch_cameras: bool = True
+
+    @classmethod
+    def load(cls, checkpoint: str | Path | None, device: torch.device, **options) -> DetectorStage:
+        model, saved = load_network("detector", checkpoint, device)
+        return cls(model, saved.model_config(), device, **options)
+
+    def __call__(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
+        if self.batch_cameras:
+            found = detect(self.model, self.config, images, self.device, self.score_threshold)
+        else:
+            found = {}
+            for name, image in images.items():
+                found.update(
+                    detect(self.model, self.config, {name: image}, self.device, self.score_threshold)
+                )
+        aircraft = set(aircraft_classes())
+        out = {}
+        for name, detections in found.items():
+            keep = np.array([c in aircraft for c in detections.class_names], dtype=bool)
+            kept = detections[keep]
+            order = np.argsort(-kept.confidence, kind="stable")[: self.max_detections]
+            out[name] = kept[order]
+        return out
+
+
+@dataclass
+class Crop:
+    """One detected aircraft's crop: ``affine`` (2, 3) maps image pixels to crop pixels."""
+
+    camera: str
+    index: int
+    class_name: str
+    score: float
+    box: np.ndarray
+    affine: np.ndarray
+    pixels: np.ndarray  # (H, W, 3) BGR uint8
+
+
+def crop_detections(
+    images: dict[str, np.ndarray],
+    detections: dict[str, Detections],
+    output_size: tuple[int, int],
+    padding: float,
+) -> list[Crop]:
+    """The crop of every detection, the box grown to the output's aspect × ``padding`` (as in training)."""
+    crops = []
+    aspect = output_size[0] / output_size[1]
+    for camera, found in detections.items():
+        for index in range(len(found)):
+            centre, size = box_to_centre_size(found.boxes[index], aspect, padding)
+            affine = crop_affine(centre, size, output_size)
+            pixels = warp_crop(images[camera], affine, output_size)
+            crops.append(
+                Crop(
+                    camera,
+                    index,
+                    found.class_names[index],
+                    float(found.confidence[index]),
+                    found.boxes[index],
+                    affine,
+                    pixels,
+                )
+            )
+    return crops
+
+
+def crops_tensor(crops: list[Crop], device: torch.device) -> torch.Tensor:
+    """(n, 3, H, W) RGB float in [0, 1] of the crops."""
+    return torch.from_numpy(np.stack([image_to_tensor_layout(c.pixels) for c in crops])).to(device)
+
+
+def resolve_device(name: str) -> torch.device:
+    return pick_device(name)

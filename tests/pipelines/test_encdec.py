@@ -1,0 +1,98 @@
+"""The encdec pipeline: the box → deck geometry, the yaw chain (network target ↔ deck yaw), and an
+end-to-end `patriot track` on a toy clip with tiny untrained weights."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from patriot.cli import main
+from patriot.data.coco_dataset import YawCropDataset, load_coco
+from patriot.data.codecs import YawBinCodec, wrap_degrees
+from patriot.geometry.camera import project_points
+from patriot.pipelines import topdown
+from patriot.pipelines.encdec import EncDecPipeline, box_position
+from patriot.pipelines.topdown import Crop
+from tests.models.tiny import TINY_ENCDEC, toy_dataset, write_tiny_weights
+
+torch.set_num_threads(1)  # see tests/models/conftest.py
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    return toy_dataset(tmp_path_factory.mktemp("clip") / "ds", frames=3)
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    return write_tiny_weights(tmp_path_factory.mktemp("weights"))
+
+
+@pytest.mark.parametrize("mode,height", [("center", 0.0), ("bottom", 0.0), ("center-plane", 1.9)])
+def test_box_position_inverts_the_projection(rig, mode, height):
+    camera = rig[3]
+    point = np.array([[120.0, -4.0, height]])
+    pixel, _ = project_points(camera, point)
+    u, v = pixel[0]
+    box = (
+        np.array([u - 30, v - 40, u + 30, v + 40])
+        if mode != "bottom"
+        else np.array([u - 30, v - 80, u + 30, v])
+    )
+    xy, covariance = box_position(camera, box, mode, plane_height=height)
+    np.testing.assert_allclose(xy, point[0, :2], atol=1e-6)
+    # the uncertainty is largest along the viewing direction (depth), not across it
+    values, vectors = np.linalg.eigh(covariance)
+    along = point[0, :2] - camera.center[:2]
+    assert abs(vectors[:, 1] @ along) / np.linalg.norm(along) > 0.9 and values[1] > 4 * values[0]
+
+
+def test_yaw_target_of_training_is_inverted_by_the_pipeline(clip):
+    """A network that outputs exactly its training target gives back the true deck yaw."""
+    data = load_coco(clip)
+    codec = YawBinCodec(TINY_ENCDEC.num_bins, TINY_ENCDEC.overlap)
+    dataset = YawCropDataset(data, codec, input_size=TINY_ENCDEC.input_size)
+    pipeline = EncDecPipeline(None, torch.nn.Identity(), TINY_ENCDEC, position="center")
+    for index in range(len(dataset)):
+        ann = dataset.annotations[index]
+        camera = data.cameras[data.images[ann["image_id"]]["camera"]]
+        x, y, w, h = ann["bbox"]
+        crop = Crop(
+            camera.name, 0, "fa18", 0.9, np.array([x, y, x + w, y + h]), np.eye(2, 3), np.zeros((1, 1, 3))
+        )
+        pose = pipeline._pose(crop, camera, dataset[(0, index)]["yaw_rel"], 0.8)
+        assert abs(wrap_degrees(pose.yaw_deg - ann["pose"]["yaw_deg"])) < 1e-6
+        assert pose.extra["camera"] == camera.name and pose.confidence == pytest.approx(0.72)
+        assert pose.covariance[2, 2] == pytest.approx(math.radians(3.0 / 0.8) ** 2)
+
+
+def test_patriot_track_encdec_runs_through(clip, weights, tmp_path, monkeypatch):
+    monkeypatch.setattr(topdown, "WEIGHTS_DIR", weights)
+    out = tmp_path / "poses.jsonl"
+    assert main(["track", str(clip), "--pipeline", "encdec", "--out", str(out)]) == 0
+    assert len(out.read_text().splitlines()) == 3
+    frames = json.loads(out.with_suffix(".timings.json").read_text())["frames"]
+    assert {"detector", "yaw", "fusion"} <= set(frames[0])
+
+
+def test_encdec_camera_poses_are_fused_per_asset(clip, weights):
+    from patriot.data.rendered import RenderedDataset
+    from patriot.pipelines.registry import build_pipeline
+    from patriot.pipelines.runner import load_images
+
+    dataset = RenderedDataset(clip)
+    pipeline = build_pipeline(
+        "encdec", checkpoint=weights / "encdec.pt", detector_checkpoint=weights / "detector.pt", device="cpu"
+    )
+    frame_set = dataset.frames()[0]
+    estimate = pipeline.process(frame_set, dataset.camera_by_name, load_images(frame_set.image_paths))
+    assert estimate.camera_poses, "the biased detector must hand crops to the network"
+    assert 0 < len(estimate.poses) <= len(estimate.camera_poses)
+    for pose in estimate.camera_poses:
+        assert pose.covariance.shape == (3, 3) and np.isfinite(pose.covariance).all()
+        assert -180 < pose.yaw_deg <= 180 and 0 <= pose.confidence <= 1
+    assert sum(len(p.extra["cameras"]) for p in estimate.poses) == len(estimate.camera_poses)

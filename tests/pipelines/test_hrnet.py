@@ -1,0 +1,85 @@
+"""The hrnet pipeline end to end on a toy clip with tiny untrained weights: the plumbing (detector →
+crops → heatmaps → image keypoints → solver → fusion → tracker → poses file), not the accuracy."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from patriot.cli import main
+from patriot.data.crops import apply_affine, box_to_centre_size, crop_affine, invert_affine
+from patriot.data.rendered import RenderedDataset
+from patriot.pipelines import topdown
+from patriot.pipelines.registry import build_pipeline
+from patriot.pipelines.runner import load_images
+from patriot.records import PosesRecord
+from tests.models.tiny import toy_dataset, write_tiny_weights
+
+torch.set_num_threads(1)  # see tests/models/conftest.py
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    return toy_dataset(tmp_path_factory.mktemp("clip") / "ds", frames=3)
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    return write_tiny_weights(tmp_path_factory.mktemp("weights"))
+
+
+def test_patriot_track_hrnet_runs_through(clip, weights, tmp_path, monkeypatch):
+    monkeypatch.setattr(topdown, "WEIGHTS_DIR", weights)
+    out = tmp_path / "poses.jsonl"
+    assert main(["track", str(clip), "--pipeline", "hrnet", "--solver", "pnp-svd", "--out", str(out)]) == 0
+    records = [PosesRecord.from_json(json.loads(line)) for line in out.read_text().splitlines()]
+    assert [r.frame for r in records] == [0, 1, 2] and all(r.camera is None for r in records)
+    timings = json.loads(out.with_suffix(".timings.json").read_text())
+    assert timings["pipeline"] == "hrnet"
+    assert {"detector", "keypoints", "solver+fusion"} <= set(timings["frames"][0])
+
+
+def test_keypoints_come_back_in_image_pixels_inside_their_crops(clip, weights):
+    dataset = RenderedDataset(clip)
+    pipeline = build_pipeline(
+        "hrnet", checkpoint=weights / "hrnet.pt", detector_checkpoint=weights / "detector.pt", device="cpu"
+    )
+    frame_set = dataset.frames()[0]
+    images = load_images(frame_set.image_paths)
+    estimate = pipeline.process(frame_set, dataset.camera_by_name, images)
+    assert estimate.keypoints, "the biased detector must hand crops to the keypoint network"
+    side = pipeline.config.input_size[0]
+    for keypoints in estimate.keypoints:
+        assert keypoints.xy.shape == (17, 2) and keypoints.class_name == "fa18"
+        # the crop's corners mapped back to the image bound the keypoints
+        crop_centre, crop_size = box_to_centre_size(keypoints.box, 1.0, pipeline.padding)
+        affine = crop_affine(crop_centre, crop_size, (side, side))
+        corners = apply_affine(invert_affine(affine), np.array([[-0.5, -0.5], [side - 0.5, side - 0.5]]))
+        valid = keypoints.confidence > 0
+        assert (keypoints.xy[valid] >= corners[0] - 1e-6).all() and (
+            keypoints.xy[valid] <= corners[1] + 1e-6
+        ).all()
+    assert {"detector", "keypoints", "solver+fusion"} <= set(estimate.stage_seconds)
+    assert estimate.camera_poses and all("camera" in pose.extra for pose in estimate.camera_poses)
+
+
+def test_batched_detection_over_cameras_matches_one_camera_at_a_time(clip, weights):
+    dataset = RenderedDataset(clip)
+    images = load_images(dataset.frames()[1].image_paths)
+    stage = topdown.DetectorStage.load(weights / "detector.pt", torch.device("cpu"), score_threshold=0.3)
+    batched = stage(images)
+    stage.batch_cameras = False
+    single = stage(images)
+    for camera in images:
+        assert len(batched[camera]) == len(single[camera]) > 0
+        np.testing.assert_allclose(batched[camera].boxes, single[camera].boxes, atol=1e-3)
+
+
+def test_missing_weights_name_the_training_command(clip, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(topdown, "WEIGHTS_DIR", tmp_path / "empty")
+    assert main(["track", str(clip), "--pipeline", "hrnet", "--out", str(tmp_path / "p.jsonl")]) == 2
+    error = capsys.readouterr().err.strip()
+    assert "\n" not in error and "no detector weights" in error and "patriot train detector" in error

@@ -1,0 +1,138 @@
+"""The training loop: exact resume (after max_steps and after SIGTERM), the train verb, its errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+
+import pytest
+import torch
+
+from patriot.cli import main
+from patriot.data.coco_dataset import load_coco
+from patriot.errors import PatriotError
+from patriot.models.checkpoint import load_checkpoint
+from patriot.training.engine import TrainConfig, epoch_batches, train
+from patriot.training.tasks import DetectorTask, YawTask
+from tests.models.tiny import TINY_DETECTOR, TINY_ENCDEC, toy_dataset
+
+
+@pytest.fixture(scope="module")
+def toy(tmp_path_factory):
+    return load_coco(toy_dataset(tmp_path_factory.mktemp("toy") / "ds"))
+
+
+def config(**changes) -> TrainConfig:
+    values = dict(
+        epochs=2, batch_size=2, lr=1e-3, warmup_steps=2, validate=False, progress=False, log_every=1
+    )
+    values.update(changes)
+    return TrainConfig(**values)
+
+
+def same_weights(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_epoch_order_is_a_function_of_seed_and_epoch():
+    assert epoch_batches(10, 3, 0, 1) == epoch_batches(10, 3, 0, 1)
+    assert epoch_batches(10, 3, 0, 1) != epoch_batches(10, 3, 0, 2)
+    assert [len(b) for b in epoch_batches(10, 3, 0, 0)] == [3, 3, 3]
+    assert epoch_batches(2, 8, 0, 0) in ([[0, 1]], [[1, 0]])
+
+
+def test_detector_resume_across_an_epoch_boundary_is_exact(toy, tmp_path):
+    """4 steps (the epoch has 3) == 2 steps + resume + 2 steps, weights bit for bit: the data order,
+    augmentation, optimizer, scheduler and the RPN/ROI samplers' torch RNG all carry over."""
+    task = DetectorTask(toy, config=TINY_DETECTOR, seed=0)
+    assert len(epoch_batches(len(task.train_set), 2, 0, 0)) == 3
+    straight = train(task, config(max_steps=4), tmp_path / "straight.pt")
+    train(task, config(max_steps=2), tmp_path / "resumed.pt")
+    resumed = train(task, config(max_steps=4), tmp_path / "resumed.pt", resume=True)
+    assert straight.training["step"] == resumed.training["step"] == 4
+    assert straight.training["epoch"] == resumed.training["epoch"] == 1
+    assert same_weights(straight.state_dict, resumed.state_dict)
+    saved = load_checkpoint(tmp_path / "resumed.pt", "detector")
+    assert same_weights(saved.state_dict, straight.state_dict)
+    assert saved.classes == list(toy.class_names) and saved.data["train"]["images"] == len(toy.images)
+    log = [json.loads(line) for line in (tmp_path / "resumed.pt.log.jsonl").read_text().splitlines()]
+    assert [r["event"] for r in log if "event" in r] == ["start", "done", "resume", "epoch", "done"]
+    assert [r["step"] for r in log if "loss" in r] == [1, 2, 3, 4]
+
+
+class StopAfter:
+    """A task whose loss sends this process SIGTERM at step ``at`` (as the end of a session would)."""
+
+    def __init__(self, task, at: int):
+        self.task, self.at, self.calls = task, at, 0
+        self.name, self.train_set = task.name, task.train_set
+
+    def __getattr__(self, name):
+        return getattr(self.task, name)
+
+    def loss(self, model, batch, device):
+        self.calls += 1
+        if self.calls == self.at:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return self.task.loss(model, batch, device)
+
+
+def test_sigterm_stops_with_a_checkpoint_that_resumes_exactly(toy, tmp_path):
+    task = YawTask(toy, config=TINY_ENCDEC, seed=1)
+    straight = train(task, config(epochs=1), tmp_path / "straight.pt")
+    steps = straight.training["step"]
+    stopped = train(StopAfter(task, at=2), config(epochs=1), tmp_path / "stopped.pt")
+    assert stopped.training["step"] == 2 and not stopped.training["finished"]
+    resumed = train(task, config(epochs=1), tmp_path / "stopped.pt", resume=True)
+    assert resumed.training["step"] == steps and resumed.training["finished"]
+    assert same_weights(straight.state_dict, resumed.state_dict)
+
+
+def test_resume_refuses_a_changed_recipe_and_out_must_be_new(toy, tmp_path):
+    task = YawTask(toy, config=TINY_ENCDEC)
+    train(task, config(max_steps=1), tmp_path / "a.pt")
+    with pytest.raises(PatriotError, match="exists; pass --resume"):
+        train(task, config(max_steps=1), tmp_path / "a.pt")
+    with pytest.raises(PatriotError, match=r"--resume with lr=0.002, but it was trained with 0.001"):
+        train(task, config(max_steps=2, lr=2e-3), tmp_path / "a.pt", resume=True)
+
+
+def test_train_verb_writes_checkpoint_log_metrics_and_shipping_copy(toy, tmp_path, capsys):
+    out, shipped = tmp_path / "encdec.pt", tmp_path / "weights" / "encdec.pt"
+    argv = [
+        "train",
+        "encdec",
+        "--data",
+        str(toy.root),
+        "--out",
+        str(out),
+        "--epochs",
+        "1",
+        "--batch-size",
+        "4",
+    ]
+    argv += [
+        "--input-size",
+        "64",
+        "--no-progress",
+        "--val-limit",
+        "8",
+        "--export",
+        str(shipped),
+        "--threads",
+        "1",
+    ]
+    assert main(argv) == 0
+    checkpoint = load_checkpoint(out, "encdec")
+    assert checkpoint.command.startswith("patriot train encdec --data")
+    assert "--epochs 1 --batch-size 4" in checkpoint.command
+    assert {"yaw_median_deg", "yaw_within_0.5deg", "rec_mse_median"} <= set(checkpoint.metrics)
+    # the validation reconstruction error becomes the confidence scale of the shipped model
+    assert checkpoint.model_config().reconstruction_scale == pytest.approx(
+        checkpoint.metrics["rec_mse_median"]
+    )
+    assert load_checkpoint(shipped, "encdec").training is None
+    assert (tmp_path / "encdec.pt.log.jsonl").exists()
+    assert main(argv) == 2
+    assert capsys.readouterr().err.strip().endswith("pass --resume to continue it or remove it to start over")
