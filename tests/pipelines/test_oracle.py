@@ -89,3 +89,23 @@ def test_unknown_pipeline_and_solver_are_one_line_errors(dataset_dir, tmp_path, 
     code = main(["eval", str(dataset_dir), "--pipelines", "nope", "--out", str(tmp_path / "r")])
     assert code == 2 and "unknown pipeline 'nope'" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def test_full_occlusion_is_coasted_in_spec(tmp_path, rig):
+    """AC1 is hidden from every camera for 1.6 s while taxiing: same track, pose still in spec."""
+    from patriot.evaluation.experiment import aircraft_truth
+    from patriot.evaluation.pose_metrics import evaluate_poses
+    from patriot.tracking.metrics import tracking_metrics
+
+    hidden = lambda asset, camera, t: asset == "AC1" and 2.0 <= t <= 3.6  # noqa: E731
+    root = write_label_dataset(
+        tmp_path / "ds", rig, {"AC1": taxiing, "AC2": parked}, frames=30, hidden=hidden
+    )
+    dataset = RenderedDataset(root)
+    result = run_pipeline(dataset, build_pipeline("oracle", noise_px=0.5), progress=False)
+    coasting = [a for r in result.tracked if 2.0 <= r.t <= 3.6 for a in r.assets if a.extra["predicted"]]
+    assert len(coasting) == 9
+    truth = aircraft_truth(dataset)
+    scores = evaluate_poses(truth, result.tracked)
+    assert scores.assets["AC1"].in_spec_pct == 100.0 and scores.assets["AC2"].in_spec_pct == 100.0
+    assert tracking_metrics(truth, result.tracked)["id_switches"] == 0

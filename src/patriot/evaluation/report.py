@@ -151,8 +151,8 @@ def _cell(value: Any) -> str:
 def tracking_table(tracking: Mapping[str, Mapping[str, Any]]) -> str:
     """Tracking metrics per pipeline (computed elsewhere, e.g. py-motmetrics) as Markdown."""
     keys: list[str] = []
-    for metrics in tracking.values():
-        keys += [k for k in metrics if k not in keys]
+    for metrics in tracking.values():  # scalar columns only (per-asset detail stays in metrics.json)
+        keys += [k for k, v in metrics.items() if k not in keys and not isinstance(v, Mapping | list)]
     order = list(TRACKING_LABELS)
     keys.sort(key=lambda k: order.index(k) if k in order else len(order))
     header = ["Pipeline", *(TRACKING_LABELS.get(k, k) for k in keys)]

@@ -14,7 +14,7 @@ from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
 from patriot.pipelines.base import FrameEstimate, Pipeline
 from patriot.records import Keypoints, PosesRecord
-from patriot.tracking.tracker import DeckTracker
+from patriot.tracking.tracker import DeckTracker, TrackerConfig
 
 
 @dataclass
@@ -49,7 +49,8 @@ def run_pipeline(
     progress: bool = True,
 ) -> RunResult:
     """Process every time step of ``dataset`` in order; ``on_record`` gets each tracked record."""
-    tracker = tracker or DeckTracker()
+    # Assets present when the run starts are confirmed at once (as ByteTrack does on its first frame).
+    tracker = tracker or DeckTracker(TrackerConfig(confirm_at_start=True))
     cameras = dataset.camera_by_name
     result = RunResult(pipeline.name)
     for frame_set in tqdm(

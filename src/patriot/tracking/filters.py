@@ -52,7 +52,7 @@ class FilterConfig:
     """Process noise and the parked/moving rules of :class:`ConstantVelocityPoseFilter`."""
 
     accel_sigma_mps2: float = 0.3
-    yaw_accel_sigma_dps2: float = 1.0
+    yaw_accel_sigma_dps2: float = 0.3
     initial_speed_sigma_mps: float = 3.0
     initial_yaw_rate_sigma_dps: float = 10.0
     stationary_speed_mps: float = 0.2
