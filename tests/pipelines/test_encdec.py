@@ -1,20 +1,17 @@
-"""The encdec pipeline: the box → deck geometry, the yaw chain (network target ↔ deck yaw), and an
-end-to-end `patriot track` on a toy clip with tiny untrained weights."""
+"""The encdec pipeline: the box → deck geometry, the yaw chain (network target ↔ deck yaw), and the
+pipeline on a toy clip with tiny untrained weights (`patriot track`: test_topdown_rendered.py)."""
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from patriot.cli import main
 from patriot.data.coco_dataset import YawCropDataset, load_coco
 from patriot.data.codecs import YawBinCodec, wrap_degrees
 from patriot.geometry.camera import project_points
-from patriot.pipelines import topdown
 from patriot.pipelines.encdec import EncDecPipeline, box_position
 from patriot.pipelines.topdown import Crop
 from tests.models.tiny import TINY_ENCDEC, toy_dataset, write_tiny_weights
@@ -68,15 +65,6 @@ def test_yaw_target_of_training_is_inverted_by_the_pipeline(clip):
         assert abs(wrap_degrees(pose.yaw_deg - ann["pose"]["yaw_deg"])) < 1e-6
         assert pose.extra["camera"] == camera.name and pose.confidence == pytest.approx(0.72)
         assert pose.covariance[2, 2] == pytest.approx(math.radians(3.0 / 0.8) ** 2)
-
-
-def test_patriot_track_encdec_runs_through(clip, weights, tmp_path, monkeypatch):
-    monkeypatch.setattr(topdown, "WEIGHTS_DIR", weights)
-    out = tmp_path / "poses.jsonl"
-    assert main(["track", str(clip), "--pipeline", "encdec", "--out", str(out)]) == 0
-    assert len(out.read_text().splitlines()) == 3
-    frames = json.loads(out.with_suffix(".timings.json").read_text())["frames"]
-    assert {"detector", "yaw", "fusion"} <= set(frames[0])
 
 
 def test_encdec_camera_poses_are_fused_per_asset(clip, weights):

@@ -1,9 +1,8 @@
-"""The hrnet pipeline end to end on a toy clip with tiny untrained weights: the plumbing (detector →
-crops → heatmaps → image keypoints → solver → fusion → tracker → poses file), not the accuracy."""
+"""The hrnet pipeline on a toy clip with tiny untrained weights: the plumbing (detector → crops →
+heatmaps → image keypoints → solver → fusion), not the accuracy. `patriot track` on a rendered
+clip: tests/pipelines/test_topdown_rendered.py."""
 
 from __future__ import annotations
-
-import json
 
 import numpy as np
 import pytest
@@ -15,7 +14,6 @@ from patriot.data.rendered import RenderedDataset
 from patriot.pipelines import topdown
 from patriot.pipelines.registry import build_pipeline
 from patriot.pipelines.runner import load_images
-from patriot.records import PosesRecord
 from tests.models.tiny import toy_dataset, write_tiny_weights
 
 torch.set_num_threads(1)  # see tests/models/conftest.py
@@ -29,17 +27,6 @@ def clip(tmp_path_factory):
 @pytest.fixture(scope="module")
 def weights(tmp_path_factory):
     return write_tiny_weights(tmp_path_factory.mktemp("weights"))
-
-
-def test_patriot_track_hrnet_runs_through(clip, weights, tmp_path, monkeypatch):
-    monkeypatch.setattr(topdown, "WEIGHTS_DIR", weights)
-    out = tmp_path / "poses.jsonl"
-    assert main(["track", str(clip), "--pipeline", "hrnet", "--solver", "pnp-svd", "--out", str(out)]) == 0
-    records = [PosesRecord.from_json(json.loads(line)) for line in out.read_text().splitlines()]
-    assert [r.frame for r in records] == [0, 1, 2] and all(r.camera is None for r in records)
-    timings = json.loads(out.with_suffix(".timings.json").read_text())
-    assert timings["pipeline"] == "hrnet"
-    assert {"detector", "keypoints", "solver+fusion"} <= set(timings["frames"][0])
 
 
 def test_keypoints_come_back_in_image_pixels_inside_their_crops(clip, weights):

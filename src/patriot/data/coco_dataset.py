@@ -205,8 +205,8 @@ class DetectionDataset(Dataset):
             x0, y0, x1, y1 = xywh_to_xyxy(ann["bbox"])
             corners = apply_affine(affine, np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]]))
             low, high = corners.min(axis=0), corners.max(axis=0)
-            clipped_low = np.maximum(low, 0)
-            clipped_high = np.minimum(high, np.array(out_size, dtype=float) - 1)
+            clipped_low = np.maximum(low, -0.5)  # boxes span pixel edges (SPEC 1 centres)
+            clipped_high = np.minimum(high, np.array(out_size, dtype=float) - 0.5)
             full_area = np.prod(high - low)
             kept = np.prod(np.maximum(clipped_high - clipped_low, 0))
             if (clipped_high - clipped_low).min() < 2 or kept < 0.4 * full_area:
