@@ -1,12 +1,15 @@
 """Camera calibration from known deck points seen in one image (SPEC 4, ``patriot calibrate``).
 
-Without known intrinsics: RANSAC over minimal 6-point normalized DLT solutions (:mod:`.dlt`),
-then Levenberg–Marquardt (``scipy.optimize.least_squares(method="lm")``) of fx, fy, cx, cy, the
-distortion terms the point count supports, rotation and translation; the skew is fixed at 0, as in
-``cv2.calibrateCamera``. With known intrinsics (K and distortion from a camera file): OpenCV's
-``cv2.solvePnPRansac`` on undistorted points (coplanar points are fine), then LM of the pose only.
-Either way the inliers are re-selected with the refined camera and the fit repeated until they
-settle, so points first rejected because the DLT has no distortion come back once it is modelled.
+Without known intrinsics: LO-RANSAC over 6-point normalized DLT solutions (:mod:`.dlt`) at 4×
+the RANSAC threshold (the DLT has no distortion), the consensus DLT decomposed into K, R, t, then
+Levenberg–Marquardt (``scipy.optimize.least_squares(method="lm")``) of fx, fy, cx, cy, distortion
+and pose; the skew is fixed at 0, as in ``cv2.calibrateCamera``. With known intrinsics (K and
+distortion from a camera file): OpenCV's ``cv2.solvePnPRansac`` on undistorted points (coplanar
+points are fine), then LM of the pose only. Either way the inliers are then re-selected with the
+refined camera through gates of 4×, 2×, 1× the threshold (fitting at most k1, k2 meanwhile, so
+that no high-order term bends onto a mislabeled point), and finally refitted with the full
+distortion model and re-selected at the threshold until they settle. A result with fewer than
+half the points as inliers is refused rather than returned.
 
 Distortion rule (``distortion_terms="auto"``), from fits of 1-px-noisy points through the rig's
 cameras with mild to strong (≈ 15 % at the corners) distortion, judged by the projection error
