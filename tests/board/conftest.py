@@ -96,8 +96,9 @@ class BoardProcess:
             stream.close()
 
 
-@pytest.fixture
-def board_process(tmp_path: Path) -> Iterator[BoardProcess]:
-    process = BoardProcess(tmp_path / "live.sqlite3")
+@pytest.fixture(scope="module")
+def board_process(tmp_path_factory: pytest.TempPathFactory) -> Iterator[BoardProcess]:
+    """One live board per test module (starting one costs about two seconds)."""
+    process = BoardProcess(tmp_path_factory.mktemp("board") / "live.sqlite3")
     yield process
     process.kill()

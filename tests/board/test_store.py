@@ -10,7 +10,9 @@ import textwrap
 import pytest
 
 from patriot.board.client import BoardClient
+from patriot.board.schemas import LabelIn, MarkersIn
 from patriot.board.service import BoardService
+from patriot.board.state import STATE_VERSION, BoardState, snapshot
 from patriot.board.store import EventStore, default_db_path
 from patriot.errors import PatriotError
 from tests.board.conftest import TOKEN, BoardProcess, pose, record
@@ -73,8 +75,6 @@ def test_board_process_killed_after_acknowledged_posts_comes_back_whole(tmp_path
 
 def test_restart_rebuilds_the_same_state(db_path, service, deck):
     service.ingest_poses(record(0, 0.0, pose("T1", 100, 0), pose("T2", 150, 10)))
-    from patriot.board.schemas import LabelIn, MarkersIn
-
     service.set_label("T1", LabelIn(side_number="101", squadron="VFA-14"))
     service.set_markers("T2", MarkersIn(down=True, launch_wave=3))
     service.ingest_poses(record(1, 0.1, pose("T1", 101, 0), pose("T2", 150, 10)))
@@ -96,15 +96,38 @@ def test_history_at_a_past_time(service):
     assert (late["x"], late["stale"], service.state()["assets"][0]["stale"]) == (149.0, True, False)
 
 
-def test_history_from_checkpoints_equals_a_full_replay(db_path, deck):
+def _full_replay(store: EventStore, deck, t: float) -> dict:
+    """The reference: every event up to board time t applied to an empty state, no snapshots."""
+    state = BoardState()
+    for event in store.events():
+        if event.t <= t:
+            state.apply(event)
+    return snapshot(state, deck, store.time_range(), at_t=t)
+
+
+def test_history_and_restart_from_snapshots_equal_a_full_replay(db_path, deck):
     store = EventStore(db_path)
-    dense = BoardService(store, deck=deck, checkpoint_every=7)
+    board = BoardService(store, deck=deck, snapshot_every=7)
     for frame in range(40):
         moving, flickering = pose("T1", 100 + frame, frame % 5), pose(f"X{frame % 3}", 50, 0)
-        dense.ingest_poses(record(frame, frame * 0.5, moving, flickering))
-    plain = BoardService(store, deck=deck, checkpoint_every=10_000)  # replays from the start every time
+        board.ingest_poses(record(frame, frame * 0.5, moving, flickering))
+        if frame % 9 == 0:
+            board.set_label("T1", LabelIn(side_number=str(100 + frame)))
+    assert store.snapshot_at_or_before(None, STATE_VERSION)[0] == 42  # 40 poses + 5 labels, every 7th
     for t in (0.0, 3.2, 3.5, 10.0, 19.5):
-        assert dense.history(t) == plain.history(t), t
+        assert board.history(t) == _full_replay(store, deck, t), t
+    restarted = BoardService(store, deck=deck, snapshot_every=7)
+    assert restarted.state() == board.state() == _full_replay(store, deck, 19.5)
+    store.close()
+
+
+def test_a_damaged_snapshot_is_ignored(db_path, deck):
+    store = EventStore(db_path)
+    board = BoardService(store, deck=deck, snapshot_every=2)
+    for frame in range(5):
+        board.ingest_poses(record(frame, frame * 0.1, pose("T1", 100 + frame, 0)))
+    store.save_snapshot(4, STATE_VERSION, {"garbage": True})
+    assert BoardService(store, deck=deck).state() == board.state()
     store.close()
 
 

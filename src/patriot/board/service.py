@@ -2,21 +2,24 @@
 
 Each write (a poses record, a label, markers) is appended to the :class:`EventStore` and committed,
 then applied to the live :class:`BoardState`, then the new picture is published to open pages, all
-under one lock so the log order, the state and the pushes agree. History queries replay the log
-from the nearest in-memory checkpoint (one every ``checkpoint_every`` events).
+under one lock so the log order, the state and the pushes agree. Every ``snapshot_every`` events
+the state is cached in the store's snapshots table, so a restart and a history query replay the log
+from the nearest snapshot rather than from the start.
 """
 
 from __future__ import annotations
 
-import bisect
 import json
+import sys
 import threading
 from typing import Any
+
+from tqdm import tqdm
 
 from patriot.assets import Deck, load_deck
 from patriot.board.hub import Hub
 from patriot.board.schemas import LabelIn, MarkersIn, PosesIn
-from patriot.board.state import STALE_AFTER_S, BoardState, snapshot
+from patriot.board.state import STALE_AFTER_S, STATE_VERSION, BoardState, snapshot
 from patriot.board.store import Event, EventStore
 
 
@@ -28,6 +31,7 @@ class BoardService:
     """The live board over one event log. Thread-safe.
 
     ``stale_after_s`` [s of board time]: an asset not seen for longer is drawn as stale.
+    ``progress``: show a progress bar (stderr) while a long log is replayed at start-up.
     """
 
     def __init__(
@@ -35,18 +39,23 @@ class BoardService:
         store: EventStore,
         deck: Deck | None = None,
         stale_after_s: float = STALE_AFTER_S,
-        checkpoint_every: int = 500,
+        snapshot_every: int = 1000,
+        progress: bool = False,
     ) -> None:
         self.store = store
         self.deck = deck if deck is not None else load_deck()
         self.stale_after_s = stale_after_s
         self.hub = Hub()
-        self._checkpoint_every = checkpoint_every
-        self._checkpoints: list[BoardState] = [BoardState()]
+        self._snapshot_every = snapshot_every
         self._lock = threading.RLock()
-        self._state = BoardState()
         self._time_range = store.time_range()
-        for event in store.events():
+        self._state = self._resume(None)
+        remaining = len(store) - self._state.seq
+        events = tqdm(
+            store.events(after_seq=self._state.seq), total=remaining, desc="board: replaying event log",
+            unit="event", file=sys.stderr, disable=not progress or remaining < 20_000,
+        )  # fmt: skip
+        for event in events:
             self._apply(event)
         self._picture = self._render(self._state)
 
@@ -85,8 +94,18 @@ class BoardService:
 
     def _apply(self, event: Event) -> None:
         self._state.apply(event)
-        if event.seq % self._checkpoint_every == 0:
-            self._checkpoints.append(self._state.copy())
+        if self._snapshot_every and event.seq % self._snapshot_every == 0:
+            self.store.save_snapshot(event.seq, STATE_VERSION, self._state.to_json())
+
+    def _resume(self, seq: int | None) -> BoardState:
+        """The state from the newest usable snapshot at or before ``seq`` (an empty one if none)."""
+        try:
+            cached = self.store.snapshot_at_or_before(seq, STATE_VERSION)
+            if cached is not None:
+                return BoardState.from_json(cached[1])
+        except (KeyError, TypeError, ValueError):
+            pass  # a damaged cache: replay the log instead
+        return BoardState()
 
     # -- reads ----------------------------------------------------------------------------------
 
@@ -111,9 +130,7 @@ class BoardService:
     def history(self, t: float) -> dict[str, Any]:
         """The picture at past board time ``t`` [s]: every event up to ``t`` replayed."""
         target = self.store.last_seq_at(t)
-        with self._lock:
-            seqs = [c.seq for c in self._checkpoints]
-            start = self._checkpoints[bisect.bisect_right(seqs, target) - 1].copy()
+        start = self._resume(target)
         for event in self.store.events(after_seq=start.seq, until_seq=target):
             start.apply(event)
         with self._lock:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from typing import Any
 
@@ -32,6 +32,8 @@ STALE_AFTER_S = 1.0
 DROP_AFTER_S = 60.0
 
 PERSON_CLASSES = {"person", "crew", "deck_crew"}
+#: Version of :meth:`BoardState.to_json`; snapshots of another version are ignored (replayed instead).
+STATE_VERSION = 1
 #: Footprints (length along the front, width) in metres of support equipment without a model file.
 EQUIPMENT_SIZES = {
     "tow_tractor": (3.6, 2.2),
@@ -110,6 +112,30 @@ class BoardState:
 
     def copy(self) -> BoardState:
         return copy.deepcopy(self)
+
+    def to_json(self) -> dict[str, Any]:
+        """Everything needed to resume replaying after ``seq`` (see :meth:`from_json`)."""
+        return {
+            "t": self.t,
+            "frame": self.frame,
+            "seq": self.seq,
+            "assets": [asdict(a) for a in self.assets.values()],
+            "labels": self.labels,
+            "markers": self.markers,
+            "known_ids": sorted(self.known_ids),
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> BoardState:
+        return cls(
+            t=data["t"],
+            frame=data["frame"],
+            seq=int(data["seq"]),
+            assets={a["id"]: LiveAsset(**a) for a in data["assets"]},
+            labels=data["labels"],
+            markers=data["markers"],
+            known_ids=set(data["known_ids"]),
+        )
 
     def apply(self, event: Event) -> None:
         """Apply one logged event (events must come in ``seq`` order)."""

@@ -8,6 +8,9 @@ Event kinds: ``"poses"`` (payload: one poses record, SPEC 3), ``"label"`` (paylo
 label fields set) and ``"markers"`` (payload: ``id`` plus the marker fields set). Each event carries
 ``t``, the board time in seconds (the poses record's ``t``; for an operator action, the board time
 when it was made), and ``wall``, the Unix time it was received.
+
+The ``snapshots`` table is only a cache of the state after some event ``seq`` (so a restart or a
+history query replays from the nearest one, not from the start); the log alone is the truth.
 """
 
 from __future__ import annotations
@@ -36,6 +39,11 @@ CREATE TABLE IF NOT EXISTS events (
     payload TEXT    NOT NULL
 );
 CREATE INDEX IF NOT EXISTS events_t ON events (t);
+CREATE TABLE IF NOT EXISTS snapshots (
+    seq     INTEGER PRIMARY KEY,
+    version INTEGER NOT NULL,
+    state   TEXT    NOT NULL
+);
 """
 
 
@@ -107,6 +115,25 @@ class EventStore:
             if len(rows) < chunk:
                 return
             last = rows[-1][0]
+
+    def save_snapshot(self, seq: int, version: int, state: dict[str, Any]) -> None:
+        """Cache the state after event ``seq`` (written by the board; a lost one costs only time)."""
+        text = json.dumps(state, separators=(",", ":"), allow_nan=False)
+        with self._lock:
+            self._db.execute(
+                "INSERT OR REPLACE INTO snapshots (seq, version, state) VALUES (?, ?, ?)",
+                (seq, version, text),
+            )
+
+    def snapshot_at_or_before(self, seq: int | None, version: int) -> tuple[int, dict[str, Any]] | None:
+        """The newest cached state of this ``version`` at or before event ``seq`` (None: newest)."""
+        with self._lock:
+            row = self._db.execute(
+                "SELECT seq, state FROM snapshots WHERE version = ? AND (? IS NULL OR seq <= ?)"
+                " ORDER BY seq DESC LIMIT 1",
+                (version, seq, seq),
+            ).fetchone()
+        return None if row is None else (int(row[0]), json.loads(row[1]))
 
     def last_seq_at(self, t: float) -> int:
         """Sequence number of the last event up to board time ``t`` (0 if none).

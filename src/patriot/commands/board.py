@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     if generated:
         token = secrets.token_urlsafe(18)
     db_path = args.db or default_db_path()
-    service = BoardService(EventStore(db_path), stale_after_s=args.stale_after)
+    service = BoardService(EventStore(db_path), stale_after_s=args.stale_after, progress=True)
     app = create_app(service, token)
     sock = _bind(args.host, args.port)
     host, port = sock.getsockname()[:2]

@@ -54,11 +54,9 @@ function drawDeck(deck) {
   svgEl("polygon", { points: pointsAttr(deck.outline), class: "deck-surface" }, layer);
   const special = new Set(["landing area", ...deck.catapults.map((c) => c.name),
     ...deck.elevators.map((e) => e.name)]);
-  for (const zone of deck.zones) {
-    if (special.has(zone.name)) continue;
+  const named = deck.zones.filter((zone) => !special.has(zone.name));
+  for (const zone of named) {
     svgEl("polygon", { points: pointsAttr(zone.polygon), class: "zone", "data-zone": zone.name }, layer);
-    const [cx, cy] = centroid(zone.polygon);
-    svgEl("text", { x: cx, y: -cy, class: "zone-name" }, layer).textContent = zone.name.toUpperCase();
   }
   svgEl("polygon", { points: pointsAttr(deck.landing_area.polygon), id: "landing-area",
     class: "landing-area" }, layer);
@@ -80,6 +78,10 @@ function drawDeck(deck) {
     const angle = Math.atan2(-(b[1] - a[1]), b[0] - a[0]) * 180 / Math.PI;
     svgEl("text", { x: a[0] + 2, y: -a[1] - 1.2, class: "fixture-name cat-name",
       transform: `rotate(${angle} ${a[0]} ${-a[1]})` }, layer).textContent = cat.name.replace("cat", "CAT ");
+  }
+  for (const zone of named) {
+    const [cx, cy] = centroid(zone.polygon);
+    svgEl("text", { x: cx, y: -cy, class: "zone-name" }, layer).textContent = zone.name.toUpperCase();
   }
   const island = deck.island.footprint;
   svgEl("polygon", { points: pointsAttr(island), class: "island" }, layer);
@@ -128,16 +130,27 @@ function buildSymbol(group, asset) {
   group.replaceChildren();
   const folded = asset.wings === "folded";
   if (info.category === "aircraft" && info.shape === "helicopter") {
-    svgEl("circle", { r: info.span / 2, class: "rotor" }, group);
-    svgEl("ellipse", { rx: info.length * 0.22, ry: 1.4, cx: info.length * 0.2, class: "body" }, group);
-    svgEl("rect", { x: -info.length / 2, y: -0.35, width: info.length * 0.55, height: 0.7, class: "body" },
-      group);
+    // bounding box = front rotor tip to tail rotor; the main rotor hub sits span/2 behind the front
+    const hub = info.length / 2 - info.span / 2, tail = -info.length / 2;
+    if (!folded) svgEl("circle", { cx: hub, r: info.span / 2, class: "rotor" }, group);
+    svgEl("rect", { x: tail + 0.8, y: -0.4, width: hub - tail - 2, height: 0.8, class: "body" }, group);
+    svgEl("ellipse", { cx: hub - 0.3, rx: 4.3, ry: 1.7, class: "body" }, group);
+    svgEl("rect", { x: tail + 0.3, y: -1.6, width: 0.6, height: 3.2, rx: 0.2, class: "body" }, group);
+    if (folded) {
+      for (const side of [-1, 1]) {
+        svgEl("path", { d: `M${hub},${side * 0.5} L${tail + 2},${side * 0.9}`, class: "blade" }, group);
+      }
+    }
+    svgEl("path", { d: `M${(hub + 3.6).toFixed(2)},0 L${(hub + 2).toFixed(2)},0`, class: "canopy" }, group);
   } else if (info.category === "aircraft") {
     const planform = PLANFORMS[info.shape] || PLANFORMS.fighter;
     svgEl("path", { d: planformPath(planform, info.length, info.span, info.span_folded, folded),
       class: "body" }, group);
     svgEl("path", { d: `M${(info.length * 0.36).toFixed(2)},0 L${(info.length * 0.16).toFixed(2)},0`,
       class: "canopy" }, group);
+    if (info.shape === "turboprop") {  // the radar rotodome above the wing root
+      svgEl("circle", { cx: -info.length * 0.09, r: info.length * 0.21, class: "rotodome" }, group);
+    }
   } else if (info.category === "person") {
     svgEl("circle", { r: 1.1, class: "body" }, group);
     if (asset.yaw_deg !== null) svgEl("path", { d: "M1.1,0 L2.3,0", class: "heading" }, group);
