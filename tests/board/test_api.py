@@ -231,3 +231,28 @@ def test_the_page_is_served_with_a_strict_content_policy(client):
     assert "<svg" in page.text and "board.js" in page.text
     assert "default-src 'self'" in page.headers["content-security-policy"]
     assert "http" not in page.text.replace('xmlns="http://www.w3.org/2000/svg"', "")  # no CDN
+
+
+def test_mutated_records_never_crash_the_board(client, rng):
+    """Random field swaps with odd values: every reply is 200 or 422, and the state stays readable."""
+    odd = [None, True, -1, 0, 1e308, -1e308, "", "x" * 300, [], {}, [1, 2], {"a": 1}, "NaN", 3.5, "T1"]
+    fields = ["frame", "t", "camera", "assets", "id", "class", "x", "y", "yaw_deg", "confidence", "state",
+              "predicted", "last_seen_t", "wings"]  # fmt: skip
+    statuses = set()
+    for _ in range(150):
+        body = record(0, 0.0, pose("T1", 100, 0), pose("P1", 50, 5, None, "person"))
+        for _ in range(int(rng.integers(1, 4))):
+            field = fields[int(rng.integers(len(fields)))]
+            value = odd[int(rng.integers(len(odd)))]
+            assets = body["assets"]
+            nested = field not in ("frame", "t", "camera", "assets") and isinstance(assets, list) and assets
+            target = assets[int(rng.integers(len(assets)))] if nested else body
+            if not isinstance(target, dict):
+                continue
+            target[field] = value
+        reply = post(client, body)
+        statuses.add(reply.status_code)
+        assert reply.status_code in (200, 422), (body, reply.text)
+    assert statuses == {200, 422}
+    assert client.get("/api/state").status_code == 200
+    assert client.get("/api/history?t=0").status_code == 200

@@ -17,13 +17,27 @@ def _post(url: str, token: str) -> int:
     return httpx.post(f"{url}/api/poses", json=body, headers={"Authorization": f"Bearer {token}"}).status_code
 
 
-def test_without_a_token_one_is_made_and_printed(tmp_path):
-    board = BoardProcess(tmp_path / "b.sqlite3", token=None)
+def test_without_a_token_one_is_made_and_printed_and_replay_feeds_the_board(tmp_path):
+    """One process for two checks (each start costs seconds): the printed token, and --replay."""
+    poses = tmp_path / "poses.jsonl"
+    lines = [record(i, i * 0.1, pose("AC101", 100 + i, 5, 10)) for i in range(30)]
+    poses.write_text("".join(json.dumps(line) + "\n" for line in lines))
+    board = BoardProcess(tmp_path / "b.sqlite3", "--replay", str(poses), "--speed", "50", token=None)
     try:
         line = board.read_line()
         assert "operator token" in line
         token = line.rsplit(" ", 1)[-1].strip()
         assert len(token) >= 20
+        replaying = board.read_line()
+        assert "replaying" in replaying and "30 records" in replaying
+        deadline = time.monotonic() + 20
+        state = {}
+        while time.monotonic() < deadline:
+            state = httpx.get(f"{board.url}/api/state").json()
+            if state["seq"] == 30:
+                break
+            time.sleep(0.05)
+        assert state["seq"] == 30 and state["assets"][0]["x"] == 129.0
         assert _post(board.url, "guess") == 403
         assert _post(board.url, token) == 200
     finally:
@@ -35,24 +49,6 @@ def test_token_from_the_environment_is_used_and_not_printed(tmp_path):
     try:
         assert "from-env-123" not in board.read_line(timeout_s=0.3)
         assert _post(board.url, "from-env-123") == 200
-    finally:
-        board.kill()
-
-
-def test_replay_feeds_the_board(tmp_path):
-    poses = tmp_path / "poses.jsonl"
-    lines = [record(i, i * 0.1, pose("AC101", 100 + i, 5, 10)) for i in range(30)]
-    poses.write_text("".join(json.dumps(line) + "\n" for line in lines))
-    board = BoardProcess(tmp_path / "b.sqlite3", "--replay", str(poses), "--speed", "50")
-    try:
-        deadline = time.monotonic() + 20
-        state = {}
-        while time.monotonic() < deadline:
-            state = httpx.get(f"{board.url}/api/state").json()
-            if state["seq"] == 30:
-                break
-            time.sleep(0.05)
-        assert state["seq"] == 30 and state["assets"][0]["x"] == 129.0
     finally:
         board.kill()
 

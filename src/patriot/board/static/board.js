@@ -21,6 +21,8 @@ const board = {
   token: sessionStorage.getItem(TOKEN_KEY) || "",
   operator: false,
   view: DEFAULT_VIEW.slice(),
+  socketOpen: false,
+  lastFeedAt: performance.now(),
 };
 
 const $ = (id) => document.getElementById(id);
@@ -381,23 +383,46 @@ async function ensureClasses(picture) {
   if (reply.ok) Object.assign(board.classes, await reply.json());
 }
 
+// The server marks an asset stale by board time, which stops when the feed stops: so the page also
+// watches its own clock and flags the whole picture when no new poses arrived for FEED_TIMEOUT_MS.
+const FEED_TIMEOUT_MS = 3000;
+
+function checkFeed() {
+  const silent = performance.now() - board.lastFeedAt;
+  const stale = board.socketOpen && board.live !== null && board.live.t_last !== null && silent > FEED_TIMEOUT_MS;
+  document.body.classList.toggle("feed-stale", stale && !board.history);
+  if (board.socketOpen) {
+    const status = $("connection");
+    status.textContent = stale ? `NO POSE FEED ${Math.round(silent / 1000)} s` : "FEED LIVE";
+    status.className = `pill ${stale ? "history" : "ok"}`;
+  }
+}
+
 async function onPicture(picture) {
   await ensureClasses(picture);
+  if (!board.live || picture.t !== board.live.t) board.lastFeedAt = performance.now();
   board.live = picture;
   if (!board.history) render(picture);
   else render(board.shown);
+  checkFeed();
 }
 
 function connect(delay = 500) {
   const scheme = location.protocol === "https:" ? "wss" : "ws";
   const socket = new WebSocket(`${scheme}://${location.host}/ws`);
   const status = $("connection");
-  socket.onopen = () => { status.textContent = "FEED LIVE"; status.className = "pill ok"; delay = 500; };
+  socket.onopen = () => {
+    board.socketOpen = true;
+    status.textContent = "FEED LIVE";
+    status.className = "pill ok";
+    delay = 500;
+  };
   socket.onmessage = (event) => {
     const message = JSON.parse(event.data);
     if (message.type === "state") onPicture(message.state);
   };
   socket.onclose = () => {
+    board.socketOpen = false;
     status.textContent = "FEED LOST — RETRYING";
     status.className = "pill alarm";
     setTimeout(() => connect(Math.min(delay * 2, 8000)), delay);
@@ -553,6 +578,7 @@ async function start() {
   setOperator(false, "", false);
   if (board.token) signIn(board.token);
   connect();
+  setInterval(checkFeed, 1000);
 }
 
 document.addEventListener("DOMContentLoaded", start);
