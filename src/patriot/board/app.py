@@ -88,7 +88,14 @@ def create_app(
     """The board app over ``service``; writes need ``token``. ``app.state.board`` is the service."""
     if not token:
         raise ValueError("the board needs a non-empty token")
-    app = FastAPI(title=title, max_body_size=max_body_bytes, docs_url="/api/docs", redoc_url=None)
+    # No Swagger page: it loads its script from a CDN, which the ship has not and the CSP forbids.
+    app = FastAPI(
+        title=title,
+        max_body_size=max_body_bytes,
+        docs_url=None,
+        redoc_url=None,
+        openapi_url="/api/openapi.json",
+    )
     app.state.board = service
 
     operator = [Depends(TokenCheck(token))]

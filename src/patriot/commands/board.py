@@ -14,7 +14,7 @@ the address, so the board binds to 127.0.0.1 unless --host says otherwise.
 Output: every pose update and operator action is appended to an SQLite event log (--db; default
 board.sqlite3 in the user's data directory), committed before the reply; restarting on the same
 --db brings the board back as it was. API: GET /api/state, /api/derived, /api/history?t=SECONDS,
-/api/deck, /api/docs; WebSocket /ws pushes every change.
+/api/deck, /api/openapi.json (the schema); WebSocket /ws pushes every change.
 
 examples:
   patriot board                                   # prints the URL and a fresh operator token
