@@ -209,6 +209,19 @@ def test_a_parked_aircraft_that_starts_to_taxi_is_followed(trajectory, measure):
     assert max(errors) < 1.0
 
 
+def test_a_turn_starting_between_frames_is_followed_at_once(trajectory, measure):
+    """Taxiing straight, then turning at 35 deg/s from one frame to the next (a scenario keyframe):
+    with accurate measurements the reported heading never strays past the 0.5 deg spec."""
+    path = trajectory([(0, 100, 0, 0), (6, 124, 0, 0), (8, 130, 4, -70)])
+    tracker = DeckTracker(TrackerConfig(confirm_at_start=True))
+    worst = 0.0
+    for t in times(8):
+        (track,) = tracker.update(t, [measure(path(t), sigma_m=0.03, sigma_deg=0.1)])
+        if t > 1.0:
+            worst = max(worst, abs(wrap_deg(track.yaw_deg - path(t)[2])))
+    assert worst < 0.5
+
+
 def test_yaw_is_filtered_through_plus_minus_180(trajectory, measure):
     # pivoting on the spot through 180 deg at 15 deg/s
     path = trajectory([(0, 50, 5, 120), (16, 50, 5, 120 + 240)])

@@ -81,7 +81,12 @@ def evaluate_dataset(
     truth = aircraft_truth(dataset)
     where = str(dataset.root / "annotations.json")
     observable = observable_from_coco(dataset.coco, min_visible=6, where=where)
-    true_keypoints = truth_keypoints_from_coco(dataset.coco, where=where)
+    aircraft = set(aircraft_classes())
+    true_keypoints = [
+        (frame, kp)
+        for frame, kp in truth_keypoints_from_coco(dataset.coco, where=where)
+        if kp.class_name in aircraft
+    ]
     keypoint_names = load_aircraft("fa18").keypoint_names
     results: dict[str, PipelineResult] = {}
     runs: dict[str, RunResult] = {}

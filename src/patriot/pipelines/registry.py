@@ -28,9 +28,27 @@ def build_encdec(**options: Any) -> Pipeline:
 
 
 # Add the network pipelines (hrnet, encdec, higherhrnet, pifpaf) here as their checkpoints ship.
-BUILDERS: dict[str, Callable[..., Pipeline]] = {"oracle": build_oracle, "hrnet": build_hrnet, "encdec": build_encdec}
+BUILDERS: dict[str, Callable[..., Pipeline]] = {
+    "oracle": build_oracle,
+    "hrnet": build_hrnet,
+    "encdec": build_encdec,
+}
 
 DEFAULT_SOLVER = "deck"  # the deck-constrained solve beats PnP+SVD in `patriot eval` (see README)
+
+
+def shipped_pipelines() -> list[str]:
+    """The pipelines that run on a fresh clone: the oracle first, then those whose weights ship."""
+    names = ["oracle"]
+    for name, builder in BUILDERS.items():
+        if name == "oracle":
+            continue
+        try:
+            builder(solver=DEFAULT_SOLVER)
+        except PatriotError:  # no shipped checkpoint (yet)
+            continue
+        names.append(name)
+    return names
 
 
 def build_pipeline(name: str, *, solver: str | None = None, **options: Any) -> Pipeline:

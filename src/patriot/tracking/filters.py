@@ -65,6 +65,7 @@ class FilterConfig:
     bias_ewma_alpha: float = 0.3
     parked_false_alarm: float = 1e-6
     manoeuvre_false_alarm: float = 1e-3
+    jump_false_alarm: float = 1e-4
     still_confidence: float = 0.99
 
     def __post_init__(self) -> None:
@@ -75,7 +76,7 @@ class FilterConfig:
             raise ValueError("FilterConfig.bias_ewma_alpha must be in (0, 1]")
         if not 0.0 < self.still_confidence < 1.0:
             raise ValueError("FilterConfig.still_confidence must be in (0, 1)")
-        for name in ("parked_false_alarm", "manoeuvre_false_alarm"):
+        for name in ("parked_false_alarm", "manoeuvre_false_alarm", "jump_false_alarm"):
             if not 0.0 < getattr(self, name) < 1.0:
                 raise ValueError(f"FilterConfig.{name} must be in (0, 1)")
 
@@ -167,6 +168,8 @@ class ConstantVelocityPoseFilter:
         ewma_var = cfg.bias_ewma_alpha / (2.0 - cfg.bias_ewma_alpha)
         # (position, yaw) thresholds of the bias tests, for leaving the parked mode and for manoeuvres
         self._parked_gate = tuple(float(chi2.ppf(1 - cfg.parked_false_alarm, df) * ewma_var) for df in (2, 1))
+        # a single innovation this far out is a manoeuvre at once (a turn starting at a keyframe)
+        self._jump_gate = tuple(float(chi2.ppf(1 - cfg.jump_false_alarm, df)) for df in (2, 1))
         self._manoeuvre_gate = tuple(
             float(chi2.ppf(1 - cfg.manoeuvre_false_alarm, df) * ewma_var) for df in (2, 1)
         )
@@ -235,11 +238,13 @@ class ConstantVelocityPoseFilter:
         else:
             z, R, H = np.array([measurement.x, measurement.y]), cov[:2, :2], _POSITION_H
         # the bias tests run on the prior innovation, so a detected change already counts fully now
-        position_biased, yaw_biased = self._bias_detected(z - H @ self._kf.x, H @ self._kf.P @ H.T + R)
+        innovation = z - H @ self._kf.x
+        position_biased, yaw_biased = self._bias_detected(innovation, H @ self._kf.P @ H.T + R)
         if self._stationary and (position_biased or yaw_biased):
             self._leave_stationary(R)
         elif position_biased or yaw_biased:
             self._manoeuvre(R, position_biased, yaw_biased)
+            self._widen_to_innovation(innovation, position_biased, yaw_biased)
         self._kf.update(z, R=R, H=H)
         if measurement.yaw_rad is not None and not self._has_yaw:
             self._start_yaw(measurement.yaw_rad, cov[2, 2])
@@ -272,11 +277,13 @@ class ConstantVelocityPoseFilter:
         self._bias_position = alpha * white_position + (1.0 - alpha) * self._bias_position
         gate = self._parked_gate if self._stationary else self._manoeuvre_gate
         position_biased = float(self._bias_position @ self._bias_position) > gate[0]
+        jump = not self._stationary
+        position_biased |= jump and float(white_position @ white_position) > self._jump_gate[0]
         yaw_biased = False
         if len(innovation) == 3:
             white_yaw = innovation[2] / math.sqrt(innovation_cov[2, 2])
             self._bias_yaw = alpha * white_yaw + (1.0 - alpha) * self._bias_yaw
-            yaw_biased = self._bias_yaw**2 > gate[1]
+            yaw_biased = self._bias_yaw**2 > gate[1] or (jump and white_yaw**2 > self._jump_gate[1])
         if position_biased:
             self._bias_position = np.zeros(2)
         if yaw_biased:
@@ -294,6 +301,23 @@ class ConstantVelocityPoseFilter:
         if yaw:
             P[2, 2] += measurement_cov[2, 2]
             P[5, 5] += math.radians(cfg.manoeuvre_yaw_rate_sigma_dps) ** 2
+
+    def _widen_to_innovation(self, innovation: np.ndarray, position: bool, yaw: bool) -> None:
+        """After a detected change, let the prior be as uncertain as the change it missed.
+
+        A turn that starts between two frames leaves the prediction a few degrees off; widening
+        only by the configured rate sigmas still averages that error into the pose (one frame of
+        several degrees), so the pose and rate variances also grow by the innovation itself.
+        """
+        P = self._kf.P
+        dt = max(self._since_update_s, 1e-3)
+        if position:
+            P[:2, :2] += np.outer(innovation[:2], innovation[:2])
+            P[3, 3] += (innovation[0] / dt) ** 2
+            P[4, 4] += (innovation[1] / dt) ** 2
+        if yaw and len(innovation) == 3:
+            P[2, 2] += innovation[2] ** 2
+            P[5, 5] += (innovation[2] / dt) ** 2
 
     def _looks_still(self) -> bool:
         """Speed and yaw rate below the parked thresholds, or not significantly different from zero."""
