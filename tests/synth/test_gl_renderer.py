@@ -101,7 +101,7 @@ def test_keypoint_markers_render_where_the_camera_model_projects_them(renderer, 
     )
     keypoints = model.points_spread @ pose[:3, :3].T + pose[:3, 3]
     dist = np.array([-0.12, 0.03, 0.001, -0.0008, 0.0]) if with_distortion else None
-    camera = make_camera((192.0, -27.0, 31.0), (230.0, 8.0, 1.5), 640, 480, 1100.0, 1100.0, dist=dist)
+    camera = make_camera((192.0, -27.0, 31.0), (230.0, 8.0, 1.5), 480, 360, 825.0, 825.0, dist=dist)
     errors = []
     for k, point in enumerate(keypoints):
         renderer.register_mesh(("test", "marker"), concat([octahedron(point, 0.4)]))

@@ -52,7 +52,7 @@ void main() {
     {  // sea: ripples from the noise's two smooth channels
         vec4 ripple = texture(u_noise, v_world.xy * 0.02);
         n = normalize(vec3(ripple.g - 0.5, ripple.b - 0.5, 2.5));
-        specular = 0.6; shininess = 200.0; reflect_weight = 0.45;
+        specular = 0.3; shininess = 300.0; reflect_weight = 0.45;
     }
 #else
     if (material == 4) {  // glass

@@ -1,0 +1,67 @@
+"""Render a randomized training/validation dataset of flight-deck scenes, deterministic for a seed.
+
+Each scene draws a deck layout (parked rows of folded-wing aircraft along the edges and packed in
+the street, six-pack, corral…, taxiing aircraft, crowded or sparse decks, crew in coloured jerseys,
+tow tractors; F/A-18, E-2 and MH-60), the light and weather (sun from dusk to noon, overcast,
+haze, wet deck), camera effects (sensor noise, motion blur, exposure, JPEG, a per-camera
+calibration error that cameras.json does not contain), a random subset of the rig's cameras and a
+burst of 1 … --max-burst time steps at 5 Hz.
+
+Output (built in a temporary sibling, moved into place when complete):
+  DIR/train/, DIR/val/   each a dataset directory like `patriot render` writes: cameras.json,
+                         frames/<camera>/<frame:06d>.png, truth.jsonl, annotations.json (COCO
+                         keypoints; images and truth lines also carry "scene")
+  DIR/synth.json         the options and each scene's split, layout, conditions and cameras
+The last round(scenes × --val-fraction) scenes are the validation split. Scene k depends only on
+(seed, k): the same seed always gives the same images.
+
+Example:
+  patriot synth --out data/synth --scenes 200 --seed 1
+  patriot synth --out data/small --scenes 20 --seed 2 --scale 0.5 --cameras-per-scene 2
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from patriot.synth.randomize import SynthOptions, synthesize
+
+HELP = "render a randomized training/validation dataset (COCO keypoints), deterministic for a seed"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--out", required=True, metavar="DIR", help="output directory (replaced if it exists)"
+    )
+    parser.add_argument("--scenes", type=int, required=True, metavar="N", help="number of random scenes")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    parser.add_argument(
+        "--val-fraction", type=float, default=0.1, help="share of scenes for validation (default 0.1)"
+    )
+    parser.add_argument("--scale", type=float, default=1.0, help="resolution scale of the rig (default 1)")
+    parser.add_argument("--max-burst", type=int, default=3, help="time steps per scene, at most (default 3)")
+    parser.add_argument(
+        "--cameras-per-scene", type=int, default=3, help="cameras rendered per scene (default 3)"
+    )
+    parser.add_argument("--rig", default="island", help="camera rig preset or camera file (default island)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    options = SynthOptions(
+        scenes=args.scenes,
+        seed=args.seed,
+        val_fraction=args.val_fraction,
+        scale=args.scale,
+        max_burst=args.max_burst,
+        cameras_per_scene=args.cameras_per_scene,
+        rig=args.rig,
+        progress=not args.quiet,
+    )
+    manifest = synthesize(args.out, options)
+    images, annotations = manifest["images"], manifest["annotations"]
+    print(
+        f"synthesized {options.scenes} scenes: train {images['train']} images / {annotations['train']} "
+        f"annotations, val {images['val']} / {annotations['val']} → {args.out}"
+    )
+    return 0

@@ -1,0 +1,191 @@
+"""``patriot synth``: a randomized training/validation dataset, deterministic for a seed.
+
+Each scene draws a deck layout (:mod:`patriot.synth.layouts`: parked rows of folded-wing aircraft,
+taxiing aircraft, crowded or sparse decks, crew and tractors), light and weather, camera effects
+(noise, blur, exposure, JPEG, a per-camera calibration error), a random subset of the rig's cameras
+and a burst of 1 … N time steps at 5 Hz. Scene k depends only on (seed, k), so a bigger dataset
+with the same seed starts with the same scenes.
+
+Layout on disk::
+
+    DIR/train/   a dataset directory as written by ``patriot render`` (cameras.json, frames/,
+    DIR/val/     truth.jsonl, annotations.json), images and truth lines also carrying "scene"
+    DIR/synth.json   the options and, per scene, its split, layout, conditions and cameras
+
+The last round(N · val_fraction) scenes form the validation split (scenes are independent draws,
+so any fixed choice is unbiased).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from patriot.assets import load_deck, load_rig
+from patriot.errors import PatriotError
+from patriot.geometry.camera import Camera
+from patriot.io import atomic_directory, write_json
+from patriot.records import DeckPose
+from patriot.synth.cameras import jitter_camera, scale_camera
+from patriot.synth.dataset import DatasetWriter, FrameLabeller
+from patriot.synth.gl_renderer import GLRenderer
+from patriot.synth.layouts import LAYOUTS, random_assets
+from patriot.synth.scenario import Effects, Environment, ScenarioAsset
+
+BURST_FPS = 5.0
+
+
+@dataclass
+class SynthOptions:
+    """What ``patriot synth`` makes (see the module docstring)."""
+
+    scenes: int
+    seed: int = 0
+    val_fraction: float = 0.1
+    scale: float = 1.0
+    max_burst: int = 3
+    cameras_per_scene: int = 3
+    rig: str = "island"
+    progress: bool = True
+
+    def validate(self) -> None:
+        if self.scenes < 1:
+            raise PatriotError(f"--scenes must be at least 1, got {self.scenes}")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise PatriotError(f"--val-fraction must be in [0, 1), got {self.val_fraction}")
+        if not 0.0 < self.scale <= 4.0:
+            raise PatriotError(f"--scale must be in (0, 4], got {self.scale}")
+        if self.max_burst < 1 or self.cameras_per_scene < 1:
+            raise PatriotError("--max-burst and --cameras-per-scene must be at least 1")
+
+
+@dataclass
+class SceneSpec:
+    """One random scene: its assets, conditions, cameras and time steps."""
+
+    index: int
+    split: str
+    layout: str
+    assets: list[ScenarioAsset]
+    environment: Environment
+    effects: Effects
+    cameras: list[str]
+    times: list[float]
+    jitter: dict[str, float] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "scene": self.index,
+            "split": self.split,
+            "layout": self.layout,
+            "assets": len(self.assets),
+            "aircraft": sum(a.is_aircraft for a in self.assets),
+            "environment": asdict(self.environment),
+            "effects": asdict(self.effects),
+            "cameras": self.cameras,
+            "times": self.times,
+        }
+
+
+def random_environment(rng: np.random.Generator) -> Environment:
+    """Sun from dusk to high noon, any azimuth; mostly clear, sometimes overcast, hazy or wet."""
+    elevation = float(rng.uniform(2.0, 15.0) if rng.random() < 0.15 else rng.uniform(15.0, 75.0))
+    return Environment(
+        sun_elevation_deg=elevation,
+        sun_azimuth_deg=float(rng.uniform(-180.0, 180.0)),
+        overcast=float(rng.beta(0.8, 2.0)),
+        haze=float(rng.uniform(0.4, 0.8) if rng.random() < 0.1 else rng.uniform(0.0, 0.3)),
+        wet=float(rng.uniform(0.3, 1.0) if rng.random() < 0.2 else 0.0),
+    )
+
+
+def random_effects(rng: np.random.Generator) -> Effects:
+    """Sensor noise always a little, blur and JPEG sometimes, exposure ± half a stop, jitter."""
+    return Effects(
+        noise=float(rng.uniform(0.5, 4.0)),
+        motion_blur_px=float(rng.uniform(1.0, 5.0)) if rng.random() < 0.3 else 0.0,
+        exposure_ev=float(np.clip(rng.normal(0.0, 0.4), -1.2, 1.2)),
+        jpeg_quality=int(rng.integers(60, 96)) if rng.random() < 0.5 else 0,
+        calibration_jitter_deg=float(rng.uniform(0.02, 0.15)),
+        calibration_jitter_focal=float(rng.uniform(0.0, 0.003)),
+    )
+
+
+def random_scene(index: int, options: SynthOptions, camera_names: list[str], n_val: int) -> SceneSpec:
+    """Scene ``index`` of a dataset with ``options`` (deterministic in (seed, index))."""
+    rng = np.random.default_rng([options.seed, index])
+    layout = str(rng.choice(LAYOUTS, p=[0.3, 0.25, 0.25, 0.2]))
+    burst = int(rng.integers(1, options.max_burst + 1))
+    times = [i / BURST_FPS for i in range(burst)]
+    assets = random_assets(load_deck(), rng, layout, times[-1])
+    environment = random_environment(rng)
+    effects = random_effects(rng)
+    count = min(options.cameras_per_scene, len(camera_names))
+    cameras = [camera_names[i] for i in sorted(rng.choice(len(camera_names), size=count, replace=False))]
+    split = "val" if index >= options.scenes - n_val else "train"
+    return SceneSpec(index, split, layout, assets, environment, effects, cameras, times)
+
+
+def synthesize(out_dir: str | Path, options: SynthOptions) -> dict[str, Any]:
+    """Render ``options.scenes`` random scenes into DIR/train and DIR/val; returns the manifest."""
+    options.validate()
+    rig = [scale_camera(c, options.scale) for c in load_rig(options.rig)]
+    by_name = {c.name: c for c in rig}
+    n_val = round(options.scenes * options.val_fraction)
+    specs = [random_scene(i, options, list(by_name), n_val) for i in range(options.scenes)]
+    total = sum(len(s.times) * len(s.cameras) for s in specs)
+    manifest: dict[str, Any] = {"options": asdict(options), "scenes": []}
+    with atomic_directory(out_dir) as tmp, GLRenderer() as renderer:
+        info = {"generator": "patriot synth", "seed": options.seed, "scale": options.scale, "renderer": "gl"}
+        writers = {
+            split: DatasetWriter(tmp / split, rig, {**info, "split": split}) for split in ("train", "val")
+        }
+        frames = {"train": 0, "val": 0}
+        labeller = FrameLabeller(renderer)
+        bar = tqdm(total=total, desc="synth", unit="img", file=sys.stderr, disable=not options.progress)
+        for spec in specs:
+            writer = writers[spec.split]
+            shooting = _shooting_cameras(spec, by_name, options.seed)
+            for step, t in enumerate(spec.times):
+                frame = frames[spec.split]
+                frames[spec.split] += 1
+                poses = [_pose(a, t) for a in spec.assets]
+                writer.add_truth(frame, t, poses)
+                writer.truth[-1]["scene"] = spec.index
+                rngs = [
+                    np.random.default_rng([options.seed, spec.index, step, i]) for i in range(len(shooting))
+                ]
+                views = labeller.render(spec.assets, poses, spec.environment, shooting, spec.effects, rngs)
+                for view in views:
+                    view.camera = by_name[view.camera.name]
+                    writer.add_view(frame, t, view, scene=spec.index)
+                    bar.update(1)
+            manifest["scenes"].append(spec.summary())
+        bar.close()
+        for writer in writers.values():
+            writer.close()
+        manifest["images"] = {split: len(w.images) for split, w in writers.items()}
+        manifest["annotations"] = {split: len(w.annotations) for split, w in writers.items()}
+        write_json(tmp / "synth.json", manifest)
+    return manifest
+
+
+def _shooting_cameras(spec: SceneSpec, by_name: dict[str, Camera], seed: int) -> list[Camera]:
+    """The scene's cameras as they really are (jittered); cameras.json keeps the nominal ones."""
+    rng = np.random.default_rng([seed, spec.index, 99])
+    effects = spec.effects
+    return [
+        jitter_camera(by_name[name], effects.calibration_jitter_deg, effects.calibration_jitter_focal, rng)
+        for name in spec.cameras
+    ]
+
+
+def _pose(asset: ScenarioAsset, t: float) -> DeckPose:
+    x, y, yaw = asset.pose_at(t)
+    extra = {"wings": asset.wings} if asset.is_aircraft else {}
+    return DeckPose(asset.id, asset.class_name, x, y, yaw, 1.0, extra=extra)

@@ -1,0 +1,111 @@
+"""patriot synth: random layouts without collisions, a train/val split, the same output for a seed."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from pycocotools.coco import COCO
+
+from patriot.cli import main
+from patriot.errors import PatriotError
+from patriot.synth.layouts import DeckLayout, footprint_size, polygons_overlap, random_assets, rectangle
+from patriot.synth.randomize import SynthOptions, synthesize
+
+
+def test_separating_axis_overlap_against_brute_force(rng):
+    """polygons_overlap agrees with a dense point-in-rectangle check on random rectangle pairs."""
+    from matplotlib.path import Path
+
+    for _ in range(40):
+        a = rectangle(*rng.uniform(-5, 5, 2), rng.uniform(-180, 180), *rng.uniform(1, 6, 2))
+        b = rectangle(*rng.uniform(-5, 5, 2), rng.uniform(-180, 180), *rng.uniform(1, 6, 2))
+        grid = np.stack(np.meshgrid(np.linspace(-12, 12, 241), np.linspace(-12, 12, 241)), -1).reshape(-1, 2)
+        both = Path(a).contains_points(grid) & Path(b).contains_points(grid)
+        if both.any() or not polygons_overlap(a, b):  # skip grazing pairs the grid cannot resolve
+            assert polygons_overlap(a, b) == both.any()
+
+
+@pytest.mark.parametrize("layout", ["parked", "taxi", "crowded", "sparse"])
+def test_random_layouts_do_not_collide_and_stand_on_the_deck(layout, deck):
+    from matplotlib.path import Path
+
+    rng = np.random.default_rng(11)
+    assets = random_assets(deck, rng, layout, duration_s=0.0)
+    footprints = [
+        rectangle(
+            a.keyframes[0].x, a.keyframes[0].y, a.keyframes[0].yaw_deg, *footprint_size(a.class_name, a.wings)
+        )
+        for a in assets
+    ]
+    for i in range(len(footprints)):
+        for j in range(i + 1, len(footprints)):
+            assert not polygons_overlap(footprints[i], footprints[j]), (assets[i].id, assets[j].id)
+    centres = np.array([[a.keyframes[0].x, a.keyframes[0].y] for a in assets]).reshape(-1, 2)
+    assert Path(deck.outline).contains_points(centres).all()
+    if layout == "crowded":
+        assert sum(a.is_aircraft for a in assets) >= 8 and sum(a.class_name == "person" for a in assets) >= 5
+    assert len({a.id for a in assets}) == len(assets)
+
+
+def test_layout_rejects_the_island(deck, rng):
+    layout = DeckLayout(deck, rng)
+    island_centre = deck.island_footprint.mean(axis=0)
+    assert layout.fits("fa18", *island_centre, 0.0, "folded") is None
+    assert layout.fits("fa18", 150.0, 5.0, 0.0, "spread") is not None
+
+
+@pytest.fixture(scope="module")
+def synthesized(tmp_path_factory, renderer):
+    root = tmp_path_factory.mktemp("synth")
+    options = SynthOptions(
+        scenes=3, seed=5, scale=0.1, val_fraction=0.34, cameras_per_scene=2, max_burst=2, progress=False
+    )
+    first = synthesize(root / "a", options)
+    second = synthesize(root / "b", options)
+    return root, first, second
+
+
+def test_synth_is_deterministic_for_a_seed(synthesized):
+    root, first, second = synthesized
+    assert first == second
+    for split in ("train", "val"):
+        a = (root / "a" / split / "annotations.json").read_text()
+        assert a == (root / "b" / split / "annotations.json").read_text()
+        images = sorted((root / "a" / split / "frames").rglob("*.png"))
+        assert images
+        for path in images:
+            assert (
+                path.read_bytes() == (root / "b" / split / path.relative_to(root / "a" / split)).read_bytes()
+            )
+
+
+def test_synth_splits_are_coco_datasets(synthesized):
+    root, manifest, _ = synthesized
+    splits = [s["split"] for s in manifest["scenes"]]
+    assert splits == ["train", "train", "val"]
+    for split in ("train", "val"):
+        coco = COCO(str(root / "a" / split / "annotations.json"))
+        assert len(coco.getImgIds()) == manifest["images"][split] > 0
+        scenes = {image["scene"] for image in coco.dataset["images"]}
+        assert scenes == {s["scene"] for s in manifest["scenes"] if s["split"] == split}
+        truth = [json.loads(line) for line in (root / "a" / split / "truth.jsonl").read_text().splitlines()]
+        assert [t["frame"] for t in truth] == list(range(len(truth))) and all("scene" in t for t in truth)
+    assert json.loads((root / "a" / "synth.json").read_text())["options"]["seed"] == 5
+
+
+def test_a_different_seed_gives_different_scenes():
+    from patriot.synth.randomize import random_scene
+
+    names = ["pano_1", "pano_2", "pano_3"]
+    a = random_scene(0, SynthOptions(scenes=1, seed=1), names, 0)
+    b = random_scene(0, SynthOptions(scenes=1, seed=2), names, 0)
+    assert [k.keyframes for k in a.assets] != [k.keyframes for k in b.assets]
+
+
+def test_bad_options_are_one_line_errors(tmp_path, capsys):
+    with pytest.raises(PatriotError, match="--scenes must be at least 1"):
+        synthesize(tmp_path / "x", SynthOptions(scenes=0))
+    assert main(["synth", "--out", str(tmp_path / "y"), "--scenes", "2", "--val-fraction", "1.5"]) == 2
+    assert "--val-fraction must be in [0, 1)" in capsys.readouterr().err
