@@ -45,7 +45,7 @@ def test_hrnet_heatmaps_at_stride_4_and_a_train_step_lowers_the_loss(rng):
     assert losses[-1] < 0.7 * losses[0]
 
 
-def test_encdec_outputs_and_its_three_losses_fall():
+def test_encdec_outputs_and_its_losses_fall():
     torch.manual_seed(0)
     model = EncoderDecoder(TINY_ENCDEC)
     codec = YawBinCodec(TINY_ENCDEC.num_bins, TINY_ENCDEC.overlap)
@@ -53,13 +53,14 @@ def test_encdec_outputs_and_its_three_losses_fall():
     label, covered, offset = (
         torch.from_numpy(a) for a in codec.encode(np.array([-170.0, -20.0, 45.0, 179.0]))
     )
+    targets = {"label": label, "covered": covered, "offset": offset, "reference": torch.rand(4, 2) - 0.5}
     outputs = model(images)
     assert outputs["reconstruction"].shape == images.shape
     assert outputs["bin_logits"].shape == outputs["bin_offsets"].shape == (4, TINY_ENCDEC.num_bins)
-    assert outputs["bin_offsets"].abs().max() <= 1
+    assert outputs["bin_offsets"].abs().max() <= 1 and outputs["reference"].shape == (4, 2)
 
     def loss_of(m):
-        return encdec_loss(m(images), images, label, covered, offset, TINY_ENCDEC.loss_weights)[0]
+        return encdec_loss(m(images), images, targets, TINY_ENCDEC.loss_weights)[0]
 
     losses = steps(model, loss_of, 5, 3e-3)
     assert losses[-1] < 0.8 * losses[0]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from patriot.data.coco_dataset import YawCropDataset, load_coco
+from patriot.data.coco_dataset import YawCropDataset, crop_points_from_normalised, load_coco
 from patriot.data.codecs import YawBinCodec, wrap_degrees
 from patriot.geometry.camera import project_points
 from patriot.pipelines.encdec import EncDecPipeline, box_position
@@ -48,21 +48,24 @@ def test_box_position_inverts_the_projection(rig, mode, height):
     assert abs(vectors[:, 1] @ along) / np.linalg.norm(along) > 0.9 and values[1] > 4 * values[0]
 
 
-def test_yaw_target_of_training_is_inverted_by_the_pipeline(clip):
-    """A network that outputs exactly its training target gives back the true deck yaw."""
+def test_training_targets_are_inverted_by_the_pipeline(clip):
+    """A network that outputs exactly its training targets gives back the true deck pose: the yaw
+    through the crop-centre ray, the position through the reference point's ray."""
     data = load_coco(clip)
     codec = YawBinCodec(TINY_ENCDEC.num_bins, TINY_ENCDEC.overlap)
     dataset = YawCropDataset(data, codec, input_size=TINY_ENCDEC.input_size)
-    pipeline = EncDecPipeline(None, torch.nn.Identity(), TINY_ENCDEC, position="center")
+    pipeline = EncDecPipeline(None, torch.nn.Identity(), TINY_ENCDEC)
+    assert pipeline.position == "reference"
     for index in range(len(dataset)):
-        ann = dataset.annotations[index]
+        ann, sample = dataset.annotations[index], dataset[(0, index)]
         camera = data.cameras[data.images[ann["image_id"]]["camera"]]
         x, y, w, h = ann["bbox"]
-        crop = Crop(
-            camera.name, 0, "fa18", 0.9, np.array([x, y, x + w, y + h]), np.eye(2, 3), np.zeros((1, 1, 3))
-        )
-        pose = pipeline._pose(crop, camera, dataset[(0, index)]["yaw_rel"], 0.8)
+        box, affine = np.array([x, y, x + w, y + h]), sample["affine"].numpy()
+        crop = Crop(camera.name, 0, "fa18", 0.9, box, affine, np.zeros((1, 1, 3)))
+        reference = crop_points_from_normalised(sample["reference"].numpy(), TINY_ENCDEC.input_size)
+        pose = pipeline._pose(crop, camera, sample["yaw_rel"], 0.8, reference)
         assert abs(wrap_degrees(pose.yaw_deg - ann["pose"]["yaw_deg"])) < 1e-6
+        assert math.hypot(pose.x - ann["pose"]["x"], pose.y - ann["pose"]["y"]) < 1e-3
         assert pose.extra["camera"] == camera.name and pose.confidence == pytest.approx(0.72)
         assert pose.covariance[2, 2] == pytest.approx(math.radians(3.0 / 0.8) ** 2)
 

@@ -12,8 +12,8 @@ DIR/annotations.json (COCO keypoints), DIR/frames/..., DIR/cameras.json. Output:
 CKPT (weights + model config + keypoint set + classes + data + this command + metrics), written
 atomically every --checkpoint-every steps, every --checkpoint-minutes and at each epoch's end, and
 CKPT.log.jsonl (loss per --log-every steps, validation per epoch). Ctrl-C or SIGTERM stops after
-the current step with a checkpoint; the same command with --resume continues exactly (model,
-optimizer, scheduler, RNG, data order, step). The device is picked automatically (cuda if present).
+the current step with a checkpoint and exit status 75; the same command with --resume continues
+exactly (model, optimizer, scheduler, RNG, data order, step). The device is picked automatically (cuda if present).
 
 examples:
   patriot train hrnet --data runs/synth/train --val runs/synth/val --out runs/hrnet.pt
@@ -31,6 +31,8 @@ from pathlib import Path
 from patriot.errors import PatriotError
 
 HELP = "train the detector, the HRNet keypoint model or the encoder-decoder; checkpoints + resume"
+
+STOPPED = 75  # exit status when stopped early by a signal (EX_TEMPFAIL): rerun with --resume
 
 # per-model defaults: (epochs, batch size, learning rate, crop/input size)
 DEFAULTS = {
@@ -185,7 +187,9 @@ def run(args: argparse.Namespace) -> int:
     done = bool(checkpoint.training and checkpoint.training.get("finished"))
     summary = ", ".join(f"{k}={v}" for k, v in checkpoint.metrics.items())
     print(f"wrote {args.out}" + (f" ({summary})" if summary else ""))
-    if args.export and done:
+    if not done:
+        return STOPPED
+    if args.export:
         export_checkpoint(args.out, args.export)
         print(f"wrote {args.export} (shipping copy)")
     return 0

@@ -39,7 +39,7 @@ from patriot.data.crops import (
     warp_crop,
 )
 from patriot.errors import PatriotError
-from patriot.geometry.camera import Camera, load_cameras, pixel_rays
+from patriot.geometry.camera import Camera, load_cameras, pixel_rays, project_points
 from patriot.io import read_json
 
 
@@ -286,6 +286,16 @@ class KeypointCropDataset(Dataset):
         }
 
 
+def normalise_crop_points(points: np.ndarray, side: int) -> np.ndarray:
+    """Crop pixels (..., 2) of a ``side``-pixel square crop → [-1, 1] across the crop."""
+    return (np.asarray(points, dtype=float) - (side - 1) / 2.0) / (side / 2.0)
+
+
+def crop_points_from_normalised(points: np.ndarray, side: int) -> np.ndarray:
+    """The inverse of :func:`normalise_crop_points`."""
+    return np.asarray(points, dtype=float) * (side / 2.0) + (side - 1) / 2.0
+
+
 def ray_azimuth_deg(camera: Camera, pixel: np.ndarray) -> float:
     """Deck-frame azimuth (degrees, counter-clockwise from +x) of the viewing ray through ``pixel``."""
     _, directions = pixel_rays(camera, np.asarray(pixel, dtype=float).reshape(1, 2))
@@ -294,8 +304,10 @@ def ray_azimuth_deg(camera: Camera, pixel: np.ndarray) -> float:
 
 class YawCropDataset(Dataset):
     """Square crops for the encoder-decoder. Item ``(epoch, index)`` → dict with "image"
-    (3, S, S) float RGB in [0, 1], "label" int, "covered" (B,), "offset" (B,), "yaw_rel" float deg,
-    "affine" (2, 3) image→crop, "image_id", "ann_id".
+    (3, S, S) float RGB in [0, 1], "label" int, "covered" (B,), "offset" (B,), "reference" (2,):
+    the projection of the asset's reference point (x, y, 0) in crop coordinates normalised to
+    [-1, 1] over the crop (:func:`normalise_crop_points`), "yaw_rel" float deg, "affine" (2, 3)
+    image→crop, "image_id", "ann_id".
 
     The target is the yaw *relative to the viewing ray through the crop centre*:
     yaw_rel = yaw − azimuth(ray through the crop centre pixel). The network sees appearance, which
@@ -348,11 +360,14 @@ class YawCropDataset(Dataset):
         if flip:
             yaw_rel = float(wrap_degrees(-yaw_rel))
         label, covered, offset = self.codec.encode(np.array([yaw_rel]))
+        reference_pixel, _ = project_points(camera, np.array([[ann["pose"]["x"], ann["pose"]["y"], 0.0]]))
+        reference = normalise_crop_points(apply_affine(affine, reference_pixel[0]), self.input_size)
         return {
             "image": torch.from_numpy(image_to_tensor_layout(crop)),
             "label": int(label[0]),
             "covered": torch.from_numpy(covered[0]),
             "offset": torch.from_numpy(offset[0]),
+            "reference": torch.from_numpy(reference.astype(np.float32)),
             "yaw_rel": yaw_rel,
             "affine": torch.from_numpy(affine),
             "image_id": int(ann["image_id"]),

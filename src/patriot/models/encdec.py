@@ -1,9 +1,12 @@
 """The encoder-decoder (the paper's in-house network): a convolutional autoencoder whose code also
 feeds a yaw head of overlapping bins plus an in-bin offset per bin (targets in
-:class:`patriot.data.codecs.YawBinCodec`).
+:class:`patriot.data.codecs.YawBinCodec`), and — our addition — the crop position of the aircraft's
+reference point (its model origin on the deck, the ground point SPEC 1 poses refer to), so the
+pipeline can intersect that point's ray with the deck instead of the box centre's.
 
-Three weighted losses (:func:`encdec_loss`): image reconstruction (MSE), bin classification (cross
-entropy on the nearest bin) and offset regression (smooth L1 on every bin that covers the yaw).
+The paper's three weighted losses (:func:`encdec_loss`): image reconstruction (MSE), bin
+classification (cross entropy on the nearest bin) and offset regression (smooth L1 on every bin
+that covers the yaw); plus smooth L1 on the reference point.
 The reconstruction error of a crop is turned into a confidence by :func:`reconstruction_confidence`:
 a crop unlike the training aircraft reconstructs badly.
 """
@@ -24,7 +27,8 @@ from patriot.models.hrnet import Normalize
 class EncDecConfig:
     """What builds the network (stored in its checkpoint). input_size: square crop side in pixels;
     channels: encoder widths, one stride-2 stage each; code_channels: depth of the code map;
-    reconstruction_scale: the typical reconstruction MSE (set from validation after training)."""
+    loss_weights: reconstruction, bin, offset, reference point; reconstruction_scale: the typical
+    reconstruction MSE (set from validation after training)."""
 
     input_size: int = 128
     channels: tuple[int, ...] = (32, 64, 128, 256)
@@ -32,7 +36,7 @@ class EncDecConfig:
     hidden: int = 256
     num_bins: int = 8
     overlap: float = 0.5
-    loss_weights: tuple[float, float, float] = (1.0, 1.0, 2.0)
+    loss_weights: tuple[float, float, float, float] = (1.0, 1.0, 2.0, 2.0)
     reconstruction_scale: float = 0.01
 
     def to_json(self) -> dict:
@@ -64,7 +68,8 @@ def _stage(c_in: int, c_out: int, down: bool) -> nn.Sequential:
 
 class EncoderDecoder(nn.Module):
     """(n, 3, S, S) RGB crops in [0, 1] → dict of "reconstruction" (n, 3, S, S) in [0, 1],
-    "bin_logits" (n, B), "bin_offsets" (n, B) in [-1, 1], "code" (n, C, S/2^m, S/2^m)."""
+    "bin_logits" (n, B), "bin_offsets" (n, B) in [-1, 1], "reference" (n, 2): the reference point
+    in crop coordinates normalised so the crop spans [-1, 1], "code" (n, C, S/2^m, S/2^m)."""
 
     def __init__(self, config: EncDecConfig):
         super().__init__()
@@ -84,7 +89,7 @@ class EncoderDecoder(nn.Module):
             nn.Flatten(),
             nn.Linear(config.code_channels * code_side**2, config.hidden),
             nn.ReLU(inplace=True),
-            nn.Linear(config.hidden, 2 * config.num_bins),
+            nn.Linear(config.hidden, 2 * config.num_bins + 2),
         )
 
     def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -95,7 +100,8 @@ class EncoderDecoder(nn.Module):
         return {
             "reconstruction": reconstruction,
             "bin_logits": yaw[:, :bins],
-            "bin_offsets": torch.tanh(yaw[:, bins:]),
+            "bin_offsets": torch.tanh(yaw[:, bins : 2 * bins]),
+            "reference": yaw[:, 2 * bins :],
             "code": code,
         }
 
@@ -103,20 +109,26 @@ class EncoderDecoder(nn.Module):
 def encdec_loss(
     outputs: dict[str, torch.Tensor],
     images: torch.Tensor,
-    label: torch.Tensor,
-    covered: torch.Tensor,
-    offset: torch.Tensor,
-    weights: tuple[float, float, float],
+    targets: dict[str, torch.Tensor],
+    weights: tuple[float, float, float, float],
 ) -> tuple[torch.Tensor, dict[str, float]]:
-    """Weighted sum of reconstruction MSE, bin cross entropy and covered-bin offset smooth-L1.
-    images (n, 3, S, S) in [0, 1]; label (n,) int; covered/offset (n, B). Returns (loss, parts)."""
+    """Weighted sum of reconstruction MSE, bin cross entropy, covered-bin offset smooth-L1 and
+    reference-point smooth-L1. images (n, 3, S, S) in [0, 1]; targets: "label" (n,) int,
+    "covered"/"offset" (n, B), "reference" (n, 2) (see :class:`EncoderDecoder`). Returns (loss, parts)."""
     reconstruction = F.mse_loss(outputs["reconstruction"], images)
-    classification = F.cross_entropy(outputs["bin_logits"], label)
-    per_bin = F.smooth_l1_loss(outputs["bin_offsets"], offset, reduction="none", beta=0.1)
+    classification = F.cross_entropy(outputs["bin_logits"], targets["label"])
+    per_bin = F.smooth_l1_loss(outputs["bin_offsets"], targets["offset"], reduction="none", beta=0.1)
+    covered = targets["covered"]
     regression = (per_bin * covered).sum() / covered.sum().clamp(min=1.0)
-    w_rec, w_cls, w_off = weights
-    loss = w_rec * reconstruction + w_cls * classification + w_off * regression
-    parts = {"rec": reconstruction.item(), "cls": classification.item(), "off": regression.item()}
+    reference = F.smooth_l1_loss(outputs["reference"], targets["reference"], beta=0.05)
+    w_rec, w_cls, w_off, w_ref = weights
+    loss = w_rec * reconstruction + w_cls * classification + w_off * regression + w_ref * reference
+    parts = {
+        "rec": reconstruction.item(),
+        "cls": classification.item(),
+        "off": regression.item(),
+        "ref": reference.item(),
+    }
     return loss, parts
 
 

@@ -1,10 +1,14 @@
 """The ``encdec`` pipeline (SPEC 5, the paper's second pipeline): Faster R-CNN → the
-encoder-decoder's yaw bins on each aircraft crop, position from the box on the deck → per-camera
+encoder-decoder's yaw bins on each aircraft crop, position from the crop on the deck → per-camera
 poses → fusion across cameras (:func:`patriot.tracking.fusion.cluster_camera_poses`,
 :func:`~patriot.tracking.fusion.fuse_cluster`).
 
 Position (``position=``):
 
+- ``"reference"`` (default, our addition): the network also predicts where the aircraft's
+  reference point (its model origin on the deck) appears in the crop; that pixel's ray meets the
+  deck, z = 0. No point of the box lies above the reference point in general, so every box mode
+  below is metres off even with perfect boxes (``references/encdec_position.py``).
 - ``"center"`` (the paper): the DLT ray of the box centre intersected with the deck, z = 0. The box
   centre is a point on the aircraft about half its height up, so this lands behind the aircraft.
 - ``"bottom"``: the ray of the box's bottom-centre (the lowest visible point, near the ground
@@ -14,10 +18,11 @@ Position (``position=``):
 
 Yaw: the network predicts the yaw relative to the viewing ray through the crop centre
 (:class:`patriot.data.coco_dataset.YawCropDataset`); the ray's deck azimuth is added back.
-Each per-camera pose carries a covariance: the position from ``σ_px = box_sigma × box size``
-through the pixel→deck Jacobian (finite differences of :func:`patriot.geometry.camera.pixels_to_deck`),
-the yaw from ``yaw_sigma_deg / confidence``. The confidence is detection score × winning-bin
-probability × reconstruction confidence (:func:`patriot.models.encdec.reconstruction_confidence`).
+Each per-camera pose carries a covariance: the position from the pixel's σ (``reference_sigma_px``
+crop pixels, or ``box_sigma`` × the box size) through the pixel→deck Jacobian (central differences
+of :func:`patriot.geometry.camera.pixels_to_deck`), the yaw from ``yaw_sigma_deg / confidence``.
+The confidence is detection score × winning-bin probability × reconstruction confidence
+(:func:`patriot.models.encdec.reconstruction_confidence`).
 """
 
 from __future__ import annotations
@@ -30,8 +35,9 @@ import numpy as np
 import torch
 
 from patriot.assets import load_aircraft
-from patriot.data.coco_dataset import ray_azimuth_deg
+from patriot.data.coco_dataset import crop_points_from_normalised, ray_azimuth_deg
 from patriot.data.codecs import YawBinCodec, wrap_degrees
+from patriot.data.crops import apply_affine, invert_affine
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera, pixels_to_deck
 from patriot.models.encdec import EncDecConfig, reconstruction_confidence
@@ -47,40 +53,47 @@ from patriot.pipelines.topdown import (
 from patriot.records import DeckPose
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster
 
-POSITION_MODES = ("center", "bottom", "center-plane")
+POSITION_MODES = ("reference", "center", "bottom", "center-plane")
+BOX_MODES = POSITION_MODES[1:]
 
 
 def box_reference_pixel(box: np.ndarray, mode: str) -> np.ndarray:
-    """The pixel (2,) of a box [x0, y0, x1, y1] whose ray gives the position in ``mode``."""
+    """The pixel (2,) of a box [x0, y0, x1, y1] whose ray gives the position in a box ``mode``."""
     x0, y0, x1, y1 = (float(v) for v in box)
     if mode == "bottom":
         return np.array([(x0 + x1) / 2, y1])
     return np.array([(x0 + x1) / 2, (y0 + y1) / 2])
 
 
+def pixel_position(
+    camera: Camera, pixel: np.ndarray, z: float, pixel_sigma: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where the ray of ``pixel`` (2,) meets the plane at height ``z`` → deck (x, y) (2,) in metres
+    and its (2, 2) covariance from the pixel's σ (2,) through the pixel→deck Jacobian."""
+    step = 0.5
+    probes = np.asarray(pixel, dtype=float) + np.array([[0, 0], [step, 0], [-step, 0], [0, step], [0, -step]])
+    deck = pixels_to_deck(camera, probes, z)
+    jacobian = np.column_stack([(deck[1] - deck[2]) / (2 * step), (deck[3] - deck[4]) / (2 * step)])
+    return deck[0], jacobian @ np.diag(np.square(pixel_sigma)) @ jacobian.T
+
+
 def box_position(
     camera: Camera, box: np.ndarray, mode: str = "center", plane_height: float = 0.0, box_sigma: float = 0.1
 ) -> tuple[np.ndarray, np.ndarray]:
-    """A box → the deck position (2,) in metres and its (2, 2) covariance (m²).
+    """A box → the deck position (2,) in metres and its (2, 2) covariance (m²), by a box ``mode``.
 
     ``plane_height`` is the height (m) of the plane the ray meets (used by "center-plane"; the
     other modes meet the deck, z = 0). The pixel's σ is ``box_sigma`` × the box width / height.
     """
-    if mode not in POSITION_MODES:
-        raise ValueError(f"position must be one of {POSITION_MODES}, got {mode!r}")
+    if mode not in BOX_MODES:
+        raise ValueError(f"box position must be one of {BOX_MODES}, got {mode!r}")
     z = plane_height if mode == "center-plane" else 0.0
-    pixel = box_reference_pixel(box, mode)
-    step = 0.5
-    probes = pixel + np.array([[0, 0], [step, 0], [-step, 0], [0, step], [0, -step]])
-    deck = pixels_to_deck(camera, probes, z)[:, :2]
-    jacobian = np.column_stack([(deck[1] - deck[2]) / (2 * step), (deck[3] - deck[4]) / (2 * step)])
-    width, height = max(box[2] - box[0], 1.0), max(box[3] - box[1], 1.0)
-    pixel_cov = np.diag([(box_sigma * width) ** 2, (box_sigma * height) ** 2])
-    return deck[0], jacobian @ pixel_cov @ jacobian.T
+    size = np.array([max(box[2] - box[0], 1.0), max(box[3] - box[1], 1.0)])
+    return pixel_position(camera, box_reference_pixel(box, mode), z, box_sigma * size)
 
 
 class EncDecPipeline:
-    """Detector → encoder-decoder yaw + box position → per-camera poses → fusion."""
+    """Detector → encoder-decoder yaw + position → per-camera poses → fusion."""
 
     needs_images = True
 
@@ -90,8 +103,9 @@ class EncDecPipeline:
         model: torch.nn.Module,
         config: EncDecConfig,
         *,
-        position: str = "center",
+        position: str = "reference",
         plane_fraction: float = 0.4,
+        reference_sigma_px: float = 3.0,
         padding: float = 1.15,
         box_sigma: float = 0.1,
         yaw_sigma_deg: float = 3.0,
@@ -104,8 +118,8 @@ class EncDecPipeline:
         self.detector, self.model, self.config = detector, model.eval(), config
         self.codec = YawBinCodec(config.num_bins, config.overlap)
         self.position, self.plane_fraction, self.padding = position, plane_fraction, padding
-        self.box_sigma, self.yaw_sigma_deg, self.gate_m = box_sigma, yaw_sigma_deg, gate_m
-        self.batch_size = batch_size
+        self.reference_sigma_px, self.box_sigma = reference_sigma_px, box_sigma
+        self.yaw_sigma_deg, self.gate_m, self.batch_size = yaw_sigma_deg, gate_m, batch_size
 
     @torch.no_grad()
     def camera_poses(
@@ -125,26 +139,40 @@ class EncDecPipeline:
             relative, bin_probability = self.codec.decode(
                 outputs["bin_logits"].float().cpu().numpy(), outputs["bin_offsets"].float().cpu().numpy()
             )
-            rec_conf = (
-                reconstruction_confidence(outputs, tensor, self.config.reconstruction_scale).cpu().numpy()
-            )
+            scale = self.config.reconstruction_scale
+            rec_conf = reconstruction_confidence(outputs, tensor, scale).cpu().numpy()
+            reference = crop_points_from_normalised(outputs["reference"].float().cpu().numpy(), side)
             for k, crop in enumerate(chunk):
-                pose = self._pose(crop, cameras[crop.camera], relative[k], bin_probability[k] * rec_conf[k])
-                if pose is not None:  # None: the ray misses the deck (box above the horizon)
+                confidence = float(bin_probability[k] * rec_conf[k])
+                pose = self._pose(crop, cameras[crop.camera], float(relative[k]), confidence, reference[k])
+                if pose is not None:  # None: the ray misses the deck (above the horizon)
                     poses.append(pose)
         done = time.perf_counter()
         return poses, {"detector": detected - start, "yaw": done - detected}
 
     def _pose(
-        self, crop: Crop, camera: Camera, yaw_relative: float, yaw_confidence: float
+        self,
+        crop: Crop,
+        camera: Camera,
+        yaw_relative: float,
+        yaw_confidence: float,
+        reference_crop_xy: np.ndarray | None = None,
     ) -> DeckPose | None:
-        height = load_aircraft(crop.class_name).height * self.plane_fraction
-        xy, position_cov = box_position(camera, crop.box, self.position, height, self.box_sigma)
+        """One crop's pose; ``reference_crop_xy`` (2,) is the predicted reference point in crop px."""
+        if self.position == "reference":
+            if reference_crop_xy is None:
+                raise ValueError("position 'reference' needs the network's reference point")
+            pixel = apply_affine(invert_affine(crop.affine), reference_crop_xy)
+            crop_px_per_image_px = abs(float(np.linalg.det(crop.affine[:, :2]))) ** 0.5
+            sigma = self.reference_sigma_px / crop_px_per_image_px
+            xy, position_cov = pixel_position(camera, pixel, 0.0, np.array([sigma, sigma]))
+        else:
+            height = load_aircraft(crop.class_name).height * self.plane_fraction
+            xy, position_cov = box_position(camera, crop.box, self.position, height, self.box_sigma)
         if not (np.isfinite(xy).all() and np.isfinite(position_cov).all()):
             return None
         centre = np.array([(crop.box[0] + crop.box[2]) / 2, (crop.box[1] + crop.box[3]) / 2])
         yaw = float(wrap_degrees(yaw_relative + ray_azimuth_deg(camera, centre)))
-        confidence = float(crop.score * yaw_confidence)
         covariance = np.zeros((3, 3))
         covariance[:2, :2] = position_cov
         covariance[2, 2] = math.radians(min(self.yaw_sigma_deg / max(yaw_confidence, 0.05), 90.0)) ** 2
@@ -154,7 +182,7 @@ class EncDecPipeline:
             x=float(xy[0]),
             y=float(xy[1]),
             yaw_deg=yaw,
-            confidence=confidence,
+            confidence=float(crop.score * yaw_confidence),
             covariance=covariance,
             extra={"camera": crop.camera, "box": [round(float(v), 2) for v in crop.box]},
         )
@@ -181,7 +209,7 @@ def build_encdec_pipeline(
     checkpoint: str | Path | None = None,
     detector_checkpoint: str | Path | None = None,
     device: str = "auto",
-    position: str = "center",
+    position: str = "reference",
     score_threshold: float = 0.3,
     max_detections: int = 10,
     batch_cameras: bool = True,

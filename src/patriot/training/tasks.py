@@ -4,8 +4,9 @@ network, dataset, loss and validation metrics.
 - ``detector``: Faster R-CNN losses (torchvision's own); validation: COCO box mAP.
 - ``hrnet``: heatmap MSE on ground-truth-box crops; validation: COCO keypoint OKS AP (sigmas from
   the keypoint file) and keypoint pixel errors, decoded with DARK.
-- ``encdec``: reconstruction + bin + offset losses; validation: yaw error (relative to the crop's
-  viewing ray), % within 0.5° and 2°, reconstruction MSE.
+- ``encdec``: reconstruction + bin + offset + reference-point losses; validation: yaw error
+  (relative to the crop's viewing ray), % within 0.5° and 2°, reconstruction MSE, and the deck
+  distance of the predicted reference point's ray ∩ deck to the true position.
 """
 
 from __future__ import annotations
@@ -25,10 +26,12 @@ from patriot.data.coco_dataset import (
     DetectionDataset,
     KeypointCropDataset,
     YawCropDataset,
+    crop_points_from_normalised,
     detection_collate,
 )
 from patriot.data.codecs import HeatmapCodec, YawBinCodec, wrap_degrees
 from patriot.data.crops import apply_affine, invert_affine
+from patriot.geometry.camera import pixels_to_deck
 from patriot.models.detector import DetectorConfig, build_detector
 from patriot.models.encdec import EncDecConfig, EncoderDecoder, encdec_loss
 from patriot.models.hrnet import HRNetConfig, HRNetKeypoints, heatmap_loss
@@ -266,14 +269,8 @@ class YawTask:
     ) -> tuple[torch.Tensor, dict[str, float]]:
         images = batch["image"].to(device)
         outputs = model(images)
-        return encdec_loss(
-            outputs,
-            images,
-            batch["label"].to(device),
-            batch["covered"].to(device),
-            batch["offset"].to(device),
-            self.config.loss_weights,
-        )
+        targets = {k: batch[k].to(device) for k in ("label", "covered", "offset", "reference")}
+        return encdec_loss(outputs, images, targets, self.config.loss_weights)
 
     @torch.no_grad()
     def validate(
@@ -282,7 +279,7 @@ class YawTask:
         data = self.val_data or self.train_data
         dataset = YawCropDataset(data, self.codec, input_size=self.config.input_size)
         indices = spread(list(range(len(dataset))), limit)
-        errors, mse = [], []
+        errors, mse, distances = [], [], []
         model.eval()
         for start in tqdm(
             range(0, len(indices), batch_size), desc="validate encdec", leave=False, disable=not progress
@@ -294,6 +291,15 @@ class YawTask:
                 outputs["bin_logits"].cpu().numpy(), outputs["bin_offsets"].cpu().numpy()
             )
             errors.extend(np.abs(wrap_degrees(yaw - batch["yaw_rel"].numpy())).tolist())
+            predicted = crop_points_from_normalised(
+                outputs["reference"].cpu().numpy(), self.config.input_size
+            )
+            for k, index in enumerate(indices[start : start + batch_size]):
+                ann = dataset.annotations[index]
+                camera = data.cameras[data.images[ann["image_id"]]["camera"]]
+                pixel = apply_affine(invert_affine(batch["affine"][k].numpy()), predicted[k])
+                deck = pixels_to_deck(camera, pixel[None])[0]
+                distances.append(float(np.hypot(deck[0] - ann["pose"]["x"], deck[1] - ann["pose"]["y"])))
             mse.extend(((outputs["reconstruction"] - images) ** 2).mean(dim=(1, 2, 3)).cpu().tolist())
         model.train()
         errors_array = np.array(errors)
@@ -304,6 +310,8 @@ class YawTask:
             "yaw_within_0.5deg": round(float((errors_array <= 0.5).mean()), 4),
             "yaw_within_2deg": round(float((errors_array <= 2.0).mean()), 4),
             "rec_mse_median": round(float(np.median(mse)), 6),
+            "ref_median_m": round(float(np.nanmedian(distances)), 4),
+            "ref_within_1m": round(float(np.mean(np.array(distances) <= 1.0)), 4),
         }
 
     def metadata(self) -> dict[str, Any]:
