@@ -136,3 +136,7 @@ def test_train_verb_writes_checkpoint_log_metrics_and_shipping_copy(toy, tmp_pat
     assert (tmp_path / "encdec.pt.log.jsonl").exists()
     assert main(argv) == 2
     assert capsys.readouterr().err.strip().endswith("pass --resume to continue it or remove it to start over")
+    assert main([*argv, "--resume"]) == 0  # a finished run resumes to itself (rerunning a recipe)
+    again = load_checkpoint(out, "encdec")
+    assert again.training["step"] == checkpoint.training["step"]
+    assert all(torch.equal(again.state_dict[k], v) for k, v in checkpoint.state_dict.items())

@@ -204,7 +204,7 @@ def train(
                 raise PatriotError(
                     f"{out}: --resume with {key}={getattr(config, key)!r}, but it was trained with {saved.get(key)!r}"
                 )
-        if state.config != plain(model_config.to_json()):
+        if state.training.get("model_config") != plain(model_config.to_json()):
             raise PatriotError(f"{out}: --resume with a different {task.name} model configuration")
         load_weights(model, state.state_dict, str(out))
         optimizer.load_state_dict(state.training["optimizer"])
@@ -231,6 +231,7 @@ def train(
             history=history,
             training={
                 "config": _config_json(config),
+                "model_config": plain(model_config.to_json()),
                 "optimizer": optimizer.state_dict(),
                 "scheduler": scheduler.state_dict(),
                 "torch_rng": torch.get_rng_state(),
@@ -329,13 +330,14 @@ def train(
             **task.validate(model, device, config.val_limit, config.progress),
         }
         history.append(metrics)
-        log.write({"event": "validation", **metrics})
+        log.write({"event": "epoch", **metrics})
         checkpoint = save()
     final = task.final_config(model_config, metrics)
     if final != model_config:
         checkpoint = save(final)
+    if checkpoint is None:  # resumed a run that had already finished: nothing new to train
+        checkpoint = save(final)
     log.write({"event": "done", "step": step, "metrics": metrics})
-    assert checkpoint is not None
     return checkpoint
 
 
