@@ -69,5 +69,5 @@ def test_write_overlays_of_a_tiny_dataset(tmp_path):
     assert (tmp_path / "out" / "images" / "cam_000000.png").exists() and (
         tmp_path / "out" / "sheet_000.png"
     ).exists()
-    with pytest.raises(PatriotError, match="no annotations.json"):
+    with pytest.raises(PatriotError, match=r"no annotations\.json"):
         write_overlays(tmp_path / "out", tmp_path / "out2", progress=False)

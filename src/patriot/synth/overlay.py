@@ -39,7 +39,7 @@ SHIFT = 4  # fixed-point bits for sub-pixel drawing
 
 
 def _point(x: float, y: float) -> tuple[int, int]:
-    return int(round(x * (1 << SHIFT))), int(round(y * (1 << SHIFT)))
+    return round(x * (1 << SHIFT)), round(y * (1 << SHIFT))
 
 
 def draw_annotations(
@@ -48,7 +48,7 @@ def draw_annotations(
     """A copy of ``image`` (H, W, 3) BGR with the COCO ``annotations`` of that image drawn on it."""
     out = image.copy()
     scale = max(1.0, out.shape[1] / 960.0)  # line widths and radii grow with the image
-    thick = max(1, int(round(1.5 * scale)))
+    thick = max(1, round(1.5 * scale))
     radius = 2.5 * scale
     for annotation in annotations:
         category = categories[annotation["category_id"]]
@@ -106,7 +106,7 @@ def draw_annotations(
 def contact_sheet(images: list[np.ndarray], columns: int = 3, width: int = 640) -> np.ndarray:
     """Tile images (each resized to ``width`` px wide, aspect kept) into a grid."""
     tiles = [
-        cv2.resize(im, (width, int(round(im.shape[0] * width / im.shape[1]))), interpolation=cv2.INTER_AREA)
+        cv2.resize(im, (width, round(im.shape[0] * width / im.shape[1])), interpolation=cv2.INTER_AREA)
         for im in images
     ]
     height = max(t.shape[0] for t in tiles)
