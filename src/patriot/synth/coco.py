@@ -19,6 +19,7 @@ An asset gets an annotation in an image only when at least one of its pixels is 
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,7 @@ from patriot.synth.scenario import AIRCRAFT_CLASSES, ASSET_CLASSES
 from patriot.synth.visibility import Box
 
 CATEGORY_IDS: dict[str, int] = {name: i + 1 for i, name in enumerate(ASSET_CLASSES)}
+CLASS_NAMES: dict[int, str] = {i: name for name, i in CATEGORY_IDS.items()}
 SUPERCATEGORY = {"person": "crew", "tractor": "equipment"}
 PIXEL_CONVENTION = "SPEC 1: pixel (0, 0) is the centre of the top-left pixel; boxes span pixel edges"
 
@@ -123,3 +125,20 @@ def coco_document(
         "annotations": annotations,
         "categories": categories(),
     }
+
+
+def import_coco(
+    annotations_path: str | Path,
+    cameras_path: str | Path,
+    images_dir: str | Path,
+    out_dir: str | Path,
+    **options: Any,
+) -> Any:
+    """Validate a labelled COCO keypoints dataset and write it in the SPEC 3 layout.
+
+    See :func:`patriot.synth.coco_import.import_coco` for the options (camera, class_map,
+    pixel_convention, fps) and the checks.
+    """
+    from patriot.synth.coco_import import import_coco as _import_coco
+
+    return _import_coco(annotations_path, cameras_path, images_dir, out_dir, **options)

@@ -1,0 +1,295 @@
+"""Import a labelled COCO keypoints dataset (CVAT, Label Studio, ...) into the SPEC 3 layout.
+
+Real footage labelled elsewhere becomes a dataset directory like the renderer's, so ``train`` and
+``eval`` read real and synthetic data the same way:
+
+    OUT/cameras.json                      the given camera file (validated)
+    OUT/frames/<camera>/<frame:06d>.png   the images (PNG copied, others re-encoded as PNG)
+    OUT/annotations.json                  our COCO schema (patriot.synth.coco): our category ids,
+                                          keypoints in the aircraft file's order, SPEC 1 pixels
+    OUT/truth.jsonl                       only when annotations carry a "pose" (and "asset_id")
+
+Checks, each failing with one line that names the file and the field: the COCO structure; category
+names are asset classes (or mapped with ``class_map``); keypoint names are the aircraft's 17 (a
+subset is fine, unknown names are not); every image file exists and has the size the JSON and its
+camera say; every image has a camera (its "camera" field, ``camera=`` for all, or its folder's name)
+and a frame (its "frame" field, else the last number in its file name, else its order); boxes and
+labelled keypoints lie in the image. Pixel coordinates: labelling tools use COCO's convention
+(pixel (0, 0)'s corner at 0, 0) and are shifted by −0.5 px into SPEC 1's (its centre at 0, 0);
+``pixel_convention="spec"`` keeps them as they are.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import sys
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+from PIL import Image
+from tqdm import tqdm
+
+from patriot.assets import load_aircraft
+from patriot.errors import PatriotError
+from patriot.geometry.camera import Camera, load_cameras, save_cameras
+from patriot.io import atomic_directory, read_json, write_json, write_jsonl
+from patriot.synth import coco
+from patriot.synth.scenario import AIRCRAFT_CLASSES, ASSET_CLASSES
+from patriot.synth.visibility import Box
+
+
+@dataclass
+class ImportSummary:
+    out_dir: Path
+    images: int
+    annotations: int
+    cameras: list[str]
+    truth_frames: int
+
+
+def import_coco(
+    annotations_path: str | Path,
+    cameras_path: str | Path,
+    images_dir: str | Path,
+    out_dir: str | Path,
+    camera: str | None = None,
+    class_map: dict[str, str] | None = None,
+    pixel_convention: str = "coco",
+    fps: float | None = None,
+    progress: bool = True,
+) -> ImportSummary:
+    """Validate the COCO file, its images and cameras, and write the SPEC 3 layout to ``out_dir``."""
+    annotations_path, images_dir = Path(annotations_path), Path(images_dir)
+    where = str(annotations_path)
+    if pixel_convention not in ("coco", "spec"):
+        raise PatriotError(f"pixel convention must be 'coco' or 'spec', got {pixel_convention!r}")
+    shift = -0.5 if pixel_convention == "coco" else 0.0
+    cameras = {c.name: c for c in load_cameras(cameras_path)}
+    if camera is not None and camera not in cameras:
+        raise PatriotError(f"--camera {camera!r} is not in {cameras_path} (has {', '.join(cameras)})")
+    document = read_json(annotations_path)
+    if not isinstance(document, dict):
+        raise PatriotError(f"{where}: expected a COCO object")
+    for key in ("images", "annotations", "categories"):
+        if not isinstance(document.get(key), list):
+            raise PatriotError(f"{where}: missing COCO list {key!r}")
+    used = {a.get("category_id") for a in document["annotations"] if isinstance(a, dict)}
+    categories = _categories(document["categories"], used, class_map or {}, where)
+    images = _images(document["images"], images_dir, cameras, camera, fps, where)
+    by_id = {image["id"]: image for image in images}
+    records = [
+        _annotation(a, i, by_id, categories, shift, where) for i, a in enumerate(document["annotations"])
+    ]
+    with atomic_directory(out_dir) as tmp:
+        save_cameras(tmp / "cameras.json", [cameras[name] for name in sorted({i["camera"] for i in images})])
+        for image in tqdm(images, desc="import", unit="img", file=sys.stderr, disable=not progress):
+            target = tmp / image["file_name"]
+            target.parent.mkdir(parents=True, exist_ok=True)
+            source = image.pop("_source")
+            if source.suffix.lower() == ".png":
+                shutil.copyfile(source, target)
+            else:
+                picture = cv2.imread(str(source), cv2.IMREAD_COLOR)
+                if picture is None:
+                    raise PatriotError(f"{source}: not an image OpenCV can read")
+                cv2.imwrite(str(target), picture, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+        truth = _truth(records, by_id)
+        if truth:
+            write_jsonl(tmp / "truth.jsonl", truth)
+        info = {"imported_from": str(annotations_path), "pixel_convention_of_source": pixel_convention}
+        write_json(tmp / "annotations.json", coco.coco_document(images, records, info), indent=None)
+    return ImportSummary(
+        Path(out_dir), len(images), len(records), sorted({i["camera"] for i in images}), len(truth)
+    )
+
+
+def _categories(
+    raw: list[Any], used: set[Any], class_map: dict[str, str], where: str
+) -> dict[int, dict[str, Any]]:
+    """Source category id → {"class", "order": our keypoint index for each source keypoint}."""
+    result = {}
+    for entry in raw:
+        if not isinstance(entry, dict) or "id" not in entry or "name" not in entry:
+            raise PatriotError(f"{where}: every category needs an 'id' and a 'name'")
+        name = class_map.get(entry["name"], entry["name"])
+        if name not in ASSET_CLASSES:
+            if entry["id"] in used:
+                raise PatriotError(
+                    f"{where}: category {entry['name']!r} (id {entry['id']}) is not an asset class "
+                    f"({', '.join(ASSET_CLASSES)}); map it, e.g. --class-map {entry['name']}=fa18"
+                )
+            continue
+        order: list[int] = []
+        if name in AIRCRAFT_CLASSES:
+            ours = list(load_aircraft(name).keypoint_names)
+            theirs = entry.get("keypoints") or []
+            unknown = [k for k in theirs if k not in ours]
+            if unknown:
+                raise PatriotError(
+                    f"{where}: category {entry['name']!r}: unknown keypoint {unknown[0]!r} (expected names from {name}.json: {', '.join(ours)})"
+                )
+            order = [ours.index(k) for k in theirs]
+        result[entry["id"]] = {"class": name, "order": order}
+    return result
+
+
+def _images(
+    raw: list[Any],
+    images_dir: Path,
+    cameras: dict[str, Camera],
+    camera: str | None,
+    fps: float | None,
+    where: str,
+) -> list[dict[str, Any]]:
+    images: list[dict[str, Any]] = []
+    seen_ids: set[Any] = set()
+    next_frame: dict[str, int] = defaultdict(int)
+    taken: set[tuple[str, int]] = set()
+    for entry in sorted(raw, key=lambda e: str(e.get("file_name", "")) if isinstance(e, dict) else ""):
+        if (
+            not isinstance(entry, dict)
+            or not isinstance(entry.get("id"), int)
+            or not isinstance(entry.get("file_name"), str)
+        ):
+            raise PatriotError(f"{where}: every image needs an integer 'id' and a 'file_name'")
+        label = f"{where}: image {entry['id']} ({entry['file_name']})"
+        if entry["id"] in seen_ids:
+            raise PatriotError(f"{label}: duplicate image id")
+        seen_ids.add(entry["id"])
+        source = (
+            Path(entry["file_name"])
+            if Path(entry["file_name"]).is_absolute()
+            else images_dir / entry["file_name"]
+        )
+        if not source.is_file():
+            raise PatriotError(f"{label}: no such file {source}")
+        try:
+            with Image.open(source) as picture:
+                width, height = picture.size
+        except OSError:
+            raise PatriotError(f"{label}: not a readable image") from None
+        if (entry.get("width"), entry.get("height")) != (width, height) and "width" in entry:
+            raise PatriotError(
+                f"{label}: width/height {entry.get('width')}×{entry.get('height')} but the file is {width}×{height}"
+            )
+        name = entry.get("camera") or camera or source.parent.name
+        if name not in cameras:
+            raise PatriotError(
+                f"{label}: no camera (its 'camera' field, --camera NAME or its folder's name must be a camera of the camera file; has {', '.join(cameras)})"
+            )
+        cam = cameras[name]
+        if (cam.width, cam.height) != (width, height):
+            raise PatriotError(
+                f"{label}: the image is {width}×{height} but camera {name!r} is {cam.width}×{cam.height}"
+            )
+        frame = entry.get("frame")
+        if frame is None:
+            digits = re.findall(r"\d+", source.stem)
+            frame = int(digits[-1]) if digits else next_frame[name]
+        if not isinstance(frame, int) or frame < 0:
+            raise PatriotError(f"{label}: 'frame' must be a non-negative integer")
+        if (name, frame) in taken:
+            raise PatriotError(f"{label}: camera {name!r} already has an image for frame {frame}")
+        taken.add((name, frame))
+        next_frame[name] = max(next_frame[name], frame + 1)
+        t = frame / fps if fps else float(entry.get("t", frame))
+        record = coco.image_record(
+            entry["id"], f"frames/{name}/{frame:06d}.png", width, height, name, frame, t
+        )
+        record["_source"] = source
+        images.append(record)
+    if not images:
+        raise PatriotError(f"{where}: no images")
+    return images
+
+
+def _annotation(
+    raw: Any,
+    index: int,
+    images: dict[int, dict[str, Any]],
+    categories: dict[int, dict[str, Any]],
+    shift: float,
+    where: str,
+) -> dict[str, Any]:
+    if not isinstance(raw, dict):
+        raise PatriotError(f"{where}: annotations[{index}] is not an object")
+    label = f"{where}: annotation {raw.get('id', index)!r}"
+    image = images.get(raw.get("image_id"))
+    if image is None:
+        raise PatriotError(f"{label}: unknown image_id {raw.get('image_id')!r}")
+    category = categories.get(raw.get("category_id"))
+    if category is None:
+        raise PatriotError(f"{label}: unknown category_id {raw.get('category_id')!r}")
+    width, height = image["width"], image["height"]
+    try:
+        x, y, w, h = (float(v) for v in raw["bbox"])
+    except (KeyError, TypeError, ValueError):
+        raise PatriotError(f"{label}: 'bbox' must be [x, y, width, height]") from None
+    if w <= 0 or h <= 0 or x < -1 or y < -1 or x + w > width + 1 or y + h > height + 1:
+        raise PatriotError(f"{label}: bbox {raw['bbox']} is empty or outside the {width}×{height} image")
+    keypoints: list[float] = []
+    if category["class"] in AIRCRAFT_CLASSES:
+        source = raw.get("keypoints") or []
+        order = category["order"]
+        if len(source) != 3 * len(order):
+            raise PatriotError(f"{label}: {len(source)} keypoint numbers, expected 3 × {len(order)}")
+        keypoints = [0.0] * 51
+        for k, target in enumerate(order):
+            kx, ky, v = source[3 * k : 3 * k + 3]
+            if v not in (0, 1, 2):
+                raise PatriotError(f"{label}: keypoint {k} has visibility {v!r} (0, 1 or 2)")
+            if v > 0:
+                if not (-1 <= kx <= width + 1 and -1 <= ky <= height + 1):
+                    raise PatriotError(
+                        f"{label}: keypoint {k} ({kx}, {ky}) lies outside the {width}×{height} image"
+                    )
+                keypoints[3 * target : 3 * target + 3] = [float(kx) + shift, float(ky) + shift, float(v)]
+    box = Box(x + shift, y + shift, x + shift + w, y + shift + h)
+    pose = raw.get("pose")
+    record = coco.annotation_record(
+        int(raw.get("id", index + 1)),
+        image["id"],
+        category["class"],
+        str(raw.get("asset_id") or raw.get("track_id") or f"{category['class']}-{raw.get('id', index + 1)}"),
+        (0.0, 0.0, 0.0),
+        box,
+        int(raw.get("area", w * h)),
+        None,
+        keypoints,
+        raw.get("wings"),
+    )
+    record.pop("amodal_bbox")
+    if isinstance(pose, dict):
+        record["pose"] = pose
+    else:
+        record.pop("pose")
+    return record
+
+
+def _truth(records: list[dict[str, Any]], images: dict[int, dict[str, Any]]) -> list[dict[str, Any]]:
+    """One poses line per frame from the annotations' "pose" fields (empty when there are none)."""
+    frames: dict[int, dict[str, Any]] = {}
+    for record in records:
+        pose = record.get("pose")
+        if not pose:
+            continue
+        image = images[record["image_id"]]
+        line = frames.setdefault(
+            image["frame"], {"frame": image["frame"], "t": image["t"], "camera": None, "assets": {}}
+        )
+        line["assets"].setdefault(
+            record["asset_id"],
+            {
+                "id": record["asset_id"],
+                "class": coco.CLASS_NAMES[record["category_id"]],
+                "x": float(pose["x"]),
+                "y": float(pose["y"]),
+                "yaw_deg": pose.get("yaw_deg"),
+                "confidence": 1.0,
+            },
+        )
+    return [{**line, "assets": list(line["assets"].values())} for _, line in sorted(frames.items())]
