@@ -95,13 +95,27 @@ def test_synth_splits_are_coco_datasets(synthesized):
     assert json.loads((root / "a" / "synth.json").read_text())["options"]["seed"] == 5
 
 
-def test_a_different_seed_gives_different_scenes():
+def test_a_different_seed_gives_different_scenes(rig):
     from patriot.synth.randomize import random_scene
 
-    names = ["pano_1", "pano_2", "pano_3"]
-    a = random_scene(0, SynthOptions(scenes=1, seed=1), names, 0)
-    b = random_scene(0, SynthOptions(scenes=1, seed=2), names, 0)
+    a = random_scene(0, SynthOptions(scenes=1, seed=1), rig, 0)
+    b = random_scene(0, SynthOptions(scenes=1, seed=2), rig, 0)
     assert [k.keyframes for k in a.assets] != [k.keyframes for k in b.assets]
+
+
+def test_cameras_are_drawn_toward_the_aircraft(rig):
+    """Over many scenes, the chosen cameras see more aircraft than the rig's average camera."""
+    from patriot.synth.randomize import assets_in_view, random_scene
+
+    chosen, average = [], []
+    options = SynthOptions(scenes=30, seed=4, cameras_per_scene=2)
+    for index in range(30):
+        spec = random_scene(index, options, rig, 0)
+        aircraft = [a for a in spec.assets if a.is_aircraft]
+        counts = {c.name: assets_in_view(c, aircraft) for c in rig}
+        chosen += [counts[name] for name in spec.cameras]
+        average.append(np.mean(list(counts.values())))
+    assert np.mean(chosen) > 1.2 * np.mean(average)
 
 
 def test_bad_options_are_one_line_errors(tmp_path, capsys):

@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from patriot.assets import load_deck, load_rig
 from patriot.errors import PatriotError
-from patriot.geometry.camera import Camera
+from patriot.geometry.camera import Camera, in_image, project_points
 from patriot.io import atomic_directory, write_json
 from patriot.records import DeckPose
 from patriot.synth.cameras import jitter_camera, scale_camera
@@ -116,8 +116,21 @@ def random_effects(rng: np.random.Generator) -> Effects:
     )
 
 
-def random_scene(index: int, options: SynthOptions, camera_names: list[str], n_val: int) -> SceneSpec:
-    """Scene ``index`` of a dataset with ``options`` (deterministic in (seed, index))."""
+def assets_in_view(camera: Camera, assets: list[ScenarioAsset]) -> int:
+    """How many of the assets' reference points (at their first keyframe) project into the image."""
+    if not assets:
+        return 0
+    points = np.array([[a.keyframes[0].x, a.keyframes[0].y, 1.0] for a in assets])
+    pixels, depth = project_points(camera, points)
+    return int(in_image(camera, pixels, depth).sum())
+
+
+def random_scene(index: int, options: SynthOptions, cameras: list[Camera], n_val: int) -> SceneSpec:
+    """Scene ``index`` of a dataset with ``options`` (deterministic in (seed, index)).
+
+    Cameras are drawn with weights 0.2 + the number of aircraft in their view (+ 0.1 per other
+    asset), so that most images show aircraft and a few show an empty stretch of deck.
+    """
     rng = np.random.default_rng([options.seed, index])
     layout = str(rng.choice(LAYOUTS, p=[0.3, 0.25, 0.25, 0.2]))
     burst = int(rng.integers(1, options.max_burst + 1))
@@ -125,10 +138,15 @@ def random_scene(index: int, options: SynthOptions, camera_names: list[str], n_v
     assets = random_assets(load_deck(), rng, layout, times[-1])
     environment = random_environment(rng)
     effects = random_effects(rng)
-    count = min(options.cameras_per_scene, len(camera_names))
-    cameras = [camera_names[i] for i in sorted(rng.choice(len(camera_names), size=count, replace=False))]
+    count = min(options.cameras_per_scene, len(cameras))
+    aircraft = [a for a in assets if a.is_aircraft]
+    others = [a for a in assets if not a.is_aircraft]
+    weights = np.array([0.2 + assets_in_view(c, aircraft) + 0.1 * assets_in_view(c, others) for c in cameras])
+    chosen = sorted(rng.choice(len(cameras), size=count, replace=False, p=weights / weights.sum()))
     split = "val" if index >= options.scenes - n_val else "train"
-    return SceneSpec(index, split, layout, assets, environment, effects, cameras, times)
+    return SceneSpec(
+        index, split, layout, assets, environment, effects, [cameras[i].name for i in chosen], times
+    )
 
 
 def synthesize(out_dir: str | Path, options: SynthOptions) -> dict[str, Any]:
@@ -137,7 +155,7 @@ def synthesize(out_dir: str | Path, options: SynthOptions) -> dict[str, Any]:
     rig = [scale_camera(c, options.scale) for c in load_rig(options.rig)]
     by_name = {c.name: c for c in rig}
     n_val = round(options.scenes * options.val_fraction)
-    specs = [random_scene(i, options, list(by_name), n_val) for i in range(options.scenes)]
+    specs = [random_scene(i, options, rig, n_val) for i in range(options.scenes)]
     total = sum(len(s.times) * len(s.cameras) for s in specs)
     manifest: dict[str, Any] = {"options": asdict(options), "scenes": []}
     with atomic_directory(out_dir) as tmp, GLRenderer() as renderer:
