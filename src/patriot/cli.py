@@ -15,7 +15,18 @@ from patriot import __version__
 from patriot.errors import PatriotError
 
 # Verb → module under patriot.commands, in the order of the data flow. Add a verb when it works.
-COMMANDS: tuple[str, ...] = ("render", "synth", "show", "import", "calibrate", "train", "track", "eval", "board", "demo")
+COMMANDS: tuple[str, ...] = (
+    "render",
+    "synth",
+    "show",
+    "import",
+    "calibrate",
+    "train",
+    "track",
+    "eval",
+    "board",
+    "demo",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -183,6 +183,7 @@ class Track:
     last_seen_t: float
     hits: int
     stationary: bool = False
+    attributes: dict[str, Any] = field(default_factory=dict)  # last measured extras, e.g. wings
 
     def __post_init__(self) -> None:
         if self.state not in TRACK_STATES:
@@ -211,5 +212,6 @@ class Track:
                 "last_seen_t": round(float(self.last_seen_t), 6),
                 "age_s": round(float(self.t - self.born_t), 6),
                 "stationary": bool(self.stationary),
+                **self.attributes,
             },
         )

@@ -272,3 +272,13 @@ def test_bad_input_is_reported_in_one_line(measure):
         TrackerConfig(confirm_hits=6, confirm_window=5)
     with pytest.raises(PatriotError, match="max_coast_s"):
         TrackerConfig(max_coast_s=-1.0)
+
+
+def test_track_reports_the_last_measured_wing_state(trajectory, measure):
+    path = trajectory([(0, 100, 0, 0), (4, 110, 0, 0)])
+    tracker = DeckTracker(TrackerConfig(confirm_at_start=True))
+    for t in times(4):
+        detection = measure(path(t))
+        detection.extra["wings"] = "folded" if t < 2 else "spread"
+        (track,) = tracker.update(t, [detection])
+        assert track.extra["wings"] == detection.extra["wings"]

@@ -108,6 +108,14 @@ class _TrackEntry:
     state: str = "tentative"
     hits: int = 1
     steps: int = 1
+    attributes: dict[str, object] = field(default_factory=dict)
+
+
+CARRIED_FIELDS = ("wings",)  # detection extras a track keeps and reports (last measured value)
+
+
+def _carried(detection: DeckPose) -> dict[str, object]:
+    return {k: detection.extra[k] for k in CARRIED_FIELDS if k in detection.extra}
 
 
 def _default_filter_factory(first: PoseMeasurement, config: FilterConfig) -> PoseFilter:
@@ -218,6 +226,7 @@ class DeckTracker:
             born_t=t,
             last_seen_t=t,
             confidence=float(detection.confidence),
+            attributes=_carried(detection),
         )
         if confirmed or self.config.confirm_hits <= 1:
             entry.state = "confirmed"
@@ -228,6 +237,7 @@ class DeckTracker:
         entry.filter.update(self._measurement(detection))
         entry.hits += 1
         entry.last_seen_t = t
+        entry.attributes.update(_carried(detection))
         alpha = cfg.confidence_smoothing
         entry.confidence = alpha * float(detection.confidence) + (1.0 - alpha) * entry.confidence
         if entry.state == "coasting" or (entry.state == "tentative" and entry.hits >= cfg.confirm_hits):
@@ -266,4 +276,5 @@ class DeckTracker:
             last_seen_t=entry.last_seen_t,
             hits=entry.hits,
             stationary=entry.filter.stationary,
+            attributes=dict(entry.attributes),
         )

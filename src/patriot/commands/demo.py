@@ -1,0 +1,110 @@
+"""PATRIOT's main job on built-in defaults, start to finish.
+
+1. Render the built-in two-aircraft scenario (two F/A-18s crossing the deck, passing each other and
+   behind the island, so each is partly and fully hidden from some cameras for a while) through
+   the island rig: all 7 cameras.
+2. Track it with the default pipeline (and every pipeline whose weights ship), fused across
+   cameras and tracked through the occlusions.
+3. Print the evaluation table (SPEC 5) and write the report with its plots.
+4. Serve the Ouija board replaying the tracked poses (Ctrl-C to stop; --no-board skips it).
+
+Outputs go under --workdir (default runs/demo): render/ (frames, truth, COCO labels),
+poses.jsonl (the tracked poses), report/ (report.md, metrics.json, plots/), board.sqlite3.
+A second run reuses render/ when the scenario and renderer settings are unchanged.
+
+examples:
+  patriot demo                 # the whole job, then the board on http://127.0.0.1:8000/
+  patriot demo --no-board      # stop after the table
+  patriot demo --scale 1.0 --port 8080
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from patriot.errors import PatriotError
+
+HELP = "the main job: render the built-in scenario, track it, print the table, serve the board"
+SCENARIO = "two-aircraft-occlusion"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--workdir", type=Path, default=Path("runs/demo"), help="outputs (default runs/demo)")
+    parser.add_argument("--no-board", action="store_true", help="stop after printing the evaluation table")
+    parser.add_argument(
+        "--scale", type=float, default=0.5, help="render resolution scale of the 1920×1080 rig (default 0.5)"
+    )
+    parser.add_argument("--host", default="127.0.0.1", help="board address (default 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=8000, help="board port (default 8000)")
+    parser.add_argument("--token", help="board write token (default: $PATRIOT_BOARD_TOKEN, else a new one)")
+
+
+def render_once(work: Path, scale: float) -> Path:
+    """Render the built-in scenario into work/render unless an identical render is already there."""
+    from patriot.io import write_json
+
+    out = work / "render"
+    stamp = out / "demo-settings.json"
+    settings = {"scenario": SCENARIO, "scale": scale, "version": 1}
+    if stamp.exists() and (out / "annotations.json").exists():
+        try:
+            if json.loads(stamp.read_text()) == settings:
+                print(f"demo: reusing the render in {out}")
+                return out
+        except json.JSONDecodeError:
+            pass
+    print(f"demo: rendering {SCENARIO} into {out}")
+    # In its own process: importing torchvision after an EGL context existed segfaults here
+    # (Mesa llvmpipe + torchvision's native libraries), and the pipelines import torchvision.
+    command = [sys.executable, "-m", "patriot", "render", SCENARIO, "--out", str(out), "--scale", str(scale)]
+    if subprocess.run(command).returncode != 0:
+        raise PatriotError(f"rendering {SCENARIO} failed (command: {' '.join(command)})")
+    write_json(stamp, settings)
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from patriot.evaluation.experiment import evaluate_dataset, variants
+    from patriot.evaluation.report import format_table
+    from patriot.io import write_jsonl
+    from patriot.pipelines.registry import DEFAULT_SOLVER, shipped_pipelines
+
+    if not 0.05 <= args.scale <= 1.0:
+        raise PatriotError(f"--scale {args.scale}: must be between 0.05 and 1")
+    work: Path = args.workdir
+    render_dir = render_once(work, args.scale)
+    pipelines = shipped_pipelines()
+    print(f"demo: tracking with {', '.join(pipelines)}")
+    results, runs = evaluate_dataset(
+        render_dir, work / "report", variants(pipelines, ["deck", "pnp-svd"], [0.5, 1.0])
+    )
+    print()
+    print(format_table(results))
+    default = variants(pipelines[:1], [DEFAULT_SOLVER], [0.5])[0]
+    poses_path = work / "poses.jsonl"
+    write_jsonl(poses_path, [record.to_json() for record in runs[default.label].tracked])
+    print(f"\ndemo: report {work / 'report' / 'report.md'}, tracked poses ({default.label}) {poses_path}")
+    if args.no_board:
+        return 0
+    from patriot.commands import board
+
+    db = work / "board.sqlite3"
+    for suffix in ("", "-wal", "-shm"):
+        Path(f"{db}{suffix}").unlink(missing_ok=True)
+    board_args = argparse.Namespace(
+        db=db,
+        host=args.host,
+        port=args.port,
+        token=args.token or os.environ.get(board.TOKEN_ENV),
+        replay=poses_path,
+        speed=1.0,
+        loop=True,
+        stale_after=1.0,
+    )
+    print("demo: serving the board (Ctrl-C to stop)")
+    return board.run(board_args)
