@@ -128,7 +128,7 @@ def make_rig() -> list[Camera]:
     """
     width, height = 1920, 1080
     cameras = []
-    pano_position = np.array([192.0, -27.0, 31.0])
+    pano_position = np.array([192.0, -22.0, 31.0])  # on a bracket just outboard of the port face
     pano_hfov = 48.0
     pano_tilt_deg = 17.0  # downward
     # Panorama from the bow (slightly to starboard) round through port to the stern.
