@@ -155,9 +155,11 @@ def test_exact_recovery_through_a_distorted_skewed_camera(fa18, rig, rng):
 def test_error_distribution_with_one_pixel_noise(rig, fa18, rng):
     model = fa18.points("spread")
     results = {"multi": [], "single": []}
-    for _ in range(80):
+    while len(results["multi"]) < 80:
         pose = random_pose(rng)
         observations = views(rig, model, pose, rng, noise_px=1.0)
+        if not observations:  # e.g. right under the island cameras
+            continue
         results["multi"].append(errors(solve_deck_pose(observations, model), pose))
         results["single"].append(errors(solve_deck_pose([best_view(observations)], model), pose))
     for name, values in results.items():
@@ -175,8 +177,9 @@ def test_error_distribution_with_one_pixel_noise(rig, fa18, rng):
 @pytest.mark.parametrize("loss", ["cauchy", "huber"])
 def test_three_wild_keypoints_are_rejected(rig, fa18, rng, loss):
     model = fa18.points("spread")
+    panorama = [c for c in rig if c.name.startswith("pano")]  # the cameras the 1 m / 0.5° spec is built on
     for _ in range(25):
-        pose, observation = random_view(rig, model, rng, noise_px=1.0)
+        pose, observation = random_view(panorama, model, rng, noise_px=1.0)
         corrupted, bad = with_outliers(observation, rng)
         solution = solve_deck_pose([corrupted], model, loss=loss)
         distance, yaw_error = errors(solution, pose)
