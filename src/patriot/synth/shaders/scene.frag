@@ -37,26 +37,29 @@ void main() {
     int material = int(v_material + 0.5);
     vec3 base = v_color;
     if (material == 1) base *= u_paint;
-    float specular = 0.04, shininess = 16.0, reflect_weight = 0.0;
+    // f0: Fresnel reflectance at normal incidence; gloss: strength of the sun's highlight;
+    // reflect_weight: how much of the Fresnel-weighted sky (horizon colour) the surface mirrors
+    float f0 = 0.04, shininess = 16.0, gloss = 0.25, reflect_weight = 0.0;
 #if defined(DECK)
-    {  // non-skid deck: grain and blotches (4 m tile), worn patches and tyre streaks (200 m)
+    {
         vec4 fine = texture(u_noise, v_world.xy * 0.25);
         vec4 coarse = texture(u_noise, v_world.xy * 0.005);
         base *= 0.80 + 0.22 * fine.r + 0.14 * fine.g + 0.30 * (coarse.b - 0.5) - 0.14 * coarse.a;
-        specular = mix(0.03, 0.5, u_wet);
-        shininess = mix(8.0, 120.0, u_wet);
-        base *= 1.0 - 0.35 * u_wet;
-        reflect_weight = u_wet;
+        base *= 1.0 - 0.35 * u_wet;  // wet non-skid is darker
+        f0 = 0.03;
+        shininess = mix(8.0, 150.0, u_wet);
+        gloss = mix(0.15, 2.5, u_wet) * (0.7 + 0.6 * fine.g);
+        reflect_weight = 0.85 * u_wet * (0.6 + 0.4 * coarse.b);  // puddles where the deck sags
     }
 #elif defined(SEA)
     {  // sea: ripples from the noise's two smooth channels
         vec4 ripple = texture(u_noise, v_world.xy * 0.02);
         n = normalize(vec3(ripple.g - 0.5, ripple.b - 0.5, 2.5));
-        specular = 0.3; shininess = 300.0; reflect_weight = 0.45;
+        f0 = 0.02; shininess = 300.0; gloss = 3.0; reflect_weight = 0.6;
     }
 #else
     if (material == 4) {  // glass
-        specular = 0.5; shininess = 80.0;
+        f0 = 0.06; shininess = 80.0; gloss = 2.0; reflect_weight = 0.5;
     }
 #endif
     vec3 p = v_light.xyz / v_light.w * 0.5 + 0.5;
@@ -70,8 +73,8 @@ void main() {
     vec3 h = normalize(u_sun_dir + view);
     float grazing = 1.0 - max(dot(n, view), 0.0);
     float grazing2 = grazing * grazing;
-    float fresnel = specular + (1.0 - specular) * grazing2 * grazing2 * grazing;
-    color += u_sun_color * (lit * fresnel * specular * (shininess + 8.0) / 25.0) * pow(max(dot(n, h), 0.0), shininess);
+    float fresnel = f0 + (1.0 - f0) * grazing2 * grazing2 * grazing;
+    color += u_sun_color * (lit * gloss * fresnel * (shininess + 8.0) / 25.0) * pow(max(dot(n, h), 0.0), shininess);
     color = mix(color, u_horizon_color, clamp(fresnel * reflect_weight, 0.0, 1.0));
     color = mix(u_horizon_color, color, exp(-u_fog_density * distance_m));
     color = color * (1.0 + color / 6.0) / (1.0 + color);  // gentle tone curve
