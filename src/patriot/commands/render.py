@@ -1,7 +1,19 @@
 """Render a scripted scenario: every camera of its rig at every frame, with truth and COCO labels.
 
-Input: a scenario file (SPEC 3; see patriot.synth.scenario for every key and its default) or the
-name of a built-in scenario (two-aircraft-occlusion).
+Input: a scenario file (SPEC 3) or the name of a built-in scenario (two-aircraft-occlusion).
+Its keys, with the defaults a missing key takes (an unknown key is an error naming it):
+  name (file stem), fps (10), duration_s (last keyframe time), seed (0), deck ("nimitz"),
+  rig ("island"; a preset, a camera file relative to the scenario, or inline {"cameras": [...]}),
+  environment {sun_elevation_deg 45, sun_azimuth_deg 135 (counter-clockwise from the bow),
+               overcast 0.2, haze 0.1, wet 0}  (all but the angles in [0, 1]),
+  effects {noise 0, motion_blur_px 0, exposure_ev 0, jpeg_quality 0, calibration_jitter_deg 0,
+           calibration_jitter_focal 0},
+  assets [{id, class (fa18, e2, mh60, person, tractor), keyframes [{t, x, y, yaw_deg 0}, ...],
+           wings ("spread"; or "folded"), side_number (digits, painted on nose and fins),
+           paint (livery: navy-grey, dark-grey, light-grey, tan, blue, white, yellow; jersey
+           colour for people)}]
+Frames are at t = i / fps; poses interpolate linearly, yaw along the shorter arc, and hold
+outside the keyframes.
 
 Output directory (built in a temporary sibling, moved into place when complete):
   DIR/cameras.json                     the cameras as calibrated (scaled with --scale)

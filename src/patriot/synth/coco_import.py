@@ -36,8 +36,9 @@ from tqdm import tqdm
 from patriot.assets import load_aircraft
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera, load_cameras, save_cameras
-from patriot.io import atomic_directory, read_json, write_json, write_jsonl
+from patriot.io import read_json, write_json, write_jsonl
 from patriot.synth import coco
+from patriot.synth.dataset import output_directory
 from patriot.synth.scenario import AIRCRAFT_CLASSES, ASSET_CLASSES
 from patriot.synth.visibility import Box
 
@@ -84,7 +85,7 @@ def import_coco(
     records = [
         _annotation(a, i, by_id, categories, shift, where) for i, a in enumerate(document["annotations"])
     ]
-    with atomic_directory(out_dir) as tmp:
+    with output_directory(out_dir) as tmp:
         save_cameras(tmp / "cameras.json", [cameras[name] for name in sorted({i["camera"] for i in images})])
         for image in tqdm(images, desc="import", unit="img", file=sys.stderr, disable=not progress):
             target = tmp / image["file_name"]

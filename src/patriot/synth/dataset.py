@@ -8,8 +8,9 @@ temporary sibling and moved into place when complete (:func:`patriot.io.atomic_d
 
 from __future__ import annotations
 
+import contextlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,16 @@ from patriot.synth.visibility import amodal_box, keypoint_labels, visible_boxes
 # zlib level 1 with run-length matching: the fastest PNG OpenCV writes here, and 20 % smaller than
 # the default strategy at that level (1080p: ~1.0 MB in ~0.08 s of one core)
 PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+
+
+@contextlib.contextmanager
+def output_directory(path: str | Path) -> Iterator[Path]:
+    """:func:`patriot.io.atomic_directory`, with a file-system failure reported as one line."""
+    try:
+        with atomic_directory(path) as tmp:
+            yield tmp
+    except OSError as exc:
+        raise PatriotError(f"{exc.filename or path}: {exc.strerror or exc}") from None
 
 
 @dataclass
@@ -221,6 +232,8 @@ def render_scenario(
     options = options or RenderOptions()
     if options.scale <= 0 or options.scale > 4:
         raise PatriotError(f"--scale must be in (0, 4], got {options.scale}")
+    if options.max_frames is not None and options.max_frames < 1:
+        raise PatriotError(f"--max-frames must be at least 1, got {options.max_frames}")
     cameras = [scale_camera(c, options.scale) for c in select_cameras(scenario.cameras, options.cameras)]
     effects = options.effects or scenario.effects
     # a per-camera calibration error, fixed for the whole scenario (cameras.json keeps the nominal one)
@@ -233,7 +246,7 @@ def render_scenario(
     if options.max_frames is not None:
         times = times[: options.max_frames]
     info = {"scenario": scenario.name, "scale": options.scale, "seed": scenario.seed, "renderer": "gl"}
-    with atomic_directory(out_dir) as tmp, GLRenderer(scenario.deck) as renderer:
+    with output_directory(out_dir) as tmp, GLRenderer(scenario.deck) as renderer:
         writer = DatasetWriter(tmp, cameras, info)
         labeller = FrameLabeller(renderer)
         bar = tqdm(

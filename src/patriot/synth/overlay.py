@@ -19,7 +19,8 @@ import numpy as np
 from tqdm import tqdm
 
 from patriot.errors import PatriotError
-from patriot.io import atomic_directory, read_json
+from patriot.io import read_json
+from patriot.synth.dataset import output_directory
 
 VISIBLE_COLOR = (60, 220, 60)  # BGR
 OCCLUDED_COLOR = (0, 140, 255)
@@ -144,7 +145,7 @@ def write_overlays(
     if limit < 1:
         raise PatriotError(f"--limit must be at least 1, got {limit}")
     written = 0
-    with atomic_directory(out_dir) as tmp:
+    with output_directory(out_dir) as tmp:
         for split, directory in dataset_dirs(root):
             document = read_json(directory / "annotations.json")
             try:

@@ -29,10 +29,10 @@ from tqdm import tqdm
 from patriot.assets import load_deck, load_rig
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera, in_image, project_points
-from patriot.io import atomic_directory, write_json
+from patriot.io import write_json
 from patriot.records import DeckPose
 from patriot.synth.cameras import jitter_camera, scale_camera
-from patriot.synth.dataset import DatasetWriter, FrameLabeller
+from patriot.synth.dataset import DatasetWriter, FrameLabeller, output_directory
 from patriot.synth.gl_renderer import GLRenderer
 from patriot.synth.layouts import LAYOUTS, random_assets
 from patriot.synth.scenario import Effects, Environment, ScenarioAsset
@@ -158,7 +158,7 @@ def synthesize(out_dir: str | Path, options: SynthOptions) -> dict[str, Any]:
     specs = [random_scene(i, options, rig, n_val) for i in range(options.scenes)]
     total = sum(len(s.times) * len(s.cameras) for s in specs)
     manifest: dict[str, Any] = {"options": asdict(options), "scenes": []}
-    with atomic_directory(out_dir) as tmp, GLRenderer() as renderer:
+    with output_directory(out_dir) as tmp, GLRenderer() as renderer:
         info = {"generator": "patriot synth", "seed": options.seed, "scale": options.scale, "renderer": "gl"}
         writers = {
             split: DatasetWriter(tmp / split, rig, {**info, "split": split}) for split in ("train", "val")
