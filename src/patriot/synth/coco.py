@@ -87,26 +87,29 @@ def annotation_record(
     image_id: int,
     class_name: str,
     asset_id: str,
-    pose: tuple[float, float, float],
+    pose: tuple[float, float, float] | None,
     box: Box,
     area: int,
     amodal: Box | None,
     keypoints: list[float],
     wings: str | None,
 ) -> dict[str, Any]:
+    """One annotation; ``pose`` (x, y, yaw_deg), ``amodal`` and ``wings`` are left out when None."""
     record: dict[str, Any] = {
         "id": annotation_id,
         "image_id": image_id,
         "category_id": CATEGORY_IDS[class_name],
         "bbox": [round(v, 3) for v in box.xywh()],
-        "amodal_bbox": [round(v, 3) for v in (amodal or box).xywh()],
         "area": int(area),
         "iscrowd": 0,
         "keypoints": keypoints,
         "num_keypoints": int(sum(1 for v in keypoints[2::3] if v > 0)),
         "asset_id": asset_id,
-        "pose": {"x": round(pose[0], 4), "y": round(pose[1], 4), "yaw_deg": round(pose[2], 4)},
     }
+    if amodal is not None:
+        record["amodal_bbox"] = [round(v, 3) for v in amodal.xywh()]
+    if pose is not None:
+        record["pose"] = {"x": round(pose[0], 4), "y": round(pose[1], 4), "yaw_deg": round(pose[2], 4)}
     if wings is not None:
         record["wings"] = wings
     return record

@@ -240,7 +240,10 @@ def _annotation(
             raise PatriotError(f"{label}: {len(source)} keypoint numbers, expected 3 × {len(order)}")
         keypoints = [0.0] * 51
         for k, target in enumerate(order):
-            kx, ky, v = source[3 * k : 3 * k + 3]
+            try:
+                kx, ky, v = (float(n) for n in source[3 * k : 3 * k + 3])
+            except (TypeError, ValueError):
+                raise PatriotError(f"{label}: keypoint {k} is not three numbers") from None
             if v not in (0, 1, 2):
                 raise PatriotError(f"{label}: keypoint {k} has visibility {v!r} (0, 1 or 2)")
             if v > 0:
@@ -248,26 +251,22 @@ def _annotation(
                     raise PatriotError(
                         f"{label}: keypoint {k} ({kx}, {ky}) lies outside the {width}×{height} image"
                     )
-                keypoints[3 * target : 3 * target + 3] = [float(kx) + shift, float(ky) + shift, float(v)]
+                keypoints[3 * target : 3 * target + 3] = [kx + shift, ky + shift, v]
     box = Box(x + shift, y + shift, x + shift + w, y + shift + h)
-    pose = raw.get("pose")
     record = coco.annotation_record(
         int(raw.get("id", index + 1)),
         image["id"],
         category["class"],
         str(raw.get("asset_id") or raw.get("track_id") or f"{category['class']}-{raw.get('id', index + 1)}"),
-        (0.0, 0.0, 0.0),
+        None,
         box,
         int(raw.get("area", w * h)),
         None,
         keypoints,
         raw.get("wings"),
     )
-    record.pop("amodal_bbox")
-    if isinstance(pose, dict):
-        record["pose"] = pose
-    else:
-        record.pop("pose")
+    if isinstance(raw.get("pose"), dict):
+        record["pose"] = raw["pose"]
     return record
 
 

@@ -165,7 +165,7 @@ class DatasetWriter:
                     (pose.x, pose.y, pose.yaw_deg or 0.0),
                     label.box,
                     label.area,
-                    label.amodal,
+                    label.amodal or label.box,
                     label.keypoints,
                     label.asset.wings if label.asset.is_aircraft else None,
                 )
