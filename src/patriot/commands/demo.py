@@ -44,13 +44,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--token", help="board write token (default: $PATRIOT_BOARD_TOKEN, else a new one)")
 
 
+def _inputs_digest() -> str:
+    """A digest of what the render depends on: the package's data files and renderer sources."""
+    import hashlib
+
+    from patriot.assets import ASSETS_DIR
+
+    digest = hashlib.sha256()
+    package = ASSETS_DIR.parent
+    for path in sorted([*ASSETS_DIR.rglob("*.json"), *(package / "synth").rglob("*")]):
+        if path.is_file() and path.suffix in (".json", ".py", ".glsl", ".vert", ".frag"):
+            digest.update(path.relative_to(package).as_posix().encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def render_once(work: Path, scale: float) -> Path:
     """Render the built-in scenario into work/render unless an identical render is already there."""
     from patriot.io import write_json
 
     out = work / "render"
     stamp = out / "demo-settings.json"
-    settings = {"scenario": SCENARIO, "scale": scale, "version": 1}
+    settings = {"scenario": SCENARIO, "scale": scale, "inputs": _inputs_digest()}
     if stamp.exists() and (out / "annotations.json").exists():
         try:
             if json.loads(stamp.read_text()) == settings:

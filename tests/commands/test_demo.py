@@ -1,0 +1,27 @@
+"""`patriot demo --no-board` end to end at a small scale: render, track, table, report, reuse."""
+
+from __future__ import annotations
+
+import json
+
+from patriot.cli import main
+
+
+def test_demo_renders_tracks_and_reports(tmp_path, capsys):
+    work = tmp_path / "demo"
+    assert main(["demo", "--no-board", "--scale", "0.1", "--workdir", str(work)]) == 0
+    out = capsys.readouterr().out
+    assert "AC101" in out and "AC102" in out and "% in spec" in out
+    metrics = json.loads((work / "report" / "metrics.json").read_text())
+    assert "oracle σ=0.5px [deck]" in metrics["pipelines"]
+    assert metrics["tracking"]["oracle σ=0.5px [deck]"]["id_switches"] == 0
+    lines = (work / "poses.jsonl").read_text().splitlines()
+    assert len(lines) == len((work / "render" / "truth.jsonl").read_text().splitlines())
+    # a second run reuses the identical render
+    assert main(["demo", "--no-board", "--scale", "0.1", "--workdir", str(work)]) == 0
+    assert "reusing the render" in capsys.readouterr().out
+
+
+def test_demo_rejects_a_bad_scale(tmp_path, capsys):
+    assert main(["demo", "--no-board", "--scale", "7", "--workdir", str(tmp_path)]) == 2
+    assert "--scale 7" in capsys.readouterr().err
