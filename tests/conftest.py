@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
+import torchvision  # noqa: F401  (before any EGL context: loading it after one segfaults here)
 
 from patriot.assets import load_aircraft, load_deck, load_rig
+
+torch.set_num_threads(1)  # tiny test networks run 10-100x slower with 2 threads on a shared machine
 
 
 @pytest.fixture(scope="session")

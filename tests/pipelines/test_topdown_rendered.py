@@ -66,9 +66,19 @@ def test_one_training_step_on_rendered_data(rendered, tmp_path):
 
 @pytest.mark.parametrize("pipeline,stage", [("hrnet", "keypoints"), ("encdec", "yaw")])
 def test_track_a_rendered_clip(rendered, tmp_path_factory, tmp_path, monkeypatch, pipeline, stage):
-    monkeypatch.setattr(topdown, "WEIGHTS_DIR", write_tiny_weights(tmp_path_factory.mktemp("weights")))
+    weights = write_tiny_weights(tmp_path_factory.mktemp("weights"))
     out = tmp_path / "poses.jsonl"
-    assert main(["track", str(rendered), "--pipeline", pipeline, "--out", str(out)]) == 0
+    argv = ["track", str(rendered), "--pipeline", pipeline, "--out", str(out)]
+    if pipeline == "hrnet":  # checkpoints given on the command line
+        argv += [
+            "--checkpoint",
+            str(weights / "hrnet.pt"),
+            "--detector-checkpoint",
+            str(weights / "detector.pt"),
+        ]
+    else:  # checkpoints found where the shipped weights live
+        monkeypatch.setattr(topdown, "WEIGHTS_DIR", weights)
+    assert main(argv) == 0
     assert len(out.read_text().splitlines()) == 2
     frames = json.loads(out.with_suffix(".timings.json").read_text())["frames"]
     assert frames[0]["detector"] > 0 and stage in frames[0]

@@ -44,6 +44,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed for the oracle's noise (default 0)")
     parser.add_argument(
+        "--checkpoint", type=Path, help="network checkpoint (hrnet/encdec) instead of the shipped weights"
+    )
+    parser.add_argument(
+        "--detector-checkpoint", type=Path, help="detector checkpoint instead of the shipped weights"
+    )
+    parser.add_argument(
         "--board", metavar="URL", help="also post each tracked frame to a running `patriot board`"
     )
     parser.add_argument(
@@ -63,7 +69,14 @@ def run(args: argparse.Namespace) -> int:
                 f"{args.cameras}: no camera named {sorted(missing)[0]!r} (used by {args.input})"
             )
         dataset.camera_by_name = {c.name: c for c in cameras}
-    pipeline = build_pipeline(args.pipeline, solver=args.solver, noise_px=args.noise_px, seed=args.seed)
+    pipeline = build_pipeline(
+        args.pipeline,
+        solver=args.solver,
+        noise_px=args.noise_px,
+        seed=args.seed,
+        checkpoint=args.checkpoint,
+        detector_checkpoint=args.detector_checkpoint,
+    )
     on_record = None
     if args.board:
         from patriot.board.client import BoardClient

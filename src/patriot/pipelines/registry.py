@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from importlib import resources
+from pathlib import Path
 from typing import Any
 
 from patriot.errors import PatriotError
@@ -37,18 +39,21 @@ BUILDERS: dict[str, Callable[..., Pipeline]] = {
 DEFAULT_SOLVER = "deck"  # the deck-constrained solve beats PnP+SVD in `patriot eval` (see README)
 
 
+# The weight files (under patriot/weights/) each network pipeline needs.
+REQUIRED_WEIGHTS: dict[str, tuple[str, ...]] = {
+    "hrnet": ("detector", "hrnet"),
+    "encdec": ("detector", "encdec"),
+}
+WEIGHTS_DIR = Path(str(resources.files("patriot"))) / "weights"
+
+
 def shipped_pipelines() -> list[str]:
     """The pipelines that run on a fresh clone: the oracle first, then those whose weights ship."""
-    names = ["oracle"]
-    for name, builder in BUILDERS.items():
-        if name == "oracle":
-            continue
-        try:
-            builder(solver=DEFAULT_SOLVER)
-        except PatriotError:  # no shipped checkpoint (yet)
-            continue
-        names.append(name)
-    return names
+    return ["oracle"] + [
+        name
+        for name, files in REQUIRED_WEIGHTS.items()
+        if all((WEIGHTS_DIR / f"{file}.pt").is_file() for file in files)
+    ]
 
 
 def build_pipeline(name: str, *, solver: str | None = None, **options: Any) -> Pipeline:
