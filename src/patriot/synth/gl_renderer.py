@@ -103,6 +103,19 @@ def light_matrix(sun_direction: np.ndarray, bounds: np.ndarray = SHADOW_BOUNDS) 
     return ortho
 
 
+def _load_torchvision_first() -> None:
+    """Load torchvision's native libraries before the EGL context exists, when it is installed.
+
+    On this machine (Mesa llvmpipe) importing torchvision in a process that already created an
+    EGL context segfaults; in the other order both work. The networks use torchvision, so a
+    process that renders and then detects (or a test session) needs this order.
+    """
+    import importlib.util
+
+    if importlib.util.find_spec("torchvision") is not None:
+        import torchvision  # noqa: F401
+
+
 class GLRenderer:
     """Render :class:`Scene` s through :class:`Camera` s with moderngl (headless EGL).
 
@@ -111,6 +124,7 @@ class GLRenderer:
     """
 
     def __init__(self, deck: str = "nimitz", shadow_size: int = 2048) -> None:
+        _load_torchvision_first()
         import moderngl
 
         self._gl = moderngl
