@@ -63,7 +63,11 @@ def run_variant(
 
 def frame_timings(run: RunResult) -> list[FrameTiming]:
     return [
-        FrameTiming(frame=record.frame, seconds=timing["total"], stages={k: v for k, v in timing.items() if k != "total"})
+        FrameTiming(
+            frame=record.frame,
+            seconds=timing["total"],
+            stages={k: v for k, v in timing.items() if k != "total"},
+        )
         for record, timing in zip(run.tracked, run.timings, strict=True)
     ]
 
