@@ -30,13 +30,14 @@ default; calibration jitter moves the camera that takes the pictures, never came
 Example:
   patriot render two-aircraft-occlusion --out runs/demo --scale 0.5
   patriot render my_scenario.json --out runs/mine --cameras pano_2 pano_3 --max-frames 10
+  patriot render two-aircraft-occlusion --out runs/photoreal --renderer blender --max-frames 2
 """
 
 from __future__ import annotations
 
 import argparse
 
-from patriot.synth.dataset import RenderOptions, render_scenario
+from patriot.synth.dataset import RENDERERS, RenderOptions, render_scenario
 from patriot.synth.scenario import builtin_scenarios, load_scenario
 
 HELP = "render a scripted scenario into frames, truth.jsonl and COCO annotations"
@@ -59,13 +60,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--cameras", nargs="+", metavar="NAME", help="render only these cameras of the rig")
     parser.add_argument("--max-frames", type=int, metavar="N", help="render only the first N frames")
+    parser.add_argument(
+        "--renderer",
+        choices=RENDERERS,
+        default="gl",
+        help="back end: gl (OpenGL rasterizer, the default, for bulk data) or blender (Cycles path "
+        "tracer, photoreal, 17–36 s per frame: for validation and photoreal subsets; needs "
+        "pip install --no-deps bpy==4.5.15)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     options = RenderOptions(
-        scale=args.scale, cameras=args.cameras, max_frames=args.max_frames, progress=not args.quiet
+        scale=args.scale,
+        cameras=args.cameras,
+        max_frames=args.max_frames,
+        progress=not args.quiet,
+        renderer=args.renderer,
     )
     summary = render_scenario(scenario, args.out, options)
     print(

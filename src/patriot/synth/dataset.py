@@ -202,6 +202,7 @@ class RenderOptions:
     max_frames: int | None = None
     progress: bool = True
     effects: Effects | None = None  # overrides the scenario's effects when given
+    renderer: str = "gl"  # back end: "gl" (moderngl, default) or "blender" (Cycles, photoreal, slow)
 
 
 @dataclass
@@ -225,6 +226,20 @@ def select_cameras(
     return [by_name[n] for n in names]
 
 
+RENDERERS = ("gl", "blender")
+
+
+def open_renderer(name: str, deck: str = "nimitz") -> Any:
+    """A renderer back end by name (both take a Scene and return RenderOutput; context managers)."""
+    if name == "gl":
+        return GLRenderer(deck)
+    if name == "blender":
+        from patriot.synth.blender_renderer import BlenderRenderer  # optional extra: imports bpy
+
+        return BlenderRenderer(deck)
+    raise PatriotError(f"--renderer must be one of {', '.join(RENDERERS)}, got {name!r}")
+
+
 def render_scenario(
     scenario: Scenario, out_dir: str | Path, options: RenderOptions | None = None
 ) -> RenderSummary:
@@ -245,8 +260,13 @@ def render_scenario(
     times = scenario.frame_times()
     if options.max_frames is not None:
         times = times[: options.max_frames]
-    info = {"scenario": scenario.name, "scale": options.scale, "seed": scenario.seed, "renderer": "gl"}
-    with output_directory(out_dir) as tmp, GLRenderer(scenario.deck) as renderer:
+    info = {
+        "scenario": scenario.name,
+        "scale": options.scale,
+        "seed": scenario.seed,
+        "renderer": options.renderer,
+    }
+    with open_renderer(options.renderer, scenario.deck) as renderer, output_directory(out_dir) as tmp:
         writer = DatasetWriter(tmp, cameras, info)
         labeller = FrameLabeller(renderer)
         bar = tqdm(
