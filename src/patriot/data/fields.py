@@ -1,0 +1,329 @@
+"""Composite fields for the bottom-up ``pifpaf`` pipeline, written from the paper (Kreiss et al.,
+*OpenPifPaf: Composite Fields for Semantic Keypoint Detection and Spatio-Temporal Association*,
+2021), not from its code.
+
+- **CIF** (composite intensity field), per keypoint type and field cell: a confidence that a
+  keypoint lies near the cell, a 2-D regression from the cell to the keypoint, a spread ``b``
+  (the Laplace loss's scale: how sure the regression is) and a scale (the keypoint's size).
+- **CAF** (composite association field), per skeleton edge (a, b) and cell: a confidence that the
+  cell lies on an edge of one instance, regressions to both of the edge's keypoints, their spreads
+  and scales.
+
+Encoding (:class:`FieldCodec`): a cell takes the nearest instance within ``radius`` cells (CIF:
+nearest keypoint; CAF: nearest edge segment), so overlapping aircraft keep apart. Decoding
+(:func:`decode_instances`): the CIF vectors are accumulated into a high-resolution confidence map
+(bilinear splat with :func:`numpy.add.at`, then an OpenCV Gaussian blur — a fixed kernel instead of
+the paper's per-vector Gaussian of the predicted scale), seeds are CIF vectors rescored by that
+map, and each seed grows an instance greedily along the CAF edges, from the most confident known
+keypoint first (a heap; the paper orders by connection score); a new keypoint is the CAF end of the best vector whose other end is nearest the known
+keypoint (Laplace kernel ``exp(−d/b)``), refined by the CIF vectors pointing near it.
+
+Units: every regression, spread and scale in field cells; field cell j covers image pixels
+[j·s − ½, (j+1)·s − ½) (SPEC 1, the convention of :class:`patriot.data.codecs.HeatmapCodec`).
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from patriot.data.codecs import HeatmapCodec
+
+CIF_TARGET_CHANNELS = 4  # confidence, dx, dy, scale
+CAF_TARGET_CHANNELS = 7  # confidence, dx1, dy1, dx2, dy2, scale1, scale2
+
+
+@dataclass
+class Fields:
+    """Decoded field values (predicted or targets), numpy float arrays over (H, W) cells.
+
+    cif_confidence (k, H, W) in [0, 1]; cif_vector (k, 2, H, W) cells to the keypoint;
+    cif_spread (k, H, W) Laplace b in cells; cif_scale (k, H, W) cells.
+    caf_confidence (e, H, W); caf_vector (e, 2, 2, H, W) [end a|b, (dx, dy)]; caf_spread
+    (e, 2, H, W); caf_scale (e, 2, H, W).
+    """
+
+    cif_confidence: np.ndarray
+    cif_vector: np.ndarray
+    cif_spread: np.ndarray
+    cif_scale: np.ndarray
+    caf_confidence: np.ndarray
+    caf_vector: np.ndarray
+    caf_spread: np.ndarray
+    caf_scale: np.ndarray
+
+
+@dataclass(frozen=True)
+class FieldCodec:
+    """Keypoints of several instances in image pixels ↔ CIF/CAF targets at ``stride``.
+
+    image_size: (width, height) px of the network input; skeleton: the CAF edges (a, b);
+    radius: cells around a keypoint (CIF) or an edge (CAF) that point to it; sigmas: per-keypoint
+    scale fractions of the instance size (√ box area), the keypoint file's OKS sigmas.
+    """
+
+    image_size: tuple[int, int]
+    stride: int
+    skeleton: tuple[tuple[int, int], ...]
+    sigmas: tuple[float, ...]
+    radius: float = 1.5
+
+    @property
+    def grid(self) -> HeatmapCodec:
+        return HeatmapCodec(self.image_size, self.stride)
+
+    @property
+    def field_size(self) -> tuple[int, int]:
+        """(width, height) in cells."""
+        return self.grid.heatmap_size
+
+    def _cells(self) -> np.ndarray:
+        width, height = self.field_size
+        ys, xs = np.mgrid[0:height, 0:width].astype(float)
+        return np.stack([xs, ys], axis=-1)  # (H, W, 2)
+
+    def _scales(self, keypoints: np.ndarray, visible: np.ndarray) -> np.ndarray:
+        """(n, k) keypoint scales in cells: instance size × sigma, at least one cell."""
+        sizes = np.ones(len(keypoints))
+        for i, (xy, vis) in enumerate(zip(keypoints, visible, strict=True)):
+            if vis.sum() >= 2:
+                extent = xy[vis].max(axis=0) - xy[vis].min(axis=0)
+                sizes[i] = np.sqrt(max(extent[0] * extent[1], extent.max() ** 2 * 0.1, 1.0))
+        return np.maximum(sizes[:, None] * np.asarray(self.sigmas)[None, :] / self.stride, 1.0)
+
+    def encode(self, keypoints: np.ndarray, visible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """keypoints (n, k, 2) image px, visible (n, k) bool → (cif (k, 4, H, W), caf (e, 7, H, W))
+        float32 targets: channel 0 is the 0/1 confidence, the others are valid where it is 1."""
+        keypoints = np.asarray(keypoints, dtype=float).reshape(-1, len(self.sigmas), 2)
+        visible = np.asarray(visible, dtype=bool).reshape(keypoints.shape[:2]) & np.isfinite(keypoints).all(
+            -1
+        )
+        cells = self._cells()
+        width, height = self.field_size
+        k, e = keypoints.shape[1], len(self.skeleton)
+        cif = np.zeros((k, CIF_TARGET_CHANNELS, height, width), np.float32)
+        caf = np.zeros((e, CAF_TARGET_CHANNELS, height, width), np.float32)
+        if len(keypoints) == 0:
+            return cif, caf
+        centres = self.grid.to_heatmap(keypoints)  # (n, k, 2) cells
+        scales = self._scales(keypoints, visible)
+        # CIF: per keypoint type, the nearest visible instance within the radius owns a cell
+        for j in range(k):
+            offsets = centres[:, j, None, None, :] - cells[None]  # (n, H, W, 2)
+            distance = np.where(visible[:, j, None, None], np.linalg.norm(offsets, axis=-1), np.inf)
+            owner = distance.argmin(axis=0)  # (H, W)
+            inside = distance.min(axis=0) <= self.radius
+            vector = centres[owner, j] - cells  # (H, W, 2)
+            cif[j, 0] = inside
+            cif[j, 1:3] = np.where(inside[None], np.moveaxis(vector, -1, 0), 0.0)
+            cif[j, 3] = np.where(inside, scales[owner, j], 0.0)
+        # CAF: distance of every cell to every instance's edge segment
+        for edge, (a, b) in enumerate(self.skeleton):
+            both = visible[:, a] & visible[:, b]
+            if not both.any():
+                continue
+            start, end = centres[:, a], centres[:, b]  # (n, 2)
+            direction = end - start
+            length2 = np.maximum((direction**2).sum(-1), 1e-12)
+            rel = cells[None] - start[:, None, None]  # (n, H, W, 2)
+            along = np.clip((rel * direction[:, None, None]).sum(-1) / length2[:, None, None], 0.0, 1.0)
+            foot = start[:, None, None] + along[..., None] * direction[:, None, None]
+            seg_distance = np.where(both[:, None, None], np.linalg.norm(cells[None] - foot, axis=-1), np.inf)
+            owner = seg_distance.argmin(axis=0)
+            on_edge = seg_distance.min(axis=0) <= self.radius
+            caf[edge, 0] = on_edge
+            for channel, point in ((1, start), (3, end)):
+                vec = point[owner] - cells  # (H, W, 2)
+                caf[edge, channel : channel + 2] = np.where(on_edge[None], np.moveaxis(vec, -1, 0), 0.0)
+            caf[edge, 5] = np.where(on_edge, scales[owner, a], 0.0)
+            caf[edge, 6] = np.where(on_edge, scales[owner, b], 0.0)
+        return cif, caf
+
+    def target_fields(self, cif: np.ndarray, caf: np.ndarray, spread: float = 0.5) -> Fields:
+        """Targets (as :meth:`encode` writes them) as :class:`Fields` with a constant ``spread``."""
+        e = caf.shape[0]
+        height, width = cif.shape[-2:]
+        return Fields(
+            cif_confidence=cif[:, 0],
+            cif_vector=cif[:, 1:3],
+            cif_spread=np.full(cif[:, 0].shape, spread),
+            cif_scale=cif[:, 3],
+            caf_confidence=caf[:, 0],
+            caf_vector=caf[:, 1:5].reshape(e, 2, 2, height, width),
+            caf_spread=np.full((e, 2, height, width), spread),
+            caf_scale=caf[:, 5:7],
+        )
+
+
+@dataclass(frozen=True)
+class DecodeOptions:
+    """Thresholds of the greedy decoder. hr_factor: high-resolution map cells per field cell."""
+
+    seed_threshold: float = 0.3
+    vector_threshold: float = 0.2
+    keypoint_threshold: float = 0.15
+    instance_threshold: float = 0.2
+    hr_factor: int = 2
+    hr_blur: float = 1.0
+    seed_radius: float = 2.0
+    refine_radius: float = 1.0
+    max_instances: int = 50
+
+
+def accumulate_cif(fields: Fields, options: DecodeOptions = DecodeOptions()) -> np.ndarray:
+    """The CIF vectors splatted into a (k, H·f, W·f) confidence map (f = hr_factor), each vector
+    adding its confidence at the point it regresses to, normalised so one keypoint seen by the
+    ≈ π·r² cells around it reaches about 1, clipped to [0, 1]."""
+    k, height, width = fields.cif_confidence.shape
+    f = options.hr_factor
+    hr = np.zeros((k, height * f, width * f), np.float32)
+    kind, ys, xs = np.nonzero(fields.cif_confidence > options.vector_threshold)
+    if len(kind):
+        conf = fields.cif_confidence[kind, ys, xs]
+        target = np.stack([xs, ys], -1) + fields.cif_vector[kind, :, ys, xs]
+        hr_xy = (target + 0.5) * f - 0.5  # field cells → hr cells, same pixel-centre convention
+        x0, y0 = np.floor(hr_xy[:, 0]).astype(int), np.floor(hr_xy[:, 1]).astype(int)
+        fx, fy = hr_xy[:, 0] - x0, hr_xy[:, 1] - y0
+        for dx, dy, w in (
+            (0, 0, (1 - fx) * (1 - fy)),
+            (1, 0, fx * (1 - fy)),
+            (0, 1, (1 - fx) * fy),
+            (1, 1, fx * fy),
+        ):
+            cx, cy = x0 + dx, y0 + dy
+            ok = (cx >= 0) & (cy >= 0) & (cx < width * f) & (cy < height * f)
+            np.add.at(hr, (kind[ok], cy[ok], cx[ok]), (conf * w)[ok])
+    for i in range(k):
+        hr[i] = cv2.GaussianBlur(hr[i], (0, 0), options.hr_blur * f, borderType=cv2.BORDER_CONSTANT)
+    peak_per_keypoint = 1.0 / (2 * np.pi * (options.hr_blur * f) ** 2)  # the blur's peak of a unit mass
+    return np.clip(hr / (peak_per_keypoint * np.pi * 1.5**2), 0.0, 1.0)
+
+
+def _hr_value(hr: np.ndarray, kind: int, xy: np.ndarray, f: int) -> float:
+    """The high-resolution map of keypoint ``kind`` at field cell ``xy`` (nearest hr cell)."""
+    col, row = np.round((xy + 0.5) * f - 0.5).astype(int)
+    if 0 <= row < hr.shape[1] and 0 <= col < hr.shape[2]:
+        return float(hr[kind, row, col])
+    return 0.0
+
+
+def _refine(fields: Fields, kind: int, xy: np.ndarray, options: DecodeOptions) -> np.ndarray:
+    """Mean of the CIF targets of ``kind`` within refine_radius of ``xy`` (weights conf/b), or xy."""
+    height, width = fields.cif_confidence.shape[1:]
+    r = int(np.ceil(options.refine_radius)) + 3
+    x0, y0 = round(float(xy[0])), round(float(xy[1]))
+    ys, xs = np.mgrid[max(0, y0 - r) : min(height, y0 + r + 1), max(0, x0 - r) : min(width, x0 + r + 1)]
+    conf = fields.cif_confidence[kind, ys, xs]
+    target = np.stack([xs, ys], -1) + np.moveaxis(fields.cif_vector[kind][:, ys, xs], 0, -1)
+    near = (conf > options.vector_threshold) & (np.linalg.norm(target - xy, axis=-1) <= options.refine_radius)
+    if not near.any():
+        return xy
+    weight = conf[near] / np.maximum(fields.cif_spread[kind, ys, xs][near], 1e-3)
+    return (target[near] * weight[:, None]).sum(0) / weight.sum()
+
+
+CafVectors = tuple[np.ndarray, np.ndarray, np.ndarray]  # ends (m, 2, 2), spreads (m, 2), confidences (m,)
+
+
+def _grow(
+    fields: Fields,
+    skeleton: tuple[tuple[int, int], ...],
+    caf_vectors: list[CafVectors],
+    hr: np.ndarray,
+    seed_kind: int,
+    seed_xy: np.ndarray,
+    seed_score: float,
+    options: DecodeOptions,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One instance from a seed: (k, 2) cells (NaN where not reached) and (k,) confidences. The
+    frontier (a heap) extends from the most confident known keypoint first; along edge (a, b) the
+    new keypoint is the far end of the CAF vector maximising ``c · exp(−d/b)``, d the distance of
+    its near end to the known keypoint."""
+    k = fields.cif_confidence.shape[0]
+    xy = np.full((k, 2), np.nan)
+    conf = np.zeros(k)
+    xy[seed_kind], conf[seed_kind] = seed_xy, seed_score
+    frontier: list[tuple[float, int, int, int]] = []
+
+    def push(joint: int) -> None:
+        for edge, (a, b) in enumerate(skeleton):
+            for source, target, end in ((a, b, 0), (b, a, 1)):
+                if source == joint and conf[target] == 0:
+                    heapq.heappush(frontier, (-conf[joint], edge, end, target))
+
+    push(seed_kind)
+    while frontier:
+        _, edge, end, target = heapq.heappop(frontier)
+        ends, spreads, caf_conf = caf_vectors[edge]
+        if conf[target] > 0 or len(ends) == 0:
+            continue
+        source = skeleton[edge][end]
+        distance = np.linalg.norm(ends[:, end] - xy[source], axis=1)
+        kernel = caf_conf * np.exp(-distance / np.maximum(spreads[:, end], 1e-3))
+        best = int(kernel.argmax())
+        new_xy = _refine(fields, target, ends[best, 1 - end], options)
+        value = float(np.sqrt(kernel[best] * max(_hr_value(hr, target, new_xy, options.hr_factor), 1e-6)))
+        value = min(value, conf[source])  # a connection is no surer than where it starts
+        if value < options.keypoint_threshold:
+            continue
+        xy[target], conf[target] = new_xy, value
+        push(target)
+    return xy, conf
+
+
+def decode_instances(
+    fields: Fields, skeleton: tuple[tuple[int, int], ...], options: DecodeOptions = DecodeOptions()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fields → instances: keypoints (n, k, 2) in field cells, confidences (n, k) (0 = not found)
+    and instance scores (n,) (mean keypoint confidence), best first."""
+    k = fields.cif_confidence.shape[0]
+    f = options.hr_factor
+    hr = accumulate_cif(fields, options)
+    # seeds: every confident CIF vector, scored by its confidence and the map where it points
+    kind, ys, xs = np.nonzero(fields.cif_confidence > options.seed_threshold)
+    targets = np.stack([xs, ys], -1) + fields.cif_vector[kind, :, ys, xs]
+    hr_at = np.array([_hr_value(hr, j, t, f) for j, t in zip(kind, targets, strict=True)])
+    seed_scores = 0.5 * fields.cif_confidence[kind, ys, xs] + 0.5 * hr_at
+    order = np.argsort(-seed_scores, kind="stable")
+    # CAF vectors above threshold, per edge: (start, end, spread of start, confidence) per direction
+    caf_vectors = []
+    for edge in range(len(skeleton)):
+        ey, ex = np.nonzero(fields.caf_confidence[edge] > options.vector_threshold)
+        cell = np.stack([ex, ey], -1).astype(float)
+        ends = cell[:, None] + np.moveaxis(fields.caf_vector[edge][:, :, ey, ex], -1, 0)  # (m, 2, 2)
+        caf_vectors.append((ends, fields.caf_spread[edge][:, ey, ex].T, fields.caf_confidence[edge, ey, ex]))
+    instances: list[tuple[np.ndarray, np.ndarray]] = []
+    occupied: list[list[np.ndarray]] = [[] for _ in range(k)]
+    for index in order:
+        if len(instances) >= options.max_instances:
+            break
+        j, seed_xy, score = int(kind[index]), targets[index], float(seed_scores[index])
+        if any(np.linalg.norm(p - seed_xy) < options.seed_radius for p in occupied[j]):
+            continue
+        xy, conf = _grow(
+            fields, skeleton, caf_vectors, hr, j, _refine(fields, j, seed_xy, options), score, options
+        )
+        found = conf > 0
+        if conf[found].mean() < options.instance_threshold:
+            continue
+        instances.append((xy, conf))
+        for joint in np.nonzero(found)[0]:
+            occupied[joint].append(xy[joint])
+    if not instances:
+        return np.zeros((0, k, 2)), np.zeros((0, k)), np.zeros(0)
+    keypoints = np.stack([i[0] for i in instances])
+    confidence = np.stack([i[1] for i in instances])
+    scores = np.array([c[c > 0].mean() for c in confidence])
+    order = np.argsort(-scores, kind="stable")
+    return keypoints[order], confidence[order], scores[order]
+
+
+def decode_to_pixels(
+    fields: Fields, codec: FieldCodec, options: DecodeOptions = DecodeOptions()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`decode_instances` with the keypoints in image pixels (not-found keypoints are NaN)."""
+    cells, confidence, scores = decode_instances(fields, codec.skeleton, options)
+    return codec.grid.from_heatmap(cells), confidence, scores
