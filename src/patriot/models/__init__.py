@@ -3,6 +3,7 @@
 - :mod:`~patriot.models.detector`: Faster R-CNN MobileNetV3-FPN (boxes + classes).
 - :mod:`~patriot.models.hrnet`: HRNet top-down keypoint heatmaps.
 - :mod:`~patriot.models.encdec`: the encoder-decoder with a yaw-bin head.
+- :mod:`~patriot.models.higherhrnet`, :mod:`~patriot.models.pifpaf`: the bottom-up networks.
 - :mod:`~patriot.models.checkpoint`: saving and loading trained weights with their provenance.
 """
 
@@ -12,7 +13,7 @@ from typing import Any
 
 from torch import nn
 
-MODEL_NAMES = ("detector", "hrnet", "encdec")
+MODEL_NAMES = ("detector", "hrnet", "encdec", "higherhrnet", "pifpaf")
 
 
 def config_from_json(name: str, data: dict[str, Any]) -> Any:
@@ -29,6 +30,14 @@ def config_from_json(name: str, data: dict[str, Any]) -> Any:
         from patriot.models.encdec import EncDecConfig
 
         return EncDecConfig.from_json(data)
+    if name == "higherhrnet":
+        from patriot.models.higherhrnet import HigherHRNetConfig
+
+        return HigherHRNetConfig.from_json(data)
+    if name == "pifpaf":
+        from patriot.models.pifpaf import PifPafConfig
+
+        return PifPafConfig.from_json(data)
     raise ValueError(f"unknown model {name!r} (known: {', '.join(MODEL_NAMES)})")
 
 
@@ -46,4 +55,12 @@ def build_model(name: str, config: Any) -> nn.Module:
         from patriot.models.encdec import EncoderDecoder
 
         return EncoderDecoder(config)
+    if name == "higherhrnet":
+        from patriot.models.higherhrnet import HigherHRNet
+
+        return HigherHRNet(config)
+    if name == "pifpaf":
+        from patriot.models.pifpaf import PifPaf
+
+        return PifPaf(config)
     raise ValueError(f"unknown model {name!r} (known: {', '.join(MODEL_NAMES)})")

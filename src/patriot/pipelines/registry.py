@@ -29,11 +29,25 @@ def build_encdec(**options: Any) -> Pipeline:
     return build_encdec_pipeline(**options)
 
 
+def build_higherhrnet(**options: Any) -> Pipeline:
+    from patriot.pipelines.bottomup import build_bottomup_pipeline
+
+    return build_bottomup_pipeline("higherhrnet", **options)
+
+
+def build_pifpaf(**options: Any) -> Pipeline:
+    from patriot.pipelines.bottomup import build_bottomup_pipeline
+
+    return build_bottomup_pipeline("pifpaf", **options)
+
+
 # Add the network pipelines (hrnet, encdec, higherhrnet, pifpaf) here as their checkpoints ship.
 BUILDERS: dict[str, Callable[..., Pipeline]] = {
     "oracle": build_oracle,
     "hrnet": build_hrnet,
     "encdec": build_encdec,
+    "higherhrnet": build_higherhrnet,
+    "pifpaf": build_pifpaf,
 }
 
 DEFAULT_SOLVER = "deck"  # the deck-constrained solve beats PnP+SVD in `patriot eval` (see README)
@@ -43,6 +57,8 @@ DEFAULT_SOLVER = "deck"  # the deck-constrained solve beats PnP+SVD in `patriot 
 REQUIRED_WEIGHTS: dict[str, tuple[str, ...]] = {
     "hrnet": ("detector", "hrnet"),
     "encdec": ("detector", "encdec"),
+    "higherhrnet": ("higherhrnet",),
+    "pifpaf": ("pifpaf",),
 }
 WEIGHTS_DIR = Path(str(resources.files("patriot"))) / "weights"
 

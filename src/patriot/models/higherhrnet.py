@@ -1,0 +1,188 @@
+"""Bottom-up HigherHRNet (Cheng et al., *HigherHRNet: Scale-Aware Representation Learning for
+Bottom-Up Human Pose Estimation*, CVPR 2020), written from the paper, on timm's HRNet.
+
+- Backbone: timm ``hrnet_w18_small_v2`` (``pretrained=False``, raw branches at strides 4–32),
+  fused HRNetV2-style as in :mod:`patriot.models.hrnet` (every branch upsampled to stride 4,
+  concatenated, 1×1 conv + BN + ReLU).
+- Stride-4 head: a 1×1 conv to C·k heatmaps and k associative-embedding tag maps.
+- Deconvolution stage: the stride-4 features concatenated with the stride-4 heatmaps, a 4×4
+  transposed conv (stride 2) + BN + ReLU, ``deconv_blocks`` residual 3×3 blocks, a 1×1 conv to
+  C·k heatmaps at stride 2.
+- Supervision at both resolutions (heatmap MSE at stride 4 and 2, :func:`higherhrnet_loss`), the
+  pull/push tag loss on the stride-4 tags (:func:`patriot.data.tags.associative_embedding_loss`).
+  At inference the stride-4 heatmaps are upsampled and averaged with the stride-2 ones
+  (:func:`aggregate_heatmaps`, the paper's heatmap aggregation).
+
+Classes: one heatmap set per class (C·k heatmaps), tags shared across classes (k maps). A class is
+then where an instance's keypoints are found: no class head that would need its own association
+with the grouped keypoints; grouping is by tag within each class's heatmaps, and the tag maps
+only have to tell instances apart, which is class-independent. The cost is C·k output channels
+at both resolutions (51 for 3 classes), small beside the backbone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import timm
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from patriot.data.codecs import HeatmapCodec
+from patriot.data.tags import GroupingOptions, associative_embedding_loss, group_by_tags
+from patriot.models.hrnet import Normalize
+from patriot.models.pifpaf import Instances
+
+
+@dataclass(frozen=True)
+class HigherHRNetConfig:
+    """What builds the network (stored in its checkpoint). input_size: the full frame (width,
+    height), multiples of 32; sigma: the heatmap Gaussian in cells (both resolutions)."""
+
+    classes: tuple[str, ...] = ("fa18",)
+    num_keypoints: int = 17
+    input_size: tuple[int, int] = (960, 544)
+    backbone: str = "hrnet_w18_small_v2"
+    deconv_channels: int = 32
+    deconv_blocks: int = 2
+    sigma: float = 2.0
+    tag_weight: float = 1e-3
+    max_instances: int = 40
+
+    @property
+    def strides(self) -> tuple[int, int]:
+        """(low, high) resolution strides in input pixels."""
+        return (4, 2)
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict) -> HigherHRNetConfig:
+        values = dict(data)
+        values["classes"] = tuple(values["classes"])
+        values["input_size"] = tuple(values["input_size"])
+        return cls(**values)
+
+
+class ResidualBlock(nn.Module):
+    """Two 3×3 conv + BN with an identity shortcut (the basic ResNet block)."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(channels, channels, 3, padding=1, bias=False),
+            nn.BatchNorm2d(channels),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(channels, channels, 3, padding=1, bias=False),
+            nn.BatchNorm2d(channels),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.relu(x + self.body(x))
+
+
+class HigherHRNet(nn.Module):
+    """(n, 3, H, W) RGB in [0, 1] → {"heatmaps_low": (n, C·k, H/4, W/4), "tags": (n, k, H/4, W/4),
+    "heatmaps_high": (n, C·k, H/2, W/2)}."""
+
+    def __init__(self, config: HigherHRNetConfig):
+        super().__init__()
+        self.config = config
+        self.normalize = Normalize()
+        self.backbone = timm.create_model(
+            config.backbone,
+            pretrained=False,
+            features_only=True,
+            feature_location="",
+            out_indices=(1, 2, 3, 4),
+        )
+        if self.backbone.feature_info.reduction()[0] != 4:
+            raise ValueError(f"{config.backbone}: highest-resolution branch is not at stride 4")
+        channels = sum(self.backbone.feature_info.channels())
+        heatmaps = len(config.classes) * config.num_keypoints
+        self.fuse = nn.Sequential(
+            nn.Conv2d(channels, channels, 1, bias=False), nn.BatchNorm2d(channels), nn.ReLU(inplace=True)
+        )
+        self.low_head = nn.Conv2d(channels, heatmaps + config.num_keypoints, 1)
+        width = config.deconv_channels
+        self.deconv = nn.Sequential(
+            nn.ConvTranspose2d(channels + heatmaps, width, 4, stride=2, padding=1, bias=False),
+            nn.BatchNorm2d(width),
+            nn.ReLU(inplace=True),
+            *[ResidualBlock(width) for _ in range(config.deconv_blocks)],
+        )
+        self.high_head = nn.Conv2d(width, heatmaps, 1)
+        self.heatmap_count = heatmaps
+
+    def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
+        branches = self.backbone(self.normalize(images))
+        size = branches[0].shape[-2:]
+        features = self.fuse(
+            torch.cat(
+                [branches[0]]
+                + [F.interpolate(b, size=size, mode="bilinear", align_corners=False) for b in branches[1:]],
+                dim=1,
+            )
+        )
+        low = self.low_head(features)
+        heatmaps_low, tags = low[:, : self.heatmap_count], low[:, self.heatmap_count :]
+        high = self.high_head(self.deconv(torch.cat([features, heatmaps_low], dim=1)))
+        return {"heatmaps_low": heatmaps_low, "tags": tags, "heatmaps_high": high}
+
+
+def aggregate_heatmaps(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The mean of the stride-2 heatmaps and the stride-4 ones upsampled to them (n, C·k, H/2, W/2)."""
+    high = outputs["heatmaps_high"]
+    low = F.interpolate(outputs["heatmaps_low"], size=high.shape[-2:], mode="bilinear", align_corners=False)
+    return 0.5 * (low + high)
+
+
+def higherhrnet_loss(
+    outputs: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], tag_weight: float = 1e-3
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """batch: "heatmaps_low" (n, C·k, H/4, W/4), "heatmaps_high" (n, C·k, H/2, W/2) targets,
+    "tag_index"/"tag_valid" (n, m, k) from :func:`patriot.data.tags.tag_indices`. Heatmap MSE at
+    both resolutions + tag_weight · (pull + push)."""
+    low = F.mse_loss(outputs["heatmaps_low"], batch["heatmaps_low"])
+    high = F.mse_loss(outputs["heatmaps_high"], batch["heatmaps_high"])
+    pull, push = associative_embedding_loss(outputs["tags"], batch["tag_index"], batch["tag_valid"])
+    total = low + high + tag_weight * (pull + push)
+    return total, {
+        "heatmap_low": low.item(),
+        "heatmap_high": high.item(),
+        "pull": pull.item(),
+        "push": push.item(),
+    }
+
+
+def decode_higherhrnet(
+    outputs: dict[str, torch.Tensor],
+    index: int,
+    config: HigherHRNetConfig,
+    options: GroupingOptions | None = None,
+) -> Instances:
+    """Image ``index`` of a forward pass → its instances: aggregated heatmaps, grouped by tag
+    within each class's heatmaps."""
+    low_stride, high_stride = config.strides
+    heatmap_codec = HeatmapCodec(config.input_size, high_stride, config.sigma)
+    tag_codec = HeatmapCodec(config.input_size, low_stride, config.sigma)
+    heatmaps = aggregate_heatmaps(outputs)[index].detach().float().cpu().numpy()
+    tags = outputs["tags"][index].detach().float().cpu().numpy()
+    k = config.num_keypoints
+    classes, keypoints, confidence, scores = [], [], [], []
+    for class_index, name in enumerate(config.classes):
+        xy, conf, score = group_by_tags(
+            heatmaps[class_index * k : (class_index + 1) * k],
+            tags,
+            heatmap_codec,
+            tag_codec,
+            options or GroupingOptions(),
+        )
+        classes += [name] * len(xy)
+        keypoints.append(xy)
+        confidence.append(conf)
+        scores.append(score)
+    return Instances(classes, np.concatenate(keypoints), np.concatenate(confidence), np.concatenate(scores))

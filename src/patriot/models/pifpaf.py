@@ -1,0 +1,207 @@
+"""Bottom-up composite-field network (``pifpaf``): a light backbone with a CIF and a CAF head,
+after Kreiss et al., *OpenPifPaf* (2021), written from the paper.
+
+Backbone: torchvision's ShuffleNetV2 (``weights=None``; timm has no ShuffleNet) through
+:func:`torchvision.models.feature_extraction.create_feature_extractor`: stage 3 (stride 16) and
+stage 4 (stride 32, upsampled) concatenated, a 1×1 conv + BN + ReLU. Heads: a 1×1 conv to 4× the
+field channels then :class:`torch.nn.PixelShuffle` (2) — OpenPifPaf's sub-pixel upsampling — so the
+fields are at stride 8.
+
+Outputs (raw, see :func:`network_fields` for the decoded values):
+- ``cif`` (n, C·k, 5, H, W): confidence logit, dx, dy (cells), log b, log scale (cells), per class
+  and keypoint.
+- ``caf`` (n, e, 9, H, W): confidence logit, dx₁, dy₁, dx₂, dy₂, log b₁, log b₂, log s₁, log s₂ per
+  skeleton edge.
+
+Classes: the CIF is per class (an instance's class is the class whose CIF seeded it), the CAF is
+shared: association is geometry (which keypoints belong together), the same for every aircraft
+type, and a class-agnostic CAF keeps its channels independent of the number of classes. The shared
+skeleton is stored in the config (the F/A-18's by default; every class has the SPEC 2 keypoint set).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+import torchvision
+from torch import nn
+from torchvision.models.feature_extraction import create_feature_extractor
+
+from patriot.assets import load_aircraft
+from patriot.data.fields import DecodeOptions, FieldCodec, Fields, decode_to_pixels
+from patriot.models.hrnet import Normalize
+
+CIF_CHANNELS = 5
+CAF_CHANNELS = 9
+
+
+def _default_skeleton() -> tuple[tuple[int, int], ...]:
+    return tuple(tuple(edge) for edge in load_aircraft("fa18").skeleton)
+
+
+def _default_sigmas() -> tuple[float, ...]:
+    return tuple(float(s) for s in load_aircraft("fa18").sigmas)
+
+
+@dataclass(frozen=True)
+class PifPafConfig:
+    """What builds the network (stored in its checkpoint). input_size: the full frame (width,
+    height) fed to the network, multiples of 32; stride: field cells in input pixels (8)."""
+
+    classes: tuple[str, ...] = ("fa18",)
+    num_keypoints: int = 17
+    input_size: tuple[int, int] = (960, 544)
+    backbone: str = "shufflenet_v2_x1_0"
+    head_channels: int = 256
+    stride: int = 8
+    radius: float = 1.5
+    skeleton: tuple[tuple[int, int], ...] = field(default_factory=_default_skeleton)
+    sigmas: tuple[float, ...] = field(default_factory=_default_sigmas)
+    loss_weights: tuple[float, float, float] = (1.0, 1.0, 0.2)  # confidence, regression, scale
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict) -> PifPafConfig:
+        values = dict(data)
+        values["classes"] = tuple(values["classes"])
+        values["input_size"] = tuple(values["input_size"])
+        values["skeleton"] = tuple(tuple(e) for e in values["skeleton"])
+        values["sigmas"] = tuple(values["sigmas"])
+        values["loss_weights"] = tuple(values["loss_weights"])
+        return cls(**values)
+
+
+class PifPaf(nn.Module):
+    """(n, 3, H, W) RGB in [0, 1] → {"cif": (n, C·k, 5, H/8, W/8), "caf": (n, e, 9, H/8, W/8)}."""
+
+    def __init__(self, config: PifPafConfig):
+        super().__init__()
+        self.config = config
+        self.normalize = Normalize()
+        if not config.backbone.startswith("shufflenet_v2"):
+            raise ValueError(f"pifpaf backbone must be a torchvision ShuffleNetV2, got {config.backbone!r}")
+        trunk = getattr(torchvision.models, config.backbone)(weights=None)
+        self.backbone = create_feature_extractor(trunk, {"stage3": "s16", "stage4": "s32"})
+        with torch.no_grad():  # the two stages' widths, from a probe pass
+            probe = self.backbone(torch.zeros(1, 3, 64, 64))
+        channels = probe["s16"].shape[1] + probe["s32"].shape[1]
+        self.neck = nn.Sequential(
+            nn.Conv2d(channels, config.head_channels, 1, bias=False),
+            nn.BatchNorm2d(config.head_channels),
+            nn.ReLU(inplace=True),
+        )
+        self.cif_fields = len(config.classes) * config.num_keypoints
+        self.caf_fields = len(config.skeleton)
+        self.cif_head = nn.Conv2d(config.head_channels, 4 * self.cif_fields * CIF_CHANNELS, 1)
+        self.caf_head = nn.Conv2d(config.head_channels, 4 * self.caf_fields * CAF_CHANNELS, 1)
+        self.upsample = nn.PixelShuffle(2)
+
+    def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
+        features = self.backbone(self.normalize(images))
+        s16 = features["s16"]
+        s32 = F.interpolate(features["s32"], size=s16.shape[-2:], mode="bilinear", align_corners=False)
+        x = self.neck(torch.cat([s16, s32], dim=1))
+        cif = self.upsample(self.cif_head(x))
+        caf = self.upsample(self.caf_head(x))
+        n, _, h, w = cif.shape
+        return {
+            "cif": cif.reshape(n, self.cif_fields, CIF_CHANNELS, h, w),
+            "caf": caf.reshape(n, self.caf_fields, CAF_CHANNELS, h, w),
+        }
+
+
+def _laplace(distance: torch.Tensor, log_b: torch.Tensor) -> torch.Tensor:
+    """The Laplace negative log-likelihood d/b + log b (b ≥ e⁻³, up to a constant)."""
+    log_b = log_b.clamp(min=-3.0, max=5.0)
+    return distance * torch.exp(-log_b) + log_b
+
+
+def pifpaf_loss(
+    outputs: dict[str, torch.Tensor],
+    cif_target: torch.Tensor,
+    caf_target: torch.Tensor,
+    weights=(1.0, 1.0, 0.2),
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Targets as :meth:`patriot.data.fields.FieldCodec.encode` writes them, batched: cif_target
+    (n, C·k, 4, H, W), caf_target (n, e, 7, H, W). Confidence: binary cross-entropy on every cell;
+    regression: Laplace loss with the predicted spread where the target confidence is 1; scale:
+    L1 on the log scale there."""
+    cif, caf = outputs["cif"], outputs["caf"]
+    conf = F.binary_cross_entropy_with_logits(
+        cif[:, :, 0], cif_target[:, :, 0]
+    ) + F.binary_cross_entropy_with_logits(caf[:, :, 0], caf_target[:, :, 0])
+    cif_on, caf_on = cif_target[:, :, 0] > 0.5, caf_target[:, :, 0] > 0.5
+    regression = cif.new_zeros(())
+    scale = cif.new_zeros(())
+    if cif_on.any():
+        distance = torch.linalg.vector_norm(
+            (cif[:, :, 1:3] - cif_target[:, :, 1:3]).permute(0, 1, 3, 4, 2), dim=-1
+        )
+        regression = regression + _laplace(distance, cif[:, :, 3])[cif_on].mean()
+        scale = scale + (cif[:, :, 4] - cif_target[:, :, 3].clamp(min=1e-3).log()).abs()[cif_on].mean()
+    if caf_on.any():
+        for end in range(2):
+            pred = caf[:, :, 1 + 2 * end : 3 + 2 * end]
+            true = caf_target[:, :, 1 + 2 * end : 3 + 2 * end]
+            distance = torch.linalg.vector_norm((pred - true).permute(0, 1, 3, 4, 2), dim=-1)
+            regression = regression + 0.5 * _laplace(distance, caf[:, :, 5 + end])[caf_on].mean()
+            log_true = caf_target[:, :, 5 + end].clamp(min=1e-3).log()
+            scale = scale + 0.5 * (caf[:, :, 7 + end] - log_true).abs()[caf_on].mean()
+    total = weights[0] * conf + weights[1] * regression + weights[2] * scale
+    return total, {"confidence": conf.item(), "regression": regression.item(), "scale": scale.item()}
+
+
+def network_fields(
+    outputs: dict[str, torch.Tensor], index: int, class_index: int, num_keypoints: int
+) -> Fields:
+    """Image ``index`` of a forward pass → decoded :class:`~patriot.data.fields.Fields` of class
+    ``class_index`` (sigmoid confidences, exp spreads and scales), numpy."""
+    first = class_index * num_keypoints
+    cif = outputs["cif"][index, first : first + num_keypoints].detach().float().cpu()
+    caf = outputs["caf"][index].detach().float().cpu()
+    e, _, h, w = caf.shape
+    return Fields(
+        cif_confidence=torch.sigmoid(cif[:, 0]).numpy(),
+        cif_vector=cif[:, 1:3].numpy(),
+        cif_spread=torch.exp(cif[:, 3].clamp(-3.0, 5.0)).numpy(),
+        cif_scale=torch.exp(cif[:, 4].clamp(-5.0, 8.0)).numpy(),
+        caf_confidence=torch.sigmoid(caf[:, 0]).numpy(),
+        caf_vector=caf[:, 1:5].reshape(e, 2, 2, h, w).numpy(),
+        caf_spread=torch.exp(caf[:, 5:7].clamp(-3.0, 5.0)).numpy(),
+        caf_scale=torch.exp(caf[:, 7:9].clamp(-5.0, 8.0)).numpy(),
+    )
+
+
+@dataclass
+class Instances:
+    """Decoded aircraft of one image: classes (n,) class names, keypoints (n, k, 2) in input
+    pixels (NaN where missing), confidence (n, k) in [0, 1] (0 = missing), scores (n,)."""
+
+    classes: list[str]
+    keypoints: np.ndarray
+    confidence: np.ndarray
+    scores: np.ndarray
+
+
+def decode_pifpaf(
+    outputs: dict[str, torch.Tensor],
+    index: int,
+    config: PifPafConfig,
+    options: DecodeOptions | None = None,
+) -> Instances:
+    """Image ``index`` of a forward pass → its instances, every class decoded with the shared CAF."""
+    codec = FieldCodec(config.input_size, config.stride, config.skeleton, config.sigmas, config.radius)
+    classes, keypoints, confidence, scores = [], [], [], []
+    for class_index, name in enumerate(config.classes):
+        fields = network_fields(outputs, index, class_index, config.num_keypoints)
+        xy, conf, score = decode_to_pixels(fields, codec, options or DecodeOptions())
+        classes += [name] * len(xy)
+        keypoints.append(xy)
+        confidence.append(conf)
+        scores.append(score)
+    return Instances(classes, np.concatenate(keypoints), np.concatenate(confidence), np.concatenate(scores))

@@ -1,0 +1,139 @@
+"""The bottom-up pipelines (SPEC 5 ``higherhrnet``, ``pifpaf``): each camera's whole frame through
+one network pass — no detector, so the cost does not grow with the aircraft in view — decoded into
+aircraft instances (:func:`patriot.models.higherhrnet.decode_higherhrnet`: heatmaps grouped by
+associative-embedding tags; :func:`patriot.models.pifpaf.decode_pifpaf`: CIF seeds grown along
+the CAF), each instance a :class:`~patriot.records.Keypoints` set in image pixels, then
+:func:`patriot.pipelines.solving.solve_keypoint_sets` (solver and cross-camera fusion).
+
+Frames are resized to the network's input size (OpenCV, :func:`patriot.data.crops.resize_image`)
+and the keypoints mapped back through the inverse affine; all cameras of a time step go through
+the network in batches of ``batch_size``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from patriot.data.crops import apply_affine, image_to_tensor_layout, invert_affine, resize_image
+from patriot.data.rendered import FrameSet
+from patriot.errors import PatriotError
+from patriot.geometry.camera import Camera
+from patriot.models.checkpoint import load_model
+from patriot.models.higherhrnet import decode_higherhrnet
+from patriot.models.pifpaf import Instances, decode_pifpaf
+from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.solving import solve_keypoint_sets
+from patriot.pipelines.topdown import WEIGHTS_DIR, resolve_device
+from patriot.records import Keypoints
+
+BOTTOM_UP = ("higherhrnet", "pifpaf")
+DECODERS: dict[str, Callable[..., Instances]] = {"higherhrnet": decode_higherhrnet, "pifpaf": decode_pifpaf}
+
+
+def train_command(name: str) -> str:
+    return f"patriot train {name} --data DIR --out runs/{name}.pt --export src/patriot/weights/{name}.pt"
+
+
+class BottomUpPipeline:
+    """Whole frames → instances → keypoint sets → solver. ``min_keypoint_confidence`` zeroes weaker
+    keypoints; sets with fewer than ``min_keypoints`` left are dropped."""
+
+    needs_images = True
+
+    def __init__(
+        self,
+        name: str,
+        model: torch.nn.Module,
+        config: Any,
+        *,
+        device: torch.device | str = "cpu",
+        solver: str = "deck",
+        min_keypoint_confidence: float = 0.2,
+        min_keypoints: int = 4,
+        batch_size: int = 8,
+    ):
+        if name not in BOTTOM_UP:
+            raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP}, got {name!r}")
+        self.name, self.model, self.config = name, model.eval(), config
+        self.device = torch.device(device)
+        self.solver = solver
+        self.min_keypoint_confidence, self.min_keypoints = min_keypoint_confidence, min_keypoints
+        self.batch_size = batch_size
+
+    @torch.no_grad()
+    def keypoints(self, images: dict[str, np.ndarray]) -> tuple[list[Keypoints], dict[str, float]]:
+        """Each camera's image (BGR uint8 (H, W, 3)) → keypoint sets in image pixels, and the
+        stage seconds ("network", "decoding")."""
+        names = sorted(images)
+        network_s = decode_s = 0.0
+        sets: list[Keypoints] = []
+        for first in range(0, len(names), self.batch_size):
+            chunk = names[first : first + self.batch_size]
+            start = time.perf_counter()
+            resized = [resize_image(images[name], tuple(self.config.input_size)) for name in chunk]
+            batch = torch.from_numpy(np.stack([image_to_tensor_layout(image) for image, _ in resized]))
+            outputs = self.model(batch.to(self.device))
+            decoded = time.perf_counter()
+            network_s += decoded - start
+            for i, (camera, (_, affine)) in enumerate(zip(chunk, resized, strict=True)):
+                instances = DECODERS[self.name](outputs, i, self.config)
+                sets += self._keypoint_sets(camera, instances, invert_affine(affine))
+            decode_s += time.perf_counter() - decoded
+        return sets, {"network": network_s, "decoding": decode_s}
+
+    def _keypoint_sets(self, camera: str, instances: Instances, to_image: np.ndarray) -> list[Keypoints]:
+        out = []
+        for index, (class_name, xy, conf) in enumerate(
+            zip(instances.classes, instances.keypoints, instances.confidence, strict=True)
+        ):
+            conf = np.where(conf >= self.min_keypoint_confidence, conf, 0.0)
+            found = conf > 0
+            if found.sum() < self.min_keypoints:
+                continue
+            image_xy = np.zeros_like(xy)
+            image_xy[found] = apply_affine(to_image, xy[found])
+            box = np.concatenate([image_xy[found].min(axis=0), image_xy[found].max(axis=0)])
+            out.append(Keypoints(camera, class_name, image_xy, conf, f"{camera}#{index}", box))
+        return out
+
+    def process(
+        self, frame_set: FrameSet, cameras: dict[str, Camera], images: dict[str, np.ndarray] | None
+    ) -> FrameEstimate:
+        if images is None:
+            raise ValueError(f"the {self.name} pipeline needs the camera images")
+        keypoint_sets, stages = self.keypoints(images)
+        solve_start = time.perf_counter()
+        poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, self.solver)
+        stages["solver+fusion"] = time.perf_counter() - solve_start
+        return FrameEstimate(
+            frame=frame_set.frame,
+            t=frame_set.t,
+            poses=poses,
+            camera_poses=camera_poses,
+            keypoints=keypoint_sets,
+            stage_seconds=stages,
+        )
+
+
+def build_bottomup_pipeline(
+    name: str,
+    *,
+    solver: str = "deck",
+    checkpoint: str | Path | None = None,
+    device: str = "auto",
+    **_: object,
+) -> BottomUpPipeline:
+    """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing
+    file is a one-line error naming the `patriot train` command that makes it."""
+    path = Path(checkpoint) if checkpoint is not None else WEIGHTS_DIR / f"{name}.pt"
+    if not path.is_file():
+        raise PatriotError(f"no {name} weights at {path}; make them with `{train_command(name)}`")
+    torch_device = resolve_device(device)
+    model, saved = load_model(path, name, torch_device)
+    return BottomUpPipeline(name, model, saved.model_config(), device=torch_device, solver=solver)

@@ -1,0 +1,77 @@
+"""The bottom-up networks: output shapes at their strides, a few training steps lower the loss on a
+fixed batch (targets from projected F/A-18 keypoints), checkpoints round-trip, decoding runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from patriot.models.checkpoint import Checkpoint, load_model, save_checkpoint
+from patriot.models.higherhrnet import HigherHRNet, decode_higherhrnet, higherhrnet_loss
+from patriot.models.pifpaf import PifPaf, decode_pifpaf, pifpaf_loss
+from tests.models.bottomup_tiny import (
+    TINY_HIGHERHRNET,
+    TINY_PIFPAF,
+    TINY_SIZE,
+    higherhrnet_targets,
+    pifpaf_targets,
+    tiny_scene,
+)
+from tests.models.test_networks import steps
+
+torch.set_num_threads(1)
+
+
+def images(n: int = 2) -> torch.Tensor:
+    generator = torch.Generator().manual_seed(1)
+    return torch.rand(n, 3, TINY_SIZE[1], TINY_SIZE[0], generator=generator)
+
+
+def test_pifpaf_shapes_and_training_lowers_the_loss():
+    torch.manual_seed(0)
+    model = PifPaf(TINY_PIFPAF)
+    batch = images()
+    outputs = model(batch)
+    k, e = TINY_PIFPAF.num_keypoints, len(TINY_PIFPAF.skeleton)
+    assert outputs["cif"].shape == (2, k, 5, TINY_SIZE[1] // 8, TINY_SIZE[0] // 8)
+    assert outputs["caf"].shape == (2, e, 9, TINY_SIZE[1] // 8, TINY_SIZE[0] // 8)
+    cif, caf = pifpaf_targets(TINY_PIFPAF, *tiny_scene())
+    cif_t, caf_t = (torch.from_numpy(np.stack([t, t])) for t in (cif, caf))
+    losses = steps(model, lambda m: pifpaf_loss(m(batch), cif_t, caf_t)[0], 4, 3e-3)
+    assert losses[-1] < 0.9 * losses[0]
+
+
+def test_higherhrnet_shapes_and_training_lowers_the_loss():
+    torch.manual_seed(0)
+    model = HigherHRNet(TINY_HIGHERHRNET)
+    batch = images()
+    outputs = model(batch)
+    width, height = TINY_SIZE
+    assert outputs["heatmaps_low"].shape == (2, 17, height // 4, width // 4)
+    assert outputs["tags"].shape == (2, 17, height // 4, width // 4)
+    assert outputs["heatmaps_high"].shape == (2, 17, height // 2, width // 2)
+    targets = higherhrnet_targets(TINY_HIGHERHRNET, *tiny_scene())
+    stacked = {key: torch.from_numpy(np.stack([v, v])) for key, v in targets.items()}
+    losses = steps(model, lambda m: higherhrnet_loss(m(batch), stacked, tag_weight=1.0)[0], 4, 3e-3)
+    assert losses[-1] < 0.9 * losses[0]
+
+
+def test_checkpoints_round_trip_and_decode(tmp_path):
+    batch = images(1)
+    for name, network, config, decode in (
+        ("pifpaf", PifPaf, TINY_PIFPAF, decode_pifpaf),
+        ("higherhrnet", HigherHRNet, TINY_HIGHERHRNET, decode_higherhrnet),
+    ):
+        torch.manual_seed(0)
+        model = network(config).eval()
+        save_checkpoint(tmp_path / f"{name}.pt", Checkpoint(name, config.to_json(), model.state_dict()))
+        loaded, saved = load_model(tmp_path / f"{name}.pt", name)
+        assert saved.model_config() == config
+        with torch.no_grad():
+            expected, got = model(batch), loaded(batch)
+        for key in expected:
+            torch.testing.assert_close(got[key], expected[key])
+        instances = decode(got, 0, config)
+        n = len(instances.classes)
+        assert instances.keypoints.shape == (n, 17, 2) and instances.confidence.shape == (n, 17)
+        assert set(instances.classes) <= set(config.classes)
