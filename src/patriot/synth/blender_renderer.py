@@ -60,6 +60,8 @@ _SURFACES = {
     SEA: (0.08, 0.5),
     GLASS: (0.05, 1.0),
 }
+# noise bump per material code: (noise scale [1/m], bump strength)
+_BUMPS = {SEA: (0.3, 0.6), DECK: (4.0, 0.05)}
 
 
 def bpy_available() -> bool:
@@ -212,6 +214,18 @@ class BlenderRenderer:
         bsdf.inputs["Specular IOR Level"].default_value = specular
         if code == SEA:
             bsdf.inputs["IOR"].default_value = 1.33
+        if code in _BUMPS:  # waves on the sea, grain on the non-skid: noise → bump → normal
+            scale, strength = _BUMPS[code]
+            coordinates = nodes.new("ShaderNodeTexCoord")
+            noise = nodes.new("ShaderNodeTexNoise")
+            noise.inputs["Scale"].default_value = scale
+            noise.inputs["Detail"].default_value = 4.0
+            bump = nodes.new("ShaderNodeBump")
+            bump.inputs["Strength"].default_value = strength
+            links = material.node_tree.links
+            links.new(coordinates.outputs["Object"], noise.inputs["Vector"])
+            links.new(noise.outputs["Fac"], bump.inputs["Height"])
+            links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
         return material
 
     def _compositor(self) -> Any:
@@ -310,9 +324,12 @@ class BlenderRenderer:
         self._sun.data.color = tuple(light.sun_color / peak) if peak > 0 else (1.0, 1.0, 1.0)
         self._sun.data.angle = np.radians(0.53 + 20.0 * light.shadow_soft)
         self._sun.matrix_world = _matrix(_sun_matrix(light.sun_direction))
+        # a wet non-skid deck is glossier (the GL shader's wet sheen)
+        deck_bsdf = self._materials[DECK].node_tree.nodes["Principled BSDF"]
+        deck_bsdf.inputs["Roughness"].default_value = _SURFACES[DECK][0] * (1.0 - 0.7 * light.wet)
         ramp = self._sky_ramp
-        # Generated world coordinates run 0 (down) … 1 (up); horizon at 0.5
-        ramp.elements[0].position, ramp.elements[1].position = 0.5, 1.0
+        # a world's Generated coordinate is the view direction: z from 0 (horizon) to 1 (zenith)
+        ramp.elements[0].position, ramp.elements[1].position = 0.0, 1.0
         ramp.elements[0].color = (*light.horizon_color, 1.0)
         ramp.elements[1].color = (*light.zenith_color, 1.0)
         self._scene = scene
