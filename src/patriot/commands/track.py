@@ -1,7 +1,9 @@
 """Run a pipeline on a rendered dataset and write fused, tracked deck poses.
 
 INPUT is a dataset directory as written by `patriot render` / `patriot synth` (cameras.json,
-frames/, truth.jsonl, annotations.json). Each time step's camera frames go through the pipeline
+frames/, truth.jsonl, annotations.json), or video files, one per camera and frame-synchronised,
+each named after its camera in --cameras (pano_1.mp4, fixed_fwd.avi, ...; any format OpenCV
+decodes). Each time step's camera frames go through the pipeline
 (keypoints → pose solver per camera → fusion across cameras → deck tracker); the output is a SPEC
 poses file with one line per time step (camera null) holding every tracked asset, track id, state
 (tentative / confirmed / coasting) and whether the pose is predicted through an occlusion.
@@ -9,6 +11,7 @@ Stage timings go to OUT with the suffix .timings.json.
 
 examples:
   patriot track runs/demo/render --pipeline oracle --out runs/poses.jsonl
+  patriot track videos/pano_*.mp4 --cameras cameras.json --pipeline hrnet --out poses.jsonl
   patriot track DIR --pipeline oracle --noise-px 1.0 --solver pnp-svd --out poses.jsonl
   patriot track DIR --pipeline oracle --out poses.jsonl --board http://127.0.0.1:8000 --board-token TOKEN
 """
@@ -20,6 +23,7 @@ import os
 from pathlib import Path
 
 from patriot.data.rendered import RenderedDataset
+from patriot.data.video import VideoSource
 from patriot.errors import PatriotError
 from patriot.geometry.camera import load_cameras
 from patriot.io import write_json, write_jsonl
@@ -30,7 +34,9 @@ HELP = "run a pipeline on camera frames: fused, tracked deck poses per frame"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", type=Path, help="dataset directory (from patriot render/synth)")
+    parser.add_argument(
+        "input", type=Path, nargs="+", help="a dataset directory, or video files named after their cameras"
+    )
     parser.add_argument("--pipeline", default="oracle", choices=sorted(BUILDERS), help="default: oracle")
     parser.add_argument(
         "--cameras",
@@ -57,18 +63,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def run(args: argparse.Namespace) -> int:
-    from patriot.pipelines.runner import run_pipeline
-
-    dataset = RenderedDataset(args.input)
+def _labelled_dataset(args: argparse.Namespace) -> RenderedDataset:
+    """The dataset directory, with --cameras (e.g. a calibrated file) replacing its cameras.json."""
+    dataset = RenderedDataset(args.input[0])
     if args.cameras is not None:
         cameras = load_cameras(args.cameras)
         missing = set(dataset.camera_by_name) - {c.name for c in cameras}
         if missing:
             raise PatriotError(
-                f"{args.cameras}: no camera named {sorted(missing)[0]!r} (used by {args.input})"
+                f"{args.cameras}: no camera named {sorted(missing)[0]!r} (used by {args.input[0]})"
             )
         dataset.camera_by_name = {c.name: c for c in cameras}
+    return dataset
+
+
+def run(args: argparse.Namespace) -> int:
+    from patriot.pipelines.runner import run_pipeline
+
+    if len(args.input) == 1 and args.input[0].is_dir():
+        dataset = _labelled_dataset(args)
+    else:
+        if args.cameras is None:
+            raise PatriotError("video input needs --cameras cameras.json (which camera took each video)")
+        if args.pipeline == "oracle":
+            raise PatriotError("the oracle pipeline reads labels: give it a dataset directory, not videos")
+        dataset = VideoSource(args.input, load_cameras(args.cameras))
     pipeline = build_pipeline(
         args.pipeline,
         solver=args.solver,

@@ -36,13 +36,15 @@ class TrueKeypoints:
 
 @dataclass
 class FrameSet:
-    """Everything seen at one time step: each camera's image path and its annotations."""
+    """Everything seen at one time step: each camera's image (path, or decoded frame for video
+    input) and, for a labelled dataset, its annotations and the truth."""
 
     frame: int
     t: float
     image_paths: dict[str, Path]
     keypoints: list[TrueKeypoints] = field(default_factory=list)
     truth: PosesRecord | None = None
+    images: dict[str, np.ndarray] | None = None  # decoded frames (video input); else read from image_paths
 
 
 class RenderedDataset:

@@ -11,6 +11,7 @@ import numpy as np
 from tqdm import tqdm
 
 from patriot.data.rendered import RenderedDataset
+from patriot.data.video import VideoSource
 from patriot.errors import PatriotError
 from patriot.pipelines.base import FrameEstimate, Pipeline
 from patriot.records import Keypoints, PosesRecord
@@ -41,7 +42,7 @@ def load_images(paths: dict[str, object]) -> dict[str, np.ndarray]:
 
 
 def run_pipeline(
-    dataset: RenderedDataset,
+    dataset: RenderedDataset | VideoSource,
     pipeline: Pipeline,
     *,
     tracker: DeckTracker | None = None,
@@ -53,11 +54,18 @@ def run_pipeline(
     tracker = tracker or DeckTracker(TrackerConfig(confirm_at_start=True))
     cameras = dataset.camera_by_name
     result = RunResult(pipeline.name)
-    for frame_set in tqdm(
-        dataset.frames(), desc=f"track [{pipeline.name}]", unit="frame", disable=not progress
-    ):
+    frames = tqdm(
+        dataset.frames(),
+        desc=f"track [{pipeline.name}]",
+        unit="frame",
+        total=len(dataset),
+        disable=not progress,
+    )
+    for frame_set in frames:
         start = time.perf_counter()
-        images = load_images(frame_set.image_paths) if pipeline.needs_images else None
+        images = None
+        if pipeline.needs_images:
+            images = frame_set.images if frame_set.images is not None else load_images(frame_set.image_paths)
         loaded = time.perf_counter()
         estimate: FrameEstimate = pipeline.process(frame_set, cameras, images)
         processed = time.perf_counter()
