@@ -6,6 +6,10 @@ MODEL is one of:
   hrnet     HRNet-W18-small-v2 top-down keypoint heatmaps on box crops. Validation: COCO keypoint
             OKS AP with the keypoint file's sigmas, and keypoint pixel errors (DARK decoding).
   encdec    encoder-decoder yaw bins + offset on square box crops. Validation: yaw error vs truth.
+  higherhrnet  bottom-up HigherHRNet on whole frames: heatmaps at strides 4 and 2 + associative-
+            embedding tags. Validation: OKS AP and keypoint pixel errors of the decoded aircraft.
+  pifpaf    bottom-up ShuffleNetV2 composite fields (CIF + CAF) on whole frames. Validation: as
+            higherhrnet. For both, --input-size is the frame width (height: 16:9, to a multiple of 32).
 
 Input: --data DIR (and optionally --val DIR) as written by `patriot synth` / `patriot render`:
 DIR/annotations.json (COCO keypoints), DIR/frames/..., DIR/cameras.json. Output: the checkpoint
@@ -30,7 +34,7 @@ from pathlib import Path
 
 from patriot.errors import PatriotError
 
-HELP = "train the detector, the HRNet keypoint model or the encoder-decoder; checkpoints + resume"
+HELP = "train the detector, HRNet, the encoder-decoder or a bottom-up model; checkpoints + resume"
 
 STOPPED = 75  # exit status when stopped early by a signal (EX_TEMPFAIL): rerun with --resume
 
@@ -39,7 +43,16 @@ DEFAULTS = {
     "detector": (12, 4, 3e-4, None),
     "hrnet": (30, 16, 1e-3, 256),
     "encdec": (30, 32, 1e-3, 128),
+    "higherhrnet": (40, 4, 1e-3, 640),
+    "pifpaf": (40, 8, 1e-3, 640),
 }
+BOTTOM_UP = ("higherhrnet", "pifpaf")
+
+
+def frame_size(width: int) -> tuple[int, int]:
+    """A bottom-up network's input (width, height): 16:9, the height to the nearest multiple of 32
+    (640 → 640×352, 960 → 960×544)."""
+    return (width, max(32, round(width * 9 / 16 / 32) * 32))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -92,7 +105,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-val", action="store_true", help="skip validation")
     parser.add_argument(
-        "--input-size", type=int, help="crop side in px (hrnet default 256, encdec default 128)"
+        "--input-size",
+        type=int,
+        help="crop side in px (hrnet default 256, encdec default 128); bottom-up: frame width (default 640)",
     )
     parser.add_argument(
         "--min-size", type=int, default=360, help="detector input short side in px (default 360)"
@@ -138,6 +153,8 @@ def build_task(args: argparse.Namespace, size: int | None):
     from patriot.models.hrnet import HRNetConfig
     from patriot.training.tasks import DetectorTask, KeypointTask, YawTask
 
+    if args.model in BOTTOM_UP:
+        return build_bottom_up_task(args, size)
     train_data = load_coco(args.data)
     val_data = load_coco(args.val) if args.val else None
     if args.model == "detector":
@@ -147,6 +164,29 @@ def build_task(args: argparse.Namespace, size: int | None):
         config = HRNetConfig(num_keypoints=len(train_data.keypoint_names), input_size=(size, size))
         return KeypointTask(train_data, val_data, config=config, seed=args.seed)
     return YawTask(train_data, val_data, config=EncDecConfig(input_size=size), seed=args.seed)
+
+
+def build_bottom_up_task(args: argparse.Namespace, size: int):
+    from patriot.data.coco_dataset import load_coco
+    from patriot.models.higherhrnet import HigherHRNetConfig
+    from patriot.models.pifpaf import PifPafConfig
+    from patriot.training.tasks import aircraft_category_names
+    from patriot.training.tasks_bottomup import HigherHRNetTask, PifPafTask
+
+    train_data = load_coco(args.data)
+    val_data = load_coco(args.val) if args.val else None
+    classes = tuple(aircraft_category_names(train_data))
+    if not classes:
+        raise PatriotError(f"{args.data}: no aircraft categories to train {args.model} on")
+    if args.model == "higherhrnet":
+        config = HigherHRNetConfig(classes=classes, input_size=frame_size(size))
+        return HigherHRNetTask(train_data, val_data, config=config, seed=args.seed)
+    return PifPafTask(
+        train_data,
+        val_data,
+        config=PifPafConfig(classes=classes, input_size=frame_size(size)),
+        seed=args.seed,
+    )
 
 
 def run(args: argparse.Namespace) -> int:

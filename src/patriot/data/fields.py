@@ -203,11 +203,10 @@ def accumulate_cif(fields: Fields, options: DecodeOptions = DecodeOptions()) -> 
 
 
 def _hr_value(hr: np.ndarray, kind: int, xy: np.ndarray, f: int) -> float:
-    """The high-resolution map of keypoint ``kind`` at field cell ``xy`` (nearest hr cell)."""
+    """The high-resolution map of keypoint ``kind`` at field cell ``xy`` (nearest hr cell, clamped
+    to the map: a keypoint just past the border keeps the border's value)."""
     col, row = np.round((xy + 0.5) * f - 0.5).astype(int)
-    if 0 <= row < hr.shape[1] and 0 <= col < hr.shape[2]:
-        return float(hr[kind, row, col])
-    return 0.0
+    return float(hr[kind, np.clip(row, 0, hr.shape[1] - 1), np.clip(col, 0, hr.shape[2] - 1)])
 
 
 def _refine(fields: Fields, kind: int, xy: np.ndarray, options: DecodeOptions) -> np.ndarray:
@@ -241,7 +240,8 @@ def _grow(
     """One instance from a seed: (k, 2) cells (NaN where not reached) and (k,) confidences. The
     frontier (a heap) extends from the most confident known keypoint first; along edge (a, b) the
     new keypoint is the far end of the CAF vector maximising ``c · exp(−d/b)``, d the distance of
-    its near end to the known keypoint."""
+    its near end to the known keypoint; its confidence √(that · the known keypoint's) × (½ + ½ ·
+    the CIF map there)."""
     k = fields.cif_confidence.shape[0]
     xy = np.full((k, 2), np.nan)
     conf = np.zeros(k)
@@ -265,8 +265,10 @@ def _grow(
         kernel = caf_conf * np.exp(-distance / np.maximum(spreads[:, end], 1e-3))
         best = int(kernel.argmax())
         new_xy = _refine(fields, target, ends[best, 1 - end], options)
-        value = float(np.sqrt(kernel[best] * max(_hr_value(hr, target, new_xy, options.hr_factor), 1e-6)))
-        value = min(value, conf[source])  # a connection is no surer than where it starts
+        # the connection's score × its source's, half-weighted by the CIF map where it lands (the
+        # map is low for a keypoint just past the border, where few CIF cells see it)
+        support = _hr_value(hr, target, new_xy, options.hr_factor)
+        value = float(np.sqrt(kernel[best] * conf[source])) * (0.5 + 0.5 * support)
         if value < options.keypoint_threshold:
             continue
         xy[target], conf[target] = new_xy, value
@@ -312,11 +314,31 @@ def decode_instances(
         instances.append((xy, conf))
         for joint in np.nonzero(found)[0]:
             occupied[joint].append(xy[joint])
+    return _keypoint_nms(instances, k, options)
+
+
+def _keypoint_nms(
+    instances: list[tuple[np.ndarray, np.ndarray]], k: int, options: DecodeOptions
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Keypoint non-maximum suppression (the paper's): best instance first, a keypoint within
+    seed_radius of a kept instance's keypoint of the same type is dropped; instances left empty
+    or below instance_threshold go. A seed that its own instance could not reach (e.g. a keypoint
+    the map lost at the border) would otherwise regrow a copy of that instance."""
     if not instances:
         return np.zeros((0, k, 2)), np.zeros((0, k)), np.zeros(0)
     keypoints = np.stack([i[0] for i in instances])
     confidence = np.stack([i[1] for i in instances])
-    scores = np.array([c[c > 0].mean() for c in confidence])
+    order = np.argsort(-np.array([c[c > 0].mean() for c in confidence]), kind="stable")
+    keypoints, confidence = keypoints[order], confidence[order]
+    for i in range(1, len(keypoints)):
+        found = confidence[:i] > 0  # (i, k) kept so far
+        distance = np.linalg.norm(np.nan_to_num(keypoints[:i] - keypoints[i][None], nan=np.inf), axis=-1)
+        suppressed = (found & (distance < options.seed_radius)).any(axis=0)
+        confidence[i, suppressed] = 0.0
+        keypoints[i, suppressed] = np.nan
+    mean = np.array([c[c > 0].mean() if (c > 0).any() else 0.0 for c in confidence])
+    keep = mean >= max(options.instance_threshold, 1e-12)
+    keypoints, confidence, scores = keypoints[keep], confidence[keep], mean[keep]
     order = np.argsort(-scores, kind="stable")
     return keypoints[order], confidence[order], scores[order]
 

@@ -1,0 +1,80 @@
+"""The bottom-up training tasks: whole-frame targets follow the frame's resize and augmentation
+(decoded back to the labelled keypoints), and `patriot train higherhrnet|pifpaf` writes checkpoints
+the pipelines load."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from patriot.cli import main
+from patriot.data.augment import Augmentation
+from patriot.data.coco_dataset import flip_permutation, load_coco
+from patriot.data.crops import apply_affine
+from patriot.data.fields import decode_to_pixels
+from patriot.data.rendered import RenderedDataset
+from patriot.models.checkpoint import load_checkpoint
+from patriot.models.pifpaf import PifPafConfig
+from patriot.pipelines.registry import build_pipeline
+from patriot.pipelines.runner import load_images
+from patriot.training.tasks_bottomup import PifPafTask
+from tests.data.test_fields import match
+from tests.models.tiny import toy_dataset
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def toy(tmp_path_factory):
+    return load_coco(toy_dataset(tmp_path_factory.mktemp("toy") / "ds"))
+
+
+@pytest.mark.parametrize("flip", [False, True])
+def test_pifpaf_targets_decode_to_the_labelled_keypoints_in_the_network_frame(toy, flip):
+    config = PifPafConfig(input_size=(320, 192))
+    augmentation = (
+        Augmentation.none()
+        if not flip
+        else Augmentation(flip=1.0, scale=(1.1, 1.1), rotation_deg=0.0, shift=0.0)
+    )
+    task = PifPafTask(toy, config=config, augmentation=augmentation)
+    dataset = task.train_set
+    index = next(i for i, image_id in enumerate(dataset.image_ids) if len(dataset.labels(image_id)[0]))
+    sample = dataset[(0, index)]
+    truth, _, _ = dataset.labels(dataset.image_ids[index])
+    expected = apply_affine(sample["affine"].numpy(), truth[..., :2])
+    learnt = truth[..., 2] >= 1
+    if flip:  # under a mirror the left keypoint is where the right one was
+        permutation = flip_permutation(toy.keypoint_names)
+        expected, learnt = expected[:, permutation], learnt[:, permutation]
+    inside = learnt  # a labelled keypoint just past the border still has field cells around it
+    fields = task.codec.target_fields(sample["cif"].numpy()[:17], sample["caf"].numpy())
+    decoded, confidence, _ = decode_to_pixels(fields, task.codec)
+    assert ((confidence > 0).sum(axis=1) >= 3).any()
+    for xy, conf, owner in zip(
+        decoded, confidence, match(decoded, confidence, expected, inside), strict=True
+    ):
+        both = (conf > 0) & inside[owner]
+        assert both.sum() == (conf > 0).sum()  # every decoded keypoint is a labelled one
+        assert np.linalg.norm(xy[both] - expected[owner, both], axis=1).max() < 1.0
+
+
+def test_train_verb_then_pipeline_for_both_bottom_up_models(toy, tmp_path):
+    dataset = RenderedDataset(toy.root)
+    frame_set = dataset.frames()[0]
+    images = load_images(frame_set.image_paths)
+    for name in ("pifpaf", "higherhrnet"):
+        out, shipped = tmp_path / f"{name}.pt", tmp_path / "weights" / f"{name}.pt"
+        argv = ["train", name, "--data", str(toy.root), "--out", str(out), "--epochs", "1"]
+        argv += ["--batch-size", "2", "--input-size", "128", "--max-steps", "2", "--val-limit", "2"]
+        argv += ["--no-progress", "--threads", "1", "--export", str(shipped)]
+        assert main(argv) == 0
+        checkpoint = load_checkpoint(out, name)
+        assert checkpoint.command.startswith(f"patriot train {name} --data")
+        assert {"oks_AP", "px_median"} <= set(checkpoint.metrics)
+        assert tuple(checkpoint.model_config().input_size) == (128, 64)
+        assert load_checkpoint(shipped, name).training is None
+        pipeline = build_pipeline(name, checkpoint=shipped, device="cpu")
+        estimate = pipeline.process(frame_set, dataset.camera_by_name, images)
+        assert estimate.frame == frame_set.frame and "network" in estimate.stage_seconds
