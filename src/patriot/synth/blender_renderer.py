@@ -165,7 +165,10 @@ class BlenderRenderer:
         scene.cycles.device = "CPU"
         scene.cycles.seed = 0
         scene.cycles.use_adaptive_sampling = True
-        scene.cycles.max_bounces = 4
+        scene.cycles.max_bounces = 3
+        scene.cycles.caustics_reflective = scene.cycles.caustics_refractive = False
+        scene.cycles.adaptive_threshold = 0.05
+        scene.render.use_persistent_data = True  # keep the synced scene and BVH between renders
         scene.render.resolution_percentage = 100
         scene.render.film_transparent = False
         scene.view_settings.view_transform = "Standard"
@@ -352,10 +355,11 @@ class BlenderRenderer:
         cycles = self.bpy.context.scene.cycles
         cycles.samples, cycles.use_denoising = self.samples, self.denoise
         cycles.denoiser = "OPENIMAGEDENOISE"
-        cycles.filter_width = self.pixel_filter_px
+        cycles.filter_width, cycles.max_bounces = self.pixel_filter_px, 3
         color, depth, ids = self._run()
         if self.exact_passes:  # one sample per pixel at its centre, for depth and ids only
             cycles.samples, cycles.use_denoising, cycles.filter_width = 1, False, 0.01
+            cycles.max_bounces = 0
             _, depth, ids = self._run()
         depth[depth >= BACKGROUND_DEPTH] = np.inf
         bgr = cv2.cvtColor(linear_to_srgb8(color), cv2.COLOR_RGB2BGR)
