@@ -205,8 +205,8 @@ def accumulate_cif(fields: Fields, options: DecodeOptions = DecodeOptions()) -> 
 def _hr_value(hr: np.ndarray, kind: int, xy: np.ndarray, f: int) -> float:
     """The high-resolution map of keypoint ``kind`` at field cell ``xy`` (nearest hr cell, clamped
     to the map: a keypoint just past the border keeps the border's value)."""
-    col, row = np.round((xy + 0.5) * f - 0.5).astype(int)
-    return float(hr[kind, np.clip(row, 0, hr.shape[1] - 1), np.clip(col, 0, hr.shape[2] - 1)])
+    col, row = round((float(xy[0]) + 0.5) * f - 0.5), round((float(xy[1]) + 0.5) * f - 0.5)
+    return float(hr[kind, min(max(row, 0), hr.shape[1] - 1), min(max(col, 0), hr.shape[2] - 1)])
 
 
 def _refine(fields: Fields, kind: int, xy: np.ndarray, options: DecodeOptions) -> np.ndarray:
@@ -214,14 +214,17 @@ def _refine(fields: Fields, kind: int, xy: np.ndarray, options: DecodeOptions) -
     height, width = fields.cif_confidence.shape[1:]
     r = int(np.ceil(options.refine_radius)) + 3
     x0, y0 = round(float(xy[0])), round(float(xy[1]))
-    ys, xs = np.mgrid[max(0, y0 - r) : min(height, y0 + r + 1), max(0, x0 - r) : min(width, x0 + r + 1)]
-    conf = fields.cif_confidence[kind, ys, xs]
-    target = np.stack([xs, ys], -1) + np.moveaxis(fields.cif_vector[kind][:, ys, xs], 0, -1)
-    near = (conf > options.vector_threshold) & (np.linalg.norm(target - xy, axis=-1) <= options.refine_radius)
+    rows = slice(max(0, y0 - r), max(0, min(height, y0 + r + 1)))
+    cols = slice(max(0, x0 - r), max(0, min(width, x0 + r + 1)))
+    conf = fields.cif_confidence[kind, rows, cols]
+    vector = fields.cif_vector[kind][:, rows, cols]
+    tx = vector[0] + np.arange(cols.start, cols.stop)[None, :]
+    ty = vector[1] + np.arange(rows.start, rows.stop)[:, None]
+    near = (conf > options.vector_threshold) & (np.hypot(tx - xy[0], ty - xy[1]) <= options.refine_radius)
     if not near.any():
         return xy
-    weight = conf[near] / np.maximum(fields.cif_spread[kind, ys, xs][near], 1e-3)
-    return (target[near] * weight[:, None]).sum(0) / weight.sum()
+    weight = conf[near] / np.maximum(fields.cif_spread[kind, rows, cols][near], 1e-3)
+    return np.array([(tx[near] * weight).sum(), (ty[near] * weight).sum()]) / weight.sum()
 
 
 CafVectors = tuple[np.ndarray, np.ndarray, np.ndarray]  # ends (m, 2, 2), spreads (m, 2), confidences (m,)
@@ -287,7 +290,8 @@ def decode_instances(
     # seeds: every confident CIF vector, scored by its confidence and the map where it points
     kind, ys, xs = np.nonzero(fields.cif_confidence > options.seed_threshold)
     targets = np.stack([xs, ys], -1) + fields.cif_vector[kind, :, ys, xs]
-    hr_at = np.array([_hr_value(hr, j, t, f) for j, t in zip(kind, targets, strict=True)])
+    hr_cells = np.round((targets + 0.5) * f - 0.5).astype(int)
+    hr_at = hr[kind, np.clip(hr_cells[:, 1], 0, hr.shape[1] - 1), np.clip(hr_cells[:, 0], 0, hr.shape[2] - 1)]
     seed_scores = 0.5 * fields.cif_confidence[kind, ys, xs] + 0.5 * hr_at
     order = np.argsort(-seed_scores, kind="stable")
     # CAF vectors above threshold, per edge: (start, end, spread of start, confidence) per direction
@@ -298,23 +302,52 @@ def decode_instances(
         ends = cell[:, None] + np.moveaxis(fields.caf_vector[edge][:, :, ey, ex], -1, 0)  # (m, 2, 2)
         caf_vectors.append((ends, fields.caf_spread[edge][:, ey, ex].T, fields.caf_confidence[edge, ey, ex]))
     instances: list[tuple[np.ndarray, np.ndarray]] = []
-    occupied: list[list[np.ndarray]] = [[] for _ in range(k)]
+    occupancy = Occupancy(fields.cif_confidence.shape, options.seed_radius)
     for index in order:
         if len(instances) >= options.max_instances:
             break
         j, seed_xy, score = int(kind[index]), targets[index], float(seed_scores[index])
-        if any(np.linalg.norm(p - seed_xy) < options.seed_radius for p in occupied[j]):
+        if occupancy.taken(j, seed_xy):
             continue
         xy, conf = _grow(
             fields, skeleton, caf_vectors, hr, j, _refine(fields, j, seed_xy, options), score, options
         )
         found = conf > 0
         if conf[found].mean() < options.instance_threshold:
+            occupancy.take(j, seed_xy)  # the seed's duplicates would fail the same way
             continue
         instances.append((xy, conf))
         for joint in np.nonzero(found)[0]:
-            occupied[joint].append(xy[joint])
+            occupancy.take(joint, xy[joint])
     return _keypoint_nms(instances, k, options)
+
+
+class Occupancy:
+    """Per keypoint type, the field cells within ``radius`` of a decoded keypoint (the paper's
+    occupancy map): O(1) to ask whether a seed lies next to one already taken."""
+
+    def __init__(self, shape: tuple[int, int, int], radius: float):
+        self.grid = np.zeros(shape, bool)
+        self.radius = radius
+        r = int(np.ceil(radius))
+        dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
+        self.offsets = (dx, dy)
+
+    def _cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        dx, dy = self.offsets
+        cx, cy = np.round(xy[0]) + dx, np.round(xy[1]) + dy
+        inside = (np.hypot(cx - xy[0], cy - xy[1]) < self.radius) & (cx >= 0) & (cy >= 0)
+        inside &= (cx < self.grid.shape[2]) & (cy < self.grid.shape[1])
+        return cy[inside].astype(int), cx[inside].astype(int)
+
+    def take(self, kind: int, xy: np.ndarray) -> None:
+        rows, cols = self._cells(xy)
+        self.grid[kind, rows, cols] = True
+
+    def taken(self, kind: int, xy: np.ndarray) -> bool:
+        col, row = round(float(xy[0])), round(float(xy[1]))
+        height, width = self.grid.shape[1:]
+        return bool(self.grid[kind, min(max(row, 0), height - 1), min(max(col, 0), width - 1)])
 
 
 def _keypoint_nms(

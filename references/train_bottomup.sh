@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# The recipes of the bottom-up weights (issue 6; see references/README.md, "Bottom-up"). Same data
+# as the top-down recipes (references/make_data.sh). Each command checkpoints every 200 steps /
+# 5 minutes and resumes exactly: rerun this script after an interruption and it continues. Finished
+# models are exported (float16, no training state) to src/patriot/weights/, where
+# `patriot track --pipeline higherhrnet|pifpaf` finds them.
+#
+# Usage: references/train_bottomup.sh [pifpaf] [higherhrnet]   (default: both)
+# Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
+# WIDTH (network input width, default 640 → 640×352; use 960 → 960×544 on a GPU).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+THREADS=${THREADS:-2}
+DEVICE=${DEVICE:-auto}
+WIDTH=${WIDTH:-640}
+MODELS=${*:-pifpaf higherhrnet}
+COMMON=(--data runs/data/train --val runs/data/val --seed 0 --device "$DEVICE" --threads "$THREADS" --resume)
+mkdir -p runs/train src/patriot/weights
+for model in $MODELS; do
+  case $model in
+    pifpaf) args=(--epochs 40 --batch-size 8 --lr 1e-3 --input-size "$WIDTH" --val-limit 60) ;;
+    higherhrnet) args=(--epochs 40 --batch-size 4 --lr 1e-3 --input-size "$WIDTH" --val-limit 60) ;;
+    *) echo "unknown model $model" >&2; exit 2 ;;
+  esac
+  .venv/bin/patriot train "$model" "${COMMON[@]}" "${args[@]}" --out "runs/train/$model.pt" \
+    --export "src/patriot/weights/$model.pt"
+  cp "runs/train/$model.pt.log.jsonl" "src/patriot/weights/$model.log.jsonl"
+done
