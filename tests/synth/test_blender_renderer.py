@@ -108,9 +108,9 @@ def blender():
         yield renderer
 
 
-def label_one_aircraft(renderer, camera):
-    asset = ScenarioAsset("AC1", "fa18", (Keyframe(0, 250, 10, -30),), side_number="101")
-    pose = DeckPose("AC1", "fa18", 250, 10, -30, 1.0, None, {})
+def label_one_aircraft(renderer, camera, x, yaw_deg):
+    asset = ScenarioAsset("AC1", "fa18", (Keyframe(0, x, 10, yaw_deg),), side_number="101")
+    pose = DeckPose("AC1", "fa18", x, 10, yaw_deg, 1.0, None, {})
     rngs = [np.random.default_rng(0)]
     (view,) = FrameLabeller(renderer).render(
         [asset], [pose], Environment(), [camera], Effects(), rngs, keep_render=True
@@ -118,10 +118,17 @@ def label_one_aircraft(renderer, camera):
     return view
 
 
-@pytest.mark.parametrize("distorted", [False, True], ids=["pinhole", "skew+distortion"])
-def test_blender_and_gl_render_the_same_geometry_and_labels(blender, renderer, distorted):
+# the second case also moves the aircraft: a second prepare() must not leave the first scene behind,
+@pytest.mark.parametrize(
+    ("distorted", "x", "yaw_deg"),
+    [(False, 250.0, -30.0), (True, 251.0, -42.0)],
+    ids=["pinhole", "skew+distortion"],
+)
+def test_blender_and_gl_render_the_same_geometry_and_labels(blender, renderer, distorted, x, yaw_deg):
     camera = make_camera(skew=3.0, dist=[-0.12, 0.03, 0.002, -0.001, 0.0]) if distorted else make_camera()
-    gl, bl = label_one_aircraft(renderer, camera), label_one_aircraft(blender, camera)
+    blender.exact_passes = distorted  # and the second case takes depth and ids from a centre pass
+    gl = label_one_aircraft(renderer, camera, x, yaw_deg)
+    bl = label_one_aircraft(blender, camera, x, yaw_deg)
     assert bl.render.color.shape == (54, 96, 3) and bl.render.color.dtype == np.uint8
     assert bl.render.depth.dtype == np.float32 and bl.render.instance_id.dtype == np.int32
     for instance_id in (1, 2, FIRST_ASSET_ID):  # sea, ship, the aircraft (no sky in this view)

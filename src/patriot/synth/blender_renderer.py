@@ -8,22 +8,22 @@ no surface) and the object-index pass as the instance id (each object's ``pass_i
 
 Install it with ``pip install --no-deps bpy==4.5.15`` (the ``photoreal`` extra; the last bpy
 wheels for Python 3.11, about 370 MB; ``--no-deps`` because bpy declares numpy<2, yet it renders
-with the project's numpy 2). It runs at roughly 17–36 s per 1920×1080 frame on two cores, so it is
-for validation and a photoreal subset, not bulk data. ``bpy`` holds one Blender session per
+with the project's numpy 2). A 1920×1080 frame takes roughly 17–36 s on two idle cores (2 min 50 s
+on this shared machine under a load of 3–6), so it is for validation and a photoreal subset, not
+bulk data. ``bpy`` holds one Blender session per
 process: use one BlenderRenderer at a time.
 
 The camera is the project's camera model exactly (SPEC 1,
-:func:`patriot.synth.blender_camera.blender_camera`): the focal
-length sets the lens with a horizontal sensor fit, fx ≠ fy becomes a pixel aspect ratio, the
+:func:`patriot.synth.blender_camera.blender_camera`): the focal length sets the lens with a horizontal sensor fit, fx ≠ fy becomes a pixel aspect ratio, the
 principal point becomes the lens shift, and the OpenCV camera axes (+z forward, +y down) turn into
 Blender's (−z forward, +y up). Blender has no skew and no lens distortion; a camera with either is
 rendered through a zero-skew pinhole with a margin at twice the resolution and remapped with
-``cv2.remap`` (colour bilinear, depth and id nearest), as the OpenGL back end does.
+``cv2.remap`` (colour bilinear, depth and id nearest), as the OpenGL back end does for distortion.
 
-Depth and object index come from Cycles' first sample in each pixel. With the default pixel
-filter that sample lies anywhere within ±0.75 px of the pixel centre, so id and depth edges can
-differ from a centre-sampled rasterizer by a pixel; ``exact_passes=True`` renders them in a second
-one-sample pass with a 0.01 px filter, at the centres (SPEC 1), like the OpenGL back end.
+Depth and object index come from Cycles' first sample in each pixel, which lands at (or within a
+hair of) the pixel centre: on the test views the id images equal the OpenGL back end's pixel for
+pixel (96×54 and 480×270) and depth agrees to 2·10⁻⁴. ``exact_passes=True`` renders them again in
+a one-sample pass with a 0.01 px filter, for a pixel filter wide enough to matter.
 """
 
 from __future__ import annotations
@@ -134,7 +134,8 @@ class BlenderRenderer:
     """Render :class:`Scene` s through :class:`Camera` s with Blender Cycles on the CPU.
 
     samples: path-traced samples per pixel (then OpenImageDenoise when ``denoise``); threads: CPU
-    threads (None: all); exact_passes: depth and ids from a second pass at the pixel centres.
+    threads (None: all); exact_passes: depth and ids from a second pass at the pixel centres
+    (about 5 % more time); pixel_filter_px: Cycles' Blackman-Harris filter width.
 
     >>> with BlenderRenderer(samples=16) as renderer:      # doctest: +SKIP
     ...     renderer.prepare(scene); out = renderer.render(camera)
@@ -146,7 +147,7 @@ class BlenderRenderer:
         samples: int = 16,
         denoise: bool = True,
         threads: int | None = None,
-        exact_passes: bool = True,
+        exact_passes: bool = False,
         pixel_filter_px: float = 1.5,
     ) -> None:
         self.bpy = _import_bpy()
