@@ -6,7 +6,6 @@ depth images and FrameLabeller's keypoint labels from them, for the same Scene t
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 
@@ -17,12 +16,13 @@ from patriot.cli import main
 from patriot.geometry.camera import Camera, look_at_rotation, project_points
 from patriot.records import DeckPose
 from patriot.synth.blender_camera import blender_camera, pinhole_remap, project_blender
+from patriot.synth.blender_renderer import bpy_available
 from patriot.synth.dataset import FrameLabeller
 from patriot.synth.scenario import Effects, Environment, Keyframe, ScenarioAsset
 from patriot.synth.scene import FIRST_ASSET_ID
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
-HAS_BPY = importlib.util.find_spec("bpy") is not None
+HAS_BPY = bpy_available()
 
 
 def make_camera(width=96, height=54, fx=86.0, fy=90.0, cx_offset=1.3, cy_offset=-0.7, skew=0.0, dist=None):

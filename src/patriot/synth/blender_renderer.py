@@ -24,6 +24,9 @@ Depth and object index come from Cycles' first sample in each pixel, which lands
 hair of) the pixel centre: on the test views the id images equal the OpenGL back end's pixel for
 pixel (96×54 and 480×270) and depth agrees to 2·10⁻⁴. ``exact_passes=True`` renders them again in
 a one-sample pass with a 0.01 px filter, for a pixel filter wide enough to matter.
+
+Not carried over from the OpenGL shading: haze (fog), the deck's wet reflections of the sky beyond
+a glossier material, and the sea's ripple normal map (a noise bump stands in).
 """
 
 from __future__ import annotations
@@ -122,8 +125,9 @@ def _import_bpy() -> Any:
     try:
         with _quiet((1, 2)):  # "Unable to initialise audio" and numpy notices on import
             import bpy
-    except ImportError:
-        raise PatriotError(f"the blender renderer needs bpy: {INSTALL_HINT}") from None
+    except ImportError as exc:  # not installed, or its libraries missing: say which, in one line
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise PatriotError(f"the blender renderer needs bpy ({reason}): {INSTALL_HINT}") from None
     return bpy
 
 
@@ -326,6 +330,7 @@ class BlenderRenderer:
         peak = float(np.max(light.sun_color))
         self._sun.data.energy = np.pi * peak
         self._sun.data.color = tuple(light.sun_color / peak) if peak > 0 else (1.0, 1.0, 1.0)
+        # the GL shadows fade with shadow_soft (overcast); here the sun's disc widens instead
         self._sun.data.angle = np.radians(0.53 + 20.0 * light.shadow_soft)
         self._sun.matrix_world = _matrix(_sun_matrix(light.sun_direction))
         # a wet non-skid deck is glossier (the GL shader's wet sheen)
