@@ -246,9 +246,10 @@ class BlenderRenderer:
         output.base_path = self._tmp.name
         output.format.file_format = "OPEN_EXR"
         output.format.color_depth = "32"
-        output.file_slots.clear()
-        for name in ("Image", "Depth", "IndexOB"):
+        # the node comes with an "Image" slot (file_slots.clear() leaks a block in bpy 4.5)
+        for name in ("Depth", "IndexOB"):
             output.file_slots.new(name)
+        for name in ("Image", "Depth", "IndexOB"):
             tree.links.new(layers.outputs[name], output.inputs[name])
         return output
 
