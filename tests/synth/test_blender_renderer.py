@@ -98,8 +98,9 @@ def test_render_with_blender_without_bpy_is_a_one_line_error(tmp_path, capsys, m
 # ------------------------------------------------------------------------------------------ with bpy
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def blender():
+    """A Blender renderer for one test (bpy has one session per process, so no sharing)."""
     if not HAS_BPY:
         pytest.skip("bpy is not installed (pip install --no-deps bpy==4.5.15): Blender back end untested")
     from patriot.synth.blender_renderer import BlenderRenderer
@@ -127,6 +128,8 @@ def label_one_aircraft(renderer, camera, x, yaw_deg):
 def test_blender_and_gl_render_the_same_geometry_and_labels(blender, renderer, distorted, x, yaw_deg):
     camera = make_camera(skew=3.0, dist=[-0.12, 0.03, 0.002, -0.001, 0.0]) if distorted else make_camera()
     blender.exact_passes = distorted  # and the second case takes depth and ids from a centre pass
+    if distorted:
+        label_one_aircraft(blender, camera, 250.0, -30.0)  # a first scene, for the second to replace
     gl = label_one_aircraft(renderer, camera, x, yaw_deg)
     bl = label_one_aircraft(blender, camera, x, yaw_deg)
     assert bl.render.color.shape == (54, 96, 3) and bl.render.color.dtype == np.uint8
@@ -151,3 +154,35 @@ def test_blender_and_gl_render_the_same_geometry_and_labels(blender, renderer, d
     # the aircraft is lit: its pixels are neither black nor blown out
     plane = bl.render.color[bl.render.instance_id == FIRST_ASSET_ID].mean(axis=0)
     assert 40 < plane.mean() < 240
+
+
+def test_only_one_blender_renderer_at_a_time(blender):
+    from patriot.errors import PatriotError
+    from patriot.synth.blender_renderer import BlenderRenderer
+
+    with pytest.raises(PatriotError, match="one BlenderRenderer at a time"):
+        BlenderRenderer()
+    blender.release()
+    BlenderRenderer().release()  # free again
+
+
+def test_render_scenario_with_blender_writes_the_labels_gl_writes(renderer, tmp_path):
+    """The built-in scenario's first frame through pano_2 at 192×108, end to end through the CLI."""
+    from patriot.io import read_json
+
+    if not HAS_BPY:
+        pytest.skip("bpy is not installed (pip install --no-deps bpy==4.5.15): Blender back end untested")
+
+    datasets = {}
+    for name in ("gl", "blender"):
+        out = tmp_path / name
+        args = ["render", "two-aircraft-occlusion", "--out", str(out), "--renderer", name]
+        assert main([*args, "--max-frames", "1", "--cameras", "pano_2", "--scale", "0.1", "--quiet"]) == 0
+        datasets[name] = read_json(out / "annotations.json")
+    gl, bl = datasets["gl"], datasets["blender"]
+    assert (gl["info"]["renderer"], bl["info"]["renderer"]) == ("gl", "blender")
+    assert [a["asset_id"] for a in bl["annotations"]] == [a["asset_id"] for a in gl["annotations"]]
+    assert any(a["num_keypoints"] > 0 for a in gl["annotations"])
+    for a, b in zip(gl["annotations"], bl["annotations"], strict=True):
+        np.testing.assert_allclose(b["bbox"], a["bbox"], atol=1.0)
+        np.testing.assert_array_equal(b["keypoints"], a["keypoints"])

@@ -145,6 +145,8 @@ class BlenderRenderer:
     ...     renderer.prepare(scene); out = renderer.render(camera)
     """
 
+    _live: BlenderRenderer | None = None  # the one renderer that owns the Blender session
+
     def __init__(
         self,
         deck: str = "nimitz",
@@ -154,6 +156,11 @@ class BlenderRenderer:
         exact_passes: bool = False,
         pixel_filter_px: float = 1.5,
     ) -> None:
+        if BlenderRenderer._live is not None:
+            raise PatriotError(
+                "only one BlenderRenderer at a time: bpy holds one Blender session per process "
+                "(release() the other first)"
+            )
         self.bpy = _import_bpy()
         self.deck = deck
         self.samples, self.denoise, self.exact_passes = samples, denoise, exact_passes
@@ -196,6 +203,7 @@ class BlenderRenderer:
         self._sun = bpy.data.objects.new("sun", sun)
         scene.collection.objects.link(self._sun)
         self._world()
+        BlenderRenderer._live = self
 
     # ------------------------------------------------------------------------------------ resources
 
@@ -298,11 +306,14 @@ class BlenderRenderer:
         return data
 
     def release(self) -> None:
-        """Remove this renderer's objects from the Blender session and its temporary files."""
+        """Empty the Blender session, remove the temporary files and let another renderer start."""
+        if BlenderRenderer._live is not self:
+            return
         with _quiet():
             self.bpy.ops.wm.read_factory_settings(use_empty=True)
         self._datablocks.clear()
         self._tmp.cleanup()
+        BlenderRenderer._live = None
 
     def __enter__(self) -> BlenderRenderer:
         return self
