@@ -24,6 +24,7 @@ Units: every regression, spread and scale in field cells; field cell j covers im
 
 from __future__ import annotations
 
+import functools
 import heapq
 from dataclasses import dataclass
 
@@ -227,6 +228,16 @@ def _refine(fields: Fields, kind: int, xy: np.ndarray, options: DecodeOptions) -
     return np.array([(tx[near] * weight).sum(), (ty[near] * weight).sum()]) / weight.sum()
 
 
+@functools.lru_cache(maxsize=8)
+def _neighbours(skeleton: tuple[tuple[int, int], ...]) -> dict[int, list[tuple[int, int, int]]]:
+    """joint → [(edge, end of the edge the joint is at, the other joint)]."""
+    out: dict[int, list[tuple[int, int, int]]] = {}
+    for edge, (a, b) in enumerate(skeleton):
+        out.setdefault(a, []).append((edge, 0, b))
+        out.setdefault(b, []).append((edge, 1, a))
+    return out
+
+
 CafVectors = tuple[np.ndarray, np.ndarray, np.ndarray]  # ends (m, 2, 2), spreads (m, 2), confidences (m,)
 
 
@@ -252,10 +263,9 @@ def _grow(
     frontier: list[tuple[float, int, int, int]] = []
 
     def push(joint: int) -> None:
-        for edge, (a, b) in enumerate(skeleton):
-            for source, target, end in ((a, b, 0), (b, a, 1)):
-                if source == joint and conf[target] == 0:
-                    heapq.heappush(frontier, (-conf[joint], edge, end, target))
+        for edge, end, target in _neighbours(skeleton)[joint]:
+            if conf[target] == 0:
+                heapq.heappush(frontier, (-conf[joint], edge, end, target))
 
     push(seed_kind)
     while frontier:
@@ -294,6 +304,9 @@ def decode_instances(
     hr_at = hr[kind, np.clip(hr_cells[:, 1], 0, hr.shape[1] - 1), np.clip(hr_cells[:, 0], 0, hr.shape[2] - 1)]
     seed_scores = 0.5 * fields.cif_confidence[kind, ys, xs] + 0.5 * hr_at
     order = np.argsort(-seed_scores, kind="stable")
+    # the best seed per (kind, hr cell): the vectors around one keypoint mostly point to one cell
+    _, first = np.unique(np.column_stack([kind, hr_cells])[order], axis=0, return_index=True)
+    order = order[np.sort(first)]
     # CAF vectors above threshold, per edge: (start, end, spread of start, confidence) per direction
     caf_vectors = []
     for edge in range(len(skeleton)):
@@ -328,20 +341,15 @@ class Occupancy:
 
     def __init__(self, shape: tuple[int, int, int], radius: float):
         self.grid = np.zeros(shape, bool)
-        self.radius = radius
         r = int(np.ceil(radius))
         dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
-        self.offsets = (dx, dy)
-
-    def _cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        dx, dy = self.offsets
-        cx, cy = np.round(xy[0]) + dx, np.round(xy[1]) + dy
-        inside = (np.hypot(cx - xy[0], cy - xy[1]) < self.radius) & (cx >= 0) & (cy >= 0)
-        inside &= (cx < self.grid.shape[2]) & (cy < self.grid.shape[1])
-        return cy[inside].astype(int), cx[inside].astype(int)
+        disk = np.hypot(dx, dy) < radius  # around the nearest cell (a ≤ ½-cell approximation)
+        self.dx, self.dy = dx[disk], dy[disk]
 
     def take(self, kind: int, xy: np.ndarray) -> None:
-        rows, cols = self._cells(xy)
+        height, width = self.grid.shape[1:]
+        cols = np.clip(round(float(xy[0])) + self.dx, 0, width - 1)
+        rows = np.clip(round(float(xy[1])) + self.dy, 0, height - 1)
         self.grid[kind, rows, cols] = True
 
     def taken(self, kind: int, xy: np.ndarray) -> bool:
