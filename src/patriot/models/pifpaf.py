@@ -121,6 +121,17 @@ def _laplace(distance: torch.Tensor, log_b: torch.Tensor) -> torch.Tensor:
     return distance * torch.exp(-log_b) + log_b
 
 
+def _balanced_bce(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Binary cross-entropy averaged over the positive and the negative cells separately, then
+    summed: a frame is > 99 % background cells, and a plain mean teaches the fields to stay off."""
+    per_cell = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
+    positive = target > 0.5
+    loss = per_cell[~positive].mean() if (~positive).any() else per_cell.new_zeros(())
+    if positive.any():
+        loss = loss + per_cell[positive].mean()
+    return loss
+
+
 def pifpaf_loss(
     outputs: dict[str, torch.Tensor],
     cif_target: torch.Tensor,
@@ -128,13 +139,12 @@ def pifpaf_loss(
     weights=(1.0, 1.0, 0.2),
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Targets as :meth:`patriot.data.fields.FieldCodec.encode` writes them, batched: cif_target
-    (n, C·k, 4, H, W), caf_target (n, e, 7, H, W). Confidence: binary cross-entropy on every cell;
-    regression: Laplace loss with the predicted spread where the target confidence is 1; scale:
-    L1 on the log scale there."""
+        (n, C·k, 4, H, W), caf_target (n, e, 7, H, W). Confidence: binary cross-entropy on every cell,
+    positives and background averaged apart;
+        regression: Laplace loss with the predicted spread where the target confidence is 1; scale:
+        L1 on the log scale there."""
     cif, caf = outputs["cif"], outputs["caf"]
-    conf = F.binary_cross_entropy_with_logits(
-        cif[:, :, 0], cif_target[:, :, 0]
-    ) + F.binary_cross_entropy_with_logits(caf[:, :, 0], caf_target[:, :, 0])
+    conf = _balanced_bce(cif[:, :, 0], cif_target[:, :, 0]) + _balanced_bce(caf[:, :, 0], caf_target[:, :, 0])
     cif_on, caf_on = cif_target[:, :, 0] > 0.5, caf_target[:, :, 0] > 0.5
     regression = cif.new_zeros(())
     scale = cif.new_zeros(())
