@@ -28,7 +28,7 @@ from patriot.models.checkpoint import load_model
 from patriot.models.higherhrnet import decode_higherhrnet
 from patriot.models.pifpaf import Instances, decode_pifpaf
 from patriot.pipelines.base import FrameEstimate
-from patriot.pipelines.solving import solve_keypoint_sets
+from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import WEIGHTS_DIR, resolve_device
 from patriot.records import Keypoints
 
@@ -108,17 +108,7 @@ class BottomUpPipeline:
         if images is None:
             raise ValueError(f"the {self.name} pipeline needs the camera images")
         keypoint_sets, stages = self.keypoints(images)
-        solve_start = time.perf_counter()
-        poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, self.solver)
-        stages["solver+fusion"] = time.perf_counter() - solve_start
-        return FrameEstimate(
-            frame=frame_set.frame,
-            t=frame_set.t,
-            poses=poses,
-            camera_poses=camera_poses,
-            keypoints=keypoint_sets,
-            stage_seconds=stages,
-        )
+        return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages)
 
 
 def build_bottomup_pipeline(

@@ -22,7 +22,7 @@ from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.models.hrnet import HRNetConfig
 from patriot.pipelines.base import FrameEstimate
-from patriot.pipelines.solving import solve_keypoint_sets
+from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import (
     DetectorStage,
     crop_detections,
@@ -90,17 +90,7 @@ class HRNetPipeline:
         if images is None:
             raise ValueError("the hrnet pipeline needs the camera images")
         keypoint_sets, stages = self.keypoints(images)
-        solve_start = time.perf_counter()
-        poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, self.solver)
-        stages["solver+fusion"] = time.perf_counter() - solve_start
-        return FrameEstimate(
-            frame=frame_set.frame,
-            t=frame_set.t,
-            poses=poses,
-            camera_poses=camera_poses,
-            keypoints=keypoint_sets,
-            stage_seconds=stages,
-        )
+        return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages)
 
 
 def build_hrnet_pipeline(

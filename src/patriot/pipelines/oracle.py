@@ -11,7 +11,7 @@ from patriot.assets import aircraft_classes
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.pipelines.base import FrameEstimate
-from patriot.pipelines.solving import solve_keypoint_sets
+from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.records import Keypoints
 
 
@@ -50,14 +50,5 @@ class OraclePipeline:
     ) -> FrameEstimate:
         start = time.perf_counter()
         keypoint_sets = self.keypoints(frame_set)
-        solve_start = time.perf_counter()
-        poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, self.solver)
-        end = time.perf_counter()
-        return FrameEstimate(
-            frame=frame_set.frame,
-            t=frame_set.t,
-            poses=poses,
-            camera_poses=camera_poses,
-            keypoints=keypoint_sets,
-            stage_seconds={"keypoints": solve_start - start, "solver+fusion": end - solve_start},
-        )
+        stages = {"keypoints": time.perf_counter() - start}
+        return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages)

@@ -11,15 +11,18 @@
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from patriot.assets import AircraftModel, load_aircraft
+from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.geometry.deck_pose import solve_deck_pose
 from patriot.geometry.pnp_svd import solve_pnp_svd
 from patriot.geometry.pose import KeypointObservation, PoseSolution
+from patriot.pipelines.base import FrameEstimate
 from patriot.records import DeckPose, Keypoints
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster
 
@@ -121,3 +124,24 @@ def solve_keypoint_sets(
                 )
         fused.append(combined)
     return fused, camera_poses
+
+
+def estimate_from_keypoints(
+    frame_set: FrameSet,
+    cameras: dict[str, Camera],
+    keypoint_sets: list[Keypoints],
+    solver: str,
+    stage_seconds: dict[str, float],
+) -> FrameEstimate:
+    """A keypoint pipeline's time step: solve the keypoint sets, time it, and wrap it all up."""
+    start = time.perf_counter()
+    poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, solver)
+    stage_seconds["solver+fusion"] = time.perf_counter() - start
+    return FrameEstimate(
+        frame=frame_set.frame,
+        t=frame_set.t,
+        poses=poses,
+        camera_poses=camera_poses,
+        keypoints=keypoint_sets,
+        stage_seconds=stage_seconds,
+    )
