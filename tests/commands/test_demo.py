@@ -9,7 +9,8 @@ from patriot.cli import main
 
 def test_demo_renders_tracks_and_reports(tmp_path, capsys):
     work = tmp_path / "demo"
-    assert main(["demo", "--no-board", "--scale", "0.1", "--workdir", str(work)]) == 0
+    argv = ["demo", "--no-board", "--scale", "0.1", "--workdir", str(work), "--pipelines", "oracle"]
+    assert main(argv) == 0
     out = capsys.readouterr().out
     assert "AC101" in out and "AC102" in out and "% in spec" in out
     metrics = json.loads((work / "report" / "metrics.json").read_text())
@@ -18,10 +19,12 @@ def test_demo_renders_tracks_and_reports(tmp_path, capsys):
     lines = (work / "poses.jsonl").read_text().splitlines()
     assert len(lines) == len((work / "render" / "truth.jsonl").read_text().splitlines())
     # a second run reuses the identical render
-    assert main(["demo", "--no-board", "--scale", "0.1", "--workdir", str(work)]) == 0
+    assert main(argv) == 0
     assert "reusing the render" in capsys.readouterr().out
 
 
-def test_demo_rejects_a_bad_scale(tmp_path, capsys):
+def test_demo_rejects_a_bad_scale_or_pipeline(tmp_path, capsys):
     assert main(["demo", "--no-board", "--scale", "7", "--workdir", str(tmp_path)]) == 2
     assert "--scale 7" in capsys.readouterr().err
+    assert main(["demo", "--no-board", "--workdir", str(tmp_path), "--pipelines", "nope"]) == 2
+    assert "unknown pipeline 'nope'" in capsys.readouterr().err

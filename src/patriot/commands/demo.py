@@ -3,10 +3,11 @@
 1. Render the built-in two-aircraft scenario (two F/A-18s crossing the deck, passing each other and
    behind the island, so each is partly and fully hidden from some cameras for a while) through
    the island rig: all 7 cameras.
-2. Track it with the default pipeline (and every pipeline whose weights ship), fused across
-   cameras and tracked through the occlusions.
+2. Track it with the oracle (true keypoints + noise: the geometry's limit) and every pipeline
+   whose weights ship, fused across cameras and tracked through the occlusions.
 3. Print the evaluation table (SPEC 5) and write the report with its plots.
-4. Serve the Ouija board replaying the tracked poses (Ctrl-C to stop; --no-board skips it).
+4. Serve the Ouija board replaying the tracked poses of the first network pipeline that ships
+   (else the oracle's) (Ctrl-C to stop; --no-board skips it).
 
 Outputs go under --workdir (default runs/demo): render/ (frames, truth, COCO labels),
 poses.jsonl (the tracked poses), report/ (report.md, metrics.json, plots/), board.sqlite3.
@@ -42,6 +43,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="board address (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=8000, help="board port (default 8000)")
     parser.add_argument("--token", help="board write token (default: $PATRIOT_BOARD_TOKEN, else a new one)")
+    parser.add_argument(
+        "--pipelines",
+        type=lambda text: [p.strip() for p in text.split(",") if p.strip()],
+        help="comma-separated pipelines to run (default: oracle and every pipeline whose weights ship)",
+    )
 
 
 def _inputs_digest() -> str:
@@ -87,20 +93,27 @@ def run(args: argparse.Namespace) -> int:
     from patriot.evaluation.experiment import evaluate_dataset, variants
     from patriot.evaluation.report import format_table
     from patriot.io import write_jsonl
-    from patriot.pipelines.registry import DEFAULT_SOLVER, shipped_pipelines
+    from patriot.pipelines.registry import BUILDERS, DEFAULT_SOLVER, shipped_pipelines
 
     if not 0.05 <= args.scale <= 1.0:
         raise PatriotError(f"--scale {args.scale}: must be between 0.05 and 1")
+    pipelines = args.pipelines or shipped_pipelines()
+    unknown = [name for name in pipelines if name not in BUILDERS]
+    if unknown:
+        raise PatriotError(f"--pipelines: unknown pipeline {unknown[0]!r} (available: {', '.join(BUILDERS)})")
     work: Path = args.workdir
     render_dir = render_once(work, args.scale)
-    pipelines = shipped_pipelines()
     print(f"demo: tracking with {', '.join(pipelines)}")
-    results, runs = evaluate_dataset(
-        render_dir, work / "report", variants(pipelines, ["deck", "pnp-svd"], [0.5, 1.0])
-    )
+    # The oracle with both solvers and two noise levels (the geometry's limit, and why the default
+    # solver is the default); each network pipeline with the default solver.
+    networks = [name for name in pipelines if name != "oracle"]
+    rows = variants([n for n in pipelines if n == "oracle"], ["deck", "pnp-svd"], [0.5, 1.0])
+    rows += variants(networks, [DEFAULT_SOLVER], [])
+    results, runs = evaluate_dataset(render_dir, work / "report", rows)
     print()
     print(format_table(results))
-    default = variants(pipelines[:1], [DEFAULT_SOLVER], [0.5])[0]
+    # The board shows the first network pipeline that ships, else the oracle.
+    default = variants(networks[:1] or ["oracle"], [DEFAULT_SOLVER], [0.5])[0]
     poses_path = work / "poses.jsonl"
     write_jsonl(poses_path, [record.to_json() for record in runs[default.label].tracked])
     print(f"\ndemo: report {work / 'report' / 'report.md'}, tracked poses ({default.label}) {poses_path}")
