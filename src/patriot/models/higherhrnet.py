@@ -25,14 +25,13 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import timm
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from patriot.data.codecs import HeatmapCodec
 from patriot.data.tags import GroupingOptions, associative_embedding_loss, group_by_tags
-from patriot.models.hrnet import Normalize
+from patriot.models.hrnet import Normalize, concat_branches, hrnet_backbone
 from patriot.models.pifpaf import Instances
 
 
@@ -92,15 +91,7 @@ class HigherHRNet(nn.Module):
         super().__init__()
         self.config = config
         self.normalize = Normalize()
-        self.backbone = timm.create_model(
-            config.backbone,
-            pretrained=False,
-            features_only=True,
-            feature_location="",
-            out_indices=(1, 2, 3, 4),
-        )
-        if self.backbone.feature_info.reduction()[0] != 4:
-            raise ValueError(f"{config.backbone}: highest-resolution branch is not at stride 4")
+        self.backbone = hrnet_backbone(config.backbone, 4)
         channels = sum(self.backbone.feature_info.channels())
         heatmaps = len(config.classes) * config.num_keypoints
         self.fuse = nn.Sequential(
@@ -118,15 +109,7 @@ class HigherHRNet(nn.Module):
         self.heatmap_count = heatmaps
 
     def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
-        branches = self.backbone(self.normalize(images))
-        size = branches[0].shape[-2:]
-        features = self.fuse(
-            torch.cat(
-                [branches[0]]
-                + [F.interpolate(b, size=size, mode="bilinear", align_corners=False) for b in branches[1:]],
-                dim=1,
-            )
-        )
+        features = self.fuse(concat_branches(self.backbone(self.normalize(images))))
         low = self.low_head(features)
         heatmaps_low, tags = low[:, : self.heatmap_count], low[:, self.heatmap_count :]
         high = self.high_head(self.deconv(torch.cat([features, heatmaps_low], dim=1)))

@@ -52,6 +52,24 @@ class Normalize(nn.Module):
         return (images - self.mean) / self.std
 
 
+def hrnet_backbone(name: str, stride: int) -> nn.Module:
+    """A timm HRNet's raw branches (``features_only``, no weights), checked to start at ``stride``."""
+    backbone = timm.create_model(
+        name, pretrained=False, features_only=True, feature_location="", out_indices=(1, 2, 3, 4)
+    )
+    reductions = backbone.feature_info.reduction()
+    if reductions[0] != stride:
+        raise ValueError(f"{name}: highest-resolution branch at stride {reductions[0]}, not {stride}")
+    return backbone
+
+
+def concat_branches(branches: list[torch.Tensor]) -> torch.Tensor:
+    """HRNetV2 representation: every branch upsampled to the first one's size, concatenated."""
+    size = branches[0].shape[-2:]
+    upsampled = [F.interpolate(b, size=size, mode="bilinear", align_corners=False) for b in branches[1:]]
+    return torch.cat([branches[0], *upsampled], dim=1)
+
+
 class HRNetKeypoints(nn.Module):
     """(n, 3, H, W) RGB crops in [0, 1] → (n, k, H/4, W/4) heatmaps."""
 
@@ -59,18 +77,7 @@ class HRNetKeypoints(nn.Module):
         super().__init__()
         self.config = config
         self.normalize = Normalize()
-        self.backbone = timm.create_model(
-            config.backbone,
-            pretrained=False,
-            features_only=True,
-            feature_location="",
-            out_indices=(1, 2, 3, 4),
-        )
-        reductions = self.backbone.feature_info.reduction()
-        if reductions[0] != config.stride:
-            raise ValueError(
-                f"{config.backbone}: highest-resolution branch at stride {reductions[0]}, not {config.stride}"
-            )
+        self.backbone = hrnet_backbone(config.backbone, config.stride)
         channels = sum(self.backbone.feature_info.channels())
         self.head = nn.Sequential(
             nn.Conv2d(channels, channels, 1, bias=False),
@@ -80,12 +87,7 @@ class HRNetKeypoints(nn.Module):
         )
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        branches = self.backbone(self.normalize(images))
-        size = branches[0].shape[-2:]
-        upsampled = [branches[0]] + [
-            F.interpolate(b, size=size, mode="bilinear", align_corners=False) for b in branches[1:]
-        ]
-        return self.head(torch.cat(upsampled, dim=1))
+        return self.head(concat_branches(self.backbone(self.normalize(images))))
 
 
 def heatmap_loss(predicted: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
