@@ -47,8 +47,7 @@ from patriot.pipelines.topdown import (
     DetectorStage,
     crop_detections,
     crops_tensor,
-    load_network,
-    resolve_device,
+    load_top_down,
 )
 from patriot.records import DeckPose
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster
@@ -217,13 +216,13 @@ def build_encdec_pipeline(
 ) -> EncDecPipeline:
     """The ``encdec`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/encdec.pt``)
     or the given checkpoints. It solves no keypoints, so the ``solver`` option is ignored."""
-    torch_device = resolve_device(device)
-    detector = DetectorStage.load(
+    detector, model, config = load_top_down(
+        "encdec",
+        checkpoint,
         detector_checkpoint,
-        torch_device,
+        device,
         score_threshold=score_threshold,
         max_detections=max_detections,
         batch_cameras=batch_cameras,
     )
-    model, saved = load_network("encdec", checkpoint, torch_device)
-    return EncDecPipeline(detector, model, saved.model_config(), position=position)
+    return EncDecPipeline(detector, model, config, position=position)

@@ -27,8 +27,7 @@ from patriot.pipelines.topdown import (
     DetectorStage,
     crop_detections,
     crops_tensor,
-    load_network,
-    resolve_device,
+    load_top_down,
 )
 from patriot.records import Keypoints
 
@@ -107,13 +106,13 @@ def build_hrnet_pipeline(
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
     or the given checkpoints; a missing file is a one-line error naming the `patriot train` command."""
-    torch_device = resolve_device(device)
-    detector = DetectorStage.load(
+    detector, model, config = load_top_down(
+        "hrnet",
+        checkpoint,
         detector_checkpoint,
-        torch_device,
+        device,
         score_threshold=score_threshold,
         max_detections=max_detections,
         batch_cameras=batch_cameras,
     )
-    model, saved = load_network("hrnet", checkpoint, torch_device)
-    return HRNetPipeline(detector, model, saved.model_config(), solver=solver, refine=refine)
+    return HRNetPipeline(detector, model, config, solver=solver, refine=refine)

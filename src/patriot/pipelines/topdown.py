@@ -130,3 +130,18 @@ def crops_tensor(crops: list[Crop], device: torch.device) -> torch.Tensor:
 
 def resolve_device(name: str) -> torch.device:
     return pick_device(name)
+
+
+def load_top_down(
+    model_name: str,
+    checkpoint: str | Path | None,
+    detector_checkpoint: str | Path | None,
+    device: str,
+    **detector_options: object,
+) -> tuple[DetectorStage, torch.nn.Module, object]:
+    """The detector stage and the second-stage network of a top-down pipeline, on one device:
+    (detector, network, the network's model config). Missing files are one-line errors."""
+    torch_device = resolve_device(device)
+    detector = DetectorStage.load(detector_checkpoint, torch_device, **detector_options)
+    model, saved = load_network(model_name, checkpoint, torch_device)
+    return detector, model, saved.model_config()
