@@ -216,7 +216,7 @@ def build_encdec_pipeline(
 ) -> EncDecPipeline:
     """The ``encdec`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/encdec.pt``)
     or the given checkpoints. It solves no keypoints, so the ``solver`` option is ignored."""
-    detector, model, config = load_top_down(
+    detector, model, config, _ = load_top_down(
         "encdec",
         checkpoint,
         detector_checkpoint,

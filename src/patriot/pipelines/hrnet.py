@@ -2,8 +2,9 @@
 the keypoint solver (``deck`` or the paper's ``pnp-svd``) → fusion across cameras.
 
 Per time step: one detector pass over all cameras, one HRNet pass over all crops, heatmaps decoded
-with DARK sub-pixel refinement (:class:`patriot.data.codecs.HeatmapCodec`), keypoints mapped back
-through each crop's affine; each keypoint's heatmap peak is its confidence (the solver's weight),
+with DARK sub-pixel refinement (:class:`patriot.data.codecs.HeatmapCodec`), averaged with the
+estimate from the mirrored crop (:mod:`patriot.pipelines.flip_test`, on by default), keypoints mapped
+back through each crop's affine; each keypoint's heatmap peak is its confidence (the solver's weight),
 keypoints below ``min_keypoint_confidence`` are dropped, sets with fewer than ``min_keypoints`` left
 are dropped. Then :func:`patriot.pipelines.solving.solve_keypoint_sets`.
 """
@@ -16,12 +17,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from patriot.assets import load_aircraft
+from patriot.data.coco_dataset import flip_permutation
 from patriot.data.codecs import HeatmapCodec
 from patriot.data.crops import apply_affine, invert_affine
 from patriot.data.rendered import FrameSet
+from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.models.hrnet import HRNetConfig
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.flip_test import merge_estimates, unflip_keypoints
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import (
     DetectorStage,
@@ -34,7 +39,9 @@ from patriot.records import Keypoints
 
 class HRNetPipeline:
     """Detector → HRNet keypoints → solver. ``refine`` picks the heatmap decoder ("dark",
-    "quadratic", "argmax"); ``batch_size`` bounds the crops per HRNet forward pass."""
+    "quadratic", "argmax"); ``batch_size`` bounds the crops per HRNet forward pass;
+    ``flip_permutation`` (k,) (the keypoint set's left/right swap) turns on flip testing, which
+    doubles the keypoint stage's cost; None turns it off."""
 
     needs_images = True
 
@@ -50,6 +57,8 @@ class HRNetPipeline:
         min_keypoint_confidence: float = 0.2,
         min_keypoints: int = 4,
         batch_size: int = 32,
+        flip_permutation: np.ndarray | None = None,
+        flip_agreement_px: float = 4.0,
     ):
         self.name = "hrnet"
         self.detector, self.model, self.config = detector, keypoint_model.eval(), config
@@ -57,6 +66,7 @@ class HRNetPipeline:
         self.solver, self.refine, self.padding = solver, refine, padding
         self.min_keypoint_confidence, self.min_keypoints = min_keypoint_confidence, min_keypoints
         self.batch_size = batch_size
+        self.flip_permutation, self.flip_agreement_px = flip_permutation, flip_agreement_px
 
     @torch.no_grad()
     def keypoints(self, images: dict[str, np.ndarray]) -> tuple[list[Keypoints], dict[str, float]]:
@@ -68,8 +78,7 @@ class HRNetPipeline:
         sets: list[Keypoints] = []
         for first in range(0, len(crops), self.batch_size):
             chunk = crops[first : first + self.batch_size]
-            heatmaps = self.model(crops_tensor(chunk, self.detector.device)).float().cpu().numpy()
-            crop_xy, confidence = self.codec.decode(heatmaps, self.refine)
+            crop_xy, confidence = self._crop_keypoints(crops_tensor(chunk, self.detector.device))
             for crop, xy, conf in zip(chunk, crop_xy, confidence, strict=True):
                 conf = np.where(conf >= self.min_keypoint_confidence, conf, 0.0)
                 if (conf > 0).sum() < self.min_keypoints:
@@ -82,6 +91,15 @@ class HRNetPipeline:
                 )
         done = time.perf_counter()
         return sets, {"detector": detected - start, "keypoints": done - detected}
+
+    def _crop_keypoints(self, batch: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """(n, 3, H, W) crops → keypoints (n, k, 2) in crop pixels and confidences (n, k)."""
+        xy, confidence = self.codec.decode(self.model(batch).float().cpu().numpy(), self.refine)
+        if self.flip_permutation is None:
+            return xy, confidence
+        mirrored = self.codec.decode(self.model(batch.flip(-1)).float().cpu().numpy(), self.refine)
+        flip_xy, flip_confidence = unflip_keypoints(*mirrored, batch.shape[-1], self.flip_permutation)
+        return merge_estimates(xy, confidence, flip_xy, flip_confidence, self.flip_agreement_px)
 
     def process(
         self, frame_set: FrameSet, cameras: dict[str, Camera], images: dict[str, np.ndarray] | None
@@ -102,11 +120,12 @@ def build_hrnet_pipeline(
     max_detections: int = 10,
     batch_cameras: bool = True,
     refine: str = "dark",
+    flip_test: bool = True,
     **_: object,
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
     or the given checkpoints; a missing file is a one-line error naming the `patriot train` command."""
-    detector, model, config = load_top_down(
+    detector, model, config, keypoint_names = load_top_down(
         "hrnet",
         checkpoint,
         detector_checkpoint,
@@ -115,4 +134,11 @@ def build_hrnet_pipeline(
         max_detections=max_detections,
         batch_cameras=batch_cameras,
     )
-    return HRNetPipeline(detector, model, config, solver=solver, refine=refine)
+    # checkpoints record their keypoint set; one that does not is taken to use the F/A-18 file's
+    keypoint_names = keypoint_names or list(load_aircraft("fa18").keypoint_names)
+    if len(keypoint_names) != config.num_keypoints:
+        raise PatriotError(
+            f"hrnet checkpoint: {config.num_keypoints} heatmaps but {len(keypoint_names)} keypoint names"
+        )
+    permutation = flip_permutation(keypoint_names) if flip_test else None
+    return HRNetPipeline(detector, model, config, solver=solver, refine=refine, flip_permutation=permutation)

@@ -138,10 +138,11 @@ def load_top_down(
     detector_checkpoint: str | Path | None,
     device: str,
     **detector_options: object,
-) -> tuple[DetectorStage, torch.nn.Module, object]:
+) -> tuple[DetectorStage, torch.nn.Module, object, list[str]]:
     """The detector stage and the second-stage network of a top-down pipeline, on one device:
-    (detector, network, the network's model config). Missing files are one-line errors."""
+    (detector, network, the network's model config, its keypoint names). Missing files are
+    one-line errors."""
     torch_device = resolve_device(device)
     detector = DetectorStage.load(detector_checkpoint, torch_device, **detector_options)
     model, saved = load_network(model_name, checkpoint, torch_device)
-    return detector, model, saved.model_config()
+    return detector, model, saved.model_config(), list(saved.keypoints)
