@@ -4,7 +4,16 @@ does grow with the aircraft — measured on the exact targets of 2 and of 40 F/A
 through the island rig's pano_2 camera (a crowded deck), the fields a well-trained network
 approaches. Also one training step (batch 1).
 
-    .venv/bin/python references/timing_bottomup.py --threads 1 --out references/results/timing_bottomup.json
+Beside them, the top-down ``hrnet`` pipeline on the same frames: the detector pass (random weights,
+the frame at the row's input size), the keypoint stage on one 192 px crop per aircraft in view
+(the aircraft's true boxes as the detections, cropped as the pipeline crops them, HRNet in batches
+of 32, DARK decoding; once without and once with the pipeline's flip test, which adds a pass on
+the mirrored crops) and the solver (:func:`patriot.pipelines.solving.solve_keypoint_sets`, deck
+solver, on the aircraft's true keypoints in the full-resolution camera; the bottom-up pipelines run
+the same solver on their instances). All stages of a row are timed in turns, so that the load of
+other jobs falls on the 2- and the 40-aircraft cases alike; the growth ratios come from the medians.
+
+    .venv/bin/python references/timing_bottomup.py --threads 1 --repeats 7 --out references/results/timing_bottomup_threads1.json
 """
 
 from __future__ import annotations
@@ -12,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -21,14 +31,25 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from patriot.assets import load_aircraft, load_rig
+from patriot.assets import aircraft_classes, load_aircraft, load_rig
 from patriot.commands.train import frame_size
+from patriot.data.coco_dataset import flip_permutation
 from patriot.data.codecs import HeatmapCodec
 from patriot.data.fields import FieldCodec, decode_to_pixels
 from patriot.data.tags import group_by_tags, multi_instance_heatmaps
 from patriot.geometry.camera import in_image, project_points
+from patriot.models.detector import DetectorConfig, build_detector
 from patriot.models.higherhrnet import HigherHRNet, HigherHRNetConfig, higherhrnet_loss
+from patriot.models.hrnet import HRNetConfig, HRNetKeypoints
 from patriot.models.pifpaf import PifPaf, PifPafConfig, pifpaf_loss
+from patriot.pipelines.flip_test import merge_estimates, unflip_keypoints
+from patriot.pipelines.solving import solve_keypoint_sets
+from patriot.pipelines.topdown import DetectorStage, crop_detections, crops_tensor
+from patriot.records import Detections, Keypoints
+
+COUNTS = (2, 40)
+HRNET_CROP = 192  # the shipped hrnet's crop (references/train_topdown.sh --input-size)
+HRNET_BATCH = 32  # crops per HRNet pass (HRNetPipeline's batch_size)
 
 
 def median_seconds(work: Callable[[], object], repeats: int) -> float:
@@ -39,6 +60,20 @@ def median_seconds(work: Callable[[], object], repeats: int) -> float:
         work()
         times.append(time.perf_counter() - start)
     return statistics.median(times)
+
+
+def interleaved_medians(works: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Median seconds of each work, timed in turns (each once, then each again, ``repeats`` times)
+    after one untimed call each, so that a change in the machine's load falls on all of them."""
+    for work in works.values():
+        work()
+    times: dict[str, list[float]] = {name: [] for name in works}
+    for _ in range(repeats):
+        for name, work in works.items():
+            start = time.perf_counter()
+            work()
+            times[name].append(time.perf_counter() - start)
+    return {name: statistics.median(values) for name, values in times.items()}
 
 
 def crowded_deck(count: int, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -61,6 +96,11 @@ def crowded_deck(count: int, size: tuple[int, int]) -> tuple[np.ndarray, np.ndar
     return np.stack([c[1] for c in chosen]), np.stack([c[2] for c in chosen])
 
 
+@torch.no_grad()
+def forward(model: torch.nn.Module, image: torch.Tensor) -> object:
+    return model(image)
+
+
 def pifpaf_step(model: torch.nn.Module, image: torch.Tensor, cif: torch.Tensor, caf: torch.Tensor) -> None:
     loss, _ = pifpaf_loss(model(image), cif, caf)
     loss.backward()
@@ -71,32 +111,121 @@ def higherhrnet_step(model: torch.nn.Module, image: torch.Tensor, batch: dict[st
     loss.backward()
 
 
+def true_boxes(keypoints: np.ndarray, visible: np.ndarray) -> dict[str, Detections]:
+    """Each aircraft with a keypoint in view → the box of its visible keypoints, as pano_2's detections."""
+    boxes = [
+        np.concatenate([xy[vis].min(0), xy[vis].max(0)])
+        for xy, vis in zip(keypoints, visible, strict=True)
+        if vis.any()
+    ]
+    return {"pano_2": Detections("pano_2", np.array(boxes), np.ones(len(boxes)), ["fa18"] * len(boxes))}
+
+
+@torch.no_grad()
+def hrnet_keypoints(
+    model: torch.nn.Module,
+    codec: HeatmapCodec,
+    images: dict[str, np.ndarray],
+    detections: dict[str, Detections],
+    flip: np.ndarray | None,
+) -> list[np.ndarray]:
+    """The hrnet pipeline's keypoint stage (:class:`patriot.pipelines.hrnet.HRNetPipeline`) on given
+    detections: one crop per detection (box × 1.25), HRNet on batches of crops, DARK decoding, and
+    with ``flip`` (the keypoint permutation) the mirrored crops merged in → keypoints per batch."""
+    crops = crop_detections(images, detections, (HRNET_CROP, HRNET_CROP), padding=1.25)
+    out = []
+    for first in range(0, len(crops), HRNET_BATCH):
+        batch = crops_tensor(crops[first : first + HRNET_BATCH], torch.device("cpu"))
+        xy, confidence = codec.decode(model(batch).float().numpy(), "dark")
+        if flip is not None:
+            mirrored = codec.decode(model(batch.flip(-1)).float().numpy(), "dark")
+            xy, confidence = merge_estimates(
+                xy, confidence, *unflip_keypoints(*mirrored, HRNET_CROP, flip), 4.0
+            )
+        out.append(xy)
+    return out
+
+
+def true_keypoint_sets(count: int) -> list[Keypoints]:
+    """The visible keypoints of ``count`` aircraft in pano_2's full-resolution frame, as the solver
+    gets them from a keypoint stage."""
+    camera = next(c for c in load_rig("island") if c.name == "pano_2")
+    keypoints, visible = crowded_deck(count, (camera.width, camera.height))
+    return [
+        Keypoints("pano_2", "fa18", np.where(vis[:, None], xy, 0.0), vis.astype(float), f"pano_2#{i}")
+        for i, (xy, vis) in enumerate(zip(keypoints, visible, strict=True))
+        if vis.sum() >= 4
+    ]
+
+
 def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
-    """One row: network, decoding at 2 and 40 aircraft and a training step at input ``width``."""
+    """One row: the networks, decoding at 2 and 40 aircraft, the top-down hrnet stages at 2 and 40
+    aircraft (all timed in turns), and a training step of each bottom-up model, at input ``width``.
+    ``*_frame_*_s``: pifpaf / higherhrnet network + decoding; hrnet detector + keypoints + solver."""
     fa18 = load_aircraft("fa18")
     size = frame_size(width)
     image = torch.rand(1, 3, size[1], size[0])
+    frame = {"pano_2": np.random.default_rng(0).integers(0, 256, (size[1], size[0], 3), dtype=np.uint8)}
     pifpaf = PifPaf(PifPafConfig(input_size=size)).eval()
     higher = HigherHRNet(HigherHRNetConfig(input_size=size)).eval()
-    row: dict[str, float | int | str] = {"input": f"{size[0]}x{size[1]}", "threads": torch.get_num_threads()}
-    with torch.no_grad():
-        row["pifpaf_network_s"] = median_seconds(partial(pifpaf, image), repeats)
-        row["higherhrnet_network_s"] = median_seconds(partial(higher, image), repeats)
+    detector_config = DetectorConfig(class_names=(*aircraft_classes(), "person"))
+    detector = DetectorStage(build_detector(detector_config).eval(), detector_config, torch.device("cpu"))
+    hrnet_config = HRNetConfig(num_keypoints=len(fa18.keypoint_names), input_size=(HRNET_CROP, HRNET_CROP))
+    hrnet = HRNetKeypoints(hrnet_config).eval()
+    heatmaps_codec = HeatmapCodec(hrnet_config.input_size, hrnet_config.stride, hrnet_config.sigma)
+    flip = flip_permutation(list(fa18.keypoint_names))
+    camera = next(c for c in load_rig("island") if c.name == "pano_2")
+    row: dict[str, float | int | str] = {
+        "input": f"{size[0]}x{size[1]}",
+        "threads": torch.get_num_threads(),
+        "repeats": repeats,
+        "load_1min_start": round(os.getloadavg()[0], 2),
+    }
+    works: dict[str, Callable[[], object]] = {}
+    works["pifpaf_network_s"] = partial(forward, pifpaf, image)
+    works["higherhrnet_network_s"] = partial(forward, higher, image)
+    works["detector_network_s"] = partial(detector, frame)
     codec = FieldCodec(size, 8, tuple(fa18.skeleton), tuple(fa18.sigmas))
     high, low = HeatmapCodec(size, 2, 2.0), HeatmapCodec(size, 4, 2.0)
-    for count in (2, 40):
+    for count in COUNTS:
         keypoints, visible = crowded_deck(count, size)
         row[f"aircraft_in_view_{count}"] = int((visible.sum(1) > 0).sum())
         fields = codec.target_fields(*codec.encode(keypoints, visible))
-        row[f"pifpaf_decode_{count}_s"] = median_seconds(partial(decode_to_pixels, fields, codec), repeats)
+        works[f"pifpaf_decode_{count}_s"] = partial(decode_to_pixels, fields, codec)
         heatmaps = multi_instance_heatmaps(high, keypoints, visible)
         tags = np.zeros((17, *low.heatmap_size[::-1]), np.float32)  # each aircraft's tag around its keypoints
         for j in range(17):
             for i, (cx, cy) in enumerate(np.round(low.to_heatmap(keypoints[:, j])).astype(int)):
                 if 0 <= cx < tags.shape[2] and 0 <= cy < tags.shape[1]:
                     tags[j, max(cy - 2, 0) : cy + 3, max(cx - 2, 0) : cx + 3] = 3.0 * i
-        row[f"higherhrnet_group_{count}_s"] = median_seconds(
-            partial(group_by_tags, heatmaps, tags, high, low), repeats
+        works[f"higherhrnet_group_{count}_s"] = partial(group_by_tags, heatmaps, tags, high, low)
+        detections = true_boxes(keypoints, visible)
+        works[f"hrnet_keypoints_{count}_s"] = partial(
+            hrnet_keypoints, hrnet, heatmaps_codec, frame, detections, None
+        )
+        works[f"hrnet_keypoints_flip_{count}_s"] = partial(
+            hrnet_keypoints, hrnet, heatmaps_codec, frame, detections, flip
+        )
+        works[f"solver_{count}_s"] = partial(
+            solve_keypoint_sets, true_keypoint_sets(count), {"pano_2": camera}
+        )
+    row.update(interleaved_medians(works, repeats))
+    for count in COUNTS:
+        row[f"pifpaf_frame_{count}_s"] = row["pifpaf_network_s"] + row[f"pifpaf_decode_{count}_s"]
+        row[f"higherhrnet_frame_{count}_s"] = (
+            row["higherhrnet_network_s"] + row[f"higherhrnet_group_{count}_s"]
+        )
+        row[f"hrnet_frame_{count}_s"] = (
+            row["detector_network_s"] + row[f"hrnet_keypoints_{count}_s"] + row[f"solver_{count}_s"]
+        )
+        row[f"hrnet_flip_frame_{count}_s"] = (
+            row["detector_network_s"] + row[f"hrnet_keypoints_flip_{count}_s"] + row[f"solver_{count}_s"]
+        )
+    for name in ("pifpaf", "higherhrnet", "hrnet", "hrnet_flip"):
+        row[f"{name}_frame_growth"] = row[f"{name}_frame_40_s"] / row[f"{name}_frame_2_s"]
+    for name in ("pifpaf", "higherhrnet"):  # the bottom-up pipelines run the same solver
+        row[f"{name}_frame_growth_with_solver"] = (row[f"{name}_frame_40_s"] + row["solver_40_s"]) / (
+            row[f"{name}_frame_2_s"] + row["solver_2_s"]
         )
     keypoints, visible = crowded_deck(4, size)
     cif, caf = (torch.from_numpy(t)[None] for t in codec.encode(keypoints, visible))
@@ -112,14 +241,17 @@ def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
     row["higherhrnet_train_step_s"] = median_seconds(
         partial(higherhrnet_step, higher.train(), image, batch), repeats
     )
+    row["load_1min_end"] = round(os.getloadavg()[0], 2)
     return {k: round(v, 4) if isinstance(v, float) else v for k, v in row.items()}
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description="Per camera frame at 2 and 40 aircraft: the bottom-up pipelines and, beside them, hrnet."
+    )
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--widths", default="640,960")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5, help="timed turns of every stage (medians)")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
