@@ -282,3 +282,20 @@ def test_track_reports_the_last_measured_wing_state(trajectory, measure):
         detection.extra["wings"] = "folded" if t < 2 else "spread"
         (track,) = tracker.update(t, [detection])
         assert track.extra["wings"] == detection.extra["wings"]
+
+
+def test_predictions_extrapolate_without_changing_the_tracker():
+    def run(ask: bool) -> list[DeckPose]:
+        tracker = DeckTracker(TrackerConfig(confirm_at_start=True))
+        assert tracker.predictions(0.0) == []
+        for t in times(2.0):
+            tracker.update(t, [DeckPose("a", "fa18", 100 + 3 * t, 5.0, 10.0)])
+            if ask:
+                ahead = tracker.predictions(t + 0.5)
+                if t > 1.0:  # the filter has the 3 m/s by now
+                    assert len(ahead) == 1 and ahead[0].x == pytest.approx(100 + 3 * (t + 0.5), abs=0.1)
+                    assert ahead[0].yaw_deg == pytest.approx(10.0, abs=0.1)
+        return tracker.update(2.0, [DeckPose("a", "fa18", 106.0, 5.0, 10.0)])
+
+    asked, plain = run(True), run(False)
+    assert [(p.id, p.x, p.y, p.yaw_deg) for p in asked] == [(p.id, p.x, p.y, p.yaw_deg) for p in plain]

@@ -29,19 +29,26 @@ from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.flip_test import merge_estimates, unflip_keypoints
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import (
+    Crop,
     DetectorStage,
+    crop_boxes,
     crop_detections,
     crops_tensor,
     load_top_down,
 )
-from patriot.records import Keypoints
+from patriot.pipelines.track_hints import TrackHint, add_hint_boxes, agrees_with_hint, project_hints
+from patriot.records import DeckPose, Keypoints
 
 
 class HRNetPipeline:
     """Detector → HRNet keypoints → solver. ``refine`` picks the heatmap decoder ("dark",
     "quadratic", "argmax"); ``batch_size`` bounds the crops per HRNet forward pass;
     ``flip_permutation`` (k,) (the keypoint set's left/right swap) turns on flip testing, which
-    doubles the keypoint stage's cost; None turns it off."""
+    doubles the keypoint stage's cost; None turns it off. ``track_hints``: crop where the tracker
+    expects an aircraft the detector missed, keeping the keypoints when their median distance to
+    the projected model is within ``hint_agreement`` × the box diagonal. ``refine_passes``: times
+    each set is re-cropped around its own keypoints and estimated again (each pass costs one more
+    keypoint-network pass)."""
 
     needs_images = True
 
@@ -59,6 +66,9 @@ class HRNetPipeline:
         batch_size: int = 32,
         flip_permutation: np.ndarray | None = None,
         flip_agreement_px: float = 4.0,
+        track_hints: bool = True,
+        hint_agreement: float = 0.15,
+        refine_passes: int = 1,
     ):
         self.name = "hrnet"
         self.detector, self.model, self.config = detector, keypoint_model.eval(), config
@@ -67,30 +77,70 @@ class HRNetPipeline:
         self.min_keypoint_confidence, self.min_keypoints = min_keypoint_confidence, min_keypoints
         self.batch_size = batch_size
         self.flip_permutation, self.flip_agreement_px = flip_permutation, flip_agreement_px
+        self.uses_track_hints, self.hint_agreement = track_hints, hint_agreement
+        self.refine_passes = refine_passes
 
     @torch.no_grad()
-    def keypoints(self, images: dict[str, np.ndarray]) -> tuple[list[Keypoints], dict[str, float]]:
-        """Each camera's image (BGR uint8) → keypoint sets in image pixels, and stage seconds."""
+    def keypoints(
+        self,
+        images: dict[str, np.ndarray],
+        cameras: dict[str, Camera] | None = None,
+        hints: list[DeckPose] | None = None,
+    ) -> tuple[list[Keypoints], dict[str, float]]:
+        """Each camera's image (BGR uint8) → keypoint sets in image pixels, and stage seconds.
+
+        ``hints`` (the tracker's predicted poses, with ``cameras``) add crops where the detector
+        found nothing (:mod:`patriot.pipelines.track_hints`); with ``refine_passes`` each set is
+        cropped again around its own keypoints (a box that fits the aircraft better than the
+        detector's) and re-estimated."""
         start = time.perf_counter()
         detections = self.detector(images)
         detected = time.perf_counter()
+        from_hints: dict[tuple[str, int], TrackHint] = {}
+        if hints and cameras is not None:
+            detections, from_hints = add_hint_boxes(detections, project_hints(hints, cameras))
         crops = crop_detections(images, detections, self.config.input_size, self.padding)
+        found = self._estimate(crops)
+        for _ in range(self.refine_passes):
+            again = {
+                key: box
+                for key, (xy, conf, _) in found.items()
+                if (box := _keypoint_box(xy, conf)) is not None
+            }
+            found.update(
+                self._estimate(crop_boxes(images, again, detections, self.config.input_size, self.padding))
+            )
         sets: list[Keypoints] = []
+        for crop in crops:
+            key = (crop.camera, crop.index)
+            xy, conf, box = found[key]
+            if (conf > 0).sum() < self.min_keypoints:
+                continue
+            hint = from_hints.get(key)
+            if hint is not None and not agrees_with_hint(xy, conf, hint, self.hint_agreement):
+                continue
+            source = f"{crop.camera}#{crop.index}" + (f"@{hint.track_id}" if hint is not None else "")
+            sets.append(Keypoints(crop.camera, crop.class_name, xy, conf, source, box))
+        done = time.perf_counter()
+        return sets, {"detector": detected - start, "keypoints": done - detected}
+
+    def _estimate(
+        self, crops: list[Crop]
+    ) -> dict[tuple[str, int], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Crops → per (camera, detection index): keypoints (k, 2) in image pixels, their
+        confidences (k,) (0 below ``min_keypoint_confidence``) and the box (4,) cropped."""
+        out = {}
         for first in range(0, len(crops), self.batch_size):
             chunk = crops[first : first + self.batch_size]
             crop_xy, confidence = self._crop_keypoints(crops_tensor(chunk, self.detector.device))
             for crop, xy, conf in zip(chunk, crop_xy, confidence, strict=True):
                 conf = np.where(conf >= self.min_keypoint_confidence, conf, 0.0)
-                if (conf > 0).sum() < self.min_keypoints:
-                    continue
-                image_xy = apply_affine(invert_affine(crop.affine), xy)
-                sets.append(
-                    Keypoints(
-                        crop.camera, crop.class_name, image_xy, conf, f"{crop.camera}#{crop.index}", crop.box
-                    )
+                out[(crop.camera, crop.index)] = (
+                    apply_affine(invert_affine(crop.affine), xy),
+                    conf,
+                    crop.box,
                 )
-        done = time.perf_counter()
-        return sets, {"detector": detected - start, "keypoints": done - detected}
+        return out
 
     def _crop_keypoints(self, batch: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3, H, W) crops → keypoints (n, k, 2) in crop pixels and confidences (n, k)."""
@@ -102,12 +152,29 @@ class HRNetPipeline:
         return merge_estimates(xy, confidence, flip_xy, flip_confidence, self.flip_agreement_px)
 
     def process(
-        self, frame_set: FrameSet, cameras: dict[str, Camera], images: dict[str, np.ndarray] | None
+        self,
+        frame_set: FrameSet,
+        cameras: dict[str, Camera],
+        images: dict[str, np.ndarray] | None,
+        hints: list[DeckPose] | None = None,
     ) -> FrameEstimate:
+        """One time step; ``hints`` are the tracker's predicted poses (used when ``use_track_hints``)."""
         if images is None:
             raise ValueError("the hrnet pipeline needs the camera images")
-        keypoint_sets, stages = self.keypoints(images)
+        keypoint_sets, stages = self.keypoints(images, cameras, hints if self.uses_track_hints else None)
         return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages)
+
+
+def _keypoint_box(xy: np.ndarray, confidence: np.ndarray, min_keypoints: int = 4) -> np.ndarray | None:
+    """The box [x0, y0, x1, y1] of the found keypoints (k, 2) grown by a tenth each way (the
+    training boxes are the aircraft's outline, a little larger than its keypoints' hull), or None
+    with fewer than ``min_keypoints``."""
+    found = xy[confidence > 0]
+    if len(found) < min_keypoints:
+        return None
+    low, high = found.min(axis=0), found.max(axis=0)
+    margin = 0.1 * (high - low)
+    return np.concatenate([low - margin, high + margin])
 
 
 def build_hrnet_pipeline(
@@ -121,6 +188,8 @@ def build_hrnet_pipeline(
     batch_cameras: bool = True,
     refine: str = "dark",
     flip_test: bool = True,
+    track_hints: bool = True,
+    refine_passes: int = 1,
     **_: object,
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)

@@ -67,7 +67,13 @@ def run_pipeline(
         if pipeline.needs_images:
             images = frame_set.images if frame_set.images is not None else load_images(frame_set.image_paths)
         loaded = time.perf_counter()
-        estimate: FrameEstimate = pipeline.process(frame_set, cameras, images)
+        # a top-down pipeline may crop where the tracker expects an aircraft (track_hints.py)
+        hints = (
+            {"hints": tracker.predictions(frame_set.t)}
+            if getattr(pipeline, "uses_track_hints", False)
+            else {}
+        )
+        estimate: FrameEstimate = pipeline.process(frame_set, cameras, images, **hints)
         processed = time.perf_counter()
         for index, pose in enumerate(estimate.poses):
             pose.id = pose.id or f"D{index}"

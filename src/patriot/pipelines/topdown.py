@@ -102,24 +102,33 @@ def crop_detections(
     padding: float,
 ) -> list[Crop]:
     """The crop of every detection, the box grown to the output's aspect × ``padding`` (as in training)."""
+    boxes = {
+        (camera, index): found.boxes[index]
+        for camera, found in detections.items()
+        for index in range(len(found))
+    }
+    return crop_boxes(images, boxes, detections, output_size, padding)
+
+
+def crop_boxes(
+    images: dict[str, np.ndarray],
+    boxes: dict[tuple[str, int], np.ndarray],
+    detections: dict[str, Detections],
+    output_size: tuple[int, int],
+    padding: float,
+) -> list[Crop]:
+    """Crops of new boxes [x0, y0, x1, y1] for existing detections, keyed (camera, detection index):
+    each crop keeps its detection's class, score and index, with the new box."""
     crops = []
     aspect = output_size[0] / output_size[1]
-    for camera, found in detections.items():
-        for index in range(len(found)):
-            centre, size = box_to_centre_size(found.boxes[index], aspect, padding)
-            affine = crop_affine(centre, size, output_size)
-            pixels = warp_crop(images[camera], affine, output_size)
-            crops.append(
-                Crop(
-                    camera,
-                    index,
-                    found.class_names[index],
-                    float(found.confidence[index]),
-                    found.boxes[index],
-                    affine,
-                    pixels,
-                )
-            )
+    for (camera, index), box in boxes.items():
+        centre, size = box_to_centre_size(box, aspect, padding)
+        affine = crop_affine(centre, size, output_size)
+        found = detections[camera]
+        pixels = warp_crop(images[camera], affine, output_size)
+        crops.append(
+            Crop(camera, index, found.class_names[index], float(found.confidence[index]), box, affine, pixels)
+        )
     return crops
 
 

@@ -30,6 +30,7 @@ Example::
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
@@ -138,6 +139,22 @@ class DeckTracker:
     def tracks(self) -> list[Track]:
         """Snapshots of every live track (tentative ones included), in order of their ids."""
         return [self._snapshot(entry) for entry in self._entries]
+
+    def predictions(self, t: float) -> list[DeckPose]:
+        """Where the confirmed and coasting tracks are expected at time ``t`` [s] (the filters'
+        predictions; the tracker itself is not changed): one :class:`DeckPose` each, as ``update``
+        reports them. Empty before the first update."""
+        if self._t is None:
+            return []
+        dt = max(0.0, float(t) - self._t)
+        out = []
+        for entry in self._entries:
+            if entry.state == "tentative":
+                continue
+            ahead = copy.deepcopy(entry)
+            ahead.filter.predict(dt)
+            out.append(self._snapshot(ahead).to_pose())
+        return out
 
     def update(self, t: float, detections: list[DeckPose]) -> list[DeckPose]:
         """Advance to time ``t`` [s] with this step's (fused) detections; return the reported tracks.

@@ -1,0 +1,107 @@
+"""Crops from the tracker for the top-down pipelines: where the tracker expects an aircraft that
+the detector did not find in a camera (missed, or boxed too loosely), the aircraft model placed at
+the track's predicted pose and projected into the camera gives the box to crop. A keypoint set
+from such a crop is kept only when it lands near the projected model keypoints, so a crop of an
+aircraft that is hidden (behind the island, behind another aircraft) adds nothing.
+
+This is the "boxes from the previous frame's poses" idea of top-down pose trackers (Xiao et al.,
+Simple Baselines for Human Pose Estimation and Tracking, 2018), on the deck with calibrated cameras.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from patriot.assets import aircraft_classes, load_aircraft
+from patriot.geometry.camera import Camera, in_image, project_points
+from patriot.geometry.pose import planar_pose_to_deck
+from patriot.records import DeckPose, Detections
+
+HINT_SOURCE = "track"
+
+
+@dataclass(frozen=True)
+class TrackHint:
+    """An expected aircraft in one camera: its class, the box [x0, y0, x1, y1] of its projected
+    keypoints (pixels), the projected keypoints (k, 2) and which of them are in the image (k,)."""
+
+    track_id: str
+    class_name: str
+    box: np.ndarray
+    keypoints: np.ndarray
+    in_view: np.ndarray
+
+
+def project_hints(
+    poses: list[DeckPose], cameras: dict[str, Camera], min_keypoints: int = 6, min_box_px: float = 8.0
+) -> dict[str, list[TrackHint]]:
+    """Each camera's expected aircraft: the poses' models (wings as the track last saw them,
+    ``extra["wings"]``, else spread) projected; kept when ≥ ``min_keypoints`` keypoints fall in
+    the image and the box is at least ``min_box_px`` on its short side."""
+    aircraft = set(aircraft_classes())
+    hints: dict[str, list[TrackHint]] = {name: [] for name in cameras}
+    for pose in poses:
+        if pose.class_name not in aircraft or pose.yaw_deg is None:
+            continue
+        wings = pose.extra.get("wings", "spread")
+        model = load_aircraft(pose.class_name).points(wings if wings in ("spread", "folded") else "spread")
+        points = planar_pose_to_deck(model, pose.x, pose.y, math.radians(pose.yaw_deg))
+        for name, camera in cameras.items():
+            pixels, depth = project_points(camera, points)
+            visible = in_image(camera, pixels, depth)
+            if visible.sum() < min_keypoints:
+                continue
+            low = np.clip(pixels[visible].min(axis=0), 0, [camera.width - 1, camera.height - 1])
+            high = np.clip(pixels[visible].max(axis=0), 0, [camera.width - 1, camera.height - 1])
+            if (high - low).min() < min_box_px:
+                continue
+            hints[name].append(
+                TrackHint(pose.id, pose.class_name, np.concatenate([low, high]), pixels, visible)
+            )
+    return hints
+
+
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n, 4) × (m, 4) boxes [x0, y0, x1, y1] → (n, m) intersection over union."""
+    a, b = np.asarray(a, float).reshape(-1, 4), np.asarray(b, float).reshape(-1, 4)
+    low = np.maximum(a[:, None, :2], b[None, :, :2])
+    high = np.minimum(a[:, None, 2:], b[None, :, 2:])
+    inter = np.clip(high - low, 0, None).prod(-1)
+    area_a = (a[:, 2:] - a[:, :2]).clip(0).prod(-1)
+    area_b = (b[:, 2:] - b[:, :2]).clip(0).prod(-1)
+    return inter / np.maximum(area_a[:, None] + area_b[None] - inter, 1e-9)
+
+
+def add_hint_boxes(
+    detections: dict[str, Detections], hints: dict[str, list[TrackHint]], max_iou: float = 0.3
+) -> tuple[dict[str, Detections], dict[tuple[str, int], TrackHint]]:
+    """Append each hint whose box overlaps no detection of its camera by more than ``max_iou``
+    (the detector missed it) to that camera's detections, with confidence 0. Returns the new
+    detections and, per (camera, detection index), the hint behind an added box."""
+    out, added = {}, {}
+    for camera, found in detections.items():
+        boxes, confidence, names = list(found.boxes), list(found.confidence), list(found.class_names)
+        for hint in hints.get(camera, []):
+            if len(found) and box_iou(hint.box, found.boxes).max() > max_iou:
+                continue
+            added[(camera, len(boxes))] = hint
+            boxes.append(hint.box)
+            confidence.append(0.0)
+            names.append(hint.class_name)
+        out[camera] = Detections(camera, np.array(boxes).reshape(-1, 4), np.array(confidence), names)
+    return out, added
+
+
+def agrees_with_hint(xy: np.ndarray, confidence: np.ndarray, hint: TrackHint, max_fraction: float) -> bool:
+    """Whether keypoints (k, 2) found in a hint's crop lie near the hint's projected keypoints:
+    their median distance over the keypoints found and in view is below ``max_fraction`` of the
+    hint box's diagonal."""
+    usable = (confidence > 0) & hint.in_view
+    if usable.sum() < 3:
+        return False
+    distance = np.linalg.norm(xy[usable] - hint.keypoints[usable], axis=1)
+    diagonal = float(np.linalg.norm(hint.box[2:] - hint.box[:2]))
+    return float(np.median(distance)) <= max_fraction * diagonal
