@@ -230,7 +230,8 @@ def detection_collate(samples: list[Any]) -> tuple[list[torch.Tensor], list[dict
 class KeypointCropDataset(Dataset):
     """Top-down crops for the heatmap network. Item ``(epoch, index)`` → dict with
     "image" (3, H, W) float RGB in [0, 1], "heatmaps" (k, H/s, W/s) float, "weights" (k,) float,
-    "affine" (2, 3) float64 image→crop, "keypoints" (k, 3) image px + v, "image_id", "ann_id".
+    "cells" (k, 2) float the learnt keypoints in heatmap cells, "affine" (2, 3) float64 image→crop,
+    "keypoints" (k, 3) image px + v, "image_id", "ann_id".
 
     The crop is the annotation box grown to the input aspect × ``padding``, then scaled, shifted,
     rotated and mirrored by the augmentation (keypoints through the same affine, left/right swapped by
@@ -279,6 +280,7 @@ class KeypointCropDataset(Dataset):
             "image": torch.from_numpy(image_to_tensor_layout(crop)),
             "heatmaps": torch.from_numpy(heatmaps),
             "weights": torch.from_numpy(weights),
+            "cells": torch.from_numpy(self.codec.to_heatmap(crop_xy).astype(np.float32)),
             "affine": torch.from_numpy(affine),
             "keypoints": torch.from_numpy(keypoints),
             "image_id": int(ann["image_id"]),

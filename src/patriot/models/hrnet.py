@@ -90,6 +90,26 @@ class HRNetKeypoints(nn.Module):
         return self.head(concat_branches(self.backbone(self.normalize(images))))
 
 
+def soft_argmax(heatmaps: torch.Tensor, beta: float = 20.0) -> torch.Tensor:
+    """(n, k, h, w) heatmaps → (n, k, 2) expected (x, y) cell under softmax(beta · heatmap): the
+    integral-regression read-out (Sun et al., *Integral Human Pose Regression*, 2018). With peaks
+    near 1 and background near 0, beta = 20 puts nearly all the weight on the peak."""
+    n, k, h, w = heatmaps.shape
+    probability = torch.softmax(beta * heatmaps.float().reshape(n, k, h * w), dim=-1).reshape(n, k, h, w)
+    xs = torch.arange(w, device=heatmaps.device, dtype=probability.dtype)
+    ys = torch.arange(h, device=heatmaps.device, dtype=probability.dtype)
+    return torch.stack([(probability.sum(2) * xs).sum(-1), (probability.sum(3) * ys).sum(-1)], dim=-1)
+
+
+def coordinate_loss(predicted: torch.Tensor, cells: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Weighted L1 distance (cells) between :func:`soft_argmax` of the predicted heatmaps
+    (n, k, h, w) and the true keypoints ``cells`` (n, k, 2), weights (n, k). Unlike the heatmap
+    MSE, whose all-zero prediction is a long plateau for a network trained from scratch, it pulls
+    every keypoint's mass towards the truth from the first step."""
+    error = (soft_argmax(predicted) - cells).abs().sum(-1)
+    return (error * weights).sum() / weights.sum().clamp(min=1.0)
+
+
 def heatmap_loss(predicted: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """Per-keypoint weighted mean squared error (the HRNet loss): predicted/target (n, k, h, w),
     weights (n, k) (0 for keypoints not learnt)."""

@@ -34,11 +34,14 @@ from patriot.data.crops import apply_affine, invert_affine
 from patriot.geometry.camera import pixels_to_deck
 from patriot.models.detector import DetectorConfig, build_detector
 from patriot.models.encdec import EncDecConfig, EncoderDecoder, encdec_loss
-from patriot.models.hrnet import HRNetConfig, HRNetKeypoints, heatmap_loss
+from patriot.models.hrnet import HRNetConfig, HRNetKeypoints, coordinate_loss, heatmap_loss
 from patriot.training.validation import bbox_map, keypoint_ap, pixel_errors
 
 DETECTOR_AUGMENTATION = Augmentation(scale=(0.8, 1.6), shift=0.15, rotation_deg=0.0)
 KEYPOINT_AUGMENTATION = Augmentation()
+# hrnet: weight of the soft-argmax L1 (cells) beside the heatmap MSE; ≈ 3× the MSE at the start
+# (errors ≈ 15 cells), a tenth of it once keypoints are within ≈ 0.2 cells
+COORDINATE_LOSS_WEIGHT = 1e-3
 YAW_AUGMENTATION = Augmentation(scale=(0.9, 1.1), shift=0.05, rotation_deg=0.0, flip=0.0)
 
 
@@ -165,8 +168,10 @@ class KeypointTask:
         config: HRNetConfig | None = None,
         augmentation: Augmentation = KEYPOINT_AUGMENTATION,
         seed: int = 0,
+        coordinate_weight: float = COORDINATE_LOSS_WEIGHT,
     ):
         self.train_data, self.val_data = train, val
+        self.coordinate_weight = coordinate_weight
         self.keypoint_names = train.keypoint_names
         self.config = config or HRNetConfig(num_keypoints=len(self.keypoint_names))
         self.codec = HeatmapCodec(self.config.input_size, self.config.stride, self.config.sigma)
@@ -186,8 +191,13 @@ class KeypointTask:
         self, model: nn.Module, batch: Any, device: torch.device
     ) -> tuple[torch.Tensor, dict[str, float]]:
         predicted = model(batch["image"].to(device))
-        loss = heatmap_loss(predicted, batch["heatmaps"].to(device), batch["weights"].to(device))
-        return loss, {}
+        weights = batch["weights"].to(device)
+        heatmap = heatmap_loss(predicted, batch["heatmaps"].to(device), weights)
+        if not self.coordinate_weight:
+            return heatmap, {}
+        coordinates = coordinate_loss(predicted, batch["cells"].to(device), weights)
+        loss = heatmap + self.coordinate_weight * coordinates
+        return loss, {"heatmap": float(heatmap), "cells_l1": float(coordinates)}
 
     @torch.no_grad()
     def validate(
