@@ -16,6 +16,8 @@ def test_demo_renders_tracks_and_reports(tmp_path, capsys):
     metrics = json.loads((work / "report" / "metrics.json").read_text())
     assert "oracle σ=0.5px [deck]" in metrics["pipelines"]
     assert metrics["tracking"]["oracle σ=0.5px [deck]"]["id_switches"] == 0
+    sheets = sorted((work / "overlays").glob("sheet_*.png"))
+    assert len(sheets) == 6 and len(list((work / "overlays").glob("0*_pano_1.png"))) == 6
     lines = (work / "poses.jsonl").read_text().splitlines()
     assert len(lines) == len((work / "render" / "truth.jsonl").read_text().splitlines())
     # a second run reuses the identical render

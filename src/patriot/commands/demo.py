@@ -5,12 +5,14 @@
    the island rig: all 7 cameras.
 2. Track it with the oracle (true keypoints + noise: the geometry's limit) and every pipeline
    whose weights ship, fused across cameras and tracked through the occlusions.
-3. Print the evaluation table (SPEC 5) and write the report with its plots.
+3. Print the evaluation table (SPEC 5), write the report with its plots, and overlays of the
+   board's pipeline's keypoints and tracked poses against the truth on six time steps' images.
 4. Serve the Ouija board replaying the tracked poses of the first network pipeline that ships
    (else the oracle's) (Ctrl-C to stop; --no-board skips it).
 
 Outputs go under --workdir (default runs/demo): render/ (frames, truth, COCO labels),
-poses.jsonl (the tracked poses), report/ (report.md, metrics.json, plots/), board.sqlite3.
+poses.jsonl (the tracked poses), report/ (report.md, metrics.json, plots/), overlays/ (per camera
+image and contact sheets), board.sqlite3.
 A second run reuses render/ when the scenario and renderer settings are unchanged.
 
 examples:
@@ -90,7 +92,9 @@ def render_once(work: Path, scale: float) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    from patriot.data.rendered import RenderedDataset
     from patriot.evaluation.experiment import evaluate_dataset, variants
+    from patriot.evaluation.overlays import write_estimate_overlays
     from patriot.evaluation.report import format_table
     from patriot.io import write_jsonl
     from patriot.pipelines.registry import BUILDERS, DEFAULT_SOLVER, shipped_pipelines
@@ -116,7 +120,9 @@ def run(args: argparse.Namespace) -> int:
     default = variants(networks[:1] or ["oracle"], [DEFAULT_SOLVER], [0.5])[0]
     poses_path = work / "poses.jsonl"
     write_jsonl(poses_path, [record.to_json() for record in runs[default.label].tracked])
+    overlays = write_estimate_overlays(RenderedDataset(render_dir), runs[default.label], work / "overlays")
     print(f"\ndemo: report {work / 'report' / 'report.md'}, tracked poses ({default.label}) {poses_path}")
+    print(f"demo: {overlays} overlays of {default.label}'s estimates vs the truth in {work / 'overlays'}")
     if args.no_board:
         return 0
     from patriot.commands import board

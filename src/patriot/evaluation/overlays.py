@@ -1,0 +1,133 @@
+"""Overlays of a pipeline's estimates on the camera images, for checking a run by eye: per image,
+each keypoint set the network found (dots shaded by confidence, its crop box), the tracked pose's
+aircraft model projected (its skeleton, in the track's colour, with the track id) and the true
+pose's model projected (thin white), so a yaw or position error shows as the two skeletons'
+offset. Contact sheets tile a time step's cameras.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import zlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from patriot.assets import aircraft_classes, load_aircraft
+from patriot.data.rendered import RenderedDataset
+from patriot.geometry.camera import Camera, in_image, project_points
+from patriot.geometry.pose import planar_pose_to_deck
+from patriot.pipelines.runner import RunResult, load_images
+from patriot.records import DeckPose, Keypoints
+from patriot.synth.dataset import output_directory
+from patriot.synth.overlay import PALETTE, SHIFT, _point, contact_sheet
+
+TRUTH_COLOR = (255, 255, 255)  # BGR
+BOX_COLOR = (0, 200, 255)
+
+
+def _model_pixels(pose: DeckPose, camera: Camera) -> tuple[np.ndarray, np.ndarray] | None:
+    """The pose's aircraft keypoints (17, 2) in ``camera`` and which are drawable, or None."""
+    if pose.class_name not in aircraft_classes() or pose.yaw_deg is None:
+        return None
+    wings = pose.extra.get("wings", "spread")
+    model = load_aircraft(pose.class_name)
+    points = planar_pose_to_deck(
+        model.points(wings if wings in ("spread", "folded") else "spread"),
+        pose.x,
+        pose.y,
+        math.radians(pose.yaw_deg),
+    )
+    pixels, depth = project_points(camera, points)
+    return pixels, in_image(camera, pixels, depth)
+
+
+def _draw_skeleton(
+    image: np.ndarray, pose: DeckPose, camera: Camera, color: tuple[int, int, int], thick: int
+) -> bool:
+    projected = _model_pixels(pose, camera)
+    if projected is None or not projected[1].any():
+        return False
+    pixels, drawable = projected
+    for a, b in load_aircraft(pose.class_name).skeleton:
+        if drawable[a] and drawable[b]:
+            cv2.line(image, _point(*pixels[a]), _point(*pixels[b]), color, thick, cv2.LINE_AA, SHIFT)
+    return True
+
+
+def draw_estimates(
+    image: np.ndarray,
+    camera: Camera,
+    keypoint_sets: list[Keypoints],
+    tracked: list[DeckPose],
+    truth: list[DeckPose],
+) -> np.ndarray:
+    """A copy of ``image`` (H, W, 3) BGR with this camera's keypoint sets, the tracked poses'
+    models and the true poses' models drawn on it."""
+    out = image.copy()
+    scale = max(1.0, out.shape[1] / 960.0)
+    thick = max(1, round(1.5 * scale))
+    for pose in truth:
+        _draw_skeleton(out, pose, camera, TRUTH_COLOR, 1)
+    for pose in tracked:
+        color = PALETTE[zlib.crc32(pose.id.encode()) % len(PALETTE)]
+        if _draw_skeleton(out, pose, camera, color, thick):
+            pixels, drawable = _model_pixels(pose, camera)
+            anchor = pixels[drawable].min(axis=0)
+            cv2.putText(
+                out, pose.id, (int(anchor[0]), max(12, int(anchor[1]) - 6)),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, color, thick, cv2.LINE_AA,
+            )  # fmt: skip
+    for keypoints in keypoint_sets:
+        if keypoints.camera != camera.name:
+            continue
+        if keypoints.box is not None:
+            x0, y0, x1, y1 = (float(v) for v in keypoints.box)
+            cv2.rectangle(out, _point(x0, y0), _point(x1, y1), BOX_COLOR, 1, cv2.LINE_AA, SHIFT)
+        for (x, y), confidence in zip(keypoints.xy, keypoints.confidence, strict=True):
+            if confidence > 0:
+                shade = (0, int(80 + 175 * min(1.0, float(confidence))), 0)
+                cv2.circle(
+                    out, _point(x, y), round(2.5 * scale * (1 << SHIFT)), shade, -1, cv2.LINE_AA, SHIFT
+                )
+    return out
+
+
+def write_estimate_overlays(
+    dataset: RenderedDataset, run: RunResult, out_dir: Path, time_steps: int = 6, progress: bool = True
+) -> int:
+    """For ``time_steps`` time steps spread over the run: every camera's overlay
+    (``OUT/<frame>_<camera>.png``) and the step's contact sheet (``OUT/sheet_<frame>.png``),
+    written atomically. Returns the number of overlays."""
+    frames = dataset.frames()
+    tracked = {record.frame: record.assets for record in run.tracked}
+    chosen = np.unique(np.linspace(0, len(frames) - 1, min(time_steps, len(frames))).round().astype(int))
+    written = 0
+    with output_directory(out_dir) as tmp:
+        for index in tqdm(chosen, desc="overlays", unit="step", file=sys.stderr, disable=not progress):
+            frame_set = frames[index]
+            images = load_images(frame_set.image_paths)
+            truth = frame_set.truth.assets if frame_set.truth is not None else []
+            sheet = []
+            for name, image in images.items():
+                overlay = draw_estimates(
+                    image,
+                    dataset.camera_by_name[name],
+                    run.keypoints.get(frame_set.frame, []),
+                    tracked.get(frame_set.frame, []),
+                    truth,
+                )
+                caption = f"{name} frame {frame_set.frame} ({run.pipeline})"
+                cv2.putText(
+                    overlay, caption, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA
+                )
+                cv2.imwrite(str(tmp / f"{frame_set.frame:06d}_{name}.png"), overlay)
+                sheet.append(overlay)
+                written += 1
+            cv2.imwrite(
+                str(tmp / f"sheet_{frame_set.frame:06d}.png"), contact_sheet(sheet, columns=4, width=480)
+            )
+    return written
