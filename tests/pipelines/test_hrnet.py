@@ -70,3 +70,22 @@ def test_missing_weights_name_the_training_command(clip, tmp_path, monkeypatch, 
     assert main(["track", str(clip), "--pipeline", "hrnet", "--out", str(tmp_path / "p.jsonl")]) == 2
     error = capsys.readouterr().err.strip()
     assert "\n" not in error and "no detector weights" in error and "patriot train detector" in error
+
+
+def test_a_second_pipeline_reuses_the_detections_and_reports_their_cost(clip, weights):
+    images = load_images(RenderedDataset(clip).frames()[2].image_paths)
+    first = topdown.DetectorStage.load(weights / "detector.pt", torch.device("cpu"), score_threshold=0.31)
+    found = first(images)
+    again = topdown.DetectorStage.load(weights / "detector.pt", torch.device("cpu"), score_threshold=0.31)
+    calls = []
+    again._detect = lambda imgs: calls.append(1) or {}
+    reused = again(images)
+    assert calls == [] and again.last_seconds == first.last_seconds > 0
+    assert all(np.array_equal(reused[c].boxes, found[c].boxes) for c in images)
+    changed = {name: image.copy() for name, image in images.items()}
+    next(iter(changed.values()))[0, 0] ^= 1  # one pixel of one camera
+    again(changed)
+    assert calls == [1]
+    again.share = False
+    again(images)
+    assert calls == [1, 1]

@@ -125,9 +125,9 @@ class EncDecPipeline:
         self, images: dict[str, np.ndarray], cameras: dict[str, Camera]
     ) -> tuple[list[DeckPose], dict[str, float]]:
         """Per-camera poses (``extra["camera"]`` set) of the detected aircraft, and stage seconds."""
-        start = time.perf_counter()
         detections = self.detector(images)
         detected = time.perf_counter()
+        detector_seconds = self.detector.last_seconds  # its own clock: shared detections cost it once
         side = self.config.input_size
         crops = crop_detections(images, detections, (side, side), self.padding)
         poses: list[DeckPose] = []
@@ -147,7 +147,7 @@ class EncDecPipeline:
                 if pose is not None:  # None: the ray misses the deck (above the horizon)
                     poses.append(pose)
         done = time.perf_counter()
-        return poses, {"detector": detected - start, "yaw": done - detected}
+        return poses, {"detector": detector_seconds, "yaw": done - detected}
 
     def _pose(
         self,

@@ -93,9 +93,9 @@ class HRNetPipeline:
         found nothing (:mod:`patriot.pipelines.track_hints`); with ``refine_passes`` each set is
         cropped again around its own keypoints (a box that fits the aircraft better than the
         detector's) and re-estimated."""
-        start = time.perf_counter()
         detections = self.detector(images)
         detected = time.perf_counter()
+        detector_seconds = self.detector.last_seconds  # its own clock: shared detections cost it once
         from_hints: dict[tuple[str, int], TrackHint] = {}
         if hints and cameras is not None:
             detections, from_hints = add_hint_boxes(detections, project_hints(hints, cameras))
@@ -122,7 +122,7 @@ class HRNetPipeline:
             source = f"{crop.camera}#{crop.index}" + (f"@{hint.track_id}" if hint is not None else "")
             sets.append(Keypoints(crop.camera, crop.class_name, xy, conf, source, box))
         done = time.perf_counter()
-        return sets, {"detector": detected - start, "keypoints": done - detected}
+        return sets, {"detector": detector_seconds, "keypoints": done - detected}
 
     def _estimate(
         self, crops: list[Crop]

@@ -83,8 +83,12 @@ def run_pipeline(
         result.tracked.append(record)
         result.fused.append(PosesRecord(estimate.frame, estimate.t, None, estimate.poses))
         result.keypoints[estimate.frame] = estimate.keypoints
-        timing = {"total": done - loaded, "read_images": loaded - start, "tracking": done - processed}
-        timing.update(estimate.stage_seconds)
+        # total: the stages' own clocks where the pipeline has them (a detector stage that reused
+        # another pipeline's detections of the same images reports what they cost), else the wall
+        stages = estimate.stage_seconds
+        total = sum(stages.values()) + (done - processed) if stages else done - loaded
+        timing = {"total": total, "read_images": loaded - start, "tracking": done - processed}
+        timing.update(stages)
         result.timings.append(timing)
         if on_record is not None:
             on_record(record)

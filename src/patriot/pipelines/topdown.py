@@ -4,6 +4,8 @@ stage (all cameras of a time step in one batch) and the crops around detected ai
 
 from __future__ import annotations
 
+import hashlib
+import time
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -45,11 +47,30 @@ def load_network(
     return load_model(weights_path(model_name, given), model_name, device)
 
 
+# Detections of identical images by identical detector settings, shared by the top-down pipelines
+# of one process (`patriot demo` and `patriot eval` run hrnet and encdec on the same frames):
+# key → (detections, the seconds they took when computed).
+_SHARED: dict[tuple, tuple[dict[str, Detections], float]] = {}
+_SHARED_LIMIT = 4096
+
+
+def _images_digest(images: dict[str, np.ndarray]) -> bytes:
+    digest = hashlib.blake2b(digest_size=16)
+    for name in sorted(images):
+        digest.update(name.encode())
+        digest.update(str(images[name].shape).encode())
+        digest.update(np.ascontiguousarray(images[name]).data)
+    return digest.digest()
+
+
 @dataclass
 class DetectorStage:
     """Faster R-CNN over a time step's images: aircraft (and, when asked, other classes) above
     ``score_threshold``, at most ``max_detections`` per camera. ``batch_cameras`` runs all cameras
-    in one forward pass (False: one pass per camera, for the timing comparison)."""
+    in one forward pass (False: one pass per camera, for the timing comparison). ``share`` reuses
+    the detections of identical images from another pipeline with the same detector file and
+    settings (``last_seconds`` then reports the time they took when computed, so that stage
+    timings stay honest); ``weights`` names the detector file for that."""
 
     model: torch.nn.Module
     config: DetectorConfig
@@ -57,13 +78,35 @@ class DetectorStage:
     score_threshold: float = 0.3
     max_detections: int = 10
     batch_cameras: bool = True
+    share: bool = True
+    weights: str = ""
+    last_seconds: float = 0.0
 
     @classmethod
     def load(cls, checkpoint: str | Path | None, device: torch.device, **options) -> DetectorStage:
-        model, saved = load_network("detector", checkpoint, device)
-        return cls(model, saved.model_config(), device, **options)
+        path = weights_path("detector", checkpoint)
+        model, saved = load_network("detector", path, device)
+        return cls(model, saved.model_config(), device, weights=str(path.resolve()), **options)
 
     def __call__(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
+        """Each camera's aircraft detections, best first; sets ``last_seconds``."""
+        start = time.perf_counter()
+        key = None
+        if self.share and self.weights:
+            settings = (self.weights, str(self.device), self.score_threshold, self.max_detections)
+            key = (*settings, self.batch_cameras, _images_digest(images))
+            if key in _SHARED:
+                found, self.last_seconds = _SHARED[key]
+                return dict(found)
+        out = self._detect(images)
+        self.last_seconds = time.perf_counter() - start
+        if key is not None:
+            if len(_SHARED) >= _SHARED_LIMIT:
+                _SHARED.pop(next(iter(_SHARED)))
+            _SHARED[key] = (dict(out), self.last_seconds)
+        return out
+
+    def _detect(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
         if self.batch_cameras:
             found = detect(self.model, self.config, images, self.device, self.score_threshold)
         else:
