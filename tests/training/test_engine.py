@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -12,7 +13,7 @@ import torch
 from patriot.cli import main
 from patriot.data.coco_dataset import load_coco
 from patriot.errors import PatriotError
-from patriot.models.checkpoint import load_checkpoint
+from patriot.models.checkpoint import export_checkpoint, load_checkpoint
 from patriot.training.engine import TrainConfig, epoch_batches, train
 from patriot.training.tasks import DetectorTask, YawTask
 from tests.models.tiny import TINY_DETECTOR, TINY_ENCDEC, toy_dataset
@@ -140,3 +141,25 @@ def test_train_verb_writes_checkpoint_log_metrics_and_shipping_copy(toy, tmp_pat
     again = load_checkpoint(out, "encdec")
     assert again.training["step"] == checkpoint.training["step"]
     assert all(torch.equal(again.state_dict[k], v) for k, v in checkpoint.state_dict.items())
+
+
+def test_init_starts_a_new_run_from_shipped_weights_and_refuses_another_model(toy, tmp_path, capsys):
+    task = YawTask(toy, config=TINY_ENCDEC, seed=0)
+    first = train(task, config(max_steps=2), tmp_path / "first.pt")
+    shipped = tmp_path / "first-shipped.pt"
+    export_checkpoint(tmp_path / "first.pt", shipped)
+    # zero steps: the new run's weights are the shipped ones (float16 → float32)
+    started = train(task, config(max_steps=0, init=str(shipped)), tmp_path / "second.pt")
+    assert started.training["step"] == 0
+    for key, value in first.state_dict.items():
+        if value.is_floating_point():
+            torch.testing.assert_close(started.state_dict[key], value.half().float())
+    fresh = train(task, config(max_steps=0), tmp_path / "fresh.pt")
+    assert not same_weights(fresh.state_dict, started.state_dict)
+    with pytest.raises(PatriotError, match="not 'detector'"):
+        train(
+            DetectorTask(toy, config=TINY_DETECTOR), config(max_steps=1, init=str(shipped)), tmp_path / "d.pt"
+        )
+    wider = YawTask(toy, config=dataclasses.replace(TINY_ENCDEC, input_size=TINY_ENCDEC.input_size * 2))
+    with pytest.raises(PatriotError, match="another configuration"):
+        train(wider, config(max_steps=1, init=str(shipped)), tmp_path / "w.pt")

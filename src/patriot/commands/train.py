@@ -73,6 +73,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--seed", type=int, default=0, help="seed of weights, data order and augmentation (default 0)"
     )
     parser.add_argument(
+        "--init",
+        type=Path,
+        metavar="CKPT",
+        help="start from the weights of CKPT (a shipped or training checkpoint of the same model and "
+        "configuration), with a new optimizer and schedule: how a run continues from weights "
+        "committed by an earlier session (--resume needs the full training checkpoint)",
+    )
+    parser.add_argument(
         "--resume", action="store_true", help="continue CKPT exactly (starts afresh if CKPT is absent)"
     )
     parser.add_argument(
@@ -143,6 +151,8 @@ def canonical_command(args: argparse.Namespace, config, size: int | None) -> str
         parts += ["--min-size", str(args.min_size), "--max-size", str(args.max_size)]
     if config.max_steps is not None:
         parts += ["--max-steps", str(config.max_steps)]
+    if config.init is not None:
+        parts += ["--init", config.init]
     return shlex.join(parts)
 
 
@@ -217,6 +227,7 @@ def run(args: argparse.Namespace) -> int:
         val_limit=args.val_limit,
         validate=not args.no_val,
         progress=not args.no_progress,
+        init=str(args.init) if args.init else None,
     )
     if config.epochs < 1 or config.batch_size < 1:
         raise PatriotError("--epochs and --batch-size must be at least 1")

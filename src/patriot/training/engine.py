@@ -60,6 +60,7 @@ class TrainConfig:
     val_limit: int = 200
     validate: bool = True
     progress: bool = True
+    init: str | None = None  # weights (a checkpoint of the same model and configuration) to start from
 
     # options that must match for a resume to be exact
     RESUME_FIELDS = (
@@ -162,6 +163,21 @@ def log_path(out: Path) -> Path:
     return out.with_name(out.name + ".log.jsonl")
 
 
+def _start_from(model: nn.Module, model_config: Any, path: str, name: str) -> None:
+    """Load the weights of checkpoint ``path`` (shipped or training) into the fresh ``model``: the
+    same model and configuration, else a one-line error. Optimizer and schedule start anew."""
+    saved = load_checkpoint(path, name)
+    learnt = ("reconstruction_scale",)  # set from validation at the end of a run, not a shape
+
+    def shape(config: dict) -> dict:
+        return {k: v for k, v in plain(config).items() if k not in learnt}
+
+    if shape(saved.config) != shape(model_config.to_json()):
+        raise PatriotError(f"--init {path}: a {name} with another configuration than this run's")
+    load_weights(model, saved.state_dict, path)
+    model.float()
+
+
 def train(
     task: TrainingTask, config: TrainConfig, out: str | Path, *, resume: bool = False, command: str = ""
 ) -> Checkpoint:
@@ -177,6 +193,8 @@ def train(
     torch.manual_seed(config.seed)
     model = task.build_model().to(device)
     model_config = task.model_config()
+    if config.init is not None and not (resume and out.exists()):
+        _start_from(model, model_config, config.init, task.name)
     parameters = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(parameters, lr=config.lr, weight_decay=config.weight_decay)
     n = len(task.train_set)
