@@ -71,6 +71,7 @@ class _NoDetector:
     """A detector stage that finds nothing (the case track hints are for)."""
 
     device = "cpu"
+    last_seconds = 0.0
 
     def __call__(self, images):
         return {name: Detections(name, np.zeros((0, 4)), [], []) for name in images}
