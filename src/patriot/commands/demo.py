@@ -7,8 +7,8 @@
    whose weights ship, fused across cameras and tracked through the occlusions.
 3. Print the evaluation table (SPEC 5), write the report with its plots, and overlays of the
    board's pipeline's keypoints and tracked poses against the truth on six time steps' images.
-4. Serve the Ouija board replaying the tracked poses of the first network pipeline that ships
-   (else the oracle's) (Ctrl-C to stop; --no-board skips it).
+4. Serve the Ouija board replaying the tracked poses of the shipped network pipeline with the
+   most frames in spec in step 3 (else the oracle's) (Ctrl-C to stop; --no-board skips it).
 
 Outputs go under --workdir (default runs/demo): render/ (frames, truth, COCO labels),
 poses.jsonl (the tracked poses), report/ (report.md, metrics.json, plots/), overlays/ (per camera
@@ -116,8 +116,9 @@ def run(args: argparse.Namespace) -> int:
     results, runs = evaluate_dataset(render_dir, work / "report", rows)
     print()
     print(format_table(results))
-    # The board shows the first network pipeline that ships, else the oracle.
-    default = variants(networks[:1] or ["oracle"], [DEFAULT_SOLVER], [0.5])[0]
+    # The board shows the network pipeline with the most frames in spec here, else the oracle.
+    candidates = variants(networks or ["oracle"], [DEFAULT_SOLVER], [0.5])
+    default = max(candidates, key=lambda v: results[v.label].overall.in_spec_pct)
     poses_path = work / "poses.jsonl"
     write_jsonl(poses_path, [record.to_json() for record in runs[default.label].tracked])
     overlays = write_estimate_overlays(RenderedDataset(render_dir), runs[default.label], work / "overlays")
