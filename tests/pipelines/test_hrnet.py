@@ -12,7 +12,7 @@ from patriot.cli import main
 from patriot.data.crops import apply_affine, box_to_centre_size, crop_affine, invert_affine
 from patriot.data.rendered import RenderedDataset
 from patriot.pipelines import topdown
-from patriot.pipelines.registry import build_pipeline
+from patriot.pipelines.registry import build_pipeline, shipped_pipelines
 from patriot.pipelines.runner import load_images
 from tests.models.tiny import toy_dataset, write_tiny_weights
 
@@ -66,7 +66,7 @@ def test_batched_detection_over_cameras_matches_one_camera_at_a_time(clip, weigh
 
 
 def test_missing_weights_name_the_training_command(clip, tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(topdown, "WEIGHTS_DIR", tmp_path / "empty")
+    monkeypatch.setenv("PATRIOT_WEIGHTS", str(tmp_path / "empty"))
     assert main(["track", str(clip), "--pipeline", "hrnet", "--out", str(tmp_path / "p.jsonl")]) == 2
     error = capsys.readouterr().err.strip()
     assert "\n" not in error and "no detector weights" in error and "patriot train detector" in error
@@ -89,3 +89,11 @@ def test_a_second_pipeline_reuses_the_detections_and_reports_their_cost(clip, we
     again.share = False
     again(images)
     assert calls == [1, 1]
+
+
+def test_patriot_weights_chooses_the_directory_the_pipelines_load_from(weights, tmp_path, monkeypatch):
+    monkeypatch.setenv("PATRIOT_WEIGHTS", str(weights))
+    assert shipped_pipelines()[:3] == ["oracle", "hrnet", "encdec"]
+    assert topdown.weights_path("hrnet") == weights / "hrnet.pt"
+    monkeypatch.setenv("PATRIOT_WEIGHTS", str(tmp_path / "none"))
+    assert shipped_pipelines() == ["oracle"]

@@ -14,7 +14,6 @@ from patriot.data.coco_dataset import KeypointCropDataset, load_coco
 from patriot.data.codecs import HeatmapCodec
 from patriot.data.crops import apply_affine, invert_affine
 from patriot.models.checkpoint import load_checkpoint
-from patriot.pipelines import topdown
 from tests.models.tiny import write_tiny_weights
 
 torch.set_num_threads(1)  # see tests/models/conftest.py
@@ -77,7 +76,7 @@ def test_track_a_rendered_clip(rendered, tmp_path_factory, tmp_path, monkeypatch
             str(weights / "detector.pt"),
         ]
     else:  # checkpoints found where the shipped weights live
-        monkeypatch.setattr(topdown, "WEIGHTS_DIR", weights)
+        monkeypatch.setenv("PATRIOT_WEIGHTS", str(weights))
     assert main(argv) == 0
     assert len(out.read_text().splitlines()) == 2
     frames = json.loads(out.with_suffix(".timings.json").read_text())["frames"]

@@ -29,7 +29,8 @@ from patriot.models.higherhrnet import decode_higherhrnet
 from patriot.models.pifpaf import Instances, decode_pifpaf
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.solving import estimate_from_keypoints
-from patriot.pipelines.topdown import WEIGHTS_DIR, resolve_device
+from patriot.pipelines.topdown import resolve_device
+from patriot.pipelines.weights import weights_dir
 from patriot.records import Keypoints
 
 BOTTOM_UP = ("higherhrnet", "pifpaf")
@@ -121,7 +122,7 @@ def build_bottomup_pipeline(
 ) -> BottomUpPipeline:
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing
     file is a one-line error naming the `patriot train` command that makes it."""
-    path = Path(checkpoint) if checkpoint is not None else WEIGHTS_DIR / f"{name}.pt"
+    path = Path(checkpoint) if checkpoint is not None else weights_dir() / f"{name}.pt"
     if not path.is_file():
         raise PatriotError(f"no {name} weights at {path}; make them with `{train_command(name)}`")
     torch_device = resolve_device(device)

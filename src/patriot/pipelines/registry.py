@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 from patriot.errors import PatriotError
 from patriot.pipelines.base import Pipeline
 from patriot.pipelines.oracle import OraclePipeline
 from patriot.pipelines.solving import SOLVERS
+from patriot.pipelines.weights import weights_dir
 
 
 def build_oracle(*, solver: str = "deck", noise_px: float = 0.5, seed: int = 0, **_: Any) -> Pipeline:
@@ -60,15 +59,15 @@ REQUIRED_WEIGHTS: dict[str, tuple[str, ...]] = {
     "higherhrnet": ("higherhrnet",),
     "pifpaf": ("pifpaf",),
 }
-WEIGHTS_DIR = Path(str(resources.files("patriot"))) / "weights"
 
 
 def shipped_pipelines() -> list[str]:
-    """The pipelines that run on a fresh clone: the oracle first, then those whose weights ship."""
+    """The pipelines that can run: the oracle first, then those whose weights are in
+    :func:`weights_dir` (the shipped ones, or ``$PATRIOT_WEIGHTS``)."""
     return ["oracle"] + [
         name
         for name, files in REQUIRED_WEIGHTS.items()
-        if all((WEIGHTS_DIR / f"{file}.pt").is_file() for file in files)
+        if all((weights_dir() / f"{file}.pt").is_file() for file in files)
     ]
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import hashlib
 import time
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -18,10 +17,9 @@ from patriot.data.crops import box_to_centre_size, crop_affine, image_to_tensor_
 from patriot.errors import PatriotError
 from patriot.models.checkpoint import Checkpoint, load_model
 from patriot.models.detector import DetectorConfig, detect
+from patriot.pipelines.weights import weights_dir
 from patriot.records import Detections
 from patriot.training.engine import pick_device
-
-WEIGHTS_DIR = Path(str(resources.files("patriot"))) / "weights"
 
 TRAIN_COMMANDS = {
     "detector": "patriot train detector --data DIR --out runs/detector.pt --export src/patriot/weights/detector.pt",
@@ -31,9 +29,10 @@ TRAIN_COMMANDS = {
 
 
 def weights_path(model_name: str, given: str | Path | None = None) -> Path:
-    """``given`` if set, else the shipped ``weights/<model_name>.pt``; a missing file is a one-line
-    error that names the command which makes it."""
-    path = Path(given) if given is not None else WEIGHTS_DIR / f"{model_name}.pt"
+    """``given`` if set, else ``<model_name>.pt`` in :func:`weights_dir` (the shipped weights unless
+    ``$PATRIOT_WEIGHTS`` names another directory); a missing file is a one-line error that names the
+    command which makes it."""
+    path = Path(given) if given is not None else weights_dir() / f"{model_name}.pt"
     if not path.is_file():
         raise PatriotError(
             f"no {model_name} weights at {path}; make them with `{TRAIN_COMMANDS[model_name]}`"
