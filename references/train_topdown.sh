@@ -1,26 +1,43 @@
 #!/usr/bin/env bash
-# The recipes of the shipped top-down weights (see references/README.md for the sizing).
+# The recipes of the top-down weights (see references/README.md for the sizing).
 # Each command checkpoints every 200 steps / 5 minutes and resumes exactly: rerun this script after
 # an interruption and it continues where it stopped. Finished models are exported (float16, no
-# training state) to src/patriot/weights/, where `patriot track --pipeline hrnet|encdec` finds them.
+# training state) to $WEIGHTS (default src/patriot/weights/, where `patriot track --pipeline
+# hrnet|encdec` finds them; the work-in-progress ones live in references/checkpoints/, used with
+# PATRIOT_WEIGHTS=references/checkpoints).
 #
-# Usage: references/train_topdown.sh [detector] [hrnet] [encdec]   (default: all three)
-# Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present).
+# Usage: references/train_topdown.sh [detector] [detector-more] [hrnet] [encdec]
+#        (default: all four; detector-more continues the detector with --init for 2 more epochs)
+# Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
+#              WEIGHTS (export directory).
+# The references/checkpoints/ weights were made on the 2-core CPU as two jobs side by side, one
+# thread each (detector ≈ 1.2-1.9 s per step of 2 images, hrnet ≈ 4-5 s per step of 16 crops,
+# encdec ≈ 1.8 s per step of 32 crops; ≈ 2 h in all):
+#   THREADS=1 WEIGHTS=references/checkpoints references/train_topdown.sh detector encdec detector-more &
+#   THREADS=1 WEIGHTS=references/checkpoints references/train_topdown.sh hrnet
 set -euo pipefail
 cd "$(dirname "$0")/.."
 THREADS=${THREADS:-2}
 DEVICE=${DEVICE:-auto}
-MODELS=${*:-detector hrnet encdec}
-COMMON=(--data runs/data/train --val runs/data/val --seed 0 --device "$DEVICE" --threads "$THREADS" --resume)
-mkdir -p runs/train src/patriot/weights
+WEIGHTS=${WEIGHTS:-src/patriot/weights}
+MODELS=${*:-detector detector-more hrnet encdec}
+COMMON=(--data runs/data/train --val runs/data/val --device "$DEVICE" --threads "$THREADS" --resume)
+mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
+  name=$model
   case $model in
-    detector) args=(--epochs 6 --batch-size 2 --lr 3e-4 --min-size 360 --max-size 640 --val-limit 100) ;;
-    hrnet) args=(--epochs 30 --batch-size 16 --lr 1e-3 --input-size 192 --val-limit 300) ;;
-    encdec) args=(--epochs 40 --batch-size 32 --lr 1e-3 --input-size 128 --val-limit 400) ;;
+    detector) args=(train detector --seed 0 --epochs 5 --batch-size 2 --lr 3e-4 --min-size 288 --max-size 512 --val-limit 80) ;;
+    detector-more)
+      name=detector
+      cp "$WEIGHTS/detector.pt" runs/train/detector-stage1.pt  # the exported stage-1 weights
+      [ -f "$WEIGHTS/detector.log.jsonl" ] && mv "$WEIGHTS/detector.log.jsonl" "$WEIGHTS/detector-stage1.log.jsonl"
+      args=(train detector --seed 1 --epochs 2 --batch-size 2 --lr 3e-4 --warmup-steps 20 --min-size 288 --max-size 512
+        --val-limit 80 --init runs/train/detector-stage1.pt) ;;
+    hrnet) args=(train hrnet --seed 0 --epochs 18 --batch-size 16 --lr 1e-3 --input-size 192 --val-limit 300) ;;
+    encdec) args=(train encdec --seed 0 --epochs 15 --batch-size 32 --lr 1e-3 --input-size 128 --val-limit 400) ;;
     *) echo "unknown model $model" >&2; exit 2 ;;
   esac
-  .venv/bin/patriot train "$model" "${COMMON[@]}" "${args[@]}" --out "runs/train/$model.pt" \
-    --export "src/patriot/weights/$model.pt"
-  cp "runs/train/$model.pt.log.jsonl" "src/patriot/weights/$model.log.jsonl"
+  out="runs/train/$model.pt"
+  .venv/bin/patriot "${args[@]}" "${COMMON[@]}" --out "$out" --export "$WEIGHTS/$name.pt"
+  cp "$out.log.jsonl" "$WEIGHTS/$name.log.jsonl"
 done
