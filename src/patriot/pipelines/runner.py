@@ -51,7 +51,9 @@ def run_pipeline(
 ) -> RunResult:
     """Process every time step of ``dataset`` in order; ``on_record`` gets each tracked record."""
     # Assets present when the run starts are confirmed at once (as ByteTrack does on its first frame).
-    tracker = tracker or DeckTracker(TrackerConfig(confirm_at_start=True))
+    # Births from confidence 0.3: the keypoint pipelines' pose confidence is the mean heatmap peak,
+    # 0.25-0.5 for the work-in-progress hrnet weights, so at the tracker's 0.5 no track started.
+    tracker = tracker or DeckTracker(TrackerConfig(confirm_at_start=True, high_confidence=0.3))
     cameras = dataset.camera_by_name
     result = RunResult(pipeline.name)
     frames = tqdm(
