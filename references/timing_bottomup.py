@@ -35,7 +35,8 @@ from patriot.assets import aircraft_classes, load_aircraft, load_rig
 from patriot.commands.train import frame_size
 from patriot.data.coco_dataset import flip_permutation
 from patriot.data.codecs import HeatmapCodec
-from patriot.data.fields import FieldCodec, decode_to_pixels
+from patriot.data.fields import FieldCodec
+from patriot.data.fields_decoder import decode_to_pixels
 from patriot.data.tags import group_by_tags, multi_instance_heatmaps
 from patriot.geometry.camera import in_image, project_points
 from patriot.models.detector import DetectorConfig, build_detector

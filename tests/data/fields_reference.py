@@ -1,5 +1,5 @@
 """The greedy CIF/CAF decoder in plain Python and numpy, a few numpy calls per keypoint: the
-reference that :func:`patriot.data.fields.decode_instances` (numba kernels) must reproduce. This is
+reference that :func:`patriot.data.fields_decoder.decode_instances` (numba kernels) must reproduce. This is
 the code the package had before the kernels (src/patriot/data/fields.py as of commit 79eb865: the
 splat, seeds, heap-ordered growth, refinement, occupancy map and keypoint NMS), unchanged but for
 the name ``reference_decode_instances`` and ``options`` passed explicitly, so that the tests
@@ -13,7 +13,8 @@ import heapq
 import cv2
 import numpy as np
 
-from patriot.data.fields import DecodeOptions, Fields
+from patriot.data.fields import Fields
+from patriot.data.fields_decoder import DecodeOptions
 
 
 def accumulate_cif(fields: Fields, options: DecodeOptions) -> np.ndarray:

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from patriot.data.fields import DecodeOptions, FieldCodec, accumulate_cif, decode_to_pixels
+from patriot.data.fields import FieldCodec
+from patriot.data.fields_decoder import DecodeOptions, accumulate_cif, decode_to_pixels
 from tests.data.aircraft_scene import IMAGE_SIZE, boxes_overlap, overlapping_aircraft
 
 

@@ -1,4 +1,4 @@
-"""The compiled CIF/CAF decoder (numba kernels in patriot.data.fields) returns what the plain
+"""The compiled CIF/CAF decoder (numba kernels in patriot.data.fields_decoder) returns what the plain
 Python decoder it replaced returns (tests/data/fields_reference.py), within 1e-9 cells: on the
 targets of many overlapping aircraft and on noisy and random fields, in both field dtypes."""
 
@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from patriot.data import fields as compiled
-from patriot.data.fields import DecodeOptions, FieldCodec, Fields, decode_instances
+from patriot.data import fields_decoder as compiled
+from patriot.data.fields import FieldCodec, Fields
+from patriot.data.fields_decoder import DecodeOptions, decode_instances
 from tests.data import fields_reference as reference
 from tests.data.aircraft_scene import IMAGE_SIZE, boxes_overlap, overlapping_aircraft
 

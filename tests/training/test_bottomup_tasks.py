@@ -12,7 +12,7 @@ from patriot.cli import main
 from patriot.data.augment import Augmentation
 from patriot.data.coco_dataset import flip_permutation, load_coco
 from patriot.data.crops import apply_affine
-from patriot.data.fields import decode_to_pixels
+from patriot.data.fields_decoder import decode_to_pixels
 from patriot.data.rendered import RenderedDataset
 from patriot.models.checkpoint import load_checkpoint
 from patriot.models.pifpaf import PifPafConfig

@@ -31,7 +31,8 @@ from torch import nn
 from torchvision.models.feature_extraction import create_feature_extractor
 
 from patriot.assets import load_aircraft
-from patriot.data.fields import DecodeOptions, FieldCodec, Fields, decode_to_pixels
+from patriot.data.fields import FieldCodec, Fields
+from patriot.data.fields_decoder import DecodeOptions, decode_to_pixels
 from patriot.models.hrnet import Normalize
 
 CIF_CHANNELS = 5
