@@ -7,7 +7,6 @@ offset. Contact sheets tile a time step's cameras.
 
 from __future__ import annotations
 
-import math
 import sys
 import zlib
 from pathlib import Path
@@ -16,11 +15,11 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from patriot.assets import aircraft_classes, load_aircraft
+from patriot.assets import load_aircraft
 from patriot.data.rendered import RenderedDataset
 from patriot.geometry.camera import Camera, in_image, project_points
-from patriot.geometry.pose import planar_pose_to_deck
 from patriot.pipelines.runner import RunResult, load_images
+from patriot.pipelines.track_hints import pose_keypoints_on_deck
 from patriot.records import DeckPose, Keypoints
 from patriot.synth.dataset import output_directory
 from patriot.synth.overlay import PALETTE, SHIFT, _point, contact_sheet
@@ -29,33 +28,22 @@ TRUTH_COLOR = (255, 255, 255)  # BGR
 BOX_COLOR = (0, 200, 255)
 
 
-def _model_pixels(pose: DeckPose, camera: Camera) -> tuple[np.ndarray, np.ndarray] | None:
-    """The pose's aircraft keypoints (17, 2) in ``camera`` and which are drawable, or None."""
-    if pose.class_name not in aircraft_classes() or pose.yaw_deg is None:
-        return None
-    wings = pose.extra.get("wings", "spread")
-    model = load_aircraft(pose.class_name)
-    points = planar_pose_to_deck(
-        model.points(wings if wings in ("spread", "folded") else "spread"),
-        pose.x,
-        pose.y,
-        math.radians(pose.yaw_deg),
-    )
-    pixels, depth = project_points(camera, points)
-    return pixels, in_image(camera, pixels, depth)
-
-
 def _draw_skeleton(
     image: np.ndarray, pose: DeckPose, camera: Camera, color: tuple[int, int, int], thick: int
-) -> bool:
-    projected = _model_pixels(pose, camera)
-    if projected is None or not projected[1].any():
-        return False
-    pixels, drawable = projected
+) -> np.ndarray | None:
+    """Draw the pose's model skeleton where ``camera`` sees it; returns the drawn keypoints
+    (n, 2) pixels, or None when nothing of it is in view."""
+    points = pose_keypoints_on_deck(pose)
+    if points is None:
+        return None
+    pixels, depth = project_points(camera, points)
+    drawable = in_image(camera, pixels, depth)
+    if not drawable.any():
+        return None
     for a, b in load_aircraft(pose.class_name).skeleton:
         if drawable[a] and drawable[b]:
             cv2.line(image, _point(*pixels[a]), _point(*pixels[b]), color, thick, cv2.LINE_AA, SHIFT)
-    return True
+    return pixels[drawable]
 
 
 def draw_estimates(
@@ -74,9 +62,9 @@ def draw_estimates(
         _draw_skeleton(out, pose, camera, TRUTH_COLOR, 1)
     for pose in tracked:
         color = PALETTE[zlib.crc32(pose.id.encode()) % len(PALETTE)]
-        if _draw_skeleton(out, pose, camera, color, thick):
-            pixels, drawable = _model_pixels(pose, camera)
-            anchor = pixels[drawable].min(axis=0)
+        drawn = _draw_skeleton(out, pose, camera, color, thick)
+        if drawn is not None:
+            anchor = drawn.min(axis=0)
             cv2.putText(
                 out, pose.id, (int(anchor[0]), max(12, int(anchor[1]) - 6)),
                 cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, color, thick, cv2.LINE_AA,

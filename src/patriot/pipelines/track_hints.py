@@ -35,20 +35,27 @@ class TrackHint:
     in_view: np.ndarray
 
 
+def pose_keypoints_on_deck(pose: DeckPose) -> np.ndarray | None:
+    """The (17, 3) deck points of an aircraft pose's model keypoints (wings as the track last saw
+    them, ``extra["wings"]``, else spread), or None for a pose without a model or a heading."""
+    if pose.class_name not in aircraft_classes() or pose.yaw_deg is None:
+        return None
+    wings = pose.extra.get("wings", "spread")
+    model = load_aircraft(pose.class_name).points(wings if wings in ("spread", "folded") else "spread")
+    return planar_pose_to_deck(model, pose.x, pose.y, math.radians(pose.yaw_deg))
+
+
 def project_hints(
     poses: list[DeckPose], cameras: dict[str, Camera], min_keypoints: int = 6, min_box_px: float = 8.0
 ) -> dict[str, list[TrackHint]]:
-    """Each camera's expected aircraft: the poses' models (wings as the track last saw them,
-    ``extra["wings"]``, else spread) projected; kept when ≥ ``min_keypoints`` keypoints fall in
-    the image and the box is at least ``min_box_px`` on its short side."""
-    aircraft = set(aircraft_classes())
+    """Each camera's expected aircraft: the poses' models (:func:`pose_keypoints_on_deck`)
+    projected; kept when ≥ ``min_keypoints`` keypoints fall in the image and the box is at least
+    ``min_box_px`` on its short side."""
     hints: dict[str, list[TrackHint]] = {name: [] for name in cameras}
     for pose in poses:
-        if pose.class_name not in aircraft or pose.yaw_deg is None:
+        points = pose_keypoints_on_deck(pose)
+        if points is None:
             continue
-        wings = pose.extra.get("wings", "spread")
-        model = load_aircraft(pose.class_name).points(wings if wings in ("spread", "folded") else "spread")
-        points = planar_pose_to_deck(model, pose.x, pose.y, math.radians(pose.yaw_deg))
         for name, camera in cameras.items():
             pixels, depth = project_points(camera, points)
             visible = in_image(camera, pixels, depth)
