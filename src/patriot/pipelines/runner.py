@@ -52,7 +52,8 @@ def run_pipeline(
     """Process every time step of ``dataset`` in order; ``on_record`` gets each tracked record."""
     # Assets present when the run starts are confirmed at once (as ByteTrack does on its first frame).
     # Births from confidence 0.3: the keypoint pipelines' pose confidence is the mean heatmap peak,
-    # 0.25-0.5 for the work-in-progress hrnet weights, so at the tracker's 0.5 no track started.
+    # which stays under 0.5 for weakly trained networks (references/checkpoints/): at the tracker's
+    # default 0.5 they started no track on the built-in scenario.
     tracker = tracker or DeckTracker(TrackerConfig(confirm_at_start=True, high_confidence=0.3))
     cameras = dataset.camera_by_name
     result = RunResult(pipeline.name)
