@@ -175,7 +175,6 @@ def _start_from(model: nn.Module, model_config: Any, path: str, name: str) -> No
     if shape(saved.config) != shape(model_config.to_json()):
         raise PatriotError(f"--init {path}: a {name} with another configuration than this run's")
     load_weights(model, saved.state_dict, path)
-    model.float()
 
 
 def train(
