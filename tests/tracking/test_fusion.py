@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import circmean
 
 from patriot.records import DeckPose, wrap_deg
-from patriot.tracking.fusion import cluster_camera_poses, fuse_camera_poses, fuse_cluster
+from patriot.tracking.fusion import cluster_camera_poses, fuse_camera_poses, fuse_cluster, suppress_duplicates
 
 
 def random_spd(rng: np.random.Generator, scales: tuple[float, float, float]) -> np.ndarray:
@@ -129,3 +129,24 @@ def test_clustering_never_puts_two_estimates_of_one_camera_together(rng):
     assert cluster_camera_poses(far, gate_m=3.0) == [[0], [1], [2]]
     with pytest.raises(ValueError):
         cluster_camera_poses(far, gate_m=0.0)
+
+
+def test_duplicates_of_one_camera_are_suppressed_best_first():
+    poses = [
+        pose("pano_1", 280.0, -10.0, 107.0, conf=0.3),  # the same aircraft cropped twice
+        pose("pano_1", 280.3, -10.2, 118.0, conf=0.4),
+        pose("fixed_fwd", 280.1, -10.1, 115.0, conf=0.3),  # another camera: kept for fusion
+        pose("pano_1", 290.0, -10.0, 0.0, conf=0.2),  # another aircraft in the same camera
+        pose("pano_1", 280.2, -10.0, 0.0, conf=0.1, cls="person"),  # another class
+    ]
+    assert suppress_duplicates(poses, radius_m=2.5) == [1, 2, 3, 4]
+    # an explicit rank (lower is better) overrides the confidence order
+    assert suppress_duplicates(poses, radius_m=2.5, rank=[0, 1, 0, 0, 0]) == [0, 2, 3, 4]
+    assert suppress_duplicates(poses, radius_m=0.1) == [0, 1, 2, 3, 4]
+    # greedy from the best: a chain a–b–c 2 m apart keeps a and c
+    chain = [pose("a", 0.0, 0.0, 0.0, conf=0.9), pose("a", 2.0, 0.0, 0.0, conf=0.5), pose("a", 4.0, 0.0, 0.0)]
+    assert suppress_duplicates(chain, radius_m=2.5, rank=[0, 1, 2]) == [0, 2]
+    with pytest.raises(ValueError):
+        suppress_duplicates(poses, radius_m=0.0)
+    with pytest.raises(ValueError):
+        suppress_duplicates(poses, radius_m=1.0, rank=[0.0])

@@ -86,6 +86,34 @@ def cluster_camera_poses(poses: list[DeckPose], gate_m: float = 3.0) -> list[lis
     return clusters
 
 
+def suppress_duplicates(poses: list[DeckPose], radius_m: float, rank: list[float] | None = None) -> list[int]:
+    """The indices of ``poses`` to keep when one camera reports the same asset more than once.
+
+    A top-down pipeline can crop one aircraft twice (two detector boxes on it, or a box and a
+    re-crop) and then solves two poses a few decimetres apart from one camera; clustering, which
+    never merges two estimates of one camera, would turn the second into a false asset. Within each
+    camera and class, poses are taken best first by ``rank`` (lower is better; default: higher
+    confidence first) and a pose within ``radius_m`` metres (deck plane) of one already kept is
+    dropped. Returns the kept indices in their original order.
+    """
+    if not radius_m > 0.0:
+        raise ValueError(f"suppress_duplicates: radius_m must be > 0, got {radius_m}")
+    order = rank if rank is not None else [-p.confidence for p in poses]
+    if len(order) != len(poses):
+        raise ValueError(f"suppress_duplicates: {len(order)} ranks for {len(poses)} poses")
+    kept: list[int] = []
+    for index in sorted(range(len(poses)), key=lambda i: (order[i], i)):
+        pose, camera = poses[index], _camera_of(poses[index], index)
+        if not any(
+            _camera_of(poses[k], k) == camera
+            and poses[k].class_name == pose.class_name
+            and math.hypot(poses[k].x - pose.x, poses[k].y - pose.y) < radius_m
+            for k in kept
+        ):
+            kept.append(index)
+    return sorted(kept)
+
+
 def pose_covariance(
     pose: DeckPose,
     default_position_sigma_m: float = DEFAULT_POSITION_SIGMA_M,
