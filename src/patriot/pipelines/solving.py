@@ -1,17 +1,24 @@
 """Keypoints from several cameras → one deck pose per aircraft (shared by every keypoint pipeline).
 
 1. Each camera's keypoint set is solved alone (the chosen solver), trying the wings-spread and the
-   wings-folded model and keeping the one with the lower reprojection error.
+   wings-folded model and keeping the one with more inliers, then the lower reprojection error.
 2. The single-camera poses are grouped across cameras on the deck plane
    (:func:`patriot.tracking.fusion.cluster_camera_poses`).
 3. ``deck`` solver: one joint deck-constrained solve over all keypoints of a group, seeded with the
    group's fused pose. ``pnp-svd``: the paper's per-camera poses fused by their covariances.
+
+The deck solves of a step go to ``solve_deck`` in two batches, every keypoint set × both wing models
+in step 1, every group × both wing models in step 3: by default the vectorised
+:func:`patriot.geometry.deck_pose_batch.solve_deck_poses`; the scipy reference
+:func:`~patriot.geometry.deck_pose_batch.solve_deck_poses_scipy` gives the same poses 2–4× slower
+(``benchmarks/solver_batch.py``).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +26,7 @@ import numpy as np
 from patriot.assets import AircraftModel, load_aircraft
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
-from patriot.geometry.deck_pose import solve_deck_pose
+from patriot.geometry.deck_pose_batch import DeckPoseProblem, solve_deck_poses
 from patriot.geometry.pnp_svd import solve_pnp_svd
 from patriot.geometry.pose import KeypointObservation, PoseSolution
 from patriot.pipelines.base import FrameEstimate
@@ -27,6 +34,8 @@ from patriot.records import DeckPose, Keypoints
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster
 
 SOLVERS = ("deck", "pnp-svd")
+WINGS = ("spread", "folded")
+DeckSolver = Callable[[list[DeckPoseProblem]], list[PoseSolution]]
 
 
 @dataclass
@@ -45,24 +54,36 @@ def _score(solution: PoseSolution) -> tuple[int, float]:
     return (-solution.n_inliers, round(float(solution.rms_px), 6))
 
 
-def _solve_one(
-    observations: list[KeypointObservation],
-    model: AircraftModel,
+def _solve_both_wings(
+    groups: list[tuple[list[KeypointObservation], AircraftModel, tuple[float, float, float] | None]],
     solver: str,
-    init: tuple[float, float, float] | None = None,
-) -> tuple[PoseSolution, str] | None:
-    best: tuple[PoseSolution, str] | None = None
-    for wings in ("spread", "folded"):
-        points = model.points(wings)
-        if solver == "pnp-svd" and len(observations) == 1:
-            solution = solve_pnp_svd(observations[0], points)
-        else:
-            solution = solve_deck_pose(observations, points, init=init)
-        # More inliers first (the wrong wing model turns the wingtips into rejected outliers, with
-        # a small RMS over what is left), then the lower RMS.
-        if solution.success and (best is None or _score(solution) < _score(best[0])):
-            best = (solution, wings)
-    return best
+    solve_deck: DeckSolver,
+) -> list[tuple[PoseSolution, str] | None]:
+    """Per (observations, model, init) group: the better wing model's (solution, wings), or None.
+
+    pnp-svd solves one-camera groups alone; every other group × wing model is one batched deck solve.
+    """
+    solutions: list[list[PoseSolution]] = [[] for _ in groups]
+    deck: list[tuple[int, DeckPoseProblem]] = []
+    for index, (observations, model, init) in enumerate(groups):
+        for wings in WINGS:
+            if solver == "pnp-svd" and len(observations) == 1:
+                solutions[index].append(solve_pnp_svd(observations[0], model.points(wings)))
+            else:
+                deck.append((index, DeckPoseProblem(observations, model.points(wings), init)))
+    if deck:
+        for (index, _), solution in zip(deck, solve_deck([p for _, p in deck]), strict=True):
+            solutions[index].append(solution)
+    found: list[tuple[PoseSolution, str] | None] = []
+    for group_solutions in solutions:
+        best: tuple[PoseSolution, str] | None = None
+        for solution, wings in zip(group_solutions, WINGS, strict=True):
+            # More inliers first (the wrong wing model turns the wingtips into rejected outliers, with
+            # a small RMS over what is left), then the lower RMS.
+            if solution.success and (best is None or _score(solution) < _score(best[0])):
+                best = (solution, wings)
+        found.append(best)
+    return found
 
 
 def _to_pose(solution: PoseSolution, class_name: str, wings: str, confidence: float, **extra) -> DeckPose:
@@ -79,19 +100,25 @@ def _to_pose(solution: PoseSolution, class_name: str, wings: str, confidence: fl
 
 
 def solve_keypoint_sets(
-    keypoint_sets: list[Keypoints], cameras: dict[str, Camera], solver: str = "deck", gate_m: float = 3.0
+    keypoint_sets: list[Keypoints],
+    cameras: dict[str, Camera],
+    solver: str = "deck",
+    gate_m: float = 3.0,
+    solve_deck: DeckSolver = solve_deck_poses,
 ) -> tuple[list[DeckPose], list[DeckPose]]:
     """Per-camera keypoint sets → (fused poses, one per aircraft; per-camera poses).
 
     keypoint_sets: each with ``xy`` (17, 2) px and ``confidence`` (17,) (0 = not found).
+    solve_deck: solves a batch of :class:`DeckPoseProblem` (default :func:`solve_deck_poses`).
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     singles: list[CameraSolution] = []
     camera_poses: list[DeckPose] = []
-    for keypoints in keypoint_sets:
-        model = load_aircraft(keypoints.class_name)
-        found = _solve_one([_observation(keypoints, cameras[keypoints.camera])], model, solver)
+    groups = [
+        ([_observation(k, cameras[k.camera])], load_aircraft(k.class_name), None) for k in keypoint_sets
+    ]
+    for keypoints, found in zip(keypoint_sets, _solve_both_wings(groups, solver, solve_deck), strict=True):
         if found is None:
             continue
         solution, wings = found
@@ -101,28 +128,30 @@ def solve_keypoint_sets(
             _to_pose(solution, keypoints.class_name, wings, confidence, camera=keypoints.camera)
         )
     fused: list[DeckPose] = []
+    joint = []  # (index into fused, members, (observations, model, init)) of each joint solve
     for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m):
         members = [camera_poses[i] for i in cluster]
         combined = fuse_cluster(members)
         wings = [m.extra["wings"] for m in members]
         combined.extra["wings"] = max(set(wings), key=wings.count)
         if solver == "deck" and len(cluster) > 1:
-            model = load_aircraft(combined.class_name)
             observations = [
                 _observation(singles[i].keypoints, cameras[singles[i].keypoints.camera]) for i in cluster
             ]
             init = (combined.x, combined.y, math.radians(combined.yaw_deg or 0.0))
-            found = _solve_one(observations, model, solver, init=init)
-            if found is not None:
-                solution, wings = found
-                combined = _to_pose(
-                    solution,
-                    combined.class_name,
-                    wings,
-                    combined.confidence,
-                    cameras=[m.extra["camera"] for m in members],
-                )
+            joint.append((len(fused), members, (observations, load_aircraft(combined.class_name), init)))
         fused.append(combined)
+    found_joint = _solve_both_wings([group for *_, group in joint], solver, solve_deck)
+    for (index, members, _), found in zip(joint, found_joint, strict=True):
+        if found is not None:
+            solution, wings = found
+            fused[index] = _to_pose(
+                solution,
+                fused[index].class_name,
+                wings,
+                fused[index].confidence,
+                cameras=[m.extra["camera"] for m in members],
+            )
     return fused, camera_poses
 
 
