@@ -51,3 +51,26 @@ def test_pnp_svd_path_does_not_use_the_deck_solver(rig, rng):
         keypoint_sets(rig, rng, 3), {c.name: c for c in rig}, "pnp-svd", solve_deck=no_deck
     )
     assert fused and camera_poses
+
+
+def test_one_camera_cropping_an_aircraft_twice_gives_one_aircraft(rig, rng):
+    """A second, worse keypoint set of the same aircraft from the same camera (two detector boxes)
+    is dropped instead of becoming a false asset; other cameras' views still fuse with the first."""
+    sets = keypoint_sets(rig, rng, 2)
+    cameras = {c.name: c for c in rig}
+    clean_fused, clean_camera = solve_keypoint_sets(sets, cameras)
+    first = sets[0]
+    twin = Keypoints(
+        first.camera,
+        first.class_name,
+        first.xy + rng.normal(0, 3.0, first.xy.shape),
+        first.confidence,
+        "twin",
+    )
+    fused, camera_poses = solve_keypoint_sets([*sets, twin], cameras)
+    assert len(fused) == len(clean_fused) == 2
+    assert len(camera_poses) == len(clean_camera)
+    for mine, clean in zip(fused, clean_fused, strict=True):  # the sharper set was kept
+        assert abs(mine.x - clean.x) < 1e-6 and abs(mine.y - clean.y) < 1e-6
+    # with the suppression off (a radius below the twins' distance), the twin is a third asset
+    assert len(solve_keypoint_sets([*sets, twin], cameras, duplicate_m=1e-6)[0]) == 3

@@ -2,8 +2,10 @@
 
 1. Each camera's keypoint set is solved alone (the chosen solver), trying the wings-spread and the
    wings-folded model and keeping the one with more inliers, then the lower reprojection error.
-2. The single-camera poses are grouped across cameras on the deck plane
-   (:func:`patriot.tracking.fusion.cluster_camera_poses`).
+2. One camera's poses of one aircraft (two boxes on it, or a box and a re-crop: sets within
+   ``duplicate_m`` on the deck) are cut to the best (:func:`patriot.tracking.fusion.
+   suppress_duplicates`, ranked like the wing models), then the single-camera poses are grouped
+   across cameras on the deck plane (:func:`patriot.tracking.fusion.cluster_camera_poses`).
 3. ``deck`` solver: one joint deck-constrained solve over all keypoints of a group, seeded with the
    group's fused pose. ``pnp-svd``: the paper's per-camera poses fused by their covariances.
 
@@ -31,10 +33,13 @@ from patriot.geometry.pnp_svd import solve_pnp_svd
 from patriot.geometry.pose import KeypointObservation, PoseSolution
 from patriot.pipelines.base import FrameEstimate
 from patriot.records import DeckPose, Keypoints
-from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster
+from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
 
 SOLVERS = ("deck", "pnp-svd")
 WINGS = ("spread", "folded")
+# Two aircraft's reference points are never this close (an F/A-18's fuselage with its intakes is
+# about 3 m wide): one camera's poses this close are one aircraft solved twice.
+DUPLICATE_M = 2.5
 DeckSolver = Callable[[list[DeckPoseProblem]], list[PoseSolution]]
 
 
@@ -105,8 +110,10 @@ def solve_keypoint_sets(
     solver: str = "deck",
     gate_m: float = 3.0,
     solve_deck: DeckSolver = solve_deck_poses,
+    duplicate_m: float = DUPLICATE_M,
 ) -> tuple[list[DeckPose], list[DeckPose]]:
-    """Per-camera keypoint sets → (fused poses, one per aircraft; per-camera poses).
+    """Per-camera keypoint sets → (fused poses, one per aircraft; per-camera poses, duplicates
+    of one camera removed).
 
     keypoint_sets: each with ``xy`` (17, 2) px and ``confidence`` (17,) (0 = not found).
     solve_deck: solves a batch of :class:`DeckPoseProblem` (default :func:`solve_deck_poses`).
@@ -127,6 +134,8 @@ def solve_keypoint_sets(
         camera_poses.append(
             _to_pose(solution, keypoints.class_name, wings, confidence, camera=keypoints.camera)
         )
+    kept = suppress_duplicates(camera_poses, duplicate_m, rank=[_score(s.solution) for s in singles])
+    singles, camera_poses = [singles[i] for i in kept], [camera_poses[i] for i in kept]
     fused: list[DeckPose] = []
     joint = []  # (index into fused, members, (observations, model, init)) of each joint solve
     for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m):

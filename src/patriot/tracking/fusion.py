@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -86,14 +88,16 @@ def cluster_camera_poses(poses: list[DeckPose], gate_m: float = 3.0) -> list[lis
     return clusters
 
 
-def suppress_duplicates(poses: list[DeckPose], radius_m: float, rank: list[float] | None = None) -> list[int]:
+def suppress_duplicates(
+    poses: list[DeckPose], radius_m: float, rank: Sequence[Any] | None = None
+) -> list[int]:
     """The indices of ``poses`` to keep when one camera reports the same asset more than once.
 
     A top-down pipeline can crop one aircraft twice (two detector boxes on it, or a box and a
     re-crop) and then solves two poses a few decimetres apart from one camera; clustering, which
     never merges two estimates of one camera, would turn the second into a false asset. Within each
-    camera and class, poses are taken best first by ``rank`` (lower is better; default: higher
-    confidence first) and a pose within ``radius_m`` metres (deck plane) of one already kept is
+    camera and class, poses are taken best first by ``rank`` (one sortable key per pose, lower is
+    better; default: higher confidence first) and a pose within ``radius_m`` metres (deck plane) of one already kept is
     dropped. Returns the kept indices in their original order.
     """
     if not radius_m > 0.0:
