@@ -197,7 +197,7 @@ class KeypointTask:
             return heatmap, {}
         coordinates = coordinate_loss(predicted, batch["cells"].to(device), weights)
         loss = heatmap + self.coordinate_weight * coordinates
-        return loss, {"heatmap": float(heatmap), "cells_l1": float(coordinates)}
+        return loss, {"heatmap": float(heatmap.detach()), "cells_l1": float(coordinates.detach())}
 
     @torch.no_grad()
     def validate(
