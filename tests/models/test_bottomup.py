@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from patriot.models.checkpoint import Checkpoint, load_model, save_checkpoint
+from patriot.models.checkpoint import Checkpoint, fast_layout, load_model, save_checkpoint
 from patriot.models.higherhrnet import HigherHRNet, decode_higherhrnet, higherhrnet_loss
 from patriot.models.pifpaf import PifPaf, decode_pifpaf, pifpaf_loss
 from tests.models.bottomup_tiny import (
@@ -63,7 +63,7 @@ def test_checkpoints_round_trip_and_decode(tmp_path):
         ("higherhrnet", HigherHRNet, TINY_HIGHERHRNET, decode_higherhrnet),
     ):
         torch.manual_seed(0)
-        model = network(config).eval()
+        model = fast_layout(network(config)).eval()  # the layout load_model gives
         save_checkpoint(tmp_path / f"{name}.pt", Checkpoint(name, config.to_json(), model.state_dict()))
         loaded, saved = load_model(tmp_path / f"{name}.pt", name)
         assert saved.model_config() == config

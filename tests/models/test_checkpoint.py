@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -10,6 +12,7 @@ from patriot.errors import PatriotError
 from patriot.models.checkpoint import (
     Checkpoint,
     export_checkpoint,
+    fast_layout,
     load_checkpoint,
     load_model,
     save_checkpoint,
@@ -52,7 +55,9 @@ def test_round_trip_gives_the_same_outputs_and_provenance(hrnet_checkpoint):
     images = torch.rand(2, 3, 64, 64)
     loaded, checkpoint = load_model(path, "hrnet")
     with torch.no_grad():
-        assert torch.equal(model(images), loaded(images))
+        # loading puts the weights in channels-last order (fast_layout): compare like with like
+        assert torch.equal(fast_layout(copy.deepcopy(model))(images), loaded(images))
+        torch.testing.assert_close(model(images), loaded(images), atol=1e-4, rtol=1e-4)
     assert checkpoint.keypoints[3] == "k3" and checkpoint.classes == ["fa18"]
     assert checkpoint.command.startswith("patriot train hrnet")
     assert checkpoint.metrics == {"oks_AP": 0.5, "px_median": 1.25}  # NumPy scalars stored as plain numbers

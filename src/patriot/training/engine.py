@@ -34,7 +34,14 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from patriot.errors import PatriotError
-from patriot.models.checkpoint import Checkpoint, load_checkpoint, load_weights, plain, save_checkpoint
+from patriot.models.checkpoint import (
+    Checkpoint,
+    fast_layout,
+    load_checkpoint,
+    load_weights,
+    plain,
+    save_checkpoint,
+)
 
 
 @dataclass(frozen=True)
@@ -190,7 +197,7 @@ def train(
         raise PatriotError(f"{out}: exists; pass --resume to continue it or remove it to start over")
     device = pick_device(config.device)
     torch.manual_seed(config.seed)
-    model = task.build_model().to(device)
+    model = fast_layout(task.build_model().to(device))
     model_config = task.model_config()
     if config.init is not None and not (resume and out.exists()):
         _start_from(model, model_config, config.init, task.name)
