@@ -14,6 +14,7 @@ from patriot.data.rendered import RenderedDataset
 from patriot.pipelines import topdown
 from patriot.pipelines.registry import build_pipeline, shipped_pipelines
 from patriot.pipelines.runner import load_images
+from patriot.records import Detections
 from tests.models.tiny import toy_dataset, write_tiny_weights
 
 torch.set_num_threads(1)  # see tests/models/conftest.py
@@ -97,3 +98,20 @@ def test_patriot_weights_chooses_the_directory_the_pipelines_load_from(weights, 
     assert topdown.weights_path("hrnet") == weights / "hrnet.pt"
     monkeypatch.setenv("PATRIOT_WEIGHTS", str(tmp_path / "none"))
     assert shipped_pipelines() == ["oracle"]
+
+
+def test_one_aircraft_boxed_as_two_classes_keeps_the_better_box():
+    boxes = [
+        [100, 100, 300, 200],  # fa18
+        [110, 105, 305, 210],  # the same aircraft as an e2 (IoU ≈ 0.82), less sure
+        [400, 100, 600, 200],  # another aircraft
+        [100, 100, 300, 200],  # a person in the same box: not an aircraft, dropped
+        [250, 120, 450, 220],  # an aircraft behind the first (IoU ≈ 0.14): kept
+    ]
+    found = Detections("pano_1", boxes, [0.9, 0.6, 0.8, 0.95, 0.5], ["fa18", "e2", "mh60", "person", "fa18"])
+    kept = topdown.aircraft_detections(found, max_detections=10)
+    assert kept.class_names == ["fa18", "mh60", "fa18"]
+    np.testing.assert_allclose(kept.confidence, [0.9, 0.8, 0.5])
+    np.testing.assert_allclose(kept.boxes[1], boxes[2])
+    assert topdown.aircraft_detections(found, max_detections=1).class_names == ["fa18"]
+    assert len(topdown.aircraft_detections(found[np.array([3])], max_detections=10)) == 0

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torchvision
 
 from patriot.assets import aircraft_classes
 from patriot.data.crops import box_to_centre_size, crop_affine, image_to_tensor_layout, warp_crop
@@ -114,14 +115,24 @@ class DetectorStage:
                 found.update(
                     detect(self.model, self.config, {name: image}, self.device, self.score_threshold)
                 )
-        aircraft = set(aircraft_classes())
-        out = {}
-        for name, detections in found.items():
-            keep = np.array([c in aircraft for c in detections.class_names], dtype=bool)
-            kept = detections[keep]
-            order = np.argsort(-kept.confidence, kind="stable")[: self.max_detections]
-            out[name] = kept[order]
-        return out
+        return {name: aircraft_detections(d, self.max_detections) for name, d in found.items()}
+
+
+def aircraft_detections(detections: Detections, max_detections: int, nms_iou: float = 0.5) -> Detections:
+    """The aircraft among one camera's detections, best first, at most ``max_detections``, with
+    non-maximum suppression across the aircraft classes at ``nms_iou`` (torchvision's
+    ``ops.nms``). Faster R-CNN suppresses overlapping boxes within a class only (at the same 0.5
+    by default), so one aircraft could come back as an F/A-18 box and an E-2 box; each then became
+    a pose, the wrong-class one metres off (seen on the built-in scenario)."""
+    aircraft = set(aircraft_classes())
+    kept = detections[np.array([c in aircraft for c in detections.class_names], dtype=bool)]
+    if len(kept) > 1:
+        survivors = torchvision.ops.nms(
+            torch.from_numpy(kept.boxes).float(), torch.from_numpy(kept.confidence).float(), nms_iou
+        ).numpy()
+        kept = kept[np.sort(survivors)]
+    order = np.argsort(-kept.confidence, kind="stable")[:max_detections]
+    return kept[order]
 
 
 @dataclass
