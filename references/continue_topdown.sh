@@ -11,10 +11,17 @@
 #              HRNET_EPOCHS / HRNET_LR (default 5 / 5e-4), DETECTOR_EPOCHS / DETECTOR_LR (default
 #              4 / 3e-4), SEED (default 2), RUN (the runs/train/MODEL-RUN.pt name of this
 #              continuation, default more).
-# As run here (2-core CPU, both side by side, one thread each; hrnet ≈ 2.3 s a step of 16 crops,
-# detector ≈ 1.5 s a step of 2 images, ≈ 1 h in all with channels-last weights):
-#   FROM=references/checkpoints THREADS=1 references/continue_topdown.sh detector &
-#   FROM=references/checkpoints THREADS=1 references/continue_topdown.sh hrnet
+# As run here (2-core CPU, the two models side by side on one thread each; hrnet ≈ 2.3 s a step of
+# 16 crops, detector ≈ 1.4 s a step of 2 images, with channels-last weights), two rounds; the
+# logs' first lines hold the exact commands (round 1's --init named the stage-2 files directly,
+# references/checkpoints/{detector,hrnet}.pt, now only in git: `git show 531ad06:PATH`):
+#   FROM=references/checkpoints THREADS=1 references/continue_topdown.sh detector &   # ≈ 55 min
+#   FROM=references/checkpoints THREADS=1 references/continue_topdown.sh hrnet        # ≈ 70 min
+#   FROM=runs/weights WEIGHTS=runs/weights2 RUN=more2 SEED=3 DETECTOR_EPOCHS=2 DETECTOR_LR=1.5e-4 \
+#     THREADS=1 references/continue_topdown.sh detector &                            # ≈ 27 min
+#   FROM=runs/weights WEIGHTS=runs/weights2 RUN=more2 SEED=3 HRNET_EPOCHS=3 HRNET_LR=3e-4 \
+#     THREADS=1 references/continue_topdown.sh hrnet                                 # ≈ 36 min
+# and runs/weights2/{detector,hrnet}.pt became src/patriot/weights/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 FROM=${FROM:-src/patriot/weights}

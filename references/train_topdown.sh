@@ -3,16 +3,17 @@
 # Each command checkpoints every 200 steps / 5 minutes and resumes exactly: rerun this script after
 # an interruption and it continues where it stopped. Finished models are exported (float16, no
 # training state) to $WEIGHTS (default src/patriot/weights/, where `patriot track --pipeline
-# hrnet|encdec` finds them; the work-in-progress ones live in references/checkpoints/, used with
-# PATRIOT_WEIGHTS=references/checkpoints).
+# hrnet|encdec` finds them). The shipped weights are this recipe's first stages (run on an
+# earlier stand-in dataset) continued by references/continue_topdown.sh on today's data; the whole
+# chain, with each stage's log, is in src/patriot/weights/README.md.
 #
 # Usage: references/train_topdown.sh [detector] [detector-more] [hrnet] [encdec]
 #        (default: all four; detector-more continues the detector with --init for 2 more epochs)
 # Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
 #              WEIGHTS (export directory).
-# The references/checkpoints/ weights were made on the 2-core CPU as two jobs side by side, one
-# thread each (detector ≈ 1.2-1.9 s per step of 2 images, hrnet ≈ 4-5 s per step of 16 crops,
-# encdec ≈ 1.8 s per step of 32 crops; ≈ 2 h in all):
+# The first stages of the shipped weights were made on the 2-core CPU as two jobs side by side,
+# one thread each (detector ≈ 1.2-1.9 s per step of 2 images, hrnet ≈ 4-5 s per step of 16 crops
+# before the channels-last weights halved it, encdec ≈ 1.8 s per step of 32 crops; ≈ 2 h in all):
 #   THREADS=1 WEIGHTS=references/checkpoints references/train_topdown.sh detector encdec detector-more &
 #   THREADS=1 WEIGHTS=references/checkpoints references/train_topdown.sh hrnet
 set -euo pipefail

@@ -52,7 +52,7 @@ def run_pipeline(
     """Process every time step of ``dataset`` in order; ``on_record`` gets each tracked record."""
     # Assets present when the run starts are confirmed at once (as ByteTrack does on its first frame).
     # Births from confidence 0.3: the keypoint pipelines' pose confidence is the mean heatmap peak,
-    # which stays under 0.5 for weakly trained networks (references/checkpoints/): at the tracker's
+    # which stays under 0.5 for weakly trained networks (the first CPU-trained weights): at the tracker's
     # default 0.5 they started no track on the built-in scenario.
     tracker = tracker or DeckTracker(TrackerConfig(confirm_at_start=True, high_confidence=0.3))
     cameras = dataset.camera_by_name

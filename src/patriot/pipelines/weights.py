@@ -1,6 +1,7 @@
-"""Where the network pipelines find their weights: ``$PATRIOT_WEIGHTS`` when set (e.g. the
-work-in-progress checkpoints under ``references/checkpoints/``, or a GPU run's), else the weights
-shipped in the package (``patriot/weights/``). Kept free of torch so the registry stays light."""
+"""Where the network pipelines find their weights: ``$PATRIOT_WEIGHTS`` when set (e.g. a new
+training run's exports, or a GPU run's), else the weights shipped in the package
+(``patriot/weights/``, with their provenance in its README). Kept free of torch so the registry
+stays light."""
 
 from __future__ import annotations
 
