@@ -69,12 +69,6 @@ class Checkpoint:
         """The config dataclass (e.g. :class:`~patriot.models.hrnet.HRNetConfig`)."""
         return config_from_json(self.model_name, self.config)
 
-    def build(self, device: torch.device | str = "cpu", where: str = "checkpoint") -> nn.Module:
-        """The network with these weights, in eval mode on ``device``."""
-        model = build_model(self.model_name, self.model_config())
-        load_weights(model, self.state_dict, f"{where}: {self.model_name}")
-        return fast_layout(model.to(device)).eval()
-
 
 def fast_layout(model: nn.Module) -> nn.Module:
     """``model`` with its 4-D weights in channels-last (NHWC) memory order, in place.
