@@ -5,11 +5,12 @@
 # previous stage's weights (see src/patriot/weights/README.md for the whole chain); each run
 # checkpoints and resumes exactly (rerun after an interruption), then exports to $WEIGHTS.
 #
-# Usage: references/continue_topdown.sh [detector] [hrnet]   (default: both, one after the other)
+# Usage: references/continue_topdown.sh [detector] [hrnet] [encdec]   (default: detector hrnet, one
+#        after the other)
 # Environment: FROM (weights to start from, default src/patriot/weights), WEIGHTS (export
 #              directory, default runs/weights), THREADS (default 2), DEVICE (default auto),
 #              HRNET_EPOCHS / HRNET_LR (default 5 / 5e-4), DETECTOR_EPOCHS / DETECTOR_LR (default
-#              4 / 3e-4), SEED (default 2), RUN (the runs/train/MODEL-RUN.pt name of this
+#              4 / 3e-4), ENCDEC_EPOCHS / ENCDEC_LR (default 10 / 5e-4), SEED (default 2), RUN (the runs/train/MODEL-RUN.pt name of this
 #              continuation, default more).
 # As run here (2-core CPU, the two models side by side on one thread each; hrnet ≈ 2.3 s a step of
 # 16 crops, detector ≈ 1.4 s a step of 2 images, with channels-last weights), two rounds; the
@@ -38,7 +39,9 @@ for model in $MODELS; do
       --min-size 288 --max-size 512 --val-limit 80) ;;
     hrnet) args=(train hrnet --epochs "${HRNET_EPOCHS:-5}" --batch-size 16 --lr "${HRNET_LR:-5e-4}" --warmup-steps 50
       --input-size 192 --val-limit 300) ;;
-    *) echo "unknown model $model (detector or hrnet)" >&2; exit 2 ;;
+    encdec) args=(train encdec --epochs "${ENCDEC_EPOCHS:-10}" --batch-size 32 --lr "${ENCDEC_LR:-5e-4}" --warmup-steps 50
+      --input-size 128 --val-limit 400) ;;
+    *) echo "unknown model $model (detector, hrnet or encdec)" >&2; exit 2 ;;
   esac
   start="runs/train/$model-$RUN-from.pt"
   [ -f "$start" ] || cp "$FROM/$model.pt" "$start"  # FROM may be the export directory itself

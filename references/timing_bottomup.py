@@ -46,7 +46,7 @@ from patriot.models.pifpaf import PifPaf, PifPafConfig, pifpaf_loss
 from patriot.pipelines.flip_test import merge_estimates, unflip_keypoints
 from patriot.pipelines.solving import solve_keypoint_sets
 from patriot.pipelines.topdown import DetectorStage, crop_detections, crops_tensor
-from patriot.records import Detections, Keypoints
+from patriot.records import DeckPose, Detections, Keypoints
 
 COUNTS = (2, 40)
 HRNET_CROP = 192  # the shipped hrnet's crop (references/train_topdown.sh --input-size)
@@ -80,6 +80,12 @@ def interleaved_medians(works: dict[str, Callable[[], object]], repeats: int) ->
 def crowded_deck(count: int, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """``count`` F/A-18s on a grid in pano_2's view (most in view first), in a frame of ``size``:
     keypoints (n, 17, 2) px, visible (n, 17)."""
+    keypoints, visible, _ = crowded_deck_poses(count, size)
+    return keypoints, visible
+
+
+def crowded_deck_poses(count: int, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, list[DeckPose]]:
+    """:func:`crowded_deck` and the aircraft's poses (wings folded)."""
     camera = next(c for c in load_rig("island") if c.name == "pano_2")
     model = load_aircraft("fa18")
     scale = size[0] / camera.width
@@ -91,10 +97,11 @@ def crowded_deck(count: int, size: tuple[int, int]) -> tuple[np.ndarray, np.ndar
             points = model.points("folded") @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1.0]]) + [x, y, 0.0]
             pixels, depth = project_points(camera, points)
             visible = in_image(camera, pixels, depth)
-            found.append((visible.sum(), (pixels + 0.5) * scale - 0.5, visible))
+            pose = DeckPose(f"T{len(found)}", "fa18", x, y, math.degrees(yaw), extra={"wings": "folded"})
+            found.append((visible.sum(), (pixels + 0.5) * scale - 0.5, visible, pose))
     found.sort(key=lambda item: -item[0])
     chosen = found[:count]
-    return np.stack([c[1] for c in chosen]), np.stack([c[2] for c in chosen])
+    return np.stack([c[1] for c in chosen]), np.stack([c[2] for c in chosen]), [c[3] for c in chosen]
 
 
 @torch.no_grad()
@@ -147,16 +154,22 @@ def hrnet_keypoints(
     return out
 
 
-def true_keypoint_sets(count: int) -> list[Keypoints]:
+def true_keypoint_sets(count: int) -> tuple[list[Keypoints], list[DeckPose]]:
     """The visible keypoints of ``count`` aircraft in pano_2's full-resolution frame, as the solver
-    gets them from a keypoint stage."""
+    gets them from a keypoint stage, and a tracker's predictions of their poses (0.2 m and 0.5°
+    off: a track one frame on)."""
     camera = next(c for c in load_rig("island") if c.name == "pano_2")
-    keypoints, visible = crowded_deck(count, (camera.width, camera.height))
-    return [
+    keypoints, visible, poses = crowded_deck_poses(count, (camera.width, camera.height))
+    sets = [
         Keypoints("pano_2", "fa18", np.where(vis[:, None], xy, 0.0), vis.astype(float), f"pano_2#{i}")
         for i, (xy, vis) in enumerate(zip(keypoints, visible, strict=True))
         if vis.sum() >= 4
     ]
+    predicted = [
+        DeckPose(p.id, p.class_name, p.x + 0.2, p.y - 0.1, p.yaw_deg + 0.5, extra=dict(p.extra))
+        for p in poses
+    ]
+    return sets, predicted
 
 
 def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
@@ -207,8 +220,10 @@ def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
         works[f"hrnet_keypoints_flip_{count}_s"] = partial(
             hrnet_keypoints, hrnet, heatmaps_codec, frame, detections, flip
         )
-        works[f"solver_{count}_s"] = partial(
-            solve_keypoint_sets, true_keypoint_sets(count), {"pano_2": camera}
+        sets, predicted = true_keypoint_sets(count)
+        works[f"solver_{count}_s"] = partial(solve_keypoint_sets, sets, {"pano_2": camera})
+        works[f"solver_tracked_{count}_s"] = partial(
+            solve_keypoint_sets, sets, {"pano_2": camera}, priors=predicted
         )
     row.update(interleaved_medians(works, repeats))
     for count in COUNTS:
@@ -225,9 +240,10 @@ def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
     for name in ("pifpaf", "higherhrnet", "hrnet", "hrnet_flip"):
         row[f"{name}_frame_growth"] = row[f"{name}_frame_40_s"] / row[f"{name}_frame_2_s"]
     for name in ("pifpaf", "higherhrnet"):  # the bottom-up pipelines run the same solver
-        row[f"{name}_frame_growth_with_solver"] = (row[f"{name}_frame_40_s"] + row["solver_40_s"]) / (
-            row[f"{name}_frame_2_s"] + row["solver_2_s"]
-        )
+        for solver in ("solver", "solver_tracked"):
+            row[f"{name}_frame_growth_with_{solver}"] = (
+                row[f"{name}_frame_40_s"] + row[f"{solver}_40_s"]
+            ) / (row[f"{name}_frame_2_s"] + row[f"{solver}_2_s"])
     keypoints, visible = crowded_deck(4, size)
     cif, caf = (torch.from_numpy(t)[None] for t in codec.encode(keypoints, visible))
     row["pifpaf_train_step_s"] = median_seconds(

@@ -8,24 +8,73 @@ import numpy as np
 import pytest
 
 from patriot.assets import load_aircraft
-from patriot.geometry.deck_pose_batch import solve_deck_poses_scipy
+from patriot.geometry.deck_pose_batch import solve_deck_poses, solve_deck_poses_scipy
 from patriot.geometry.pose import observe_keypoints
 from patriot.pipelines.solving import solve_keypoint_sets
-from patriot.records import Keypoints
+from patriot.records import DeckPose, Keypoints
+
+
+def fleet(rng, aircraft: int = 8) -> list[DeckPose]:
+    """True poses of aircraft 25 m apart along the deck, the three types and both wing models."""
+    return [
+        DeckPose(
+            f"AC{index}",
+            ["fa18", "e2", "mh60"][index % 3],
+            60.0 + 25.0 * index,
+            float(rng.uniform(-20, 30)),
+            float(rng.uniform(-180, 180)),
+            extra={"wings": ["spread", "folded"][index % 2]},
+        )
+        for index in range(aircraft)
+    ]
+
+
+def observed_sets(rig, rng, poses: list[DeckPose]) -> list[Keypoints]:
+    """The poses' keypoints (0.8 px noise) in every camera that sees at least 8 of them."""
+    sets = []
+    for pose in poses:
+        model = load_aircraft(pose.class_name).points(pose.extra["wings"])
+        yaw = math.radians(pose.yaw_deg)
+        for o in observe_keypoints(rig, model, pose.x, pose.y, yaw, noise_px=0.8, rng=rng, min_visible=8):
+            sets.append(
+                Keypoints(o.camera.name, pose.class_name, np.nan_to_num(o.pixels), o.weights, pose.id)
+            )
+    return sets
 
 
 def keypoint_sets(rig, rng, aircraft: int = 8) -> list[Keypoints]:
-    """Keypoints of aircraft 20 m apart, in every camera that sees at least 8 of their keypoints."""
-    sets = []
-    for index in range(aircraft):
-        class_name = ["fa18", "e2", "mh60"][index % 3]
-        model = load_aircraft(class_name).points(["spread", "folded"][index % 2])
-        x, y, yaw = 60.0 + 25.0 * index, float(rng.uniform(-20, 30)), float(rng.uniform(-math.pi, math.pi))
-        for o in observe_keypoints(rig, model, x, y, yaw, noise_px=0.8, rng=rng, min_visible=8):
-            sets.append(
-                Keypoints(o.camera.name, class_name, np.nan_to_num(o.pixels), o.weights, f"AC{index}")
+    return observed_sets(rig, rng, fleet(rng, aircraft))
+
+
+def predicted(poses: list[DeckPose], rng, error_m: float = 0.3, error_deg: float = 1.0) -> list[DeckPose]:
+    """A tracker's predictions of the poses: off by ``error_m`` and ``error_deg``, ids T…."""
+    out = []
+    for pose in poses:
+        angle = rng.uniform(0, 2 * math.pi)
+        out.append(
+            DeckPose(
+                "T" + pose.id,
+                pose.class_name,
+                pose.x + error_m * math.cos(angle),
+                pose.y + error_m * math.sin(angle),
+                pose.yaw_deg + error_deg,
+                extra=dict(pose.extra),
             )
-    return sets
+        )
+    return out
+
+
+class CountingSolver:
+    """solve_deck_poses, counting the problems of each batch and the closed-form seeds it needed."""
+
+    def __init__(self):
+        self.batches: list[int] = []
+        self.seeded = 0
+
+    def __call__(self, problems):
+        self.batches.append(len(problems))
+        self.seeded += sum(p.init is None for p in problems)
+        return solve_deck_poses(problems)
 
 
 def test_batched_and_scipy_paths_give_the_same_poses(rig, rng):
@@ -74,3 +123,53 @@ def test_one_camera_cropping_an_aircraft_twice_gives_one_aircraft(rig, rng):
         assert abs(mine.x - clean.x) < 1e-6 and abs(mine.y - clean.y) < 1e-6
     # with the suppression off (a radius below the twins' distance), the twin is a third asset
     assert len(solve_keypoint_sets([*sets, twin], cameras, duplicate_m=1e-6)[0]) == 3
+
+
+def test_track_priors_seed_the_solves_and_give_the_same_poses(rig, rng):
+    """Sets matching a predicted pose start there, with the track's wing model only (no closed-form
+    seed, one solve instead of two), and reach the poses the unseeded solves reach."""
+    truth = fleet(rng, 6)
+    sets = observed_sets(rig, rng, truth)
+    cameras = {c.name: c for c in rig}
+    unseeded, unseeded_cameras = solve_keypoint_sets(sets, cameras)
+    solver = CountingSolver()
+    seeded, seeded_cameras = solve_keypoint_sets(
+        sets, cameras, solve_deck=solver, priors=predicted(truth, rng)
+    )
+    assert solver.seeded == 0  # every set matched its prediction
+    assert solver.batches[0] == len(sets)  # one wing model per set, not two
+    by_id = {p.id: p for p in truth}
+    for pose in seeded_cameras:  # each set was seeded by its own aircraft's track
+        true = by_id[pose.extra["track_seed"].removeprefix("T")]
+        assert math.hypot(pose.x - true.x, pose.y - true.y) < 0.5
+    assert len(seeded) == len(unseeded) == len(truth)
+    for mine, theirs in zip([*seeded, *seeded_cameras], [*unseeded, *unseeded_cameras], strict=True):
+        assert mine.extra["wings"] == theirs.extra["wings"]
+        assert abs(mine.x - theirs.x) < 1e-3 and abs(mine.y - theirs.y) < 1e-3
+        assert abs(mine.yaw_deg - theirs.yaw_deg) < 1e-3
+
+
+def test_a_track_with_the_wrong_wings_still_finds_the_right_ones(rig, rng):
+    truth = fleet(rng, 2)  # AC0 spread, AC1 folded
+    sets = observed_sets(rig, rng, truth)
+    priors = predicted(truth, rng)
+    for prior in priors:
+        prior.extra["wings"] = "folded" if prior.extra["wings"] == "spread" else "spread"
+    solver = CountingSolver()
+    _, camera_poses = solve_keypoint_sets(sets, {c.name: c for c in rig}, solve_deck=solver, priors=priors)
+    assert solver.batches[1] > 0  # the other wing model was tried where the track's rejected keypoints
+    by_id = {p.id: p for p in truth}
+    for pose in camera_poses:
+        true = by_id[pose.extra["track_seed"].removeprefix("T")]
+        assert pose.extra["wings"] == true.extra["wings"]
+        assert math.hypot(pose.x - true.x, pose.y - true.y) < 0.5
+
+
+def test_a_prediction_far_from_the_keypoints_seeds_nothing(rig, rng):
+    truth = fleet(rng, 3)
+    sets = observed_sets(rig, rng, truth)
+    solver = CountingSolver()
+    far = predicted(truth, rng, error_m=15.0)
+    _, camera_poses = solve_keypoint_sets(sets, {c.name: c for c in rig}, solve_deck=solver, priors=far)
+    assert solver.seeded == 2 * len(sets)  # closed-form seeds and both wing models, as without priors
+    assert not any("track_seed" in p.extra for p in camera_poses)

@@ -12,8 +12,14 @@ from patriot.assets import load_aircraft, load_rig
 from patriot.geometry.pose import planar_pose_to_deck
 from patriot.models.hrnet import HRNetConfig
 from patriot.pipelines.hrnet import HRNetPipeline
-from patriot.pipelines.track_hints import add_hint_boxes, agrees_with_hint, box_iou, project_hints
-from patriot.records import DeckPose, Detections
+from patriot.pipelines.track_hints import (
+    add_hint_boxes,
+    agrees_with_hint,
+    box_iou,
+    match_hints,
+    project_hints,
+)
+from patriot.records import DeckPose, Detections, Keypoints
 
 POSE = DeckPose("T001", "fa18", 120.0, 8.0, 35.0, extra={"wings": "folded"})
 
@@ -107,3 +113,24 @@ def test_the_pipeline_crops_where_the_tracker_expects_an_aircraft(cameras):
     assert _PerfectCrops(truth, 500.0).keypoints(images, cameras, [POSE])[0] == []  # disagrees: dropped
     off = _PerfectCrops(truth, 1.0, track_hints=False)
     assert off.uses_track_hints is False
+
+
+def test_keypoint_sets_are_matched_to_their_own_hints(cameras):
+    """Two aircraft side by side in one camera: each keypoint set (given in the other order, one
+    with a few keypoints missing) is paired with its own aircraft's hint; a set of another class or
+    far from every hint gets none."""
+    near = DeckPose("T002", "fa18", 128.0, 8.0, 35.0, extra={"wings": "folded"})
+    hints = project_hints([POSE, near], cameras)
+    name = next(n for n, found in hints.items() if len(found) == 2)
+    first, second = hints[name]
+    found = second.in_view.astype(float)
+    found[:3] = 0.0
+    sets = [
+        Keypoints(name, "fa18", second.keypoints + 1.5, found, "a"),
+        Keypoints(name, "fa18", first.keypoints - 1.0, first.in_view.astype(float), "b"),
+        Keypoints(name, "e2", first.keypoints, first.in_view.astype(float), "c"),
+        Keypoints(name, "fa18", first.keypoints + 400.0, first.in_view.astype(float), "d"),
+    ]
+    matched = match_hints(sets, hints)
+    assert [None if m is None else m.track_id for m in matched] == ["T002", "T001", None, None]
+    assert matched[1].pose is POSE  # the predicted pose travels with the hint (the solver's seed)

@@ -128,7 +128,13 @@ def load_rig(rig: str | dict[str, Any] | Path) -> list[Camera]:
 
 def aircraft_classes() -> list[str]:
     """Class names of the aircraft types with a keypoint file in ``assets/aircraft``."""
-    return sorted(p.stem for p in (ASSETS_DIR / "aircraft").glob("*.json"))
+    return list(_aircraft_files())
+
+
+@lru_cache(maxsize=1)
+def _aircraft_files() -> tuple[str, ...]:
+    # read once: the solver asks per pose and time step, and a directory listing costs ~0.3 ms
+    return tuple(sorted(p.stem for p in (ASSETS_DIR / "aircraft").glob("*.json")))
 
 
 @lru_cache(maxsize=16)

@@ -31,7 +31,7 @@ from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import resolve_device
 from patriot.pipelines.weights import weights_dir
-from patriot.records import Keypoints
+from patriot.records import DeckPose, Keypoints
 
 BOTTOM_UP = ("higherhrnet", "pifpaf")
 DECODERS: dict[str, Callable[..., Instances]] = {"higherhrnet": decode_higherhrnet, "pifpaf": decode_pifpaf}
@@ -43,7 +43,10 @@ def train_command(name: str) -> str:
 
 class BottomUpPipeline:
     """Whole frames → instances → keypoint sets → solver. ``min_keypoint_confidence`` zeroes weaker
-    keypoints; sets with fewer than ``min_keypoints`` left are dropped."""
+    keypoints; sets with fewer than ``min_keypoints`` left are dropped. ``track_seeds``: solve the
+    sets that match the tracker's predicted poses from those poses (no RANSAC seed, the track's
+    wing model first; :func:`patriot.pipelines.solving.solve_keypoint_sets`), which keeps the
+    solver's cost from growing with the aircraft in view as the closed-form seeds do."""
 
     needs_images = True
 
@@ -58,6 +61,7 @@ class BottomUpPipeline:
         min_keypoint_confidence: float = 0.2,
         min_keypoints: int = 4,
         batch_size: int = 8,
+        track_seeds: bool = True,
     ):
         if name not in BOTTOM_UP:
             raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP}, got {name!r}")
@@ -66,6 +70,7 @@ class BottomUpPipeline:
         self.solver = solver
         self.min_keypoint_confidence, self.min_keypoints = min_keypoint_confidence, min_keypoints
         self.batch_size = batch_size
+        self.uses_track_hints = track_seeds  # the runner then passes the tracker's predictions
 
     @torch.no_grad()
     def keypoints(self, images: dict[str, np.ndarray]) -> tuple[list[Keypoints], dict[str, float]]:
@@ -104,12 +109,18 @@ class BottomUpPipeline:
         return out
 
     def process(
-        self, frame_set: FrameSet, cameras: dict[str, Camera], images: dict[str, np.ndarray] | None
+        self,
+        frame_set: FrameSet,
+        cameras: dict[str, Camera],
+        images: dict[str, np.ndarray] | None,
+        hints: list[DeckPose] | None = None,
     ) -> FrameEstimate:
+        """One time step; ``hints``: the tracker's predicted poses (solver seeds, with ``track_seeds``)."""
         if images is None:
             raise ValueError(f"the {self.name} pipeline needs the camera images")
         keypoint_sets, stages = self.keypoints(images)
-        return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages)
+        priors = hints if self.uses_track_hints else None
+        return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages, priors=priors)
 
 
 def build_bottomup_pipeline(

@@ -161,8 +161,9 @@ class HRNetPipeline:
         """One time step; ``hints`` are the tracker's predicted poses (used when ``use_track_hints``)."""
         if images is None:
             raise ValueError("the hrnet pipeline needs the camera images")
-        keypoint_sets, stages = self.keypoints(images, cameras, hints if self.uses_track_hints else None)
-        return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages)
+        hints = hints if self.uses_track_hints else None
+        keypoint_sets, stages = self.keypoints(images, cameras, hints)
+        return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages, priors=hints)
 
 
 def _keypoint_box(xy: np.ndarray, confidence: np.ndarray, min_keypoints: int = 4) -> np.ndarray | None:

@@ -7,7 +7,11 @@
    suppress_duplicates`, ranked like the wing models), then the single-camera poses are grouped
    across cameras on the deck plane (:func:`patriot.tracking.fusion.cluster_camera_poses`).
 3. ``deck`` solver: one joint deck-constrained solve over all keypoints of a group, seeded with the
-   group's fused pose. ``pnp-svd``: the paper's per-camera poses fused by their covariances.
+   group's fused pose and its cameras' majority wing model first. ``pnp-svd``: the paper's
+   per-camera poses fused by their covariances.
+
+With the tracker's predicted poses (``priors``), a keypoint set that matches one is solved from it
+(its wing model first) instead of from the closed-form seed with both wing models.
 
 The deck solves of a step go to ``solve_deck`` in two batches, every keypoint set × both wing models
 in step 1, every group × both wing models in step 3: by default the vectorised
@@ -32,6 +36,7 @@ from patriot.geometry.deck_pose_batch import DeckPoseProblem, solve_deck_poses
 from patriot.geometry.pnp_svd import solve_pnp_svd
 from patriot.geometry.pose import KeypointObservation, PoseSolution
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.track_hints import TrackHint, match_hints, project_hints
 from patriot.records import DeckPose, Keypoints
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
 
@@ -41,6 +46,18 @@ WINGS = ("spread", "folded")
 # about 3 m wide): one camera's poses this close are one aircraft solved twice.
 DUPLICATE_M = 2.5
 DeckSolver = Callable[[list[DeckPoseProblem]], list[PoseSolution]]
+
+
+@dataclass
+class SolveGroup:
+    """One solve: keypoint observations of one aircraft (one per camera), its model, an optional
+    start (x m, y m, yaw rad; None: the closed-form seed) and the wing model to try first (None:
+    both)."""
+
+    observations: list[KeypointObservation]
+    model: AircraftModel
+    init: tuple[float, float, float] | None = None
+    wings: str | None = None
 
 
 @dataclass
@@ -59,30 +76,51 @@ def _score(solution: PoseSolution) -> tuple[int, float]:
     return (-solution.n_inliers, round(float(solution.rms_px), 6))
 
 
+def _is_clean(solution: PoseSolution) -> bool:
+    """Solved with every used keypoint an inlier."""
+    return solution.success and solution.n_inliers == len(solution.residuals_px)
+
+
 def _solve_both_wings(
-    groups: list[tuple[list[KeypointObservation], AircraftModel, tuple[float, float, float] | None]],
-    solver: str,
-    solve_deck: DeckSolver,
+    groups: list[SolveGroup], solver: str, solve_deck: DeckSolver
 ) -> list[tuple[PoseSolution, str] | None]:
-    """Per (observations, model, init) group: the better wing model's (solution, wings), or None.
+    """Per group: the better wing model's (solution, wings), or None.
 
     pnp-svd solves one-camera groups alone; every other group × wing model is one batched deck solve.
+    A group with the track's wing model solves that one first and the other only where it failed
+    or rejected a keypoint (the wrong wing model turns the wingtips into outliers): a wing change
+    is still found, and a tracked aircraft costs one solve, not two.
     """
-    solutions: list[list[PoseSolution]] = [[] for _ in groups]
-    deck: list[tuple[int, DeckPoseProblem]] = []
-    for index, (observations, model, init) in enumerate(groups):
-        for wings in WINGS:
-            if solver == "pnp-svd" and len(observations) == 1:
-                solutions[index].append(solve_pnp_svd(observations[0], model.points(wings)))
+    solutions: list[dict[str, PoseSolution]] = [{} for _ in groups]
+
+    def solve(jobs: list[tuple[int, str]]) -> None:
+        deck: list[tuple[int, str, DeckPoseProblem]] = []
+        for index, wings in jobs:
+            group = groups[index]
+            if solver == "pnp-svd" and len(group.observations) == 1:
+                solutions[index][wings] = solve_pnp_svd(group.observations[0], group.model.points(wings))
             else:
-                deck.append((index, DeckPoseProblem(observations, model.points(wings), init)))
-    if deck:
-        for (index, _), solution in zip(deck, solve_deck([p for _, p in deck]), strict=True):
-            solutions[index].append(solution)
+                problem = DeckPoseProblem(group.observations, group.model.points(wings), group.init)
+                deck.append((index, wings, problem))
+        if deck:
+            for (index, wings, _), solution in zip(deck, solve_deck([p for *_, p in deck]), strict=True):
+                solutions[index][wings] = solution
+
+    solve([(i, w) for i, group in enumerate(groups) for w in WINGS if group.wings in (None, w)])
+    solve(
+        [
+            (i, w)
+            for i, group in enumerate(groups)
+            if group.wings is not None and not _is_clean(solutions[i][group.wings])
+            for w in WINGS
+            if w != group.wings
+        ]
+    )
     found: list[tuple[PoseSolution, str] | None] = []
     for group_solutions in solutions:
         best: tuple[PoseSolution, str] | None = None
-        for solution, wings in zip(group_solutions, WINGS, strict=True):
+        for wings in (w for w in WINGS if w in group_solutions):
+            solution = group_solutions[wings]
             # More inliers first (the wrong wing model turns the wingtips into rejected outliers, with
             # a small RMS over what is left), then the lower RMS.
             if solution.success and (best is None or _score(solution) < _score(best[0])):
@@ -104,6 +142,15 @@ def _to_pose(solution: PoseSolution, class_name: str, wings: str, confidence: fl
     )
 
 
+def _start(hint: TrackHint | None) -> tuple[tuple[float, float, float] | None, str | None]:
+    """A solve's (init, first wing model) from a matched hint's predicted pose, else (None, None)."""
+    pose = None if hint is None else hint.pose
+    if pose is None or pose.yaw_deg is None:
+        return None, None
+    wings = pose.extra.get("wings")
+    return (pose.x, pose.y, math.radians(pose.yaw_deg)), wings if wings in WINGS else None
+
+
 def solve_keypoint_sets(
     keypoint_sets: list[Keypoints],
     cameras: dict[str, Camera],
@@ -111,33 +158,47 @@ def solve_keypoint_sets(
     gate_m: float = 3.0,
     solve_deck: DeckSolver = solve_deck_poses,
     duplicate_m: float = DUPLICATE_M,
+    priors: list[DeckPose] | None = None,
+    prior_agreement: float = 0.15,
 ) -> tuple[list[DeckPose], list[DeckPose]]:
     """Per-camera keypoint sets → (fused poses, one per aircraft; per-camera poses, duplicates
     of one camera removed).
 
     keypoint_sets: each with ``xy`` (17, 2) px and ``confidence`` (17,) (0 = not found).
     solve_deck: solves a batch of :class:`DeckPoseProblem` (default :func:`solve_deck_poses`).
+    priors: the tracker's predicted poses (with ``extra["wings"]``): a set whose keypoints lie near
+    a prior's projected model (:func:`patriot.pipelines.track_hints.match_hints`, within
+    ``prior_agreement`` × its box diagonal) starts its solve at the prior with the prior's wing
+    model first, instead of the closed-form RANSAC seed and both wing models: the cost that grows
+    with the aircraft in view. Its camera pose gets ``extra["track_seed"]`` (the track id).
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     singles: list[CameraSolution] = []
     camera_poses: list[DeckPose] = []
+    hints: list[TrackHint | None] = [None] * len(keypoint_sets)
+    if priors:
+        seen = {name: cameras[name] for name in {k.camera for k in keypoint_sets}}
+        hints = match_hints(keypoint_sets, project_hints(priors, seen), prior_agreement)
     groups = [
-        ([_observation(k, cameras[k.camera])], load_aircraft(k.class_name), None) for k in keypoint_sets
+        SolveGroup([_observation(k, cameras[k.camera])], load_aircraft(k.class_name), *_start(hint))
+        for k, hint in zip(keypoint_sets, hints, strict=True)
     ]
-    for keypoints, found in zip(keypoint_sets, _solve_both_wings(groups, solver, solve_deck), strict=True):
+    solved = _solve_both_wings(groups, solver, solve_deck)
+    for keypoints, hint, found in zip(keypoint_sets, hints, solved, strict=True):
         if found is None:
             continue
         solution, wings = found
         singles.append(CameraSolution(keypoints, solution, wings))
         confidence = float(np.mean(keypoints.confidence[keypoints.confidence > 0]))
+        seeded = {} if hint is None else {"track_seed": hint.track_id}
         camera_poses.append(
-            _to_pose(solution, keypoints.class_name, wings, confidence, camera=keypoints.camera)
+            _to_pose(solution, keypoints.class_name, wings, confidence, camera=keypoints.camera, **seeded)
         )
     kept = suppress_duplicates(camera_poses, duplicate_m, rank=[_score(s.solution) for s in singles])
     singles, camera_poses = [singles[i] for i in kept], [camera_poses[i] for i in kept]
     fused: list[DeckPose] = []
-    joint = []  # (index into fused, members, (observations, model, init)) of each joint solve
+    joint = []  # (index into fused, members, SolveGroup) of each joint solve
     for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m):
         members = [camera_poses[i] for i in cluster]
         combined = fuse_cluster(members)
@@ -148,7 +209,10 @@ def solve_keypoint_sets(
                 _observation(singles[i].keypoints, cameras[singles[i].keypoints.camera]) for i in cluster
             ]
             init = (combined.x, combined.y, math.radians(combined.yaw_deg or 0.0))
-            joint.append((len(fused), members, (observations, load_aircraft(combined.class_name), init)))
+            model = load_aircraft(combined.class_name)
+            joint.append(
+                (len(fused), members, SolveGroup(observations, model, init, combined.extra["wings"]))
+            )
         fused.append(combined)
     found_joint = _solve_both_wings([group for *_, group in joint], solver, solve_deck)
     for (index, members, _), found in zip(joint, found_joint, strict=True):
@@ -170,10 +234,12 @@ def estimate_from_keypoints(
     keypoint_sets: list[Keypoints],
     solver: str,
     stage_seconds: dict[str, float],
+    priors: list[DeckPose] | None = None,
 ) -> FrameEstimate:
-    """A keypoint pipeline's time step: solve the keypoint sets, time it, and wrap it all up."""
+    """A keypoint pipeline's time step: solve the keypoint sets (seeded from the tracker's
+    predicted ``priors`` where they match), time it, and wrap it all up."""
     start = time.perf_counter()
-    poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, solver)
+    poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, solver, priors=priors)
     stage_seconds["solver+fusion"] = time.perf_counter() - start
     return FrameEstimate(
         frame=frame_set.frame,

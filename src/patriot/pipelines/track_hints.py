@@ -11,28 +11,33 @@ Simple Baselines for Human Pose Estimation and Tracking, 2018), on the deck with
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from patriot.assets import aircraft_classes, load_aircraft
 from patriot.geometry.camera import Camera, in_image, project_points
 from patriot.geometry.pose import planar_pose_to_deck
-from patriot.records import DeckPose, Detections
+from patriot.records import DeckPose, Detections, Keypoints
 
 HINT_SOURCE = "track"
+NEVER = 1e12  # assignment cost of a set-hint pair that cannot match
 
 
 @dataclass(frozen=True)
 class TrackHint:
     """An expected aircraft in one camera: its class, the box [x0, y0, x1, y1] of its projected
-    keypoints (pixels), the projected keypoints (k, 2) and which of them are in the image (k,)."""
+    keypoints (pixels), the projected keypoints (k, 2), which of them are in the image (k,) and
+    the predicted pose they came from."""
 
     track_id: str
     class_name: str
     box: np.ndarray
     keypoints: np.ndarray
     in_view: np.ndarray
+    pose: DeckPose | None = None
 
 
 def pose_keypoints_on_deck(pose: DeckPose) -> np.ndarray | None:
@@ -66,7 +71,7 @@ def project_hints(
             if (high - low).min() < min_box_px:
                 continue
             hints[name].append(
-                TrackHint(pose.id, pose.class_name, np.concatenate([low, high]), pixels, visible)
+                TrackHint(pose.id, pose.class_name, np.concatenate([low, high]), pixels, visible, pose)
             )
     return hints
 
@@ -112,3 +117,38 @@ def agrees_with_hint(xy: np.ndarray, confidence: np.ndarray, hint: TrackHint, ma
     distance = np.linalg.norm(xy[usable] - hint.keypoints[usable], axis=1)
     diagonal = float(np.linalg.norm(hint.box[2:] - hint.box[:2]))
     return float(np.median(distance)) <= max_fraction * diagonal
+
+
+def match_hints(
+    keypoint_sets: list[Keypoints], hints: dict[str, list[TrackHint]], max_fraction: float = 0.15
+) -> list[TrackHint | None]:
+    """Each keypoint set's hint (or None): per camera and class, sets and hints paired by the
+    Hungarian method (``scipy.optimize.linear_sum_assignment``) on the median distance between the
+    set's keypoints (``xy`` (k, 2) px where ``confidence`` > 0) and the hint's projected keypoints
+    in view, a pair kept only when :func:`agrees_with_hint` (at least 3 keypoints in common, median
+    within ``max_fraction`` of the hint box's diagonal). Used to seed the solver from the track."""
+    matched: list[TrackHint | None] = [None] * len(keypoint_sets)
+    groups: dict[tuple[str, str], list[int]] = {}
+    for index, keypoints in enumerate(keypoint_sets):
+        groups.setdefault((keypoints.camera, keypoints.class_name), []).append(index)
+    for (camera, class_name), members in groups.items():
+        candidates = [h for h in hints.get(camera, []) if h.class_name == class_name]
+        if not candidates:
+            continue
+        xy = np.stack([keypoint_sets[i].xy for i in members])  # (n, k, 2)
+        found = np.stack([keypoint_sets[i].confidence > 0 for i in members])  # (n, k)
+        projected = np.stack([h.keypoints for h in candidates])  # (m, k, 2)
+        in_view = np.stack([h.in_view for h in candidates])  # (m, k)
+        distance = np.linalg.norm(xy[:, None] - projected[None], axis=-1)  # (n, m, k)
+        common = found[:, None] & in_view[None]
+        with warnings.catch_warnings():  # a pair with no keypoint in common: all-NaN, cost 'never'
+            warnings.simplefilter("ignore", RuntimeWarning)
+            median = np.nanmedian(np.where(common, distance, np.nan), axis=-1)  # (n, m)
+        usable = (common.sum(-1) >= 3) & np.isfinite(median)
+        cost = np.where(usable, median, NEVER)
+        for row, col in zip(*linear_sum_assignment(cost), strict=True):
+            index, hint = members[row], candidates[col]
+            keypoints = keypoint_sets[index]
+            if usable[row, col] and agrees_with_hint(keypoints.xy, keypoints.confidence, hint, max_fraction):
+                matched[index] = hint
+    return matched
