@@ -9,8 +9,10 @@
 # Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
 # WIDTH (network input width, default 640 → 640×352; use 960 → 960×544 on a GPU), EPOCHS (default
 # 40; the learning-rate schedule spans them, so a shorter CPU run sets fewer rather than stopping
-# early), WEIGHTS (export directory, default src/patriot/weights), RUN (suffix of the
-# runs/train/MODEL-RUN.pt checkpoint, default none).
+# early), SEED (default 0), WEIGHTS (export directory, default src/patriot/weights), RUN (suffix of the
+# runs/train/MODEL-RUN.pt checkpoint, default none), FROM (a checkpoint or exported weights to start
+# from with `--init`, e.g. the previous round's export, with one MODEL; default: from scratch), LR
+# (peak learning rate, default 1e-3).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 THREADS=${THREADS:-2}
@@ -20,15 +22,21 @@ EPOCHS=${EPOCHS:-40}
 WEIGHTS=${WEIGHTS:-src/patriot/weights}
 RUN=${RUN:+-$RUN}
 MODELS=${*:-pifpaf higherhrnet}
-COMMON=(--data runs/data/train --val runs/data/val --seed 0 --device "$DEVICE" --threads "$THREADS" --resume)
+COMMON=(--data runs/data/train --val runs/data/val --seed "${SEED:-0}" --device "$DEVICE" --threads "$THREADS" --resume)
 mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   case $model in
-    pifpaf) args=(--epochs "$EPOCHS" --batch-size 8 --lr 1e-3 --input-size "$WIDTH" --val-limit 60) ;;
-    higherhrnet) args=(--epochs "$EPOCHS" --batch-size 4 --lr 1e-3 --input-size "$WIDTH" --val-limit 60) ;;
+    pifpaf) args=(--epochs "$EPOCHS" --batch-size 8 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60) ;;
+    higherhrnet) args=(--epochs "$EPOCHS" --batch-size 4 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60) ;;
     *) echo "unknown model $model" >&2; exit 2 ;;
   esac
-  .venv/bin/patriot train "$model" "${COMMON[@]}" "${args[@]}" --out "runs/train/$model$RUN.pt" \
+  init=()
+  if [ -n "${FROM:-}" ]; then
+    start="runs/train/$model$RUN-from.pt"
+    [ -f "$start" ] || cp "$FROM" "$start"  # FROM may be overwritten by this run's export
+    init=(--init "$start")
+  fi
+  .venv/bin/patriot train "$model" "${COMMON[@]}" "${args[@]}" "${init[@]}" --out "runs/train/$model$RUN.pt" \
     --export "$WEIGHTS/$model.pt"
   cp "runs/train/$model$RUN.pt.log.jsonl" "$WEIGHTS/$model.log.jsonl"
 done
