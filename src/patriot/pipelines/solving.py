@@ -81,15 +81,16 @@ def _is_clean(solution: PoseSolution) -> bool:
     return solution.success and solution.n_inliers == len(solution.residuals_px)
 
 
-def _solve_both_wings(
+def _solve_wing_models(
     groups: list[SolveGroup], solver: str, solve_deck: DeckSolver
 ) -> list[tuple[PoseSolution, str] | None]:
     """Per group: the better wing model's (solution, wings), or None.
 
     pnp-svd solves one-camera groups alone; every other group × wing model is one batched deck solve.
-    A group with the track's wing model solves that one first and the other only where it failed
-    or rejected a keypoint (the wrong wing model turns the wingtips into outliers): a wing change
-    is still found, and a tracked aircraft costs one solve, not two.
+    A group with a wing model to try first (a track's, or the cameras' majority in a joint solve)
+    solves that one, and the other only where it failed or rejected a keypoint (the wrong wing
+    model turns the wingtips into outliers): a wing change is still found, and a tracked aircraft
+    costs one solve, not two.
     """
     solutions: list[dict[str, PoseSolution]] = [{} for _ in groups]
 
@@ -184,7 +185,7 @@ def solve_keypoint_sets(
         SolveGroup([_observation(k, cameras[k.camera])], load_aircraft(k.class_name), *_start(hint))
         for k, hint in zip(keypoint_sets, hints, strict=True)
     ]
-    solved = _solve_both_wings(groups, solver, solve_deck)
+    solved = _solve_wing_models(groups, solver, solve_deck)
     for keypoints, hint, found in zip(keypoint_sets, hints, solved, strict=True):
         if found is None:
             continue
@@ -214,7 +215,7 @@ def solve_keypoint_sets(
                 (len(fused), members, SolveGroup(observations, model, init, combined.extra["wings"]))
             )
         fused.append(combined)
-    found_joint = _solve_both_wings([group for *_, group in joint], solver, solve_deck)
+    found_joint = _solve_wing_models([group for *_, group in joint], solver, solve_deck)
     for (index, members, _), found in zip(joint, found_joint, strict=True):
         if found is not None:
             solution, wings = found
