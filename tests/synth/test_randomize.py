@@ -10,7 +10,14 @@ from pycocotools.coco import COCO
 
 from patriot.cli import main
 from patriot.errors import PatriotError
-from patriot.synth.layouts import DeckLayout, footprint_size, polygons_overlap, random_assets, rectangle
+from patriot.synth.layouts import (
+    LAYOUTS,
+    DeckLayout,
+    footprint_size,
+    polygons_overlap,
+    random_assets,
+    rectangle,
+)
 from patriot.synth.randomize import SynthOptions, synthesize
 
 
@@ -47,6 +54,20 @@ def test_random_layouts_do_not_collide_and_stand_on_the_deck(layout, deck):
     if layout == "crowded":
         assert sum(a.is_aircraft for a in assets) >= 8 and sum(a.class_name == "person" for a in assets) >= 5
     assert len({a.id for a in assets}) == len(assets)
+
+
+def test_random_decks_show_both_wing_states(deck):
+    """Parked aircraft are mostly folded but not all, so the keypoint networks see spread wings
+    often enough to learn them (the first data sets had 6 % spread F/A-18s)."""
+    rng = np.random.default_rng(5)
+    wings = [
+        a.wings
+        for layout in LAYOUTS * 6
+        for a in random_assets(deck, rng, layout, duration_s=0.0)
+        if a.is_aircraft
+    ]
+    spread = wings.count("spread") / len(wings)
+    assert len(wings) > 100 and 0.25 <= spread <= 0.6
 
 
 def test_layout_rejects_the_island(deck, rng):

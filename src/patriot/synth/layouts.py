@@ -20,6 +20,11 @@ from patriot.synth.scenario import AIRCRAFT_CLASSES, JERSEYS, Keyframe, Scenario
 AIRCRAFT_WEIGHTS = {"fa18": 0.65, "e2": 0.2, "mh60": 0.15}
 PAINT_WEIGHTS = {"navy-grey": 0.6, "light-grey": 0.15, "dark-grey": 0.15, "tan": 0.05, "blue": 0.05}
 LAYOUTS = ("parked", "taxi", "crowded", "sparse")
+# Share of parked aircraft with their wings spread (just recovered, waiting to launch, in
+# maintenance). Parked rows alone were all folded, and they outnumber the taxiing aircraft, so the
+# first `patriot synth` sets held 6 % spread F/A-18s: the HRNet trained on them put a spread
+# aircraft's wingtips where folded ones would be, and the solver then took its folded model.
+PARKED_SPREAD = 0.5  # → about a third of all aircraft spread (tests/synth/test_randomize.py)
 
 
 @dataclass
@@ -118,8 +123,12 @@ class DeckLayout:
                 return self.add(placed)
         return None
 
+    def _parked_wings(self) -> str:
+        return "spread" if self.rng.random() < PARKED_SPREAD else "folded"
+
     def park_row(self, count: int) -> list[Placed]:
-        """Up to ``count`` folded-wing aircraft nose-in along one stretch of the deck edge."""
+        """Up to ``count`` aircraft (folded but a ``PARKED_SPREAD`` share) nose-in along one stretch
+        of the deck edge."""
         outline = self.deck.outline
         edge = int(self.rng.integers(len(outline)))
         a, b = outline[edge], outline[(edge + 1) % len(outline)]
@@ -135,11 +144,12 @@ class DeckLayout:
         length = float(np.linalg.norm(b - a))
         while s < length and len(row) < count:
             class_name = _choice(self.rng, AIRCRAFT_WEIGHTS)
-            size = footprint_size(class_name, "folded")
+            wings = self._parked_wings()
+            size = footprint_size(class_name, wings)
             depth = size[0] / 2 - self.rng.uniform(0.5, 3.0)  # tails over the edge
             point = a + s * along + inward * depth
             placed = self.fits(
-                class_name, float(point[0]), float(point[1]), heading + self.rng.normal(0, 2), "folded"
+                class_name, float(point[0]), float(point[1]), heading + self.rng.normal(0, 2), wings
             )
             if placed is not None:
                 row.append(self.add(placed))
@@ -149,7 +159,8 @@ class DeckLayout:
         return row
 
     def park_in_zone(self, zone_name: str, count: int) -> list[Placed]:
-        """Up to ``count`` folded-wing aircraft packed in a named deck zone, all at one heading."""
+        """Up to ``count`` aircraft (folded but a ``PARKED_SPREAD`` share) packed in a named deck
+        zone, all at one heading."""
         try:
             polygon = self.deck.zone(zone_name).polygon
         except KeyError:
@@ -165,7 +176,8 @@ class DeckLayout:
             if not zone.contains_point((x, y)):
                 continue
             class_name = _choice(self.rng, AIRCRAFT_WEIGHTS)
-            placed = self.fits(class_name, float(x), float(y), heading + self.rng.normal(0, 3), "folded")
+            wings = self._parked_wings()
+            placed = self.fits(class_name, float(x), float(y), heading + self.rng.normal(0, 3), wings)
             if placed is not None:
                 packed.append(self.add(placed))
         return packed

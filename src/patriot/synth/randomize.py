@@ -1,6 +1,6 @@
 """``patriot synth``: a randomized training/validation dataset, deterministic for a seed.
 
-Each scene draws a deck layout (:mod:`patriot.synth.layouts`: parked rows of folded-wing aircraft,
+Each scene draws a deck layout (:mod:`patriot.synth.layouts`: parked rows of mostly folded-wing aircraft,
 taxiing aircraft, crowded or sparse decks, crew and tractors), light and weather, camera effects
 (noise, blur, exposure, JPEG, a per-camera calibration error), a random subset of the rig's cameras
 and a burst of 1 … N time steps at 5 Hz. Scene k depends only on (seed, k), so a bigger dataset
