@@ -7,7 +7,8 @@
 #
 # Usage: references/continue_topdown.sh [detector] [hrnet] [encdec]   (default: detector hrnet, one
 #        after the other)
-# Environment: FROM (weights to start from, default src/patriot/weights), WEIGHTS (export
+# Environment: DATA (dataset directory with train/ and val/, default runs/data), FROM (weights to
+#              start from, default src/patriot/weights), WEIGHTS (export
 #              directory, default runs/weights), THREADS (default 2), DEVICE (default auto),
 #              HRNET_EPOCHS / HRNET_LR (default 5 / 5e-4), DETECTOR_EPOCHS / DETECTOR_LR (default
 #              4 / 3e-4), ENCDEC_EPOCHS / ENCDEC_LR (default 10 / 5e-4), SEED (default 2), RUN (the runs/train/MODEL-RUN.pt name of this
@@ -22,7 +23,16 @@
 #     THREADS=1 references/continue_topdown.sh detector &                            # ≈ 27 min
 #   FROM=runs/weights WEIGHTS=runs/weights2 RUN=more2 SEED=3 HRNET_EPOCHS=3 HRNET_LR=3e-4 \
 #     THREADS=1 references/continue_topdown.sh hrnet                                 # ≈ 36 min
-# and runs/weights2/{detector,hrnet}.pt became src/patriot/weights/.
+# and runs/weights2/{detector,hrnet}.pt became src/patriot/weights/. Fourth session (hrnet and
+# encdec side by side, then hrnet on the rebalanced data C alone):
+#   FROM=src/patriot/weights WEIGHTS=runs/weights3 RUN=more3 SEED=4 HRNET_EPOCHS=6 HRNET_LR=3e-4 \
+#     THREADS=1 references/continue_topdown.sh hrnet                                  # ≈ 75 min
+#   FROM=src/patriot/weights WEIGHTS=runs/weights3 RUN=more3 SEED=4 ENCDEC_EPOCHS=10 ENCDEC_LR=5e-4 \
+#     THREADS=1 references/continue_topdown.sh encdec                                 # ≈ 30 min
+#   references/make_data.sh 200 runs/dataC
+#   DATA=runs/dataC FROM=runs/weights3 WEIGHTS=runs/weights4 RUN=c4 SEED=5 HRNET_EPOCHS=2 \
+#     HRNET_LR=3e-4 THREADS=1 references/continue_topdown.sh hrnet                    # ≈ 21 min
+# and runs/weights4/hrnet.pt, runs/weights3/encdec.pt became src/patriot/weights/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 FROM=${FROM:-src/patriot/weights}
@@ -31,7 +41,8 @@ THREADS=${THREADS:-2}
 DEVICE=${DEVICE:-auto}
 MODELS=${*:-detector hrnet}
 RUN=${RUN:-more}
-COMMON=(--data runs/data/train --val runs/data/val --device "$DEVICE" --threads "$THREADS" --resume --seed "${SEED:-2}")
+DATA=${DATA:-runs/data}
+COMMON=(--data "$DATA/train" --val "$DATA/val" --device "$DEVICE" --threads "$THREADS" --resume --seed "${SEED:-2}")
 mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   case $model in
