@@ -71,6 +71,21 @@ def test_track_verb_writes_spec_poses(dataset_dir, tmp_path):
     assert json.loads(out.with_suffix(".timings.json").read_text())["pipeline"] == "oracle"
 
 
+def test_track_threads_option_sets_torch_threads(dataset_dir, tmp_path, capsys):
+    import torch
+
+    before = torch.get_num_threads()
+    try:
+        argv = ["track", str(dataset_dir), "--pipeline", "oracle", "--out", str(tmp_path / "p.jsonl")]
+        assert main([*argv, "--threads", "1"]) == 0
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+    with pytest.raises(SystemExit):  # argparse's one-line usage error
+        main([*argv, "--threads", "0"])
+    assert "--threads: must be at least 1" in capsys.readouterr().err
+
+
 def test_eval_verb_writes_report(dataset_dir, tmp_path, capsys):
     out = tmp_path / "report"
     args = ["eval", str(dataset_dir), "--pipelines", "oracle", "--solvers", "deck", "--out", str(out)]

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
 from patriot.pipelines.registry import BUILDERS
 from patriot.pipelines.solving import SOLVERS
@@ -43,12 +44,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="oracle keypoint noise levels σ in px (default: 0.5,1)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed for the oracle's noise (default 0)")
+    add_threads_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     from patriot.evaluation.experiment import evaluate_dataset, variants
     from patriot.evaluation.report import format_table
 
+    apply_threads(args.threads)
     for name in args.pipelines:
         if name not in BUILDERS:
             raise PatriotError(f"unknown pipeline {name!r} (available: {', '.join(BUILDERS)})")

@@ -22,6 +22,7 @@ import argparse
 import os
 from pathlib import Path
 
+from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.data.rendered import RenderedDataset
 from patriot.data.video import VideoSource
 from patriot.errors import PatriotError
@@ -61,6 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--board-token", metavar="TOKEN", help="board write token (default: $PATRIOT_BOARD_TOKEN)"
     )
+    add_threads_argument(parser)
 
 
 def _labelled_dataset(args: argparse.Namespace) -> RenderedDataset:
@@ -80,6 +82,7 @@ def _labelled_dataset(args: argparse.Namespace) -> RenderedDataset:
 def run(args: argparse.Namespace) -> int:
     from patriot.pipelines.runner import run_pipeline
 
+    apply_threads(args.threads)
     if len(args.input) == 1 and args.input[0].is_dir():
         dataset = _labelled_dataset(args)
     else:
