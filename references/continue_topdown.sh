@@ -32,7 +32,9 @@
 #   references/make_data.sh 200 runs/dataC
 #   DATA=runs/dataC FROM=runs/weights3 WEIGHTS=runs/weights4 RUN=c4 SEED=5 HRNET_EPOCHS=2 \
 #     HRNET_LR=3e-4 THREADS=1 references/continue_topdown.sh hrnet                    # ≈ 21 min
-# and runs/weights4/hrnet.pt, runs/weights3/encdec.pt became src/patriot/weights/.
+#   DATA=runs/dataC FROM=runs/weights4 WEIGHTS=runs/weights5 RUN=c5 SEED=6 HRNET_EPOCHS=2 \
+#     HRNET_LR=2e-4 THREADS=1 references/continue_topdown.sh hrnet                    # ≈ 21 min
+# and runs/weights5/hrnet.pt, runs/weights3/encdec.pt became src/patriot/weights/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 FROM=${FROM:-src/patriot/weights}
