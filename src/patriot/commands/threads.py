@@ -1,4 +1,4 @@
-"""``--threads`` for the verbs that run networks (track, eval): torch's CPU thread count."""
+"""``--threads`` for the verbs that run networks (train, track, eval): torch's CPU thread count."""
 
 from __future__ import annotations
 

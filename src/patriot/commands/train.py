@@ -32,6 +32,7 @@ import argparse
 import shlex
 from pathlib import Path
 
+from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
 
 HELP = "train the detector, HRNet, the encoder-decoder or a bottom-up model; checkpoints + resume"
@@ -86,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--device", default="auto", help="auto (cuda if available, else cpu), cpu, cuda, cuda:1, ..."
     )
-    parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    add_threads_argument(parser)
     parser.add_argument("--workers", type=int, default=0, help="data-loading worker processes (default 0)")
     parser.add_argument(
         "--checkpoint-every",
@@ -200,8 +201,6 @@ def build_bottom_up_task(args: argparse.Namespace, size: int):
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
     from patriot.models.checkpoint import export_checkpoint
     from patriot.training.engine import TrainConfig, train
 
@@ -209,8 +208,7 @@ def run(args: argparse.Namespace) -> int:
     size = args.input_size or size
     if size is not None and (size < 32 or size % 32):
         raise PatriotError(f"--input-size {size}: must be a multiple of 32, at least 32")
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    apply_threads(args.threads)
     config = TrainConfig(
         epochs=args.epochs or epochs,
         batch_size=args.batch_size or batch_size,

@@ -147,8 +147,8 @@ def match_hints(
         usable = (common.sum(-1) >= 3) & np.isfinite(median)
         cost = np.where(usable, median, NEVER)
         for row, col in zip(*linear_sum_assignment(cost), strict=True):
-            index, hint = members[row], candidates[col]
-            keypoints = keypoint_sets[index]
-            if usable[row, col] and agrees_with_hint(keypoints.xy, keypoints.confidence, hint, max_fraction):
-                matched[index] = hint
+            hint = candidates[col]
+            diagonal = float(np.linalg.norm(hint.box[2:] - hint.box[:2]))
+            if usable[row, col] and cost[row, col] <= max_fraction * diagonal:  # agrees_with_hint's rule
+                matched[members[row]] = hint
     return matched
