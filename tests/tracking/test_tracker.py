@@ -11,6 +11,7 @@ import pytest
 from patriot.errors import PatriotError
 from patriot.records import DeckPose, wrap_deg
 from patriot.tracking import ConstantVelocityPoseFilter, DeckTracker, TrackerConfig
+from patriot.tracking.tracker import position_sigma_m
 
 FPS = 10.0
 
@@ -299,3 +300,27 @@ def test_predictions_extrapolate_without_changing_the_tracker():
 
     asked, plain = run(True), run(False)
     assert [(p.id, p.x, p.y, p.yaw_deg) for p in asked] == [(p.id, p.x, p.y, p.yaw_deg) for p in plain]
+
+
+def test_a_moving_track_stops_coasting_once_its_position_is_lost(trajectory, measure):
+    """Coasting ends when the predicted position's σ passes ``max_coast_sigma_m``, long before
+    ``max_coast_s`` for a track whose velocity a few noisy detections hardly fixed; a well
+    measured aircraft on the same path still coasts through a 3 s occlusion."""
+    path = trajectory([(0, 100, 0, 0), (20, 160, 0, 0)])  # 3 m/s along +x
+    config = TrackerConfig(max_coast_s=10.0, max_coast_sigma_m=3.0)
+    lifetimes = {}
+    for label, sigma_m in (("noisy", 1.5), ("precise", 0.05)):
+        tracker = DeckTracker(config)
+        for t in times(2.0):
+            tracker.update(t, [measure(path(t), sigma_m=sigma_m, sigma_deg=2.0)])
+        assert tracker.tracks[0].stationary is False
+        coasted = 0.0
+        for t in np.arange(2.0, 12.0, 0.1):
+            reported = tracker.update(t, [])
+            if not reported:
+                break
+            assert position_sigma_m(reported[0].covariance) <= config.max_coast_sigma_m
+            coasted = t - 1.9
+        lifetimes[label] = coasted
+    assert 0.0 < lifetimes["noisy"] < 0.5 * config.max_coast_s
+    assert lifetimes["precise"] > 3.0

@@ -15,7 +15,12 @@ Each :meth:`DeckTracker.update` call (one time step):
    ``confirm_window`` steps and deleted as soon as it can no longer make it; a confirmed track
    without a measurement is ``coasting`` (pose predicted, ``predicted=True``) and is deleted after
    ``max_coast_s`` unseen (``max_coast_stationary_s`` for a parked one: an aircraft hidden behind
-   the island or another aircraft keeps its id).
+   the island or another aircraft keeps its id), or sooner, once a moving track's predicted
+   position is no longer known to ``max_coast_sigma_m`` (the larger σ of its (x, y) covariance):
+   a track born of a few noisy detections has a velocity known to metres a second and would
+   otherwise wander the deck for ``max_coast_s`` as a false aircraft (the built-in scenario's
+   ``encdec`` run: ≈ 4 a time step, 0.7 with this rule), while a well-tracked aircraft's
+   prediction stays within a metre or two through seconds of occlusion.
 
 Measurement noise is each detection's ``covariance`` when it has one, else ``sigma / confidence``
 (``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
@@ -66,6 +71,7 @@ class TrackerConfig:
     confirm_window: int = 5
     max_coast_s: float = 10.0
     max_coast_stationary_s: float = 60.0
+    max_coast_sigma_m: float = 3.0
     report_tentative: bool = False
     confirm_at_start: bool = False
     position_only_classes: tuple[str, ...] = ("person",)
@@ -117,6 +123,11 @@ CARRIED_FIELDS = ("wings",)  # detection extras a track keeps and reports (last 
 
 def _carried(detection: DeckPose) -> dict[str, object]:
     return {k: detection.extra[k] for k in CARRIED_FIELDS if k in detection.extra}
+
+
+def position_sigma_m(covariance: np.ndarray) -> float:
+    """The larger standard deviation [m] of a (3, 3) pose covariance's (x, y) block."""
+    return math.sqrt(max(float(np.linalg.eigvalsh(covariance[:2, :2])[-1]), 0.0))
 
 
 def _default_filter_factory(first: PoseMeasurement, config: FilterConfig) -> PoseFilter:
@@ -267,8 +278,12 @@ class DeckTracker:
             steps_left = cfg.confirm_window - entry.steps
             return entry.hits + steps_left >= cfg.confirm_hits
         entry.state = "coasting"
-        limit = cfg.max_coast_stationary_s if entry.filter.stationary else cfg.max_coast_s
-        return t - entry.last_seen_t <= limit
+        if entry.filter.stationary:
+            return t - entry.last_seen_t <= cfg.max_coast_stationary_s
+        return (
+            t - entry.last_seen_t <= cfg.max_coast_s
+            and position_sigma_m(entry.filter.covariance) <= cfg.max_coast_sigma_m
+        )
 
     def _snapshot(self, entry: _TrackEntry) -> Track:
         cfg = self.config
