@@ -87,3 +87,57 @@ def test_encdec_camera_poses_are_fused_per_asset(clip, weights):
         assert pose.covariance.shape == (3, 3) and np.isfinite(pose.covariance).all()
         assert -180 < pose.yaw_deg <= 180 and 0 <= pose.confidence <= 1
     assert sum(len(p.extra["cameras"]) for p in estimate.poses) == len(estimate.camera_poses)
+
+
+def _camera_pose(camera: str, x: float, y: float, box: list[float], confidence: float = 0.5):
+    from patriot.records import DeckPose
+
+    return DeckPose(f"{camera}#{x}", "fa18", x, y, 0.0, confidence, np.eye(3), {"camera": camera, "box": box})
+
+
+def test_one_cameras_part_boxes_on_an_aircraft_are_cut_to_the_whole_one():
+    """Two boxes on one aircraft in one camera (the whole aircraft, a wing of it) give poses metres
+    apart; the larger box stays, even when the part scored higher. A second aircraft a folded
+    wingspan away and the same aircraft in another camera stay."""
+    pipeline = EncDecPipeline(None, torch.nn.Identity(), TINY_ENCDEC)
+    whole = _camera_pose("fixed_fwd", 100.0, 0.0, [100, 100, 400, 250], confidence=0.3)
+    part = _camera_pose("fixed_fwd", 103.0, -2.0, [250, 150, 400, 250], confidence=0.6)
+    neighbour = _camera_pose("fixed_fwd", 100.0, 9.0, [380, 90, 600, 240])
+    other_camera = _camera_pose("pano_2", 103.0, -2.0, [10, 10, 40, 30])
+    kept = pipeline.without_duplicates([part, whole, neighbour, other_camera])
+    assert kept == [whole, neighbour, other_camera]
+    pipeline.duplicate_fraction = 0.0  # off: every pose stays
+    assert len(pipeline.without_duplicates([part, whole, neighbour, other_camera])) == 4
+
+
+def test_reference_sigma_comes_from_the_checkpoint(clip):
+    """The position covariance uses the checkpoint's validation σ: 2× the σ, 4× the covariance."""
+    import dataclasses
+
+    data = load_coco(clip)
+    codec = YawBinCodec(TINY_ENCDEC.num_bins, TINY_ENCDEC.overlap)
+    sample = YawCropDataset(data, codec, input_size=TINY_ENCDEC.input_size)[(0, 0)]
+    ann = YawCropDataset(data, codec, input_size=TINY_ENCDEC.input_size).annotations[0]
+    camera = data.cameras[data.images[ann["image_id"]]["camera"]]
+    x, y, w, h = ann["bbox"]
+    crop = Crop(
+        camera.name,
+        0,
+        "fa18",
+        0.9,
+        np.array([x, y, x + w, y + h]),
+        sample["affine"].numpy(),
+        np.zeros((1, 1, 3)),
+    )
+    reference = crop_points_from_normalised(sample["reference"].numpy(), TINY_ENCDEC.input_size)
+    covariances = []
+    for sigma in (2.0, 4.0):
+        config = dataclasses.replace(TINY_ENCDEC, reference_sigma_px=sigma)
+        pipeline = EncDecPipeline(None, torch.nn.Identity(), config)
+        assert pipeline.reference_sigma_px == sigma
+        covariances.append(pipeline._pose(crop, camera, 0.0, 0.8, reference).covariance[:2, :2])
+    np.testing.assert_allclose(covariances[1], 4.0 * covariances[0], rtol=1e-6)
+    explicit = EncDecPipeline(None, torch.nn.Identity(), TINY_ENCDEC, reference_sigma_px=4.0)
+    np.testing.assert_allclose(
+        explicit._pose(crop, camera, 0.0, 0.8, reference).covariance[:2, :2], covariances[1]
+    )

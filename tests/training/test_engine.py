@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import signal
 
@@ -132,6 +133,10 @@ def test_train_verb_writes_checkpoint_log_metrics_and_shipping_copy(toy, tmp_pat
     # the validation reconstruction error becomes the confidence scale of the shipped model
     assert checkpoint.model_config().reconstruction_scale == pytest.approx(
         checkpoint.metrics["rec_mse_median"]
+    )
+    # and the reference point's median crop-pixel error the σ per axis of its position covariances
+    assert checkpoint.model_config().reference_sigma_px == pytest.approx(
+        checkpoint.metrics["ref_median_px"] / math.sqrt(2 * math.log(2))
     )
     assert load_checkpoint(shipped, "encdec").training is None
     assert (tmp_path / "encdec.pt.log.jsonl").exists()

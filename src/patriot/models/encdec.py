@@ -28,7 +28,8 @@ class EncDecConfig:
     """What builds the network (stored in its checkpoint). input_size: square crop side in pixels;
     channels: encoder widths, one stride-2 stage each; code_channels: depth of the code map;
     loss_weights: reconstruction, bin, offset, reference point; reconstruction_scale: the typical
-    reconstruction MSE (set from validation after training)."""
+    reconstruction MSE, reference_sigma_px: the reference point's σ per axis in crop pixels (both
+    set from validation after training; checkpoints from before the latter have the default)."""
 
     input_size: int = 128
     channels: tuple[int, ...] = (32, 64, 128, 256)
@@ -38,6 +39,7 @@ class EncDecConfig:
     overlap: float = 0.5
     loss_weights: tuple[float, float, float, float] = (1.0, 1.0, 2.0, 2.0)
     reconstruction_scale: float = 0.01
+    reference_sigma_px: float = 3.0
 
     def to_json(self) -> dict:
         return asdict(self)

@@ -19,10 +19,19 @@ Position (``position=``):
 Yaw: the network predicts the yaw relative to the viewing ray through the crop centre
 (:class:`patriot.data.coco_dataset.YawCropDataset`); the ray's deck azimuth is added back.
 Each per-camera pose carries a covariance: the position from the pixel's σ (``reference_sigma_px``
-crop pixels, or ``box_sigma`` × the box size) through the pixel→deck Jacobian (central differences
+crop pixels, by default the checkpoint's validation σ, :class:`patriot.models.encdec.EncDecConfig`, or ``box_sigma`` × the box size) through the pixel→deck Jacobian (central differences
 of :func:`patriot.geometry.camera.pixels_to_deck`), the yaw from ``yaw_sigma_deg / confidence``.
 The confidence is detection score × winning-bin probability × reconstruction confidence
 (:func:`patriot.models.encdec.reconstruction_confidence`).
+
+Duplicates: the detector often puts several boxes on one aircraft in the close fixed cameras (the
+whole aircraft and parts of it); each gives a pose a few metres off, and fusion, which never merges
+two estimates of one camera, made each a false aircraft (≈ 4 a frame on the built-in scenario).
+Before fusing, one camera's poses of one class closer than ``duplicate_fraction`` × the aircraft's
+length are cut to the one with the largest box (:func:`patriot.tracking.fusion.suppress_duplicates`):
+a part box is smaller than the whole aircraft's, while the confidence did not tell them apart.
+Two parked aircraft stand at least about a folded wingspan apart (8.4 m for an F/A-18, whose
+length is 17.1 m), so the default 0.4 × length (6.8 m) keeps both.
 """
 
 from __future__ import annotations
@@ -50,7 +59,7 @@ from patriot.pipelines.topdown import (
     load_top_down,
 )
 from patriot.records import DeckPose
-from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster
+from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
 
 POSITION_MODES = ("reference", "center", "bottom", "center-plane")
 BOX_MODES = POSITION_MODES[1:]
@@ -62,6 +71,11 @@ def box_reference_pixel(box: np.ndarray, mode: str) -> np.ndarray:
     if mode == "bottom":
         return np.array([(x0 + x1) / 2, y1])
     return np.array([(x0 + x1) / 2, (y0 + y1) / 2])
+
+
+def _box_area(box: list[float]) -> float:
+    """A box [x0, y0, x1, y1]'s area in pixels²."""
+    return max(box[2] - box[0], 0.0) * max(box[3] - box[1], 0.0)
 
 
 def pixel_position(
@@ -104,11 +118,12 @@ class EncDecPipeline:
         *,
         position: str = "reference",
         plane_fraction: float = 0.4,
-        reference_sigma_px: float = 3.0,
+        reference_sigma_px: float | None = None,
         padding: float = 1.15,
         box_sigma: float = 0.1,
         yaw_sigma_deg: float = 3.0,
         gate_m: float = 5.0,
+        duplicate_fraction: float = 0.4,
         batch_size: int = 64,
     ):
         if position not in POSITION_MODES:
@@ -117,8 +132,13 @@ class EncDecPipeline:
         self.detector, self.model, self.config = detector, model.eval(), config
         self.codec = YawBinCodec(config.num_bins, config.overlap)
         self.position, self.plane_fraction, self.padding = position, plane_fraction, padding
-        self.reference_sigma_px, self.box_sigma = reference_sigma_px, box_sigma
+        # the checkpoint's own validation σ unless one is given
+        self.reference_sigma_px = (
+            config.reference_sigma_px if reference_sigma_px is None else reference_sigma_px
+        )
+        self.box_sigma = box_sigma
         self.yaw_sigma_deg, self.gate_m, self.batch_size = yaw_sigma_deg, gate_m, batch_size
+        self.duplicate_fraction = duplicate_fraction
 
     @torch.no_grad()
     def camera_poses(
@@ -186,6 +206,21 @@ class EncDecPipeline:
             extra={"camera": crop.camera, "box": [round(float(v), 2) for v in crop.box]},
         )
 
+    def without_duplicates(self, camera_poses: list[DeckPose]) -> list[DeckPose]:
+        """``camera_poses`` less one camera's second poses of an aircraft (see the module's
+        docstring): per class, within ``duplicate_fraction`` × its length, the largest box stays."""
+        if self.duplicate_fraction <= 0.0:
+            return camera_poses
+        kept: list[int] = []
+        for class_name in sorted({pose.class_name for pose in camera_poses}):
+            members = [i for i, pose in enumerate(camera_poses) if pose.class_name == class_name]
+            radius = self.duplicate_fraction * load_aircraft(class_name).length
+            rank = [-_box_area(camera_poses[i].extra["box"]) for i in members]
+            kept.extend(
+                members[k] for k in suppress_duplicates([camera_poses[i] for i in members], radius, rank)
+            )
+        return [camera_poses[i] for i in sorted(kept)]
+
     def process(
         self, frame_set: FrameSet, cameras: dict[str, Camera], images: dict[str, np.ndarray] | None
     ) -> FrameEstimate:
@@ -193,6 +228,7 @@ class EncDecPipeline:
             raise ValueError("the encdec pipeline needs the camera images")
         camera_poses, stages = self.camera_poses(images, cameras)
         fuse_start = time.perf_counter()
+        camera_poses = self.without_duplicates(camera_poses)
         fused = [
             fuse_cluster([camera_poses[i] for i in cluster])
             for cluster in cluster_camera_poses(camera_poses, gate_m=self.gate_m)

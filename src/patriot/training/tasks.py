@@ -12,6 +12,7 @@ network, dataset, loss and validation metrics.
 from __future__ import annotations
 
 import hashlib
+import math
 from typing import Any
 
 import numpy as np
@@ -289,7 +290,7 @@ class YawTask:
         data = self.val_data or self.train_data
         dataset = YawCropDataset(data, self.codec, input_size=self.config.input_size)
         indices = spread(list(range(len(dataset))), limit)
-        errors, mse, distances = [], [], []
+        errors, mse, distances, pixel_errors = [], [], [], []
         model.eval()
         for start in tqdm(
             range(0, len(indices), batch_size), desc="validate encdec", leave=False, disable=not progress
@@ -304,6 +305,8 @@ class YawTask:
             predicted = crop_points_from_normalised(
                 outputs["reference"].cpu().numpy(), self.config.input_size
             )
+            truth = crop_points_from_normalised(batch["reference"].numpy(), self.config.input_size)
+            pixel_errors.extend(np.hypot(*(predicted - truth).T).tolist())
             for k, index in enumerate(indices[start : start + batch_size]):
                 ann = dataset.annotations[index]
                 camera = data.cameras[data.images[ann["image_id"]]["camera"]]
@@ -322,6 +325,7 @@ class YawTask:
             "rec_mse_median": round(float(np.median(mse)), 6),
             "ref_median_m": round(float(np.nanmedian(distances)), 4),
             "ref_within_1m": round(float(np.mean(np.array(distances) <= 1.0)), 4),
+            "ref_median_px": round(float(np.median(pixel_errors)), 4),
         }
 
     def metadata(self) -> dict[str, Any]:
@@ -332,10 +336,12 @@ class YawTask:
         }
 
     def final_config(self, model_config: EncDecConfig, metrics: dict[str, Any]) -> EncDecConfig:
-        """Record the validation reconstruction MSE as the confidence scale."""
-        scale = metrics.get("rec_mse_median")
-        if not scale:
-            return model_config
+        """Record the validation reconstruction MSE as the confidence scale, and the reference
+        point's σ per axis: its median crop-pixel error / sqrt(2 ln 2) (the median distance of a
+        2-D Gaussian error with σ per axis), the σ the pipeline's position covariances use."""
         values = model_config.to_json()
-        values["reconstruction_scale"] = float(scale)
+        if metrics.get("rec_mse_median"):
+            values["reconstruction_scale"] = float(metrics["rec_mse_median"])
+        if metrics.get("ref_median_px"):
+            values["reference_sigma_px"] = float(metrics["ref_median_px"]) / math.sqrt(2.0 * math.log(2.0))
         return EncDecConfig.from_json(values)
