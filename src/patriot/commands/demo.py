@@ -19,6 +19,7 @@ examples:
   patriot demo                 # the whole job, then the board on http://127.0.0.1:8000/
   patriot demo --no-board      # stop after the table
   patriot demo --scale 1.0 --port 8080
+  patriot demo --no-board --threads 1   # beside a training job on the same cores
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
 
 HELP = "the main job: render the built-in scenario, track it, print the table, serve the board"
@@ -50,6 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=lambda text: [p.strip() for p in text.split(",") if p.strip()],
         help="comma-separated pipelines to run (default: oracle and every pipeline whose weights ship)",
     )
+    add_threads_argument(parser)
 
 
 def _inputs_digest() -> str:
@@ -105,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
     unknown = [name for name in pipelines if name not in BUILDERS]
     if unknown:
         raise PatriotError(f"--pipelines: unknown pipeline {unknown[0]!r} (available: {', '.join(BUILDERS)})")
+    apply_threads(args.threads)
     work: Path = args.workdir
     render_dir = render_once(work, args.scale)
     print(f"demo: tracking with {', '.join(pipelines)}")
