@@ -16,8 +16,8 @@ from patriot.data.coco_dataset import load_coco
 from patriot.errors import PatriotError
 from patriot.models.checkpoint import export_checkpoint, load_checkpoint
 from patriot.training.engine import TrainConfig, epoch_batches, train
-from patriot.training.tasks import DetectorTask, YawTask
-from tests.models.tiny import TINY_DETECTOR, TINY_ENCDEC, toy_dataset
+from patriot.training.tasks import DetectorTask, KeypointTask, YawTask
+from tests.models.tiny import TINY_DETECTOR, TINY_ENCDEC, TINY_HRNET, toy_dataset
 
 
 @pytest.fixture(scope="module")
@@ -168,3 +168,22 @@ def test_init_starts_a_new_run_from_shipped_weights_and_refuses_another_model(to
     wider = YawTask(toy, config=dataclasses.replace(TINY_ENCDEC, input_size=TINY_ENCDEC.input_size * 2))
     with pytest.raises(PatriotError, match="another configuration"):
         train(wider, config(max_steps=1, init=str(shipped)), tmp_path / "w.pt")
+
+
+def test_init_accepts_a_calibrated_encdec_and_a_resized_hrnet(toy, tmp_path):
+    """--init compares configurations less each task's ``init_may_differ``: an encdec whose export
+    recorded its validation calibrations starts a default-configured run; an HRNet (fully
+    convolutional) continues at another crop size; other differences still refuse."""
+    task = YawTask(toy, config=TINY_ENCDEC, seed=0)
+    calibrated = train(task, config(max_steps=1, validate=True, val_limit=4), tmp_path / "calibrated.pt")
+    assert calibrated.model_config().reference_sigma_px != TINY_ENCDEC.reference_sigma_px
+    train(task, config(max_steps=0, init=str(tmp_path / "calibrated.pt")), tmp_path / "continued.pt")
+
+    small = KeypointTask(toy, config=TINY_HRNET, seed=0)
+    train(small, config(max_steps=1), tmp_path / "hrnet.pt")
+    larger = KeypointTask(toy, config=dataclasses.replace(TINY_HRNET, input_size=(96, 96)), seed=0)
+    resized = train(larger, config(max_steps=0, init=str(tmp_path / "hrnet.pt")), tmp_path / "hrnet96.pt")
+    assert tuple(resized.config["input_size"]) == (96, 96)
+    wider = KeypointTask(toy, config=dataclasses.replace(TINY_HRNET, sigma=3.0), seed=0)
+    with pytest.raises(PatriotError, match="another configuration"):
+        train(wider, config(max_steps=1, init=str(tmp_path / "hrnet.pt")), tmp_path / "h.pt")

@@ -86,6 +86,9 @@ class TrainingTask(Protocol):
 
     name: str
     train_set: Dataset
+    # configuration fields a run started with --init may set differently from its start weights:
+    # calibrations set from validation at export, and sizes the weights do not depend on
+    init_may_differ: tuple[str, ...]
 
     def model_config(self) -> Any: ...
 
@@ -170,17 +173,17 @@ def log_path(out: Path) -> Path:
     return out.with_name(out.name + ".log.jsonl")
 
 
-def _start_from(model: nn.Module, model_config: Any, path: str, name: str) -> None:
+def _start_from(model: nn.Module, model_config: Any, path: str, task: TrainingTask) -> None:
     """Load the weights of checkpoint ``path`` (shipped or training) into the fresh ``model``: the
-    same model and configuration, else a one-line error. Optimizer and schedule start anew."""
-    saved = load_checkpoint(path, name)
-    learnt = ("reconstruction_scale",)  # set from validation at the end of a run, not a shape
+    same model and configuration (but for the task's ``init_may_differ`` fields), else a one-line
+    error. Optimizer and schedule start anew."""
+    saved = load_checkpoint(path, task.name)
 
     def shape(config: dict) -> dict:
-        return {k: v for k, v in plain(config).items() if k not in learnt}
+        return {k: v for k, v in plain(config).items() if k not in task.init_may_differ}
 
     if shape(saved.config) != shape(model_config.to_json()):
-        raise PatriotError(f"--init {path}: a {name} with another configuration than this run's")
+        raise PatriotError(f"--init {path}: a {task.name} with another configuration than this run's")
     load_weights(model, saved.state_dict, path)
 
 
@@ -200,7 +203,7 @@ def train(
     model = fast_layout(task.build_model().to(device))
     model_config = task.model_config()
     if config.init is not None and not (resume and out.exists()):
-        _start_from(model, model_config, config.init, task.name)
+        _start_from(model, model_config, config.init, task)
     parameters = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(parameters, lr=config.lr, weight_decay=config.weight_decay)
     n = len(task.train_set)

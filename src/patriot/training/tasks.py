@@ -85,6 +85,7 @@ def stack(samples: list[dict[str, Any]]) -> dict[str, Any]:
 
 class DetectorTask:
     name = "detector"
+    init_may_differ: tuple[str, ...] = ()
 
     def __init__(
         self,
@@ -160,6 +161,7 @@ class DetectorTask:
 
 class KeypointTask:
     name = "hrnet"
+    init_may_differ = ("input_size",)  # fully convolutional: the crop size is not in the weights
 
     def __init__(
         self,
@@ -249,6 +251,7 @@ class KeypointTask:
 
 class YawTask:
     name = "encdec"
+    init_may_differ = ("reconstruction_scale", "reference_sigma_px")  # set from validation
 
     def __init__(
         self,

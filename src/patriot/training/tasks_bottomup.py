@@ -130,6 +130,7 @@ class BottomUpTask:
     """What the two bottom-up tasks share: the dataset, metadata and the validation."""
 
     name = ""
+    init_may_differ: tuple[str, ...] = ()
     config: Any
 
     def __init__(self, train: CocoSet, val: CocoSet | None, *, augmentation: Augmentation, seed: int):
