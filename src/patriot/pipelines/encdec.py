@@ -19,8 +19,10 @@ Position (``position=``):
 Yaw: the network predicts the yaw relative to the viewing ray through the crop centre
 (:class:`patriot.data.coco_dataset.YawCropDataset`); the ray's deck azimuth is added back.
 Each per-camera pose carries a covariance: the position from the pixel's σ (``reference_sigma_px``
-crop pixels, by default the checkpoint's validation σ, :class:`patriot.models.encdec.EncDecConfig`, or ``box_sigma`` × the box size) through the pixel→deck Jacobian (central differences
-of :func:`patriot.geometry.camera.pixels_to_deck`), the yaw from ``yaw_sigma_deg / confidence``.
+crop pixels, by default the checkpoint's own validation σ, see
+:class:`patriot.models.encdec.EncDecConfig`; or ``box_sigma`` × the box size) through the
+pixel→deck Jacobian (central differences of :func:`patriot.geometry.camera.pixels_to_deck`), the
+yaw from ``yaw_sigma_deg / confidence``.
 The confidence is detection score × winning-bin probability × reconstruction confidence
 (:func:`patriot.models.encdec.reconstruction_confidence`).
 
