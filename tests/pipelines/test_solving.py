@@ -122,7 +122,14 @@ def test_one_camera_cropping_an_aircraft_twice_gives_one_aircraft(rig, rng):
     for mine, clean in zip(fused, clean_fused, strict=True):  # the sharper set was kept
         assert abs(mine.x - clean.x) < 1e-6 and abs(mine.y - clean.y) < 1e-6
     # with the suppression off (a radius below the twins' distance), the twin is a third asset
-    assert len(solve_keypoint_sets([*sets, twin], cameras, duplicate_m=1e-6)[0]) == 3
+    assert len(solve_keypoint_sets([*sets, twin], cameras, duplicate_fraction=1e-8)[0]) == 3
+    # the detector calling the same aircraft an E-2 in a second box: the E-2 model fits its
+    # F/A-18 keypoints worse, so that pose goes, not a third asset of another class
+    other_type = Keypoints(first.camera, "e2", twin.xy, first.confidence, "e2-twin")
+    fused, camera_poses = solve_keypoint_sets([*sets, other_type], cameras)
+    assert [pose.class_name for pose in fused] == [pose.class_name for pose in clean_fused]
+    classes = sorted(pose.class_name for pose in camera_poses)
+    assert classes == sorted(pose.class_name for pose in clean_camera)  # the F/A-18 pose stayed
 
 
 def test_track_priors_seed_the_solves_and_give_the_same_poses(rig, rng):
@@ -173,3 +180,18 @@ def test_a_prediction_far_from_the_keypoints_seeds_nothing(rig, rng):
     _, camera_poses = solve_keypoint_sets(sets, {c.name: c for c in rig}, solve_deck=solver, priors=far)
     assert solver.seeded == 2 * len(sets)  # closed-form seeds and both wing models, as without priors
     assert not any("track_seed" in p.extra for p in camera_poses)
+
+
+def test_cameras_disagreeing_on_the_aircraft_type_give_one_aircraft_of_the_fitting_type(rig, rng):
+    """One camera's detector calls an F/A-18 an E-2: its pose groups with the other cameras' (not a
+    second, false aircraft), and the joint solve keeps the type whose model fits the keypoints."""
+    sets = keypoint_sets(rig, rng, 2)
+    cameras = {c.name: c for c in rig}
+    clean, _ = solve_keypoint_sets(sets, cameras)
+    views = [k for k in sets if k.asset_id == "AC0"]
+    assert len(views) >= 2 and clean[0].class_name == "fa18"
+    relabelled = Keypoints(views[0].camera, "e2", views[0].xy, views[0].confidence, "AC0")
+    mixed = [relabelled if k is views[0] else k for k in sets]
+    fused, _ = solve_keypoint_sets(mixed, cameras)
+    assert [pose.class_name for pose in fused] == [pose.class_name for pose in clean]
+    assert math.hypot(fused[0].x - clean[0].x, fused[0].y - clean[0].y) < 0.05

@@ -127,6 +127,8 @@ def test_clustering_never_puts_two_estimates_of_one_camera_together(rng):
             assert len({poses[i].class_name for i in cluster}) == 1
     far = [pose("a", 0.0, 0.0, 0.0), pose("b", 3.5, 0.0, 0.0), pose("c", 1.0, 0.0, 0.0, cls="person")]
     assert cluster_camera_poses(far, gate_m=3.0) == [[0], [1], [2]]
+    # across classes, the person 1 m from the aircraft "a" saw groups with it (another camera)
+    assert cluster_camera_poses(far, gate_m=3.0, across_classes=True) == [[0, 2], [1]]
     with pytest.raises(ValueError):
         cluster_camera_poses(far, gate_m=0.0)
 
@@ -146,6 +148,13 @@ def test_duplicates_of_one_camera_are_suppressed_best_first():
     # greedy from the best: a chain a–b–c 2 m apart keeps a and c
     chain = [pose("a", 0.0, 0.0, 0.0, conf=0.9), pose("a", 2.0, 0.0, 0.0, conf=0.5), pose("a", 4.0, 0.0, 0.0)]
     assert suppress_duplicates(chain, radius_m=2.5, rank=[0, 1, 2]) == [0, 2]
+    # a radius per class: the person 0.2 m from a pano_1 aircraft is its own class anyway; 12 m
+    # for aircraft makes the aircraft 10 m away a duplicate too
+    assert suppress_duplicates(poses, radius_m={"fa18": 12.0, "person": 1.0}) == [1, 2, 4]
+    # across classes: the person within 2.5 m of the kept aircraft in pano_1 goes too
+    assert suppress_duplicates(poses, radius_m=2.5, across_classes=True) == [1, 2, 3]
+    with pytest.raises(ValueError, match="'person'"):
+        suppress_duplicates(poses, radius_m={"fa18": 12.0})
     with pytest.raises(ValueError):
         suppress_duplicates(poses, radius_m=0.0)
     with pytest.raises(ValueError):

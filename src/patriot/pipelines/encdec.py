@@ -29,11 +29,10 @@ The confidence is detection score × winning-bin probability × reconstruction c
 Duplicates: the detector often puts several boxes on one aircraft in the close fixed cameras (the
 whole aircraft and parts of it); each gives a pose a few metres off, and fusion, which never merges
 two estimates of one camera, made each a false aircraft (≈ 4 a frame on the built-in scenario).
-Before fusing, one camera's poses of one class closer than ``duplicate_fraction`` × the aircraft's
-length are cut to the one with the largest box (:func:`patriot.tracking.fusion.suppress_duplicates`):
-a part box is smaller than the whole aircraft's, while the confidence did not tell them apart.
-Two parked aircraft stand at least about a folded wingspan apart (8.4 m for an F/A-18, whose
-length is 17.1 m), so the default 0.4 × length (6.8 m) keeps both.
+Before fusing, one camera's poses (of any aircraft types) closer than ``duplicate_fraction`` × the
+aircraft's length (the keypoint pipelines' rule, :data:`patriot.pipelines.solving.DUPLICATE_FRACTION`) are
+cut to the one with the largest box (:func:`patriot.tracking.fusion.suppress_duplicates`): a part
+box is smaller than the whole aircraft's, while the confidence did not tell them apart.
 """
 
 from __future__ import annotations
@@ -53,6 +52,7 @@ from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera, pixels_to_deck
 from patriot.models.encdec import EncDecConfig, reconstruction_confidence
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.solving import DUPLICATE_FRACTION, duplicate_radii
 from patriot.pipelines.topdown import (
     Crop,
     DetectorStage,
@@ -125,7 +125,7 @@ class EncDecPipeline:
         box_sigma: float = 0.1,
         yaw_sigma_deg: float = 3.0,
         gate_m: float = 5.0,
-        duplicate_fraction: float = 0.4,
+        duplicate_fraction: float = DUPLICATE_FRACTION,
         batch_size: int = 64,
     ):
         if position not in POSITION_MODES:
@@ -213,15 +213,10 @@ class EncDecPipeline:
         docstring): per class, within ``duplicate_fraction`` × its length, the largest box stays."""
         if self.duplicate_fraction <= 0.0:
             return camera_poses
-        kept: list[int] = []
-        for class_name in sorted({pose.class_name for pose in camera_poses}):
-            members = [i for i, pose in enumerate(camera_poses) if pose.class_name == class_name]
-            radius = self.duplicate_fraction * load_aircraft(class_name).length
-            rank = [-_box_area(camera_poses[i].extra["box"]) for i in members]
-            kept.extend(
-                members[k] for k in suppress_duplicates([camera_poses[i] for i in members], radius, rank)
-            )
-        return [camera_poses[i] for i in sorted(kept)]
+        radii = duplicate_radii(camera_poses, self.duplicate_fraction)
+        rank = [-_box_area(pose.extra["box"]) for pose in camera_poses]
+        kept = suppress_duplicates(camera_poses, radii, rank, across_classes=True)
+        return [camera_poses[i] for i in kept]
 
     def process(
         self, frame_set: FrameSet, cameras: dict[str, Camera], images: dict[str, np.ndarray] | None

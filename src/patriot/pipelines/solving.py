@@ -2,12 +2,15 @@
 
 1. Each camera's keypoint set is solved alone (the chosen solver), trying the wings-spread and the
    wings-folded model and keeping the one with more inliers, then the lower reprojection error.
-2. One camera's poses of one aircraft (two boxes on it, or a box and a re-crop: sets within
-   ``duplicate_m`` on the deck) are cut to the best (:func:`patriot.tracking.fusion.
-   suppress_duplicates`, ranked like the wing models), then the single-camera poses are grouped
-   across cameras on the deck plane (:func:`patriot.tracking.fusion.cluster_camera_poses`).
+2. One camera's poses of one aircraft (two boxes on it, or a box and a re-crop, of one aircraft
+   type or two: sets within ``duplicate_fraction`` × the aircraft's length on the deck) are cut
+   to the best (:func:`patriot.tracking.fusion.suppress_duplicates`, ranked like the wing
+   models), then the single-camera poses are grouped across cameras on the deck plane
+   (:func:`patriot.tracking.fusion.cluster_camera_poses`), across aircraft types too: the
+   detector may call one aircraft an F/A-18 in one camera and an E-2 in another.
 3. ``deck`` solver: one joint deck-constrained solve over all keypoints of a group, seeded with the
-   group's fused pose and its cameras' majority wing model first. ``pnp-svd``: the paper's
+   group's fused pose and its cameras' majority wing model first, with each aircraft type its
+   cameras named (the type whose model fits best, like the wing models, is the group's). ``pnp-svd``: the paper's
    per-camera poses fused by their covariances.
 
 With the tracker's predicted poses (``priors``), a keypoint set that matches one is solved from it
@@ -42,9 +45,19 @@ from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress
 
 SOLVERS = ("deck", "pnp-svd")
 WINGS = ("spread", "folded")
-# Two aircraft's reference points are never this close (an F/A-18's fuselage with its intakes is
-# about 3 m wide): one camera's poses this close are one aircraft solved twice.
-DUPLICATE_M = 2.5
+# One camera's two poses of one aircraft type closer than this fraction of its length are one
+# aircraft seen twice (two detector boxes on it, a box and a hint crop): parked aircraft stand at
+# least about a folded wingspan apart (8.4 m for an F/A-18, which is 17.1 m long), while one
+# aircraft's duplicates land a few metres apart at most (2.3 m for the hrnet pipeline on the
+# built-in scenario, which a 2.5 m radius let through as a second, false aircraft; 3–4 m for encdec).
+DUPLICATE_FRACTION = 0.4
+
+
+def duplicate_radii(poses: list[DeckPose], fraction: float = DUPLICATE_FRACTION) -> dict[str, float]:
+    """The duplicate radius (m) of each aircraft class among ``poses``: ``fraction`` × its length."""
+    return {name: fraction * load_aircraft(name).length for name in {p.class_name for p in poses}}
+
+
 DeckSolver = Callable[[list[DeckPoseProblem]], list[PoseSolution]]
 
 
@@ -158,7 +171,7 @@ def solve_keypoint_sets(
     solver: str = "deck",
     gate_m: float = 3.0,
     solve_deck: DeckSolver = solve_deck_poses,
-    duplicate_m: float = DUPLICATE_M,
+    duplicate_fraction: float = DUPLICATE_FRACTION,
     priors: list[DeckPose] | None = None,
     prior_agreement: float = 0.15,
 ) -> tuple[list[DeckPose], list[DeckPose]]:
@@ -196,11 +209,13 @@ def solve_keypoint_sets(
         camera_poses.append(
             _to_pose(solution, keypoints.class_name, wings, confidence, camera=keypoints.camera, **seeded)
         )
-    kept = suppress_duplicates(camera_poses, duplicate_m, rank=[_score(s.solution) for s in singles])
+    radii = duplicate_radii(camera_poses, duplicate_fraction)
+    ranks = [_score(s.solution) for s in singles]
+    kept = suppress_duplicates(camera_poses, radii, rank=ranks, across_classes=True)
     singles, camera_poses = [singles[i] for i in kept], [camera_poses[i] for i in kept]
     fused: list[DeckPose] = []
-    joint = []  # (index into fused, members, SolveGroup) of each joint solve
-    for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m):
+    joint = []  # (index into fused, members, aircraft type, SolveGroup) of each joint solve
+    for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m, across_classes=True):
         members = [camera_poses[i] for i in cluster]
         combined = fuse_cluster(members)
         wings = [m.extra["wings"] for m in members]
@@ -210,22 +225,19 @@ def solve_keypoint_sets(
                 _observation(singles[i].keypoints, cameras[singles[i].keypoints.camera]) for i in cluster
             ]
             init = (combined.x, combined.y, math.radians(combined.yaw_deg or 0.0))
-            model = load_aircraft(combined.class_name)
-            joint.append(
-                (len(fused), members, SolveGroup(observations, model, init, combined.extra["wings"]))
-            )
+            for class_name in sorted({m.class_name for m in members}):  # the cameras' types
+                group = SolveGroup(observations, load_aircraft(class_name), init, combined.extra["wings"])
+                joint.append((len(fused), members, class_name, group))
         fused.append(combined)
     found_joint = _solve_wing_models([group for *_, group in joint], solver, solve_deck)
-    for (index, members, _), found in zip(joint, found_joint, strict=True):
-        if found is not None:
-            solution, wings = found
-            fused[index] = _to_pose(
-                solution,
-                fused[index].class_name,
-                wings,
-                fused[index].confidence,
-                cameras=[m.extra["camera"] for m in members],
-            )
+    best: dict[int, tuple[PoseSolution, str, str, list[DeckPose]]] = {}
+    for (index, members, class_name, _), found in zip(joint, found_joint, strict=True):
+        if found is not None and (index not in best or _score(found[0]) < _score(best[index][0])):
+            best[index] = (found[0], found[1], class_name, members)
+    for index, (solution, wings, class_name, members) in best.items():
+        fused[index] = _to_pose(
+            solution, class_name, wings, fused[index].confidence, cameras=[m.extra["camera"] for m in members]
+        )
     return fused, camera_poses
 
 
