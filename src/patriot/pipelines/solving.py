@@ -6,11 +6,9 @@
    type or two: sets within ``duplicate_fraction`` × the aircraft's length on the deck) are cut
    to the best (:func:`patriot.tracking.fusion.suppress_duplicates`, ranked like the wing
    models), then the single-camera poses are grouped across cameras on the deck plane
-   (:func:`patriot.tracking.fusion.cluster_camera_poses`), across aircraft types too: the
-   detector may call one aircraft an F/A-18 in one camera and an E-2 in another.
+   (:func:`patriot.tracking.fusion.cluster_camera_poses`), one aircraft type a group.
 3. ``deck`` solver: one joint deck-constrained solve over all keypoints of a group, seeded with the
-   group's fused pose and its cameras' majority wing model first, with each aircraft type its
-   cameras named (the type whose model fits best, like the wing models, is the group's). ``pnp-svd``: the paper's
+   group's fused pose and its cameras' majority wing model first. ``pnp-svd``: the paper's
    per-camera poses fused by their covariances.
 
 With the tracker's predicted poses (``priors``), a keypoint set that matches one is solved from it
@@ -214,8 +212,8 @@ def solve_keypoint_sets(
     kept = suppress_duplicates(camera_poses, radii, rank=ranks, across_classes=True)
     singles, camera_poses = [singles[i] for i in kept], [camera_poses[i] for i in kept]
     fused: list[DeckPose] = []
-    joint = []  # (index into fused, members, aircraft type, SolveGroup) of each joint solve
-    for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m, across_classes=True):
+    joint = []  # (index into fused, members, SolveGroup) of each joint solve
+    for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m):
         members = [camera_poses[i] for i in cluster]
         combined = fuse_cluster(members)
         wings = [m.extra["wings"] for m in members]
@@ -225,19 +223,22 @@ def solve_keypoint_sets(
                 _observation(singles[i].keypoints, cameras[singles[i].keypoints.camera]) for i in cluster
             ]
             init = (combined.x, combined.y, math.radians(combined.yaw_deg or 0.0))
-            for class_name in sorted({m.class_name for m in members}):  # the cameras' types
-                group = SolveGroup(observations, load_aircraft(class_name), init, combined.extra["wings"])
-                joint.append((len(fused), members, class_name, group))
+            model = load_aircraft(combined.class_name)
+            joint.append(
+                (len(fused), members, SolveGroup(observations, model, init, combined.extra["wings"]))
+            )
         fused.append(combined)
     found_joint = _solve_wing_models([group for *_, group in joint], solver, solve_deck)
-    best: dict[int, tuple[PoseSolution, str, str, list[DeckPose]]] = {}
-    for (index, members, class_name, _), found in zip(joint, found_joint, strict=True):
-        if found is not None and (index not in best or _score(found[0]) < _score(best[index][0])):
-            best[index] = (found[0], found[1], class_name, members)
-    for index, (solution, wings, class_name, members) in best.items():
-        fused[index] = _to_pose(
-            solution, class_name, wings, fused[index].confidence, cameras=[m.extra["camera"] for m in members]
-        )
+    for (index, members, _), found in zip(joint, found_joint, strict=True):
+        if found is not None:
+            solution, wings = found
+            fused[index] = _to_pose(
+                solution,
+                fused[index].class_name,
+                wings,
+                fused[index].confidence,
+                cameras=[m.extra["camera"] for m in members],
+            )
     return fused, camera_poses
 
 
