@@ -19,8 +19,9 @@ Each :meth:`DeckTracker.update` call (one time step):
    position is no longer known to ``max_coast_sigma_m`` (the larger σ of its (x, y) covariance):
    a track born of a few noisy detections has a velocity known to metres a second and would
    otherwise wander the deck for ``max_coast_s`` as a false aircraft (the built-in scenario's
-   ``encdec`` run: ≈ 4 a time step, 0.7 with this rule), while a well-tracked aircraft's
-   prediction stays within a metre or two through seconds of occlusion.
+   ``encdec`` run: ≈ 4 a time step before this rule; ≈ 0.5 with it, the pipeline's one-camera
+   duplicate cut and its calibrated covariances), while a well-tracked aircraft's prediction
+   stays within a metre or two through seconds of occlusion.
 
 Measurement noise is each detection's ``covariance`` when it has one, else ``sigma / confidence``
 (``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
