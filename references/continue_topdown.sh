@@ -10,7 +10,7 @@
 # Environment: DATA (dataset directory with train/ and val/, default runs/data), FROM (weights to
 #              start from, default src/patriot/weights), WEIGHTS (export
 #              directory, default runs/weights), THREADS (default 2), DEVICE (default auto),
-#              HRNET_EPOCHS / HRNET_LR (default 5 / 5e-4), DETECTOR_EPOCHS / DETECTOR_LR (default
+#              HRNET_EPOCHS / HRNET_LR / HRNET_SIZE (default 5 / 5e-4 / 192 px crops), DETECTOR_EPOCHS / DETECTOR_LR (default
 #              4 / 3e-4), ENCDEC_EPOCHS / ENCDEC_LR (default 10 / 5e-4), SEED (default 2), RUN (the runs/train/MODEL-RUN.pt name of this
 #              continuation, default more).
 # As run here (2-core CPU, the two models side by side on one thread each; hrnet ≈ 2.3 s a step of
@@ -34,7 +34,20 @@
 #     HRNET_LR=3e-4 THREADS=1 references/continue_topdown.sh hrnet                    # ≈ 21 min
 #   DATA=runs/dataC FROM=runs/weights4 WEIGHTS=runs/weights5 RUN=c5 SEED=6 HRNET_EPOCHS=2 \
 #     HRNET_LR=2e-4 THREADS=1 references/continue_topdown.sh hrnet                    # ≈ 21 min
-# and runs/weights5/hrnet.pt, runs/weights3/encdec.pt became src/patriot/weights/.
+# and runs/weights5/hrnet.pt, runs/weights3/encdec.pt became src/patriot/weights/. Fifth session
+# (one thread each, side by side; the encdec line is a validation only, `--max-steps 0`, that
+# records the shipped encdec's reference-point sigma in its configuration):
+#   DATA=runs/dataC FROM=src/patriot/weights WEIGHTS=runs/weights6 RUN=c6 SEED=7 HRNET_EPOCHS=8 \
+#     HRNET_LR=2e-4 THREADS=1 references/continue_topdown.sh hrnet                    # ≈ 88 min
+#   DATA=runs/dataC FROM=src/patriot/weights WEIGHTS=runs/weights6 RUN=c6 SEED=7 DETECTOR_EPOCHS=3 \
+#     DETECTOR_LR=1.5e-4 THREADS=1 references/continue_topdown.sh detector            # ≈ 45 min
+#   .venv/bin/patriot train encdec --epochs 1 --batch-size 32 --lr 5e-4 --warmup-steps 50 \
+#     --input-size 128 --val-limit 400 --data runs/dataC/train --val runs/dataC/val --threads 1 \
+#     --seed 7 --max-steps 0 --init src/patriot/weights/encdec.pt --out runs/train/encdec-cal.pt \
+#     --export runs/weights6/encdec.pt                                                  # ≈ 1 min
+#   DATA=runs/dataC FROM=src/patriot/weights WEIGHTS=runs/weights7 RUN=h256 SEED=8 HRNET_EPOCHS=3 \
+#     HRNET_LR=2e-4 HRNET_SIZE=256 THREADS=1 references/continue_topdown.sh hrnet     # ≈ 55 min
+#   (the last one ran as the same `patriot train` command by hand, before HRNET_SIZE existed)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 FROM=${FROM:-src/patriot/weights}
@@ -51,7 +64,7 @@ for model in $MODELS; do
     detector) args=(train detector --epochs "${DETECTOR_EPOCHS:-4}" --batch-size 2 --lr "${DETECTOR_LR:-3e-4}" --warmup-steps 20
       --min-size 288 --max-size 512 --val-limit 80) ;;
     hrnet) args=(train hrnet --epochs "${HRNET_EPOCHS:-5}" --batch-size 16 --lr "${HRNET_LR:-5e-4}" --warmup-steps 50
-      --input-size 192 --val-limit 300) ;;
+      --input-size "${HRNET_SIZE:-192}" --val-limit 300) ;;
     encdec) args=(train encdec --epochs "${ENCDEC_EPOCHS:-10}" --batch-size 32 --lr "${ENCDEC_LR:-5e-4}" --warmup-steps 50
       --input-size 128 --val-limit 400) ;;
     *) echo "unknown model $model (detector, hrnet or encdec)" >&2; exit 2 ;;
