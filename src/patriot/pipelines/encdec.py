@@ -30,9 +30,10 @@ Duplicates: the detector often puts several boxes on one aircraft in the close f
 whole aircraft and parts of it); each gives a pose a few metres off, and fusion, which never merges
 two estimates of one camera, made each a false aircraft (≈ 4 a frame on the built-in scenario).
 Before fusing, one camera's poses (of any aircraft types) closer than ``duplicate_fraction`` × the
-aircraft's length (the keypoint pipelines' rule, :data:`patriot.pipelines.solving.DUPLICATE_FRACTION`) are
-cut to the one with the largest box (:func:`patriot.tracking.fusion.suppress_duplicates`): a part
-box is smaller than the whole aircraft's, while the confidence did not tell them apart.
+aircraft's length (the keypoint pipelines' rule, :data:`patriot.pipelines.solving.
+DUPLICATE_FRACTION`) are cut to the one with the largest box (:func:`patriot.tracking.fusion.
+suppress_duplicates`): a part box is smaller than the whole aircraft's, while the confidence did
+not tell them apart.
 """
 
 from __future__ import annotations
@@ -210,7 +211,8 @@ class EncDecPipeline:
 
     def without_duplicates(self, camera_poses: list[DeckPose]) -> list[DeckPose]:
         """``camera_poses`` less one camera's second poses of an aircraft (see the module's
-        docstring): per class, within ``duplicate_fraction`` × its length, the largest box stays."""
+        docstring): within ``duplicate_fraction`` × the aircraft's length, of any aircraft types,
+        the largest box stays."""
         if self.duplicate_fraction <= 0.0:
             return camera_poses
         radii = duplicate_radii(camera_poses, self.duplicate_fraction)

@@ -43,11 +43,12 @@ from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress
 
 SOLVERS = ("deck", "pnp-svd")
 WINGS = ("spread", "folded")
-# One camera's two poses of one aircraft type closer than this fraction of its length are one
-# aircraft seen twice (two detector boxes on it, a box and a hint crop): parked aircraft stand at
-# least about a folded wingspan apart (8.4 m for an F/A-18, which is 17.1 m long), while one
-# aircraft's duplicates land a few metres apart at most (2.3 m for the hrnet pipeline on the
-# built-in scenario, which a 2.5 m radius let through as a second, false aircraft; 3–4 m for encdec).
+# One camera's two aircraft poses closer than this fraction of the (longer) aircraft's length are
+# one aircraft seen twice (two detector boxes on it, a box and a hint crop, of one type or two:
+# the detector's type is the less certain part). Parked aircraft stand at least about a folded
+# wingspan apart (8.4 m for an F/A-18, which is 17.1 m long), while one aircraft's duplicates land
+# a few metres apart at most (2.3 m for the hrnet pipeline on the built-in scenario, which a 2.5 m
+# radius let through as a second, false aircraft; 3–4 m for encdec).
 DUPLICATE_FRACTION = 0.4
 
 
