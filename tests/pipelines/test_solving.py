@@ -10,7 +10,7 @@ import pytest
 from patriot.assets import load_aircraft
 from patriot.geometry.deck_pose_batch import solve_deck_poses, solve_deck_poses_scipy
 from patriot.geometry.pose import observe_keypoints
-from patriot.pipelines.solving import solve_keypoint_sets
+from patriot.pipelines.solving import _candidate_types, solve_keypoint_sets
 from patriot.records import DeckPose, Keypoints
 
 
@@ -180,3 +180,35 @@ def test_a_prediction_far_from_the_keypoints_seeds_nothing(rig, rng):
     _, camera_poses = solve_keypoint_sets(sets, {c.name: c for c in rig}, solve_deck=solver, priors=far)
     assert solver.seeded == 2 * len(sets)  # closed-form seeds and both wing models, as without priors
     assert not any("track_seed" in p.extra for p in camera_poses)
+
+
+def test_cameras_disagreeing_on_the_aircraft_type_give_one_aircraft_of_the_fitting_type(rig, rng):
+    """One camera's detector calls an F/A-18 an E-2: its pose groups with the other cameras' (not a
+    second, false aircraft), and the joint solve keeps the type whose model fits the keypoints."""
+    sets = keypoint_sets(rig, rng, 2)
+    cameras = {c.name: c for c in rig}
+    clean, _ = solve_keypoint_sets(sets, cameras)
+    views = [k for k in sets if k.asset_id == "AC0"]
+    assert len(views) >= 2 and clean[0].class_name == "fa18"
+    relabelled = Keypoints(views[0].camera, "e2", views[0].xy, views[0].confidence, "AC0")
+    mixed = [relabelled if k is views[0] else k for k in sets]
+    fused, _ = solve_keypoint_sets(mixed, cameras)
+    assert [pose.class_name for pose in fused] == [pose.class_name for pose in clean]
+    assert math.hypot(fused[0].x - clean[0].x, fused[0].y - clean[0].y) < 0.05
+    # seeded from tracks, the same aircraft and types
+    for index, pose in enumerate(clean):
+        pose.id = f"AC{index}"  # track ids T… from these
+    tracked, _ = solve_keypoint_sets(mixed, cameras, priors=predicted(clean, rng))
+    assert [pose.class_name for pose in tracked] == [pose.class_name for pose in clean]
+    assert math.hypot(tracked[0].x - clean[0].x, tracked[0].y - clean[0].y) < 0.05
+
+
+def test_a_mixed_group_seeded_from_a_track_is_solved_as_the_tracks_type_only():
+    def member(class_name, seed=None):
+        extra = {"camera": "c", **({"track_seed": seed} if seed else {})}
+        return DeckPose("", class_name, 0.0, 0.0, 0.0, 0.9, None, extra)
+
+    tracks = {"T1": "fa18"}
+    assert _candidate_types([member("e2"), member("fa18", "T1")], tracks) == ["fa18"]
+    assert _candidate_types([member("e2"), member("fa18")], tracks) == ["e2", "fa18"]
+    assert _candidate_types([member("e2", "T9"), member("fa18")], tracks) == ["e2", "fa18"]

@@ -127,6 +127,8 @@ def test_clustering_never_puts_two_estimates_of_one_camera_together(rng):
             assert len({poses[i].class_name for i in cluster}) == 1
     far = [pose("a", 0.0, 0.0, 0.0), pose("b", 3.5, 0.0, 0.0), pose("c", 1.0, 0.0, 0.0, cls="person")]
     assert cluster_camera_poses(far, gate_m=3.0) == [[0], [1], [2]]
+    # across classes, the person 1 m from the aircraft "a" saw groups with it (another camera)
+    assert cluster_camera_poses(far, gate_m=3.0, across_classes=True) == [[0, 2], [1]]
     with pytest.raises(ValueError):
         cluster_camera_poses(far, gate_m=0.0)
 

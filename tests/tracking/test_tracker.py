@@ -324,3 +324,21 @@ def test_a_moving_track_stops_coasting_once_its_position_is_lost(trajectory, mea
         lifetimes[label] = coasted
     assert 0.0 < lifetimes["noisy"] < 0.5 * config.max_coast_s
     assert lifetimes["precise"] > 3.0
+
+
+def test_an_aircraft_whose_type_the_detector_confuses_keeps_one_track(trajectory, measure):
+    """Detections of one aircraft called an F/A-18 in most frames and an E-2 in some associate with
+    the same track (aircraft types are interchangeable), which reports the type voted for most; a
+    person there is never an aircraft's detection."""
+    path = trajectory([(0, 100, 0, 0), (10, 130, 0, 0)])
+    tracker = DeckTracker(TrackerConfig(confirm_at_start=True))
+    for step, t in enumerate(times(4.0)):
+        reported = tracker.update(t, [measure(path(t), class_name="e2" if step % 4 == 1 else "fa18")])
+    assert len(tracker.tracks) == 1 and [pose.class_name for pose in reported] == ["fa18"]
+    tracker.update(4.0, [measure(path(4.0), class_name="person")])
+    assert sorted(track.class_name for track in tracker.tracks) == ["fa18", "person"]  # its own track
+    # with no interchangeable classes (the old rule, one class a track) the aircraft splits
+    strict = DeckTracker(TrackerConfig(confirm_at_start=True, interchangeable_classes=()))
+    for step, t in enumerate(times(4.0)):
+        strict.update(t, [measure(path(t), class_name="e2" if step % 4 == 1 else "fa18")])
+    assert len(strict.tracks) > 1

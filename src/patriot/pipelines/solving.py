@@ -6,9 +6,11 @@
    type or two: sets within ``duplicate_fraction`` × the aircraft's length on the deck) are cut
    to the best (:func:`patriot.tracking.fusion.suppress_duplicates`, ranked like the wing
    models), then the single-camera poses are grouped across cameras on the deck plane
-   (:func:`patriot.tracking.fusion.cluster_camera_poses`), one aircraft type a group.
+   (:func:`patriot.tracking.fusion.cluster_camera_poses`), across aircraft types too: the
+   detector may call one aircraft an F/A-18 in one camera and an E-2 in another.
 3. ``deck`` solver: one joint deck-constrained solve over all keypoints of a group, seeded with the
-   group's fused pose and its cameras' majority wing model first. ``pnp-svd``: the paper's
+   group's fused pose and its cameras' majority wing model first, with each aircraft type its
+   cameras named (the type whose model fits best, like the wing models, is the group's). ``pnp-svd``: the paper's
    per-camera poses fused by their covariances.
 
 With the tracker's predicted poses (``priors``), a keypoint set that matches one is solved from it
@@ -142,6 +144,14 @@ def _solve_wing_models(
     return found
 
 
+def _candidate_types(members: list[DeckPose], track_types: dict[str, str]) -> list[str]:
+    """The aircraft types a group's joint solve tries: the type of the track its cameras' sets were
+    seeded from, when they name one (the detector's type is the less certain part), else every
+    type its cameras named."""
+    seeded = {track_types[m.extra["track_seed"]] for m in members if m.extra.get("track_seed") in track_types}
+    return sorted(seeded) if len(seeded) == 1 else sorted({m.class_name for m in members})
+
+
 def _to_pose(solution: PoseSolution, class_name: str, wings: str, confidence: float, **extra) -> DeckPose:
     return DeckPose(
         id="",
@@ -212,9 +222,10 @@ def solve_keypoint_sets(
     ranks = [_score(s.solution) for s in singles]
     kept = suppress_duplicates(camera_poses, radii, rank=ranks, across_classes=True)
     singles, camera_poses = [singles[i] for i in kept], [camera_poses[i] for i in kept]
+    track_types = {prior.id: prior.class_name for prior in priors or []}
     fused: list[DeckPose] = []
-    joint = []  # (index into fused, members, SolveGroup) of each joint solve
-    for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m):
+    joint = []  # (index into fused, members, aircraft type, SolveGroup) of each joint solve
+    for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m, across_classes=True):
         members = [camera_poses[i] for i in cluster]
         combined = fuse_cluster(members)
         wings = [m.extra["wings"] for m in members]
@@ -224,22 +235,19 @@ def solve_keypoint_sets(
                 _observation(singles[i].keypoints, cameras[singles[i].keypoints.camera]) for i in cluster
             ]
             init = (combined.x, combined.y, math.radians(combined.yaw_deg or 0.0))
-            model = load_aircraft(combined.class_name)
-            joint.append(
-                (len(fused), members, SolveGroup(observations, model, init, combined.extra["wings"]))
-            )
+            for class_name in _candidate_types(members, track_types):
+                group = SolveGroup(observations, load_aircraft(class_name), init, combined.extra["wings"])
+                joint.append((len(fused), members, class_name, group))
         fused.append(combined)
     found_joint = _solve_wing_models([group for *_, group in joint], solver, solve_deck)
-    for (index, members, _), found in zip(joint, found_joint, strict=True):
-        if found is not None:
-            solution, wings = found
-            fused[index] = _to_pose(
-                solution,
-                fused[index].class_name,
-                wings,
-                fused[index].confidence,
-                cameras=[m.extra["camera"] for m in members],
-            )
+    best: dict[int, tuple[PoseSolution, str, str, list[DeckPose]]] = {}
+    for (index, members, class_name, _), found in zip(joint, found_joint, strict=True):
+        if found is not None and (index not in best or _score(found[0]) < _score(best[index][0])):
+            best[index] = (found[0], found[1], class_name, members)
+    for index, (solution, wings, class_name, members) in best.items():
+        fused[index] = _to_pose(
+            solution, class_name, wings, fused[index].confidence, cameras=[m.extra["camera"] for m in members]
+        )
     return fused, camera_poses
 
 

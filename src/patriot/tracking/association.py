@@ -3,7 +3,7 @@
 The cost of pairing a track's predicted pose with a detection is the normalized squared error
 ``(d / gate_m)^2 + (dyaw / gate_deg)^2`` (d: deck distance in metres, dyaw: wrapped heading
 difference in degrees, left out when either heading is unknown). A pair is allowed only for the same
-class, ``dyaw <= gate_deg`` and ``d <= gate``, where the distance gate widens with the track's
+class (or kind: ``association_cost``'s ``kind``), ``dyaw <= gate_deg`` and ``d <= gate``, where the distance gate widens with the track's
 uncertainty: ``gate = clip(gate_sigmas * sqrt(largest eigenvalue of the position covariance),
 gate_m, max_gate_m)``, so a track coasting through an occlusion is found again where it went. The
 assignment itself is ``scipy.optimize.linear_sum_assignment``.
@@ -12,6 +12,7 @@ assignment itself is ``scipy.optimize.linear_sum_assignment``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,17 +50,25 @@ class Assignment:
     unmatched_cols: list[int]
 
 
-def association_cost(tracks: list[DeckPose], detections: list[DeckPose], gate: Gate) -> np.ndarray:
+def association_cost(
+    tracks: list[DeckPose],
+    detections: list[DeckPose],
+    gate: Gate,
+    kind: Callable[[str], str] | None = None,
+) -> np.ndarray:
     """(n_tracks, n_detections) cost matrix (module doc); ``inf`` where the pair is gated out.
 
     tracks: predicted track poses (their ``covariance`` [:2, :2] widens the gate when given).
+    kind: maps a class name to what must agree between a track and a detection (default: the
+    class itself; the tracker maps every aircraft type to one kind, as detectors confuse them).
     """
+    kind = kind or (lambda name: name)
     cost = np.full((len(tracks), len(detections)), np.inf)
     for row, track in enumerate(tracks):
         position_cov = None if track.covariance is None else np.asarray(track.covariance)[:2, :2]
         distance_gate = gate.distance_gate(position_cov)
         for col, detection in enumerate(detections):
-            if detection.class_name != track.class_name:
+            if kind(detection.class_name) != kind(track.class_name):
                 continue
             distance = math.hypot(detection.x - track.x, detection.y - track.y)
             if distance > distance_gate:

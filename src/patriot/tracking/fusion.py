@@ -46,13 +46,18 @@ def _camera_of(pose: DeckPose, index: int) -> str:
     return str(camera) if camera is not None else f"<pose {index}>"
 
 
-def cluster_camera_poses(poses: list[DeckPose], gate_m: float = 3.0) -> list[list[int]]:
+def cluster_camera_poses(
+    poses: list[DeckPose], gate_m: float = 3.0, across_classes: bool = False
+) -> list[list[int]]:
     """Group the indices of ``poses`` that are the same asset seen by different cameras.
 
     poses: per-camera estimates at one time step, each with ``extra["camera"]``; gate_m: the
-    largest deck distance (metres) between an estimate and its cluster's centroid.
-    Returns clusters as lists of indices into ``poses`` (every index exactly once, each cluster of
-    one class with at most one estimate per camera), in order of their first index.
+    largest deck distance (metres) between an estimate and its cluster's centroid;
+    across_classes: estimates of different classes may group (one aircraft that one camera's
+    detector calls an F/A-18 and another's an E-2; the caller settles the class), else a cluster
+    holds one class.
+    Returns clusters as lists of indices into ``poses`` (every index exactly once, each cluster
+    with at most one estimate per camera), in order of their first index.
     """
     if not gate_m > 0.0:
         raise ValueError(f"cluster_camera_poses: gate_m must be > 0, got {gate_m}")
@@ -70,7 +75,7 @@ def cluster_camera_poses(poses: list[DeckPose], gate_m: float = 3.0) -> list[lis
                 class_name = poses[cluster[0]].class_name
                 centre = np.mean([[poses[i].x, poses[i].y] for i in cluster], axis=0)
                 for col, index in enumerate(members):
-                    if poses[index].class_name == class_name:
+                    if across_classes or poses[index].class_name == class_name:
                         cost[row, col] = math.hypot(poses[index].x - centre[0], poses[index].y - centre[1])
             cost[cost > gate_m] = np.inf
             rows, cols = linear_sum_assignment(np.where(np.isfinite(cost), cost, 1e9))

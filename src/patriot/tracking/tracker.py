@@ -25,6 +25,9 @@ Each :meth:`DeckTracker.update` call (one time step):
 
 Measurement noise is each detection's ``covariance`` when it has one, else ``sigma / confidence``
 (``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
+Detections of the ``interchangeable_classes`` (every aircraft type) associate with each other's
+tracks: a detector that calls an F/A-18 an E-2 in one camera or frame does not start a second
+track; a track's class is the one its detections voted for most (summed confidences).
 
 Example::
 
@@ -43,6 +46,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from patriot.assets import aircraft_classes
 from patriot.errors import PatriotError
 from patriot.records import DeckPose, Track, wrap_deg
 from patriot.tracking.association import Gate, assign, association_cost
@@ -76,6 +80,7 @@ class TrackerConfig:
     report_tentative: bool = False
     confirm_at_start: bool = False
     position_only_classes: tuple[str, ...] = ("person",)
+    interchangeable_classes: tuple[str, ...] = field(default_factory=lambda: tuple(aircraft_classes()))
     default_position_sigma_m: float = 0.5
     default_yaw_sigma_deg: float = 2.0
     confidence_smoothing: float = 0.3
@@ -117,6 +122,12 @@ class _TrackEntry:
     hits: int = 1
     steps: int = 1
     attributes: dict[str, object] = field(default_factory=dict)
+    class_votes: dict[str, float] = field(default_factory=dict)
+
+    def vote(self, class_name: str, confidence: float) -> None:
+        """Add a detection's class at its confidence; the track's class is the best-voted one."""
+        self.class_votes[class_name] = self.class_votes.get(class_name, 0.0) + max(confidence, 1e-6)
+        self.class_name = max(self.class_votes, key=lambda name: (self.class_votes[name], name))
 
 
 CARRIED_FIELDS = ("wings",)  # detection extras a track keeps and reports (last measured value)
@@ -200,7 +211,9 @@ class DeckTracker:
         def match(rows: list[int], pool: list[DeckPose], columns: list[int]) -> list[int]:
             """Assign ``pool[columns]`` to the tracks ``rows``; correct them; return the columns left."""
             result = assign(
-                association_cost([predicted[r] for r in rows], [pool[c] for c in columns], cfg.gate)
+                association_cost(
+                    [predicted[r] for r in rows], [pool[c] for c in columns], cfg.gate, self._kind
+                )
             )
             for sub_row, sub_col in result.matches:
                 matched.add(rows[sub_row])
@@ -223,6 +236,10 @@ class DeckTracker:
             if cfg.report_tentative or entry.state != "tentative"
         ]
         return reported
+
+    def _kind(self, class_name: str) -> str:
+        """What a detection and a track must agree on: the class, or "aircraft" for any type."""
+        return "aircraft" if class_name in self.config.interchangeable_classes else class_name
 
     # --- lifecycle ---------------------------------------------------------------------------
     def _checked(self, detection: DeckPose, index: int) -> DeckPose:
@@ -257,6 +274,7 @@ class DeckTracker:
             confidence=float(detection.confidence),
             attributes=_carried(detection),
         )
+        entry.vote(detection.class_name, float(detection.confidence))
         if confirmed or self.config.confirm_hits <= 1:
             entry.state = "confirmed"
         return entry
@@ -264,6 +282,7 @@ class DeckTracker:
     def _correct(self, entry: _TrackEntry, detection: DeckPose, t: float) -> None:
         cfg = self.config
         entry.filter.update(self._measurement(detection))
+        entry.vote(detection.class_name, float(detection.confidence))
         entry.hits += 1
         entry.last_seen_t = t
         entry.attributes.update(_carried(detection))
