@@ -19,7 +19,7 @@ Each :meth:`DeckTracker.update` call (one time step):
    position is no longer known to ``max_coast_sigma_m`` (the larger σ of its (x, y) covariance):
    a track born of a few noisy detections has a velocity known to metres a second and would
    otherwise wander the deck for ``max_coast_s`` as a false aircraft (the built-in scenario's
-   ``encdec`` run: ≈ 4 a time step before this rule; ≈ 0.5 with it, the pipeline's one-camera
+   ``encdec`` run: ≈ 4 a time step before this rule; 0.3–0.5 with it, the pipeline's one-camera
    duplicate cut and its calibrated covariances), while a well-tracked aircraft's prediction
    stays within a metre or two through seconds of occlusion.
 
