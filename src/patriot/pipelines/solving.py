@@ -9,9 +9,9 @@
    (:func:`patriot.tracking.fusion.cluster_camera_poses`), across aircraft types too: the
    detector may call one aircraft an F/A-18 in one camera and an E-2 in another.
 3. ``deck`` solver: one joint deck-constrained solve over all keypoints of a group, seeded with the
-   group's fused pose and its cameras' majority wing model first, with each aircraft type its
-   cameras named (the type whose model fits best, like the wing models, is the group's). ``pnp-svd``: the paper's
-   per-camera poses fused by their covariances.
+   group's fused pose and its cameras' majority wing model first, with the type of the track that
+   seeded its sets, else each type its cameras named (the best fit, as for the wing models, wins).
+   ``pnp-svd``: the paper's per-camera poses fused by their covariances.
 
 With the tracker's predicted poses (``priors``), a keypoint set that matches one is solved from it
 (its wing model first) instead of from the closed-form seed with both wing models.

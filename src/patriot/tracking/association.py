@@ -3,10 +3,11 @@
 The cost of pairing a track's predicted pose with a detection is the normalized squared error
 ``(d / gate_m)^2 + (dyaw / gate_deg)^2`` (d: deck distance in metres, dyaw: wrapped heading
 difference in degrees, left out when either heading is unknown). A pair is allowed only for the same
-class (or kind: ``association_cost``'s ``kind``), ``dyaw <= gate_deg`` and ``d <= gate``, where the distance gate widens with the track's
-uncertainty: ``gate = clip(gate_sigmas * sqrt(largest eigenvalue of the position covariance),
-gate_m, max_gate_m)``, so a track coasting through an occlusion is found again where it went. The
-assignment itself is ``scipy.optimize.linear_sum_assignment``.
+class (or kind: ``association_cost``'s ``kind``), ``dyaw <= gate_deg`` and ``d <= gate``, where the
+distance gate widens with the track's uncertainty: ``gate = clip(gate_sigmas * sqrt(largest
+eigenvalue of the position covariance), gate_m, max_gate_m)``, so a track coasting through an
+occlusion is found again where it went. The assignment itself is
+``scipy.optimize.linear_sum_assignment``.
 """
 
 from __future__ import annotations
