@@ -24,6 +24,12 @@ from patriot.records import DeckPose, wrap_deg
 _FORBIDDEN = 1e9  # finite stand-in for a gated-out pair, so the assignment always exists
 
 
+def position_sigma_m(covariance: np.ndarray) -> float:
+    """The larger standard deviation [m] of a covariance's (x, y) block ((2, 2) or (3, 3) pose)."""
+    block = np.asarray(covariance, dtype=float)[:2, :2]
+    return math.sqrt(max(float(np.linalg.eigvalsh(block)[-1]), 0.0))
+
+
 @dataclass
 class Gate:
     """Association gates: distance in metres (base, per-sigma growth, cap) and heading in degrees."""
@@ -37,8 +43,7 @@ class Gate:
         """The distance gate in metres for a track with this (2, 2) position covariance."""
         if position_covariance is None:
             return self.gate_m
-        largest = float(np.max(np.linalg.eigvalsh(np.asarray(position_covariance, dtype=float))))
-        grown = self.gate_sigmas * math.sqrt(max(largest, 0.0))
+        grown = self.gate_sigmas * position_sigma_m(position_covariance)
         return float(np.clip(grown, self.gate_m, max(self.max_gate_m, self.gate_m)))
 
 

@@ -49,7 +49,7 @@ import numpy as np
 from patriot.assets import aircraft_classes
 from patriot.errors import PatriotError
 from patriot.records import DeckPose, Track, wrap_deg
-from patriot.tracking.association import Gate, assign, association_cost
+from patriot.tracking.association import Gate, assign, association_cost, position_sigma_m
 from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseFilter, PoseMeasurement
 from patriot.tracking.fusion import pose_covariance
 
@@ -113,7 +113,6 @@ class _TrackEntry:
     """The tracker's own bookkeeping for one track (the public snapshot is :class:`Track`)."""
 
     id: str
-    class_name: str
     filter: PoseFilter
     born_t: float
     last_seen_t: float
@@ -122,12 +121,16 @@ class _TrackEntry:
     hits: int = 1
     steps: int = 1
     attributes: dict[str, object] = field(default_factory=dict)
-    class_votes: dict[str, float] = field(default_factory=dict)
+    class_votes: dict[str, float] = field(default_factory=dict)  # class → summed confidence
+
+    @property
+    def class_name(self) -> str:
+        """The track's class: the one its detections voted for most."""
+        return max(self.class_votes, key=lambda name: (self.class_votes[name], name))
 
     def vote(self, class_name: str, confidence: float) -> None:
-        """Add a detection's class at its confidence; the track's class is the best-voted one."""
+        """Add a detection's class at its confidence."""
         self.class_votes[class_name] = self.class_votes.get(class_name, 0.0) + max(confidence, 1e-6)
-        self.class_name = max(self.class_votes, key=lambda name: (self.class_votes[name], name))
 
 
 CARRIED_FIELDS = ("wings",)  # detection extras a track keeps and reports (last measured value)
@@ -135,11 +138,6 @@ CARRIED_FIELDS = ("wings",)  # detection extras a track keeps and reports (last 
 
 def _carried(detection: DeckPose) -> dict[str, object]:
     return {k: detection.extra[k] for k in CARRIED_FIELDS if k in detection.extra}
-
-
-def position_sigma_m(covariance: np.ndarray) -> float:
-    """The larger standard deviation [m] of a (3, 3) pose covariance's (x, y) block."""
-    return math.sqrt(max(float(np.linalg.eigvalsh(covariance[:2, :2])[-1]), 0.0))
 
 
 def _default_filter_factory(first: PoseMeasurement, config: FilterConfig) -> PoseFilter:
@@ -267,7 +265,6 @@ class DeckTracker:
         self._next_number += 1
         entry = _TrackEntry(
             id=track_id,
-            class_name=detection.class_name,
             filter=self.filter_factory(self._measurement(detection), self.config.filter),
             born_t=t,
             last_seen_t=t,
