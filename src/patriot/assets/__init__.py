@@ -19,6 +19,7 @@ from patriot.geometry.camera import Camera, cameras_from_json, load_cameras
 from patriot.io import read_json
 
 ASSETS_DIR = Path(str(resources.files("patriot") / "assets"))
+WINGS = ("spread", "folded")  # an aircraft's wing states, each with its own keypoints and mesh
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from patriot.models.checkpoint import load_model
 from patriot.models.higherhrnet import decode_higherhrnet
 from patriot.models.pifpaf import Instances, decode_pifpaf
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.outline import OutlineRefiner
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import resolve_device
 from patriot.pipelines.weights import weights_dir
@@ -62,6 +63,7 @@ class BottomUpPipeline:
         min_keypoints: int = 4,
         batch_size: int = 8,
         track_seeds: bool = True,
+        outline: OutlineRefiner | None = None,
     ):
         if name not in BOTTOM_UP:
             raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP}, got {name!r}")
@@ -71,6 +73,7 @@ class BottomUpPipeline:
         self.min_keypoint_confidence, self.min_keypoints = min_keypoint_confidence, min_keypoints
         self.batch_size = batch_size
         self.uses_track_hints = track_seeds  # the runner then passes the tracker's predictions
+        self.outline = outline  # refines the fused poses against the images (pipelines/outline.py)
 
     @torch.no_grad()
     def keypoints(self, images: dict[str, np.ndarray]) -> tuple[list[Keypoints], dict[str, float]]:
@@ -120,7 +123,16 @@ class BottomUpPipeline:
             raise ValueError(f"the {self.name} pipeline needs the camera images")
         keypoint_sets, stages = self.keypoints(images)
         priors = hints if self.uses_track_hints else None
-        return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages, priors=priors)
+        return estimate_from_keypoints(
+            frame_set,
+            cameras,
+            keypoint_sets,
+            self.solver,
+            stages,
+            priors=priors,
+            images=images,
+            outline=self.outline,
+        )
 
 
 def build_bottomup_pipeline(
@@ -129,13 +141,18 @@ def build_bottomup_pipeline(
     solver: str = "deck",
     checkpoint: str | Path | None = None,
     device: str = "auto",
+    outline: bool = True,
     **_: object,
 ) -> BottomUpPipeline:
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing
-    file is a one-line error naming the `patriot train` command that makes it."""
+    file is a one-line error naming the `patriot train` command that makes it. ``outline``: refine
+    the fused poses against the images (:mod:`patriot.pipelines.outline`)."""
     path = Path(checkpoint) if checkpoint is not None else weights_dir() / f"{name}.pt"
     if not path.is_file():
         raise PatriotError(f"no {name} weights at {path}; make them with `{train_command(name)}`")
     torch_device = resolve_device(device)
     model, saved = load_model(path, name, torch_device)
-    return BottomUpPipeline(name, model, saved.model_config(), device=torch_device, solver=solver)
+    refiner = OutlineRefiner() if outline else None
+    return BottomUpPipeline(
+        name, model, saved.model_config(), device=torch_device, solver=solver, outline=refiner
+    )

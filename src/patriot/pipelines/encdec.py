@@ -53,6 +53,7 @@ from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera, pixels_to_deck
 from patriot.models.encdec import EncDecConfig, reconstruction_confidence
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.outline import OutlineRefiner, refine_estimate_poses
 from patriot.pipelines.solving import DUPLICATE_FRACTION, duplicate_radii
 from patriot.pipelines.topdown import (
     Crop,
@@ -128,10 +129,12 @@ class EncDecPipeline:
         gate_m: float = 5.0,
         duplicate_fraction: float = DUPLICATE_FRACTION,
         batch_size: int = 64,
+        outline: OutlineRefiner | None = None,
     ):
         if position not in POSITION_MODES:
             raise ValueError(f"position must be one of {POSITION_MODES}, got {position!r}")
         self.name = "encdec"
+        self.outline = outline  # refines the fused poses against the images (pipelines/outline.py)
         self.detector, self.model, self.config = detector, model.eval(), config
         self.codec = YawBinCodec(config.num_bins, config.overlap)
         self.position, self.plane_fraction, self.padding = position, plane_fraction, padding
@@ -233,6 +236,7 @@ class EncDecPipeline:
             for cluster in cluster_camera_poses(camera_poses, gate_m=self.gate_m)
         ]
         stages["fusion"] = time.perf_counter() - fuse_start
+        fused = refine_estimate_poses(self.outline, fused, images, cameras, stages)
         return FrameEstimate(
             frame=frame_set.frame, t=frame_set.t, poses=fused, camera_poses=camera_poses, stage_seconds=stages
         )
@@ -247,10 +251,12 @@ def build_encdec_pipeline(
     score_threshold: float = 0.3,
     max_detections: int = 10,
     batch_cameras: bool = True,
+    outline: bool = True,
     **_: object,
 ) -> EncDecPipeline:
     """The ``encdec`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/encdec.pt``)
-    or the given checkpoints. It solves no keypoints, so the ``solver`` option is ignored."""
+    or the given checkpoints. It solves no keypoints, so the ``solver`` option is ignored.
+    ``outline``: refine the fused poses against the images (:mod:`patriot.pipelines.outline`)."""
     detector, model, config, _ = load_top_down(
         "encdec",
         checkpoint,
@@ -260,4 +266,6 @@ def build_encdec_pipeline(
         max_detections=max_detections,
         batch_cameras=batch_cameras,
     )
-    return EncDecPipeline(detector, model, config, position=position)
+    return EncDecPipeline(
+        detector, model, config, position=position, outline=OutlineRefiner() if outline else None
+    )

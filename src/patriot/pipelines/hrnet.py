@@ -27,6 +27,7 @@ from patriot.geometry.camera import Camera
 from patriot.models.hrnet import HRNetConfig
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.flip_test import merge_estimates, unflip_keypoints
+from patriot.pipelines.outline import OutlineRefiner
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import (
     Crop,
@@ -48,7 +49,8 @@ class HRNetPipeline:
     expects an aircraft the detector missed, keeping the keypoints when their median distance to
     the projected model is within ``hint_agreement`` × the box diagonal. ``refine_passes``: times
     each set is re-cropped around its own keypoints and estimated again (each pass costs one more
-    keypoint-network pass)."""
+    keypoint-network pass). ``outline``: refines the fused poses against the images
+    (:mod:`patriot.pipelines.outline`); None keeps the solver's poses."""
 
     needs_images = True
 
@@ -69,6 +71,7 @@ class HRNetPipeline:
         track_hints: bool = True,
         hint_agreement: float = 0.15,
         refine_passes: int = 1,
+        outline: OutlineRefiner | None = None,
     ):
         self.name = "hrnet"
         self.detector, self.model, self.config = detector, keypoint_model.eval(), config
@@ -79,6 +82,7 @@ class HRNetPipeline:
         self.flip_permutation, self.flip_agreement_px = flip_permutation, flip_agreement_px
         self.uses_track_hints, self.hint_agreement = track_hints, hint_agreement
         self.refine_passes = refine_passes
+        self.outline = outline
 
     @torch.no_grad()
     def keypoints(
@@ -163,7 +167,16 @@ class HRNetPipeline:
             raise ValueError("the hrnet pipeline needs the camera images")
         hints = hints if self.uses_track_hints else None
         keypoint_sets, stages = self.keypoints(images, cameras, hints)
-        return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages, priors=hints)
+        return estimate_from_keypoints(
+            frame_set,
+            cameras,
+            keypoint_sets,
+            self.solver,
+            stages,
+            priors=hints,
+            images=images,
+            outline=self.outline,
+        )
 
 
 def _keypoint_box(xy: np.ndarray, confidence: np.ndarray, min_keypoints: int = 4) -> np.ndarray | None:
@@ -191,6 +204,7 @@ def build_hrnet_pipeline(
     flip_test: bool = True,
     track_hints: bool = True,
     refine_passes: int = 1,
+    outline: bool = True,
     **_: object,
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
@@ -211,4 +225,14 @@ def build_hrnet_pipeline(
             f"hrnet checkpoint: {config.num_keypoints} heatmaps but {len(keypoint_names)} keypoint names"
         )
     permutation = flip_permutation(keypoint_names) if flip_test else None
-    return HRNetPipeline(detector, model, config, solver=solver, refine=refine, flip_permutation=permutation)
+    return HRNetPipeline(
+        detector,
+        model,
+        config,
+        solver=solver,
+        refine=refine,
+        flip_permutation=permutation,
+        track_hints=track_hints,
+        refine_passes=refine_passes,
+        outline=OutlineRefiner() if outline else None,
+    )

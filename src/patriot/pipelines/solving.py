@@ -32,19 +32,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from patriot.assets import AircraftModel, load_aircraft
+from patriot.assets import WINGS, AircraftModel, load_aircraft
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.geometry.deck_pose_batch import DeckPoseProblem, solve_deck_poses
 from patriot.geometry.pnp_svd import solve_pnp_svd
 from patriot.geometry.pose import KeypointObservation, PoseSolution
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.outline import OutlineRefiner, refine_estimate_poses
 from patriot.pipelines.track_hints import TrackHint, match_hints, project_hints
 from patriot.records import DeckPose, Keypoints
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
 
 SOLVERS = ("deck", "pnp-svd")
-WINGS = ("spread", "folded")
 # One camera's two aircraft poses closer than this fraction of the (longer) aircraft's length are
 # one aircraft seen twice (two detector boxes on it, a box and a hint crop, of one type or two:
 # the detector's type is the less certain part). Parked aircraft stand at least about a folded
@@ -258,12 +258,16 @@ def estimate_from_keypoints(
     solver: str,
     stage_seconds: dict[str, float],
     priors: list[DeckPose] | None = None,
+    images: dict[str, np.ndarray] | None = None,
+    outline: OutlineRefiner | None = None,
 ) -> FrameEstimate:
     """A keypoint pipeline's time step: solve the keypoint sets (seeded from the tracker's
-    predicted ``priors`` where they match), time it, and wrap it all up."""
+    predicted ``priors`` where they match), refine the fused poses against the ``images`` with
+    ``outline`` when given (:mod:`patriot.pipelines.outline`), time it, and wrap it all up."""
     start = time.perf_counter()
     poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, solver, priors=priors)
     stage_seconds["solver+fusion"] = time.perf_counter() - start
+    poses = refine_estimate_poses(outline, poses, images, cameras, stage_seconds, priors)
     return FrameEstimate(
         frame=frame_set.frame,
         t=frame_set.t,

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from patriot.assets import load_rig
+from patriot.assets import WINGS, load_rig
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.io import read_json
@@ -47,7 +47,6 @@ from patriot.records import DeckPose, wrap_deg
 
 AIRCRAFT_CLASSES: tuple[str, ...] = ("fa18", "e2", "mh60")
 ASSET_CLASSES: tuple[str, ...] = (*AIRCRAFT_CLASSES, "person", "tractor")
-WINGS = ("spread", "folded")
 
 # Livery name → RGB in [0, 1] of the main paint (aircraft) or body (tractor); people use JERSEYS.
 LIVERIES: dict[str, tuple[float, float, float]] = {

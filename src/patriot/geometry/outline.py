@@ -1,0 +1,312 @@
+"""Fit an aircraft's deck pose (x, y, yaw) to the image edges along its projected outline.
+
+Keypoints give an aircraft's pose from 17 points; its outline in the image is hundreds of pixels
+long, and all of them pin the pose down. This is the "moving edges" scheme of model-based
+tracking (Harris's RAPiD; Drummond & Cipolla, "Real-time visual tracking of complex structures",
+2002), on the deck's three degrees of freedom:
+
+1. At the current pose, project the model: its silhouette mask (filled triangles) and its sample
+   points on mesh edges; keep the points on the silhouette's boundary (one per pixel), with the
+   outward normal of the blurred mask.
+2. Each point searches ±``search_px`` along its normal for the strongest image gradient across the
+   normal (sub-pixel by a parabola through the peak); weak peaks and peaks at the search's ends are
+   dropped.
+3. Solve for the pose that puts each point on the line through its edge across the normal
+   (point-to-line distances, a robust soft-L1 loss, SciPy's ``least_squares``) over every camera.
+
+Repeat with a shrinking search range. Coordinates are OpenCV's (pixel centres at integers, SPEC 1).
+Nothing here knows where the model came from: :mod:`patriot.pipelines.outline` builds it from the
+renderer's meshes and decides when to trust the answer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.ndimage import map_coordinates
+from scipy.optimize import least_squares
+
+from patriot.geometry.camera import Camera, project_points
+from patriot.geometry.pose import covariance_from_jacobian, planar_pose_to_deck
+
+SUBPIXEL_BITS = 4  # cv2.fillPoly's fixed-point shift: vertices to 1/16 px
+
+
+@dataclass(frozen=True)
+class OutlineModel:
+    """An aircraft's shape in its model frame (SPEC 1), metres.
+
+    triangles: (n, 3, 3) the mesh's triangles; edge_points: (m, 3) points along every mesh edge
+    (where a silhouette can run)."""
+
+    triangles: np.ndarray
+    edge_points: np.ndarray
+
+
+@dataclass(frozen=True)
+class EdgeGradients:
+    """One camera image's smoothed intensity gradient: gx, gy (H, W) float32, grey levels per px."""
+
+    gx: np.ndarray
+    gy: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.gx.shape
+
+
+@dataclass(frozen=True)
+class OutlineView:
+    """One camera's look at one aircraft: the camera, its image gradients and the (H, W) bool mask
+    of pixels where the outline must not be matched (nearer assets covering it), or None."""
+
+    camera: Camera
+    gradients: EdgeGradients
+    blocked: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class EdgeMatches:
+    """One view's outline points and the image edges they found.
+
+    points_model: (k, 3) model-frame points; targets: (k, 2) px, the edge each found; normals:
+    (k, 2) unit outward normals along which they searched."""
+
+    camera: Camera
+    points_model: np.ndarray
+    targets: np.ndarray
+    normals: np.ndarray
+    outline_points: int  # outline points searched (found an edge or not)
+
+
+@dataclass(frozen=True)
+class OutlineFit:
+    """The fitted pose: x, y metres, yaw radians; covariance (3, 3) of (x, y, yaw) (σ²·(JᵀJ)⁻¹ of
+    the final inliers); matches per view; rms_px: RMS point-to-edge distance of the inliers;
+    inlier_fraction: share of the final outline points within ``inlier_px`` of their edge."""
+
+    x: float
+    y: float
+    yaw: float
+    covariance: np.ndarray
+    matches: list[EdgeMatches]
+    rms_px: float
+    inlier_fraction: float
+
+    @property
+    def points(self) -> int:
+        return sum(len(m.points_model) for m in self.matches)
+
+
+def edge_gradients(image_bgr: np.ndarray, blur_sigma_px: float = 0.8) -> EdgeGradients:
+    """(H, W, 3) uint8 BGR image → its Gaussian-smoothed Sobel gradient (grey levels per pixel)."""
+    grey = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY).astype(np.float32)
+    grey = cv2.GaussianBlur(grey, (0, 0), blur_sigma_px)
+    return EdgeGradients(
+        cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3) / 8.0, cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+    )
+
+
+def mesh_edge_points(triangles: np.ndarray, spacing_m: float = 0.15) -> np.ndarray:
+    """(n, 3, 3) triangles → (m, 3) points every ``spacing_m`` (or closer) along each distinct edge."""
+    corners = np.asarray(triangles, dtype=float).reshape(-1, 3, 3)
+    starts = corners.reshape(-1, 3)
+    ends = corners[:, [1, 2, 0]].reshape(-1, 3)
+    keys = np.round(np.concatenate([np.minimum(starts, ends), np.maximum(starts, ends)], axis=1), 4)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    starts, ends = starts[first], ends[first]
+    counts = np.maximum(2, np.ceil(np.linalg.norm(ends - starts, axis=1) / spacing_m).astype(int) + 1)
+    which = np.repeat(np.arange(len(starts)), counts)
+    within = np.arange(len(which)) - np.repeat(np.cumsum(counts) - counts, counts)
+    fraction = within / (counts[which] - 1)
+    points = starts[which] + fraction[:, None] * (ends[which] - starts[which])
+    return np.unique(np.round(points, 4), axis=0)
+
+
+def silhouette_mask(triangles_deck: np.ndarray, camera: Camera, shape: tuple[int, int]) -> np.ndarray:
+    """(n, 3, 3) deck-frame triangles → (H, W) uint8 mask (255 inside) of their projection.
+    Triangles with a corner behind the camera are skipped."""
+    pixels, depth = project_points(camera, np.asarray(triangles_deck).reshape(-1, 3))
+    in_front = (depth.reshape(-1, 3) > 0).all(axis=1)
+    corners = np.round(pixels.reshape(-1, 3, 2)[in_front] * (1 << SUBPIXEL_BITS)).astype(np.int32)
+    mask = np.zeros(shape, np.uint8)
+    for triangle in corners:  # one call per triangle: fillPoly with several polygons XORs overlaps
+        cv2.fillConvexPoly(mask, triangle, 255, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+    return mask
+
+
+def sample_bilinear(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """(H, W) image at (n, 2) pixel positions (x, y), bilinear, edges clamped → (n,)."""
+    return map_coordinates(image, [pixels[:, 1], pixels[:, 0]], order=1, mode="nearest")
+
+
+def outline_points(
+    model: OutlineModel,
+    pose: tuple[float, float, float],
+    camera: Camera,
+    shape: tuple[int, int],
+    blocked: np.ndarray | None = None,
+    border_px: int = 8,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The model's outline in one camera at ``pose`` (x m, y m, yaw rad): model-frame points
+    (k, 3), their pixels (k, 2) and unit outward normals (k, 2), one point per pixel, none within
+    ``border_px`` of the image edge or on ``blocked`` pixels."""
+    mask = silhouette_mask(planar_pose_to_deck(model.triangles.reshape(-1, 3), *pose), camera, shape)
+    kernel = np.ones((3, 3), np.uint8)
+    band = cv2.dilate(mask, kernel) > cv2.erode(mask, kernel)
+    if blocked is not None:
+        band &= ~blocked
+    pixels, depth = project_points(camera, planar_pose_to_deck(model.edge_points, *pose))
+    height, width = shape
+    keep = (
+        (depth > 0)
+        & (pixels[:, 0] >= border_px)
+        & (pixels[:, 0] < width - 1 - border_px)
+        & (pixels[:, 1] >= border_px)
+        & (pixels[:, 1] < height - 1 - border_px)
+    )
+    rows = np.flatnonzero(keep)
+    nearest = np.round(pixels[rows]).astype(int)
+    rows = rows[band[nearest[:, 1], nearest[:, 0]]]
+    _, one_per_pixel = np.unique(np.round(pixels[rows]).astype(int), axis=0, return_index=True)
+    rows = rows[np.sort(one_per_pixel)]
+    blurred = cv2.GaussianBlur(mask.astype(np.float32) / 255.0, (0, 0), 1.5)
+    outward = -np.stack(
+        [
+            sample_bilinear(cv2.Sobel(blurred, cv2.CV_32F, 1, 0), pixels[rows]),
+            sample_bilinear(cv2.Sobel(blurred, cv2.CV_32F, 0, 1), pixels[rows]),
+        ],
+        axis=1,
+    )
+    length = np.linalg.norm(outward, axis=1)
+    good = length > 1e-3
+    return model.edge_points[rows[good]], pixels[rows[good]], outward[good] / length[good, None]
+
+
+def search_edges(
+    gradients: EdgeGradients,
+    pixels: np.ndarray,
+    normals: np.ndarray,
+    search_px: float,
+    min_edge: float,
+    step_px: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Search each point (n, 2) along its normal (n, 2) for the strongest gradient across it →
+    (signed offsets along the normal (n,) px, found (n,) bool). Found: the peak is inside the range
+    and at least ``min_edge`` grey levels per pixel."""
+    offsets = np.arange(-search_px, search_px + 1e-9, step_px)
+    profile = _across_gradient(
+        gradients, pixels[:, None, :] + offsets[None, :, None] * normals[:, None, :], normals
+    )
+    peak = profile.argmax(axis=1)
+    rows = np.arange(len(pixels))
+    found = (peak > 0) & (peak < len(offsets) - 1) & (profile[rows, peak] >= min_edge)
+    # sub-pixel: a parabola through the peak and its neighbours one pixel either side (the
+    # gradient map's own spacing: between its pixels, bilinear sampling is linear and hides the peak)
+    coarse = offsets[peak]
+    at = pixels + coarse[:, None] * normals
+    sides = _across_gradient(
+        gradients, at[:, None, :] + np.array([-1.0, 0.0, 1.0])[None, :, None] * normals[:, None, :], normals
+    )
+    left, middle, right = sides[:, 0], sides[:, 1], sides[:, 2]
+    curvature = left - 2 * middle + right
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.where(curvature < -1e-6, 0.5 * (left - right) / curvature, 0.0)
+    return coarse + np.clip(vertex, -step_px, step_px), found
+
+
+def _across_gradient(gradients: EdgeGradients, samples: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """|∇I · n| at samples (n, s, 2) px for normals (n, 2) → (n, s)."""
+    flat = samples.reshape(-1, 2)
+    across = np.repeat(normals, samples.shape[1], axis=0)
+    values = (
+        sample_bilinear(gradients.gx, flat) * across[:, 0]
+        + sample_bilinear(gradients.gy, flat) * across[:, 1]
+    )
+    return np.abs(values).reshape(samples.shape[:2])
+
+
+def _residuals(params: np.ndarray, matches: list[EdgeMatches]) -> np.ndarray:
+    """Signed point-to-edge-line distances (px) of every match at pose ``params`` (x, y, yaw)."""
+    out = []
+    for match in matches:
+        pixels, _ = project_points(match.camera, planar_pose_to_deck(match.points_model, *params))
+        out.append(np.sum((pixels - match.targets) * match.normals, axis=1))
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def _jacobian(params: np.ndarray, matches: list[EdgeMatches], step: float = 1e-5) -> np.ndarray:
+    """(m, 3) central-difference Jacobian of :func:`_residuals` (the residuals are smooth in the pose)."""
+    columns = []
+    for i in range(len(params)):
+        delta = np.zeros_like(params)
+        delta[i] = step
+        columns.append(
+            (_residuals(params + delta, matches) - _residuals(params - delta, matches)) / (2 * step)
+        )
+    return np.stack(columns, axis=1)
+
+
+def fit_outline(
+    model: OutlineModel,
+    start: tuple[float, float, float],
+    views: list[OutlineView],
+    *,
+    search_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.0, 2.0),
+    min_edge: float = 8.0,
+    inlier_px: float = 1.0,
+) -> OutlineFit | None:
+    """Move ``start`` (x m, y m, yaw rad) until the model's outline lies on the image edges in
+    every view; one edge search and solve per entry of ``search_px``. None when no view has
+    outline points that found an edge."""
+    pose = np.asarray(start, dtype=float)
+    matches: list[EdgeMatches] = []
+    for search in search_px:
+        matches = []
+        for view in views:
+            points, pixels, normals = outline_points(
+                model, tuple(pose), view.camera, view.gradients.shape, view.blocked
+            )
+            if not len(points):
+                continue
+            offsets, found = search_edges(view.gradients, pixels, normals, search, min_edge)
+            matches.append(
+                EdgeMatches(
+                    view.camera,
+                    points[found],
+                    pixels[found] + offsets[found, None] * normals[found],
+                    normals[found],
+                    len(points),
+                )
+            )
+        if sum(len(m.points_model) for m in matches) < 4:
+            return None
+        solution = least_squares(
+            _residuals,
+            pose,
+            args=(matches,),
+            loss="soft_l1",
+            f_scale=inlier_px,
+            x_scale=[0.1, 0.1, math.radians(0.2)],
+            diff_step=1e-4,
+        )
+        pose = solution.x
+    residuals = _residuals(pose, matches)
+    inliers = np.abs(residuals) <= inlier_px
+    searched = sum(m.outline_points for m in matches)
+    if inliers.sum() <= 3:
+        return None
+    jacobian = _jacobian(pose, matches)
+    covariance = covariance_from_jacobian(jacobian[inliers], residuals[inliers])
+    return OutlineFit(
+        x=float(pose[0]),
+        y=float(pose[1]),
+        yaw=float(pose[2]),
+        covariance=covariance,
+        matches=matches,
+        rms_px=float(np.sqrt(np.mean(residuals[inliers] ** 2))),
+        inlier_fraction=float(inliers.sum() / max(searched, 1)),
+    )

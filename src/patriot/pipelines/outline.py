@@ -1,0 +1,201 @@
+"""Outline refinement: each fused aircraft pose of a time step, moved until the aircraft's outline
+meets the image edges in every camera that sees it (:mod:`patriot.geometry.outline`).
+
+The keypoint solve gets the pose to about a degree (keypoints 2–3 px off); the outline, hundreds
+of pixels long, gets it to a few tenths. The model is the aircraft type's mesh (the renderer's,
+:mod:`patriot.synth.meshes`: on a ship, the type's CAD outline) with the wing state the solver
+chose. Where a nearer aircraft covers this one in a camera, its silhouette (grown by
+``occluder_margin_px``) is blocked for the search. A fit is kept only when it is well supported
+(``min_points`` edge points, ``min_inlier_fraction`` of the outline within 1 px of an edge) and
+stays near the start (``max_shift_m``, ``max_turn_deg``: the edge search only reaches a few
+pixels, so a far move means it locked onto something else); otherwise the solver's pose stands.
+A kept pose carries ``extra["outline_px"]`` (RMS point-to-edge distance) and its covariance is the
+fit's, times ``covariance_inflation`` (neighbouring outline points' errors are correlated, so the
+formal σ²·(JᵀJ)⁻¹ is too small).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from patriot.assets import WINGS, aircraft_classes
+from patriot.geometry.camera import Camera, project_points
+from patriot.geometry.outline import (
+    EdgeGradients,
+    OutlineFit,
+    OutlineModel,
+    OutlineView,
+    edge_gradients,
+    fit_outline,
+    mesh_edge_points,
+    silhouette_mask,
+)
+from patriot.geometry.pose import planar_pose_to_deck, wrap_rad
+from patriot.records import DeckPose
+
+
+@dataclass(frozen=True)
+class OutlineConfig:
+    """When to refine and when to trust it (module doc). Lengths in metres, angles in degrees,
+    image quantities in pixels / grey levels per pixel."""
+
+    search_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.0, 2.0)
+    min_edge: float = 8.0
+    max_shift_m: float = 1.5
+    max_turn_deg: float = 5.0
+    min_points: int = 60
+    min_inlier_fraction: float = 0.4
+    covariance_inflation: float = 10.0
+    occluder_margin_px: int = 2
+    prior_gate_m: float = 3.0
+
+
+@lru_cache(maxsize=16)
+def outline_model(class_name: str, wings: str) -> OutlineModel:
+    """The outline model of an aircraft type with its wings ``spread`` or ``folded``."""
+    from patriot.synth.meshes import asset_mesh
+
+    triangles = asset_mesh(class_name, wings).positions.astype(float).reshape(-1, 3, 3)
+    return OutlineModel(triangles, mesh_edge_points(triangles))
+
+
+def _pose_tuple(pose: DeckPose) -> tuple[float, float, float]:
+    return (pose.x, pose.y, math.radians(pose.yaw_deg or 0.0))
+
+
+def _sees(camera: Camera, pose: DeckPose) -> bool:
+    pixel, depth = project_points(camera, np.array([[pose.x, pose.y, 1.0]]))
+    return bool(depth[0] > 0 and 0 <= pixel[0, 0] < camera.width and 0 <= pixel[0, 1] < camera.height)
+
+
+class OutlineRefiner:
+    """Refines a time step's fused aircraft poses against its camera images (module doc)."""
+
+    def __init__(self, config: OutlineConfig | None = None):
+        self.config = config or OutlineConfig()
+        self.aircraft = set(aircraft_classes())
+
+    def __call__(
+        self,
+        poses: list[DeckPose],
+        images: dict[str, np.ndarray],
+        cameras: dict[str, Camera],
+        priors: list[DeckPose] | None = None,
+    ) -> list[DeckPose]:
+        """poses: fused poses (aircraft have ``extra["wings"]``); images: BGR uint8 per camera;
+        priors: the tracker's predicted poses. Returns the poses with each aircraft's refined where
+        the fit is trusted; where the fit from the solver's pose is not, the fit from the nearest
+        prior within ``prior_gate_m`` is tried (a keypoint solve a few degrees off is outside the
+        edge search's reach, a well-tracked aircraft's prediction is not)."""
+        gradients: dict[str, EdgeGradients] = {}
+        out = []
+        for index, pose in enumerate(poses):
+            if pose.class_name not in self.aircraft or pose.yaw_deg is None:
+                out.append(pose)
+                continue
+            others = [p for i, p in enumerate(poses) if i != index and p.class_name in self.aircraft]
+            views = []
+            for name, camera in cameras.items():
+                if name not in images or not _sees(camera, pose):
+                    continue
+                if name not in gradients:
+                    gradients[name] = edge_gradients(images[name])
+                blocked = self._blocked(camera, pose, others, images[name].shape[:2])
+                views.append(OutlineView(camera, gradients[name], blocked))
+            refined = self._refine_one(pose, views, pose)
+            prior = self._nearest_prior(pose, priors or [])
+            if refined is pose and prior is not None:
+                start = replace(pose, x=prior.x, y=prior.y, yaw_deg=prior.yaw_deg)
+                refined = self._refine_one(start, views, pose)
+            out.append(refined)
+        return out
+
+    def _nearest_prior(self, pose: DeckPose, priors: list[DeckPose]) -> DeckPose | None:
+        near = [
+            (math.hypot(p.x - pose.x, p.y - pose.y), i)
+            for i, p in enumerate(priors)
+            if p.class_name in self.aircraft and p.yaw_deg is not None
+        ]
+        near = [(d, i) for d, i in near if d <= self.config.prior_gate_m]
+        return priors[min(near)[1]] if near else None
+
+    def _blocked(
+        self, camera: Camera, pose: DeckPose, others: list[DeckPose], shape: tuple[int, int]
+    ) -> np.ndarray | None:
+        """(H, W) bool: pixels of aircraft nearer to ``camera`` than ``pose``, grown by the margin."""
+        distance = np.linalg.norm(camera.center[:2] - [pose.x, pose.y])
+        nearer = [p for p in others if np.linalg.norm(camera.center[:2] - [p.x, p.y]) < distance]
+        if not nearer:
+            return None
+        mask = np.zeros(shape, np.uint8)
+        for other in nearer:
+            model = outline_model(other.class_name, str(other.extra.get("wings", "spread")))
+            triangles = planar_pose_to_deck(model.triangles.reshape(-1, 3), *_pose_tuple(other))
+            mask |= silhouette_mask(triangles, camera, shape)
+        size = 2 * self.config.occluder_margin_px + 1
+        return cv2.dilate(mask, np.ones((size, size), np.uint8)) > 0
+
+    def _refine_one(self, start: DeckPose, views: list[OutlineView], pose: DeckPose) -> DeckPose:
+        """``pose`` refined from ``start`` (itself, or the same aircraft at its prior), or ``pose``
+        itself where no fit is trusted. A pose without ``extra["wings"]`` (the encdec pipeline's)
+        tries both wing models and keeps the fit with more edge points within 1 px."""
+        if not views:
+            return pose
+        known = pose.extra.get("wings")
+        trusted = [
+            (fit.inlier_fraction * fit.points, wings, fit)
+            for wings in ([str(known)] if known else list(WINGS))
+            if (fit := self._trusted_fit(start, views, wings)) is not None
+        ]
+        if not trusted:
+            return pose
+        _, wings, fit = max(trusted, key=lambda item: item[0])
+        return replace(
+            pose,
+            x=fit.x,
+            y=fit.y,
+            yaw_deg=math.degrees(wrap_rad(fit.yaw)),
+            covariance=fit.covariance * self.config.covariance_inflation,
+            extra={
+                **pose.extra,
+                "wings": wings,
+                "outline_px": round(fit.rms_px, 3),
+                "outline_points": fit.points,
+            },
+        )
+
+    def _trusted_fit(self, start: DeckPose, views: list[OutlineView], wings: str) -> OutlineFit | None:
+        """The fit from ``start`` with the ``wings`` model, or None where it is not to be trusted."""
+        cfg = self.config
+        model = outline_model(start.class_name, wings)
+        fit = fit_outline(model, _pose_tuple(start), views, search_px=cfg.search_px, min_edge=cfg.min_edge)
+        if fit is None or fit.points < cfg.min_points or fit.inlier_fraction < cfg.min_inlier_fraction:
+            return None
+        turn = math.degrees(abs(wrap_rad(fit.yaw - math.radians(start.yaw_deg or 0.0))))
+        if math.hypot(fit.x - start.x, fit.y - start.y) > cfg.max_shift_m or turn > cfg.max_turn_deg:
+            return None
+        return fit if np.all(np.isfinite(fit.covariance)) else None
+
+
+def refine_estimate_poses(
+    refiner: OutlineRefiner | None,
+    poses: list[DeckPose],
+    images: dict[str, np.ndarray] | None,
+    cameras: dict[str, Camera],
+    stage_seconds: dict[str, float],
+    priors: list[DeckPose] | None = None,
+) -> list[DeckPose]:
+    """``refiner`` applied to a time step's fused poses (with the tracker's ``priors``), its time in
+    ``stage_seconds["outline"]``; the poses unchanged without a refiner or images."""
+    if refiner is None or images is None:
+        return poses
+    start = time.perf_counter()
+    refined = refiner(poses, images, cameras, priors)
+    stage_seconds["outline"] = time.perf_counter() - start
+    return refined

@@ -1,0 +1,78 @@
+"""The outline refinement on the renderer's own images: poses pushed off the truth come back."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pytest
+
+from patriot.cli import main
+from patriot.data.rendered import RenderedDataset
+from patriot.pipelines.outline import OutlineRefiner
+
+CAMERAS = ["pano_1", "pano_2", "fixed_fwd"]
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    """Frame 0 of the built-in scenario at half size (480×270) in three cameras."""
+    out = tmp_path_factory.mktemp("render") / "clip"
+    argv = ["render", "two-aircraft-occlusion", "--out", str(out), "--scale", "0.5", "--max-frames", "1"]
+    if main([*argv, "--cameras", *CAMERAS, "--quiet"]) != 0:
+        pytest.skip("patriot render cannot run here (no EGL?)")
+    dataset = RenderedDataset(out)
+    frame = dataset.frames()[0]
+    images = {name: cv2.imread(str(path)) for name, path in frame.image_paths.items()}
+    aircraft = [a for a in frame.truth.assets if a.class_name == "fa18"]
+    return dataset.camera_by_name, images, aircraft
+
+
+def _pushed(truth, dx, dy, dyaw):
+    return replace(
+        truth, x=truth.x + dx, y=truth.y + dy, yaw_deg=truth.yaw_deg + dyaw, extra=dict(truth.extra)
+    )
+
+
+def test_pushed_poses_come_back_to_the_truth(scene):
+    """From about a degree and 0.3 m off to a few centimetres and a few tenths of a degree (AC102
+    lands 0.5° off in this frame from any start: only pano_1 and the wide fixed_fwd see it)."""
+    cameras, images, truth = scene
+    assert len(truth) == 2
+    start = [_pushed(truth[0], 0.3, -0.2, 1.2), _pushed(truth[1], -0.25, 0.3, -1.0)]
+    refined = OutlineRefiner()(start, images, cameras)
+    for pose, true in zip(refined, truth, strict=True):
+        assert "outline_px" in pose.extra
+        error_m = math.hypot(pose.x - true.x, pose.y - true.y)
+        error_deg = abs(pose.yaw_deg - true.yaw_deg)
+        assert error_m < 0.15, (pose.id, error_m)
+        assert error_deg < 0.6, (pose.id, error_deg)
+        assert np.all(np.linalg.eigvalsh(pose.covariance) > 0)
+
+
+def test_the_fit_does_not_depend_on_where_it_starts(scene):
+    cameras, images, truth = scene
+    starts = [
+        _pushed(truth[1], dx, dy, dyaw) for dx, dy, dyaw in [(0, 0, 0), (0.3, -0.2, 1.2), (-0.25, 0.3, -1.5)]
+    ]
+    refined = [OutlineRefiner()([start], images, cameras)[0] for start in starts]
+    for pose in refined[1:]:
+        assert math.hypot(pose.x - refined[0].x, pose.y - refined[0].y) < 0.02
+        assert abs(pose.yaw_deg - refined[0].yaw_deg) < 0.15  # the edge search has a 0.5 px grid
+
+
+def test_a_pose_far_off_is_left_as_the_solver_gave_it(scene):
+    cameras, images, truth = scene
+    far = _pushed(truth[0], 6.0, 4.0, 40.0)
+    (kept,) = OutlineRefiner()([far], images, cameras)
+    assert (kept.x, kept.y, kept.yaw_deg) == (far.x, far.y, far.yaw_deg)
+    assert "outline_px" not in kept.extra
+
+
+def test_without_images_of_it_nothing_changes(scene):
+    cameras, _, truth = scene
+    start = _pushed(truth[0], 0.3, 0.0, 1.0)
+    (kept,) = OutlineRefiner()([start], {}, cameras)
+    assert kept is start
