@@ -9,6 +9,7 @@ published prototype's rows), REPORT_DIR/metrics.json and REPORT_DIR/plots/ (erro
 examples:
   patriot eval runs/demo/render --pipelines oracle --out runs/report
   patriot eval DIR --pipelines oracle --solvers deck --oracle-noise 0.5,1,2 --out REPORT_DIR
+  patriot eval runs/demo/render --pipelines hrnet,encdec --solvers deck --outline both --out REPORT_DIR
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from patriot.pipelines.registry import BUILDERS
 from patriot.pipelines.solving import SOLVERS
 
 HELP = "score pipelines against the renderer's truth; writes report.md, metrics.json, plots"
+OUTLINE_SETTINGS = {"on": (True,), "off": (False,), "both": (False, True)}
 
 
 def comma_list(text: str) -> list[str]:
@@ -43,6 +45,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=[0.5, 1.0],
         help="oracle keypoint noise levels σ in px (default: 0.5,1)",
     )
+    parser.add_argument(
+        "--outline",
+        choices=sorted(OUTLINE_SETTINGS),
+        default="on",
+        help="refine the image pipelines' poses on the aircraft's outline (rows [SOLVER+outline]); "
+        "off: the solver's poses (rows [SOLVER]); both: a row group of each (default: on)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed for the oracle's noise (default 0)")
     add_threads_argument(parser)
 
@@ -59,7 +68,10 @@ def run(args: argparse.Namespace) -> int:
         if solver not in SOLVERS:
             raise PatriotError(f"unknown solver {solver!r} (choose from {', '.join(SOLVERS)})")
     results, _ = evaluate_dataset(
-        args.input, args.out, variants(args.pipelines, args.solvers, args.oracle_noise), seed=args.seed
+        args.input,
+        args.out,
+        variants(args.pipelines, args.solvers, args.oracle_noise, OUTLINE_SETTINGS[args.outline]),
+        seed=args.seed,
     )
     print(format_table(results))
     print(f"\nreport: {args.out / 'report.md'}")

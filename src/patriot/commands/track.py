@@ -4,7 +4,8 @@ INPUT is a dataset directory as written by `patriot render` / `patriot synth` (c
 frames/, truth.jsonl, annotations.json), or video files, one per camera and frame-synchronised,
 each named after its camera in --cameras (pano_1.mp4, fixed_fwd.avi, ...; any format OpenCV
 decodes). Each time step's camera frames go through the pipeline
-(keypoints → pose solver per camera → fusion across cameras → deck tracker); the output is a SPEC
+(keypoints → pose solver per camera → fusion across cameras → each aircraft's pose refined on its
+outline in every image that sees it → deck tracker); the output is a SPEC
 poses file with one line per time step (camera null) holding every tracked asset, track id, state
 (tentative / confirmed / coasting) and whether the pose is predicted through an occlusion.
 Stage timings go to OUT with the suffix .timings.json.
@@ -12,6 +13,7 @@ Stage timings go to OUT with the suffix .timings.json.
 examples:
   patriot track runs/demo/render --pipeline oracle --out runs/poses.jsonl
   patriot track videos/pano_*.mp4 --cameras cameras.json --pipeline hrnet --out poses.jsonl
+  patriot track runs/demo/render --pipeline hrnet --no-outline --out poses-keypoints-only.jsonl
   patriot track DIR --pipeline oracle --noise-px 1.0 --solver pnp-svd --out poses.jsonl
   patriot track DIR --pipeline oracle --out poses.jsonl --board http://127.0.0.1:8000 --board-token TOKEN
 """
@@ -57,6 +59,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--detector-checkpoint", type=Path, help="detector checkpoint instead of the shipped weights"
     )
     parser.add_argument(
+        "--no-outline",
+        action="store_true",
+        help="keep the solver's poses: no refinement of each aircraft on its outline in the images",
+    )
+    parser.add_argument(
         "--board", metavar="URL", help="also post each tracked frame to a running `patriot board`"
     )
     parser.add_argument(
@@ -98,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         checkpoint=args.checkpoint,
         detector_checkpoint=args.detector_checkpoint,
+        outline=not args.no_outline,
     )
     on_record = None
     if args.board:

@@ -19,26 +19,33 @@ from patriot.tracking.metrics import tracking_metrics
 
 @dataclass(frozen=True)
 class Variant:
-    """One row group of the report: a pipeline with its solver (and the oracle's noise)."""
+    """One row group of the report: a pipeline with its solver (and the oracle's noise), and for
+    an image pipeline whether its poses are refined on the outline (:mod:`patriot.pipelines.outline`;
+    None for the oracle, which reads labels)."""
 
     pipeline: str
     solver: str
     noise_px: float | None = None
+    outline: bool | None = None
 
     @property
     def label(self) -> str:
         noise = f" σ={self.noise_px:g}px" if self.noise_px is not None else ""
-        return f"{self.pipeline}{noise} [{self.solver}]"
+        outline = "+outline" if self.outline else ""
+        return f"{self.pipeline}{noise} [{self.solver}{outline}]"
 
 
-def variants(pipelines: list[str], solvers: list[str], oracle_noise: list[float]) -> list[Variant]:
+def variants(
+    pipelines: list[str], solvers: list[str], oracle_noise: list[float], outline: tuple[bool, ...] = (True,)
+) -> list[Variant]:
+    """Every pipeline × solver, the oracle × ``oracle_noise``, the others × ``outline`` settings."""
     out = []
     for name in pipelines:
         for solver in solvers:
             if name == "oracle":
                 out.extend(Variant(name, solver, noise) for noise in oracle_noise)
             else:
-                out.append(Variant(name, solver))
+                out.extend(Variant(name, solver, outline=refine) for refine in outline)
     return out
 
 
@@ -57,6 +64,8 @@ def run_variant(
     options = {"seed": seed}
     if variant.noise_px is not None:
         options["noise_px"] = variant.noise_px
+    if variant.outline is not None:
+        options["outline"] = variant.outline
     pipeline = build_pipeline(variant.pipeline, solver=variant.solver, **options)
     return run_pipeline(dataset, pipeline, progress=progress)
 
