@@ -133,6 +133,8 @@ def deck_to_camera(camera: Camera, points_deck: np.ndarray) -> np.ndarray:
 
 def distort_normalized(camera: Camera, xy: np.ndarray) -> np.ndarray:
     """Apply (k1, k2, p1, p2, k3) to (n, 2) normalized image coordinates."""
+    if not camera.dist.any():
+        return xy
     k1, k2, p1, p2, k3 = camera.dist
     x, y = xy[:, 0], xy[:, 1]
     r2 = x * x + y * y

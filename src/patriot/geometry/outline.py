@@ -25,14 +25,13 @@ import math
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
 from scipy.ndimage import map_coordinates
 from scipy.optimize import least_squares
 
 from patriot.geometry.camera import Camera, project_points
 from patriot.geometry.pose import covariance_from_jacobian, planar_pose_to_deck
-
-SUBPIXEL_BITS = 4  # cv2.fillPoly's fixed-point shift: vertices to 1/16 px
 
 
 @dataclass(frozen=True)
@@ -126,21 +125,66 @@ def mesh_edge_points(triangles: np.ndarray, spacing_m: float = 0.15) -> np.ndarr
     return np.unique(np.round(points, 4), axis=0)
 
 
-def silhouette_mask(triangles_deck: np.ndarray, camera: Camera, shape: tuple[int, int]) -> np.ndarray:
-    """(n, 3, 3) deck-frame triangles → (H, W) uint8 mask (255 inside) of their projection.
-    Triangles with a corner behind the camera are skipped."""
+def silhouette_mask(
+    triangles_deck: np.ndarray, camera: Camera, shape: tuple[int, int], origin: tuple[int, int] = (0, 0)
+) -> np.ndarray:
+    """(n, 3, 3) deck-frame triangles → (H, W) uint8 mask (255 inside) of their projection onto the
+    image region of ``shape`` whose top-left pixel is ``origin`` (x, y). Triangles with a corner
+    behind the camera are skipped."""
     pixels, depth = project_points(camera, np.asarray(triangles_deck).reshape(-1, 3))
     in_front = (depth.reshape(-1, 3) > 0).all(axis=1)
-    corners = np.round(pixels.reshape(-1, 3, 2)[in_front] * (1 << SUBPIXEL_BITS)).astype(np.int32)
+    corners = pixels.reshape(-1, 3, 2)[in_front] - np.asarray(origin, dtype=float)
     mask = np.zeros(shape, np.uint8)
-    for triangle in corners:  # one call per triangle: fillPoly with several polygons XORs overlaps
-        cv2.fillConvexPoly(mask, triangle, 255, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+    _fill_triangles(mask, np.ascontiguousarray(corners, dtype=np.float64))
     return mask
+
+
+@numba.njit(cache=True)
+def _fill_triangles(mask: np.ndarray, corners: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """Set to 255 every pixel of ``mask`` (H, W) that one of the triangles (n, 3, 2) (pixel
+    coordinates) touches: conservative rasterisation, each edge pushed out by half a pixel's
+    extent across it, so parts thinner than a pixel (a fin seen edge-on) keep their outline; like
+    OpenCV's ``fillConvexPoly``, whose one call per triangle (its ``fillPoly`` XORs overlapping
+    polygons) cost ≈ 3 µs each: 1.4 s of a 20-frame run against a few ms here."""
+    height, width = mask.shape
+    for i in range(corners.shape[0]):
+        ax, ay = corners[i, 0, 0], corners[i, 0, 1]
+        bx, by = corners[i, 1, 0], corners[i, 1, 1]
+        cx, cy = corners[i, 2, 0], corners[i, 2, 1]
+        area = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
+        if area == 0.0:
+            continue
+        sign = 1.0 if area > 0.0 else -1.0
+        # edge functions, positive inside, each with its half-pixel allowance
+        slack0 = 0.5 * (abs(bx - ax) + abs(by - ay))
+        slack1 = 0.5 * (abs(cx - bx) + abs(cy - by))
+        slack2 = 0.5 * (abs(ax - cx) + abs(ay - cy))
+        x0 = max(int(np.floor(min(ax, bx, cx))), 0)
+        x1 = min(int(np.ceil(max(ax, bx, cx))), width - 1)
+        y0 = max(int(np.floor(min(ay, by, cy))), 0)
+        y1 = min(int(np.ceil(max(ay, by, cy))), height - 1)
+        for y in range(y0, y1 + 1):
+            for x in range(x0, x1 + 1):
+                w0 = sign * ((bx - ax) * (y - ay) - (x - ax) * (by - ay))
+                w1 = sign * ((cx - bx) * (y - by) - (x - bx) * (cy - by))
+                w2 = sign * ((ax - cx) * (y - cy) - (x - cx) * (ay - cy))
+                if w0 >= -slack0 and w1 >= -slack1 and w2 >= -slack2:
+                    mask[y, x] = 255
 
 
 def sample_bilinear(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     """(H, W) image at (n, 2) pixel positions (x, y), bilinear, edges clamped → (n,)."""
     return map_coordinates(image, [pixels[:, 1], pixels[:, 0]], order=1, mode="nearest")
+
+
+def _region(pixels: np.ndarray, shape: tuple[int, int], margin: int) -> tuple[int, int, int, int] | None:
+    """The image region (x0, y0, x1, y1), end exclusive, around (n, 2) pixels grown by ``margin``."""
+    if not len(pixels) or not np.all(np.isfinite(pixels)):
+        return None
+    height, width = shape
+    x0, y0 = np.maximum(np.floor(pixels.min(axis=0)).astype(int) - margin, 0)
+    x1, y1 = np.minimum(np.ceil(pixels.max(axis=0)).astype(int) + margin + 1, [width, height])
+    return (int(x0), int(y0), int(x1), int(y1)) if x1 > x0 and y1 > y0 else None
 
 
 def outline_points(
@@ -153,31 +197,42 @@ def outline_points(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The model's outline in one camera at ``pose`` (x m, y m, yaw rad): model-frame points
     (k, 3), their pixels (k, 2) and unit outward normals (k, 2), one point per pixel, none within
-    ``border_px`` of the image edge or on ``blocked`` pixels."""
-    mask = silhouette_mask(planar_pose_to_deck(model.triangles.reshape(-1, 3), *pose), camera, shape)
+    ``border_px`` of the image edge or on ``blocked`` (H, W) pixels. Works in the region around
+    the projected model only."""
+    empty = (np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 2)))
+    triangles = planar_pose_to_deck(model.triangles.reshape(-1, 3), *pose)
+    corner_pixels, corner_depth = project_points(camera, triangles)
+    region = _region(corner_pixels[corner_depth > 0], shape, margin=4)
+    if region is None:
+        return empty
+    x0, y0, x1, y1 = region
+    mask = silhouette_mask(triangles, camera, (y1 - y0, x1 - x0), origin=(x0, y0))
     kernel = np.ones((3, 3), np.uint8)
     band = cv2.dilate(mask, kernel) > cv2.erode(mask, kernel)
     if blocked is not None:
-        band &= ~blocked
+        band &= ~blocked[y0:y1, x0:x1]
     pixels, depth = project_points(camera, planar_pose_to_deck(model.edge_points, *pose))
     height, width = shape
     keep = (
         (depth > 0)
-        & (pixels[:, 0] >= border_px)
-        & (pixels[:, 0] < width - 1 - border_px)
-        & (pixels[:, 1] >= border_px)
-        & (pixels[:, 1] < height - 1 - border_px)
+        & (pixels[:, 0] >= max(border_px, x0))
+        & (pixels[:, 0] < min(width - 1 - border_px, x1 - 1))
+        & (pixels[:, 1] >= max(border_px, y0))
+        & (pixels[:, 1] < min(height - 1 - border_px, y1 - 1))
     )
     rows = np.flatnonzero(keep)
     nearest = np.round(pixels[rows]).astype(int)
-    rows = rows[band[nearest[:, 1], nearest[:, 0]]]
+    rows = rows[band[nearest[:, 1] - y0, nearest[:, 0] - x0]]
+    if not len(rows):
+        return empty
     _, one_per_pixel = np.unique(np.round(pixels[rows]).astype(int), axis=0, return_index=True)
     rows = rows[np.sort(one_per_pixel)]
     blurred = cv2.GaussianBlur(mask.astype(np.float32) / 255.0, (0, 0), 1.5)
+    local = pixels[rows] - [x0, y0]
     outward = -np.stack(
         [
-            sample_bilinear(cv2.Sobel(blurred, cv2.CV_32F, 1, 0), pixels[rows]),
-            sample_bilinear(cv2.Sobel(blurred, cv2.CV_32F, 0, 1), pixels[rows]),
+            sample_bilinear(cv2.Sobel(blurred, cv2.CV_32F, 1, 0), local),
+            sample_bilinear(cv2.Sobel(blurred, cv2.CV_32F, 0, 1), local),
         ],
         axis=1,
     )
