@@ -101,9 +101,8 @@ class OutlineRefiner:
                 continue
             others = [p for i, p in enumerate(poses) if i != index and p.class_name in self.aircraft]
             views = []
-            for name, camera in cameras.items():
-                if name not in images or not _sees(camera, pose):
-                    continue
+            for name in self.views_of(pose, images, cameras):
+                camera = cameras[name]
                 if name not in gradients:
                     gradients[name] = edge_gradients(images[name])
                 blocked = self._blocked(camera, pose, others, images[name].shape[:2])
@@ -115,6 +114,11 @@ class OutlineRefiner:
                 refined = self._refine_one(start, views, pose)
             out.append(refined)
         return out
+
+    @staticmethod
+    def views_of(pose: DeckPose, images: dict[str, np.ndarray], cameras: dict[str, Camera]) -> list[str]:
+        """The cameras with an image in which the pose's reference point, 1 m up, is in view."""
+        return [name for name, camera in cameras.items() if name in images and _sees(camera, pose)]
 
     def _nearest_prior(self, pose: DeckPose, priors: list[DeckPose]) -> DeckPose | None:
         near = [
