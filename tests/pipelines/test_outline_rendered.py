@@ -11,7 +11,7 @@ import pytest
 
 from patriot.cli import main
 from patriot.data.rendered import RenderedDataset
-from patriot.pipelines.outline import OutlineRefiner
+from patriot.pipelines.outline import OutlineConfig, OutlineRefiner
 
 CAMERAS = ["pano_1", "pano_2", "fixed_fwd"]
 
@@ -61,6 +61,27 @@ def test_the_fit_does_not_depend_on_where_it_starts(scene):
     for pose in refined[1:]:
         assert math.hypot(pose.x - refined[0].x, pose.y - refined[0].y) < 0.02
         assert abs(pose.yaw_deg - refined[0].yaw_deg) < 0.15  # the edge search has a 0.5 px grid
+
+
+def test_a_pose_turned_past_the_edge_search_comes_back_from_a_turned_start(scene):
+    cameras, images, truth = scene
+    turned = _pushed(truth[0], 0.1, -0.1, 7.0)
+    (without_retries,) = OutlineRefiner(OutlineConfig(retry_turns_deg=()))([turned], images, cameras)
+    assert "outline_px" not in without_retries.extra  # the fit would turn more than max_turn_deg
+    (refined,) = OutlineRefiner()([turned], images, cameras)
+    assert abs(refined.yaw_deg - truth[0].yaw_deg) < 0.6
+    assert math.hypot(refined.x - truth[0].x, refined.y - truth[0].y) < 0.15
+
+
+def test_a_pose_the_solver_got_wrong_is_refined_from_the_trackers_prior(scene):
+    cameras, images, truth = scene
+    wrong = _pushed(truth[0], 1.0, 0.5, 25.0)
+    prior = _pushed(truth[0], 0.2, -0.1, 0.8)
+    (alone,) = OutlineRefiner()([wrong], images, cameras)
+    assert "outline_px" not in alone.extra
+    (refined,) = OutlineRefiner()([wrong], images, cameras, priors=[prior])
+    assert abs(refined.yaw_deg - truth[0].yaw_deg) < 0.6
+    assert math.hypot(refined.x - truth[0].x, refined.y - truth[0].y) < 0.15
 
 
 def test_a_pose_far_off_is_left_as_the_solver_gave_it(scene):

@@ -85,7 +85,8 @@ class EdgeMatches:
 class OutlineFit:
     """The fitted pose: x, y metres, yaw radians; covariance (3, 3) of (x, y, yaw) (σ²·(JᵀJ)⁻¹ of
     the final inliers); matches per view; rms_px: RMS point-to-edge distance of the inliers;
-    inlier_fraction: share of the final outline points within ``inlier_px`` of their edge."""
+    inliers: the final outline points within ``inlier_px`` of their edge, inlier_fraction: their
+    share of the outline points searched."""
 
     x: float
     y: float
@@ -94,6 +95,7 @@ class OutlineFit:
     matches: list[EdgeMatches]
     rms_px: float
     inlier_fraction: float
+    inliers: int
 
     @property
     def points(self) -> int:
@@ -364,4 +366,5 @@ def fit_outline(
         matches=matches,
         rms_px=float(np.sqrt(np.mean(residuals[inliers] ** 2))),
         inlier_fraction=float(inliers.sum() / max(searched, 1)),
+        inliers=int(inliers.sum()),
     )

@@ -54,6 +54,7 @@ class OutlineConfig:
     covariance_inflation: float = 10.0
     occluder_margin_px: int = 2
     prior_gate_m: float = 3.0
+    retry_turns_deg: tuple[float, ...] = (-8.0, -4.0, 4.0, 8.0)
 
 
 @lru_cache(maxsize=16)
@@ -107,12 +108,7 @@ class OutlineRefiner:
                     gradients[name] = edge_gradients(images[name])
                 blocked = self._blocked(camera, pose, others, images[name].shape[:2])
                 views.append(OutlineView(camera, gradients[name], blocked))
-            refined = self._refine_one(pose, views, pose)
-            prior = self._nearest_prior(pose, priors or [])
-            if refined is pose and prior is not None:
-                start = replace(pose, x=prior.x, y=prior.y, yaw_deg=prior.yaw_deg)
-                refined = self._refine_one(start, views, pose)
-            out.append(refined)
+            out.append(self._refine_from_starts(pose, views, self._nearest_prior(pose, priors or [])))
         return out
 
     @staticmethod
@@ -145,22 +141,44 @@ class OutlineRefiner:
         size = 2 * self.config.occluder_margin_px + 1
         return cv2.dilate(mask, np.ones((size, size), np.uint8)) > 0
 
-    def _refine_one(self, start: DeckPose, views: list[OutlineView], pose: DeckPose) -> DeckPose:
-        """``pose`` refined from ``start`` (itself, or the same aircraft at its prior), or ``pose``
-        itself where no fit is trusted. A pose without ``extra["wings"]`` (the encdec pipeline's)
-        tries both wing models and keeps the fit with more edge points within 1 px."""
+    def _refine_from_starts(
+        self, pose: DeckPose, views: list[OutlineView], prior: DeckPose | None
+    ) -> DeckPose:
+        """The first trusted fit from: the pose; its prior; the pose turned by each of
+        ``retry_turns_deg`` (the turned start with the most edge points within 1 px: a turned start
+        may settle on the wrong outline, the right one holds more edges). Else the pose itself."""
+        if (found := self._refine_one(pose, views, pose)) is not None:
+            return found[0]
+        if prior is not None:
+            start = replace(pose, x=prior.x, y=prior.y, yaw_deg=prior.yaw_deg)
+            if (found := self._refine_one(start, views, pose)) is not None:
+                return found[0]
+        turned = [
+            found
+            for turn in self.config.retry_turns_deg
+            if (found := self._refine_one(replace(pose, yaw_deg=pose.yaw_deg + turn), views, pose))
+            is not None
+        ]
+        return max(turned, key=lambda item: item[1])[0] if turned else pose
+
+    def _refine_one(
+        self, start: DeckPose, views: list[OutlineView], pose: DeckPose
+    ) -> tuple[DeckPose, int] | None:
+        """``pose`` refined from ``start`` and its fit's edge points within 1 px, or None where no
+        fit is trusted. A pose without ``extra["wings"]`` (the encdec pipeline's) tries both wing
+        models and keeps the fit with more edge points within 1 px."""
         if not views:
-            return pose
+            return None
         known = pose.extra.get("wings")
         trusted = [
-            (fit.inlier_fraction * fit.points, wings, fit)
+            (fit, wings)
             for wings in ([str(known)] if known else list(WINGS))
             if (fit := self._trusted_fit(start, views, wings)) is not None
         ]
         if not trusted:
-            return pose
-        _, wings, fit = max(trusted, key=lambda item: item[0])
-        return replace(
+            return None
+        fit, wings = max(trusted, key=lambda item: item[0].inliers)
+        refined = replace(
             pose,
             x=fit.x,
             y=fit.y,
@@ -173,6 +191,7 @@ class OutlineRefiner:
                 "outline_points": fit.points,
             },
         )
+        return refined, fit.inliers
 
     def _trusted_fit(self, start: DeckPose, views: list[OutlineView], wings: str) -> OutlineFit | None:
         """The fit from ``start`` with the ``wings`` model, or None where it is not to be trusted."""
