@@ -68,3 +68,10 @@ def test_fa18_keypoints(fa18):
     folded = fa18.points("folded")
     assert np.abs(folded[:, 1]).max() < 6.15 and folded[left, 2] > spread[left, 2]
     assert load_aircraft("fa18") is fa18
+
+
+def test_every_aircraft_type_is_one_kind_and_other_classes_their_own():
+    from patriot.assets import aircraft_classes, asset_kind
+
+    assert {asset_kind(name) for name in aircraft_classes()} == {"aircraft"}
+    assert asset_kind("person") == "person" and asset_kind("tractor") == "tractor"

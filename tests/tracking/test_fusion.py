@@ -128,7 +128,7 @@ def test_clustering_never_puts_two_estimates_of_one_camera_together(rng):
     far = [pose("a", 0.0, 0.0, 0.0), pose("b", 3.5, 0.0, 0.0), pose("c", 1.0, 0.0, 0.0, cls="person")]
     assert cluster_camera_poses(far, gate_m=3.0) == [[0], [1], [2]]
     # across classes, the person 1 m from the aircraft "a" saw groups with it (another camera)
-    assert cluster_camera_poses(far, gate_m=3.0, across_classes=True) == [[0, 2], [1]]
+    assert cluster_camera_poses(far, gate_m=3.0, kind=lambda name: "any") == [[0, 2], [1]]
     with pytest.raises(ValueError):
         cluster_camera_poses(far, gate_m=0.0)
 
@@ -152,7 +152,7 @@ def test_duplicates_of_one_camera_are_suppressed_best_first():
     # for aircraft makes the aircraft 10 m away a duplicate too
     assert suppress_duplicates(poses, radius_m={"fa18": 12.0, "person": 1.0}) == [1, 2, 4]
     # across classes: the person within 2.5 m of the kept aircraft in pano_1 goes too
-    assert suppress_duplicates(poses, radius_m=2.5, across_classes=True) == [1, 2, 3]
+    assert suppress_duplicates(poses, radius_m=2.5, kind=lambda name: "any") == [1, 2, 3]
     with pytest.raises(ValueError, match="'person'"):
         suppress_duplicates(poses, radius_m={"fa18": 12.0})
     with pytest.raises(ValueError):

@@ -337,8 +337,8 @@ def test_an_aircraft_whose_type_the_detector_confuses_keeps_one_track(trajectory
     assert len(tracker.tracks) == 1 and [pose.class_name for pose in reported] == ["fa18"]
     tracker.update(4.0, [measure(path(4.0), class_name="person")])
     assert sorted(track.class_name for track in tracker.tracks) == ["fa18", "person"]  # its own track
-    # with no interchangeable classes (the old rule, one class a track) the aircraft splits
-    strict = DeckTracker(TrackerConfig(confirm_at_start=True, interchangeable_classes=()))
+    # with every class its own kind (the old rule, one class a track) the aircraft splits
+    strict = DeckTracker(TrackerConfig(confirm_at_start=True, kind=lambda name: name))
     for step, t in enumerate(times(4.0)):
         strict.update(t, [measure(path(t), class_name="e2" if step % 4 == 1 else "fa18")])
     assert len(strict.tracks) > 1

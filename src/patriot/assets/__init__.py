@@ -132,6 +132,14 @@ def aircraft_classes() -> list[str]:
     return list(_aircraft_files())
 
 
+def asset_kind(class_name: str) -> str:
+    """What two estimates must share to be one asset: ``"aircraft"`` for every aircraft type
+    (detectors confuse F/A-18s, E-2s and MH-60s, and two aircraft never stand within a few metres;
+    the track's vote settles the type), else the class itself. The fusion's duplicate cut and
+    cross-camera grouping and the tracker's association all use this rule."""
+    return "aircraft" if class_name in _aircraft_files() else class_name
+
+
 @lru_cache(maxsize=1)
 def _aircraft_files() -> tuple[str, ...]:
     # read once: the solver asks per pose and time step, and a directory listing costs ~0.3 ms

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from patriot.assets import load_aircraft
+from patriot.assets import asset_kind, load_aircraft
 from patriot.data.coco_dataset import crop_points_from_normalised, ray_azimuth_deg
 from patriot.data.codecs import YawBinCodec, wrap_degrees
 from patriot.data.crops import apply_affine, invert_affine
@@ -220,7 +220,7 @@ class EncDecPipeline:
             return camera_poses
         radii = duplicate_radii(camera_poses, self.duplicate_fraction)
         rank = [-_box_area(pose.extra["box"]) for pose in camera_poses]
-        kept = suppress_duplicates(camera_poses, radii, rank, across_classes=True)
+        kept = suppress_duplicates(camera_poses, radii, rank, kind=asset_kind)
         return [camera_poses[i] for i in kept]
 
     def process(

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from patriot.assets import WINGS, AircraftModel, load_aircraft
+from patriot.assets import WINGS, AircraftModel, asset_kind, load_aircraft
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.geometry.deck_pose_batch import DeckPoseProblem, solve_deck_poses
@@ -220,12 +220,12 @@ def solve_keypoint_sets(
         )
     radii = duplicate_radii(camera_poses, duplicate_fraction)
     ranks = [_score(s.solution) for s in singles]
-    kept = suppress_duplicates(camera_poses, radii, rank=ranks, across_classes=True)
+    kept = suppress_duplicates(camera_poses, radii, rank=ranks, kind=asset_kind)
     singles, camera_poses = [singles[i] for i in kept], [camera_poses[i] for i in kept]
     track_types = {prior.id: prior.class_name for prior in priors or []}
     fused: list[DeckPose] = []
     joint = []  # (index into fused, members, aircraft type, SolveGroup) of each joint solve
-    for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m, across_classes=True):
+    for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m, kind=asset_kind):
         members = [camera_poses[i] for i in cluster]
         combined = fuse_cluster(members)
         wings = [m.extra["wings"] for m in members]

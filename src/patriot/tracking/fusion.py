@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -46,21 +46,26 @@ def _camera_of(pose: DeckPose, index: int) -> str:
     return str(camera) if camera is not None else f"<pose {index}>"
 
 
+def _same_class(class_name: str) -> str:
+    return class_name
+
+
 def cluster_camera_poses(
-    poses: list[DeckPose], gate_m: float = 3.0, across_classes: bool = False
+    poses: list[DeckPose], gate_m: float = 3.0, kind: Callable[[str], str] | None = None
 ) -> list[list[int]]:
     """Group the indices of ``poses`` that are the same asset seen by different cameras.
 
     poses: per-camera estimates at one time step, each with ``extra["camera"]``; gate_m: the
     largest deck distance (metres) between an estimate and its cluster's centroid;
-    across_classes: estimates of different classes may group (one aircraft that one camera's
-    detector calls an F/A-18 and another's an E-2; the caller settles the class), else a cluster
-    holds one class.
+    kind: maps a class name to what the estimates of one cluster must share (default: the class
+    itself; :func:`patriot.assets.asset_kind` lets aircraft types group, one aircraft that one
+    camera's detector calls an F/A-18 and another's an E-2; the caller settles the class).
     Returns clusters as lists of indices into ``poses`` (every index exactly once, each cluster
     with at most one estimate per camera), in order of their first index.
     """
     if not gate_m > 0.0:
         raise ValueError(f"cluster_camera_poses: gate_m must be > 0, got {gate_m}")
+    kind = kind or _same_class
     by_camera: dict[str, list[int]] = defaultdict(list)
     for index, pose in enumerate(poses):
         by_camera[_camera_of(pose, index)].append(index)
@@ -72,10 +77,10 @@ def cluster_camera_poses(
         if clusters:
             cost = np.full((len(clusters), len(members)), np.inf)
             for row, cluster in enumerate(clusters):
-                class_name = poses[cluster[0]].class_name
+                cluster_kind = kind(poses[cluster[0]].class_name)
                 centre = np.mean([[poses[i].x, poses[i].y] for i in cluster], axis=0)
                 for col, index in enumerate(members):
-                    if across_classes or poses[index].class_name == class_name:
+                    if kind(poses[index].class_name) == cluster_kind:
                         cost[row, col] = math.hypot(poses[index].x - centre[0], poses[index].y - centre[1])
             cost[cost > gate_m] = np.inf
             rows, cols = linear_sum_assignment(np.where(np.isfinite(cost), cost, 1e9))
@@ -97,7 +102,7 @@ def suppress_duplicates(
     poses: list[DeckPose],
     radius_m: float | Mapping[str, float],
     rank: Sequence[Any] | None = None,
-    across_classes: bool = False,
+    kind: Callable[[str], str] | None = None,
 ) -> list[int]:
     """The indices of ``poses`` to keep when one camera reports the same asset more than once.
 
@@ -107,9 +112,10 @@ def suppress_duplicates(
     camera and class, poses are taken best first by ``rank`` (one sortable key per pose, lower is
     better; default: higher confidence first) and a pose within ``radius_m`` metres (deck plane) of one already kept is
     dropped. ``radius_m`` is one radius for every class or a radius per class name (a mapping that
-    must name every class in ``poses``). ``across_classes``: poses of different classes are
-    duplicates too (within the larger of their two radii): the detector can call one aircraft an
-    F/A-18 in one box and an E-2 in another, and two aircraft of any types never stand that close.
+    must name every class in ``poses``). ``kind``: maps a class name to what duplicates must share
+    (default: the class itself; with :func:`patriot.assets.asset_kind` aircraft of different types
+    are duplicates too, within the larger of their two radii: the detector can call one aircraft an
+    F/A-18 in one box and an E-2 in another, and two aircraft never stand that close).
     Returns the kept indices in their original order.
     """
     radii = radius_m if isinstance(radius_m, Mapping) else {p.class_name: radius_m for p in poses}
@@ -117,6 +123,7 @@ def suppress_duplicates(
         radius = radii.get(class_name)
         if radius is None or not radius > 0.0:
             raise ValueError(f"suppress_duplicates: radius for {class_name!r} must be > 0, got {radius}")
+    kind = kind or _same_class
     order = rank if rank is not None else [-p.confidence for p in poses]
     if len(order) != len(poses):
         raise ValueError(f"suppress_duplicates: {len(order)} ranks for {len(poses)} poses")
@@ -125,7 +132,7 @@ def suppress_duplicates(
         pose, camera = poses[index], _camera_of(poses[index], index)
         if not any(
             _camera_of(poses[k], k) == camera
-            and (across_classes or poses[k].class_name == pose.class_name)
+            and kind(poses[k].class_name) == kind(pose.class_name)
             and math.hypot(poses[k].x - pose.x, poses[k].y - pose.y)
             < max(radii[pose.class_name], radii[poses[k].class_name])
             for k in kept

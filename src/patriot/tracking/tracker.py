@@ -25,9 +25,10 @@ Each :meth:`DeckTracker.update` call (one time step):
 
 Measurement noise is each detection's ``covariance`` when it has one, else ``sigma / confidence``
 (``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
-Detections of the ``interchangeable_classes`` (every aircraft type) associate with each other's
-tracks: a detector that calls an F/A-18 an E-2 in one camera or frame does not start a second
-track; a track's class is the one its detections voted for most (summed confidences).
+A detection associates with a track of the same ``kind`` (default :func:`patriot.assets.asset_kind`:
+every aircraft type is one kind, as in the fusion): a detector that calls an F/A-18 an E-2 in one
+camera or frame does not start a second track; a track's class is the one its detections voted
+for most (summed confidences).
 
 Example::
 
@@ -46,7 +47,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from patriot.assets import aircraft_classes
+from patriot.assets import asset_kind
 from patriot.errors import PatriotError
 from patriot.records import DeckPose, Track, wrap_deg
 from patriot.tracking.association import Gate, assign, association_cost, position_sigma_m
@@ -80,7 +81,7 @@ class TrackerConfig:
     report_tentative: bool = False
     confirm_at_start: bool = False
     position_only_classes: tuple[str, ...] = ("person",)
-    interchangeable_classes: tuple[str, ...] = field(default_factory=lambda: tuple(aircraft_classes()))
+    kind: Callable[[str], str] = asset_kind
     default_position_sigma_m: float = 0.5
     default_yaw_sigma_deg: float = 2.0
     confidence_smoothing: float = 0.3
@@ -209,9 +210,7 @@ class DeckTracker:
         def match(rows: list[int], pool: list[DeckPose], columns: list[int]) -> list[int]:
             """Assign ``pool[columns]`` to the tracks ``rows``; correct them; return the columns left."""
             result = assign(
-                association_cost(
-                    [predicted[r] for r in rows], [pool[c] for c in columns], cfg.gate, self._kind
-                )
+                association_cost([predicted[r] for r in rows], [pool[c] for c in columns], cfg.gate, cfg.kind)
             )
             for sub_row, sub_col in result.matches:
                 matched.add(rows[sub_row])
@@ -234,10 +233,6 @@ class DeckTracker:
             if cfg.report_tentative or entry.state != "tentative"
         ]
         return reported
-
-    def _kind(self, class_name: str) -> str:
-        """What a detection and a track must agree on: the class, or "aircraft" for any type."""
-        return "aircraft" if class_name in self.config.interchangeable_classes else class_name
 
     # --- lifecycle ---------------------------------------------------------------------------
     def _checked(self, detection: DeckPose, index: int) -> DeckPose:
