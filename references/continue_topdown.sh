@@ -48,6 +48,11 @@
 #   DATA=runs/dataC FROM=src/patriot/weights WEIGHTS=runs/weights7 RUN=h256 SEED=8 HRNET_EPOCHS=3 \
 #     HRNET_LR=2e-4 HRNET_SIZE=256 THREADS=1 references/continue_topdown.sh hrnet     # ≈ 55 min
 #   (the last one ran as the same `patriot train` command by hand, before HRNET_SIZE existed)
+# and in the sixth (encdec stage 3; the 256 px hrnet continuation, not shipped):
+#   DATA=runs/dataC FROM=runs/weights7 WEIGHTS=runs/weights8 RUN=h256b SEED=9 HRNET_EPOCHS=4 \
+#     HRNET_LR=1.5e-4 HRNET_SIZE=256 THREADS=1 references/continue_topdown.sh hrnet   # ≈ 70 min
+#   DATA=runs/dataC FROM=src/patriot/weights WEIGHTS=runs/weights9 RUN=c9 SEED=10 ENCDEC_EPOCHS=10 \
+#     ENCDEC_LR=5e-4 THREADS=1 references/continue_topdown.sh encdec                  # ≈ 25 min
 set -euo pipefail
 cd "$(dirname "$0")/.."
 FROM=${FROM:-src/patriot/weights}
