@@ -78,7 +78,7 @@ class EdgeMatches:
     points_model: np.ndarray
     targets: np.ndarray
     normals: np.ndarray
-    outline_points: int  # outline points searched (found an edge or not)
+    searched: int  # outline points searched (found an edge or not)
 
 
 @dataclass(frozen=True)
@@ -353,7 +353,7 @@ def fit_outline(
         pose = solution.x
     residuals = _residuals(pose, matches)
     inliers = np.abs(residuals) <= inlier_px
-    searched = sum(m.outline_points for m in matches)
+    searched = sum(m.searched for m in matches)
     if inliers.sum() <= 3:
         return None
     jacobian = _jacobian(pose, matches)

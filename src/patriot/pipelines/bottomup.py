@@ -3,7 +3,8 @@ one network pass — no detector, so the cost does not grow with the aircraft in
 aircraft instances (:func:`patriot.models.higherhrnet.decode_higherhrnet`: heatmaps grouped by
 associative-embedding tags; :func:`patriot.models.pifpaf.decode_pifpaf`: CIF seeds grown along
 the CAF), each instance a :class:`~patriot.records.Keypoints` set in image pixels, then
-:func:`patriot.pipelines.solving.solve_keypoint_sets` (solver and cross-camera fusion).
+:func:`patriot.pipelines.solving.solve_keypoint_sets` (solver and cross-camera fusion) and the
+outline refinement (:mod:`patriot.pipelines.outline`, unless built with ``outline=False``).
 
 Frames are resized to the network's input size (OpenCV, :func:`patriot.data.crops.resize_image`)
 and the keypoints mapped back through the inverse affine; all cameras of a time step go through

@@ -1,7 +1,8 @@
 """The ``encdec`` pipeline (SPEC 5, the paper's second pipeline): Faster R-CNN → the
 encoder-decoder's yaw bins on each aircraft crop, position from the crop on the deck → per-camera
 poses → fusion across cameras (:func:`patriot.tracking.fusion.cluster_camera_poses`,
-:func:`~patriot.tracking.fusion.fuse_cluster`).
+:func:`~patriot.tracking.fusion.fuse_cluster`) → each fused pose refined on the aircraft's outline
+(:mod:`patriot.pipelines.outline`, unless built with ``outline=False``).
 
 Position (``position=``):
 

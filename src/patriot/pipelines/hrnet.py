@@ -6,7 +6,8 @@ with DARK sub-pixel refinement (:class:`patriot.data.codecs.HeatmapCodec`), aver
 estimate from the mirrored crop (:mod:`patriot.pipelines.flip_test`, on by default), keypoints mapped
 back through each crop's affine; each keypoint's heatmap peak is its confidence (the solver's weight),
 keypoints below ``min_keypoint_confidence`` are dropped, sets with fewer than ``min_keypoints`` left
-are dropped. Then :func:`patriot.pipelines.solving.solve_keypoint_sets`.
+are dropped. Then :func:`patriot.pipelines.solving.solve_keypoint_sets` and the outline refinement
+of each fused pose (:mod:`patriot.pipelines.outline`, unless built with ``outline=False``).
 """
 
 from __future__ import annotations

@@ -8,7 +8,9 @@ chose. Where a nearer aircraft covers this one in a camera, its silhouette (grow
 ``occluder_margin_px``) is blocked for the search. A fit is kept only when it is well supported
 (``min_points`` edge points, ``min_inlier_fraction`` of the outline within 1 px of an edge) and
 stays near the start (``max_shift_m``, ``max_turn_deg``: the edge search only reaches a few
-pixels, so a far move means it locked onto something else); otherwise the solver's pose stands.
+pixels, so a far move means it locked onto something else). A pose whose fit is not trusted is
+tried again from the tracker's prediction (within ``prior_gate_m``), then turned by each of
+``retry_turns_deg``; if none is trusted, the solver's pose stands.
 A kept pose carries ``extra["outline_px"]`` (RMS point-to-edge distance) and its covariance is the
 fit's, times ``covariance_inflation`` (neighbouring outline points' errors are correlated, so the
 formal σ²·(JᵀJ)⁻¹ is too small).
