@@ -59,18 +59,3 @@ def test_cost_gates_by_class_distance_heading_and_uncertainty():
     assert math.isclose(widened, (7 / 3) ** 2)
     track.covariance = np.diag([100.0, 1.0, 0.01])
     assert np.isinf(association_cost([track], [DeckPose("g", "fa18", 113.0, 0.0, 0.0)], gate)[0, 0])
-
-
-def test_an_uncertain_detection_widens_the_gate_of_a_sharp_track():
-    gate = Gate(gate_m=3.0, gate_deg=45.0, gate_sigmas=4.0, max_gate_m=12.0)
-    sharp = DeckPose("T001", "fa18", 100.0, 0.0, 0.0, covariance=np.diag([0.03**2, 0.03**2, 1e-6]))
-    rough = DeckPose("a", "fa18", 104.0, 0.0, 0.0, covariance=np.diag([1.5**2, 0.5**2, 0.01]))
-    unknown = DeckPose("b", "fa18", 104.0, 0.0, 0.0)
-    sharp_detection = DeckPose("c", "fa18", 104.0, 0.0, 0.0, covariance=np.diag([0.03**2, 0.03**2, 1e-6]))
-    cost = association_cost([sharp], [rough, unknown, sharp_detection], gate)[0]
-    # innovation sigma sqrt(0.03² + 1.5²) ≈ 1.5 m: gate 6 m, the 4 m pair allowed
-    assert math.isclose(cost[0], (4 / 3) ** 2)
-    assert np.isinf(cost[1]) and np.isinf(cost[2])  # both sharp (or unknown): the 3 m base gate
-    assert math.isclose(
-        gate.distance_gate(sharp.covariance, rough.covariance), 4.0 * math.sqrt(0.03**2 + 1.5**2)
-    )

@@ -4,11 +4,9 @@ The cost of pairing a track's predicted pose with a detection is the normalized 
 ``(d / gate_m)^2 + (dyaw / gate_deg)^2`` (d: deck distance in metres, dyaw: wrapped heading
 difference in degrees, left out when either heading is unknown). A pair is allowed only for the same
 class (or kind: ``association_cost``'s ``kind``), ``dyaw <= gate_deg`` and ``d <= gate``, where the
-distance gate widens with the innovation's uncertainty, the track's predicted position covariance
-plus the detection's: ``gate = clip(gate_sigmas * sqrt(largest eigenvalue of their sum), gate_m,
-max_gate_m)``, so a track coasting through an occlusion is found again where it went, and a
-detection known only to metres is not turned away by a track known to centimetres (a sharp
-outline-refined pose followed by a rough one made a second, false track). The assignment itself is
+distance gate widens with the track's uncertainty: ``gate = clip(gate_sigmas * sqrt(largest
+eigenvalue of the position covariance), gate_m, max_gate_m)``, so a track coasting through an
+occlusion is found again where it went. The assignment itself is
 ``scipy.optimize.linear_sum_assignment``.
 """
 
@@ -41,20 +39,11 @@ class Gate:
     gate_sigmas: float = 4.0
     max_gate_m: float = 12.0
 
-    def distance_gate(
-        self, position_covariance: np.ndarray | None, detection_covariance: np.ndarray | None = None
-    ) -> float:
-        """The distance gate in metres for a track with this (2, 2) position covariance and a
-        detection with this one (either may be None: not known)."""
-        known = [
-            np.asarray(c, dtype=float)[:2, :2]
-            for c in (position_covariance, detection_covariance)
-            if c is not None
-        ]
-        known = [c for c in known if np.all(np.isfinite(c))]
-        if not known:
+    def distance_gate(self, position_covariance: np.ndarray | None) -> float:
+        """The distance gate in metres for a track with this (2, 2) position covariance."""
+        if position_covariance is None:
             return self.gate_m
-        grown = self.gate_sigmas * position_sigma_m(sum(known))
+        grown = self.gate_sigmas * position_sigma_m(position_covariance)
         return float(np.clip(grown, self.gate_m, max(self.max_gate_m, self.gate_m)))
 
 
@@ -75,19 +64,20 @@ def association_cost(
 ) -> np.ndarray:
     """(n_tracks, n_detections) cost matrix (module doc); ``inf`` where the pair is gated out.
 
-    tracks: predicted track poses; their and the detections' ``covariance`` [:2, :2] widen the gate
-    when given.
+    tracks: predicted track poses (their ``covariance`` [:2, :2] widens the gate when given).
     kind: maps a class name to what must agree between a track and a detection (default: the
     class itself; the tracker maps every aircraft type to one kind, as detectors confuse them).
     """
     kind = kind or (lambda name: name)
     cost = np.full((len(tracks), len(detections)), np.inf)
     for row, track in enumerate(tracks):
+        position_cov = None if track.covariance is None else np.asarray(track.covariance)[:2, :2]
+        distance_gate = gate.distance_gate(position_cov)
         for col, detection in enumerate(detections):
             if kind(detection.class_name) != kind(track.class_name):
                 continue
             distance = math.hypot(detection.x - track.x, detection.y - track.y)
-            if distance > gate.distance_gate(track.covariance, detection.covariance):
+            if distance > distance_gate:
                 continue
             value = (distance / gate.gate_m) ** 2
             if track.yaw_deg is not None and detection.yaw_deg is not None:
