@@ -12,7 +12,10 @@
 # early), SEED (default 0), WEIGHTS (export directory, default src/patriot/weights), RUN (suffix of the
 # runs/train/MODEL-RUN.pt checkpoint, default none), FROM (a checkpoint or exported weights to start
 # from with `--init`, e.g. the previous round's export, with one MODEL; default: from scratch), LR
-# (peak learning rate, default 1e-3).
+# (peak learning rate, default 1e-3), DATA (the dataset directory with train/ and val/, default
+# runs/data; runs/dataC is the top-down recipes' current data).
+# Started in the sixth CPU session on data C, to be resumed (rerun the same line) until done:
+#   DATA=runs/dataC WEIGHTS=runs/weights_pifpaf RUN=c1 SEED=1 THREADS=2 references/train_bottomup.sh pifpaf
 set -euo pipefail
 cd "$(dirname "$0")/.."
 THREADS=${THREADS:-2}
@@ -22,7 +25,8 @@ EPOCHS=${EPOCHS:-40}
 WEIGHTS=${WEIGHTS:-src/patriot/weights}
 RUN=${RUN:+-$RUN}
 MODELS=${*:-pifpaf higherhrnet}
-COMMON=(--data runs/data/train --val runs/data/val --seed "${SEED:-0}" --device "$DEVICE" --threads "$THREADS" --resume)
+DATA=${DATA:-runs/data}
+COMMON=(--data "$DATA/train" --val "$DATA/val" --seed "${SEED:-0}" --device "$DEVICE" --threads "$THREADS" --resume)
 mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   case $model in
