@@ -132,6 +132,11 @@ def aircraft_classes() -> list[str]:
     return list(_aircraft_files())
 
 
+def own_kind(class_name: str) -> str:
+    """Every class its own kind: the strict rule, the fusion's and association's default."""
+    return class_name
+
+
 def asset_kind(class_name: str) -> str:
     """What two estimates must share to be one asset: ``"aircraft"`` for every aircraft type
     (detectors confuse F/A-18s, E-2s and MH-60s, and two aircraft never stand within a few metres;

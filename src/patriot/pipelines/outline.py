@@ -97,18 +97,19 @@ class OutlineRefiner:
         prior within ``prior_gate_m`` is tried (a keypoint solve a few degrees off is outside the
         edge search's reach, a well-tracked aircraft's prediction is not)."""
         gradients: dict[str, EdgeGradients] = {}
+        silhouettes: dict[tuple[str, int], np.ndarray] = {}  # each aircraft drawn once per camera
         out = []
         for index, pose in enumerate(poses):
             if pose.class_name not in self.aircraft or pose.yaw_deg is None:
                 out.append(pose)
                 continue
-            others = [p for i, p in enumerate(poses) if i != index and p.class_name in self.aircraft]
+            others = [i for i, p in enumerate(poses) if i != index and p.class_name in self.aircraft]
             views = []
             for name in self.views_of(pose, images, cameras):
                 camera = cameras[name]
                 if name not in gradients:
                     gradients[name] = edge_gradients(images[name])
-                blocked = self._blocked(camera, pose, others, images[name].shape[:2])
+                blocked = self._blocked(camera, pose, poses, others, images[name].shape[:2], silhouettes)
                 views.append(OutlineView(camera, gradients[name], blocked))
             out.append(self._refine_from_starts(pose, views, self._nearest_prior(pose, priors or [])))
         return out
@@ -128,18 +129,30 @@ class OutlineRefiner:
         return priors[min(near)[1]] if near else None
 
     def _blocked(
-        self, camera: Camera, pose: DeckPose, others: list[DeckPose], shape: tuple[int, int]
+        self,
+        camera: Camera,
+        pose: DeckPose,
+        poses: list[DeckPose],
+        others: list[int],
+        shape: tuple[int, int],
+        silhouettes: dict[tuple[str, int], np.ndarray],
     ) -> np.ndarray | None:
-        """(H, W) bool: pixels of aircraft nearer to ``camera`` than ``pose``, grown by the margin."""
+        """(H, W) bool: pixels of the aircraft ``poses[others]`` nearer to ``camera`` than
+        ``pose``, grown by the margin. ``silhouettes`` caches each one's mask per camera."""
         distance = np.linalg.norm(camera.center[:2] - [pose.x, pose.y])
-        nearer = [p for p in others if np.linalg.norm(camera.center[:2] - [p.x, p.y]) < distance]
+        nearer = [
+            i for i in others if np.linalg.norm(camera.center[:2] - [poses[i].x, poses[i].y]) < distance
+        ]
         if not nearer:
             return None
         mask = np.zeros(shape, np.uint8)
-        for other in nearer:
-            model = outline_model(other.class_name, str(other.extra.get("wings", "spread")))
-            triangles = planar_pose_to_deck(model.triangles.reshape(-1, 3), *_pose_tuple(other))
-            mask |= silhouette_mask(triangles, camera, shape)
+        for i in nearer:
+            if (camera.name, i) not in silhouettes:
+                other = poses[i]
+                model = outline_model(other.class_name, str(other.extra.get("wings", "spread")))
+                triangles = planar_pose_to_deck(model.triangles.reshape(-1, 3), *_pose_tuple(other))
+                silhouettes[(camera.name, i)] = silhouette_mask(triangles, camera, shape)
+            mask |= silhouettes[(camera.name, i)]
         size = 2 * self.config.occluder_margin_px + 1
         return cv2.dilate(mask, np.ones((size, size), np.uint8)) > 0
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from patriot.assets import own_kind
 from patriot.records import DeckPose, wrap_deg
 
 _FORBIDDEN = 1e9  # finite stand-in for a gated-out pair, so the assignment always exists
@@ -68,7 +69,7 @@ def association_cost(
     kind: maps a class name to what must agree between a track and a detection (default: the
     class itself; the tracker maps every aircraft type to one kind, as detectors confuse them).
     """
-    kind = kind or (lambda name: name)
+    kind = kind or own_kind
     cost = np.full((len(tracks), len(detections)), np.inf)
     for row, track in enumerate(tracks):
         position_cov = None if track.covariance is None else np.asarray(track.covariance)[:2, :2]

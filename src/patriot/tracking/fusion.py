@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from patriot.assets import own_kind
 from patriot.records import DeckPose, wrap_deg
 
 DEFAULT_POSITION_SIGMA_M = 0.5
@@ -44,10 +45,6 @@ _MIN_VARIANCE = (1e-6, 1e-6, math.radians(1e-3) ** 2)  # floors for x, y [m^2] a
 def _camera_of(pose: DeckPose, index: int) -> str:
     camera = pose.extra.get("camera")
     return str(camera) if camera is not None else f"<pose {index}>"
-
-
-def _same_class(class_name: str) -> str:
-    return class_name
 
 
 def cluster_camera_poses(
@@ -65,7 +62,7 @@ def cluster_camera_poses(
     """
     if not gate_m > 0.0:
         raise ValueError(f"cluster_camera_poses: gate_m must be > 0, got {gate_m}")
-    kind = kind or _same_class
+    kind = kind or own_kind
     by_camera: dict[str, list[int]] = defaultdict(list)
     for index, pose in enumerate(poses):
         by_camera[_camera_of(pose, index)].append(index)
@@ -123,7 +120,7 @@ def suppress_duplicates(
         radius = radii.get(class_name)
         if radius is None or not radius > 0.0:
             raise ValueError(f"suppress_duplicates: radius for {class_name!r} must be > 0, got {radius}")
-    kind = kind or _same_class
+    kind = kind or own_kind
     order = rank if rank is not None else [-p.confidence for p in poses]
     if len(order) != len(poses):
         raise ValueError(f"suppress_duplicates: {len(order)} ranks for {len(poses)} poses")
