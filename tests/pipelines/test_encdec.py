@@ -110,8 +110,8 @@ def test_one_cameras_part_boxes_on_an_aircraft_are_cut_to_the_whole_one():
     assert len(pipeline.without_duplicates([part, whole, neighbour, other_camera])) == 4
 
 
-def test_reference_sigma_comes_from_the_checkpoint(clip):
-    """The position covariance uses the checkpoint's validation σ: 2× the σ, 4× the covariance."""
+def test_position_and_yaw_sigmas_come_from_the_checkpoint(clip):
+    """The covariances use the checkpoint's validation σs: 2× the σ, 4× the position covariance."""
     import dataclasses
 
     data = load_coco(clip)
@@ -140,4 +140,16 @@ def test_reference_sigma_comes_from_the_checkpoint(clip):
     explicit = EncDecPipeline(None, torch.nn.Identity(), TINY_ENCDEC, reference_sigma_px=4.0)
     np.testing.assert_allclose(
         explicit._pose(crop, camera, 0.0, 0.8, reference).covariance[:2, :2], covariances[1]
+    )
+    # the yaw σ likewise: the checkpoint's, over the crop's confidence (floored), unless one is given
+    for sigma in (2.0, 6.0):
+        config = dataclasses.replace(TINY_ENCDEC, yaw_sigma_deg=sigma)
+        pipeline = EncDecPipeline(None, torch.nn.Identity(), config)
+        for confidence in (0.8, 0.01):
+            yaw_variance = pipeline._pose(crop, camera, 0.0, confidence, reference).covariance[2, 2]
+            expected = min(sigma / max(confidence, 0.05), 90.0)  # floored confidence, capped σ
+            assert math.degrees(math.sqrt(yaw_variance)) == pytest.approx(expected)
+    explicit = EncDecPipeline(None, torch.nn.Identity(), config, yaw_sigma_deg=1.0)
+    assert math.degrees(math.sqrt(explicit._pose(crop, camera, 0.0, 0.5, reference).covariance[2, 2])) == (
+        pytest.approx(2.0)
     )

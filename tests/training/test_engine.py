@@ -134,9 +134,13 @@ def test_train_verb_writes_checkpoint_log_metrics_and_shipping_copy(toy, tmp_pat
     assert checkpoint.model_config().reconstruction_scale == pytest.approx(
         checkpoint.metrics["rec_mse_median"]
     )
-    # and the reference point's median crop-pixel error the σ per axis of its position covariances
+    # and the validation's calibrated σs those of its covariances (models/encdec.calibrated_sigmas)
     assert checkpoint.model_config().reference_sigma_px == pytest.approx(
-        checkpoint.metrics["ref_median_px"] / math.sqrt(2 * math.log(2))
+        checkpoint.metrics["sigma_reference_px"]
+    )
+    assert checkpoint.model_config().yaw_sigma_deg == pytest.approx(checkpoint.metrics["sigma_yaw_deg"])
+    assert checkpoint.metrics["sigma_reference_px"] == pytest.approx(
+        checkpoint.metrics["ref_p90_px"] / math.sqrt(-2 * math.log(0.1)), abs=1e-3
     )
     assert load_checkpoint(shipped, "encdec").training is None
     assert (tmp_path / "encdec.pt.log.jsonl").exists()

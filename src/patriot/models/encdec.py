@@ -14,8 +14,10 @@ a crop unlike the training aircraft reconstructs badly.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import asdict, dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -28,8 +30,10 @@ class EncDecConfig:
     """What builds the network (stored in its checkpoint). input_size: square crop side in pixels;
     channels: encoder widths, one stride-2 stage each; code_channels: depth of the code map;
     loss_weights: reconstruction, bin, offset, reference point; reconstruction_scale: the typical
-    reconstruction MSE, reference_sigma_px: the reference point's σ per axis in crop pixels (both
-    set from validation after training; checkpoints from before the latter have the default)."""
+    reconstruction MSE, reference_sigma_px: the reference point's σ per axis in crop pixels,
+    yaw_sigma_deg: the yaw σ of a crop of confidence 1 (the pipeline divides it by the crop's
+    confidence); all three set from validation after training (:func:`calibrated_sigmas`;
+    checkpoints from before a field have its default)."""
 
     input_size: int = 128
     channels: tuple[int, ...] = (32, 64, 128, 256)
@@ -40,6 +44,7 @@ class EncDecConfig:
     loss_weights: tuple[float, float, float, float] = (1.0, 1.0, 2.0, 2.0)
     reconstruction_scale: float = 0.01
     reference_sigma_px: float = 3.0
+    yaw_sigma_deg: float = 3.0
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -140,3 +145,37 @@ def reconstruction_confidence(
     """(n,) confidence in (0, 1]: exp(−MSE / (2·scale)) per crop, ``scale`` the typical MSE."""
     mse = ((outputs["reconstruction"] - images) ** 2).mean(dim=(1, 2, 3))
     return torch.exp(-mse / (2.0 * max(scale, 1e-8)))
+
+
+YAW_CONFIDENCE_FLOOR = 0.05  # a crop's yaw σ is yaw_sigma_deg / max(confidence, this)
+CALIBRATION_QUANTILE = 0.9
+# The Gaussian's 90th percentiles: |e| of a 1-D error (two-sided 90 %, z = 1.645) and the distance
+# of a 2-D error with σ per axis (Rayleigh: sqrt(−2 ln 0.1) = 2.146).
+_HALF_NORMAL_Q90 = 1.6448536269514722
+_RAYLEIGH_Q90 = math.sqrt(-2.0 * math.log(1.0 - CALIBRATION_QUANTILE))
+
+
+def crop_yaw_confidence(bin_probability: np.ndarray, reconstruction: np.ndarray) -> np.ndarray:
+    """A crop's yaw confidence (n,): the chosen bin's probability × the reconstruction confidence."""
+    return np.asarray(bin_probability) * np.asarray(reconstruction)
+
+
+def calibrated_sigmas(
+    yaw_errors_deg: np.ndarray, confidences: np.ndarray, reference_errors_px: np.ndarray
+) -> dict[str, float]:
+    """The pipeline's σs from validation errors, by their 90th percentiles rather than medians:
+    the errors are heavy-tailed (flips, far misses), and a σ from the median makes a covariance
+    that claims far less than the errors the tracker's gate then meets (its false tracks).
+
+    yaw_errors_deg (n,): |yaw error| in degrees; confidences (n,): each crop's
+    :func:`crop_yaw_confidence` (floored at :data:`YAW_CONFIDENCE_FLOOR`, as the pipeline does);
+    reference_errors_px (m,): the reference point's distance to truth in crop pixels. Returns
+    ``yaw_sigma_deg`` (for a crop of confidence 1: the 90th percentile of |error| × confidence
+    over the half-normal's 1.645) and ``reference_sigma_px`` (per axis: the 90th percentile
+    distance over the Rayleigh's 2.146)."""
+    scaled = np.abs(yaw_errors_deg) * np.maximum(confidences, YAW_CONFIDENCE_FLOOR)
+    return {
+        "yaw_sigma_deg": float(np.percentile(scaled, 100 * CALIBRATION_QUANTILE)) / _HALF_NORMAL_Q90,
+        "reference_sigma_px": float(np.percentile(reference_errors_px, 100 * CALIBRATION_QUANTILE))
+        / _RAYLEIGH_Q90,
+    }

@@ -23,7 +23,8 @@ Each per-camera pose carries a covariance: the position from the pixel's σ (``r
 crop pixels, by default the checkpoint's own validation σ, see
 :class:`patriot.models.encdec.EncDecConfig`; or ``box_sigma`` × the box size) through the
 pixel→deck Jacobian (central differences of :func:`patriot.geometry.camera.pixels_to_deck`), the
-yaw from ``yaw_sigma_deg / confidence``.
+yaw from ``yaw_sigma_deg / confidence`` (by default the checkpoint's validation σ too: both σs from
+the validation errors' 90th percentiles, :func:`patriot.models.encdec.calibrated_sigmas`).
 The confidence is detection score × winning-bin probability × reconstruction confidence
 (:func:`patriot.models.encdec.reconstruction_confidence`).
 
@@ -52,7 +53,12 @@ from patriot.data.codecs import YawBinCodec, wrap_degrees
 from patriot.data.crops import apply_affine, invert_affine
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera, pixels_to_deck
-from patriot.models.encdec import EncDecConfig, reconstruction_confidence
+from patriot.models.encdec import (
+    YAW_CONFIDENCE_FLOOR,
+    EncDecConfig,
+    crop_yaw_confidence,
+    reconstruction_confidence,
+)
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.outline import OutlineRefiner, refine_estimate_poses
 from patriot.pipelines.solving import DUPLICATE_FRACTION, duplicate_radii
@@ -126,7 +132,7 @@ class EncDecPipeline:
         reference_sigma_px: float | None = None,
         padding: float = 1.15,
         box_sigma: float = 0.1,
-        yaw_sigma_deg: float = 3.0,
+        yaw_sigma_deg: float | None = None,
         gate_m: float = 5.0,
         duplicate_fraction: float = DUPLICATE_FRACTION,
         batch_size: int = 64,
@@ -144,7 +150,8 @@ class EncDecPipeline:
             config.reference_sigma_px if reference_sigma_px is None else reference_sigma_px
         )
         self.box_sigma = box_sigma
-        self.yaw_sigma_deg, self.gate_m, self.batch_size = yaw_sigma_deg, gate_m, batch_size
+        self.yaw_sigma_deg = config.yaw_sigma_deg if yaw_sigma_deg is None else yaw_sigma_deg
+        self.gate_m, self.batch_size = gate_m, batch_size
         self.duplicate_fraction = duplicate_fraction
 
     @torch.no_grad()
@@ -169,7 +176,7 @@ class EncDecPipeline:
             rec_conf = reconstruction_confidence(outputs, tensor, scale).cpu().numpy()
             reference = crop_points_from_normalised(outputs["reference"].float().cpu().numpy(), side)
             for k, crop in enumerate(chunk):
-                confidence = float(bin_probability[k] * rec_conf[k])
+                confidence = float(crop_yaw_confidence(bin_probability[k], rec_conf[k]))
                 pose = self._pose(crop, cameras[crop.camera], float(relative[k]), confidence, reference[k])
                 if pose is not None:  # None: the ray misses the deck (above the horizon)
                     poses.append(pose)
@@ -201,7 +208,8 @@ class EncDecPipeline:
         yaw = float(wrap_degrees(yaw_relative + ray_azimuth_deg(camera, centre)))
         covariance = np.zeros((3, 3))
         covariance[:2, :2] = position_cov
-        covariance[2, 2] = math.radians(min(self.yaw_sigma_deg / max(yaw_confidence, 0.05), 90.0)) ** 2
+        yaw_sigma = self.yaw_sigma_deg / max(yaw_confidence, YAW_CONFIDENCE_FLOOR)
+        covariance[2, 2] = math.radians(min(yaw_sigma, 90.0)) ** 2
         return DeckPose(
             id=f"{crop.camera}#{crop.index}",
             class_name=crop.class_name,

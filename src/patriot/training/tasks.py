@@ -34,7 +34,13 @@ from patriot.data.codecs import HeatmapCodec, YawBinCodec, wrap_degrees
 from patriot.data.crops import apply_affine, invert_affine
 from patriot.geometry.camera import pixels_to_deck
 from patriot.models.detector import DetectorConfig, build_detector
-from patriot.models.encdec import EncDecConfig, EncoderDecoder, encdec_loss
+from patriot.models.encdec import (
+    EncDecConfig,
+    EncoderDecoder,
+    calibrated_sigmas,
+    crop_yaw_confidence,
+    encdec_loss,
+)
 from patriot.models.hrnet import HRNetConfig, HRNetKeypoints, coordinate_loss, heatmap_loss
 from patriot.training.validation import bbox_map, keypoint_ap, pixel_errors
 
@@ -251,7 +257,7 @@ class KeypointTask:
 
 class YawTask:
     name = "encdec"
-    init_may_differ = ("reconstruction_scale", "reference_sigma_px")  # set from validation
+    init_may_differ = ("reconstruction_scale", "reference_sigma_px", "yaw_sigma_deg")  # from validation
 
     def __init__(
         self,
@@ -293,7 +299,7 @@ class YawTask:
         data = self.val_data or self.train_data
         dataset = YawCropDataset(data, self.codec, input_size=self.config.input_size)
         indices = spread(list(range(len(dataset))), limit)
-        errors, mse, distances, pixel_errors = [], [], [], []
+        errors, bin_probabilities, mse, distances, pixel_errors = [], [], [], [], []
         model.eval()
         for start in tqdm(
             range(0, len(indices), batch_size), desc="validate encdec", leave=False, disable=not progress
@@ -301,9 +307,10 @@ class YawTask:
             batch = stack([dataset[(0, i)] for i in indices[start : start + batch_size]])
             images = batch["image"].to(device)
             outputs = model(images)
-            yaw, _ = self.codec.decode(
+            yaw, bin_probability = self.codec.decode(
                 outputs["bin_logits"].cpu().numpy(), outputs["bin_offsets"].cpu().numpy()
             )
+            bin_probabilities.extend(bin_probability.tolist())
             errors.extend(np.abs(wrap_degrees(yaw - batch["yaw_rel"].numpy())).tolist())
             predicted = crop_points_from_normalised(
                 outputs["reference"].cpu().numpy(), self.config.input_size
@@ -318,7 +325,12 @@ class YawTask:
                 distances.append(float(np.hypot(deck[0] - ann["pose"]["x"], deck[1] - ann["pose"]["y"])))
             mse.extend(((outputs["reconstruction"] - images) ** 2).mean(dim=(1, 2, 3)).cpu().tolist())
         model.train()
-        errors_array = np.array(errors)
+        errors_array, mse_array = np.array(errors), np.array(mse)
+        # the confidence the pipeline gives each crop, at the reconstruction scale recorded below
+        confidence = crop_yaw_confidence(
+            np.array(bin_probabilities), np.exp(-mse_array / (2.0 * max(float(np.median(mse_array)), 1e-8)))
+        )
+        sigmas = calibrated_sigmas(errors_array, confidence, np.array(pixel_errors))
         return {
             "val_on": "val" if self.val_data else "train",
             "yaw_median_deg": round(float(np.median(errors_array)), 4),
@@ -329,6 +341,9 @@ class YawTask:
             "ref_median_m": round(float(np.nanmedian(distances)), 4),
             "ref_within_1m": round(float(np.mean(np.array(distances) <= 1.0)), 4),
             "ref_median_px": round(float(np.median(pixel_errors)), 4),
+            "ref_p90_px": round(float(np.percentile(pixel_errors, 90)), 4),
+            "sigma_yaw_deg": round(sigmas["yaw_sigma_deg"], 4),
+            "sigma_reference_px": round(sigmas["reference_sigma_px"], 4),
         }
 
     def metadata(self) -> dict[str, Any]:
@@ -339,12 +354,18 @@ class YawTask:
         }
 
     def final_config(self, model_config: EncDecConfig, metrics: dict[str, Any]) -> EncDecConfig:
-        """Record the validation reconstruction MSE as the confidence scale, and the reference
-        point's σ per axis: its median crop-pixel error / sqrt(2 ln 2) (the median distance of a
-        2-D Gaussian error with σ per axis), the σ the pipeline's position covariances use."""
+        """Record the validation reconstruction MSE as the confidence scale, and the σs of the
+        pipeline's covariances from the validation errors' 90th percentiles
+        (:func:`patriot.models.encdec.calibrated_sigmas`): the reference point's per axis, the
+        yaw's at confidence 1. Metrics from before those (a resumed older run) give the reference
+        σ from the median error / sqrt(2 ln 2) and leave the yaw σ as configured."""
         values = model_config.to_json()
         if metrics.get("rec_mse_median"):
             values["reconstruction_scale"] = float(metrics["rec_mse_median"])
-        if metrics.get("ref_median_px"):
+        if metrics.get("sigma_reference_px"):
+            values["reference_sigma_px"] = float(metrics["sigma_reference_px"])
+        elif metrics.get("ref_median_px"):
             values["reference_sigma_px"] = float(metrics["ref_median_px"]) / math.sqrt(2.0 * math.log(2.0))
+        if metrics.get("sigma_yaw_deg"):
+            values["yaw_sigma_deg"] = float(metrics["sigma_yaw_deg"])
         return EncDecConfig.from_json(values)
