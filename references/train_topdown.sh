@@ -10,7 +10,12 @@
 # Usage: references/train_topdown.sh [detector] [detector-more] [hrnet] [encdec]
 #        (default: all four; detector-more continues the detector with --init for 2 more epochs)
 # Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
-#              WEIGHTS (export directory).
+#              WEIGHTS (export directory), DATA (dataset directory with train/ and val/, default
+#              runs/data; runs/dataC is today's), RUN (suffix of the runs/train/MODEL-RUN.pt
+#              checkpoint, default none), ENCDEC_EPOCHS (default 15).
+# The from-scratch encdec run on data C of the seventh session (one thread, ≈ 1.1 s a step):
+#   DATA=runs/dataC RUN=scratchC ENCDEC_EPOCHS=35 THREADS=1 WEIGHTS=runs/weights_scratch \
+#     references/train_topdown.sh encdec
 # The first stages of the shipped weights were made on the 2-core CPU as two jobs side by side,
 # one thread each (detector ≈ 1.2-1.9 s per step of 2 images, hrnet ≈ 4-5 s per step of 16 crops
 # before the channels-last weights halved it, encdec ≈ 1.8 s per step of 32 crops; ≈ 2 h in all):
@@ -22,7 +27,9 @@ THREADS=${THREADS:-2}
 DEVICE=${DEVICE:-auto}
 WEIGHTS=${WEIGHTS:-src/patriot/weights}
 MODELS=${*:-detector detector-more hrnet encdec}
-COMMON=(--data runs/data/train --val runs/data/val --device "$DEVICE" --threads "$THREADS" --resume)
+DATA=${DATA:-runs/data}
+RUN=${RUN:+-$RUN}
+COMMON=(--data "$DATA/train" --val "$DATA/val" --device "$DEVICE" --threads "$THREADS" --resume)
 mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   name=$model
@@ -35,10 +42,10 @@ for model in $MODELS; do
       args=(train detector --seed 1 --epochs 2 --batch-size 2 --lr 3e-4 --warmup-steps 20 --min-size 288 --max-size 512
         --val-limit 80 --init runs/train/detector-stage1.pt) ;;
     hrnet) args=(train hrnet --seed 0 --epochs 18 --batch-size 16 --lr 1e-3 --input-size 192 --val-limit 300) ;;
-    encdec) args=(train encdec --seed 0 --epochs 15 --batch-size 32 --lr 1e-3 --input-size 128 --val-limit 400) ;;
+    encdec) args=(train encdec --seed 0 --epochs "${ENCDEC_EPOCHS:-15}" --batch-size 32 --lr 1e-3 --input-size 128 --val-limit 400) ;;
     *) echo "unknown model $model" >&2; exit 2 ;;
   esac
-  out="runs/train/$model.pt"
+  out="runs/train/$model$RUN.pt"
   .venv/bin/patriot "${args[@]}" "${COMMON[@]}" --out "$out" --export "$WEIGHTS/$name.pt"
   cp "$out.log.jsonl" "$WEIGHTS/$name.log.jsonl"
 done
