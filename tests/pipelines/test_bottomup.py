@@ -9,6 +9,7 @@ import torch
 
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
+from patriot.models.instance_selection import SelectionOptions
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.registry import BUILDERS, REQUIRED_WEIGHTS, build_pipeline
 from patriot.pipelines.runner import load_images
@@ -16,6 +17,9 @@ from tests.models.bottomup_tiny import write_tiny_bottomup_weights
 from tests.models.tiny import toy_dataset
 
 torch.set_num_threads(1)
+
+# every decoded instance: the untrained network's are fragments that the default selection drops
+KEEP_ALL = SelectionOptions(min_keypoints=1, min_score=0.0, nms_iou=1.01, max_instances=10**6)
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +35,8 @@ def weights(tmp_path_factory):
 @pytest.mark.parametrize("name", ["pifpaf", "higherhrnet"])
 def test_one_time_step_through_the_pipeline(clip, weights, name):
     dataset = RenderedDataset(clip)
-    pipeline = build_pipeline(name, checkpoint=weights / f"{name}.pt", device="cpu")
+    selection = {"selection": KEEP_ALL} if name == "pifpaf" else {}
+    pipeline = build_pipeline(name, checkpoint=weights / f"{name}.pt", device="cpu", **selection)
     frame_set = dataset.frames()[0]
     images = load_images(frame_set.image_paths)
     estimate = pipeline.process(frame_set, dataset.camera_by_name, images)

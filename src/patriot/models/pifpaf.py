@@ -34,8 +34,10 @@ from patriot.assets import load_aircraft
 from patriot.data.fields import FieldCodec, Fields
 from patriot.data.fields_decoder import DecodeOptions, decode_to_pixels
 from patriot.models.hrnet import Normalize
+from patriot.models.instance_selection import SelectionOptions, select_instances
 
 CIF_CHANNELS = 5
+DEFAULT_SELECTION = SelectionOptions()
 CAF_CHANNELS = 9
 
 
@@ -204,8 +206,12 @@ def decode_pifpaf(
     index: int,
     config: PifPafConfig,
     options: DecodeOptions | None = None,
+    selection: SelectionOptions | None = DEFAULT_SELECTION,
 ) -> Instances:
-    """Image ``index`` of a forward pass → its instances, every class decoded with the shared CAF."""
+    """Image ``index`` of a forward pass → its instances, every class decoded with the shared CAF,
+    then selected over all classes together (:func:`patriot.models.instance_selection.select_instances`:
+    instance score, minimum keypoints, keypoint-box NMS, a cap; ``selection=None``: the decoder's
+    raw instances with its mean-confidence scores)."""
     codec = FieldCodec(config.input_size, config.stride, config.skeleton, config.sigmas, config.radius)
     classes, keypoints, confidence, scores = [], [], [], []
     for class_index, name in enumerate(config.classes):
@@ -215,4 +221,7 @@ def decode_pifpaf(
         keypoints.append(xy)
         confidence.append(conf)
         scores.append(score)
-    return Instances(classes, np.concatenate(keypoints), np.concatenate(confidence), np.concatenate(scores))
+    instances = Instances(
+        classes, np.concatenate(keypoints), np.concatenate(confidence), np.concatenate(scores)
+    )
+    return instances if selection is None else select_instances(instances, selection)

@@ -27,7 +27,8 @@ from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.models.checkpoint import load_model
 from patriot.models.higherhrnet import decode_higherhrnet
-from patriot.models.pifpaf import Instances, decode_pifpaf
+from patriot.models.instance_selection import SelectionOptions
+from patriot.models.pifpaf import DEFAULT_SELECTION, Instances, decode_pifpaf
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.outline import OutlineRefiner
 from patriot.pipelines.solving import estimate_from_keypoints
@@ -45,7 +46,9 @@ def train_command(name: str) -> str:
 
 class BottomUpPipeline:
     """Whole frames → instances → keypoint sets → solver. ``min_keypoint_confidence`` zeroes weaker
-    keypoints; sets with fewer than ``min_keypoints`` left are dropped. ``track_seeds``: solve the
+    keypoints; sets with fewer than ``min_keypoints`` left are dropped. ``selection`` (``pifpaf``
+    only): which decoded instances are kept (:mod:`patriot.models.instance_selection`: instance
+    score, minimum keypoints, NMS over the classes, a cap; None: every decoded instance). ``track_seeds``: solve the
     sets that match the tracker's predicted poses from those poses (no RANSAC seed, the track's
     wing model first; :func:`patriot.pipelines.solving.solve_keypoint_sets`), which keeps the
     solver's cost from growing with the aircraft in view as the closed-form seeds do."""
@@ -65,6 +68,7 @@ class BottomUpPipeline:
         batch_size: int = 8,
         track_seeds: bool = True,
         outline: OutlineRefiner | None = None,
+        selection: SelectionOptions | None = DEFAULT_SELECTION,
     ):
         if name not in BOTTOM_UP:
             raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP}, got {name!r}")
@@ -75,6 +79,7 @@ class BottomUpPipeline:
         self.batch_size = batch_size
         self.uses_track_hints = track_seeds  # the runner then passes the tracker's predictions
         self.outline = outline  # refines the fused poses against the images (pipelines/outline.py)
+        self.decode_options: dict[str, Any] = {"selection": selection} if name == "pifpaf" else {}
 
     @torch.no_grad()
     def keypoints(self, images: dict[str, np.ndarray]) -> tuple[list[Keypoints], dict[str, float]]:
@@ -92,7 +97,7 @@ class BottomUpPipeline:
             decoded = time.perf_counter()
             network_s += decoded - start
             for i, (camera, (_, affine)) in enumerate(zip(chunk, resized, strict=True)):
-                instances = DECODERS[self.name](outputs, i, self.config)
+                instances = DECODERS[self.name](outputs, i, self.config, **self.decode_options)
                 sets += self._keypoint_sets(camera, instances, invert_affine(affine))
             decode_s += time.perf_counter() - decoded
         return sets, {"network": network_s, "decoding": decode_s}
@@ -143,11 +148,13 @@ def build_bottomup_pipeline(
     checkpoint: str | Path | None = None,
     device: str = "auto",
     outline: bool = True,
+    selection: SelectionOptions | None = DEFAULT_SELECTION,
     **_: object,
 ) -> BottomUpPipeline:
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing
     file is a one-line error naming the `patriot train` command that makes it. ``outline``: refine
-    the fused poses against the images (:mod:`patriot.pipelines.outline`)."""
+    the fused poses against the images (:mod:`patriot.pipelines.outline`); ``selection``: the
+    ``pifpaf`` instance selection (:class:`BottomUpPipeline`)."""
     path = Path(checkpoint) if checkpoint is not None else weights_dir() / f"{name}.pt"
     if not path.is_file():
         raise PatriotError(f"no {name} weights at {path}; make them with `{train_command(name)}`")
@@ -155,5 +162,11 @@ def build_bottomup_pipeline(
     model, saved = load_model(path, name, torch_device)
     refiner = OutlineRefiner() if outline else None
     return BottomUpPipeline(
-        name, model, saved.model_config(), device=torch_device, solver=solver, outline=refiner
+        name,
+        model,
+        saved.model_config(),
+        device=torch_device,
+        solver=solver,
+        outline=refiner,
+        selection=selection,
     )

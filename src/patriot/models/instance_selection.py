@@ -1,0 +1,109 @@
+"""Instance selection after a bottom-up decoder: which decoded aircraft are kept.
+
+The greedy CIF/CAF decoder (:mod:`patriot.data.fields_decoder`) grows an instance from every seed
+the occupancy map leaves free, once per class (the CIF is per class, the CAF shared). A network
+whose fields are not sharp leaves many seeds on one aircraft, and each grows a fragment or a
+scrambled copy; and every class decodes the same aircraft again. Before this stage the first
+CPU-trained ``pifpaf`` gave 74 instances a camera frame on the built-in two-aircraft scenario
+(21 with ≥ 4 keypoints) and 57 per validation frame of ``runs/data/val`` for 5.2 labelled aircraft.
+
+Selection, after OpenPifPaf (Kreiss et al., 2021):
+
+- **score** = the sum of the keypoint confidences / the number of keypoint types (the paper's
+  instance score: a fragment scores by the fraction of the aircraft it covers, not by how sure
+  its few keypoints are; the decoder's own score is the mean over the found keypoints);
+- keep instances with ≥ ``min_keypoints`` keypoints and score ≥ ``min_score``;
+- non-maximum suppression over **all classes together** (the class is the CIF's guess, the
+  aircraft is one): best score first, an instance whose keypoint box has IoU ≥ ``nms_iou`` with a
+  kept one's is dropped;
+- at most ``max_instances`` an image.
+
+Defaults from the validation set (``runs/data/val``, 114 frames, 596 aircraft with ≥ 4 visible
+keypoints, the 10-epoch CPU network ``pifpaf-cpu1``; an instance is right when its keypoint box has
+IoU ≥ 0.3 with a labelled aircraft's, one to one): no selection 0.76 recall at 56.5 false instances
+a frame (F1 0.12); NMS alone 0.67 / 30.4 (0.18); with min_score 0.5: 0.63 / 9.1 (0.38), 0.7:
+0.59 / 6.3 (0.43), 0.75: 0.58 / 5.6 (0.44), 0.8: 0.55 / 4.9 (0.45), 0.85: 0.38 / 3.5 (0.38); NMS
+IoU 0.3-0.5 within 0.01 F1 of each other. min_score is that network's; retune it with a better one
+(a sharper network's complete aircraft score near 1, and partly hidden ones lower).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SelectionOptions:
+    """min_keypoints: found keypoints an instance needs; min_score: the least instance score
+    (:func:`instance_scores`, in [0, 1]); nms_iou: keypoint-box IoU at which the lower-scoring
+    of two instances (any classes) goes; max_instances: the most kept in one image."""
+
+    min_keypoints: int = 4
+    min_score: float = 0.75
+    nms_iou: float = 0.4
+    max_instances: int = 40
+
+
+def instance_scores(confidence: np.ndarray) -> np.ndarray:
+    """(n, k) keypoint confidences (0 = not found) → (n,) the sum over the k types / k."""
+    confidence = np.asarray(confidence, dtype=float)
+    if confidence.size == 0:
+        return np.zeros(len(confidence))
+    return np.clip(confidence, 0.0, None).sum(axis=1) / confidence.shape[1]
+
+
+def keypoint_boxes(keypoints: np.ndarray, confidence: np.ndarray) -> np.ndarray:
+    """(n, k, 2) px, (n, k) → (n, 4) x0, y0, x1, y1 of each instance's found keypoints (NaN for
+    an instance with none)."""
+    boxes = np.full((len(keypoints), 4), np.nan)
+    for i, (xy, conf) in enumerate(zip(keypoints, confidence, strict=True)):
+        found = xy[(conf > 0) & np.isfinite(xy).all(axis=1)]
+        if len(found):
+            boxes[i] = [*found.min(axis=0), *found.max(axis=0)]
+    return boxes
+
+
+def box_iou(box: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """IoU of one box (4,) with boxes (m, 4), all x0, y0, x1, y1 px → (m,); a side shorter than
+    one pixel counts as one pixel (a box of collinear keypoints still has an area)."""
+    low = np.maximum(box[:2], others[:, :2])
+    high = np.minimum(box[2:], others[:, 2:])
+    inter = np.prod(np.clip(high - low, 0.0, None), axis=-1)
+    area = np.prod(np.maximum(box[2:] - box[:2], 1.0))
+    areas = np.prod(np.maximum(others[:, 2:] - others[:, :2], 1.0), axis=-1)
+    return inter / (area + areas - inter)
+
+
+def select_indices(keypoints: np.ndarray, confidence: np.ndarray, options: SelectionOptions) -> np.ndarray:
+    """Keypoints (n, k, 2) px and confidences (n, k) → the kept instances' indices, best score first."""
+    scores = instance_scores(confidence)
+    found = (np.asarray(confidence) > 0).sum(axis=1) if len(confidence) else np.zeros(0, int)
+    candidates = np.nonzero((found >= options.min_keypoints) & (scores >= options.min_score))[0]
+    candidates = candidates[np.argsort(-scores[candidates], kind="stable")]
+    boxes = keypoint_boxes(keypoints, confidence)
+    kept: list[int] = []
+    for i in candidates:
+        if len(kept) >= options.max_instances:
+            break
+        if kept and (box_iou(boxes[i], boxes[kept]) >= options.nms_iou).any():
+            continue
+        kept.append(int(i))
+    return np.array(kept, dtype=int)
+
+
+def select_instances(instances: Any, options: SelectionOptions | None = None) -> Any:
+    """An :class:`~patriot.models.pifpaf.Instances` → the kept ones (:func:`select_indices`), best
+    first, with ``scores`` replaced by :func:`instance_scores`."""
+    options = options or SelectionOptions()
+    keep = select_indices(instances.keypoints, instances.confidence, options)
+    return dataclasses.replace(
+        instances,
+        classes=[instances.classes[i] for i in keep],
+        keypoints=instances.keypoints[keep],
+        confidence=instances.confidence[keep],
+        scores=instance_scores(instances.confidence[keep]),
+    )
