@@ -8,7 +8,10 @@
 
 Both validate the same way: decode each validation frame, COCO keypoint OKS AP (pycocotools, the
 keypoint file's sigmas) and the pixel error of the visible keypoints of each labelled aircraft
-matched to its nearest decoded instance.
+matched to its nearest decoded instance. ``pifpaf`` decodes as its pipeline does, with the instance
+selection (:mod:`patriot.models.instance_selection`), so the px error is that of the instances the
+pipeline keeps: before it (logs up to the 10-epoch ``pifpaf-cpu1`` run) the nearest of every
+decoded fragment was scored, and that run's 11.3 px on ``runs/data/val`` is 22 px this way.
 
 Frames are resized to the network's input size exactly as the pipeline does
 (:func:`patriot.data.crops.resize_image`), then zoomed / shifted / turned / mirrored about the
