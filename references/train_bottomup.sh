@@ -13,9 +13,15 @@
 # runs/train/MODEL-RUN.pt checkpoint, default none), FROM (a checkpoint or exported weights to start
 # from with `--init`, e.g. the previous round's export, with one MODEL; default: from scratch), LR
 # (peak learning rate, default 1e-3), DATA (the dataset directory with train/ and val/, default
-# runs/data; runs/dataC is the top-down recipes' current data).
+# runs/data; runs/dataC is the top-down recipes' current data), CONFIDENCE_LOSS (pifpaf: balanced, the
+# default, or focal; see `patriot train --help`).
 # Started in the sixth CPU session on data C, to be resumed (rerun the same line) until done:
 #   DATA=runs/dataC WEIGHTS=runs/weights_pifpaf RUN=c1 SEED=1 THREADS=2 references/train_bottomup.sh pifpaf
+# (stopped at step 232 of 5520: the seventh session found the network, not the decoder, the limit —
+# references/README.md, "What limits the first pifpaf network" — and ran an 8-epoch pilot of the focal
+# confidence loss instead:
+#   DATA=runs/dataC WEIGHTS=runs/weights_focal RUN=focal8 SEED=2 EPOCHS=8 CONFIDENCE_LOSS=focal THREADS=1 \
+#     references/train_bottomup.sh pifpaf
 set -euo pipefail
 cd "$(dirname "$0")/.."
 THREADS=${THREADS:-2}
@@ -30,7 +36,8 @@ COMMON=(--data "$DATA/train" --val "$DATA/val" --seed "${SEED:-0}" --device "$DE
 mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   case $model in
-    pifpaf) args=(--epochs "$EPOCHS" --batch-size 8 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60) ;;
+    pifpaf) args=(--epochs "$EPOCHS" --batch-size 8 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60
+      --confidence-loss "${CONFIDENCE_LOSS:-balanced}") ;;
     higherhrnet) args=(--epochs "$EPOCHS" --batch-size 4 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60) ;;
     *) echo "unknown model $model" >&2; exit 2 ;;
   esac

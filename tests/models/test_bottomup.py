@@ -4,6 +4,7 @@ fixed batch (targets from projected F/A-18 keypoints), checkpoints round-trip, d
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from patriot.models.checkpoint import Checkpoint, fast_layout, load_model, save_checkpoint
@@ -27,7 +28,8 @@ def images(n: int = 2) -> torch.Tensor:
     return torch.rand(n, 3, TINY_SIZE[1], TINY_SIZE[0], generator=generator)
 
 
-def test_pifpaf_shapes_and_training_lowers_the_loss():
+@pytest.mark.parametrize("confidence_loss", ["balanced", "focal"])
+def test_pifpaf_shapes_and_training_lowers_the_loss(confidence_loss):
     torch.manual_seed(0)
     model = PifPaf(TINY_PIFPAF)
     batch = images()
@@ -37,8 +39,40 @@ def test_pifpaf_shapes_and_training_lowers_the_loss():
     assert outputs["caf"].shape == (2, e, 9, TINY_SIZE[1] // 8, TINY_SIZE[0] // 8)
     cif, caf = pifpaf_targets(TINY_PIFPAF, *tiny_scene())
     cif_t, caf_t = (torch.from_numpy(np.stack([t, t])) for t in (cif, caf))
-    losses = steps(model, lambda m: pifpaf_loss(m(batch), cif_t, caf_t)[0], 4, 3e-3)
+    losses = steps(
+        model, lambda m: pifpaf_loss(m(batch), cif_t, caf_t, confidence_loss=confidence_loss)[0], 4, 3e-3
+    )
     assert losses[-1] < 0.9 * losses[0]
+
+
+def _hard_negative_gradient(loss, easy_cells: int) -> float:
+    """The gradient on one confident wrong cell (logit 3, target 0) beside 10 found positives and
+    ``easy_cells`` easy background cells (logit −6)."""
+    logits = torch.cat([torch.full((10,), 3.0), torch.tensor([3.0]), torch.full((easy_cells,), -6.0)])
+    target = torch.cat([torch.ones(10), torch.zeros(1 + easy_cells)])
+    logits.requires_grad_(True)
+    loss(logits, target).backward()
+    return float(logits.grad[10])
+
+
+def test_focal_confidence_loss_keeps_hard_negatives_weighed_as_the_background_grows():
+    """The balanced mean divides a wrong cell on an aircraft by every background cell; the focal
+    loss (against a hand-written RetinaNet formula) divides it by the positives only."""
+    from patriot.models.pifpaf import _balanced_bce, _focal_bce
+
+    logits = torch.tensor([2.0, -1.0, 0.5, -4.0])
+    target = torch.tensor([1.0, 0.0, 1.0, 0.0])
+    p = torch.sigmoid(logits)
+    p_t = torch.where(target > 0.5, p, 1 - p)
+    alpha_t = torch.where(target > 0.5, 0.25, 0.75)
+    expected = (-alpha_t * (1 - p_t) ** 2 * torch.log(p_t)).sum() / 2
+    torch.testing.assert_close(_focal_bce(logits, target), expected)
+
+    balanced = [_hard_negative_gradient(_balanced_bce, n) for n in (1_000, 100_000)]
+    focal = [_hard_negative_gradient(_focal_bce, n) for n in (1_000, 100_000)]
+    assert balanced[1] < 0.02 * balanced[0]
+    assert focal[1] == pytest.approx(focal[0], rel=1e-3)
+    assert focal[1] > 100 * balanced[1]
 
 
 def test_higherhrnet_shapes_and_training_lowers_the_loss():

@@ -69,8 +69,12 @@ def test_train_verb_then_pipeline_for_both_bottom_up_models(toy, tmp_path):
         argv = ["train", name, "--data", str(toy.root), "--out", str(out), "--epochs", "1"]
         argv += ["--batch-size", "2", "--input-size", "128", "--max-steps", "2", "--val-limit", "2"]
         argv += ["--no-progress", "--threads", "1", "--export", str(shipped)]
+        if name == "pifpaf":
+            argv += ["--confidence-loss", "focal"]
         assert main(argv) == 0
         checkpoint = load_checkpoint(out, name)
+        if name == "pifpaf":  # the loss is recorded with the model's configuration
+            assert checkpoint.model_config().confidence_loss == "focal"
         assert checkpoint.command.startswith(f"patriot train {name} --data")
         assert {"oks_AP", "px_median"} <= set(checkpoint.metrics)
         assert tuple(checkpoint.model_config().input_size) == (128, 64)

@@ -125,6 +125,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--max-size", type=int, default=640, help="detector input long side in px (default 640)"
     )
     parser.add_argument(
+        "--confidence-loss",
+        choices=("balanced", "focal"),
+        default="balanced",
+        help="pifpaf: the field confidence loss (default balanced: BCE averaged over positive and "
+        "background cells apart; focal: focal BCE summed over all cells over the positives, which "
+        "keeps the hard negatives on the aircraft from drowning in the easy background)",
+    )
+    parser.add_argument(
         "--export", type=Path, metavar="PATH", help="also write a shipping copy (float16, no training state)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (logs still written)")
@@ -195,7 +203,9 @@ def build_bottom_up_task(args: argparse.Namespace, size: int):
     return PifPafTask(
         train_data,
         val_data,
-        config=PifPafConfig(classes=classes, input_size=frame_size(size)),
+        config=PifPafConfig(
+            classes=classes, input_size=frame_size(size), confidence_loss=args.confidence_loss
+        ),
         seed=args.seed,
     )
 

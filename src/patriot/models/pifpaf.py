@@ -64,6 +64,7 @@ class PifPafConfig:
     skeleton: tuple[tuple[int, int], ...] = field(default_factory=_default_skeleton)
     sigmas: tuple[float, ...] = field(default_factory=_default_sigmas)
     loss_weights: tuple[float, float, float] = (1.0, 1.0, 0.2)  # confidence, regression, scale
+    confidence_loss: str = "balanced"  # or "focal" (:func:`pifpaf_loss`)
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -135,19 +136,41 @@ def _balanced_bce(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return loss
 
 
+def _focal_bce(
+    logits: torch.Tensor, target: torch.Tensor, alpha: float = 0.25, gamma: float = 2.0
+) -> torch.Tensor:
+    """Focal binary cross-entropy (Lin et al., RetinaNet, 2017; torchvision's
+    :func:`~torchvision.ops.sigmoid_focal_loss`), summed over every cell and divided by the
+    positive cells: the easy background fades by (1 − p_t)^γ, so the hard negatives — other
+    keypoint types and classes on the same aircraft, which the balanced mean weighs at a few
+    thousandths of a missed keypoint — carry the negative loss."""
+    loss = torchvision.ops.sigmoid_focal_loss(logits, target, alpha=alpha, gamma=gamma, reduction="sum")
+    return loss / (target > 0.5).sum().clamp(min=1)
+
+
+CONFIDENCE_LOSSES = {"balanced": _balanced_bce, "focal": _focal_bce}
+
+
 def pifpaf_loss(
     outputs: dict[str, torch.Tensor],
     cif_target: torch.Tensor,
     caf_target: torch.Tensor,
     weights=(1.0, 1.0, 0.2),
+    confidence_loss: str = "balanced",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Targets as :meth:`patriot.data.fields.FieldCodec.encode` writes them, batched: cif_target
-        (n, C·k, 4, H, W), caf_target (n, e, 7, H, W). Confidence: binary cross-entropy on every cell,
-    positives and background averaged apart;
+        (n, C·k, 4, H, W), caf_target (n, e, 7, H, W). Confidence: ``confidence_loss`` on every
+    cell (``"balanced"``: BCE with positives and background averaged apart; ``"focal"``:
+    :func:`_focal_bce`);
         regression: Laplace loss with the predicted spread where the target confidence is 1; scale:
         L1 on the log scale there."""
+    if confidence_loss not in CONFIDENCE_LOSSES:
+        raise ValueError(
+            f"confidence_loss must be one of {sorted(CONFIDENCE_LOSSES)}, got {confidence_loss!r}"
+        )
+    bce = CONFIDENCE_LOSSES[confidence_loss]
     cif, caf = outputs["cif"], outputs["caf"]
-    conf = _balanced_bce(cif[:, :, 0], cif_target[:, :, 0]) + _balanced_bce(caf[:, :, 0], caf_target[:, :, 0])
+    conf = bce(cif[:, :, 0], cif_target[:, :, 0]) + bce(caf[:, :, 0], caf_target[:, :, 0])
     cif_on, caf_on = cif_target[:, :, 0] > 0.5, caf_target[:, :, 0] > 0.5
     regression = cif.new_zeros(())
     scale = cif.new_zeros(())

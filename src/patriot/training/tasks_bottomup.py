@@ -236,6 +236,7 @@ def matched_errors(xy: np.ndarray, confidence: np.ndarray, truth: np.ndarray) ->
 
 class PifPafTask(BottomUpTask):
     name = "pifpaf"
+    init_may_differ = ("confidence_loss",)  # a training choice, not in the weights
 
     def __init__(
         self,
@@ -272,7 +273,11 @@ class PifPafTask(BottomUpTask):
     ) -> tuple[torch.Tensor, dict[str, float]]:
         outputs = model(batch["image"].to(device))
         return pifpaf_loss(
-            outputs, batch["cif"].to(device), batch["caf"].to(device), self.config.loss_weights
+            outputs,
+            batch["cif"].to(device),
+            batch["caf"].to(device),
+            self.config.loss_weights,
+            self.config.confidence_loss,
         )
 
 
