@@ -37,8 +37,8 @@ from patriot.models.hrnet import Normalize
 from patriot.models.instance_selection import SelectionOptions, select_instances
 
 CIF_CHANNELS = 5
-DEFAULT_SELECTION = SelectionOptions()
 CAF_CHANNELS = 9
+DEFAULT_SELECTION = SelectionOptions()  # the pipeline's and validation's instance selection
 
 
 def _default_skeleton() -> tuple[tuple[int, int], ...]:
