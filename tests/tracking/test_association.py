@@ -59,3 +59,29 @@ def test_cost_gates_by_class_distance_heading_and_uncertainty():
     assert math.isclose(widened, (7 / 3) ** 2)
     track.covariance = np.diag([100.0, 1.0, 0.01])
     assert np.isinf(association_cost([track], [DeckPose("g", "fa18", 113.0, 0.0, 0.0)], gate)[0, 0])
+
+
+def test_the_gate_adds_the_detections_measurement_covariance():
+    gate = Gate(gate_m=3.0, gate_deg=45.0, gate_sigmas=4.0, max_gate_m=12.0)
+    track = DeckPose("T001", "fa18", 100.0, 0.0, 0.0, covariance=np.diag([0.25, 0.25, 0.01]))  # σ 0.5 m
+    far = DeckPose("a", "fa18", 107.0, 0.0, 0.0)
+    assert np.isinf(association_cost([track], [far], gate)[0, 0])  # gate max(3, 4 × 0.5) m
+    noise = [np.diag([4.0, 0.04, 0.01])]  # σ 2 m along x: gate 4 × sqrt(0.25 + 4) = 8.2 m
+    assert math.isclose(
+        association_cost([track], [far], gate, measurement_covariances=noise)[0, 0], (7 / 3) ** 2
+    )
+    beyond = DeckPose("b", "fa18", 108.5, 0.0, 0.0)
+    assert np.isinf(association_cost([track], [beyond], gate, measurement_covariances=noise)[0, 0])
+    # the cap holds, and a track without a covariance (tentative) keeps the base gate
+    wide = [np.diag([100.0, 100.0, 0.01])]
+    assert np.isinf(
+        association_cost(
+            [track], [DeckPose("c", "fa18", 112.5, 0.0, 0.0)], gate, measurement_covariances=wide
+        )[0, 0]
+    )
+    track.covariance = None
+    assert np.isinf(
+        association_cost(
+            [track], [DeckPose("d", "fa18", 103.5, 0.0, 0.0)], gate, measurement_covariances=wide
+        )[0, 0]
+    )

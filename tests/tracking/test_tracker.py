@@ -342,3 +342,21 @@ def test_an_aircraft_whose_type_the_detector_confuses_keeps_one_track(trajectory
     for step, t in enumerate(times(4.0)):
         strict.update(t, [measure(path(t), class_name="e2" if step % 4 == 1 else "fa18")])
     assert len(strict.tracks) > 1
+
+
+@pytest.mark.parametrize("gate_on_innovation", [True, False])
+def test_noisy_detections_of_a_well_tracked_aircraft_keep_one_track(trajectory, measure, gate_on_innovation):
+    # a taxiing aircraft seen with 2 m of noise (and a covariance that says so): the track's own σ
+    # soon falls under a metre, so a gate on it alone (3 m) misses a third of the detections, each
+    # one of which starts a track of its own
+    path = trajectory([(0, 50, 0, 0), (20, 150, 0, 0)])
+    tracker = DeckTracker(TrackerConfig(confirm_at_start=True, gate_on_innovation=gate_on_innovation))
+    ids: set[str] = set()
+    for t in times(20):
+        reported = tracker.update(t, [measure(path(t), sigma_m=2.0, sigma_deg=3.0)])
+        ids |= {pose.id for pose in reported}
+    if gate_on_innovation:
+        assert ids == {"T001"}
+        assert position_sigma_m(tracker.tracks[0].covariance) < 1.0
+    else:
+        assert len(ids) > 1

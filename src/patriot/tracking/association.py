@@ -6,7 +6,10 @@ difference in degrees, left out when either heading is unknown). A pair is allow
 class (or kind: ``association_cost``'s ``kind``), ``dyaw <= gate_deg`` and ``d <= gate``, where the
 distance gate widens with the track's uncertainty: ``gate = clip(gate_sigmas * sqrt(largest
 eigenvalue of the position covariance), gate_m, max_gate_m)``, so a track coasting through an
-occlusion is found again where it went. The assignment itself is
+occlusion is found again where it went. Given the detections' measurement covariances, the
+covariance is the innovation's, track plus measurement (the chi-square gate of a Kalman filter):
+a detection known only to metres is then not gated out by a track known to centimetres. A track
+without a covariance (a tentative one) keeps ``gate_m``. The assignment itself is
 ``scipy.optimize.linear_sum_assignment``.
 """
 
@@ -40,11 +43,17 @@ class Gate:
     gate_sigmas: float = 4.0
     max_gate_m: float = 12.0
 
-    def distance_gate(self, position_covariance: np.ndarray | None) -> float:
-        """The distance gate in metres for a track with this (2, 2) position covariance."""
+    def distance_gate(
+        self, position_covariance: np.ndarray | None, measurement_covariance: np.ndarray | None = None
+    ) -> float:
+        """The distance gate in metres for a track with this (2, 2) position covariance [m²] and,
+        when given, a detection with this measurement covariance (its [:2, :2] block is added)."""
         if position_covariance is None:
             return self.gate_m
-        grown = self.gate_sigmas * position_sigma_m(position_covariance)
+        covariance = np.asarray(position_covariance, dtype=float)[:2, :2]
+        if measurement_covariance is not None:
+            covariance = covariance + np.asarray(measurement_covariance, dtype=float)[:2, :2]
+        grown = self.gate_sigmas * position_sigma_m(covariance)
         return float(np.clip(grown, self.gate_m, max(self.max_gate_m, self.gate_m)))
 
 
@@ -62,21 +71,29 @@ def association_cost(
     detections: list[DeckPose],
     gate: Gate,
     kind: Callable[[str], str] | None = None,
+    measurement_covariances: list[np.ndarray] | None = None,
 ) -> np.ndarray:
     """(n_tracks, n_detections) cost matrix (module doc); ``inf`` where the pair is gated out.
 
     tracks: predicted track poses (their ``covariance`` [:2, :2] widens the gate when given).
     kind: maps a class name to what must agree between a track and a detection (default: the
     class itself; the tracker maps every aircraft type to one kind, as detectors confuse them).
+    measurement_covariances: one (2, 2) or (3, 3) covariance per detection [m², rad²], added to the
+    track's for the distance gate (module doc); None: the track's alone.
     """
     kind = kind or own_kind
+    if measurement_covariances is not None and len(measurement_covariances) != len(detections):
+        raise ValueError("association_cost: need one measurement covariance per detection")
     cost = np.full((len(tracks), len(detections)), np.inf)
     for row, track in enumerate(tracks):
         position_cov = None if track.covariance is None else np.asarray(track.covariance)[:2, :2]
-        distance_gate = gate.distance_gate(position_cov)
+        track_gate = gate.distance_gate(position_cov)
         for col, detection in enumerate(detections):
             if kind(detection.class_name) != kind(track.class_name):
                 continue
+            distance_gate = track_gate
+            if measurement_covariances is not None:
+                distance_gate = gate.distance_gate(position_cov, measurement_covariances[col])
             distance = math.hypot(detection.x - track.x, detection.y - track.y)
             if distance > distance_gate:
                 continue

@@ -65,12 +65,18 @@ class TrackerConfig:
     ``confirm_at_start``: tracks born at the very first step are confirmed at once (as ByteTrack
     does), so the assets on deck when tracking starts are reported from the first frame.
     ``report_tentative``: also report tentative tracks (``extra["state"] == "tentative"``).
+    ``gate_on_innovation``: the distance gate grows with the detection's measurement covariance as
+    well as the track's (:mod:`patriot.tracking.association`). Off, a track known to a metre gates
+    out detections known to several (the built-in scenario's network-only ``encdec``, σ ≈ 4.5 m:
+    the track fell behind an aircraft that sped up, and each detection it missed started a false
+    one; ``references/tracker_replay.py``).
     """
 
     gate_m: float = 3.0
     gate_deg: float = 45.0
     gate_sigmas: float = 4.0
     max_gate_m: float = 12.0
+    gate_on_innovation: bool = True
     high_confidence: float = 0.5
     low_confidence: float = 0.1
     confirm_hits: int = 3
@@ -209,8 +215,10 @@ class DeckTracker:
 
         def match(rows: list[int], pool: list[DeckPose], columns: list[int]) -> list[int]:
             """Assign ``pool[columns]`` to the tracks ``rows``; correct them; return the columns left."""
+            detections = [pool[c] for c in columns]
+            noise = [self._measurement(d).covariance for d in detections] if cfg.gate_on_innovation else None
             result = assign(
-                association_cost([predicted[r] for r in rows], [pool[c] for c in columns], cfg.gate, cfg.kind)
+                association_cost([predicted[r] for r in rows], detections, cfg.gate, cfg.kind, noise)
             )
             for sub_row, sub_col in result.matches:
                 matched.add(rows[sub_row])
