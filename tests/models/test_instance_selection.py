@@ -3,6 +3,8 @@ keypoint-box NMS over every class together, the per-image cap; and decode_pifpaf
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -112,3 +114,8 @@ def test_decode_pifpaf_selects_and_none_gives_the_raw_decoder():
     chosen = decode_pifpaf(outputs, 0, TINY_PIFPAF)
     assert len(chosen.classes) <= len(raw.classes)
     np.testing.assert_allclose(chosen.scores, instance_scores(chosen.confidence))
+    # by default the checkpoint's own threshold (set from its validation) applies
+    for min_score in (0.0, 0.2, 1.0):
+        config = dataclasses.replace(TINY_PIFPAF, selection_min_score=min_score)
+        expected = decode_pifpaf(outputs, 0, TINY_PIFPAF, selection=SelectionOptions(min_score=min_score))
+        assert decode_pifpaf(outputs, 0, config).classes == expected.classes

@@ -73,8 +73,12 @@ def test_train_verb_then_pipeline_for_both_bottom_up_models(toy, tmp_path):
             argv += ["--confidence-loss", "focal"]
         assert main(argv) == 0
         checkpoint = load_checkpoint(out, name)
-        if name == "pifpaf":  # the loss is recorded with the model's configuration
+        if name == "pifpaf":  # the loss is recorded with the model's configuration, and the
+            # instance selection's threshold is the one its validation chose
             assert checkpoint.model_config().confidence_loss == "focal"
+            chosen = checkpoint.metrics["selection_min_score"]
+            assert 0.0 < chosen < 1.0 and {"selection_recall", "selection_f1"} <= set(checkpoint.metrics)
+            assert load_checkpoint(shipped, name).model_config().selection_min_score == chosen
         assert checkpoint.command.startswith(f"patriot train {name} --data")
         assert {"oks_AP", "px_median"} <= set(checkpoint.metrics)
         assert tuple(checkpoint.model_config().input_size) == (128, 64)

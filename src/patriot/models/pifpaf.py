@@ -38,7 +38,7 @@ from patriot.models.instance_selection import SelectionOptions, select_instances
 
 CIF_CHANNELS = 5
 CAF_CHANNELS = 9
-DEFAULT_SELECTION = SelectionOptions()  # the pipeline's and validation's instance selection
+FROM_CHECKPOINT = "checkpoint"  # decode_pifpaf's selection: the checkpoint's (PifPafConfig.selection)
 
 
 def _default_skeleton() -> tuple[tuple[int, int], ...]:
@@ -52,7 +52,9 @@ def _default_sigmas() -> tuple[float, ...]:
 @dataclass(frozen=True)
 class PifPafConfig:
     """What builds the network (stored in its checkpoint). input_size: the full frame (width,
-    height) fed to the network, multiples of 32; stride: field cells in input pixels (8)."""
+    height) fed to the network, multiples of 32; stride: field cells in input pixels (8).
+    selection_min_score: the instance selection's least score, set from validation after training
+    (:mod:`patriot.training.selection_sweep`; 0.75, the first CPU network's, for older checkpoints)."""
 
     classes: tuple[str, ...] = ("fa18",)
     num_keypoints: int = 17
@@ -65,6 +67,12 @@ class PifPafConfig:
     sigmas: tuple[float, ...] = field(default_factory=_default_sigmas)
     loss_weights: tuple[float, float, float] = (1.0, 1.0, 0.2)  # confidence, regression, scale
     confidence_loss: str = "balanced"  # or "focal" (:func:`pifpaf_loss`)
+    selection_min_score: float = 0.75
+
+    @property
+    def selection(self) -> SelectionOptions:
+        """The instance selection this network's pipeline and validation use."""
+        return SelectionOptions(min_score=self.selection_min_score)
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -229,12 +237,13 @@ def decode_pifpaf(
     index: int,
     config: PifPafConfig,
     options: DecodeOptions | None = None,
-    selection: SelectionOptions | None = DEFAULT_SELECTION,
+    selection: SelectionOptions | str | None = FROM_CHECKPOINT,
 ) -> Instances:
     """Image ``index`` of a forward pass → its instances, every class decoded with the shared CAF,
     then selected over all classes together (:func:`patriot.models.instance_selection.select_instances`:
-    instance score, minimum keypoints, keypoint-box NMS, a cap; ``selection=None``: the decoder's
-    raw instances with its mean-confidence scores)."""
+    instance score, minimum keypoints, keypoint-box NMS, a cap; ``FROM_CHECKPOINT``: the options of
+    ``config.selection``; ``selection=None``: the decoder's raw instances with its mean-confidence
+    scores)."""
     codec = FieldCodec(config.input_size, config.stride, config.skeleton, config.sigmas, config.radius)
     classes, keypoints, confidence, scores = [], [], [], []
     for class_index, name in enumerate(config.classes):
@@ -247,4 +256,6 @@ def decode_pifpaf(
     instances = Instances(
         classes, np.concatenate(keypoints), np.concatenate(confidence), np.concatenate(scores)
     )
-    return instances if selection is None else select_instances(instances, selection)
+    if selection is None:
+        return instances
+    return select_instances(instances, config.selection if selection == FROM_CHECKPOINT else selection)

@@ -28,7 +28,7 @@ from patriot.geometry.camera import Camera
 from patriot.models.checkpoint import load_model
 from patriot.models.higherhrnet import decode_higherhrnet
 from patriot.models.instance_selection import SelectionOptions
-from patriot.models.pifpaf import DEFAULT_SELECTION, Instances, decode_pifpaf
+from patriot.models.pifpaf import FROM_CHECKPOINT, Instances, decode_pifpaf
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.outline import OutlineRefiner
 from patriot.pipelines.solving import estimate_from_keypoints
@@ -48,7 +48,8 @@ class BottomUpPipeline:
     """Whole frames → instances → keypoint sets → solver. ``min_keypoint_confidence`` zeroes weaker
     keypoints; sets with fewer than ``min_keypoints`` left are dropped. ``selection`` (``pifpaf``
     only): which decoded instances are kept (:mod:`patriot.models.instance_selection`: instance
-    score, minimum keypoints, NMS over the classes, a cap; None: every decoded instance). ``track_seeds``: solve the
+    score, minimum keypoints, NMS over the classes, a cap; by default the checkpoint's, whose
+    ``min_score`` validation chose; None: every decoded instance). ``track_seeds``: solve the
     sets that match the tracker's predicted poses from those poses (no RANSAC seed, the track's
     wing model first; :func:`patriot.pipelines.solving.solve_keypoint_sets`), which keeps the
     solver's cost from growing with the aircraft in view as the closed-form seeds do."""
@@ -68,7 +69,7 @@ class BottomUpPipeline:
         batch_size: int = 8,
         track_seeds: bool = True,
         outline: OutlineRefiner | None = None,
-        selection: SelectionOptions | None = DEFAULT_SELECTION,
+        selection: SelectionOptions | str | None = FROM_CHECKPOINT,
     ):
         if name not in BOTTOM_UP:
             raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP}, got {name!r}")
@@ -148,7 +149,7 @@ def build_bottomup_pipeline(
     checkpoint: str | Path | None = None,
     device: str = "auto",
     outline: bool = True,
-    selection: SelectionOptions | None = DEFAULT_SELECTION,
+    selection: SelectionOptions | str | None = FROM_CHECKPOINT,
     **_: object,
 ) -> BottomUpPipeline:
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing

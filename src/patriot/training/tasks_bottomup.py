@@ -12,6 +12,10 @@ matched to its nearest decoded instance. ``pifpaf`` decodes as its pipeline does
 selection (:mod:`patriot.models.instance_selection`), so the px error is that of the instances the
 pipeline keeps: before it (logs up to the 10-epoch ``pifpaf-cpu1`` run) the nearest of every
 decoded fragment was scored, and that run's 11.3 px on ``runs/data/val`` is 22 px this way.
+The selection's ``min_score`` is chosen by each validation first (the best F1 of a sweep,
+:mod:`patriot.training.selection_sweep`; logged as ``selection_*``) and the exported checkpoint
+keeps the last one (``PifPafConfig.selection_min_score``), so a network whose confidences are
+calibrated differently (the focal loss's) is scored, and run, at its own threshold.
 
 Frames are resized to the network's input size exactly as the pipeline does
 (:func:`patriot.data.crops.resize_image`), then zoomed / shifted / turned / mirrored about the
@@ -22,6 +26,7 @@ top-down ``hrnet``.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -47,7 +52,9 @@ from patriot.data.crops import (
 from patriot.data.fields import FieldCodec
 from patriot.data.tags import multi_instance_heatmaps, tag_indices
 from patriot.models.higherhrnet import HigherHRNet, HigherHRNetConfig, decode_higherhrnet, higherhrnet_loss
+from patriot.models.instance_selection import select_instances
 from patriot.models.pifpaf import Instances, PifPaf, PifPafConfig, decode_pifpaf, pifpaf_loss
+from patriot.training.selection_sweep import best_point, sweep_min_score
 from patriot.training.tasks import aircraft_category_names, data_record, spread, stack
 from patriot.training.validation import keypoint_ap, pixel_errors
 
@@ -152,7 +159,9 @@ class BottomUpTask:
     def encode(self, keypoints: np.ndarray, learnt: np.ndarray, classes: np.ndarray) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
-    def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
+    def decode(self, outputs: dict[str, torch.Tensor], index: int, select: bool = True) -> Instances:
+        """Image ``index`` of a forward pass → its instances (``select``: after the pipeline's
+        instance selection, where the model has one)."""
         raise NotImplementedError
 
     def model_config(self) -> Any:
@@ -169,7 +178,7 @@ class BottomUpTask:
         dataset = FullFrameDataset(data, self.config.classes, self.config.input_size, self.encode)
         indices = spread(list(range(len(dataset))), limit)
         category_of = {c["name"]: k for k, c in data.categories.items()}
-        results, errors = [], []
+        decoded: list[tuple[int, Instances]] = []  # per frame: image id, instances in image px
         model.eval()
         for start in tqdm(
             range(0, len(indices), batch_size),
@@ -180,28 +189,48 @@ class BottomUpTask:
             batch = stack([dataset[(0, i)] for i in indices[start : start + batch_size]])
             outputs = model(batch["image"].to(device))
             for j in range(len(batch["image"])):
-                image_id = int(batch["image_id"][j])
-                instances = self.decode(outputs, j)
+                instances = self.decode(outputs, j, select=False)
                 to_image = invert_affine(batch["affine"][j].numpy())
                 xy = apply_affine(to_image, np.nan_to_num(instances.keypoints))
-                for name, points, conf, score in zip(
-                    instances.classes, xy, instances.confidence, instances.scores, strict=True
-                ):
-                    flat = np.column_stack([points, conf]).reshape(-1)
-                    results.append(
-                        {
-                            "image_id": image_id,
-                            "category_id": category_of[name],
-                            "keypoints": flat.tolist(),
-                            "score": float(score),
-                        }
-                    )
-                truth, _, _ = dataset.labels(image_id)
-                errors += matched_errors(xy, instances.confidence, truth)
+                decoded.append((int(batch["image_id"][j]), dataclasses.replace(instances, keypoints=xy)))
         model.train()
+        truths = [dataset.labels(image_id)[0] for image_id, _ in decoded]
+        selection_metrics = self.tune_selection(
+            [(i, truth) for (_, i), truth in zip(decoded, truths, strict=True)]
+        )
+        results, errors = [], []
+        for (image_id, raw), truth in zip(decoded, truths, strict=True):
+            instances = self.select(raw)
+            for name, points, conf, score in zip(
+                instances.classes, instances.keypoints, instances.confidence, instances.scores, strict=True
+            ):
+                flat = np.column_stack([points, conf]).reshape(-1)
+                results.append(
+                    {
+                        "image_id": image_id,
+                        "category_id": category_of[name],
+                        "keypoints": flat.tolist(),
+                        "score": float(score),
+                    }
+                )
+            errors += matched_errors(instances.keypoints, instances.confidence, truth)
         image_ids = [dataset.image_ids[i] for i in indices]
         metrics = keypoint_ap(data, image_ids, results, self.sigmas)
-        return {"val_on": "val" if self.val_data else "train", **metrics, **pixel_errors(np.array(errors))}
+        return {
+            "val_on": "val" if self.val_data else "train",
+            **metrics,
+            **pixel_errors(np.array(errors)),
+            **selection_metrics,
+        }
+
+    def tune_selection(self, frames: list[tuple[Instances, np.ndarray]]) -> dict[str, Any]:
+        """Choose the instance selection on validation frames (decoded instances in image px,
+        labelled keypoints (m, k, 3)); return what to log. Default: nothing to choose."""
+        return {}
+
+    def select(self, instances: Instances) -> Instances:
+        """The instances the pipeline would keep of a frame's decoded ones. Default: all."""
+        return instances
 
     def metadata(self) -> dict[str, Any]:
         return {
@@ -236,7 +265,7 @@ def matched_errors(xy: np.ndarray, confidence: np.ndarray, truth: np.ndarray) ->
 
 class PifPafTask(BottomUpTask):
     name = "pifpaf"
-    init_may_differ = ("confidence_loss",)  # a training choice, not in the weights
+    init_may_differ = ("confidence_loss", "selection_min_score")  # a training choice, from validation
 
     def __init__(
         self,
@@ -250,6 +279,7 @@ class PifPafTask(BottomUpTask):
         self.config = config or PifPafConfig(classes=tuple(aircraft_category_names(train)))
         c = self.config
         self.codec = FieldCodec(c.input_size, c.stride, c.skeleton, c.sigmas, c.radius)
+        self._selection = c.selection  # until a validation chooses
         super().__init__(train, val, augmentation=augmentation, seed=seed)
 
     def encode(self, keypoints: np.ndarray, learnt: np.ndarray, classes: np.ndarray) -> dict[str, np.ndarray]:
@@ -262,8 +292,31 @@ class PifPafTask(BottomUpTask):
             cifs.append(cif)
         return {"cif": np.concatenate(cifs), "caf": caf}
 
-    def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
-        return decode_pifpaf(outputs, index, self.config)
+    def decode(self, outputs: dict[str, torch.Tensor], index: int, select: bool = True) -> Instances:
+        return decode_pifpaf(outputs, index, self.config, selection=self._selection if select else None)
+
+    def tune_selection(self, frames: list[tuple[Instances, np.ndarray]]) -> dict[str, Any]:
+        """Sweep ``min_score`` (:mod:`patriot.training.selection_sweep`); keep the best F1's."""
+        points = sweep_min_score(
+            [(i.keypoints, i.confidence, truth) for i, truth in frames], self.config.selection
+        )
+        best = best_point(points)
+        self._selection = dataclasses.replace(self.config.selection, min_score=best.min_score)
+        return {
+            "selection_min_score": best.min_score,
+            "selection_recall": round(best.recall, 4),
+            "selection_false_per_frame": round(best.false_per_frame, 3),
+            "selection_f1": round(best.f1, 4),
+        }
+
+    def select(self, instances: Instances) -> Instances:
+        return select_instances(instances, self._selection)
+
+    def final_config(self, model_config: PifPafConfig, metrics: dict[str, Any]) -> PifPafConfig:
+        """The trained config with the ``min_score`` the last validation chose."""
+        if "selection_min_score" not in metrics:
+            return model_config
+        return dataclasses.replace(model_config, selection_min_score=float(metrics["selection_min_score"]))
 
     def build_model(self) -> nn.Module:
         return PifPaf(self.config)
@@ -317,7 +370,7 @@ class HigherHRNetTask(BottomUpTask):
             "tag_valid": valid,
         }
 
-    def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
+    def decode(self, outputs: dict[str, torch.Tensor], index: int, select: bool = True) -> Instances:
         return decode_higherhrnet(outputs, index, self.config)
 
     def build_model(self) -> nn.Module:
