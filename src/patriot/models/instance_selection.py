@@ -23,8 +23,10 @@ keypoints, the 10-epoch CPU network ``pifpaf-cpu1``; an instance is right when i
 IoU ≥ 0.3 with a labelled aircraft's, one to one): no selection 0.76 recall at 56.5 false instances
 a frame (F1 0.12); NMS alone 0.67 / 30.4 (0.18); with min_score 0.5: 0.63 / 9.1 (0.38), 0.7:
 0.59 / 6.3 (0.43), 0.75: 0.58 / 5.6 (0.44), 0.8: 0.55 / 4.9 (0.45), 0.85: 0.38 / 3.5 (0.38); NMS
-IoU 0.3-0.5 within 0.01 F1 of each other. min_score is that network's; retune it with a better one
-(a sharper network's complete aircraft score near 1, and partly hidden ones lower).
+IoU 0.3-0.5 within 0.01 F1 of each other. min_score is that network's: each training's
+validation now sweeps it the same way and the checkpoint keeps the best F1's
+(:mod:`patriot.training.selection_sweep`, ``PifPafConfig.selection_min_score``), as a network
+with other confidences (a sharper one, or the focal loss's lower ones) needs its own.
 """
 
 from __future__ import annotations
