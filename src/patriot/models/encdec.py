@@ -139,12 +139,21 @@ def encdec_loss(
     return loss, parts
 
 
+def reconstruction_mse(outputs: dict[str, torch.Tensor], images: torch.Tensor) -> torch.Tensor:
+    """(n,) mean squared error of each crop's reconstruction against the (n, 3, h, w) input."""
+    return ((outputs["reconstruction"] - images) ** 2).mean(dim=(1, 2, 3))
+
+
+def confidence_from_mse(mse: torch.Tensor, scale: float) -> torch.Tensor:
+    """(n,) confidence in (0, 1]: exp(−MSE / (2·scale)), ``scale`` the typical MSE."""
+    return torch.exp(-mse / (2.0 * max(scale, 1e-8)))
+
+
 def reconstruction_confidence(
     outputs: dict[str, torch.Tensor], images: torch.Tensor, scale: float
 ) -> torch.Tensor:
-    """(n,) confidence in (0, 1]: exp(−MSE / (2·scale)) per crop, ``scale`` the typical MSE."""
-    mse = ((outputs["reconstruction"] - images) ** 2).mean(dim=(1, 2, 3))
-    return torch.exp(-mse / (2.0 * max(scale, 1e-8)))
+    """(n,) confidence of each crop from its reconstruction error (:func:`confidence_from_mse`)."""
+    return confidence_from_mse(reconstruction_mse(outputs, images), scale)
 
 
 YAW_CONFIDENCE_FLOOR = 0.05  # a crop's yaw σ is yaw_sigma_deg / max(confidence, this)

@@ -38,8 +38,10 @@ from patriot.models.encdec import (
     EncDecConfig,
     EncoderDecoder,
     calibrated_sigmas,
+    confidence_from_mse,
     crop_yaw_confidence,
     encdec_loss,
+    reconstruction_mse,
 )
 from patriot.models.hrnet import HRNetConfig, HRNetKeypoints, coordinate_loss, heatmap_loss
 from patriot.training.validation import bbox_map, keypoint_ap, pixel_errors
@@ -323,13 +325,12 @@ class YawTask:
                 pixel = apply_affine(invert_affine(batch["affine"][k].numpy()), predicted[k])
                 deck = pixels_to_deck(camera, pixel[None])[0]
                 distances.append(float(np.hypot(deck[0] - ann["pose"]["x"], deck[1] - ann["pose"]["y"])))
-            mse.extend(((outputs["reconstruction"] - images) ** 2).mean(dim=(1, 2, 3)).cpu().tolist())
+            mse.extend(reconstruction_mse(outputs, images).cpu().tolist())
         model.train()
         errors_array, mse_array = np.array(errors), np.array(mse)
         # the confidence the pipeline gives each crop, at the reconstruction scale recorded below
-        confidence = crop_yaw_confidence(
-            np.array(bin_probabilities), np.exp(-mse_array / (2.0 * max(float(np.median(mse_array)), 1e-8)))
-        )
+        reconstruction = confidence_from_mse(torch.from_numpy(mse_array), float(np.median(mse_array)))
+        confidence = crop_yaw_confidence(np.array(bin_probabilities), reconstruction.numpy())
         sigmas = calibrated_sigmas(errors_array, confidence, np.array(pixel_errors))
         return {
             "val_on": "val" if self.val_data else "train",
