@@ -14,7 +14,7 @@
 # from with `--init`, e.g. the previous round's export, with one MODEL; default: from scratch), LR
 # (peak learning rate, default 1e-3), DATA (the dataset directory with train/ and val/, default
 # runs/data; runs/dataC is the top-down recipes' current data), CONFIDENCE_LOSS (pifpaf: balanced, the
-# default, or focal; see `patriot train --help`).
+# default, or focal; see `patriot train --help`), HEATMAP_LOSS (higherhrnet: balanced, the default, or mse).
 # Started in the sixth CPU session on data C, to be resumed (rerun the same line) until done:
 #   DATA=runs/dataC WEIGHTS=runs/weights_pifpaf RUN=c1 SEED=1 THREADS=2 references/train_bottomup.sh pifpaf
 # (stopped at step 232 of 5520: the seventh session found the network, not the decoder, the limit —
@@ -22,6 +22,16 @@
 # confidence loss instead:
 #   DATA=runs/dataC WEIGHTS=runs/weights_focal RUN=focal8 SEED=2 EPOCHS=8 CONFIDENCE_LOSS=focal THREADS=1 \
 #     references/train_bottomup.sh pifpaf
+# The eighth session's pilots (full-resolution fields; higherhrnet's first training at all), side by side:
+#   DATA=runs/dataC WEIGHTS=runs/weights_w960 RUN=w960 SEED=3 EPOCHS=4 WIDTH=960 THREADS=1 \
+#     references/train_bottomup.sh pifpaf
+#   DATA=runs/dataC WEIGHTS=runs/weights_hh RUN=hh1 SEED=4 EPOCHS=1 THREADS=1 HEATMAP_LOSS=mse \
+#     references/train_bottomup.sh higherhrnet
+# (the plain MSE sat on the all-zero plateau: references/README.md, "HigherHRNet's first CPU run"),
+# then the balanced heatmap loss, stopped early (the schedule of one epoch, 120 of its 277 steps):
+#   .venv/bin/patriot train higherhrnet --data runs/dataC/train --val runs/dataC/val --seed 4 --threads 1 \
+#     --epochs 1 --max-steps 120 --batch-size 4 --input-size 640 --val-limit 60 --heatmap-loss balanced \
+#     --out runs/train/higherhrnet-bal.pt --export runs/weights_hhbal/higherhrnet.pt
 set -euo pipefail
 cd "$(dirname "$0")/.."
 THREADS=${THREADS:-2}
@@ -38,7 +48,8 @@ for model in $MODELS; do
   case $model in
     pifpaf) args=(--epochs "$EPOCHS" --batch-size 8 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60
       --confidence-loss "${CONFIDENCE_LOSS:-balanced}") ;;
-    higherhrnet) args=(--epochs "$EPOCHS" --batch-size 4 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60) ;;
+    higherhrnet) args=(--epochs "$EPOCHS" --batch-size 4 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60
+      --heatmap-loss "${HEATMAP_LOSS:-balanced}") ;;
     *) echo "unknown model $model" >&2; exit 2 ;;
   esac
   init=()

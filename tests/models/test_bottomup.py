@@ -75,7 +75,8 @@ def test_focal_confidence_loss_keeps_hard_negatives_weighed_as_the_background_gr
     assert focal[1] > 100 * balanced[1]
 
 
-def test_higherhrnet_shapes_and_training_lowers_the_loss():
+@pytest.mark.parametrize("heatmap_loss", ["mse", "balanced"])
+def test_higherhrnet_shapes_and_training_lowers_the_loss(heatmap_loss):
     torch.manual_seed(0)
     model = HigherHRNet(TINY_HIGHERHRNET)
     batch = images()
@@ -86,8 +87,29 @@ def test_higherhrnet_shapes_and_training_lowers_the_loss():
     assert outputs["heatmaps_high"].shape == (2, 17, height // 2, width // 2)
     targets = higherhrnet_targets(TINY_HIGHERHRNET, *tiny_scene())
     stacked = {key: torch.from_numpy(np.stack([v, v])) for key, v in targets.items()}
-    losses = steps(model, lambda m: higherhrnet_loss(m(batch), stacked, tag_weight=1.0)[0], 4, 3e-3)
+    losses = steps(
+        model,
+        lambda m: higherhrnet_loss(m(batch), stacked, tag_weight=1.0, heatmap_loss=heatmap_loss)[0],
+        4,
+        3e-3,
+    )
     assert losses[-1] < 0.9 * losses[0]
+
+
+def test_balanced_heatmap_loss_keeps_missed_keypoints_costly_as_the_frame_grows():
+    """An all-zero prediction: the plain mean falls with every background cell added, the balanced
+    loss stays the Gaussians' mean square (computed by hand)."""
+    from patriot.models.higherhrnet import balanced_mse
+
+    gaussian = torch.tensor([1.0, 0.6, 0.6, 0.2, 0.005])  # the last one is outside the support
+    for background in (100, 100_000):
+        target = torch.cat([gaussian, torch.zeros(background)])
+        zero = torch.zeros_like(target)
+        expected = (gaussian[:4] ** 2).mean() + gaussian[4] ** 2 / (background + 1)
+        torch.testing.assert_close(balanced_mse(zero, target), expected)
+        assert torch.nn.functional.mse_loss(zero, target) < 2.0 / background
+    with pytest.raises(ValueError, match="heatmap_loss"):
+        higherhrnet_loss({}, {}, heatmap_loss="focal")
 
 
 def test_checkpoints_round_trip_and_decode(tmp_path):

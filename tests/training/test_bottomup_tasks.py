@@ -80,6 +80,8 @@ def test_train_verb_then_pipeline_for_both_bottom_up_models(toy, tmp_path):
             assert 0.0 < chosen < 1.0 and {"selection_recall", "selection_f1"} <= set(checkpoint.metrics)
             assert load_checkpoint(shipped, name).model_config().selection_min_score == chosen
         assert checkpoint.command.startswith(f"patriot train {name} --data")
+        loss_option = "--confidence-loss focal" if name == "pifpaf" else "--heatmap-loss balanced"
+        assert loss_option in checkpoint.command
         assert {"oks_AP", "px_median"} <= set(checkpoint.metrics)
         assert tuple(checkpoint.model_config().input_size) == (128, 64)
         assert load_checkpoint(shipped, name).training is None

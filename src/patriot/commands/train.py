@@ -133,6 +133,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "keeps the hard negatives on the aircraft from drowning in the easy background)",
     )
     parser.add_argument(
+        "--heatmap-loss",
+        choices=("mse", "balanced"),
+        default="balanced",
+        help="higherhrnet: the heatmap loss (default balanced: squared error averaged inside the "
+        "keypoints' Gaussians and outside apart, so that an all-zero prediction is not the cheap "
+        "start it is on a whole frame; mse: the paper's plain mean, which sat on that plateau "
+        "in this project's CPU runs, references/higherhrnet_overfit.py)",
+    )
+    parser.add_argument(
         "--export", type=Path, metavar="PATH", help="also write a shipping copy (float16, no training state)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (logs still written)")
@@ -158,6 +167,10 @@ def canonical_command(args: argparse.Namespace, config, size: int | None) -> str
         parts += ["--input-size", str(size)]
     if args.model == "detector":
         parts += ["--min-size", str(args.min_size), "--max-size", str(args.max_size)]
+    if args.model == "pifpaf":
+        parts += ["--confidence-loss", args.confidence_loss]
+    if args.model == "higherhrnet":
+        parts += ["--heatmap-loss", args.heatmap_loss]
     if config.max_steps is not None:
         parts += ["--max-steps", str(config.max_steps)]
     if config.init is not None:
@@ -198,7 +211,9 @@ def build_bottom_up_task(args: argparse.Namespace, size: int):
     if not classes:
         raise PatriotError(f"{args.data}: no aircraft categories to train {args.model} on")
     if args.model == "higherhrnet":
-        config = HigherHRNetConfig(classes=classes, input_size=frame_size(size))
+        config = HigherHRNetConfig(
+            classes=classes, input_size=frame_size(size), heatmap_loss=args.heatmap_loss
+        )
         return HigherHRNetTask(train_data, val_data, config=config, seed=args.seed)
     return PifPafTask(
         train_data,

@@ -49,6 +49,7 @@ class HigherHRNetConfig:
     sigma: float = 2.0
     tag_weight: float = 1e-3
     max_instances: int = 40
+    heatmap_loss: str = "balanced"  # or "mse", the paper's (:func:`higherhrnet_loss`)
 
     @property
     def strides(self) -> tuple[int, int]:
@@ -123,14 +124,38 @@ def aggregate_heatmaps(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
     return 0.5 * (low + high)
 
 
+def balanced_mse(predicted: torch.Tensor, target: torch.Tensor, support: float = 0.01) -> torch.Tensor:
+    """Squared error averaged over the cells inside the keypoints' Gaussians (target > ``support``)
+    and over the rest apart, then summed. On a whole frame the Gaussians are ≈ 0.1 % of the cells,
+    so the plain mean of an all-zero prediction is already tiny and training sits there (the
+    first CPU run: 277 steps, prediction 0.00 at the keypoints); here missing them costs ≈ the
+    Gaussians' mean square whatever the frame size (as pifpaf's balanced BCE does for its fields)."""
+    squared = (predicted - target) ** 2
+    inside = target > support
+    loss = squared[~inside].mean() if (~inside).any() else squared.new_zeros(())
+    if inside.any():
+        loss = loss + squared[inside].mean()
+    return loss
+
+
+HEATMAP_LOSSES = {"mse": F.mse_loss, "balanced": balanced_mse}
+
+
 def higherhrnet_loss(
-    outputs: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], tag_weight: float = 1e-3
+    outputs: dict[str, torch.Tensor],
+    batch: dict[str, torch.Tensor],
+    tag_weight: float = 1e-3,
+    heatmap_loss: str = "balanced",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """batch: "heatmaps_low" (n, C·k, H/4, W/4), "heatmaps_high" (n, C·k, H/2, W/2) targets,
-    "tag_index"/"tag_valid" (n, m, k) from :func:`patriot.data.tags.tag_indices`. Heatmap MSE at
-    both resolutions + tag_weight · (pull + push)."""
-    low = F.mse_loss(outputs["heatmaps_low"], batch["heatmaps_low"])
-    high = F.mse_loss(outputs["heatmaps_high"], batch["heatmaps_high"])
+    "tag_index"/"tag_valid" (n, m, k) from :func:`patriot.data.tags.tag_indices`. Heatmap loss
+    (``HEATMAP_LOSSES``: the paper's MSE, or :func:`balanced_mse`) at both resolutions +
+    tag_weight · (pull + push)."""
+    if heatmap_loss not in HEATMAP_LOSSES:
+        raise ValueError(f"heatmap_loss must be one of {sorted(HEATMAP_LOSSES)}, got {heatmap_loss!r}")
+    heatmap = HEATMAP_LOSSES[heatmap_loss]
+    low = heatmap(outputs["heatmaps_low"], batch["heatmaps_low"])
+    high = heatmap(outputs["heatmaps_high"], batch["heatmaps_high"])
     pull, push = associative_embedding_loss(outputs["tags"], batch["tag_index"], batch["tag_valid"])
     total = low + high + tag_weight * (pull + push)
     return total, {

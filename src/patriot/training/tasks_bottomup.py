@@ -336,6 +336,7 @@ class PifPafTask(BottomUpTask):
 
 class HigherHRNetTask(BottomUpTask):
     name = "higherhrnet"
+    init_may_differ = ("heatmap_loss",)  # a training choice, not in the weights
 
     def __init__(
         self,
@@ -383,4 +384,4 @@ class HigherHRNetTask(BottomUpTask):
         targets = {
             k: batch[k].to(device) for k in ("heatmaps_low", "heatmaps_high", "tag_index", "tag_valid")
         }
-        return higherhrnet_loss(outputs, targets, self.config.tag_weight)
+        return higherhrnet_loss(outputs, targets, self.config.tag_weight, self.config.heatmap_loss)
