@@ -32,6 +32,7 @@ from torch import nn
 from patriot.data.codecs import HeatmapCodec
 from patriot.data.tags import GroupingOptions, associative_embedding_loss, group_by_tags
 from patriot.models.hrnet import Normalize, concat_branches, hrnet_backbone
+from patriot.models.losses import balanced_mean
 from patriot.models.pifpaf import Instances
 
 
@@ -130,12 +131,7 @@ def balanced_mse(predicted: torch.Tensor, target: torch.Tensor, support: float =
     so the plain mean of an all-zero prediction is already tiny and training sits there (the
     first CPU run: 277 steps, prediction 0.00 at the keypoints); here missing them costs ≈ the
     Gaussians' mean square whatever the frame size (as pifpaf's balanced BCE does for its fields)."""
-    squared = (predicted - target) ** 2
-    inside = target > support
-    loss = squared[~inside].mean() if (~inside).any() else squared.new_zeros(())
-    if inside.any():
-        loss = loss + squared[inside].mean()
-    return loss
+    return balanced_mean((predicted - target) ** 2, target > support)
 
 
 HEATMAP_LOSSES = {"mse": F.mse_loss, "balanced": balanced_mse}

@@ -35,6 +35,7 @@ from patriot.data.fields import FieldCodec, Fields
 from patriot.data.fields_decoder import DecodeOptions, decode_to_pixels
 from patriot.models.hrnet import Normalize
 from patriot.models.instance_selection import SelectionOptions, select_instances
+from patriot.models.losses import balanced_mean
 
 CIF_CHANNELS = 5
 CAF_CHANNELS = 9
@@ -137,11 +138,7 @@ def _balanced_bce(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Binary cross-entropy averaged over the positive and the negative cells separately, then
     summed: a frame is > 99 % background cells, and a plain mean teaches the fields to stay off."""
     per_cell = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
-    positive = target > 0.5
-    loss = per_cell[~positive].mean() if (~positive).any() else per_cell.new_zeros(())
-    if positive.any():
-        loss = loss + per_cell[positive].mean()
-    return loss
+    return balanced_mean(per_cell, target > 0.5)
 
 
 def _focal_bce(
