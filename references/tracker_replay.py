@@ -15,7 +15,6 @@ Prints one line per configuration (the default first).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import pickle
 from pathlib import Path
 
@@ -64,11 +63,7 @@ def main() -> None:
     dataset = RenderedDataset(args.dataset)
     truth = aircraft_truth(dataset)
     observable = observable_from_coco(dataset.coco, min_visible=6, where=str(args.dataset))
-    known = {f.name for f in dataclasses.fields(TrackerConfig)}
     for name, changes in CONFIGS.items():
-        if not set(changes) <= known:
-            print(f"{name}: skipped (TrackerConfig has no {sorted(set(changes) - known)})")
-            continue
         tracked = replay(fused, TrackerConfig(**BASELINE, **changes))
         scored = evaluate_poses(truth, tracked, observable=observable)
         tracking = tracking_metrics(truth, tracked, gate_m=1.0)

@@ -175,8 +175,8 @@ def calibrated_sigmas(
     """The pipeline's σs from validation errors, by their 90th percentiles rather than medians:
     the errors are heavy-tailed (flips, far misses), and a σ from the median makes a covariance
     that claims far less than the errors the tracker's gate then meets (its false tracks). The
-    price: a Gaussian filter fed these wider covariances follows a manoeuvre later (the README's
-    encdec network-only row); a heavy-tailed measurement model in the tracker would need neither.
+    tracker's gate must then count these covariances too (``TrackerConfig.gate_on_innovation``):
+    gated on the track's alone, a track known to a metre lost detections known to several.
 
     yaw_errors_deg (n,): |yaw error| in degrees; confidences (n,): each crop's
     :func:`crop_yaw_confidence` (floored at :data:`YAW_CONFIDENCE_FLOOR`, as the pipeline does);

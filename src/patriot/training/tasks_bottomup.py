@@ -159,9 +159,8 @@ class BottomUpTask:
     def encode(self, keypoints: np.ndarray, learnt: np.ndarray, classes: np.ndarray) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
-    def decode(self, outputs: dict[str, torch.Tensor], index: int, select: bool = True) -> Instances:
-        """Image ``index`` of a forward pass → its instances (``select``: after the pipeline's
-        instance selection, where the model has one)."""
+    def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
+        """Image ``index`` of a forward pass → its decoded instances, before any selection."""
         raise NotImplementedError
 
     def model_config(self) -> Any:
@@ -189,18 +188,15 @@ class BottomUpTask:
             batch = stack([dataset[(0, i)] for i in indices[start : start + batch_size]])
             outputs = model(batch["image"].to(device))
             for j in range(len(batch["image"])):
-                instances = self.decode(outputs, j, select=False)
+                instances = self.decode(outputs, j)
                 to_image = invert_affine(batch["affine"][j].numpy())
                 xy = apply_affine(to_image, np.nan_to_num(instances.keypoints))
                 decoded.append((int(batch["image_id"][j]), dataclasses.replace(instances, keypoints=xy)))
         model.train()
         truths = [dataset.labels(image_id)[0] for image_id, _ in decoded]
-        selection_metrics = self.tune_selection(
-            [(i, truth) for (_, i), truth in zip(decoded, truths, strict=True)]
-        )
+        kept, selection_metrics = self.select_instances([i for _, i in decoded], truths)
         results, errors = [], []
-        for (image_id, raw), truth in zip(decoded, truths, strict=True):
-            instances = self.select(raw)
+        for (image_id, _), instances, truth in zip(decoded, kept, truths, strict=True):
             for name, points, conf, score in zip(
                 instances.classes, instances.keypoints, instances.confidence, instances.scores, strict=True
             ):
@@ -223,14 +219,13 @@ class BottomUpTask:
             **selection_metrics,
         }
 
-    def tune_selection(self, frames: list[tuple[Instances, np.ndarray]]) -> dict[str, Any]:
-        """Choose the instance selection on validation frames (decoded instances in image px,
-        labelled keypoints (m, k, 3)); return what to log. Default: nothing to choose."""
-        return {}
-
-    def select(self, instances: Instances) -> Instances:
-        """The instances the pipeline would keep of a frame's decoded ones. Default: all."""
-        return instances
+    def select_instances(
+        self, decoded: list[Instances], truths: list[np.ndarray]
+    ) -> tuple[list[Instances], dict[str, Any]]:
+        """The instances the pipeline would keep of each validation frame's decoded ones (image
+        px; labelled keypoints (m, k, 3) per frame), and what choosing them found, to log.
+        Default: all of them, nothing to log."""
+        return decoded, {}
 
     def metadata(self) -> dict[str, Any]:
         return {
@@ -279,7 +274,6 @@ class PifPafTask(BottomUpTask):
         self.config = config or PifPafConfig(classes=tuple(aircraft_category_names(train)))
         c = self.config
         self.codec = FieldCodec(c.input_size, c.stride, c.skeleton, c.sigmas, c.radius)
-        self._selection = c.selection  # until a validation chooses
         super().__init__(train, val, augmentation=augmentation, seed=seed)
 
     def encode(self, keypoints: np.ndarray, learnt: np.ndarray, classes: np.ndarray) -> dict[str, np.ndarray]:
@@ -292,25 +286,26 @@ class PifPafTask(BottomUpTask):
             cifs.append(cif)
         return {"cif": np.concatenate(cifs), "caf": caf}
 
-    def decode(self, outputs: dict[str, torch.Tensor], index: int, select: bool = True) -> Instances:
-        return decode_pifpaf(outputs, index, self.config, selection=self._selection if select else None)
+    def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
+        return decode_pifpaf(outputs, index, self.config, selection=None)
 
-    def tune_selection(self, frames: list[tuple[Instances, np.ndarray]]) -> dict[str, Any]:
-        """Sweep ``min_score`` (:mod:`patriot.training.selection_sweep`); keep the best F1's."""
+    def select_instances(
+        self, decoded: list[Instances], truths: list[np.ndarray]
+    ) -> tuple[list[Instances], dict[str, Any]]:
+        """Sweep ``min_score`` (:mod:`patriot.training.selection_sweep`) and select at the best F1's."""
         points = sweep_min_score(
-            [(i.keypoints, i.confidence, truth) for i, truth in frames], self.config.selection
+            [(i.keypoints, i.confidence, truth) for i, truth in zip(decoded, truths, strict=True)],
+            self.config.selection,
         )
         best = best_point(points)
-        self._selection = dataclasses.replace(self.config.selection, min_score=best.min_score)
-        return {
+        options = dataclasses.replace(self.config.selection, min_score=best.min_score)
+        metrics = {
             "selection_min_score": best.min_score,
             "selection_recall": round(best.recall, 4),
             "selection_false_per_frame": round(best.false_per_frame, 3),
             "selection_f1": round(best.f1, 4),
         }
-
-    def select(self, instances: Instances) -> Instances:
-        return select_instances(instances, self._selection)
+        return [select_instances(i, options) for i in decoded], metrics
 
     def final_config(self, model_config: PifPafConfig, metrics: dict[str, Any]) -> PifPafConfig:
         """The trained config with the ``min_score`` the last validation chose."""
@@ -371,7 +366,7 @@ class HigherHRNetTask(BottomUpTask):
             "tag_valid": valid,
         }
 
-    def decode(self, outputs: dict[str, torch.Tensor], index: int, select: bool = True) -> Instances:
+    def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
         return decode_higherhrnet(outputs, index, self.config)
 
     def build_model(self) -> nn.Module:
