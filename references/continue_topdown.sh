@@ -54,6 +54,9 @@
 #   DATA=runs/dataC FROM=src/patriot/weights WEIGHTS=runs/weights9 RUN=c9 SEED=10 ENCDEC_EPOCHS=10 \
 #     ENCDEC_LR=5e-4 THREADS=1 references/continue_topdown.sh encdec                  # ≈ 25 min
 set -euo pipefail
+# One function called on the last line: editing this file while a run uses it cannot break the
+# running copy (bash reads a script as it goes).
+main() {
 cd "$(dirname "$0")/.."
 FROM=${FROM:-src/patriot/weights}
 WEIGHTS=${WEIGHTS:-runs/weights}
@@ -81,3 +84,5 @@ for model in $MODELS; do
     --export "$WEIGHTS/$model.pt"
   cp "$out.log.jsonl" "$WEIGHTS/$model.log.jsonl"
 done
+}
+main "$@"

@@ -33,6 +33,9 @@
 #     --epochs 1 --max-steps 120 --batch-size 4 --input-size 640 --val-limit 60 --heatmap-loss balanced \
 #     --out runs/train/higherhrnet-bal.pt --export runs/weights_hhbal/higherhrnet.pt
 set -euo pipefail
+# One function called on the last line: editing this file while a run uses it cannot break the
+# running copy (bash reads a script as it goes).
+main() {
 cd "$(dirname "$0")/.."
 THREADS=${THREADS:-2}
 DEVICE=${DEVICE:-auto}
@@ -62,3 +65,5 @@ for model in $MODELS; do
     --export "$WEIGHTS/$model.pt"
   cp "runs/train/$model$RUN.pt.log.jsonl" "$WEIGHTS/$model.log.jsonl"
 done
+}
+main "$@"

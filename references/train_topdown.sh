@@ -12,7 +12,10 @@
 # Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
 #              WEIGHTS (export directory), DATA (dataset directory with train/ and val/, default
 #              runs/data; runs/dataC is today's), RUN (suffix of the runs/train/MODEL-RUN.pt
-#              checkpoint, default none), ENCDEC_EPOCHS (default 15).
+#              checkpoint, default none), ENCDEC_EPOCHS (default 15), SEED (the first stage's seed
+#              for every model, default 0; detector-more uses SEED + 1).
+# The body is one function called on the last line, so editing this file while a run uses it
+# cannot break the running copy (bash reads a script as it goes).
 # The from-scratch encdec run on data C of the seventh session (one thread, ≈ 1.1 s a step):
 #   DATA=runs/dataC RUN=scratchC ENCDEC_EPOCHS=35 THREADS=1 WEIGHTS=runs/weights_scratch \
 #     references/train_topdown.sh encdec
@@ -22,7 +25,9 @@
 #   THREADS=1 WEIGHTS=references/checkpoints references/train_topdown.sh detector encdec detector-more &
 #   THREADS=1 WEIGHTS=references/checkpoints references/train_topdown.sh hrnet
 set -euo pipefail
+main() {
 cd "$(dirname "$0")/.."
+SEED=${SEED:-0}
 THREADS=${THREADS:-2}
 DEVICE=${DEVICE:-auto}
 WEIGHTS=${WEIGHTS:-src/patriot/weights}
@@ -34,18 +39,20 @@ mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   name=$model
   case $model in
-    detector) args=(train detector --seed 0 --epochs 5 --batch-size 2 --lr 3e-4 --min-size 288 --max-size 512 --val-limit 80) ;;
+    detector) args=(train detector --seed "$SEED" --epochs 5 --batch-size 2 --lr 3e-4 --min-size 288 --max-size 512 --val-limit 80) ;;
     detector-more)
       name=detector
       cp "$WEIGHTS/detector.pt" runs/train/detector-stage1.pt  # the exported stage-1 weights
       [ -f "$WEIGHTS/detector.log.jsonl" ] && mv "$WEIGHTS/detector.log.jsonl" "$WEIGHTS/detector-stage1.log.jsonl"
-      args=(train detector --seed 1 --epochs 2 --batch-size 2 --lr 3e-4 --warmup-steps 20 --min-size 288 --max-size 512
+      args=(train detector --seed "$((SEED + 1))" --epochs 2 --batch-size 2 --lr 3e-4 --warmup-steps 20 --min-size 288 --max-size 512
         --val-limit 80 --init runs/train/detector-stage1.pt) ;;
-    hrnet) args=(train hrnet --seed 0 --epochs 18 --batch-size 16 --lr 1e-3 --input-size 192 --val-limit 300) ;;
-    encdec) args=(train encdec --seed 0 --epochs "${ENCDEC_EPOCHS:-15}" --batch-size 32 --lr 1e-3 --input-size 128 --val-limit 400) ;;
+    hrnet) args=(train hrnet --seed "$SEED" --epochs 18 --batch-size 16 --lr 1e-3 --input-size 192 --val-limit 300) ;;
+    encdec) args=(train encdec --seed "$SEED" --epochs "${ENCDEC_EPOCHS:-15}" --batch-size 32 --lr 1e-3 --input-size 128 --val-limit 400) ;;
     *) echo "unknown model $model" >&2; exit 2 ;;
   esac
   out="runs/train/$model$RUN.pt"
   .venv/bin/patriot "${args[@]}" "${COMMON[@]}" --out "$out" --export "$WEIGHTS/$name.pt"
   cp "$out.log.jsonl" "$WEIGHTS/$name.log.jsonl"
 done
+}
+main "$@"

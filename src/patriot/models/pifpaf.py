@@ -229,6 +229,14 @@ class Instances:
     scores: np.ndarray
 
 
+def check_selection(selection: SelectionOptions | str | None) -> None:
+    """Raise a one-line ValueError unless ``selection`` is options, None or ``FROM_CHECKPOINT``."""
+    if isinstance(selection, str) and selection != FROM_CHECKPOINT:
+        raise ValueError(
+            f"pifpaf selection must be SelectionOptions, None or {FROM_CHECKPOINT!r}, got {selection!r}"
+        )
+
+
 def decode_pifpaf(
     outputs: dict[str, torch.Tensor],
     index: int,
@@ -241,6 +249,7 @@ def decode_pifpaf(
     instance score, minimum keypoints, keypoint-box NMS, a cap; ``FROM_CHECKPOINT``: the options of
     ``config.selection``; ``selection=None``: the decoder's raw instances with its mean-confidence
     scores)."""
+    check_selection(selection)
     codec = FieldCodec(config.input_size, config.stride, config.skeleton, config.sigmas, config.radius)
     classes, keypoints, confidence, scores = [], [], [], []
     for class_index, name in enumerate(config.classes):

@@ -28,7 +28,7 @@ from patriot.geometry.camera import Camera
 from patriot.models.checkpoint import load_model
 from patriot.models.higherhrnet import decode_higherhrnet
 from patriot.models.instance_selection import SelectionOptions
-from patriot.models.pifpaf import FROM_CHECKPOINT, Instances, decode_pifpaf
+from patriot.models.pifpaf import FROM_CHECKPOINT, Instances, check_selection, decode_pifpaf
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.outline import OutlineRefiner
 from patriot.pipelines.solving import estimate_from_keypoints
@@ -73,6 +73,7 @@ class BottomUpPipeline:
     ):
         if name not in BOTTOM_UP:
             raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP}, got {name!r}")
+        check_selection(selection)
         self.name, self.model, self.config = name, model.eval(), config
         self.device = torch.device(device)
         self.solver = solver
