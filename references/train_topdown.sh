@@ -11,9 +11,10 @@
 #        (default: all four; detector-more continues the detector with --init for 2 more epochs)
 # Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
 #              WEIGHTS (export directory), DATA (dataset directory with train/ and val/, default
-#              runs/data; runs/dataC is today's), RUN (suffix of the runs/train/MODEL-RUN.pt
-#              checkpoint, default none), ENCDEC_EPOCHS (default 15), SEED (the first stage's seed
-#              for every model, default 0; detector-more uses SEED + 1).
+#              runs/data; runs/dataC is today's), VAL (validation directory, default $DATA/val),
+#              RUN (suffix of the runs/train/MODEL-RUN.pt checkpoint, default none), ENCDEC_EPOCHS
+#              (default 15), SEED (the first stage's seed for every model, default 0; detector-more
+#              uses SEED + 1).
 # The body is one function called on the last line, so editing this file while a run uses it
 # cannot break the running copy (bash reads a script as it goes).
 # The from-scratch encdec run on data C of the seventh session (one thread, ≈ 1.1 s a step):
@@ -34,7 +35,8 @@ WEIGHTS=${WEIGHTS:-src/patriot/weights}
 MODELS=${*:-detector detector-more hrnet encdec}
 DATA=${DATA:-runs/data}
 RUN=${RUN:+-$RUN}
-COMMON=(--data "$DATA/train" --val "$DATA/val" --device "$DEVICE" --threads "$THREADS" --resume)
+VAL=${VAL:-$DATA/val}
+COMMON=(--data "$DATA/train" --val "$VAL" --device "$DEVICE" --threads "$THREADS" --resume)
 mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   name=$model
