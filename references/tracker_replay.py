@@ -23,6 +23,7 @@ from patriot.evaluation.coco_truth import observable_from_coco
 from patriot.evaluation.experiment import Variant, aircraft_truth, run_variant
 from patriot.evaluation.pose_metrics import evaluate_poses
 from patriot.records import PosesRecord
+from patriot.tracking.filters import FilterConfig
 from patriot.tracking.metrics import tracking_metrics
 from patriot.tracking.tracker import DeckTracker, TrackerConfig
 
@@ -31,6 +32,7 @@ BASELINE = {"confirm_at_start": True, "high_confidence": 0.3}
 CONFIGS: dict[str, dict] = {
     "default": {},
     "gate on the track alone": {"gate_on_innovation": False},
+    "any yaw jump a turn": {"filter": FilterConfig(max_yaw_rate_dps=1e9)},
 }
 
 

@@ -360,3 +360,32 @@ def test_noisy_detections_of_a_well_tracked_aircraft_keep_one_track(trajectory, 
         assert position_sigma_m(tracker.tracks[0].covariance) < 1.0
     else:
         assert len(ids) > 1
+
+
+@pytest.mark.parametrize("max_yaw_rate_dps", [40.0, 1e9])
+def test_a_precise_correction_is_not_taken_for_a_turn(trajectory, measure, max_yaw_rate_dps):
+    """encdec on the built-in scenario: a stretch of network-only headings biased by +25°, then one
+    outline-refined heading (σ 0.2°) puts the track right, then a biased one again. A jump larger
+    than any aircraft turns in one frame (max_yaw_rate_dps × dt) is a correction of the pose, not a
+    turn: the yaw rate is not widened, and the next biased heading barely moves the track. Widening
+    the rate by the jump (max_yaw_rate_dps = inf) lets that one heading drag the track most of
+    the way to its bias."""
+    path = trajectory([(0, 100, 0, 30), (10, 130, 0, 30)])
+    config = TrackerConfig(confirm_at_start=True)
+    config.filter.max_yaw_rate_dps = max_yaw_rate_dps
+    tracker = DeckTracker(config)
+    dt = 0.2
+    for t in np.arange(0.0, 3.0, dt):
+        biased = measure(path(t), sigma_m=0.3, sigma_deg=8.0)
+        biased.yaw_deg = wrap_deg(path(t)[2] + 25.0)  # the network's bias, the same frame after frame
+        tracker.update(t, [biased])
+    (track,) = tracker.update(3.0, [measure(path(3.0), sigma_m=0.05, sigma_deg=0.2)])
+    assert abs(wrap_deg(track.yaw_deg - path(3.0)[2])) < 1.0
+    biased = measure(path(3.2), sigma_m=0.3, sigma_deg=8.0)
+    biased.yaw_deg = wrap_deg(path(3.2)[2] + 25.0)
+    (track,) = tracker.update(3.2, [biased])
+    error = abs(wrap_deg(track.yaw_deg - path(3.2)[2]))
+    if max_yaw_rate_dps < 1e6:
+        assert error < 2.0
+    else:
+        assert error > 10.0

@@ -14,6 +14,8 @@ rate. A change of motion is a persistent bias that crosses it within a few frame
 
 - **moving** (``manoeuvre_false_alarm``): a biased position (yaw) widens the velocity (yaw-rate)
   uncertainty by ``manoeuvre_*_sigma`` before the update, so the filter follows a turn or a stop.
+  (A single yaw jump beyond what an aircraft turns in the time, ``max_yaw_rate_dps``, widens the
+  yaw, not the yaw rate: it is a correction, not a turn.)
   A track whose velocity stays below ``stationary_speed_mps`` and ``stationary_yaw_rate_dps``, or
   not significantly different from zero (chi-square at ``still_confidence``), for
   ``stationary_after_s`` becomes
@@ -67,6 +69,7 @@ class FilterConfig:
     manoeuvre_false_alarm: float = 1e-3
     jump_false_alarm: float = 1e-4
     still_confidence: float = 0.99
+    max_yaw_rate_dps: float = 40.0
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -307,7 +310,11 @@ class ConstantVelocityPoseFilter:
 
         A turn that starts between two frames leaves the prediction a few degrees off; widening
         only by the configured rate sigmas still averages that error into the pose (one frame of
-        several degrees), so the pose and rate variances also grow by the innovation itself.
+        several degrees), so the pose and rate variances also grow by the innovation itself. A yaw
+        jump larger than any aircraft turns in the time (``max_yaw_rate_dps`` × dt) is no turn
+        but a correction (a precise, outline-refined heading after a stretch of biased network
+        ones): the yaw variance grows, the yaw rate's does not, or the next biased heading would
+        drag the track back (the built-in scenario's encdec AC102, `references/yaw_trace.py`).
         """
         P = self._kf.P
         dt = max(self._since_update_s, 1e-3)
@@ -317,7 +324,8 @@ class ConstantVelocityPoseFilter:
             P[4, 4] += (innovation[1] / dt) ** 2
         if yaw and len(innovation) == 3:
             P[2, 2] += innovation[2] ** 2
-            P[5, 5] += (innovation[2] / dt) ** 2
+            if abs(innovation[2]) <= math.radians(self.config.max_yaw_rate_dps) * dt:
+                P[5, 5] += (innovation[2] / dt) ** 2
 
     def _looks_still(self) -> bool:
         """Speed and yaw rate below the parked thresholds, or not significantly different from zero."""
