@@ -153,3 +153,37 @@ def test_position_and_yaw_sigmas_come_from_the_checkpoint(clip):
     assert math.degrees(math.sqrt(explicit._pose(crop, camera, 0.0, 0.5, reference).covariance[2, 2])) == (
         pytest.approx(2.0)
     )
+
+
+class _RecordingOutline:
+    """An outline stage that moves nothing and records the priors it was given."""
+
+    def __init__(self) -> None:
+        self.priors: list = []
+
+    def __call__(self, poses, images, cameras, priors=None):
+        self.priors.append(priors)
+        return poses
+
+
+@pytest.mark.parametrize("track_priors", [True, False])
+def test_the_outline_stage_starts_from_the_tracker_predictions_too(track_priors):
+    """Where the network's heading is too far off for the edge search, the tracker's prediction is
+    the outline stage's second start: the pipeline hands the runner's hints on (as hrnet does)."""
+    from patriot.data.rendered import FrameSet
+    from patriot.records import DeckPose
+
+    outline = _RecordingOutline()
+    pipeline = EncDecPipeline(
+        None, torch.nn.Identity(), TINY_ENCDEC, outline=outline, track_priors=track_priors
+    )
+    assert pipeline.uses_track_hints is track_priors  # what the runner reads to pass its predictions
+    pose = _camera_pose("fixed_fwd", 100.0, 0.0, [100, 100, 400, 250])
+    pipeline.camera_poses = lambda images, cameras: ([pose], {"detector": 0.0, "yaw": 0.0})
+    prediction = DeckPose("T1", "fa18", 100.2, 0.1, 3.0, 0.9, np.eye(3) * 0.01, {"wings": "spread"})
+    frame_set = FrameSet(frame=0, t=0.0, image_paths={})
+    estimate = pipeline.process(
+        frame_set, {}, {"fixed_fwd": np.zeros((4, 4, 3), np.uint8)}, hints=[prediction]
+    )
+    assert len(estimate.poses) == 1
+    assert outline.priors == ([[prediction]] if track_priors else [None])

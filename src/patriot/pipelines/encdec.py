@@ -2,7 +2,10 @@
 encoder-decoder's yaw bins on each aircraft crop, position from the crop on the deck → per-camera
 poses → fusion across cameras (:func:`patriot.tracking.fusion.cluster_camera_poses`,
 :func:`~patriot.tracking.fusion.fuse_cluster`) → each fused pose refined on the aircraft's outline
-(:mod:`patriot.pipelines.outline`, unless built with ``outline=False``).
+(:mod:`patriot.pipelines.outline`, unless built with ``outline=False``), from the pose and, where
+that fit is not trusted, from the tracker's prediction (``track_priors``; the runner passes its
+predictions as ``hints``): a network heading 15° off is outside the edge search's reach, a track
+kept right by earlier fits is not.
 
 Position (``position=``):
 
@@ -137,11 +140,13 @@ class EncDecPipeline:
         duplicate_fraction: float = DUPLICATE_FRACTION,
         batch_size: int = 64,
         outline: OutlineRefiner | None = None,
+        track_priors: bool = True,
     ):
         if position not in POSITION_MODES:
             raise ValueError(f"position must be one of {POSITION_MODES}, got {position!r}")
         self.name = "encdec"
         self.outline = outline  # refines the fused poses against the images (pipelines/outline.py)
+        self.uses_track_hints = track_priors  # the runner then passes the tracker's predictions
         self.detector, self.model, self.config = detector, model.eval(), config
         self.codec = YawBinCodec(config.num_bins, config.overlap)
         self.position, self.plane_fraction, self.padding = position, plane_fraction, padding
@@ -233,8 +238,14 @@ class EncDecPipeline:
         return [camera_poses[i] for i in kept]
 
     def process(
-        self, frame_set: FrameSet, cameras: dict[str, Camera], images: dict[str, np.ndarray] | None
+        self,
+        frame_set: FrameSet,
+        cameras: dict[str, Camera],
+        images: dict[str, np.ndarray] | None,
+        hints: list[DeckPose] | None = None,
     ) -> FrameEstimate:
+        """One time step; ``hints``: the tracker's predicted poses, the outline stage's second
+        starts (with ``track_priors``)."""
         if images is None:
             raise ValueError("the encdec pipeline needs the camera images")
         camera_poses, stages = self.camera_poses(images, cameras)
@@ -245,7 +256,8 @@ class EncDecPipeline:
             for cluster in cluster_camera_poses(camera_poses, gate_m=self.gate_m)
         ]
         stages["fusion"] = time.perf_counter() - fuse_start
-        fused = refine_estimate_poses(self.outline, fused, images, cameras, stages)
+        priors = hints if self.uses_track_hints else None
+        fused = refine_estimate_poses(self.outline, fused, images, cameras, stages, priors)
         return FrameEstimate(
             frame=frame_set.frame, t=frame_set.t, poses=fused, camera_poses=camera_poses, stage_seconds=stages
         )
@@ -261,11 +273,13 @@ def build_encdec_pipeline(
     max_detections: int = 10,
     batch_cameras: bool = True,
     outline: bool = True,
+    track_priors: bool = True,
     **_: object,
 ) -> EncDecPipeline:
     """The ``encdec`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/encdec.pt``)
     or the given checkpoints. It solves no keypoints, so the ``solver`` option is ignored.
-    ``outline``: refine the fused poses against the images (:mod:`patriot.pipelines.outline`)."""
+    ``outline``: refine the fused poses against the images (:mod:`patriot.pipelines.outline`), also
+    from the tracker's predictions with ``track_priors``."""
     detector, model, config, _ = load_top_down(
         "encdec",
         checkpoint,
@@ -276,5 +290,10 @@ def build_encdec_pipeline(
         batch_cameras=batch_cameras,
     )
     return EncDecPipeline(
-        detector, model, config, position=position, outline=OutlineRefiner() if outline else None
+        detector,
+        model,
+        config,
+        position=position,
+        outline=OutlineRefiner() if outline else None,
+        track_priors=track_priors,
     )
