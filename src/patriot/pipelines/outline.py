@@ -10,7 +10,11 @@ chose. Where a nearer aircraft covers this one in a camera, its silhouette (grow
 stays near the start (``max_shift_m``, ``max_turn_deg``: the edge search only reaches a few
 pixels, so a far move means it locked onto something else). A pose whose fit is not trusted is
 tried again from the tracker's prediction (within ``prior_gate_m``), then turned by each of
-``retry_turns_deg``; if none is trusted, the solver's pose stands.
+``retry_turns_deg``; if none is trusted, the solver's pose stands. A trusted fit that lands farther
+than ``prior_agreement_m`` / ``prior_agreement_deg`` from the prediction is checked against the fit
+from the prediction, and the one with more edge points within 1 px is kept: along its fuselage an
+aircraft's outline is much alike over metres, so a start a few metres off (encdec's network) can
+settle there, well supported and wrong.
 A kept pose carries ``extra["outline_px"]`` (RMS point-to-edge distance) and its covariance is the
 fit's, times ``covariance_inflation`` (neighbouring outline points' errors are correlated, so the
 formal σ²·(JᵀJ)⁻¹ is too small).
@@ -56,6 +60,8 @@ class OutlineConfig:
     covariance_inflation: float = 10.0
     occluder_margin_px: int = 2
     prior_gate_m: float = 3.0
+    prior_agreement_m: float = 0.5
+    prior_agreement_deg: float = 1.0
     retry_turns_deg: tuple[float, ...] = (-8.0, -4.0, 4.0, 8.0)
 
 
@@ -159,15 +165,19 @@ class OutlineRefiner:
     def _refine_from_starts(
         self, pose: DeckPose, views: list[OutlineView], prior: DeckPose | None
     ) -> DeckPose:
-        """The first trusted fit from: the pose; its prior; the pose turned by each of
-        ``retry_turns_deg`` (the turned start with the most edge points within 1 px: a turned start
-        may settle on the wrong outline, the right one holds more edges). Else the pose itself."""
-        if (found := self._refine_one(pose, views, pose)) is not None:
-            return found[0]
-        if prior is not None:
+        """The first trusted fit from: the pose, or its prior where that fit is missing or
+        disagrees with the prior (then the one of the two with more edge points within 1 px); the
+        pose turned by each of ``retry_turns_deg`` (the turned start with the most edge points
+        within 1 px: a turned start may settle on the wrong outline, the right one holds more
+        edges). Else the pose itself."""
+        found = self._refine_one(pose, views, pose)
+        if prior is not None and (found is None or not self._agrees(found[0], prior)):
             start = replace(pose, x=prior.x, y=prior.y, yaw_deg=prior.yaw_deg)
-            if (found := self._refine_one(start, views, pose)) is not None:
-                return found[0]
+            from_prior = self._refine_one(start, views, pose)
+            if from_prior is not None and (found is None or from_prior[1] > found[1]):
+                found = from_prior
+        if found is not None:
+            return found[0]
         turned = [
             found
             for turn in self.config.retry_turns_deg
@@ -175,6 +185,13 @@ class OutlineRefiner:
             is not None
         ]
         return max(turned, key=lambda item: item[1])[0] if turned else pose
+
+    def _agrees(self, fitted: DeckPose, prior: DeckPose) -> bool:
+        """A fitted pose within ``prior_agreement_m`` and ``prior_agreement_deg`` of the prediction."""
+        cfg = self.config
+        turn = abs(math.remainder((fitted.yaw_deg or 0.0) - (prior.yaw_deg or 0.0), 360.0))
+        shift = math.hypot(fitted.x - prior.x, fitted.y - prior.y)
+        return shift <= cfg.prior_agreement_m and turn <= cfg.prior_agreement_deg
 
     def _refine_one(
         self, start: DeckPose, views: list[OutlineView], pose: DeckPose

@@ -1,0 +1,57 @@
+"""Which start the outline refinement keeps: the pose's own fit, the tracker's prediction's, or a
+turned one (the fits themselves are stubbed: test_outline_rendered.py fits real images)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from patriot.pipelines.outline import OutlineRefiner
+from patriot.records import DeckPose
+
+POSE = DeckPose("D0", "fa18", 100.0, 0.0, 30.0, 0.9, np.eye(3), {"wings": "spread"})
+PRIOR = replace(POSE, id="T1", x=103.0, y=0.2, yaw_deg=30.4)
+
+
+def _stub_fits(refiner: OutlineRefiner, fits: dict[tuple[float, float], tuple[DeckPose, int] | None]):
+    """Make ``refiner`` fit each start (by its x, yaw) to the given (pose, inliers), recording starts."""
+    tried = []
+
+    def refine_one(start, views, pose):
+        tried.append((start.x, start.yaw_deg))
+        return fits.get((start.x, start.yaw_deg))
+
+    refiner._refine_one = refine_one
+    return tried
+
+
+def test_a_fit_that_agrees_with_the_prediction_is_kept_without_another():
+    refiner = OutlineRefiner()
+    fitted = replace(POSE, x=102.9, y=0.2, yaw_deg=30.3)
+    tried = _stub_fits(refiner, {(100.0, 30.0): (fitted, 400)})
+    assert refiner._refine_from_starts(POSE, [], PRIOR) is fitted
+    assert tried == [(100.0, 30.0)]
+
+
+def test_a_fit_far_from_the_prediction_is_checked_against_the_fit_from_it():
+    """A start metres off can settle on a well-supported wrong place; the fit from the prediction
+    is tried too and the one with more edge points within 1 px is kept."""
+    refiner = OutlineRefiner()
+    slid = replace(POSE, x=100.4, yaw_deg=30.1)  # trusted, but 2.6 m from the prediction
+    from_prior = replace(POSE, x=103.05, y=0.2, yaw_deg=30.35)
+    _stub_fits(refiner, {(100.0, 30.0): (slid, 300), (103.0, 30.4): (from_prior, 450)})
+    assert refiner._refine_from_starts(POSE, [], PRIOR) is from_prior
+    _stub_fits(refiner, {(100.0, 30.0): (slid, 500), (103.0, 30.4): (from_prior, 450)})
+    assert refiner._refine_from_starts(POSE, [], PRIOR) is slid  # the better-supported fit wins
+    _stub_fits(refiner, {(100.0, 30.0): (slid, 300)})
+    assert refiner._refine_from_starts(POSE, [], PRIOR) is slid  # no fit from the prediction
+
+
+def test_turned_starts_only_when_neither_the_pose_nor_the_prediction_fits():
+    refiner = OutlineRefiner()
+    turned = replace(POSE, yaw_deg=26.5)
+    tried = _stub_fits(refiner, {(100.0, 26.0): (turned, 350)})
+    assert refiner._refine_from_starts(POSE, [], PRIOR) is turned
+    assert tried[:2] == [(100.0, 30.0), (103.0, 30.4)]
+    assert sorted(yaw for _, yaw in tried[2:]) == [22.0, 26.0, 34.0, 38.0]
