@@ -97,3 +97,25 @@ def test_without_images_of_it_nothing_changes(scene):
     start = _pushed(truth[0], 0.3, 0.0, 1.0)
     (kept,) = OutlineRefiner()([start], {}, cameras)
     assert kept is start
+
+
+def test_a_second_estimate_of_the_same_aircraft_does_not_mask_it(scene):
+    """A duplicate pose metres nearer a camera along its ray (encdec's truncated boxes at a seam)
+    is drawn as an occluder and hides part of the aircraft; where both poses are nearest the same
+    tracker prediction, it is taken for the same aircraft and masks nothing."""
+    cameras, images, truth = scene
+    true = truth[0]
+    camera = cameras["pano_1"]
+    ray = np.array([true.x - camera.center[0], true.y - camera.center[1]])
+    ray /= np.linalg.norm(ray)
+    duplicate = replace(
+        true, id="dup", x=true.x - 6.0 * ray[0], y=true.y - 6.0 * ray[1], extra=dict(true.extra)
+    )
+    start = _pushed(true, 0.1, 0.0, 0.0)
+    (alone,) = OutlineRefiner()([start], images, cameras)
+    masked = OutlineRefiner()([start, duplicate], images, cameras)[0]
+    prior = _pushed(true, 0.0, 0.0, 0.0)
+    unmasked = OutlineRefiner()([start, duplicate], images, cameras, priors=[prior])[0]
+    assert masked.extra["outline_points"] < 0.8 * alone.extra["outline_points"]
+    assert unmasked.extra["outline_points"] == alone.extra["outline_points"]
+    assert math.hypot(unmasked.x - true.x, unmasked.y - true.y) < 0.15

@@ -1,20 +1,23 @@
 """Outline refinement: each fused aircraft pose of a time step, moved until the aircraft's outline
 meets the image edges in every camera that sees it (:mod:`patriot.geometry.outline`).
 
-The keypoint solve gets the pose to about a degree (keypoints 2–3 px off); the outline, hundreds
-of pixels long, gets it to a few tenths. The model is the aircraft type's mesh (the renderer's,
+The keypoint solve gets the pose to about a degree (keypoints 2–3 px off); the outline, hundreds of
+pixels long, gets it to a few tenths. The model is the aircraft type's mesh (the renderer's,
 :mod:`patriot.synth.meshes`: on a ship, the type's CAD outline) with the wing state the solver
 chose. Where a nearer aircraft covers this one in a camera, its silhouette (grown by
-``occluder_margin_px``) is blocked for the search. A fit is kept only when it is well supported
-(``min_points`` edge points, ``min_inlier_fraction`` of the outline within 1 px of an edge) and
-stays near the start (``max_shift_m``, ``max_turn_deg``: the edge search only reaches a few
-pixels, so a far move means it locked onto something else). A pose whose fit is not trusted is
-tried again from the tracker's prediction (within ``prior_gate_m``), then turned by each of
-``retry_turns_deg``; if none is trusted, the solver's pose stands. A trusted fit that lands farther
-than ``prior_agreement_m`` / ``prior_agreement_deg`` from the prediction is checked against the fit
-from the prediction, and the one with more edge points within 1 px is kept: along its fuselage an
-aircraft's outline is much alike over metres, so a start a few metres off (encdec's network) can
-settle there, well supported and wrong.
+``occluder_margin_px``) is blocked for the search; with the tracker's predictions, another pose
+whose nearest prediction (within ``duplicate_prior_m``) is this one's is taken for a second
+estimate of the same aircraft, not an occluder (encdec's truncated boxes at a seam between two
+cameras give poses metres off along the ray, and their silhouettes masked the aircraft out). A fit
+is kept only when it is well supported (``min_points`` edge points, ``min_inlier_fraction`` of the
+outline within 1 px of an edge) and stays near the start (``max_shift_m``, ``max_turn_deg``: the
+edge search only reaches a few pixels, so a far move means it locked onto something else). A pose
+whose fit is not trusted is tried again from the tracker's prediction (the nearest within
+``prior_gate_m``), then turned by each of ``retry_turns_deg``; if none is trusted, the solver's
+pose stands. A trusted fit that lands farther than ``prior_agreement_m`` / ``prior_agreement_deg``
+from the prediction is checked against the fit from the prediction, and the one with more edge
+points within 1 px is kept: along its fuselage an aircraft's outline is much alike over metres, so
+a start a few metres off (encdec's network) can settle there, well supported and wrong.
 A kept pose carries ``extra["outline_px"]`` (RMS point-to-edge distance) and its covariance is the
 fit's, times ``covariance_inflation`` (neighbouring outline points' errors are correlated, so the
 formal σ²·(JᵀJ)⁻¹ is too small).
@@ -59,7 +62,8 @@ class OutlineConfig:
     min_inlier_fraction: float = 0.4
     covariance_inflation: float = 10.0
     occluder_margin_px: int = 2
-    prior_gate_m: float = 3.0
+    prior_gate_m: float = 5.0  # encdec's network positions are up to 3-5 m off (p95)
+    duplicate_prior_m: float = 12.0
     prior_agreement_m: float = 0.5
     prior_agreement_deg: float = 1.0
     retry_turns_deg: tuple[float, ...] = (-8.0, -4.0, 4.0, 8.0)
@@ -105,11 +109,18 @@ class OutlineRefiner:
         gradients: dict[str, EdgeGradients] = {}
         silhouettes: dict[tuple[str, int], np.ndarray] = {}  # each aircraft drawn once per camera
         out = []
+        track_of = [self._nearest_prior_index(p, priors or [], self.config.duplicate_prior_m) for p in poses]
         for index, pose in enumerate(poses):
             if pose.class_name not in self.aircraft or pose.yaw_deg is None:
                 out.append(pose)
                 continue
-            others = [i for i, p in enumerate(poses) if i != index and p.class_name in self.aircraft]
+            others = [
+                i
+                for i, p in enumerate(poses)
+                if i != index
+                and p.class_name in self.aircraft
+                and (track_of[i] is None or track_of[i] != track_of[index])
+            ]
             views = []
             for name in self.views_of(pose, images, cameras):
                 camera = cameras[name]
@@ -126,13 +137,18 @@ class OutlineRefiner:
         return [name for name, camera in cameras.items() if name in images and _sees(camera, pose)]
 
     def _nearest_prior(self, pose: DeckPose, priors: list[DeckPose]) -> DeckPose | None:
+        index = self._nearest_prior_index(pose, priors, self.config.prior_gate_m)
+        return None if index is None else priors[index]
+
+    def _nearest_prior_index(self, pose: DeckPose, priors: list[DeckPose], within_m: float) -> int | None:
+        """The index of the aircraft prediction (with a heading) nearest ``pose`` within ``within_m``."""
         near = [
             (math.hypot(p.x - pose.x, p.y - pose.y), i)
             for i, p in enumerate(priors)
             if p.class_name in self.aircraft and p.yaw_deg is not None
         ]
-        near = [(d, i) for d, i in near if d <= self.config.prior_gate_m]
-        return priors[min(near)[1]] if near else None
+        near = [(d, i) for d, i in near if d <= within_m]
+        return min(near)[1] if near else None
 
     def _blocked(
         self,
