@@ -46,7 +46,7 @@ from patriot.geometry.outline import (
     silhouette_mask,
 )
 from patriot.geometry.pose import planar_pose_to_deck, wrap_rad
-from patriot.records import DeckPose
+from patriot.records import DeckPose, wrap_deg
 
 
 @dataclass(frozen=True)
@@ -205,7 +205,7 @@ class OutlineRefiner:
     def _agrees(self, fitted: DeckPose, prior: DeckPose) -> bool:
         """A fitted pose within ``prior_agreement_m`` and ``prior_agreement_deg`` of the prediction."""
         cfg = self.config
-        turn = abs(math.remainder((fitted.yaw_deg or 0.0) - (prior.yaw_deg or 0.0), 360.0))
+        turn = abs(wrap_deg((fitted.yaw_deg or 0.0) - (prior.yaw_deg or 0.0)))
         shift = math.hypot(fitted.x - prior.x, fitted.y - prior.y)
         return shift <= cfg.prior_agreement_m and turn <= cfg.prior_agreement_deg
 
