@@ -55,3 +55,24 @@ def test_turned_starts_only_when_neither_the_pose_nor_the_prediction_fits():
     assert refiner._refine_from_starts(POSE, [], PRIOR) is turned
     assert tried[:2] == [(100.0, 30.0), (103.0, 30.4)]
     assert sorted(yaw for _, yaw in tried[2:]) == [22.0, 26.0, 34.0, 38.0]
+
+
+def test_a_weakly_supported_fit_does_not_overrule_the_prediction():
+    """A partly hidden aircraft's outline fits a wrong pose as well as the right one: a fit that
+    lands away from the prediction with fewer than ``min_inliers_to_overrule`` edge points is no
+    correction (the pose stands for the tracker to weigh), one with more is; a fit that agrees
+    with the prediction stands on any support."""
+    refiner = OutlineRefiner()
+    weak = refiner.config.min_inliers_to_overrule - 1
+    locked_on = replace(POSE, x=103.6, y=0.3, yaw_deg=35.1)  # 0.6 m / 4.7° from the prediction
+    _stub_fits(refiner, {(103.0, 30.4): (locked_on, weak)})
+    assert refiner._refine_from_starts(POSE, [], PRIOR) is POSE
+    _stub_fits(refiner, {(103.0, 30.4): (locked_on, weak + 1)})
+    assert refiner._refine_from_starts(POSE, [], PRIOR) is locked_on
+    assert refiner._refine_from_starts(POSE, [], None) is POSE  # nothing fits from the pose itself
+    near = replace(POSE, x=103.1, y=0.25, yaw_deg=30.6)
+    _stub_fits(refiner, {(100.0, 30.0): (locked_on, weak), (103.0, 30.4): (near, 60)})
+    assert refiner._refine_from_starts(POSE, [], PRIOR) is near  # the weak one does not outvote it
+    _stub_fits(refiner, {(100.0, 26.0): (locked_on, weak), (100.0, 34.0): (near, 60)})
+    assert refiner._refine_from_starts(POSE, [], PRIOR) is near  # turned starts answer to it too
+    assert refiner._refine_from_starts(POSE, [], None) is locked_on  # with no prediction, support decides

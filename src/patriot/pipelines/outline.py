@@ -17,7 +17,12 @@ whose fit is not trusted is tried again from the tracker's prediction (the neare
 pose stands. A trusted fit that lands farther than ``prior_agreement_m`` / ``prior_agreement_deg``
 from the prediction is checked against the fit from the prediction, and the one with more edge
 points within 1 px is kept: along its fuselage an aircraft's outline is much alike over metres, so
-a start a few metres off (encdec's network) can settle there, well supported and wrong.
+a start a few metres off (encdec's network) can settle there, well supported and wrong. Whatever
+its start, a fit beyond those bounds overrules the prediction only with ``min_inliers_to_overrule``
+edge points within 1 px: a partly hidden aircraft's outline fits a wrong pose as well as the right
+one (the built-in scenario's AC101 half behind AC102: from the truth 171 points within 1 px, from
+the 0.55 m-off prediction 171 too, 1.1 m / 4.7° off), while a fit that put a biased track right
+held 300 or more; without one the pose stands unrefined and the tracker weighs it.
 A kept pose carries ``extra["outline_px"]`` (RMS point-to-edge distance) and its covariance is the
 fit's, times ``covariance_inflation`` (neighbouring outline points' errors are correlated, so the
 formal σ²·(JᵀJ)⁻¹ is too small).
@@ -66,6 +71,7 @@ class OutlineConfig:
     duplicate_prior_m: float = 12.0
     prior_agreement_m: float = 0.5
     prior_agreement_deg: float = 1.0
+    min_inliers_to_overrule: int = 250  # edge points within 1 px (at the demo's 960x540 frames)
     retry_turns_deg: tuple[float, ...] = (-8.0, -4.0, 4.0, 8.0)
 
 
@@ -185,22 +191,30 @@ class OutlineRefiner:
         disagrees with the prior (then the one of the two with more edge points within 1 px); the
         pose turned by each of ``retry_turns_deg`` (the turned start with the most edge points
         within 1 px: a turned start may settle on the wrong outline, the right one holds more
-        edges). Else the pose itself."""
-        found = self._refine_one(pose, views, pose)
-        if prior is not None and (found is None or not self._agrees(found[0], prior)):
+        edges). A fit that disagrees with the prior counts only with ``min_inliers_to_overrule``
+        edge points within 1 px. Else the pose itself."""
+        own = self._refine_one(pose, views, pose)
+        fits = [own]
+        if prior is not None and (own is None or not self._agrees(own[0], prior)):
             start = replace(pose, x=prior.x, y=prior.y, yaw_deg=prior.yaw_deg)
-            from_prior = self._refine_one(start, views, pose)
-            if from_prior is not None and (found is None or from_prior[1] > found[1]):
-                found = from_prior
-        if found is not None:
-            return found[0]
+            fits.append(self._refine_one(start, views, pose))
+        standing = [fit for fit in fits if fit is not None and self._may_stand(fit, prior)]
+        if standing:  # the first of the best-supported: the pose's own fit on a tie
+            return max(standing, key=lambda item: item[1])[0]
         turned = [
             found
             for turn in self.config.retry_turns_deg
             if (found := self._refine_one(replace(pose, yaw_deg=pose.yaw_deg + turn), views, pose))
             is not None
+            and self._may_stand(found, prior)
         ]
         return max(turned, key=lambda item: item[1])[0] if turned else pose
+
+    def _may_stand(self, found: tuple[DeckPose, int], prior: DeckPose | None) -> bool:
+        """A fit (pose, edge points within 1 px) that agrees with the prior, or has the support to
+        overrule it (``min_inliers_to_overrule``), or has no prior to answer to."""
+        fitted, inliers = found
+        return prior is None or self._agrees(fitted, prior) or inliers >= self.config.min_inliers_to_overrule
 
     def _agrees(self, fitted: DeckPose, prior: DeckPose) -> bool:
         """A fitted pose within ``prior_agreement_m`` and ``prior_agreement_deg`` of the prediction."""
