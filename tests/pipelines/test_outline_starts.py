@@ -60,13 +60,20 @@ def test_turned_starts_only_when_neither_the_pose_nor_the_prediction_fits():
 def test_a_weakly_supported_fit_does_not_overrule_the_prediction():
     """A partly hidden aircraft's outline fits a wrong pose as well as the right one: a fit that
     lands away from the prediction with fewer than ``min_inliers_to_overrule`` edge points is no
-    correction (the pose stands for the tracker to weigh), one with more is; a fit that agrees
-    with the prediction stands on any support."""
+    correction, one with more is; a fit that agrees with the prediction stands on any support.
+    Where only such weak fits were found, a pose near the prediction goes on without its heading,
+    for the tracker to keep its own; one far from it is left for the tracker's gate."""
     refiner = OutlineRefiner()
     weak = refiner.config.min_inliers_to_overrule - 1
     locked_on = replace(POSE, x=103.6, y=0.3, yaw_deg=35.1)  # 0.6 m / 4.7° from the prediction
+    near = replace(POSE, x=103.3)  # in position within 0.5 m of the prediction
+    tried = _stub_fits(refiner, {(103.3, 30.0): (locked_on, weak)})
+    contested = refiner._refine_from_starts(near, [], PRIOR)
+    assert (contested.x, contested.y, contested.yaw_deg) == (near.x, near.y, None)
+    assert contested.extra["heading"] == "contested" and near.yaw_deg == 30.0
+    assert tried == [(103.3, 30.0), (103.0, 30.4)]  # a fit was found: no turned starts
     _stub_fits(refiner, {(103.0, 30.4): (locked_on, weak)})
-    assert refiner._refine_from_starts(POSE, [], PRIOR) is POSE
+    assert refiner._refine_from_starts(POSE, [], PRIOR) is POSE  # 3 m off: left for the tracker
     _stub_fits(refiner, {(103.0, 30.4): (locked_on, weak + 1)})
     assert refiner._refine_from_starts(POSE, [], PRIOR) is locked_on
     assert refiner._refine_from_starts(POSE, [], None) is POSE  # nothing fits from the pose itself

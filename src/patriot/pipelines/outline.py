@@ -22,7 +22,12 @@ its start, a fit beyond those bounds overrules the prediction only with ``min_in
 edge points within 1 px: a partly hidden aircraft's outline fits a wrong pose as well as the right
 one (the built-in scenario's AC101 half behind AC102: from the truth 171 points within 1 px, from
 the 0.55 m-off prediction 171 too, 1.1 m / 4.7° off), while a fit that put a biased track right
-held 300 or more; without one the pose stands unrefined and the tracker weighs it.
+held 300 or more. Where fits were found but none may overrule the prediction and the pose's
+position agrees with it (``prior_agreement_m``), the pose goes on without its heading
+(``extra["heading"] = "contested"``): the image cannot settle it and the solver's heading is as
+far off (an HRNet keypoint solve 5° off beside the 0.01°-off prediction), so the tracker updates
+the position and keeps its own heading. A pose farther off (encdec's network, metres) is left as
+it is, for the tracker's gate: without a heading it passed as a position and dragged the track.
 A kept pose carries ``extra["outline_px"]`` (RMS point-to-edge distance) and its covariance is the
 fit's, times ``covariance_inflation`` (neighbouring outline points' errors are correlated, so the
 formal σ²·(JᵀJ)⁻¹ is too small).
@@ -192,23 +197,24 @@ class OutlineRefiner:
         pose turned by each of ``retry_turns_deg`` (the turned start with the most edge points
         within 1 px: a turned start may settle on the wrong outline, the right one holds more
         edges). A fit that disagrees with the prior counts only with ``min_inliers_to_overrule``
-        edge points within 1 px. Else the pose itself."""
+        edge points within 1 px; where all fits found fall short of that, the pose without its
+        heading if it is near the prior in position. Else the pose itself."""
         own = self._refine_one(pose, views, pose)
         fits = [own]
         if prior is not None and (own is None or not self._agrees(own[0], prior)):
             start = replace(pose, x=prior.x, y=prior.y, yaw_deg=prior.yaw_deg)
             fits.append(self._refine_one(start, views, pose))
-        standing = [fit for fit in fits if fit is not None and self._may_stand(fit, prior)]
+        fits += [
+            self._refine_one(replace(pose, yaw_deg=pose.yaw_deg + turn), views, pose)
+            for turn in (self.config.retry_turns_deg if all(fit is None for fit in fits) else ())
+        ]
+        found = [fit for fit in fits if fit is not None]
+        standing = [fit for fit in found if self._may_stand(fit, prior)]
         if standing:  # the first of the best-supported: the pose's own fit on a tie
             return max(standing, key=lambda item: item[1])[0]
-        turned = [
-            found
-            for turn in self.config.retry_turns_deg
-            if (found := self._refine_one(replace(pose, yaw_deg=pose.yaw_deg + turn), views, pose))
-            is not None
-            and self._may_stand(found, prior)
-        ]
-        return max(turned, key=lambda item: item[1])[0] if turned else pose
+        if found and self._near(pose, prior):  # fits too weak to overrule the prediction
+            return replace(pose, yaw_deg=None, extra={**pose.extra, "heading": "contested"})
+        return pose
 
     def _may_stand(self, found: tuple[DeckPose, int], prior: DeckPose | None) -> bool:
         """A fit (pose, edge points within 1 px) that agrees with the prior, or has the support to
@@ -218,10 +224,12 @@ class OutlineRefiner:
 
     def _agrees(self, fitted: DeckPose, prior: DeckPose) -> bool:
         """A fitted pose within ``prior_agreement_m`` and ``prior_agreement_deg`` of the prediction."""
-        cfg = self.config
         turn = abs(wrap_deg((fitted.yaw_deg or 0.0) - (prior.yaw_deg or 0.0)))
-        shift = math.hypot(fitted.x - prior.x, fitted.y - prior.y)
-        return shift <= cfg.prior_agreement_m and turn <= cfg.prior_agreement_deg
+        return self._near(fitted, prior) and turn <= self.config.prior_agreement_deg
+
+    def _near(self, pose: DeckPose, prior: DeckPose | None) -> bool:
+        """A pose within ``prior_agreement_m`` of the prediction (in position only)."""
+        return prior is not None and math.hypot(pose.x - prior.x, pose.y - prior.y) <= self.config.prior_agreement_m
 
     def _refine_one(
         self, start: DeckPose, views: list[OutlineView], pose: DeckPose
