@@ -12,9 +12,9 @@
 # Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
 #              WEIGHTS (export directory), DATA (dataset directory with train/ and val/, default
 #              runs/data; runs/dataC is today's), VAL (validation directory, default $DATA/val),
-#              RUN (suffix of the runs/train/MODEL-RUN.pt checkpoint, default none), ENCDEC_EPOCHS
-#              (default 15), SEED (the first stage's seed for every model, default 0; detector-more
-#              uses SEED + 1).
+#              RUN (suffix of the runs/train/MODEL-RUN.pt checkpoint, default none),
+#              DETECTOR_EPOCHS (default 5), HRNET_EPOCHS (default 18), ENCDEC_EPOCHS (default 15),
+#              SEED (the first stage's seed for every model, default 0; detector-more uses SEED + 1).
 # The body is one function called on the last line, so editing this file while a run uses it
 # cannot break the running copy (bash reads a script as it goes).
 # The from-scratch encdec run on data C of the seventh session (one thread, ≈ 1.1 s a step):
@@ -41,14 +41,14 @@ mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   name=$model
   case $model in
-    detector) args=(train detector --seed "$SEED" --epochs 5 --batch-size 2 --lr 3e-4 --min-size 288 --max-size 512 --val-limit 80) ;;
+    detector) args=(train detector --seed "$SEED" --epochs "${DETECTOR_EPOCHS:-5}" --batch-size 2 --lr 3e-4 --min-size 288 --max-size 512 --val-limit 80) ;;
     detector-more)
       name=detector
       cp "$WEIGHTS/detector.pt" runs/train/detector-stage1.pt  # the exported stage-1 weights
       [ -f "$WEIGHTS/detector.log.jsonl" ] && mv "$WEIGHTS/detector.log.jsonl" "$WEIGHTS/detector-stage1.log.jsonl"
       args=(train detector --seed "$((SEED + 1))" --epochs 2 --batch-size 2 --lr 3e-4 --warmup-steps 20 --min-size 288 --max-size 512
         --val-limit 80 --init runs/train/detector-stage1.pt) ;;
-    hrnet) args=(train hrnet --seed "$SEED" --epochs 18 --batch-size 16 --lr 1e-3 --input-size 192 --val-limit 300) ;;
+    hrnet) args=(train hrnet --seed "$SEED" --epochs "${HRNET_EPOCHS:-18}" --batch-size 16 --lr 1e-3 --input-size 192 --val-limit 300) ;;
     encdec) args=(train encdec --seed "$SEED" --epochs "${ENCDEC_EPOCHS:-15}" --batch-size 32 --lr 1e-3 --input-size 128 --val-limit 400) ;;
     *) echo "unknown model $model" >&2; exit 2 ;;
   esac
