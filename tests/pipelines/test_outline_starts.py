@@ -83,3 +83,21 @@ def test_a_weakly_supported_fit_does_not_overrule_the_prediction():
     _stub_fits(refiner, {(100.0, 26.0): (locked_on, weak), (100.0, 34.0): (near, 60)})
     assert refiner._refine_from_starts(POSE, [], PRIOR) is near  # turned starts answer to it too
     assert refiner._refine_from_starts(POSE, [], None) is locked_on  # with no prediction, support decides
+
+
+def test_a_heading_beyond_the_turns_is_swept_from_the_prediction():
+    """Where nothing fits from the pose, the prediction or the ±4°/±8° turns (the encdec network
+    15–30° off, and a young track's prediction with it), the prediction is turned by each of
+    ``sweep_turns_deg`` and the best-supported fit kept; with no prediction, the pose is."""
+    refiner = OutlineRefiner()
+    prior = replace(PRIOR, yaw_deg=10.0)  # whole degrees: the stub matches starts exactly
+    right = replace(POSE, x=103.1, y=0.2, yaw_deg=30.2)
+    wrong = replace(right, yaw_deg=-6.3)
+    tried = _stub_fits(refiner, {(103.0, 30.0): (right, 400), (103.0, -6.0): (wrong, 300)})
+    assert refiner._refine_from_starts(POSE, [], prior) is right
+    assert sorted(yaw for x, yaw in tried if x == 103.0) == [-14, -10, -6, -2, 10, 22, 26, 30, 34]
+    _stub_fits(refiner, {(100.0, 50.0): (right, 400)})
+    assert refiner._refine_from_starts(POSE, [], None) is right  # no prediction: from the pose
+    tried = _stub_fits(refiner, {})
+    assert refiner._refine_from_starts(POSE, [], prior) is POSE  # nothing fits anywhere
+    assert len(tried) == 2 + len(refiner.config.retry_turns_deg) + len(refiner.config.sweep_turns_deg)

@@ -13,8 +13,11 @@ is kept only when it is well supported (``min_points`` edge points, ``min_inlier
 outline within 1 px of an edge) and stays near the start (``max_shift_m``, ``max_turn_deg``: the
 edge search only reaches a few pixels, so a far move means it locked onto something else). A pose
 whose fit is not trusted is tried again from the tracker's prediction (the nearest within
-``prior_gate_m``), then turned by each of ``retry_turns_deg``; if none is trusted, the solver's
-pose stands. A trusted fit that lands farther than ``prior_agreement_m`` / ``prior_agreement_deg``
+``prior_gate_m``), then turned by each of ``retry_turns_deg``, then, where still nothing fits,
+by each of ``sweep_turns_deg`` from the prediction (or the pose, for a new aircraft): the encdec
+network's heading is often 15–30° off, outside the edge search's reach, and a new track's
+prediction inherits that (the built-in scenario's AC102 for its first six frames); if none is
+trusted, the solver's pose stands. A trusted fit that lands farther than ``prior_agreement_m`` / ``prior_agreement_deg``
 from the prediction is checked against the fit from the prediction, and the one with more edge
 points within 1 px is kept: along its fuselage an aircraft's outline is much alike over metres, so
 a start a few metres off (encdec's network) can settle there, well supported and wrong. Whatever
@@ -78,6 +81,7 @@ class OutlineConfig:
     prior_agreement_deg: float = 1.0
     min_inliers_to_overrule: int = 250  # edge points within 1 px (at the demo's 960x540 frames)
     retry_turns_deg: tuple[float, ...] = (-8.0, -4.0, 4.0, 8.0)
+    sweep_turns_deg: tuple[float, ...] = (-24.0, -20.0, -16.0, -12.0, 12.0, 16.0, 20.0, 24.0)
 
 
 @lru_cache(maxsize=16)
@@ -194,9 +198,9 @@ class OutlineRefiner:
     ) -> DeckPose:
         """The first trusted fit from: the pose, or its prior where that fit is missing or
         disagrees with the prior (then the one of the two with more edge points within 1 px); the
-        pose turned by each of ``retry_turns_deg`` (the turned start with the most edge points
-        within 1 px: a turned start may settle on the wrong outline, the right one holds more
-        edges). A fit that disagrees with the prior counts only with ``min_inliers_to_overrule``
+        pose turned by each of ``retry_turns_deg``, then the prior (or the pose) by each of
+        ``sweep_turns_deg`` (the turned start with the most edge points within 1 px: a turned
+        start may settle on the wrong outline, the right one holds more edges). A fit that disagrees with the prior counts only with ``min_inliers_to_overrule``
         edge points within 1 px; where all fits found fall short of that, the pose without its
         heading if it is near the prior in position. Else the pose itself."""
         own = self._refine_one(pose, views, pose)
@@ -208,6 +212,12 @@ class OutlineRefiner:
             self._refine_one(replace(pose, yaw_deg=pose.yaw_deg + turn), views, pose)
             for turn in (self.config.retry_turns_deg if all(fit is None for fit in fits) else ())
         ]
+        if all(fit is None for fit in fits):  # off by more than the turns reach: sweep the heading
+            base = pose if prior is None else replace(pose, x=prior.x, y=prior.y, yaw_deg=prior.yaw_deg)
+            fits += [
+                self._refine_one(replace(base, yaw_deg=base.yaw_deg + turn), views, pose)
+                for turn in self.config.sweep_turns_deg
+            ]
         found = [fit for fit in fits if fit is not None]
         standing = [fit for fit in found if self._may_stand(fit, prior)]
         if standing:  # the first of the best-supported: the pose's own fit on a tie
