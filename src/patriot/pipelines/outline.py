@@ -239,7 +239,10 @@ class OutlineRefiner:
 
     def _near(self, pose: DeckPose, prior: DeckPose | None) -> bool:
         """A pose within ``prior_agreement_m`` of the prediction (in position only)."""
-        return prior is not None and math.hypot(pose.x - prior.x, pose.y - prior.y) <= self.config.prior_agreement_m
+        return (
+            prior is not None
+            and math.hypot(pose.x - prior.x, pose.y - prior.y) <= self.config.prior_agreement_m
+        )
 
     def _refine_one(
         self, start: DeckPose, views: list[OutlineView], pose: DeckPose
