@@ -66,7 +66,8 @@ def test_the_fit_does_not_depend_on_where_it_starts(scene):
 def test_a_pose_turned_past_the_edge_search_comes_back_from_a_turned_start(scene):
     cameras, images, truth = scene
     turned = _pushed(truth[0], 0.1, -0.1, 7.0)
-    (without_retries,) = OutlineRefiner(OutlineConfig(retry_turns_deg=()))([turned], images, cameras)
+    no_turns = OutlineConfig(retry_turns_deg=(), sweep_turns_deg=())
+    (without_retries,) = OutlineRefiner(no_turns)([turned], images, cameras)
     assert "outline_px" not in without_retries.extra  # the fit would turn more than max_turn_deg
     (refined,) = OutlineRefiner()([turned], images, cameras)
     assert abs(refined.yaw_deg - truth[0].yaw_deg) < 0.6
@@ -77,11 +78,22 @@ def test_a_pose_the_solver_got_wrong_is_refined_from_the_trackers_prior(scene):
     cameras, images, truth = scene
     wrong = _pushed(truth[0], 1.0, 0.5, 25.0)
     prior = _pushed(truth[0], 0.2, -0.1, 0.8)
-    (alone,) = OutlineRefiner()([wrong], images, cameras)
+    no_sweep = OutlineConfig(sweep_turns_deg=())
+    (alone,) = OutlineRefiner(no_sweep)([wrong], images, cameras)
     assert "outline_px" not in alone.extra
-    (refined,) = OutlineRefiner()([wrong], images, cameras, priors=[prior])
+    (refined,) = OutlineRefiner(no_sweep)([wrong], images, cameras, priors=[prior])
     assert abs(refined.yaw_deg - truth[0].yaw_deg) < 0.6
     assert math.hypot(refined.x - truth[0].x, refined.y - truth[0].y) < 0.15
+
+
+def test_a_heading_beyond_the_turns_is_found_by_the_sweep(scene):
+    """25° and 1.1 m off, no prediction: the ±4°/±8° turns do not reach, the sweep's -24° does."""
+    cameras, images, truth = scene
+    wrong = _pushed(truth[0], 1.0, 0.5, 25.0)
+    (swept,) = OutlineRefiner()([wrong], images, cameras)
+    assert "outline_px" in swept.extra
+    assert abs(swept.yaw_deg - truth[0].yaw_deg) < 0.6
+    assert math.hypot(swept.x - truth[0].x, swept.y - truth[0].y) < 0.15
 
 
 def test_a_pose_far_off_is_left_as_the_solver_gave_it(scene):
