@@ -85,4 +85,4 @@ for model in $MODELS; do
   cp "$out.log.jsonl" "$WEIGHTS/$model.log.jsonl"
 done
 }
-main "$@"
+main "$@"; exit

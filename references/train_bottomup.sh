@@ -66,4 +66,4 @@ for model in $MODELS; do
   cp "runs/train/$model$RUN.pt.log.jsonl" "$WEIGHTS/$model.log.jsonl"
 done
 }
-main "$@"
+main "$@"; exit

@@ -15,8 +15,9 @@
 #              RUN (suffix of the runs/train/MODEL-RUN.pt checkpoint, default none),
 #              DETECTOR_EPOCHS (default 5), HRNET_EPOCHS (default 18), ENCDEC_EPOCHS (default 15),
 #              SEED (the first stage's seed for every model, default 0; detector-more uses SEED + 1).
-# The body is one function called on the last line, so editing this file while a run uses it
-# cannot break the running copy (bash reads a script as it goes).
+# The body is one function called on the last line, followed by `exit` on that same line, so
+# editing this file while a run uses it cannot break the running copy (bash reads a script as it
+# goes: without the `exit` it read on after the function at the old offset, a parse error).
 # The from-scratch encdec run on data C of the seventh session (one thread, ≈ 1.1 s a step):
 #   DATA=runs/dataC RUN=scratchC ENCDEC_EPOCHS=35 THREADS=1 WEIGHTS=runs/weights_scratch \
 #     references/train_topdown.sh encdec
@@ -57,4 +58,4 @@ for model in $MODELS; do
   cp "$out.log.jsonl" "$WEIGHTS/$name.log.jsonl"
 done
 }
-main "$@"
+main "$@"; exit
