@@ -17,11 +17,11 @@ whose fit is not trusted is tried again from the tracker's prediction (the neare
 by each of ``sweep_turns_deg`` from the prediction (or the pose, for a new aircraft): the encdec
 network's heading is often 15–30° off, outside the edge search's reach, and a new track's
 prediction inherits that (the built-in scenario's AC102 for its first six frames); if none is
-trusted, the solver's pose stands. A trusted fit that lands farther than ``prior_agreement_m`` / ``prior_agreement_deg``
-from the prediction is checked against the fit from the prediction, and the one with more edge
-points within 1 px is kept: along its fuselage an aircraft's outline is much alike over metres, so
-a start a few metres off (encdec's network) can settle there, well supported and wrong. Whatever
-its start, a fit beyond those bounds overrules the prediction only with ``min_inliers_to_overrule``
+trusted, the solver's pose stands. A trusted fit that lands farther than ``prior_agreement_m`` /
+``prior_agreement_deg`` from the prediction is checked against the fit from the prediction, and
+the one with more edge points within 1 px is kept: along its fuselage an aircraft's outline is
+much alike over metres, so a start a few metres off (encdec's network) can settle there, well
+supported and wrong. Whatever its start, a fit beyond those bounds overrules the prediction only with ``min_inliers_to_overrule``
 edge points within 1 px: a partly hidden aircraft's outline fits a wrong pose as well as the right
 one (the built-in scenario's AC101 half behind AC102: from the truth 171 points within 1 px, from
 the 0.55 m-off prediction 171 too, 1.1 m / 4.7° off), while a fit that put a biased track right
@@ -95,6 +95,11 @@ def outline_model(class_name: str, wings: str) -> OutlineModel:
 
 def _pose_tuple(pose: DeckPose) -> tuple[float, float, float]:
     return (pose.x, pose.y, math.radians(pose.yaw_deg or 0.0))
+
+
+def _moved_to(pose: DeckPose, prior: DeckPose) -> DeckPose:
+    """``pose`` (its class, wings, extras) at the prior's position and heading: a fit's start."""
+    return replace(pose, x=prior.x, y=prior.y, yaw_deg=prior.yaw_deg)
 
 
 def _sees(camera: Camera, pose: DeckPose) -> bool:
@@ -200,20 +205,20 @@ class OutlineRefiner:
         disagrees with the prior (then the one of the two with more edge points within 1 px); the
         pose turned by each of ``retry_turns_deg``, then the prior (or the pose) by each of
         ``sweep_turns_deg`` (the turned start with the most edge points within 1 px: a turned
-        start may settle on the wrong outline, the right one holds more edges). A fit that disagrees with the prior counts only with ``min_inliers_to_overrule``
-        edge points within 1 px; where all fits found fall short of that, the pose without its
-        heading if it is near the prior in position. Else the pose itself."""
+        start may settle on the wrong outline, the right one holds more edges). A fit that
+        disagrees with the prior counts only with ``min_inliers_to_overrule`` edge points within
+        1 px; where all fits found fall short of that, the pose without its heading if it is near
+        the prior in position. Else the pose itself."""
         own = self._refine_one(pose, views, pose)
         fits = [own]
         if prior is not None and (own is None or not self._agrees(own[0], prior)):
-            start = replace(pose, x=prior.x, y=prior.y, yaw_deg=prior.yaw_deg)
-            fits.append(self._refine_one(start, views, pose))
+            fits.append(self._refine_one(_moved_to(pose, prior), views, pose))
         fits += [
             self._refine_one(replace(pose, yaw_deg=pose.yaw_deg + turn), views, pose)
             for turn in (self.config.retry_turns_deg if all(fit is None for fit in fits) else ())
         ]
         if all(fit is None for fit in fits):  # off by more than the turns reach: sweep the heading
-            base = pose if prior is None else replace(pose, x=prior.x, y=prior.y, yaw_deg=prior.yaw_deg)
+            base = pose if prior is None else _moved_to(pose, prior)
             fits += [
                 self._refine_one(replace(base, yaw_deg=base.yaw_deg + turn), views, pose)
                 for turn in self.config.sweep_turns_deg
