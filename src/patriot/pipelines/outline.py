@@ -21,8 +21,8 @@ trusted, the solver's pose stands. A trusted fit that lands farther than ``prior
 ``prior_agreement_deg`` from the prediction is checked against the fit from the prediction, and
 the one with more edge points within 1 px is kept: along its fuselage an aircraft's outline is
 much alike over metres, so a start a few metres off (encdec's network) can settle there, well
-supported and wrong. Whatever its start, a fit beyond those bounds overrules the prediction only with ``min_inliers_to_overrule``
-edge points within 1 px: a partly hidden aircraft's outline fits a wrong pose as well as the right
+supported and wrong. Whatever its start, a fit beyond those bounds overrules the prediction
+only with ``min_inliers_to_overrule`` edge points within 1 px: a partly hidden aircraft's outline fits a wrong pose as well as the right
 one (the built-in scenario's AC101 half behind AC102: from the truth 171 points within 1 px, from
 the 0.55 m-off prediction 171 too, 1.1 m / 4.7° off), while a fit that put a biased track right
 held 300 or more. Where fits were found but none may overrule the prediction and the pose's
