@@ -6,34 +6,34 @@ pixels long, gets it to a few tenths. The model is the aircraft type's mesh (the
 :mod:`patriot.synth.meshes`: on a ship, the type's CAD outline) with the wing state the solver
 chose. Where a nearer aircraft covers this one in a camera, its silhouette (grown by
 ``occluder_margin_px``) is blocked for the search; with the tracker's predictions, another pose
-whose nearest prediction (within ``duplicate_prior_m``) is this one's is taken for a second
-estimate of the same aircraft, not an occluder (encdec's truncated boxes at a seam between two
-cameras give poses metres off along the ray, and their silhouettes masked the aircraft out). A fit
-is kept only when it is well supported (``min_points`` edge points, ``min_inlier_fraction`` of the
-outline within 1 px of an edge) and stays near the start (``max_shift_m``, ``max_turn_deg``: the
-edge search only reaches a few pixels, so a far move means it locked onto something else). A pose
-whose fit is not trusted is tried again from the tracker's prediction (the nearest within
-``prior_gate_m``), then turned by each of ``retry_turns_deg``, then, where still nothing fits,
-by each of ``sweep_turns_deg`` from the prediction (or the pose, for a new aircraft): the encdec
-network's heading is often 15–30° off, outside the edge search's reach, and a new track's
-prediction inherits that (the built-in scenario's AC102 for its first six frames); if none is
-trusted, the solver's pose stands. A trusted fit that lands farther than ``prior_agreement_m`` /
-``prior_agreement_deg`` from the prediction is checked against the fit from the prediction, and
-the one with more edge points within 1 px is kept: along its fuselage an aircraft's outline is
-much alike over metres, so a start a few metres off (encdec's network) can settle there, well
-supported and wrong. Whatever its start, a fit beyond those bounds overrules the prediction
-only with ``min_inliers_to_overrule`` edge points within 1 px: a partly hidden aircraft's outline fits a wrong pose as well as the right
-one (the built-in scenario's AC101 half behind AC102: from the truth 171 points within 1 px, from
-the 0.55 m-off prediction 171 too, 1.1 m / 4.7° off), while a fit that put a biased track right
-held 300 or more. Where fits were found but none may overrule the prediction and the pose's
-position agrees with it (``prior_agreement_m``), the pose goes on without its heading
-(``extra["heading"] = "contested"``): the image cannot settle it and the solver's heading is as
-far off (an HRNet keypoint solve 5° off beside the 0.01°-off prediction), so the tracker updates
-the position and keeps its own heading. A pose farther off (encdec's network, metres) is left as
-it is, for the tracker's gate: without a heading it passed as a position and dragged the track.
-A kept pose carries ``extra["outline_px"]`` (RMS point-to-edge distance) and its covariance is the
-fit's, times ``covariance_inflation`` (neighbouring outline points' errors are correlated, so the
-formal σ²·(JᵀJ)⁻¹ is too small).
+whose nearest prediction (within ``duplicate_prior_m``) is this one's is taken for a second estimate
+of the same aircraft, not an occluder (encdec's truncated boxes at a seam between two cameras give
+poses metres off along the ray, and their silhouettes masked the aircraft out). A fit is kept only
+when it is well supported (``min_points`` edge points, ``min_inlier_fraction`` of the outline within
+1 px of an edge) and stays near the start (``max_shift_m``, ``max_turn_deg``: the edge search only
+reaches a few pixels, so a far move means it locked onto something else). A pose whose fit is not
+trusted is tried again from the tracker's prediction (the nearest within ``prior_gate_m``), then
+turned by each of ``retry_turns_deg``, then, where still nothing fits, by each of
+``sweep_turns_deg`` from the prediction (or the pose, for a new aircraft): the encdec network's
+heading is often 15–30° off, outside the edge search's reach, and a new track's prediction inherits
+that (the built-in scenario's AC102 for its first six frames); if none is trusted, the solver's pose
+stands. A trusted fit that lands farther than ``prior_agreement_m`` / ``prior_agreement_deg`` from
+the prediction is checked against the fit from the prediction, and the one with more edge points
+within 1 px is kept: along its fuselage an aircraft's outline is much alike over metres, so a start
+a few metres off (encdec's network) can settle there, well supported and wrong. Whatever its start,
+a fit beyond those bounds overrules the prediction only with ``min_inliers_to_overrule`` edge points
+within 1 px: a partly hidden aircraft's outline fits a wrong pose as well as the right one (the
+built-in scenario's AC101 half behind AC102: from the truth 171 points within 1 px, from the 0.55
+m-off prediction 171 too, 1.1 m / 4.7° off), while a fit that put a biased track right held 300 or
+more. Where fits were found but none may overrule the prediction and the pose's position agrees with
+it (``prior_agreement_m``), the pose goes on without its heading (``extra["heading"] =
+"contested"``): the image cannot settle it and the solver's heading is as far off (an HRNet keypoint
+solve 5° off beside the 0.01°-off prediction), so the tracker updates the position and keeps its own
+heading. A pose farther off (encdec's network, metres) is left as it is, for the tracker's gate:
+without a heading it passed as a position and dragged the track. A kept pose carries
+``extra["outline_px"]`` (RMS point-to-edge distance) and its covariance is the fit's, times
+``covariance_inflation`` (neighbouring outline points' errors are correlated, so the formal
+σ²·(JᵀJ)⁻¹ is too small).
 """
 
 from __future__ import annotations
