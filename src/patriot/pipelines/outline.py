@@ -213,16 +213,11 @@ class OutlineRefiner:
         fits = [own]
         if prior is not None and (own is None or not self._agrees(own[0], prior)):
             fits.append(self._refine_one(_moved_to(pose, prior), views, pose))
-        fits += [
-            self._refine_one(replace(pose, yaw_deg=pose.yaw_deg + turn), views, pose)
-            for turn in (self.config.retry_turns_deg if all(fit is None for fit in fits) else ())
-        ]
+        if all(fit is None for fit in fits):
+            fits += self._turned_fits(pose, self.config.retry_turns_deg, views, pose)
         if all(fit is None for fit in fits):  # off by more than the turns reach: sweep the heading
             base = pose if prior is None else _moved_to(pose, prior)
-            fits += [
-                self._refine_one(replace(base, yaw_deg=base.yaw_deg + turn), views, pose)
-                for turn in self.config.sweep_turns_deg
-            ]
+            fits += self._turned_fits(base, self.config.sweep_turns_deg, views, pose)
         found = [fit for fit in fits if fit is not None]
         standing = [fit for fit in found if self._may_stand(fit, prior)]
         if standing:  # the first of the best-supported: the pose's own fit on a tie
@@ -230,6 +225,14 @@ class OutlineRefiner:
         if found and self._near(pose, prior):  # fits too weak to overrule the prediction
             return replace(pose, yaw_deg=None, extra={**pose.extra, "heading": "contested"})
         return pose
+
+    def _turned_fits(
+        self, base: DeckPose, turns_deg: tuple[float, ...], views: list[OutlineView], pose: DeckPose
+    ) -> list[tuple[DeckPose, int] | None]:
+        """:meth:`_refine_one` of ``pose`` from ``base`` turned by each of ``turns_deg``."""
+        return [
+            self._refine_one(replace(base, yaw_deg=base.yaw_deg + turn), views, pose) for turn in turns_deg
+        ]
 
     def _may_stand(self, found: tuple[DeckPose, int], prior: DeckPose | None) -> bool:
         """A fit (pose, edge points within 1 px) that agrees with the prior, or has the support to
