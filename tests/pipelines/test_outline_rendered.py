@@ -96,6 +96,34 @@ def test_a_heading_beyond_the_turns_is_found_by_the_sweep(scene):
     assert math.hypot(swept.x - truth[0].x, swept.y - truth[0].y) < 0.15
 
 
+def test_a_new_aircraft_metres_off_along_the_ray_is_found_by_the_slide(scene):
+    """2.4 m off along the camera ray and 7° off (encdec's first frame of AC101), no prediction:
+    beyond the edge search's reach from the pose, found from a start slid along the ray."""
+    cameras, images, truth = scene
+    for true in truth:
+        camera = cameras[OutlineRefiner.views_of(true, images, cameras)[0]]
+        ray = np.array([true.x - camera.center[0], true.y - camera.center[1]])
+        ray /= np.linalg.norm(ray)
+        off = _pushed(true, -2.4 * ray[0], -2.4 * ray[1], 7.0)
+        (unslid,) = OutlineRefiner(OutlineConfig(new_aircraft_shifts_m=()))([off], images, cameras)
+        assert "outline_px" not in unslid.extra
+        (slid,) = OutlineRefiner()([off], images, cameras)
+        assert math.hypot(slid.x - true.x, slid.y - true.y) < 0.15, true.id
+        assert abs(slid.yaw_deg - true.yaw_deg) < 0.6, true.id
+
+
+def test_a_fit_from_a_start_33_degrees_off_is_polished(scene):
+    """A start 33° off (encdec's AC102) ends its search schedule on the way, a few degrees off
+    with too few edges near its outline; run once more from there, it gets to the truth."""
+    cameras, images, truth = scene
+    off = _pushed(truth[1], 0.5, -1.0, -33.0)
+    (unpolished,) = OutlineRefiner(OutlineConfig(polish_from_fraction=1.0))([off], images, cameras)
+    assert abs(unpolished.yaw_deg - truth[1].yaw_deg) > 1.5
+    (polished,) = OutlineRefiner()([off], images, cameras)
+    assert abs(polished.yaw_deg - truth[1].yaw_deg) < 0.6
+    assert math.hypot(polished.x - truth[1].x, polished.y - truth[1].y) < 0.15
+
+
 def test_a_pose_far_off_is_left_as_the_solver_gave_it(scene):
     cameras, images, truth = scene
     far = _pushed(truth[0], 6.0, 4.0, 40.0)

@@ -4,6 +4,7 @@ turned one (the fits themselves are stubbed: test_outline_rendered.py fits real 
 from __future__ import annotations
 
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -95,9 +96,45 @@ def test_a_heading_beyond_the_turns_is_swept_from_the_prediction():
     wrong = replace(right, yaw_deg=-6.3)
     tried = _stub_fits(refiner, {(103.0, 30.0): (right, 400), (103.0, -6.0): (wrong, 300)})
     assert refiner._refine_from_starts(POSE, [], prior) is right
-    assert sorted(yaw for x, yaw in tried if x == 103.0) == [-14, -10, -6, -2, 10, 22, 26, 30, 34]
+    swept = sorted(yaw for x, yaw in tried if x == 103.0)
+    assert swept == sorted([10.0] + [10.0 + turn for turn in refiner.config.sweep_turns_deg])
+    assert max(abs(turn) for turn in refiner.config.sweep_turns_deg) >= 36  # encdec's AC102 is 33° off
     _stub_fits(refiner, {(100.0, 50.0): (right, 400)})
     assert refiner._refine_from_starts(POSE, [], None) is right  # no prediction: from the pose
     tried = _stub_fits(refiner, {})
     assert refiner._refine_from_starts(POSE, [], prior) is POSE  # nothing fits anywhere
     assert len(tried) == 2 + len(refiner.config.retry_turns_deg) + len(refiner.config.sweep_turns_deg)
+    assert (100.0, 30.0 + refiner.config.sweep_turns_deg[-1]) not in tried  # swept from the prediction
+
+
+def _views_from(*centres):
+    """Stand-ins for OutlineView: only the camera centre is read by the ray slide."""
+    return [SimpleNamespace(camera=SimpleNamespace(center=np.array([*c, 20.0]))) for c in centres]
+
+
+def test_a_new_aircraft_slides_along_the_camera_ray():
+    """With no prediction, where nothing fits from the pose or its turns, the pose is moved along
+    the ray from its cameras (encdec's box-centre position is metres off along it), each shifted
+    start turned by 0 and the retry turns, before the heading sweep; with a prediction it is not."""
+    refiner = OutlineRefiner()
+    views = _views_from((0.0, 0.0), (0.0, 0.0))  # the ray is +x at the pose (100, 0)
+    right = replace(POSE, x=101.6, yaw_deg=25.8)
+    tried = _stub_fits(refiner, {(101.5, 26.0): (right, 300)})
+    assert refiner._refine_from_starts(POSE, views, None) is right
+    shifts = len(refiner.config.new_aircraft_shifts_m)
+    slid = tried[1 + len(refiner.config.retry_turns_deg) :]
+    assert len(slid) == shifts * (1 + len(refiner.config.retry_turns_deg))  # and no sweep
+    assert sorted({x for x, _ in slid}) == [97.0, 98.5, 101.5, 103.0]
+    assert sorted({yaw for _, yaw in slid}) == [22.0, 26.0, 30.0, 34.0, 38.0]
+    tried = _stub_fits(refiner, {(101.5, 26.0): (right, 300)})
+    assert refiner._refine_from_starts(POSE, views, replace(PRIOR, x=101.0)) is POSE
+    assert all(x in (100.0, 101.0) for x, _ in tried)  # a tracked aircraft: no slide
+
+
+def test_a_pose_beside_a_track_gets_no_wide_search():
+    """A pose with no prediction within the gate but one within ``duplicate_prior_m`` is taken for
+    a second estimate of that aircraft: the pose and its retry turns only, no slide, no sweep."""
+    refiner = OutlineRefiner()
+    tried = _stub_fits(refiner, {})
+    assert refiner._refine_from_starts(POSE, _views_from((0.0, 0.0)), None, beside_track=True) is POSE
+    assert len(tried) == 1 + len(refiner.config.retry_turns_deg)

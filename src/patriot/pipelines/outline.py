@@ -13,11 +13,19 @@ when it is well supported (``min_points`` edge points, ``min_inlier_fraction`` o
 1 px of an edge) and stays near the start (``max_shift_m``, ``max_turn_deg``: the edge search only
 reaches a few pixels, so a far move means it locked onto something else). A pose whose fit is not
 trusted is tried again from the tracker's prediction (the nearest within ``prior_gate_m``), then
-turned by each of ``retry_turns_deg``, then, where still nothing fits, by each of
-``sweep_turns_deg`` from the prediction (or the pose, for a new aircraft): the encdec network's
-heading is often 15–30° off, outside the edge search's reach, and a new track's prediction inherits
-that (the built-in scenario's AC102 for its first six frames); if none is trusted, the solver's pose
-stands. A trusted fit that lands farther than ``prior_agreement_m`` / ``prior_agreement_deg`` from
+turned by each of ``retry_turns_deg``; for a new aircraft (no prediction), then moved by each of
+``new_aircraft_shifts_m`` along the ray from its cameras and turned by 0 and each retry turn (encdec's
+box-centre position is 2–2.5 m off along that ray in a new aircraft's first frames, beyond
+``max_shift_m``); then, where still nothing fits, turned by each of ``sweep_turns_deg`` (±12–36°)
+from the prediction (or the pose, for a new aircraft): the encdec network's heading is often 15–35°
+off, outside the edge search's reach, and a new track's prediction inherits that (the built-in
+scenario's AC102 for its first frames); if none is trusted, the solver's pose stands. A pose with no
+prediction within ``prior_gate_m`` but one within ``duplicate_prior_m`` is taken for a second
+estimate of that tracked aircraft (a box on part of it, a seam), not a new one: it gets no slide and
+no sweep (those were most of the outline stage's time on the built-in scenario). One search
+schedule (``search_px``) from 30° off can end on the way, a few degrees off with under
+``min_inlier_fraction`` of the outline on edges; a fit with at least ``polish_from_fraction`` is run
+once more from where it ended. A trusted fit that lands farther than ``prior_agreement_m`` / ``prior_agreement_deg`` from
 the prediction is checked against the fit from the prediction, and the one with more edge points
 within 1 px is kept: along its fuselage an aircraft's outline is much alike over metres, so a start
 a few metres off (encdec's network) can settle there, well supported and wrong. Whatever its start,
@@ -73,6 +81,7 @@ class OutlineConfig:
     max_turn_deg: float = 5.0
     min_points: int = 60
     min_inlier_fraction: float = 0.4
+    polish_from_fraction: float = 0.2
     covariance_inflation: float = 10.0
     occluder_margin_px: int = 2
     prior_gate_m: float = 5.0  # encdec's network positions are up to 3-5 m off (p95)
@@ -81,7 +90,10 @@ class OutlineConfig:
     prior_agreement_deg: float = 1.0
     min_inliers_to_overrule: int = 250  # edge points within 1 px (at the demo's 960x540 frames)
     retry_turns_deg: tuple[float, ...] = (-8.0, -4.0, 4.0, 8.0)
-    sweep_turns_deg: tuple[float, ...] = (-24.0, -20.0, -16.0, -12.0, 12.0, 16.0, 20.0, 24.0)
+    sweep_turns_deg: tuple[float, ...] = tuple(
+        float(turn) for turn in (*range(-36, -11, 4), *range(12, 37, 4))
+    )  # ±12°, ±16°, ... ±36°
+    new_aircraft_shifts_m: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)  # along the camera ray
 
 
 @lru_cache(maxsize=16)
@@ -148,7 +160,9 @@ class OutlineRefiner:
                     gradients[name] = edge_gradients(images[name])
                 blocked = self._blocked(camera, pose, poses, others, images[name].shape[:2], silhouettes)
                 views.append(OutlineView(camera, gradients[name], blocked))
-            out.append(self._refine_from_starts(pose, views, self._nearest_prior(pose, priors or [])))
+            prior = self._nearest_prior(pose, priors or [])
+            beside_track = prior is None and track_of[index] is not None
+            out.append(self._refine_from_starts(pose, views, prior, beside_track=beside_track))
         return out
 
     @staticmethod
@@ -199,13 +213,15 @@ class OutlineRefiner:
         return cv2.dilate(mask, np.ones((size, size), np.uint8)) > 0
 
     def _refine_from_starts(
-        self, pose: DeckPose, views: list[OutlineView], prior: DeckPose | None
+        self, pose: DeckPose, views: list[OutlineView], prior: DeckPose | None, *, beside_track: bool = False
     ) -> DeckPose:
         """The first trusted fit from: the pose, or its prior where that fit is missing or
         disagrees with the prior (then the one of the two with more edge points within 1 px); the
-        pose turned by each of ``retry_turns_deg``, then the prior (or the pose) by each of
-        ``sweep_turns_deg`` (the turned start with the most edge points within 1 px: a turned
-        start may settle on the wrong outline, the right one holds more edges). A fit that
+        pose turned by each of ``retry_turns_deg``; with no prior, the pose slid along its
+        cameras' ray (:meth:`_along_ray`) and turned by 0 and each retry turn; then the prior (or
+        the pose) by each of ``sweep_turns_deg`` (the start with the most edge points within
+        1 px: a turned start may settle on the wrong outline, the right one holds more edges).
+        ``beside_track`` (a second estimate of a tracked aircraft): no slide and no sweep. A fit that
         disagrees with the prior counts only with ``min_inliers_to_overrule`` edge points within
         1 px; where all fits found fall short of that, the pose without its heading if it is near
         the prior in position. Else the pose itself."""
@@ -213,11 +229,23 @@ class OutlineRefiner:
         fits = [own]
         if prior is not None and (own is None or not self._agrees(own[0], prior)):
             fits.append(self._refine_one(_moved_to(pose, prior), views, pose))
+        turns = (0.0, *self.config.retry_turns_deg)
         if all(fit is None for fit in fits):
-            fits += self._turned_fits(pose, self.config.retry_turns_deg, views, pose)
+            fits += self._turned_fits(pose, turns[1:], views, pose)
+        if beside_track:  # a second estimate of a tracked aircraft, not a new one: no wide search
+            return self._settled(pose, fits, prior)
+        if all(fit is None for fit in fits) and prior is None:  # a new aircraft: slide along the ray
+            for shifted in self._along_ray(pose, views):
+                fits += self._turned_fits(shifted, turns, views, pose)
         if all(fit is None for fit in fits):  # off by more than the turns reach: sweep the heading
             base = pose if prior is None else _moved_to(pose, prior)
             fits += self._turned_fits(base, self.config.sweep_turns_deg, views, pose)
+        return self._settled(pose, fits, prior)
+
+    def _settled(
+        self, pose: DeckPose, fits: list[tuple[DeckPose, int] | None], prior: DeckPose | None
+    ) -> DeckPose:
+        """The pose the fits found from its starts settle on (:meth:`_refine_from_starts`)."""
         found = [fit for fit in fits if fit is not None]
         standing = [fit for fit in found if self._may_stand(fit, prior)]
         if standing:  # the first of the best-supported: the pose's own fit on a tie
@@ -225,6 +253,21 @@ class OutlineRefiner:
         if found and self._near(pose, prior):  # fits too weak to overrule the prediction
             return replace(pose, yaw_deg=None, extra={**pose.extra, "heading": "contested"})
         return pose
+
+    def _along_ray(self, pose: DeckPose, views: list[OutlineView]) -> list[DeckPose]:
+        """``pose`` moved by each of ``new_aircraft_shifts_m`` along the mean horizontal direction
+        from its views' cameras to it (a box-centre position's error lies mostly along that ray)."""
+        at = np.array([pose.x, pose.y])
+        rays = [at - np.asarray(view.camera.center[:2], float) for view in views]
+        units = [ray / np.linalg.norm(ray) for ray in rays if np.linalg.norm(ray) > 0]
+        direction = np.sum(units, axis=0) if units else np.zeros(2)
+        if np.linalg.norm(direction) < 1e-9:  # no views, or views from opposite sides
+            return []
+        direction = direction / np.linalg.norm(direction)
+        return [
+            replace(pose, x=float(at[0] + shift * direction[0]), y=float(at[1] + shift * direction[1]))
+            for shift in self.config.new_aircraft_shifts_m
+        ]
 
     def _turned_fits(
         self, base: DeckPose, turns_deg: tuple[float, ...], views: list[OutlineView], pose: DeckPose
@@ -289,6 +332,15 @@ class OutlineRefiner:
         cfg = self.config
         model = outline_model(start.class_name, wings)
         fit = fit_outline(model, _pose_tuple(start), views, search_px=cfg.search_px, min_edge=cfg.min_edge)
+        if (
+            fit is not None
+            and fit.points >= cfg.min_points
+            and cfg.polish_from_fraction <= fit.inlier_fraction < cfg.min_inlier_fraction
+        ):  # on its way but not there (a start ~30° off): one more search schedule from where it ended
+            again = fit_outline(
+                model, (fit.x, fit.y, fit.yaw), views, search_px=cfg.search_px, min_edge=cfg.min_edge
+            )
+            fit = again if again is not None and again.inliers > fit.inliers else fit
         if fit is None or fit.points < cfg.min_points or fit.inlier_fraction < cfg.min_inlier_fraction:
             return None
         turn = math.degrees(abs(wrap_rad(fit.yaw - math.radians(start.yaw_deg or 0.0))))
