@@ -15,13 +15,19 @@ POSE = DeckPose("D0", "fa18", 100.0, 0.0, 30.0, 0.9, np.eye(3), {"wings": "sprea
 PRIOR = replace(POSE, id="T1", x=103.0, y=0.2, yaw_deg=30.4)
 
 
-def _stub_fits(refiner: OutlineRefiner, fits: dict[tuple[float, float], tuple[DeckPose, int] | None]):
-    """Make ``refiner`` fit each start (by its x, yaw) to the given (pose, inliers), recording starts."""
+def _stub_fits(refiner: OutlineRefiner, fits: dict[tuple, tuple[DeckPose, int] | None]):
+    """Make ``refiner`` fit each start (by its x, yaw) with POSE's wing state to the given (pose,
+    inliers), recording those starts; a start with the other wing state is looked up by (x, yaw,
+    wings) and recorded in ``refiner.other_wings_tried``."""
     tried = []
+    refiner.other_wings_tried = []
 
     def refine_one(start, views, pose):
+        if pose.extra.get("wings") != POSE.extra["wings"]:
+            refiner.other_wings_tried.append((start.x, start.yaw_deg, pose.extra.get("wings")))
+            return fits.get(refiner.other_wings_tried[-1])
         tried.append((start.x, start.yaw_deg))
-        return fits.get((start.x, start.yaw_deg))
+        return fits.get(tried[-1])
 
     refiner._refine_one = refine_one
     return tried
@@ -138,3 +144,33 @@ def test_a_pose_beside_a_track_gets_no_wide_search():
     tried = _stub_fits(refiner, {})
     assert refiner._refine_from_starts(POSE, _views_from((0.0, 0.0)), None, beside_track=True) is POSE
     assert len(tried) == 1 + len(refiner.config.retry_turns_deg)
+
+
+def test_where_the_solvers_wing_state_does_not_fit_the_other_is_tried_from_the_pose():
+    """hrnet's wing call can be wrong (the built-in scenario's AC102 at frames 95-99, called folded:
+    the folded model's fit held 29 % of its outline on edges, the spread one's 37 % with 450
+    points): where the pose's own fit fails, the other wing state is fitted from the pose, once."""
+    refiner = OutlineRefiner()
+    folded = replace(POSE, x=100.05, yaw_deg=30.1, extra={"wings": "folded"})
+    tried = _stub_fits(refiner, {(100.0, 30.0, "folded"): (folded, 450)})
+    assert refiner._refine_from_starts(POSE, [], None) is folded  # POSE was called spread
+    assert tried == [(100.0, 30.0)] and refiner.other_wings_tried == [(100.0, 30.0, "folded")]
+    tried = _stub_fits(refiner, {(100.0, 30.0): (replace(POSE, x=100.05), 450)})
+    refiner._refine_from_starts(POSE, [], None)
+    assert tried == [(100.0, 30.0)] and refiner.other_wings_tried == []  # the own fit stood
+
+
+def test_a_fit_with_hundreds_of_edge_points_needs_less_of_its_outline_on_edges():
+    """Over every fit of both network pipelines on the built-in scenario, those with 30-40 % of
+    the outline within 1 px and 350 or more such points were right (a far camera among the views
+    pulls the fraction down); with fewer points, that fraction is no evidence."""
+    refiner = OutlineRefiner()
+
+    def fit(fraction: float, inliers: int, points: int = 1000):
+        return SimpleNamespace(inlier_fraction=fraction, inliers=inliers, points=points)
+
+    assert refiner._supported(fit(0.45, 100))
+    assert refiner._supported(fit(0.37, 450))
+    assert not refiner._supported(fit(0.37, 300))
+    assert not refiner._supported(fit(0.29, 600))
+    assert not refiner._supported(fit(0.9, 50, points=50))  # too few edge points found at all

@@ -10,38 +10,40 @@ whose nearest prediction (within ``duplicate_prior_m``) is this one's is taken f
 of the same aircraft, not an occluder (encdec's truncated boxes at a seam between two cameras give
 poses metres off along the ray, and their silhouettes masked the aircraft out). A fit is kept only
 when it is well supported (``min_points`` edge points, ``min_inlier_fraction`` of the outline within
-1 px of an edge) and stays near the start (``max_shift_m``, ``max_turn_deg``: the edge search only
-reaches a few pixels, so a far move means it locked onto something else). A pose whose fit is not
-trusted is tried again from the tracker's prediction (the nearest within ``prior_gate_m``), then
-turned by each of ``retry_turns_deg``; for a new aircraft (no prediction), then moved by each of
-``new_aircraft_shifts_m`` along the ray from its cameras and turned by 0 and each retry turn (encdec's
-box-centre position is 2–2.5 m off along that ray in a new aircraft's first frames, beyond
-``max_shift_m``); then, where still nothing fits, turned by each of ``sweep_turns_deg`` (±12–36°)
-from the prediction (or the pose, for a new aircraft): the encdec network's heading is often 15–35°
-off, outside the edge search's reach, and a new track's prediction inherits that (the built-in
-scenario's AC102 for its first frames); if none is trusted, the solver's pose stands. A pose with no
-prediction within ``prior_gate_m`` but one within ``duplicate_prior_m`` is taken for a second
-estimate of that tracked aircraft (a box on part of it, a seam), not a new one: it gets no slide and
-no sweep (those were most of the outline stage's time on the built-in scenario). One search
-schedule (``search_px``) from 30° off can end on the way, a few degrees off with under
-``min_inlier_fraction`` of the outline on edges; a fit with at least ``polish_from_fraction`` is run
-once more from where it ended. A trusted fit that lands farther than ``prior_agreement_m`` / ``prior_agreement_deg`` from
-the prediction is checked against the fit from the prediction, and the one with more edge points
-within 1 px is kept: along its fuselage an aircraft's outline is much alike over metres, so a start
-a few metres off (encdec's network) can settle there, well supported and wrong. Whatever its start,
-a fit beyond those bounds overrules the prediction only with ``min_inliers_to_overrule`` edge points
-within 1 px: a partly hidden aircraft's outline fits a wrong pose as well as the right one (the
-built-in scenario's AC101 half behind AC102: from the truth 171 points within 1 px, from the 0.55
-m-off prediction 171 too, 1.1 m / 4.7° off), while a fit that put a biased track right held 300 or
-more. Where fits were found but none may overrule the prediction and the pose's position agrees with
-it (``prior_agreement_m``), the pose goes on without its heading (``extra["heading"] =
-"contested"``): the image cannot settle it and the solver's heading is as far off (an HRNet keypoint
-solve 5° off beside the 0.01°-off prediction), so the tracker updates the position and keeps its own
-heading. A pose farther off (encdec's network, metres) is left as it is, for the tracker's gate:
-without a heading it passed as a position and dragged the track. A kept pose carries
-``extra["outline_px"]`` (RMS point-to-edge distance) and its covariance is the fit's, times
-``covariance_inflation`` (neighbouring outline points' errors are correlated, so the formal
-σ²·(JᵀJ)⁻¹ is too small).
+1 px of an edge, or ``min_supported_fraction`` with ``min_supported_inliers`` such points: a far
+camera among the views pulls the fraction down) and stays near the start (``max_shift_m``,
+``max_turn_deg``: the edge search only reaches a few pixels, so a far move means it locked onto
+something else). A pose whose fit is not trusted is tried again with the other wing state (the
+solver's call can be wrong), then from the tracker's prediction (the nearest within
+``prior_gate_m``), then turned by each of ``retry_turns_deg``; for a new aircraft (no prediction),
+then moved by each of ``new_aircraft_shifts_m`` along the ray from its cameras and turned by 0 and
+each retry turn (encdec's box-centre position is 2–2.5 m off along that ray in a new aircraft's
+first frames, beyond ``max_shift_m``); then, where still nothing fits, turned by each of
+``sweep_turns_deg`` (±12–36°) from the prediction (or the pose, for a new aircraft): the encdec
+network's heading is often 15–35° off, outside the edge search's reach, and a new track's prediction
+inherits that (the built-in scenario's AC102 for its first frames); if none is trusted, the solver's
+pose stands. A pose with no prediction within ``prior_gate_m`` but one within ``duplicate_prior_m``
+is taken for a second estimate of that tracked aircraft (a box on part of it, a seam), not a new
+one: it gets no slide and no sweep (those were most of the outline stage's time on the built-in
+scenario). One search schedule (``search_px``) from 30° off can end on the way, a few degrees off
+with under ``min_inlier_fraction`` of the outline on edges; a fit with at least
+``polish_from_fraction`` is run once more from where it ended. A trusted fit that lands farther than
+``prior_agreement_m`` / ``prior_agreement_deg`` from the prediction is checked against the fit from
+the prediction, and the one with more edge points within 1 px is kept: along its fuselage an
+aircraft's outline is much alike over metres, so a start a few metres off (encdec's network) can
+settle there, well supported and wrong. Whatever its start, a fit beyond those bounds overrules the
+prediction only with ``min_inliers_to_overrule`` edge points within 1 px: a partly hidden aircraft's
+outline fits a wrong pose as well as the right one (the built-in scenario's AC101 half behind AC102:
+from the truth 171 points within 1 px, from the 0.55 m-off prediction 171 too, 1.1 m / 4.7° off),
+while a fit that put a biased track right held 300 or more. Where fits were found but none may
+overrule the prediction and the pose's position agrees with it (``prior_agreement_m``), the pose
+goes on without its heading (``extra["heading"] = "contested"``): the image cannot settle it and the
+solver's heading is as far off (an HRNet keypoint solve 5° off beside the 0.01°-off prediction), so
+the tracker updates the position and keeps its own heading. A pose farther off (encdec's network,
+metres) is left as it is, for the tracker's gate: without a heading it passed as a position and
+dragged the track. A kept pose carries ``extra["outline_px"]`` (RMS point-to-edge distance) and its
+covariance is the fit's, times ``covariance_inflation`` (neighbouring outline points' errors are
+correlated, so the formal σ²·(JᵀJ)⁻¹ is too small).
 """
 
 from __future__ import annotations
@@ -81,6 +83,8 @@ class OutlineConfig:
     max_turn_deg: float = 5.0
     min_points: int = 60
     min_inlier_fraction: float = 0.4
+    min_supported_fraction: float = 0.3  # enough with min_supported_inliers edge points within 1 px
+    min_supported_inliers: int = 350
     polish_from_fraction: float = 0.2
     covariance_inflation: float = 10.0
     occluder_margin_px: int = 2
@@ -215,7 +219,8 @@ class OutlineRefiner:
     def _refine_from_starts(
         self, pose: DeckPose, views: list[OutlineView], prior: DeckPose | None, *, beside_track: bool = False
     ) -> DeckPose:
-        """The first trusted fit from: the pose, or its prior where that fit is missing or
+        """The first trusted fit from: the pose (with the other wing state where the solver's
+        does not fit), or its prior where that fit is missing or
         disagrees with the prior (then the one of the two with more edge points within 1 px); the
         pose turned by each of ``retry_turns_deg``; with no prior, the pose slid along its
         cameras' ray (:meth:`_along_ray`) and turned by 0 and each retry turn; then the prior (or
@@ -226,6 +231,10 @@ class OutlineRefiner:
         1 px; where all fits found fall short of that, the pose without its heading if it is near
         the prior in position. Else the pose itself."""
         own = self._refine_one(pose, views, pose)
+        known = pose.extra.get("wings")
+        if own is None and known in WINGS:  # the solver's wing state may be wrong: the other one
+            other = next(w for w in WINGS if w != known)
+            own = self._refine_one(pose, views, replace(pose, extra={**pose.extra, "wings": other}))
         fits = [own]
         if prior is not None and (own is None or not self._agrees(own[0], prior)):
             fits.append(self._refine_one(_moved_to(pose, prior), views, pose))
@@ -327,6 +336,17 @@ class OutlineRefiner:
         )
         return refined, fit.inliers
 
+    def _supported(self, fit: OutlineFit) -> bool:
+        """Enough of the outline on edges: ``min_points`` found and ``min_inlier_fraction`` within
+        1 px, or ``min_supported_inliers`` points within 1 px at ``min_supported_fraction`` (a far
+        camera among the views pulls the fraction down while the near ones hold hundreds)."""
+        cfg = self.config
+        if fit.points < cfg.min_points:
+            return False
+        return fit.inlier_fraction >= cfg.min_inlier_fraction or (
+            fit.inlier_fraction >= cfg.min_supported_fraction and fit.inliers >= cfg.min_supported_inliers
+        )
+
     def _trusted_fit(self, start: DeckPose, views: list[OutlineView], wings: str) -> OutlineFit | None:
         """The fit from ``start`` with the ``wings`` model, or None where it is not to be trusted."""
         cfg = self.config
@@ -335,13 +355,14 @@ class OutlineRefiner:
         if (
             fit is not None
             and fit.points >= cfg.min_points
-            and cfg.polish_from_fraction <= fit.inlier_fraction < cfg.min_inlier_fraction
+            and not self._supported(fit)
+            and fit.inlier_fraction >= cfg.polish_from_fraction
         ):  # on its way but not there (a start ~30° off): one more search schedule from where it ended
             again = fit_outline(
                 model, (fit.x, fit.y, fit.yaw), views, search_px=cfg.search_px, min_edge=cfg.min_edge
             )
             fit = again if again is not None and again.inliers > fit.inliers else fit
-        if fit is None or fit.points < cfg.min_points or fit.inlier_fraction < cfg.min_inlier_fraction:
+        if fit is None or not self._supported(fit):
             return None
         turn = math.degrees(abs(wrap_rad(fit.yaw - math.radians(start.yaw_deg or 0.0))))
         if math.hypot(fit.x - start.x, fit.y - start.y) > cfg.max_shift_m or turn > cfg.max_turn_deg:
