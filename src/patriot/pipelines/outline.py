@@ -238,14 +238,14 @@ class OutlineRefiner:
         fits = [own]
         if prior is not None and (own is None or not self._agrees(own[0], prior)):
             fits.append(self._refine_one(_moved_to(pose, prior), views, pose))
-        turns = (0.0, *self.config.retry_turns_deg)
+        retry = self.config.retry_turns_deg
         if all(fit is None for fit in fits):
-            fits += self._turned_fits(pose, turns[1:], views, pose)
+            fits += self._turned_fits(pose, retry, views, pose)
         if beside_track:  # a second estimate of a tracked aircraft, not a new one: no wide search
             return self._settled(pose, fits, prior)
         if all(fit is None for fit in fits) and prior is None:  # a new aircraft: slide along the ray
             for shifted in self._along_ray(pose, views):
-                fits += self._turned_fits(shifted, turns, views, pose)
+                fits += self._turned_fits(shifted, (0.0, *retry), views, pose)
         if all(fit is None for fit in fits):  # off by more than the turns reach: sweep the heading
             base = pose if prior is None else _moved_to(pose, prior)
             fits += self._turned_fits(base, self.config.sweep_turns_deg, views, pose)
@@ -267,12 +267,13 @@ class OutlineRefiner:
         """``pose`` moved by each of ``new_aircraft_shifts_m`` along the mean horizontal direction
         from its views' cameras to it (a box-centre position's error lies mostly along that ray)."""
         at = np.array([pose.x, pose.y])
-        rays = [at - np.asarray(view.camera.center[:2], float) for view in views]
-        units = [ray / np.linalg.norm(ray) for ray in rays if np.linalg.norm(ray) > 0]
-        direction = np.sum(units, axis=0) if units else np.zeros(2)
+        direction = np.zeros(2)
+        for view in views:
+            ray = at - np.asarray(view.camera.center[:2], float)
+            direction += ray / max(np.linalg.norm(ray), 1e-9)
         if np.linalg.norm(direction) < 1e-9:  # no views, or views from opposite sides
             return []
-        direction = direction / np.linalg.norm(direction)
+        direction /= np.linalg.norm(direction)
         return [
             replace(pose, x=float(at[0] + shift * direction[0]), y=float(at[1] + shift * direction[1]))
             for shift in self.config.new_aircraft_shifts_m
