@@ -7,14 +7,17 @@
 #
 # Usage: references/train_bottomup.sh [pifpaf] [higherhrnet]   (default: both)
 # Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
-# WIDTH (network input width, default 640 → 640×352; use 960 → 960×544 on a GPU), EPOCHS (default
+# VAL (validation directory, default DATA/val), WIDTH (network input width, default 640 → 640×352;
+# use 960 → 960×544 on a GPU, or with CROP on the CPU), EPOCHS (default
 # 40; the learning-rate schedule spans them, so a shorter CPU run sets fewer rather than stopping
 # early), SEED (default 0), WEIGHTS (export directory, default src/patriot/weights), RUN (suffix of the
 # runs/train/MODEL-RUN.pt checkpoint, default none), FROM (a checkpoint or exported weights to start
 # from with `--init`, e.g. the previous round's export, with one MODEL; default: from scratch), LR
 # (peak learning rate, default 1e-3), DATA (the dataset directory with train/ and val/, default
 # runs/data; runs/dataC is the top-down recipes' current data), CONFIDENCE_LOSS (pifpaf: balanced, the
-# default, or focal; see `patriot train --help`), HEATMAP_LOSS (higherhrnet: balanced, the default, or mse).
+# default, or focal; see `patriot train --help`), HEATMAP_LOSS (higherhrnet: balanced, the default, or mse),
+# CROP (train on CROP×CROP windows of the frame resized to WIDTH; default 0: whole frames),
+# INIT_BACKBONE (higherhrnet: a top-down hrnet checkpoint to start from, e.g. src/patriot/weights/hrnet.pt).
 # Started in the sixth CPU session on data C, to be resumed (rerun the same line) until done:
 #   DATA=runs/dataC WEIGHTS=runs/weights_pifpaf RUN=c1 SEED=1 THREADS=2 references/train_bottomup.sh pifpaf
 # (stopped at step 232 of 5520: the seventh session found the network, not the decoder, the limit —
@@ -45,7 +48,8 @@ WEIGHTS=${WEIGHTS:-src/patriot/weights}
 RUN=${RUN:+-$RUN}
 MODELS=${*:-pifpaf higherhrnet}
 DATA=${DATA:-runs/data}
-COMMON=(--data "$DATA/train" --val "$DATA/val" --seed "${SEED:-0}" --device "$DEVICE" --threads "$THREADS" --resume)
+COMMON=(--data "$DATA/train" --val "${VAL:-$DATA/val}" --seed "${SEED:-0}" --device "$DEVICE" --threads "$THREADS"
+  --crop "${CROP:-0}" --resume)
 mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   case $model in
@@ -60,6 +64,9 @@ for model in $MODELS; do
     start="runs/train/$model$RUN-from.pt"
     [ -f "$start" ] || cp "$FROM" "$start"  # FROM may be overwritten by this run's export
     init=(--init "$start")
+  fi
+  if [ -n "${INIT_BACKBONE:-}" ]; then
+    init+=(--init-backbone "$INIT_BACKBONE")
   fi
   .venv/bin/patriot train "$model" "${COMMON[@]}" "${args[@]}" "${init[@]}" --out "runs/train/$model$RUN.pt" \
     --export "$WEIGHTS/$model.pt"

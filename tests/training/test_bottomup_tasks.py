@@ -15,10 +15,11 @@ from patriot.data.crops import apply_affine
 from patriot.data.fields_decoder import decode_to_pixels
 from patriot.data.rendered import RenderedDataset
 from patriot.models.checkpoint import load_checkpoint
+from patriot.models.higherhrnet import HigherHRNetConfig
 from patriot.models.pifpaf import PifPafConfig
 from patriot.pipelines.registry import build_pipeline
 from patriot.pipelines.runner import load_images
-from patriot.training.tasks_bottomup import PifPafTask
+from patriot.training.tasks_bottomup import HigherHRNetTask, PifPafTask
 from tests.data.test_fields import match
 from tests.models.tiny import toy_dataset
 
@@ -88,3 +89,69 @@ def test_train_verb_then_pipeline_for_both_bottom_up_models(toy, tmp_path):
         pipeline = build_pipeline(name, checkpoint=shipped, device="cpu")
         estimate = pipeline.process(frame_set, dataset.camera_by_name, images)
         assert estimate.frame == frame_set.frame and "network" in estimate.stage_seconds
+
+
+def test_training_crops_are_windows_of_the_frame_with_their_targets(toy):
+    """``train_crop``: the item is a crop × crop window of the resized frame; its affine takes the
+    labelled keypoints to where its heatmap targets peak, and most windows hold an aircraft."""
+    config = HigherHRNetConfig(classes=("fa18",), input_size=(320, 192), train_crop=96)
+    task = HigherHRNetTask(toy, config=config, augmentation=Augmentation.none())
+    dataset = task.train_set
+    low, _ = task.codecs((96, 96))
+    with_aircraft = 0
+    for epoch in range(8):
+        for index in range(len(dataset)):
+            sample = dataset[(epoch, index)]
+            assert sample["image"].shape == (3, 96, 96)
+            assert sample["heatmaps_low"].shape == (17, 24, 24)
+            assert sample["heatmaps_high"].shape == (17, 48, 48)
+            truth, classes, _ = dataset.labels(dataset.image_ids[index])
+            xy = apply_affine(sample["affine"].numpy(), truth[..., :2])
+            inside = (truth[..., 2] >= 1) & (xy >= 4).all(-1) & (xy <= 91).all(-1) & (classes == 0)[:, None]
+            with_aircraft += bool(inside.any())
+            for n, j in zip(*np.nonzero(inside), strict=True):
+                cell = np.round((xy[n, j] - (low.stride - 1) / 2) / low.stride).astype(int)
+                assert sample["heatmaps_low"][j, cell[1], cell[0]] > 0.5
+    assert with_aircraft >= 0.6 * 8 * len(dataset)
+    again = dataset[(3, 1)]
+    assert torch.equal(again["image"], dataset[(3, 1)]["image"])  # seeded by (seed, epoch, index)
+
+
+def test_higherhrnet_trains_on_crops_from_a_topdown_hrnet_and_refuses_wrong_starts(toy, tmp_path, capsys):
+    topdown = tmp_path / "hrnet.pt"
+    common = ["--data", str(toy.root), "--epochs", "1", "--batch-size", "2", "--max-steps", "1"]
+    common += ["--no-val", "--no-progress", "--threads", "1"]
+    argv = ["train", "hrnet", *common, "--input-size", "64", "--out", str(topdown)]
+    assert main(argv) == 0
+    out = tmp_path / "hh.pt"
+    argv = ["train", "higherhrnet", *common, "--input-size", "128", "--crop", "64"]
+    argv += ["--init-backbone", str(topdown), "--out", str(out)]
+    assert main(argv) == 0
+    checkpoint = load_checkpoint(out, "higherhrnet")
+    assert checkpoint.model_config().train_crop == 64
+    assert "--crop 64" in checkpoint.command and f"--init-backbone {topdown}" in checkpoint.command
+    started = load_checkpoint(topdown, "hrnet").state_dict
+    assert not torch.equal(checkpoint.state_dict["fuse.0.weight"], started["head.0.weight"])  # it trained
+    capsys.readouterr()
+    wrong = [  # (extra arguments, what the one-line error names)
+        (["--init-backbone", str(out)], "'higherhrnet' checkpoint, not 'hrnet'"),
+        (["--init-backbone", str(topdown), "--init", str(out)], "one start, not both"),
+        (["--crop", "50"], "--crop 50"),
+    ]
+    for extra, message in wrong:
+        argv = [
+            "train",
+            "higherhrnet",
+            *common,
+            "--input-size",
+            "128",
+            *extra,
+            "--out",
+            str(tmp_path / "x.pt"),
+        ]
+        assert main(argv) != 0
+        assert message in capsys.readouterr().err
+    argv = ["train", "pifpaf", *common, "--input-size", "128", "--init-backbone", str(topdown)]
+    assert main([*argv, "--out", str(tmp_path / "p.pt")]) != 0
+    assert "pifpaf cannot start from another model's backbone" in capsys.readouterr().err
+    assert not (tmp_path / "x.pt").exists() and not (tmp_path / "p.pt").exists()

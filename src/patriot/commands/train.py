@@ -82,6 +82,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "committed by an earlier session (--resume needs the full training checkpoint)",
     )
     parser.add_argument(
+        "--init-backbone",
+        type=Path,
+        metavar="CKPT",
+        help="higherhrnet: start from a trained top-down hrnet checkpoint (e.g. "
+        "src/patriot/weights/hrnet.pt): its backbone, its fusion layer and, for every class, its "
+        "heatmaps; the tags and the stride-2 stage start fresh (from scratch the first CPU epochs "
+        "only left the all-zero plateau)",
+    )
+    parser.add_argument(
         "--resume", action="store_true", help="continue CKPT exactly (starts afresh if CKPT is absent)"
     )
     parser.add_argument(
@@ -117,6 +126,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--input-size",
         type=int,
         help="crop side in px (hrnet default 256, encdec default 128); bottom-up: frame width (default 640)",
+    )
+    parser.add_argument(
+        "--crop",
+        type=int,
+        default=0,
+        metavar="N",
+        help="bottom-up: train on N×N windows (a multiple of 32) of the frame resized to the input "
+        "size, mostly centred on an aircraft; the network still runs on whole frames (default 0: "
+        "whole frames)",
     )
     parser.add_argument(
         "--min-size", type=int, default=360, help="detector input short side in px (default 360)"
@@ -171,10 +189,14 @@ def canonical_command(args: argparse.Namespace, config, size: int | None) -> str
         parts += ["--confidence-loss", args.confidence_loss]
     if args.model == "higherhrnet":
         parts += ["--heatmap-loss", args.heatmap_loss]
+    if args.model in BOTTOM_UP and args.crop:
+        parts += ["--crop", str(args.crop)]
     if config.max_steps is not None:
         parts += ["--max-steps", str(config.max_steps)]
     if config.init is not None:
         parts += ["--init", config.init]
+    if config.init_backbone is not None:
+        parts += ["--init-backbone", config.init_backbone]
     return shlex.join(parts)
 
 
@@ -212,14 +234,20 @@ def build_bottom_up_task(args: argparse.Namespace, size: int):
         raise PatriotError(f"{args.data}: no aircraft categories to train {args.model} on")
     if args.model == "higherhrnet":
         config = HigherHRNetConfig(
-            classes=classes, input_size=frame_size(size), heatmap_loss=args.heatmap_loss
+            classes=classes,
+            input_size=frame_size(size),
+            heatmap_loss=args.heatmap_loss,
+            train_crop=args.crop,
         )
         return HigherHRNetTask(train_data, val_data, config=config, seed=args.seed)
     return PifPafTask(
         train_data,
         val_data,
         config=PifPafConfig(
-            classes=classes, input_size=frame_size(size), confidence_loss=args.confidence_loss
+            classes=classes,
+            input_size=frame_size(size),
+            confidence_loss=args.confidence_loss,
+            train_crop=args.crop,
         ),
         seed=args.seed,
     )
@@ -251,9 +279,12 @@ def run(args: argparse.Namespace) -> int:
         validate=not args.no_val,
         progress=not args.no_progress,
         init=str(args.init) if args.init else None,
+        init_backbone=str(args.init_backbone) if args.init_backbone else None,
     )
     if config.epochs < 1 or config.batch_size < 1:
         raise PatriotError("--epochs and --batch-size must be at least 1")
+    if args.crop and (args.model not in BOTTOM_UP or args.crop < 32 or args.crop % 32):
+        raise PatriotError(f"--crop {args.crop}: bottom-up models only, a multiple of 32, at least 32")
     task = build_task(args, size)
     checkpoint = train(
         task, config, args.out, resume=args.resume, command=canonical_command(args, config, size)

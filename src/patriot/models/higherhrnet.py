@@ -51,6 +51,7 @@ class HigherHRNetConfig:
     tag_weight: float = 1e-3
     max_instances: int = 40
     heatmap_loss: str = "balanced"  # or "mse", the paper's (:func:`higherhrnet_loss`)
+    train_crop: int = 0  # training on crop × crop windows of the frame at input scale; 0: whole frames
 
     @property
     def strides(self) -> tuple[int, int]:
@@ -116,6 +117,45 @@ class HigherHRNet(nn.Module):
         heatmaps_low, tags = low[:, : self.heatmap_count], low[:, self.heatmap_count :]
         high = self.high_head(self.deconv(torch.cat([features, heatmaps_low], dim=1)))
         return {"heatmaps_low": heatmaps_low, "tags": tags, "heatmaps_high": high}
+
+
+def start_from_topdown(model: HigherHRNet, state_dict: dict[str, torch.Tensor]) -> list[str]:
+    """Copy a trained top-down :class:`~patriot.models.hrnet.HRNetKeypoints` (its ``state_dict``)
+    into ``model``: the backbone as is, the top-down head's 1×1 conv + BN into ``fuse`` (the same
+    layers on the same concatenated branches), and its class-agnostic heatmap conv into every
+    class's stride-4 heatmaps. The tag maps, the deconvolution stage and the stride-2 head keep
+    their fresh initialisation. At step 0 the network is the top-down one applied to the whole
+    frame, at whatever scale the aircraft have there; training then only has to adapt it, where
+    from scratch the first CPU epochs left the all-zero plateau and no more (references/README.md).
+    Returns the names of ``model``'s tensors that were written; a mismatch raises ValueError."""
+    own = model.state_dict()
+    k, heatmaps = model.config.num_keypoints, model.heatmap_count
+    copied: list[str] = []
+
+    def put(name: str, value: torch.Tensor, rows: slice | None = None) -> None:
+        target = own[name] if rows is None else own[name][rows]
+        if target.shape != value.shape:
+            raise ValueError(f"{name}: top-down {tuple(value.shape)}, here {tuple(target.shape)}")
+        target.copy_(value.to(target.dtype))
+        copied.append(name)
+
+    for name, value in state_dict.items():
+        if name.startswith("backbone."):
+            if name not in own:
+                raise ValueError(f"{name}: not in this backbone")
+            put(name, value)
+        elif name.startswith(("head.0.", "head.1.")):
+            put("fuse." + name.removeprefix("head."), value)
+    for suffix in ("weight", "bias"):
+        value = state_dict[f"head.3.{suffix}"]
+        if value.shape[0] != k:
+            raise ValueError(f"top-down head has {value.shape[0]} keypoints, here {k}")
+        put(f"low_head.{suffix}", value.repeat(heatmaps // k, *[1] * (value.dim() - 1)), slice(0, heatmaps))
+    missing = [n for n in own if n.startswith("backbone.") and n not in copied]
+    if missing:
+        raise ValueError(f"top-down weights lack {missing[0]}")
+    model.load_state_dict(own)
+    return copied
 
 
 def aggregate_heatmaps(outputs: dict[str, torch.Tensor]) -> torch.Tensor:

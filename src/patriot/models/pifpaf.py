@@ -69,6 +69,7 @@ class PifPafConfig:
     loss_weights: tuple[float, float, float] = (1.0, 1.0, 0.2)  # confidence, regression, scale
     confidence_loss: str = "balanced"  # or "focal" (:func:`pifpaf_loss`)
     selection_min_score: float = 0.75
+    train_crop: int = 0  # training on crop × crop windows of the frame at input scale; 0: whole frames
 
     @property
     def selection(self) -> SelectionOptions:

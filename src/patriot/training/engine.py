@@ -68,6 +68,8 @@ class TrainConfig:
     validate: bool = True
     progress: bool = True
     init: str | None = None  # weights (a checkpoint of the same model and configuration) to start from
+    # another model's checkpoint whose backbone starts this one (the task's start_from_backbone)
+    init_backbone: str | None = None
 
     # options that must match for a resume to be exact
     RESUME_FIELDS = (
@@ -202,8 +204,15 @@ def train(
     torch.manual_seed(config.seed)
     model = fast_layout(task.build_model().to(device))
     model_config = task.model_config()
+    if config.init is not None and config.init_backbone is not None:
+        raise PatriotError("--init and --init-backbone: give one start, not both")
     if config.init is not None and not (resume and out.exists()):
         _start_from(model, model_config, config.init, task)
+    if config.init_backbone is not None and not (resume and out.exists()):
+        start_from_backbone = getattr(task, "start_from_backbone", None)
+        if start_from_backbone is None:
+            raise PatriotError(f"--init-backbone: {task.name} cannot start from another model's backbone")
+        start_from_backbone(model, config.init_backbone)
     parameters = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(parameters, lr=config.lr, weight_decay=config.weight_decay)
     n = len(task.train_set)

@@ -20,7 +20,10 @@ calibrated differently (the focal loss's) is scored, and run, at its own thresho
 Frames are resized to the network's input size exactly as the pipeline does
 (:func:`patriot.data.crops.resize_image`), then zoomed / shifted / turned / mirrored about the
 centre by the augmentation (keypoints through the same affine, left/right swapped under a mirror)
-and colour-jittered. Keypoints with v ≥ 1 (visible or occluded but labelled) are learnt, as for the
+and colour-jittered. With a ``train_crop`` in the model's config the network trains on square
+windows of that side cut from the resized frame (centred on a random aircraft, jittered, or, one
+time in five, anywhere; then the same augmentation), and still runs on the whole frame: it is
+fully convolutional, and a 320-px window of a 960 × 544 frame costs a fifth of the frame's step. Keypoints with v ≥ 1 (visible or occluded but labelled) are learnt, as for the
 top-down ``hrnet``.
 """
 
@@ -51,7 +54,15 @@ from patriot.data.crops import (
 )
 from patriot.data.fields import FieldCodec
 from patriot.data.tags import multi_instance_heatmaps, tag_indices
-from patriot.models.higherhrnet import HigherHRNet, HigherHRNetConfig, decode_higherhrnet, higherhrnet_loss
+from patriot.errors import PatriotError
+from patriot.models.checkpoint import load_checkpoint
+from patriot.models.higherhrnet import (
+    HigherHRNet,
+    HigherHRNetConfig,
+    decode_higherhrnet,
+    higherhrnet_loss,
+    start_from_topdown,
+)
 from patriot.models.instance_selection import select_instances
 from patriot.models.pifpaf import Instances, PifPaf, PifPafConfig, decode_pifpaf, pifpaf_loss
 from patriot.training.selection_sweep import best_point, sweep_min_score
@@ -60,13 +71,18 @@ from patriot.training.validation import keypoint_ap, pixel_errors
 
 BOTTOM_UP_AUGMENTATION = Augmentation(scale=(0.8, 1.25), shift=0.1, rotation_deg=5.0)
 
-Encoder = Callable[[np.ndarray, np.ndarray, np.ndarray], dict[str, np.ndarray]]
+# encode(keypoints (n, k, 2) px, learnt (n, k), class index (n,), size=(W, H) of the image they are in)
+Encoder = Callable[..., dict[str, np.ndarray]]
+
+CROP_ANYWHERE = 0.2  # the share of training crops centred anywhere rather than on an aircraft
+CROP_JITTER = 0.3  # an aircraft-centred crop's centre moves up to this share of its side
 
 
 class FullFrameDataset(Dataset):
-    """Item ``(epoch, index)`` → dict with "image" (3, H, W) RGB in [0, 1] at ``input_size``,
-    "affine" (2, 3) original → input pixels, "image_id", and the targets ``encode(keypoints (n, k, 2)
-    input px, learnt (n, k) bool, class index (n,))`` returns (as tensors)."""
+    """Item ``(epoch, index)`` → dict with "image" (3, H, W) RGB in [0, 1] at ``input_size`` (or
+    (3, crop, crop) with ``crop``: a window of the frame resized to ``input_size``), "affine" (2, 3)
+    original → item pixels, "image_id", and the targets ``encode(keypoints (n, k, 2) item px,
+    learnt (n, k) bool, class index (n,), size=(W, H) of the item)`` returns (as tensors)."""
 
     def __init__(
         self,
@@ -78,8 +94,11 @@ class FullFrameDataset(Dataset):
         augmentation: Augmentation | None = None,
         min_visibility: int = 1,
         seed: int = 0,
+        crop: int = 0,
     ):
         self.data, self.classes, self.input_size, self.encode = data, classes, tuple(input_size), encode
+        self.crop = int(crop)
+        self.output_size = (self.crop, self.crop) if self.crop else self.input_size
         self.class_of = {
             k: classes.index(c["name"]) for k, c in data.categories.items() if c["name"] in classes
         }
@@ -111,29 +130,44 @@ class FullFrameDataset(Dataset):
         rng = sample_rng(self.seed, epoch, index)
         image_id = self.image_ids[index]
         image, affine = resize_image(self.data.read_image(image_id), self.input_size)
-        width, height = self.input_size
+        keypoints, classes, _ = self.labels(image_id)
+        learnt = keypoints[..., 2] >= self.min_visibility
+        width, height = self.output_size
         scale, shift, rotation, flip = self.augmentation.geometry(rng)
-        if scale != 1.0 or flip or rotation or shift.any():
+        if self.crop or scale != 1.0 or flip or rotation or shift.any():
             size = np.array([width, height]) / scale
-            centre = np.array([(width - 1) / 2, (height - 1) / 2]) + shift * size
-            zoom = crop_affine(centre, size, self.input_size, rotation, flip)
+            if self.crop:
+                centre = self.crop_centre(apply_affine(affine, keypoints[..., :2]), learnt, rng)
+            else:
+                centre = np.array([(width - 1) / 2, (height - 1) / 2])
+            zoom = crop_affine(centre + shift * size, size, self.output_size, rotation, flip)
             image = cv2.warpAffine(
-                image, zoom, self.input_size, flags=cv2.INTER_LINEAR, borderValue=(127, 127, 127)
+                image, zoom, self.output_size, flags=cv2.INTER_LINEAR, borderValue=(127, 127, 127)
             )
             affine = compose_affine(zoom, affine)
         image = self.augmentation.photometric(image, rng)
-        keypoints, classes, _ = self.labels(image_id)
         xy = apply_affine(affine, keypoints[..., :2])
-        learnt = keypoints[..., 2] >= self.min_visibility
         if flip:
             xy, learnt = xy[:, self.flip_index], learnt[:, self.flip_index]
-        targets = self.encode(xy, learnt, classes)
+        targets = self.encode(xy, learnt, classes, size=self.output_size)
         return {
             "image": torch.from_numpy(image_to_tensor_layout(image)),
             "affine": torch.from_numpy(affine),
             "image_id": int(image_id),
             **{name: torch.from_numpy(np.ascontiguousarray(value)) for name, value in targets.items()},
         }
+
+    def crop_centre(self, xy: np.ndarray, learnt: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """A training crop's centre in resized-frame px: the mean of a random aircraft's learnt
+        keypoints xy (n, k, 2) moved up to ``CROP_JITTER`` of the crop each way, or (with
+        ``CROP_ANYWHERE``, or no aircraft) anywhere in the frame."""
+        labelled = np.flatnonzero(learnt.any(axis=1))
+        anywhere = rng.random() < CROP_ANYWHERE
+        if anywhere or len(labelled) == 0:
+            return rng.random(2) * (np.array(self.input_size) - 1)
+        chosen = labelled[rng.integers(len(labelled))]
+        jitter = (rng.random(2) * 2 - 1) * CROP_JITTER * self.crop
+        return xy[chosen][learnt[chosen]].mean(axis=0) + jitter
 
 
 class BottomUpTask:
@@ -153,10 +187,18 @@ class BottomUpTask:
             self.encode,
             augmentation=augmentation,
             seed=seed,
+            crop=self.config.train_crop,
         )
         self.sigmas = load_aircraft(self.config.classes[0]).sigmas
 
-    def encode(self, keypoints: np.ndarray, learnt: np.ndarray, classes: np.ndarray) -> dict[str, np.ndarray]:
+    def encode(
+        self,
+        keypoints: np.ndarray,
+        learnt: np.ndarray,
+        classes: np.ndarray,
+        size: tuple[int, int] | None = None,
+    ) -> dict[str, np.ndarray]:
+        """The training targets of one image of ``size`` (W, H; default the network's input) px."""
         raise NotImplementedError
 
     def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
@@ -260,7 +302,7 @@ def matched_errors(xy: np.ndarray, confidence: np.ndarray, truth: np.ndarray) ->
 
 class PifPafTask(BottomUpTask):
     name = "pifpaf"
-    init_may_differ = ("confidence_loss", "selection_min_score")  # a training choice, from validation
+    init_may_differ = ("confidence_loss", "selection_min_score", "train_crop")  # training choices
 
     def __init__(
         self,
@@ -272,17 +314,36 @@ class PifPafTask(BottomUpTask):
         seed: int = 0,
     ):
         self.config = config or PifPafConfig(classes=tuple(aircraft_category_names(train)))
-        c = self.config
-        self.codec = FieldCodec(c.input_size, c.stride, c.skeleton, c.sigmas, c.radius)
+        self._codecs: dict[tuple[int, int], FieldCodec] = {}
         super().__init__(train, val, augmentation=augmentation, seed=seed)
 
-    def encode(self, keypoints: np.ndarray, learnt: np.ndarray, classes: np.ndarray) -> dict[str, np.ndarray]:
+    @property
+    def codec(self) -> FieldCodec:
+        """The field codec of the whole input frame."""
+        return self.codec_at()
+
+    def codec_at(self, size: tuple[int, int] | None = None) -> FieldCodec:
+        """The field codec of an image of ``size`` (default: the input's)."""
+        c = self.config
+        size = tuple(size or c.input_size)
+        if size not in self._codecs:
+            self._codecs[size] = FieldCodec(size, c.stride, c.skeleton, c.sigmas, c.radius)
+        return self._codecs[size]
+
+    def encode(
+        self,
+        keypoints: np.ndarray,
+        learnt: np.ndarray,
+        classes: np.ndarray,
+        size: tuple[int, int] | None = None,
+    ) -> dict[str, np.ndarray]:
         """CIF per class (C·k, 4, H, W) and the class-agnostic CAF (e, 7, H, W)."""
+        codec = self.codec_at(size)
         cifs = []
-        _, caf = self.codec.encode(keypoints, learnt)
+        _, caf = codec.encode(keypoints, learnt)
         for class_index in range(len(self.config.classes)):
             mine = classes == class_index
-            cif, _ = self.codec.encode(keypoints[mine], learnt[mine])
+            cif, _ = codec.encode(keypoints[mine], learnt[mine])
             cifs.append(cif)
         return {"cif": np.concatenate(cifs), "caf": caf}
 
@@ -331,7 +392,7 @@ class PifPafTask(BottomUpTask):
 
 class HigherHRNetTask(BottomUpTask):
     name = "higherhrnet"
-    init_may_differ = ("heatmap_loss",)  # a training choice, not in the weights
+    init_may_differ = ("heatmap_loss", "train_crop")  # training choices, not in the weights
 
     def __init__(
         self,
@@ -343,19 +404,35 @@ class HigherHRNetTask(BottomUpTask):
         seed: int = 0,
     ):
         self.config = config or HigherHRNetConfig(classes=tuple(aircraft_category_names(train)))
-        low, high = self.config.strides
-        self.low = HeatmapCodec(self.config.input_size, low, self.config.sigma)
-        self.high = HeatmapCodec(self.config.input_size, high, self.config.sigma)
+        self._codecs: dict[tuple[int, int], tuple[HeatmapCodec, HeatmapCodec]] = {}
         super().__init__(train, val, augmentation=augmentation, seed=seed)
 
-    def encode(self, keypoints: np.ndarray, learnt: np.ndarray, classes: np.ndarray) -> dict[str, np.ndarray]:
+    def codecs(self, size: tuple[int, int] | None = None) -> tuple[HeatmapCodec, HeatmapCodec]:
+        """The (stride 4, stride 2) heatmap codecs of an image of ``size`` (default: the input's)."""
+        size = tuple(size or self.config.input_size)
+        if size not in self._codecs:
+            low, high = self.config.strides
+            self._codecs[size] = (
+                HeatmapCodec(size, low, self.config.sigma),
+                HeatmapCodec(size, high, self.config.sigma),
+            )
+        return self._codecs[size]
+
+    def encode(
+        self,
+        keypoints: np.ndarray,
+        learnt: np.ndarray,
+        classes: np.ndarray,
+        size: tuple[int, int] | None = None,
+    ) -> dict[str, np.ndarray]:
         """Per-class heatmaps at both strides (C·k, ·, ·) and the tag indices of every aircraft."""
+        low_codec, high_codec = self.codecs(size)
         low, high = [], []
         for class_index in range(len(self.config.classes)):
             mine = classes == class_index
-            low.append(multi_instance_heatmaps(self.low, keypoints[mine], learnt[mine]))
-            high.append(multi_instance_heatmaps(self.high, keypoints[mine], learnt[mine]))
-        index, valid = tag_indices(self.low, keypoints, learnt, self.config.max_instances)
+            low.append(multi_instance_heatmaps(low_codec, keypoints[mine], learnt[mine]))
+            high.append(multi_instance_heatmaps(high_codec, keypoints[mine], learnt[mine]))
+        index, valid = tag_indices(low_codec, keypoints, learnt, self.config.max_instances)
         if index.shape[1] == 0:  # no aircraft in the frame
             index = np.zeros((self.config.max_instances, self.config.num_keypoints), np.int64)
             valid = np.zeros_like(index, dtype=bool)
@@ -368,6 +445,21 @@ class HigherHRNetTask(BottomUpTask):
 
     def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
         return decode_higherhrnet(outputs, index, self.config)
+
+    def start_from_backbone(self, model: nn.Module, path: str) -> None:
+        """Start ``model`` from the top-down ``hrnet`` checkpoint at ``path``
+        (:func:`patriot.models.higherhrnet.start_from_topdown`); another model, another backbone
+        or another keypoint count is a one-line error."""
+        saved = load_checkpoint(path, "hrnet")
+        backbone = saved.config.get("backbone")
+        if backbone != self.config.backbone:
+            raise PatriotError(
+                f"--init-backbone {path}: its backbone is {backbone!r}, this higherhrnet's {self.config.backbone!r}"
+            )
+        try:
+            start_from_topdown(model, saved.state_dict)
+        except (ValueError, KeyError) as exc:
+            raise PatriotError(f"--init-backbone {path}: {exc}") from None
 
     def build_model(self) -> nn.Module:
         return HigherHRNet(self.config)
