@@ -17,7 +17,8 @@
 # runs/data; runs/dataC is the top-down recipes' current data), CONFIDENCE_LOSS (pifpaf: balanced, the
 # default, or focal; see `patriot train --help`), HEATMAP_LOSS (higherhrnet: balanced, the default, or mse),
 # CROP (train on CROP×CROP windows of the frame resized to WIDTH; default 0: whole frames),
-# INIT_BACKBONE (higherhrnet: a top-down hrnet checkpoint to start from, e.g. src/patriot/weights/hrnet.pt).
+# TAG_WEIGHT (higherhrnet: the pull/push loss weight, default 1e-3), INIT_BACKBONE (higherhrnet: a
+# top-down hrnet checkpoint to start from, e.g. src/patriot/weights/hrnet.pt).
 # Started in the sixth CPU session on data C, to be resumed (rerun the same line) until done:
 #   DATA=runs/dataC WEIGHTS=runs/weights_pifpaf RUN=c1 SEED=1 THREADS=2 references/train_bottomup.sh pifpaf
 # (stopped at step 232 of 5520: the seventh session found the network, not the decoder, the limit —
@@ -56,7 +57,7 @@ for model in $MODELS; do
     pifpaf) args=(--epochs "$EPOCHS" --batch-size 8 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60
       --confidence-loss "${CONFIDENCE_LOSS:-balanced}") ;;
     higherhrnet) args=(--epochs "$EPOCHS" --batch-size 4 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60
-      --heatmap-loss "${HEATMAP_LOSS:-balanced}") ;;
+      --heatmap-loss "${HEATMAP_LOSS:-balanced}" --tag-weight "${TAG_WEIGHT:-1e-3}") ;;
     *) echo "unknown model $model" >&2; exit 2 ;;
   esac
   init=()

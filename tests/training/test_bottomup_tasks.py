@@ -125,10 +125,10 @@ def test_higherhrnet_trains_on_crops_from_a_topdown_hrnet_and_refuses_wrong_star
     assert main(argv) == 0
     out = tmp_path / "hh.pt"
     argv = ["train", "higherhrnet", *common, "--input-size", "128", "--crop", "64"]
-    argv += ["--init-backbone", str(topdown), "--out", str(out)]
+    argv += ["--init-backbone", str(topdown), "--tag-weight", "0.1", "--out", str(out)]
     assert main(argv) == 0
     checkpoint = load_checkpoint(out, "higherhrnet")
-    assert checkpoint.model_config().train_crop == 64
+    assert checkpoint.model_config().train_crop == 64 and checkpoint.model_config().tag_weight == 0.1
     assert "--crop 64" in checkpoint.command and f"--init-backbone {topdown}" in checkpoint.command
     started = load_checkpoint(topdown, "hrnet").state_dict
     assert not torch.equal(checkpoint.state_dict["fuse.0.weight"], started["head.0.weight"])  # it trained

@@ -160,6 +160,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "in this project's CPU runs, references/higherhrnet_overfit.py)",
     )
     parser.add_argument(
+        "--tag-weight",
+        type=float,
+        default=1e-3,
+        help="higherhrnet: the weight of the associative-embedding (pull + push) loss beside the "
+        "heatmap loss (default 1e-3, the paper's beside its plain MSE; with the balanced heatmap "
+        "loss, ≈ 100× larger, 0.1 gives the tags the same share)",
+    )
+    parser.add_argument(
         "--export", type=Path, metavar="PATH", help="also write a shipping copy (float16, no training state)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (logs still written)")
@@ -188,7 +196,7 @@ def canonical_command(args: argparse.Namespace, config, size: int | None) -> str
     if args.model == "pifpaf":
         parts += ["--confidence-loss", args.confidence_loss]
     if args.model == "higherhrnet":
-        parts += ["--heatmap-loss", args.heatmap_loss]
+        parts += ["--heatmap-loss", args.heatmap_loss, "--tag-weight", f"{args.tag_weight:g}"]
     if args.model in BOTTOM_UP and args.crop:
         parts += ["--crop", str(args.crop)]
     if config.max_steps is not None:
@@ -237,6 +245,7 @@ def build_bottom_up_task(args: argparse.Namespace, size: int):
             classes=classes,
             input_size=frame_size(size),
             heatmap_loss=args.heatmap_loss,
+            tag_weight=args.tag_weight,
             train_crop=args.crop,
         )
         return HigherHRNetTask(train_data, val_data, config=config, seed=args.seed)

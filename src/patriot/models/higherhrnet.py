@@ -48,6 +48,8 @@ class HigherHRNetConfig:
     deconv_channels: int = 32
     deconv_blocks: int = 2
     sigma: float = 2.0
+    # the paper's 1e-3 beside its plain heatmap MSE (≈ 1e-3 itself on a whole frame); the balanced
+    # loss is ≈ 100× larger, so beside it the tags need ≈ 0.1 to be learnt at all (--tag-weight)
     tag_weight: float = 1e-3
     max_instances: int = 40
     heatmap_loss: str = "balanced"  # or "mse", the paper's (:func:`higherhrnet_loss`)

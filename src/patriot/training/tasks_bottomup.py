@@ -392,7 +392,7 @@ class PifPafTask(BottomUpTask):
 
 class HigherHRNetTask(BottomUpTask):
     name = "higherhrnet"
-    init_may_differ = ("heatmap_loss", "train_crop")  # training choices, not in the weights
+    init_may_differ = ("heatmap_loss", "train_crop", "tag_weight")  # training choices, not in the weights
 
     def __init__(
         self,
