@@ -49,7 +49,7 @@ def main() -> None:
     for step in range(args.steps):
         outputs = model(batch["image"])
         loss, parts = higherhrnet_loss(
-            outputs, {k: batch[k] for k in keys}, config.tag_weight, config.heatmap_loss
+            outputs, {k: batch[k] for k in keys}, config.tag_weight, config.heatmap_loss, config.tag_push
         )
         optimizer.zero_grad()
         loss.backward()

@@ -64,7 +64,9 @@ def test_grouping_follows_the_tags_not_the_distance(scene):
         assert nose_owner == expected
 
 
-def reference_loss(tags: np.ndarray, keypoints: np.ndarray, visible: np.ndarray) -> tuple[float, float]:
+def reference_loss(
+    tags: np.ndarray, keypoints: np.ndarray, visible: np.ndarray, push_loss: str
+) -> tuple[float, float]:
     """The pull/push loss by loops: tags read at the nearest cell of each visible keypoint."""
     means, pull = [], []
     for xy, vis in zip(keypoints, visible, strict=True):
@@ -72,20 +74,26 @@ def reference_loss(tags: np.ndarray, keypoints: np.ndarray, visible: np.ndarray)
         read = np.array([tags[j, y, x] for j, (x, y) in zip(np.nonzero(vis)[0], cells, strict=True)])
         means.append(read.mean())
         pull.append(((read - read.mean()) ** 2).mean())
-    push = [math.exp(-0.5 * (a - b) ** 2) for a, b in itertools.permutations(means, 2)]
+
+    def push_of(a: float, b: float) -> float:
+        return math.exp(-0.5 * (a - b) ** 2) if push_loss == "exp" else max(0.0, 1.0 - abs(a - b))
+
+    push = [push_of(a, b) for a, b in itertools.permutations(means, 2)]
     return float(np.mean(pull)), float(np.mean(push))
 
 
-def test_pull_push_loss_matches_a_loop_reference(scene, rng):
+@pytest.mark.parametrize("push_loss", ["hinge", "exp"])
+def test_pull_push_loss_matches_a_loop_reference(scene, rng, push_loss):
     keypoints, visible, _ = scene
     visible = visible.copy()
     visible[1, :5] = False
-    tags = rng.normal(size=(keypoints.shape[1], *LOW.heatmap_size[::-1])).astype(np.float32)
+    tags = rng.normal(scale=0.6, size=(keypoints.shape[1], *LOW.heatmap_size[::-1])).astype(np.float32)
     index, valid = tag_indices(LOW, keypoints, visible, max_instances=5)
     pull, push = associative_embedding_loss(
-        torch.from_numpy(tags)[None], torch.from_numpy(index)[None], torch.from_numpy(valid)[None]
+        torch.from_numpy(tags)[None], torch.from_numpy(index)[None], torch.from_numpy(valid)[None], push_loss
     )
-    expected_pull, expected_push = reference_loss(tags, keypoints, visible)
+    expected_pull, expected_push = reference_loss(tags, keypoints, visible, push_loss)
+    assert 0.0 < expected_push < 1.0  # pairs on both sides of the hinge's margin
     assert pull.item() == pytest.approx(expected_pull, rel=1e-5)
     assert push.item() == pytest.approx(expected_push, rel=1e-5)
 
@@ -101,3 +109,24 @@ def test_ideal_tags_have_no_pull_and_little_push(scene):
     )
     assert pull.item() == pytest.approx(0.0, abs=1e-9) and same_pull.item() == pytest.approx(0.0, abs=1e-9)
     assert push.item() < 0.02 and same_push.item() == pytest.approx(1.0)
+
+
+def test_the_hinge_pushes_apart_tags_that_agree_where_the_exponential_does_not(scene, rng):
+    """A fresh tag head starts with every instance's tags alike; there the exponential push has
+    (almost) no gradient and the hinge a unit one."""
+    keypoints, visible, _ = scene
+    index, valid = tag_indices(LOW, keypoints, visible, max_instances=5)
+    alike = rng.normal(scale=0.01, size=(keypoints.shape[1], *LOW.heatmap_size[::-1])).astype(np.float32)
+    slopes = {}
+    for push_loss in ("exp", "hinge"):
+        tags = torch.from_numpy(alike)[None].requires_grad_(True)
+        _, push = associative_embedding_loss(
+            tags, torch.from_numpy(index)[None], torch.from_numpy(valid)[None], push_loss
+        )
+        push.backward()
+        slopes[push_loss] = tags.grad.abs().sum().item()
+    assert slopes["hinge"] > 20 * slopes["exp"]
+    with pytest.raises(ValueError, match="push_loss"):
+        associative_embedding_loss(
+            torch.from_numpy(alike)[None], *map(torch.from_numpy, (index, valid)), "l2"
+        )

@@ -168,6 +168,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "loss, ≈ 100× larger, 0.1 gives the tags the same share)",
     )
     parser.add_argument(
+        "--tag-push",
+        choices=("hinge", "exp"),
+        default="hinge",
+        help="higherhrnet: the push between instances' tags (default hinge: CornerNet's max(0, 1 − |d|); "
+        "exp: the paper's exp(−d²/2), whose gradient vanishes where a fresh tag head starts, all tags alike)",
+    )
+    parser.add_argument(
         "--export", type=Path, metavar="PATH", help="also write a shipping copy (float16, no training state)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (logs still written)")
@@ -197,6 +204,7 @@ def canonical_command(args: argparse.Namespace, config, size: int | None) -> str
         parts += ["--confidence-loss", args.confidence_loss]
     if args.model == "higherhrnet":
         parts += ["--heatmap-loss", args.heatmap_loss, "--tag-weight", f"{args.tag_weight:g}"]
+        parts += ["--tag-push", args.tag_push]
     if args.model in BOTTOM_UP and args.crop:
         parts += ["--crop", str(args.crop)]
     if config.max_steps is not None:
@@ -246,6 +254,7 @@ def build_bottom_up_task(args: argparse.Namespace, size: int):
             input_size=frame_size(size),
             heatmap_loss=args.heatmap_loss,
             tag_weight=args.tag_weight,
+            tag_push=args.tag_push,
             train_crop=args.crop,
         )
         return HigherHRNetTask(train_data, val_data, config=config, seed=args.seed)

@@ -6,7 +6,12 @@ Embedding: End-to-End Learning for Joint Detection and Grouping*, 2017; Cheng et
   instance's :class:`patriot.data.codecs.HeatmapCodec` target), and for the tag loss the flat
   tag-map index of each instance's visible keypoints (:func:`tag_indices`).
 - Loss (:func:`associative_embedding_loss`): *pull* — the variance of an instance's tags around
-  their mean; *push* — ``exp(−(m_i − m_j)²/2)`` between the mean tags of different instances.
+  their mean; *push* between the mean tags of different instances, either the paper's
+  ``exp(−(m_i − m_j)²/2)`` or CornerNet's hinge ``max(0, 1 − |m_i − m_j|)`` (Law & Deng,
+  *CornerNet*, ECCV 2018). The exponential's gradient vanishes where the tags agree, and a fresh
+  tag head starts there: pull flattens it and nothing pushes back (the first run from the top-down
+  backbone: every instance's tags 0.00–0.05 ± 0.06 after 130 steps, push at its maximum 1). The
+  hinge pushes with unit slope until the means are 1 apart; it is the default.
 - Grouping (:func:`group_by_tags`): peaks per keypoint type (local maxima,
   :func:`scipy.ndimage.maximum_filter`), sub-pixel refined by the DARK step of
   :mod:`patriot.data.codecs` on a patch around each peak; each peak's tag is read bilinearly
@@ -61,11 +66,17 @@ def tag_indices(
     return index, valid
 
 
+PUSH_LOSSES = ("hinge", "exp")
+
+
 def associative_embedding_loss(
-    tags: torch.Tensor, index: torch.Tensor, valid: torch.Tensor
+    tags: torch.Tensor, index: torch.Tensor, valid: torch.Tensor, push_loss: str = "hinge"
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """tags (b, k, H, W); index, valid (b, m, k) from :func:`tag_indices` → (pull, push), each
-    averaged over the images (and, within an image, over instances / pairs of instances)."""
+    averaged over the images (and, within an image, over instances / pairs of instances);
+    ``push_loss``: "hinge" (CornerNet's, margin 1) or "exp" (the paper's)."""
+    if push_loss not in PUSH_LOSSES:
+        raise ValueError(f"push_loss must be one of {PUSH_LOSSES}, got {push_loss!r}")
     b, k = tags.shape[:2]
     flat = tags.reshape(b, k, -1)
     read = torch.gather(flat, 2, index.permute(0, 2, 1))  # (b, k, m)
@@ -80,7 +91,10 @@ def associative_embedding_loss(
     pairs = present[:, :, None] & present[:, None, :]
     pairs = pairs & ~torch.eye(pairs.shape[-1], dtype=torch.bool, device=tags.device)[None]
     difference = mean[:, :, None] - mean[:, None, :]
-    push_all = torch.exp(-0.5 * difference**2) * pairs
+    if push_loss == "exp":
+        push_all = torch.exp(-0.5 * difference**2) * pairs
+    else:
+        push_all = torch.relu(1.0 - difference.abs()) * pairs
     push = push_all.sum((1, 2)) / pairs.sum((1, 2)).clamp(min=1).to(tags.dtype)
     return pull.mean(), push.mean()
 

@@ -51,6 +51,7 @@ class HigherHRNetConfig:
     # the paper's 1e-3 beside its plain heatmap MSE (≈ 1e-3 itself on a whole frame); the balanced
     # loss is ≈ 100× larger, so beside it the tags need ≈ 0.1 to be learnt at all (--tag-weight)
     tag_weight: float = 1e-3
+    tag_push: str = "hinge"  # or "exp", the paper's (:func:`patriot.data.tags.associative_embedding_loss`)
     max_instances: int = 40
     heatmap_loss: str = "balanced"  # or "mse", the paper's (:func:`higherhrnet_loss`)
     train_crop: int = 0  # training on crop × crop windows of the frame at input scale; 0: whole frames
@@ -184,6 +185,7 @@ def higherhrnet_loss(
     batch: dict[str, torch.Tensor],
     tag_weight: float = 1e-3,
     heatmap_loss: str = "balanced",
+    push_loss: str = "hinge",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """batch: "heatmaps_low" (n, C·k, H/4, W/4), "heatmaps_high" (n, C·k, H/2, W/2) targets,
     "tag_index"/"tag_valid" (n, m, k) from :func:`patriot.data.tags.tag_indices`. Heatmap loss
@@ -194,7 +196,9 @@ def higherhrnet_loss(
     heatmap = HEATMAP_LOSSES[heatmap_loss]
     low = heatmap(outputs["heatmaps_low"], batch["heatmaps_low"])
     high = heatmap(outputs["heatmaps_high"], batch["heatmaps_high"])
-    pull, push = associative_embedding_loss(outputs["tags"], batch["tag_index"], batch["tag_valid"])
+    pull, push = associative_embedding_loss(
+        outputs["tags"], batch["tag_index"], batch["tag_valid"], push_loss
+    )
     total = low + high + tag_weight * (pull + push)
     return total, {
         "heatmap_low": low.item(),

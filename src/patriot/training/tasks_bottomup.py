@@ -392,7 +392,8 @@ class PifPafTask(BottomUpTask):
 
 class HigherHRNetTask(BottomUpTask):
     name = "higherhrnet"
-    init_may_differ = ("heatmap_loss", "train_crop", "tag_weight")  # training choices, not in the weights
+    # training choices, not in the weights
+    init_may_differ = ("heatmap_loss", "train_crop", "tag_weight", "tag_push")
 
     def __init__(
         self,
@@ -471,4 +472,5 @@ class HigherHRNetTask(BottomUpTask):
         targets = {
             k: batch[k].to(device) for k in ("heatmaps_low", "heatmaps_high", "tag_index", "tag_valid")
         }
-        return higherhrnet_loss(outputs, targets, self.config.tag_weight, self.config.heatmap_loss)
+        config = self.config
+        return higherhrnet_loss(outputs, targets, config.tag_weight, config.heatmap_loss, config.tag_push)
