@@ -3,13 +3,17 @@ fixed batch (targets from projected F/A-18 keypoints), checkpoints round-trip, d
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
 
+from patriot.data.codecs import HeatmapCodec
 from patriot.models.checkpoint import Checkpoint, fast_layout, load_model, save_checkpoint
 from patriot.models.higherhrnet import HigherHRNet, decode_higherhrnet, higherhrnet_loss
 from patriot.models.pifpaf import PifPaf, decode_pifpaf, pifpaf_loss
+from tests.data.aircraft_scene import overlapping_aircraft
 from tests.models.bottomup_tiny import (
     TINY_HIGHERHRNET,
     TINY_PIFPAF,
@@ -131,3 +135,33 @@ def test_checkpoints_round_trip_and_decode(tmp_path):
         n = len(instances.classes)
         assert instances.keypoints.shape == (n, 17, 2) and instances.confidence.shape == (n, 17)
         assert set(instances.classes) <= set(config.classes)
+
+
+def test_higherhrnet_keeps_one_instance_per_aircraft_when_every_class_finds_it():
+    """Started from the class-agnostic top-down head every class's heatmaps find each aircraft:
+    the selection (NMS over the classes) keeps one instance of each, the raw decoding all."""
+    size = (640, 384)  # decoding only: the scene at a third of its 1920-px size
+    keypoints, visible = overlapping_aircraft(scale=size[0] / 1920)
+    one_class = dataclasses.replace(TINY_HIGHERHRNET, input_size=size)
+    config = dataclasses.replace(one_class, classes=("fa18", "e2"))
+    targets = higherhrnet_targets(one_class, keypoints, visible)
+    low, high = (torch.from_numpy(targets[key]) for key in ("heatmaps_low", "heatmaps_high"))
+    codec = HeatmapCodec(size, 4, one_class.sigma)
+    ys, xs = np.mgrid[0 : low.shape[1], 0 : low.shape[2]]
+    cells = np.stack([xs, ys], -1).astype(float)
+    tags = np.zeros(low.shape, np.float32)  # each cell: 3 × the index of the nearest aircraft's keypoint
+    for j in range(17):
+        centres = codec.to_heatmap(keypoints[:, j])
+        tags[j] = 3.0 * np.linalg.norm(cells[None] - centres[:, None, None], axis=-1).argmin(axis=0)
+    outputs = {
+        "heatmaps_low": torch.cat([low, low])[None],
+        "heatmaps_high": torch.cat([high, high])[None],
+        "tags": torch.from_numpy(tags)[None],
+    }
+    raw = decode_higherhrnet(outputs, 0, config, selection=None)
+    kept = decode_higherhrnet(outputs, 0, config)
+    assert len(raw.classes) == 2 * len(keypoints) and set(raw.classes) == {"fa18", "e2"}
+    assert len(kept.classes) == len(keypoints)
+    for truth, found in zip(keypoints, visible, strict=True):  # every aircraft kept, in place
+        error = [np.nanmax(np.linalg.norm(xy[found] - truth[found], axis=1)) for xy in kept.keypoints]
+        assert min(error) < 1.0

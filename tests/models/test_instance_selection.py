@@ -120,5 +120,5 @@ def test_decode_pifpaf_selects_and_none_gives_the_raw_decoder():
         config = dataclasses.replace(TINY_PIFPAF, selection_min_score=min_score)
         expected = decode_pifpaf(outputs, 0, TINY_PIFPAF, selection=SelectionOptions(min_score=min_score))
         assert decode_pifpaf(outputs, 0, config).classes == expected.classes
-    with pytest.raises(ValueError, match=r"pifpaf selection must be .*'checkpoints'"):
+    with pytest.raises(ValueError, match=r"instance selection must be .*'checkpoints'"):
         decode_pifpaf(outputs, 0, TINY_PIFPAF, selection="checkpoints")  # a typo fails at once

@@ -32,6 +32,12 @@ from torch import nn
 from patriot.data.codecs import HeatmapCodec
 from patriot.data.tags import GroupingOptions, associative_embedding_loss, group_by_tags
 from patriot.models.hrnet import Normalize, concat_branches, hrnet_backbone
+from patriot.models.instance_selection import (
+    FROM_CHECKPOINT,
+    SelectionOptions,
+    chosen_selection,
+    select_instances,
+)
 from patriot.models.losses import balanced_mean
 from patriot.models.pifpaf import Instances
 
@@ -55,6 +61,13 @@ class HigherHRNetConfig:
     max_instances: int = 40
     heatmap_loss: str = "balanced"  # or "mse", the paper's (:func:`higherhrnet_loss`)
     train_crop: int = 0  # training on crop × crop windows of the frame at input scale; 0: whole frames
+    # the instance selection's least score, set from validation (0 for checkpoints before it)
+    selection_min_score: float = 0.0
+
+    @property
+    def selection(self) -> SelectionOptions:
+        """The instance selection this network's pipeline and validation use."""
+        return SelectionOptions(min_score=self.selection_min_score)
 
     @property
     def strides(self) -> tuple[int, int]:
@@ -213,9 +226,15 @@ def decode_higherhrnet(
     index: int,
     config: HigherHRNetConfig,
     options: GroupingOptions | None = None,
+    selection: SelectionOptions | str | None = FROM_CHECKPOINT,
 ) -> Instances:
     """Image ``index`` of a forward pass → its instances: aggregated heatmaps, grouped by tag
-    within each class's heatmaps."""
+    within each class's heatmaps, then selected over all classes together as pifpaf's are
+    (:func:`patriot.models.instance_selection.select_instances`; ``FROM_CHECKPOINT``: the options
+    of ``config.selection``; None: the grouping's raw instances, mean-confidence scores). Each
+    class's heatmaps find the same aircraft again where the network is unsure of its type (and
+    at the start from the class-agnostic top-down head, :func:`start_from_topdown`, they all do)."""
+    chosen = chosen_selection(config, selection)
     low_stride, high_stride = config.strides
     heatmap_codec = HeatmapCodec(config.input_size, high_stride, config.sigma)
     tag_codec = HeatmapCodec(config.input_size, low_stride, config.sigma)
@@ -235,4 +254,7 @@ def decode_higherhrnet(
         keypoints.append(xy)
         confidence.append(conf)
         scores.append(score)
-    return Instances(classes, np.concatenate(keypoints), np.concatenate(confidence), np.concatenate(scores))
+    instances = Instances(
+        classes, np.concatenate(keypoints), np.concatenate(confidence), np.concatenate(scores)
+    )
+    return instances if chosen is None else select_instances(instances, chosen)

@@ -97,6 +97,24 @@ def select_indices(keypoints: np.ndarray, confidence: np.ndarray, options: Selec
     return np.array(kept, dtype=int)
 
 
+FROM_CHECKPOINT = "checkpoint"  # a decoder's selection: the checkpoint's (its config's ``selection``)
+
+
+def check_selection(selection: SelectionOptions | str | None) -> None:
+    """Raise a one-line ValueError unless ``selection`` is options, None or ``FROM_CHECKPOINT``."""
+    if isinstance(selection, str) and selection != FROM_CHECKPOINT:
+        raise ValueError(
+            f"instance selection must be SelectionOptions, None or {FROM_CHECKPOINT!r}, got {selection!r}"
+        )
+
+
+def chosen_selection(config: Any, selection: SelectionOptions | str | None) -> SelectionOptions | None:
+    """The options a decoder selects with: ``config.selection`` for ``FROM_CHECKPOINT``, else
+    ``selection`` itself (None: no selection)."""
+    check_selection(selection)
+    return config.selection if selection == FROM_CHECKPOINT else selection
+
+
 def select_instances(instances: Any, options: SelectionOptions | None = None) -> Any:
     """An :class:`~patriot.models.pifpaf.Instances` → the kept ones (:func:`select_indices`), best
     first, with ``scores`` replaced by :func:`instance_scores`."""

@@ -34,12 +34,16 @@ from patriot.assets import load_aircraft
 from patriot.data.fields import FieldCodec, Fields
 from patriot.data.fields_decoder import DecodeOptions, decode_to_pixels
 from patriot.models.hrnet import Normalize
-from patriot.models.instance_selection import SelectionOptions, select_instances
+from patriot.models.instance_selection import (
+    FROM_CHECKPOINT,
+    SelectionOptions,
+    chosen_selection,
+    select_instances,
+)
 from patriot.models.losses import balanced_mean
 
 CIF_CHANNELS = 5
 CAF_CHANNELS = 9
-FROM_CHECKPOINT = "checkpoint"  # decode_pifpaf's selection: the checkpoint's (PifPafConfig.selection)
 
 
 def _default_skeleton() -> tuple[tuple[int, int], ...]:
@@ -230,14 +234,6 @@ class Instances:
     scores: np.ndarray
 
 
-def check_selection(selection: SelectionOptions | str | None) -> None:
-    """Raise a one-line ValueError unless ``selection`` is options, None or ``FROM_CHECKPOINT``."""
-    if isinstance(selection, str) and selection != FROM_CHECKPOINT:
-        raise ValueError(
-            f"pifpaf selection must be SelectionOptions, None or {FROM_CHECKPOINT!r}, got {selection!r}"
-        )
-
-
 def decode_pifpaf(
     outputs: dict[str, torch.Tensor],
     index: int,
@@ -250,7 +246,7 @@ def decode_pifpaf(
     instance score, minimum keypoints, keypoint-box NMS, a cap; ``FROM_CHECKPOINT``: the options of
     ``config.selection``; ``selection=None``: the decoder's raw instances with its mean-confidence
     scores)."""
-    check_selection(selection)
+    chosen = chosen_selection(config, selection)
     codec = FieldCodec(config.input_size, config.stride, config.skeleton, config.sigmas, config.radius)
     classes, keypoints, confidence, scores = [], [], [], []
     for class_index, name in enumerate(config.classes):
@@ -263,6 +259,4 @@ def decode_pifpaf(
     instances = Instances(
         classes, np.concatenate(keypoints), np.concatenate(confidence), np.concatenate(scores)
     )
-    if selection is None:
-        return instances
-    return select_instances(instances, config.selection if selection == FROM_CHECKPOINT else selection)
+    return instances if chosen is None else select_instances(instances, chosen)

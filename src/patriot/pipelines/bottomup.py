@@ -27,8 +27,8 @@ from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.models.checkpoint import load_model
 from patriot.models.higherhrnet import decode_higherhrnet
-from patriot.models.instance_selection import SelectionOptions
-from patriot.models.pifpaf import FROM_CHECKPOINT, Instances, check_selection, decode_pifpaf
+from patriot.models.instance_selection import FROM_CHECKPOINT, SelectionOptions, check_selection
+from patriot.models.pifpaf import Instances, decode_pifpaf
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.outline import OutlineRefiner
 from patriot.pipelines.solving import estimate_from_keypoints
@@ -46,8 +46,8 @@ def train_command(name: str) -> str:
 
 class BottomUpPipeline:
     """Whole frames → instances → keypoint sets → solver. ``min_keypoint_confidence`` zeroes weaker
-    keypoints; sets with fewer than ``min_keypoints`` left are dropped. ``selection`` (``pifpaf``
-    only): which decoded instances are kept (:mod:`patriot.models.instance_selection`: instance
+    keypoints; sets with fewer than ``min_keypoints`` left are dropped. ``selection``: which
+    decoded instances are kept (:mod:`patriot.models.instance_selection`: instance
     score, minimum keypoints, NMS over the classes, a cap; by default the checkpoint's, whose
     ``min_score`` validation chose; None: every decoded instance). ``track_seeds``: solve the
     sets that match the tracker's predicted poses from those poses (no RANSAC seed, the track's
@@ -81,7 +81,7 @@ class BottomUpPipeline:
         self.batch_size = batch_size
         self.uses_track_hints = track_seeds  # the runner then passes the tracker's predictions
         self.outline = outline  # refines the fused poses against the images (pipelines/outline.py)
-        self.decode_options: dict[str, Any] = {"selection": selection} if name == "pifpaf" else {}
+        self.decode_options: dict[str, Any] = {"selection": selection}
 
     @torch.no_grad()
     def keypoints(self, images: dict[str, np.ndarray]) -> tuple[list[Keypoints], dict[str, float]]:
@@ -156,7 +156,7 @@ def build_bottomup_pipeline(
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing
     file is a one-line error naming the `patriot train` command that makes it. ``outline``: refine
     the fused poses against the images (:mod:`patriot.pipelines.outline`); ``selection``: the
-    ``pifpaf`` instance selection (:class:`BottomUpPipeline`)."""
+    instance selection (:class:`BottomUpPipeline`)."""
     path = Path(checkpoint) if checkpoint is not None else weights_dir() / f"{name}.pt"
     if not path.is_file():
         raise PatriotError(f"no {name} weights at {path}; make them with `{train_command(name)}`")

@@ -8,13 +8,13 @@
 
 Both validate the same way: decode each validation frame, COCO keypoint OKS AP (pycocotools, the
 keypoint file's sigmas) and the pixel error of the visible keypoints of each labelled aircraft
-matched to its nearest decoded instance. ``pifpaf`` decodes as its pipeline does, with the instance
-selection (:mod:`patriot.models.instance_selection`), so the px error is that of the instances the
-pipeline keeps: before it (logs up to the 10-epoch ``pifpaf-cpu1`` run) the nearest of every
+matched to its nearest decoded instance. Both decode as their pipelines do, with the instance
+selection (:mod:`patriot.models.instance_selection`; ``higherhrnet`` since the twelfth session),
+so the px error is that of the instances the pipeline keeps: before it (logs up to the 10-epoch ``pifpaf-cpu1`` run) the nearest of every
 decoded fragment was scored, and that run's 11.3 px on ``runs/data/val`` is 22 px this way.
 The selection's ``min_score`` is chosen by each validation first (the best F1 of a sweep,
 :mod:`patriot.training.selection_sweep`; logged as ``selection_*``) and the exported checkpoint
-keeps the last one (``PifPafConfig.selection_min_score``), so a network whose confidences are
+keeps the last one (``selection_min_score`` of the model config), so a network whose confidences are
 calibrated differently (the focal loss's) is scored, and run, at its own threshold.
 
 Frames are resized to the network's input size exactly as the pipeline does
@@ -265,9 +265,21 @@ class BottomUpTask:
         self, decoded: list[Instances], truths: list[np.ndarray]
     ) -> tuple[list[Instances], dict[str, Any]]:
         """The instances the pipeline would keep of each validation frame's decoded ones (image
-        px; labelled keypoints (m, k, 3) per frame), and what choosing them found, to log.
-        Default: all of them, nothing to log."""
-        return decoded, {}
+        px; labelled keypoints (m, k, 3) per frame), and what choosing them found, to log: sweep
+        ``min_score`` (:mod:`patriot.training.selection_sweep`) and select at the best F1's."""
+        points = sweep_min_score(
+            [(i.keypoints, i.confidence, truth) for i, truth in zip(decoded, truths, strict=True)],
+            self.config.selection,
+        )
+        best = best_point(points)
+        options = dataclasses.replace(self.config.selection, min_score=best.min_score)
+        metrics = {
+            "selection_min_score": best.min_score,
+            "selection_recall": round(best.recall, 4),
+            "selection_false_per_frame": round(best.false_per_frame, 3),
+            "selection_f1": round(best.f1, 4),
+        }
+        return [select_instances(i, options) for i in decoded], metrics
 
     def metadata(self) -> dict[str, Any]:
         return {
@@ -277,7 +289,10 @@ class BottomUpTask:
         }
 
     def final_config(self, model_config: Any, metrics: dict[str, Any]) -> Any:
-        return model_config
+        """The trained config with the ``min_score`` the last validation chose."""
+        if "selection_min_score" not in metrics:
+            return model_config
+        return dataclasses.replace(model_config, selection_min_score=float(metrics["selection_min_score"]))
 
 
 def matched_errors(xy: np.ndarray, confidence: np.ndarray, truth: np.ndarray) -> list[float]:
@@ -350,30 +365,6 @@ class PifPafTask(BottomUpTask):
     def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
         return decode_pifpaf(outputs, index, self.config, selection=None)
 
-    def select_instances(
-        self, decoded: list[Instances], truths: list[np.ndarray]
-    ) -> tuple[list[Instances], dict[str, Any]]:
-        """Sweep ``min_score`` (:mod:`patriot.training.selection_sweep`) and select at the best F1's."""
-        points = sweep_min_score(
-            [(i.keypoints, i.confidence, truth) for i, truth in zip(decoded, truths, strict=True)],
-            self.config.selection,
-        )
-        best = best_point(points)
-        options = dataclasses.replace(self.config.selection, min_score=best.min_score)
-        metrics = {
-            "selection_min_score": best.min_score,
-            "selection_recall": round(best.recall, 4),
-            "selection_false_per_frame": round(best.false_per_frame, 3),
-            "selection_f1": round(best.f1, 4),
-        }
-        return [select_instances(i, options) for i in decoded], metrics
-
-    def final_config(self, model_config: PifPafConfig, metrics: dict[str, Any]) -> PifPafConfig:
-        """The trained config with the ``min_score`` the last validation chose."""
-        if "selection_min_score" not in metrics:
-            return model_config
-        return dataclasses.replace(model_config, selection_min_score=float(metrics["selection_min_score"]))
-
     def build_model(self) -> nn.Module:
         return PifPaf(self.config)
 
@@ -393,7 +384,7 @@ class PifPafTask(BottomUpTask):
 class HigherHRNetTask(BottomUpTask):
     name = "higherhrnet"
     # training choices, not in the weights
-    init_may_differ = ("heatmap_loss", "train_crop", "tag_weight", "tag_push")
+    init_may_differ = ("heatmap_loss", "train_crop", "tag_weight", "tag_push", "selection_min_score")
 
     def __init__(
         self,
@@ -445,7 +436,7 @@ class HigherHRNetTask(BottomUpTask):
         }
 
     def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
-        return decode_higherhrnet(outputs, index, self.config)
+        return decode_higherhrnet(outputs, index, self.config, selection=None)
 
     def start_from_backbone(self, model: nn.Module, path: str) -> None:
         """Start ``model`` from the top-down ``hrnet`` checkpoint at ``path``
