@@ -10,12 +10,13 @@ Both validate the same way: decode each validation frame, COCO keypoint OKS AP (
 keypoint file's sigmas) and the pixel error of the visible keypoints of each labelled aircraft
 matched to its nearest decoded instance. Both decode as their pipelines do, with the instance
 selection (:mod:`patriot.models.instance_selection`; ``higherhrnet`` since the twelfth session),
-so the px error is that of the instances the pipeline keeps: before it (logs up to the 10-epoch ``pifpaf-cpu1`` run) the nearest of every
-decoded fragment was scored, and that run's 11.3 px on ``runs/data/val`` is 22 px this way.
-The selection's ``min_score`` is chosen by each validation first (the best F1 of a sweep,
-:mod:`patriot.training.selection_sweep`; logged as ``selection_*``) and the exported checkpoint
-keeps the last one (``selection_min_score`` of the model config), so a network whose confidences are
-calibrated differently (the focal loss's) is scored, and run, at its own threshold.
+so the px error is that of the instances the pipeline keeps: before it (logs up to the 10-epoch
+``pifpaf-cpu1`` run) the nearest of every decoded fragment was scored, and that run's 11.3 px on
+``runs/data/val`` is 22 px this way. The selection's ``min_score`` is chosen by each validation
+first (the best F1 of a sweep, :mod:`patriot.training.selection_sweep`; logged as
+``selection_*``) and the exported checkpoint keeps the last one (``selection_min_score`` of the
+model config), so a network whose confidences are calibrated differently (the focal loss's) is
+scored, and run, at its own threshold.
 
 Frames are resized to the network's input size exactly as the pipeline does
 (:func:`patriot.data.crops.resize_image`), then zoomed / shifted / turned / mirrored about the
@@ -23,8 +24,8 @@ centre by the augmentation (keypoints through the same affine, left/right swappe
 and colour-jittered. With a ``train_crop`` in the model's config the network trains on square
 windows of that side cut from the resized frame (centred on a random aircraft, jittered, or, one
 time in five, anywhere; then the same augmentation), and still runs on the whole frame: it is
-fully convolutional, and a 320-px window of a 960 × 544 frame costs a fifth of the frame's step. Keypoints with v ≥ 1 (visible or occluded but labelled) are learnt, as for the
-top-down ``hrnet``.
+fully convolutional, and a 320-px window of a 960 × 544 frame costs a fifth of the frame's step.
+Keypoints with v ≥ 1 (visible or occluded but labelled) are learnt, as for the top-down ``hrnet``.
 """
 
 from __future__ import annotations
