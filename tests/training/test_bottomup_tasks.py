@@ -155,3 +155,11 @@ def test_higherhrnet_trains_on_crops_from_a_topdown_hrnet_and_refuses_wrong_star
     assert main([*argv, "--out", str(tmp_path / "p.pt")]) != 0
     assert "pifpaf cannot start from another model's backbone" in capsys.readouterr().err
     assert not (tmp_path / "x.pt").exists() and not (tmp_path / "p.pt").exists()
+
+
+def test_pifpaf_training_crops_have_fields_of_the_window(toy):
+    task = PifPafTask(toy, config=PifPafConfig(input_size=(320, 192), train_crop=96))
+    sample = task.train_set[(0, 0)]
+    assert sample["image"].shape == (3, 96, 96)
+    assert sample["cif"].shape[-2:] == (12, 12) and sample["caf"].shape[-2:] == (12, 12)
+    assert task.codec.field_size == (40, 24)  # the whole frame's, which validation and the pipeline use
