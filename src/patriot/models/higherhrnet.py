@@ -203,7 +203,8 @@ def higherhrnet_loss(
     """batch: "heatmaps_low" (n, C·k, H/4, W/4), "heatmaps_high" (n, C·k, H/2, W/2) targets,
     "tag_index"/"tag_valid" (n, m, k) from :func:`patriot.data.tags.tag_indices`. Heatmap loss
     (``HEATMAP_LOSSES``: the paper's MSE, or :func:`balanced_mse`) at both resolutions +
-    tag_weight · (pull + push)."""
+    tag_weight · (pull + push), the push ``push_loss`` ("hinge" or the paper's "exp",
+    :func:`patriot.data.tags.associative_embedding_loss`)."""
     if heatmap_loss not in HEATMAP_LOSSES:
         raise ValueError(f"heatmap_loss must be one of {sorted(HEATMAP_LOSSES)}, got {heatmap_loss!r}")
     heatmap = HEATMAP_LOSSES[heatmap_loss]
