@@ -143,7 +143,8 @@ def start_from_topdown(model: HigherHRNet, state_dict: dict[str, torch.Tensor]) 
     their fresh initialisation. At step 0 the network is the top-down one applied to the whole
     frame, at whatever scale the aircraft have there; training then only has to adapt it, where
     from scratch the first CPU epochs left the all-zero plateau and no more (references/README.md).
-    Returns the names of ``model``'s tensors that were written; a mismatch raises ValueError."""
+    Returns the names of ``model``'s tensors that were written; a mismatch raises ValueError.
+    ``model.state_dict()``'s tensors share the model's storage, so copying into them is the load."""
     own = model.state_dict()
     k, heatmaps = model.config.num_keypoints, model.heatmap_count
     copied: list[str] = []
@@ -170,7 +171,6 @@ def start_from_topdown(model: HigherHRNet, state_dict: dict[str, torch.Tensor]) 
     missing = [n for n in own if n.startswith("backbone.") and n not in copied]
     if missing:
         raise ValueError(f"top-down weights lack {missing[0]}")
-    model.load_state_dict(own)
     return copied
 
 

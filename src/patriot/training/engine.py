@@ -206,9 +206,10 @@ def train(
     model_config = task.model_config()
     if config.init is not None and config.init_backbone is not None:
         raise PatriotError("--init and --init-backbone: give one start, not both")
-    if config.init is not None and not (resume and out.exists()):
+    fresh = not (resume and out.exists())  # a resumed run has its own weights
+    if config.init is not None and fresh:
         _start_from(model, model_config, config.init, task)
-    if config.init_backbone is not None and not (resume and out.exists()):
+    if config.init_backbone is not None and fresh:
         start_from_backbone = getattr(task, "start_from_backbone", None)
         if start_from_backbone is None:
             raise PatriotError(f"--init-backbone: {task.name} cannot start from another model's backbone")
@@ -230,7 +231,7 @@ def train(
     step, epoch, batch_in_epoch, elapsed = 0, 0, 0, 0.0
     history: list[dict[str, Any]] = []
     metrics: dict[str, Any] = {}
-    if resume and out.exists():
+    if not fresh:
         state = load_checkpoint(out, task.name)
         if state.training is None:
             raise PatriotError(f"{out}: a shipped checkpoint without training state cannot be resumed")

@@ -180,6 +180,7 @@ class BottomUpTask:
 
     def __init__(self, train: CocoSet, val: CocoSet | None, *, augmentation: Augmentation, seed: int):
         self.train_data, self.val_data = train, val
+        self._codecs: dict[tuple[int, int], Any] = {}
         self.keypoint_names = train.keypoint_names
         self.train_set = FullFrameDataset(
             train,
@@ -191,6 +192,17 @@ class BottomUpTask:
             crop=self.config.train_crop,
         )
         self.sigmas = load_aircraft(self.config.classes[0]).sigmas
+
+    def codecs(self, size: tuple[int, int] | None = None) -> Any:
+        """The target codecs of an image of ``size`` (W, H; default: the input's), made once per
+        size by :meth:`make_codecs` (training crops and whole frames differ)."""
+        size = tuple(size or self.config.input_size)
+        if size not in self._codecs:
+            self._codecs[size] = self.make_codecs(size)
+        return self._codecs[size]
+
+    def make_codecs(self, size: tuple[int, int]) -> Any:
+        raise NotImplementedError
 
     def encode(
         self,
@@ -330,21 +342,16 @@ class PifPafTask(BottomUpTask):
         seed: int = 0,
     ):
         self.config = config or PifPafConfig(classes=tuple(aircraft_category_names(train)))
-        self._codecs: dict[tuple[int, int], FieldCodec] = {}
         super().__init__(train, val, augmentation=augmentation, seed=seed)
 
     @property
     def codec(self) -> FieldCodec:
         """The field codec of the whole input frame."""
-        return self.codec_at()
+        return self.codecs()
 
-    def codec_at(self, size: tuple[int, int] | None = None) -> FieldCodec:
-        """The field codec of an image of ``size`` (default: the input's)."""
+    def make_codecs(self, size: tuple[int, int]) -> FieldCodec:
         c = self.config
-        size = tuple(size or c.input_size)
-        if size not in self._codecs:
-            self._codecs[size] = FieldCodec(size, c.stride, c.skeleton, c.sigmas, c.radius)
-        return self._codecs[size]
+        return FieldCodec(size, c.stride, c.skeleton, c.sigmas, c.radius)
 
     def encode(
         self,
@@ -354,7 +361,7 @@ class PifPafTask(BottomUpTask):
         size: tuple[int, int] | None = None,
     ) -> dict[str, np.ndarray]:
         """CIF per class (C·k, 4, H, W) and the class-agnostic CAF (e, 7, H, W)."""
-        codec = self.codec_at(size)
+        codec = self.codecs(size)
         cifs = []
         _, caf = codec.encode(keypoints, learnt)
         for class_index in range(len(self.config.classes)):
@@ -397,19 +404,11 @@ class HigherHRNetTask(BottomUpTask):
         seed: int = 0,
     ):
         self.config = config or HigherHRNetConfig(classes=tuple(aircraft_category_names(train)))
-        self._codecs: dict[tuple[int, int], tuple[HeatmapCodec, HeatmapCodec]] = {}
         super().__init__(train, val, augmentation=augmentation, seed=seed)
 
-    def codecs(self, size: tuple[int, int] | None = None) -> tuple[HeatmapCodec, HeatmapCodec]:
-        """The (stride 4, stride 2) heatmap codecs of an image of ``size`` (default: the input's)."""
-        size = tuple(size or self.config.input_size)
-        if size not in self._codecs:
-            low, high = self.config.strides
-            self._codecs[size] = (
-                HeatmapCodec(size, low, self.config.sigma),
-                HeatmapCodec(size, high, self.config.sigma),
-            )
-        return self._codecs[size]
+    def make_codecs(self, size: tuple[int, int]) -> tuple[HeatmapCodec, HeatmapCodec]:
+        """The (stride 4, stride 2) heatmap codecs."""
+        return tuple(HeatmapCodec(size, stride, self.config.sigma) for stride in self.config.strides)
 
     def encode(
         self,
