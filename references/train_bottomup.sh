@@ -17,8 +17,9 @@
 # runs/data; runs/dataC is the top-down recipes' current data), CONFIDENCE_LOSS (pifpaf: balanced, the
 # default, or focal; see `patriot train --help`), HEATMAP_LOSS (higherhrnet: balanced, the default, or mse),
 # CROP (train on CROP×CROP windows of the frame resized to WIDTH; default 0: whole frames),
-# TAG_WEIGHT (higherhrnet: the pull/push loss weight, default 1e-3), INIT_BACKBONE (higherhrnet: a
-# top-down hrnet checkpoint to start from, e.g. src/patriot/weights/hrnet.pt).
+# TAG_WEIGHT (higherhrnet: the pull/push loss weight, default 1e-3), INIT_BACKBONE (a top-down hrnet
+# checkpoint to start from, e.g. src/patriot/weights/hrnet.pt; pifpaf then runs on that HRNet, its
+# fields at stride 4, instead of a ShuffleNetV2).
 # Started in the sixth CPU session on data C, to be resumed (rerun the same line) until done:
 #   DATA=runs/dataC WEIGHTS=runs/weights_pifpaf RUN=c1 SEED=1 THREADS=2 references/train_bottomup.sh pifpaf
 # (stopped at step 232 of 5520: the seventh session found the network, not the decoder, the limit —

@@ -16,9 +16,10 @@ def scene():
     return overlapping_aircraft()
 
 
-@pytest.fixture(scope="module")
-def codec(fa18):
-    return FieldCodec(IMAGE_SIZE, 8, tuple(fa18.skeleton), tuple(fa18.sigmas))
+@pytest.fixture(scope="module", params=[8, 4], ids=["stride8", "stride4"])
+def codec(fa18, request):
+    """The ShuffleNetV2 fields' stride (8) and the HRNet ones' (4)."""
+    return FieldCodec(IMAGE_SIZE, request.param, tuple(fa18.skeleton), tuple(fa18.sigmas))
 
 
 def match(decoded: np.ndarray, confidence: np.ndarray, truth: np.ndarray, visible: np.ndarray) -> list[int]:

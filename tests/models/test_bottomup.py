@@ -49,6 +49,21 @@ def test_pifpaf_shapes_and_training_lowers_the_loss(confidence_loss):
     assert losses[-1] < 0.9 * losses[0]
 
 
+def test_pifpaf_on_an_hrnet_has_fields_at_stride_4_and_training_lowers_the_loss():
+    torch.manual_seed(0)
+    config = dataclasses.replace(TINY_PIFPAF, backbone="hrnet_w18_small", head_channels=None, stride=4)
+    model = PifPaf(config)
+    batch = images()
+    outputs = model(batch)
+    k, e = config.num_keypoints, len(config.skeleton)
+    assert outputs["cif"].shape == (2, k, 5, TINY_SIZE[1] // 4, TINY_SIZE[0] // 4)
+    assert outputs["caf"].shape == (2, e, 9, TINY_SIZE[1] // 4, TINY_SIZE[0] // 4)
+    cif, caf = pifpaf_targets(config, *tiny_scene())
+    cif_t, caf_t = (torch.from_numpy(np.stack([t, t])) for t in (cif, caf))
+    losses = steps(model, lambda m: pifpaf_loss(m(batch), cif_t, caf_t)[0], 4, 3e-3)
+    assert losses[-1] < 0.9 * losses[0]
+
+
 def _hard_negative_gradient(loss, easy_cells: int) -> float:
     """The gradient on one confident wrong cell (logit 3, target 0) beside 10 found positives and
     ``easy_cells`` easy background cells (logit −6)."""

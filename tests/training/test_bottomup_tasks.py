@@ -151,10 +151,48 @@ def test_higherhrnet_trains_on_crops_from_a_topdown_hrnet_and_refuses_wrong_star
         ]
         assert main(argv) != 0
         assert message in capsys.readouterr().err
-    argv = ["train", "pifpaf", *common, "--input-size", "128", "--init-backbone", str(topdown)]
-    assert main([*argv, "--out", str(tmp_path / "p.pt")]) != 0
-    assert "pifpaf cannot start from another model's backbone" in capsys.readouterr().err
-    assert not (tmp_path / "x.pt").exists() and not (tmp_path / "p.pt").exists()
+    assert (
+        main(
+            [
+                "train",
+                "higherhrnet",
+                *common,
+                "--backbone",
+                "hrnet_w18_small_v2",
+                "--out",
+                str(tmp_path / "x.pt"),
+            ]
+        )
+        != 0
+    )
+    assert "--backbone: pifpaf only" in capsys.readouterr().err
+    assert not (tmp_path / "x.pt").exists()
+
+
+def test_pifpaf_starts_from_a_topdown_hrnet_on_its_backbone_at_stride_4(toy, tmp_path, capsys):
+    topdown = tmp_path / "hrnet.pt"
+    common = ["--data", str(toy.root), "--epochs", "1", "--batch-size", "2", "--max-steps", "1"]
+    common += ["--no-val", "--no-progress", "--threads", "1", "--input-size", "128"]
+    assert main(["train", "hrnet", *common[:-2], "--input-size", "64", "--out", str(topdown)]) == 0
+    out = tmp_path / "p.pt"
+    assert (
+        main(["train", "pifpaf", *common, "--crop", "64", "--init-backbone", str(topdown), "--out", str(out)])
+        == 0
+    )
+    checkpoint = load_checkpoint(out, "pifpaf")
+    config = checkpoint.model_config()
+    assert (config.backbone, config.stride, config.head_channels) == ("hrnet_w18_small_v2", 4, None)
+    assert "--backbone hrnet_w18_small_v2" in checkpoint.command
+    started = load_checkpoint(topdown, "hrnet").state_dict
+    assert checkpoint.state_dict["neck.0.weight"].shape == started["head.0.weight"].shape
+    assert not torch.equal(checkpoint.state_dict["neck.0.weight"], started["head.0.weight"])  # it trained
+    capsys.readouterr()
+    argv = ["train", "pifpaf", *common, "--backbone", "shufflenet_v2_x1_0", "--init-backbone", str(topdown)]
+    assert main([*argv, "--out", str(tmp_path / "s.pt")]) != 0
+    assert (
+        "its backbone is 'hrnet_w18_small_v2', this pifpaf's 'shufflenet_v2_x1_0'" in capsys.readouterr().err
+    )
+    assert not (tmp_path / "s.pt").exists()
 
 
 def test_pifpaf_training_crops_have_fields_of_the_window(toy):

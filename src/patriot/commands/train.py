@@ -8,7 +8,8 @@ MODEL is one of:
   encdec    encoder-decoder yaw bins + offset on square box crops. Validation: yaw error vs truth.
   higherhrnet  bottom-up HigherHRNet on whole frames: heatmaps at strides 4 and 2 + associative-
             embedding tags. Validation: OKS AP and keypoint pixel errors of the decoded aircraft.
-  pifpaf    bottom-up ShuffleNetV2 composite fields (CIF + CAF) on whole frames. Validation: as
+  pifpaf    bottom-up composite fields (CIF + CAF) on whole frames, on a ShuffleNetV2 or (--backbone,
+            --init-backbone) the top-down HRNet. Validation: as
             higherhrnet. For both, --input-size is the frame width (height: 16:9, to a multiple of 32).
 
 Input: --data DIR (and optionally --val DIR) as written by `patriot synth` / `patriot render`:
@@ -48,6 +49,8 @@ DEFAULTS = {
     "pifpaf": (40, 8, 1e-3, 640),
 }
 BOTTOM_UP = ("higherhrnet", "pifpaf")
+# pifpaf's backbones and their field strides (an HRNet's fields come straight from its stride-4 branch)
+PIFPAF_BACKBONES = {"shufflenet_v2_x1_0": 8, "hrnet_w18_small_v2": 4}
 
 
 def frame_size(width: int) -> tuple[int, int]:
@@ -85,10 +88,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--init-backbone",
         type=Path,
         metavar="CKPT",
-        help="higherhrnet: start from a trained top-down hrnet checkpoint (e.g. "
+        help="bottom-up: start from a trained top-down hrnet checkpoint (e.g. "
         "src/patriot/weights/hrnet.pt): its backbone, its fusion layer and, for every class, its "
-        "heatmaps; the tags and the stride-2 stage start fresh (from scratch the first CPU epochs "
-        "only left the all-zero plateau)",
+        "heatmaps (higherhrnet: the stride-4 heatmaps; pifpaf, whose backbone is then that HRNet: "
+        "the CIF confidences); higherhrnet's tags and stride-2 stage and pifpaf's vectors and CAF "
+        "start fresh (from scratch the first CPU epochs only left the all-zero plateau)",
     )
     parser.add_argument(
         "--resume", action="store_true", help="continue CKPT exactly (starts afresh if CKPT is absent)"
@@ -151,6 +155,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "keeps the hard negatives on the aircraft from drowning in the easy background)",
     )
     parser.add_argument(
+        "--backbone",
+        choices=PIFPAF_BACKBONES,
+        help="pifpaf: shufflenet_v2_x1_0 (fields at stride 8; the default) or hrnet_w18_small_v2 "
+        "(the top-down hrnet's network, fields at stride 4; the default with --init-backbone)",
+    )
+    parser.add_argument(
         "--heatmap-loss",
         choices=("mse", "balanced"),
         default="balanced",
@@ -201,7 +211,7 @@ def canonical_command(args: argparse.Namespace, config, size: int | None) -> str
     if args.model == "detector":
         parts += ["--min-size", str(args.min_size), "--max-size", str(args.max_size)]
     if args.model == "pifpaf":
-        parts += ["--confidence-loss", args.confidence_loss]
+        parts += ["--confidence-loss", args.confidence_loss, "--backbone", pifpaf_backbone(args)]
     if args.model == "higherhrnet":
         parts += ["--heatmap-loss", args.heatmap_loss, "--tag-weight", f"{args.tag_weight:g}"]
         parts += ["--tag-push", args.tag_push]
@@ -258,17 +268,25 @@ def build_bottom_up_task(args: argparse.Namespace, size: int):
             train_crop=args.crop,
         )
         return HigherHRNetTask(train_data, val_data, config=config, seed=args.seed)
-    return PifPafTask(
-        train_data,
-        val_data,
-        config=PifPafConfig(
-            classes=classes,
-            input_size=frame_size(size),
-            confidence_loss=args.confidence_loss,
-            train_crop=args.crop,
-        ),
-        seed=args.seed,
+    backbone = pifpaf_backbone(args)
+    hrnet = backbone.startswith("hrnet")
+    config = PifPafConfig(
+        classes=classes,
+        input_size=frame_size(size),
+        backbone=backbone,
+        stride=PIFPAF_BACKBONES[backbone],
+        head_channels=None if hrnet else PifPafConfig.head_channels,  # an HRNet's: the top-down head's
+        confidence_loss=args.confidence_loss,
+        train_crop=args.crop,
     )
+    return PifPafTask(train_data, val_data, config=config, seed=args.seed)
+
+
+def pifpaf_backbone(args: argparse.Namespace) -> str:
+    """--backbone, or its default: the top-down hrnet's with --init-backbone, else ShuffleNetV2."""
+    if args.backbone:
+        return args.backbone
+    return "hrnet_w18_small_v2" if args.init_backbone else "shufflenet_v2_x1_0"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -303,6 +321,8 @@ def run(args: argparse.Namespace) -> int:
         raise PatriotError("--epochs and --batch-size must be at least 1")
     if args.crop and (args.model not in BOTTOM_UP or args.crop < 32 or args.crop % 32):
         raise PatriotError(f"--crop {args.crop}: bottom-up models only, a multiple of 32, at least 32")
+    if args.backbone and args.model != "pifpaf":
+        raise PatriotError(f"--backbone: pifpaf only ({args.model}'s backbone is fixed by its recipe)")
     task = build_task(args, size)
     checkpoint = train(
         task, config, args.out, resume=args.resume, command=canonical_command(args, config, size)

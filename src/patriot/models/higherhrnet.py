@@ -31,7 +31,14 @@ from torch import nn
 
 from patriot.data.codecs import HeatmapCodec
 from patriot.data.tags import GroupingOptions, associative_embedding_loss, group_by_tags
-from patriot.models.hrnet import Normalize, concat_branches, hrnet_backbone
+from patriot.models.hrnet import (
+    Normalize,
+    concat_branches,
+    copy_into,
+    copy_topdown_trunk,
+    hrnet_backbone,
+    topdown_heatmap_conv,
+)
 from patriot.models.instance_selection import (
     FROM_CHECKPOINT,
     SelectionOptions,
@@ -146,31 +153,12 @@ def start_from_topdown(model: HigherHRNet, state_dict: dict[str, torch.Tensor]) 
     Returns the names of ``model``'s tensors that were written; a mismatch raises ValueError.
     ``model.state_dict()``'s tensors share the model's storage, so copying into them is the load."""
     own = model.state_dict()
-    k, heatmaps = model.config.num_keypoints, model.heatmap_count
-    copied: list[str] = []
-
-    def put(name: str, value: torch.Tensor, rows: slice | None = None) -> None:
-        target = own[name] if rows is None else own[name][rows]
-        if target.shape != value.shape:
-            raise ValueError(f"{name}: top-down {tuple(value.shape)}, here {tuple(target.shape)}")
-        target.copy_(value.to(target.dtype))
+    copied = copy_topdown_trunk(own, state_dict, "fuse.")
+    weight, bias = topdown_heatmap_conv(state_dict, model.config.num_keypoints)
+    classes = len(model.config.classes)
+    for name, value in (("low_head.weight", weight), ("low_head.bias", bias)):
+        copy_into(own, name, value.repeat(classes, *[1] * (value.dim() - 1)), slice(0, model.heatmap_count))
         copied.append(name)
-
-    for name, value in state_dict.items():
-        if name.startswith("backbone."):
-            if name not in own:
-                raise ValueError(f"{name}: not in this backbone")
-            put(name, value)
-        elif name.startswith(("head.0.", "head.1.")):
-            put("fuse." + name.removeprefix("head."), value)
-    for suffix in ("weight", "bias"):
-        value = state_dict[f"head.3.{suffix}"]
-        if value.shape[0] != k:
-            raise ValueError(f"top-down head has {value.shape[0]} keypoints, here {k}")
-        put(f"low_head.{suffix}", value.repeat(heatmaps // k, *[1] * (value.dim() - 1)), slice(0, heatmaps))
-    missing = [n for n in own if n.startswith("backbone.") and n not in copied]
-    if missing:
-        raise ValueError(f"top-down weights lack {missing[0]}")
     return copied
 
 

@@ -115,3 +115,49 @@ def heatmap_loss(predicted: torch.Tensor, target: torch.Tensor, weights: torch.T
     weights (n, k) (0 for keypoints not learnt)."""
     per_keypoint = ((predicted - target) ** 2).mean(dim=(2, 3))
     return (per_keypoint * weights).sum() / weights.sum().clamp(min=1.0)
+
+
+def copy_topdown_trunk(
+    own: dict[str, torch.Tensor], topdown: dict[str, torch.Tensor], neck: str
+) -> list[str]:
+    """Copy a trained :class:`HRNetKeypoints`' backbone and its head's 1×1 conv + BN (``head.0``,
+    ``head.1``) into the ``state_dict`` ``own`` of a network built on the same backbone whose
+    ``neck`` (a prefix such as ``"fuse."``: a Sequential of conv, BN, ReLU) takes the same
+    concatenated branches. Returns the names written; a shape mismatch or a backbone tensor
+    missing on either side raises ValueError. A ``state_dict``'s tensors share the model's
+    storage, so copying into them is the load (the bottom-up ``--init-backbone``)."""
+    copied: list[str] = []
+    for name, value in topdown.items():
+        if name.startswith("backbone."):
+            target = name
+        elif name.startswith(("head.0.", "head.1.")):
+            target = neck + name.removeprefix("head.")
+        else:
+            continue
+        if target not in own:
+            raise ValueError(f"{name}: no {target} here")
+        copy_into(own, target, value)
+        copied.append(target)
+    missing = [n for n in own if n.startswith("backbone.") and n not in copied]
+    if missing:
+        raise ValueError(f"top-down weights lack {missing[0]}")
+    return copied
+
+
+def copy_into(own: dict[str, torch.Tensor], name: str, value: torch.Tensor, rows=None) -> None:
+    """``own[name][rows] = value`` (all of it when ``rows`` is None), checking the shapes."""
+    target = own[name] if rows is None else own[name][rows]
+    if target.shape != value.shape:
+        raise ValueError(f"{name}: top-down {tuple(value.shape)}, here {tuple(target.shape)}")
+    target.copy_(value.to(target.dtype))
+
+
+def topdown_heatmap_conv(
+    topdown: dict[str, torch.Tensor], num_keypoints: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The top-down head's last conv (``head.3``): weight (k, c, 1, 1), bias (k,), checked to
+    have ``num_keypoints`` rows."""
+    weight, bias = topdown["head.3.weight"], topdown["head.3.bias"]
+    if weight.shape[0] != num_keypoints:
+        raise ValueError(f"top-down head has {weight.shape[0]} keypoints, here {num_keypoints}")
+    return weight, bias

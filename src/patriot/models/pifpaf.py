@@ -1,11 +1,17 @@
 """Bottom-up composite-field network (``pifpaf``): a light backbone with a CIF and a CAF head,
 after Kreiss et al., *OpenPifPaf* (2021), written from the paper.
 
-Backbone: torchvision's ShuffleNetV2 (``weights=None``; timm has no ShuffleNet) through
-:func:`torchvision.models.feature_extraction.create_feature_extractor`: stage 3 (stride 16) and
-stage 4 (stride 32, upsampled) concatenated, a 1×1 conv + BN + ReLU. Heads: a 1×1 conv to 4× the
-field channels then :class:`torch.nn.PixelShuffle` (2) — OpenPifPaf's sub-pixel upsampling — so the
-fields are at stride 8.
+Backbones (``PifPafConfig.backbone``):
+- torchvision's ShuffleNetV2 (``weights=None``; timm has no ShuffleNet) through
+  :func:`torchvision.models.feature_extraction.create_feature_extractor`: stage 3 (stride 16) and
+  stage 4 (stride 32, upsampled) concatenated, a 1×1 conv + BN + ReLU neck. Heads: a 1×1 conv to
+  4× the field channels then :class:`torch.nn.PixelShuffle` (2) — OpenPifPaf's sub-pixel
+  upsampling — so the fields are at stride 8.
+- timm's HRNet (``hrnet_*``, ``pretrained=False``): the HRNetV2 representation at stride 4 (every
+  branch upsampled and concatenated, as in :mod:`patriot.models.hrnet`), the same neck, and heads
+  straight at stride 4 (``stride=4``) or shuffled to stride 2 (``stride=2``). It is the top-down
+  ``hrnet``'s network up to its last conv, so it can start from that trained network
+  (:func:`start_from_topdown`, ``patriot train pifpaf --init-backbone``).
 
 Outputs (raw, see :func:`network_fields` for the decoded values):
 - ``cif`` (n, C·k, 5, H, W): confidence logit, dx, dy (cells), log b, log scale (cells), per class
@@ -33,7 +39,13 @@ from torchvision.models.feature_extraction import create_feature_extractor
 from patriot.assets import load_aircraft
 from patriot.data.fields import FieldCodec, Fields
 from patriot.data.fields_decoder import DecodeOptions, decode_to_pixels
-from patriot.models.hrnet import Normalize
+from patriot.models.hrnet import (
+    Normalize,
+    concat_branches,
+    copy_topdown_trunk,
+    hrnet_backbone,
+    topdown_heatmap_conv,
+)
 from patriot.models.instance_selection import (
     FROM_CHECKPOINT,
     SelectionOptions,
@@ -57,7 +69,9 @@ def _default_sigmas() -> tuple[float, ...]:
 @dataclass(frozen=True)
 class PifPafConfig:
     """What builds the network (stored in its checkpoint). input_size: the full frame (width,
-    height) fed to the network, multiples of 32; stride: field cells in input pixels (8).
+    height) fed to the network, multiples of 32; stride: field cells in input pixels (8 for a
+    ShuffleNetV2, 4 or 2 for an HRNet); head_channels: the neck's width (None: the backbone's,
+    as in the top-down hrnet's head, which :func:`start_from_topdown` needs).
     selection_min_score: the instance selection's least score, set from validation after training
     (:mod:`patriot.training.selection_sweep`; 0.75, the first CPU network's, for older checkpoints)."""
 
@@ -65,7 +79,7 @@ class PifPafConfig:
     num_keypoints: int = 17
     input_size: tuple[int, int] = (960, 544)
     backbone: str = "shufflenet_v2_x1_0"
-    head_channels: int = 256
+    head_channels: int | None = 256
     stride: int = 8
     radius: float = 1.5
     skeleton: tuple[tuple[int, int], ...] = field(default_factory=_default_skeleton)
@@ -95,35 +109,56 @@ class PifPafConfig:
 
 
 class PifPaf(nn.Module):
-    """(n, 3, H, W) RGB in [0, 1] → {"cif": (n, C·k, 5, H/8, W/8), "caf": (n, e, 9, H/8, W/8)}."""
+    """(n, 3, H, W) RGB in [0, 1] → {"cif": (n, C·k, 5, H/s, W/s), "caf": (n, e, 9, H/s, W/s)},
+    s = ``config.stride``."""
 
     def __init__(self, config: PifPafConfig):
         super().__init__()
         self.config = config
         self.normalize = Normalize()
-        if not config.backbone.startswith("shufflenet_v2"):
-            raise ValueError(f"pifpaf backbone must be a torchvision ShuffleNetV2, got {config.backbone!r}")
-        trunk = getattr(torchvision.models, config.backbone)(weights=None)
-        self.backbone = create_feature_extractor(trunk, {"stage3": "s16", "stage4": "s32"})
-        with torch.no_grad():  # the two stages' widths, from a probe pass
-            probe = self.backbone(torch.zeros(1, 3, 64, 64))
-        channels = probe["s16"].shape[1] + probe["s32"].shape[1]
+        if config.backbone.startswith("shufflenet_v2"):
+            trunk = getattr(torchvision.models, config.backbone)(weights=None)
+            self.backbone = create_feature_extractor(trunk, {"stage3": "s16", "stage4": "s32"})
+            with torch.no_grad():  # the two stages' widths, from a probe pass
+                probe = self.backbone(torch.zeros(1, 3, 64, 64))
+            channels, backbone_stride = probe["s16"].shape[1] + probe["s32"].shape[1], 16
+        elif config.backbone.startswith("hrnet"):
+            self.backbone = hrnet_backbone(config.backbone, 4)
+            channels, backbone_stride = sum(self.backbone.feature_info.channels()), 4
+        else:
+            raise ValueError(
+                f"pifpaf backbone must be a torchvision ShuffleNetV2 or a timm HRNet, got {config.backbone!r}"
+            )
+        self.shuffle = backbone_stride // config.stride  # the heads' sub-pixel upsampling factor
+        if self.shuffle not in (1, 2) or self.shuffle * config.stride != backbone_stride:
+            allowed = sorted({backbone_stride, backbone_stride // 2})
+            raise ValueError(
+                f"pifpaf on {config.backbone}: stride must be one of {allowed}, got {config.stride}"
+            )
+        width = config.head_channels or channels
         self.neck = nn.Sequential(
-            nn.Conv2d(channels, config.head_channels, 1, bias=False),
-            nn.BatchNorm2d(config.head_channels),
+            nn.Conv2d(channels, width, 1, bias=False),
+            nn.BatchNorm2d(width),
             nn.ReLU(inplace=True),
         )
         self.cif_fields = len(config.classes) * config.num_keypoints
         self.caf_fields = len(config.skeleton)
-        self.cif_head = nn.Conv2d(config.head_channels, 4 * self.cif_fields * CIF_CHANNELS, 1)
-        self.caf_head = nn.Conv2d(config.head_channels, 4 * self.caf_fields * CAF_CHANNELS, 1)
-        self.upsample = nn.PixelShuffle(2)
+        cells = self.shuffle**2
+        self.cif_head = nn.Conv2d(width, cells * self.cif_fields * CIF_CHANNELS, 1)
+        self.caf_head = nn.Conv2d(width, cells * self.caf_fields * CAF_CHANNELS, 1)
+        self.upsample = nn.PixelShuffle(self.shuffle) if self.shuffle > 1 else nn.Identity()
+
+    def trunk(self, images: torch.Tensor) -> torch.Tensor:
+        """(n, 3, H, W) images → the backbone's features at stride 16 (ShuffleNetV2) or 4 (HRNet)."""
+        features = self.backbone(self.normalize(images))
+        if isinstance(features, dict):
+            s16 = features["s16"]
+            s32 = F.interpolate(features["s32"], size=s16.shape[-2:], mode="bilinear", align_corners=False)
+            return torch.cat([s16, s32], dim=1)
+        return concat_branches(features)
 
     def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
-        features = self.backbone(self.normalize(images))
-        s16 = features["s16"]
-        s32 = F.interpolate(features["s32"], size=s16.shape[-2:], mode="bilinear", align_corners=False)
-        x = self.neck(torch.cat([s16, s32], dim=1))
+        x = self.neck(self.trunk(images))
         cif = self.upsample(self.cif_head(x))
         caf = self.upsample(self.caf_head(x))
         n, _, h, w = cif.shape
@@ -131,6 +166,45 @@ class PifPaf(nn.Module):
             "cif": cif.reshape(n, self.cif_fields, CIF_CHANNELS, h, w),
             "caf": caf.reshape(n, self.caf_fields, CAF_CHANNELS, h, w),
         }
+
+
+# The top-down heatmap h (≈ 1 on a keypoint, ≈ 0 elsewhere) becomes the CIF confidence logit
+# GAIN · h − OFFSET: sigmoid 0.02 on the background, 0.5 at h = 0.5, 0.98 at h = 1.
+TOPDOWN_CONFIDENCE_GAIN = 8.0
+TOPDOWN_CONFIDENCE_OFFSET = 4.0
+
+
+def start_from_topdown(model: PifPaf, state_dict: dict[str, torch.Tensor]) -> list[str]:
+    """Copy a trained top-down :class:`~patriot.models.hrnet.HRNetKeypoints` (its ``state_dict``)
+    into an HRNet-backbone ``model``: the backbone as is, the head's 1×1 conv + BN into the
+    ``neck``, and its class-agnostic heatmap conv, as the logit ``GAIN · h − OFFSET``, into every
+    class's CIF confidences (every sub-pixel position of the shuffle). The CIF regressions,
+    spreads and scales and the whole CAF keep their fresh initialisation. At step 0 the CIF
+    confidence is the top-down heatmap of the whole frame through that sigmoid; training then has
+    to adapt the scale (whole-frame aircraft are about half the top-down crops' size) and learn
+    the vectors and the association. Returns the names written; a mismatch raises ValueError."""
+    if not model.config.backbone.startswith("hrnet"):
+        raise ValueError(
+            f"pifpaf backbone {model.config.backbone!r}: a top-down hrnet starts HRNet ones only"
+        )
+    own = model.state_dict()
+    copied = copy_topdown_trunk(own, state_dict, "neck.")
+    weight, bias = topdown_heatmap_conv(state_dict, model.config.num_keypoints)
+    cells = model.shuffle**2
+    # the head's output channel (field f, channel c, sub-pixel p) is (f · CIF_CHANNELS + c) · cells + p
+    fields = torch.arange(model.cif_fields)
+    rows = ((fields * CIF_CHANNELS)[:, None] * cells + torch.arange(cells)).reshape(-1)
+    keypoint = (fields % model.config.num_keypoints).repeat_interleave(cells)
+    if weight.shape[1] != own["cif_head.weight"].shape[1]:
+        raise ValueError(
+            f"top-down head is {weight.shape[1]} wide, this neck {own['cif_head.weight'].shape[1]}"
+        )
+    gain, offset = TOPDOWN_CONFIDENCE_GAIN, TOPDOWN_CONFIDENCE_OFFSET
+    with torch.no_grad():
+        own["cif_head.weight"][rows] = (gain * weight[keypoint]).to(own["cif_head.weight"].dtype)
+        own["cif_head.bias"][rows] = (gain * bias[keypoint] - offset).to(own["cif_head.bias"].dtype)
+    copied += ["cif_head.weight", "cif_head.bias"]
+    return copied
 
 
 def _laplace(distance: torch.Tensor, log_b: torch.Tensor) -> torch.Tensor:

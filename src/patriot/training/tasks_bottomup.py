@@ -62,10 +62,17 @@ from patriot.models.higherhrnet import (
     HigherHRNetConfig,
     decode_higherhrnet,
     higherhrnet_loss,
-    start_from_topdown,
 )
+from patriot.models.higherhrnet import start_from_topdown as start_higherhrnet_from_topdown
 from patriot.models.instance_selection import select_instances
-from patriot.models.pifpaf import Instances, PifPaf, PifPafConfig, decode_pifpaf, pifpaf_loss
+from patriot.models.pifpaf import (
+    Instances,
+    PifPaf,
+    PifPafConfig,
+    decode_pifpaf,
+    pifpaf_loss,
+)
+from patriot.models.pifpaf import start_from_topdown as start_pifpaf_from_topdown
 from patriot.training.selection_sweep import best_point, sweep_min_score
 from patriot.training.tasks import aircraft_category_names, data_record, spread, stack
 from patriot.training.validation import keypoint_ap, pixel_errors
@@ -217,6 +224,25 @@ class BottomUpTask:
     def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
         """Image ``index`` of a forward pass → its decoded instances, before any selection."""
         raise NotImplementedError
+
+    def copy_topdown(self, model: nn.Module, state_dict: dict[str, torch.Tensor]) -> None:
+        """Write a top-down hrnet's weights into ``model`` (the model module's ``start_from_topdown``)."""
+        raise NotImplementedError
+
+    def start_from_backbone(self, model: nn.Module, path: str) -> None:
+        """Start ``model`` from the top-down ``hrnet`` checkpoint at ``path`` (``--init-backbone``,
+        :meth:`copy_topdown`); another model, another backbone or another keypoint count is a
+        one-line error."""
+        saved = load_checkpoint(path, "hrnet")
+        backbone = saved.config.get("backbone")
+        if backbone != self.config.backbone:
+            raise PatriotError(
+                f"--init-backbone {path}: its backbone is {backbone!r}, this {self.name}'s {self.config.backbone!r}"
+            )
+        try:
+            self.copy_topdown(model, saved.state_dict)
+        except (ValueError, KeyError) as exc:
+            raise PatriotError(f"--init-backbone {path}: {exc}") from None
 
     def model_config(self) -> Any:
         return self.config
@@ -373,6 +399,9 @@ class PifPafTask(BottomUpTask):
     def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
         return decode_pifpaf(outputs, index, self.config, selection=None)
 
+    def copy_topdown(self, model: nn.Module, state_dict: dict[str, torch.Tensor]) -> None:
+        start_pifpaf_from_topdown(model, state_dict)
+
     def build_model(self) -> nn.Module:
         return PifPaf(self.config)
 
@@ -438,20 +467,8 @@ class HigherHRNetTask(BottomUpTask):
     def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
         return decode_higherhrnet(outputs, index, self.config, selection=None)
 
-    def start_from_backbone(self, model: nn.Module, path: str) -> None:
-        """Start ``model`` from the top-down ``hrnet`` checkpoint at ``path``
-        (:func:`patriot.models.higherhrnet.start_from_topdown`); another model, another backbone
-        or another keypoint count is a one-line error."""
-        saved = load_checkpoint(path, "hrnet")
-        backbone = saved.config.get("backbone")
-        if backbone != self.config.backbone:
-            raise PatriotError(
-                f"--init-backbone {path}: its backbone is {backbone!r}, this higherhrnet's {self.config.backbone!r}"
-            )
-        try:
-            start_from_topdown(model, saved.state_dict)
-        except (ValueError, KeyError) as exc:
-            raise PatriotError(f"--init-backbone {path}: {exc}") from None
+    def copy_topdown(self, model: nn.Module, state_dict: dict[str, torch.Tensor]) -> None:
+        start_higherhrnet_from_topdown(model, state_dict)
 
     def build_model(self) -> nn.Module:
         return HigherHRNet(self.config)
