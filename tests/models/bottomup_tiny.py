@@ -18,6 +18,10 @@ from tests.data.aircraft_scene import overlapping_aircraft
 
 TINY_SIZE = (160, 96)
 TINY_PIFPAF = PifPafConfig(input_size=TINY_SIZE, backbone="shufflenet_v2_x0_5", head_channels=32)
+# pifpaf on an HRNet (the trunk a top-down hrnet starts), fields at stride 4
+TINY_PIFPAF_HRNET = PifPafConfig(
+    input_size=TINY_SIZE, backbone="hrnet_w18_small", head_channels=None, stride=4
+)
 TINY_HIGHERHRNET = HigherHRNetConfig(
     input_size=TINY_SIZE, backbone="hrnet_w18_small", deconv_channels=16, deconv_blocks=1, max_instances=4
 )
@@ -44,16 +48,17 @@ def higherhrnet_targets(config: HigherHRNetConfig, keypoints: np.ndarray, visibl
     }
 
 
-def write_tiny_bottomup_weights(directory: Path) -> Path:
-    """higherhrnet.pt and pifpaf.pt (untrained, tiny) in ``directory``, like shipped ones. The
-    output biases are raised so the untrained networks hand keypoints to the solver."""
+def write_tiny_bottomup_weights(directory: Path, pifpaf_config: PifPafConfig = TINY_PIFPAF) -> Path:
+    """higherhrnet.pt and pifpaf.pt (untrained, tiny; pifpaf's of ``pifpaf_config``) in
+    ``directory``, like shipped ones. The output biases are raised so the untrained networks hand
+    keypoints to the solver."""
     directory.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(0)
-    pifpaf = PifPaf(TINY_PIFPAF)
+    pifpaf = PifPaf(pifpaf_config)
     higher = HigherHRNet(TINY_HIGHERHRNET)
     with torch.no_grad():
         higher.high_head.bias.fill_(0.5)
-    for name, model, config in (("pifpaf", pifpaf, TINY_PIFPAF), ("higherhrnet", higher, TINY_HIGHERHRNET)):
+    for name, model, config in (("pifpaf", pifpaf, pifpaf_config), ("higherhrnet", higher, TINY_HIGHERHRNET)):
         checkpoint = Checkpoint(name, config.to_json(), model.state_dict(), classes=list(config.classes))
         save_checkpoint(directory / f"{name}.pt", checkpoint, half=True)
     return directory

@@ -13,7 +13,7 @@ from patriot.models.instance_selection import SelectionOptions
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.registry import BUILDERS, REQUIRED_WEIGHTS, build_pipeline
 from patriot.pipelines.runner import load_images
-from tests.models.bottomup_tiny import write_tiny_bottomup_weights
+from tests.models.bottomup_tiny import TINY_PIFPAF_HRNET, write_tiny_bottomup_weights
 from tests.models.tiny import toy_dataset
 
 torch.set_num_threads(1)
@@ -32,9 +32,16 @@ def weights(tmp_path_factory):
     return write_tiny_bottomup_weights(tmp_path_factory.mktemp("weights"))
 
 
-@pytest.mark.parametrize("name", ["pifpaf", "higherhrnet"])
-def test_one_time_step_through_the_pipeline(clip, weights, name):
+@pytest.fixture(scope="module")
+def hrnet_pifpaf_weights(tmp_path_factory):
+    return write_tiny_bottomup_weights(tmp_path_factory.mktemp("weights_hrnet"), TINY_PIFPAF_HRNET)
+
+
+@pytest.mark.parametrize("name", ["pifpaf", "higherhrnet", "pifpaf-on-hrnet"])
+def test_one_time_step_through_the_pipeline(clip, weights, hrnet_pifpaf_weights, name):
     dataset = RenderedDataset(clip)
+    if name == "pifpaf-on-hrnet":
+        name, weights = "pifpaf", hrnet_pifpaf_weights
     selection = {"selection": KEEP_ALL} if name == "pifpaf" else {}
     pipeline = build_pipeline(name, checkpoint=weights / f"{name}.pt", device="cpu", **selection)
     frame_set = dataset.frames()[0]

@@ -100,21 +100,33 @@ class BottomUpPipeline:
             network_s += decoded - start
             for i, (camera, (_, affine)) in enumerate(zip(chunk, resized, strict=True)):
                 instances = DECODERS[self.name](outputs, i, self.config, **self.decode_options)
-                sets += self._keypoint_sets(camera, instances, invert_affine(affine))
+                image_size = images[camera].shape[1::-1]
+                sets += self._keypoint_sets(camera, instances, invert_affine(affine), image_size)
             decode_s += time.perf_counter() - decoded
         return sets, {"network": network_s, "decoding": decode_s}
 
-    def _keypoint_sets(self, camera: str, instances: Instances, to_image: np.ndarray) -> list[Keypoints]:
+    def _keypoint_sets(
+        self, camera: str, instances: Instances, to_image: np.ndarray, image_size: tuple[int, int]
+    ) -> list[Keypoints]:
+        """Decoded instances (network input px) → keypoint sets in the image (``image_size``:
+        width, height px). A keypoint under the confidence floor, or decoded outside the image
+        (in the resize's padding, where a field's vectors may point, or past the frame's edge),
+        is dropped (confidence 0): nothing there was seen."""
         out = []
+        limit = np.asarray(image_size, dtype=float) - 0.5
         for index, (class_name, xy, conf) in enumerate(
             zip(instances.classes, instances.keypoints, instances.confidence, strict=True)
         ):
             conf = np.where(conf >= self.min_keypoint_confidence, conf, 0.0)
+            image_xy = np.zeros_like(xy)
+            kept = conf > 0
+            image_xy[kept] = apply_affine(to_image, xy[kept])
+            inside = ((image_xy >= -0.5) & (image_xy <= limit)).all(axis=1)
+            conf = np.where(inside, conf, 0.0)
             found = conf > 0
             if found.sum() < self.min_keypoints:
                 continue
-            image_xy = np.zeros_like(xy)
-            image_xy[found] = apply_affine(to_image, xy[found])
+            image_xy[~found] = 0.0
             box = np.concatenate([image_xy[found].min(axis=0), image_xy[found].max(axis=0)])
             out.append(Keypoints(camera, class_name, image_xy, conf, f"{camera}#{index}", box))
         return out
