@@ -37,7 +37,8 @@
 #   .venv/bin/patriot train higherhrnet --data runs/dataC/train --val runs/dataC/val --seed 4 --threads 1 \
 #     --epochs 1 --max-steps 120 --batch-size 4 --input-size 640 --val-limit 60 --heatmap-loss balanced \
 #     --out runs/train/higherhrnet-bal.pt --export runs/weights_hhbal/higherhrnet.pt
-# The twelfth session started HigherHRNet from the shipped top-down hrnet, at 960 px on 320-px windows,
+# The twelfth session started HigherHRNet from the shipped top-down hrnet (then the chain's, now
+# `git show f874195:src/patriot/weights/hrnet.pt`), at 960 px on 320-px windows,
 # with CornerNet's hinge push (the default since) and the tags weighed 0.1 (references/README.md,
 # "HigherHRNet from the top-down hrnet"):
 #   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_td3 RUN=td3 SEED=5 EPOCHS=1 WIDTH=960 CROP=320 \
@@ -46,6 +47,10 @@
 #   .venv/bin/patriot train higherhrnet --data runs/dataD/train --val runs/dataC/val --seed 5 --threads 1 \
 #     --epochs 1 --max-steps 0 --batch-size 4 --input-size 960 --crop 320 --tag-weight 0.1 --val-limit 60 \
 #     --init runs/weights_td3/higherhrnet.pt --out runs/train/higherhrnet-td3sel.pt --export runs/weights_td3sel/higherhrnet.pt
+# The thirteenth session's pifpaf pilot on the from-scratch hrnet shipped since (its fields at stride 4;
+# references/README.md, "pifpaf on the top-down hrnet"), started at the session's end:
+#   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_pt1 RUN=pt1 SEED=6 EPOCHS=1 WIDTH=960 CROP=320 \
+#     LR=5e-4 THREADS=1 INIT_BACKBONE=runs/weights_scratchD/hrnet.pt references/train_bottomup.sh pifpaf
 set -euo pipefail
 # One function called on the last line: editing this file while a run uses it cannot break the
 # running copy (bash reads a script as it goes).
