@@ -17,6 +17,7 @@ from tests.data.aircraft_scene import overlapping_aircraft
 from tests.models.bottomup_tiny import (
     TINY_HIGHERHRNET,
     TINY_PIFPAF,
+    TINY_PIFPAF_HRNET,
     TINY_SIZE,
     higherhrnet_targets,
     pifpaf_targets,
@@ -32,35 +33,28 @@ def images(n: int = 2) -> torch.Tensor:
     return torch.rand(n, 3, TINY_SIZE[1], TINY_SIZE[0], generator=generator)
 
 
-@pytest.mark.parametrize("confidence_loss", ["balanced", "focal"])
-def test_pifpaf_shapes_and_training_lowers_the_loss(confidence_loss):
+@pytest.mark.parametrize(
+    "config, confidence_loss",
+    [
+        (TINY_PIFPAF, "balanced"),
+        (TINY_PIFPAF, "focal"),
+        (TINY_PIFPAF_HRNET, "balanced"),  # on an HRNet: fields at stride 4
+    ],
+    ids=["shufflenet-balanced", "shufflenet-focal", "hrnet-balanced"],
+)
+def test_pifpaf_shapes_and_training_lowers_the_loss(config, confidence_loss):
     torch.manual_seed(0)
-    model = PifPaf(TINY_PIFPAF)
+    model = PifPaf(config)
     batch = images()
     outputs = model(batch)
-    k, e = TINY_PIFPAF.num_keypoints, len(TINY_PIFPAF.skeleton)
-    assert outputs["cif"].shape == (2, k, 5, TINY_SIZE[1] // 8, TINY_SIZE[0] // 8)
-    assert outputs["caf"].shape == (2, e, 9, TINY_SIZE[1] // 8, TINY_SIZE[0] // 8)
-    cif, caf = pifpaf_targets(TINY_PIFPAF, *tiny_scene())
+    k, e, s = config.num_keypoints, len(config.skeleton), config.stride
+    assert outputs["cif"].shape == (2, k, 5, TINY_SIZE[1] // s, TINY_SIZE[0] // s)
+    assert outputs["caf"].shape == (2, e, 9, TINY_SIZE[1] // s, TINY_SIZE[0] // s)
+    cif, caf = pifpaf_targets(config, *tiny_scene())
     cif_t, caf_t = (torch.from_numpy(np.stack([t, t])) for t in (cif, caf))
     losses = steps(
         model, lambda m: pifpaf_loss(m(batch), cif_t, caf_t, confidence_loss=confidence_loss)[0], 4, 3e-3
     )
-    assert losses[-1] < 0.9 * losses[0]
-
-
-def test_pifpaf_on_an_hrnet_has_fields_at_stride_4_and_training_lowers_the_loss():
-    torch.manual_seed(0)
-    config = dataclasses.replace(TINY_PIFPAF, backbone="hrnet_w18_small", head_channels=None, stride=4)
-    model = PifPaf(config)
-    batch = images()
-    outputs = model(batch)
-    k, e = config.num_keypoints, len(config.skeleton)
-    assert outputs["cif"].shape == (2, k, 5, TINY_SIZE[1] // 4, TINY_SIZE[0] // 4)
-    assert outputs["caf"].shape == (2, e, 9, TINY_SIZE[1] // 4, TINY_SIZE[0] // 4)
-    cif, caf = pifpaf_targets(config, *tiny_scene())
-    cif_t, caf_t = (torch.from_numpy(np.stack([t, t])) for t in (cif, caf))
-    losses = steps(model, lambda m: pifpaf_loss(m(batch), cif_t, caf_t)[0], 4, 3e-3)
     assert losses[-1] < 0.9 * losses[0]
 
 
