@@ -49,8 +49,9 @@ DEFAULTS = {
     "pifpaf": (40, 8, 1e-3, 640),
 }
 BOTTOM_UP = ("higherhrnet", "pifpaf")
-# pifpaf's backbones and their field strides (an HRNet's fields come straight from its stride-4 branch)
-PIFPAF_BACKBONES = {"shufflenet_v2_x1_0": 8, "hrnet_w18_small_v2": 4}
+# pifpaf's backbones: (field stride, neck width). An HRNet's fields come straight from its stride-4
+# branch, and its neck is the top-down head's width (None) so that --init-backbone can fill it.
+PIFPAF_BACKBONES = {"shufflenet_v2_x1_0": (8, 256), "hrnet_w18_small_v2": (4, None)}
 
 
 def frame_size(width: int) -> tuple[int, int]:
@@ -269,13 +270,13 @@ def build_bottom_up_task(args: argparse.Namespace, size: int):
         )
         return HigherHRNetTask(train_data, val_data, config=config, seed=args.seed)
     backbone = pifpaf_backbone(args)
-    hrnet = backbone.startswith("hrnet")
+    stride, head_channels = PIFPAF_BACKBONES[backbone]
     config = PifPafConfig(
         classes=classes,
         input_size=frame_size(size),
         backbone=backbone,
-        stride=PIFPAF_BACKBONES[backbone],
-        head_channels=None if hrnet else PifPafConfig.head_channels,  # an HRNet's: the top-down head's
+        stride=stride,
+        head_channels=head_channels,
         confidence_loss=args.confidence_loss,
         train_crop=args.crop,
     )

@@ -195,10 +195,6 @@ def start_from_topdown(model: PifPaf, state_dict: dict[str, torch.Tensor]) -> li
     fields = torch.arange(model.cif_fields)
     rows = ((fields * CIF_CHANNELS)[:, None] * cells + torch.arange(cells)).reshape(-1)
     keypoint = (fields % model.config.num_keypoints).repeat_interleave(cells)
-    if weight.shape[1] != own["cif_head.weight"].shape[1]:
-        raise ValueError(
-            f"top-down head is {weight.shape[1]} wide, this neck {own['cif_head.weight'].shape[1]}"
-        )
     gain, offset = TOPDOWN_CONFIDENCE_GAIN, TOPDOWN_CONFIDENCE_OFFSET
     with torch.no_grad():
         own["cif_head.weight"][rows] = (gain * weight[keypoint]).to(own["cif_head.weight"].dtype)
