@@ -19,7 +19,8 @@
 # CROP (train on CROP×CROP windows of the frame resized to WIDTH; default 0: whole frames),
 # TAG_WEIGHT (higherhrnet: the pull/push loss weight, default 1e-3), INIT_BACKBONE (a top-down hrnet
 # checkpoint to start from, e.g. src/patriot/weights/hrnet.pt; pifpaf then runs on that HRNet, its
-# fields at stride 4, instead of a ShuffleNetV2).
+# fields at stride 4, instead of a ShuffleNetV2), BACKBONE (pifpaf's `--backbone`; a round started with FROM
+# from an HRNet pifpaf sets hrnet_w18_small_v2, the default only with INIT_BACKBONE).
 # Started in the sixth CPU session on data C, to be resumed (rerun the same line) until done:
 #   DATA=runs/dataC WEIGHTS=runs/weights_pifpaf RUN=c1 SEED=1 THREADS=2 references/train_bottomup.sh pifpaf
 # (stopped at step 232 of 5520: the seventh session found the network, not the decoder, the limit —
@@ -70,7 +71,7 @@ mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   case $model in
     pifpaf) args=(--epochs "$EPOCHS" --batch-size 8 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60
-      --confidence-loss "${CONFIDENCE_LOSS:-balanced}") ;;
+      --confidence-loss "${CONFIDENCE_LOSS:-balanced}" ${BACKBONE:+--backbone "$BACKBONE"}) ;;
     higherhrnet) args=(--epochs "$EPOCHS" --batch-size 4 --lr "${LR:-1e-3}" --input-size "$WIDTH" --val-limit 60
       --heatmap-loss "${HEATMAP_LOSS:-balanced}" --tag-weight "${TAG_WEIGHT:-1e-3}") ;;
     *) echo "unknown model $model" >&2; exit 2 ;;

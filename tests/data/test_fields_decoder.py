@@ -176,3 +176,24 @@ def test_pruned_connection_search_is_the_exhaustive_argmax():
             )
             best, best_kernel = compiled._best_connection(caf, 0, end, x, y, limits)
             assert best == int(kernel.argmax()) and best_kernel == pytest.approx(kernel.max(), rel=1e-14)
+
+
+def test_an_unsaturated_cif_map_keeps_the_peak_a_wide_confidence_hides(fa18):
+    """A keypoint seen by 5×5 cells (a network firing wider than the targets' radius) fills a
+    plateau at 1 in the clipped map, whose maximum is then anywhere on it; without the clip the
+    map peaks where the vectors point, and it agrees with the clipped map wherever that is below 1."""
+    fields = random_fields(np.random.default_rng(0), 17, len(fa18.skeleton), (20, 30), np.float32)
+    fields.cif_confidence[:] = 0.0
+    keypoint = np.array([12.3, 9.6])  # field cells (x, y)
+    for row in range(8, 13):
+        for col in range(10, 15):
+            fields.cif_confidence[3, row, col] = 0.95
+            fields.cif_vector[3, :, row, col] = keypoint - [col, row]
+    options = DecodeOptions(hr_factor=2)
+    clipped = compiled.accumulate_cif(fields, options)
+    summed = compiled.accumulate_cif(fields, options, saturate=False)
+    assert summed[3].max() > 1.5 and (clipped[3] == 1.0).sum() > 4  # a plateau, where the sum has a peak
+    row, col = np.unravel_index(summed[3].argmax(), summed[3].shape)
+    assert np.hypot((col + 0.5) / 2 - 0.5 - keypoint[0], (row + 0.5) / 2 - 0.5 - keypoint[1]) <= 0.5
+    below = summed < 1.0
+    np.testing.assert_array_equal(clipped[below], summed[below])

@@ -42,10 +42,13 @@ class DecodeOptions:
     max_instances: int = 50
 
 
-def accumulate_cif(fields: Fields, options: DecodeOptions = DecodeOptions()) -> np.ndarray:
+def accumulate_cif(
+    fields: Fields, options: DecodeOptions = DecodeOptions(), *, saturate: bool = True
+) -> np.ndarray:
     """The CIF vectors splatted into a (k, H·f, W·f) confidence map (f = hr_factor), each vector
     adding its confidence at the point it regresses to, normalised so one keypoint seen by the
-    ≈ π·r² cells around it reaches about 1, clipped to [0, 1]."""
+    ≈ π·r² cells around it reaches about 1, clipped to [0, 1] (``saturate=False``: not clipped, so
+    that a network whose confidence fires over more cells than that still has a peak to find)."""
     k, height, width = fields.cif_confidence.shape
     f = options.hr_factor
     hr = np.zeros((k, height * f, width * f), np.float32)
@@ -56,7 +59,8 @@ def accumulate_cif(fields: Fields, options: DecodeOptions = DecodeOptions()) -> 
     for i in range(k):
         hr[i] = cv2.GaussianBlur(hr[i], (0, 0), options.hr_blur * f, borderType=cv2.BORDER_CONSTANT)
     peak_per_keypoint = 1.0 / (2 * np.pi * (options.hr_blur * f) ** 2)  # the blur's peak of a unit mass
-    return np.clip(hr / (peak_per_keypoint * np.pi * 1.5**2), 0.0, 1.0)
+    hr /= peak_per_keypoint * np.pi * 1.5**2
+    return np.clip(hr, 0.0, 1.0) if saturate else hr
 
 
 @numba.njit(cache=True)
