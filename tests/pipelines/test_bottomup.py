@@ -67,3 +67,45 @@ def test_missing_weights_name_the_training_command(tmp_path, name):
     assert name in BUILDERS and REQUIRED_WEIGHTS[name] == (name,)
     with pytest.raises(PatriotError, match=f"patriot train {name} "):
         build_pipeline(name, checkpoint=tmp_path / "absent.pt")
+
+
+def test_deck_grouping_splits_instances_that_mix_two_aircraft(weights):
+    """Two decoded 'instances' that each took half their keypoints from either aircraft (an
+    association not yet learnt) come out of the deck grouping as the two aircraft, whose solved
+    poses are the true ones. The reference pixels are OpenCV's projection of the model."""
+    import cv2
+
+    from patriot.assets import load_aircraft, load_rig
+    from patriot.geometry.pose import planar_pose_to_deck
+    from patriot.pipelines.solving import solve_keypoint_sets
+    from patriot.records import Keypoints
+
+    camera = next(c for c in load_rig("island") if c.name == "fixed_aft")
+    model = load_aircraft("fa18").points("spread")
+    poses = [(150.0, 5.0, 0.5), (165.0, -8.0, -2.1)]
+    truth = [
+        cv2.projectPoints(planar_pose_to_deck(model, *p), camera.rvec, camera.t, camera.K, camera.dist)[0][
+            :, 0
+        ]
+        for p in poses
+    ]
+    half = (np.arange(17) < 8)[:, None]
+    mixed = [np.where(half, truth[0], truth[1]), np.where(half, truth[1], truth[0])]
+    decoded = [
+        Keypoints(camera.name, "fa18", xy, np.full(17, 0.9), f"{camera.name}#{i}")
+        for i, xy in enumerate(mixed)
+    ]
+    pipeline = build_pipeline("pifpaf", checkpoint=weights / "pifpaf.pt", device="cpu", grouping="deck")
+    assert pipeline.decode_options["selection"] is None  # the grouping pools the raw instances
+    regrouped = pipeline._deck_sets(decoded, camera)
+    assert len(regrouped) == 2
+    fused, _ = solve_keypoint_sets(regrouped, {camera.name: camera})
+    for x, y, yaw in poses:
+        nearest = min(fused, key=lambda p: np.hypot(p.x - x, p.y - y))
+        assert np.hypot(nearest.x - x, nearest.y - y) < 0.05
+        assert abs(np.remainder(nearest.yaw_deg - np.degrees(yaw) + 180.0, 360.0) - 180.0) < 0.1
+
+
+def test_an_unknown_grouping_is_a_one_line_error(weights):
+    with pytest.raises(PatriotError, match="grouping must be one of network, deck"):
+        build_pipeline("pifpaf", checkpoint=weights / "pifpaf.pt", device="cpu", grouping="tags")

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from patriot.commands.grouping import add_grouping_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
 from patriot.pipelines.registry import BUILDERS
@@ -52,6 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="refine the image pipelines' poses on the aircraft's outline (rows [SOLVER+outline]); "
         "off: the solver's poses (rows [SOLVER]); both: a row group of each (default: on)",
     )
+    add_grouping_argument(parser)
     parser.add_argument("--seed", type=int, default=0, help="seed for the oracle's noise (default 0)")
     add_threads_argument(parser)
 
@@ -70,7 +72,9 @@ def run(args: argparse.Namespace) -> int:
     results, _ = evaluate_dataset(
         args.input,
         args.out,
-        variants(args.pipelines, args.solvers, args.oracle_noise, OUTLINE_SETTINGS[args.outline]),
+        variants(
+            args.pipelines, args.solvers, args.oracle_noise, OUTLINE_SETTINGS[args.outline], args.grouping
+        ),
         seed=args.seed,
     )
     print(format_table(results))

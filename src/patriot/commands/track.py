@@ -24,6 +24,7 @@ import argparse
 import os
 from pathlib import Path
 
+from patriot.commands.grouping import add_grouping_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.data.rendered import RenderedDataset
 from patriot.data.video import VideoSource
@@ -63,6 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="keep the solver's poses: no refinement of each aircraft on its outline in the images",
     )
+    add_grouping_argument(parser)
     parser.add_argument(
         "--board", metavar="URL", help="also post each tracked frame to a running `patriot board`"
     )
@@ -106,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
         checkpoint=args.checkpoint,
         detector_checkpoint=args.detector_checkpoint,
         outline=not args.no_outline,
+        grouping=args.grouping,
     )
     on_record = None
     if args.board:

@@ -11,7 +11,7 @@ from patriot.evaluation.coco_truth import observable_from_coco, truth_keypoints_
 from patriot.evaluation.keypoint_metrics import keypoint_pixel_errors
 from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluate_poses
 from patriot.evaluation.report import write_report
-from patriot.pipelines.registry import build_pipeline
+from patriot.pipelines.registry import BOTTOM_UP_PIPELINES, build_pipeline
 from patriot.pipelines.runner import RunResult, run_pipeline
 from patriot.records import PosesRecord
 from patriot.tracking.metrics import tracking_metrics
@@ -21,31 +21,40 @@ from patriot.tracking.metrics import tracking_metrics
 class Variant:
     """One row group of the report: a pipeline with its solver (and the oracle's noise), and for
     an image pipeline whether its poses are refined on the outline (:mod:`patriot.pipelines.outline`;
-    None for the oracle, which reads labels)."""
+    None for the oracle, which reads labels); for a bottom-up pipeline, who groups its keypoints
+    into aircraft (:data:`patriot.pipelines.deck_grouping.GROUPINGS`; None: the network, by default)."""
 
     pipeline: str
     solver: str
     noise_px: float | None = None
     outline: bool | None = None
+    grouping: str | None = None
 
     @property
     def label(self) -> str:
         noise = f" σ={self.noise_px:g}px" if self.noise_px is not None else ""
         outline = "+outline" if self.outline else ""
-        return f"{self.pipeline}{noise} [{self.solver}{outline}]"
+        grouping = f", {self.grouping} grouping" if self.grouping and self.grouping != "network" else ""
+        return f"{self.pipeline}{noise} [{self.solver}{outline}{grouping}]"
 
 
 def variants(
-    pipelines: list[str], solvers: list[str], oracle_noise: list[float], outline: tuple[bool, ...] = (True,)
+    pipelines: list[str],
+    solvers: list[str],
+    oracle_noise: list[float],
+    outline: tuple[bool, ...] = (True,),
+    grouping: str = "network",
 ) -> list[Variant]:
-    """Every pipeline × solver, the oracle × ``oracle_noise``, the others × ``outline`` settings."""
+    """Every pipeline × solver, the oracle × ``oracle_noise``, the others × ``outline`` settings;
+    the bottom-up pipelines with ``grouping``."""
     out = []
     for name in pipelines:
+        grouped = grouping if name in BOTTOM_UP_PIPELINES else None
         for solver in solvers:
             if name == "oracle":
                 out.extend(Variant(name, solver, noise) for noise in oracle_noise)
             else:
-                out.extend(Variant(name, solver, outline=refine) for refine in outline)
+                out.extend(Variant(name, solver, outline=refine, grouping=grouped) for refine in outline)
     return out
 
 
@@ -66,6 +75,8 @@ def run_variant(
         options["noise_px"] = variant.noise_px
     if variant.outline is not None:
         options["outline"] = variant.outline
+    if variant.grouping is not None:
+        options["grouping"] = variant.grouping
     pipeline = build_pipeline(variant.pipeline, solver=variant.solver, **options)
     return run_pipeline(dataset, pipeline, progress=progress)
 

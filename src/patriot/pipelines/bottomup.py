@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from patriot.assets import load_aircraft
 from patriot.data.crops import apply_affine, image_to_tensor_layout, invert_affine, resize_image
 from patriot.data.rendered import FrameSet
 from patriot.errors import PatriotError
@@ -30,13 +31,21 @@ from patriot.models.higherhrnet import decode_higherhrnet
 from patriot.models.instance_selection import FROM_CHECKPOINT, SelectionOptions, check_selection
 from patriot.models.pifpaf import Instances, decode_pifpaf
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.deck_grouping import (
+    GROUPINGS,
+    WING_MODELS,
+    GroupingOptions,
+    candidates_from_instances,
+    group_on_deck,
+)
 from patriot.pipelines.outline import OutlineRefiner
+from patriot.pipelines.registry import BOTTOM_UP_PIPELINES
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import resolve_device
 from patriot.pipelines.weights import weights_dir
 from patriot.records import DeckPose, Keypoints
 
-BOTTOM_UP = ("higherhrnet", "pifpaf")
+BOTTOM_UP = BOTTOM_UP_PIPELINES
 DECODERS: dict[str, Callable[..., Instances]] = {"higherhrnet": decode_higherhrnet, "pifpaf": decode_pifpaf}
 
 
@@ -52,7 +61,11 @@ class BottomUpPipeline:
     ``min_score`` validation chose; None: every decoded instance). ``track_seeds``: solve the
     sets that match the tracker's predicted poses from those poses (no RANSAC seed, the track's
     wing model first; :func:`patriot.pipelines.solving.solve_keypoint_sets`), which keeps the
-    solver's cost from growing with the aircraft in view as the closed-form seeds do."""
+    solver's cost from growing with the aircraft in view as the closed-form seeds do.
+    ``grouping``: "network" keeps the decoder's instances (CAF / tags, then ``selection``);
+    "deck" pools each camera's decoded keypoints of a class, whatever instance they came in, and
+    groups them by the aircraft model on the deck (:mod:`patriot.pipelines.deck_grouping`), for a
+    network whose association is weaker than its keypoints."""
 
     needs_images = True
 
@@ -70,9 +83,13 @@ class BottomUpPipeline:
         track_seeds: bool = True,
         outline: OutlineRefiner | None = None,
         selection: SelectionOptions | str | None = FROM_CHECKPOINT,
+        grouping: str = "network",
+        grouping_options: GroupingOptions | None = None,
     ):
         if name not in BOTTOM_UP:
             raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP}, got {name!r}")
+        if grouping not in GROUPINGS:
+            raise PatriotError(f"grouping must be one of {', '.join(GROUPINGS)}, got {grouping!r}")
         check_selection(selection)
         self.name, self.model, self.config = name, model.eval(), config
         self.device = torch.device(device)
@@ -81,12 +98,18 @@ class BottomUpPipeline:
         self.batch_size = batch_size
         self.uses_track_hints = track_seeds  # the runner then passes the tracker's predictions
         self.outline = outline  # refines the fused poses against the images (pipelines/outline.py)
-        self.decode_options: dict[str, Any] = {"selection": selection}
+        self.grouping, self.grouping_options = grouping, grouping_options or GroupingOptions()
+        # the deck grouping pools the decoder's raw instances: no selection before it
+        self.decode_options: dict[str, Any] = {"selection": selection if grouping == "network" else None}
 
     @torch.no_grad()
-    def keypoints(self, images: dict[str, np.ndarray]) -> tuple[list[Keypoints], dict[str, float]]:
+    def keypoints(
+        self, images: dict[str, np.ndarray], cameras: dict[str, Camera] | None = None
+    ) -> tuple[list[Keypoints], dict[str, float]]:
         """Each camera's image (BGR uint8 (H, W, 3)) → keypoint sets in image pixels, and the
-        stage seconds ("network", "decoding")."""
+        stage seconds ("network", "decoding"); ``cameras`` (by name) for the deck grouping."""
+        if self.grouping == "deck" and (cameras is None or set(images) - set(cameras)):
+            raise ValueError("the deck grouping needs every image's camera")
         names = sorted(images)
         network_s = decode_s = 0.0
         sets: list[Keypoints] = []
@@ -101,7 +124,8 @@ class BottomUpPipeline:
             for i, (camera, (_, affine)) in enumerate(zip(chunk, resized, strict=True)):
                 instances = DECODERS[self.name](outputs, i, self.config, **self.decode_options)
                 image_size = images[camera].shape[1::-1]
-                sets += self._keypoint_sets(camera, instances, invert_affine(affine), image_size)
+                found = self._keypoint_sets(camera, instances, invert_affine(affine), image_size)
+                sets += found if self.grouping == "network" else self._deck_sets(found, cameras[camera])
             decode_s += time.perf_counter() - decoded
         return sets, {"network": network_s, "decoding": decode_s}
 
@@ -131,6 +155,32 @@ class BottomUpPipeline:
             out.append(Keypoints(camera, class_name, image_xy, conf, f"{camera}#{index}", box))
         return out
 
+    def _deck_sets(self, decoded: list[Keypoints], camera: Camera) -> list[Keypoints]:
+        """One camera's decoded sets (image px) regrouped by class on the deck
+        (:func:`patriot.pipelines.deck_grouping.group_on_deck`), a set per aircraft found."""
+        out = []
+        for class_name in sorted({k.class_name for k in decoded}):
+            of_class = [k for k in decoded if k.class_name == class_name]
+            candidates = candidates_from_instances(
+                np.stack([k.xy for k in of_class]), np.stack([k.confidence for k in of_class])
+            )
+            aircraft = load_aircraft(class_name)
+            models = {wings: aircraft.points(wings) for wings in WING_MODELS}
+            for n, group in enumerate(group_on_deck(camera, candidates, models, self.grouping_options)):
+                found = group.confidence > 0
+                box = np.concatenate([group.xy[found].min(axis=0), group.xy[found].max(axis=0)])
+                out.append(
+                    Keypoints(
+                        camera.name,
+                        class_name,
+                        group.xy,
+                        group.confidence,
+                        f"{camera.name}#{class_name}.{n}",
+                        box,
+                    )
+                )
+        return out
+
     def process(
         self,
         frame_set: FrameSet,
@@ -141,7 +191,7 @@ class BottomUpPipeline:
         """One time step; ``hints``: the tracker's predicted poses (solver seeds, with ``track_seeds``)."""
         if images is None:
             raise ValueError(f"the {self.name} pipeline needs the camera images")
-        keypoint_sets, stages = self.keypoints(images)
+        keypoint_sets, stages = self.keypoints(images, cameras)
         priors = hints if self.uses_track_hints else None
         return estimate_from_keypoints(
             frame_set,
@@ -163,12 +213,13 @@ def build_bottomup_pipeline(
     device: str = "auto",
     outline: bool = True,
     selection: SelectionOptions | str | None = FROM_CHECKPOINT,
+    grouping: str = "network",
     **_: object,
 ) -> BottomUpPipeline:
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing
     file is a one-line error naming the `patriot train` command that makes it. ``outline``: refine
     the fused poses against the images (:mod:`patriot.pipelines.outline`); ``selection``: the
-    instance selection (:class:`BottomUpPipeline`)."""
+    instance selection, ``grouping``: the decoder's instances or the deck's (:class:`BottomUpPipeline`)."""
     path = Path(checkpoint) if checkpoint is not None else weights_dir() / f"{name}.pt"
     if not path.is_file():
         raise PatriotError(f"no {name} weights at {path}; make them with `{train_command(name)}`")
@@ -183,4 +234,5 @@ def build_bottomup_pipeline(
         solver=solver,
         outline=refiner,
         selection=selection,
+        grouping=grouping,
     )

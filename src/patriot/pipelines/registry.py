@@ -49,6 +49,7 @@ BUILDERS: dict[str, Callable[..., Pipeline]] = {
     "pifpaf": build_pifpaf,
 }
 
+BOTTOM_UP_PIPELINES = ("higherhrnet", "pifpaf")  # whole frames, no detector; a choice of grouping
 DEFAULT_SOLVER = "deck"  # the deck-constrained solve beats PnP+SVD in `patriot eval` (see README)
 
 

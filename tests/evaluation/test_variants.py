@@ -1,0 +1,33 @@
+"""The report's row groups: which options each pipeline is built with, and how its rows are named."""
+
+from __future__ import annotations
+
+import pytest
+
+from patriot.evaluation import experiment
+from patriot.evaluation.experiment import Variant, variants
+
+
+def test_the_grouping_goes_to_the_bottom_up_pipelines_only():
+    rows = variants(["oracle", "hrnet", "pifpaf"], ["deck"], [0.5], (False, True), grouping="deck")
+    assert [v.label for v in rows] == [
+        "oracle σ=0.5px [deck]",
+        "hrnet [deck]",
+        "hrnet [deck+outline]",
+        "pifpaf [deck, deck grouping]",
+        "pifpaf [deck+outline, deck grouping]",
+    ]
+    assert variants(["pifpaf"], ["deck"], [], (True,))[0].label == "pifpaf [deck+outline]"
+
+
+def test_a_variant_builds_its_pipeline_with_its_grouping(monkeypatch):
+    built = {}
+
+    def fake_build(name, *, solver, **options):
+        built.update(name=name, solver=solver, **options)
+        raise RuntimeError("built")  # stop before running anything
+
+    monkeypatch.setattr(experiment, "build_pipeline", fake_build)
+    with pytest.raises(RuntimeError, match="built"):
+        experiment.run_variant(None, Variant("pifpaf", "deck", outline=True, grouping="deck"))
+    assert built == {"name": "pifpaf", "solver": "deck", "seed": 0, "outline": True, "grouping": "deck"}
