@@ -9,15 +9,16 @@ from patriot.evaluation.experiment import Variant, variants
 
 
 def test_the_grouping_goes_to_the_bottom_up_pipelines_only():
-    rows = variants(["oracle", "hrnet", "pifpaf"], ["deck"], [0.5], (False, True), grouping="deck")
+    rows = variants(["oracle", "hrnet", "pifpaf"], ["deck"], [0.5], (False, True), grouping="network")
     assert [v.label for v in rows] == [
         "oracle σ=0.5px [deck]",
         "hrnet [deck]",
         "hrnet [deck+outline]",
-        "pifpaf [deck, deck grouping]",
-        "pifpaf [deck+outline, deck grouping]",
+        "pifpaf [deck, network grouping]",
+        "pifpaf [deck+outline, network grouping]",
     ]
-    assert variants(["pifpaf"], ["deck"], [], (True,))[0].label == "pifpaf [deck+outline]"
+    default = variants(["pifpaf"], ["deck"], [], (True,))[0]
+    assert default.grouping == "deck" and default.label == "pifpaf [deck+outline]"
 
 
 def test_a_variant_builds_its_pipeline_with_its_grouping(monkeypatch):
@@ -29,5 +30,5 @@ def test_a_variant_builds_its_pipeline_with_its_grouping(monkeypatch):
 
     monkeypatch.setattr(experiment, "build_pipeline", fake_build)
     with pytest.raises(RuntimeError, match="built"):
-        experiment.run_variant(None, Variant("pifpaf", "deck", outline=True, grouping="deck"))
-    assert built == {"name": "pifpaf", "solver": "deck", "seed": 0, "outline": True, "grouping": "deck"}
+        experiment.run_variant(None, Variant("pifpaf", "deck", outline=True, grouping="network"))
+    assert built == {"name": "pifpaf", "solver": "deck", "seed": 0, "outline": True, "grouping": "network"}

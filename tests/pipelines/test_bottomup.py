@@ -43,7 +43,9 @@ def test_one_time_step_through_the_pipeline(clip, weights, hrnet_pifpaf_weights,
     if name == "pifpaf-on-hrnet":
         name, weights = "pifpaf", hrnet_pifpaf_weights
     selection = {"selection": KEEP_ALL} if name == "pifpaf" else {}
-    pipeline = build_pipeline(name, checkpoint=weights / f"{name}.pt", device="cpu", **selection)
+    pipeline = build_pipeline(
+        name, checkpoint=weights / f"{name}.pt", device="cpu", grouping="network", **selection
+    )
     frame_set = dataset.frames()[0]
     images = load_images(frame_set.image_paths)
     estimate = pipeline.process(frame_set, dataset.camera_by_name, images)
@@ -67,6 +69,21 @@ def test_missing_weights_name_the_training_command(tmp_path, name):
     assert name in BUILDERS and REQUIRED_WEIGHTS[name] == (name,)
     with pytest.raises(PatriotError, match=f"patriot train {name} "):
         build_pipeline(name, checkpoint=tmp_path / "absent.pt")
+
+
+@pytest.mark.parametrize("name", ["pifpaf", "higherhrnet"])
+def test_one_time_step_with_the_default_deck_grouping(clip, weights, name):
+    """The default grouping runs on every camera's decoded keypoints; the untrained network's
+    fragments fit no aircraft on the deck, so it may find none, but every set it hands on is
+    one class's keypoints in the image."""
+    dataset = RenderedDataset(clip)
+    pipeline = build_pipeline(name, checkpoint=weights / f"{name}.pt", device="cpu")
+    assert pipeline.grouping == "deck" and pipeline.decode_options["selection"] is None
+    frame_set = dataset.frames()[0]
+    estimate = pipeline.process(frame_set, dataset.camera_by_name, load_images(frame_set.image_paths))
+    assert estimate.frame == frame_set.frame and "decoding" in estimate.stage_seconds
+    for keypoints in estimate.keypoints:
+        assert keypoints.xy.shape == (17, 2) and (keypoints.confidence > 0).sum() >= 5
 
 
 def test_deck_grouping_splits_instances_that_mix_two_aircraft(weights):
@@ -95,7 +112,7 @@ def test_deck_grouping_splits_instances_that_mix_two_aircraft(weights):
         Keypoints(camera.name, "fa18", xy, np.full(17, 0.9), f"{camera.name}#{i}")
         for i, xy in enumerate(mixed)
     ]
-    pipeline = build_pipeline("pifpaf", checkpoint=weights / "pifpaf.pt", device="cpu", grouping="deck")
+    pipeline = build_pipeline("pifpaf", checkpoint=weights / "pifpaf.pt", device="cpu")
     assert pipeline.decode_options["selection"] is None  # the grouping pools the raw instances
     regrouped = pipeline._deck_sets(decoded, camera)
     assert len(regrouped) == 2

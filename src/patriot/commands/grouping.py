@@ -8,12 +8,12 @@ from patriot.pipelines.deck_grouping import GROUPINGS
 
 HELP = (
     "bottom-up pipelines (pifpaf, higherhrnet): who groups the decoded keypoints into aircraft. "
-    "network (default): the decoder's instances (pifpaf's CAF, higherhrnet's tags) and their "
-    "selection; deck: each camera's keypoints of a class pooled and grouped by the aircraft model "
+    "deck (default): each camera's keypoints of a class pooled and grouped by the aircraft model "
     "standing on the deck (two keypoints fix a pose; the pose most keypoints agree with is an "
-    "aircraft), for a network whose association is weaker than its keypoints"
+    "aircraft); network: the decoder's instances (pifpaf's CAF, higherhrnet's tags) and their "
+    "selection, for a network whose association has been trained as far as its keypoints"
 )
 
 
 def add_grouping_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--grouping", choices=GROUPINGS, default="network", help=HELP)
+    parser.add_argument("--grouping", choices=GROUPINGS, default="deck", help=HELP)

@@ -22,7 +22,8 @@ class Variant:
     """One row group of the report: a pipeline with its solver (and the oracle's noise), and for
     an image pipeline whether its poses are refined on the outline (:mod:`patriot.pipelines.outline`;
     None for the oracle, which reads labels); for a bottom-up pipeline, who groups its keypoints
-    into aircraft (:data:`patriot.pipelines.deck_grouping.GROUPINGS`; None: the network, by default)."""
+    into aircraft (:data:`patriot.pipelines.deck_grouping.GROUPINGS`; the default, "deck", is not
+    named in the label; None: the pipeline's default)."""
 
     pipeline: str
     solver: str
@@ -34,7 +35,7 @@ class Variant:
     def label(self) -> str:
         noise = f" σ={self.noise_px:g}px" if self.noise_px is not None else ""
         outline = "+outline" if self.outline else ""
-        grouping = f", {self.grouping} grouping" if self.grouping and self.grouping != "network" else ""
+        grouping = f", {self.grouping} grouping" if self.grouping and self.grouping != "deck" else ""
         return f"{self.pipeline}{noise} [{self.solver}{outline}{grouping}]"
 
 
@@ -43,7 +44,7 @@ def variants(
     solvers: list[str],
     oracle_noise: list[float],
     outline: tuple[bool, ...] = (True,),
-    grouping: str = "network",
+    grouping: str = "deck",
 ) -> list[Variant]:
     """Every pipeline × solver, the oracle × ``oracle_noise``, the others × ``outline`` settings;
     the bottom-up pipelines with ``grouping``."""

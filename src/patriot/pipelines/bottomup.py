@@ -62,10 +62,11 @@ class BottomUpPipeline:
     sets that match the tracker's predicted poses from those poses (no RANSAC seed, the track's
     wing model first; :func:`patriot.pipelines.solving.solve_keypoint_sets`), which keeps the
     solver's cost from growing with the aircraft in view as the closed-form seeds do.
-    ``grouping``: "network" keeps the decoder's instances (CAF / tags, then ``selection``);
-    "deck" pools each camera's decoded keypoints of a class, whatever instance they came in, and
-    groups them by the aircraft model on the deck (:mod:`patriot.pipelines.deck_grouping`), for a
-    network whose association is weaker than its keypoints."""
+    ``grouping``: "deck" (the default) pools each camera's decoded keypoints of a class, whatever
+    instance they came in, and groups them by the aircraft model on the deck
+    (:mod:`patriot.pipelines.deck_grouping`; the shipped pifpaf's association is far weaker than
+    its keypoints: 86.5 % in spec with it against 0.5 % on the built-in scenario, README);
+    "network" keeps the decoder's instances (CAF / tags, then ``selection``)."""
 
     needs_images = True
 
@@ -83,7 +84,7 @@ class BottomUpPipeline:
         track_seeds: bool = True,
         outline: OutlineRefiner | None = None,
         selection: SelectionOptions | str | None = FROM_CHECKPOINT,
-        grouping: str = "network",
+        grouping: str = "deck",
         grouping_options: GroupingOptions | None = None,
     ):
         if name not in BOTTOM_UP:
@@ -213,7 +214,7 @@ def build_bottomup_pipeline(
     device: str = "auto",
     outline: bool = True,
     selection: SelectionOptions | str | None = FROM_CHECKPOINT,
-    grouping: str = "network",
+    grouping: str = "deck",
     **_: object,
 ) -> BottomUpPipeline:
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing
