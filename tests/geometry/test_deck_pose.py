@@ -14,12 +14,13 @@ import numpy as np
 import pytest
 
 from patriot.geometry.camera import Camera, look_at_rotation, project_points
-from patriot.geometry.deck_pose import _residuals_and_jacobian, solve_deck_pose
+from patriot.geometry.deck_pose import _residuals_and_jacobian, rigid_motions_from_pairs, solve_deck_pose
 from patriot.geometry.pose import (
     KeypointObservation,
     ObservationRows,
     observe_keypoints,
     planar_pose_to_deck,
+    planar_poses_to_deck,
     project_rows,
 )
 from patriot.records import Keypoints
@@ -305,3 +306,26 @@ def test_bad_shapes_raise_value_error(rig, fa18):
         KeypointObservation(rig[0], np.zeros((17, 2)), -np.ones(17))
     with pytest.raises(ValueError):
         solve_deck_pose([KeypointObservation(rig[0], np.zeros((16, 2)), np.ones(16))], fa18.points("spread"))
+
+
+def test_a_rigid_motion_from_a_pair_and_the_model_under_many_poses():
+    """rigid_motions_from_pairs recovers the (x, y, yaw) that moved two model points, and
+    planar_poses_to_deck applies many poses as planar_pose_to_deck applies one (R_z by hand)."""
+    rng = np.random.default_rng(3)
+    model = rng.uniform(-8.0, 8.0, (17, 3))
+    poses = np.column_stack([rng.uniform(0, 300, 6), rng.uniform(-40, 40, 6), rng.uniform(-3, 3, 6)])
+    moved = planar_poses_to_deck(model, poses)
+    for pose, points in zip(poses, moved, strict=True):
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        by_hand = model @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T + [pose[0], pose[1], 0.0]
+        np.testing.assert_allclose(points, by_hand, atol=1e-12)
+    recovered = rigid_motions_from_pairs(
+        np.repeat(model[None, 2, :2], 6, 0),
+        np.repeat(model[None, 9, :2], 6, 0),
+        moved[:, 2, :2],
+        moved[:, 9, :2],
+    )
+    np.testing.assert_allclose(recovered[:, :2], poses[:, :2], atol=1e-9)
+    np.testing.assert_allclose(
+        np.remainder(recovered[:, 2] - poses[:, 2] + np.pi, 2 * np.pi) - np.pi, 0.0, atol=1e-12
+    )

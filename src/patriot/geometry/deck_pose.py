@@ -44,6 +44,7 @@ from patriot.geometry.pose import (
     align_rigid,
     covariance_from_jacobian,
     planar_pose_to_deck,
+    planar_poses_to_deck,
     project_rows,
     validate_model_points,
     wrap_rad,
@@ -157,18 +158,9 @@ def seed_deck_pose(
         pairs = pairs[rng.choice(len(pairs), MAX_SEED_PAIRS, replace=False)]
 
     model_xy = model_points[rows.keypoint, :2]
-    source_delta = model_xy[pairs[:, 1]] - model_xy[pairs[:, 0]]
-    target_delta = deck_xy[pairs[:, 1]] - deck_xy[pairs[:, 0]]
-    yaw = np.arctan2(
-        source_delta[:, 0] * target_delta[:, 1] - source_delta[:, 1] * target_delta[:, 0],
-        np.sum(source_delta * target_delta, axis=1),
+    hypotheses = rigid_motions_from_pairs(
+        model_xy[pairs[:, 0]], model_xy[pairs[:, 1]], deck_xy[pairs[:, 0]], deck_xy[pairs[:, 1]]
     )
-    c, s = np.cos(yaw), np.sin(yaw)
-    source_mid = 0.5 * (model_xy[pairs[:, 0]] + model_xy[pairs[:, 1]])
-    target_mid = 0.5 * (deck_xy[pairs[:, 0]] + deck_xy[pairs[:, 1]])
-    tx = target_mid[:, 0] - (c * source_mid[:, 0] - s * source_mid[:, 1])
-    ty = target_mid[:, 1] - (s * source_mid[:, 0] + c * source_mid[:, 1])
-    hypotheses = np.column_stack([tx, ty, yaw])
 
     costs, inliers = _msac_scores(rows, model_points, hypotheses)
     best = int(np.argmin(costs))
@@ -179,6 +171,23 @@ def seed_deck_pose(
     procrustes = np.array([t[0], t[1], math.atan2(R[1, 0], R[0, 0])])
     procrustes_cost, _ = _msac_scores(rows, model_points, procrustes[None, :])
     return procrustes if procrustes_cost[0] <= costs[best] else hypotheses[best]
+
+
+def rigid_motions_from_pairs(
+    model_a: np.ndarray, model_b: np.ndarray, deck_a: np.ndarray, deck_b: np.ndarray
+) -> np.ndarray:
+    """The 2D rigid motions (H, 3) (x m, y m, yaw rad) taking each pair of model points (H, 2),
+    (H, 2) onto its pair of deck points: the heading of the segment, its midpoint matched (so a
+    pair whose deck distance differs from the model's splits the difference)."""
+    source, target = model_b - model_a, deck_b - deck_a
+    yaw = np.arctan2(
+        source[:, 0] * target[:, 1] - source[:, 1] * target[:, 0], np.sum(source * target, axis=1)
+    )
+    c, s = np.cos(yaw), np.sin(yaw)
+    source_mid, target_mid = 0.5 * (model_a + model_b), 0.5 * (deck_a + deck_b)
+    x = target_mid[:, 0] - (c * source_mid[:, 0] - s * source_mid[:, 1])
+    y = target_mid[:, 1] - (s * source_mid[:, 0] + c * source_mid[:, 1])
+    return np.column_stack([x, y, yaw])
 
 
 def _rays_on_keypoint_planes(
@@ -203,13 +212,7 @@ def _msac_scores(
     rows: ObservationRows, model_points: np.ndarray, hypotheses: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Truncated weighted squared reprojection error (H,) of (H, 3) poses, and their (H, n) inliers."""
-    n, h = len(rows), len(hypotheses)
-    c, s = np.cos(hypotheses[:, 2:3]), np.sin(hypotheses[:, 2:3])
-    model = model_points[rows.keypoint]  # (n, 3)
-    points = np.empty((h, n, 3))
-    points[..., 0] = c * model[:, 0] - s * model[:, 1] + hypotheses[:, 0:1]
-    points[..., 1] = s * model[:, 0] + c * model[:, 1] + hypotheses[:, 1:2]
-    points[..., 2] = model[:, 2]
+    points = planar_poses_to_deck(model_points[rows.keypoint], hypotheses)  # (H, n, 3)
     pixels, depth, _ = project_rows(rows, points, with_jacobian=False)
     squared = np.sum((pixels - rows.pixels) ** 2, axis=-1)
     squared = np.where((depth > 0) & np.isfinite(squared), squared, np.inf)

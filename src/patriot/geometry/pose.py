@@ -151,6 +151,18 @@ def planar_pose_to_deck(model_points: np.ndarray, x: float, y: float, yaw: float
     return model_points @ rotation_z(yaw).T + np.array([x, y, 0.0])
 
 
+def planar_poses_to_deck(model_points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """(n, 3) model points under each of (H, 3) poses (x m, y m, yaw rad) → (H, n, 3) deck points
+    (:func:`planar_pose_to_deck` for many poses at once)."""
+    model_points, poses = np.asarray(model_points, dtype=float), np.asarray(poses, dtype=float).reshape(-1, 3)
+    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+    points = np.empty((len(poses), len(model_points), 3))
+    points[..., 0] = c * model_points[:, 0] - s * model_points[:, 1] + poses[:, 0:1]
+    points[..., 1] = s * model_points[:, 0] + c * model_points[:, 1] + poses[:, 1:2]
+    points[..., 2] = model_points[:, 2]
+    return points
+
+
 def validate_model_points(model_points: np.ndarray, observations: list[KeypointObservation]) -> np.ndarray:
     """(k, 3) float model points; ValueError when the shape does not match the observations."""
     model_points = np.asarray(model_points, dtype=float)

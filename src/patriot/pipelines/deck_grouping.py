@@ -33,6 +33,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from patriot.geometry.camera import Camera, pixel_rays, project_points
+from patriot.geometry.deck_pose import rigid_motions_from_pairs
+from patriot.geometry.pose import planar_poses_to_deck
 
 WING_MODELS = ("spread", "folded")
 GROUPINGS = ("network", "deck")  # who says which keypoints make an aircraft: the decoder, or this module
@@ -127,16 +129,9 @@ def _hypotheses(
     with np.errstate(invalid="ignore"):
         fits = np.abs(np.linalg.norm(target, axis=1) - model_distance) <= options.pair_tolerance_m
     keep = (ta != tb) & (model_distance >= options.min_baseline_m) & fits
-    a, b, source, target = a[keep], b[keep], source[keep], target[keep]
-    yaw = np.arctan2(
-        source[:, 0] * target[:, 1] - source[:, 1] * target[:, 0], np.sum(source * target, axis=1)
-    )
-    c, s = np.cos(yaw), np.sin(yaw)
-    source_mid = 0.5 * (model[candidates.types[a], :2] + model[candidates.types[b], :2])
-    target_mid = 0.5 * (deck[a] + deck[b])
-    x = target_mid[:, 0] - (c * source_mid[:, 0] - s * source_mid[:, 1])
-    y = target_mid[:, 1] - (s * source_mid[:, 0] + c * source_mid[:, 1])
-    return np.column_stack([x, y, yaw]), np.column_stack([a, b])
+    a, b = a[keep], b[keep]
+    poses = rigid_motions_from_pairs(model[ta[keep], :2], model[tb[keep], :2], deck[a], deck[b])
+    return poses, np.column_stack([a, b])
 
 
 def _weights(
@@ -145,12 +140,7 @@ def _weights(
     """(H, m) how much each candidate supports each of (H, 3) poses: its confidence × the MSAC
     weight 1 − e²/τ² of its distance e to its type's projected keypoint (0 beyond τ = inlier_px)."""
     k, h = len(model), len(poses)
-    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-    points = np.empty((h, k, 3))
-    points[..., 0] = c * model[:, 0] - s * model[:, 1] + poses[:, 0:1]
-    points[..., 1] = s * model[:, 0] + c * model[:, 1] + poses[:, 1:2]
-    points[..., 2] = model[:, 2]
-    projected, depth = project_points(camera, points.reshape(-1, 3))
+    projected, depth = project_points(camera, planar_poses_to_deck(model, poses).reshape(-1, 3))
     projected = projected.reshape(h, k, 2)
     ahead = (depth.reshape(h, k) > 0)[:, candidates.types]  # (H, m)
     errors = np.linalg.norm(projected[:, candidates.types] - candidates.pixels[None], axis=-1)  # (H, m)
