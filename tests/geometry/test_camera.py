@@ -73,6 +73,22 @@ def test_ray_parallel_or_behind_gives_nan():
     np.testing.assert_allclose(hits[2], [0.0, 0.0, 0.0])
 
 
+def test_rays_meet_a_plane_each_with_their_own_origin_and_height():
+    """Per-ray origins (n, 3) and heights (n,) give, row by row, the one-origin, one-height call."""
+    from patriot.geometry.camera import intersect_rays_with_plane
+
+    rng = np.random.default_rng(1)
+    origins = rng.uniform(-5.0, 5.0, (6, 3)) + np.array([0.0, 0.0, 30.0])
+    directions = rng.normal(size=(6, 3)) - [0.0, 0.0, 2.0]
+    heights = rng.uniform(0.0, 4.0, 6)
+    hits = intersect_rays_with_plane(origins, directions, heights)
+    for i in range(6):
+        np.testing.assert_array_equal(
+            hits[i], intersect_rays_with_plane(origins[i], directions[i : i + 1], heights[i])[0]
+        )
+    np.testing.assert_allclose(hits[:, 2], heights, atol=1e-12)
+
+
 def test_look_at_puts_target_at_principal_point():
     position = np.array([192.0, -27.0, 31.0])
     target = np.array([100.0, 20.0, 0.0])

@@ -194,16 +194,20 @@ def pixel_rays(camera: Camera, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return camera.center, directions
 
 
-def intersect_rays_with_plane(origin: np.ndarray, directions: np.ndarray, z: float = 0.0) -> np.ndarray:
-    """Points where rays from ``origin`` (3,) along ``directions`` (n, 3) meet the plane at height z.
+def intersect_rays_with_plane(
+    origin: np.ndarray, directions: np.ndarray, z: float | np.ndarray = 0.0
+) -> np.ndarray:
+    """Points where rays from ``origin`` (3,) (or one origin per ray, (n, 3)) along ``directions``
+    (n, 3) meet the horizontal plane at height z (a scalar, or (n,): one plane per ray).
 
     Returns (n, 3); rows are NaN for rays parallel to the plane or meeting it behind the origin.
     """
     directions = np.asarray(directions, dtype=float).reshape(-1, 3)
+    origin = np.asarray(origin, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = (z - origin[2]) / directions[:, 2]
+        s = (z - origin[..., 2]) / directions[:, 2]
     s = np.where(np.isfinite(s) & (s > 0), s, np.nan)
-    return origin[None, :] + s[:, None] * directions
+    return origin + s[:, None] * directions
 
 
 def pixels_to_deck(camera: Camera, pixels: np.ndarray, z: float = 0.0) -> np.ndarray:

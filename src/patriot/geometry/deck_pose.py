@@ -36,7 +36,7 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
-from patriot.geometry.camera import pixel_rays
+from patriot.geometry.camera import intersect_rays_with_plane, pixel_rays
 from patriot.geometry.pose import (
     KeypointObservation,
     ObservationRows,
@@ -202,10 +202,7 @@ def _rays_on_keypoint_planes(
         directions.append(rays)
     origin = np.concatenate(origins) if origins else np.zeros((0, 3))
     direction = np.concatenate(directions) if directions else np.zeros((0, 3))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (model_points[rows.keypoint, 2] - origin[:, 2]) / direction[:, 2]
-    s = np.where(np.isfinite(s) & (s > 0), s, np.nan)
-    return origin[:, :2] + s[:, None] * direction[:, :2]
+    return intersect_rays_with_plane(origin, direction, model_points[rows.keypoint, 2])[:, :2]
 
 
 def _msac_scores(

@@ -45,7 +45,6 @@ from patriot.pipelines.topdown import resolve_device
 from patriot.pipelines.weights import weights_dir
 from patriot.records import DeckPose, Keypoints
 
-BOTTOM_UP = BOTTOM_UP_PIPELINES
 DECODERS: dict[str, Callable[..., Instances]] = {"higherhrnet": decode_higherhrnet, "pifpaf": decode_pifpaf}
 
 
@@ -87,8 +86,8 @@ class BottomUpPipeline:
         grouping: str = "deck",
         grouping_options: GroupingOptions | None = None,
     ):
-        if name not in BOTTOM_UP:
-            raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP}, got {name!r}")
+        if name not in BOTTOM_UP_PIPELINES:
+            raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP_PIPELINES}, got {name!r}")
         if grouping not in GROUPINGS:
             raise PatriotError(f"grouping must be one of {', '.join(GROUPINGS)}, got {grouping!r}")
         check_selection(selection)

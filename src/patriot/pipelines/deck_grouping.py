@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from patriot.geometry.camera import Camera, pixel_rays, project_points
+from patriot.geometry.camera import Camera, intersect_rays_with_plane, pixel_rays, project_points
 from patriot.geometry.deck_pose import rigid_motions_from_pairs
 from patriot.geometry.pose import planar_poses_to_deck
 
@@ -96,10 +96,7 @@ def candidates_from_instances(xy: np.ndarray, confidence: np.ndarray) -> Candida
 def _deck_points(camera: Camera, candidates: Candidates, model: np.ndarray) -> np.ndarray:
     """(m, 2) deck (x, y) where each candidate's ray meets its type's model height (NaN: never)."""
     origin, directions = pixel_rays(camera, candidates.pixels)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (model[candidates.types, 2] - origin[2]) / directions[:, 2]
-    s = np.where(np.isfinite(s) & (s > 0), s, np.nan)
-    return origin[:2] + s[:, None] * directions[:, :2]
+    return intersect_rays_with_plane(origin, directions, model[candidates.types, 2])[:, :2]
 
 
 def _neighbour_pairs(pixels: np.ndarray, neighbours: int) -> tuple[np.ndarray, np.ndarray]:
