@@ -114,13 +114,40 @@ def test_deck_grouping_splits_instances_that_mix_two_aircraft(weights):
     ]
     pipeline = build_pipeline("pifpaf", checkpoint=weights / "pifpaf.pt", device="cpu")
     assert pipeline.decode_options["selection"] is None  # the grouping pools the raw instances
-    regrouped = pipeline._deck_sets(decoded, camera)
+    regrouped = pipeline._deck_sets({camera.name: decoded}, {camera.name: camera})
     assert len(regrouped) == 2
     fused, _ = solve_keypoint_sets(regrouped, {camera.name: camera})
     for x, y, yaw in poses:
         nearest = min(fused, key=lambda p: np.hypot(p.x - x, p.y - y))
         assert np.hypot(nearest.x - x, nearest.y - y) < 0.05
         assert abs(np.remainder(nearest.yaw_deg - np.degrees(yaw) + 180.0, 360.0) - 180.0) < 0.1
+
+
+def test_the_trackers_predictions_seed_the_deck_grouping(weights):
+    """The pipeline passes its track hints to the deck grouping: with no candidate pairs allowed
+    (pair_neighbours=0) an aircraft is regrouped only where a predicted pose expects it."""
+    import cv2
+
+    from patriot.assets import load_aircraft, load_rig
+    from patriot.geometry.pose import planar_pose_to_deck
+    from patriot.pipelines.deck_grouping import GroupingOptions
+    from patriot.records import DeckPose, Keypoints
+
+    camera = next(c for c in load_rig("island") if c.name == "fixed_aft")
+    model = load_aircraft("fa18").points("spread")
+    xy = cv2.projectPoints(
+        planar_pose_to_deck(model, 150.0, 5.0, np.radians(30.0)), camera.rvec, camera.t, camera.K, camera.dist
+    )[0][:, 0]
+    decoded = {camera.name: [Keypoints(camera.name, "fa18", xy, np.full(17, 0.9), f"{camera.name}#0")]}
+    pipeline = build_pipeline("pifpaf", checkpoint=weights / "pifpaf.pt", device="cpu")
+    pipeline.grouping_options = GroupingOptions(pair_neighbours=0)
+    cameras = {camera.name: camera}
+    assert pipeline._deck_sets(decoded, cameras) == []
+    hint = DeckPose("T1", "fa18", 150.2, 5.1, 30.5)
+    (found,) = pipeline._deck_sets(decoded, cameras, [hint])
+    np.testing.assert_allclose(found.xy, xy)
+    other_class = DeckPose("T2", "e2", 150.2, 5.1, 30.5)  # a track's class picks the model it seeds
+    assert pipeline._deck_sets(decoded, cameras, [other_class]) == []
 
 
 def test_an_unknown_grouping_is_a_one_line_error(weights):

@@ -19,6 +19,7 @@ from patriot.pipelines.deck_grouping import (
     Candidates,
     GroupingOptions,
     candidates_from_instances,
+    group_across_cameras,
     group_on_deck,
 )
 
@@ -107,3 +108,71 @@ def test_candidates_from_instances_skips_missing_keypoints():
     assert candidates.types.tolist() == [0, 2]
     assert candidates.pixels.tolist() == [[1.0, 2.0], [5.0, 6.0]]
     assert candidates.confidence.tolist() == [0.9, 0.4]
+
+
+@pytest.fixture(scope="module")
+def two_views():
+    """fixed_aft and pano_4 both see an F/A-18 at (150, 5) m, 30°: 17 and 11 keypoints."""
+    rig = {c.name: c for c in load_rig("island")}
+    aircraft = load_aircraft("fa18")
+    models = {wings: aircraft.points(wings) for wings in ("spread", "folded")}
+    return {name: rig[name] for name in ("fixed_aft", "pano_4")}, models
+
+
+def in_view(camera: Camera, pose: tuple[float, float, float], model: np.ndarray) -> Candidates:
+    """The model at ``pose`` projected by OpenCV: the keypoints inside the image, confidence 0.9."""
+    pixels = opencv_projection(camera, planar_pose_to_deck(model, *pose))
+    inside = np.flatnonzero(((pixels >= 0) & (pixels < [camera.width, camera.height])).all(axis=1))
+    return Candidates(inside, pixels[inside], np.full(len(inside), 0.9))
+
+
+def merge(*pools: Candidates) -> Candidates:
+    return Candidates(
+        *(np.concatenate([getattr(p, f) for p in pools]) for f in ("types", "pixels", "confidence"))
+    )
+
+
+def test_the_pose_two_cameras_agree_on_beats_one_that_fits_one_camera_better(two_views):
+    """In fixed_aft alone a decoy (10 keypoints fitting another pose exactly) outweighs the
+    aircraft's 8; weighed in pano_4 too, where the aircraft shows 11 more and the decoy none, the
+    aircraft comes first, with its keypoints in both cameras."""
+    cameras, models = two_views
+    true_pose, decoy_pose = (150.0, 5.0, math.radians(30.0)), (162.0, -6.0, math.radians(-100.0))
+    spread = models["spread"]
+    aft = in_view(cameras["fixed_aft"], true_pose, spread)
+    aft = Candidates(aft.types[:8], aft.pixels[:8], aft.confidence[:8])
+    decoy = in_view(cameras["fixed_aft"], decoy_pose, spread)
+    decoy = Candidates(decoy.types[:10], decoy.pixels[:10], decoy.confidence[:10])
+    pools = {"fixed_aft": merge(aft, decoy), "pano_4": in_view(cameras["pano_4"], true_pose, spread)}
+
+    alone = group_across_cameras(
+        {"fixed_aft": cameras["fixed_aft"]}, {"fixed_aft": pools["fixed_aft"]}, models
+    )
+    assert math.hypot(alone[0].pose[0] - decoy_pose[0], alone[0].pose[1] - decoy_pose[1]) < 0.1
+
+    found = group_across_cameras(cameras, pools, models)
+    first = found[0]
+    assert math.hypot(first.pose[0] - true_pose[0], first.pose[1] - true_pose[1]) < 0.1
+    assert abs(math.remainder(first.pose[2] - true_pose[2], math.tau)) < math.radians(0.5)
+    assert set(first.views) == {"fixed_aft", "pano_4"}
+    assert (first.views["fixed_aft"].confidence > 0).sum() == 8
+    assert (first.views["pano_4"].confidence > 0).sum() == 11
+    assert first.support == pytest.approx(0.9 * 19, rel=1e-3)
+    # the decoy is still found, after, in the one camera that shows it
+    assert len(found) == 2 and set(found[1].views) == {"fixed_aft"}
+    assert math.hypot(found[1].pose[0] - decoy_pose[0], found[1].pose[1] - decoy_pose[1]) < 0.1
+
+
+def test_a_track_seed_finds_an_aircraft_whose_keypoints_make_no_pair(two_views):
+    """With no candidate pairs (pair_neighbours=0) only a seed makes a hypothesis: the tracker's
+    prediction, 0.3 m and 1° off, gathers the aircraft's keypoints; without it nothing is found."""
+    cameras, models = two_views
+    true_pose = (150.0, 5.0, math.radians(30.0))
+    pools = {name: in_view(camera, true_pose, models["spread"]) for name, camera in cameras.items()}
+    options = GroupingOptions(pair_neighbours=0)
+    assert group_across_cameras(cameras, pools, models, options) == []
+    seed = np.array([[150.3, 5.0, math.radians(31.0)]])
+    found = group_across_cameras(cameras, pools, models, options, seeds=seed)
+    assert len(found) == 1 and found[0].wings == "spread"
+    assert sum((v.confidence > 0).sum() for v in found[0].views.values()) == 17 + 11
+    np.testing.assert_allclose(found[0].pose, seed[0])

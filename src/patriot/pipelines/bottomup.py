@@ -13,7 +13,9 @@ the network in batches of ``batch_size``.
 
 from __future__ import annotations
 
+import math
 import time
+from collections import defaultdict
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -36,7 +38,7 @@ from patriot.pipelines.deck_grouping import (
     WING_MODELS,
     GroupingOptions,
     candidates_from_instances,
-    group_on_deck,
+    group_across_cameras,
 )
 from patriot.pipelines.outline import OutlineRefiner
 from patriot.pipelines.registry import BOTTOM_UP_PIPELINES
@@ -102,17 +104,44 @@ class BottomUpPipeline:
         # the deck grouping pools the decoder's raw instances: no selection before it
         self.decode_options: dict[str, Any] = {"selection": selection if grouping == "network" else None}
 
-    @torch.no_grad()
     def keypoints(
-        self, images: dict[str, np.ndarray], cameras: dict[str, Camera] | None = None
+        self,
+        images: dict[str, np.ndarray],
+        cameras: dict[str, Camera] | None = None,
+        hints: list[DeckPose] | None = None,
     ) -> tuple[list[Keypoints], dict[str, float]]:
         """Each camera's image (BGR uint8 (H, W, 3)) → keypoint sets in image pixels, and the
-        stage seconds ("network", "decoding"); ``cameras`` (by name) for the deck grouping."""
+        stage seconds ("network", "decoding", "grouping"); ``cameras`` (by name) for the deck
+        grouping, ``hints`` (the tracker's predicted poses) for it to try."""
         if self.grouping == "deck" and (cameras is None or set(images) - set(cameras)):
             raise ValueError("the deck grouping needs every image's camera")
+        decoded, stages = self.decoded_sets(images)
+        start = time.perf_counter()
+        sets = self.grouped_sets(decoded, cameras, hints)
+        return sets, {**stages, "grouping": time.perf_counter() - start}
+
+    def grouped_sets(
+        self,
+        decoded: dict[str, list[Keypoints]],
+        cameras: dict[str, Camera] | None,
+        hints: list[DeckPose] | None = None,
+    ) -> list[Keypoints]:
+        """Each camera's decoded sets (by camera name) → the sets the pipeline solves: the
+        decoder's own (network grouping) or regrouped on the deck (``hints``: the tracker's
+        predicted poses, for the deck grouping to try)."""
+        if self.grouping == "network":
+            return [k for name in sorted(decoded) for k in decoded[name]]
+        return self._deck_sets(decoded, cameras, hints)
+
+    @torch.no_grad()
+    def decoded_sets(
+        self, images: dict[str, np.ndarray]
+    ) -> tuple[dict[str, list[Keypoints]], dict[str, float]]:
+        """Each camera's image → its decoded instances as keypoint sets in image pixels (by
+        camera name), and the seconds of the network pass and of decoding."""
         names = sorted(images)
         network_s = decode_s = 0.0
-        sets: list[Keypoints] = []
+        sets: dict[str, list[Keypoints]] = {}
         for first in range(0, len(names), self.batch_size):
             chunk = names[first : first + self.batch_size]
             start = time.perf_counter()
@@ -124,8 +153,7 @@ class BottomUpPipeline:
             for i, (camera, (_, affine)) in enumerate(zip(chunk, resized, strict=True)):
                 instances = DECODERS[self.name](outputs, i, self.config, **self.decode_options)
                 image_size = images[camera].shape[1::-1]
-                found = self._keypoint_sets(camera, instances, invert_affine(affine), image_size)
-                sets += found if self.grouping == "network" else self._deck_sets(found, cameras[camera])
+                sets[camera] = self._keypoint_sets(camera, instances, invert_affine(affine), image_size)
             decode_s += time.perf_counter() - decoded
         return sets, {"network": network_s, "decoding": decode_s}
 
@@ -155,30 +183,48 @@ class BottomUpPipeline:
             out.append(Keypoints(camera, class_name, image_xy, conf, f"{camera}#{index}", box))
         return out
 
-    def _deck_sets(self, decoded: list[Keypoints], camera: Camera) -> list[Keypoints]:
-        """One camera's decoded sets (image px) regrouped by class on the deck
-        (:func:`patriot.pipelines.deck_grouping.group_on_deck`), a set per aircraft found."""
+    def _deck_sets(
+        self,
+        decoded: dict[str, list[Keypoints]],
+        cameras: dict[str, Camera],
+        hints: list[DeckPose] | None = None,
+    ) -> list[Keypoints]:
+        """The cameras' decoded sets (image px, by camera name) regrouped by class on the deck
+        (:func:`patriot.pipelines.deck_grouping.group_across_cameras`; each camera alone unless
+        ``across_cameras``), a set per aircraft found and camera that sees it; ``hints``: the
+        tracker's predicted poses, tried as poses of their class (``seed_from_tracks``)."""
+        options = self.grouping_options
+        pools: dict[tuple[str, str], list[Keypoints]] = defaultdict(list)  # (camera, class) → sets
+        for name, sets in decoded.items():
+            for k in sets:
+                pools[(name, k.class_name)].append(k)
         out = []
-        for class_name in sorted({k.class_name for k in decoded}):
-            of_class = [k for k in decoded if k.class_name == class_name]
-            candidates = candidates_from_instances(
-                np.stack([k.xy for k in of_class]), np.stack([k.confidence for k in of_class])
-            )
+        for class_name in sorted({c for _, c in pools}):
+            candidates = {
+                name: candidates_from_instances(
+                    np.stack([k.xy for k in sets]), np.stack([k.confidence for k in sets])
+                )
+                for (name, c), sets in sorted(pools.items())
+                if c == class_name
+            }
             aircraft = load_aircraft(class_name)
             models = {wings: aircraft.points(wings) for wings in WING_MODELS}
-            for n, group in enumerate(group_on_deck(camera, candidates, models, self.grouping_options)):
-                found = group.confidence > 0
-                box = np.concatenate([group.xy[found].min(axis=0), group.xy[found].max(axis=0)])
-                out.append(
-                    Keypoints(
-                        camera.name,
-                        class_name,
-                        group.xy,
-                        group.confidence,
-                        f"{camera.name}#{class_name}.{n}",
-                        box,
-                    )
+            seeds = [
+                (h.x, h.y, math.radians(h.yaw_deg))
+                for h in hints or []
+                if options.seed_from_tracks and h.class_name == class_name and h.yaw_deg is not None
+            ]
+            groups = [candidates] if options.across_cameras else [{n: c} for n, c in candidates.items()]
+            for group in groups:
+                found = group_across_cameras(
+                    {n: cameras[n] for n in group}, group, models, options, np.array(seeds).reshape(-1, 3)
                 )
+                for n, plane in enumerate(found):
+                    for name, view in plane.views.items():
+                        seen = view.confidence > 0
+                        box = np.concatenate([view.xy[seen].min(axis=0), view.xy[seen].max(axis=0)])
+                        instance = f"{name}#{class_name}.{n}"
+                        out.append(Keypoints(name, class_name, view.xy, view.confidence, instance, box))
         return out
 
     def process(
@@ -191,8 +237,8 @@ class BottomUpPipeline:
         """One time step; ``hints``: the tracker's predicted poses (solver seeds, with ``track_seeds``)."""
         if images is None:
             raise ValueError(f"the {self.name} pipeline needs the camera images")
-        keypoint_sets, stages = self.keypoints(images, cameras)
         priors = hints if self.uses_track_hints else None
+        keypoint_sets, stages = self.keypoints(images, cameras, priors)
         return estimate_from_keypoints(
             frame_set,
             cameras,

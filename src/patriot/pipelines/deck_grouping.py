@@ -45,18 +45,30 @@ class GroupingOptions:
     """pair_tolerance_m: how much two candidates' deck points may differ in distance from their model
     keypoints' (m); min_baseline_m: model keypoints closer than this give no usable heading;
     inlier_px: a candidate within this of its type's projected keypoint supports a pose;
+    inlier_fraction, min_inlier_px: or within that fraction of the projected model's size, when
+    smaller, but never under min_inlier_px;
     min_keypoints: fewer supporting types make no aircraft; min_support: nor does a weaker sum
     of support (each type adds up to its confidence: 17 sure keypoints make 17); max_instances:
     a cap a camera; pair_neighbours: each candidate makes hypotheses with its nearest this many
-    in the image."""
+    in the image; min_view_support: a pair's pose is weighed in the other cameras when its own
+    camera's support reaches this; min_view_keypoints: an aircraft gives a camera a keypoint set
+    when it has this many types there (``min_keypoints`` and ``min_support`` count all cameras);
+    across_cameras: weigh each pose in every camera (else each camera is grouped alone);
+    seed_from_tracks: try the tracker's predicted poses too."""
 
     pair_tolerance_m: float = 1.5
     min_baseline_m: float = 1.0
     inlier_px: float = 10.0
+    inlier_fraction: float | None = None
+    min_inlier_px: float = 2.0
     min_keypoints: int = 5
     min_support: float = 8.0
     max_instances: int = 60
     pair_neighbours: int = 24
+    min_view_support: float = 5.0
+    min_view_keypoints: int = 4
+    across_cameras: bool = True
+    seed_from_tracks: bool = True
 
 
 @dataclass
@@ -83,6 +95,18 @@ class GroupedSet:
     pose: tuple[float, float, float]
 
 
+@dataclass
+class DeckAircraft:
+    """One aircraft the grouping found: its hypothesis pose (x m, y m, yaw rad), wing model
+    (:data:`WING_MODELS`), support summed over the cameras, and its keypoints in each camera that
+    sees at least ``min_view_keypoints`` of them (by camera name)."""
+
+    pose: tuple[float, float, float]
+    wings: str
+    support: float
+    views: dict[str, GroupedSet]
+
+
 def candidates_from_instances(xy: np.ndarray, confidence: np.ndarray) -> Candidates:
     """Decoded instances' keypoints (n, k, 2) image px and confidences (n, k) (0 = missing) → the
     pool of their found keypoints."""
@@ -104,7 +128,7 @@ def _neighbour_pairs(pixels: np.ndarray, neighbours: int) -> tuple[np.ndarray, n
     image (scipy's cKDTree): one aircraft's keypoints lie near each other, so the pairs, and the
     hypotheses, grow linearly with the keypoints in view rather than with their square."""
     m = len(pixels)
-    if m < 2:
+    if m < 2 or neighbours < 1:  # 0 neighbours: no pairs (only the seeds make hypotheses)
         return np.zeros(0, int), np.zeros(0, int)
     _, nearest = cKDTree(pixels).query(pixels, k=min(neighbours + 1, m))
     a = np.repeat(np.arange(m), nearest.shape[1] - 1)
@@ -135,14 +159,23 @@ def _weights(
     camera: Camera, candidates: Candidates, model: np.ndarray, poses: np.ndarray, options: GroupingOptions
 ) -> np.ndarray:
     """(H, m) how much each candidate supports each of (H, 3) poses: its confidence × the MSAC
-    weight 1 − e²/τ² of its distance e to its type's projected keypoint (0 beyond τ = inlier_px)."""
+    weight 1 − e²/τ² of its distance e to its type's projected keypoint (0 beyond τ). τ is
+    ``inlier_px``, or with ``inlier_fraction`` that fraction of the projected model's size (the
+    diagonal of its keypoints' box, px) when smaller, down to ``min_inlier_px``: a few pixels
+    decide between poses of an aircraft that is a few dozen pixels long."""
     k, h = len(model), len(poses)
     projected, depth = project_points(camera, planar_poses_to_deck(model, poses).reshape(-1, 3))
     projected = projected.reshape(h, k, 2)
+    tau = np.full(h, options.inlier_px)
+    if options.inlier_fraction is not None and h:
+        with np.errstate(invalid="ignore"):
+            size = np.linalg.norm(np.ptp(projected, axis=1), axis=1)
+        scaled = np.clip(options.inlier_fraction * size, options.min_inlier_px, options.inlier_px)
+        tau = np.where(np.isfinite(scaled), scaled, options.inlier_px)
     ahead = (depth.reshape(h, k) > 0)[:, candidates.types]  # (H, m)
     errors = np.linalg.norm(projected[:, candidates.types] - candidates.pixels[None], axis=-1)  # (H, m)
     with np.errstate(invalid="ignore"):
-        msac = np.where(ahead & np.isfinite(errors), 1.0 - (errors / options.inlier_px) ** 2, 0.0)
+        msac = np.where(ahead & np.isfinite(errors), 1.0 - (errors / tau[:, None]) ** 2, 0.0)
     return msac.clip(0.0) * candidates.confidence
 
 
@@ -166,36 +199,98 @@ def group_on_deck(
     models: dict[str, np.ndarray],
     options: GroupingOptions = GroupingOptions(),
 ) -> list[GroupedSet]:
-    """One camera's candidates of one class → keypoint sets, one per aircraft found, best first.
-    ``models``: the class's (k, 3) model keypoints per wing state (:data:`WING_MODELS`). A set
-    takes every candidate that supports its pose (the duplicates of its keypoints too), so the
-    same aircraft is not found twice."""
+    """One camera's candidates of one class → keypoint sets, one per aircraft found, best first
+    (:func:`group_across_cameras` with one camera)."""
+    found = group_across_cameras({camera.name: camera}, {camera.name: candidates}, models, options)
+    return [aircraft.views[camera.name] for aircraft in found if camera.name in aircraft.views]
+
+
+def _view_weights(
+    cameras: list[Camera],
+    pools: list[Candidates],
+    model: np.ndarray,
+    options: GroupingOptions,
+    seeds: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+    """One wing model's hypotheses over all cameras: poses (H, 3), the camera each came from (H,)
+    (−1: a seed), its candidate pair there (H, 2) (−1 for seeds) and per camera the (H, m_c)
+    support weights. A camera's own hypotheses are kept when they reach ``min_view_support`` there
+    (or ``min_support``, when lower), so the other cameras weigh only those; seeds are always kept."""
+    k = len(model)
+    poses, origin, pairs = [seeds.reshape(-1, 3)], [np.full(len(seeds), -1)], [np.full((len(seeds), 2), -1)]
+    for c, (camera, pool) in enumerate(zip(cameras, pools, strict=True)):
+        found, pair = _hypotheses(pool, _deck_points(camera, pool, model), model, options)
+        own = _best_per_type(_weights(camera, pool, model, found, options), pool.types, k)[1].sum(axis=1)
+        strong = own >= min(options.min_view_support, options.min_support)
+        poses.append(found[strong])
+        origin.append(np.full(int(strong.sum()), c))
+        pairs.append(pair[strong])
+    all_poses = np.concatenate(poses)
+    weights = [
+        _weights(camera, pool, model, all_poses, options) for camera, pool in zip(cameras, pools, strict=True)
+    ]
+    return all_poses, np.concatenate(origin), np.concatenate(pairs), weights
+
+
+def group_across_cameras(
+    cameras: dict[str, Camera],
+    candidates: dict[str, Candidates],
+    models: dict[str, np.ndarray],
+    options: GroupingOptions = GroupingOptions(),
+    seeds: np.ndarray | None = None,
+) -> list[DeckAircraft]:
+    """Every camera's candidates of one class (by camera name) → the aircraft they show, best
+    supported first. ``models``: the class's (k, 3) model keypoints per wing state
+    (:data:`WING_MODELS`); ``seeds``: (S, 3) (x m, y m, yaw rad) poses to try besides the
+    candidate pairs' (the tracker's predictions: an aircraft half hidden, whose visible keypoints
+    make no fitting pair, is still found where it is expected).
+
+    A hypothesis from one camera's pair is weighed in every camera, so an aircraft two cameras see
+    is supported by both, and a pose that fits one camera's keypoints by chance (two aircraft close
+    together far away, a few pixels long) loses to the one the other cameras agree with. An
+    aircraft takes every candidate that supports its pose in every camera (the duplicates of its
+    keypoints too), so it is not found twice."""
+    names = sorted(candidates)
+    views, pools = [cameras[name] for name in names], [candidates[name] for name in names]
     k = len(next(iter(models.values())))
-    hypotheses = []  # per wing model: (poses (H, 3), pairs (H, 2), weights (H, m))
-    for model in models.values():
-        poses, pairs = _hypotheses(candidates, _deck_points(camera, candidates, model), model, options)
-        weights = _weights(camera, candidates, model, poses, options)
-        strong = _best_per_type(weights, candidates.types, k)[1].sum(axis=1) >= options.min_support
-        hypotheses.append((poses[strong], pairs[strong], weights[strong]))  # support only falls later
-    remaining = np.ones(len(candidates), bool)
-    sets: list[GroupedSet] = []
-    while len(sets) < options.max_instances:
-        top = None  # (support, best (k,), weight (k,), pose (3,), weights row (m,))
-        for poses, pairs, weights in hypotheses:
-            alive = np.flatnonzero(remaining[pairs].all(axis=1)) if len(pairs) else np.zeros(0, int)
+    seeds = np.zeros((0, 3)) if seeds is None else np.asarray(seeds, dtype=float).reshape(-1, 3)
+    hypotheses = {
+        wings: _view_weights(views, pools, model, options, seeds) for wings, model in models.items()
+    }
+    remaining = [np.ones(len(pool), bool) for pool in pools]
+    found: list[DeckAircraft] = []
+    while len(found) < options.max_instances:
+        top = None  # (support, wings, hypothesis index, per camera (best (k,), value (k,)))
+        for wings, (_, origin, pairs, weights) in hypotheses.items():
+            alive = origin < 0  # seeds, and the pairs whose two candidates are both still free
+            for c, left in enumerate(remaining):
+                mine = origin == c
+                alive[mine] = left[pairs[mine]].all(axis=1)
+            alive = np.flatnonzero(alive)
             if len(alive) == 0:
                 continue
-            best, value = _best_per_type(weights[alive] * remaining, candidates.types, k)
-            support = np.where((best >= 0).sum(axis=1) >= options.min_keypoints, value.sum(axis=1), -1.0)
+            per_view = [
+                _best_per_type(w[alive] * left, pool.types, k)
+                for w, left, pool in zip(weights, remaining, pools, strict=True)
+            ]
+            types = sum((best >= 0).sum(axis=1) for best, _ in per_view)
+            support = np.where(types >= options.min_keypoints, sum(v.sum(axis=1) for _, v in per_view), -1.0)
             i = int(np.argmax(support))
             if support[i] >= options.min_support and (top is None or support[i] > top[0]):
-                top = (float(support[i]), best[i], value[i], poses[alive[i]], weights[alive[i]])
+                top = (float(support[i]), wings, int(alive[i]), [(b[i], v[i]) for b, v in per_view])
         if top is None:
             break
-        support, best, _, pose, row = top
-        found = best >= 0
-        xy, confidence = np.zeros((k, 2)), np.zeros(k)
-        xy[found], confidence[found] = candidates.pixels[best[found]], candidates.confidence[best[found]]
-        sets.append(GroupedSet(xy, confidence, support, (float(pose[0]), float(pose[1]), float(pose[2]))))
-        remaining &= row <= 0
-    return sets
+        support, wings, index, per_view = top
+        poses, _, _, weights = hypotheses[wings]
+        pose = tuple(float(v) for v in poses[index])
+        sets = {}
+        for name, pool, (best, value) in zip(names, pools, per_view, strict=True):
+            seen = best >= 0
+            if seen.sum() >= options.min_view_keypoints:
+                xy, confidence = np.zeros((k, 2)), np.zeros(k)
+                xy[seen], confidence[seen] = pool.pixels[best[seen]], pool.confidence[best[seen]]
+                sets[name] = GroupedSet(xy, confidence, float(value.sum()), pose)
+        found.append(DeckAircraft(pose, wings, support, sets))
+        for c, w in enumerate(weights):
+            remaining[c] &= w[index] <= 0
+    return found
