@@ -43,10 +43,12 @@ from patriot.models.detector import DetectorConfig, build_detector
 from patriot.models.higherhrnet import HigherHRNet, HigherHRNetConfig, higherhrnet_loss
 from patriot.models.hrnet import HRNetConfig, HRNetKeypoints
 from patriot.models.pifpaf import PifPaf, PifPafConfig, pifpaf_loss
+from patriot.pipelines.deck_grouping import WING_MODELS, candidates_from_instances, group_across_cameras
 from patriot.pipelines.flip_test import merge_estimates, unflip_keypoints
 from patriot.pipelines.solving import solve_keypoint_sets
 from patriot.pipelines.topdown import DetectorStage, crop_detections, crops_tensor
 from patriot.records import DeckPose, Detections, Keypoints
+from patriot.synth.cameras import scale_camera
 
 COUNTS = (2, 40)
 HRNET_CROP = 192  # the shipped hrnet's crop (references/train_topdown.sh --input-size)
@@ -172,6 +174,16 @@ def true_keypoint_sets(count: int) -> tuple[list[Keypoints], list[DeckPose]]:
     return sets, predicted
 
 
+def decode_and_group(
+    fields: object, codec: FieldCodec, camera: object, models: dict[str, np.ndarray], seeds: np.ndarray | None
+) -> list:
+    """pifpaf's decoding, then the deck grouping of its pooled keypoints in ``camera`` (scaled to
+    the frame), with the tracker's predicted poses as ``seeds`` or none."""
+    xy, confidence, _ = decode_to_pixels(fields, codec)
+    candidates = candidates_from_instances(xy, np.nan_to_num(confidence) * np.isfinite(xy).all(-1))
+    return group_across_cameras({camera.name: camera}, {camera.name: candidates}, models, seeds=seeds)
+
+
 def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
     """One row: the networks, decoding at 2 and 40 aircraft, the top-down hrnet stages at 2 and 40
     aircraft (all timed in turns), and a training step of each bottom-up model, at input ``width``.
@@ -189,6 +201,8 @@ def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
     heatmaps_codec = HeatmapCodec(hrnet_config.input_size, hrnet_config.stride, hrnet_config.sigma)
     flip = flip_permutation(list(fa18.keypoint_names))
     camera = next(c for c in load_rig("island") if c.name == "pano_2")
+    models = {wings: fa18.points(wings) for wings in WING_MODELS}
+    frame_camera = scale_camera(camera, size[0] / camera.width)  # pano_2 at the frame's size
     row: dict[str, float | int | str] = {
         "input": f"{size[0]}x{size[1]}",
         "threads": torch.get_num_threads(),
@@ -206,6 +220,12 @@ def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
         row[f"aircraft_in_view_{count}"] = int((visible.sum(1) > 0).sum())
         fields = codec.target_fields(*codec.encode(keypoints, visible))
         works[f"pifpaf_decode_{count}_s"] = partial(decode_to_pixels, fields, codec)
+        _, predicted = true_keypoint_sets(count)
+        seeds = np.array([(p.x, p.y, math.radians(p.yaw_deg)) for p in predicted])
+        for name, tried in (("", None), ("_seeded", seeds)):
+            works[f"pifpaf_decode_deck_grouping{name}_{count}_s"] = partial(
+                decode_and_group, fields, codec, frame_camera, models, tried
+            )
         heatmaps = multi_instance_heatmaps(high, keypoints, visible)
         tags = np.zeros((17, *low.heatmap_size[::-1]), np.float32)  # each aircraft's tag around its keypoints
         for j in range(17):
@@ -237,6 +257,11 @@ def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
         row[f"hrnet_flip_frame_{count}_s"] = (
             row["detector_network_s"] + row[f"hrnet_keypoints_flip_{count}_s"] + row[f"solver_{count}_s"]
         )
+    for grouping in ("pifpaf_decode_deck_grouping", "pifpaf_decode_deck_grouping_seeded"):
+        if f"{grouping}_2_s" in row:
+            row[f"{grouping}_frame_growth"] = (row["pifpaf_network_s"] + row[f"{grouping}_40_s"]) / (
+                row["pifpaf_network_s"] + row[f"{grouping}_2_s"]
+            )
     for name in ("pifpaf", "higherhrnet", "hrnet", "hrnet_flip"):
         row[f"{name}_frame_growth"] = row[f"{name}_frame_40_s"] / row[f"{name}_frame_2_s"]
     for name in ("pifpaf", "higherhrnet"):  # the bottom-up pipelines run the same solver

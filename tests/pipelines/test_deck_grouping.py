@@ -176,3 +176,31 @@ def test_a_track_seed_finds_an_aircraft_whose_keypoints_make_no_pair(two_views):
     assert len(found) == 1 and found[0].wings == "spread"
     assert sum((v.confidence > 0).sum() for v in found[0].views.values()) == 17 + 11
     np.testing.assert_allclose(found[0].pose, seed[0])
+
+
+def test_a_crowded_deck_comes_apart_into_its_aircraft(scene):
+    """Twelve F/A-18s parked 12 m apart in fixed_aft's view, their OpenCV-projected keypoints
+    pooled and shuffled: each is found once, at its pose."""
+    camera, _, models = scene
+    rng = np.random.default_rng(3)
+    poses = [
+        (x, y, math.radians(float(rng.uniform(-180.0, 180.0))))
+        for x in (140.0, 152.0, 164.0, 176.0)
+        for y in (-12.0, 0.0, 12.0)
+    ]
+    pools = []
+    for pose in poses:
+        pixels = opencv_projection(camera, planar_pose_to_deck(models["spread"], *pose))
+        inside = np.flatnonzero(((pixels >= 0) & (pixels < [camera.width, camera.height])).all(axis=1))
+        pools.append(Candidates(inside, pixels[inside], np.full(len(inside), 0.9)))
+    assert all(len(p) >= 8 for p in pools), "every aircraft should be in view"
+    pool = merge(*pools)
+    order = rng.permutation(len(pool))
+    found = group_on_deck(
+        camera, Candidates(pool.types[order], pool.pixels[order], pool.confidence[order]), models
+    )
+    assert len(found) == len(poses)
+    for x, y, yaw in poses:
+        nearest = min(found, key=lambda s: math.hypot(s.pose[0] - x, s.pose[1] - y))
+        assert math.hypot(nearest.pose[0] - x, nearest.pose[1] - y) < 0.05
+        assert abs(math.remainder(nearest.pose[2] - yaw, math.tau)) < math.radians(0.2)

@@ -27,6 +27,7 @@ also removes the duplicates of one aircraft found under two classes.
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,8 @@ from patriot.geometry.deck_pose import rigid_motions_from_pairs
 from patriot.geometry.pose import planar_poses_to_deck
 
 WING_MODELS = ("spread", "folded")
+_TYPE_APART = 1e6  # px between keypoint types in the k-d trees: a type's candidates never near another's
+_NEAREST_OF_TYPE = 3  # candidates of a type looked up around each projected keypoint
 GROUPINGS = ("network", "deck")  # who says which keypoints make an aircraft: the decoder, or this module
 
 
@@ -155,42 +158,91 @@ def _hypotheses(
     return poses, np.column_stack([a, b])
 
 
-def _weights(
-    camera: Camera, candidates: Candidates, model: np.ndarray, poses: np.ndarray, options: GroupingOptions
-) -> np.ndarray:
-    """(H, m) how much each candidate supports each of (H, 3) poses: its confidence × the MSAC
-    weight 1 − e²/τ² of its distance e to its type's projected keypoint (0 beyond τ). τ is
-    ``inlier_px``, or with ``inlier_fraction`` that fraction of the projected model's size (the
-    diagonal of its keypoints' box, px) when smaller, down to ``min_inlier_px``: a few pixels
-    decide between poses of an aircraft that is a few dozen pixels long."""
-    k, h = len(model), len(poses)
-    projected, depth = project_points(camera, planar_poses_to_deck(model, poses).reshape(-1, 3))
-    projected = projected.reshape(h, k, 2)
-    tau = np.full(h, options.inlier_px)
-    if options.inlier_fraction is not None and h:
-        with np.errstate(invalid="ignore"):
-            size = np.linalg.norm(np.ptp(projected, axis=1), axis=1)
-        scaled = np.clip(options.inlier_fraction * size, options.min_inlier_px, options.inlier_px)
-        tau = np.where(np.isfinite(scaled), scaled, options.inlier_px)
-    ahead = (depth.reshape(h, k) > 0)[:, candidates.types]  # (H, m)
-    errors = np.linalg.norm(projected[:, candidates.types] - candidates.pixels[None], axis=-1)  # (H, m)
+def _inlier_radii(projected: np.ndarray, options: GroupingOptions) -> np.ndarray:
+    """(H,) τ px per hypothesis from its (H, k, 2) projected keypoints: ``inlier_px``, or with
+    ``inlier_fraction`` that fraction of the projected model's size (the diagonal of its
+    keypoints' box) when smaller, down to ``min_inlier_px``: a few pixels decide between poses of
+    an aircraft that is a few dozen pixels long."""
+    tau = np.full(len(projected), options.inlier_px)
+    if options.inlier_fraction is None or len(projected) == 0:
+        return tau
     with np.errstate(invalid="ignore"):
-        msac = np.where(ahead & np.isfinite(errors), 1.0 - (errors / tau[:, None]) ** 2, 0.0)
-    return msac.clip(0.0) * candidates.confidence
+        size = np.linalg.norm(np.ptp(projected, axis=1), axis=1)
+    scaled = np.clip(options.inlier_fraction * size, options.min_inlier_px, options.inlier_px)
+    return np.where(np.isfinite(scaled), scaled, options.inlier_px)
 
 
-def _best_per_type(weights: np.ndarray, types: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Each hypothesis' supporting candidate per type (H, k) (−1: none) and its weight (H, k)."""
-    h = len(weights)
-    best, value = np.full((h, k), -1), np.zeros((h, k))
-    for j in range(k):
-        of_type = np.flatnonzero(types == j)
-        if len(of_type) == 0:
-            continue
-        pick = weights[:, of_type].argmax(axis=1)
-        value[:, j] = weights[np.arange(h), of_type[pick]]
-        best[:, j] = np.where(value[:, j] > 0, of_type[pick], -1)
-    return best, value
+@dataclass
+class _Support:
+    """Which candidates support which hypotheses, sparse: E entries of hypothesis (E,), key (E,)
+    (camera index × k + keypoint type), candidate (E,) (index into all cameras' candidates) and
+    weight (E,) > 0, sorted by hypothesis, key and falling weight."""
+
+    hypothesis: np.ndarray
+    key: np.ndarray
+    candidate: np.ndarray
+    weight: np.ndarray
+
+    @staticmethod
+    def concatenate(parts: list[_Support]) -> _Support:
+        merged = [
+            np.concatenate([getattr(p, f) for p in parts])
+            for f in ("hypothesis", "key", "candidate", "weight")
+        ]
+        order = np.lexsort((-merged[3], merged[1], merged[0]))
+        return _Support(*(a[order] for a in merged))
+
+    def totals(self, count: int, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each of ``count`` hypotheses' support (the best free candidate's weight per key, summed)
+        and how many keys it has, over the candidates still ``free``."""
+        kept = free[self.candidate]
+        hypothesis, key, weight = self.hypothesis[kept], self.key[kept], self.weight[kept]
+        first = np.ones(len(key), bool)  # the first (heaviest) entry of each (hypothesis, key)
+        first[1:] = (hypothesis[1:] != hypothesis[:-1]) | (key[1:] != key[:-1])
+        support = np.bincount(hypothesis[first], weight[first], minlength=count)
+        return support, np.bincount(hypothesis[first], minlength=count)
+
+
+def _support(
+    camera: Camera,
+    candidates: Candidates,
+    model: np.ndarray,
+    poses: np.ndarray,
+    options: GroupingOptions,
+    camera_index: int = 0,
+    offset: int = 0,
+) -> _Support:
+    """How the candidates of one camera support each of (H, 3) poses: a candidate of a type
+    within τ of that type's projected keypoint weighs its confidence × the MSAC weight 1 − e²/τ²
+    (:func:`_inlier_radii`). Each projected keypoint looks up its nearest candidates of its type
+    in a k-d tree (scipy's cKDTree, the type as a third coordinate far apart), so the cost grows
+    with the hypotheses, not with hypotheses × candidates. ``camera_index`` and ``offset`` place
+    the entries among all cameras' keys and candidates."""
+    k, h = len(model), len(poses)
+    empty = _Support(*(np.zeros(0, int) for _ in range(3)), np.zeros(0))
+    if h == 0 or len(candidates) == 0:
+        return empty
+    projected, depth = project_points(camera, planar_poses_to_deck(model, poses).reshape(-1, 3))
+    tau = _inlier_radii(projected.reshape(h, k, 2), options)
+    queries = np.column_stack([projected, np.tile(np.arange(k), h) * _TYPE_APART])
+    usable = (depth > 0) & np.isfinite(queries).all(axis=1)
+    tree = cKDTree(np.column_stack([candidates.pixels, candidates.types * _TYPE_APART]))
+    near = min(_NEAREST_OF_TYPE, len(candidates))
+    distance, found = tree.query(queries[usable], k=near, distance_upper_bound=options.inlier_px)
+    distance, found = distance.reshape(-1, near), found.reshape(-1, near)
+    query = np.repeat(np.flatnonzero(usable), near)
+    hypothesis = query // k
+    distance, found = distance.reshape(-1), found.reshape(-1)
+    hit = found < len(candidates)
+    hypothesis, query, distance, found = hypothesis[hit], query[hit], distance[hit], found[hit]
+    weight = candidates.confidence[found] * (1.0 - (distance / tau[hypothesis]) ** 2)
+    keep = weight > 0
+    return _Support(
+        hypothesis[keep],
+        camera_index * k + query[keep] % k,
+        found[keep] + offset,
+        weight[keep],
+    )
 
 
 def group_on_deck(
@@ -205,31 +257,34 @@ def group_on_deck(
     return [aircraft.views[camera.name] for aircraft in found if camera.name in aircraft.views]
 
 
-def _view_weights(
-    cameras: list[Camera],
+def _camera_hypotheses(
+    views: list[Camera],
     pools: list[Candidates],
     model: np.ndarray,
     options: GroupingOptions,
     seeds: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
-    """One wing model's hypotheses over all cameras: poses (H, 3), the camera each came from (H,)
-    (−1: a seed), its candidate pair there (H, 2) (−1 for seeds) and per camera the (H, m_c)
-    support weights. A camera's own hypotheses are kept when they reach ``min_view_support`` there
-    (or ``min_support``, when lower), so the other cameras weigh only those; seeds are always kept."""
-    k = len(model)
-    poses, origin, pairs = [seeds.reshape(-1, 3)], [np.full(len(seeds), -1)], [np.full((len(seeds), 2), -1)]
-    for c, (camera, pool) in enumerate(zip(cameras, pools, strict=True)):
+) -> tuple[np.ndarray, np.ndarray, _Support]:
+    """One wing model's hypotheses over all cameras: poses (H, 3), the candidate pair each came
+    from (H, 2) (indices into all cameras' candidates; −1 for the seeds) and their support in
+    every camera. A camera's own hypotheses are kept when they reach ``min_view_support`` there
+    (or ``min_support``, when lower), so the other cameras weigh only those; seeds always are."""
+    floor = min(options.min_view_support, options.min_support)
+    offsets = np.cumsum([0] + [len(pool) for pool in pools])
+    poses, pairs = [seeds], [np.full((len(seeds), 2), -1)]
+    for c, (camera, pool) in enumerate(zip(views, pools, strict=True)):
         found, pair = _hypotheses(pool, _deck_points(camera, pool, model), model, options)
-        own = _best_per_type(_weights(camera, pool, model, found, options), pool.types, k)[1].sum(axis=1)
-        strong = own >= min(options.min_view_support, options.min_support)
+        own = _Support.concatenate([_support(camera, pool, model, found, options)])
+        strong = own.totals(len(found), np.ones(len(pool), bool))[0] >= floor
         poses.append(found[strong])
-        origin.append(np.full(int(strong.sum()), c))
-        pairs.append(pair[strong])
+        pairs.append(pair[strong] + offsets[c])
     all_poses = np.concatenate(poses)
-    weights = [
-        _weights(camera, pool, model, all_poses, options) for camera, pool in zip(cameras, pools, strict=True)
-    ]
-    return all_poses, np.concatenate(origin), np.concatenate(pairs), weights
+    support = _Support.concatenate(
+        [
+            _support(camera, pool, model, all_poses, options, c, offsets[c])
+            for c, (camera, pool) in enumerate(zip(views, pools, strict=True))
+        ]
+    )
+    return all_poses, np.concatenate(pairs), support
 
 
 def group_across_cameras(
@@ -249,48 +304,59 @@ def group_across_cameras(
     is supported by both, and a pose that fits one camera's keypoints by chance (two aircraft close
     together far away, a few pixels long) loses to the one the other cameras agree with. An
     aircraft takes every candidate that supports its pose in every camera (the duplicates of its
-    keypoints too), so it is not found twice."""
+    keypoints too), so it is not found twice. The greedy choice is lazy (a hypothesis' support only
+    falls as candidates are taken, so the best stale value is rechecked first): the same aircraft
+    as rescoring every hypothesis after each choice, at a cost that grows with the aircraft."""
     names = sorted(candidates)
     views, pools = [cameras[name] for name in names], [candidates[name] for name in names]
     k = len(next(iter(models.values())))
     seeds = np.zeros((0, 3)) if seeds is None else np.asarray(seeds, dtype=float).reshape(-1, 3)
-    hypotheses = {
-        wings: _view_weights(views, pools, model, options, seeds) for wings, model in models.items()
-    }
-    remaining = [np.ones(len(pool), bool) for pool in pools]
-    found: list[DeckAircraft] = []
-    while len(found) < options.max_instances:
-        top = None  # (support, wings, hypothesis index, per camera (best (k,), value (k,)))
-        for wings, (_, origin, pairs, weights) in hypotheses.items():
-            alive = origin < 0  # seeds, and the pairs whose two candidates are both still free
-            for c, left in enumerate(remaining):
-                mine = origin == c
-                alive[mine] = left[pairs[mine]].all(axis=1)
-            alive = np.flatnonzero(alive)
-            if len(alive) == 0:
-                continue
-            per_view = [
-                _best_per_type(w[alive] * left, pool.types, k)
-                for w, left, pool in zip(weights, remaining, pools, strict=True)
-            ]
-            types = sum((best >= 0).sum(axis=1) for best, _ in per_view)
-            support = np.where(types >= options.min_keypoints, sum(v.sum(axis=1) for _, v in per_view), -1.0)
-            i = int(np.argmax(support))
-            if support[i] >= options.min_support and (top is None or support[i] > top[0]):
-                top = (float(support[i]), wings, int(alive[i]), [(b[i], v[i]) for b, v in per_view])
-        if top is None:
-            break
-        support, wings, index, per_view = top
-        poses, _, _, weights = hypotheses[wings]
-        pose = tuple(float(v) for v in poses[index])
+    offsets = np.cumsum([0] + [len(pool) for pool in pools])
+    pixels = np.concatenate([pool.pixels for pool in pools]) if pools else np.zeros((0, 2))
+    confidence = np.concatenate([pool.confidence for pool in pools]) if pools else np.zeros(0)
+    free = np.ones(offsets[-1], bool)
+    wings_of, poses, pairs, supports, bounds, heap = [], [], [], [], [], []
+    for w, (wings, model) in enumerate(models.items()):
+        found, pair, support = _camera_hypotheses(views, pools, model, options, seeds)
+        totals, keys = support.totals(len(found), free)
+        wings_of.append(wings)
+        poses.append(found)
+        pairs.append(pair)
+        supports.append(support)
+        bounds.append(np.searchsorted(support.hypothesis, np.arange(len(found) + 1)))
+        heap += [
+            (-t, w, i)
+            for i, (t, n) in enumerate(zip(totals, keys, strict=True))
+            if n >= options.min_keypoints and t >= options.min_support
+        ]
+    heapq.heapify(heap)
+    found_aircraft: list[DeckAircraft] = []
+    while heap and len(found_aircraft) < options.max_instances:
+        _, w, i = heapq.heappop(heap)
+        if (pairs[w][i] >= 0).all() and not free[pairs[w][i]].all():
+            continue  # its own pair went to another aircraft
+        entries = slice(bounds[w][i], bounds[w][i + 1])
+        support = supports[w]
+        candidate, key, weight = support.candidate[entries], support.key[entries], support.weight[entries]
+        kept = free[candidate]
+        candidate, key, weight = candidate[kept], key[kept], weight[kept]
+        first = np.ones(len(key), bool)
+        first[1:] = key[1:] != key[:-1]
+        total = float(weight[first].sum())
+        if first.sum() < options.min_keypoints or total < options.min_support:
+            continue  # it can only lose support
+        if heap and total < -heap[0][0]:
+            heapq.heappush(heap, (-total, w, i))  # stale: another may be better now
+            continue
+        pose = tuple(float(v) for v in poses[w][i])
         sets = {}
-        for name, pool, (best, value) in zip(names, pools, per_view, strict=True):
-            seen = best >= 0
-            if seen.sum() >= options.min_view_keypoints:
-                xy, confidence = np.zeros((k, 2)), np.zeros(k)
-                xy[seen], confidence[seen] = pool.pixels[best[seen]], pool.confidence[best[seen]]
-                sets[name] = GroupedSet(xy, confidence, float(value.sum()), pose)
-        found.append(DeckAircraft(pose, wings, support, sets))
-        for c, w in enumerate(weights):
-            remaining[c] &= w[index] <= 0
-    return found
+        for c, name in enumerate(names):
+            mine = first & (key // k == c)
+            if mine.sum() >= options.min_view_keypoints:
+                xy, conf = np.zeros((k, 2)), np.zeros(k)
+                types = key[mine] % k
+                xy[types], conf[types] = pixels[candidate[mine]], confidence[candidate[mine]]
+                sets[name] = GroupedSet(xy, conf, float(weight[mine].sum()), pose)
+        found_aircraft.append(DeckAircraft(pose, wings_of[w], total, sets))
+        free[candidate] = False
+    return found_aircraft
