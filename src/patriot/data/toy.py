@@ -15,33 +15,12 @@ import numpy as np
 
 from patriot.assets import load_aircraft, load_rig
 from patriot.geometry.camera import Camera, in_image, project_points, save_cameras
+from patriot.geometry.pose import planar_pose_to_deck
 from patriot.io import write_json, write_jsonl
 from patriot.records import DeckPose, PosesRecord
+from patriot.synth.cameras import scale_camera
 
 CATEGORIES = ("fa18", "person", "tractor")
-
-
-def scaled_camera(camera: Camera, scale: float) -> Camera:
-    """The same camera with its image scaled by ``scale`` (pixel-centre convention kept)."""
-    K = camera.K.copy()
-    K[:2] *= scale
-    K[0, 2] = (camera.K[0, 2] + 0.5) * scale - 0.5
-    K[1, 2] = (camera.K[1, 2] + 0.5) * scale - 0.5
-    return Camera(
-        camera.name,
-        round(camera.width * scale),
-        round(camera.height * scale),
-        K,
-        camera.dist.copy(),
-        camera.R.copy(),
-        camera.t.copy(),
-    )
-
-
-def _model_to_deck(points: np.ndarray, x: float, y: float, yaw_deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
-    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return points @ rotation.T + np.array([x, y, 0.0])
 
 
 def _box(pixels: np.ndarray, camera: Camera) -> list[float] | None:
@@ -80,7 +59,7 @@ def write_toy_dataset(
     """Write the toy dataset (cameras.json, frames/, truth.jsonl, annotations.json) into ``out``."""
     out = Path(out)
     rng = np.random.default_rng(seed)
-    rig = [scaled_camera(c, scale) for c in load_rig("island") if c.name in cameras]
+    rig = [scale_camera(c, scale) for c in load_rig("island") if c.name in cameras]
     model = load_aircraft("fa18")
     skeleton = [[a + 1, b + 1] for a, b in model.skeleton]
     categories = [
@@ -144,7 +123,7 @@ def write_toy_dataset(
 def _draw_asset(image: np.ndarray, camera: Camera, asset: dict, model) -> dict | None:
     x, y, yaw = asset["x"], asset["y"], asset["yaw_deg"]
     if asset["class"] == "fa18":
-        points = _model_to_deck(model.points_spread, x, y, yaw)
+        points = planar_pose_to_deck(model.points_spread, x, y, math.radians(yaw))
         pixels, depth = project_points(camera, points)
         inside = in_image(camera, pixels, depth)
         if inside.sum() < 3:
@@ -181,9 +160,8 @@ def _draw_asset(image: np.ndarray, camera: Camera, asset: dict, model) -> dict |
         corners = np.array([[x, y - 0.3, 0.0], [x, y + 0.3, 0.0], [x, y - 0.3, 1.8], [x, y + 0.3, 1.8]])
         colour = (40, 200, 230)
     else:
-        corners = _model_to_deck(
-            np.array([[i, j, k] for i in (-1.5, 1.5) for j in (-1.0, 1.0) for k in (0.0, 1.5)]), x, y, yaw
-        )
+        cuboid = np.array([[i, j, k] for i in (-1.5, 1.5) for j in (-1.0, 1.0) for k in (0.0, 1.5)])
+        corners = planar_pose_to_deck(cuboid, x, y, math.radians(yaw))
         colour = (30, 140, 240)
     pixels, depth = project_points(camera, corners)
     if not in_image(camera, pixels, depth).any():
