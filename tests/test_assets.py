@@ -75,3 +75,25 @@ def test_every_aircraft_type_is_one_kind_and_other_classes_their_own():
 
     assert {asset_kind(name) for name in aircraft_classes()} == {"aircraft"}
     assert asset_kind("person") == "person" and asset_kind("tractor") == "tractor"
+
+
+def test_stands_on_agrees_with_opencv_point_polygon_test(deck):
+    """Inside the outline by the margin and off the island, against cv2.pointPolygonTest's signed
+    distance to the outline and its inside test of the island footprint."""
+    import cv2
+
+    rng = np.random.default_rng(0)
+    points = np.column_stack([rng.uniform(-10.0, 345.0, 4000), rng.uniform(-45.0, 55.0, 4000)])
+    outline = deck.outline.astype(np.float32).reshape(-1, 1, 2)
+    island = deck.island_footprint.astype(np.float32).reshape(-1, 1, 2)
+    for margin in (0.0, 1.0, 3.0):
+        expected = np.array(
+            [
+                cv2.pointPolygonTest(outline, (float(x), float(y)), True) >= margin
+                and cv2.pointPolygonTest(island, (float(x), float(y)), False) < 0
+                for x, y in points
+            ]
+        )
+        found = deck.stands_on(points, margin)
+        assert (found == expected).mean() > 0.999  # float32 contours: a point on a boundary may differ
+        assert found.sum() > 1000

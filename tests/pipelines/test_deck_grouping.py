@@ -6,6 +6,7 @@ their instances, shuffled, with clutter around them."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
@@ -204,3 +205,22 @@ def test_a_crowded_deck_comes_apart_into_its_aircraft(scene):
         nearest = min(found, key=lambda s: math.hypot(s.pose[0] - x, s.pose[1] - y))
         assert math.hypot(nearest.pose[0] - x, nearest.pose[1] - y) < 0.05
         assert abs(math.remainder(nearest.pose[2] - yaw, math.tau)) < math.radians(0.2)
+
+
+def test_a_pose_off_the_deck_or_on_its_edge_makes_no_aircraft(two_views):
+    """The same keypoints make an aircraft where the model stands on the deck, and none when the
+    deck says its reference point is on the edge (the margin) or off the deck."""
+    from patriot.assets import load_deck
+
+    cameras, models = two_views
+    pose = (150.0, 5.0, math.radians(30.0))
+    pools = {name: in_view(camera, pose, models["spread"]) for name, camera in cameras.items()}
+    deck = load_deck()
+    assert len(group_across_cameras(cameras, pools, models, deck=deck)) == 1
+    # the same pool, with the deck moved to port until its starboard edge (y = -32 m at x = 150 m)
+    # is 0.3 m from the aircraft's reference point
+    edge = dataclasses.replace(deck, outline=deck.outline + np.array([0.0, 5.0 - 0.3 + 32.0]))
+    assert deck.stands_on([pose[:2]], 1.0)[0] and not edge.stands_on([pose[:2]], 1.0)[0]
+    assert group_across_cameras(cameras, pools, models, deck=edge) == []
+    anywhere = GroupingOptions(deck_margin_m=None)
+    assert len(group_across_cameras(cameras, pools, models, anywhere, deck=edge)) == 1

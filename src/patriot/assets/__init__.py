@@ -36,6 +36,16 @@ class Zone:
         return PolygonPath(self.polygon).contains_points(np.asarray(points_xy).reshape(-1, 2), radius=1e-9)
 
 
+def _distance_to_polygon_edge(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """(m,) distance (same unit) from each of (m, 2) points to the nearest edge of the closed
+    (n, 2) polygon."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)  # (n, 2) edge ends
+    edge = b - a
+    t = np.einsum("mnd,nd->mn", points[:, None] - a[None], edge) / np.maximum((edge**2).sum(axis=1), 1e-12)
+    nearest = a[None] + t.clip(0.0, 1.0)[..., None] * edge[None]
+    return np.linalg.norm(points[:, None] - nearest, axis=-1).min(axis=1)
+
+
 @dataclass(frozen=True)
 class Deck:
     """The flight deck (SPEC 2) in the deck frame. Polygons are (n, 2) arrays, metres."""
@@ -56,6 +66,16 @@ class Deck:
     def zones_at(self, x: float, y: float) -> list[str]:
         """Names of every zone containing the deck point (x, y)."""
         return [z.name for z in self.zones if z.contains(np.array([[x, y]]))[0]]
+
+    def stands_on(self, points_xy: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+        """(m, 2) deck points → (m,) bool: inside the outline at least ``margin_m`` metres from its
+        edge, and not on the island's footprint (where an aircraft's reference point can be)."""
+        points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+        inside = Zone("outline", self.outline).contains(points)
+        inside &= ~Zone("island", self.island_footprint).contains(points)
+        if margin_m > 0.0 and len(points):
+            inside &= _distance_to_polygon_edge(points, self.outline) >= margin_m
+        return inside
 
 
 @dataclass(frozen=True)

@@ -9,8 +9,8 @@ from patriot.pipelines.deck_grouping import GROUPINGS
 HELP = (
     "bottom-up pipelines (pifpaf, higherhrnet): who groups the decoded keypoints into aircraft. "
     "deck (default): each camera's keypoints of a class pooled and grouped by the aircraft model "
-    "standing on the deck (two keypoints fix a pose; the pose most keypoints agree with is an "
-    "aircraft); network: the decoder's instances (pifpaf's CAF, higherhrnet's tags) and their "
+    "standing on the deck (two keypoints fix a pose; the pose most keypoints agree with, in all "
+    "the cameras, is an aircraft; the tracker's predicted poses are tried too); network: the decoder's instances (pifpaf's CAF, higherhrnet's tags) and their "
     "selection, for a network whose association has been trained as far as its keypoints"
 )
 

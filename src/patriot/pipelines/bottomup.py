@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from patriot.assets import load_aircraft
+from patriot.assets import Deck, load_aircraft, load_deck
 from patriot.data.crops import apply_affine, image_to_tensor_layout, invert_affine, resize_image
 from patriot.data.rendered import FrameSet
 from patriot.errors import PatriotError
@@ -65,9 +65,10 @@ class BottomUpPipeline:
     solver's cost from growing with the aircraft in view as the closed-form seeds do.
     ``grouping``: "deck" (the default) pools each camera's decoded keypoints of a class, whatever
     instance they came in, and groups them by the aircraft model on the deck
-    (:mod:`patriot.pipelines.deck_grouping`; the shipped pifpaf's association is far weaker than
-    its keypoints: 86.5 % in spec with it against 0.5 % on the built-in scenario, README);
-    "network" keeps the decoder's instances (CAF / tags, then ``selection``)."""
+    (:mod:`patriot.pipelines.deck_grouping`: weighed in every camera, the tracker's predicted
+    poses tried too, only poses standing on ``deck``, default the SPEC's ship; a CPU-trained
+    network's association is far weaker than its keypoints, README); "network" keeps the
+    decoder's instances (CAF / tags, then ``selection``)."""
 
     needs_images = True
 
@@ -87,6 +88,7 @@ class BottomUpPipeline:
         selection: SelectionOptions | str | None = FROM_CHECKPOINT,
         grouping: str = "deck",
         grouping_options: GroupingOptions | None = None,
+        deck: Deck | None = None,
     ):
         if name not in BOTTOM_UP_PIPELINES:
             raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP_PIPELINES}, got {name!r}")
@@ -101,6 +103,7 @@ class BottomUpPipeline:
         self.uses_track_hints = track_seeds  # the runner then passes the tracker's predictions
         self.outline = outline  # refines the fused poses against the images (pipelines/outline.py)
         self.grouping, self.grouping_options = grouping, grouping_options or GroupingOptions()
+        self.deck = deck or load_deck()  # where the deck grouping's aircraft can stand
         # the deck grouping pools the decoder's raw instances: no selection before it
         self.decode_options: dict[str, Any] = {"selection": selection if grouping == "network" else None}
 
@@ -216,8 +219,9 @@ class BottomUpPipeline:
             ]
             groups = [candidates] if options.across_cameras else [{n: c} for n, c in candidates.items()]
             for group in groups:
+                views = {n: cameras[n] for n in group}
                 found = group_across_cameras(
-                    {n: cameras[n] for n in group}, group, models, options, np.array(seeds).reshape(-1, 3)
+                    views, group, models, options, np.array(seeds).reshape(-1, 3), self.deck
                 )
                 for n, plane in enumerate(found):
                     for name, view in plane.views.items():

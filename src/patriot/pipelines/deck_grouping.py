@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from patriot.assets import Deck
 from patriot.geometry.camera import Camera, intersect_rays_with_plane, pixel_rays, project_points
 from patriot.geometry.deck_pose import rigid_motions_from_pairs
 from patriot.geometry.pose import planar_poses_to_deck
@@ -57,7 +58,9 @@ class GroupingOptions:
     camera's support reaches this; min_view_keypoints: an aircraft gives a camera a keypoint set
     when it has this many types there (``min_keypoints`` and ``min_support`` count all cameras);
     across_cameras: weigh each pose in every camera (else each camera is grouped alone);
-    seed_from_tracks: try the tracker's predicted poses too."""
+    seed_from_tracks: try the tracker's predicted poses too; deck_margin_m: an aircraft's
+    reference point (its box centre, near the main gear) lies this far inside the deck's edge,
+    off the island (None: anywhere; applied when the grouping is given the deck)."""
 
     pair_tolerance_m: float = 1.5
     min_baseline_m: float = 1.0
@@ -72,6 +75,7 @@ class GroupingOptions:
     min_view_keypoints: int = 4
     across_cameras: bool = True
     seed_from_tracks: bool = True
+    deck_margin_m: float | None = 1.0
 
 
 @dataclass
@@ -263,16 +267,27 @@ def _camera_hypotheses(
     model: np.ndarray,
     options: GroupingOptions,
     seeds: np.ndarray,
+    deck: Deck | None,
 ) -> tuple[np.ndarray, np.ndarray, _Support]:
     """One wing model's hypotheses over all cameras: poses (H, 3), the candidate pair each came
     from (H, 2) (indices into all cameras' candidates; −1 for the seeds) and their support in
     every camera. A camera's own hypotheses are kept when they reach ``min_view_support`` there
-    (or ``min_support``, when lower), so the other cameras weigh only those; seeds always are."""
+    (or ``min_support``, when lower), so the other cameras weigh only those; seeds always are.
+    With a ``deck``, only poses that stand on it (``deck_margin_m``) are kept."""
+
+    def on_deck(found: np.ndarray) -> np.ndarray:
+        if deck is None or options.deck_margin_m is None:
+            return np.ones(len(found), bool)
+        return deck.stands_on(found[:, :2], options.deck_margin_m)
+
     floor = min(options.min_view_support, options.min_support)
     offsets = np.cumsum([0] + [len(pool) for pool in pools])
+    seeds = seeds[on_deck(seeds)]
     poses, pairs = [seeds], [np.full((len(seeds), 2), -1)]
     for c, (camera, pool) in enumerate(zip(views, pools, strict=True)):
         found, pair = _hypotheses(pool, _deck_points(camera, pool, model), model, options)
+        standing = on_deck(found)
+        found, pair = found[standing], pair[standing]
         own = _Support.concatenate([_support(camera, pool, model, found, options)])
         strong = own.totals(len(found), np.ones(len(pool), bool))[0] >= floor
         poses.append(found[strong])
@@ -293,12 +308,16 @@ def group_across_cameras(
     models: dict[str, np.ndarray],
     options: GroupingOptions = GroupingOptions(),
     seeds: np.ndarray | None = None,
+    deck: Deck | None = None,
 ) -> list[DeckAircraft]:
     """Every camera's candidates of one class (by camera name) → the aircraft they show, best
     supported first. ``models``: the class's (k, 3) model keypoints per wing state
     (:data:`WING_MODELS`); ``seeds``: (S, 3) (x m, y m, yaw rad) poses to try besides the
     candidate pairs' (the tracker's predictions: an aircraft half hidden, whose visible keypoints
-    make no fitting pair, is still found where it is expected).
+    make no fitting pair, is still found where it is expected); ``deck``: poses whose reference
+    point is not on it, ``deck_margin_m`` inside its edge, are no aircraft (the deck's edge
+    against the sea far away made an F/A-18 for pifpaf pt2 in every frame of the built-in
+    scenario, its reference point on the edge).
 
     A hypothesis from one camera's pair is weighed in every camera, so an aircraft two cameras see
     is supported by both, and a pose that fits one camera's keypoints by chance (two aircraft close
@@ -317,7 +336,7 @@ def group_across_cameras(
     free = np.ones(offsets[-1], bool)
     wings_of, poses, pairs, supports, bounds, heap = [], [], [], [], [], []
     for w, (wings, model) in enumerate(models.items()):
-        found, pair, support = _camera_hypotheses(views, pools, model, options, seeds)
+        found, pair, support = _camera_hypotheses(views, pools, model, options, seeds, deck)
         totals, keys = support.totals(len(found), free)
         wings_of.append(wings)
         poses.append(found)
