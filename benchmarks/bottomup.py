@@ -2,7 +2,10 @@
 the time does not depend on the values, nor on the aircraft in view) and the decoding, whose cost
 does grow with the aircraft — measured on the exact targets of 2 and of 40 F/A-18s projected
 through the island rig's pano_2 camera (a crowded deck), the fields a well-trained network
-approaches. Also one training step (batch 1).
+approaches, then the deck grouping of the decoded keypoints (without and with the tracker's
+predictions as seeds, :mod:`patriot.pipelines.deck_grouping`). Also one training step (batch 1).
+``--pifpaf shipped`` times the shipped ``weights/pifpaf.pt``'s network (its backbone, stride and
+input size; the row's width is its input's) instead of the default ShuffleNetV2 configuration.
 
 Beside them, the top-down ``hrnet`` pipeline on the same frames: the detector pass (random weights,
 the frame at the row's input size), the keypoint stage on one 192 px crop per aircraft in view
@@ -13,7 +16,12 @@ solver, on the aircraft's true keypoints in the full-resolution camera; the bott
 the same solver on their instances). All stages of a row are timed in turns, so that the load of
 other jobs falls on the 2- and the 40-aircraft cases alike; the growth ratios come from the medians.
 
-    .venv/bin/python references/timing_bottomup.py --threads 1 --repeats 7 --out references/results/timing_bottomup_threads1.json
+    .venv/bin/python benchmarks/bottomup.py --pifpaf shipped --threads 1 --repeats 7 --out benchmarks/results/bottomup.json
+
+(Until the fifteenth session this was ``references/timing_bottomup.py``, whose run with the default
+configuration is ``references/results/timing_bottomup_threads1.json``.) ``pifpaf_pipeline_*``: the
+default tracked pipeline per camera frame, network + decoding + seeded deck grouping + the solver
+seeded from the track; its ``_growth`` is the issue's 2 → 40 aircraft ratio.
 """
 
 from __future__ import annotations
@@ -39,6 +47,8 @@ from patriot.data.fields import FieldCodec
 from patriot.data.fields_decoder import decode_to_pixels
 from patriot.data.tags import group_by_tags, multi_instance_heatmaps
 from patriot.geometry.camera import in_image, project_points
+from patriot.io import write_json
+from patriot.models.checkpoint import load_model
 from patriot.models.detector import DetectorConfig, build_detector
 from patriot.models.higherhrnet import HigherHRNet, HigherHRNetConfig, higherhrnet_loss
 from patriot.models.hrnet import HRNetConfig, HRNetKeypoints
@@ -47,6 +57,7 @@ from patriot.pipelines.deck_grouping import WING_MODELS, candidates_from_instanc
 from patriot.pipelines.flip_test import merge_estimates, unflip_keypoints
 from patriot.pipelines.solving import solve_keypoint_sets
 from patriot.pipelines.topdown import DetectorStage, crop_detections, crops_tensor
+from patriot.pipelines.weights import weights_dir
 from patriot.records import DeckPose, Detections, Keypoints
 from patriot.synth.cameras import scale_camera
 
@@ -184,15 +195,19 @@ def decode_and_group(
     return group_across_cameras({camera.name: camera}, {camera.name: candidates}, models, seeds=seeds)
 
 
-def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
+def time_width(
+    width: int, repeats: int, pifpaf_config: PifPafConfig | None = None
+) -> dict[str, float | int | str]:
     """One row: the networks, decoding at 2 and 40 aircraft, the top-down hrnet stages at 2 and 40
     aircraft (all timed in turns), and a training step of each bottom-up model, at input ``width``.
-    ``*_frame_*_s``: pifpaf / higherhrnet network + decoding; hrnet detector + keypoints + solver."""
+    ``*_frame_*_s``: pifpaf / higherhrnet network + decoding; hrnet detector + keypoints + solver.
+    ``pifpaf_config``: the pifpaf network to time (default: PifPafConfig at the row's size)."""
     fa18 = load_aircraft("fa18")
     size = frame_size(width)
     image = torch.rand(1, 3, size[1], size[0])
     frame = {"pano_2": np.random.default_rng(0).integers(0, 256, (size[1], size[0], 3), dtype=np.uint8)}
-    pifpaf = PifPaf(PifPafConfig(input_size=size)).eval()
+    pifpaf_config = pifpaf_config or PifPafConfig(input_size=size)
+    pifpaf = PifPaf(pifpaf_config).eval()
     higher = HigherHRNet(HigherHRNetConfig(input_size=size)).eval()
     detector_config = DetectorConfig(class_names=(*aircraft_classes(), "person"))
     detector = DetectorStage(build_detector(detector_config).eval(), detector_config, torch.device("cpu"))
@@ -207,13 +222,15 @@ def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
         "input": f"{size[0]}x{size[1]}",
         "threads": torch.get_num_threads(),
         "repeats": repeats,
+        "pifpaf_backbone": pifpaf_config.backbone,
+        "pifpaf_stride": pifpaf_config.stride,
         "load_1min_start": round(os.getloadavg()[0], 2),
     }
     works: dict[str, Callable[[], object]] = {}
     works["pifpaf_network_s"] = partial(forward, pifpaf, image)
     works["higherhrnet_network_s"] = partial(forward, higher, image)
     works["detector_network_s"] = partial(detector, frame)
-    codec = FieldCodec(size, 8, tuple(fa18.skeleton), tuple(fa18.sigmas))
+    codec = FieldCodec(size, pifpaf_config.stride, tuple(fa18.skeleton), tuple(fa18.sigmas))
     high, low = HeatmapCodec(size, 2, 2.0), HeatmapCodec(size, 4, 2.0)
     for count in COUNTS:
         keypoints, visible = crowded_deck(count, size)
@@ -257,11 +274,13 @@ def time_width(width: int, repeats: int) -> dict[str, float | int | str]:
         row[f"hrnet_flip_frame_{count}_s"] = (
             row["detector_network_s"] + row[f"hrnet_keypoints_flip_{count}_s"] + row[f"solver_{count}_s"]
         )
-    for grouping in ("pifpaf_decode_deck_grouping", "pifpaf_decode_deck_grouping_seeded"):
-        if f"{grouping}_2_s" in row:
-            row[f"{grouping}_frame_growth"] = (row["pifpaf_network_s"] + row[f"{grouping}_40_s"]) / (
-                row["pifpaf_network_s"] + row[f"{grouping}_2_s"]
-            )
+    for count in COUNTS:
+        row[f"pifpaf_pipeline_{count}_s"] = (
+            row["pifpaf_network_s"]
+            + row[f"pifpaf_decode_deck_grouping_seeded_{count}_s"]
+            + row[f"solver_tracked_{count}_s"]
+        )
+    row["pifpaf_pipeline_growth"] = row["pifpaf_pipeline_40_s"] / row["pifpaf_pipeline_2_s"]
     for name in ("pifpaf", "higherhrnet", "hrnet", "hrnet_flip"):
         row[f"{name}_frame_growth"] = row[f"{name}_frame_40_s"] / row[f"{name}_frame_2_s"]
     for name in ("pifpaf", "higherhrnet"):  # the bottom-up pipelines run the same solver
@@ -292,17 +311,28 @@ def main() -> None:
         description="Per camera frame at 2 and 40 aircraft: the bottom-up pipelines and, beside them, hrnet."
     )
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--widths", default="640,960")
+    parser.add_argument("--widths", default="640,960", help="network input widths (one row each)")
+    parser.add_argument(
+        "--pifpaf",
+        choices=["default", "shipped"],
+        default="default",
+        help="the pifpaf network timed: PifPafConfig's defaults, or the shipped weights' (one row at its width)",
+    )
     parser.add_argument("--repeats", type=int, default=5, help="timed turns of every stage (medians)")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    rows: list[tuple[int, PifPafConfig | None]] = [(int(w), None) for w in args.widths.split(",")]
+    if args.pifpaf == "shipped":
+        _, saved = load_model(weights_dir() / "pifpaf.pt", "pifpaf")
+        config = saved.model_config()
+        rows = [(config.input_size[0], config)]
     results = []
-    for width in (int(w) for w in args.widths.split(",")):
-        results.append(time_width(width, args.repeats))
+    for width, config in rows:
+        results.append(time_width(width, args.repeats, config))
         print(json.dumps(results[-1]))
     if args.out:
-        args.out.write_text(json.dumps(results, indent=2) + "\n")
+        write_json(args.out, results)
 
 
 if __name__ == "__main__":

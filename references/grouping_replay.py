@@ -31,6 +31,7 @@ from patriot.data.rendered import RenderedDataset
 from patriot.evaluation.coco_truth import observable_from_coco
 from patriot.evaluation.experiment import aircraft_truth
 from patriot.evaluation.pose_metrics import evaluate_poses
+from patriot.io import write_jsonl
 from patriot.pipelines.bottomup import BottomUpPipeline
 from patriot.pipelines.deck_grouping import GroupingOptions
 from patriot.pipelines.registry import build_pipeline
@@ -85,7 +86,11 @@ def score(dataset: RenderedDataset, run) -> str:
         for name, row in result.assets.items()
     ]
     fp = float(np.mean(result.false_positives))
-    return f"{' | '.join(cells)} | FP {fp:.2f} | MOTA {tracking['mota']:.2f} | IDsw {tracking['id_switches']}"
+    by_class = ", ".join(f"{c} {n}" for c, n in sorted(result.false_positives_by_class.items()))
+    return (
+        f"{' | '.join(cells)} | FP {fp:.2f} ({by_class}) | MOTA {tracking['mota']:.2f}"
+        f" | recall {tracking['recall']:.2f} | IDsw {tracking['id_switches']}"
+    )
 
 
 def main() -> None:
@@ -97,6 +102,9 @@ def main() -> None:
     parser.add_argument("--pipeline", choices=["pifpaf", "higherhrnet"], default="pifpaf")
     parser.add_argument("--cache", type=Path, required=True, help="decoded sets pickle (made if missing)")
     parser.add_argument("--outline", choices=["on", "off"], default="on")
+    parser.add_argument(
+        "--poses-out", type=Path, help="write each configuration's tracked poses here (N.jsonl, SPEC poses)"
+    )
     parser.add_argument("--only", help="comma-separated configuration numbers, from 0 (default: all)")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -117,6 +125,9 @@ def main() -> None:
         options = dataclasses.replace(GroupingOptions(), **CONFIGURATIONS[name])
         run = run_pipeline(dataset, CachedDecoding(base, cache, options), progress=False)
         print(f"{name}: {score(dataset, run)}", flush=True)
+        if args.poses_out:
+            args.poses_out.mkdir(parents=True, exist_ok=True)
+            write_jsonl(args.poses_out / f"{names.index(name)}.jsonl", [r.to_json() for r in run.tracked])
 
 
 if __name__ == "__main__":

@@ -53,8 +53,8 @@
 #   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_pt1 RUN=pt1 SEED=6 EPOCHS=1 WIDTH=960 CROP=320 \
 #     LR=5e-4 THREADS=1 INIT_BACKBONE=runs/weights_scratchD/hrnet.pt references/train_bottomup.sh pifpaf
 # (finished in the fourteenth session and shipped as src/patriot/weights/pifpaf.pt), then its second
-# round, two more epochs from its export, started in the fourteenth session (stopped at step 497 of
-# 856; rerun the same line to resume):
+# round, two more epochs from its export (fourteenth session, 856 steps, stopped twice and resumed;
+# shipped as src/patriot/weights/pifpaf.pt in the fifteenth):
 #   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_pt2 RUN=pt2 SEED=7 EPOCHS=2 WIDTH=960 CROP=320 \
 #     LR=5e-4 THREADS=1 BACKBONE=hrnet_w18_small_v2 FROM=runs/weights_pt1/pifpaf.pt references/train_bottomup.sh pifpaf
 set -euo pipefail
