@@ -208,19 +208,19 @@ def test_a_crowded_deck_comes_apart_into_its_aircraft(scene):
 
 
 def test_a_pose_off_the_deck_or_on_its_edge_makes_no_aircraft(two_views):
-    """The same keypoints make an aircraft where the model stands on the deck, and none when the
-    deck says its reference point is on the edge (the margin) or off the deck."""
+    """With a deck margin, the same keypoints make an aircraft where the model stands on the deck,
+    and none when the deck says its reference point is on the edge (within the margin); without
+    one (the default) they make it anyway."""
     from patriot.assets import load_deck
 
     cameras, models = two_views
     pose = (150.0, 5.0, math.radians(30.0))
     pools = {name: in_view(camera, pose, models["spread"]) for name, camera in cameras.items()}
-    deck = load_deck()
-    assert len(group_across_cameras(cameras, pools, models, deck=deck)) == 1
+    deck, margin = load_deck(), GroupingOptions(deck_margin_m=1.0)
+    assert len(group_across_cameras(cameras, pools, models, margin, deck=deck)) == 1
     # the same pool, with the deck moved to port until its starboard edge (y = -32 m at x = 150 m)
     # is 0.3 m from the aircraft's reference point
     edge = dataclasses.replace(deck, outline=deck.outline + np.array([0.0, 5.0 - 0.3 + 32.0]))
     assert deck.stands_on([pose[:2]], 1.0)[0] and not edge.stands_on([pose[:2]], 1.0)[0]
-    assert group_across_cameras(cameras, pools, models, deck=edge) == []
-    anywhere = GroupingOptions(deck_margin_m=None)
-    assert len(group_across_cameras(cameras, pools, models, anywhere, deck=edge)) == 1
+    assert group_across_cameras(cameras, pools, models, margin, deck=edge) == []
+    assert len(group_across_cameras(cameras, pools, models, deck=edge)) == 1

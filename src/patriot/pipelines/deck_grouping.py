@@ -60,7 +60,10 @@ class GroupingOptions:
     across_cameras: weigh each pose in every camera (else each camera is grouped alone);
     seed_from_tracks: try the tracker's predicted poses too; deck_margin_m: an aircraft's
     reference point (its box centre, near the main gear) lies this far inside the deck's edge,
-    off the island (None: anywhere; applied when the grouping is given the deck)."""
+    off the island (applied when the grouping is given the deck; None, the default: anywhere.
+    At 1 m it removed pifpaf pt2's F/A-18 of the deck's edge on the built-in scenario, but AC101,
+    which taxis with its centre 1.5 m from the port edge, lost the hypotheses that fell within
+    the margin: 90 % in spec against 100 %, and the clutter came back under the other classes)."""
 
     pair_tolerance_m: float = 1.5
     min_baseline_m: float = 1.0
@@ -75,7 +78,7 @@ class GroupingOptions:
     min_view_keypoints: int = 4
     across_cameras: bool = True
     seed_from_tracks: bool = True
-    deck_margin_m: float | None = 1.0
+    deck_margin_m: float | None = None
 
 
 @dataclass
@@ -314,10 +317,11 @@ def group_across_cameras(
     supported first. ``models``: the class's (k, 3) model keypoints per wing state
     (:data:`WING_MODELS`); ``seeds``: (S, 3) (x m, y m, yaw rad) poses to try besides the
     candidate pairs' (the tracker's predictions: an aircraft half hidden, whose visible keypoints
-    make no fitting pair, is still found where it is expected); ``deck``: poses whose reference
-    point is not on it, ``deck_margin_m`` inside its edge, are no aircraft (the deck's edge
-    against the sea far away made an F/A-18 for pifpaf pt2 in every frame of the built-in
-    scenario, its reference point on the edge).
+    make no fitting pair, is still found where it is expected); ``deck``: with
+    ``deck_margin_m``, poses whose reference point is not on it that far inside its edge are no
+    aircraft (the deck's edge against the sea far away made an F/A-18 for pifpaf pt2 in every
+    frame of the built-in scenario, its reference point on the edge; off by default, see
+    :class:`GroupingOptions`).
 
     A hypothesis from one camera's pair is weighed in every camera, so an aircraft two cameras see
     is supported by both, and a pose that fits one camera's keypoints by chance (two aircraft close
