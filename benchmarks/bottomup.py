@@ -290,9 +290,10 @@ def time_width(
             ) / (row[f"{name}_frame_2_s"] + row[f"{solver}_2_s"])
     keypoints, visible = crowded_deck(4, size)
     cif, caf = (torch.from_numpy(t)[None] for t in codec.encode(keypoints, visible))
-    row["pifpaf_train_step_s"] = median_seconds(
-        partial(pifpaf_step, pifpaf.train(), image, cif, caf), repeats
-    )
+    if len(pifpaf_config.classes) == 1:  # the step's targets are one class's fields
+        row["pifpaf_train_step_s"] = median_seconds(
+            partial(pifpaf_step, pifpaf.train(), image, cif, caf), repeats
+        )
     batch = {
         "heatmaps_low": torch.from_numpy(multi_instance_heatmaps(low, keypoints, visible))[None],
         "heatmaps_high": torch.from_numpy(multi_instance_heatmaps(high, keypoints, visible))[None],
