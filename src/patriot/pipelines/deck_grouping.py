@@ -179,6 +179,15 @@ def _inlier_radii(projected: np.ndarray, options: GroupingOptions) -> np.ndarray
     return np.where(np.isfinite(scaled), scaled, options.inlier_px)
 
 
+def _first_of_runs(*columns: np.ndarray) -> np.ndarray:
+    """(E,) bool: where a run of equal rows of the sorted ``columns`` (each (E,)) starts, i.e. the
+    heaviest entry of each (hypothesis, key) in :class:`_Support`'s order."""
+    first = np.ones(len(columns[0]), bool)
+    if len(first):
+        first[1:] = np.any([c[1:] != c[:-1] for c in columns], axis=0)
+    return first
+
+
 @dataclass
 class _Support:
     """Which candidates support which hypotheses, sparse: E entries of hypothesis (E,), key (E,)
@@ -204,8 +213,7 @@ class _Support:
         and how many keys it has, over the candidates still ``free``."""
         kept = free[self.candidate]
         hypothesis, key, weight = self.hypothesis[kept], self.key[kept], self.weight[kept]
-        first = np.ones(len(key), bool)  # the first (heaviest) entry of each (hypothesis, key)
-        first[1:] = (hypothesis[1:] != hypothesis[:-1]) | (key[1:] != key[:-1])
+        first = _first_of_runs(hypothesis, key)
         support = np.bincount(hypothesis[first], weight[first], minlength=count)
         return support, np.bincount(hypothesis[first], minlength=count)
 
@@ -363,8 +371,7 @@ def group_across_cameras(
         candidate, key, weight = support.candidate[entries], support.key[entries], support.weight[entries]
         kept = free[candidate]
         candidate, key, weight = candidate[kept], key[kept], weight[kept]
-        first = np.ones(len(key), bool)
-        first[1:] = key[1:] != key[:-1]
+        first = _first_of_runs(key)
         total = float(weight[first].sum())
         if first.sum() < options.min_keypoints or total < options.min_support:
             continue  # it can only lose support
