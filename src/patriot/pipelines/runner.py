@@ -10,9 +10,10 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from patriot.data.rendered import RenderedDataset
+from patriot.data.rendered import FrameSet, RenderedDataset
 from patriot.data.video import VideoSource
 from patriot.errors import PatriotError
+from patriot.geometry.camera import Camera
 from patriot.pipelines.base import FrameEstimate, Pipeline
 from patriot.records import Keypoints, PosesRecord
 from patriot.tracking.tracker import DeckTracker, TrackerConfig
@@ -41,6 +42,56 @@ def load_images(paths: dict[str, object]) -> dict[str, np.ndarray]:
     return images
 
 
+def default_tracker() -> DeckTracker:
+    """The tracker every run uses unless given one: assets present when the run starts are
+    confirmed at once (as ByteTrack does on its first frame), and tracks are born from pose
+    confidence 0.3 (the keypoint pipelines' pose confidence is the mean heatmap peak, which stays
+    under 0.5 for weakly trained networks)."""
+    return DeckTracker(TrackerConfig(confirm_at_start=True, high_confidence=0.3))
+
+
+@dataclass
+class StepResult:
+    """One processed time step: the tracked record, the pipeline's estimate behind it and the stage
+    timings (seconds: ``total``, ``read_images``, ``tracking`` and the pipeline's own stages)."""
+
+    tracked: PosesRecord
+    estimate: FrameEstimate
+    timing: dict[str, float]
+
+
+def process_step(
+    frame_set: FrameSet,
+    cameras: dict[str, Camera],
+    pipeline: Pipeline,
+    tracker: DeckTracker,
+    images: dict[str, np.ndarray] | None = None,
+) -> StepResult:
+    """Run ``pipeline`` on one time step and advance ``tracker`` to it. ``images`` (camera →
+    (H, W, 3) uint8 BGR) default to the frame set's decoded images, else are read from its paths."""
+    start = time.perf_counter()
+    if pipeline.needs_images and images is None:
+        images = frame_set.images if frame_set.images is not None else load_images(frame_set.image_paths)
+    loaded = time.perf_counter()
+    # a top-down pipeline may crop where the tracker expects an aircraft (track_hints.py)
+    hints = (
+        {"hints": tracker.predictions(frame_set.t)} if getattr(pipeline, "uses_track_hints", False) else {}
+    )
+    estimate: FrameEstimate = pipeline.process(frame_set, cameras, images, **hints)
+    processed = time.perf_counter()
+    for index, pose in enumerate(estimate.poses):
+        pose.id = pose.id or f"D{index}"
+    tracked = tracker.update(estimate.t, estimate.poses)
+    done = time.perf_counter()
+    # total: the stages' own clocks where the pipeline has them (a detector stage that reused
+    # another pipeline's detections of the same images reports what they cost), else the wall
+    stages = estimate.stage_seconds
+    total = sum(stages.values()) + (done - processed) if stages else done - loaded
+    timing = {"total": total, "read_images": loaded - start, "tracking": done - processed}
+    timing.update(stages)
+    return StepResult(PosesRecord(estimate.frame, estimate.t, None, tracked), estimate, timing)
+
+
 def run_pipeline(
     dataset: RenderedDataset | VideoSource,
     pipeline: Pipeline,
@@ -50,11 +101,7 @@ def run_pipeline(
     progress: bool = True,
 ) -> RunResult:
     """Process every time step of ``dataset`` in order; ``on_record`` gets each tracked record."""
-    # Assets present when the run starts are confirmed at once (as ByteTrack does on its first frame).
-    # Births from confidence 0.3: the keypoint pipelines' pose confidence is the mean heatmap peak,
-    # which stays under 0.5 for weakly trained networks (the first CPU-trained weights): at the tracker's
-    # default 0.5 they started no track on the built-in scenario.
-    tracker = tracker or DeckTracker(TrackerConfig(confirm_at_start=True, high_confidence=0.3))
+    tracker = tracker or default_tracker()
     cameras = dataset.camera_by_name
     result = RunResult(pipeline.name)
     frames = tqdm(
@@ -65,34 +112,12 @@ def run_pipeline(
         disable=not progress,
     )
     for frame_set in frames:
-        start = time.perf_counter()
-        images = None
-        if pipeline.needs_images:
-            images = frame_set.images if frame_set.images is not None else load_images(frame_set.image_paths)
-        loaded = time.perf_counter()
-        # a top-down pipeline may crop where the tracker expects an aircraft (track_hints.py)
-        hints = (
-            {"hints": tracker.predictions(frame_set.t)}
-            if getattr(pipeline, "uses_track_hints", False)
-            else {}
-        )
-        estimate: FrameEstimate = pipeline.process(frame_set, cameras, images, **hints)
-        processed = time.perf_counter()
-        for index, pose in enumerate(estimate.poses):
-            pose.id = pose.id or f"D{index}"
-        tracked = tracker.update(estimate.t, estimate.poses)
-        done = time.perf_counter()
-        record = PosesRecord(estimate.frame, estimate.t, None, tracked)
-        result.tracked.append(record)
+        step = process_step(frame_set, cameras, pipeline, tracker)
+        estimate = step.estimate
+        result.tracked.append(step.tracked)
         result.fused.append(PosesRecord(estimate.frame, estimate.t, None, estimate.poses))
         result.keypoints[estimate.frame] = estimate.keypoints
-        # total: the stages' own clocks where the pipeline has them (a detector stage that reused
-        # another pipeline's detections of the same images reports what they cost), else the wall
-        stages = estimate.stage_seconds
-        total = sum(stages.values()) + (done - processed) if stages else done - loaded
-        timing = {"total": total, "read_images": loaded - start, "tracking": done - processed}
-        timing.update(stages)
-        result.timings.append(timing)
+        result.timings.append(step.timing)
         if on_record is not None:
-            on_record(record)
+            on_record(step.tracked)
     return result
