@@ -51,8 +51,25 @@ class AssetPoseIn(BaseModel):
         return None if value is None else wrap_deg(value)
 
 
+class CameraHealthIn(BaseModel):
+    """One camera's health in a live record: stale (no fresh frame), age of its newest frame [s],
+    whether its frame is in the record's time step."""
+
+    model_config = ConfigDict(extra="ignore")
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-]{1,64}$")]
+    stale: StrictBool
+    age_s: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] | None = None
+    in_step: StrictBool = False
+
+
 class PosesIn(BaseModel):
-    """One poses record (SPEC 3): every asset's pose at one frame. ``camera`` null = fused."""
+    """One poses record (SPEC 3): every asset's pose at one frame. ``camera`` null = fused.
+
+    Records written live (``patriot live``) also carry ``capture_t`` (seconds since the epoch when
+    the step's frames were captured; null for a record made while no camera delivered),
+    ``latency_s`` (capture to the record being made), ``processed_hz`` and ``cameras``.
+    """
 
     model_config = ConfigDict(extra="ignore")
 
@@ -60,6 +77,10 @@ class PosesIn(BaseModel):
     t: FiniteFloat
     camera: Annotated[str, Field(max_length=64)] | None = None
     assets: Annotated[list[AssetPoseIn], Field(max_length=MAX_ASSETS_PER_RECORD)]
+    capture_t: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] | None = None
+    latency_s: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] | None = None
+    processed_hz: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] | None = None
+    cameras: Annotated[list[CameraHealthIn], Field(max_length=64)] | None = None
 
     @model_validator(mode="after")
     def _unique_ids(self) -> PosesIn:
@@ -71,8 +92,13 @@ class PosesIn(BaseModel):
         return self
 
     def to_event(self) -> dict:
-        """The record as stored in the event log (SPEC 3 field names, extras dropped)."""
-        return self.model_dump(by_alias=True)
+        """The record as stored in the event log (SPEC 3 field names, extras dropped; the live
+        fields only when given)."""
+        event = self.model_dump(by_alias=True)
+        for key in ("capture_t", "latency_s", "processed_hz", "cameras"):
+            if event[key] is None:
+                del event[key]
+        return event
 
 
 class LabelIn(BaseModel):
@@ -153,6 +179,33 @@ class DerivedOut(BaseModel):
     foul_assets: list[str]
 
 
+class CameraOut(BaseModel):
+    """A camera of the live feed, as its latest record reported it."""
+
+    name: str
+    stale: bool
+    age_s: float | None
+    in_step: bool
+
+
+class FeedOut(BaseModel):
+    """The live feed behind the picture (from ``patriot live`` records; null for other writers).
+
+    capture_t: when the last processed step was captured [s since the epoch]; received_t: when its
+    record reached the board [s since the epoch]; glass_to_board_s: the difference; latency_s:
+    capture to record made (the pipeline's share); processed_hz: steps processed per second;
+    cameras: each camera's health in the last record; stale_cameras: the names of the stale ones.
+    """
+
+    capture_t: float | None
+    received_t: float
+    glass_to_board_s: float | None
+    latency_s: float | None
+    processed_hz: float | None
+    cameras: list[CameraOut]
+    stale_cameras: list[str]
+
+
 class StateOut(BaseModel):
     """``GET /api/state`` and ``GET /api/history``: the deck picture at board time ``t`` (seconds)."""
 
@@ -163,6 +216,7 @@ class StateOut(BaseModel):
     t_last: float | None
     assets: list[AssetOut]
     derived: DerivedOut
+    feed: FeedOut | None = None
 
 
 class ClassInfo(BaseModel):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import sys
 import threading
+import time
 from typing import Any
 
 from tqdm import tqdm
@@ -84,10 +85,11 @@ class BoardService:
 
     def _commit(self, kind: str, payload: dict[str, Any], t: float) -> int:
         with self._lock:
-            seq = self.store.append(kind, payload, t)
+            wall = time.time()
+            seq = self.store.append(kind, payload, t, wall)
             first, last = self._time_range
             self._time_range = (t if first is None else min(first, t), t if last is None else max(last, t))
-            self._apply(Event(seq, t, 0.0, kind, payload))
+            self._apply(Event(seq, t, wall, kind, payload))
             self._picture = self._render(self._state)
             self.hub.publish(seq, self.message())
             return seq

@@ -33,7 +33,7 @@ DROP_AFTER_S = 60.0
 
 PERSON_CLASSES = {"person", "crew", "deck_crew"}
 #: Version of :meth:`BoardState.to_json`; snapshots of another version are ignored (replayed instead).
-STATE_VERSION = 1
+STATE_VERSION = 2
 #: Footprints (length along the front, width) in metres of support equipment without a model file.
 EQUIPMENT_SIZES = {
     "tow_tractor": (3.6, 2.2),
@@ -99,6 +99,19 @@ class LiveAsset:
 
 
 @dataclass
+class FeedStatus:
+    """The live feed as its latest record told it (``patriot live``): capture and receive times
+    [Unix s], the writer's latency [s] and processed rate [Hz], and each camera's health (dicts of
+    :class:`patriot.board.schemas.CameraHealthIn` fields)."""
+
+    capture_t: float | None
+    received_t: float
+    latency_s: float | None
+    processed_hz: float | None
+    cameras: list[dict[str, Any]]
+
+
+@dataclass
 class BoardState:
     """The deck picture after the events up to ``seq``; ``t`` is the board time [s] of the last."""
 
@@ -109,6 +122,7 @@ class BoardState:
     labels: dict[str, dict[str, str]] = field(default_factory=dict)
     markers: dict[str, dict[str, Any]] = field(default_factory=dict)
     known_ids: set[str] = field(default_factory=set)
+    feed: FeedStatus | None = None
 
     def copy(self) -> BoardState:
         return copy.deepcopy(self)
@@ -123,6 +137,7 @@ class BoardState:
             "labels": self.labels,
             "markers": self.markers,
             "known_ids": sorted(self.known_ids),
+            "feed": None if self.feed is None else asdict(self.feed),
         }
 
     @classmethod
@@ -135,6 +150,7 @@ class BoardState:
             labels=data["labels"],
             markers=data["markers"],
             known_ids=set(data["known_ids"]),
+            feed=None if data.get("feed") is None else FeedStatus(**data["feed"]),
         )
 
     def apply(self, event: Event) -> None:
@@ -143,6 +159,14 @@ class BoardState:
         self.t = event.t if self.t is None else max(self.t, event.t)
         if event.kind == "poses":
             self._apply_poses(event.payload)
+            if "cameras" in event.payload or "capture_t" in event.payload:
+                self.feed = FeedStatus(
+                    capture_t=event.payload.get("capture_t"),
+                    received_t=event.wall,
+                    latency_s=event.payload.get("latency_s"),
+                    processed_hz=event.payload.get("processed_hz"),
+                    cameras=list(event.payload.get("cameras") or []),
+                )
         elif event.kind == "label":
             label = self.labels.setdefault(event.payload["id"], {"side_number": "", "squadron": ""})
             label.update({k: v for k, v in event.payload.items() if k != "id"})
@@ -274,4 +298,21 @@ def snapshot(
         "t_last": time_range[1],
         "assets": assets,
         "derived": derived,
+        "feed": _feed_json(state.feed),
+    }
+
+
+def _feed_json(feed: FeedStatus | None) -> dict[str, Any] | None:
+    """The ``feed`` object of ``GET /api/state`` (:class:`patriot.board.schemas.FeedOut`)."""
+    if feed is None:
+        return None
+    glass = None if feed.capture_t is None else max(0.0, feed.received_t - feed.capture_t)
+    return {
+        "capture_t": feed.capture_t,
+        "received_t": feed.received_t,
+        "glass_to_board_s": glass,
+        "latency_s": feed.latency_s,
+        "processed_hz": feed.processed_hz,
+        "cameras": feed.cameras,
+        "stale_cameras": [c["name"] for c in feed.cameras if c.get("stale")],
     }

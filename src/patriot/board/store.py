@@ -84,15 +84,16 @@ class EventStore:
             raise PatriotError(f"{self.path}: not a usable board database ({exc})") from None
         self._lock = threading.Lock()
 
-    def append(self, kind: str, payload: dict[str, Any], t: float) -> int:
-        """Append one event and commit it; returns its sequence number."""
+    def append(self, kind: str, payload: dict[str, Any], t: float, wall: float | None = None) -> int:
+        """Append one event and commit it; returns its sequence number. ``wall``: when it was
+        received [Unix s], default now."""
         if kind not in EVENT_KINDS:
             raise ValueError(f"unknown event kind {kind!r}")
         text = json.dumps(payload, separators=(",", ":"), allow_nan=False)
         with self._lock:
             cursor = self._db.execute(
                 "INSERT INTO events (t, wall, kind, payload) VALUES (?, ?, ?, ?)",
-                (float(t), time.time(), kind, text),
+                (float(t), time.time() if wall is None else float(wall), kind, text),
             )
             return int(cursor.lastrowid)
 

@@ -184,10 +184,35 @@ function renderSelected(picture) {
   }
 }
 
+// The live feed (records from `patriot live`): rate, glass-to-board latency, each camera's health.
+function renderFeed(picture) {
+  const feed = picture.feed;
+  const pill = $("feed");
+  const strip = $("cameras");
+  pill.hidden = strip.hidden = !feed;
+  if (!feed) return;
+  const rate = feed.processed_hz === null ? "—" : fmt(feed.processed_hz, 1);
+  const glass = feed.glass_to_board_s === null ? "—" : fmt(feed.glass_to_board_s, 2);
+  pill.textContent = `${rate} Hz · GLASS→BOARD ${glass} s`;
+  pill.className = `pill ${feed.stale_cameras.length ? "history" : "ok"}`;
+  strip.replaceChildren(
+    ...feed.cameras.map((camera) => {
+      const chip = document.createElement("span");
+      chip.className = `camera ${camera.stale ? "stale" : "ok"}`;
+      chip.dataset.camera = camera.name;
+      const age = camera.age_s === null ? "no frames" : `${fmt(camera.age_s, 1)} s`;
+      chip.title = `${camera.name}: ${camera.stale ? "STALE" : "live"} (newest frame ${age})`;
+      chip.textContent = camera.stale ? `${camera.name} STALE` : camera.name;
+      return chip;
+    }),
+  );
+}
+
 function render(picture) {
   board.shown = picture;
   renderAssets(picture);
   renderPanels(picture);
+  renderFeed(picture);
   $("board-time").textContent = `${fmt(picture.t, 1)} s`;
   const slider = $("history-slider");
   const live = board.live || picture;
