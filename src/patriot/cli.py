@@ -23,6 +23,7 @@ COMMANDS: tuple[str, ...] = (
     "calibrate",
     "train",
     "track",
+    "live",
     "eval",
     "board",
     "demo",

@@ -36,6 +36,8 @@ class ClockedCamera:
             return None
         return Frame(self.name, self.image, self.t0 + index / self.fps, index)
 
+    peek = latest
+
     def cut(self, at_t: float) -> None:
         self.cut_at = at_t
 

@@ -78,3 +78,17 @@ def test_no_frames_yet_is_no_step_and_every_camera_stale():
     assembler = _assembler(clock, {"a": 0.0, "b": 0.0})
     assert assembler.next_step() is None
     assert all(camera.stale and camera.age_s is None for camera in assembler.cameras_now())
+
+
+def test_the_first_step_waits_for_every_camera_s_first_frame_up_to_the_stale_time():
+    clock = FakeClock(1000.0)
+    assembler = _assembler(clock, {"a": 0.0, "b": 0.3}, stale_after_s=1.0)
+    assert assembler.next_step() is None  # b has no frame yet
+    clock.t = 1000.3
+    step = assembler.next_step()
+    assert step is not None and set(step.frames) == {"a", "b"} and step.skew_s == 0.0
+    never = _assembler(FakeClock(1000.0), {"a": 0.0, "b": 5.0}, stale_after_s=1.0)
+    assert never.next_step() is None
+    never.clock.t = 1001.01  # b has delivered nothing for the stale time: go without it
+    step = never.next_step()
+    assert step is not None and set(step.frames) == {"a"}

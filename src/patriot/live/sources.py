@@ -130,6 +130,12 @@ class CameraReader:
                 self._cond.notify_all()
             return self._latest
 
+    def peek(self) -> CameraFrame | None:
+        """The newest frame without taking it (a reader that waits for the consumer, a playback
+        without ``realtime``, releases its next frame only once this one is taken by ``latest``)."""
+        with self._cond:
+            return self._latest
+
     def wait_newer(self, index_after: int | None, timeout_s: float) -> CameraFrame | None:
         """The newest frame once its index differs from ``index_after`` (any frame if None).
 

@@ -9,7 +9,8 @@ frame; older ones are left out of this step (counted as ``late``). Frames a read
 a step took them are dropped there, never queued, so the step is always the newest there is.
 
 A camera is **stale** when its newest frame is older than ``stale_after_s`` (or it has delivered
-none): it is left out of steps, and the step's camera health says so.
+none): it is left out of steps, and the step's camera health says so. The first step waits up to
+``stale_after_s`` for every camera's first frame, so a run does not start with cameras missing.
 """
 
 from __future__ import annotations
@@ -31,7 +32,10 @@ class LiveFrame(Protocol):
 
 
 class FrameReader(Protocol):
-    """One camera's reader: the newest frame, never blocking (:class:`patriot.live.sources.CameraReader`)."""
+    """One camera's reader (:class:`patriot.live.sources.CameraReader`): ``peek`` the newest frame
+    without taking it, ``latest`` the newest frame, taken; neither blocks."""
+
+    def peek(self) -> LiveFrame | None: ...
 
     def latest(self) -> LiveFrame | None: ...
 
@@ -95,6 +99,7 @@ class StepAssembler:
         self.stale_after_s = stale_after_s
         self.clock = clock
         self._used: dict[str, tuple[int, float]] = {}  # camera → (index, capture_t) of its last step
+        self._first_look: float | None = None
         self.late = 0  # frames left out of a step for being older than the tolerance
 
     def _is_new(self, name: str, frame: LiveFrame) -> bool:
@@ -114,13 +119,13 @@ class StepAssembler:
 
     def cameras_now(self) -> tuple[CameraHealth, ...]:
         """Every camera's health now, without making a step."""
-        newest = {name: reader.latest() for name, reader in self.readers.items()}
+        newest = {name: reader.peek() for name, reader in self.readers.items()}
         return self.health(newest, set(), self.clock())
 
     def next_step(self) -> LiveStep | None:
         """The newest complete step if one is ready now, else None (call again soon)."""
         now = self.clock()
-        newest = {name: reader.latest() for name, reader in self.readers.items()}
+        newest = {name: reader.peek() for name, reader in self.readers.items()}
         fresh = {
             name: frame
             for name, frame in newest.items()
@@ -129,6 +134,13 @@ class StepAssembler:
         new = {name: frame for name, frame in fresh.items() if self._is_new(name, frame)}
         if not new:
             return None
+        if self._first_look is None:
+            self._first_look = now
+        starting = (
+            any(frame is None for frame in newest.values()) and now - self._first_look < self.stale_after_s
+        )
+        if starting:
+            return None  # at the start, every camera's first frame is waited for (up to stale_after_s)
         waiting_since = min(frame.capture_t for frame in new.values())
         if len(new) < len(fresh) and now - waiting_since < self.tolerance_s:
             return None  # a live camera's next frame is due: wait for it, at most the tolerance
@@ -137,6 +149,7 @@ class StepAssembler:
         self.late += len(new) - len(frames)
         for name, frame in frames.items():
             self._used[name] = (frame.index, frame.capture_t)
+            self.readers[name].latest()  # taken: a reader that waits for its consumer goes on
         indices = [frame.index for frame in frames.values()]
         frame_number = max(set(indices), key=lambda i: (indices.count(i), i))
         earliest = min(frame.capture_t for frame in frames.values())

@@ -1,0 +1,245 @@
+"""Run a pipeline live on the cameras' streams: the newest time step, always; the board kept current.
+
+SOURCE is one of
+  - a sources file, JSON {"sources": {"pano_1": "rtsp://10.0.0.21/stream1", ...}} naming each
+    camera's stream: RTSP (H.264/H.265), HTTP MJPEG, a V4L2 device (/dev/video0), or a video file;
+  - a rendered dataset directory (as `patriot render` writes), played as if live;
+  - a folder of per-camera videos named after their cameras (pano_1.mp4, ...), played as if live.
+Every camera of --cameras needs a source, and every source's frames the size of its camera; a
+missing source, a wrong URL or a size mismatch is a one-line error before anything runs.
+
+One reader per camera keeps only that camera's newest frame. A time step is made from the
+cameras' newest frames whose capture times lie within --sync-tolerance of each other; a camera
+with no frame for --stale-after seconds is stale (left out, shown on the board, its aircraft
+coasting in the tracker) and its reader reconnects with back-off until the stream returns. The
+pipeline always takes the newest complete step and drops what it cannot keep up with, so the
+latency does not grow. Each record goes to --out as it is made (OUT.partial until the run ends,
+then renamed) and, with --board, to a running `patriot board`; every record carries capture_t,
+latency_s, processed_hz and the cameras' health. Ctrl-C, SIGTERM or --max-seconds end the run with
+the poses file complete. A summary (processed rate, latency percentiles, dropped frames) goes to
+OUT with the suffix .summary.json.
+
+With --realtime, a dataset or video folder is released frame by frame at its own frame rate, as
+cameras would; without it, as fast as the pipeline takes the frames (nothing dropped; for tests).
+
+examples:
+  patriot live cams.sources.json --cameras cameras.json --pipeline hrnet --out poses.jsonl \\
+      --board http://127.0.0.1:8000 --board-token TOKEN
+  patriot live runs/demo/render --realtime --pipeline hrnet --out runs/live.jsonl --max-seconds 60
+  patriot live runs/demo/render --realtime --loop --pipeline oracle --out runs/live.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from patriot.commands.threads import add_threads_argument, apply_threads
+from patriot.errors import PatriotError
+from patriot.pipelines.registry import BUILDERS
+
+HELP = "run a pipeline live on camera streams (or a recording played as live) into the board"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "source", type=Path, help="a sources file (JSON), a rendered dataset DIR or a video folder"
+    )
+    parser.add_argument(
+        "--cameras", type=Path, help="camera file (default: SOURCE/cameras.json for a dataset directory)"
+    )
+    parser.add_argument("--pipeline", default="hrnet", choices=sorted(BUILDERS), help="default: hrnet")
+    parser.add_argument("--out", type=Path, required=True, help="poses file to write (JSON lines)")
+    parser.add_argument(
+        "--realtime",
+        action="store_true",
+        help="play a dataset or video folder at its own frame rate, as live",
+    )
+    parser.add_argument("--loop", action="store_true", help="replay a dataset or video folder from the start")
+    parser.add_argument("--max-seconds", type=float, help="end the run after this many seconds")
+    parser.add_argument(
+        "--sync-tolerance",
+        type=float,
+        default=0.1,
+        metavar="S",
+        help="how far apart [s] one time step's capture times may be (default 0.1: half a 5 fps period)",
+    )
+    parser.add_argument(
+        "--stale-after",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="a camera with no frame for this long [s] is stale (default 1)",
+    )
+    parser.add_argument(
+        "--no-outline", action="store_true", help="no outline refinement (faster, less exact)"
+    )
+    parser.add_argument(
+        "--noise-px", type=float, default=0.5, help="oracle keypoint noise σ in px (default 0.5)"
+    )
+    parser.add_argument("--board", metavar="URL", help="also post each record to a running `patriot board`")
+    parser.add_argument(
+        "--board-token", metavar="TOKEN", help="board write token (default: $PATRIOT_BOARD_TOKEN)"
+    )
+    add_threads_argument(parser)
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    if args.max_seconds is not None and not args.max_seconds > 0:
+        raise PatriotError(f"--max-seconds {args.max_seconds}: must be positive")
+    if not 0 <= args.sync_tolerance <= 5:
+        raise PatriotError(f"--sync-tolerance {args.sync_tolerance}: must be between 0 and 5 s")
+    if not 0 < args.stale_after <= 60:
+        raise PatriotError(f"--stale-after {args.stale_after}: must be between 0 and 60 s")
+    if not args.source.exists():
+        raise PatriotError(f"{args.source}: no such sources file, dataset or video folder")
+    if args.out.is_dir():
+        raise PatriotError(f"--out {args.out}: is a directory; name the poses file to write")
+    if not args.out.parent.is_dir() and args.out.parent != Path(""):
+        raise PatriotError(f"--out {args.out}: folder {args.out.parent} does not exist")
+    if args.board and not (args.board_token or os.environ.get("PATRIOT_BOARD_TOKEN")):
+        raise PatriotError("--board needs --board-token or $PATRIOT_BOARD_TOKEN")
+
+
+def _camera_file(args: argparse.Namespace) -> Path:
+    if args.cameras is not None:
+        if not args.cameras.is_file():
+            raise PatriotError(f"--cameras {args.cameras}: no such camera file")
+        return args.cameras
+    if args.source.is_dir() and (args.source / "cameras.json").is_file():
+        return args.source / "cameras.json"
+    raise PatriotError(f"{args.source}: give the camera file with --cameras")
+
+
+class BoardFeed:
+    """Posts live records to a board; a failed post is reported (once a minute at most) and the run
+    goes on, since the poses file keeps every record."""
+
+    def __init__(self, url: str, token: str) -> None:
+        from patriot.board.client import BoardClient
+
+        self.client = BoardClient(url, token)
+        self.failures = 0
+        self._last_report = -1e9
+
+    def post(self, record: dict) -> None:
+        try:
+            self.client.post_poses(record)
+        except PatriotError as exc:
+            self.failures += 1
+            now = time.monotonic()
+            if now - self._last_report > 60:
+                print(f"patriot live: warning: {exc} (the poses file keeps every record)", file=sys.stderr)
+                self._last_report = now
+
+
+def run(args: argparse.Namespace) -> int:
+    from patriot.data.rendered import RenderedDataset
+    from patriot.geometry.camera import load_cameras
+    from patriot.io import write_json
+    from patriot.live.loop import LabelledFrames, LiveOptions, run_live
+    from patriot.live.poses_file import LivePosesFile
+    from patriot.live.sources import open_readers
+    from patriot.live.steps import StepAssembler
+    from patriot.pipelines.registry import build_pipeline
+    from patriot.pipelines.runner import default_tracker
+
+    _check_options(args)
+    apply_threads(args.threads)
+    cameras = load_cameras(_camera_file(args))
+    labels = None
+    if args.pipeline == "oracle":
+        if not (args.source.is_dir() and (args.source / "annotations.json").is_file()):
+            raise PatriotError("the oracle pipeline reads labels: give it a rendered dataset directory")
+        labels = LabelledFrames(RenderedDataset(args.source))
+    feed = None
+    if args.board:
+        feed = BoardFeed(args.board, args.board_token or os.environ["PATRIOT_BOARD_TOKEN"])
+    pipeline = build_pipeline(args.pipeline, noise_px=args.noise_px, outline=not args.no_outline)
+    readers = open_readers(args.source, cameras, realtime=args.realtime, loop=args.loop)
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    out = LivePosesFile(args.out)
+    print(
+        f"live [{pipeline.name}]: {len(readers)} cameras from {args.source}; Ctrl-C to stop; "
+        f"writing {out.partial} (renamed to {args.out} at the end)",
+        file=sys.stderr,
+    )
+
+    def on_record(record) -> None:
+        data = record.to_json()
+        out.write(data)
+        if feed is not None:
+            feed.post(data)
+        if record.capture_t is not None and out.lines % 10 == 1:
+            print(
+                f"live: frame {record.record.frame}, {record.processed_hz:.2f} steps/s, "
+                f"latency {record.latency_s:.2f} s, stale cameras: "
+                f"{', '.join(c.name for c in record.cameras if c.stale) or 'none'}",
+                file=sys.stderr,
+            )
+
+    def ended() -> bool:
+        return all(reader.status().ended for reader in readers.values())
+
+    for reader in readers.values():
+        reader.start()
+    try:
+        assembler = StepAssembler(
+            readers, tolerance_s=args.sync_tolerance, stale_after_s=args.stale_after, clock=time.time
+        )
+        summary = run_live(
+            assembler,
+            {c.name: c for c in cameras},
+            pipeline,
+            default_tracker(),
+            on_record=on_record,
+            stop=stop,
+            sources_ended=ended,
+            labels=labels,
+            options=LiveOptions(max_seconds=args.max_seconds),
+        )
+    except BaseException:
+        partial = out.abandon()
+        print(f"patriot live: the records so far are in {partial}", file=sys.stderr)
+        raise
+    finally:
+        for reader in readers.values():
+            reader.stop()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    path = out.finish()
+    statuses = {name: reader.status() for name, reader in readers.items()}
+    report = {
+        "pipeline": pipeline.name,
+        "reason": summary.reason,
+        "seconds": round(summary.seconds, 3),
+        "steps": summary.steps,
+        "heartbeats": summary.heartbeats,
+        "processed_hz": round(summary.processed_hz, 3),
+        "latency_s": {
+            "p50": summary.latency_percentile(50),
+            "p95": summary.latency_percentile(95),
+            "max": max(summary.latencies_s, default=None),
+        },
+        "late_frames": summary.late_frames,
+        "board_failures": 0 if feed is None else feed.failures,
+        "cameras": {
+            name: {"frames": s.frames, "dropped": s.dropped, "reconnects": s.reconnects, "error": s.error}
+            for name, s in statuses.items()
+        },
+    }
+    summary_path = args.out.with_suffix(".summary.json")
+    write_json(summary_path, report)
+    p95 = report["latency_s"]["p95"]
+    print(
+        f"wrote {path} ({out.lines} records: {summary.steps} steps, {summary.processed_hz:.2f} steps/s"
+        + (f", p95 latency {p95:.2f} s" if p95 is not None else "")
+        + f"; ended: {summary.reason}) and {summary_path}"
+    )
+    return 0
