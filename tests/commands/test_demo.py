@@ -41,3 +41,33 @@ def test_demo_rejects_a_bad_scale_or_pipeline(tmp_path, capsys):
     with pytest.raises(SystemExit):  # argparse's one-line usage error
         main(["demo", "--no-board", "--workdir", str(tmp_path), "--threads", "0"])
     assert "--threads: must be at least 1" in capsys.readouterr().err
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_demo_live_feeds_the_board_from_the_render_played_as_streams(tmp_path, capsys):
+    import sqlite3
+
+    work = tmp_path / "demo"
+    argv = ["demo", "--live", "--scale", "0.1", "--workdir", str(work), "--pipelines", "oracle"]
+    assert main([*argv, "--max-seconds", "8", "--port", str(_free_port())]) == 0
+    records = [json.loads(line) for line in (work / "live-poses.jsonl").read_text().splitlines()]
+    steps = [r for r in records if r["capture_t"] is not None]
+    assert steps and {c["name"] for c in steps[-1]["cameras"]} == {
+        "pano_1", "pano_2", "pano_3", "pano_4", "pano_5", "fixed_fwd", "fixed_aft",
+    }  # fmt: skip
+    summary = json.loads((work / "live-poses.summary.json").read_text())
+    assert summary["reason"] == "max-seconds" and summary["board_failures"] == 0
+    # every record reached the board's event log, with its capture time
+    with sqlite3.connect(work / "board-live.sqlite3") as db:
+        payloads = [
+            json.loads(row[0]) for row in db.execute("SELECT payload FROM events WHERE kind = 'poses'")
+        ]
+    assert len(payloads) == len(records)
+    assert [p.get("capture_t") for p in payloads] == [r["capture_t"] for r in records]

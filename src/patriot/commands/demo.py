@@ -10,6 +10,12 @@
 4. Serve the Ouija board replaying the tracked poses of the shipped network pipeline with the
    most frames in spec in step 3 (else the oracle's) (Ctrl-C to stop; --no-board skips it).
 
+With --live, steps 2–4 are the live system instead: the board starts, and the render is played as
+7 live camera streams (looping, at the scenario's 5 frames a second) through `patriot live` with
+the hrnet pipeline (the oracle where its weights are missing) into the board, which shows the deck,
+the processed rate, the glass-to-board latency and each camera's health (Ctrl-C to stop). The
+live poses go to live-poses.jsonl.
+
 Outputs go under --workdir (default runs/demo): render/ (frames, truth, COCO labels),
 poses.jsonl (the tracked poses), report/ (report.md, metrics.json, plots/), overlays/ (per camera
 image and contact sheets), board.sqlite3.
@@ -18,6 +24,7 @@ A second run reuses render/ when the scenario and renderer settings are unchange
 examples:
   patriot demo                 # the whole job, then the board on http://127.0.0.1:8000/
   patriot demo --no-board      # stop after the table
+  patriot demo --live          # the live system: the render as 7 live streams into the board
   patriot demo --scale 1.0 --port 8080
   patriot demo --no-board --threads 1   # beside a training job on the same cores
 """
@@ -52,6 +59,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=lambda text: [p.strip() for p in text.split(",") if p.strip()],
         help="comma-separated pipelines to run (default: oracle and every pipeline whose weights ship)",
     )
+    parser.add_argument(
+        "--live",
+        action="store_true",
+        help="play the render as 7 live streams through `patriot live` into the board",
+    )
+    parser.add_argument("--max-seconds", type=float, help="with --live: stop after this many seconds")
     add_threads_argument(parser)
 
 
@@ -108,9 +121,13 @@ def run(args: argparse.Namespace) -> int:
     unknown = [name for name in pipelines if name not in BUILDERS]
     if unknown:
         raise PatriotError(f"--pipelines: unknown pipeline {unknown[0]!r} (available: {', '.join(BUILDERS)})")
+    if args.max_seconds is not None and not args.live:
+        raise PatriotError("--max-seconds goes with --live")
     apply_threads(args.threads)
     work: Path = args.workdir
     render_dir = render_once(work, args.scale)
+    if args.live:
+        return run_live_demo(args, render_dir, pipelines)
     print(f"demo: tracking with {', '.join(pipelines)}")
     # The oracle with both solvers and two noise levels (the geometry's limit, and why the default
     # solver is the default); each network pipeline with the default solver.
@@ -147,3 +164,66 @@ def run(args: argparse.Namespace) -> int:
     )
     print("demo: serving the board (Ctrl-C to stop)")
     return board.run(board_args)
+
+
+def _wait_for_board(url: str, board: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Until the board answers ``GET /api/state``; a board that exits or stays silent is an error."""
+    import time
+
+    import httpx
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if board.poll() is not None:
+            raise PatriotError(f"the board exited at start (code {board.returncode}); is port {url} free?")
+        try:
+            if httpx.get(f"{url}/api/state", timeout=1.0).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        time.sleep(0.3)
+    raise PatriotError(f"the board at {url} did not answer within {timeout_s:.0f} s")
+
+
+def run_live_demo(args: argparse.Namespace, render_dir: Path, pipelines: list[str]) -> int:
+    """Serve the board and feed it `patriot live` on the render played as live (module doc)."""
+    import secrets
+
+    from patriot.commands import board, live
+
+    pipeline = "hrnet" if "hrnet" in pipelines else "oracle"
+    token = args.token or os.environ.get(board.TOKEN_ENV) or secrets.token_urlsafe(16)
+    db = args.workdir / "board-live.sqlite3"
+    for suffix in ("", "-wal", "-shm"):
+        Path(f"{db}{suffix}").unlink(missing_ok=True)
+    url = f"http://{args.host}:{args.port}"
+    command = [sys.executable, "-m", "patriot", "board", "--db", str(db), "--host", args.host]
+    command += ["--port", str(args.port)]
+    # the token goes by the environment, not the command line, where every local user sees it
+    server = subprocess.Popen(command, env={**os.environ, board.TOKEN_ENV: token})
+    try:
+        _wait_for_board(url, server)
+        print(f"demo: the board is at {url}/ (operator token {token}); live [{pipeline}] on 7 streams")
+        live_args = argparse.Namespace(
+            source=render_dir,
+            cameras=None,
+            pipeline=pipeline,
+            out=args.workdir / "live-poses.jsonl",
+            realtime=True,
+            loop=True,
+            max_seconds=args.max_seconds,
+            sync_tolerance=0.1,
+            stale_after=1.0,
+            no_outline=False,
+            noise_px=0.5,
+            board=url,
+            board_token=token,
+            threads=args.threads,
+        )
+        return live.run(live_args)
+    finally:
+        server.terminate()
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
