@@ -1,12 +1,21 @@
-"""Live-input fixtures: tiny synthetic datasets and videos written into tmp_path."""
+"""Live-input fixtures: tiny synthetic datasets and videos written into tmp_path, and a real
+RTSP server (``rtsp_server``) on loopback."""
 
 from __future__ import annotations
 
+import functools
 import json
+import os
+import re
+import select
+import subprocess
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 
 from patriot.geometry.camera import Camera, save_cameras
 
@@ -50,3 +59,123 @@ def write_video(path: Path, camera: Camera, frames: int, fps: float) -> Path:
         writer.write(frame_image(camera, index))
     writer.release()
     return path
+
+
+# --------------------------------------------------------------------------------------------
+# a real RTSP server: scripts/rtsp_server.py (GStreamer's RTSP server, run by Debian's Python)
+
+ROOT = Path(__file__).resolve().parents[2]
+RTSP_SERVER = ROOT / "scripts" / "rtsp_server.py"
+SYSTEM_PYTHON = "/usr/bin/python3"  # Debian's Python, which has PyGObject (python3-gi)
+START_TIMEOUT_S = 15.0
+
+
+@functools.cache
+def rtsp_server_missing() -> str | None:
+    """What the RTSP test server lacks, as Debian package names (None when all is there)."""
+    if not Path(SYSTEM_PYTHON).is_file():
+        return "python3 (Debian's /usr/bin/python3)"
+    result = subprocess.run(
+        [SYSTEM_PYTHON, str(RTSP_SERVER), "check"], capture_output=True, text=True, timeout=60
+    )
+    if result.returncode == 0:
+        return None
+    return result.stdout.strip() or result.stderr.strip().splitlines()[-1]
+
+
+def require_rtsp_server() -> None:
+    """Skip (fail in CI, where scripts/test.sh installs them) when the server's packages are missing."""
+    missing = rtsp_server_missing()
+    if missing:
+        message = f"the RTSP test server needs the Debian packages: {missing} (scripts/test.sh installs them)"
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
+
+
+def h264_video(frames: Path, out: Path, fps: int, gop: int | None = None) -> Path:
+    """An H.264 MP4 of a rendered dataset's frames folder (``<frame:06d>.png``), made by the server
+    script's ``encode`` (GStreamer's OpenH264 encoder, a key frame every ``gop`` frames, default
+    every second)."""
+    command = [SYSTEM_PYTHON, str(RTSP_SERVER), "encode", "--fps", str(fps), "--gop", str(gop or fps)]
+    result = subprocess.run(
+        [*command, str(frames), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0 and out.is_file(), f"encoding {frames} failed: {result.stderr}"
+    return out
+
+
+class RtspStreams:
+    """One ``rtsp_server.py serve`` process per camera on a free loopback port, so one camera's
+    stream can be stopped (the process killed) and restarted (same URL) on its own."""
+
+    def __init__(self, videos: dict[str, Path], log_dir: Path):
+        self.videos = dict(videos)
+        self.log_dir = log_dir
+        self.ports: dict[str, int] = {}
+        self.processes: dict[str, subprocess.Popen] = {}
+
+    @property
+    def urls(self) -> dict[str, str]:
+        """camera → rtsp://127.0.0.1:PORT/camera (the same across a restart)."""
+        return {camera: f"rtsp://127.0.0.1:{port}/{camera}" for camera, port in self.ports.items()}
+
+    def start(self, camera: str) -> str:
+        """Start (or restart) the camera's server; returns its URL once it listens."""
+        if camera in self.processes:
+            raise RuntimeError(f"the stream of {camera!r} is already running")
+        log = (self.log_dir / f"rtsp_server_{camera}.log").open("a")
+        command = [SYSTEM_PYTHON, str(RTSP_SERVER), "serve", "--port", str(self.ports.get(camera, 0))]
+        process = subprocess.Popen(
+            [*command, f"{camera}={self.videos[camera]}"], stdout=subprocess.PIPE, stderr=log, text=True
+        )
+        log.close()
+        self.processes[camera] = process
+        deadline = time.monotonic() + START_TIMEOUT_S
+        line = ""
+        while time.monotonic() < deadline and process.poll() is None:
+            ready, _, _ = select.select([process.stdout], [], [], deadline - time.monotonic())
+            if ready:
+                line = process.stdout.readline()
+                break
+        match = re.match(r"serving rtsp://127\.0\.0\.1:(\d+)/", line)
+        if not match:
+            self.stop(camera)
+            log_text = (self.log_dir / f"rtsp_server_{camera}.log").read_text()[-2000:]
+            raise RuntimeError(f"the RTSP server for {camera!r} did not start: {line!r} {log_text}")
+        self.ports[camera] = int(match.group(1))
+        return self.urls[camera]
+
+    def stop(self, camera: str) -> None:
+        """Kill the camera's server at once (its clients see the connection drop)."""
+        process = self.processes.pop(camera, None)
+        if process is not None:
+            process.kill()
+            process.wait(timeout=10)
+            process.stdout.close()
+
+    def close(self) -> None:
+        for camera in list(self.processes):
+            self.stop(camera)
+
+
+@pytest.fixture
+def rtsp_server(tmp_path: Path) -> Iterator[Callable[[dict[str, Path]], RtspStreams]]:
+    """``rtsp_server({camera: h264_mp4})`` starts one looping RTSP stream per camera and returns
+    the :class:`RtspStreams` (``urls``, ``stop(camera)``, ``start(camera)``); all stop at the end."""
+    require_rtsp_server()
+    started: list[RtspStreams] = []
+
+    def start(videos: dict[str, Path]) -> RtspStreams:
+        streams = RtspStreams(videos, tmp_path)
+        started.append(streams)
+        for camera in videos:
+            streams.start(camera)
+        return streams
+
+    yield start
+    for streams in started:
+        streams.close()
