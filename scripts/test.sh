@@ -10,6 +10,18 @@ if [ ! -x /usr/bin/chromium ] && command -v apt-get >/dev/null && [ "$(id -u)" =
   { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; } \
     || echo "test: could not install chromium; the browser test will be skipped"
 fi
+# The live-input tests serve RTSP with GStreamer's RTSP server, run by Debian's Python
+# (scripts/rtsp_server.py); its `check` names the Debian packages it lacks.
+rtsp_missing="python3 python3-gi python3-gst-1.0 gir1.2-gst-rtsp-server-1.0 gstreamer1.0-plugins-base gstreamer1.0-plugins-good gstreamer1.0-plugins-bad"
+if [ -x /usr/bin/python3 ]; then
+  rtsp_missing="$(/usr/bin/python3 scripts/rtsp_server.py check || true)"
+fi
+if [ -n "$rtsp_missing" ] && command -v apt-get >/dev/null && [ "$(id -u)" = 0 ]; then
+  echo "test: installing Debian's $rtsp_missing for the RTSP stream tests"
+  # shellcheck disable=SC2086  # one word per package
+  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $rtsp_missing >/dev/null; } \
+    || echo "test: could not install $rtsp_missing; the RTSP stream tests will be skipped (failed under CI)"
+fi
 .venv/bin/ruff check src tests benchmarks references scripts
 .venv/bin/ruff format --check src tests benchmarks references scripts
 .venv/bin/python -m pytest "$@"
