@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from patriot.errors import PatriotError
-from patriot.live.sources import CameraReader, open_readers
+from patriot.live.sources import CameraReader, StreamSpec, open_readers, parse_source
 from tests.live.conftest import frame_number, make_camera, write_dataset, write_video
 
 CAMERAS = [make_camera("pano_2"), make_camera("pano_3")]
@@ -212,3 +212,37 @@ def test_resolution_must_match_the_camera_file(tmp_path: Path):
     assert "no video for camera 'pano_1'" in message
     message = one_line_error(sources_file(folder, {"pano_2": "pano_2.mp4", "pano_3": "pano_3.mp4"}), bigger)
     assert "pano_2.mp4: frames are 64×48" in message
+
+
+def test_sources_file_may_name_video_files(tmp_path: Path):
+    write_video(tmp_path / "clips" / "a.mp4", CAMERAS[0], frames=3, fps=10.0)
+    write_video(tmp_path / "clips" / "b.avi", CAMERAS[1], frames=3, fps=10.0)
+    source = sources_file(tmp_path, {"pano_2": "clips/a.mp4", "pano_3": str(tmp_path / "clips" / "b.avi")})
+    readers = started(open_readers(source, CAMERAS, realtime=False))
+    try:
+        for reader in readers.values():
+            seen, index = [], None
+            while (frame := reader.wait_newer(index, 5.0)) is not None:
+                seen.append((frame.index, frame_number(frame.image)))
+                index = frame.index
+            assert seen == [(0, 0), (1, 1), (2, 2)] and reader.status().ended
+    finally:
+        stop_all(readers)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("rtsp://10.0.0.11:8554/pano_1", StreamSpec("rtsp://10.0.0.11:8554/pano_1", "ffmpeg")),
+        ("rtsps://cam.local/s", StreamSpec("rtsps://cam.local/s", "ffmpeg")),
+        ("http://10.0.0.20/video.mjpg", StreamSpec("http://10.0.0.20/video.mjpg", "ffmpeg")),
+        ("https://cam/x.mjpg", StreamSpec("https://cam/x.mjpg", "ffmpeg")),
+        ("/dev/video2", StreamSpec("/dev/video2", "v4l2", "/dev/video2")),
+        ("v4l2://1", StreamSpec("v4l2://1", "v4l2", 1)),
+        ("v4l2:///dev/video3", StreamSpec("v4l2:///dev/video3", "v4l2", "/dev/video3")),
+        ("clips/a.mp4", Path("/base/clips/a.mp4")),
+        ("/data/b.mkv", Path("/data/b.mkv")),
+    ],
+)
+def test_source_kinds(text, expected):
+    assert parse_source(text, Path("/base"), "S.json") == expected
