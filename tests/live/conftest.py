@@ -8,6 +8,7 @@ import json
 import os
 import re
 import select
+import signal
 import subprocess
 import time
 from collections.abc import Callable, Iterator
@@ -153,9 +154,17 @@ class RtspStreams:
         """Kill the camera's server at once (its clients see the connection drop)."""
         process = self.processes.pop(camera, None)
         if process is not None:
-            process.kill()
+            process.kill()  # a frozen process is killed too
             process.wait(timeout=10)
             process.stdout.close()
+
+    def pause(self, camera: str) -> None:
+        """Freeze the camera's server (SIGSTOP): its connections stay open but nothing is sent."""
+        self.processes[camera].send_signal(signal.SIGSTOP)
+
+    def resume(self, camera: str) -> None:
+        """Let a frozen server go on (SIGCONT)."""
+        self.processes[camera].send_signal(signal.SIGCONT)
 
     def close(self) -> None:
         for camera in list(self.processes):
@@ -165,7 +174,8 @@ class RtspStreams:
 @pytest.fixture
 def rtsp_server(tmp_path: Path) -> Iterator[Callable[[dict[str, Path]], RtspStreams]]:
     """``rtsp_server({camera: h264_mp4})`` starts one looping RTSP stream per camera and returns
-    the :class:`RtspStreams` (``urls``, ``stop(camera)``, ``start(camera)``); all stop at the end."""
+    the :class:`RtspStreams` (``urls``, ``stop``/``start``/``pause``/``resume`` of one camera's
+    stream); all stop at the end."""
     require_rtsp_server()
     started: list[RtspStreams] = []
 

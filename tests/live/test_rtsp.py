@@ -11,7 +11,7 @@ import pytest
 
 from patriot.errors import PatriotError
 from patriot.live.sources import CameraReader, ReaderStatus, open_readers
-from tests.live.conftest import h264_video, make_camera, write_dataset
+from tests.live.conftest import h264_video, make_camera, require_rtsp_server, write_dataset
 
 FPS = 20
 CAMERAS = [make_camera("pano_2", 160, 96), make_camera("pano_3", 160, 96)]
@@ -37,10 +37,12 @@ def delivers(reader: CameraReader, frames: int = 3, timeout_s: float = 5.0) -> N
         index = frame.index
 
 
-@pytest.fixture
-def videos(tmp_path: Path, rtsp_server) -> dict[str, Path]:
-    """H.264 MP4s of a 2 s synthetic render, one per camera (made once the server's packages are
-    known to be there: ``rtsp_server`` skips first)."""
+@pytest.fixture(scope="module")
+def videos(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """H.264 MP4s of a 2 s synthetic render, one per camera, made once for these tests (after
+    checking the server's packages, so a machine without them skips here)."""
+    require_rtsp_server()
+    tmp_path = tmp_path_factory.mktemp("videos")
     root = write_dataset(tmp_path / "render", CAMERAS, [i / FPS for i in range(2 * FPS)])
     return {
         c.name: h264_video(root / "frames" / c.name, tmp_path / f"{c.name}.mp4", FPS, gop=FPS // 2)
@@ -74,6 +76,24 @@ def test_streams_deliver_survive_a_lost_camera_and_reconnect(tmp_path: Path, vid
         for reader in readers.values():
             reader.stop()
         assert time.monotonic() - t < 5.0
+
+
+def test_a_stalled_stream_counts_as_lost_after_the_read_timeout(tmp_path: Path, videos, rtsp_server):
+    streams = rtsp_server({"pano_2": videos["pano_2"]})
+    source = tmp_path / "S.json"
+    source.write_text(json.dumps({"sources": {"pano_2": streams.urls["pano_2"]}}))
+    reader = open_readers(source, CAMERAS[:1], read_timeout_s=1.0)["pano_2"]
+    reader.start()
+    try:
+        delivers(reader)
+        streams.pause("pano_2")  # the connection stays open, nothing comes
+        assert wait_for(reader, lambda s: not s.connected, timeout_s=4.0) < 4.0
+        assert "stalled" in reader.status().error
+        streams.resume("pano_2")
+        wait_for(reader, lambda s: s.connected and s.reconnects >= 1, timeout_s=20.0)
+        delivers(reader)
+    finally:
+        reader.stop()
 
 
 def test_wrong_url_is_a_one_line_error_at_open(tmp_path: Path, videos, rtsp_server):
