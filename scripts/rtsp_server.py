@@ -25,6 +25,7 @@ what is missing; scripts/test.sh installs it when run as root).
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import threading
 import time
@@ -87,6 +88,31 @@ def _gst():
     return GLib, Gst, GstRtspServer
 
 
+def h264_reader(Gst, path: Path):
+    """A pipeline that hands out the H.264 access units of an MP4 file at its appsink ``sink``."""
+    location = str(path).replace("\\", "\\\\").replace('"', '\\"')
+    return Gst.parse_launch(
+        f'filesrc location="{location}" ! qtdemux ! h264parse config-interval=-1 ! '
+        "video/x-h264,stream-format=byte-stream,alignment=au ! "
+        "appsink name=sink sync=false max-buffers=4"
+    )
+
+
+def probe(Gst, path: Path) -> str | None:
+    """None when the file yields H.264 frames; else why not (one line)."""
+    reader = h264_reader(Gst, path)
+    reader.set_state(Gst.State.PLAYING)
+    try:
+        sample = reader.get_by_name("sink").emit("try-pull-sample", 10 * Gst.SECOND)
+        if sample is not None:
+            return None
+        message = reader.get_bus().pop_filtered(Gst.MessageType.ERROR)
+        detail = message.parse_error()[0].message if message is not None else "no frame within 10 s"
+        return f"{path}: not an H.264 MP4 ({detail})"
+    finally:
+        reader.set_state(Gst.State.NULL)
+
+
 class Feeder(threading.Thread):
     """Pushes one video file's H.264 access units into a media's appsrc at the frame rate, looping.
 
@@ -102,12 +128,7 @@ class Feeder(threading.Thread):
 
     def run(self) -> None:
         Gst = self.Gst
-        location = str(self.path).replace("\\", "\\\\").replace('"', '\\"')
-        reader = Gst.parse_launch(
-            f'filesrc location="{location}" ! qtdemux ! h264parse config-interval=-1 ! '
-            "video/x-h264,stream-format=byte-stream,alignment=au ! "
-            "appsink name=sink sync=false max-buffers=4"
-        )
+        reader = h264_reader(Gst, self.path)
         sink = reader.get_by_name("sink")
         reader.set_state(Gst.State.PLAYING)
         frame_s, next_t, caps_set = 0.1, time.monotonic(), False
@@ -143,6 +164,11 @@ class Feeder(threading.Thread):
 
 def serve(host: str, port: int, streams: dict[str, Path]) -> int:
     GLib, Gst, GstRtspServer = _gst()
+    for path in streams.values():
+        problem = probe(Gst, path)
+        if problem:
+            print(f"rtsp_server: {problem}", file=sys.stderr)
+            return 1
     server = GstRtspServer.RTSPServer()
     server.set_address(host)
     server.set_service(str(port))
@@ -170,7 +196,7 @@ def serve(host: str, port: int, streams: dict[str, Path]) -> int:
     for name in streams:
         print(f"serving rtsp://{host}:{bound}/{name}", flush=True)
     loop = GLib.MainLoop()
-    for signum in (2, 15):  # SIGINT, SIGTERM
+    for signum in (signal.SIGINT, signal.SIGTERM):
         GLib.unix_signal_add(GLib.PRIORITY_DEFAULT, signum, loop.quit)
     loop.run()
     return 0
