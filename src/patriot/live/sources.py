@@ -184,6 +184,8 @@ class CameraReader:
     def _run_guarded(self) -> None:
         try:
             self._run()
+        except PatriotError as exc:  # e.g. a dataset image that cannot be read
+            self._set_state(connected=False, error=str(exc))
         except Exception as exc:  # a reader thread must never die silently
             self._set_state(connected=False, error=f"{type(exc).__name__}: {exc}")
         finally:
