@@ -77,6 +77,32 @@ def test_dataset_playback_releases_each_frame_at_its_time(tmp_path: Path):
         stop_all(readers)
 
 
+def test_dataset_cameras_share_one_clock_when_looping(tmp_path: Path):
+    root = write_dataset(tmp_path / "r", CAMERAS, [0.0, 0.5, 1.0])
+    (root / "frames" / "pano_3" / "000000.png").unlink()  # pano_3 starts at frame 1 (t 0.5)
+    clock = FakeClock(10.0)
+    readers = started(open_readers(root, CAMERAS, realtime=True, loop=True, clock=clock))
+    # one pass lasts 1.5 s (the last frame at 1.0 s, plus one interval), the same for both cameras
+    schedule = {
+        "pano_2": [(10.0, 0), (10.5, 1), (11.0, 2), (11.5, 0), (12.0, 1)],
+        "pano_3": [(10.5, 1), (11.0, 2), (12.0, 1)],
+    }
+    try:
+        last: dict[str, int | None] = {name: None for name in readers}
+        for t in (10.0, 10.5, 11.0, 11.5, 12.0):
+            clock.set(t)
+            for name, reader in readers.items():
+                due = [index for when, index in schedule[name] if when == t]
+                frame = reader.wait_newer(last[name], 5.0 if due else 0.1)
+                if due:
+                    assert (frame.index, frame.capture_t) == (due[0], t), name
+                    last[name] = frame.index
+                else:
+                    assert frame is None, (name, t, frame.index)
+    finally:
+        stop_all(readers)
+
+
 def test_playback_without_realtime_delivers_every_frame_and_loops(tmp_path: Path):
     root = write_dataset(tmp_path / "r", CAMERAS[:1], [0.0, 0.1, 0.2])
     readers = started(open_readers(root, CAMERAS[:1], realtime=False, loop=True))

@@ -275,14 +275,14 @@ class _FrameSequence:
 
 
 class _ImageSequence(_FrameSequence):
-    def __init__(self, paths: list[Path], indices: list[int], times: list[float], where: str):
+    """A camera's dataset images; times and period are on the dataset's clock (shared by all its
+    cameras, from the dataset's first frame)."""
+
+    def __init__(self, paths: list[Path], indices: list[int], times: list[float], period: float, where: str):
         self.paths = paths
         self.indices = indices
-        t0 = times[0]
-        self.times = [t - t0 for t in times]
-        steps = np.diff(self.times)
-        step = float(np.median(steps)) if len(steps) and np.median(steps) > 0 else 1.0 / DEFAULT_FPS
-        self.period = self.times[-1] + step
+        self.times = times
+        self.period = period
         self.where = where
 
     def read(self, position: int) -> np.ndarray | None:
@@ -578,7 +578,7 @@ def _dataset_sequences(root: Path, cameras: list[Camera]) -> dict[str, _FrameSeq
                 times[int(record["frame"])] = float(record["t"])
             except (KeyError, TypeError, ValueError):
                 raise PatriotError(f"{truth_path}: line {line_no}: needs numbers 'frame' and 't'") from None
-    sequences: dict[str, _FrameSequence] = {}
+    found: dict[str, list[Path]] = {}
     for camera in cameras:
         folder = root / "frames" / camera.name
         if not folder.is_dir():
@@ -595,9 +595,23 @@ def _dataset_sequences(root: Path, cameras: list[Camera]) -> dict[str, _FrameSeq
                 f"{paths[0]}: frames are {width}×{height} but camera {camera.name!r} is "
                 f"{camera.width}×{camera.height}"
             )
+        found[camera.name] = paths
+    # One clock for all cameras: times from the dataset's first frame; one pass lasts until one
+    # frame interval after the last frame of any camera.
+    all_indices = sorted({int(p.stem) for paths in found.values() for p in paths})
+    all_times = [times.get(i, i / DEFAULT_FPS) for i in all_indices]
+    t_first = min(all_times)
+    steps = np.diff(sorted(all_times))
+    steps = steps[steps > 0]
+    step = float(np.median(steps)) if len(steps) else 1.0 / DEFAULT_FPS
+    period = max(all_times) - t_first + step
+    sequences: dict[str, _FrameSequence] = {}
+    for camera in cameras:
+        paths = found[camera.name]
         indices = [int(p.stem) for p in paths]
-        frame_times = [times.get(i, i / DEFAULT_FPS) for i in indices]
-        sequences[camera.name] = _ImageSequence(paths, indices, frame_times, str(folder))
+        frame_times = [times.get(i, i / DEFAULT_FPS) - t_first for i in indices]
+        folder = str(root / "frames" / camera.name)
+        sequences[camera.name] = _ImageSequence(paths, indices, frame_times, period, folder)
     return sequences
 
 
