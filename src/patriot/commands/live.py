@@ -187,9 +187,14 @@ def run(args: argparse.Namespace) -> int:
     def ended() -> bool:
         return all(reader.status().ended for reader in readers.values())
 
-    for reader in readers.values():
-        reader.start()
     try:
+        from patriot.live.warmup import first_images, warm_up
+
+        seconds = warm_up(pipeline, {c.name: c for c in cameras}, first_images(readers), labels)
+        print(f"live: pipeline warmed up on the first frames ({seconds:.1f} s)", file=sys.stderr)
+        for reader in readers.values():
+            if not reader.started:
+                reader.start()
         assembler = StepAssembler(
             readers, tolerance_s=args.sync_tolerance, stale_after_s=args.stale_after, clock=time.time
         )

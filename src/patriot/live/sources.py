@@ -122,6 +122,10 @@ class CameraReader:
         self._thread = threading.Thread(target=self._run_guarded, name=f"reader-{self.camera}", daemon=True)
         self._thread.start()
 
+    @property
+    def started(self) -> bool:
+        return self._thread is not None
+
     def latest(self) -> CameraFrame | None:
         """The newest frame (None before the first); never blocks."""
         with self._cond:
