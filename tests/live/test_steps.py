@@ -92,3 +92,20 @@ def test_the_first_step_waits_for_every_camera_s_first_frame_up_to_the_stale_tim
     never.clock.t = 1001.01  # b has delivered nothing for the stale time: go without it
     step = never.next_step()
     assert step is not None and set(step.frames) == {"a"}
+
+
+def test_unsynchronised_cameras_at_5_fps_are_in_every_step_with_the_default_tolerance():
+    clock = FakeClock(1000.0)
+    readers = {
+        "a": ClockedCamera("a", clock, t0=1000.0, fps=5.0),
+        "b": ClockedCamera("b", clock, t0=1000.15, fps=5.0),  # 0.15 s out of phase: most of a period
+    }
+    assembler = StepAssembler(readers, clock=clock)
+    steps = []
+    for tick in range(1, 400):  # a slow pipeline looking every 0.37 s for 148 s
+        clock.t = 1000.0 + 0.37 * tick
+        step = assembler.next_step()
+        if step is not None:
+            steps.append(step)
+    assert len(steps) > 300 and all(set(step.frames) == {"a", "b"} for step in steps)
+    assert max(step.skew_s for step in steps) <= 0.2 + 1e-9  # at most one frame period apart

@@ -212,7 +212,7 @@ def run_live_demo(args: argparse.Namespace, render_dir: Path, pipelines: list[st
             realtime=True,
             loop=True,
             max_seconds=args.max_seconds,
-            sync_tolerance=0.1,
+            sync_tolerance=0.25,
             stale_after=1.0,
             no_outline=False,
             noise_px=0.5,

@@ -65,9 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sync-tolerance",
         type=float,
-        default=0.1,
+        default=0.25,
         metavar="S",
-        help="how far apart [s] one time step's capture times may be (default 0.1: half a 5 fps period)",
+        help="how far apart [s] one time step's capture times may be (default 0.25: a little over a "
+        "5 fps frame period, as unsynchronised cameras' newest frames lie up to one period apart)",
     )
     parser.add_argument(
         "--stale-after",

@@ -80,7 +80,8 @@ class StepAssembler:
     """Makes :class:`LiveStep` s from the readers' newest frames (module doc).
 
     tolerance_s [s]: how far apart the capture times of one step's frames may be, and how long a
-    step waits for a lagging camera (default 0.1 s: half the frame period of a 5 fps feed).
+    step waits for a lagging camera (default 0.25 s: a little over the frame period of a 5 fps
+    feed, since unsynchronised cameras' newest frames lie up to one period apart).
     stale_after_s [s]: a camera whose newest frame is older is stale (default 1 s).
     """
 
@@ -88,7 +89,7 @@ class StepAssembler:
         self,
         readers: dict[str, FrameReader],
         *,
-        tolerance_s: float = 0.1,
+        tolerance_s: float = 0.25,
         stale_after_s: float = 1.0,
         clock: Callable[[], float],
     ) -> None:

@@ -1,0 +1,104 @@
+"""`patriot live` on real RTSP streams into a real board: a stream lost mid-run is flagged stale on
+the board, its aircraft coasts, its reader reconnects when the stream returns, and SIGTERM leaves a
+complete poses file.
+
+Two cameras of a short render (pano_2 sees the aircraft, pano_3 only the deck) are served as
+looping H.264 streams by the project's RTSP server (scripts/rtsp_server.py: GStreamer's), and the
+hrnet pipeline with the shipped weights follows them into `patriot board`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.board.conftest import TOKEN, BoardProcess
+from tests.live.conftest import h264_video, require_rtsp_server
+
+pytestmark = pytest.mark.slow
+
+FPS = 5  # the built-in scenario's rate
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory) -> Path:
+    require_rtsp_server()
+    out = tmp_path_factory.mktemp("rtsp-live") / "clip"
+    argv = [sys.executable, "-m", "patriot", "render", "two-aircraft-occlusion", "--out", str(out)]
+    argv += ["--scale", "0.5", "--max-frames", "40", "--cameras", "pano_2", "pano_3", "--quiet"]
+    subprocess.run(argv, check=True)
+    for camera in ("pano_2", "pano_3"):
+        h264_video(out / "frames" / camera, out / f"{camera}.mp4", fps=FPS)
+    return out
+
+
+def _wait(url: str, check, what: str, timeout_s: float) -> dict:
+    deadline = time.monotonic() + timeout_s
+    state: dict = {}
+    while time.monotonic() < deadline:
+        state = httpx.get(f"{url}/api/state", timeout=5).json()
+        if state.get("feed") and check(state):
+            return state
+        time.sleep(0.1)
+    raise AssertionError(f"the board never showed {what} within {timeout_s} s: feed={state.get('feed')}")
+
+
+def test_a_lost_stream_is_stale_on_the_board_its_aircraft_coasts_and_it_reconnects(
+    clip, rtsp_server, tmp_path
+):
+    streams = rtsp_server({camera: clip / f"{camera}.mp4" for camera in ("pano_2", "pano_3")})
+    sources = tmp_path / "streams.json"
+    sources.write_text(json.dumps({"sources": streams.urls}))
+    board = BoardProcess(tmp_path / "board.sqlite3")
+    out = tmp_path / "poses.jsonl"
+    command = [sys.executable, "-m", "patriot", "live", str(sources), "--cameras", str(clip / "cameras.json")]
+    command += ["--pipeline", "hrnet", "--out", str(out), "--board", board.url, "--stale-after", "1.0"]
+    live = subprocess.Popen(
+        command, env={**os.environ, "PATRIOT_BOARD_TOKEN": TOKEN}, stderr=subprocess.PIPE, text=True
+    )
+    try:
+
+        def flowing(state: dict) -> bool:
+            return not state["feed"]["stale_cameras"] and any(not a["predicted"] for a in state["assets"])
+
+        _wait(board.url, flowing, "both cameras live and an aircraft measured", timeout_s=180)
+        streams.stop("pano_2")
+        lost = time.monotonic()
+        state = _wait(board.url, lambda s: s["feed"]["stale_cameras"] == ["pano_2"], "pano_2 stale", 30)
+        flagged_after_s = time.monotonic() - lost
+        # pano_2 was the aircraft's only camera: it coasts (predicted) on the board meanwhile
+        state = _wait(
+            board.url, lambda s: s["assets"] and all(a["predicted"] for a in s["assets"]), "coasting", 30
+        )
+        assert all(a["state"] == "coasting" for a in state["assets"])
+        streams.start("pano_2")
+        _wait(board.url, flowing, "pano_2 back and the aircraft measured again", timeout_s=60)
+    finally:
+        live.send_signal(signal.SIGTERM)
+        try:
+            _, stderr = live.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            live.kill()
+            raise
+        board.kill()
+    assert live.returncode == 0, stderr[-3000:]
+    records = [json.loads(line) for line in out.read_text().splitlines()]  # every line whole
+    assert not out.with_name(out.name + ".partial").exists()
+    summary = json.loads(out.with_suffix(".summary.json").read_text())
+    assert summary["reason"] == "stopped" and summary["board_failures"] == 0
+    assert summary["cameras"]["pano_2"]["reconnects"] >= 1
+    stale_records = [r for r in records if any(c["stale"] for c in r["cameras"])]
+    assert stale_records and all(
+        [c["name"] for c in r["cameras"] if c["stale"]] == ["pano_2"] for r in stale_records
+    )
+    # the stale flag is a record's business: it reaches the board with the first record after the
+    # camera's newest frame is older than --stale-after (1 s), whatever step is then running
+    assert flagged_after_s < 1.0 + max(r["latency_s"] or 0.0 for r in records) + 1.0
