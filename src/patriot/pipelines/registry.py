@@ -50,7 +50,7 @@ BUILDERS: dict[str, Callable[..., Pipeline]] = {
 }
 
 BOTTOM_UP_PIPELINES = ("higherhrnet", "pifpaf")  # whole frames, no detector; a choice of grouping
-DEFAULT_SOLVER = "deck"  # the deck-constrained solve beats PnP+SVD in `patriot eval` (see README)
+DEFAULT_SOLVER = "deck"  # the deck-constrained solve beats PnP+SVD in `patriot eval` (docs/results.md)
 
 
 # The weight files (under patriot/weights/) each network pipeline needs.

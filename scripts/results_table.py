@@ -1,0 +1,196 @@
+"""Write README.md's results table from the committed benchmark results.
+
+The table between ``<!-- results:begin -->`` and ``<!-- results:end -->`` in README.md is made
+here from the JSON files under ``benchmarks/results/`` (each written by the benchmark named in its
+row), never typed by hand. Rerun this after a benchmark rewrites its file:
+
+    .venv/bin/python scripts/results_table.py            # rewrite the table in README.md
+    .venv/bin/python scripts/results_table.py --check    # exit 1 when README.md is out of date
+
+The full results, with the evaluation protocol and the command behind each number, are in
+docs/results.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+RESULTS = ROOT / "benchmarks" / "results"
+BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+
+HEADER = (
+    "| measured | in spec (1 m, 0.5°) | median / p95 position error (m) | median / p95 yaw error (°) "
+    "| time | made by |",
+    "|---|---|---|---|---|---|",
+)
+
+
+def _load(name: str) -> Any:
+    return json.loads((RESULTS / name).read_text(encoding="utf-8"))
+
+
+def _pct(value: float) -> str:
+    return f"{value:.1f} %"
+
+
+def _pair(median: float, p95: float, digits: int) -> str:
+    return f"{median:.{digits}f} / {p95:.{digits}f}"
+
+
+def _ms(seconds: float) -> str:
+    return f"{seconds * 1000:.0f}"
+
+
+def solver_rows() -> list[str]:
+    """Random F/A-18 poses over the deck, keypoints with Gaussian pixel noise, the island rig."""
+    data = _load("solvers.json")
+    command = f"`benchmarks/solvers.py --cases {data['cases']} --seed {data['seed']}`"
+    names = {
+        "deck": "`deck` solver, every camera",
+        "pnp-svd": "`pnp-svd` (the paper's), one camera",
+    }
+    rows = []
+    for noise_key, noise in (("0.5px", "0.5"), ("1.0px", "1")):
+        for solver, label in names.items():
+            row = data["noise"][noise_key][solver]
+            rows.append(
+                f"| {label}, keypoints ± {noise} px ({data['cases']} random poses) "
+                f"| {_pct(row['in_spec_pct'])} "
+                f"| {_pair(row['distance_m']['median'], row['distance_m']['p95'], 3)} "
+                f"| {_pair(row['yaw_deg']['median'], row['yaw_deg']['p95'], 3)} "
+                f"| {row['time_ms_median']:.1f} ms a solve | {command} |"
+            )
+    return rows
+
+
+def solver_batch_rows() -> list[str]:
+    """The batched deck solve against scipy's per-problem one, at the most aircraft measured."""
+    data = _load("solver_batch.json")
+    most = max(data["aircraft"], key=int)
+    row = data["aircraft"][most]
+    diff = f"{row['largest_difference']['position_m']:.0e}".replace("e-0", "e-")
+    return [
+        f"| batched `deck` solve vs one scipy solve per aircraft, {most} aircraft in view "
+        f"| | the same poses to {diff} m | "
+        f"| {row['batched_ms']:.0f} vs {row['scipy_ms']:.0f} ms a time step ({row['speedup']:.2f}×) "
+        f"| `benchmarks/solver_batch.py --scenes {data['scenes']} --repeats {data['repeats']}` |"
+    ]
+
+
+def outline_rows() -> list[str]:
+    """Poses of the built-in scenario pushed off the truth, then refined on the outline."""
+    data = _load("outline.json")
+    pushed, refined = data["pushed"], data["refined"]
+    push = data["push"]
+    return [
+        f"| outline refinement of true poses pushed {push['m']:g} m / {push['deg']:g}° off "
+        f"({data['time_steps']} time steps of the built-in scenario) "
+        f"| {_pct(pushed['in_spec_pct'])} → {_pct(refined['in_spec_pct'])} "
+        f"| {_pair(pushed['median_m'], pushed['p95_m'], 3)} → {_pair(refined['median_m'], refined['p95_m'], 3)} "
+        f"| {_pair(pushed['median_deg'], pushed['p95_deg'], 2)} → "
+        f"{_pair(refined['median_deg'], refined['p95_deg'], 2)} "
+        f"| {data['ms_per_aircraft']:.0f} ms an aircraft "
+        f"| `benchmarks/outline.py --frames {data['time_steps']}` |"
+    ]
+
+
+def topdown_rows() -> list[str]:
+    """The top-down pipelines' stage times per camera frame, shipped weights."""
+    data = _load("topdown.json")
+    command = f"`benchmarks/topdown.py --frames {data['time_steps']} --threads {data['threads']}`"
+    rows = []
+    for name, stages in (("hrnet", ("detector", "keypoints", "solver+fusion", "outline")),
+                         ("encdec", ("detector", "yaw", "outline"))):  # fmt: skip
+        times = data[name]["batched_cameras"]
+        split = ", ".join(f"{stage.replace('+', ' + ')} {_ms(times[stage])}" for stage in stages)
+        rows.append(
+            f"| `{name}` pipeline, one camera frame of the built-in scenario "
+            f"({data['threads']} CPU threads) | | | "
+            f"| {_ms(times['total'])} ms ({split}) | {command} |"
+        )
+    return rows
+
+
+def bottomup_rows() -> list[str]:
+    """The shipped pifpaf network and its tracked pipeline's growth with the aircraft in view."""
+    data = _load("bottomup.json")[0]
+    few, many = data["aircraft_in_view_2"], data["aircraft_in_view_40"]
+    return [
+        f"| `pifpaf` pipeline, one camera frame ({data['input'].replace('x', '×')}, {data['threads']} CPU thread) | | | "
+        f"| {data['pifpaf_pipeline_2_s']:.2f} s with {few} aircraft in view, "
+        f"{data['pifpaf_pipeline_40_s']:.2f} s with {many} ({data['pifpaf_pipeline_growth']:.2f}×) "
+        f"| `benchmarks/bottomup.py --pifpaf shipped --threads {data['threads']}` |"
+    ]
+
+
+def render_rows() -> list[str]:
+    """The renderer on a deck of 20 aircraft."""
+    data = _load("render.json")
+    scene = data["scene"]
+    rates = ", ".join(
+        f"{res['render_images_per_s']:.1f} images/s at {name.replace('x', '×')}"
+        for name, res in data["resolutions"].items()
+    )
+    return [
+        f"| renderer, {scene['aircraft']} aircraft, {scene['people']} people, "
+        f"{scene['tractors']} tractors (Mesa llvmpipe) | | | | {rates} | `benchmarks/render.py --repeats 3` |"
+    ]
+
+
+SECTIONS: tuple[Callable[[], list[str]], ...] = (
+    solver_rows,
+    solver_batch_rows,
+    outline_rows,
+    topdown_rows,
+    bottomup_rows,
+    render_rows,
+)
+
+
+def table() -> str:
+    """The results table as Markdown, one line per row."""
+    lines = list(HEADER)
+    for section in SECTIONS:
+        lines.extend(section())
+    return "\n".join(lines)
+
+
+def rewrite(text: str) -> str:
+    """``text`` with the part between the results markers replaced by the current table."""
+    start, end = text.find(BEGIN), text.find(END)
+    if start < 0 or end < start:
+        raise SystemExit(f"{README}: no {BEGIN} ... {END} markers")
+    return text[: start + len(BEGIN)] + "\n" + table() + "\n" + text[end:]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--check", action="store_true", help="exit 1 if README.md's table is out of date")
+    parser.add_argument("--readme", type=Path, default=README, help="the file to rewrite (default README.md)")
+    args = parser.parse_args(argv)
+    text = args.readme.read_text(encoding="utf-8")
+    updated = rewrite(text)
+    if args.check:
+        if updated != text:
+            print(
+                f"{args.readme}: the results table is out of date; run scripts/results_table.py",
+                file=sys.stderr,
+            )
+            return 1
+        return 0
+    if updated != text:
+        args.readme.write_text(updated, encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
