@@ -18,10 +18,9 @@ other jobs falls on the 2- and the 40-aircraft cases alike; the growth ratios co
 
     .venv/bin/python benchmarks/bottomup.py --pifpaf shipped --threads 1 --repeats 7 --out benchmarks/results/bottomup.json
 
-(Until the fifteenth session this was ``references/timing_bottomup.py``, whose run with the default
-configuration is ``references/results/timing_bottomup_threads1.json``.) ``pifpaf_pipeline_*``: the
-default tracked pipeline per camera frame, network + decoding + seeded deck grouping + the solver
-seeded from the track; its ``_growth`` is the issue's 2 → 40 aircraft ratio.
+(A run with the default configuration is ``references/results/timing_bottomup_threads1.json``.)
+``pifpaf_pipeline_*``: the default tracked pipeline per camera frame, network + decoding + seeded
+deck grouping + the solver seeded from the track; its ``_growth`` is the 2 → 40 aircraft ratio.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The greedy CIF/CAF decoder in plain Python and numpy, a few numpy calls per keypoint: the
 reference that :func:`patriot.data.fields_decoder.decode_instances` (numba kernels) must reproduce. This is
-the code the package had before the kernels (src/patriot/data/fields.py as of commit 79eb865: the
+the code the package had before the kernels (src/patriot/data/fields.py before the kernels: the
 splat, seeds, heap-ordered growth, refinement, occupancy map and keypoint NMS), unchanged but for
 the name ``reference_decode_instances`` and ``options`` passed explicitly, so that the tests
 compare against code that shares none of the compiled one's loops."""

@@ -1,5 +1,5 @@
 """The three networks: output shapes, a few training steps lower the loss on a fixed batch, and
-the full-size checkpoints fit the issue's 25 MB."""
+the full-size checkpoints fit in 25 MB."""
 
 from __future__ import annotations
 

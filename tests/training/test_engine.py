@@ -64,7 +64,7 @@ def test_detector_resume_across_an_epoch_boundary_is_exact(toy, tmp_path):
 
 
 class StopAfter:
-    """A task whose loss sends this process SIGTERM at step ``at`` (as the end of a session would)."""
+    """A task whose loss sends this process SIGTERM at step ``at`` (as a job being stopped would be)."""
 
     def __init__(self, task, at: int):
         self.task, self.at, self.calls = task, at, 0

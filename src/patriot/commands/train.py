@@ -83,7 +83,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="CKPT",
         help="start from the weights of CKPT (a shipped or training checkpoint of the same model and "
         "configuration), with a new optimizer and schedule: how a run continues from weights "
-        "committed by an earlier session (--resume needs the full training checkpoint)",
+        "committed by an earlier run (--resume needs the full training checkpoint)",
     )
     parser.add_argument(
         "--init-backbone",

@@ -400,7 +400,7 @@ def decode_instances(
     kernels on them. Why numba: on the exact targets of 40 F/A-18s in pano_2's view (640×352,
     benchmarks/bottomup.py) a frame has 4200 confident CIF vectors, 630 seeds after
     deduplication, 47 of them grown into 46 instances, ≈ 720 keypoint searches, each a few numpy
-    calls on arrays of 10-500 elements. The plain-Python decoder (commit 79eb865; now the tests'
+    calls on arrays of 10-500 elements. The plain-Python decoder (the tests'
     reference, tests/data/fields_reference.py) took 0.056 s a frame; cProfile put 32 % of it in
     the CIF refinement (740 calls), 18 % in the occupancy stamps (720), 17 % in the growth loop's
     own lines and most of the rest in numpy's per-call overhead (norm, clip, small reductions);

@@ -1,5 +1,5 @@
-"""Keypoint pixel error per keypoint name, against the truth keypoints (issue 4: reported beside
-the pose errors, since yaw within 0.5° needs keypoints to about half a pixel).
+"""Keypoint pixel error per keypoint name, against the truth keypoints (reported beside the
+pose errors, since yaw within 0.5° needs keypoints to about half a pixel).
 
 Instances are given as ``(frame, Keypoints)`` pairs. A truth keypoint counts where its confidence is
 > 0 (build truth with confidence 1 for visible keypoints, COCO v = 2, and 0 otherwise:

@@ -4,7 +4,7 @@ scratch (``weights=None, weights_backbone=None`` always: nothing is downloaded, 
 Changes to torchvision's ``fasterrcnn_mobilenet_v3_large_fpn``, each for this project's data and size:
 
 - ``min_size=360, max_size=640`` by default: a 1920×1080 frame goes in at 640×360 (the default
-  800 px input doubles the CPU time, issue 4);
+  800 px input doubles the CPU time);
 - smaller anchors (16–256 px instead of 32–512: aircraft are 20–200 px and people a few px at that
   input size), still 5 sizes × 3 aspect ratios so the RPN head is torchvision's own;
 - ``test_proposals`` (300 instead of 1000) region proposals per image at inference: a deck frame
@@ -12,7 +12,7 @@ Changes to torchvision's ``fasterrcnn_mobilenet_v3_large_fpn``, each for this pr
 - ``rois_per_image``: the region proposals sampled per training image for the box head (torchvision's
   512 by default; fewer make a CPU step faster);
 - a box head of ``representation_size`` (256 instead of 1024) features: the stock head alone has
-  13.9 M parameters, this one 3.3 M, so a checkpoint stays within the issue's 25 MB.
+  13.9 M parameters, this one 3.3 M, so a checkpoint stays within 25 MB.
 
 Class label ``i + 1`` is ``class_names[i]`` (0 is the background).
 """

@@ -9,7 +9,7 @@ optimizer, scheduler, torch RNG and (epoch, batch, step). So a run of N steps an
 resume + N − k steps end with identical weights (on one device and thread count).
 
 SIGINT/SIGTERM ask the loop to stop after the current step; it then writes a checkpoint and
-returns, so ``--resume`` continues exactly (that is how training survives the end of a session).
+returns, so ``--resume`` continues exactly (that is how training survives being stopped).
 """
 
 from __future__ import annotations

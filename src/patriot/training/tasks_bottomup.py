@@ -9,10 +9,9 @@
 Both validate the same way: decode each validation frame, COCO keypoint OKS AP (pycocotools, the
 keypoint file's sigmas) and the pixel error of the visible keypoints of each labelled aircraft
 matched to its nearest decoded instance. Both decode as their pipelines do, with the instance
-selection (:mod:`patriot.models.instance_selection`; ``higherhrnet`` since the twelfth session),
-so the px error is that of the instances the pipeline keeps: before it (logs up to the 10-epoch
-``pifpaf-cpu1`` run) the nearest of every decoded fragment was scored, and that run's 11.3 px on
-``runs/data/val`` is 22 px this way. The selection's ``min_score`` is chosen by each validation
+selection (:mod:`patriot.models.instance_selection`), so the px error is that of the instances
+the pipeline keeps, not of the nearest of every decoded fragment (which scores a network with
+fragmented instances about twice as well as it runs). The selection's ``min_score`` is chosen by each validation
 first (the best F1 of a sweep, :mod:`patriot.training.selection_sweep`; logged as
 ``selection_*``) and the exported checkpoint keeps the last one (``selection_min_score`` of the
 model config), so a network whose confidences are calibrated differently (the focal loss's) is
