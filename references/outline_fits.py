@@ -7,8 +7,9 @@ Runs ``pipeline`` (outline on) over a rendered dataset as ``patriot eval`` does 
 - each pose the outline stage refines (its time, the fits tried, whether it was refined, whether a
   prediction was near), the costliest printed.
 
-The eleventh session's numbers come from this: hrnet's 609 and encdec's 2200 fits (30-40 % with
->= 350 points within 1 px were right), and the outline time spent on poses 5-12 m from any aircraft.
+On the built-in scenario it tallies hrnet's 609 and encdec's 2200 fits (those with 30-40 % of the
+outline and >= 350 points within 1 px were right: ``OutlineConfig.min_supported_*``), and the
+outline time spent on poses 5-12 m from any aircraft.
 
     .venv/bin/python references/outline_fits.py runs/demo/render hrnet --out runs/outline_fits_hrnet.json
 """

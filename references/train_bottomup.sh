@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The recipes of the bottom-up weights (issue 6; see references/README.md, "Bottom-up"). Same data
+# The recipes of the bottom-up weights (see references/README.md, "Bottom-up"). Same data
 # as the top-down recipes (references/make_data.sh). Each command checkpoints every 200 steps /
 # 5 minutes and resumes exactly: rerun this script after an interruption and it continues. Finished
 # models are exported (float16, no training state) to src/patriot/weights/, where
@@ -12,51 +12,32 @@
 # 40; the learning-rate schedule spans them, so a shorter CPU run sets fewer rather than stopping
 # early), SEED (default 0), WEIGHTS (export directory, default src/patriot/weights), RUN (suffix of the
 # runs/train/MODEL-RUN.pt checkpoint, default none), FROM (a checkpoint or exported weights to start
-# from with `--init`, e.g. the previous round's export, with one MODEL; default: from scratch), LR
+# from with `--init`, e.g. an earlier export, with one MODEL; default: from scratch), LR
 # (peak learning rate, default 1e-3), DATA (the dataset directory with train/ and val/, default
-# runs/data; runs/dataC is the top-down recipes' current data), CONFIDENCE_LOSS (pifpaf: balanced, the
+# runs/data; the shipped weights trained on runs/dataD), CONFIDENCE_LOSS (pifpaf: balanced, the
 # default, or focal; see `patriot train --help`), HEATMAP_LOSS (higherhrnet: balanced, the default, or mse),
 # CROP (train on CROP×CROP windows of the frame resized to WIDTH; default 0: whole frames),
 # TAG_WEIGHT (higherhrnet: the pull/push loss weight, default 1e-3), INIT_BACKBONE (a top-down hrnet
 # checkpoint to start from, e.g. src/patriot/weights/hrnet.pt; pifpaf then runs on that HRNet, its
-# fields at stride 4, instead of a ShuffleNetV2), BACKBONE (pifpaf's `--backbone`; a round started with FROM
+# fields at stride 4, instead of a ShuffleNetV2), BACKBONE (pifpaf's `--backbone`; a run started with FROM
 # from an HRNet pifpaf sets hrnet_w18_small_v2, the default only with INIT_BACKBONE).
-# Started in the sixth CPU session on data C, to be resumed (rerun the same line) until done:
-#   DATA=runs/dataC WEIGHTS=runs/weights_pifpaf RUN=c1 SEED=1 THREADS=2 references/train_bottomup.sh pifpaf
-# (stopped at step 232 of 5520: the seventh session found the network, not the decoder, the limit —
-# references/README.md, "What limits the first pifpaf network" — and ran an 8-epoch pilot of the focal
-# confidence loss instead:
-#   DATA=runs/dataC WEIGHTS=runs/weights_focal RUN=focal8 SEED=2 EPOCHS=8 CONFIDENCE_LOSS=focal THREADS=1 \
-#     references/train_bottomup.sh pifpaf
-# The eighth session's pilots (full-resolution fields; higherhrnet's first training at all), side by side:
-#   DATA=runs/dataC WEIGHTS=runs/weights_w960 RUN=w960 SEED=3 EPOCHS=4 WIDTH=960 THREADS=1 \
-#     references/train_bottomup.sh pifpaf
-#   DATA=runs/dataC WEIGHTS=runs/weights_hh RUN=hh1 SEED=4 EPOCHS=1 THREADS=1 HEATMAP_LOSS=mse \
-#     references/train_bottomup.sh higherhrnet
-# (the plain MSE sat on the all-zero plateau: references/README.md, "HigherHRNet's first CPU run"),
-# then the balanced heatmap loss, stopped early (the schedule of one epoch, 120 of its 277 steps):
-#   .venv/bin/patriot train higherhrnet --data runs/dataC/train --val runs/dataC/val --seed 4 --threads 1 \
-#     --epochs 1 --max-steps 120 --batch-size 4 --input-size 640 --val-limit 60 --heatmap-loss balanced \
-#     --out runs/train/higherhrnet-bal.pt --export runs/weights_hhbal/higherhrnet.pt
-# The twelfth session started HigherHRNet from the shipped top-down hrnet (then the chain's, now
-# `git show f874195:src/patriot/weights/hrnet.pt`), at 960 px on 320-px windows,
-# with CornerNet's hinge push (the default since) and the tags weighed 0.1 (references/README.md,
-# "HigherHRNet from the top-down hrnet"):
+# The shipped src/patriot/weights/pifpaf.pt: one epoch on the shipped top-down hrnet, then two more
+# from that export (data D, validated on data C's validation; src/patriot/weights/README.md):
+#   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_pt1 RUN=pt1 SEED=6 EPOCHS=1 WIDTH=960 CROP=320 \
+#     LR=5e-4 THREADS=1 INIT_BACKBONE=src/patriot/weights/hrnet.pt references/train_bottomup.sh pifpaf
+#   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_pt2 RUN=pt2 SEED=7 EPOCHS=2 WIDTH=960 CROP=320 \
+#     LR=5e-4 THREADS=1 BACKBONE=hrnet_w18_small_v2 FROM=runs/weights_pt1/pifpaf.pt references/train_bottomup.sh pifpaf
+# The shipped src/patriot/weights/higherhrnet.pt: one epoch on an earlier top-down hrnet
+# (git show f874195:src/patriot/weights/hrnet.pt > runs/hrnet-earlier.pt), with CornerNet's hinge
+# push and the tags weighed 0.1 (references/README.md, "HigherHRNet from the top-down hrnet"),
+# then its validation with the instance selection, which sets its min_score:
 #   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_td3 RUN=td3 SEED=5 EPOCHS=1 WIDTH=960 CROP=320 \
-#     LR=5e-4 TAG_WEIGHT=0.1 THREADS=1 INIT_BACKBONE=src/patriot/weights/hrnet.pt references/train_bottomup.sh higherhrnet
-# then its validation with the instance selection:
+#     LR=5e-4 TAG_WEIGHT=0.1 THREADS=1 INIT_BACKBONE=runs/hrnet-earlier.pt references/train_bottomup.sh higherhrnet
 #   .venv/bin/patriot train higherhrnet --data runs/dataD/train --val runs/dataC/val --seed 5 --threads 1 \
 #     --epochs 1 --max-steps 0 --batch-size 4 --input-size 960 --crop 320 --tag-weight 0.1 --val-limit 60 \
 #     --init runs/weights_td3/higherhrnet.pt --out runs/train/higherhrnet-td3sel.pt --export runs/weights_td3sel/higherhrnet.pt
-# The thirteenth session's pifpaf pilot on the from-scratch hrnet shipped since (its fields at stride 4;
-# references/README.md, "pifpaf on the top-down hrnet"), started at the session's end:
-#   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_pt1 RUN=pt1 SEED=6 EPOCHS=1 WIDTH=960 CROP=320 \
-#     LR=5e-4 THREADS=1 INIT_BACKBONE=runs/weights_scratchD/hrnet.pt references/train_bottomup.sh pifpaf
-# (finished in the fourteenth session and shipped as src/patriot/weights/pifpaf.pt), then its second
-# round, two more epochs from its export (fourteenth session, 856 steps, stopped twice and resumed;
-# shipped as src/patriot/weights/pifpaf.pt in the fifteenth):
-#   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_pt2 RUN=pt2 SEED=7 EPOCHS=2 WIDTH=960 CROP=320 \
-#     LR=5e-4 THREADS=1 BACKBONE=hrnet_w18_small_v2 FROM=runs/weights_pt1/pifpaf.pt references/train_bottomup.sh pifpaf
+# The pilots that chose these settings (the focal confidence loss, full-resolution fields, the MSE
+# and balanced heatmap losses) are described in references/README.md, each with its command.
 set -euo pipefail
 # One function called on the last line: editing this file while a run uses it cannot break the
 # running copy (bash reads a script as it goes).

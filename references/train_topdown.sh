@@ -3,29 +3,26 @@
 # Each command checkpoints every 200 steps / 5 minutes and resumes exactly: rerun this script after
 # an interruption and it continues where it stopped. Finished models are exported (float16, no
 # training state) to $WEIGHTS (default src/patriot/weights/, where `patriot track --pipeline
-# hrnet|encdec` finds them). The shipped weights are this recipe's first stages (run on an
-# earlier stand-in dataset) continued by references/continue_topdown.sh on today's data; the whole
-# chain, with each stage's log, is in src/patriot/weights/README.md.
+# hrnet|encdec` finds them). The shipped detector, hrnet and encdec are one run each of this recipe
+# from scratch on data D (below; src/patriot/weights/README.md gives their validation).
 #
 # Usage: references/train_topdown.sh [detector] [detector-more] [hrnet] [encdec]
 #        (default: all four; detector-more continues the detector with --init for 2 more epochs)
 # Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
 #              WEIGHTS (export directory), DATA (dataset directory with train/ and val/, default
-#              runs/data; runs/dataC is today's), VAL (validation directory, default $DATA/val),
+#              runs/data; the shipped weights trained on runs/dataD), VAL (validation directory, default $DATA/val),
 #              RUN (suffix of the runs/train/MODEL-RUN.pt checkpoint, default none),
 #              DETECTOR_EPOCHS (default 5), HRNET_EPOCHS (default 18), ENCDEC_EPOCHS (default 15),
 #              SEED (the first stage's seed for every model, default 0; detector-more uses SEED + 1).
 # The body is one function called on the last line, followed by `exit` on that same line, so
 # editing this file while a run uses it cannot break the running copy (bash reads a script as it
-# goes: without the `exit` it read on after the function at the old offset, a parse error).
-# The from-scratch encdec run on data C of the seventh session (one thread, ≈ 1.1 s a step):
-#   DATA=runs/dataC RUN=scratchC ENCDEC_EPOCHS=35 THREADS=1 WEIGHTS=runs/weights_scratch \
-#     references/train_topdown.sh encdec
-# The first stages of the shipped weights were made on the 2-core CPU as two jobs side by side,
-# one thread each (detector ≈ 1.2-1.9 s per step of 2 images, hrnet ≈ 4-5 s per step of 16 crops
-# before the channels-last weights halved it, encdec ≈ 1.8 s per step of 32 crops; ≈ 2 h in all):
-#   THREADS=1 WEIGHTS=references/checkpoints references/train_topdown.sh detector encdec detector-more &
-#   THREADS=1 WEIGHTS=references/checkpoints references/train_topdown.sh hrnet
+# goes).
+# The shipped weights (data D: `patriot synth --out runs/dataD --scenes 600 --seed 2 --scale 0.5
+# --val-fraction 0.05`; validated on the validation set of `references/make_data.sh 200 runs/dataC`),
+# run on the 2-core CPU on one thread each beside other work:
+#   SEED=2 DATA=runs/dataD VAL=runs/dataC/val DETECTOR_EPOCHS=5 THREADS=1 references/train_topdown.sh detector
+#   SEED=2 DATA=runs/dataD VAL=runs/dataC/val HRNET_EPOCHS=10 THREADS=1 references/train_topdown.sh hrnet
+#   SEED=2 DATA=runs/dataD VAL=runs/dataC/val ENCDEC_EPOCHS=11 THREADS=1 references/train_topdown.sh encdec
 set -euo pipefail
 main() {
 cd "$(dirname "$0")/.."

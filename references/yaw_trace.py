@@ -3,10 +3,9 @@
 Reads the per-step detections ``references/tracker_replay.py`` caches (``--cache``), replays the
 runner's tracker on them and prints, for each frame where ``--asset`` is in the truth: its true
 yaw, the nearest fused detection's yaw error [deg] with its σ [deg] (``O`` where the outline stage
-refined it) and the reported track's yaw error. This is how the ninth session saw why encdec's
-AC102 heading drifts: the yaw-bin network's errors are biased for many frames in a row (+15° for
-a stretch), not single-frame outliers, and the tracker's bias test takes a persistent bias for a
-turn.
+refined it) and the reported track's yaw error. It shows, for instance, that encdec's yaw-bin
+headings for AC102 are biased for many frames in a row (+15° for a stretch), not single-frame
+outliers, which the tracker's bias test takes for a turn.
 
     .venv/bin/python references/yaw_trace.py runs/demo/render runs/replay/encdec-on.pkl --asset AC102
 """
