@@ -125,6 +125,8 @@ class Feeder(threading.Thread):
         self.path = path
         self.appsrc = appsrc
         self.stopped = threading.Event()
+        self.started = threading.Event()  # the appsrc has asked for data: its pipeline runs
+        appsrc.connect("need-data", lambda _src, _length: self.started.set())
 
     def run(self) -> None:
         Gst = self.Gst
@@ -133,6 +135,9 @@ class Feeder(threading.Thread):
         reader.set_state(Gst.State.PLAYING)
         frame_s, next_t, caps_set = 0.1, time.monotonic(), False
         try:
+            while not self.started.wait(0.1):  # data pushed before the media runs is refused
+                if self.stopped.is_set():
+                    return
             while not self.stopped.is_set():
                 sample = sink.emit("try-pull-sample", Gst.SECOND // 2)
                 if sample is None:
