@@ -35,7 +35,6 @@ import re
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -701,16 +700,15 @@ def _read_sources_file(path: Path, cameras: list[Camera]) -> dict[str, StreamSpe
 def _open_streams(
     streams: dict[str, StreamSpec], cameras: dict[str, Camera], open_timeout_s: float, read_timeout_s: float
 ) -> dict[str, Any]:
-    """Open every stream at once (in parallel) and check its resolution; all or a PatriotError."""
+    """Open every stream and check its resolution; all of them, or a PatriotError."""
     if not streams:
         return {}
 
-    def one(name: str) -> Any:
+    # One after another: OpenCV's FFmpeg back end opens one capture at a time anyway.
+    captures = {}
+    for name, spec in streams.items():
         camera = cameras[name]
-        return open_stream(streams[name], camera.width, camera.height, open_timeout_s, read_timeout_s)
-
-    with ThreadPoolExecutor(max_workers=len(streams)) as pool:
-        captures = dict(zip(streams, pool.map(one, streams), strict=True))
+        captures[name] = open_stream(spec, camera.width, camera.height, open_timeout_s, read_timeout_s)
     problem = None
     for name, spec in streams.items():
         capture = captures[name]
