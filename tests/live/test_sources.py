@@ -223,6 +223,9 @@ def test_unreachable_stream_is_an_error_at_open(tmp_path: Path):
     message = one_line_error(source, open_timeout_s=2.0)
     assert time.monotonic() - t < 10
     assert message.startswith("camera 'pano_2': cannot open rtsp://127.0.0.1:")
+    no_device = next(f"/dev/video{n}" for n in range(90, 100) if not Path(f"/dev/video{n}").exists())
+    source = sources_file(tmp_path, {"pano_2": no_device, "pano_3": f"rtsp://127.0.0.1:{port}/pano_3"})
+    assert one_line_error(source) == f"camera 'pano_2': cannot open {no_device}"
 
 
 def test_resolution_must_match_the_camera_file(tmp_path: Path):

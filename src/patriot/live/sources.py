@@ -440,7 +440,10 @@ def open_stream(
 
 
 class StreamReader(CameraReader):
-    """Reads a live stream; reopens it with back-off (0.5 s doubling to 5 s) when it is lost."""
+    """Reads a live stream; reopens it with back-off (0.5 s doubling to 5 s) when it is lost.
+
+    Frame indices count from 0 and go on counting across reopenings.
+    """
 
     def __init__(
         self,
@@ -700,31 +703,28 @@ def _read_sources_file(path: Path, cameras: list[Camera]) -> dict[str, StreamSpe
 def _open_streams(
     streams: dict[str, StreamSpec], cameras: dict[str, Camera], open_timeout_s: float, read_timeout_s: float
 ) -> dict[str, Any]:
-    """Open every stream and check its resolution; all of them, or a PatriotError."""
-    if not streams:
-        return {}
+    """Open every stream and check its resolution; all of them, or a PatriotError for the first
+    that fails (the ones already open are released).
 
-    # One after another: OpenCV's FFmpeg back end opens one capture at a time anyway.
-    captures = {}
-    for name, spec in streams.items():
-        camera = cameras[name]
-        captures[name] = open_stream(spec, camera.width, camera.height, open_timeout_s, read_timeout_s)
-    problem = None
-    for name, spec in streams.items():
-        capture = captures[name]
-        camera = cameras[name]
-        if capture is None:
-            problem = problem or f"camera {name!r}: cannot open {spec.url} (within {open_timeout_s:g} s)"
-            continue
-        size = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
-        if size != (camera.width, camera.height):
-            problem = problem or (
-                f"camera {name!r}: {spec.url} sends {size[0]}×{size[1]} frames but the camera is "
-                f"{camera.width}×{camera.height}"
-            )
-    if problem:
+    One after another: OpenCV's FFmpeg back end opens one capture at a time anyway.
+    """
+    captures: dict[str, Any] = {}
+    try:
+        for name, spec in streams.items():
+            camera = cameras[name]
+            capture = open_stream(spec, camera.width, camera.height, open_timeout_s, read_timeout_s)
+            if capture is None:
+                within = "" if spec.backend == "v4l2" else f" (within {open_timeout_s:g} s)"
+                raise PatriotError(f"camera {name!r}: cannot open {spec.url}{within}")
+            captures[name] = capture
+            size = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+            if size != (camera.width, camera.height):
+                raise PatriotError(
+                    f"camera {name!r}: {spec.url} sends {size[0]}×{size[1]} frames but the camera is "
+                    f"{camera.width}×{camera.height}"
+                )
+    except PatriotError:
         for capture in captures.values():
-            if capture is not None:
-                capture.release()
-        raise PatriotError(problem)
+            capture.release()
+        raise
     return captures
