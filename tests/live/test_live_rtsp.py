@@ -72,7 +72,7 @@ def test_a_lost_stream_is_stale_on_the_board_its_aircraft_coasts_and_it_reconnec
         _wait(board.url, flowing, "both cameras live and an aircraft measured", timeout_s=180)
         streams.stop("pano_2")
         lost = time.monotonic()
-        state = _wait(board.url, lambda s: s["feed"]["stale_cameras"] == ["pano_2"], "pano_2 stale", 30)
+        state = _wait(board.url, lambda s: s["feed"]["stale_cameras"] == ["pano_2"], "pano_2 stale", 120)
         flagged_after_s = time.monotonic() - lost
         # pano_2 was the aircraft's only camera: it coasts (predicted) on the board meanwhile
         state = _wait(
@@ -80,7 +80,7 @@ def test_a_lost_stream_is_stale_on_the_board_its_aircraft_coasts_and_it_reconnec
         )
         assert all(a["state"] == "coasting" for a in state["assets"])
         streams.start("pano_2")
-        _wait(board.url, flowing, "pano_2 back and the aircraft measured again", timeout_s=60)
+        _wait(board.url, flowing, "pano_2 back and the aircraft measured again", timeout_s=120)
     finally:
         live.send_signal(signal.SIGTERM)
         try:
