@@ -141,7 +141,7 @@ def silhouette_mask(
     return mask
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # no Python objects: threads may fill masks side by side
 def _fill_triangles(mask: np.ndarray, corners: np.ndarray) -> None:  # pragma: no cover (compiled)
     """Set to 255 every pixel of ``mask`` (H, W) that one of the triangles (n, 3, 2) (pixel
     coordinates) touches: conservative rasterisation, each edge pushed out by half a pixel's

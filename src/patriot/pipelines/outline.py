@@ -44,12 +44,24 @@ metres) is left as it is, for the tracker's gate: without a heading it passed as
 dragged the track. A kept pose carries ``extra["outline_px"]`` (RMS point-to-edge distance) and its
 covariance is the fit's, times ``covariance_inflation`` (neighbouring outline points' errors are
 correlated, so the formal σ²·(JᵀJ)⁻¹ is too small).
+
+A time step's aircraft are searched side by side on ``workers`` threads, each against the fused
+poses as given (never another's refined pose), so the poses do not depend on the workers. A step
+runs at most ``max_fits_per_step`` fits (a fit: the search from one start pose; one with no wing
+state tries both models) and starts no search stage after ``budget_s`` wall seconds: the stages
+run in turn over all aircraft (the fit from the pose itself, the other wing state, the prediction,
+the retry turns, the slide, the sweep; :mod:`patriot.pipelines.outline_budget`), so the slides and
+sweeps, tens of fits each, are what a crowded deck loses first, and within a stage the aircraft go
+in :meth:`OutlineRefiner._priority` order (new aircraft first, then the tracked ones farthest from
+their prediction). A search the budget stops keeps what its fits so far settle on, and the solver's
+pose where none ran, with ``extra["outline"]`` = "cut" or "unrefined".
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import lru_cache
 
@@ -69,6 +81,7 @@ from patriot.geometry.outline import (
     silhouette_mask,
 )
 from patriot.geometry.pose import planar_pose_to_deck, wrap_rad
+from patriot.pipelines.outline_budget import OutlineWork, Search, Stage, StepBudget, run_searches
 from patriot.records import DeckPose, wrap_deg
 
 
@@ -98,6 +111,17 @@ class OutlineConfig:
         float(turn) for turn in (*range(-36, -11, 4), *range(12, 37, 4))
     )  # ±12°, ±16°, ... ±36°
     new_aircraft_shifts_m: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)  # along the camera ray
+    workers: int = 2  # threads searching the step's aircraft at once; 1: one after another
+    max_fits_per_step: int | None = 120  # fits (each from one start pose) per time step; None: no bound
+    budget_s: float | None = None  # wall seconds per time step after which no stage starts; None: none
+
+
+@dataclass(frozen=True)
+class OutlineResult:
+    """A time step's refined poses (in the order given) and what refining them took."""
+
+    poses: list[DeckPose]
+    work: OutlineWork
 
 
 @lru_cache(maxsize=16)
@@ -137,37 +161,89 @@ class OutlineRefiner:
         cameras: dict[str, Camera],
         priors: list[DeckPose] | None = None,
     ) -> list[DeckPose]:
+        """The poses of :meth:`refine`."""
+        return self.refine(poses, images, cameras, priors).poses
+
+    def refine(
+        self,
+        poses: list[DeckPose],
+        images: dict[str, np.ndarray],
+        cameras: dict[str, Camera],
+        priors: list[DeckPose] | None = None,
+    ) -> OutlineResult:
         """poses: fused poses (aircraft have ``extra["wings"]``); images: BGR uint8 per camera;
-        priors: the tracker's predicted poses. Returns the poses with each aircraft's refined where
-        the fit is trusted; where the fit from the solver's pose is not, the fit from the nearest
-        prior within ``prior_gate_m`` is tried (a keypoint solve a few degrees off is outside the
-        edge search's reach, a well-tracked aircraft's prediction is not)."""
+        priors: the tracker's predicted poses. Returns the poses, in their order, with each
+        aircraft's refined where the fit is trusted (:meth:`_refine_from_starts`), and what it took.
+        The aircraft are searched side by side on ``workers`` threads, stage by stage, within the
+        step's budget, in the order of :meth:`_priority` (:mod:`patriot.pipelines.outline_budget`);
+        every search sees the fused poses as given (its occluders, its duplicates), none another's
+        result, so the order and the workers do not change any pose."""
+        start = time.perf_counter()
+        cfg = self.config
+        priors = priors or []
         gradients: dict[str, EdgeGradients] = {}
         silhouettes: dict[tuple[str, int], np.ndarray] = {}  # each aircraft drawn once per camera
-        out = []
-        track_of = [self._nearest_prior_index(p, priors or [], self.config.duplicate_prior_m) for p in poses]
+        track_of = [self._nearest_prior_index(p, priors, cfg.duplicate_prior_m) for p in poses]
+        queued: list[tuple[tuple[int, float], int, Search]] = []
         for index, pose in enumerate(poses):
             if pose.class_name not in self.aircraft or pose.yaw_deg is None:
-                out.append(pose)
                 continue
-            others = [
-                i
-                for i, p in enumerate(poses)
-                if i != index
-                and p.class_name in self.aircraft
-                and (track_of[i] is None or track_of[i] != track_of[index])
-            ]
-            views = []
-            for name in self.views_of(pose, images, cameras):
-                camera = cameras[name]
+            names = self.views_of(pose, images, cameras)
+            if not names:  # nothing to fit it to
+                continue
+            for name in names:
                 if name not in gradients:
                     gradients[name] = edge_gradients(images[name])
-                blocked = self._blocked(camera, pose, poses, others, images[name].shape[:2], silhouettes)
-                views.append(OutlineView(camera, gradients[name], blocked))
-            prior = self._nearest_prior(pose, priors or [])
+
+            def views(index: int = index, names: list[str] = names) -> list[OutlineView]:
+                others = [
+                    i
+                    for i, p in enumerate(poses)
+                    if i != index
+                    and p.class_name in self.aircraft
+                    and (track_of[i] is None or track_of[i] != track_of[index])
+                ]
+                return [
+                    OutlineView(
+                        cameras[name],
+                        gradients[name],
+                        self._blocked(
+                            cameras[name], poses[index], poses, others, images[name].shape[:2], silhouettes
+                        ),
+                    )
+                    for name in names
+                ]
+
+            prior = self._nearest_prior(pose, priors)
             beside_track = prior is None and track_of[index] is not None
-            out.append(self._refine_from_starts(pose, views, prior, beside_track=beside_track))
-        return out
+            search = self._searching(pose, views, prior, beside_track=beside_track)
+            queued.append((self._priority(pose, prior, beside_track), index, search))
+        queued.sort(key=lambda item: (item[0], item[1]))
+        work = OutlineWork()
+        budget = StepBudget(cfg.max_fits_per_step, cfg.budget_s, start)
+        settled = run_searches([search for _, _, search in queued], budget, max(cfg.workers, 1), work)
+        out = list(poses)
+        for (_, index, _), pose in zip(queued, settled, strict=True):
+            out[index] = pose
+        work.seconds = time.perf_counter() - start
+        return OutlineResult(out, work)
+
+    def _priority(self, pose: DeckPose, prior: DeckPose | None, beside_track: bool) -> tuple[int, float]:
+        """The order in which the step's aircraft are searched, smallest first (:meth:`refine`): a
+        new aircraft first (no prediction: the outline is all it has, and its first poses start
+        its track), then the tracked ones by how far the solver's pose is from their prediction
+        (the larger of the distance over ``prior_agreement_m`` and the turn over
+        ``prior_agreement_deg``: a pose that agrees with its prediction gains least from the
+        outline, the tracker has it already), then the second estimates of a tracked aircraft
+        (``duplicate_prior_m``), whose track has its own estimate."""
+        if beside_track:
+            return (2, 0.0)
+        if prior is None:
+            return (0, 0.0)
+        cfg = self.config
+        turn = abs(wrap_deg((pose.yaw_deg or 0.0) - (prior.yaw_deg or 0.0)))
+        distance = math.hypot(pose.x - prior.x, pose.y - prior.y)
+        return (1, -max(distance / cfg.prior_agreement_m, turn / cfg.prior_agreement_deg))
 
     @staticmethod
     def views_of(pose: DeckPose, images: dict[str, np.ndarray], cameras: dict[str, Camera]) -> list[str]:
@@ -219,7 +295,26 @@ class OutlineRefiner:
     def _refine_from_starts(
         self, pose: DeckPose, views: list[OutlineView], prior: DeckPose | None, *, beside_track: bool = False
     ) -> DeckPose:
-        """The first trusted fit from: the pose (with the other wing state where the solver's
+        """:meth:`_searching` run to its end, every stage granted."""
+        search = self._searching(pose, lambda: views, prior, beside_track=beside_track)
+        try:
+            next(search)
+            while True:
+                search.send(True)
+        except StopIteration as stop:
+            return stop.value
+
+    def _searching(
+        self,
+        pose: DeckPose,
+        views: Callable[[], list[OutlineView]],
+        prior: DeckPose | None,
+        *,
+        beside_track: bool = False,
+    ) -> Search:
+        """The search for ``pose``'s outline, stage by stage (:class:`Stage`: each yielded before
+        it runs, sent True to run it; ``views`` are made when the first one runs). The first
+        trusted fit from: the pose (with the other wing state where the solver's
         does not fit), or its prior where that fit is missing or
         disagrees with the prior (then the one of the two with more edge points within 1 px); the
         pose turned by each of ``retry_turns_deg``; with no prior, the pose slid along its
@@ -229,27 +324,53 @@ class OutlineRefiner:
         ``beside_track`` (a second estimate of a tracked aircraft): no slide and no sweep. A fit that
         disagrees with the prior counts only with ``min_inliers_to_overrule`` edge points within
         1 px; where all fits found fall short of that, the pose without its heading if it is near
-        the prior in position. Else the pose itself."""
-        own = self._refine_one(pose, views, pose)
+        the prior in position. Else the pose itself. Sent False before a stage, the search ends
+        there with what its fits so far settle on (:meth:`_stopped`)."""
+        fits: list[tuple[DeckPose, int] | None] = []
+        if not (yield Stage("own", 1)):
+            return self._stopped(pose, fits, prior)
+        seen = views()
+        own = self._refine_one(pose, seen, pose)
         known = pose.extra.get("wings")
         if own is None and known in WINGS:  # the solver's wing state may be wrong: the other one
+            if not (yield Stage("other_wings", 1)):
+                return self._stopped(pose, [own], prior)
             other = next(w for w in WINGS if w != known)
-            own = self._refine_one(pose, views, replace(pose, extra={**pose.extra, "wings": other}))
+            own = self._refine_one(pose, seen, replace(pose, extra={**pose.extra, "wings": other}))
         fits = [own]
         if prior is not None and (own is None or not self._agrees(own[0], prior)):
-            fits.append(self._refine_one(_moved_to(pose, prior), views, pose))
+            if not (yield Stage("prior", 1)):
+                return self._stopped(pose, fits, prior)
+            fits.append(self._refine_one(_moved_to(pose, prior), seen, pose))
         retry = self.config.retry_turns_deg
-        if all(fit is None for fit in fits):
-            fits += self._turned_fits(pose, retry, views, pose)
+        if all(fit is None for fit in fits) and retry:
+            if not (yield Stage("turns", len(retry))):
+                return self._stopped(pose, fits, prior)
+            fits += self._turned_fits(pose, retry, seen, pose)
         if beside_track:  # a second estimate of a tracked aircraft, not a new one: no wide search
             return self._settled(pose, fits, prior)
-        if all(fit is None for fit in fits) and prior is None:  # a new aircraft: slide along the ray
-            for shifted in self._along_ray(pose, views):
-                fits += self._turned_fits(shifted, (0.0, *retry), views, pose)
-        if all(fit is None for fit in fits):  # off by more than the turns reach: sweep the heading
+        shifted = self._along_ray(pose, seen) if prior is None else []
+        if all(fit is None for fit in fits) and shifted:  # a new aircraft: slide along the ray
+            if not (yield Stage("slide", len(shifted) * (1 + len(retry)))):
+                return self._stopped(pose, fits, prior)
+            for start in shifted:
+                fits += self._turned_fits(start, (0.0, *retry), seen, pose)
+        sweep = self.config.sweep_turns_deg
+        if all(fit is None for fit in fits) and sweep:  # off by more than the turns reach: sweep
+            if not (yield Stage("sweep", len(sweep))):
+                return self._stopped(pose, fits, prior)
             base = pose if prior is None else _moved_to(pose, prior)
-            fits += self._turned_fits(base, self.config.sweep_turns_deg, views, pose)
+            fits += self._turned_fits(base, sweep, seen, pose)
         return self._settled(pose, fits, prior)
+
+    def _stopped(
+        self, pose: DeckPose, fits: list[tuple[DeckPose, int] | None], prior: DeckPose | None
+    ) -> DeckPose:
+        """Where the budget stopped a search: what its fits so far settle on (:meth:`_settled`;
+        with none run, the solver's pose), with ``extra["outline"]`` "unrefined" (no fit ran) or
+        "cut" (some did)."""
+        settled = self._settled(pose, fits, prior)
+        return replace(settled, extra={**settled.extra, "outline": "cut" if fits else "unrefined"})
 
     def _settled(
         self, pose: DeckPose, fits: list[tuple[DeckPose, int] | None], prior: DeckPose | None
@@ -378,12 +499,19 @@ def refine_estimate_poses(
     cameras: dict[str, Camera],
     stage_seconds: dict[str, float],
     priors: list[DeckPose] | None = None,
+    stage_counts: dict[str, int] | None = None,
 ) -> list[DeckPose]:
     """``refiner`` applied to a time step's fused poses (with the tracker's ``priors``), its time in
-    ``stage_seconds["outline"]``; the poses unchanged without a refiner or images."""
+    ``stage_seconds["outline"]`` and, with ``stage_counts``, its work there: ``outline_fits`` (fits
+    run), ``outline_cut`` and ``outline_unrefined`` (aircraft whose search the budget stopped
+    after some fits, or before any: :class:`OutlineWork`); the poses unchanged without a refiner
+    or images."""
     if refiner is None or images is None:
         return poses
-    start = time.perf_counter()
-    refined = refiner(poses, images, cameras, priors)
-    stage_seconds["outline"] = time.perf_counter() - start
-    return refined
+    result = refiner.refine(poses, images, cameras, priors)
+    stage_seconds["outline"] = result.work.seconds
+    if stage_counts is not None:
+        stage_counts["outline_fits"] = result.work.fits
+        stage_counts["outline_cut"] = result.work.cut
+        stage_counts["outline_unrefined"] = result.work.unrefined
+    return result.poses
