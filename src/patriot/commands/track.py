@@ -8,7 +8,8 @@ decodes). Each time step's camera frames go through the pipeline
 outline in every image that sees it → deck tracker); the output is a SPEC
 poses file with one line per time step (camera null) holding every tracked asset, track id, state
 (tentative / confirmed / coasting) and whether the pose is predicted through an occlusion.
-Stage timings go to OUT with the suffix .timings.json.
+Stage timings go to OUT with the suffix .timings.json ("frames"; with each frame's work counts in
+"counts", e.g. the outline's fits and the aircraft its budget left unrefined).
 
 examples:
   patriot track runs/demo/render --pipeline oracle --out runs/poses.jsonl
@@ -122,6 +123,6 @@ def run(args: argparse.Namespace) -> int:
     result = run_pipeline(dataset, pipeline, on_record=on_record)
     write_jsonl(args.out, [record.to_json() for record in result.tracked])
     timings_path = args.out.with_suffix(".timings.json")
-    write_json(timings_path, {"pipeline": pipeline.name, "frames": result.timings})
+    write_json(timings_path, {"pipeline": pipeline.name, "frames": result.timings, "counts": result.counts})
     print(f"wrote {args.out} ({len(result.tracked)} frames) and {timings_path}")
     return 0

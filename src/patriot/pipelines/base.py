@@ -18,7 +18,9 @@ class FrameEstimate:
 
     poses: one fused pose per asset (camera null); camera_poses: the per-camera estimates behind
     them (``extra["camera"]`` set); keypoints: per-camera keypoint estimates (for keypoint errors);
-    stage_seconds: wall time per stage (e.g. detector, keypoints, solver, fusion), seconds.
+    stage_seconds: wall time per stage (e.g. detector, keypoints, solver, fusion), seconds;
+    stage_counts: work done per stage where a stage counts it (e.g. the outline's fits, and the
+    aircraft its budget left unrefined: :func:`patriot.pipelines.outline.refine_estimate_poses`).
     """
 
     frame: int
@@ -27,6 +29,7 @@ class FrameEstimate:
     camera_poses: list[DeckPose] = field(default_factory=list)
     keypoints: list[Keypoints] = field(default_factory=list)
     stage_seconds: dict[str, float] = field(default_factory=dict)
+    stage_counts: dict[str, int] = field(default_factory=dict)
 
 
 class Pipeline(Protocol):

@@ -257,9 +257,15 @@ class EncDecPipeline:
         ]
         stages["fusion"] = time.perf_counter() - fuse_start
         priors = hints if self.uses_track_hints else None
-        fused = refine_estimate_poses(self.outline, fused, images, cameras, stages, priors)
+        counts: dict[str, int] = {}
+        fused = refine_estimate_poses(self.outline, fused, images, cameras, stages, priors, counts)
         return FrameEstimate(
-            frame=frame_set.frame, t=frame_set.t, poses=fused, camera_poses=camera_poses, stage_seconds=stages
+            frame=frame_set.frame,
+            t=frame_set.t,
+            poses=fused,
+            camera_poses=camera_poses,
+            stage_seconds=stages,
+            stage_counts=counts,
         )
 
 

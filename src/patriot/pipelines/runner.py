@@ -21,12 +21,14 @@ from patriot.tracking.tracker import DeckTracker, TrackerConfig
 @dataclass
 class RunResult:
     """A pipeline's run: tracked records (the SPEC poses file), the untracked fused records, the
-    per-frame stage timings (seconds) and the keypoint estimates (for keypoint errors)."""
+    per-frame stage timings (seconds) and work counts (:attr:`FrameEstimate.stage_counts`) and the
+    keypoint estimates (for keypoint errors)."""
 
     pipeline: str
     tracked: list[PosesRecord] = field(default_factory=list)
     fused: list[PosesRecord] = field(default_factory=list)
     timings: list[dict[str, float]] = field(default_factory=list)
+    counts: list[dict[str, int]] = field(default_factory=list)
     keypoints: dict[int, list[Keypoints]] = field(default_factory=dict)
 
 
@@ -93,6 +95,7 @@ def run_pipeline(
         timing = {"total": total, "read_images": loaded - start, "tracking": done - processed}
         timing.update(stages)
         result.timings.append(timing)
+        result.counts.append(dict(estimate.stage_counts))
         if on_record is not None:
             on_record(record)
     return result

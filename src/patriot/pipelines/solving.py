@@ -267,7 +267,8 @@ def estimate_from_keypoints(
     start = time.perf_counter()
     poses, camera_poses = solve_keypoint_sets(keypoint_sets, cameras, solver, priors=priors)
     stage_seconds["solver+fusion"] = time.perf_counter() - start
-    poses = refine_estimate_poses(outline, poses, images, cameras, stage_seconds, priors)
+    stage_counts: dict[str, int] = {}
+    poses = refine_estimate_poses(outline, poses, images, cameras, stage_seconds, priors, stage_counts)
     return FrameEstimate(
         frame=frame_set.frame,
         t=frame_set.t,
@@ -275,4 +276,5 @@ def estimate_from_keypoints(
         camera_poses=camera_poses,
         keypoints=keypoint_sets,
         stage_seconds=stage_seconds,
+        stage_counts=stage_counts,
     )
