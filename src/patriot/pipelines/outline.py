@@ -111,9 +111,26 @@ class OutlineConfig:
         float(turn) for turn in (*range(-36, -11, 4), *range(12, 37, 4))
     )  # ±12°, ±16°, ... ±36°
     new_aircraft_shifts_m: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)  # along the camera ray
-    workers: int = 2  # threads searching the step's aircraft at once; 1: one after another
-    max_fits_per_step: int | None = 120  # fits (each from one start pose) per time step; None: no bound
-    budget_s: float | None = None  # wall seconds per time step after which no stage starts; None: none
+    # threads searching the step's aircraft side by side; 1: one after another, in the calling
+    # thread. The poses are the same whatever the number.
+    workers: int = 2
+    # at most this many fits in a time step (a fit: the search from one start pose); a search stage
+    # whose fits are more than those left does not run. With the default retries one search runs
+    # at most 40 fits (a new aircraft: 1 + 1 + 4 + 20 + 14; a tracked one 21, a second estimate
+    # of one 6), so a step of two aircraft is never cut. None: no bound.
+    max_fits_per_step: int | None = 120
+    # wall seconds from the step's start after which no search stage starts (one running finishes:
+    # a step overruns it by up to a stage); what it cuts depends on the machine and its load.
+    # None: no bound.
+    budget_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise ValueError(f"workers must be at least 1, got {self.workers}")
+        if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
+            raise ValueError(f"max_fits_per_step must be 0 or more, got {self.max_fits_per_step}")
+        if self.budget_s is not None and self.budget_s < 0:
+            raise ValueError(f"budget_s must be 0 or more, got {self.budget_s}")
 
 
 @dataclass(frozen=True)
@@ -221,7 +238,7 @@ class OutlineRefiner:
         queued.sort(key=lambda item: (item[0], item[1]))
         work = OutlineWork()
         budget = StepBudget(cfg.max_fits_per_step, cfg.budget_s, start)
-        settled = run_searches([search for _, _, search in queued], budget, max(cfg.workers, 1), work)
+        settled = run_searches([search for _, _, search in queued], budget, cfg.workers, work)
         out = list(poses)
         for (_, index, _), pose in zip(queued, settled, strict=True):
             out[index] = pose
