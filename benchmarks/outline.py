@@ -9,6 +9,17 @@ the scenario's tracked numbers are `patriot eval --outline both`. Prints JSON an
 atomically to ``--out``. Not run in CI.
 
     .venv/bin/python benchmarks/outline.py --data runs/demo/render --frames 30
+
+``--steps``: the whole time step instead, on each clip of ``--data`` (e.g. the built-in scenario
+and the 33-aircraft deck of tests/data/crowded_deck.json, rendered with ``patriot render
+tests/data/crowded_deck.json --out runs/crowded --scale 0.5``), with no tracker predictions (every
+aircraft new: the most retries), once per case of :data:`STEP_CASES` in turns, ``--repeats``
+times, so that other jobs' load falls on every case alike: the median step seconds, CPU seconds
+per wall second (near 1: the fits hold the GIL), fits run, aircraft cut or left unrefined, the
+refined poses' errors, and each case's time over the serial case's in the same run.
+
+    .venv/bin/python benchmarks/outline.py --steps --data runs/demo/render runs/crowded --frames 2 \\
+        --repeats 3 --out benchmarks/results/outline_steps.json
 """
 
 from __future__ import annotations
@@ -29,7 +40,7 @@ from patriot.assets import aircraft_classes
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
 from patriot.io import write_json
-from patriot.pipelines.outline import OutlineRefiner
+from patriot.pipelines.outline import OutlineConfig, OutlineRefiner
 from patriot.pipelines.runner import load_images
 
 
@@ -51,19 +62,111 @@ def _summary(errors: list[tuple[float, float]]) -> dict[str, float]:
     }
 
 
+def step_cases(budget_s: float) -> dict[str, OutlineConfig]:
+    """The step configurations timed by ``--steps``: one and two workers without a budget and with
+    the default fit budget, and two workers with a ``budget_s`` wall-second budget alone."""
+    fits = OutlineConfig().max_fits_per_step
+    return {
+        "serial": OutlineConfig(workers=1, max_fits_per_step=None),
+        "threads2": OutlineConfig(workers=2, max_fits_per_step=None),
+        f"serial_fits{fits}": OutlineConfig(workers=1),
+        f"threads2_fits{fits}": OutlineConfig(workers=2),
+        f"threads2_{budget_s:g}s": OutlineConfig(workers=2, max_fits_per_step=None, budget_s=budget_s),
+    }
+
+
+def _pushed(truth, rng, push_m: float, push_deg: float):
+    return [
+        replace(
+            a,
+            x=a.x + rng.normal(0, push_m),
+            y=a.y + rng.normal(0, push_m),
+            yaw_deg=a.yaw_deg + rng.normal(0, push_deg),
+        )
+        for a in truth
+    ]
+
+
+def time_steps(clip: Path, frames: int, repeats: int, cases: dict[str, OutlineConfig], args) -> dict:
+    """The ``--steps`` numbers of one rendered clip (module doc)."""
+    dataset = RenderedDataset(clip)
+    aircraft = set(aircraft_classes())
+    rng = np.random.default_rng(args.seed)
+    steps = []
+    for frame_set in dataset.frames()[:frames]:
+        truth = [a for a in frame_set.truth.assets if a.class_name in aircraft]
+        if truth:
+            pushed = _pushed(truth, rng, args.push_m, args.push_deg)
+            steps.append((truth, pushed, load_images(frame_set.image_paths)))
+    refiners = {name: OutlineRefiner(config) for name, config in cases.items()}
+    truth, pushed, images = steps[0]
+    refiners["serial"].refine(pushed[:1], images, dataset.camera_by_name)  # numba's kernel loads
+    rows: dict[str, dict[str, list]] = {
+        name: {"s": [], "cpu": [], "work": [], "errors": []} for name in cases
+    }
+    for _ in tqdm(range(repeats), desc=clip.name, unit="repeat"):
+        for truth, pushed, images in steps:
+            for name, refiner in refiners.items():
+                wall, cpu = time.perf_counter(), time.process_time()
+                result = refiner.refine(pushed, images, dataset.camera_by_name)
+                row = rows[name]
+                row["s"].append(time.perf_counter() - wall)
+                row["cpu"].append(time.process_time() - cpu)
+                row["work"].append(result.work)
+                row["errors"] += _errors(result.poses, truth)
+    serial_s = statistics.median(rows["serial"]["s"])
+    out = {"data": str(clip), "time_steps": len(steps), "aircraft": [len(t) for t, _, _ in steps]}
+    for name, row in rows.items():
+        median_s = statistics.median(row["s"])
+        out[name] = {
+            "median_s": round(median_s, 3),
+            "cpu_per_wall": round(sum(row["cpu"]) / sum(row["s"]), 2),
+            "over_serial": round(median_s / serial_s, 3),
+            "fits": statistics.median(w.fits for w in row["work"]),
+            "cut": statistics.median(w.cut for w in row["work"]),
+            "unrefined": statistics.median(w.unrefined for w in row["work"]),
+            "refined": _summary(row["errors"]),
+        }
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--data", type=Path, default=Path("runs/demo/render"), help="a rendered clip")
+    parser.add_argument(
+        "--data", type=Path, nargs="+", default=[Path("runs/demo/render")], help="rendered clips"
+    )
     parser.add_argument("--frames", type=int, default=30, help="time steps (default 30)")
     parser.add_argument(
         "--push-m", type=float, default=0.3, help="position noise σ per axis, m (default 0.3)"
     )
     parser.add_argument("--push-deg", type=float, default=1.5, help="yaw noise σ, degrees (default 1.5)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/outline.json"))
+    parser.add_argument("--out", type=Path, default=None, help="default benchmarks/results/outline.json")
+    parser.add_argument("--steps", action="store_true", help="time whole steps per case (module doc)")
+    parser.add_argument("--repeats", type=int, default=3, help="--steps: rounds of all cases (default 3)")
+    parser.add_argument(
+        "--budget-s", type=float, default=1.0, help="--steps: the wall-second budget case (default 1)"
+    )
     args = parser.parse_args(argv)
+    if args.steps:
+        cases = step_cases(args.budget_s)
+        try:
+            results = {
+                "push": {"m": args.push_m, "deg": args.push_deg, "seed": args.seed},
+                "repeats": args.repeats,
+                "clips": [time_steps(clip, args.frames, args.repeats, cases, args) for clip in args.data],
+            }
+        except PatriotError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
+        print(json.dumps(results, indent=2))
+        write_json(args.out or Path("benchmarks/results/outline_steps.json"), results)
+        return 0
+    if len(args.data) != 1:
+        parser.error("one --data clip without --steps")
+    args.data = args.data[0]
     try:
         dataset = RenderedDataset(args.data)
         refiner = OutlineRefiner()
@@ -75,15 +178,7 @@ def main(argv: list[str] | None = None) -> int:
             truth = [a for a in frame_set.truth.assets if a.class_name in aircraft]
             if not truth:
                 continue
-            pushed = [
-                replace(
-                    a,
-                    x=a.x + rng.normal(0, args.push_m),
-                    y=a.y + rng.normal(0, args.push_m),
-                    yaw_deg=a.yaw_deg + rng.normal(0, args.push_deg),
-                )
-                for a in truth
-            ]
+            pushed = _pushed(truth, rng, args.push_m, args.push_deg)
             images = load_images(frame_set.image_paths)
             start = time.perf_counter()
             refined = refiner(pushed, images, dataset.camera_by_name)
@@ -110,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 1
     print(json.dumps(results, indent=2))
-    write_json(args.out, results)
+    write_json(args.out or Path("benchmarks/results/outline.json"), results)
     return 0
 
 
