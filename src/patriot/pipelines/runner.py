@@ -22,12 +22,14 @@ from patriot.tracking.tracker import DeckTracker, TrackerConfig
 @dataclass
 class RunResult:
     """A pipeline's run: tracked records (the SPEC poses file), the untracked fused records, the
-    per-frame stage timings (seconds) and the keypoint estimates (for keypoint errors)."""
+    per-frame stage timings (seconds) and work counts (:attr:`FrameEstimate.stage_counts`) and the
+    keypoint estimates (for keypoint errors)."""
 
     pipeline: str
     tracked: list[PosesRecord] = field(default_factory=list)
     fused: list[PosesRecord] = field(default_factory=list)
     timings: list[dict[str, float]] = field(default_factory=list)
+    counts: list[dict[str, int]] = field(default_factory=list)
     keypoints: dict[int, list[Keypoints]] = field(default_factory=dict)
 
 
@@ -118,6 +120,7 @@ def run_pipeline(
         result.fused.append(PosesRecord(estimate.frame, estimate.t, None, estimate.poses))
         result.keypoints[estimate.frame] = estimate.keypoints
         result.timings.append(step.timing)
+        result.counts.append(dict(estimate.stage_counts))
         if on_record is not None:
             on_record(step.tracked)
     return result
