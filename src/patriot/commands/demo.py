@@ -215,6 +215,7 @@ def run_live_demo(args: argparse.Namespace, render_dir: Path, pipelines: list[st
             sync_tolerance=0.25,
             stale_after=1.0,
             no_outline=False,
+            outline_budget=0.5,
             noise_px=0.5,
             board=url,
             board_token=token,

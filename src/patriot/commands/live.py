@@ -81,6 +81,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-outline", action="store_true", help="no outline refinement (faster, less exact)"
     )
     parser.add_argument(
+        "--outline-budget",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="wall seconds a step's outline refinement may start searches in (default 0.5): on a crowded "
+        "deck the aircraft beyond it keep their solver poses rather than stall the loop",
+    )
+    parser.add_argument(
         "--noise-px", type=float, default=0.5, help="oracle keypoint noise σ in px (default 0.5)"
     )
     parser.add_argument("--board", metavar="URL", help="also post each record to a running `patriot board`")
@@ -95,6 +103,8 @@ def _check_options(args: argparse.Namespace) -> None:
         raise PatriotError(f"--max-seconds {args.max_seconds}: must be positive")
     if not 0 <= args.sync_tolerance <= 5:
         raise PatriotError(f"--sync-tolerance {args.sync_tolerance}: must be between 0 and 5 s")
+    if not 0 <= args.outline_budget <= 60:
+        raise PatriotError(f"--outline-budget {args.outline_budget}: must be between 0 and 60 s")
     if not 0 < args.stale_after <= 60:
         raise PatriotError(f"--stale-after {args.stale_after}: must be between 0 and 60 s")
     if not args.source.exists():
@@ -147,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
     from patriot.live.poses_file import LivePosesFile
     from patriot.live.sources import open_readers
     from patriot.live.steps import StepAssembler
+    from patriot.pipelines.outline import OutlineConfig
     from patriot.pipelines.registry import build_pipeline
     from patriot.pipelines.runner import default_tracker
 
@@ -161,7 +172,8 @@ def run(args: argparse.Namespace) -> int:
     feed = None
     if args.board:
         feed = BoardFeed(args.board, args.board_token or os.environ["PATRIOT_BOARD_TOKEN"])
-    pipeline = build_pipeline(args.pipeline, noise_px=args.noise_px, outline=not args.no_outline)
+    outline = False if args.no_outline else OutlineConfig(budget_s=args.outline_budget)
+    pipeline = build_pipeline(args.pipeline, noise_px=args.noise_px, outline=outline)
     readers = open_readers(args.source, cameras, realtime=args.realtime, loop=args.loop)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}

@@ -40,7 +40,7 @@ from patriot.pipelines.deck_grouping import (
     candidates_from_instances,
     group_across_cameras,
 )
-from patriot.pipelines.outline import OutlineRefiner
+from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner
 from patriot.pipelines.registry import BOTTOM_UP_PIPELINES
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import resolve_device
@@ -261,7 +261,7 @@ def build_bottomup_pipeline(
     solver: str = "deck",
     checkpoint: str | Path | None = None,
     device: str = "auto",
-    outline: bool = True,
+    outline: bool | OutlineConfig = True,
     selection: SelectionOptions | str | None = FROM_CHECKPOINT,
     grouping: str = "deck",
     **_: object,
@@ -275,7 +275,7 @@ def build_bottomup_pipeline(
         raise PatriotError(f"no {name} weights at {path}; make them with `{train_command(name)}`")
     torch_device = resolve_device(device)
     model, saved = load_model(path, name, torch_device)
-    refiner = OutlineRefiner() if outline else None
+    refiner = outline_refiner(outline)
     return BottomUpPipeline(
         name,
         model,

@@ -63,7 +63,7 @@ from patriot.models.encdec import (
     reconstruction_confidence,
 )
 from patriot.pipelines.base import FrameEstimate
-from patriot.pipelines.outline import OutlineRefiner, refine_estimate_poses
+from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner, refine_estimate_poses
 from patriot.pipelines.solving import DUPLICATE_FRACTION, duplicate_radii
 from patriot.pipelines.topdown import (
     Crop,
@@ -278,7 +278,7 @@ def build_encdec_pipeline(
     score_threshold: float = 0.3,
     max_detections: int = 10,
     batch_cameras: bool = True,
-    outline: bool = True,
+    outline: bool | OutlineConfig = True,
     track_priors: bool = True,
     **_: object,
 ) -> EncDecPipeline:
@@ -300,6 +300,6 @@ def build_encdec_pipeline(
         model,
         config,
         position=position,
-        outline=OutlineRefiner() if outline else None,
+        outline=outline_refiner(outline),
         track_priors=track_priors,
     )

@@ -28,7 +28,7 @@ from patriot.geometry.camera import Camera
 from patriot.models.hrnet import HRNetConfig
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.flip_test import merge_estimates, unflip_keypoints
-from patriot.pipelines.outline import OutlineRefiner
+from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import (
     Crop,
@@ -205,7 +205,7 @@ def build_hrnet_pipeline(
     flip_test: bool = True,
     track_hints: bool = True,
     refine_passes: int = 1,
-    outline: bool = True,
+    outline: bool | OutlineConfig = True,
     **_: object,
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
@@ -235,5 +235,5 @@ def build_hrnet_pipeline(
         flip_permutation=permutation,
         track_hints=track_hints,
         refine_passes=refine_passes,
-        outline=OutlineRefiner() if outline else None,
+        outline=outline_refiner(outline),
     )

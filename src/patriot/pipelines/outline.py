@@ -509,6 +509,14 @@ class OutlineRefiner:
         return fit if np.all(np.isfinite(fit.covariance)) else None
 
 
+def outline_refiner(outline: bool | OutlineConfig) -> OutlineRefiner | None:
+    """The refiner a pipeline builder's ``outline`` option asks for: none (False), the defaults
+    (True) or the given :class:`OutlineConfig` (e.g. with a per-step ``budget_s`` for a live loop)."""
+    if isinstance(outline, OutlineConfig):
+        return OutlineRefiner(outline)
+    return OutlineRefiner() if outline else None
+
+
 def refine_estimate_poses(
     refiner: OutlineRefiner | None,
     poses: list[DeckPose],
