@@ -96,17 +96,18 @@ def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
 def atomic_directory(path: str | Path) -> Iterator[Path]:
     """Build a whole output directory in a temporary sibling and move it into place on success.
 
-    An existing ``path`` is replaced only after the new one is complete.
+    An existing ``path`` is replaced, whatever it holds, only after the new one is complete: callers
+    decide first whether it may be (:func:`patriot.outputs.prepare_output_dir`).
     """
-    path = Path(path)
+    path = Path(os.path.abspath(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     os.chmod(tmp, 0o777 & ~_umask())
     try:
         yield tmp
         if path.exists():
-            old = path.with_name(f".{path.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
+            # renamed onto a fresh empty directory of its own, so no other file is ever in the way
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
             os.replace(path, old)
             os.replace(tmp, path)
             shutil.rmtree(old, ignore_errors=True)
