@@ -139,3 +139,20 @@ def test_import_verb(export, capsys):
     assert "imported 3 images" in capsys.readouterr().out
     assert main([*argv, "--out", str(root / "p"), "--camera", "cam_a", "--class-map", "hornet"]) == 2
     assert "expected THEIRS=OURS" in capsys.readouterr().err
+
+
+def test_import_refuses_a_foreign_out_and_one_holding_its_inputs(export, capsys):
+    root, _, _ = export
+    argv = ["import", str(root / "labels.json"), "--cameras", str(root / "cameras.json")]
+    argv += ["--images", str(root / "images"), "--camera", "cam_a", "--class-map", "hornet=fa18", "--quiet"]
+    for out, named in ((root / "images", "is the input"), (root, "contains the input")):
+        assert main([*argv, "--out", str(out), "--force"]) == 2
+        assert named in capsys.readouterr().err
+    (root / "mine").mkdir()
+    (root / "mine" / "a.txt").write_text("mine")
+    assert main([*argv, "--out", str(root / "mine")]) == 2
+    assert "not a PATRIOT output" in capsys.readouterr().err
+    assert (root / "mine" / "a.txt").read_text() == "mine"
+    assert main([*argv, "--out", str(root / "mine"), "--force"]) == 0
+    assert not (root / "mine" / "a.txt").exists() and (root / "mine" / "annotations.json").exists()
+    assert len(list((root / "images").iterdir())) == 3

@@ -5,6 +5,9 @@ aircraft is in spec when estimated within 1 m and 0.5°, and a missed aircraft i
 Writes REPORT_DIR/report.md (per pipeline and aircraft: % of frames in spec, median and p95
 distance and angle errors, time per frame, false positives per frame, tracking metrics, and the
 published prototype's rows), REPORT_DIR/metrics.json and REPORT_DIR/plots/ (error over time).
+REPORT_DIR is checked before any pipeline runs: an existing one is replaced only when it is empty or
+a PATRIOT output (any other directory is refused unless --force, and so is one that is or holds
+the dataset); the report is built in a temporary sibling and moved into place when complete.
 
 examples:
   patriot eval runs/demo/render --pipelines oracle --out runs/report
@@ -18,8 +21,10 @@ import argparse
 from pathlib import Path
 
 from patriot.commands.grouping import add_grouping_argument
+from patriot.commands.outputs import add_force_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
+from patriot.outputs import prepare_output_dir
 from patriot.pipelines.registry import BUILDERS
 from patriot.pipelines.solving import SOLVERS
 
@@ -36,7 +41,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--pipelines", required=True, type=comma_list, help=f"comma-separated names ({', '.join(BUILDERS)})"
     )
-    parser.add_argument("--out", type=Path, required=True, help="report directory to write")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="REPORT_DIR",
+        help="report directory to write; an existing one is replaced only when empty or a PATRIOT output",
+    )
+    add_force_argument(parser)
     parser.add_argument(
         "--solvers", type=comma_list, default=list(SOLVERS), help="comma-separated (default: deck,pnp-svd)"
     )
@@ -69,9 +81,10 @@ def run(args: argparse.Namespace) -> int:
     for solver in args.solvers:
         if solver not in SOLVERS:
             raise PatriotError(f"unknown solver {solver!r} (choose from {', '.join(SOLVERS)})")
+    target = prepare_output_dir(args.out, "eval", force=args.force, inputs=[args.input])
     results, _ = evaluate_dataset(
         args.input,
-        args.out,
+        target,
         variants(
             args.pipelines, args.solvers, args.oracle_noise, OUTLINE_SETTINGS[args.outline], args.grouping
         ),

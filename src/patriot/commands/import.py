@@ -6,7 +6,9 @@ file into the dataset layout that `patriot render` writes, validating everything
 Inputs: ANNOTATIONS.json (COCO keypoints), --cameras cameras.json (SPEC 3), --images DIR (the
 directory the annotations' file_name entries are relative to).
 
-Output (built in a temporary sibling, moved into place when complete):
+Output (built in a temporary sibling, moved into place when complete; an existing OUT is replaced
+only when it is empty or a PATRIOT output, any other directory is refused unless --force, and an
+OUT that is or holds an input is refused):
   OUT/cameras.json, OUT/frames/<camera>/<frame:06d>.png, OUT/annotations.json (our category ids,
   keypoints in the aircraft file's order, SPEC 1 pixel convention), and OUT/truth.jsonl when the
   annotations carry a "pose" {x, y, yaw_deg} and an "asset_id".
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 
+from patriot.commands.outputs import add_force_argument
 from patriot.errors import PatriotError
 from patriot.synth.coco import import_coco
 
@@ -43,8 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--images", required=True, metavar="DIR", help="directory the file_name entries are relative to"
     )
     parser.add_argument(
-        "--out", required=True, metavar="DIR", help="output dataset directory (replaced if it exists)"
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="output dataset directory; an existing one is replaced only when empty or a PATRIOT output",
     )
+    add_force_argument(parser)
     parser.add_argument("--camera", metavar="NAME", help="camera of every image (else per image, see above)")
     parser.add_argument(
         "--class-map",
@@ -82,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
         pixel_convention=args.pixel_convention,
         fps=args.fps,
         progress=not args.quiet,
+        force=args.force,
     )
     truth = (
         f", truth for {summary.truth_frames} frames"

@@ -22,6 +22,10 @@ Output directory (built in a temporary sibling, moved into place when complete):
   DIR/annotations.json                 COCO keypoints: visible boxes, amodal boxes, 17 keypoints
                                        per aircraft as float [x, y, v] (v: 0 outside the image,
                                        1 occluded, 2 visible), pose and asset id per annotation
+  DIR/.patriot-output.json             the marker of a PATRIOT output
+An existing DIR is replaced only when it is empty or holds the marker; any other directory is
+refused unless --force. Before anything is rendered the plan is printed (images, estimated disk)
+and refused when the free disk cannot hold it; above 20,000 images or 10 GB it needs --yes.
 
 Pixel coordinates follow SPEC 1 (pixel (0, 0) is the centre of the top-left pixel). Camera effects
 (noise, blur, exposure, JPEG, calibration jitter) come from the scenario's "effects" and are off by
@@ -36,7 +40,11 @@ Example:
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
+from patriot.commands.outputs import add_force_yes_arguments
+from patriot.outputs import prepare_output_dir
 from patriot.synth.dataset import RENDERERS, RenderOptions, render_scenario
 from patriot.synth.scenario import builtin_scenarios, load_scenario
 
@@ -50,8 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"scenario JSON file, or a built-in name ({', '.join(builtin_scenarios())})",
     )
     parser.add_argument(
-        "--out", required=True, metavar="DIR", help="output dataset directory (replaced if it exists)"
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="output dataset directory; an existing one is replaced only when empty or a PATRIOT output",
     )
+    add_force_yes_arguments(parser)
     parser.add_argument(
         "--scale",
         type=float,
@@ -72,7 +84,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    scenario_file = [args.scenario] if Path(args.scenario).exists() else []
+    target = prepare_output_dir(args.out, "render", force=args.force, inputs=scenario_file)
     scenario = load_scenario(args.scenario)
+    if not scenario.assets:
+        print(
+            f"patriot render: warning: {args.scenario}: no assets; the frames show an empty deck",
+            file=sys.stderr,
+        )
     options = RenderOptions(
         scale=args.scale,
         cameras=args.cameras,
@@ -80,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         renderer=args.renderer,
     )
-    summary = render_scenario(scenario, args.out, options)
+    summary = render_scenario(scenario, target, options, yes=args.yes)
     print(
         f"rendered {summary.frames} frames × {len(summary.cameras)} cameras = {summary.images} images, "
         f"{summary.annotations} annotations → {summary.out_dir}"

@@ -3,7 +3,9 @@
 Input: a dataset directory with annotations.json (from `patriot render`, `patriot import`), or a
 `patriot synth` directory (its train/ and val/ are both shown).
 
-Output (built in a temporary sibling, moved into place when complete):
+Output (built in a temporary sibling, moved into place when complete; an existing OUT is replaced
+only when it is empty or a PATRIOT output, any other directory is refused unless --force, and so
+is an OUT that is or holds the dataset):
   OUT/images/<camera>_<frame>.png   one overlay per chosen image: visible box (class colour),
                                     amodal box (grey), asset id, keypoints — filled green = visible
                                     (v = 2), hollow orange = occluded (v = 1) — and the skeleton
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 
+from patriot.commands.outputs import add_force_argument
 from patriot.synth.overlay import write_overlays
 
 HELP = "draw boxes, keypoints (by visibility) and skeletons over a dataset's images"
@@ -27,8 +30,12 @@ HELP = "draw boxes, keypoints (by visibility) and skeletons over a dataset's ima
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", metavar="DIR", help="dataset directory (render, synth or import output)")
     parser.add_argument(
-        "--out", required=True, metavar="OVERLAY_DIR", help="output directory (replaced if it exists)"
+        "--out",
+        required=True,
+        metavar="OVERLAY_DIR",
+        help="output directory; an existing one is replaced only when empty or a PATRIOT output",
     )
+    add_force_argument(parser)
     parser.add_argument(
         "--limit", type=int, default=24, metavar="N", help="images per dataset directory (default 24)"
     )
@@ -36,6 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    count = write_overlays(args.dataset, args.out, limit=args.limit, progress=not args.quiet)
+    count = write_overlays(
+        args.dataset, args.out, limit=args.limit, progress=not args.quiet, force=args.force
+    )
     print(f"wrote {count} overlays and contact sheets → {args.out}")
     return 0

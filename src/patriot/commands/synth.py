@@ -12,6 +12,11 @@ Output (built in a temporary sibling, moved into place when complete):
                          frames/<camera>/<frame:06d>.png, truth.jsonl, annotations.json (COCO
                          keypoints; images and truth lines also carry "scene")
   DIR/synth.json         the options and each scene's split, layout, conditions and cameras
+  DIR/.patriot-output.json  the marker of a PATRIOT output
+An existing DIR is replaced only when it is empty or holds the marker; any other directory is
+refused unless --force. Before anything is rendered the most the options can render (every scene
+with the longest burst) is printed and refused when the free disk cannot hold it; above 20,000
+images or 10 GB it needs --yes.
 The last round(scenes × --val-fraction) scenes are the validation split. Scene k depends only on
 (seed, k): the same seed always gives the same images.
 
@@ -23,7 +28,10 @@ Example:
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
+from patriot.commands.outputs import add_force_yes_arguments
+from patriot.outputs import prepare_output_dir
 from patriot.synth.randomize import SynthOptions, synthesize
 
 HELP = "render a randomized training/validation dataset (COCO keypoints), deterministic for a seed"
@@ -31,8 +39,12 @@ HELP = "render a randomized training/validation dataset (COCO keypoints), determ
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--out", required=True, metavar="DIR", help="output directory (replaced if it exists)"
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="output directory; an existing one is replaced only when empty or a PATRIOT output",
     )
+    add_force_yes_arguments(parser)
     parser.add_argument("--scenes", type=int, required=True, metavar="N", help="number of random scenes")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     parser.add_argument(
@@ -58,7 +70,9 @@ def run(args: argparse.Namespace) -> int:
         rig=args.rig,
         progress=not args.quiet,
     )
-    manifest = synthesize(args.out, options)
+    rig_file = [args.rig] if Path(args.rig).exists() else []
+    target = prepare_output_dir(args.out, "synth", force=args.force, inputs=rig_file)
+    manifest = synthesize(target, options, yes=args.yes)
     images, annotations = manifest["images"], manifest["annotations"]
     print(
         f"synthesized {options.scenes} scenes: train {images['train']} images / {annotations['train']} "

@@ -11,6 +11,7 @@ from patriot.evaluation.coco_truth import observable_from_coco, truth_keypoints_
 from patriot.evaluation.keypoint_metrics import keypoint_pixel_errors
 from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluate_poses
 from patriot.evaluation.report import write_report
+from patriot.outputs import OutputDir, output_directory, prepare_output_dir
 from patriot.pipelines.registry import BOTTOM_UP_PIPELINES, build_pipeline
 from patriot.pipelines.runner import RunResult, run_pipeline
 from patriot.records import PosesRecord
@@ -95,13 +96,24 @@ def frame_timings(run: RunResult) -> list[FrameTiming]:
 
 def evaluate_dataset(
     dataset_dir: Path,
-    out_dir: Path,
+    out_dir: Path | OutputDir,
     variants_to_run: list[Variant],
     *,
     seed: int = 0,
     progress: bool = True,
+    force: bool = False,
 ) -> tuple[dict[str, PipelineResult], dict[str, RunResult]]:
-    """Run each variant, score it, write REPORT_DIR (report.md, metrics.json, plots/)."""
+    """Run each variant, score it, write REPORT_DIR (report.md, metrics.json, plots/).
+
+    ``out_dir`` is checked before any run (:func:`patriot.outputs.prepare_output_dir`: an existing
+    directory is replaced only when empty, a PATRIOT output, or with ``force``) and the report is
+    built in a temporary sibling, moved into place when complete.
+    """
+    target = (
+        out_dir
+        if isinstance(out_dir, OutputDir)
+        else prepare_output_dir(out_dir, "eval", force=force, inputs=[dataset_dir])
+    )
     dataset = RenderedDataset(dataset_dir)
     truth = aircraft_truth(dataset)
     where = str(dataset.root / "annotations.json")
@@ -132,12 +144,13 @@ def evaluate_dataset(
         "≥ 6 of its keypoints.",
         "Times are per time step (all cameras) on this machine, from reading the frames to the tracker's output.",
     ]
-    write_report(
-        out_dir,
-        results,
-        scenario_name=dataset_dir.name,
-        tracking=tracking,
-        keypoint_errors=keypoint_errors,
-        notes=notes,
-    )
+    with output_directory(target) as tmp:
+        write_report(
+            tmp,
+            results,
+            scenario_name=Path(dataset_dir).name,
+            tracking=tracking,
+            keypoint_errors=keypoint_errors,
+            notes=notes,
+        )
     return results, runs

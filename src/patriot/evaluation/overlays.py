@@ -18,10 +18,10 @@ from tqdm import tqdm
 from patriot.assets import load_aircraft
 from patriot.data.rendered import RenderedDataset
 from patriot.geometry.camera import Camera, in_image, project_points
+from patriot.outputs import OutputDir, output_directory, prepare_output_dir
 from patriot.pipelines.runner import RunResult, load_images
 from patriot.pipelines.track_hints import pose_keypoints_on_deck
 from patriot.records import DeckPose, Keypoints
-from patriot.synth.dataset import output_directory
 from patriot.synth.overlay import PALETTE, SHIFT, _point, contact_sheet
 
 TRUTH_COLOR = (255, 255, 255)  # BGR
@@ -85,16 +85,27 @@ def draw_estimates(
 
 
 def write_estimate_overlays(
-    dataset: RenderedDataset, run: RunResult, out_dir: Path, time_steps: int = 6, progress: bool = True
+    dataset: RenderedDataset,
+    run: RunResult,
+    out_dir: Path | OutputDir,
+    time_steps: int = 6,
+    progress: bool = True,
+    force: bool = False,
 ) -> int:
     """For ``time_steps`` time steps spread over the run: every camera's overlay
     (``OUT/<frame>_<camera>.png``) and the step's contact sheet (``OUT/sheet_<frame>.png``),
-    written atomically. Returns the number of overlays."""
+    written atomically (an existing OUT is replaced only when empty, a PATRIOT output, or with
+    ``force``). Returns the number of overlays."""
+    target = (
+        out_dir
+        if isinstance(out_dir, OutputDir)
+        else prepare_output_dir(out_dir, "overlays", force=force, inputs=[dataset.root])
+    )
     frames = dataset.frames()
     tracked = {record.frame: record.assets for record in run.tracked}
     chosen = np.unique(np.linspace(0, len(frames) - 1, min(time_steps, len(frames))).round().astype(int))
     written = 0
-    with output_directory(out_dir) as tmp:
+    with output_directory(target) as tmp:
         for index in tqdm(chosen, desc="overlays", unit="step", file=sys.stderr, disable=not progress):
             frame_set = frames[index]
             images = load_images(frame_set.image_paths)

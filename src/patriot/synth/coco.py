@@ -140,7 +140,7 @@ def import_coco(
     """Validate a labelled COCO keypoints dataset and write it in the SPEC 3 layout.
 
     See :func:`patriot.synth.coco_import.import_coco` for the options (camera, class_map,
-    pixel_convention, fps) and the checks.
+    pixel_convention, fps, force) and the checks.
     """
     from patriot.synth.coco_import import import_coco as _import_coco
 

@@ -37,8 +37,8 @@ from patriot.assets import load_aircraft
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera, load_cameras, save_cameras
 from patriot.io import read_json, write_json, write_jsonl
+from patriot.outputs import output_directory, prepare_output_dir
 from patriot.synth import coco
-from patriot.synth.dataset import output_directory
 from patriot.synth.scenario import AIRCRAFT_CLASSES, ASSET_CLASSES
 from patriot.synth.visibility import Box
 
@@ -62,9 +62,18 @@ def import_coco(
     pixel_convention: str = "coco",
     fps: float | None = None,
     progress: bool = True,
+    force: bool = False,
 ) -> ImportSummary:
-    """Validate the COCO file, its images and cameras, and write the SPEC 3 layout to ``out_dir``."""
+    """Validate the COCO file, its images and cameras, and write the SPEC 3 layout to ``out_dir``.
+
+    ``out_dir`` is checked first (:func:`patriot.outputs.prepare_output_dir`): an existing
+    directory is replaced only when empty, a PATRIOT output, or with ``force``, and never when it
+    is or holds one of the inputs.
+    """
     annotations_path, images_dir = Path(annotations_path), Path(images_dir)
+    target = prepare_output_dir(
+        out_dir, "import", force=force, inputs=[annotations_path, cameras_path, images_dir]
+    )
     where = str(annotations_path)
     if pixel_convention not in ("coco", "spec"):
         raise PatriotError(f"pixel convention must be 'coco' or 'spec', got {pixel_convention!r}")
@@ -85,7 +94,7 @@ def import_coco(
     records = [
         _annotation(a, i, by_id, categories, shift, where) for i, a in enumerate(document["annotations"])
     ]
-    with output_directory(out_dir) as tmp:
+    with output_directory(target) as tmp:
         save_cameras(tmp / "cameras.json", [cameras[name] for name in sorted({i["camera"] for i in images})])
         for image in tqdm(images, desc="import", unit="img", file=sys.stderr, disable=not progress):
             target = tmp / image["file_name"]

@@ -2,15 +2,15 @@
 
 ``DIR/cameras.json`` (the nominal calibration, scaled), ``DIR/frames/<camera>/<frame:06d>.png``,
 ``DIR/truth.jsonl`` (every asset's true pose per frame, camera null, confidence 1) and
-``DIR/annotations.json`` (COCO keypoints, see :mod:`patriot.synth.coco`). The directory is built in a
-temporary sibling and moved into place when complete (:func:`patriot.io.atomic_directory`).
+``DIR/annotations.json`` (COCO keypoints, see :mod:`patriot.synth.coco`). The directory is checked
+before anything is rendered, built in a temporary sibling and moved into place when complete
+(:mod:`patriot.outputs`); the plan (images, disk) is checked first too (:mod:`patriot.synth.plan`).
 """
 
 from __future__ import annotations
 
-import contextlib
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,13 +23,15 @@ from tqdm import tqdm
 from patriot.assets import load_aircraft
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera, save_cameras
-from patriot.io import atomic_directory, write_json, write_jsonl
+from patriot.io import write_json, write_jsonl
+from patriot.outputs import OutputDir, output_directory, prepare_output_dir
 from patriot.records import DeckPose, PosesRecord
 from patriot.synth import coco
 from patriot.synth.cameras import jitter_camera, scale_camera
 from patriot.synth.effects import apply_effects
 from patriot.synth.gl_renderer import GLRenderer, RenderOutput
 from patriot.synth.meshes import asset_mesh
+from patriot.synth.plan import CLEAN_BYTES_PER_PIXEL, NOISY_BYTES_PER_PIXEL, RenderPlan, check_plan
 from patriot.synth.scenario import Effects, Environment, Scenario, ScenarioAsset
 from patriot.synth.scene import FIRST_ASSET_ID, asset_mesh_key, build_scene, pose_matrix
 from patriot.synth.visibility import amodal_box, keypoint_labels, visible_boxes
@@ -37,16 +39,6 @@ from patriot.synth.visibility import amodal_box, keypoint_labels, visible_boxes
 # zlib level 1 with run-length matching: the fastest PNG OpenCV writes here, and 20 % smaller than
 # the default strategy at that level (1080p: ~1.0 MB in ~0.08 s of one core)
 PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
-
-
-@contextlib.contextmanager
-def output_directory(path: str | Path) -> Iterator[Path]:
-    """:func:`patriot.io.atomic_directory`, with a file-system failure reported as one line."""
-    try:
-        with atomic_directory(path) as tmp:
-            yield tmp
-    except OSError as exc:
-        raise PatriotError(f"{exc.filename or path}: {exc.strerror or exc}") from None
 
 
 @dataclass
@@ -240,10 +232,36 @@ def open_renderer(name: str, deck: str = "nimitz") -> Any:
     raise PatriotError(f"--renderer must be one of {', '.join(RENDERERS)}, got {name!r}")
 
 
+def render_plan(
+    scenario: Scenario, cameras: Sequence[Camera], effects: Effects, max_frames: int | None
+) -> RenderPlan:
+    """What rendering ``scenario`` through ``cameras`` writes, computed without allocating it."""
+    frames = scenario.n_frames if max_frames is None else min(scenario.n_frames, max_frames)
+    pixels = float(np.mean([c.width * c.height for c in cameras]))
+    sizes = sorted({f"{c.width}×{c.height}" for c in cameras})
+    return RenderPlan(
+        images=frames * len(cameras),
+        pixels_per_image=pixels,
+        bytes_per_pixel=NOISY_BYTES_PER_PIXEL if effects.noise > 0 else CLEAN_BYTES_PER_PIXEL,
+        detail=f"{frames:,} frames × {len(cameras)} cameras at {', '.join(sizes)}",
+    )
+
+
 def render_scenario(
-    scenario: Scenario, out_dir: str | Path, options: RenderOptions | None = None
+    scenario: Scenario,
+    out_dir: str | Path | OutputDir,
+    options: RenderOptions | None = None,
+    *,
+    force: bool = False,
+    yes: bool = False,
 ) -> RenderSummary:
-    """Render every frame of ``scenario`` through every (selected) camera into ``out_dir``."""
+    """Render every frame of ``scenario`` through every (selected) camera into ``out_dir``.
+
+    Before any rendering: the options, the output directory (an existing one is replaced only when
+    empty, a PATRIOT output, or with ``force``) and the plan (refused when the disk cannot hold it,
+    and above :data:`~patriot.synth.plan.MAX_IMAGES_WITHOUT_YES` images or
+    :data:`~patriot.synth.plan.MAX_BYTES_WITHOUT_YES` bytes unless ``yes``).
+    """
     options = options or RenderOptions()
     if options.scale <= 0 or options.scale > 4:
         raise PatriotError(f"--scale must be in (0, 4], got {options.scale}")
@@ -251,22 +269,22 @@ def render_scenario(
         raise PatriotError(f"--max-frames must be at least 1, got {options.max_frames}")
     cameras = [scale_camera(c, options.scale) for c in select_cameras(scenario.cameras, options.cameras)]
     effects = options.effects or scenario.effects
+    target = out_dir if isinstance(out_dir, OutputDir) else prepare_output_dir(out_dir, "render", force=force)
+    check_plan(render_plan(scenario, cameras, effects, options.max_frames), target.path, yes=yes)
     # a per-camera calibration error, fixed for the whole scenario (cameras.json keeps the nominal one)
     jitter_rng = np.random.default_rng([scenario.seed, 1])
     shooting = [
         jitter_camera(c, effects.calibration_jitter_deg, effects.calibration_jitter_focal, jitter_rng)
         for c in cameras
     ]
-    times = scenario.frame_times()
-    if options.max_frames is not None:
-        times = times[: options.max_frames]
+    times = scenario.frame_times(options.max_frames)
     info = {
         "scenario": scenario.name,
         "scale": options.scale,
         "seed": scenario.seed,
         "renderer": options.renderer,
     }
-    with open_renderer(options.renderer, scenario.deck) as renderer, output_directory(out_dir) as tmp:
+    with open_renderer(options.renderer, scenario.deck) as renderer, output_directory(target) as tmp:
         writer = DatasetWriter(tmp, cameras, info)
         labeller = FrameLabeller(renderer)
         bar = tqdm(
@@ -290,6 +308,6 @@ def render_scenario(
         bar.close()
         writer.close()
         summary = RenderSummary(
-            Path(out_dir), len(times), len(writer.images), len(writer.annotations), [c.name for c in cameras]
+            target.path, len(times), len(writer.images), len(writer.annotations), [c.name for c in cameras]
         )
     return summary

@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from patriot.errors import PatriotError
 from patriot.io import read_json
-from patriot.synth.dataset import output_directory
+from patriot.outputs import output_directory, prepare_output_dir
 
 VISIBLE_COLOR = (60, 220, 60)  # BGR
 OCCLUDED_COLOR = (0, 140, 255)
@@ -134,18 +134,27 @@ def dataset_dirs(root: Path) -> list[tuple[str, Path]]:
 
 
 def write_overlays(
-    dataset: str | Path, out_dir: str | Path, limit: int = 24, per_sheet: int = 9, progress: bool = True
+    dataset: str | Path,
+    out_dir: str | Path,
+    limit: int = 24,
+    per_sheet: int = 9,
+    progress: bool = True,
+    force: bool = False,
 ) -> int:
     """Overlays of up to ``limit`` images per dataset directory, plus contact sheets; returns the count.
 
     Images are chosen evenly over the dataset among those with at least one annotation (all images
     when none has any), so a short limit still shows every camera and the whole time span.
+    ``out_dir`` is checked first (:func:`patriot.outputs.prepare_output_dir`; ``force`` replaces
+    a directory that is not a PATRIOT output).
     """
     root = Path(dataset)
     if limit < 1:
         raise PatriotError(f"--limit must be at least 1, got {limit}")
+    target = prepare_output_dir(out_dir, "show", force=force, inputs=[root])
+    dataset_dirs(root)  # a directory without annotations is an error before anything is written
     written = 0
-    with output_directory(out_dir) as tmp:
+    with output_directory(target) as tmp:
         for split, directory in dataset_dirs(root):
             document = read_json(directory / "annotations.json")
             try:

@@ -30,11 +30,13 @@ from patriot.assets import load_deck, load_rig
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera, in_image, project_points
 from patriot.io import write_json
+from patriot.outputs import OutputDir, output_directory, prepare_output_dir
 from patriot.records import DeckPose
 from patriot.synth.cameras import jitter_camera, scale_camera
-from patriot.synth.dataset import DatasetWriter, FrameLabeller, output_directory
+from patriot.synth.dataset import DatasetWriter, FrameLabeller
 from patriot.synth.gl_renderer import GLRenderer
 from patriot.synth.layouts import LAYOUTS, random_assets
+from patriot.synth.plan import NOISY_BYTES_PER_PIXEL, RenderPlan, check_plan
 from patriot.synth.scenario import Effects, Environment, ScenarioAsset
 
 BURST_FPS = 5.0
@@ -149,16 +151,38 @@ def random_scene(index: int, options: SynthOptions, cameras: list[Camera], n_val
     )
 
 
-def synthesize(out_dir: str | Path, options: SynthOptions) -> dict[str, Any]:
-    """Render ``options.scenes`` random scenes into DIR/train and DIR/val; returns the manifest."""
+def synth_plan(options: SynthOptions, rig: list[Camera]) -> RenderPlan:
+    """The most ``options`` can render: every scene with the longest burst (sensor noise always on)."""
+    cameras = min(options.cameras_per_scene, len(rig))
+    sizes = sorted({f"{c.width}×{c.height}" for c in rig})
+    return RenderPlan(
+        images=options.scenes * options.max_burst * cameras,
+        pixels_per_image=float(np.mean([c.width * c.height for c in rig])),
+        bytes_per_pixel=NOISY_BYTES_PER_PIXEL,
+        detail=f"{options.scenes:,} scenes × {options.max_burst} steps × {cameras} cameras at {', '.join(sizes)}",
+        at_most=True,
+    )
+
+
+def synthesize(
+    out_dir: str | Path | OutputDir, options: SynthOptions, *, force: bool = False, yes: bool = False
+) -> dict[str, Any]:
+    """Render ``options.scenes`` random scenes into DIR/train and DIR/val; returns the manifest.
+
+    Before any rendering: the options, the output directory (an existing one is replaced only when
+    empty, a PATRIOT output, or with ``force``) and the largest plan the options allow (refused
+    when the disk cannot hold it, and when large unless ``yes``; see :mod:`patriot.synth.plan`).
+    """
     options.validate()
     rig = [scale_camera(c, options.scale) for c in load_rig(options.rig)]
+    target = out_dir if isinstance(out_dir, OutputDir) else prepare_output_dir(out_dir, "synth", force=force)
+    check_plan(synth_plan(options, rig), target.path, yes=yes, verb="synth")
     by_name = {c.name: c for c in rig}
     n_val = round(options.scenes * options.val_fraction)
     specs = [random_scene(i, options, rig, n_val) for i in range(options.scenes)]
     total = sum(len(s.times) * len(s.cameras) for s in specs)
     manifest: dict[str, Any] = {"options": asdict(options), "scenes": []}
-    with output_directory(out_dir) as tmp, GLRenderer() as renderer:
+    with output_directory(target) as tmp, GLRenderer() as renderer:
         info = {"generator": "patriot synth", "seed": options.seed, "scale": options.scale, "renderer": "gl"}
         writers = {
             split: DatasetWriter(tmp / split, rig, {**info, "split": split}) for split in ("train", "val")

@@ -176,9 +176,10 @@ class Scenario:
     def n_frames(self) -> int:
         return max(1, round(self.duration_s * self.fps))
 
-    def frame_times(self) -> np.ndarray:
-        """(n_frames,) times in seconds."""
-        return np.arange(self.n_frames) / self.fps
+    def frame_times(self, limit: int | None = None) -> np.ndarray:
+        """(n,) times in seconds of the first n = min(n_frames, ``limit``) frames."""
+        count = self.n_frames if limit is None else min(self.n_frames, limit)
+        return np.arange(count) / self.fps
 
     def poses_at(self, t: float) -> list[DeckPose]:
         """Every asset's true pose at time t (confidence 1), wings in ``extra`` for aircraft."""
