@@ -38,6 +38,7 @@ from patriot.errors import PatriotError
 from patriot.geometry.calibration import DEFAULT_RANSAC_THRESHOLD_PX, DISTORTION_CHOICES, calibrate_camera
 from patriot.geometry.calibration_points import read_points_csv
 from patriot.geometry.camera import Camera, load_cameras, save_cameras
+from patriot.outputs import check_output_file
 
 HELP = "calibrate one camera from known deck points (x,y,z,u,v CSV) seen in its image"
 
@@ -46,7 +47,9 @@ DEFAULT_WIDTH, DEFAULT_HEIGHT = 1920, 1080
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("points", metavar="POINTS.csv", help="known points: header x,y,z,u,v, one row each")
-    parser.add_argument("--out", required=True, metavar="CAMERA.json", help="camera file to write")
+    parser.add_argument(
+        "--out", required=True, metavar="CAMERA.json", help="camera file to write (replaced if it exists)"
+    )
     parser.add_argument(
         "--name", help="camera name (default: the --intrinsics camera's, else the CSV's stem)"
     )
@@ -86,6 +89,7 @@ def _known_intrinsics(path: str, name: str | None) -> Camera:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output_file(args.out, inputs=[args.points, args.intrinsics])
     points = read_points_csv(args.points)
     intrinsics = _known_intrinsics(args.intrinsics, args.name) if args.intrinsics else None
     if intrinsics is not None:

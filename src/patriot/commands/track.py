@@ -8,7 +8,9 @@ decodes). Each time step's camera frames go through the pipeline
 outline in every image that sees it → deck tracker); the output is a SPEC
 poses file with one line per time step (camera null) holding every tracked asset, track id, state
 (tentative / confirmed / coasting) and whether the pose is predicted through an occlusion.
-Stage timings go to OUT with the suffix .timings.json.
+Stage timings go to OUT with the suffix .timings.json. Both files are checked before the run (not a
+directory, not an input, a place they can be written) and written atomically; existing files of
+those names are replaced.
 
 examples:
   patriot track runs/demo/render --pipeline oracle --out runs/poses.jsonl
@@ -31,6 +33,7 @@ from patriot.data.video import VideoSource
 from patriot.errors import PatriotError
 from patriot.geometry.camera import load_cameras
 from patriot.io import write_json, write_jsonl
+from patriot.outputs import check_output_file
 from patriot.pipelines.registry import BUILDERS, build_pipeline
 from patriot.pipelines.solving import SOLVERS
 
@@ -47,7 +50,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         help="camera file to use instead of INPUT/cameras.json (e.g. a calibrated one)",
     )
-    parser.add_argument("--out", type=Path, required=True, help="poses file to write (JSON lines)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="poses file to write (JSON lines; replaced if it exists), timings beside it",
+    )
     parser.add_argument("--solver", choices=SOLVERS, help="pose solver (default: deck)")
     parser.add_argument(
         "--noise-px", type=float, default=0.5, help="oracle keypoint noise σ in px (default 0.5)"
@@ -88,10 +96,34 @@ def _labelled_dataset(args: argparse.Namespace) -> RenderedDataset:
     return dataset
 
 
+def timings_path(out: Path) -> Path:
+    """Where the stage timings of poses file ``out`` go: ``poses.jsonl`` → ``poses.timings.json``."""
+    return out.with_suffix(".timings.json")
+
+
+def check_inputs_and_outputs(args: argparse.Namespace) -> None:
+    """Before any work: every INPUT exists, and --out and its timings file can be written."""
+    for path in args.input:
+        if not path.exists():
+            raise PatriotError(f"{path}: no such file or directory")
+    if args.cameras is not None and not args.cameras.exists():
+        raise PatriotError(f"--cameras {args.cameras}: no such file")
+    inputs: list[Path] = [*args.input, *([args.cameras] if args.cameras else [])]
+    for path in args.input:
+        if path.is_dir():
+            inputs += [path / name for name in ("cameras.json", "truth.jsonl", "annotations.json")]
+    check_output_file(args.out, inputs=inputs)
+    timings = timings_path(args.out)
+    if os.path.abspath(timings) == os.path.abspath(args.out):
+        raise PatriotError(f"--out {args.out}: is its own timings file; name it e.g. poses.jsonl")
+    check_output_file(timings, inputs=inputs, flag="--out (timings)")
+
+
 def run(args: argparse.Namespace) -> int:
     from patriot.pipelines.runner import run_pipeline
 
     apply_threads(args.threads)
+    check_inputs_and_outputs(args)
     if len(args.input) == 1 and args.input[0].is_dir():
         dataset = _labelled_dataset(args)
     else:
@@ -121,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         on_record = lambda record: client.post_poses(record.to_json())  # noqa: E731
     result = run_pipeline(dataset, pipeline, on_record=on_record)
     write_jsonl(args.out, [record.to_json() for record in result.tracked])
-    timings_path = args.out.with_suffix(".timings.json")
-    write_json(timings_path, {"pipeline": pipeline.name, "frames": result.timings})
-    print(f"wrote {args.out} ({len(result.tracked)} frames) and {timings_path}")
+    timings = timings_path(args.out)
+    write_json(timings, {"pipeline": pipeline.name, "frames": result.timings})
+    print(f"wrote {args.out} ({len(result.tracked)} frames) and {timings}")
     return 0

@@ -35,6 +35,7 @@ from pathlib import Path
 
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
+from patriot.outputs import check_output_file
 
 HELP = "train the detector, HRNet, the encoder-decoder or a bottom-up model; checkpoints + resume"
 
@@ -290,6 +291,20 @@ def pifpaf_backbone(args: argparse.Namespace) -> str:
     return "hrnet_w18_small_v2" if args.init_backbone else "shufflenet_v2_x1_0"
 
 
+def check_outputs(args: argparse.Namespace) -> None:
+    """Before the data is read: --out (and its log, and --export) can be written, and an existing
+    --out is only continued with --resume."""
+    from patriot.training.engine import log_path
+
+    inputs = [args.data, args.val, args.init, args.init_backbone]
+    check_output_file(args.out, inputs=inputs)
+    check_output_file(log_path(args.out), inputs=inputs, flag="--out (log)")
+    if args.out.exists() and not args.resume:
+        raise PatriotError(f"{args.out}: exists; pass --resume to continue it or remove it to start over")
+    if args.export is not None:
+        check_output_file(args.export, inputs=[*inputs, args.out], flag="--export")
+
+
 def run(args: argparse.Namespace) -> int:
     from patriot.models.checkpoint import export_checkpoint
     from patriot.training.engine import TrainConfig, train
@@ -324,6 +339,7 @@ def run(args: argparse.Namespace) -> int:
         raise PatriotError(f"--crop {args.crop}: bottom-up models only, a multiple of 32, at least 32")
     if args.backbone and args.model != "pifpaf":
         raise PatriotError(f"--backbone: pifpaf only ({args.model}'s backbone is fixed by its recipe)")
+    check_outputs(args)
     task = build_task(args, size)
     checkpoint = train(
         task, config, args.out, resume=args.resume, command=canonical_command(args, config, size)
