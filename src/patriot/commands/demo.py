@@ -13,7 +13,10 @@
 Outputs go under --workdir (default runs/demo): render/ (frames, truth, COCO labels),
 poses.jsonl (the tracked poses), report/ (report.md, metrics.json, plots/), overlays/ (per camera
 image and contact sheets), board.sqlite3.
-A second run reuses render/ when the scenario and renderer settings are unchanged.
+A second run reuses render/ when the scenario and renderer settings are unchanged, and replaces
+what an earlier demo wrote there otherwise. An existing --workdir that no demo wrote (it holds
+neither .patriot-output.json nor render/demo-settings.json) and is not empty is refused before any
+work unless --force.
 
 examples:
   patriot demo                 # the whole job, then the board on http://127.0.0.1:8000/
@@ -33,13 +36,32 @@ from pathlib import Path
 
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
+from patriot.outputs import (
+    MARKER,
+    OutputDir,
+    check_output_file,
+    is_patriot_output,
+    mark_output_dir,
+    prepare_output_dir,
+)
 
 HELP = "the main job: render the built-in scenario, track it, print the table, serve the board"
 SCENARIO = "two-aircraft-occlusion"
+STAMP = "demo-settings.json"  # in render/: the settings of the render there
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--workdir", type=Path, default=Path("runs/demo"), help="outputs (default runs/demo)")
+    parser.add_argument(
+        "--workdir",
+        type=Path,
+        default=Path("runs/demo"),
+        help="outputs (default runs/demo); one that no demo wrote is refused unless empty or --force",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="use an existing --workdir that no demo wrote (its render/, report/, overlays/ are replaced)",
+    )
     parser.add_argument("--no-board", action="store_true", help="stop after printing the evaluation table")
     parser.add_argument(
         "--scale", type=float, default=0.5, help="render resolution scale of the 1920×1080 rig (default 0.5)"
@@ -70,12 +92,38 @@ def _inputs_digest() -> str:
     return digest.hexdigest()[:16]
 
 
+def prepare_workdir(work: Path, force: bool) -> list[OutputDir]:
+    """Check the workdir and everything the demo writes there before any work; mark the workdir.
+
+    Returns the checked report/ and overlays/ directories. The workdir is the demo's when it is
+    new or empty, holds the marker, or holds an earlier demo's render/demo-settings.json.
+    """
+    if work.exists() and not work.is_dir():
+        raise PatriotError(f"--workdir {work}: exists and is not a directory")
+    earlier = is_patriot_output(work) or (work / "render" / STAMP).is_file()
+    if work.is_dir() and any(work.iterdir()) and not earlier and not force:
+        raise PatriotError(
+            f"--workdir {work}: exists and no demo wrote it (no {MARKER}); choose a new directory, "
+            "or pass --force to write render/, report/, overlays/, poses.jsonl and board.sqlite3 there"
+        )
+    # the demo owns its workdir now: what it writes there replaces the earlier demo's
+    prepare_output_dir(work / "render", "render", force=True, flag="--workdir")
+    outputs = [
+        prepare_output_dir(work / name, "demo", force=True, flag="--workdir")
+        for name in ("report", "overlays")
+    ]
+    for name in ("poses.jsonl", "board.sqlite3"):
+        check_output_file(work / name, flag="--workdir")
+    mark_output_dir(OutputDir(work.absolute(), "demo"))
+    return outputs
+
+
 def render_once(work: Path, scale: float) -> Path:
     """Render the built-in scenario into work/render unless an identical render is already there."""
     from patriot.io import write_json
 
     out = work / "render"
-    stamp = out / "demo-settings.json"
+    stamp = out / STAMP
     settings = {"scenario": SCENARIO, "scale": scale, "inputs": _inputs_digest()}
     if stamp.exists() and (out / "annotations.json").exists():
         try:
@@ -87,7 +135,10 @@ def render_once(work: Path, scale: float) -> Path:
     print(f"demo: rendering {SCENARIO} into {out}")
     # In its own process: importing torchvision after an EGL context existed segfaults here
     # (Mesa llvmpipe + torchvision's native libraries), and the pipelines import torchvision.
-    command = [sys.executable, "-m", "patriot", "render", SCENARIO, "--out", str(out), "--scale", str(scale)]
+    command = [
+        *(sys.executable, "-m", "patriot", "render", SCENARIO, "--out", str(out), "--scale", str(scale)),
+        "--force",  # render/ is the demo's: prepare_workdir checked the workdir
+    ]
     if subprocess.run(command).returncode != 0:
         raise PatriotError(f"rendering {SCENARIO} failed (command: {' '.join(command)})")
     write_json(stamp, settings)
@@ -110,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
         raise PatriotError(f"--pipelines: unknown pipeline {unknown[0]!r} (available: {', '.join(BUILDERS)})")
     apply_threads(args.threads)
     work: Path = args.workdir
+    report_dir, overlays_dir = prepare_workdir(work, args.force)
     render_dir = render_once(work, args.scale)
     print(f"demo: tracking with {', '.join(pipelines)}")
     # The oracle with both solvers and two noise levels (the geometry's limit, and why the default
@@ -117,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
     networks = [name for name in pipelines if name != "oracle"]
     rows = variants([n for n in pipelines if n == "oracle"], ["deck", "pnp-svd"], [0.5, 1.0])
     rows += variants(networks, [DEFAULT_SOLVER], [])
-    results, runs = evaluate_dataset(render_dir, work / "report", rows)
+    results, runs = evaluate_dataset(render_dir, report_dir, rows)
     print()
     print(format_table(results))
     # The board shows the network pipeline with the most frames in spec here, else the oracle.
@@ -125,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
     default = max(candidates, key=lambda v: results[v.label].overall.in_spec_pct)
     poses_path = work / "poses.jsonl"
     write_jsonl(poses_path, [record.to_json() for record in runs[default.label].tracked])
-    overlays = write_estimate_overlays(RenderedDataset(render_dir), runs[default.label], work / "overlays")
+    overlays = write_estimate_overlays(RenderedDataset(render_dir), runs[default.label], overlays_dir)
     print(f"\ndemo: report {work / 'report' / 'report.md'}, tracked poses ({default.label}) {poses_path}")
     print(f"demo: {overlays} overlays of {default.label}'s estimates vs the truth in {work / 'overlays'}")
     if args.no_board:
