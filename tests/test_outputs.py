@@ -102,3 +102,14 @@ def test_an_unwritable_parent_is_refused(tmp_path):
             check_output_file(locked / "poses.jsonl")
     finally:
         locked.chmod(0o700)
+
+
+def test_a_linked_output_is_replaced_where_it_really_is(tmp_path):
+    real = tmp_path / "real"
+    with output_directory(prepare_output_dir(real, "render")) as work:
+        (work / "a.txt").write_text("one")
+    (tmp_path / "link").symlink_to(real)
+    with output_directory(prepare_output_dir(tmp_path / "link", "render")) as work:
+        (work / "b.txt").write_text("two")
+    assert (tmp_path / "link").is_symlink() and sorted(os.listdir(real)) == sorted([MARKER, "b.txt"])
+    assert sorted(os.listdir(tmp_path)) == ["link", "real"]

@@ -44,7 +44,8 @@ def is_patriot_output(path: Path) -> bool:
 
 
 def _absolute(path: str | Path) -> Path:
-    return Path(os.path.abspath(Path(path).expanduser()))
+    """The absolute path with links resolved: a linked output is replaced where it really is."""
+    return Path(os.path.realpath(Path(path).expanduser()))
 
 
 def _inside(child: Path, parent: Path) -> bool:
@@ -56,8 +57,6 @@ def _writable_ancestor(path: Path, flag: str) -> None:
     """The nearest existing ancestor of ``path`` must be a directory this process may write in."""
     ancestor = path.parent
     while not ancestor.exists():
-        if ancestor.is_symlink():
-            raise PatriotError(f"{flag} {path}: {ancestor} is a broken link")
         ancestor = ancestor.parent
     if not ancestor.is_dir():
         raise PatriotError(f"{flag} {path}: {ancestor} is not a directory")
@@ -98,8 +97,6 @@ def prepare_output_dir(
             f"{flag} {path}: is or contains the current directory; name a new directory, e.g. {flag} out"
         )
     _check_not_inputs(target, inputs, flag, directory=True)
-    if target.is_symlink() and not target.exists():
-        raise PatriotError(f"{flag} {path}: a broken link")
     if target.exists():
         if not target.is_dir():
             raise PatriotError(f"{flag} {path}: exists and is not a directory")
@@ -163,9 +160,7 @@ def check_output_file(
     path = Path(path)
     target = _absolute(path)
     if target.is_dir():
-        raise PatriotError(f"{flag} {path}: is a directory; name the file to write, e.g. {path / 'out'}")
-    if target.is_symlink() and not target.exists():
-        raise PatriotError(f"{flag} {path}: a broken link")
+        raise PatriotError(f"{flag} {path}: is a directory; name a file to write there instead")
     _check_not_inputs(target, inputs, flag, directory=False)
     if target.exists() and not os.access(target.parent, os.W_OK | os.X_OK):
         raise PatriotError(f"{flag} {path}: no permission to write in {target.parent}")
