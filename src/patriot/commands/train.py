@@ -64,7 +64,12 @@ def frame_size(width: int) -> tuple[int, int]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", choices=sorted(DEFAULTS), help="which network to train")
     parser.add_argument("--data", type=Path, required=True, help="training dataset directory")
-    parser.add_argument("--out", type=Path, required=True, help="checkpoint file to write (.pt)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="checkpoint file to write (.pt); an existing one is only continued, with --resume",
+    )
     parser.add_argument("--val", type=Path, help="validation dataset directory (default: a subset of --data)")
     parser.add_argument("--epochs", type=int, help="epochs (default: detector 12, hrnet 30, encdec 30)")
     parser.add_argument(
@@ -187,7 +192,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "exp: the paper's exp(−d²/2), whose gradient vanishes where a fresh tag head starts, all tags alike)",
     )
     parser.add_argument(
-        "--export", type=Path, metavar="PATH", help="also write a shipping copy (float16, no training state)"
+        "--export",
+        type=Path,
+        metavar="PATH",
+        help="also write a shipping copy (float16, no training state; replaced if it exists)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (logs still written)")
 
