@@ -44,6 +44,9 @@ def test_truncated_truth_is_named(tmp_path, rig):
         RenderedDataset(root)
 
 
-def test_missing_directory():
-    with pytest.raises(PatriotError, match="not a dataset directory"):
+def test_missing_directory(tmp_path):
+    with pytest.raises(PatriotError, match="no such directory"):
         RenderedDataset("/nonexistent/dataset")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(PatriotError, match="not a dataset directory"):
+        RenderedDataset(tmp_path / "file")

@@ -52,6 +52,8 @@ class RenderedDataset:
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
+        if not self.root.exists():
+            raise PatriotError(f"{self.root}: no such directory")
         if not self.root.is_dir():
             raise PatriotError(f"{self.root}: not a dataset directory")
         self.cameras: list[Camera] = load_cameras(self.root / "cameras.json")
