@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 from patriot.models.higherhrnet import HigherHRNet, HigherHRNetConfig, start_from_topdown
-from patriot.models.hrnet import HRNetConfig, HRNetKeypoints
+from patriot.models.hrnet import HRNetConfig, HRNetKeypoints, concat_branches
 from patriot.models.pifpaf import (
     TOPDOWN_CONFIDENCE_GAIN,
     TOPDOWN_CONFIDENCE_OFFSET,
@@ -29,6 +30,36 @@ def trained_looking(model: torch.nn.Module, seed: int) -> torch.nn.Module:
     return model.eval()
 
 
+def reordering_bound(
+    topdown: HRNetKeypoints, image: torch.Tensor, gain: float = 1.0, offset: float = 0.0
+) -> torch.Tensor:
+    """(1, k, h, w): how far two float32 evaluations of ``gain`` × the top-down heatmap conv (the
+    last 1×1, ``head.3``) − ``offset`` may lie apart when they differ only in the order they sum
+    its ``c`` products and bias, as two conv kernels blocking 17 or 68 output channels do, and in
+    where the gain and offset are applied (folded into the weights once, or applied after).
+
+    Each float32 sum is within (c + 1)·u·Σ|terms| of the exact one (u = eps/2: one rounding per
+    product and per addition), the offset folded into the bias and the offset subtracted after
+    add one rounding each (u·|value| ≤ u·Σ|terms|), and the gain is a power of two (exact): so the
+    two lie within (c + 3)·eps·Σ|terms|, with Σ|terms| = gain·(|w|·|x| + |b|) + offset from the
+    layer's own input, in float64. The backbone and the 1×1 + BN before the conv run the same
+    shapes in both networks, hence the same kernels, and add nothing."""
+    conv = topdown.head[3]
+    with torch.no_grad():
+        features = topdown.head[:3](concat_branches(topdown.backbone(topdown.normalize(image))))
+        terms = F.conv2d(features.double().abs(), conv.weight.double().abs(), conv.bias.double().abs())
+    return (conv.in_channels + 3) * torch.finfo(torch.float32).eps * (gain * terms + offset)
+
+
+def assert_within(got: torch.Tensor, expected: torch.Tensor, bound: torch.Tensor) -> None:
+    difference = (got.double() - expected.double()).abs()
+    worst = (difference - bound).argmax()
+    assert (difference <= bound).all(), (
+        f"{int((difference > bound).sum())} of {difference.numel()} values differ by more than the "
+        f"summation-order bound; worst {difference.flatten()[worst]:.3g} > {bound.flatten()[worst]:.3g}"
+    )
+
+
 def test_every_class_starts_with_the_topdown_heatmaps_and_tags_start_fresh():
     torch.manual_seed(0)
     topdown = trained_looking(HRNetKeypoints(HRNetConfig(input_size=(64, 64))), seed=1)
@@ -44,9 +75,10 @@ def test_every_class_starts_with_the_topdown_heatmaps_and_tags_start_fresh():
         expected = topdown(image)
         heatmaps = bottomup(image)["heatmaps_low"]
     assert heatmaps.shape == (1, 34, 24, 32)
+    bound = reordering_bound(topdown, image)
     for class_index in range(2):
-        torch.testing.assert_close(heatmaps[:, 17 * class_index : 17 * (class_index + 1)], expected)
-    torch.testing.assert_close(bottomup.low_head.weight[34:], fresh_tags)
+        assert_within(heatmaps[:, 17 * class_index : 17 * (class_index + 1)], expected, bound)
+    torch.testing.assert_close(bottomup.low_head.weight[34:], fresh_tags, rtol=0, atol=0)  # untouched
 
 
 def test_another_keypoint_count_or_backbone_is_refused():
@@ -79,11 +111,13 @@ def test_pifpaf_cif_confidences_start_as_the_topdown_heatmaps_and_the_caf_fresh(
         expected = TOPDOWN_CONFIDENCE_GAIN * topdown(image) - TOPDOWN_CONFIDENCE_OFFSET  # (1, 17, 24, 32)
         cif = bottomup(image)["cif"]
     assert cif.shape == (1, 34, 5, 96 // stride, 128 // stride)
+    bound = reordering_bound(topdown, image, TOPDOWN_CONFIDENCE_GAIN, TOPDOWN_CONFIDENCE_OFFSET)
     repeat = 4 // stride  # stride 2: each stride-4 cell's four sub-pixels
     expected = expected.repeat_interleave(repeat, dim=2).repeat_interleave(repeat, dim=3)
+    bound = bound.repeat_interleave(repeat, dim=2).repeat_interleave(repeat, dim=3)
     for class_index in range(2):
-        torch.testing.assert_close(cif[:, 17 * class_index : 17 * (class_index + 1), 0], expected)
-    torch.testing.assert_close(bottomup.caf_head.weight, fresh_caf)
+        assert_within(cif[:, 17 * class_index : 17 * (class_index + 1), 0], expected, bound)
+    torch.testing.assert_close(bottomup.caf_head.weight, fresh_caf, rtol=0, atol=0)  # untouched
 
 
 def test_pifpaf_refuses_a_shufflenet_start_and_another_keypoint_count():
