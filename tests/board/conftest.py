@@ -11,6 +11,7 @@ import sys
 import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
@@ -21,6 +22,29 @@ from patriot.board.store import EventStore
 
 TOKEN = "test-token-9f2c"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
+RECEIVE_TIMEOUT_S = 10.0  # a push the board owes arrives in milliseconds, on a loaded machine within 1 s
+
+
+def receive_json(ws: Any, timeout_s: float = RECEIVE_TIMEOUT_S) -> Any:
+    """The next JSON message on a test client WebSocket, or a test failure after ``timeout_s``:
+    the test client's own ``receive_json`` waits for ever for a message that never comes. The
+    wait runs on a daemon thread, which the test client's closing socket ends."""
+    box: queue.Queue[tuple[bool, Any]] = queue.Queue()
+
+    def wait() -> None:
+        try:
+            box.put((True, ws.receive_json()))
+        except BaseException as exc:  # a closed socket: re-raised on the test's thread
+            box.put((False, exc))
+
+    threading.Thread(target=wait, daemon=True).start()
+    try:
+        ok, value = box.get(timeout=timeout_s)
+    except queue.Empty:
+        pytest.fail(f"no WebSocket message within {timeout_s:g} s")
+    if not ok:
+        raise value
+    return value
 
 
 def pose(asset_id: str, x: float, y: float, yaw: float | None = 0.0, cls: str = "fa18", **extra) -> dict:
