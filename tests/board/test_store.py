@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import queue
 import sqlite3
 import subprocess
 import sys
 import textwrap
+import threading
+import time
 
 import pytest
 
@@ -31,18 +34,35 @@ WRITER = textwrap.dedent(
 )
 
 
+def _pump(stream, lines: queue.Queue[str]) -> None:
+    for line in stream:
+        lines.put(line)
+    lines.put("")
+
+
 def test_kill_minus_9_loses_nothing_committed(tmp_path):
     """A writer appends as fast as it can and reports each commit; SIGKILL it mid-stream."""
     db = tmp_path / "log.sqlite3"
     writer = subprocess.Popen([sys.executable, "-c", WRITER, str(db)], stdout=subprocess.PIPE, text=True)
+    lines: queue.Queue[str] = queue.Queue()  # the writer's lines, then "" at its end of output
+    pump = threading.Thread(target=_pump, args=(writer.stdout, lines), daemon=True)
+    pump.start()
     acknowledged = []
-    while len(acknowledged) < 300:
-        line = writer.stdout.readline()
-        assert line, "writer died"
-        acknowledged.append(int(line))
-    writer.kill()  # SIGKILL, mid-append most likely
-    writer.wait(timeout=10)
-    acknowledged += [int(line) for line in writer.stdout.read().split()]  # acks already in the pipe
+    deadline = time.monotonic() + 60.0  # 300 commits take well under a second
+    try:
+        while len(acknowledged) < 300:
+            try:
+                line = lines.get(timeout=max(deadline - time.monotonic(), 0.0))
+            except queue.Empty:
+                pytest.fail(f"the writer acknowledged {len(acknowledged)} of 300 appends within 60 s")
+            assert line, "writer died"
+            acknowledged.append(int(line))
+    finally:
+        writer.kill()  # SIGKILL, mid-append most likely
+        writer.wait(timeout=10)
+    pump.join(timeout=10)
+    assert not pump.is_alive(), "the writer's output did not end after SIGKILL"
+    acknowledged += [int(line) for line in iter(lines.get_nowait, "")]  # acks already in the pipe
     writer.stdout.close()
 
     store = EventStore(db)
