@@ -2,13 +2,13 @@
 
 Loads the page, receives live pushes, checks an aircraft is drawn at its pose and to scale, runs
 operator actions through the page UI and checks them in /api/state, replays history, and saves a
-screenshot (pytest's tmp dir and artifacts/board.png).
+screenshot: in pytest's tmp dir, or at the path in ``PATRIOT_BOARD_SCREENSHOT`` when that is set.
 """
 
 from __future__ import annotations
 
 import math
-import shutil
+import os
 import time
 from pathlib import Path
 
@@ -28,7 +28,7 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
-ARTIFACTS = Path(__file__).resolve().parents[2] / "artifacts"
+SCREENSHOT_ENV = "PATRIOT_BOARD_SCREENSHOT"  # where to keep the screenshot; default pytest's tmp dir
 
 pytestmark = [
     pytest.mark.browser,
@@ -163,10 +163,9 @@ def test_board_in_a_real_browser(board_process, tmp_path, fa18):
             page.wait_for_selector('#asset-layer g.asset[data-id="T6"]')
             page.click('#asset-rows tr[data-id="AC101"]')
             page.wait_for_timeout(300)
-            shot = tmp_path / "board.png"
+            shot = Path(os.environ.get(SCREENSHOT_ENV) or tmp_path / "board.png")
+            shot.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(shot))
-            ARTIFACTS.mkdir(exist_ok=True)
-            shutil.copy(shot, ARTIFACTS / "board.png")
             assert shot.stat().st_size > 20_000
             assert errors == []
         finally:
