@@ -21,6 +21,8 @@ from patriot.models.encdec import EncoderDecoder
 from patriot.models.hrnet import HRNetConfig, HRNetKeypoints
 from tests.models.tiny import TINY_DETECTOR, TINY_ENCDEC, TINY_HRNET, biased_detector
 
+MAX_CONV_TERMS = 3 * 3 * 256  # the longest sum in TINY_HRNET's convolutions (hrnet_w18_small_v2)
+
 
 def one_line(error: pytest.ExceptionInfo) -> str:
     message = str(error.value)
@@ -57,7 +59,12 @@ def test_round_trip_gives_the_same_outputs_and_provenance(hrnet_checkpoint):
     with torch.no_grad():
         # loading puts the weights in channels-last order (fast_layout): compare like with like
         assert torch.equal(fast_layout(copy.deepcopy(model))(images), loaded(images))
-        torch.testing.assert_close(model(images), loaded(images), atol=1e-4, rtol=1e-4)
+        plain, fast = model(images), loaded(images)
+    # against the NCHW original only the kernels' summation order differs: each conv sums at most
+    # K = 2304 products (3×3×256), each float32 sum within K·eps of its terms' magnitude, which the
+    # output's range stands for; a lost or misplaced tensor moves the outputs by their own size
+    summation = MAX_CONV_TERMS * torch.finfo(torch.float32).eps * plain.abs().max().item()
+    torch.testing.assert_close(fast, plain, atol=summation, rtol=0)
     assert checkpoint.keypoints[3] == "k3" and checkpoint.classes == ["fa18"]
     assert checkpoint.command.startswith("patriot train hrnet")
     assert checkpoint.metrics == {"oks_AP": 0.5, "px_median": 1.25}  # NumPy scalars stored as plain numbers
@@ -72,8 +79,17 @@ def test_shipping_copy_is_half_size_and_close(hrnet_checkpoint, tmp_path):
     loaded, checkpoint = load_model(shipped, "hrnet")
     assert checkpoint.training is None
     images = torch.rand(1, 3, 64, 64)
+    rounded = copy.deepcopy(model)  # the reference: every float tensor rounded to float16 by torch
+    rounded.load_state_dict(
+        {k: v.half().float() if v.is_floating_point() else v for k, v in model.state_dict().items()}
+    )
     with torch.no_grad():
-        torch.testing.assert_close(loaded(images), model(images), atol=2e-2, rtol=2e-2)
+        shipped, original = loaded(images), model(images)
+        # the same weights in the same layout run the same kernels: bit for bit
+        assert torch.equal(shipped, fast_layout(rounded)(images))
+    # float16 moves each weight by up to 2^-11 relative; over the network's 146 convs those
+    # independent roundings add roughly in quadrature, √146 · 2^-11 ≈ 0.6 % of the output's range
+    torch.testing.assert_close(shipped, original, atol=0.02 * original.abs().max().item(), rtol=0)
 
 
 def test_detector_checkpoint_loaded_as_hrnet_is_a_one_line_error(tmp_path):
