@@ -8,9 +8,11 @@ import pytest
 import torch
 
 from patriot.cli import main
+from tests.egl import skip_without_egl
 
 
 def test_demo_renders_tracks_and_reports(tmp_path, capsys):
+    skip_without_egl()
     work = tmp_path / "demo"
     argv = ["demo", "--no-board", "--scale", "0.1", "--workdir", str(work), "--pipelines", "oracle"]
     assert main(argv) == 0

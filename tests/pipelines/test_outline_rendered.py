@@ -12,6 +12,7 @@ import pytest
 from patriot.cli import main
 from patriot.data.rendered import RenderedDataset
 from patriot.pipelines.outline import OutlineConfig, OutlineRefiner
+from tests.egl import skip_without_egl
 
 CAMERAS = ["pano_1", "pano_2", "fixed_fwd"]
 
@@ -21,8 +22,8 @@ def scene(tmp_path_factory):
     """Frame 0 of the built-in scenario at half size (480×270) in three cameras."""
     out = tmp_path_factory.mktemp("render") / "clip"
     argv = ["render", "two-aircraft-occlusion", "--out", str(out), "--scale", "0.5", "--max-frames", "1"]
-    if main([*argv, "--cameras", *CAMERAS, "--quiet"]) != 0:
-        pytest.skip("patriot render cannot run here (no EGL?)")
+    skip_without_egl()
+    assert main([*argv, "--cameras", *CAMERAS, "--quiet"]) == 0
     dataset = RenderedDataset(out)
     frame = dataset.frames()[0]
     images = {name: cv2.imread(str(path)) for name, path in frame.image_paths.items()}

@@ -14,6 +14,7 @@ from patriot.data.coco_dataset import KeypointCropDataset, load_coco
 from patriot.data.codecs import HeatmapCodec
 from patriot.data.crops import apply_affine, invert_affine
 from patriot.models.checkpoint import load_checkpoint
+from tests.egl import skip_without_egl
 from tests.models.tiny import write_tiny_weights
 
 torch.set_num_threads(1)  # see tests/models/conftest.py
@@ -23,8 +24,8 @@ torch.set_num_threads(1)  # see tests/models/conftest.py
 def rendered(tmp_path_factory):
     out = tmp_path_factory.mktemp("render") / "clip"
     argv = ["render", "two-aircraft-occlusion", "--out", str(out), "--scale", "0.25", "--max-frames", "2"]
-    if main([*argv, "--cameras", "pano_2", "pano_3", "fixed_fwd", "--quiet"]) != 0:
-        pytest.skip("patriot render cannot run here (no EGL?)")
+    skip_without_egl()
+    assert main([*argv, "--cameras", "pano_2", "pano_3", "fixed_fwd", "--quiet"]) == 0
     return out
 
 

@@ -12,6 +12,7 @@ from patriot.cli import main
 from patriot.data.rendered import RenderedDataset
 from patriot.data.video import VideoSource
 from patriot.errors import PatriotError
+from tests.egl import skip_without_egl
 from tests.models.tiny import write_tiny_weights
 
 
@@ -19,6 +20,7 @@ from tests.models.tiny import write_tiny_weights
 def clip(tmp_path_factory):
     out = tmp_path_factory.mktemp("render") / "clip"
     argv = ["render", "two-aircraft-occlusion", "--out", str(out), "--scale", "0.1", "--max-frames", "3"]
+    skip_without_egl()
     assert main([*argv, "--cameras", "pano_2", "pano_3", "--quiet"]) == 0
     return out
 

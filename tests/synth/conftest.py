@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from patriot.errors import PatriotError
+from tests.egl import skip_without_egl
 
 
 @pytest.fixture(scope="module")
 def renderer():
     from patriot.synth.gl_renderer import GLRenderer
 
-    try:
-        gl = GLRenderer(shadow_size=512)
-    except PatriotError as exc:  # no EGL on this machine: say so instead of failing obscurely
-        pytest.skip(str(exc))
+    skip_without_egl()
+    gl = GLRenderer(shadow_size=512)
     yield gl
     gl.release()
