@@ -94,8 +94,13 @@ def test_pull_push_loss_matches_a_loop_reference(scene, rng, push_loss):
     )
     expected_pull, expected_push = reference_loss(tags, keypoints, visible, push_loss)
     assert 0.0 < expected_push < 1.0  # pairs on both sides of the hinge's margin
-    assert pull.item() == pytest.approx(expected_pull, rel=1e-5)
-    assert push.item() == pytest.approx(expected_push, rel=1e-5)
+    # both sides sum float32 tags in their own order (torch's vectorised reductions, NumPy's
+    # pairwise ones): the 17 tags of an instance, then 5 instances or 20 pairs, each sum within
+    # n·eps of its terms; the tags (|t| ≲ 2) are a few times their deviations from the mean, so
+    # about 3·(17 + 20)·eps ≈ 1.3e-5 relative at worst. A wrong mean, weight or pair count is
+    # a difference of percents.
+    assert pull.item() == pytest.approx(expected_pull, rel=1e-4)
+    assert push.item() == pytest.approx(expected_push, rel=1e-4)
 
 
 def test_ideal_tags_have_no_pull_and_little_push(scene):

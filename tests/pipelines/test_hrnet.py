@@ -63,7 +63,11 @@ def test_batched_detection_over_cameras_matches_one_camera_at_a_time(clip, weigh
     single = stage(images)
     for camera in images:
         assert len(batched[camera]) == len(single[camera]) > 0
-        np.testing.assert_allclose(batched[camera].boxes, single[camera].boxes, atol=1e-3)
+        # batch 2 and batch 1 may take different float32 conv and matmul kernels, which differ in
+        # summation order only: the longest sum (the box head's fc6, K = 7·7·256 = 12544 terms) is
+        # within K·eps ≈ 1.5e-3 of its magnitude, 0.72 px of a box coordinate ≤ 480 px; a
+        # camera's image, scale or boxes mixed up with another's moves them by tens of pixels
+        np.testing.assert_allclose(batched[camera].boxes, single[camera].boxes, atol=1.0)
 
 
 def test_missing_weights_name_the_training_command(clip, tmp_path, monkeypatch, capsys):
