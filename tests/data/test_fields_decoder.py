@@ -50,6 +50,9 @@ def assert_same_instances(fields: Fields, skeleton, options: DecodeOptions) -> i
     )
     assert keypoints.shape == want_keypoints.shape
     np.testing.assert_array_equal(np.isnan(keypoints), np.isnan(want_keypoints))
+    # the same float32 sums in the same order (see _splat) and float64 kernels c·exp(−d/b) on both
+    # sides; NumPy's vectorised exp and numba's libm one may differ by an ulp (≈ 2e-16 relative),
+    # ~1e-13 px at these coordinates and confidences ≤ 1: 1e-9 holds thousands of such ulps
     np.testing.assert_allclose(keypoints, want_keypoints, rtol=0, atol=1e-9, equal_nan=True)
     np.testing.assert_allclose(confidence, want_confidence, rtol=0, atol=1e-9)
     np.testing.assert_allclose(scores, want_scores, rtol=0, atol=1e-9)
@@ -175,6 +178,7 @@ def test_pruned_connection_search_is_the_exhaustive_argmax():
                 -np.linalg.norm(caf.ends[:, end] - [x, y], axis=1) / np.maximum(caf.spreads[:, end], 1e-3)
             )
             best, best_kernel = compiled._best_connection(caf, 0, end, x, y, limits)
+            # float64 on both sides; their exp and sqrt may differ by an ulp or two: ≲ 1e-15 relative
             assert best == int(kernel.argmax()) and best_kernel == pytest.approx(kernel.max(), rel=1e-14)
 
 

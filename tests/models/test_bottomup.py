@@ -79,6 +79,8 @@ def test_focal_confidence_loss_keeps_hard_negatives_weighed_as_the_background_gr
     p_t = torch.where(target > 0.5, p, 1 - p)
     alpha_t = torch.where(target > 0.5, 0.25, 0.75)
     expected = (-alpha_t * (1 - p_t) ** 2 * torch.log(p_t)).sum() / 2
+    # four elementwise float32 terms through two formulas (torchvision's BCE-with-logits, the
+    # log of p_t here): a few ulps each, ≪ assert_close's float32 atol 1e-5 (6e-4 of this loss)
     torch.testing.assert_close(_focal_bce(logits, target), expected)
 
     balanced = [_hard_negative_gradient(_balanced_bce, n) for n in (1_000, 100_000)]
@@ -119,6 +121,7 @@ def test_balanced_heatmap_loss_keeps_missed_keypoints_costly_as_the_frame_grows(
         target = torch.cat([gaussian, torch.zeros(background)])
         zero = torch.zeros_like(target)
         expected = (gaussian[:4] ** 2).mean() + gaussian[4] ** 2 / (background + 1)
+        # float32 means of ≤ 1e5 terms, all but five exactly zero: a few ulps, within the default
         torch.testing.assert_close(balanced_mse(zero, target), expected)
         assert torch.nn.functional.mse_loss(zero, target) < 2.0 / background
     with pytest.raises(ValueError, match="heatmap_loss"):
@@ -138,8 +141,8 @@ def test_checkpoints_round_trip_and_decode(tmp_path):
         assert saved.model_config() == config
         with torch.no_grad():
             expected, got = model(batch), loaded(batch)
-        for key in expected:
-            torch.testing.assert_close(got[key], expected[key])
+        for key in expected:  # the same weights in the same layout run the same kernels
+            torch.testing.assert_close(got[key], expected[key], rtol=0, atol=0)
         instances = decode(got, 0, config)
         n = len(instances.classes)
         assert instances.keypoints.shape == (n, 17, 2) and instances.confidence.shape == (n, 17)
