@@ -28,5 +28,7 @@ def test_verb_help(verb, capsys):
 
 
 def test_console_script_runs():
-    result = subprocess.run([sys.executable, "-m", "patriot", "--version"], capture_output=True, text=True)
+    argv = [sys.executable, "-m", "patriot", "--version"]
+    # a few seconds of imports; the timeout turns a hung start into a failure, not a stuck run
+    result = subprocess.run(argv, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0 and "patriot" in result.stdout
