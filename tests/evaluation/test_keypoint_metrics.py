@@ -36,7 +36,7 @@ def test_per_keypoint_errors_match_numpy_and_instances_are_matched_by_position(f
 
     result = keypoint_pixel_errors(truth, estimates, names)
     assert result["instances"] == {"truth": 13, "estimated": 13, "matched": 12}
-    for name in names:
+    for name in names:  # the report rounds to 4 decimals: 5e-5 from the reference at most
         stats = result["keypoints"][name]
         assert stats["n"] == len(offsets[name])
         assert stats["median_px"] == pytest.approx(np.median(offsets[name]), abs=1e-4)
