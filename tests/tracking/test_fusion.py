@@ -34,7 +34,8 @@ def test_two_cameras_fuse_to_the_inverse_covariance_weighted_pose(rng):
                 pose("wide_2", *z_b[:2], math.degrees(z_b[2]), cov_b),
             ]
         )
-        # direct information-form computation
+        # direct information-form computation; float64 inverses of covariances of condition ≲ 100
+        # round to ≲ cond · eps · |x| ≈ 3e-12 m (3e-14 relative) whatever LAPACK kernel runs them
         info_a, info_b = np.linalg.inv(cov_a), np.linalg.inv(cov_b)
         expected_cov = np.linalg.inv(info_a + info_b)
         expected = expected_cov @ (info_a @ z_a + info_b @ z_b)
