@@ -35,7 +35,7 @@ def reordering_bound(
 ) -> torch.Tensor:
     """(1, k, h, w): how far two float32 evaluations of ``gain`` × the top-down heatmap conv (the
     last 1×1, ``head.3``) − ``offset`` may lie apart when they differ only in the order they sum
-    its ``c`` products and bias, as two conv kernels blocking 17 or 68 output channels do, and in
+    its ``c`` products and bias (conv kernels blocking 17 or hundreds of output channels) and in
     where the gain and offset are applied (folded into the weights once, or applied after).
 
     Each float32 sum is within (c + 1)·u·Σ|terms| of the exact one (u = eps/2: one rounding per
