@@ -43,6 +43,8 @@ def test_projection_matches_opencv(rng):
     ours, depth = project_points(camera, points)
     reference, _ = cv2.projectPoints(points, camera.rvec, camera.t, camera.K, camera.dist)
     assert np.all(depth > 0)
+    # float64 on both sides, OpenCV's own order of operations (and SIMD): ulps of pixels ≤ 2000,
+    # ~1e-12 px; its distortion polynomial is evaluated to full precision, not iterated
     np.testing.assert_allclose(ours, reference.reshape(-1, 2), atol=1e-6)
 
 
@@ -52,7 +54,7 @@ def test_skew_is_applied_like_the_matrix_product(rng):
     points = deck_points_in_view(camera, rng)
     ours, _ = project_points(camera, points)
     homogeneous = (points @ camera.R.T + camera.t) @ camera.K.T
-    np.testing.assert_allclose(ours, homogeneous[:, :2] / homogeneous[:, 2:], atol=1e-8)
+    np.testing.assert_allclose(ours, homogeneous[:, :2] / homogeneous[:, 2:], atol=1e-8)  # float64 ulps
 
 
 def test_pixel_to_deck_inverts_projection(rng):
@@ -61,6 +63,7 @@ def test_pixel_to_deck_inverts_projection(rng):
     points[:, 2] = 0.0
     pixels, _ = project_points(camera, points)
     back = pixels_to_deck(camera, pixels)
+    # OpenCV iterates the undistortion to 1e-14 in normalised coordinates: ~1e-11 m on the deck
     np.testing.assert_allclose(back, points[:, :2], atol=1e-5)
 
 

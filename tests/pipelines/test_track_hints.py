@@ -44,6 +44,7 @@ def test_hints_are_the_projected_model_at_the_predicted_pose(cameras):
         (hint,) = hints[name]
         camera = cameras[name]
         assert camera.K[0, 1] == 0  # so OpenCV's model is the same
+        # float64 on both sides: ulps of pixels ≤ 2000, ~1e-12 px, whatever OpenCV's SIMD path
         np.testing.assert_allclose(hint.keypoints, _opencv_projection(camera, points), atol=1e-6)
         inside = hint.keypoints[hint.in_view]
         assert (inside >= hint.box[:2] - 1e-9).all() and (inside <= hint.box[2:] + 1e-9).all()
