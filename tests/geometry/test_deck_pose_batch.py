@@ -158,6 +158,9 @@ def test_no_cross_talk_between_problems(rig, rng):
         (alone,) = solve_deck_poses([problem])
         assert solution.success == alone.success and solution.extra.get("reason") == alone.extra.get("reason")
         if solution.success:
+            # alone and in a batch the same rows are summed, but NumPy's vectorised loops may group
+            # float64 sums differently with the arrays' length and alignment: ulps (~1e-14 m),
+            # which the converged iterations do not grow; the covariance likewise, relative
             np.testing.assert_allclose(
                 [solution.x, solution.y, solution.yaw], [alone.x, alone.y, alone.yaw], atol=1e-9
             )
