@@ -125,6 +125,9 @@ def test_pose_jacobian_matches_finite_differences(rig, fa18, rng):
         delta[axis] = step
         plus = _residuals_and_jacobian(rows, model, params + delta)[0]
         minus = _residuals_and_jacobian(rows, model, params - delta)[0]
+        # central differences round like the pixels they subtract: 2000 px · 2.2e-16 / (2 · step)
+        # ≈ 2e-5 px per unit for the yaw's 1e-8 step (2e-7 for the 1e-6 m steps); truncation is
+        # O(step²), far below
         np.testing.assert_allclose(jacobian[:, axis], (plus - minus) / (2 * step), rtol=1e-5, atol=1e-4)
 
 

@@ -87,6 +87,9 @@ def test_batched_and_scipy_paths_give_the_same_poses(rig, rng):
         assert len(mine_list) == len(theirs_list)
         for mine, theirs in zip(mine_list, theirs_list, strict=True):
             assert {**mine.extra, "rms_px": 0} == {**theirs.extra, "rms_px": 0}  # wings, camera(s)
+            # two least-squares solvers, each stopping at its own convergence test: they agree to
+            # those tests (the bounds of assert_same in tests/geometry/test_deck_pose_batch.py),
+            # not to the last bit, and far above any CPU's float64 rounding
             assert mine.extra.get("rms_px", 0) == pytest.approx(theirs.extra.get("rms_px", 0), abs=2e-3)
             assert abs(mine.x - theirs.x) <= 1e-4 and abs(mine.y - theirs.y) <= 1e-4
             assert abs(mine.yaw_deg - theirs.yaw_deg) <= math.degrees(1e-5)
