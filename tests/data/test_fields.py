@@ -47,6 +47,8 @@ def test_cif_vectors_point_to_the_nearest_instance_keypoint(scene, codec):
     # independently: distances from each cell to every aircraft's keypoint of that kind
     centres = codec.grid.to_heatmap(keypoints[:, kind])  # (n, m, 2)
     nearest = np.linalg.norm(centres - cells[None], axis=-1).argmin(axis=0)
+    # the targets are float32: a point comes back with float32 roundings of its coordinate, ≤ 6e-8
+    # of it; rtol's default 1e-7 of the coordinate plus 1e-6 px holds that (elementwise, any CPU)
     np.testing.assert_allclose(pointed, keypoints[nearest, kind], atol=1e-6)
     assert np.linalg.norm(codec.grid.to_heatmap(pointed) - cells, axis=1).max() <= codec.radius + 1e-9
 
@@ -60,6 +62,7 @@ def test_caf_vectors_point_to_both_ends_of_one_aircraft_edge(scene, codec):
         start = codec.grid.from_heatmap(cells + caf[edge, 1:3, ys, xs])
         end = codec.grid.from_heatmap(cells + caf[edge, 3:5, ys, xs])
         owner = np.linalg.norm(keypoints[:, a][:, None] - start[None], axis=-1).argmin(axis=0)
+        # float32 targets, as for the CIF
         np.testing.assert_allclose(start, keypoints[owner, a], atol=1e-6)
         np.testing.assert_allclose(end, keypoints[owner, b], atol=1e-6)
 
