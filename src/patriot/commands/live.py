@@ -15,7 +15,9 @@ coasting in the tracker) and its reader reconnects with back-off until the strea
 pipeline always takes the newest complete step and drops what it cannot keep up with, so the
 latency does not grow. Each record goes to --out as it is made (OUT.partial until the run ends,
 then renamed) and, with --board, to a running `patriot board`; every record carries capture_t,
-latency_s, processed_hz and the cameras' health. Ctrl-C, SIGTERM or --max-seconds end the run with
+latency_s, processed_hz and the cameras' health. The poses file and its .summary.json are checked
+before the run (not a directory, not an input, a place they can be written); existing files of
+those names are replaced. Ctrl-C, SIGTERM or --max-seconds end the run with
 the poses file complete. A summary (processed rate, latency percentiles, dropped frames) goes to
 OUT with the suffix .summary.json.
 
@@ -41,6 +43,7 @@ from pathlib import Path
 
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
+from patriot.outputs import check_output_file
 from patriot.pipelines.registry import BUILDERS
 
 HELP = "run a pipeline live on camera streams (or a recording played as live) into the board"
@@ -109,10 +112,9 @@ def _check_options(args: argparse.Namespace) -> None:
         raise PatriotError(f"--stale-after {args.stale_after}: must be between 0 and 60 s")
     if not args.source.exists():
         raise PatriotError(f"{args.source}: no such sources file, dataset or video folder")
-    if args.out.is_dir():
-        raise PatriotError(f"--out {args.out}: is a directory; name the poses file to write")
-    if not args.out.parent.is_dir() and args.out.parent != Path(""):
-        raise PatriotError(f"--out {args.out}: folder {args.out.parent} does not exist")
+    inputs = [args.source, args.cameras]
+    check_output_file(args.out, inputs=inputs)
+    check_output_file(args.out.with_suffix(".summary.json"), inputs=inputs, flag="--out (summary)")
     if args.board and not (args.board_token or os.environ.get("PATRIOT_BOARD_TOKEN")):
         raise PatriotError("--board needs --board-token or $PATRIOT_BOARD_TOKEN")
 
