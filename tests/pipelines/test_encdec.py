@@ -161,9 +161,11 @@ class _RecordingOutline:
     def __init__(self) -> None:
         self.priors: list = []
 
-    def __call__(self, poses, images, cameras, priors=None):
+    def refine(self, poses, images, cameras, priors=None):
+        from patriot.pipelines.outline import OutlineResult, OutlineWork
+
         self.priors.append(priors)
-        return poses
+        return OutlineResult(poses, OutlineWork())
 
 
 @pytest.mark.parametrize("track_priors", [True, False])

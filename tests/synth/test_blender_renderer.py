@@ -89,7 +89,8 @@ def test_render_with_blender_without_bpy_is_a_one_line_error(tmp_path, capsys, m
     scenario.write_text(json.dumps({"name": "one", "fps": 1, "duration_s": 0, "assets": []}))
     out = tmp_path / "out"
     assert main(["render", str(scenario), "--out", str(out), "--renderer", "blender", "--quiet"]) == 2
-    err = capsys.readouterr().err.strip()
+    # (a one-line warning that the scenario has no assets comes first)
+    err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("patriot render: error:") and "pip install" in err and "bpy==4.5.15" in err
     assert len(err.splitlines()) == 1
     assert not out.exists() and not list(tmp_path.glob(".out*"))
