@@ -12,6 +12,15 @@ from patriot.assets import load_aircraft, load_deck, load_rig
 torch.set_num_threads(1)  # tiny test networks run 10-100x slower with 2 threads on a shared machine
 
 
+@pytest.fixture(scope="session", autouse=True)
+def onnx_cache(tmp_path_factory):
+    """ONNX exports of the tests' checkpoints go to a fresh directory, not the user's cache."""
+    path = tmp_path_factory.mktemp("onnx-cache")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("PATRIOT_ONNX_CACHE", str(path))
+        yield path
+
+
 @pytest.fixture(scope="session")
 def rig():
     return load_rig("island")

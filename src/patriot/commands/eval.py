@@ -18,6 +18,7 @@ import argparse
 from pathlib import Path
 
 from patriot.commands.grouping import add_grouping_argument
+from patriot.commands.runtime_option import add_runtime_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
 from patriot.pipelines.registry import BUILDERS
@@ -54,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "off: the solver's poses (rows [SOLVER]); both: a row group of each (default: on)",
     )
     add_grouping_argument(parser)
+    add_runtime_argument(parser)
     parser.add_argument("--seed", type=int, default=0, help="seed for the oracle's noise (default 0)")
     add_threads_argument(parser)
 
@@ -76,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
             args.pipelines, args.solvers, args.oracle_noise, OUTLINE_SETTINGS[args.outline], args.grouping
         ),
         seed=args.seed,
+        runtime=args.runtime,
     )
     print(format_table(results))
     print(f"\nreport: {args.out / 'report.md'}")

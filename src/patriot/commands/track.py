@@ -14,6 +14,7 @@ examples:
   patriot track runs/demo/render --pipeline oracle --out runs/poses.jsonl
   patriot track videos/pano_*.mp4 --cameras cameras.json --pipeline hrnet --out poses.jsonl
   patriot track runs/demo/render --pipeline hrnet --no-outline --out poses-keypoints-only.jsonl
+  patriot track runs/demo/render --pipeline hrnet --runtime torch --out poses-torch.jsonl
   patriot track DIR --pipeline oracle --noise-px 1.0 --solver pnp-svd --out poses.jsonl
   patriot track DIR --pipeline oracle --out poses.jsonl --board http://127.0.0.1:8000 --board-token TOKEN
 """
@@ -25,6 +26,7 @@ import os
 from pathlib import Path
 
 from patriot.commands.grouping import add_grouping_argument
+from patriot.commands.runtime_option import add_runtime_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.data.rendered import RenderedDataset
 from patriot.data.video import VideoSource
@@ -65,6 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="keep the solver's poses: no refinement of each aircraft on its outline in the images",
     )
     add_grouping_argument(parser)
+    add_runtime_argument(parser)
     parser.add_argument(
         "--board", metavar="URL", help="also post each tracked frame to a running `patriot board`"
     )
@@ -109,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
         detector_checkpoint=args.detector_checkpoint,
         outline=not args.no_outline,
         grouping=args.grouping,
+        runtime=args.runtime,
     )
     on_record = None
     if args.board:

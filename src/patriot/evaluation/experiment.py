@@ -14,6 +14,7 @@ from patriot.evaluation.report import write_report
 from patriot.pipelines.registry import BOTTOM_UP_PIPELINES, build_pipeline
 from patriot.pipelines.runner import RunResult, run_pipeline
 from patriot.records import PosesRecord
+from patriot.runtime import Runtime
 from patriot.tracking.metrics import tracking_metrics
 
 
@@ -69,9 +70,15 @@ def aircraft_truth(dataset: RenderedDataset) -> list[PosesRecord]:
 
 
 def run_variant(
-    dataset: RenderedDataset, variant: Variant, seed: int = 0, progress: bool = True
+    dataset: RenderedDataset,
+    variant: Variant,
+    seed: int = 0,
+    progress: bool = True,
+    runtime: Runtime | None = None,
 ) -> RunResult:
-    options = {"seed": seed}
+    """Run one variant's pipeline over the dataset; ``runtime``: where its networks run (None:
+    :data:`patriot.runtime.DEFAULT_RUNTIME`)."""
+    options: dict[str, object] = {"seed": seed, "runtime": runtime}
     if variant.noise_px is not None:
         options["noise_px"] = variant.noise_px
     if variant.outline is not None:
@@ -100,8 +107,10 @@ def evaluate_dataset(
     *,
     seed: int = 0,
     progress: bool = True,
+    runtime: Runtime | None = None,
 ) -> tuple[dict[str, PipelineResult], dict[str, RunResult]]:
-    """Run each variant, score it, write REPORT_DIR (report.md, metrics.json, plots/)."""
+    """Run each variant (its networks on ``runtime``), score it, write REPORT_DIR (report.md,
+    metrics.json, plots/)."""
     dataset = RenderedDataset(dataset_dir)
     truth = aircraft_truth(dataset)
     where = str(dataset.root / "annotations.json")
@@ -118,7 +127,7 @@ def evaluate_dataset(
     tracking: dict[str, dict] = {}
     keypoint_errors: dict[str, dict] = {}
     for variant in variants_to_run:
-        run = run_variant(dataset, variant, seed=seed, progress=progress)
+        run = run_variant(dataset, variant, seed=seed, progress=progress, runtime=runtime)
         runs[variant.label] = run
         results[variant.label] = evaluate_poses(
             truth, run.tracked, timings=frame_timings(run), observable=observable

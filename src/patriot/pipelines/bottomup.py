@@ -28,7 +28,6 @@ from patriot.data.crops import apply_affine, image_to_tensor_layout, invert_affi
 from patriot.data.rendered import FrameSet
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
-from patriot.models.checkpoint import load_model
 from patriot.models.higherhrnet import decode_higherhrnet
 from patriot.models.instance_selection import FROM_CHECKPOINT, SelectionOptions, check_selection
 from patriot.models.pifpaf import Instances, decode_pifpaf
@@ -43,9 +42,10 @@ from patriot.pipelines.deck_grouping import (
 from patriot.pipelines.outline import OutlineRefiner
 from patriot.pipelines.registry import BOTTOM_UP_PIPELINES
 from patriot.pipelines.solving import estimate_from_keypoints
-from patriot.pipelines.topdown import resolve_device
+from patriot.pipelines.topdown import load_network, resolve_device
 from patriot.pipelines.weights import weights_dir
 from patriot.records import DeckPose, Keypoints
+from patriot.runtime import Runtime
 
 DECODERS: dict[str, Callable[..., Instances]] = {"higherhrnet": decode_higherhrnet, "pifpaf": decode_pifpaf}
 
@@ -264,17 +264,19 @@ def build_bottomup_pipeline(
     outline: bool = True,
     selection: SelectionOptions | str | None = FROM_CHECKPOINT,
     grouping: str = "deck",
+    runtime: Runtime = "torch",
     **_: object,
 ) -> BottomUpPipeline:
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing
     file is a one-line error naming the `patriot train` command that makes it. ``outline``: refine
     the fused poses against the images (:mod:`patriot.pipelines.outline`); ``selection``: the
-    instance selection, ``grouping``: the decoder's instances or the deck's (:class:`BottomUpPipeline`)."""
+    instance selection, ``grouping``: the decoder's instances or the deck's (:class:`BottomUpPipeline`);
+    ``runtime``: torch or ONNX Runtime (:mod:`patriot.runtime`)."""
     path = Path(checkpoint) if checkpoint is not None else weights_dir() / f"{name}.pt"
     if not path.is_file():
         raise PatriotError(f"no {name} weights at {path}; make them with `{train_command(name)}`")
-    torch_device = resolve_device(device)
-    model, saved = load_model(path, name, torch_device)
+    torch_device = resolve_device(device) if runtime == "torch" else torch.device("cpu")
+    model, saved = load_network(name, path, torch_device, runtime)
     refiner = OutlineRefiner() if outline else None
     return BottomUpPipeline(
         name,

@@ -73,6 +73,7 @@ from patriot.pipelines.topdown import (
     load_top_down,
 )
 from patriot.records import DeckPose
+from patriot.runtime import Runtime
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
 
 POSITION_MODES = ("reference", "center", "bottom", "center-plane")
@@ -274,17 +275,20 @@ def build_encdec_pipeline(
     batch_cameras: bool = True,
     outline: bool = True,
     track_priors: bool = True,
+    runtime: Runtime = "torch",
     **_: object,
 ) -> EncDecPipeline:
     """The ``encdec`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/encdec.pt``)
     or the given checkpoints. It solves no keypoints, so the ``solver`` option is ignored.
     ``outline``: refine the fused poses against the images (:mod:`patriot.pipelines.outline`), also
-    from the tracker's predictions with ``track_priors``."""
+    from the tracker's predictions with ``track_priors``. ``runtime``: torch or ONNX Runtime
+    (:mod:`patriot.runtime`)."""
     detector, model, config, _ = load_top_down(
         "encdec",
         checkpoint,
         detector_checkpoint,
         device,
+        runtime,
         score_threshold=score_threshold,
         max_detections=max_detections,
         batch_cameras=batch_cameras,

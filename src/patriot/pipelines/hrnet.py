@@ -40,6 +40,7 @@ from patriot.pipelines.topdown import (
 )
 from patriot.pipelines.track_hints import TrackHint, add_hint_boxes, agrees_with_hint, project_hints
 from patriot.records import DeckPose, Keypoints
+from patriot.runtime import Runtime
 
 
 class HRNetPipeline:
@@ -206,15 +207,18 @@ def build_hrnet_pipeline(
     track_hints: bool = True,
     refine_passes: int = 1,
     outline: bool = True,
+    runtime: Runtime = "torch",
     **_: object,
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
-    or the given checkpoints; a missing file is a one-line error naming the `patriot train` command."""
+    or the given checkpoints; a missing file is a one-line error naming the `patriot train` command.
+    ``runtime``: torch or ONNX Runtime (:mod:`patriot.runtime`)."""
     detector, model, config, keypoint_names = load_top_down(
         "hrnet",
         checkpoint,
         detector_checkpoint,
         device,
+        runtime,
         score_threshold=score_threshold,
         max_detections=max_detections,
         batch_cameras=batch_cameras,

@@ -10,6 +10,7 @@ from patriot.pipelines.base import Pipeline
 from patriot.pipelines.oracle import OraclePipeline
 from patriot.pipelines.solving import SOLVERS
 from patriot.pipelines.weights import weights_dir
+from patriot.runtime import Runtime, check_runtime
 
 
 def build_oracle(*, solver: str = "deck", noise_px: float = 0.5, seed: int = 0, **_: Any) -> Pipeline:
@@ -72,11 +73,15 @@ def shipped_pipelines() -> list[str]:
     ]
 
 
-def build_pipeline(name: str, *, solver: str | None = None, **options: Any) -> Pipeline:
-    """Build a pipeline by its SPEC name; an unknown name or solver is a one-line error."""
+def build_pipeline(
+    name: str, *, solver: str | None = None, runtime: Runtime | None = None, **options: Any
+) -> Pipeline:
+    """Build a pipeline by its SPEC name; an unknown name, solver or runtime is a one-line error.
+    ``runtime`` runs the networks on torch or ONNX Runtime (default
+    :data:`patriot.runtime.DEFAULT_RUNTIME`; the oracle has none)."""
     if name not in BUILDERS:
         raise PatriotError(f"unknown pipeline {name!r} (available: {', '.join(BUILDERS)})")
     solver = solver or DEFAULT_SOLVER
     if solver not in SOLVERS:
         raise PatriotError(f"unknown solver {solver!r} (choose from {', '.join(SOLVERS)})")
-    return BUILDERS[name](solver=solver, **options)
+    return BUILDERS[name](solver=solver, runtime=check_runtime(runtime), **options)

@@ -16,10 +16,11 @@ import torchvision
 from patriot.assets import aircraft_classes
 from patriot.data.crops import box_to_centre_size, crop_affine, image_to_tensor_layout, warp_crop
 from patriot.errors import PatriotError
-from patriot.models.checkpoint import Checkpoint, load_model
+from patriot.models.checkpoint import Checkpoint, load_checkpoint, load_model
 from patriot.models.detector import DetectorConfig, detect
 from patriot.pipelines.weights import weights_dir
 from patriot.records import Detections
+from patriot.runtime import Runtime
 from patriot.training.engine import pick_device
 
 TRAIN_COMMANDS = {
@@ -42,9 +43,23 @@ def weights_path(model_name: str, given: str | Path | None = None) -> Path:
 
 
 def load_network(
-    model_name: str, given: str | Path | None, device: torch.device
+    model_name: str, given: str | Path | None, device: torch.device, runtime: Runtime = "torch"
 ) -> tuple[torch.nn.Module, Checkpoint]:
-    return load_model(weights_path(model_name, given), model_name, device)
+    """The network of ``model_name``'s checkpoint (``given`` or the shipped one) and the checkpoint.
+    On the ``onnx`` runtime the network is an :class:`~patriot.runtime.networks.OnnxNetwork` (the
+    detector an :class:`~patriot.runtime.networks.OnnxDetector`) called like the torch module."""
+    path = weights_path(model_name, given)
+    if runtime == "torch":
+        return load_model(path, model_name, device)
+    from patriot.runtime.networks import OnnxDetector, OnnxNetwork
+
+    saved = load_checkpoint(path, model_name)
+    if model_name == "detector":
+        return OnnxDetector(path, saved), saved  # type: ignore[return-value]
+    config = saved.model_config()
+    size = config.input_size
+    size = (size, size) if isinstance(size, int) else tuple(size)
+    return OnnxNetwork(model_name, path, saved, size), saved  # type: ignore[return-value]
 
 
 # Detections of identical images by identical detector settings, shared by the top-down pipelines
@@ -70,7 +85,8 @@ class DetectorStage:
     in one forward pass (False: one pass per camera, for the timing comparison). ``share`` reuses
     the detections of identical images from another pipeline with the same detector file and
     settings (``last_seconds`` then reports the time they took when computed, so that stage
-    timings stay honest); ``weights`` names the detector file for that."""
+    timings stay honest); ``weights`` names the detector file for that. ``runtime``: where
+    ``model`` runs (torch, or an ONNX Runtime stand-in, :func:`load_network`)."""
 
     model: torch.nn.Module
     config: DetectorConfig
@@ -80,20 +96,30 @@ class DetectorStage:
     batch_cameras: bool = True
     share: bool = True
     weights: str = ""
+    runtime: Runtime = "torch"
     last_seconds: float = 0.0
 
     @classmethod
-    def load(cls, checkpoint: str | Path | None, device: torch.device, **options) -> DetectorStage:
+    def load(
+        cls, checkpoint: str | Path | None, device: torch.device, runtime: Runtime = "torch", **options
+    ) -> DetectorStage:
         path = weights_path("detector", checkpoint)
-        model, saved = load_network("detector", path, device)
-        return cls(model, saved.model_config(), device, weights=str(path.resolve()), **options)
+        model, saved = load_network("detector", path, device, runtime)
+        config = saved.model_config()
+        return cls(model, config, device, weights=str(path.resolve()), runtime=runtime, **options)
 
     def __call__(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
         """Each camera's aircraft detections, best first; sets ``last_seconds``."""
         start = time.perf_counter()
         key = None
         if self.share and self.weights:
-            settings = (self.weights, str(self.device), self.score_threshold, self.max_detections)
+            settings = (
+                self.weights,
+                self.runtime,
+                str(self.device),
+                self.score_threshold,
+                self.max_detections,
+            )
             key = (*settings, self.batch_cameras, _images_digest(images))
             if key in _SHARED:
                 found, self.last_seconds = _SHARED[key]
@@ -199,12 +225,13 @@ def load_top_down(
     checkpoint: str | Path | None,
     detector_checkpoint: str | Path | None,
     device: str,
+    runtime: Runtime = "torch",
     **detector_options: object,
 ) -> tuple[DetectorStage, torch.nn.Module, object, list[str]]:
-    """The detector stage and the second-stage network of a top-down pipeline, on one device:
-    (detector, network, the network's model config, its keypoint names). Missing files are
-    one-line errors."""
-    torch_device = resolve_device(device)
-    detector = DetectorStage.load(detector_checkpoint, torch_device, **detector_options)
-    model, saved = load_network(model_name, checkpoint, torch_device)
+    """The detector stage and the second-stage network of a top-down pipeline, on one device and
+    runtime: (detector, network, the network's model config, its keypoint names). Missing files
+    are one-line errors. On ``onnx`` the torch device only carries the tensors (the CPU)."""
+    torch_device = resolve_device(device) if runtime == "torch" else torch.device("cpu")
+    detector = DetectorStage.load(detector_checkpoint, torch_device, runtime, **detector_options)
+    model, saved = load_network(model_name, checkpoint, torch_device, runtime)
     return detector, model, saved.model_config(), list(saved.keypoints)

@@ -1,0 +1,28 @@
+"""Where the networks run: ``torch`` (the checkpoints as PyTorch modules) or ``onnx`` (the same
+networks exported to ONNX and run by ONNX Runtime, see docs/runtime.md).
+
+- :mod:`~patriot.runtime.metadata`: what an exported model records about itself.
+- :mod:`~patriot.runtime.session`: an ONNX Runtime session that checks that record at load.
+- :mod:`~patriot.runtime.networks`: ONNX models standing in for the torch networks in the
+  pipelines, exported on first use to a cache keyed by the checkpoint's sha256.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, get_args
+
+from patriot.errors import PatriotError
+
+Runtime = Literal["torch", "onnx"]
+RUNTIMES: tuple[Runtime, ...] = get_args(Runtime)
+# The runtime pipelines use unless told otherwise.
+DEFAULT_RUNTIME: Runtime = "torch"
+
+
+def check_runtime(name: str | None) -> Runtime:
+    """``name`` as a :data:`Runtime` (None: :data:`DEFAULT_RUNTIME`); anything else is a one-line error."""
+    if name is None:
+        return DEFAULT_RUNTIME
+    if name not in RUNTIMES:
+        raise PatriotError(f"unknown runtime {name!r} (choose from {', '.join(RUNTIMES)})")
+    return name  # type: ignore[return-value]

@@ -1,0 +1,122 @@
+"""ONNX models standing in for the torch networks inside the pipelines: called like the torch
+module (torch tensors in, torch tensors out), run by ONNX Runtime. On first use each one loads its
+export from :func:`cache_dir` (``<model>-<checkpoint sha256>[-b<batch>].onnx``) or, when there is
+none, exports the checkpoint there (:func:`patriot.models.onnx_export.export_network`), checked
+against torch on the very inputs of that first call. A cached file whose metadata does not match
+the checkpoint is refused (one-line error)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from patriot.models.checkpoint import Checkpoint
+from patriot.models.onnx_export import network_classes
+from patriot.runtime.metadata import file_sha256
+from patriot.runtime.session import OnnxModel
+
+
+def cache_dir() -> Path:
+    """``$PATRIOT_ONNX_CACHE``, else ``onnx/`` in platformdirs' user cache directory for patriot."""
+    given = os.environ.get("PATRIOT_ONNX_CACHE")
+    if given:
+        return Path(given)
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("patriot")) / "onnx"
+
+
+class _CachedExport:
+    """The checkpoint, its sha256 and the metadata a pipeline needs of its export."""
+
+    def __init__(self, model_name: str, path: str | Path, saved: Checkpoint, threads: int | None):
+        self.model_name, self.checkpoint, self.threads = model_name, Path(path), threads
+        self.sha256 = file_sha256(self.checkpoint)
+        self.classes = network_classes(saved)
+        self.keypoints = tuple(saved.keypoints)
+        self.model: OnnxModel | None = None
+
+    def load(self, images: np.ndarray, file_name: str, **expected: object) -> OnnxModel:
+        """The export at ``cache_dir() / file_name``, made first (checked on ``images``) if absent."""
+        from patriot.models.onnx_export import export_network
+
+        path = cache_dir() / file_name
+        if not path.is_file():
+            export_network(self.model_name, self.checkpoint, path, images)
+        return OnnxModel(
+            path,
+            self.threads,
+            model_name=self.model_name,
+            checkpoint_sha256=self.sha256,
+            keypoints=self.keypoints,
+            classes=self.classes,
+            **expected,
+        )
+
+    def eval(self):
+        return self
+
+
+class OnnxNetwork(_CachedExport):
+    """A keypoint / encoder-decoder / bottom-up network: ``(n, 3, H, W)`` tensor → its output
+    tensor, or dict of tensors, as the torch module returns them (on the CPU)."""
+
+    def __init__(
+        self,
+        model_name: str,
+        path: str | Path,
+        saved: Checkpoint,
+        input_size: tuple[int, int],
+        threads: int | None = None,
+    ):
+        super().__init__(model_name, path, saved, threads)
+        self.input_size = tuple(input_size)
+
+    def __call__(self, images: torch.Tensor) -> torch.Tensor | dict[str, torch.Tensor]:
+        array = images.detach().float().cpu().numpy()
+        if self.model is None:
+            self.model = self.load(
+                array, f"{self.model_name}-{self.sha256}.onnx", input_size=self.input_size, batch=0
+            )
+        outputs = self.model.run(array)
+        if not self.model.metadata.output_dict:
+            return torch.from_numpy(next(iter(outputs.values())))
+        return {name: torch.from_numpy(value) for name, value in outputs.items()}
+
+
+class OnnxDetector(_CachedExport):
+    """The Faster R-CNN detector: a list of (3, H, W) tensors of one size → per image a dict of
+    ``boxes`` (d, 4), ``scores`` (d,), ``labels`` (d,) as torchvision's model returns them.
+
+    The export's batch is the number of images of the first call (a time step's cameras); a later
+    call runs in chunks of that many, the last one filled up with blank images whose detections
+    are dropped."""
+
+    def __init__(self, path: str | Path, saved: Checkpoint, threads: int | None = None):
+        super().__init__("detector", path, saved, threads)
+
+    def __call__(self, images: list[torch.Tensor]) -> list[dict[str, torch.Tensor]]:
+        if not images:
+            return []
+        if len({tuple(image.shape) for image in images}) != 1:
+            raise ValueError("the ONNX detector takes images of one size per call")
+        batch = np.stack([image.detach().float().cpu().numpy() for image in images])
+        if self.model is None:
+            self.model = self.load(batch, f"detector-{self.sha256}-b{len(batch)}.onnx", batch=len(batch))
+        size = self.model.metadata.batch
+        results: list[dict[str, torch.Tensor]] = []
+        for first in range(0, len(batch), size):
+            chunk = batch[first : first + size]
+            real = len(chunk)
+            if real < size:
+                chunk = np.concatenate([chunk, np.zeros((size - real, *chunk.shape[1:]), chunk.dtype)])
+            out = self.model.run(chunk)
+            for i in range(real):
+                mine = out["image_index"] == i
+                results.append(
+                    {name: torch.from_numpy(out[name][mine]) for name in ("boxes", "scores", "labels")}
+                )
+        return results
