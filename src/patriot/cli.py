@@ -22,6 +22,7 @@ COMMANDS: tuple[str, ...] = (
     "import",
     "calibrate",
     "train",
+    "export",
     "track",
     "eval",
     "board",

@@ -295,3 +295,52 @@ def _keypoint_error(
     if not compared.any():
         return 0.0
     return float(np.linalg.norm(want_xy - got_xy, axis=-1)[compared].max())
+
+
+def check_inputs(
+    model_name: str,
+    config: object,
+    images: dict[str, np.ndarray],
+    boxes: list[tuple[str, np.ndarray]],
+    *,
+    padding: float = 1.25,
+) -> tuple[np.ndarray, float]:
+    """The images a ``model_name`` network is checked on, made as its pipeline makes them, from
+    one time step's camera images (BGR uint8 (H, W, 3), by name) and aircraft boxes ((camera,
+    [x0, y0, x1, y1] px), for the crops of the top-down networks) → ((n, 3, H, W) float32, the
+    original-image pixels per input pixel). The detector gets every camera's resized frame (n is
+    its batch), the bottom-up networks the first camera's."""
+    from patriot.data.crops import (
+        box_to_centre_size,
+        crop_affine,
+        fit_size,
+        image_to_tensor_layout,
+        resize_image,
+        warp_crop,
+    )
+
+    names = sorted(images)
+    if not names:
+        raise PatriotError("no images to check the export on")
+    if model_name == "detector":
+        resized = []
+        for name in names:
+            image = images[name]
+            size = fit_size(image.shape[1], image.shape[0], config.min_size, config.max_size)  # type: ignore[attr-defined]
+            resized.append(resize_image(image, size)[0])
+        scale = images[names[0]].shape[1] / resized[0].shape[1]
+        return np.stack([image_to_tensor_layout(image) for image in resized]), scale
+    size = config.input_size  # type: ignore[attr-defined]
+    size = (size, size) if isinstance(size, int) else tuple(size)
+    if model_name in ("higherhrnet", "pifpaf"):
+        image = images[names[0]]
+        return image_to_tensor_layout(resize_image(image, size)[0])[None], image.shape[1] / size[0]
+    if not boxes:
+        raise PatriotError("no aircraft in the check frames to crop for the export check")
+    crops = []
+    for camera, box in boxes:
+        centre, extent = box_to_centre_size(np.asarray(box, dtype=float), size[0] / size[1], padding)
+        crops.append(
+            image_to_tensor_layout(warp_crop(images[camera], crop_affine(centre, extent, size), size))
+        )
+    return np.stack(crops), 1.0
