@@ -1,0 +1,205 @@
+"""Benchmark of the two runtimes (``torch``, ``onnx``: :mod:`patriot.runtime`) on the ``hrnet``
+pipeline with the outline stage: median milliseconds per camera frame of each stage (detector,
+keypoints, solver+fusion, outline) and of their sum, the torch / onnx ratio of each, and how far
+apart the two runtimes' poses are.
+
+Both pipelines run in the same process on the same time steps, alternating step by step (torch,
+then onnx), so that load from other jobs on the machine falls on both alike. The first time step
+is a warm-up (oneDNN primitive creation; the ONNX models' export to the cache on first use) and
+is not timed. Poses are paired per class by nearest position; the JSON gives the largest position
+(mm) and yaw (°) gap, and each runtime's share of true aircraft within 1 m and 0.5° (no tracker:
+single-step poses), and the same for the per-camera solver poses (before fusion and outline).
+Then the ONNX models of the last time step's inputs under each ONNX Runtime graph optimisation
+level and thread count (``--sweep-repeats``). Prints JSON and writes it atomically to ``--out``. Not run in CI.
+
+    patriot render two-aircraft-occlusion --out runs/render-full --scale 1.0 --max-frames 6
+    .venv/bin/python benchmarks/runtime.py --data runs/render-full --frames 5 --threads 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from patriot.data.crops import fit_size, image_to_tensor_layout, resize_image
+from patriot.data.rendered import RenderedDataset
+from patriot.errors import PatriotError
+from patriot.io import write_json
+from patriot.pipelines.registry import build_pipeline
+from patriot.pipelines.runner import load_images
+from patriot.pipelines.topdown import crop_detections
+from patriot.records import DeckPose
+from patriot.runtime import RUNTIMES
+from patriot.runtime.session import providers, session_options
+
+
+def _yaw_gap(a: float | None, b: float | None) -> float:
+    if a is None or b is None:
+        return 0.0
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def pose_gaps(ours: list[DeckPose], theirs: list[DeckPose]) -> list[tuple[float, float]]:
+    """(metres, degrees) from each of ``ours`` to the nearest of ``theirs`` of its class (inf if none)."""
+    gaps = []
+    for pose in ours:
+        same = [p for p in theirs if p.class_name == pose.class_name]
+        if not same:
+            gaps.append((math.inf, math.inf))
+            continue
+        near = min(same, key=lambda p: math.hypot(p.x - pose.x, p.y - pose.y))
+        gaps.append((math.hypot(near.x - pose.x, near.y - pose.y), _yaw_gap(near.yaw_deg, pose.yaw_deg)))
+    return gaps
+
+
+def session_sweep(model_path: Path, inputs: np.ndarray, repeats: int) -> dict[str, float]:
+    """Median milliseconds per run of one ONNX model on ``inputs`` under each graph optimisation
+    level × intra-op thread count (one inter-op thread, sequential execution)."""
+    import onnxruntime
+
+    levels = {
+        "disabled": onnxruntime.GraphOptimizationLevel.ORT_DISABLE_ALL,
+        "basic": onnxruntime.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+        "extended": onnxruntime.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+        "all": onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL,
+    }
+    out = {}
+    for threads in (1, 2):
+        for name, level in levels.items():
+            options = session_options(threads)
+            options.graph_optimization_level = level
+            session = onnxruntime.InferenceSession(
+                str(model_path), options, providers=["CPUExecutionProvider"]
+            )
+            feed = {session.get_inputs()[0].name: inputs}
+            session.run(None, feed)
+            times = []
+            for _ in range(repeats):
+                start = time.perf_counter()
+                session.run(None, feed)
+                times.append(time.perf_counter() - start)
+            out[f"{name}, {threads} thread{'s' if threads > 1 else ''}"] = round(
+                1000 * statistics.median(times), 1
+            )
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--data", type=Path, default=Path("runs/render-full"), help="a 1920×1080 clip")
+    parser.add_argument("--frames", type=int, default=5, help="time steps timed (default 5)")
+    parser.add_argument("--threads", type=int, default=2, help="CPU threads of both runtimes (default 2)")
+    parser.add_argument(
+        "--sweep-repeats", type=int, default=3, help="runs per ONNX Runtime setting in the sweep (0: none)"
+    )
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/runtime.json"))
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)  # ONNX Runtime's intra-op threads follow it
+    try:
+        dataset = RenderedDataset(args.data)
+        steps = dataset.frames()[: args.frames + 1]
+        pipelines = {
+            name: build_pipeline("hrnet", runtime=name, device="cpu", outline=True) for name in RUNTIMES
+        }
+        per_stage: dict[str, dict[str, list[float]]] = {name: {} for name in RUNTIMES}
+        gaps: list[tuple[float, float]] = []
+        solver_gaps: list[tuple[float, float]] = []  # the per-camera poses before fusion and outline
+        in_spec: dict[str, list[bool]] = {name: [] for name in RUNTIMES}
+        for index, frame_set in enumerate(tqdm(steps, desc="hrnet torch vs onnx", unit="step")):
+            images = load_images(frame_set.image_paths)
+            estimates = {
+                name: pipeline.process(frame_set, dataset.camera_by_name, images)
+                for name, pipeline in pipelines.items()
+            }
+            if index == 0:
+                continue
+            cameras = len(images)
+            for name, estimate in estimates.items():
+                stages = per_stage[name]
+                for stage, seconds in estimate.stage_seconds.items():
+                    stages.setdefault(stage, []).append(seconds / cameras)
+                stages.setdefault("total", []).append(sum(estimate.stage_seconds.values()) / cameras)
+                truth = [a for a in frame_set.truth.assets if a.class_name in {"fa18", "e2", "mh60"}]
+                found = pose_gaps(truth, estimate.poses)
+                in_spec[name].extend(d < 1.0 and y < 0.5 for d, y in found)
+            gaps += pose_gaps(estimates["onnx"].poses, estimates["torch"].poses)
+            gaps += pose_gaps(estimates["torch"].poses, estimates["onnx"].poses)
+            solver_gaps += pose_gaps(estimates["onnx"].camera_poses, estimates["torch"].camera_poses)
+        medians = {
+            name: {stage: round(1000 * statistics.median(v), 2) for stage, v in stages.items()}
+            for name, stages in per_stage.items()
+        }
+        results: dict[str, object] = {
+            "data": str(args.data),
+            "image_size": list(next(iter(images.values())).shape[1::-1]),
+            "time_steps": len(steps) - 1,
+            "cameras": len(dataset.cameras),
+            "threads": args.threads,
+            "onnxruntime_providers": providers(),
+            "unit": "milliseconds per camera frame (median over time steps)",
+            "torch": medians["torch"],
+            "onnx": medians["onnx"],
+            "torch_over_onnx": {
+                stage: round(medians["torch"][stage] / medians["onnx"][stage], 3)
+                for stage in medians["onnx"]
+                if medians["onnx"][stage] > 0
+            },
+            "poses_compared": len(gaps),
+            "max_position_gap_mm": round(1000 * max((g[0] for g in gaps), default=0.0), 3),
+            "max_yaw_gap_deg": round(max((g[1] for g in gaps), default=0.0), 4),
+            "camera_poses_compared": len(solver_gaps),
+            "camera_poses_max_position_gap_mm": round(
+                1000 * max((g[0] for g in solver_gaps), default=0.0), 3
+            ),
+            "camera_poses_max_yaw_gap_deg": round(max((g[1] for g in solver_gaps), default=0.0), 4),
+            "in_spec_pct": {
+                name: round(100 * float(np.mean(flags)), 1) if flags else None
+                for name, flags in in_spec.items()
+            },
+        }
+        if args.sweep_repeats > 0:
+            onnx_pipeline = pipelines["onnx"]
+            config = onnx_pipeline.detector.config
+            detector_inputs = np.stack(
+                [
+                    image_to_tensor_layout(
+                        resize_image(image, fit_size(*image.shape[1::-1], config.min_size, config.max_size))[
+                            0
+                        ]
+                    )
+                    for image in images.values()
+                ]
+            )
+            crops = crop_detections(
+                images, onnx_pipeline.detector(images), onnx_pipeline.config.input_size, onnx_pipeline.padding
+            )
+            crop_inputs = np.stack([image_to_tensor_layout(crop.pixels) for crop in crops])
+            results["onnxruntime_settings_ms_per_run"] = {
+                f"detector ({len(detector_inputs)} frames)": session_sweep(
+                    onnx_pipeline.detector.model.model.path, detector_inputs, args.sweep_repeats
+                ),
+                f"hrnet ({len(crop_inputs)} crops)": session_sweep(
+                    onnx_pipeline.model.model.path, crop_inputs, args.sweep_repeats
+                ),
+            }
+    except PatriotError as error:
+        print(f"benchmarks/runtime.py: {error}", file=sys.stderr)
+        return 2
+    print(json.dumps(results, indent=2))
+    write_json(args.out, results)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
