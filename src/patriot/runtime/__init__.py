@@ -15,8 +15,9 @@ from patriot.errors import PatriotError
 
 Runtime = Literal["torch", "onnx"]
 RUNTIMES: tuple[Runtime, ...] = get_args(Runtime)
-# The runtime pipelines use unless told otherwise.
-DEFAULT_RUNTIME: Runtime = "torch"
+# ONNX Runtime: 4.0x torch per camera frame on this 2-core CPU, the same poses to 2.5 mm and 0.016°
+# (benchmarks/runtime.py, benchmarks/results/runtime.json; docs/runtime.md).
+DEFAULT_RUNTIME: Runtime = "onnx"
 
 
 def check_runtime(name: str | None) -> Runtime:
