@@ -7,6 +7,8 @@ Times come from the pipelines' own stage clocks (``FrameEstimate.stage_seconds``
 and writes it atomically to ``--out``. Not run in CI (it needs trained weights and minutes).
 
     .venv/bin/python benchmarks/topdown.py --data runs/demo/render --frames 20 --threads 2
+
+``--runtime`` picks torch or ONNX Runtime (benchmarks/runtime.py compares the two in one run).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from patriot.errors import PatriotError
 from patriot.io import write_json
 from patriot.pipelines.registry import build_pipeline
 from patriot.pipelines.runner import load_images
+from patriot.runtime import DEFAULT_RUNTIME, RUNTIMES
 
 
 def time_pipeline(
@@ -56,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pipelines", default="hrnet,encdec", help="comma-separated (default hrnet,encdec)")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     parser.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    parser.add_argument(
+        "--runtime", choices=RUNTIMES, default=DEFAULT_RUNTIME, help=f"default: {DEFAULT_RUNTIME}"
+    )
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/topdown.json"))
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -67,11 +73,13 @@ def main(argv: list[str] | None = None) -> int:
             "cameras": len(dataset.cameras),
             "threads": args.threads,
             "device": args.device,
+            "runtime": args.runtime,
             "unit": "seconds per camera frame (median)",
         }
         for name in [p.strip() for p in args.pipelines.split(",") if p.strip()]:
-            batched = time_pipeline(dataset, name, args.frames, True, device=args.device)
-            single = time_pipeline(dataset, name, args.frames, False, device=args.device)
+            options = {"device": args.device, "runtime": args.runtime}
+            batched = time_pipeline(dataset, name, args.frames, True, **options)
+            single = time_pipeline(dataset, name, args.frames, False, **options)
             results[name] = {
                 "batched_cameras": batched,
                 "one_camera_at_a_time": single,
