@@ -31,4 +31,14 @@ def test_a_variant_builds_its_pipeline_with_its_grouping(monkeypatch):
     monkeypatch.setattr(experiment, "build_pipeline", fake_build)
     with pytest.raises(RuntimeError, match="built"):
         experiment.run_variant(None, Variant("pifpaf", "deck", outline=True, grouping="network"))
-    assert built == {"name": "pifpaf", "solver": "deck", "seed": 0, "outline": True, "grouping": "network"}
+    assert built == {
+        "name": "pifpaf",
+        "solver": "deck",
+        "seed": 0,
+        "runtime": None,  # build_pipeline's default
+        "outline": True,
+        "grouping": "network",
+    }
+    with pytest.raises(RuntimeError, match="built"):
+        experiment.run_variant(None, Variant("hrnet", "deck"), runtime="torch")
+    assert built["runtime"] == "torch"
