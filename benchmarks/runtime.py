@@ -10,10 +10,11 @@ is not timed. Poses are paired per class by nearest position; the JSON gives the
 (mm) and yaw (°) gap, and each runtime's share of true aircraft within 1 m and 0.5° (no tracker:
 single-step poses), and the same for the per-camera solver poses (before fusion and outline).
 Then the ONNX models of the last time step's inputs under each ONNX Runtime graph optimisation
-level and thread count (``--sweep-repeats``). Prints JSON and writes it atomically to ``--out``. Not run in CI.
+level and thread count (``--sweep-repeats``), and with ``--proposals`` the torch detector with
+fewer region proposals: its time and the camera frames whose detections change. Prints JSON and writes it atomically to ``--out``. Not run in CI.
 
     patriot render two-aircraft-occlusion --out runs/render-full --scale 1.0 --max-frames 6
-    .venv/bin/python benchmarks/runtime.py --data runs/render-full --frames 5 --threads 2
+    .venv/bin/python benchmarks/runtime.py --data runs/render-full --frames 4 --threads 2 --proposals 150,100
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from patriot.errors import PatriotError
 from patriot.io import write_json
 from patriot.pipelines.registry import build_pipeline
 from patriot.pipelines.runner import load_images
-from patriot.pipelines.topdown import crop_detections
+from patriot.pipelines.topdown import DetectorStage, crop_detections
 from patriot.records import DeckPose
 from patriot.runtime import RUNTIMES
 from patriot.runtime.session import providers, session_options
@@ -93,6 +94,42 @@ def session_sweep(model_path: Path, inputs: np.ndarray, repeats: int) -> dict[st
     return out
 
 
+def proposal_sweep(dataset: RenderedDataset, counts: list[int]) -> dict[str, object]:
+    """The torch detector with fewer region proposals than its checkpoint's: milliseconds per
+    camera frame (median over every time step) and the camera frames whose detections (classes,
+    count) change from the checkpoint's setting, or whose boxes move by more than 0.5 px."""
+    stage = DetectorStage.load(None, torch.device("cpu"), "torch", share=False)
+    steps = [load_images(frame_set.image_paths) for frame_set in dataset.frames()]
+
+    def run(count: int) -> tuple[list[dict], float]:
+        stage.model.rpn._post_nms_top_n["testing"] = count
+        found, seconds = [], []
+        for images in steps:
+            start = time.perf_counter()
+            found.append(stage(images))
+            seconds.append((time.perf_counter() - start) / len(images))
+        return found, 1000 * statistics.median(seconds)
+
+    base, base_ms = run(stage.config.test_proposals)
+    out: dict[str, object] = {f"{stage.config.test_proposals} (checkpoint)": {"ms": round(base_ms, 1)}}
+    for count in counts:
+        found, ms = run(count)
+        changed = sum(
+            len(a[camera]) != len(b[camera])
+            or a[camera].class_names != b[camera].class_names
+            or (len(a[camera]) > 0 and float(np.abs(a[camera].boxes - b[camera].boxes).max()) > 0.5)
+            for a, b in zip(base, found, strict=True)
+            for camera in a
+        )
+        out[str(count)] = {
+            "ms": round(ms, 1),
+            "camera_frames_changed": changed,
+            "of": len(steps) * len(steps[0]),
+        }
+    stage.model.rpn._post_nms_top_n["testing"] = stage.config.test_proposals
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -102,6 +139,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=2, help="CPU threads of both runtimes (default 2)")
     parser.add_argument(
         "--sweep-repeats", type=int, default=3, help="runs per ONNX Runtime setting in the sweep (0: none)"
+    )
+    parser.add_argument(
+        "--proposals",
+        default="",
+        help="comma-separated region-proposal counts to try on the torch detector (default: none)",
     )
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/runtime.json"))
     args = parser.parse_args(argv)
@@ -193,6 +235,9 @@ def main(argv: list[str] | None = None) -> int:
                     onnx_pipeline.model.model.path, crop_inputs, args.sweep_repeats
                 ),
             }
+        counts = [int(c) for c in args.proposals.split(",") if c.strip()]
+        if counts:
+            results["detector_proposals"] = proposal_sweep(dataset, counts)
     except PatriotError as error:
         print(f"benchmarks/runtime.py: {error}", file=sys.stderr)
         return 2
