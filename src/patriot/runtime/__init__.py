@@ -15,8 +15,8 @@ from patriot.errors import PatriotError
 
 Runtime = Literal["torch", "onnx"]
 RUNTIMES: tuple[Runtime, ...] = get_args(Runtime)
-# ONNX Runtime: 4.0x torch per camera frame on this 2-core CPU, the same poses to 2.5 mm and 0.016°
-# (benchmarks/runtime.py, benchmarks/results/runtime.json; docs/runtime.md).
+# ONNX Runtime: level with torch on this 2-core CPU when it is quiet, 2-4x faster when other jobs load it,
+# the same poses to 2.5 mm and 0.016° (benchmarks/runtime.py, benchmarks/results/runtime.json; docs/runtime.md).
 DEFAULT_RUNTIME: Runtime = "onnx"
 
 
