@@ -56,6 +56,15 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 _BEFORE = pytest.StashKey[set[str] | None]()
 
 
+@pytest.fixture(scope="session", autouse=True)
+def onnx_cache(tmp_path_factory):
+    """ONNX exports of the tests' checkpoints go to a fresh directory, not the user's cache."""
+    path = tmp_path_factory.mktemp("onnx-cache")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("PATRIOT_ONNX_CACHE", str(path))
+        yield path
+
+
 @pytest.fixture(scope="session")
 def rig():
     return load_rig("island")

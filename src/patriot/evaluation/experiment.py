@@ -15,6 +15,7 @@ from patriot.outputs import OutputDir, output_directory, prepare_output_dir
 from patriot.pipelines.registry import BOTTOM_UP_PIPELINES, build_pipeline
 from patriot.pipelines.runner import RunResult, run_pipeline
 from patriot.records import PosesRecord
+from patriot.runtime import Runtime
 from patriot.tracking.metrics import tracking_metrics
 
 
@@ -70,9 +71,15 @@ def aircraft_truth(dataset: RenderedDataset) -> list[PosesRecord]:
 
 
 def run_variant(
-    dataset: RenderedDataset, variant: Variant, seed: int = 0, progress: bool = True
+    dataset: RenderedDataset,
+    variant: Variant,
+    seed: int = 0,
+    progress: bool = True,
+    runtime: Runtime | None = None,
 ) -> RunResult:
-    options = {"seed": seed}
+    """Run one variant's pipeline over the dataset; ``runtime``: where its networks run (None:
+    :data:`patriot.runtime.DEFAULT_RUNTIME`)."""
+    options: dict[str, object] = {"seed": seed, "runtime": runtime}
     if variant.noise_px is not None:
         options["noise_px"] = variant.noise_px
     if variant.outline is not None:
@@ -102,8 +109,10 @@ def evaluate_dataset(
     seed: int = 0,
     progress: bool = True,
     force: bool = False,
+    runtime: Runtime | None = None,
 ) -> tuple[dict[str, PipelineResult], dict[str, RunResult]]:
-    """Run each variant, score it, write REPORT_DIR (report.md, metrics.json, plots/).
+    """Run each variant (its networks on ``runtime``), score it, write REPORT_DIR (report.md,
+    metrics.json, plots/).
 
     ``out_dir`` is checked before any run (:func:`patriot.outputs.prepare_output_dir`: an existing
     directory is replaced only when empty, a PATRIOT output, or with ``force``) and the report is
@@ -130,7 +139,7 @@ def evaluate_dataset(
     tracking: dict[str, dict] = {}
     keypoint_errors: dict[str, dict] = {}
     for variant in variants_to_run:
-        run = run_variant(dataset, variant, seed=seed, progress=progress)
+        run = run_variant(dataset, variant, seed=seed, progress=progress, runtime=runtime)
         runs[variant.label] = run
         results[variant.label] = evaluate_poses(
             truth, run.tracked, timings=frame_timings(run), observable=observable
