@@ -38,6 +38,7 @@ from patriot.evaluation.experiment import aircraft_truth
 from patriot.evaluation.pose_metrics import evaluate_poses
 from patriot.io import read_jsonl, write_json
 from patriot.records import PosesRecord
+from patriot.runtime import DEFAULT_RUNTIME, RUNTIMES
 
 TARGETS = {"glass_to_board_p95_s": 1.5, "processed_hz": 1.0, "in_spec_gap_points": 2.0}
 
@@ -105,7 +106,7 @@ def run(args: argparse.Namespace) -> dict[str, object]:
         live_out = work / "live.jsonl"
         command = _patriot("live", str(args.data), "--realtime", "--pipeline", args.pipeline)
         command += ["--out", str(live_out), "--max-seconds", str(duration), "--threads", str(args.threads)]
-        command += ["--board", f"http://127.0.0.1:{port}"]
+        command += ["--board", f"http://127.0.0.1:{port}", "--runtime", args.runtime]
         subprocess.run(command, check=True, env={**os.environ, "PATRIOT_BOARD_TOKEN": token})
     finally:
         board.terminate()
@@ -123,6 +124,7 @@ def run(args: argparse.Namespace) -> dict[str, object]:
     if args.offline is None:
         offline_out = work / "offline.jsonl"
         command = _patriot("track", str(args.data), "--pipeline", args.pipeline, "--out", str(offline_out))
+        command += ["--runtime", args.runtime]
         subprocess.run([*command, "--threads", str(args.threads)], check=True)
     else:
         offline_out = args.offline
@@ -136,6 +138,7 @@ def run(args: argparse.Namespace) -> dict[str, object]:
     result: dict[str, object] = {
         "data": str(args.data),
         "pipeline": args.pipeline,
+        "runtime": args.runtime,
         "cameras": len(dataset.cameras),
         "resolution": f"{camera.width}x{camera.height}",
         "clip_fps": round(len(truth) / (duration + 1e-9), 2) if args.seconds is None else None,
@@ -174,6 +177,9 @@ def main(argv: list[str] | None = None) -> int:
         "--offline", type=Path, help="an offline poses file of the clip instead of running track"
     )
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument(
+        "--runtime", choices=RUNTIMES, default=DEFAULT_RUNTIME, help=f"default {DEFAULT_RUNTIME}"
+    )
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/live.json"))
     args = parser.parse_args(argv)
     try:

@@ -242,6 +242,7 @@ def run_live_demo(args: argparse.Namespace, render_dir: Path, pipelines: list[st
     import secrets
 
     from patriot.commands import board, live
+    from patriot.runtime import DEFAULT_RUNTIME
 
     pipeline = "hrnet" if "hrnet" in pipelines else "oracle"
     token = args.token or os.environ.get(board.TOKEN_ENV) or secrets.token_urlsafe(16)
@@ -268,6 +269,7 @@ def run_live_demo(args: argparse.Namespace, render_dir: Path, pipelines: list[st
             stale_after=1.0,
             no_outline=False,
             outline_budget=0.5,
+            runtime=DEFAULT_RUNTIME,
             noise_px=0.5,
             board=url,
             board_token=token,

@@ -41,6 +41,7 @@ import threading
 import time
 from pathlib import Path
 
+from patriot.commands.runtime_option import add_runtime_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
 from patriot.outputs import check_output_file
@@ -98,6 +99,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--board-token", metavar="TOKEN", help="board write token (default: $PATRIOT_BOARD_TOKEN)"
     )
+    add_runtime_argument(parser)
     add_threads_argument(parser)
 
 
@@ -175,7 +177,8 @@ def run(args: argparse.Namespace) -> int:
     if args.board:
         feed = BoardFeed(args.board, args.board_token or os.environ["PATRIOT_BOARD_TOKEN"])
     outline = False if args.no_outline else OutlineConfig(budget_s=args.outline_budget)
-    pipeline = build_pipeline(args.pipeline, noise_px=args.noise_px, outline=outline)
+    options = {} if args.pipeline == "oracle" else {"runtime": args.runtime}
+    pipeline = build_pipeline(args.pipeline, noise_px=args.noise_px, outline=outline, **options)
     readers = open_readers(args.source, cameras, realtime=args.realtime, loop=args.loop)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
