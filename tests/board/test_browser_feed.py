@@ -10,6 +10,7 @@ import pytest
 
 from tests.board.conftest import TOKEN, BoardProcess, pose, record
 from tests.board.test_browser import CHROMIUM, CHROMIUM_ARGS
+from tests.board.test_feed import live_record
 
 pytestmark = [
     pytest.mark.browser,
@@ -18,22 +19,15 @@ pytestmark = [
 
 
 def _live(frame: int, t: float, stale: tuple[str, ...]) -> dict:
-    body = record(frame, t, pose("AC101", 120.0, -10.0, 90.0))
-    body.update(
-        capture_t=time.time() - 0.4,
-        latency_s=0.35,
+    return live_record(
+        frame,
+        t,
+        time.time() - 0.4,
+        stale,
+        cameras=("pano_1", "pano_2", "fixed_aft"),
         processed_hz=1.8,
-        cameras=[
-            {
-                "name": name,
-                "stale": name in stale,
-                "age_s": 3.0 if name in stale else 0.1,
-                "in_step": name not in stale,
-            }
-            for name in ("pano_1", "pano_2", "fixed_aft")
-        ],
+        asset=pose("AC101", 120.0, -10.0, 90.0),
     )
-    return body
 
 
 def test_the_page_shows_the_feed_and_flags_a_stale_camera(tmp_path):

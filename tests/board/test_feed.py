@@ -8,12 +8,21 @@ import time
 from tests.board.conftest import AUTH, pose, record
 
 
-def live_record(frame: int, t: float, capture_t: float | None, stale: tuple[str, ...] = ()) -> dict:
-    body = record(frame, t, pose("T1", 100, 0))
+def live_record(
+    frame: int,
+    t: float,
+    capture_t: float | None,
+    stale: tuple[str, ...] = (),
+    cameras: tuple[str, ...] = ("pano_1", "fixed_aft"),
+    processed_hz: float = 1.5,
+    asset: dict | None = None,
+) -> dict:
+    """A record as `patriot live` writes it: one asset, the live fields, each camera's health."""
+    body = record(frame, t, asset or pose("T1", 100, 0))
     body.update(
         capture_t=capture_t,
         latency_s=None if capture_t is None else 0.4,
-        processed_hz=1.5,
+        processed_hz=processed_hz,
         cameras=[
             {
                 "name": name,
@@ -21,7 +30,7 @@ def live_record(frame: int, t: float, capture_t: float | None, stale: tuple[str,
                 "age_s": 2.5 if name in stale else 0.1,
                 "in_step": name not in stale,
             }
-            for name in ("pano_1", "fixed_aft")
+            for name in cameras
         ],
     )
     return body
