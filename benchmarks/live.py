@@ -98,7 +98,8 @@ def run(args: argparse.Namespace) -> dict[str, object]:
     dataset = RenderedDataset(args.data)
     truth = aircraft_truth(dataset)
     duration = max(r.t for r in truth) if args.seconds is None else args.seconds
-    work = Path(tempfile.mkdtemp(prefix="patriot-live-bench-"))
+    work = args.workdir or Path(tempfile.mkdtemp(prefix="patriot-live-bench-"))
+    work.mkdir(parents=True, exist_ok=True)
     token = secrets.token_urlsafe(12)
     port = _free_port()
     board = _start_board(work / "board.sqlite3", port, token)
@@ -137,6 +138,7 @@ def run(args: argparse.Namespace) -> dict[str, object]:
     camera = dataset.cameras[0]
     result: dict[str, object] = {
         "data": str(args.data),
+        "offline": "patriot track (this run)" if args.offline is None else str(args.offline),
         "pipeline": args.pipeline,
         "runtime": args.runtime,
         "cameras": len(dataset.cameras),
