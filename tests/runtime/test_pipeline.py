@@ -45,7 +45,8 @@ def _pipeline(weights, runtime):
     )
 
 
-def test_onnx_gives_the_same_detections_and_keypoints_as_torch(clip, weights):
+def test_onnx_gives_the_same_detections_and_keypoints_as_torch(clip, weights, tmp_path, monkeypatch):
+    monkeypatch.setenv("PATRIOT_ONNX_CACHE", str(tmp_path))  # its own cache: other tests export too
     dataset = RenderedDataset(clip)
     torch_pipeline, onnx_pipeline = _pipeline(weights, "torch"), _pipeline(weights, "onnx")
     assert isinstance(onnx_pipeline.model, OnnxNetwork) and isinstance(
