@@ -178,6 +178,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--offline", type=Path, help="an offline poses file of the clip instead of running track"
     )
+    parser.add_argument(
+        "--workdir",
+        type=Path,
+        help="keep the board's log and the live and offline poses here (default: a temp dir)",
+    )
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     parser.add_argument(
         "--runtime", choices=RUNTIMES, default=DEFAULT_RUNTIME, help=f"default {DEFAULT_RUNTIME}"
