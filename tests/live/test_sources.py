@@ -142,6 +142,30 @@ def test_slow_consumer_gets_the_newest_frame_and_drops_never_a_backlog(tmp_path:
         reader.stop()
 
 
+def test_a_played_dataset_decodes_only_the_frames_a_consumer_takes(tmp_path: Path, monkeypatch):
+    import cv2
+
+    from patriot.live import sources
+
+    times = [0.02 * i for i in range(20)]
+    root = write_dataset(tmp_path / "r", CAMERAS[:1], times)
+    reader = open_readers(root, CAMERAS[:1], realtime=True)["pano_2"]
+    reads: list[str] = []
+    real_imread = cv2.imread
+    monkeypatch.setattr(sources.cv2, "imread", lambda path, *a: reads.append(path) or real_imread(path, *a))
+    reader.start()
+    try:
+        deadline = time.monotonic() + 10
+        while not reader.status().ended and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert reader.status().frames > 0 and reads == []  # released, never decoded
+        frame = reader.latest()
+        assert frame.index == 19 and frame_number(frame.image) == 19
+        assert frame_number(frame.image) == 19 and len(reads) == 1  # decoded once, on first use
+    finally:
+        reader.stop()
+
+
 def test_video_folder_plays_each_video_at_its_frame_rate(tmp_path: Path):
     folder = tmp_path / "videos"
     for camera in CAMERAS:

@@ -153,7 +153,7 @@ def run_live(
                 if labels is not None
                 else FrameSet(step.frame, t, {}, images=step.images)
             )
-            result = process_step(frame_set, cameras, pipeline, tracker, step.images)
+            result = process_step(frame_set, cameras, pipeline, tracker, frame_set.images)
             made = clock()
             recent.append(made)
             latency = made - step.capture_t

@@ -31,11 +31,12 @@ cameras are unaffected.
 
 from __future__ import annotations
 
+import functools
 import re
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -60,15 +61,28 @@ _STREAM_SCHEMES = ("rtsp", "rtsps", "http", "https")
 
 @dataclass(frozen=True)
 class CameraFrame:
-    """One decoded frame: camera name, image (H, W, 3) uint8 BGR, capture_t (wall-clock seconds
-    since the epoch when the frame was captured — for playback the time it was released as
-    'live'; for streams the time the reader got it), index (for playback sources the
-    dataset/video frame number; for streams a counter from 0)."""
+    """One frame: camera name, image (H, W, 3) uint8 BGR, capture_t (wall-clock seconds since the
+    epoch when the frame was captured — for playback the time it was released as 'live'; for
+    streams the time the reader got it), index (for playback sources the dataset/video frame
+    number; for streams a counter from 0).
+
+    A played dataset's frame is decoded when its image is first asked for (``load``), so the
+    frames a slow pipeline never takes cost no decoding: 7 cameras' 1920×1080 PNGs at 5 fps would
+    otherwise take most of a core."""
 
     camera: str
-    image: np.ndarray
+    pixels: np.ndarray | None
     capture_t: float
     index: int
+    load: Callable[[], np.ndarray] | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def image(self) -> np.ndarray:
+        if self.pixels is None:
+            if self.load is None:
+                raise ValueError(f"camera {self.camera!r} frame {self.index}: no image")
+            object.__setattr__(self, "pixels", self.load())  # decoded once, on first use
+        return self.pixels
 
 
 @dataclass(frozen=True)
@@ -203,8 +217,14 @@ class CameraReader:
                 self._connected = False
                 self._cond.notify_all()
 
-    def _publish(self, image: np.ndarray, capture_t: float, index: int) -> None:
-        frame = CameraFrame(self.camera, image, capture_t, index)
+    def _publish(
+        self,
+        image: np.ndarray | None,
+        capture_t: float,
+        index: int,
+        load: Callable[[], np.ndarray] | None = None,
+    ) -> None:
+        frame = CameraFrame(self.camera, image, capture_t, index, load)
         with self._cond:
             if not self._taken:
                 self._dropped += 1
@@ -378,6 +398,10 @@ class PlaybackReader(CameraReader):
                     if verdict == "skip":
                         self._count_dropped()
                         continue
+                if self.realtime and isinstance(seq, _ImageSequence):
+                    load = functools.partial(self._checked_read, seq, position)
+                    self._publish(None, due, seq.indices[position], load)
+                    continue
                 image = seq.read(position)
                 if image is None:  # a video shorter than its header said
                     if position == 0:
@@ -394,6 +418,15 @@ class PlaybackReader(CameraReader):
             if not self.loop:
                 return
             lap += 1
+
+    def _checked_read(self, seq: _ImageSequence, position: int) -> np.ndarray:
+        """A dataset image read when a consumer first asks for it; a missing, unreadable or
+        wrongly sized one is a one-line error there."""
+        image = seq.read(position)
+        problem = self._check_size(image, f"{seq.where}: frame {seq.indices[position]}")
+        if problem:
+            raise PatriotError(problem)
+        return image
 
     def _wait_due(self, due: float, next_due: float) -> str:
         """Wait until ``due`` on the clock: 'go', 'skip' (the next frame is already due), 'stop'."""

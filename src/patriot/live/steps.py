@@ -16,6 +16,7 @@ none): it is left out of steps, and the step's camera health says so. The first 
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -73,7 +74,12 @@ class LiveStep:
 
     @property
     def images(self) -> dict[str, np.ndarray]:
-        return {name: frame.image for name, frame in self.frames.items()}
+        """camera → (H, W, 3) uint8 BGR. Frames decoded on first use (a played dataset's) are
+        decoded on two threads: OpenCV's decoders release the GIL."""
+        names = list(self.frames)
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            decoded = list(pool.map(lambda name: self.frames[name].image, names))
+        return dict(zip(names, decoded, strict=True))
 
 
 class StepAssembler:
