@@ -136,3 +136,25 @@ def test_a_record_carries_the_live_fields():
         {"name": "a", "stale": False, "age_s": data["cameras"][0]["age_s"], "in_step": True}
     ]
     assert data["camera"] is None and data["assets"][0]["class"] == "fa18"
+
+
+@pytest.mark.parametrize("source_frames", [True, False])
+def test_a_record_is_numbered_by_the_source_frame_or_the_step(source_frames):
+    start = time.time()
+    readers = {"a": ClockedCamera("a", time.time, start - 5.0, fps=10.0)}  # frame 50 is the newest now
+    records: list[LiveRecord] = []
+    run_live(
+        StepAssembler(readers, clock=time.time),
+        {},
+        OneAircraftPipeline(cost_s=0.1),
+        default_tracker(),
+        on_record=records.append,
+        stop=threading.Event(),
+        source_frames=source_frames,
+        options=LiveOptions(max_seconds=0.6),
+    )
+    frames = [r.record.frame for r in records if r.capture_t is not None]
+    if source_frames:
+        assert frames[0] >= 50 and frames == sorted(set(frames))
+    else:
+        assert frames == list(range(len(frames)))

@@ -159,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     from patriot.io import write_json
     from patriot.live.loop import LabelledFrames, LiveOptions, run_live
     from patriot.live.poses_file import LivePosesFile
-    from patriot.live.sources import open_readers
+    from patriot.live.sources import PlaybackReader, open_readers
     from patriot.live.steps import StepAssembler
     from patriot.pipelines.outline import OutlineConfig
     from patriot.pipelines.registry import build_pipeline
@@ -225,6 +225,7 @@ def run(args: argparse.Namespace) -> int:
             stop=stop,
             sources_ended=ended,
             labels=labels,
+            source_frames=all(isinstance(reader, PlaybackReader) for reader in readers.values()),
             options=LiveOptions(max_seconds=args.max_seconds),
         )
     except BaseException:

@@ -118,11 +118,14 @@ def run_live(
     stop: threading.Event,
     sources_ended: Callable[[], bool] = lambda: False,
     labels: LabelledFrames | None = None,
+    source_frames: bool = False,
     options: LiveOptions | None = None,
     clock: Callable[[], float] = time.time,
 ) -> LiveSummary:
     """Run until ``stop`` is set, ``options.max_seconds`` pass, or ``sources_ended()`` with no step
-    left; ``on_record`` gets each record as it is made (module doc)."""
+    left; ``on_record`` gets each record as it is made (module doc). A record's frame number is the
+    step's source frame number with ``labels`` or ``source_frames`` (a played recording, whose
+    frames are numbered alike in every camera), else the step count."""
     options = options or LiveOptions()
     summary = LiveSummary()
     started = clock()
@@ -161,7 +164,7 @@ def run_live(
             summary.latencies_s.append(latency)
             step_count += 1
             record = result.tracked
-            if labels is None:
+            if labels is None and not source_frames:
                 record = PosesRecord(step_count - 1, record.t, None, record.assets)
             last_frame = record.frame
             on_record(
