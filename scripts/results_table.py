@@ -144,6 +144,35 @@ def render_rows() -> list[str]:
     ]
 
 
+def runtime_rows() -> list[str]:
+    """The hrnet pipeline on torch and on ONNX Runtime, measured in one run."""
+    data = _load("runtime_540p.json")
+    torch_ms, onnx_ms = data["torch"]["total"], data["onnx"]["total"]
+    return [
+        f"| `hrnet` on torch vs ONNX Runtime, one camera frame at "
+        f"{data['image_size'][0]}×{data['image_size'][1]} "
+        f"({data['threads']} CPU threads) | | | | {torch_ms:.0f} vs {onnx_ms:.0f} ms "
+        f"({data['torch_over_onnx']['total']:.2f}×) | `benchmarks/runtime.py --frames {data['time_steps']}` |"
+    ]
+
+
+def live_rows() -> list[str]:
+    """`patriot live` on the built-in scenario played as 7 live streams into a real board."""
+    rows = []
+    for name in ("live.json", "live_1080p.json"):
+        data = _load(name)
+        spec = data["in_spec_pct"]
+        glass = data["glass_to_board_s"]
+        rows.append(
+            f"| `patriot live` `{data['pipeline']}` ({data['runtime']}), 7 streams at "
+            f"{data['resolution'].replace('x', '×')}, 5 fps, into the board "
+            f"| {_pct(spec['live_processed_steps'])} live vs {_pct(spec['offline_same_frames'])} offline "
+            f"on the same frames | | | {data['processed_hz']:.2f} steps/s, glass to board "
+            f"{glass['p50']:.1f} s (p95 {glass['p95']:.1f}) | `benchmarks/live.py --pipeline {data['pipeline']}` |"
+        )
+    return rows
+
+
 SECTIONS: tuple[Callable[[], list[str]], ...] = (
     solver_rows,
     solver_batch_rows,
@@ -151,6 +180,8 @@ SECTIONS: tuple[Callable[[], list[str]], ...] = (
     topdown_rows,
     bottomup_rows,
     render_rows,
+    runtime_rows,
+    live_rows,
 )
 
 
