@@ -26,12 +26,11 @@ import sqlite3
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-import httpx
 import numpy as np
 
+from patriot.board.client import wait_for_board
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
 from patriot.evaluation.experiment import aircraft_truth
@@ -59,15 +58,12 @@ def _start_board(db: Path, port: int, token: str) -> subprocess.Popen:
         env={**os.environ, "PATRIOT_BOARD_TOKEN": token},
         stdout=subprocess.DEVNULL,
     )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/api/state", timeout=1).status_code == 200:
-                return board
-        except httpx.TransportError:
-            time.sleep(0.3)
-    board.kill()
-    raise PatriotError("the board did not start within 60 s")
+    try:
+        wait_for_board(f"http://127.0.0.1:{port}", board)
+    except PatriotError:
+        board.kill()
+        raise
+    return board
 
 
 def _cpu_model() -> str:

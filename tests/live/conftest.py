@@ -189,3 +189,15 @@ def rtsp_server(tmp_path: Path) -> Iterator[Callable[[dict[str, Path]], RtspStre
     yield start
     for streams in started:
         streams.close()
+
+
+def terminate(process: subprocess.Popen, timeout_s: float = 60.0) -> str:
+    """SIGTERM ``process`` and wait for it (killed, and the test failed, past ``timeout_s``);
+    returns its stderr."""
+    process.send_signal(signal.SIGTERM)
+    try:
+        _, stderr = process.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        raise
+    return stderr

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -18,6 +17,7 @@ from patriot.data.rendered import RenderedDataset
 from patriot.evaluation.experiment import aircraft_truth
 from patriot.evaluation.pose_metrics import evaluate_poses
 from patriot.records import PosesRecord
+from tests.live.conftest import terminate
 
 pytestmark = pytest.mark.slow
 
@@ -81,12 +81,7 @@ def test_sigterm_ends_a_looping_run_with_the_poses_file_complete(clip, tmp_path)
         time.sleep(0.2)
     assert partial.exists(), "no record written within 120 s"
     time.sleep(1.0)
-    process.send_signal(signal.SIGTERM)
-    try:
-        _, stderr = process.communicate(timeout=60)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        raise
+    stderr = terminate(process)
     assert process.returncode == 0, stderr
     records = _records(out)  # every line whole JSON
     assert records and not partial.exists()

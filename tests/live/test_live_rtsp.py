@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -21,7 +20,7 @@ import httpx
 import pytest
 
 from tests.board.conftest import TOKEN, BoardProcess
-from tests.live.conftest import h264_video, require_rtsp_server
+from tests.live.conftest import h264_video, require_rtsp_server, terminate
 
 pytestmark = pytest.mark.slow
 
@@ -82,13 +81,10 @@ def test_a_lost_stream_is_stale_on_the_board_its_aircraft_coasts_and_it_reconnec
         streams.start("pano_2")
         _wait(board.url, flowing, "pano_2 back and the aircraft measured again", timeout_s=120)
     finally:
-        live.send_signal(signal.SIGTERM)
         try:
-            _, stderr = live.communicate(timeout=60)
-        except subprocess.TimeoutExpired:
-            live.kill()
-            raise
-        board.kill()
+            stderr = terminate(live)
+        finally:
+            board.kill()
     assert live.returncode == 0, stderr[-3000:]
     records = [json.loads(line) for line in out.read_text().splitlines()]  # every line whole
     assert not out.with_name(out.name + ".partial").exists()

@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import time
 from types import TracebackType
 from typing import Any
 
@@ -85,3 +87,21 @@ def _reason(response: httpx.Response) -> str:
         where = ".".join(str(part) for part in first.get("loc", ()) if part != "body")
         return f"{where}: {first.get('msg')}" if where else str(first.get("msg"))
     return str(detail)
+
+
+def wait_for_board(url: str, process: subprocess.Popen | None = None, timeout_s: float = 60.0) -> None:
+    """Return once the board at ``url`` answers ``GET /api/state``; a board ``process`` that exits
+    first, or no answer within ``timeout_s``, is a one-line :class:`PatriotError`."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if process is not None and process.poll() is not None:
+            raise PatriotError(
+                f"the board at {url} exited at start (code {process.returncode}); is its port free?"
+            )
+        try:
+            if httpx.get(f"{url}/api/state", timeout=1.0).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        time.sleep(0.3)
+    raise PatriotError(f"the board at {url} did not answer within {timeout_s:.0f} s")

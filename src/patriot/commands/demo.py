@@ -218,29 +218,11 @@ def run(args: argparse.Namespace) -> int:
     return board.run(board_args)
 
 
-def _wait_for_board(url: str, board: subprocess.Popen, timeout_s: float = 60.0) -> None:
-    """Until the board answers ``GET /api/state``; a board that exits or stays silent is an error."""
-    import time
-
-    import httpx
-
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if board.poll() is not None:
-            raise PatriotError(f"the board exited at start (code {board.returncode}); is port {url} free?")
-        try:
-            if httpx.get(f"{url}/api/state", timeout=1.0).status_code == 200:
-                return
-        except httpx.TransportError:
-            pass
-        time.sleep(0.3)
-    raise PatriotError(f"the board at {url} did not answer within {timeout_s:.0f} s")
-
-
 def run_live_demo(args: argparse.Namespace, render_dir: Path, pipelines: list[str]) -> int:
     """Serve the board and feed it `patriot live` on the render played as live (module doc)."""
     import secrets
 
+    from patriot.board.client import wait_for_board
     from patriot.commands import board, live
     from patriot.runtime import DEFAULT_RUNTIME
 
@@ -255,7 +237,7 @@ def run_live_demo(args: argparse.Namespace, render_dir: Path, pipelines: list[st
     # the token goes by the environment, not the command line, where every local user sees it
     server = subprocess.Popen(command, env={**os.environ, board.TOKEN_ENV: token})
     try:
-        _wait_for_board(url, server)
+        wait_for_board(url, server)
         print(f"demo: the board is at {url}/ (operator token {token}); live [{pipeline}] on 7 streams")
         live_args = argparse.Namespace(
             source=render_dir,

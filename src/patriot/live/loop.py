@@ -44,7 +44,6 @@ class LiveRecord:
     skew_s: float | None
     processed_hz: float
     cameras: tuple[CameraHealth, ...]
-    stage_seconds: dict[str, float] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         data = self.record.to_json()
@@ -99,13 +98,16 @@ class LabelledFrames:
         self.by_frame = {frame_set.frame: frame_set for frame_set in dataset.frames()}
 
     def frame_set(self, step: LiveStep, t: float) -> FrameSet:
-        known = self.by_frame.get(step.frame)
-        seen = set(step.frames)
+        return self.labelled(step.frame, t, step.images)
+
+    def labelled(self, frame: int, t: float, images: dict[str, np.ndarray]) -> FrameSet:
+        """Frame ``frame``'s labels for the cameras in ``images``, with those images."""
+        known = self.by_frame.get(frame)
         if known is None:
-            return FrameSet(step.frame, t, {}, images=step.images)
-        keypoints = [k for k in known.keypoints if k.camera in seen]
-        paths = {name: path for name, path in known.image_paths.items() if name in seen}
-        return FrameSet(step.frame, t, paths, keypoints, known.truth, images=step.images)
+            return FrameSet(frame, t, {}, images=images)
+        keypoints = [k for k in known.keypoints if k.camera in images]
+        paths = {name: path for name, path in known.image_paths.items() if name in images}
+        return FrameSet(frame, t, paths, keypoints, known.truth, images=images)
 
 
 def run_live(
@@ -131,7 +133,6 @@ def run_live(
     started = clock()
     last_t = 0.0
     last_emit = started
-    step_count = 0
     last_frame = 0  # a heartbeat repeats the frame number of the last step
     recent: collections.deque[float] = collections.deque()
 
@@ -162,16 +163,11 @@ def run_live(
             latency = made - step.capture_t
             summary.steps += 1
             summary.latencies_s.append(latency)
-            step_count += 1
             record = result.tracked
             if labels is None and not source_frames:
-                record = PosesRecord(step_count - 1, record.t, None, record.assets)
+                record = PosesRecord(summary.steps - 1, record.t, None, record.assets)
             last_frame = record.frame
-            on_record(
-                LiveRecord(
-                    record, step.capture_t, latency, step.skew_s, rate(made), step.cameras, result.timing
-                )
-            )
+            on_record(LiveRecord(record, step.capture_t, latency, step.skew_s, rate(made), step.cameras))
             last_emit = clock()
             continue
         if sources_ended():

@@ -54,8 +54,6 @@ def warm_up(
     if images:
         frame_set = FrameSet(0, 0.0, {}, images=images)
         if labels is not None and labels.by_frame:
-            known = labels.by_frame[min(labels.by_frame)]
-            keypoints = [k for k in known.keypoints if k.camera in images]
-            frame_set = FrameSet(known.frame, 0.0, {}, keypoints, known.truth, images=images)
+            frame_set = labels.labelled(min(labels.by_frame), 0.0, images)
         process_step(frame_set, cameras, pipeline, default_tracker(), images)
     return time.perf_counter() - start

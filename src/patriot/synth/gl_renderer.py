@@ -106,7 +106,7 @@ def light_matrix(sun_direction: np.ndarray, bounds: np.ndarray = SHADOW_BOUNDS) 
 def _load_torchvision_first() -> None:
     """Load torchvision's native libraries before the EGL context exists, when it is installed.
 
-    On this machine (Mesa llvmpipe) importing torchvision in a process that already created an
+    With Mesa llvmpipe, importing torchvision in a process that already created an
     EGL context segfaults; in the other order both work. The networks use torchvision, so a
     process that renders and then detects (or a test session) needs this order.
     """
