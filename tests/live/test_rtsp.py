@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from patriot.errors import PatriotError
-from patriot.live.sources import CameraReader, ReaderStatus, open_readers
+from patriot.live.readers import CameraReader, ReaderStatus
+from patriot.live.sources import open_readers
 from tests.live.conftest import h264_video, make_camera, require_rtsp_server, write_dataset
 
 FPS = 20

@@ -12,7 +12,9 @@ from pathlib import Path
 import pytest
 
 from patriot.errors import PatriotError
-from patriot.live.sources import CameraReader, StreamSpec, open_readers, parse_source
+from patriot.live.readers import CameraReader
+from patriot.live.sources import open_readers, parse_source
+from patriot.live.streams import StreamSpec
 from tests.live.conftest import frame_number, make_camera, write_dataset, write_video
 
 CAMERAS = [make_camera("pano_2"), make_camera("pano_3")]
@@ -145,14 +147,14 @@ def test_slow_consumer_gets_the_newest_frame_and_drops_never_a_backlog(tmp_path:
 def test_a_played_dataset_decodes_only_the_frames_a_consumer_takes(tmp_path: Path, monkeypatch):
     import cv2
 
-    from patriot.live import sources
+    from patriot.live import playback
 
     times = [0.02 * i for i in range(20)]
     root = write_dataset(tmp_path / "r", CAMERAS[:1], times)
     reader = open_readers(root, CAMERAS[:1], realtime=True)["pano_2"]
     reads: list[str] = []
     real_imread = cv2.imread
-    monkeypatch.setattr(sources.cv2, "imread", lambda path, *a: reads.append(path) or real_imread(path, *a))
+    monkeypatch.setattr(playback.cv2, "imread", lambda path, *a: reads.append(path) or real_imread(path, *a))
     reader.start()
     try:
         deadline = time.monotonic() + 10

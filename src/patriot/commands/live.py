@@ -158,8 +158,9 @@ def run(args: argparse.Namespace) -> int:
     from patriot.geometry.camera import load_cameras
     from patriot.io import write_json
     from patriot.live.loop import LabelledFrames, LiveOptions, run_live
+    from patriot.live.playback import PlaybackReader
     from patriot.live.poses_file import LivePosesFile
-    from patriot.live.sources import PlaybackReader, open_readers
+    from patriot.live.sources import open_readers
     from patriot.live.steps import StepAssembler
     from patriot.pipelines.outline import OutlineConfig
     from patriot.pipelines.registry import build_pipeline

@@ -1,6 +1,9 @@
-"""Live input: one reader thread per camera that keeps only its newest decoded frame.
+"""The live system: camera readers → time steps → the live loop.
 
-:mod:`patriot.live.sources` opens the frames-in side of ``patriot live``: a rendered dataset or a
-folder of videos played back as if live, or a sources file naming each camera's stream (RTSP,
-HTTP MJPEG, V4L2 or a video file).
+:mod:`~patriot.live.sources` opens SOURCE (a sources file naming each camera's stream, or a
+recording played as live) into one reader per camera: :mod:`~patriot.live.readers` (the newest
+frame only), :mod:`~patriot.live.playback` and :mod:`~patriot.live.streams`.
+:mod:`~patriot.live.steps` assembles a time step from the readers' newest frames,
+:mod:`~patriot.live.loop` runs the pipeline on the newest step (:mod:`~patriot.live.warmup` first),
+and :mod:`~patriot.live.poses_file` writes the records as they come.
 """

@@ -24,7 +24,7 @@ import numpy as np
 
 
 class LiveFrame(Protocol):
-    """A decoded camera frame (:class:`patriot.live.sources.CameraFrame`)."""
+    """A decoded camera frame (:class:`patriot.live.readers.CameraFrame`)."""
 
     camera: str
     image: np.ndarray  # (H, W, 3) uint8 BGR
@@ -33,7 +33,7 @@ class LiveFrame(Protocol):
 
 
 class FrameReader(Protocol):
-    """One camera's reader (:class:`patriot.live.sources.CameraReader`): ``peek`` the newest frame
+    """One camera's reader (:class:`patriot.live.readers.CameraReader`): ``peek`` the newest frame
     without taking it, ``latest`` the newest frame, taken; neither blocks."""
 
     def peek(self) -> LiveFrame | None: ...

@@ -17,7 +17,8 @@ import numpy as np
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.live.loop import LabelledFrames
-from patriot.live.sources import CameraReader, PlaybackReader
+from patriot.live.playback import PlaybackReader
+from patriot.live.readers import CameraReader
 from patriot.pipelines.base import Pipeline
 from patriot.pipelines.runner import default_tracker, process_step
 
