@@ -389,3 +389,79 @@ def test_a_precise_correction_is_not_taken_for_a_turn(trajectory, measure, max_y
         assert error < 2.0
     else:
         assert error > 10.0
+
+
+# --- a slow live loop: one time step a second or slower ------------------------------------------
+def test_a_taxiing_aircraft_measured_once_a_second_is_never_taken_for_parked(trajectory, measure):
+    """A turn, then straight, measured once a second (a slow live loop): the filter follows the
+    precise measurements and the aircraft is never parked. Right after a turn the widened rates
+    make the aircraft look "not significantly moving"; a rule counting seconds alone would park it
+    on that one measurement and leave it metres and degrees behind."""
+    path = trajectory([(0, 240, -20, 10), (5, 262, -16, 10), (9, 278, -6, 60), (16, 290, 18, 80)])
+    tracker = DeckTracker(TrackerConfig(confirm_at_start=True))
+    worst_m, worst_deg = 0.0, 0.0
+    for t in np.arange(17.0):
+        (track,) = tracker.update(t, [measure(path(t), sigma_m=0.03, sigma_deg=0.1)])
+        assert not tracker.tracks[0].stationary, f"parked at t={t}"
+        x, y, yaw = path(t)
+        worst_m = max(worst_m, math.hypot(track.x - x, track.y - y))
+        worst_deg = max(worst_deg, abs(wrap_deg(track.yaw_deg - yaw)))
+    # the measurements' σ is 3 cm / 0.1°: a filter that follows them stays well inside 1 m / 0.5°
+    assert worst_m < 0.3 and worst_deg < 0.5
+
+
+def test_a_parked_aircraft_measured_once_a_second_is_still_parked(trajectory, measure):
+    path = trajectory([(0, 100, 0, 30), (10, 100, 0, 30)])
+    tracker = DeckTracker(TrackerConfig(confirm_at_start=True))
+    parked_at = None
+    for t in np.arange(10.0):
+        tracker.update(t, [measure(path(t), sigma_m=0.05, sigma_deg=0.2)])
+        if parked_at is None and tracker.tracks[0].stationary:
+            parked_at = t
+    # three measurements in a row (stationary_after_updates) a second apart: parked from t = 2 s
+    # or 3 s (the first measurement starts the track, its velocity not yet known)
+    assert parked_at is not None and parked_at <= 3.0
+
+
+@pytest.mark.parametrize("step_s", [1.0, 2.0])
+def test_an_aircraft_that_arrives_taxiing_is_confirmed_at_a_slow_rate(trajectory, measure, step_s):
+    """An aircraft appears mid-run taxiing at 4 m/s and is measured every ``step_s`` seconds: 4–8 m
+    between sightings, beyond the 3 m base gate of a tentative track, whose gate grows with the
+    time since its last sighting (``gate_speed_mps``). Without that growth it is never confirmed."""
+    path = trajectory([(0, 200, 0, 0), (30, 320, 0, 0)])
+    steps = np.arange(0.0, 20.0, step_s)
+    for speed, confirmed_expected in ((5.0, True), (0.0, False)):
+        tracker = DeckTracker(TrackerConfig(gate_speed_mps=speed))
+        reported = [tracker.update(t, [measure(path(t))]) for t in steps]
+        ids = {pose.id for poses in reported for pose in poses}
+        assert (len(ids) == 1) is confirmed_expected, (speed, ids)
+        if confirmed_expected:
+            assert reported[-1] and reported[-1][0].extra["state"] == "confirmed"
+
+
+def _slow_loop_counts(path, measure, config: TrackerConfig) -> dict[str, int]:
+    """motmetrics' identity switches, misses and false tracks of one aircraft on ``path``
+    measured every 2 s (a match within 1 m, the pose spec)."""
+    tracker = DeckTracker(config)
+    accumulator = motmetrics.MOTAccumulator(auto_id=True)
+    track_numbers: dict[str, int] = {}
+    for t in np.arange(0.0, 20.0, 2.0):
+        reported = tracker.update(t, [measure(path(t), sigma_m=0.05, sigma_deg=0.2)])
+        x, y, _ = path(t)
+        hypotheses = [track_numbers.setdefault(p.id, len(track_numbers)) for p in reported]
+        squared = np.array([[(p.x - x) ** 2 + (p.y - y) ** 2 for p in reported]]).reshape(1, -1)  # m²
+        accumulator.update([0], hypotheses, np.where(squared <= 1.0, squared, np.nan))
+    names = ["num_switches", "num_misses", "num_false_positives"]
+    summary = motmetrics.metrics.create().compute(accumulator, metrics=names)
+    return {name: int(summary[name].iloc[0]) for name in names}
+
+
+def test_a_turn_between_slow_steps_keeps_the_track(trajectory, measure):
+    """Taxiing east at 5 m/s, then a 90-degree turn at 15 deg/s, measured every 2 s: the first
+    sighting in the turn is about 5 m and 30 degrees from the constant-velocity prediction. The
+    gates, grown by what an aircraft can do in 2 s, take it; fixed 3 m gates lose the aircraft."""
+    path = trajectory([(0, 200, 0, 0), (6, 230, 0, 0), (9, 240, 5, 45), (12, 244, 15, 90), (20, 244, 45, 90)])
+    grown = _slow_loop_counts(path, measure, TrackerConfig(confirm_at_start=True))
+    assert grown == {"num_switches": 0, "num_misses": 0, "num_false_positives": 0}
+    fixed = TrackerConfig(confirm_at_start=True, gate_speed_mps=0.0, gate_yaw_rate_dps=0.0)
+    assert _slow_loop_counts(path, measure, fixed)["num_misses"] >= 3

@@ -8,8 +8,15 @@ distance gate widens with the track's uncertainty: ``gate = clip(gate_sigmas * s
 eigenvalue of the position covariance), gate_m, max_gate_m)``, so a track coasting through an
 occlusion is found again where it went. Given the detections' measurement covariances, the
 covariance is the innovation's, track plus measurement (the chi-square gate of a Kalman filter):
-a detection known only to metres is then not gated out by a track known to centimetres. A track
-without a covariance (a tentative one) keeps ``gate_m``. The assignment itself is
+a detection known only to metres is then not gated out by a track known to centimetres.
+
+Both gates also widen with the time the track has gone unmeasured (``unseen_s``: one time step
+for a track measured at the previous step): by ``speed_mps`` and ``yaw_rate_dps`` per second,
+what an asset can do that its motion model does not predict (start, stop, begin or end a turn).
+At 5 time steps a second that adds a metre and a few degrees; at one step every two seconds, as a
+slow live loop runs, it keeps a taxiing aircraft that stopped turning between two steps, and a
+tentative track (no covariance: its velocity is a guess) can still be confirmed by the next
+sighting of an aircraft that moved several metres. The assignment itself is
 ``scipy.optimize.linear_sum_assignment``.
 """
 
@@ -36,25 +43,38 @@ def position_sigma_m(covariance: np.ndarray) -> float:
 
 @dataclass
 class Gate:
-    """Association gates: distance in metres (base, per-sigma growth, cap) and heading in degrees."""
+    """Association gates: distance in metres (base, per-sigma growth, cap), heading in degrees,
+    and their growth per second unmeasured (module doc)."""
 
     gate_m: float = 3.0
     gate_deg: float = 45.0
     gate_sigmas: float = 4.0
     max_gate_m: float = 12.0
+    speed_mps: float = 0.0
+    yaw_rate_dps: float = 0.0
 
     def distance_gate(
-        self, position_covariance: np.ndarray | None, measurement_covariance: np.ndarray | None = None
+        self,
+        position_covariance: np.ndarray | None,
+        measurement_covariance: np.ndarray | None = None,
+        unseen_s: float = 0.0,
     ) -> float:
-        """The distance gate in metres for a track with this (2, 2) position covariance [m²] and,
-        when given, a detection with this measurement covariance (its [:2, :2] block is added)."""
+        """The distance gate in metres for a track with this (2, 2) position covariance [m²]
+        (None: a tentative track), unmeasured for ``unseen_s`` seconds and, when given, a detection
+        with this measurement covariance (its [:2, :2] block is added)."""
+        cap = max(self.max_gate_m, self.gate_m)
+        base = min(self.gate_m + self.speed_mps * max(unseen_s, 0.0), cap)
         if position_covariance is None:
-            return self.gate_m
+            return float(base)
         covariance = np.asarray(position_covariance, dtype=float)[:2, :2]
         if measurement_covariance is not None:
             covariance = covariance + np.asarray(measurement_covariance, dtype=float)[:2, :2]
         grown = self.gate_sigmas * position_sigma_m(covariance)
-        return float(np.clip(grown, self.gate_m, max(self.max_gate_m, self.gate_m)))
+        return float(np.clip(grown, base, cap))
+
+    def heading_gate(self, unseen_s: float = 0.0) -> float:
+        """The heading gate in degrees for a track unmeasured for ``unseen_s`` seconds (≤ 180)."""
+        return float(min(self.gate_deg + self.yaw_rate_dps * max(unseen_s, 0.0), 180.0))
 
 
 @dataclass
@@ -72,6 +92,7 @@ def association_cost(
     gate: Gate,
     kind: Callable[[str], str] | None = None,
     measurement_covariances: list[np.ndarray] | None = None,
+    unseen_s: list[float] | None = None,
 ) -> np.ndarray:
     """(n_tracks, n_detections) cost matrix (module doc); ``inf`` where the pair is gated out.
 
@@ -80,27 +101,32 @@ def association_cost(
     class itself; the tracker maps every aircraft type to one kind, as detectors confuse them).
     measurement_covariances: one (2, 2) or (3, 3) covariance per detection [m², rad²], added to the
     track's for the distance gate (module doc); None: the track's alone.
+    unseen_s: per track, the seconds since it was last measured (the gates grow with it); None: 0.
     """
     kind = kind or own_kind
     if measurement_covariances is not None and len(measurement_covariances) != len(detections):
         raise ValueError("association_cost: need one measurement covariance per detection")
+    if unseen_s is not None and len(unseen_s) != len(tracks):
+        raise ValueError("association_cost: need one unseen time per track")
     cost = np.full((len(tracks), len(detections)), np.inf)
     for row, track in enumerate(tracks):
         position_cov = None if track.covariance is None else np.asarray(track.covariance)[:2, :2]
-        track_gate = gate.distance_gate(position_cov)
+        unseen = 0.0 if unseen_s is None else float(unseen_s[row])
+        track_gate = gate.distance_gate(position_cov, unseen_s=unseen)
+        heading_gate = gate.heading_gate(unseen)
         for col, detection in enumerate(detections):
             if kind(detection.class_name) != kind(track.class_name):
                 continue
             distance_gate = track_gate
             if measurement_covariances is not None:
-                distance_gate = gate.distance_gate(position_cov, measurement_covariances[col])
+                distance_gate = gate.distance_gate(position_cov, measurement_covariances[col], unseen)
             distance = math.hypot(detection.x - track.x, detection.y - track.y)
             if distance > distance_gate:
                 continue
             value = (distance / gate.gate_m) ** 2
             if track.yaw_deg is not None and detection.yaw_deg is not None:
                 heading_error = abs(wrap_deg(detection.yaw_deg - track.yaw_deg))
-                if heading_error > gate.gate_deg:
+                if heading_error > heading_gate:
                     continue
                 value += (heading_error / gate.gate_deg) ** 2
             cost[row, col] = value

@@ -18,7 +18,10 @@ rate. A change of motion is a persistent bias that crosses it within a few frame
   yaw, not the yaw rate: it is a correction, not a turn.)
   A track whose velocity stays below ``stationary_speed_mps`` and ``stationary_yaw_rate_dps``, or
   not significantly different from zero (chi-square at ``still_confidence``), for
-  ``stationary_after_s`` becomes
+  ``stationary_after_s`` and at least ``stationary_after_updates`` measurements in a row (at one
+  time step a second or slower, one measurement would otherwise span the whole wait), none of
+  them a detected change of motion (the rates' uncertainty was just widened, so a moving asset
+  would look "not significantly moving"), becomes
 - **stationary** (parked aircraft must neither jitter nor drift): velocity set to zero and decaying
   (time constant ``velocity_decay_s``), process noise scaled by ``stationary_noise_scale``: the pose
   becomes a long running mean (low jitter) and a prediction through occlusion stays put (no
@@ -60,6 +63,7 @@ class FilterConfig:
     stationary_speed_mps: float = 0.2
     stationary_yaw_rate_dps: float = 1.0
     stationary_after_s: float = 1.0
+    stationary_after_updates: int = 3
     stationary_noise_scale: float = 0.02
     velocity_decay_s: float = 0.5
     manoeuvre_speed_sigma_mps: float = 1.0
@@ -165,6 +169,7 @@ class ConstantVelocityPoseFilter:
             self._start_yaw(first.yaw_rad, first.covariance[2, 2])
         self._stationary = False
         self._still_s = 0.0
+        self._still_updates = 0
         self._since_update_s = 0.0
         self._bias_position = np.zeros(2)
         self._bias_yaw = 0.0
@@ -254,8 +259,11 @@ class ConstantVelocityPoseFilter:
         self._kf.x[2] = wrap_rad(self._kf.x[2])
         elapsed, self._since_update_s = self._since_update_s, 0.0
         if not self._stationary:
-            self._still_s = self._still_s + elapsed if self._looks_still() else 0.0
-            if self._still_s >= self.config.stationary_after_s:
+            still = self._looks_still() and not (position_biased or yaw_biased)
+            self._still_s = self._still_s + elapsed if still else 0.0
+            self._still_updates = self._still_updates + 1 if still else 0
+            cfg = self.config
+            if self._still_s >= cfg.stationary_after_s and self._still_updates >= cfg.stationary_after_updates:
                 self._enter_stationary()
 
     # --- internals ---------------------------------------------------------------------------
@@ -363,3 +371,4 @@ class ConstantVelocityPoseFilter:
             P[5, 5] += math.radians(cfg.initial_yaw_rate_sigma_dps) ** 2
         self._stationary = False
         self._still_s = 0.0
+        self._still_updates = 0

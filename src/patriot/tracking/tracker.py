@@ -62,6 +62,9 @@ class TrackerConfig:
     """Every rule of :class:`DeckTracker`; distances in metres, angles in degrees, times in seconds.
 
     ``confirm_hits`` / ``confirm_window`` are counted in update steps (frames).
+    ``gate_speed_mps`` / ``gate_yaw_rate_dps``: the gates' growth per second a track goes
+    unmeasured (:mod:`patriot.tracking.association`), what an asset can do that the motion model
+    does not predict: a deck taxi speed (≈ 10 kt) and a taxiing turn rate.
     ``confirm_at_start``: tracks born at the very first step are confirmed at once (as ByteTrack
     does), so the assets on deck when tracking starts are reported from the first frame.
     ``report_tentative``: also report tentative tracks (``extra["state"] == "tentative"``).
@@ -76,6 +79,8 @@ class TrackerConfig:
     gate_deg: float = 45.0
     gate_sigmas: float = 4.0
     max_gate_m: float = 12.0
+    gate_speed_mps: float = 5.0
+    gate_yaw_rate_dps: float = 20.0
     gate_on_innovation: bool = True
     high_confidence: float = 0.5
     low_confidence: float = 0.1
@@ -112,7 +117,14 @@ class TrackerConfig:
 
     @property
     def gate(self) -> Gate:
-        return Gate(self.gate_m, self.gate_deg, self.gate_sigmas, self.max_gate_m)
+        return Gate(
+            self.gate_m,
+            self.gate_deg,
+            self.gate_sigmas,
+            self.max_gate_m,
+            self.gate_speed_mps,
+            self.gate_yaw_rate_dps,
+        )
 
 
 @dataclass
@@ -217,9 +229,11 @@ class DeckTracker:
             """Assign ``pool[columns]`` to the tracks ``rows``; correct them; return the columns left."""
             detections = [pool[c] for c in columns]
             noise = [self._measurement(d).covariance for d in detections] if cfg.gate_on_innovation else None
-            result = assign(
-                association_cost([predicted[r] for r in rows], detections, cfg.gate, cfg.kind, noise)
+            unseen = [t - self._entries[r].last_seen_t for r in rows]
+            cost = association_cost(
+                [predicted[r] for r in rows], detections, cfg.gate, cfg.kind, noise, unseen
             )
+            result = assign(cost)
             for sub_row, sub_col in result.matches:
                 matched.add(rows[sub_row])
                 self._correct(self._entries[rows[sub_row]], pool[columns[sub_col]], t)
