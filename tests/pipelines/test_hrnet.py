@@ -119,3 +119,38 @@ def test_one_aircraft_boxed_as_two_classes_keeps_the_better_box():
     np.testing.assert_allclose(kept.boxes[1], boxes[2])
     assert topdown.aircraft_detections(found, max_detections=1).class_names == ["fa18"]
     assert len(topdown.aircraft_detections(found[np.array([3])], max_detections=10)) == 0
+
+
+def test_with_a_detector_rotation_the_other_cameras_are_cropped_at_the_tracks(clip, weights):
+    """``detector_cameras=1``: with an aircraft tracked, the detector sees one camera a step, in
+    turn, and the other camera's keypoints come from the crop at the track's prediction."""
+    dataset = RenderedDataset(clip)
+    pipeline = build_pipeline(
+        "hrnet",
+        checkpoint=weights / "hrnet.pt",
+        detector_checkpoint=weights / "detector.pt",
+        device="cpu",
+        detector_cameras=1,
+        outline=False,
+    )
+    searched: list[list[str]] = []
+    stage = pipeline.detector
+    stage.share = False
+    detect = stage._detect
+    stage._detect = lambda images: searched.append(sorted(images)) or detect(images)
+    cropped: list[set[tuple[str, float]]] = []  # per keypoint pass: (camera, detector score) of its crops
+    estimate = pipeline._estimate
+    pipeline._estimate = lambda crops: cropped.append({(c.camera, c.score) for c in crops}) or estimate(crops)
+    frame_set = dataset.frames()[0]
+    images = load_images(frame_set.image_paths)
+    aircraft = [pose for pose in frame_set.truth.assets if pose.class_name == "fa18"]
+    pipeline.keypoints(images, dataset.camera_by_name, hints=[])  # nothing tracked: every camera
+    assert searched[-1] == sorted(images)
+    for _ in range(2):
+        cropped.clear()
+        pipeline.keypoints(images, dataset.camera_by_name, hints=aircraft)
+        (camera,) = searched[-1]
+        (other,) = [name for name in images if name != camera]
+        # the camera left out is cropped where the track projects (a hint crop: detector score 0)
+        assert (other, 0.0) in cropped[0]
+    assert searched[-2] != searched[-1]  # the turn moved on to the other camera

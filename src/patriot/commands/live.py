@@ -47,6 +47,9 @@ from patriot.errors import PatriotError
 from patriot.outputs import check_output_file
 from patriot.pipelines.registry import BUILDERS
 
+# Cameras the hrnet detector searches per live time step (--detector-cameras), chosen on the
+# validation clip of benchmarks/live.py.
+DEFAULT_DETECTOR_CAMERAS = 2
 HELP = "run a pipeline live on camera streams (or a recording played as live) into the board"
 
 
@@ -93,6 +96,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "deck the aircraft beyond it keep their solver poses rather than stall the loop",
     )
     parser.add_argument(
+        "--detector-cameras",
+        type=int,
+        default=DEFAULT_DETECTOR_CAMERAS,
+        metavar="K",
+        help=f"hrnet: run the detector on K cameras a time step, in turn, and crop the others where "
+        f"the tracker expects its aircraft (default {DEFAULT_DETECTOR_CAMERAS}; every camera is "
+        "searched for new aircraft every ceil(cameras / K) steps; 0: every camera every step)",
+    )
+    parser.add_argument(
         "--noise-px", type=float, default=0.5, help="oracle keypoint noise σ in px (default 0.5)"
     )
     parser.add_argument("--board", metavar="URL", help="also post each record to a running `patriot board`")
@@ -110,6 +122,8 @@ def _check_options(args: argparse.Namespace) -> None:
         raise PatriotError(f"--sync-tolerance {args.sync_tolerance}: must be between 0 and 5 s")
     if not 0 <= args.outline_budget <= 60:
         raise PatriotError(f"--outline-budget {args.outline_budget}: must be between 0 and 60 s")
+    if args.detector_cameras < 0:
+        raise PatriotError(f"--detector-cameras {args.detector_cameras}: must be 0 (every camera) or more")
     if not 0 < args.stale_after <= 60:
         raise PatriotError(f"--stale-after {args.stale_after}: must be between 0 and 60 s")
     if not args.source.exists():
@@ -178,7 +192,10 @@ def run(args: argparse.Namespace) -> int:
     if args.board:
         feed = BoardFeed(args.board, args.board_token or os.environ["PATRIOT_BOARD_TOKEN"])
     outline = False if args.no_outline else OutlineConfig(budget_s=args.outline_budget)
-    options = {} if args.pipeline == "oracle" else {"runtime": args.runtime}
+    options: dict[str, object] = {} if args.pipeline == "oracle" else {"runtime": args.runtime}
+    if args.pipeline == "hrnet":
+        # one pipeline sees these frames: no detections to share, no image hashing on the hot path
+        options.update(share_detections=False, detector_cameras=args.detector_cameras or None)
     pipeline = build_pipeline(args.pipeline, noise_px=args.noise_px, outline=outline, **options)
     readers = open_readers(args.source, cameras, realtime=args.realtime, loop=args.loop)
     stop = threading.Event()

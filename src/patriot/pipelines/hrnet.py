@@ -27,6 +27,7 @@ from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.models.hrnet import HRNetConfig
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.detector_rotation import DetectorRotation
 from patriot.pipelines.flip_test import merge_estimates, unflip_keypoints
 from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner
 from patriot.pipelines.solving import estimate_from_keypoints
@@ -39,7 +40,7 @@ from patriot.pipelines.topdown import (
     load_top_down,
 )
 from patriot.pipelines.track_hints import TrackHint, add_hint_boxes, agrees_with_hint, project_hints
-from patriot.records import DeckPose, Keypoints
+from patriot.records import DeckPose, Detections, Keypoints
 from patriot.runtime import Runtime
 
 
@@ -52,7 +53,10 @@ class HRNetPipeline:
     the projected model is within ``hint_agreement`` × the box diagonal. ``refine_passes``: times
     each set is re-cropped around its own keypoints and estimated again (each pass costs one more
     keypoint-network pass). ``outline``: refines the fused poses against the images
-    (:mod:`patriot.pipelines.outline`); None keeps the solver's poses."""
+    (:mod:`patriot.pipelines.outline`); None keeps the solver's poses. ``detector_cameras``: run
+    the detector on this many cameras a time step, in turn, and crop the others where the tracker
+    expects its aircraft (:mod:`patriot.pipelines.detector_rotation`; needs ``track_hints``);
+    None: every camera every step."""
 
     needs_images = True
 
@@ -74,6 +78,7 @@ class HRNetPipeline:
         hint_agreement: float = 0.15,
         refine_passes: int = 1,
         outline: OutlineRefiner | None = None,
+        detector_cameras: int | None = None,
     ):
         self.name = "hrnet"
         self.detector, self.model, self.config = detector, keypoint_model.eval(), config
@@ -85,6 +90,9 @@ class HRNetPipeline:
         self.uses_track_hints, self.hint_agreement = track_hints, hint_agreement
         self.refine_passes = refine_passes
         self.outline = outline
+        if detector_cameras is not None and not track_hints:
+            raise PatriotError("hrnet: detector_cameras needs track_hints (the crops of the other cameras)")
+        self.rotation = DetectorRotation(detector_cameras)
 
     @torch.no_grad()
     def keypoints(
@@ -99,12 +107,16 @@ class HRNetPipeline:
         found nothing (:mod:`patriot.pipelines.track_hints`); with ``refine_passes`` each set is
         cropped again around its own keypoints (a box that fits the aircraft better than the
         detector's) and re-estimated."""
-        detections = self.detector(images)
+        projected = project_hints(hints, cameras) if hints and cameras is not None else {}
+        searched = self.rotation.cameras(list(images), tracking=any(projected.values()))
+        detections = self.detector({name: images[name] for name in searched})
         detected = time.perf_counter()
         detector_seconds = self.detector.last_seconds  # its own clock: shared detections cost it once
+        for name in images:  # cameras left out this turn: only the tracks' crops
+            detections.setdefault(name, Detections(name, np.zeros((0, 4)), np.zeros(0), []))
         from_hints: dict[tuple[str, int], TrackHint] = {}
-        if hints and cameras is not None:
-            detections, from_hints = add_hint_boxes(detections, project_hints(hints, cameras))
+        if projected:
+            detections, from_hints = add_hint_boxes(detections, projected)
         crops = crop_detections(images, detections, self.config.input_size, self.padding)
         found = self._estimate(crops)
         for _ in range(self.refine_passes):
@@ -208,11 +220,16 @@ def build_hrnet_pipeline(
     refine_passes: int = 1,
     outline: bool | OutlineConfig = True,
     runtime: Runtime = "torch",
+    detector_cameras: int | None = None,
+    share_detections: bool = True,
     **_: object,
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
     or the given checkpoints; a missing file is a one-line error naming the `patriot train` command.
-    ``runtime``: torch or ONNX Runtime (:mod:`patriot.runtime`)."""
+    ``runtime``: torch or ONNX Runtime (:mod:`patriot.runtime`). ``detector_cameras``: see
+    :class:`HRNetPipeline`. ``share_detections``: reuse another top-down pipeline's detections of
+    identical images in this process (``patriot eval``, ``patriot demo``); off where no other
+    pipeline sees the frames (``patriot live``), which spares hashing every image."""
     detector, model, config, keypoint_names = load_top_down(
         "hrnet",
         checkpoint,
@@ -222,6 +239,7 @@ def build_hrnet_pipeline(
         score_threshold=score_threshold,
         max_detections=max_detections,
         batch_cameras=batch_cameras,
+        share=share_detections,
     )
     # checkpoints record their keypoint set; one that does not is taken to use the F/A-18 file's
     keypoint_names = keypoint_names or list(load_aircraft("fa18").keypoint_names)
@@ -240,4 +258,5 @@ def build_hrnet_pipeline(
         track_hints=track_hints,
         refine_passes=refine_passes,
         outline=outline_refiner(outline),
+        detector_cameras=detector_cameras,
     )

@@ -91,9 +91,10 @@ class OnnxDetector(_CachedExport):
     """The Faster R-CNN detector: a list of (3, H, W) tensors of one size → per image a dict of
     ``boxes`` (d, 4), ``scores`` (d,), ``labels`` (d,) as torchvision's model returns them.
 
-    The export's batch is the number of images of the first call (a time step's cameras); a later
-    call runs in chunks of that many, the last one filled up with blank images whose detections
-    are dropped."""
+    The export takes one image (``-b1``) and a call runs its images one after another: on a CPU
+    the exported graph is no faster per image in a batch (``benchmarks/topdown.py``: batching the 7
+    cameras took 1.65× as long), and a fixed batch would make a call on fewer images (a time step
+    whose detector looks at some cameras only) pay for blank ones."""
 
     def __init__(self, path: str | Path, saved: Checkpoint, threads: int | None = None):
         super().__init__("detector", path, saved, threads)
@@ -101,22 +102,11 @@ class OnnxDetector(_CachedExport):
     def __call__(self, images: list[torch.Tensor]) -> list[dict[str, torch.Tensor]]:
         if not images:
             return []
-        if len({tuple(image.shape) for image in images}) != 1:
-            raise ValueError("the ONNX detector takes images of one size per call")
-        batch = np.stack([image.detach().float().cpu().numpy() for image in images])
-        if self.model is None:
-            self.model = self.load(batch, f"detector-{self.sha256}-b{len(batch)}.onnx", batch=len(batch))
-        size = self.model.metadata.batch
         results: list[dict[str, torch.Tensor]] = []
-        for first in range(0, len(batch), size):
-            chunk = batch[first : first + size]
-            real = len(chunk)
-            if real < size:
-                chunk = np.concatenate([chunk, np.zeros((size - real, *chunk.shape[1:]), chunk.dtype)])
-            out = self.model.run(chunk)
-            for i in range(real):
-                mine = out["image_index"] == i
-                results.append(
-                    {name: torch.from_numpy(out[name][mine]) for name in ("boxes", "scores", "labels")}
-                )
+        for image in images:
+            array = image.detach().float().cpu().numpy()[None]
+            if self.model is None:
+                self.model = self.load(array, f"detector-{self.sha256}-b1.onnx", batch=1)
+            out = self.model.run(array)
+            results.append({name: torch.from_numpy(out[name]) for name in ("boxes", "scores", "labels")})
         return results

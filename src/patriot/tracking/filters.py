@@ -263,7 +263,10 @@ class ConstantVelocityPoseFilter:
             self._still_s = self._still_s + elapsed if still else 0.0
             self._still_updates = self._still_updates + 1 if still else 0
             cfg = self.config
-            if self._still_s >= cfg.stationary_after_s and self._still_updates >= cfg.stationary_after_updates:
+            if (
+                self._still_s >= cfg.stationary_after_s
+                and self._still_updates >= cfg.stationary_after_updates
+            ):
                 self._enter_stationary()
 
     # --- internals ---------------------------------------------------------------------------
