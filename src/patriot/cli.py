@@ -23,6 +23,7 @@ COMMANDS: tuple[str, ...] = (
     "calibrate",
     "train",
     "export",
+    "coverage",
     "track",
     "live",
     "eval",
