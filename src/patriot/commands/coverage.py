@@ -4,9 +4,10 @@ CAMERAS is a camera file (docs/spec.md section 3, as `patriot render` writes and
 reads), a dataset directory holding one (DIR/cameras.json), or a rig preset name (default: island,
 the shipped rig). The deck (--deck) is cut into square cells of --cell metres; for every cell where
 an asset can stand (inside the deck outline, off the island) a camera sees it when the cell's
-centre projects inside the camera's image, lies in front of it, and the line from the camera to it
-does not pass through the island (the solid the renderer draws: the prism on the deck file's
-island footprint, up to its height, and the mast stub). Where cameras see a cell, the --aircraft
+centre projects inside the camera's image, lies in front of it and within its lens's field, and
+the line from the camera to it does not pass through the island (the solid the renderer draws:
+the prism on the deck file's island footprint, up to its height, and the mast stub). Where
+cameras see a cell, the --aircraft
 type's length (the F/A-18's 17.1 m by default) is measured in pixels in each camera, broadside
 (across the line of sight: its largest image) and end-on (along it: its smallest), and the
 camera that shows it largest is the cell's best camera.
