@@ -11,7 +11,8 @@ from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
 from patriot.models.instance_selection import SelectionOptions
 from patriot.pipelines.base import FrameEstimate
-from patriot.pipelines.registry import BUILDERS, REQUIRED_WEIGHTS, build_pipeline
+from patriot.pipelines.bottomup import DECODERS
+from patriot.pipelines.registry import BOTTOM_UP_PIPELINES, BUILDERS, REQUIRED_WEIGHTS, build_pipeline
 from patriot.pipelines.runner import load_images
 from tests.models.bottomup_tiny import TINY_PIFPAF_HRNET, write_tiny_bottomup_weights
 from tests.models.tiny import toy_dataset
@@ -62,6 +63,11 @@ def test_one_time_step_through_the_pipeline(clip, weights, hrnet_pifpaf_weights,
     for pose in estimate.poses:
         assert np.isfinite([pose.x, pose.y]).all()
     assert all("camera" in pose.extra for pose in estimate.camera_poses)
+
+
+def test_the_registry_names_every_bottom_up_decoder():
+    assert set(BOTTOM_UP_PIPELINES) == set(DECODERS)
+    assert set(BOTTOM_UP_PIPELINES) <= set(BUILDERS)
 
 
 @pytest.mark.parametrize("name", ["pifpaf", "higherhrnet"])

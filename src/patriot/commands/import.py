@@ -32,7 +32,7 @@ import argparse
 
 from patriot.commands.outputs import add_force_argument
 from patriot.errors import PatriotError
-from patriot.synth.coco import import_coco
+from patriot.footage.coco_import import import_coco
 
 HELP = "import a labelled COCO keypoints dataset (CVAT, Label Studio) into the rendered-dataset layout"
 

@@ -40,7 +40,6 @@ from patriot.pipelines.deck_grouping import (
     group_across_cameras,
 )
 from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner
-from patriot.pipelines.registry import BOTTOM_UP_PIPELINES
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import load_network, resolve_device
 from patriot.pipelines.weights import weights_dir
@@ -90,8 +89,8 @@ class BottomUpPipeline:
         grouping_options: GroupingOptions | None = None,
         deck: Deck | None = None,
     ):
-        if name not in BOTTOM_UP_PIPELINES:
-            raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP_PIPELINES}, got {name!r}")
+        if name not in DECODERS:
+            raise ValueError(f"bottom-up pipeline must be one of {tuple(DECODERS)}, got {name!r}")
         if grouping not in GROUPINGS:
             raise PatriotError(f"grouping must be one of {', '.join(GROUPINGS)}, got {grouping!r}")
         check_selection(selection)

@@ -19,7 +19,6 @@ An asset gets an annotation in an image only when at least one of its pixels is 
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -128,20 +127,3 @@ def coco_document(
         "annotations": annotations,
         "categories": categories(),
     }
-
-
-def import_coco(
-    annotations_path: str | Path,
-    cameras_path: str | Path,
-    images_dir: str | Path,
-    out_dir: str | Path,
-    **options: Any,
-) -> Any:
-    """Validate a labelled COCO keypoints dataset and write it in the SPEC 3 layout.
-
-    See :func:`patriot.synth.coco_import.import_coco` for the options (camera, class_map,
-    pixel_convention, fps, force) and the checks.
-    """
-    from patriot.synth.coco_import import import_coco as _import_coco
-
-    return _import_coco(annotations_path, cameras_path, images_dir, out_dir, **options)

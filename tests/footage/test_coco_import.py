@@ -13,8 +13,9 @@ from pycocotools.coco import COCO
 from patriot.assets import load_aircraft
 from patriot.cli import main
 from patriot.errors import PatriotError
+from patriot.footage.coco_import import import_coco
 from patriot.geometry.camera import Camera, look_at_rotation, save_cameras
-from patriot.synth.coco import CATEGORY_IDS, import_coco
+from patriot.synth.coco import CATEGORY_IDS
 
 NAMES = list(load_aircraft("fa18").keypoint_names)
 

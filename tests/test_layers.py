@@ -1,0 +1,110 @@
+"""The module import graph of ``src/patriot``: no module reaches itself through imports.
+
+Every module is parsed (not imported) and every ``import`` statement in it counts, including those
+inside functions and under ``if TYPE_CHECKING``: an import deferred into a function still ties the
+two modules together, it only hides the cycle from the interpreter until the function runs.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+PACKAGE = Path(__file__).resolve().parents[1] / "src" / "patriot"
+
+
+def module_files(package: Path) -> dict[str, Path]:
+    """Dotted module name → file, for every ``.py`` file under ``package`` (a package by its
+    ``__init__.py``)."""
+    modules = {}
+    for path in sorted(package.rglob("*.py")):
+        parts = list(path.relative_to(package.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        modules[".".join(parts)] = path
+    return modules
+
+
+def _known(name: str, modules: dict[str, Path]) -> str | None:
+    """``name`` or its nearest enclosing package that is one of ``modules``; None outside them."""
+    while name and name not in modules:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def imported_modules(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
+    """The modules of ``modules`` that module ``name`` imports anywhere in its file.
+    ``from package import sub`` counts as importing ``package.sub`` when that is a module."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    targets: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+        if isinstance(node, ast.Import):
+            targets.update(t for alias in node.names if (t := _known(alias.name, modules)))
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative: from .x import y
+                parents = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*parents, *([node.module] if node.module else [])])
+            for alias in node.names:
+                full = f"{base}.{alias.name}"
+                target = full if full in modules else _known(base, modules)
+                if target:
+                    targets.add(target)
+    targets.discard(name)
+    return targets
+
+
+def import_graph(package: Path) -> dict[str, set[str]]:
+    """Module → the modules it imports, over every module of ``package``."""
+    modules = module_files(package)
+    return {name: imported_modules(name, path, modules) for name, path in modules.items()}
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The groups of modules that import each other, directly or through others (the strongly
+    connected components of more than one module), each sorted; empty when there is no cycle."""
+    names = sorted(graph)
+    index = {name: i for i, name in enumerate(names)}
+    edges = [(index[a], index[b]) for a in names for b in graph[a]]
+    rows, cols = (np.array(side, dtype=int) for side in zip(*edges, strict=True)) if edges else ([], [])
+    matrix = coo_matrix((np.ones(len(edges)), (rows, cols)), shape=(len(names), len(names)))
+    _, labels = connected_components(matrix, directed=True, connection="strong")
+    groups = [[names[i] for i in np.flatnonzero(labels == label)] for label in np.unique(labels)]
+    return sorted(group for group in groups if len(group) > 1)
+
+
+def test_graph_sees_imports_inside_functions(tmp_path):
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "sub" / "__init__.py").write_text("")
+    (package / "a.py").write_text("from pkg.sub import b\n")
+    (package / "sub" / "b.py").write_text("def f():\n    from ..a import x\n")
+    (package / "c.py").write_text("import pkg.sub.b\nimport os\n")
+    graph = import_graph(package)
+    assert graph == {
+        "pkg": set(),
+        "pkg.a": {"pkg.sub.b"},
+        "pkg.c": {"pkg.sub.b"},
+        "pkg.sub": set(),
+        "pkg.sub.b": {"pkg.a"},
+    }
+    assert import_cycles(graph) == [["pkg.a", "pkg.sub.b"]]
+
+
+def test_cycles_through_several_modules_are_found():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": set()}
+    assert import_cycles(graph) == [["a", "b", "c"]]
+    assert import_cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_module_of_patriot_imports_itself_through_others():
+    graph = import_graph(PACKAGE)
+    assert len(graph) > 100  # the whole package was read
+    cycles = import_cycles(graph)
+    described = [" ↔ ".join(group) for group in cycles]
+    assert not cycles, "import cycles:\n" + "\n".join(described)
