@@ -1,4 +1,5 @@
-"""The module import graph of ``src/patriot``: no module reaches itself through imports.
+"""The module import graph of ``src/patriot``: no module reaches itself through imports, the
+training code is reached only from the commands, and no module imports another's private names.
 
 Every module is parsed (not imported) and every ``import`` statement in it counts, including those
 inside functions and under ``if TYPE_CHECKING``: an import deferred into a function still ties the
@@ -108,3 +109,35 @@ def test_no_module_of_patriot_imports_itself_through_others():
     cycles = import_cycles(graph)
     described = [" ↔ ".join(group) for group in cycles]
     assert not cycles, "import cycles:\n" + "\n".join(described)
+
+
+def private_imports(root: Path) -> list[str]:
+    """``file:line name`` for each ``from patriot... import _name`` under ``root``."""
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("patriot"):
+                names = [a.name for a in node.names if a.name.startswith("_") and not a.name.startswith("__")]
+                found += [f"{path.relative_to(root.parent)}:{node.lineno} {name}" for name in names]
+    return found
+
+
+def test_training_is_imported_only_by_the_commands():
+    graph = import_graph(PACKAGE)
+    outside = sorted(
+        f"{module} → {target}"
+        for module, targets in graph.items()
+        for target in targets
+        if target.startswith("patriot.training")
+        and not module.startswith(("patriot.training", "patriot.commands"))
+    )
+    assert not outside, "the library imports training code:\n" + "\n".join(outside)
+
+
+def test_no_private_name_is_imported_across_modules(tmp_path):
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "pkg" / "a.py").write_text("from patriot.io import read_json, _hidden\n")
+    assert private_imports(tmp_path / "pkg") == ["pkg/a.py:1 _hidden"]
+    tests = PACKAGE.parents[1] / "tests"
+    found = private_imports(PACKAGE) + private_imports(tests)
+    assert not found, "private names imported from another module:\n" + "\n".join(found)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from patriot.geometry.camera import Camera, look_at_rotation, project_points
-from patriot.geometry.deck_pose import _residuals_and_jacobian, rigid_motions_from_pairs, solve_deck_pose
+from patriot.geometry.deck_pose import residuals_and_jacobian, rigid_motions_from_pairs, solve_deck_pose
 from patriot.geometry.pose import (
     KeypointObservation,
     ObservationRows,
@@ -119,12 +119,12 @@ def test_pose_jacobian_matches_finite_differences(rig, fa18, rng):
     observations = views(rig, model, pose, rng, noise_px=1.0)
     rows = ObservationRows.stack(observations)
     params = np.array([200.3, 11.8, 2.49])
-    _, jacobian, _ = _residuals_and_jacobian(rows, model, params)
+    _, jacobian, _ = residuals_and_jacobian(rows, model, params)
     for axis, step in enumerate([1e-6, 1e-6, 1e-8]):
         delta = np.zeros(3)
         delta[axis] = step
-        plus = _residuals_and_jacobian(rows, model, params + delta)[0]
-        minus = _residuals_and_jacobian(rows, model, params - delta)[0]
+        plus = residuals_and_jacobian(rows, model, params + delta)[0]
+        minus = residuals_and_jacobian(rows, model, params - delta)[0]
         # central differences round like the pixels they subtract: 2000 px · 2.2e-16 / (2 · step)
         # ≈ 2e-5 px per unit for the yaw's 1e-8 step (2e-7 for the 1e-6 m steps); truncation is
         # O(step²), far below

@@ -71,7 +71,7 @@ def _hard_negative_gradient(loss, easy_cells: int) -> float:
 def test_focal_confidence_loss_keeps_hard_negatives_weighed_as_the_background_grows():
     """The balanced mean divides a wrong cell on an aircraft by every background cell; the focal
     loss (against a hand-written RetinaNet formula) divides it by the positives only."""
-    from patriot.models.pifpaf import _balanced_bce, _focal_bce
+    from patriot.models.pifpaf import balanced_bce, focal_bce
 
     logits = torch.tensor([2.0, -1.0, 0.5, -4.0])
     target = torch.tensor([1.0, 0.0, 1.0, 0.0])
@@ -81,10 +81,10 @@ def test_focal_confidence_loss_keeps_hard_negatives_weighed_as_the_background_gr
     expected = (-alpha_t * (1 - p_t) ** 2 * torch.log(p_t)).sum() / 2
     # four elementwise float32 terms through two formulas (torchvision's BCE-with-logits, the
     # log of p_t here): a few ulps each, ≪ assert_close's float32 atol 1e-5 (6e-4 of this loss)
-    torch.testing.assert_close(_focal_bce(logits, target), expected)
+    torch.testing.assert_close(focal_bce(logits, target), expected)
 
-    balanced = [_hard_negative_gradient(_balanced_bce, n) for n in (1_000, 100_000)]
-    focal = [_hard_negative_gradient(_focal_bce, n) for n in (1_000, 100_000)]
+    balanced = [_hard_negative_gradient(balanced_bce, n) for n in (1_000, 100_000)]
+    focal = [_hard_negative_gradient(focal_bce, n) for n in (1_000, 100_000)]
     assert balanced[1] < 0.02 * balanced[0]
     assert focal[1] == pytest.approx(focal[0], rel=1e-3)
     assert focal[1] > 100 * balanced[1]

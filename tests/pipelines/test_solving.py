@@ -10,7 +10,7 @@ import pytest
 from patriot.assets import load_aircraft
 from patriot.geometry.deck_pose_batch import solve_deck_poses, solve_deck_poses_scipy
 from patriot.geometry.pose import observe_keypoints
-from patriot.pipelines.solving import _candidate_types, solve_keypoint_sets
+from patriot.pipelines.solving import candidate_types, solve_keypoint_sets
 from patriot.records import DeckPose, Keypoints
 
 
@@ -212,6 +212,6 @@ def test_a_mixed_group_seeded_from_a_track_is_solved_as_the_tracks_type_only():
         return DeckPose("", class_name, 0.0, 0.0, 0.0, 0.9, None, extra)
 
     tracks = {"T1": "fa18"}
-    assert _candidate_types([member("e2"), member("fa18", "T1")], tracks) == ["fa18"]
-    assert _candidate_types([member("e2"), member("fa18")], tracks) == ["e2", "fa18"]
-    assert _candidate_types([member("e2", "T9"), member("fa18")], tracks) == ["e2", "fa18"]
+    assert candidate_types([member("e2"), member("fa18", "T1")], tracks) == ["fa18"]
+    assert candidate_types([member("e2"), member("fa18")], tracks) == ["e2", "fa18"]
+    assert candidate_types([member("e2", "T9"), member("fa18")], tracks) == ["e2", "fa18"]

@@ -94,7 +94,7 @@ class HeatmapCodec:
             # the 3×3 stencil around the peak, moved inside at the border (exact for a Gaussian anyway)
             centre_x, centre_y = np.clip(peak_x, 1, width - 2), np.clip(peak_y, 1, height - 2)
             refined = (
-                _dark_offsets(flat, centre_x, centre_y, self.sigma)
+                dark_offsets(flat, centre_x, centre_y, self.sigma)
                 if refine == "dark"
                 else _quadratic_offsets(flat, centre_x, centre_y)
             )
@@ -125,7 +125,7 @@ def _quadratic_offsets(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndar
     return offsets
 
 
-def _dark_offsets(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndarray, sigma: float) -> np.ndarray:
+def dark_offsets(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndarray, sigma: float) -> np.ndarray:
     """DARK: smooth each map with the training Gaussian (OpenCV), take the log and one Newton step
     ``−H⁻¹∇`` from the stencil centre (the integer peak, moved inside at the border), with central
     differences; (n, 2) offsets in cells. Peaks closer to the border than the kernel's radius use

@@ -31,7 +31,7 @@ import torch
 from scipy import ndimage
 from scipy.optimize import linear_sum_assignment
 
-from patriot.data.codecs import HeatmapCodec, _dark_offsets
+from patriot.data.codecs import HeatmapCodec, dark_offsets
 
 
 def multi_instance_heatmaps(codec: HeatmapCodec, keypoints: np.ndarray, visible: np.ndarray) -> np.ndarray:
@@ -141,7 +141,7 @@ def find_peaks(
             (xs[:, None, None] + radius + window[None, None, :]),
         ]
         centre = np.full(len(ys), radius)
-        offsets = _dark_offsets(np.ascontiguousarray(patches), centre, centre, codec.sigma)
+        offsets = dark_offsets(np.ascontiguousarray(patches), centre, centre, codec.sigma)
         cells = np.stack([xs, ys], 1) + offsets
         out.append((codec.from_heatmap(cells), np.clip(scores, 0.0, 1.0)))
     return out

@@ -22,7 +22,7 @@ from patriot.outputs import OutputDir, output_directory, prepare_output_dir
 from patriot.pipelines.runner import RunResult, load_images
 from patriot.pipelines.track_hints import pose_keypoints_on_deck
 from patriot.records import DeckPose, Keypoints
-from patriot.synth.overlay import PALETTE, SHIFT, _point, contact_sheet
+from patriot.synth.overlay import PALETTE, SHIFT, contact_sheet, fixed_point
 
 TRUTH_COLOR = (255, 255, 255)  # BGR
 BOX_COLOR = (0, 200, 255)
@@ -42,7 +42,9 @@ def _draw_skeleton(
         return None
     for a, b in load_aircraft(pose.class_name).skeleton:
         if drawable[a] and drawable[b]:
-            cv2.line(image, _point(*pixels[a]), _point(*pixels[b]), color, thick, cv2.LINE_AA, SHIFT)
+            cv2.line(
+                image, fixed_point(*pixels[a]), fixed_point(*pixels[b]), color, thick, cv2.LINE_AA, SHIFT
+            )
     return pixels[drawable]
 
 
@@ -74,12 +76,12 @@ def draw_estimates(
             continue
         if keypoints.box is not None:
             x0, y0, x1, y1 = (float(v) for v in keypoints.box)
-            cv2.rectangle(out, _point(x0, y0), _point(x1, y1), BOX_COLOR, 1, cv2.LINE_AA, SHIFT)
+            cv2.rectangle(out, fixed_point(x0, y0), fixed_point(x1, y1), BOX_COLOR, 1, cv2.LINE_AA, SHIFT)
         for (x, y), confidence in zip(keypoints.xy, keypoints.confidence, strict=True):
             if confidence > 0:
                 shade = (0, int(80 + 175 * min(1.0, float(confidence))), 0)
                 cv2.circle(
-                    out, _point(x, y), round(2.5 * scale * (1 << SHIFT)), shade, -1, cv2.LINE_AA, SHIFT
+                    out, fixed_point(x, y), round(2.5 * scale * (1 << SHIFT)), shade, -1, cv2.LINE_AA, SHIFT
                 )
     return out
 

@@ -104,7 +104,7 @@ def solve_deck_pose(
         )
 
     x, y, yaw = (float(v) for v in fit.x)
-    residuals, jacobian, depth = _residuals_and_jacobian(rows, model_points, fit.x)
+    residuals, jacobian, depth = residuals_and_jacobian(rows, model_points, fit.x)
     if np.any(depth[inlier] <= 0):
         return PoseSolution.failed(METHOD, observations, "inlier keypoints behind the camera")
     pixel_errors = np.linalg.norm(residuals.reshape(-1, 2), axis=1) / np.sqrt(rows.weights)
@@ -218,7 +218,7 @@ def _msac_scores(
     return costs, inliers
 
 
-def _residuals_and_jacobian(
+def residuals_and_jacobian(
     rows: ObservationRows, model_points: np.ndarray, params: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Weighted residuals (2n,), their Jacobian (2n, 3) w.r.t. (x, y, yaw), and depth (n,)."""
@@ -234,7 +234,7 @@ def _residuals_and_jacobian(
 
 def _weighted_errors(rows: ObservationRows, model_points: np.ndarray, params: np.ndarray) -> np.ndarray:
     """(n,) sqrt(weight)·‖reprojection error‖ px; inf behind the camera."""
-    residuals, _, depth = _residuals_and_jacobian(rows, model_points, params)
+    residuals, _, depth = residuals_and_jacobian(rows, model_points, params)
     errors = np.linalg.norm(residuals.reshape(-1, 2), axis=1)
     return np.where((depth > 0) & np.isfinite(errors), errors, np.inf)
 
@@ -255,7 +255,7 @@ def _refine(
         key = params.tobytes()  # least_squares asks for f and J at the same point: compute once
         if key not in last:
             last.clear()
-            last[key] = _residuals_and_jacobian(chosen, model_points, params)
+            last[key] = residuals_and_jacobian(chosen, model_points, params)
         return last[key]
 
     def residuals(params: np.ndarray) -> np.ndarray:

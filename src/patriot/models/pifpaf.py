@@ -209,14 +209,14 @@ def _laplace(distance: torch.Tensor, log_b: torch.Tensor) -> torch.Tensor:
     return distance * torch.exp(-log_b) + log_b
 
 
-def _balanced_bce(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+def balanced_bce(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Binary cross-entropy averaged over the positive and the negative cells separately, then
     summed: a frame is > 99 % background cells, and a plain mean teaches the fields to stay off."""
     per_cell = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
     return balanced_mean(per_cell, target > 0.5)
 
 
-def _focal_bce(
+def focal_bce(
     logits: torch.Tensor, target: torch.Tensor, alpha: float = 0.25, gamma: float = 2.0
 ) -> torch.Tensor:
     """Focal binary cross-entropy (Lin et al., RetinaNet, 2017; torchvision's
@@ -228,7 +228,7 @@ def _focal_bce(
     return loss / (target > 0.5).sum().clamp(min=1)
 
 
-CONFIDENCE_LOSSES = {"balanced": _balanced_bce, "focal": _focal_bce}
+CONFIDENCE_LOSSES = {"balanced": balanced_bce, "focal": focal_bce}
 
 
 def pifpaf_loss(
@@ -241,7 +241,7 @@ def pifpaf_loss(
     """Targets as :meth:`patriot.data.fields.FieldCodec.encode` writes them, batched: cif_target
         (n, C·k, 4, H, W), caf_target (n, e, 7, H, W). Confidence: ``confidence_loss`` on every
     cell (``"balanced"``: BCE with positives and background averaged apart; ``"focal"``:
-    :func:`_focal_bce`);
+    :func:`focal_bce`);
         regression: Laplace loss with the predicted spread where the target confidence is 1; scale:
         L1 on the log scale there."""
     if confidence_loss not in CONFIDENCE_LOSSES:

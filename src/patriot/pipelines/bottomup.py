@@ -26,6 +26,7 @@ import torch
 from patriot.assets import Deck, load_aircraft, load_deck
 from patriot.data.crops import apply_affine, image_to_tensor_layout, invert_affine, resize_image
 from patriot.data.rendered import FrameSet
+from patriot.devices import pick_device
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.models.higherhrnet import decode_higherhrnet
@@ -41,7 +42,7 @@ from patriot.pipelines.deck_grouping import (
 )
 from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner
 from patriot.pipelines.solving import estimate_from_keypoints
-from patriot.pipelines.topdown import load_network, resolve_device
+from patriot.pipelines.topdown import load_network
 from patriot.pipelines.weights import weights_dir
 from patriot.records import DeckPose, Keypoints
 from patriot.runtime import Runtime
@@ -274,7 +275,7 @@ def build_bottomup_pipeline(
     path = Path(checkpoint) if checkpoint is not None else weights_dir() / f"{name}.pt"
     if not path.is_file():
         raise PatriotError(f"no {name} weights at {path}; make them with `{train_command(name)}`")
-    torch_device = resolve_device(device) if runtime == "torch" else torch.device("cpu")
+    torch_device = pick_device(device) if runtime == "torch" else torch.device("cpu")
     model, saved = load_network(name, path, torch_device, runtime)
     refiner = outline_refiner(outline)
     return BottomUpPipeline(

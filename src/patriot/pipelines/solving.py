@@ -144,7 +144,7 @@ def _solve_wing_models(
     return found
 
 
-def _candidate_types(members: list[DeckPose], track_types: dict[str, str]) -> list[str]:
+def candidate_types(members: list[DeckPose], track_types: dict[str, str]) -> list[str]:
     """The aircraft types a group's joint solve tries: the type of the track its cameras' sets were
     seeded from, when they name one (the detector's type is the less certain part), else every
     type its cameras named."""
@@ -235,7 +235,7 @@ def solve_keypoint_sets(
                 _observation(singles[i].keypoints, cameras[singles[i].keypoints.camera]) for i in cluster
             ]
             init = (combined.x, combined.y, math.radians(combined.yaw_deg or 0.0))
-            for class_name in _candidate_types(members, track_types):
+            for class_name in candidate_types(members, track_types):
                 group = SolveGroup(observations, load_aircraft(class_name), init, combined.extra["wings"])
                 joint.append((len(fused), members, class_name, group))
         fused.append(combined)

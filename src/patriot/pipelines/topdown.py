@@ -15,13 +15,13 @@ import torchvision
 
 from patriot.assets import aircraft_classes
 from patriot.data.crops import box_to_centre_size, crop_affine, image_to_tensor_layout, warp_crop
+from patriot.devices import pick_device
 from patriot.errors import PatriotError
 from patriot.models.checkpoint import Checkpoint, load_checkpoint, load_model
 from patriot.models.detector import DetectorConfig, detect
 from patriot.pipelines.weights import weights_dir
 from patriot.records import Detections
 from patriot.runtime import Runtime
-from patriot.training.engine import pick_device
 
 TRAIN_COMMANDS = {
     "detector": "patriot train detector --data DIR --out runs/detector.pt --export src/patriot/weights/detector.pt",

@@ -39,7 +39,9 @@ PALETTE = [
 SHIFT = 4  # fixed-point bits for sub-pixel drawing
 
 
-def _point(x: float, y: float) -> tuple[int, int]:
+def fixed_point(x: float, y: float) -> tuple[int, int]:
+    """(x, y) px as OpenCV's fixed-point drawing coordinates (``SHIFT`` fractional bits), so lines
+    and circles land at sub-pixel positions."""
     return round(x * (1 << SHIFT)), round(y * (1 << SHIFT))
 
 
@@ -56,9 +58,11 @@ def draw_annotations(
         color = PALETTE[zlib.crc32(str(annotation.get("asset_id", annotation["id"])).encode()) % len(PALETTE)]
         if "amodal_bbox" in annotation:
             x, y, w, h = annotation["amodal_bbox"]
-            cv2.rectangle(out, _point(x, y), _point(x + w, y + h), AMODAL_COLOR, 1, cv2.LINE_AA, SHIFT)
+            cv2.rectangle(
+                out, fixed_point(x, y), fixed_point(x + w, y + h), AMODAL_COLOR, 1, cv2.LINE_AA, SHIFT
+            )
         x, y, w, h = annotation["bbox"]
-        cv2.rectangle(out, _point(x, y), _point(x + w, y + h), color, thick, cv2.LINE_AA, SHIFT)
+        cv2.rectangle(out, fixed_point(x, y), fixed_point(x + w, y + h), color, thick, cv2.LINE_AA, SHIFT)
         label = f"{annotation.get('asset_id', annotation['id'])} {category['name']}"
         cv2.putText(
             out,
@@ -79,8 +83,8 @@ def draw_annotations(
                 both_visible = pa[2] == 2 and pb[2] == 2
                 cv2.line(
                     out,
-                    _point(*pa[:2]),
-                    _point(*pb[:2]),
+                    fixed_point(*pa[:2]),
+                    fixed_point(*pb[:2]),
                     color if both_visible else OCCLUDED_COLOR,
                     1,
                     cv2.LINE_AA,
@@ -89,12 +93,18 @@ def draw_annotations(
         for x_kp, y_kp, v in keypoints:
             if v == 2:
                 cv2.circle(
-                    out, _point(x_kp, y_kp), int(radius * (1 << SHIFT)), VISIBLE_COLOR, -1, cv2.LINE_AA, SHIFT
+                    out,
+                    fixed_point(x_kp, y_kp),
+                    int(radius * (1 << SHIFT)),
+                    VISIBLE_COLOR,
+                    -1,
+                    cv2.LINE_AA,
+                    SHIFT,
                 )
             elif v == 1:
                 cv2.circle(
                     out,
-                    _point(x_kp, y_kp),
+                    fixed_point(x_kp, y_kp),
                     int(radius * (1 << SHIFT)),
                     OCCLUDED_COLOR,
                     thick,
