@@ -7,19 +7,41 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
 from patriot.errors import PatriotError
 
 
-def wrap_deg(angle: float) -> float:
-    """Wrap an angle in degrees to (-180, 180]."""
-    wrapped = math.fmod(angle + 180.0, 360.0)
-    if wrapped <= 0.0:
-        wrapped += 360.0
-    return wrapped - 180.0
+def _wrap(angle: float | np.ndarray, half_turn: float) -> float | np.ndarray:
+    """``angle`` wrapped to (−half_turn, half_turn]: a float for a scalar, an array for an array.
+    Written out because no library wraps to this half-open range (``math.remainder`` and
+    ``np.angle(np.exp(1j * a))`` keep −180° as it is, the latter with rounding error too)."""
+    turn = 2.0 * half_turn
+    if np.ndim(angle) == 0:
+        wrapped = math.fmod(float(angle) + half_turn, turn)  # (−turn, turn)
+        return (wrapped + turn if wrapped <= 0.0 else wrapped) - half_turn
+    wrapped = np.mod(np.asarray(angle, dtype=float) + half_turn, turn)  # [0, turn)
+    return np.where(wrapped <= 0.0, wrapped + turn, wrapped) - half_turn
+
+
+@overload
+def wrap_deg(angle: float) -> float: ...
+@overload
+def wrap_deg(angle: np.ndarray) -> np.ndarray: ...
+def wrap_deg(angle: float | np.ndarray) -> float | np.ndarray:
+    """Angle(s) in degrees wrapped to (−180, 180], element-wise for an array."""
+    return _wrap(angle, 180.0)
+
+
+@overload
+def wrap_rad(angle: float) -> float: ...
+@overload
+def wrap_rad(angle: np.ndarray) -> np.ndarray: ...
+def wrap_rad(angle: float | np.ndarray) -> float | np.ndarray:
+    """Angle(s) in radians wrapped to (−π, π], element-wise for an array."""
+    return _wrap(angle, math.pi)
 
 
 @dataclass

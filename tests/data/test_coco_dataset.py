@@ -19,9 +19,10 @@ from patriot.data.coco_dataset import (
     load_coco,
     ray_azimuth_deg,
 )
-from patriot.data.codecs import HeatmapCodec, YawBinCodec, wrap_degrees
+from patriot.data.codecs import HeatmapCodec, YawBinCodec
 from patriot.data.crops import apply_affine, crop_affine, invert_affine, warp_crop
 from patriot.errors import PatriotError
+from patriot.records import wrap_deg
 from tests.models.tiny import toy_dataset
 
 GEOMETRY_ONLY = Augmentation(
@@ -145,10 +146,10 @@ def test_yaw_targets_add_back_to_the_true_yaw(toy):
         ann = dataset.annotations[index]
         camera = toy.cameras[toy.images[ann["image_id"]]["camera"]]
         centre = apply_affine(invert_affine(sample["affine"].numpy()), np.array([31.5, 31.5]))
-        yaw = wrap_degrees(sample["yaw_rel"] + ray_azimuth_deg(camera, centre))
-        assert abs(wrap_degrees(yaw - ann["pose"]["yaw_deg"])) < 1e-6
+        yaw = wrap_deg(sample["yaw_rel"] + ray_azimuth_deg(camera, centre))
+        assert abs(wrap_deg(yaw - ann["pose"]["yaw_deg"])) < 1e-6
         decoded, _ = codec.decode(np.eye(8)[sample["label"]] * 9, sample["offset"].numpy())
-        assert abs(wrap_degrees(decoded[0] - sample["yaw_rel"])) < 1e-4
+        assert abs(wrap_deg(decoded[0] - sample["yaw_rel"])) < 1e-4
 
 
 def test_bad_dataset_is_one_line_error(tmp_path):

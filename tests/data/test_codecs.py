@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from patriot.data.codecs import HeatmapCodec, YawBinCodec, wrap_degrees
+from patriot.data.codecs import HeatmapCodec, YawBinCodec
 from patriot.records import wrap_deg
 
 
@@ -81,8 +81,3 @@ def test_yaw_bins_round_trip_across_180(num_bins, overlap):
         assert np.abs(difference).max() < 1e-4
         assert np.all((decoded > -180) & (decoded <= 180))
         np.testing.assert_allclose(confidence, np.exp(5) / (np.exp(5) + (num_bins - 1) * np.exp(-5)))
-
-
-def test_wrap_degrees_matches_records_wrap():
-    angles = np.array([-540.0, -180.0, -179.5, 0.0, 179.5, 180.0, 360.0, 725.0])
-    np.testing.assert_allclose(wrap_degrees(angles), [wrap_deg(a) for a in angles])

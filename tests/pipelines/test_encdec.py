@@ -10,10 +10,11 @@ import pytest
 import torch
 
 from patriot.data.coco_dataset import YawCropDataset, crop_points_from_normalised, load_coco
-from patriot.data.codecs import YawBinCodec, wrap_degrees
+from patriot.data.codecs import YawBinCodec
 from patriot.geometry.camera import project_points
 from patriot.pipelines.encdec import EncDecPipeline, box_position
 from patriot.pipelines.topdown import Crop
+from patriot.records import wrap_deg
 from tests.models.tiny import TINY_ENCDEC, toy_dataset, write_tiny_weights
 
 torch.set_num_threads(1)  # see tests/models/conftest.py
@@ -64,7 +65,7 @@ def test_training_targets_are_inverted_by_the_pipeline(clip):
         crop = Crop(camera.name, 0, "fa18", 0.9, box, affine, np.zeros((1, 1, 3)))
         reference = crop_points_from_normalised(sample["reference"].numpy(), TINY_ENCDEC.input_size)
         pose = pipeline._pose(crop, camera, sample["yaw_rel"], 0.8, reference)
-        assert abs(wrap_degrees(pose.yaw_deg - ann["pose"]["yaw_deg"])) < 1e-6
+        assert abs(wrap_deg(pose.yaw_deg - ann["pose"]["yaw_deg"])) < 1e-6
         assert math.hypot(pose.x - ann["pose"]["x"], pose.y - ann["pose"]["y"]) < 1e-3
         assert pose.extra["camera"] == camera.name and pose.confidence == pytest.approx(0.72)
         assert pose.covariance[2, 2] == pytest.approx(math.radians(3.0 / 0.8) ** 2)

@@ -27,7 +27,7 @@ from torch.utils.data import Dataset
 
 from patriot.assets import aircraft_classes, load_aircraft
 from patriot.data.augment import Augmentation, sample_rng
-from patriot.data.codecs import HeatmapCodec, YawBinCodec, wrap_degrees
+from patriot.data.codecs import HeatmapCodec, YawBinCodec
 from patriot.data.crops import (
     apply_affine,
     box_to_centre_size,
@@ -41,6 +41,7 @@ from patriot.data.crops import (
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera, load_cameras, pixel_rays, project_points
 from patriot.io import read_json
+from patriot.records import wrap_deg
 
 
 @dataclass
@@ -358,9 +359,9 @@ class YawCropDataset(Dataset):
         output = (self.input_size, self.input_size)
         affine = crop_affine(centre, size, output, rotation, flip)
         crop = self.augmentation.photometric(warp_crop(image, affine, output), rng)
-        yaw_rel = float(wrap_degrees(float(ann["pose"]["yaw_deg"]) - ray_azimuth_deg(camera, centre)))
+        yaw_rel = float(wrap_deg(float(ann["pose"]["yaw_deg"]) - ray_azimuth_deg(camera, centre)))
         if flip:
-            yaw_rel = float(wrap_degrees(-yaw_rel))
+            yaw_rel = float(wrap_deg(-yaw_rel))
         label, covered, offset = self.codec.encode(np.array([yaw_rel]))
         reference_pixel, _ = project_points(camera, np.array([[ann["pose"]["x"], ann["pose"]["y"], 0.0]]))
         reference = normalise_crop_points(apply_affine(affine, reference_pixel[0]), self.input_size)

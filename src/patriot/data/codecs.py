@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from patriot.records import wrap_deg
+
 REFINEMENTS = ("dark", "quadratic", "argmax")
 
 
@@ -164,13 +166,6 @@ def dark_offsets(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndarray, s
     return np.clip(np.stack([step_x, step_y], axis=1), -1.5, 1.5)
 
 
-def wrap_degrees(angles: np.ndarray) -> np.ndarray:
-    """Angles in degrees wrapped to (-180, 180], element-wise (like :func:`patriot.records.wrap_deg`)."""
-    wrapped = np.mod(np.asarray(angles, dtype=float) + 180.0, 360.0)
-    wrapped = np.where(wrapped <= 0.0, wrapped + 360.0, wrapped)
-    return wrapped - 180.0
-
-
 @dataclass(frozen=True)
 class YawBinCodec:
     """Yaw (degrees) ↔ ``num_bins`` overlapping bins + a normalised in-bin offset per bin.
@@ -186,7 +181,7 @@ class YawBinCodec:
     @property
     def centres(self) -> np.ndarray:
         """(num_bins,) bin centres in degrees, wrapped to (-180, 180]."""
-        return wrap_degrees(np.arange(self.num_bins) * 360.0 / self.num_bins)
+        return wrap_deg(np.arange(self.num_bins) * 360.0 / self.num_bins)
 
     @property
     def half_width(self) -> float:
@@ -197,7 +192,7 @@ class YawBinCodec:
         whose span holds the yaw, offset (n, B) float32: (yaw − centre)/half_width, in [-1, 1]
         where covered)."""
         yaw = np.asarray(yaw_deg, dtype=float).reshape(-1)
-        delta = wrap_degrees(yaw[:, None] - self.centres[None, :])
+        delta = wrap_deg(yaw[:, None] - self.centres[None, :])
         covered = np.abs(delta) <= self.half_width
         label = np.abs(delta).argmin(axis=1)
         offset = np.clip(delta / self.half_width, -1.0, 1.0)
@@ -213,5 +208,5 @@ class YawBinCodec:
         best = probability.argmax(axis=1)
         rows = np.arange(len(best))
         offset = np.clip(offsets[rows, best], -1.0, 1.0)
-        yaw = wrap_degrees(self.centres[best] + offset * self.half_width)
+        yaw = wrap_deg(self.centres[best] + offset * self.half_width)
         return yaw, probability[rows, best]

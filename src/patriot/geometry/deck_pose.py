@@ -47,8 +47,8 @@ from patriot.geometry.pose import (
     planar_poses_to_deck,
     project_rows,
     validate_model_points,
-    wrap_rad,
 )
+from patriot.records import wrap_rad
 
 METHOD = "deck"
 SEED_THRESHOLD_PX = 10.0  # truncation of the MSAC score of seed hypotheses

@@ -40,8 +40,8 @@ from patriot.geometry.pose import (
     covariance_from_jacobian,
     project_rows,
     validate_model_points,
-    wrap_rad,
 )
+from patriot.records import wrap_rad
 
 MAX_NFEV = 200  # as the reference's least_squares(max_nfev=200)
 XTOL = 1e-12  # converged when ‖step‖ <= XTOL·(XTOL + ‖(x, y, yaw)‖)

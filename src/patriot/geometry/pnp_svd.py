@@ -49,9 +49,9 @@ from patriot.geometry.pose import (
     covariance_from_jacobian,
     project_rows,
     validate_model_points,
-    wrap_rad,
     yaw_of_rotation,
 )
+from patriot.records import wrap_rad
 
 METHOD = "pnp-svd"
 RANSAC_ITERATIONS = 200

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from patriot.geometry.camera import Camera, in_image, project_points
-from patriot.records import DeckPose, Keypoints
+from patriot.records import DeckPose, Keypoints, wrap_rad
 
 
 @dataclass
@@ -125,14 +125,6 @@ class PoseSolution:
             covariance=self.covariance,
             extra={},
         )
-
-
-def wrap_rad(angle: float) -> float:
-    """Wrap an angle in radians to (-pi, pi]."""
-    wrapped = math.fmod(angle + math.pi, 2 * math.pi)
-    if wrapped <= 0.0:
-        wrapped += 2 * math.pi
-    return wrapped - math.pi
 
 
 def rotation_z(yaw: float) -> np.ndarray:

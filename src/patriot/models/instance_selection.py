@@ -36,6 +36,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import torch
+import torchvision
 
 
 @dataclass(frozen=True)
@@ -70,14 +72,15 @@ def keypoint_boxes(keypoints: np.ndarray, confidence: np.ndarray) -> np.ndarray:
 
 
 def box_iou(box: np.ndarray, others: np.ndarray) -> np.ndarray:
-    """IoU of one box (4,) with boxes (m, 4), all x0, y0, x1, y1 px → (m,); a side shorter than
-    one pixel counts as one pixel (a box of collinear keypoints still has an area)."""
-    low = np.maximum(box[:2], others[:, :2])
-    high = np.minimum(box[2:], others[:, 2:])
-    inter = np.prod(np.clip(high - low, 0.0, None), axis=-1)
-    area = np.prod(np.maximum(box[2:] - box[:2], 1.0))
-    areas = np.prod(np.maximum(others[:, 2:] - others[:, :2], 1.0), axis=-1)
-    return inter / (area + areas - inter)
+    """IoU of one box (4,) with boxes (m, 4), all x0, y0, x1, y1 px → (m,)
+    (:func:`torchvision.ops.box_iou`); a side shorter than one pixel is widened to one pixel about
+    its centre first, so that a box of collinear keypoints still has an area."""
+    boxes = torch.as_tensor(
+        np.vstack([np.reshape(box, (1, 4)), np.reshape(others, (-1, 4))]), dtype=torch.float64
+    )
+    centre, size = (boxes[:, :2] + boxes[:, 2:]) / 2, (boxes[:, 2:] - boxes[:, :2]).clamp(min=1.0)
+    boxes = torch.cat([centre - size / 2, centre + size / 2], dim=1)
+    return torchvision.ops.box_iou(boxes[:1], boxes[1:])[0].numpy()
 
 
 def select_indices(keypoints: np.ndarray, confidence: np.ndarray, options: SelectionOptions) -> np.ndarray:

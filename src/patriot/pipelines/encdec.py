@@ -52,7 +52,7 @@ import torch
 
 from patriot.assets import asset_kind, load_aircraft
 from patriot.data.coco_dataset import crop_points_from_normalised, ray_azimuth_deg
-from patriot.data.codecs import YawBinCodec, wrap_degrees
+from patriot.data.codecs import YawBinCodec
 from patriot.data.crops import apply_affine, invert_affine
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera, pixels_to_deck
@@ -72,7 +72,7 @@ from patriot.pipelines.topdown import (
     crops_tensor,
     load_top_down,
 )
-from patriot.records import DeckPose
+from patriot.records import DeckPose, wrap_deg
 from patriot.runtime import Runtime
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
 
@@ -211,7 +211,7 @@ class EncDecPipeline:
         if not (np.isfinite(xy).all() and np.isfinite(position_cov).all()):
             return None
         centre = np.array([(crop.box[0] + crop.box[2]) / 2, (crop.box[1] + crop.box[3]) / 2])
-        yaw = float(wrap_degrees(yaw_relative + ray_azimuth_deg(camera, centre)))
+        yaw = float(wrap_deg(yaw_relative + ray_azimuth_deg(camera, centre)))
         covariance = np.zeros((3, 3))
         covariance[:2, :2] = position_cov
         yaw_sigma = self.yaw_sigma_deg / max(yaw_confidence, YAW_CONFIDENCE_FLOOR)

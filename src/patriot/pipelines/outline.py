@@ -80,9 +80,9 @@ from patriot.geometry.outline import (
     mesh_edge_points,
     silhouette_mask,
 )
-from patriot.geometry.pose import planar_pose_to_deck, wrap_rad
+from patriot.geometry.pose import planar_pose_to_deck
 from patriot.pipelines.outline_budget import OutlineWork, Search, Stage, StepBudget, run_searches
-from patriot.records import DeckPose, wrap_deg
+from patriot.records import DeckPose, wrap_deg, wrap_rad
 
 
 @dataclass(frozen=True)

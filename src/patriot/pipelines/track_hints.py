@@ -77,14 +77,13 @@ def project_hints(
 
 
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(n, 4) × (m, 4) boxes [x0, y0, x1, y1] → (n, m) intersection over union."""
-    a, b = np.asarray(a, float).reshape(-1, 4), np.asarray(b, float).reshape(-1, 4)
-    low = np.maximum(a[:, None, :2], b[None, :, :2])
-    high = np.minimum(a[:, None, 2:], b[None, :, 2:])
-    inter = np.clip(high - low, 0, None).prod(-1)
-    area_a = (a[:, 2:] - a[:, :2]).clip(0).prod(-1)
-    area_b = (b[:, 2:] - b[:, :2]).clip(0).prod(-1)
-    return inter / np.maximum(area_a[:, None] + area_b[None] - inter, 1e-9)
+    """(n, 4) × (m, 4) boxes [x0, y0, x1, y1] px → (n, m) intersection over union
+    (:func:`torchvision.ops.box_iou`)."""
+    import torch  # here, so that the oracle's solving path does not load torch
+    import torchvision
+
+    a, b = (torch.as_tensor(np.asarray(box, float).reshape(-1, 4)) for box in (a, b))
+    return torchvision.ops.box_iou(a, b).numpy()
 
 
 def add_hint_boxes(

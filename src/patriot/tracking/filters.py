@@ -37,16 +37,10 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
+from patriot.records import wrap_rad
+
 _POSITION_H = np.hstack([np.eye(2), np.zeros((2, 4))])  # (2, 6): measures x, y
 _POSE_H = np.hstack([np.eye(3), np.zeros((3, 3))])  # (3, 6): measures x, y, yaw
-
-
-def wrap_rad(angle: float) -> float:
-    """Wrap an angle in radians to (-pi, pi]."""
-    wrapped = math.fmod(angle + math.pi, 2.0 * math.pi)
-    if wrapped <= 0.0:
-        wrapped += 2.0 * math.pi
-    return wrapped - math.pi
 
 
 @dataclass

@@ -177,7 +177,7 @@ def fuse_cluster(
     covariances = [pose_covariance(p, default_position_sigma_m, default_yaw_sigma_deg) for p in poses]
     with_yaw = [i for i, p in enumerate(poses) if p.yaw_deg is not None]
     reference_yaw = 0.0
-    if with_yaw:  # weighted circular mean, weights = inverse yaw variance
+    if with_yaw:  # weighted circular mean, weights = inverse yaw variance (scipy's circmean takes no weights)
         weights = np.array([1.0 / covariances[i][2, 2] for i in with_yaw])
         angles = np.radians([poses[i].yaw_deg for i in with_yaw])
         reference_yaw = math.atan2(float(weights @ np.sin(angles)), float(weights @ np.cos(angles)))

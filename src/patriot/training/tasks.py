@@ -30,7 +30,7 @@ from patriot.data.coco_dataset import (
     crop_points_from_normalised,
     detection_collate,
 )
-from patriot.data.codecs import HeatmapCodec, YawBinCodec, wrap_degrees
+from patriot.data.codecs import HeatmapCodec, YawBinCodec
 from patriot.data.crops import apply_affine, invert_affine
 from patriot.geometry.camera import pixels_to_deck
 from patriot.models.detector import DetectorConfig, build_detector
@@ -44,6 +44,7 @@ from patriot.models.encdec import (
     reconstruction_mse,
 )
 from patriot.models.hrnet import HRNetConfig, HRNetKeypoints, coordinate_loss, heatmap_loss
+from patriot.records import wrap_deg
 from patriot.training.validation import bbox_map, keypoint_ap, pixel_errors
 
 DETECTOR_AUGMENTATION = Augmentation(scale=(0.8, 1.6), shift=0.15, rotation_deg=0.0)
@@ -313,7 +314,7 @@ class YawTask:
                 outputs["bin_logits"].cpu().numpy(), outputs["bin_offsets"].cpu().numpy()
             )
             bin_probabilities.extend(bin_probability.tolist())
-            errors.extend(np.abs(wrap_degrees(yaw - batch["yaw_rel"].numpy())).tolist())
+            errors.extend(np.abs(wrap_deg(yaw - batch["yaw_rel"].numpy())).tolist())
             predicted = crop_points_from_normalised(
                 outputs["reference"].cpu().numpy(), self.config.input_size
             )
