@@ -265,7 +265,6 @@ def build_bottomup_pipeline(
     selection: SelectionOptions | str | None = FROM_CHECKPOINT,
     grouping: str = "deck",
     runtime: Runtime = "torch",
-    **_: object,
 ) -> BottomUpPipeline:
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing
     file is a one-line error naming the `patriot train` command that makes it. ``outline``: refine

@@ -282,10 +282,9 @@ def build_encdec_pipeline(
     outline: bool | OutlineConfig = True,
     track_priors: bool = True,
     runtime: Runtime = "torch",
-    **_: object,
 ) -> EncDecPipeline:
     """The ``encdec`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/encdec.pt``)
-    or the given checkpoints. It solves no keypoints, so the ``solver`` option is ignored.
+    or the given checkpoints. It solves no keypoints, so it takes no ``solver``.
     ``outline``: refine the fused poses against the images (:mod:`patriot.pipelines.outline`), also
     from the tracker's predictions with ``track_priors``. ``runtime``: torch or ONNX Runtime
     (:mod:`patriot.runtime`)."""

@@ -208,7 +208,6 @@ def build_hrnet_pipeline(
     refine_passes: int = 1,
     outline: bool | OutlineConfig = True,
     runtime: Runtime = "torch",
-    **_: object,
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
     or the given checkpoints; a missing file is a one-line error naming the `patriot train` command.
