@@ -159,12 +159,13 @@ def render_once(work: Path, scale: float) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    from patriot.choices import DEFAULT_SOLVER
     from patriot.data.rendered import RenderedDataset
     from patriot.evaluation.experiment import evaluate_dataset, variants
     from patriot.evaluation.overlays import write_estimate_overlays
     from patriot.evaluation.report import format_table
     from patriot.io import write_jsonl
-    from patriot.pipelines.registry import BUILDERS, DEFAULT_SOLVER, shipped_pipelines
+    from patriot.pipelines.registry import BUILDERS, shipped_pipelines
 
     if not 0.05 <= args.scale <= 1.0:
         raise PatriotError(f"--scale {args.scale}: must be between 0.05 and 1")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from patriot.choices import SOLVERS
 from patriot.commands.grouping import add_grouping_argument
 from patriot.commands.outputs import add_force_argument
 from patriot.commands.runtime_option import add_runtime_argument
@@ -27,7 +28,6 @@ from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
 from patriot.outputs import prepare_output_dir
 from patriot.pipelines.registry import BUILDERS
-from patriot.pipelines.solving import SOLVERS
 
 HELP = "score pipelines against the renderer's truth; writes report.md, metrics.json, plots"
 OUTLINE_SETTINGS = {"on": (True,), "off": (False,), "both": (False, True)}

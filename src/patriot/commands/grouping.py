@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from patriot.pipelines.deck_grouping import GROUPINGS
+from patriot.choices import DEFAULT_GROUPING, GROUPINGS
 
 HELP = (
     "bottom-up pipelines (pifpaf, higherhrnet): who groups the decoded keypoints into aircraft. "
@@ -16,4 +16,4 @@ HELP = (
 
 
 def add_grouping_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--grouping", choices=GROUPINGS, default="deck", help=HELP)
+    parser.add_argument("--grouping", choices=GROUPINGS, default=DEFAULT_GROUPING, help=HELP)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 
+from patriot.choices import PIXEL_CONVENTIONS
 from patriot.commands.outputs import add_force_argument
 from patriot.errors import PatriotError
 from patriot.footage.coco_import import import_coco
@@ -62,7 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--pixel-convention",
-        choices=("coco", "spec"),
+        choices=PIXEL_CONVENTIONS,
         default="coco",
         help="convention of the source coordinates (default coco)",
     )

@@ -28,6 +28,7 @@ import argparse
 import os
 from pathlib import Path
 
+from patriot.choices import SOLVERS
 from patriot.commands.grouping import add_grouping_argument
 from patriot.commands.runtime_option import add_runtime_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
@@ -38,7 +39,6 @@ from patriot.geometry.camera import load_cameras
 from patriot.io import write_json, write_jsonl
 from patriot.outputs import check_output_file
 from patriot.pipelines.registry import BUILDERS, build_pipeline
-from patriot.pipelines.solving import SOLVERS
 
 HELP = "run a pipeline on camera frames: fused, tracked deck poses per frame"
 

@@ -33,6 +33,7 @@ import argparse
 import shlex
 from pathlib import Path
 
+from patriot.choices import CONFIDENCE_LOSS_NAMES, HEATMAP_LOSS_NAMES, PUSH_LOSSES
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
 from patriot.outputs import check_output_file
@@ -155,7 +156,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--confidence-loss",
-        choices=("balanced", "focal"),
+        choices=CONFIDENCE_LOSS_NAMES,
         default="balanced",
         help="pifpaf: the field confidence loss (default balanced: BCE averaged over positive and "
         "background cells apart; focal: focal BCE summed over all cells over the positives, which "
@@ -169,7 +170,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--heatmap-loss",
-        choices=("mse", "balanced"),
+        choices=HEATMAP_LOSS_NAMES,
         default="balanced",
         help="higherhrnet: the heatmap loss (default balanced: squared error averaged inside the "
         "keypoints' Gaussians and outside apart, so that an all-zero prediction is not the cheap "
@@ -186,7 +187,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--tag-push",
-        choices=("hinge", "exp"),
+        choices=PUSH_LOSSES,
         default="hinge",
         help="higherhrnet: the push between instances' tags (default hinge: CornerNet's max(0, 1 − |d|); "
         "exp: the paper's exp(−d²/2), whose gradient vanishes where a fresh tag head starts, all tags alike)",

@@ -21,9 +21,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from patriot.choices import REFINEMENTS, Refinement
 from patriot.records import wrap_deg
-
-REFINEMENTS = ("dark", "quadratic", "argmax")
 
 
 @dataclass(frozen=True)
@@ -77,7 +76,7 @@ class HeatmapCodec:
         heatmaps[weights == 0] = 0.0
         return heatmaps.astype(np.float32), weights
 
-    def decode(self, heatmaps: np.ndarray, refine: str = "dark") -> tuple[np.ndarray, np.ndarray]:
+    def decode(self, heatmaps: np.ndarray, refine: Refinement = "dark") -> tuple[np.ndarray, np.ndarray]:
         """Heatmaps (..., k, H, W) → keypoints (..., k, 2) in crop pixels and confidences (..., k).
 
         The confidence is the heatmap's peak value clipped to [0, 1] (a trained network's peak

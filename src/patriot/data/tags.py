@@ -31,6 +31,7 @@ import torch
 from scipy import ndimage
 from scipy.optimize import linear_sum_assignment
 
+from patriot.choices import PUSH_LOSSES, TagPush
 from patriot.data.codecs import HeatmapCodec, dark_offsets
 
 
@@ -66,11 +67,8 @@ def tag_indices(
     return index, valid
 
 
-PUSH_LOSSES = ("hinge", "exp")
-
-
 def associative_embedding_loss(
-    tags: torch.Tensor, index: torch.Tensor, valid: torch.Tensor, push_loss: str = "hinge"
+    tags: torch.Tensor, index: torch.Tensor, valid: torch.Tensor, push_loss: TagPush = "hinge"
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """tags (b, k, H, W); index, valid (b, m, k) from :func:`tag_indices` → (pull, push), each
     averaged over the images (and, within an image, over instances / pairs of instances);

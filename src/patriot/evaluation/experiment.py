@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from patriot.assets import aircraft_classes, load_aircraft
+from patriot.choices import DEFAULT_GROUPING, Grouping, Solver
 from patriot.data.rendered import RenderedDataset
 from patriot.evaluation.coco_truth import observable_from_coco, truth_keypoints_from_coco
 from patriot.evaluation.keypoint_metrics import keypoint_pixel_errors
@@ -24,29 +25,31 @@ class Variant:
     """One row group of the report: a pipeline with its solver (and the oracle's noise), and for
     an image pipeline whether its poses are refined on the outline (:mod:`patriot.pipelines.outline`;
     None for the oracle, which reads labels); for a bottom-up pipeline, who groups its keypoints
-    into aircraft (:data:`patriot.pipelines.deck_grouping.GROUPINGS`; the default, "deck", is not
+    into aircraft (:data:`patriot.choices.GROUPINGS`; the default, "deck", is not
     named in the label; None: the pipeline's default)."""
 
     pipeline: str
-    solver: str
+    solver: Solver
     noise_px: float | None = None
     outline: bool | None = None
-    grouping: str | None = None
+    grouping: Grouping | None = None
 
     @property
     def label(self) -> str:
         noise = f" σ={self.noise_px:g}px" if self.noise_px is not None else ""
         outline = "+outline" if self.outline else ""
-        grouping = f", {self.grouping} grouping" if self.grouping and self.grouping != "deck" else ""
+        grouping = (
+            f", {self.grouping} grouping" if self.grouping and self.grouping != DEFAULT_GROUPING else ""
+        )
         return f"{self.pipeline}{noise} [{self.solver}{outline}{grouping}]"
 
 
 def variants(
     pipelines: list[str],
-    solvers: list[str],
+    solvers: list[Solver],
     oracle_noise: list[float],
     outline: tuple[bool, ...] = (True,),
-    grouping: str = "deck",
+    grouping: Grouping = DEFAULT_GROUPING,
 ) -> list[Variant]:
     """Every pipeline × solver, the oracle × ``oracle_noise``, the others × ``outline`` settings;
     the bottom-up pipelines with ``grouping``."""

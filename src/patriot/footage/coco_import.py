@@ -34,6 +34,7 @@ from PIL import Image
 from tqdm import tqdm
 
 from patriot.assets import load_aircraft
+from patriot.choices import PIXEL_CONVENTIONS, PixelConvention
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera, load_cameras, save_cameras
 from patriot.io import read_json, write_json, write_jsonl
@@ -59,7 +60,7 @@ def import_coco(
     out_dir: str | Path,
     camera: str | None = None,
     class_map: dict[str, str] | None = None,
-    pixel_convention: str = "coco",
+    pixel_convention: PixelConvention = "coco",
     fps: float | None = None,
     progress: bool = True,
     force: bool = False,
@@ -75,8 +76,8 @@ def import_coco(
         out_dir, "import", force=force, inputs=[annotations_path, cameras_path, images_dir]
     )
     where = str(annotations_path)
-    if pixel_convention not in ("coco", "spec"):
-        raise PatriotError(f"pixel convention must be 'coco' or 'spec', got {pixel_convention!r}")
+    if pixel_convention not in PIXEL_CONVENTIONS:
+        raise PatriotError(f"pixel convention must be one of {PIXEL_CONVENTIONS}, got {pixel_convention!r}")
     shift = -0.5 if pixel_convention == "coco" else 0.0
     cameras = {c.name: c for c in load_cameras(cameras_path)}
     if camera is not None and camera not in cameras:

@@ -29,6 +29,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from patriot.choices import FROM_CHECKPOINT, FromCheckpoint, HeatmapLoss, TagPush
 from patriot.data.codecs import HeatmapCodec
 from patriot.data.tags import GroupingOptions, associative_embedding_loss, group_by_tags
 from patriot.models.hrnet import (
@@ -40,7 +41,6 @@ from patriot.models.hrnet import (
     topdown_heatmap_conv,
 )
 from patriot.models.instance_selection import (
-    FROM_CHECKPOINT,
     SelectionOptions,
     chosen_selection,
     select_instances,
@@ -64,9 +64,11 @@ class HigherHRNetConfig:
     # the paper's 1e-3 beside its plain heatmap MSE (≈ 1e-3 itself on a whole frame); the balanced
     # loss is ≈ 100× larger, so beside it the tags need ≈ 0.1 to be learnt at all (--tag-weight)
     tag_weight: float = 1e-3
-    tag_push: str = "hinge"  # or "exp", the paper's (:func:`patriot.data.tags.associative_embedding_loss`)
+    tag_push: TagPush = (
+        "hinge"  # or "exp", the paper's (:func:`patriot.data.tags.associative_embedding_loss`)
+    )
     max_instances: int = 40
-    heatmap_loss: str = "balanced"  # or "mse", the paper's (:func:`higherhrnet_loss`)
+    heatmap_loss: HeatmapLoss = "balanced"  # or "mse", the paper's (:func:`higherhrnet_loss`)
     train_crop: int = 0  # training on crop × crop windows of the frame at input scale; 0: whole frames
     # the instance selection's least score, set from validation (0 for checkpoints before it)
     selection_min_score: float = 0.0
@@ -185,8 +187,8 @@ def higherhrnet_loss(
     outputs: dict[str, torch.Tensor],
     batch: dict[str, torch.Tensor],
     tag_weight: float = 1e-3,
-    heatmap_loss: str = "balanced",
-    push_loss: str = "hinge",
+    heatmap_loss: HeatmapLoss = "balanced",
+    push_loss: TagPush = "hinge",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """batch: "heatmaps_low" (n, C·k, H/4, W/4), "heatmaps_high" (n, C·k, H/2, W/2) targets,
     "tag_index"/"tag_valid" (n, m, k) from :func:`patriot.data.tags.tag_indices`. Heatmap loss
@@ -215,7 +217,7 @@ def decode_higherhrnet(
     index: int,
     config: HigherHRNetConfig,
     options: GroupingOptions | None = None,
-    selection: SelectionOptions | str | None = FROM_CHECKPOINT,
+    selection: SelectionOptions | FromCheckpoint | None = FROM_CHECKPOINT,
 ) -> Instances:
     """Image ``index`` of a forward pass → its instances: aggregated heatmaps, grouped by tag
     within each class's heatmaps, then selected over all classes together as pifpaf's are

@@ -39,6 +39,8 @@ import numpy as np
 import torch
 import torchvision
 
+from patriot.choices import FROM_CHECKPOINT, FromCheckpoint
+
 
 @dataclass(frozen=True)
 class SelectionOptions:
@@ -100,10 +102,7 @@ def select_indices(keypoints: np.ndarray, confidence: np.ndarray, options: Selec
     return np.array(kept, dtype=int)
 
 
-FROM_CHECKPOINT = "checkpoint"  # a decoder's selection: the checkpoint's (its config's ``selection``)
-
-
-def check_selection(selection: SelectionOptions | str | None) -> None:
+def check_selection(selection: SelectionOptions | FromCheckpoint | None) -> None:
     """Raise a one-line ValueError unless ``selection`` is options, None or ``FROM_CHECKPOINT``."""
     if isinstance(selection, str) and selection != FROM_CHECKPOINT:
         raise ValueError(
@@ -111,7 +110,9 @@ def check_selection(selection: SelectionOptions | str | None) -> None:
         )
 
 
-def chosen_selection(config: Any, selection: SelectionOptions | str | None) -> SelectionOptions | None:
+def chosen_selection(
+    config: Any, selection: SelectionOptions | FromCheckpoint | None
+) -> SelectionOptions | None:
     """The options a decoder selects with: ``config.selection`` for ``FROM_CHECKPOINT``, else
     ``selection`` itself (None: no selection)."""
     check_selection(selection)

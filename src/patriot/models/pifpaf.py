@@ -37,6 +37,7 @@ from torch import nn
 from torchvision.models.feature_extraction import create_feature_extractor
 
 from patriot.assets import load_aircraft
+from patriot.choices import FROM_CHECKPOINT, ConfidenceLoss, FromCheckpoint
 from patriot.data.fields import FieldCodec, Fields
 from patriot.data.fields_decoder import DecodeOptions, decode_to_pixels
 from patriot.models.hrnet import (
@@ -47,7 +48,6 @@ from patriot.models.hrnet import (
     topdown_heatmap_conv,
 )
 from patriot.models.instance_selection import (
-    FROM_CHECKPOINT,
     SelectionOptions,
     chosen_selection,
     select_instances,
@@ -85,7 +85,7 @@ class PifPafConfig:
     skeleton: tuple[tuple[int, int], ...] = field(default_factory=_default_skeleton)
     sigmas: tuple[float, ...] = field(default_factory=_default_sigmas)
     loss_weights: tuple[float, float, float] = (1.0, 1.0, 0.2)  # confidence, regression, scale
-    confidence_loss: str = "balanced"  # or "focal" (:func:`pifpaf_loss`)
+    confidence_loss: ConfidenceLoss = "balanced"  # or "focal" (:func:`pifpaf_loss`)
     selection_min_score: float = 0.75
     train_crop: int = 0  # training on crop × crop windows of the frame at input scale; 0: whole frames
 
@@ -236,7 +236,7 @@ def pifpaf_loss(
     cif_target: torch.Tensor,
     caf_target: torch.Tensor,
     weights=(1.0, 1.0, 0.2),
-    confidence_loss: str = "balanced",
+    confidence_loss: ConfidenceLoss = "balanced",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Targets as :meth:`patriot.data.fields.FieldCodec.encode` writes them, batched: cif_target
         (n, C·k, 4, H, W), caf_target (n, e, 7, H, W). Confidence: ``confidence_loss`` on every
@@ -309,7 +309,7 @@ def decode_pifpaf(
     index: int,
     config: PifPafConfig,
     options: DecodeOptions | None = None,
-    selection: SelectionOptions | str | None = FROM_CHECKPOINT,
+    selection: SelectionOptions | FromCheckpoint | None = FROM_CHECKPOINT,
 ) -> Instances:
     """Image ``index`` of a forward pass → its instances, every class decoded with the shared CAF,
     then selected over all classes together (:func:`patriot.models.instance_selection.select_instances`:

@@ -24,17 +24,25 @@ import numpy as np
 import torch
 
 from patriot.assets import Deck, load_aircraft, load_deck
+from patriot.choices import (
+    DEFAULT_GROUPING,
+    DEFAULT_SOLVER,
+    FROM_CHECKPOINT,
+    GROUPINGS,
+    FromCheckpoint,
+    Grouping,
+    Solver,
+)
 from patriot.data.crops import apply_affine, image_to_tensor_layout, invert_affine, resize_image
 from patriot.data.rendered import FrameSet
 from patriot.devices import pick_device
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.models.higherhrnet import decode_higherhrnet
-from patriot.models.instance_selection import FROM_CHECKPOINT, SelectionOptions, check_selection
+from patriot.models.instance_selection import SelectionOptions, check_selection
 from patriot.models.pifpaf import Instances, decode_pifpaf
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.deck_grouping import (
-    GROUPINGS,
     WING_MODELS,
     GroupingOptions,
     candidates_from_instances,
@@ -79,14 +87,14 @@ class BottomUpPipeline:
         config: Any,
         *,
         device: torch.device | str = "cpu",
-        solver: str = "deck",
+        solver: Solver = DEFAULT_SOLVER,
         min_keypoint_confidence: float = 0.2,
         min_keypoints: int = 4,
         batch_size: int = 8,
         track_seeds: bool = True,
         outline: OutlineRefiner | None = None,
-        selection: SelectionOptions | str | None = FROM_CHECKPOINT,
-        grouping: str = "deck",
+        selection: SelectionOptions | FromCheckpoint | None = FROM_CHECKPOINT,
+        grouping: Grouping = DEFAULT_GROUPING,
         grouping_options: GroupingOptions | None = None,
         deck: Deck | None = None,
     ):
@@ -258,12 +266,12 @@ class BottomUpPipeline:
 def build_bottomup_pipeline(
     name: str,
     *,
-    solver: str = "deck",
+    solver: Solver = DEFAULT_SOLVER,
     checkpoint: str | Path | None = None,
     device: str = "auto",
     outline: bool | OutlineConfig = True,
-    selection: SelectionOptions | str | None = FROM_CHECKPOINT,
-    grouping: str = "deck",
+    selection: SelectionOptions | FromCheckpoint | None = FROM_CHECKPOINT,
+    grouping: Grouping = DEFAULT_GROUPING,
     runtime: Runtime = "torch",
 ) -> BottomUpPipeline:
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing

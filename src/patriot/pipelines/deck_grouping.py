@@ -33,15 +33,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from patriot.assets import Deck
+from patriot.assets import WINGS, Deck
 from patriot.geometry.camera import Camera, intersect_rays_with_plane, pixel_rays, project_points
 from patriot.geometry.deck_pose import rigid_motions_from_pairs
 from patriot.geometry.pose import planar_poses_to_deck
 
-WING_MODELS = ("spread", "folded")
+WING_MODELS = WINGS  # the wing states each aircraft is tried in
 _TYPE_APART = 1e6  # px between keypoint types in the k-d trees: a type's candidates never near another's
 _NEAREST_OF_TYPE = 3  # candidates of a type looked up around each projected keypoint
-GROUPINGS = ("network", "deck")  # who says which keypoints make an aircraft: the decoder, or this module
 
 
 @dataclass(frozen=True)

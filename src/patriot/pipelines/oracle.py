@@ -8,6 +8,7 @@ import time
 import numpy as np
 
 from patriot.assets import aircraft_classes
+from patriot.choices import DEFAULT_SOLVER, Solver
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.pipelines.base import FrameEstimate
@@ -23,7 +24,9 @@ class OraclePipeline:
 
     needs_images = False
 
-    def __init__(self, noise_px: float = 0.5, solver: str = "deck", seed: int = 0, min_keypoints: int = 4):
+    def __init__(
+        self, noise_px: float = 0.5, solver: Solver = DEFAULT_SOLVER, seed: int = 0, min_keypoints: int = 4
+    ):
         self.noise_px = float(noise_px)
         self.solver = solver
         self.seed = int(seed)

@@ -7,15 +7,15 @@ from collections.abc import Callable
 from functools import partial
 from typing import Any
 
+from patriot.choices import DEFAULT_SOLVER, SOLVERS, Solver
 from patriot.errors import PatriotError
 from patriot.pipelines.base import Pipeline
 from patriot.pipelines.oracle import OraclePipeline
-from patriot.pipelines.solving import SOLVERS
 from patriot.pipelines.weights import weights_dir
 from patriot.runtime import Runtime, check_runtime
 
 
-def build_oracle(*, solver: str = "deck", noise_px: float = 0.5, seed: int = 0) -> Pipeline:
+def build_oracle(*, solver: Solver = DEFAULT_SOLVER, noise_px: float = 0.5, seed: int = 0) -> Pipeline:
     return OraclePipeline(noise_px=noise_px, solver=solver, seed=seed)
 
 
@@ -60,7 +60,6 @@ SHARED_OPTIONS = frozenset(
 )
 
 BOTTOM_UP_PIPELINES = ("higherhrnet", "pifpaf")  # whole frames, no detector; a choice of grouping
-DEFAULT_SOLVER = "deck"  # the deck-constrained solve beats PnP+SVD in `patriot eval` (docs/results.md)
 
 
 # The weight files (under patriot/weights/) each network pipeline needs.

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from patriot.assets import WINGS, AircraftModel, asset_kind, load_aircraft
+from patriot.choices import DEFAULT_SOLVER, SOLVERS, Solver
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.geometry.deck_pose_batch import DeckPoseProblem, solve_deck_poses
@@ -44,7 +45,6 @@ from patriot.pipelines.track_hints import TrackHint, match_hints, project_hints
 from patriot.records import DeckPose, Keypoints
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
 
-SOLVERS = ("deck", "pnp-svd")
 # One camera's two aircraft poses closer than this fraction of the (longer) aircraft's length are
 # one aircraft seen twice (two detector boxes on it, a box and a hint crop, of one type or two:
 # the detector's type is the less certain part). Parked aircraft stand at least about a folded
@@ -96,7 +96,7 @@ def _is_clean(solution: PoseSolution) -> bool:
 
 
 def _solve_wing_models(
-    groups: list[SolveGroup], solver: str, solve_deck: DeckSolver
+    groups: list[SolveGroup], solver: Solver, solve_deck: DeckSolver
 ) -> list[tuple[PoseSolution, str] | None]:
     """Per group: the better wing model's (solution, wings), or None.
 
@@ -177,7 +177,7 @@ def _start(hint: TrackHint | None) -> tuple[tuple[float, float, float] | None, s
 def solve_keypoint_sets(
     keypoint_sets: list[Keypoints],
     cameras: dict[str, Camera],
-    solver: str = "deck",
+    solver: Solver = DEFAULT_SOLVER,
     gate_m: float = 3.0,
     solve_deck: DeckSolver = solve_deck_poses,
     duplicate_fraction: float = DUPLICATE_FRACTION,
@@ -255,7 +255,7 @@ def estimate_from_keypoints(
     frame_set: FrameSet,
     cameras: dict[str, Camera],
     keypoint_sets: list[Keypoints],
-    solver: str,
+    solver: Solver,
     stage_seconds: dict[str, float],
     priors: list[DeckPose] | None = None,
     images: dict[str, np.ndarray] | None = None,
