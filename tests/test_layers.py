@@ -9,6 +9,7 @@ two modules together, it only hides the cycle from the interpreter until the fun
 from __future__ import annotations
 
 import ast
+import keyword
 from pathlib import Path
 
 import numpy as np
@@ -141,3 +142,10 @@ def test_no_private_name_is_imported_across_modules(tmp_path):
     tests = PACKAGE.parents[1] / "tests"
     found = private_imports(PACKAGE) + private_imports(tests)
     assert not found, "private names imported from another module:\n" + "\n".join(found)
+
+
+def test_no_module_is_named_after_a_keyword():
+    named = [
+        name for name in module_files(PACKAGE) if any(keyword.iskeyword(part) for part in name.split("."))
+    ]
+    assert not named, f"modules that cannot be imported by name: {named}"

@@ -14,21 +14,22 @@ from collections.abc import Sequence
 from patriot import __version__
 from patriot.errors import PatriotError
 
-# Verb → module under patriot.commands, in the order of the data flow. Add a verb when it works.
-COMMANDS: tuple[str, ...] = (
-    "render",
-    "synth",
-    "show",
-    "import",
-    "calibrate",
-    "train",
-    "export",
-    "track",
-    "live",
-    "eval",
-    "board",
-    "demo",
-)
+# Verb → its module under patriot.commands, in the order of the data flow. Add a verb when it works.
+COMMAND_MODULES: dict[str, str] = {
+    "render": "render",
+    "synth": "synth",
+    "show": "show",
+    "import": "import_footage",  # a module cannot be named after the keyword
+    "calibrate": "calibrate",
+    "train": "train",
+    "export": "export",
+    "track": "track",
+    "live": "live",
+    "eval": "eval",
+    "board": "board",
+    "demo": "demo",
+}
+COMMANDS: tuple[str, ...] = tuple(COMMAND_MODULES)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,8 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"patriot {__version__}")
     verbs = parser.add_subparsers(dest="verb", metavar="VERB")
-    for name in COMMANDS:
-        module = importlib.import_module(f"patriot.commands.{name}")
+    for name, module_name in COMMAND_MODULES.items():
+        module = importlib.import_module(f"patriot.commands.{module_name}")
         sub = verbs.add_parser(
             name,
             help=module.HELP,

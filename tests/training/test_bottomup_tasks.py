@@ -4,6 +4,8 @@ the pipelines load."""
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import pytest
 import torch
@@ -19,7 +21,7 @@ from patriot.models.higherhrnet import HigherHRNetConfig
 from patriot.models.pifpaf import PifPafConfig
 from patriot.pipelines.registry import build_pipeline
 from patriot.pipelines.runner import load_images
-from patriot.training.tasks_bottomup import HigherHRNetTask, PifPafTask
+from patriot.training.tasks_bottomup import BottomUpTask, HigherHRNetTask, PifPafTask
 from tests.data.test_fields import match
 from tests.models.tiny import toy_dataset
 
@@ -201,3 +203,9 @@ def test_pifpaf_training_crops_have_fields_of_the_window(toy):
     assert sample["image"].shape == (3, 96, 96)
     assert sample["cif"].shape[-2:] == (12, 12) and sample["caf"].shape[-2:] == (12, 12)
     assert task.codec.field_size == (40, 24)  # the whole frame's, which validation and the pipeline use
+
+
+def test_the_shared_task_is_abstract_and_each_task_gives_all_its_parts():
+    assert inspect.isabstract(BottomUpTask)
+    assert BottomUpTask.__abstractmethods__ == {"make_codecs", "encode", "decode", "copy_topdown"}
+    assert not inspect.isabstract(PifPafTask) and not inspect.isabstract(HigherHRNetTask)

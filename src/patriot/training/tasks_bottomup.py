@@ -30,6 +30,7 @@ Keypoints with v ≥ 1 (visible or occluded but labelled) are learnt, as for the
 from __future__ import annotations
 
 import dataclasses
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any
 
@@ -177,8 +178,9 @@ class FullFrameDataset(Dataset):
         return xy[chosen][learnt[chosen]].mean(axis=0) + jitter
 
 
-class BottomUpTask:
-    """What the two bottom-up tasks share: the dataset, metadata and the validation."""
+class BottomUpTask(ABC):
+    """What the two bottom-up tasks share: the dataset, metadata and the validation; each task
+    gives its codecs, targets, decoding and the copy of a top-down network's weights."""
 
     name = ""
     init_may_differ: tuple[str, ...] = ()
@@ -207,9 +209,11 @@ class BottomUpTask:
             self._codecs[size] = self.make_codecs(size)
         return self._codecs[size]
 
+    @abstractmethod
     def make_codecs(self, size: tuple[int, int]) -> Any:
-        raise NotImplementedError
+        """The task's target codecs for an image of ``size`` (W, H) px."""
 
+    @abstractmethod
     def encode(
         self,
         keypoints: np.ndarray,
@@ -218,15 +222,17 @@ class BottomUpTask:
         size: tuple[int, int] | None = None,
     ) -> dict[str, np.ndarray]:
         """The training targets of one image of ``size`` (W, H; default the network's input) px."""
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def decode(self, outputs: dict[str, torch.Tensor], index: int) -> Instances:
         """Image ``index`` of a forward pass → its decoded instances, before any selection."""
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def copy_topdown(self, model: nn.Module, state_dict: dict[str, torch.Tensor]) -> None:
         """Write a top-down hrnet's weights into ``model`` (the model module's ``start_from_topdown``)."""
-        raise NotImplementedError
+        ...
 
     def start_from_backbone(self, model: nn.Module, path: str) -> None:
         """Start ``model`` from the top-down ``hrnet`` checkpoint at ``path`` (``--init-backbone``,
