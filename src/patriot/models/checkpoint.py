@@ -28,6 +28,7 @@ from patriot import __version__
 from patriot.errors import PatriotError
 from patriot.io import atomic_open
 from patriot.models import MODEL_NAMES, build_model, config_from_json
+from patriot.weights.records import check_shipped_weights
 
 FORMAT = "patriot-checkpoint/1"
 
@@ -120,10 +121,13 @@ def load_checkpoint(
     path: str | Path, expected: str | None = None, map_location: torch.device | str = "cpu"
 ) -> Checkpoint:
     """Read a checkpoint; ``expected`` is the model name the caller needs (else any of
-    :data:`patriot.models.MODEL_NAMES`). Every failure is a one-line :class:`PatriotError`."""
+    :data:`patriot.models.MODEL_NAMES`). A shipped file must match its record
+    (:func:`patriot.weights.records.check_shipped_weights`). Every failure is a one-line
+    :class:`PatriotError`."""
     path = Path(path)
     if not path.is_file():
         raise PatriotError(f"{path}: no such checkpoint file")
+    check_shipped_weights(path)
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
     except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError, OSError) as exc:

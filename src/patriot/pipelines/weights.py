@@ -1,15 +1,15 @@
 """Where the network pipelines find their weights: ``$PATRIOT_WEIGHTS`` when set (e.g. a new
 training run's exports, or a GPU run's), else the weights shipped in the package
-(``patriot/weights/``, with their provenance in its README). Kept free of torch so the registry
-stays light."""
+(``patriot/weights/``, with their records in :mod:`patriot.weights.records`). Kept free of torch
+so the registry stays light."""
 
 from __future__ import annotations
 
 import os
-from importlib import resources
 from pathlib import Path
 
-SHIPPED_DIR = Path(str(resources.files("patriot"))) / "weights"
+from patriot.weights.records import SHIPPED_DIR
+
 ENVIRONMENT = "PATRIOT_WEIGHTS"
 
 
