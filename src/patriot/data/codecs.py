@@ -21,7 +21,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-REFINEMENTS = ("dark", "quadratic", "argmax")
+from patriot.choices import REFINEMENTS, Refinement
+from patriot.records import wrap_deg
 
 
 @dataclass(frozen=True)
@@ -75,7 +76,7 @@ class HeatmapCodec:
         heatmaps[weights == 0] = 0.0
         return heatmaps.astype(np.float32), weights
 
-    def decode(self, heatmaps: np.ndarray, refine: str = "dark") -> tuple[np.ndarray, np.ndarray]:
+    def decode(self, heatmaps: np.ndarray, refine: Refinement = "dark") -> tuple[np.ndarray, np.ndarray]:
         """Heatmaps (..., k, H, W) → keypoints (..., k, 2) in crop pixels and confidences (..., k).
 
         The confidence is the heatmap's peak value clipped to [0, 1] (a trained network's peak
@@ -94,7 +95,7 @@ class HeatmapCodec:
             # the 3×3 stencil around the peak, moved inside at the border (exact for a Gaussian anyway)
             centre_x, centre_y = np.clip(peak_x, 1, width - 2), np.clip(peak_y, 1, height - 2)
             refined = (
-                _dark_offsets(flat, centre_x, centre_y, self.sigma)
+                dark_offsets(flat, centre_x, centre_y, self.sigma)
                 if refine == "dark"
                 else _quadratic_offsets(flat, centre_x, centre_y)
             )
@@ -125,7 +126,7 @@ def _quadratic_offsets(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndar
     return offsets
 
 
-def _dark_offsets(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndarray, sigma: float) -> np.ndarray:
+def dark_offsets(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndarray, sigma: float) -> np.ndarray:
     """DARK: smooth each map with the training Gaussian (OpenCV), take the log and one Newton step
     ``−H⁻¹∇`` from the stencil centre (the integer peak, moved inside at the border), with central
     differences; (n, 2) offsets in cells. Peaks closer to the border than the kernel's radius use
@@ -164,13 +165,6 @@ def _dark_offsets(maps: np.ndarray, centre_x: np.ndarray, centre_y: np.ndarray, 
     return np.clip(np.stack([step_x, step_y], axis=1), -1.5, 1.5)
 
 
-def wrap_degrees(angles: np.ndarray) -> np.ndarray:
-    """Angles in degrees wrapped to (-180, 180], element-wise (like :func:`patriot.records.wrap_deg`)."""
-    wrapped = np.mod(np.asarray(angles, dtype=float) + 180.0, 360.0)
-    wrapped = np.where(wrapped <= 0.0, wrapped + 360.0, wrapped)
-    return wrapped - 180.0
-
-
 @dataclass(frozen=True)
 class YawBinCodec:
     """Yaw (degrees) ↔ ``num_bins`` overlapping bins + a normalised in-bin offset per bin.
@@ -186,7 +180,7 @@ class YawBinCodec:
     @property
     def centres(self) -> np.ndarray:
         """(num_bins,) bin centres in degrees, wrapped to (-180, 180]."""
-        return wrap_degrees(np.arange(self.num_bins) * 360.0 / self.num_bins)
+        return wrap_deg(np.arange(self.num_bins) * 360.0 / self.num_bins)
 
     @property
     def half_width(self) -> float:
@@ -197,7 +191,7 @@ class YawBinCodec:
         whose span holds the yaw, offset (n, B) float32: (yaw − centre)/half_width, in [-1, 1]
         where covered)."""
         yaw = np.asarray(yaw_deg, dtype=float).reshape(-1)
-        delta = wrap_degrees(yaw[:, None] - self.centres[None, :])
+        delta = wrap_deg(yaw[:, None] - self.centres[None, :])
         covered = np.abs(delta) <= self.half_width
         label = np.abs(delta).argmin(axis=1)
         offset = np.clip(delta / self.half_width, -1.0, 1.0)
@@ -213,5 +207,5 @@ class YawBinCodec:
         best = probability.argmax(axis=1)
         rows = np.arange(len(best))
         offset = np.clip(offsets[rows, best], -1.0, 1.0)
-        yaw = wrap_degrees(self.centres[best] + offset * self.half_width)
+        yaw = wrap_deg(self.centres[best] + offset * self.half_width)
         return yaw, probability[rows, best]

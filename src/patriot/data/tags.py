@@ -31,7 +31,8 @@ import torch
 from scipy import ndimage
 from scipy.optimize import linear_sum_assignment
 
-from patriot.data.codecs import HeatmapCodec, _dark_offsets
+from patriot.choices import PUSH_LOSSES, TagPush
+from patriot.data.codecs import HeatmapCodec, dark_offsets
 
 
 def multi_instance_heatmaps(codec: HeatmapCodec, keypoints: np.ndarray, visible: np.ndarray) -> np.ndarray:
@@ -66,11 +67,8 @@ def tag_indices(
     return index, valid
 
 
-PUSH_LOSSES = ("hinge", "exp")
-
-
 def associative_embedding_loss(
-    tags: torch.Tensor, index: torch.Tensor, valid: torch.Tensor, push_loss: str = "hinge"
+    tags: torch.Tensor, index: torch.Tensor, valid: torch.Tensor, push_loss: TagPush = "hinge"
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """tags (b, k, H, W); index, valid (b, m, k) from :func:`tag_indices` → (pull, push), each
     averaged over the images (and, within an image, over instances / pairs of instances);
@@ -141,7 +139,7 @@ def find_peaks(
             (xs[:, None, None] + radius + window[None, None, :]),
         ]
         centre = np.full(len(ys), radius)
-        offsets = _dark_offsets(np.ascontiguousarray(patches), centre, centre, codec.sigma)
+        offsets = dark_offsets(np.ascontiguousarray(patches), centre, centre, codec.sigma)
         cells = np.stack([xs, ys], 1) + offsets
         out.append((codec.from_heatmap(cells), np.clip(scores, 0.0, 1.0)))
     return out

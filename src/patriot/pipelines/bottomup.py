@@ -24,25 +24,33 @@ import numpy as np
 import torch
 
 from patriot.assets import Deck, load_aircraft, load_deck
+from patriot.choices import (
+    DEFAULT_GROUPING,
+    DEFAULT_SOLVER,
+    FROM_CHECKPOINT,
+    GROUPINGS,
+    FromCheckpoint,
+    Grouping,
+    Solver,
+)
 from patriot.data.crops import apply_affine, image_to_tensor_layout, invert_affine, resize_image
 from patriot.data.rendered import FrameSet
+from patriot.devices import pick_device
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.models.higherhrnet import decode_higherhrnet
-from patriot.models.instance_selection import FROM_CHECKPOINT, SelectionOptions, check_selection
+from patriot.models.instance_selection import SelectionOptions, check_selection
 from patriot.models.pifpaf import Instances, decode_pifpaf
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.deck_grouping import (
-    GROUPINGS,
     WING_MODELS,
     GroupingOptions,
     candidates_from_instances,
     group_across_cameras,
 )
 from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner
-from patriot.pipelines.registry import BOTTOM_UP_PIPELINES
 from patriot.pipelines.solving import estimate_from_keypoints
-from patriot.pipelines.topdown import load_network, resolve_device
+from patriot.pipelines.topdown import load_network
 from patriot.pipelines.weights import weights_dir
 from patriot.records import DeckPose, Keypoints
 from patriot.runtime import Runtime
@@ -79,19 +87,19 @@ class BottomUpPipeline:
         config: Any,
         *,
         device: torch.device | str = "cpu",
-        solver: str = "deck",
+        solver: Solver = DEFAULT_SOLVER,
         min_keypoint_confidence: float = 0.2,
         min_keypoints: int = 4,
         batch_size: int = 8,
         track_seeds: bool = True,
         outline: OutlineRefiner | None = None,
-        selection: SelectionOptions | str | None = FROM_CHECKPOINT,
-        grouping: str = "deck",
+        selection: SelectionOptions | FromCheckpoint | None = FROM_CHECKPOINT,
+        grouping: Grouping = DEFAULT_GROUPING,
         grouping_options: GroupingOptions | None = None,
         deck: Deck | None = None,
     ):
-        if name not in BOTTOM_UP_PIPELINES:
-            raise ValueError(f"bottom-up pipeline must be one of {BOTTOM_UP_PIPELINES}, got {name!r}")
+        if name not in DECODERS:
+            raise ValueError(f"bottom-up pipeline must be one of {tuple(DECODERS)}, got {name!r}")
         if grouping not in GROUPINGS:
             raise PatriotError(f"grouping must be one of {', '.join(GROUPINGS)}, got {grouping!r}")
         check_selection(selection)
@@ -258,14 +266,13 @@ class BottomUpPipeline:
 def build_bottomup_pipeline(
     name: str,
     *,
-    solver: str = "deck",
+    solver: Solver = DEFAULT_SOLVER,
     checkpoint: str | Path | None = None,
     device: str = "auto",
     outline: bool | OutlineConfig = True,
-    selection: SelectionOptions | str | None = FROM_CHECKPOINT,
-    grouping: str = "deck",
+    selection: SelectionOptions | FromCheckpoint | None = FROM_CHECKPOINT,
+    grouping: Grouping = DEFAULT_GROUPING,
     runtime: Runtime = "torch",
-    **_: object,
 ) -> BottomUpPipeline:
     """The ``name`` pipeline from ``checkpoint`` or the shipped ``weights/<name>.pt``; a missing
     file is a one-line error naming the `patriot train` command that makes it. ``outline``: refine
@@ -275,7 +282,7 @@ def build_bottomup_pipeline(
     path = Path(checkpoint) if checkpoint is not None else weights_dir() / f"{name}.pt"
     if not path.is_file():
         raise PatriotError(f"no {name} weights at {path}; make them with `{train_command(name)}`")
-    torch_device = resolve_device(device) if runtime == "torch" else torch.device("cpu")
+    torch_device = pick_device(device) if runtime == "torch" else torch.device("cpu")
     model, saved = load_network(name, path, torch_device, runtime)
     refiner = outline_refiner(outline)
     return BottomUpPipeline(

@@ -222,7 +222,6 @@ def build_hrnet_pipeline(
     runtime: Runtime = "torch",
     detector_cameras: int | None = None,
     share_detections: bool = True,
-    **_: object,
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
     or the given checkpoints; a missing file is a one-line error naming the `patriot train` command.
