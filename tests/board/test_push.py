@@ -49,10 +49,10 @@ def test_pushes_from_another_thread_arrive(client, service):
         feeder.start()
         feeder.join(timeout=30)
         assert not feeder.is_alive(), "the replay thread did not finish 20 records within 30 s"
-        # a slow page may skip intermediate pictures, never the last one; seq rises with every
-        # picture, so 20 writes push at most 20 of them
+        # a slow page may skip intermediate pictures, never the last one; the replay's run starts
+        # with an empty picture (seq 0), then seq rises with every write: at most 21 pictures
         seen = [receive_json(ws)["state"]["seq"]]
-        while seen[-1] < 20 and len(seen) < 20:
+        while seen[-1] < 20 and len(seen) < 21:
             seen.append(receive_json(ws)["state"]["seq"])
         assert seen[-1] == 20, f"pictures pushed up to seq {seen}, never the last write's 20"
         assert seen == sorted(set(seen)), f"pictures out of order or repeated: {seen}"

@@ -116,13 +116,16 @@ def test_history_at_a_past_time(service):
     assert (late["x"], late["stale"], service.state()["assets"][0]["stale"]) == (149.0, True, False)
 
 
-def _full_replay(store: EventStore, deck, t: float) -> dict:
-    """The reference: every event up to board time t applied to an empty state, no snapshots."""
+def _full_replay(store: EventStore, deck, t: float, run_index: int = -1) -> dict:
+    """The reference: every event of a run up to board time t applied to an empty state, no
+    snapshots (the run: the last one registered by default)."""
+    run = store.runs()[run_index]
     state = BoardState()
     for event in store.events():
-        if event.t <= t:
+        if event.run == run.key and event.t <= t:
             state.apply(event)
-    return snapshot(state, deck, store.time_range(), at_t=t)
+    extent = store.extent(run.key)
+    return snapshot(state, deck, (extent.t_first, extent.t_last), at_t=t) | {"run": run.id}
 
 
 def test_history_and_restart_from_snapshots_equal_a_full_replay(db_path, deck):
@@ -133,7 +136,8 @@ def test_history_and_restart_from_snapshots_equal_a_full_replay(db_path, deck):
         board.ingest_poses(record(frame, frame * 0.5, moving, flickering))
         if frame % 9 == 0:
             board.set_label("T1", LabelIn(side_number=str(100 + frame)))
-    assert store.snapshot_at_or_before(None, STATE_VERSION)[0] == 42  # 40 poses + 5 labels, every 7th
+    run = store.runs()[-1].key
+    assert store.snapshot_at_or_before(run, None, STATE_VERSION)[0] == 42  # 40 poses + 5 labels, every 7th
     for t in (0.0, 3.2, 3.5, 10.0, 19.5):
         assert board.history(t) == _full_replay(store, deck, t), t
     restarted = BoardService(store, deck=deck, snapshot_every=7)
@@ -146,7 +150,7 @@ def test_a_damaged_snapshot_is_ignored(db_path, deck):
     board = BoardService(store, deck=deck, snapshot_every=2)
     for frame in range(5):
         board.ingest_poses(record(frame, frame * 0.1, pose("T1", 100 + frame, 0)))
-    store.save_snapshot(4, STATE_VERSION, {"garbage": True})
+    store.save_snapshot(4, store.runs()[-1].key, STATE_VERSION, {"garbage": True})
     assert BoardService(store, deck=deck).state() == board.state()
     store.close()
 

@@ -1,17 +1,22 @@
 """The Ouija board web app (SPEC 4a): FastAPI routes over a :class:`BoardService`.
 
-Reading is open: ``GET /`` (the page), ``/api/state``, ``/api/derived``, ``/api/history?t=``,
-``/api/deck``, ``/api/classes`` and the ``/ws`` WebSocket, which sends the current picture at once
-and then every change. Every write needs ``Authorization: Bearer TOKEN`` (401 without, 403 with a
-wrong token, compared in constant time): ``POST /api/poses``, ``POST /api/assets/{id}/label``,
-``POST /api/assets/{id}/markers``, ``POST /api/auth`` (checks a token). The token is checked before
-the body is read; bodies over ``max_body_bytes`` get 413, malformed JSON or fields 422.
+Reading is open: ``GET /`` (the page), ``/api/state``, ``/api/derived``, ``/api/history?t=&run=``,
+``/api/runs``, ``/api/deck``, ``/api/classes`` and the ``/ws`` WebSocket, which sends the current
+picture at once and then every change. Every write needs ``Authorization: Bearer TOKEN`` (401
+without, 403 with a wrong token, compared in constant time): ``POST /api/runs``,
+``POST /api/runs/{run}/poses``, ``POST /api/poses``, ``POST /api/assets/{id}/label``,
+``POST /api/assets/{id}/markers``, ``POST /api/auth`` (checks a token). A refused write is logged
+(logger ``patriot.board``) and kept in the store's audit table with the client's address and the
+route. The token is checked before the body is read; bodies over ``max_body_bytes`` get 413,
+malformed JSON or fields 422; a record older than its run's latest is 409.
 """
 
 from __future__ import annotations
 
 import asyncio
 import hmac
+import logging
+import sqlite3
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -31,9 +36,13 @@ from patriot.board.schemas import (
     LabelIn,
     MarkersIn,
     PosesIn,
+    RunId,
+    RunIn,
+    RunOut,
+    RunsOut,
     StateOut,
 )
-from patriot.board.service import BoardService, UnknownAsset
+from patriot.board.service import BoardService, OutOfOrder, RunConflict, UnknownAsset, UnknownRun
 from patriot.board.state import class_info
 
 STATIC_DIR = Path(str(resources.files("patriot") / "board" / "static"))
@@ -50,24 +59,44 @@ _SECURITY_HEADERS = {
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
 AssetIdPath = Annotated[str, PathParam(pattern=ASSET_ID_PATTERN, description="track id")]
+RunIdPath = Annotated[str, PathParam(pattern=ASSET_ID_PATTERN, description="run id")]
+log = logging.getLogger("patriot.board")
 
 
 _bearer = HTTPBearer(auto_error=False)
 
 
 class TokenCheck:
-    """The write guard: 401 without a bearer token, 403 with a wrong one (constant-time compare)."""
+    """The write guard: 401 without a bearer token, 403 with a wrong one (constant-time compare).
 
-    def __init__(self, token: str) -> None:
+    Each refusal goes to the log (``patriot.board``, warning) and to the store's audit table:
+    the client's address, the method and path, the status.
+    """
+
+    def __init__(self, token: str, service: BoardService) -> None:
         self._expected = token.encode()
+        self._service = service
 
-    def __call__(self, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> None:
+    def __call__(
+        self, request: Request, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+    ) -> None:
         if credentials is None:
+            self._refuse(request, 401, "no bearer token")
             raise HTTPException(
                 401, "write access needs 'Authorization: Bearer TOKEN'", {"WWW-Authenticate": "Bearer"}
             )
         if not hmac.compare_digest(credentials.credentials.encode(), self._expected):
+            self._refuse(request, 403, "wrong token")
             raise HTTPException(403, "wrong board token")
+
+    def _refuse(self, request: Request, status: int, why: str) -> None:
+        client = "unknown" if request.client is None else f"{request.client.host}:{request.client.port}"
+        route = f"{request.method} {request.url.path}"
+        log.warning("write refused: HTTP %d %s from %s (%s)", status, route, client, why)
+        try:
+            self._service.store.log_rejected(status, client, route, why)
+        except sqlite3.Error as exc:  # the refusal stands; only its audit row is lost
+            log.error("could not record the refused write in the audit table: %s", exc)
 
 
 def _parse_body(model: type[ModelT], body: bytes) -> ModelT:
@@ -98,7 +127,7 @@ def create_app(
     )
     app.state.board = service
 
-    operator = [Depends(TokenCheck(token))]
+    operator = [Depends(TokenCheck(token, service))]
 
     @app.middleware("http")
     async def security_headers(request: Request, call_next: Any) -> Response:
@@ -124,9 +153,30 @@ def create_app(
         return service.state()["derived"]
 
     @app.get("/api/history", response_model=StateOut, response_model_by_alias=True)
-    def get_history(t: Annotated[float, Query(allow_inf_nan=False, description="board time [s]")]) -> Any:
-        """The deck picture at past board time ``t``, replayed from the event log."""
-        return service.history(t)
+    def get_history(
+        t: Annotated[float, Query(allow_inf_nan=False, description="board time [s]")],
+        run: Annotated[RunId | None, Query(description="run id (default: the current run)")] = None,
+    ) -> Any:
+        """A run's deck picture at its past board time ``t``, replayed from the event log."""
+        return service.history(t, run)
+
+    @app.get("/api/runs", response_model=RunsOut)
+    def get_runs() -> dict[str, Any]:
+        """Every feed run in the log, oldest first, and which one the board shows live."""
+        return {"current": service.current_run, "runs": service.runs()}
+
+    @app.post("/api/runs", dependencies=operator, response_model=RunOut)
+    async def post_run(request: Request) -> dict[str, Any]:
+        """Register a feed run (its id, start time, source) and show it live from now on."""
+        run = _parse_body(RunIn, await request.body())
+        run_id = await asyncio.to_thread(service.start_run, run.id, run.started_wall, run.source)
+        return next(r for r in service.runs() if r["id"] == run_id)
+
+    @app.post("/api/runs/{run_id}/poses", dependencies=operator)
+    async def post_run_poses(request: Request, run_id: RunIdPath) -> dict[str, int]:
+        """Log one poses record of run ``run_id``; 409 when older than the run's latest."""
+        record = _parse_body(PosesIn, await request.body())
+        return {"seq": await asyncio.to_thread(service.ingest_poses, record, run_id)}
 
     @app.get("/api/deck")
     def get_deck() -> dict[str, Any]:
@@ -145,7 +195,8 @@ def create_app(
 
     @app.post("/api/poses", dependencies=operator)
     async def post_poses(request: Request) -> dict[str, int]:
-        """Log and show one poses record (SPEC 3); committed before the reply."""
+        """Log and show one poses record (SPEC 3) of a writer that registers no run; committed
+        before the reply."""
         record = _parse_body(PosesIn, await request.body())
         return {"seq": await asyncio.to_thread(service.ingest_poses, record)}
 
@@ -168,7 +219,7 @@ def create_app(
         subscriber = service.hub.subscribe()
         receiver: asyncio.Task[None] | None = None
         try:
-            sent = service.seq
+            sent = service.pictures
             await websocket.send_text(service.message())
             receiver = asyncio.create_task(_drain(websocket))
             while not receiver.done():
@@ -188,7 +239,21 @@ def create_app(
 
     @app.exception_handler(UnknownAsset)
     async def unknown_asset(_: Request, exc: UnknownAsset) -> JSONResponse:
-        return JSONResponse({"detail": f"no asset {exc.args[0]!r} has been on this board"}, status_code=404)
+        detail = f"no asset {exc.args[0]!r} has been on the board in the current run"
+        return JSONResponse({"detail": detail}, status_code=404)
+
+    @app.exception_handler(UnknownRun)
+    async def unknown_run(_: Request, exc: UnknownRun) -> JSONResponse:
+        detail = f"no run {exc.args[0]!r} on this board: register it with POST /api/runs"
+        return JSONResponse({"detail": detail}, status_code=404)
+
+    @app.exception_handler(OutOfOrder)
+    async def out_of_order(_: Request, exc: OutOfOrder) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=409)
+
+    @app.exception_handler(RunConflict)
+    async def run_conflict(_: Request, exc: RunConflict) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=409)
 
     return app
 

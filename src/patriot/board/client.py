@@ -1,6 +1,14 @@
 """Posting poses to a running board over HTTP (``patriot track --board URL --board-token TOKEN``).
 
+A feed starts its own run on the board (:meth:`BoardClient.start_run`: a new run id and its start
+time, registered with ``POST /api/runs``) and then posts each record into it
+(``POST /api/runs/{run}/poses``), so a second feed into the same board never mixes with the first's
+history. Without a run, records go to ``POST /api/poses`` (the board files them under an
+unregistered run).
+
 >>> board = BoardClient("http://127.0.0.1:8000", token="...")   # doctest: +SKIP
+>>> board.start_run("patriot track")   # doctest: +SKIP
+'20250301T101500Z-3fa2c1'
 >>> board.post_poses({"frame": 0, "t": 0.0, "camera": None, "assets": []})   # doctest: +SKIP
 """
 
@@ -13,6 +21,8 @@ from typing import Any
 
 import httpx
 
+from patriot.board.store import new_run_id
+from patriot.board.tokens import TOKEN_ENV
 from patriot.errors import PatriotError
 
 
@@ -20,7 +30,8 @@ class BoardClient:
     """A connection to one board at ``url`` (e.g. ``http://127.0.0.1:8000``) writing with ``token``.
 
     Every failure is a one-line :class:`PatriotError`: board unreachable, token missing or rejected,
-    record rejected (with the board's reason).
+    record rejected (with the board's reason). ``run``: the id of the run records go to, once
+    :meth:`start_run` has made one (None: records are posted without a run).
     """
 
     def __init__(self, url: str, token: str, timeout_s: float = 5.0) -> None:
@@ -28,16 +39,42 @@ class BoardClient:
             raise PatriotError(f"board URL {url!r} must start with http:// or https://")
         if not token:
             raise PatriotError(
-                f"board {url}: a token is needed to post (--board-token or PATRIOT_BOARD_TOKEN)"
+                f"board {url}: a token is needed to post (--board-token, --board-token-file or ${TOKEN_ENV})"
             )
         self.url = url.rstrip("/")
         self._http = httpx.Client(
             base_url=self.url, timeout=timeout_s, headers={"Authorization": f"Bearer {token}"}
         )
+        self.run: str | None = None
+        self._started_wall = 0.0
+        self._source = ""
+        self._registered = False
+
+    def start_run(self, source: str, started_wall: float | None = None) -> str:
+        """Make a new run (id and start time, Unix s: default now) for the records to come and
+        register it with the board; returns its id. When the board cannot be reached the error is
+        raised and the run stays pending: the next :meth:`post_poses` registers it first."""
+        self._started_wall = time.time() if started_wall is None else started_wall
+        self.run = new_run_id(self._started_wall)
+        self._source = source
+        self._registered = False
+        self._register()
+        return self.run
+
+    def _register(self) -> None:
+        body = {"id": self.run, "started_wall": self._started_wall, "source": self._source}
+        self._post("/api/runs", body)
+        self._registered = True
 
     def post_poses(self, record: dict[str, Any]) -> None:
-        """POST one poses record (SPEC 3) to ``/api/poses``; returns once the board committed it."""
-        self._post("/api/poses", record)
+        """POST one poses record (SPEC 3) into this client's run (``/api/runs/{run}/poses``; without
+        a run, ``/api/poses``); returns once the board committed it."""
+        if self.run is None:
+            self._post("/api/poses", record)
+            return
+        if not self._registered:
+            self._register()
+        self._post(f"/api/runs/{self.run}/poses", record)
 
     def set_label(self, asset_id: str, side_number: str | None = None, squadron: str | None = None) -> None:
         """Attach a side number and/or squadron to track ``asset_id``."""

@@ -1,9 +1,10 @@
 """Replaying a poses file (SPEC 3) into a board at its own pace: ``patriot board --replay`` and the demo.
 
 Records are validated up front (a bad one is a :class:`PatriotError` naming its line), then fed at
-``speed`` times real time, scheduled on a monotonic clock so the pace does not drift. With
-``loop=True`` the file repeats, its times and frames shifted by one file length per pass so the
-board's time keeps moving forward (its history stays in order).
+``speed`` times real time, scheduled on a monotonic clock so the pace does not drift. Each replay
+is one feed run of its own on the board. With ``loop=True`` the file repeats, its times and frames
+shifted by one file length per pass so the run's board time keeps moving forward (its history stays
+in order).
 """
 
 from __future__ import annotations
@@ -48,14 +49,17 @@ def load_poses_file(path: str | Path) -> list[PosesIn]:
     return validate_records(read_jsonl(path), str(path))
 
 
-def _sink(target: Target) -> Callable[[PosesIn], object]:
+def _sink(target: Target, source: str) -> Callable[[PosesIn], object]:
+    """A function feeding one record into ``target``, in a run started for this replay."""
     if isinstance(target, FastAPI):
         target = target.state.board
     if isinstance(target, EventStore):
         target = BoardService(target)
     if isinstance(target, BoardService):
-        return target.ingest_poses
+        run = target.start_run(source=source)
+        return lambda record: target.ingest_poses(record, run)
     if isinstance(target, BoardClient):
+        target.start_run(source)
         return lambda record: target.post_poses(record.model_dump(by_alias=True))
     raise TypeError(f"cannot replay into {type(target).__name__}")
 
@@ -66,12 +70,13 @@ def replay_poses(
     speed: float | None = 1.0,
     loop: bool = False,
     stop: threading.Event | None = None,
+    source: str = "replay",
 ) -> int:
-    """Feed poses records into a board; returns how many were fed.
+    """Feed poses records into a board, as one new run; returns how many were fed.
 
     target: a :class:`BoardService`, an app from :func:`create_app`, an :class:`EventStore` (logged
     without a live page) or a :class:`BoardClient` (over HTTP). speed: times real time; None or inf
-    feeds as fast as possible. stop: set it to end a looping replay.
+    feeds as fast as possible. stop: set it to end a looping replay. source: the run's source.
     """
     records = list(records)
     if all(isinstance(r, PosesIn) for r in records) and records:
@@ -83,7 +88,7 @@ def replay_poses(
     if speed is not None and not (speed > 0):
         raise PatriotError(f"replay: speed must be > 0, got {speed}")
     paced = speed is not None and math.isfinite(speed)
-    feed = _sink(target)
+    feed = _sink(target, source)
     t_first, t_last = items[0].t, items[-1].t
     step = (t_last - t_first) / (len(items) - 1) if len(items) > 1 else 1.0
     t_period = t_last - t_first + step

@@ -48,7 +48,11 @@ class AssetPoseIn(BaseModel):
     @field_validator("yaw_deg")
     @classmethod
     def _wrap_yaw(cls, value: float | None) -> float | None:
-        return None if value is None else wrap_deg(value)
+        """Wrap to (-180, 180]; a value already there is kept as sent (wrapping it again would
+        change its last bits: 109.9258 would become 109.92579999999998)."""
+        if value is None or -180.0 < value <= 180.0:
+            return value
+        return wrap_deg(value)
 
 
 class CameraHealthIn(BaseModel):
@@ -99,6 +103,43 @@ class PosesIn(BaseModel):
             if event[key] is None:
                 del event[key]
         return event
+
+
+RunId = Annotated[str, Field(pattern=ASSET_ID_PATTERN)]
+
+
+class RunIn(BaseModel):
+    """A feed run, registered when the feed starts (``POST /api/runs``): its id (made by the feed;
+    the board makes one when left out), when it started (Unix s) and what feeds it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    id: RunId | None = None
+    started_wall: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    source: Annotated[str, Field(pattern=r"^[A-Za-z0-9 _.:/\-]{0,64}$")] = ""
+
+
+class RunOut(BaseModel):
+    """One run in ``GET /api/runs``: registration (``started_wall``, ``registered_wall`` Unix s,
+    ``source``), the board-time range of its events [s], its number of poses records, the wall
+    time of its last event [Unix s], and whether it is the run the board shows live."""
+
+    id: str
+    started_wall: float
+    registered_wall: float
+    source: str
+    t_first: float | None
+    t_last: float | None
+    records: int
+    last_wall: float | None
+    current: bool
+
+
+class RunsOut(BaseModel):
+    """``GET /api/runs``: the current run's id (null before any) and every run, oldest first."""
+
+    current: str | None
+    runs: list[RunOut]
 
 
 class LabelIn(BaseModel):
@@ -207,11 +248,18 @@ class FeedOut(BaseModel):
 
 
 class StateOut(BaseModel):
-    """``GET /api/state`` and ``GET /api/history``: the deck picture at board time ``t`` (seconds)."""
+    """``GET /api/state`` and ``GET /api/history``: one run's deck picture at board time ``t`` [s].
+
+    ``run``: the run pictured (null before any); ``received_t``: when the picture's last poses
+    record reached the board [Unix s] (null before any); ``t_first``/``t_last``: the run's board
+    time range.
+    """
 
     t: float
     frame: int | None
     seq: int
+    run: str | None = None
+    received_t: float | None = None
     t_first: float | None
     t_last: float | None
     assets: list[AssetOut]

@@ -1,10 +1,21 @@
 """The board's core, without HTTP: event log + live state + push to viewers, usable in-process.
 
-Each write (a poses record, a label, markers) is appended to the :class:`EventStore` and committed,
-then applied to the live :class:`BoardState`, then the new picture is published to open pages, all
-under one lock so the log order, the state and the pushes agree. Every ``snapshot_every`` events
-the state is cached in the store's snapshots table, so a restart and a history query replay the log
-from the nearest snapshot rather than from the start.
+The board shows the *current run*: the feed run registered last (:mod:`patriot.board.store`). A
+feed registers its run when it starts (:meth:`BoardService.start_run`), which makes it current (the
+page then shows an empty deck until its first record), and posts its records into it. Records of
+an older run are still logged in that run's history. Operator labels and markers belong to the
+current run, since they name its track ids.
+
+A record older than its run's latest (smaller ``t``) is refused (:class:`OutOfOrder`, HTTP 409):
+a run's history is append-only. A record posted without a run goes to the newest *unregistered*
+run, which the board opens itself when there is none or when the record is older than that run's
+latest (a writer that started again from t = 0, as writers that do not register runs do).
+
+Each write is appended to the :class:`EventStore` and committed, then applied to the current
+run's :class:`BoardState` and the new picture published to open pages, all under one lock so the
+log order, the state and the pushes agree. Every ``snapshot_every`` events the state is cached in
+the store's snapshots table, so a restart and a history query replay the log from the nearest
+snapshot rather than from the start of the run.
 """
 
 from __future__ import annotations
@@ -13,6 +24,7 @@ import json
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any
 
 from tqdm import tqdm
@@ -21,11 +33,46 @@ from patriot.assets import Deck, load_deck
 from patriot.board.hub import Hub
 from patriot.board.schemas import LabelIn, MarkersIn, PosesIn
 from patriot.board.state import STALE_AFTER_S, STATE_VERSION, BoardState, snapshot
-from patriot.board.store import Event, EventStore
+from patriot.board.store import UNREGISTERED, Event, EventStore, Run, RunConflict, new_run_id
+
+__all__ = ["BoardService", "OutOfOrder", "RunConflict", "UnknownAsset", "UnknownRun"]
 
 
 class UnknownAsset(KeyError):
-    """An operator action names an id the board has never seen."""
+    """An operator action names an id the current run has never seen."""
+
+
+class UnknownRun(KeyError):
+    """A run id the board has not registered."""
+
+
+class OutOfOrder(ValueError):
+    """A record older than its run's latest: a run's history is never rewritten."""
+
+
+@dataclass
+class RunStatus:
+    """What the board keeps of each run without replaying it: its registration, the board-time
+    range of its events [s], its number of poses records, and the wall time of its last event."""
+
+    run: Run
+    t_first: float | None
+    t_last: float | None
+    records: int
+    last_wall: float | None
+
+    def to_json(self, current: bool) -> dict[str, Any]:
+        return {
+            "id": self.run.id,
+            "started_wall": self.run.started_wall,
+            "registered_wall": self.run.registered_wall,
+            "source": self.run.source,
+            "t_first": self.t_first,
+            "t_last": self.t_last,
+            "records": self.records,
+            "last_wall": self.last_wall,
+            "current": current,
+        }
 
 
 class BoardService:
@@ -40,7 +87,7 @@ class BoardService:
         store: EventStore,
         deck: Deck | None = None,
         stale_after_s: float = STALE_AFTER_S,
-        snapshot_every: int = 1000,
+        snapshot_every: int = 250,
         progress: bool = False,
     ) -> None:
         self.store = store
@@ -49,24 +96,117 @@ class BoardService:
         self.hub = Hub()
         self._snapshot_every = snapshot_every
         self._lock = threading.RLock()
-        self._time_range = store.time_range()
-        self._state = self._resume(None)
-        remaining = len(store) - self._state.seq
+        self._runs: dict[str, RunStatus] = {}
+        for run in store.runs():
+            extent = store.extent(run.key)
+            self._runs[run.id] = RunStatus(
+                run, extent.t_first, extent.t_last, extent.records, extent.last_wall
+            )
+        self._current: RunStatus | None = None
+        self._state = BoardState()
+        self._pictures = 0
+        if self._runs:
+            self._switch_to(list(self._runs.values())[-1], progress)
+        self._picture = self._render(self._state, self._current)
+
+    def _switch_to(self, status: RunStatus, progress: bool = False) -> None:
+        """Make ``status`` the current run, its state rebuilt from the log."""
+        self._current = status
+        self._state = self._resume(status.run.key, None)
+        remaining = self.store.extent(status.run.key).events - self._state.events
         events = tqdm(
-            store.events(after_seq=self._state.seq), total=remaining, desc="board: replaying event log",
-            unit="event", file=sys.stderr, disable=not progress or remaining < 20_000,
+            self.store.events(status.run.key, after_seq=self._state.seq), total=remaining,
+            desc="board: replaying event log", unit="event", file=sys.stderr,
+            disable=not progress or remaining < 20_000,
         )  # fmt: skip
         for event in events:
             self._apply(event)
-        self._picture = self._render(self._state)
+
+    # -- runs -----------------------------------------------------------------------------------
+
+    def start_run(
+        self, run_id: str | None = None, started_wall: float | None = None, source: str = ""
+    ) -> str:
+        """Register a feed run (a new id when ``run_id`` is None) and make it current; returns its
+        id. Registering an id again with the same start time is a no-op (a retried request); with
+        another start time it is a :class:`RunConflict`."""
+        with self._lock:
+            status, created = self._register(run_id, started_wall, source)
+            if created:
+                self._publish()
+            return status.run.id
+
+    def _register(
+        self, run_id: str | None, started_wall: float | None, source: str
+    ) -> tuple[RunStatus, bool]:
+        """The run ``run_id`` registered (made current when new); whether it is new."""
+        started = time.time() if started_wall is None else float(started_wall)
+        run_id = run_id or new_run_id(started)
+        if run_id in self._runs:
+            self.store.add_run(run_id, started, source)  # raises RunConflict on another start time
+            return self._runs[run_id], False
+        run = self.store.add_run(run_id, started, source)
+        status = RunStatus(run, None, None, 0, None)
+        self._runs[run.id] = status
+        self._current = status
+        self._state = BoardState()
+        return status, True
+
+    def runs(self) -> list[dict[str, Any]]:
+        """Every run (``GET /api/runs``), oldest registration first."""
+        with self._lock:
+            return [status.to_json(status is self._current) for status in self._runs.values()]
+
+    @property
+    def current_run(self) -> str | None:
+        with self._lock:
+            return None if self._current is None else self._current.run.id
+
+    def drop_runs_before(self, cutoff_wall: float) -> list[str]:
+        """Delete every run whose last event (or registration, if empty) is older than
+        ``cutoff_wall`` [Unix s], except the current run; returns their ids."""
+        with self._lock:
+            old = [
+                status
+                for status in self._runs.values()
+                if status is not self._current
+                and (status.last_wall if status.last_wall is not None else status.run.registered_wall)
+                < cutoff_wall
+            ]
+            self.store.delete_runs([status.run.key for status in old])
+            for status in old:
+                del self._runs[status.run.id]
+            return [status.run.id for status in old]
 
     # -- writes ---------------------------------------------------------------------------------
 
-    def ingest_poses(self, record: PosesIn | dict[str, Any]) -> int:
-        """Log and apply one poses record (SPEC 3); returns the event's sequence number."""
+    def ingest_poses(self, record: PosesIn | dict[str, Any], run_id: str | None = None) -> int:
+        """Log and apply one poses record (SPEC 3) of run ``run_id`` (None: an unregistered
+        writer's); returns the event's sequence number."""
         if not isinstance(record, PosesIn):
             record = PosesIn.model_validate(record)
-        return self._commit("poses", record.to_event(), record.t)
+        with self._lock:
+            if run_id is None:
+                status = self._unregistered_run(record.t)
+            elif run_id in self._runs:
+                status = self._runs[run_id]
+            else:
+                raise UnknownRun(run_id)
+            if status.t_last is not None and record.t < status.t_last:
+                raise OutOfOrder(
+                    f"record t={record.t:g} s is older than run {status.run.id}'s latest (t={status.t_last:g} s):"
+                    " a run's history is append-only; start a new run to feed from an earlier time"
+                )
+            return self._commit("poses", record.to_event(), record.t, status)
+
+    def _unregistered_run(self, t: float) -> RunStatus:
+        """The run for a record posted without one (module doc)."""
+        for status in reversed(self._runs.values()):
+            if status.run.source == UNREGISTERED:
+                if status.t_last is None or t >= status.t_last:
+                    return status
+                break
+        return self._register(None, None, UNREGISTERED)[0]
 
     def set_label(self, asset_id: str, label: LabelIn) -> int:
         """Attach side number / squadron to a track id (the label then follows that id)."""
@@ -78,31 +218,38 @@ class BoardService:
 
     def _operator_action(self, kind: str, asset_id: str, fields: dict[str, Any]) -> int:
         with self._lock:
-            if asset_id not in self._state.known_ids:
+            if self._current is None or asset_id not in self._state.known_ids:
                 raise UnknownAsset(asset_id)
             t = self._state.t if self._state.t is not None else 0.0
-            return self._commit(kind, {"id": asset_id, **fields}, t)
+            return self._commit(kind, {"id": asset_id, **fields}, t, self._current)
 
-    def _commit(self, kind: str, payload: dict[str, Any], t: float) -> int:
+    def _commit(self, kind: str, payload: dict[str, Any], t: float, status: RunStatus) -> int:
         with self._lock:
             wall = time.time()
-            seq = self.store.append(kind, payload, t, wall)
-            first, last = self._time_range
-            self._time_range = (t if first is None else min(first, t), t if last is None else max(last, t))
-            self._apply(Event(seq, t, wall, kind, payload))
-            self._picture = self._render(self._state)
-            self.hub.publish(seq, self.message())
+            seq = self.store.append(kind, payload, t, wall, run=status.run.key)
+            status.t_first = t if status.t_first is None else min(status.t_first, t)
+            status.t_last = t if status.t_last is None else max(status.t_last, t)
+            status.records += kind == "poses"
+            status.last_wall = wall
+            if status is self._current:
+                self._apply(Event(seq, t, wall, kind, payload, status.run.key))
+                self._publish()
             return seq
+
+    def _publish(self) -> None:
+        self._picture = self._render(self._state, self._current)
+        self._pictures += 1
+        self.hub.publish(self._pictures, self.message())
 
     def _apply(self, event: Event) -> None:
         self._state.apply(event)
-        if self._snapshot_every and event.seq % self._snapshot_every == 0:
-            self.store.save_snapshot(event.seq, STATE_VERSION, self._state.to_json())
+        if self._snapshot_every and self._state.events % self._snapshot_every == 0:
+            self.store.save_snapshot(event.seq, event.run, STATE_VERSION, self._state.to_json())
 
-    def _resume(self, seq: int | None) -> BoardState:
-        """The state from the newest usable snapshot at or before ``seq`` (an empty one if none)."""
+    def _resume(self, run: int, seq: int | None) -> BoardState:
+        """Run ``run``'s state from its newest usable snapshot at or before ``seq`` (empty if none)."""
         try:
-            cached = self.store.snapshot_at_or_before(seq, STATE_VERSION)
+            cached = self.store.snapshot_at_or_before(run, seq, STATE_VERSION)
             if cached is not None:
                 return BoardState.from_json(cached[1])
         except (KeyError, TypeError, ValueError):
@@ -111,11 +258,16 @@ class BoardService:
 
     # -- reads ----------------------------------------------------------------------------------
 
-    def _render(self, state: BoardState, at_t: float | None = None) -> dict[str, Any]:
-        return snapshot(state, self.deck, self._time_range, self.stale_after_s, at_t)
+    def _render(
+        self, state: BoardState, status: RunStatus | None, at_t: float | None = None
+    ) -> dict[str, Any]:
+        time_range = (None, None) if status is None else (status.t_first, status.t_last)
+        picture = snapshot(state, self.deck, time_range, self.stale_after_s, at_t)
+        picture["run"] = None if status is None else status.run.id
+        return picture
 
     def state(self) -> dict[str, Any]:
-        """The current picture (``GET /api/state``)."""
+        """The current run's picture (``GET /api/state``)."""
         with self._lock:
             return self._picture
 
@@ -125,15 +277,28 @@ class BoardService:
             return json.dumps({"type": "state", "state": self._picture}, separators=(",", ":"))
 
     @property
+    def pictures(self) -> int:
+        """How many pictures have been published (the push order of :attr:`hub`)."""
+        with self._lock:
+            return self._pictures
+
+    @property
     def seq(self) -> int:
         with self._lock:
             return self._state.seq
 
-    def history(self, t: float) -> dict[str, Any]:
-        """The picture at past board time ``t`` [s]: every event up to ``t`` replayed."""
-        target = self.store.last_seq_at(t)
-        start = self._resume(target)
-        for event in self.store.events(after_seq=start.seq, until_seq=target):
+    def history(self, t: float, run_id: str | None = None) -> dict[str, Any]:
+        """The picture of run ``run_id`` (default: the current run) at its board time ``t`` [s]:
+        every event of the run up to ``t`` replayed."""
+        with self._lock:
+            status = self._current if run_id is None else self._runs.get(run_id)
+            if status is None:
+                if run_id is not None:
+                    raise UnknownRun(run_id)
+                return self._render(BoardState(), None, at_t=t)
+        target = self.store.last_seq_at(status.run.key, t)
+        start = self._resume(status.run.key, target) if target else BoardState()
+        for event in self.store.events(status.run.key, after_seq=start.seq, until_seq=target):
             start.apply(event)
         with self._lock:
-            return self._render(start, at_t=t)
+            return self._render(start, status, at_t=t)

@@ -33,7 +33,7 @@ DROP_AFTER_S = 60.0
 
 PERSON_CLASSES = {"person", "crew", "deck_crew"}
 #: Version of :meth:`BoardState.to_json`; snapshots of another version are ignored (replayed instead).
-STATE_VERSION = 2
+STATE_VERSION = 3
 #: Footprints (length along the front, width) in metres of support equipment without a model file.
 EQUIPMENT_SIZES = {
     "tow_tractor": (3.6, 2.2),
@@ -113,11 +113,15 @@ class FeedStatus:
 
 @dataclass
 class BoardState:
-    """The deck picture after the events up to ``seq``; ``t`` is the board time [s] of the last."""
+    """One run's deck picture after its events up to ``seq``; ``t`` is the board time [s] of the
+    last, ``events`` how many were applied, ``received_t`` when the last poses record reached the
+    board [Unix s]."""
 
     t: float | None = None
     frame: int | None = None
     seq: int = 0
+    events: int = 0
+    received_t: float | None = None
     assets: dict[str, LiveAsset] = field(default_factory=dict)
     labels: dict[str, dict[str, str]] = field(default_factory=dict)
     markers: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -133,6 +137,8 @@ class BoardState:
             "t": self.t,
             "frame": self.frame,
             "seq": self.seq,
+            "events": self.events,
+            "received_t": self.received_t,
             "assets": [asdict(a) for a in self.assets.values()],
             "labels": self.labels,
             "markers": self.markers,
@@ -146,6 +152,8 @@ class BoardState:
             t=data["t"],
             frame=data["frame"],
             seq=int(data["seq"]),
+            events=int(data["events"]),
+            received_t=data["received_t"],
             assets={a["id"]: LiveAsset(**a) for a in data["assets"]},
             labels=data["labels"],
             markers=data["markers"],
@@ -156,8 +164,10 @@ class BoardState:
     def apply(self, event: Event) -> None:
         """Apply one logged event (events must come in ``seq`` order)."""
         self.seq = event.seq
+        self.events += 1
         self.t = event.t if self.t is None else max(self.t, event.t)
         if event.kind == "poses":
+            self.received_t = event.wall
             self._apply_poses(event.payload)
             if "cameras" in event.payload or "capture_t" in event.payload:
                 self.feed = FeedStatus(
@@ -294,6 +304,7 @@ def snapshot(
         "t": t,
         "frame": state.frame,
         "seq": state.seq,
+        "received_t": state.received_t,
         "t_first": time_range[0],
         "t_last": time_range[1],
         "assets": assets,

@@ -1,21 +1,33 @@
-"""The board's append-only event log in SQLite (stdlib ``sqlite3``, WAL journal).
+"""The board's append-only event log in SQLite (stdlib ``sqlite3``, WAL journal), kept per feed run.
 
-Every pose update and operator action is one row, committed (and fsynced, ``synchronous=FULL``)
-before :meth:`EventStore.append` returns, so an acknowledged HTTP request survives a crash of the
-board process or of the machine. The board's state is rebuilt by replaying the log in ``seq`` order.
+A *run* is one feed into the board (one ``patriot track --board`` or ``patriot live --board`` run,
+one ``patriot board --replay``): a row of ``runs`` with its id, the wall-clock time it started and
+who fed it. Every pose update and operator action is one row of ``events``, in one run, committed
+(and fsynced, ``synchronous=FULL``) before :meth:`EventStore.append` returns, so an acknowledged
+HTTP request survives a crash of the board process or of the machine. A run's picture is rebuilt
+by replaying its events in ``seq`` order; ``seq`` is one sequence over the whole log.
 
 Event kinds: ``"poses"`` (payload: one poses record, SPEC 3), ``"label"`` (payload: ``id`` plus the
 label fields set) and ``"markers"`` (payload: ``id`` plus the marker fields set). Each event carries
 ``t``, the board time in seconds (the poses record's ``t``; for an operator action, the board time
 when it was made), and ``wall``, the Unix time it was received.
 
-The ``snapshots`` table is only a cache of the state after some event ``seq`` (so a restart or a
-history query replays from the nearest one, not from the start); the log alone is the truth.
+Poses records are stored compactly (:mod:`patriot.board.codec`): every
+:data:`~patriot.board.codec.KEYFRAME_EVERY`-th record of a run whole (zlib of its JSON), the others
+as what changed since the run's previous record; :meth:`EventStore.events` gives them back exact.
+Operator events are stored as JSON text. The ``snapshots`` table is only a cache of a run's state
+after some event ``seq`` (so a restart or a history query replays from the nearest one, not from the
+start); the log alone is the truth. ``audit`` records rejected writes (401/403): when, from which
+client address, on which route.
+
+A log written before runs existed is converted when first opened: its events are split into runs
+wherever board time goes backwards (a writer that started again from t = 0).
 """
 
 from __future__ import annotations
 
 import json
+import secrets
 import sqlite3
 import threading
 import time
@@ -26,23 +38,52 @@ from typing import Any
 
 import platformdirs
 
+from patriot.board.codec import KEYFRAME_EVERY, decode_delta, encode_delta, pack, unpack
 from patriot.errors import PatriotError
 
 EVENT_KINDS = ("poses", "label", "markers")
+SCHEMA_VERSION = 2
+#: ``events.codec``: JSON text, zlib of the JSON (a keyframe), zlib of a delta (see codec).
+CODEC_TEXT, CODEC_KEYFRAME, CODEC_DELTA = 0, 1, 2
+#: The source of the runs the board opens itself, for records posted without a run.
+UNREGISTERED = "unregistered"
 
-_SCHEMA = """
+_EVENTS = """
 CREATE TABLE IF NOT EXISTS events (
     seq     INTEGER PRIMARY KEY AUTOINCREMENT,
     t       REAL    NOT NULL,
     wall    REAL    NOT NULL,
     kind    TEXT    NOT NULL CHECK (kind IN ('poses', 'label', 'markers')),
-    payload TEXT    NOT NULL
+    payload BLOB    NOT NULL,
+    run     INTEGER NOT NULL,
+    codec   INTEGER NOT NULL DEFAULT 0
 );
-CREATE INDEX IF NOT EXISTS events_t ON events (t);
+"""
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS runs (
+    key             INTEGER PRIMARY KEY AUTOINCREMENT,
+    id              TEXT    NOT NULL UNIQUE,
+    started_wall    REAL    NOT NULL,
+    registered_wall REAL    NOT NULL,
+    source          TEXT    NOT NULL DEFAULT ''
+);
+CREATE INDEX IF NOT EXISTS events_run ON events (run);
+CREATE INDEX IF NOT EXISTS events_run_t ON events (run, t);
 CREATE TABLE IF NOT EXISTS snapshots (
     seq     INTEGER PRIMARY KEY,
+    run     INTEGER NOT NULL,
     version INTEGER NOT NULL,
-    state   TEXT    NOT NULL
+    state   BLOB    NOT NULL
+);
+CREATE INDEX IF NOT EXISTS snapshots_run ON snapshots (run, seq);
+CREATE TABLE IF NOT EXISTS audit (
+    id     INTEGER PRIMARY KEY AUTOINCREMENT,
+    wall   REAL    NOT NULL,
+    what   TEXT    NOT NULL,
+    status INTEGER NOT NULL,
+    client TEXT    NOT NULL,
+    route  TEXT    NOT NULL,
+    detail TEXT    NOT NULL DEFAULT ''
 );
 """
 
@@ -50,6 +91,11 @@ CREATE TABLE IF NOT EXISTS snapshots (
 def default_db_path() -> Path:
     """The default event log: ``board.sqlite3`` in the user's data directory for "patriot"."""
     return Path(platformdirs.user_data_dir("patriot")) / "board.sqlite3"
+
+
+def new_run_id(started_wall: float) -> str:
+    """A fresh run id: the UTC start time and 6 random hex digits, e.g. ``20250301T101500Z-3fa2c1``."""
+    return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(started_wall)) + "-" + secrets.token_hex(3)
 
 
 @dataclass(frozen=True)
@@ -61,13 +107,55 @@ class Event:
     wall: float
     kind: str
     payload: dict[str, Any]
+    run: int = 0
+
+
+@dataclass(frozen=True)
+class Run:
+    """One feed run: ``key`` (the log's own number for it), ``id`` (the feed's name for it),
+    ``started_wall`` (when the feed started, Unix s), ``registered_wall`` (when the board stored
+    it, Unix s) and ``source`` (what fed it, e.g. ``patriot live``)."""
+
+    key: int
+    id: str
+    started_wall: float
+    registered_wall: float
+    source: str
+
+
+@dataclass(frozen=True)
+class RunExtent:
+    """What a run holds: board time of its first and last event [s] (None when empty), number of
+    events and of poses records, and the wall time of its last event [Unix s] (None when empty)."""
+
+    t_first: float | None
+    t_last: float | None
+    events: int
+    records: int
+    last_wall: float | None
+
+
+@dataclass(frozen=True)
+class RejectedWrite:
+    """One audit row: a write refused with HTTP ``status`` at ``wall`` [Unix s]."""
+
+    wall: float
+    status: int
+    client: str
+    route: str
+    detail: str
+
+
+class RunConflict(ValueError):
+    """A run id is already registered with another start time."""
 
 
 class EventStore:
-    """An append-only event log in one SQLite file, safe to share between threads.
+    """An append-only event log of feed runs in one SQLite file, safe to share between threads.
 
     >>> store = EventStore(":memory:")
-    >>> store.append("label", {"id": "T1", "side_number": "101"}, t=0.0)
+    >>> run = store.add_run("20250301T101500Z-3fa2c1", started_wall=1740823700.0, source="doc")
+    >>> store.append("poses", {"frame": 0, "t": 0.0, "camera": None, "assets": []}, t=0.0, run=run.key)
     1
     """
 
@@ -79,82 +167,271 @@ class EventStore:
             self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=FULL")
-            self._db.executescript(_SCHEMA)
+            self._open_schema()
         except sqlite3.DatabaseError as exc:
             raise PatriotError(f"{self.path}: not a usable board database ({exc})") from None
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
+        # per run key: (its last poses record, how many poses records it holds)
+        self._tails: dict[int, tuple[dict[str, Any], int]] = {}
 
-    def append(self, kind: str, payload: dict[str, Any], t: float, wall: float | None = None) -> int:
-        """Append one event and commit it; returns its sequence number. ``wall``: when it was
-        received [Unix s], default now."""
+    # -- schema -----------------------------------------------------------------------------------
+
+    def _open_schema(self) -> None:
+        version = self._db.execute("PRAGMA user_version").fetchone()[0]
+        if version > SCHEMA_VERSION:
+            raise sqlite3.DatabaseError(f"written by a newer board (schema {version})")
+        has_events = self._db.execute(
+            "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'events'"
+        ).fetchone()
+        unversioned = has_events is not None and version < SCHEMA_VERSION
+        self._db.execute("BEGIN IMMEDIATE")
+        try:
+            if unversioned:
+                self._db.execute("ALTER TABLE events ADD COLUMN run INTEGER NOT NULL DEFAULT 0")
+                self._db.execute("ALTER TABLE events ADD COLUMN codec INTEGER NOT NULL DEFAULT 0")
+                self._db.execute("DROP TABLE IF EXISTS snapshots")  # a cache, in the old layout
+            for statement in (_EVENTS + _SCHEMA).split(";"):
+                if statement.strip():
+                    self._db.execute(statement)
+            if unversioned:
+                self._split_into_runs()
+            self._db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            self._db.execute("COMMIT")
+        except BaseException:
+            self._db.execute("ROLLBACK")
+            raise
+
+    def _split_into_runs(self) -> None:
+        """Give a log from before runs its runs: a new run wherever board time goes backwards."""
+        key, last_t = None, None
+        for seq, t, wall in self._db.execute("SELECT seq, t, wall FROM events ORDER BY seq").fetchall():
+            if key is None or t < last_t:
+                key = self._db.execute(
+                    "INSERT INTO runs (id, started_wall, registered_wall, source) VALUES (?, ?, ?, ?)",
+                    (new_run_id(wall), wall, time.time(), UNREGISTERED),
+                ).lastrowid
+            self._db.execute("UPDATE events SET run = ? WHERE seq = ?", (key, seq))
+            last_t = t
+
+    # -- runs -------------------------------------------------------------------------------------
+
+    def add_run(
+        self, run_id: str, started_wall: float, source: str = "", registered_wall: float | None = None
+    ) -> Run:
+        """Register a run (or return it, if ``run_id`` is already registered with this start time);
+        the same id with another start time is a :class:`RunConflict`."""
+        with self._lock:
+            existing = self._run_row("id = ?", run_id)
+            if existing is not None:
+                if existing.started_wall != float(started_wall):
+                    raise RunConflict(
+                        f"run {run_id!r} is already registered, started at {existing.started_wall}"
+                    )
+                return existing
+            registered = time.time() if registered_wall is None else float(registered_wall)
+            key = self._db.execute(
+                "INSERT INTO runs (id, started_wall, registered_wall, source) VALUES (?, ?, ?, ?)",
+                (run_id, float(started_wall), registered, source),
+            ).lastrowid
+            return Run(int(key), run_id, float(started_wall), registered, source)
+
+    def _run_row(self, where: str, value: Any) -> Run | None:
+        row = self._db.execute(
+            f"SELECT key, id, started_wall, registered_wall, source FROM runs WHERE {where}", (value,)
+        ).fetchone()
+        return None if row is None else Run(*row)
+
+    def run(self, run_id: str) -> Run | None:
+        """The run registered as ``run_id``, or None."""
+        with self._lock:
+            return self._run_row("id = ?", run_id)
+
+    def runs(self) -> list[Run]:
+        """Every run, oldest registration first."""
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT key, id, started_wall, registered_wall, source FROM runs ORDER BY key"
+            ).fetchall()
+        return [Run(*row) for row in rows]
+
+    def extent(self, run: int) -> RunExtent:
+        """Board-time range, counts and last wall time of run ``run`` (a run key)."""
+        with self._lock:
+            first, last, count = self._db.execute(
+                "SELECT MIN(t), MAX(t), COUNT(*) FROM events WHERE run = ?", (run,)
+            ).fetchone()
+            records = self._db.execute(
+                "SELECT COUNT(*) FROM events WHERE run = ? AND kind = 'poses'", (run,)
+            ).fetchone()[0]
+            wall = self._db.execute(
+                "SELECT wall FROM events WHERE run = ? ORDER BY seq DESC LIMIT 1", (run,)
+            ).fetchone()
+        return RunExtent(first, last, int(count), int(records), None if wall is None else wall[0])
+
+    def delete_runs(self, keys: list[int]) -> None:
+        """Delete whole runs: their events, snapshots and registrations, in one transaction."""
+        if not keys:
+            return
+        marks = ",".join("?" * len(keys))
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                for table, column in (("events", "run"), ("snapshots", "run"), ("runs", "key")):
+                    self._db.execute(f"DELETE FROM {table} WHERE {column} IN ({marks})", keys)
+                self._db.execute("COMMIT")
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            for key in keys:
+                self._tails.pop(key, None)
+
+    # -- events -----------------------------------------------------------------------------------
+
+    def append(
+        self, kind: str, payload: dict[str, Any], t: float, wall: float | None = None, run: int | None = None
+    ) -> int:
+        """Append one event to run ``run`` (a run key; default: the newest run, or a new
+        unregistered one when there is none) and commit it; returns its sequence number.
+        ``wall``: when it was received [Unix s], default now."""
         if kind not in EVENT_KINDS:
             raise ValueError(f"unknown event kind {kind!r}")
-        text = json.dumps(payload, separators=(",", ":"), allow_nan=False)
+        wall = time.time() if wall is None else float(wall)
+        if run is None:
+            runs = self.runs()
+            run = runs[-1].key if runs else self.add_run(new_run_id(wall), wall, UNREGISTERED).key
         with self._lock:
+            codec, blob, tail = CODEC_TEXT, json.dumps(payload, separators=(",", ":"), allow_nan=False), None
+            if kind == "poses":
+                previous, count = self._tail(run)
+                if previous is None or count % KEYFRAME_EVERY == 0:
+                    codec, blob = CODEC_KEYFRAME, pack(payload)
+                else:
+                    codec, blob = CODEC_DELTA, pack(encode_delta(previous, payload))
+                tail = (payload, count + 1)
             cursor = self._db.execute(
-                "INSERT INTO events (t, wall, kind, payload) VALUES (?, ?, ?, ?)",
-                (float(t), time.time() if wall is None else float(wall), kind, text),
+                "INSERT INTO events (t, wall, kind, payload, run, codec) VALUES (?, ?, ?, ?, ?, ?)",
+                (float(t), wall, kind, blob, run, codec),
             )
+            if tail is not None:  # only once committed
+                self._tails[run] = tail
             return int(cursor.lastrowid)
 
-    def events(self, after_seq: int = 0, until_seq: int | None = None, chunk: int = 2000) -> Iterator[Event]:
-        """Events with ``after_seq < seq <= until_seq`` in log order (all of them by default).
+    def _tail(self, run: int) -> tuple[dict[str, Any] | None, int]:
+        """The run's last poses record and its number of poses records (cached; lock held)."""
+        if run not in self._tails:
+            count, last = self._db.execute(
+                "SELECT COUNT(*), MAX(seq) FROM events WHERE run = ? AND kind = 'poses'", (run,)
+            ).fetchone()
+            if last is None:
+                return None, 0
+            (event,) = self.events(run, after_seq=last - 1, until_seq=last)
+            self._tails[run] = (event.payload, int(count))
+        return self._tails[run]
 
-        Rows are read ``chunk`` at a time, so replaying a long log does not load it whole.
-        """
-        last = after_seq
+    def events(
+        self, run: int | None = None, after_seq: int = 0, until_seq: int | None = None, chunk: int = 2000
+    ) -> Iterator[Event]:
+        """Events of run ``run`` (a run key; None: every run) with ``after_seq < seq <= until_seq``,
+        in log order, poses records decoded whole. Rows are read ``chunk`` at a time, so replaying a
+        long log does not load it whole."""
+        start = after_seq
+        if run is not None:
+            with self._lock:  # decoding starts at the keyframe the first wanted record builds on
+                keyframe = self._db.execute(
+                    "SELECT MAX(seq) FROM events WHERE run = ? AND kind = 'poses' AND codec != ? AND seq <= ?",
+                    (run, CODEC_DELTA, after_seq),
+                ).fetchone()[0]
+            start = after_seq if keyframe is None else keyframe - 1
+        elif after_seq:
+            raise ValueError("events of every run are read from the start")
         limit = until_seq if until_seq is not None else -1
+        where = "" if run is None else "run = ? AND "
+        tails: dict[int, dict[str, Any]] = {}
         while True:
             with self._lock:
                 rows = self._db.execute(
-                    "SELECT seq, t, wall, kind, payload FROM events"
-                    " WHERE seq > ? AND (? < 0 OR seq <= ?) ORDER BY seq LIMIT ?",
-                    (last, limit, limit, chunk),
+                    "SELECT seq, t, wall, kind, payload, run, codec FROM events"
+                    f" WHERE {where}seq > ? AND (? < 0 OR seq <= ?) ORDER BY seq LIMIT ?",
+                    (*(() if run is None else (run,)), start, limit, limit, chunk),
                 ).fetchall()
-            for seq, t, wall, kind, payload in rows:
-                yield Event(seq, t, wall, kind, json.loads(payload))
+            for row in rows:
+                event = _decode(row, tails)
+                if event.seq > after_seq:
+                    yield event
             if len(rows) < chunk:
                 return
-            last = rows[-1][0]
+            start = rows[-1][0]
 
-    def save_snapshot(self, seq: int, version: int, state: dict[str, Any]) -> None:
-        """Cache the state after event ``seq`` (written by the board; a lost one costs only time)."""
-        text = json.dumps(state, separators=(",", ":"), allow_nan=False)
-        with self._lock:
-            self._db.execute(
-                "INSERT OR REPLACE INTO snapshots (seq, version, state) VALUES (?, ?, ?)",
-                (seq, version, text),
-            )
-
-    def snapshot_at_or_before(self, seq: int | None, version: int) -> tuple[int, dict[str, Any]] | None:
-        """The newest cached state of this ``version`` at or before event ``seq`` (None: newest)."""
+    def last_seq_at(self, run: int, t: float) -> int:
+        """Sequence number of run ``run``'s last event up to board time ``t`` (0 if none).
+        Board time never goes backwards within a run (the board refuses such records)."""
         with self._lock:
             row = self._db.execute(
-                "SELECT seq, state FROM snapshots WHERE version = ? AND (? IS NULL OR seq <= ?)"
-                " ORDER BY seq DESC LIMIT 1",
-                (version, seq, seq),
+                "SELECT MAX(seq) FROM events WHERE run = ? AND t <= ?", (run, float(t))
             ).fetchone()
-        return None if row is None else (int(row[0]), json.loads(row[1]))
-
-    def last_seq_at(self, t: float) -> int:
-        """Sequence number of the last event up to board time ``t`` (0 if none).
-
-        Board time is assumed non-decreasing along the log (one tracker run per database).
-        """
-        with self._lock:
-            row = self._db.execute("SELECT MAX(seq) FROM events WHERE t <= ?", (float(t),)).fetchone()
         return int(row[0] or 0)
-
-    def time_range(self) -> tuple[float | None, float | None]:
-        """(first, last) board time in the log, (None, None) when it is empty."""
-        with self._lock:
-            first, last = self._db.execute("SELECT MIN(t), MAX(t) FROM events").fetchone()
-        return first, last
 
     def __len__(self) -> int:
         with self._lock:
             return int(self._db.execute("SELECT COUNT(*) FROM events").fetchone()[0])
 
+    # -- snapshots --------------------------------------------------------------------------------
+
+    def save_snapshot(self, seq: int, run: int, version: int, state: dict[str, Any]) -> None:
+        """Cache run ``run``'s state after event ``seq`` (a lost one costs only time)."""
+        with self._lock:
+            self._db.execute(
+                "INSERT OR REPLACE INTO snapshots (seq, run, version, state) VALUES (?, ?, ?, ?)",
+                (seq, run, version, pack(state)),
+            )
+
+    def snapshot_at_or_before(
+        self, run: int, seq: int | None, version: int
+    ) -> tuple[int, dict[str, Any]] | None:
+        """Run ``run``'s newest cached state of this ``version`` at or before event ``seq``
+        (None: its newest)."""
+        with self._lock:
+            row = self._db.execute(
+                "SELECT seq, state FROM snapshots WHERE run = ? AND version = ? AND (? IS NULL OR seq <= ?)"
+                " ORDER BY seq DESC LIMIT 1",
+                (run, version, seq, seq),
+            ).fetchone()
+        return None if row is None else (int(row[0]), unpack(row[1]))
+
+    # -- audit ------------------------------------------------------------------------------------
+
+    def log_rejected(
+        self, status: int, client: str, route: str, detail: str, wall: float | None = None
+    ) -> None:
+        """Record a refused write (HTTP ``status``) from ``client`` on ``route``."""
+        with self._lock:
+            self._db.execute(
+                "INSERT INTO audit (wall, what, status, client, route, detail) VALUES (?, ?, ?, ?, ?, ?)",
+                (time.time() if wall is None else wall, "write rejected", status, client, route, detail),
+            )
+
+    def rejected_writes(self) -> list[RejectedWrite]:
+        """Every refused write in the audit table, oldest first."""
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT wall, status, client, route, detail FROM audit ORDER BY id"
+            ).fetchall()
+        return [RejectedWrite(*row) for row in rows]
+
     def close(self) -> None:
         with self._lock:
             self._db.close()
+
+
+def _decode(row: tuple, tails: dict[int, dict[str, Any]]) -> Event:
+    """One row as an :class:`Event`; ``tails`` holds each run's previous poses record."""
+    seq, t, wall, kind, payload, run, codec = row
+    if codec == CODEC_TEXT:
+        data = json.loads(payload)
+    elif codec == CODEC_KEYFRAME:
+        data = unpack(payload)
+    else:
+        data = decode_delta(unpack(payload), tails[run])
+    if kind == "poses":
+        tails[run] = data
+    return Event(seq, t, wall, kind, data, run)

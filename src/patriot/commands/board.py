@@ -6,36 +6,48 @@ people and equipment as their own symbols; a side panel shows the catapults, ele
 the FOUL DECK alert, and lets an operator (after entering the token) set side numbers, squadrons
 and status markers. The history slider replays the deck at any past time.
 
-Inputs: poses records (SPEC 3) POSTed to /api/poses by `patriot track --board URL --board-token
-TOKEN`, or a poses file replayed with --replay. Writes need the token: --token, else
-$PATRIOT_BOARD_TOKEN, else a new one is made and printed. Reading is open to anyone who can reach
-the address, so the board binds to 127.0.0.1 unless --host says otherwise.
+Inputs: poses records (SPEC 3) from `patriot track --board URL` and `patriot live --board URL`,
+each run of them a feed run of its own on the board, or a poses file replayed with --replay. Writes
+need the token: --token, else the first line of --token-file, else $PATRIOT_BOARD_TOKEN, else a new
+one is made and printed. A token on the command line shows in `ps` to every local user: prefer
+--token-file (not readable by others: chmod 600) or the environment. Refused writes are logged
+(time, client address, route) on stderr and in the database's audit table. Reading is open to
+anyone who can reach the address, so the board binds to 127.0.0.1 unless --host says otherwise.
 
 Output: every pose update and operator action is appended to an SQLite event log (--db; default
-board.sqlite3 in the user's data directory), committed before the reply; restarting on the same
---db brings the board back as it was. API: GET /api/state, /api/derived, /api/history?t=SECONDS,
-/api/deck, /api/openapi.json (the schema); WebSocket /ws pushes every change.
+board.sqlite3 in the user's data directory), per feed run, committed before the reply; restarting
+on the same --db brings the board back as it was. The page shows the latest run; every run's
+history stays (GET /api/runs, /api/history?t=SECONDS&run=ID). Records are stored compactly (what
+changed since the run's previous record); --keep DURATION deletes whole runs whose last record is
+older than that (default: keep everything). API: GET /api/state, /api/derived, /api/runs,
+/api/history, /api/deck, /api/openapi.json (the schema); WebSocket /ws pushes every change.
 
 examples:
   patriot board                                   # prints the URL and a fresh operator token
-  patriot board --port 8080 --token s3cret --db runs/board.sqlite3
+  patriot board --port 8080 --token-file ~/.config/patriot/token --db runs/board.sqlite3 --keep 7d
   patriot board --replay runs/demo/truth.jsonl --speed 2 --loop --db /tmp/replay.sqlite3
 """
 
 from __future__ import annotations
 
 import argparse
-import os
+import logging
+import re
 import secrets
 import socket
 import sys
 import threading
+import time
 from pathlib import Path
 
+from patriot.board.tokens import TOKEN_ENV, resolve_token
 from patriot.errors import PatriotError
 
 HELP = "serve the live Ouija board web app (deck map, operator markers, history)"
-TOKEN_ENV = "PATRIOT_BOARD_TOKEN"
+__all__ = ["TOKEN_ENV", "add_arguments", "parse_duration", "run"]
+_UNITS_S = {"s": 1.0, "m": 60.0, "h": 3600.0, "d": 86400.0, "w": 604800.0}
+#: How often [s] the board looks for runs older than --keep (at most; a tenth of --keep if shorter).
+RETENTION_EVERY_S = 600.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +58,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)"
     )
     parser.add_argument("--port", type=int, default=8000, help="TCP port (default 8000; 0 = any free port)")
-    parser.add_argument("--token", help=f"operator/feed write token (default: ${TOKEN_ENV}, else a new one)")
+    parser.add_argument(
+        "--token",
+        help=f"operator/feed write token (visible in `ps`: prefer --token-file or ${TOKEN_ENV}; "
+        "default: a new one, printed)",
+    )
+    parser.add_argument(
+        "--token-file",
+        type=Path,
+        metavar="PATH",
+        help="read the token from the first line of PATH (chmod 600)",
+    )
+    parser.add_argument(
+        "--keep",
+        metavar="DURATION",
+        help="delete runs whose last record is older than DURATION (e.g. 36h, 7d, 2w; units s, m, h, d, w); "
+        "default: keep everything",
+    )
     parser.add_argument(
         "--replay", type=Path, metavar="POSES.jsonl", help="feed this poses file into the board"
     )
@@ -55,6 +83,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--stale-after", type=float, default=1.0, metavar="S", help="draw an asset as stale after S s unseen"
     )
+
+
+def parse_duration(text: str, flag: str = "--keep") -> float:
+    """Seconds in a duration like ``90s``, ``15m``, ``36h``, ``7d``, ``2w`` (a number and a unit)."""
+    match = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([smhdw])\s*", text)
+    if match is None or float(match.group(1)) <= 0:
+        raise PatriotError(f"{flag} {text!r}: give a positive number and a unit s, m, h, d or w, e.g. 7d")
+    return float(match.group(1)) * _UNITS_S[match.group(2)]
+
+
+def _log_to_stderr() -> None:
+    """The board's own log (refused writes, retention) on stderr, with the time of each line."""
+    logger = logging.getLogger("patriot.board")
+    if not logger.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(asctime)s patriot board: %(message)s"))
+        logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+
+
+def _retain(service, keep_s: float, stop: threading.Event) -> None:
+    """Delete runs older than ``keep_s`` [s] now and then every few minutes until ``stop``."""
+    log = logging.getLogger("patriot.board")
+    while True:
+        dropped = service.drop_runs_before(time.time() - keep_s)
+        if dropped:
+            log.info("deleted %d run(s) older than --keep: %s", len(dropped), ", ".join(dropped))
+        if stop.wait(min(RETENTION_EVERY_S, keep_s / 10)):
+            return
 
 
 def _bind(host: str, port: int) -> socket.socket:
@@ -87,8 +144,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.speed <= 0:
         raise PatriotError(f"--speed {args.speed}: must be > 0")
+    keep_s = None if args.keep is None else parse_duration(args.keep)
     records = load_poses_file(args.replay) if args.replay else None
-    token = args.token or os.environ.get(TOKEN_ENV) or ""
+    token = resolve_token(args.token, args.token_file, "--token-file") or ""
     generated = not token
     if generated:
         token = secrets.token_urlsafe(18)
@@ -105,12 +163,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"patriot board: warning: listening on {args.host}: anyone who can reach it can read the board")
     sys.stdout.flush()
 
+    _log_to_stderr()
     stop = threading.Event()
+    if keep_s is not None:
+        threading.Thread(
+            target=_retain, args=(service, keep_s, stop), name="board-retention", daemon=True
+        ).start()
     if records is not None:
         feeder = threading.Thread(
             target=replay_poses,
             args=(service, records),
-            kwargs={"speed": args.speed, "loop": args.loop, "stop": stop},
+            kwargs={"speed": args.speed, "loop": args.loop, "stop": stop, "source": "patriot board --replay"},
             name="board-replay",
             daemon=True,
         )

@@ -209,6 +209,8 @@ def run(args: argparse.Namespace) -> int:
         host=args.host,
         port=args.port,
         token=args.token or os.environ.get(board.TOKEN_ENV),
+        token_file=None,
+        keep=None,
         replay=poses_path,
         speed=1.0,
         loop=True,
@@ -255,6 +257,7 @@ def run_live_demo(args: argparse.Namespace, render_dir: Path, pipelines: list[st
             noise_px=0.5,
             board=url,
             board_token=token,
+            board_token_file=None,
             threads=args.threads,
         )
         return live.run(live_args)

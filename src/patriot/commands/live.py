@@ -26,7 +26,7 @@ cameras would; without it, as fast as the pipeline takes the frames (nothing dro
 
 examples:
   patriot live cams.sources.json --cameras cameras.json --pipeline hrnet --out poses.jsonl \\
-      --board http://127.0.0.1:8000 --board-token TOKEN
+      --board http://127.0.0.1:8000 --board-token-file ~/.board-token
   patriot live runs/demo/render --realtime --pipeline hrnet --out runs/live.jsonl --max-seconds 60
   patriot live runs/demo/render --realtime --loop --pipeline oracle --out runs/live.jsonl
 """
@@ -34,13 +34,13 @@ examples:
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 import threading
 import time
 from pathlib import Path
 
+from patriot.commands.board_feed import add_board_token_arguments, board_token
 from patriot.commands.runtime_option import add_runtime_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
@@ -96,9 +96,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--noise-px", type=float, default=0.5, help="oracle keypoint noise σ in px (default 0.5)"
     )
     parser.add_argument("--board", metavar="URL", help="also post each record to a running `patriot board`")
-    parser.add_argument(
-        "--board-token", metavar="TOKEN", help="board write token (default: $PATRIOT_BOARD_TOKEN)"
-    )
+    add_board_token_arguments(parser)
     add_runtime_argument(parser)
     add_threads_argument(parser)
 
@@ -117,8 +115,8 @@ def _check_options(args: argparse.Namespace) -> None:
     inputs = [args.source, args.cameras]
     check_output_file(args.out, inputs=inputs)
     check_output_file(args.out.with_suffix(".summary.json"), inputs=inputs, flag="--out (summary)")
-    if args.board and not (args.board_token or os.environ.get("PATRIOT_BOARD_TOKEN")):
-        raise PatriotError("--board needs --board-token or $PATRIOT_BOARD_TOKEN")
+    if args.board:
+        board_token(args)
 
 
 def _camera_file(args: argparse.Namespace) -> Path:
@@ -132,8 +130,9 @@ def _camera_file(args: argparse.Namespace) -> Path:
 
 
 class BoardFeed:
-    """Posts live records to a board; a failed post is reported (once a minute at most) and the run
-    goes on, since the poses file keeps every record."""
+    """Posts live records to a board, as one run of its own (registered now, or with the first
+    record the board takes); a failed post is reported (once a minute at most) and the run goes on,
+    since the poses file keeps every record."""
 
     def __init__(self, url: str, token: str) -> None:
         from patriot.board.client import BoardClient
@@ -141,10 +140,15 @@ class BoardFeed:
         self.client = BoardClient(url, token)
         self.failures = 0
         self._last_report = -1e9
+        self._guarded(lambda: self.client.start_run("patriot live"))
+        print(f"live: posting to the board at {url} as run {self.client.run}", file=sys.stderr)
 
     def post(self, record: dict) -> None:
+        self._guarded(lambda: self.client.post_poses(record))
+
+    def _guarded(self, action) -> None:
         try:
-            self.client.post_poses(record)
+            action()
         except PatriotError as exc:
             self.failures += 1
             now = time.monotonic()
@@ -176,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
         labels = LabelledFrames(RenderedDataset(args.source))
     feed = None
     if args.board:
-        feed = BoardFeed(args.board, args.board_token or os.environ["PATRIOT_BOARD_TOKEN"])
+        feed = BoardFeed(args.board, board_token(args))
     outline = False if args.no_outline else OutlineConfig(budget_s=args.outline_budget)
     options = {} if args.pipeline == "oracle" else {"runtime": args.runtime}
     pipeline = build_pipeline(args.pipeline, noise_px=args.noise_px, outline=outline, **options)

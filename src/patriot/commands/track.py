@@ -19,15 +19,17 @@ examples:
   patriot track runs/demo/render --pipeline hrnet --no-outline --out poses-keypoints-only.jsonl
   patriot track runs/demo/render --pipeline hrnet --runtime torch --out poses-torch.jsonl
   patriot track DIR --pipeline oracle --noise-px 1.0 --solver pnp-svd --out poses.jsonl
-  patriot track DIR --pipeline oracle --out poses.jsonl --board http://127.0.0.1:8000 --board-token TOKEN
+  patriot track DIR --pipeline oracle --out poses.jsonl --board http://127.0.0.1:8000 --board-token-file ~/.board-token
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
+from patriot.commands.board_feed import add_board_token_arguments, board_token
 from patriot.commands.grouping import add_grouping_argument
 from patriot.commands.runtime_option import add_runtime_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
@@ -80,9 +82,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--board", metavar="URL", help="also post each tracked frame to a running `patriot board`"
     )
-    parser.add_argument(
-        "--board-token", metavar="TOKEN", help="board write token (default: $PATRIOT_BOARD_TOKEN)"
-    )
+    add_board_token_arguments(parser)
     add_threads_argument(parser)
 
 
@@ -151,10 +151,9 @@ def run(args: argparse.Namespace) -> int:
     if args.board:
         from patriot.board.client import BoardClient
 
-        token = args.board_token or os.environ.get("PATRIOT_BOARD_TOKEN")
-        if not token:
-            raise PatriotError("--board needs --board-token or $PATRIOT_BOARD_TOKEN")
-        client = BoardClient(args.board, token)
+        client = BoardClient(args.board, board_token(args))
+        run_id = client.start_run("patriot track")
+        print(f"track: posting to the board at {args.board} as run {run_id}", file=sys.stderr)
         on_record = lambda record: client.post_poses(record.to_json())  # noqa: E731
     result = run_pipeline(dataset, pipeline, on_record=on_record)
     write_jsonl(args.out, [record.to_json() for record in result.tracked])

@@ -1,0 +1,201 @@
+"""Compact, exact storage of a run's poses records: each one as what changed since the previous.
+
+A poses record (SPEC 3, as :meth:`patriot.board.schemas.PosesIn.to_event` gives it) is stored
+either whole (a *keyframe*: zlib of its JSON) or as a *delta* against the previous poses record of
+the same run (zlib of the JSON of what changed). Decoding a delta needs that previous record, so
+decoding starts at the nearest keyframe; the event store writes one every
+:data:`KEYFRAME_EVERY` records of a run.
+
+The delta document (all keys optional; absent = unchanged):
+
+- ``"f"``: the record's other top-level fields, as columns (below) of a table of one row;
+- ``"ids"``: the asset ids in this record's order, when they are not the previous ids (same order);
+- ``"a"``: per asset field, a column over this record's assets (in order): ``{"x": [4, 59, 0, -12]}``
+  means: the first number is the column's decimal scale ``e``; each following entry is ``0``
+  (unchanged), an integer ``k`` (the previous value plus ``k`` × 10⁻ᵉ), ``[value]`` (this value) or
+  ``[]`` (the field is absent). An asset new to this record has every field as ``[value]``.
+- For a top-level list of objects (``cameras``) whose length did not change: the same column form
+  under ``"c"``, keyed by field name, matched by position: ``{"cameras": {"age_s": [3, 14, 0]}}``.
+
+A numeric change is a decimal difference of the numbers' shortest reprs (so ``239.9941`` after
+``239.9882`` is ``59`` at scale 4, not a float difference with seventeen digits). Every encoded
+value is checked to decode to the same value and type, bit for bit (``-0.0`` stays ``-0.0``): what
+would not is stored as ``[value]``. So ``decode(encode(prev, cur), prev) == cur`` always, which
+:func:`encode` itself asserts.
+
+>>> prev = {"frame": 0, "t": 0.0, "camera": None, "assets": [{"id": "T1", "x": 10.5, "y": 2.0}]}
+>>> cur = {"frame": 1, "t": 0.1, "camera": None, "assets": [{"id": "T1", "x": 10.75, "y": 2.0}]}
+>>> delta = encode_delta(prev, cur)
+>>> delta
+{'f': {'frame': [0, 1], 't': [1, 1]}, 'a': {'x': [2, 25]}}
+>>> decode_delta(delta, prev) == cur
+True
+"""
+
+from __future__ import annotations
+
+import decimal
+import json
+import math
+import zlib
+from typing import Any
+
+#: A run's poses record number ``n`` (0, 1, 2, ...) is stored whole when ``n % KEYFRAME_EVERY == 0``
+#: (at 10 Hz, one keyframe every 10 s of feed).
+KEYFRAME_EVERY = 100
+#: zlib level: 6 is zlib's default, within a few per cent of 9 on these records at a third of the time.
+ZLIB_LEVEL = 6
+
+_DECIMAL = decimal.Context(prec=60)  # exact for the difference of any two float reprs
+_ABSENT = object()
+_COLUMN_TABLES = ("cameras",)
+
+
+def pack(document: Any) -> bytes:
+    """zlib of the compact JSON of ``document`` (NaN and infinities refused)."""
+    text = json.dumps(document, separators=(",", ":"), allow_nan=False)
+    return zlib.compress(text.encode(), ZLIB_LEVEL)
+
+
+def unpack(blob: bytes) -> Any:
+    """The inverse of :func:`pack`."""
+    return json.loads(zlib.decompress(blob))
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal in value and type, floats bit for bit (so 1 ≠ 1.0 ≠ True and -0.0 ≠ 0.0)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, float):
+        return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return a == b
+
+
+def _step(prev: Any, cur: Any) -> decimal.Decimal | None:
+    """The exact decimal step from number ``prev`` to number ``cur`` (same type), or None."""
+    if type(prev) is not type(cur) or type(cur) not in (int, float):
+        return None
+    if isinstance(cur, float) and not (math.isfinite(prev) and math.isfinite(cur)):
+        return None
+    step = _DECIMAL.subtract(decimal.Decimal(repr(cur)), decimal.Decimal(repr(prev)))
+    return step if _same(_apply_step(prev, step), cur) else None
+
+
+def _apply_step(prev: int | float, step: decimal.Decimal) -> int | float | None:
+    total = _DECIMAL.add(decimal.Decimal(repr(prev)), step)
+    if isinstance(prev, int):
+        return int(total) if total == total.to_integral_value() else None
+    return float(total)
+
+
+def _column(prevs: list[Any], curs: list[Any]) -> list[Any] | None:
+    """One field over a table's rows (``_ABSENT`` where a row lacks it); None when all unchanged."""
+    if all(_same(p, c) for p, c in zip(prevs, curs, strict=True)):
+        return None
+    steps = [
+        None if c is _ABSENT or p is _ABSENT or _same(p, c) else _step(p, c)
+        for p, c in zip(prevs, curs, strict=True)
+    ]
+    scale = max((-s.as_tuple().exponent for s in steps if s is not None), default=0)
+    scale = max(scale, 0)
+    entries: list[Any] = [scale]
+    for p, c, s in zip(prevs, curs, steps, strict=True):
+        if c is _ABSENT:
+            entries.append([])
+        elif p is not _ABSENT and _same(p, c):
+            entries.append(0)
+        elif s is not None:
+            entries.append(int(s.scaleb(scale, _DECIMAL)))
+        else:
+            entries.append([c])
+    return entries
+
+
+def _decode_column(entries: list[Any], prevs: list[Any]) -> list[Any]:
+    scale = entries[0]
+    values = []
+    for p, entry in zip(prevs, entries[1:], strict=True):
+        if isinstance(entry, list):
+            values.append(entry[0] if entry else _ABSENT)
+        elif entry == 0:
+            values.append(p)
+        else:
+            values.append(_apply_step(p, decimal.Decimal(entry).scaleb(-scale, _DECIMAL)))
+    return values
+
+
+def _table(prev_rows: list[dict[str, Any]], cur_rows: list[dict[str, Any]]) -> dict[str, list[Any]]:
+    """Columns of what changed between matched rows (``prev_rows[i]`` is ``{}`` for a new row)."""
+    fields: list[str] = []
+    for row in (*prev_rows, *cur_rows):
+        fields.extend(k for k in row if k not in fields)
+    columns = {}
+    for name in fields:
+        column = _column([r.get(name, _ABSENT) for r in prev_rows], [r.get(name, _ABSENT) for r in cur_rows])
+        if column is not None:
+            columns[name] = column
+    return columns
+
+
+def _decode_table(columns: dict[str, list[Any]], prev_rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    rows = [dict(row) for row in prev_rows]
+    for name, entries in columns.items():
+        for row, value in zip(
+            rows, _decode_column(entries, [r.get(name, _ABSENT) for r in rows]), strict=True
+        ):
+            if value is _ABSENT:
+                row.pop(name, None)
+            else:
+                row[name] = value
+    return rows
+
+
+def encode_delta(prev: dict[str, Any], cur: dict[str, Any]) -> dict[str, Any]:
+    """What changed from poses record ``prev`` to ``cur`` (module doc); exact, checked."""
+    delta: dict[str, Any] = {}
+    tables = {
+        key: _table(prev[key], cur[key])
+        for key in _COLUMN_TABLES
+        if _rows_alike(prev.get(key), cur.get(key)) and not _same(prev[key], cur[key])
+    }
+    plain = [key for key in (*prev, *cur) if key != "assets" and key not in tables]
+    top = _table([{k: prev[k] for k in plain if k in prev}], [{k: cur[k] for k in plain if k in cur}])
+    if top:
+        delta["f"] = top
+    if tables:
+        delta["c"] = tables
+    prev_by_id = {a["id"]: a for a in prev["assets"]}
+    ids = [a["id"] for a in cur["assets"]]
+    if ids != [a["id"] for a in prev["assets"]]:
+        delta["ids"] = ids
+    columns = _table([prev_by_id.get(i, {}) for i in ids], cur["assets"])
+    if columns:
+        delta["a"] = columns
+    if not _same(decode_delta(delta, prev), cur):
+        raise AssertionError("the delta encoding does not reproduce the record")  # a codec bug
+    return delta
+
+
+def _rows_alike(old: Any, new: Any) -> bool:
+    """Both lists of objects of one length: diffed column by column, by position."""
+    return (
+        isinstance(old, list)
+        and isinstance(new, list)
+        and len(old) == len(new)
+        and all(isinstance(r, dict) for r in (*old, *new))
+    )
+
+
+def decode_delta(delta: dict[str, Any], prev: dict[str, Any]) -> dict[str, Any]:
+    """The record that ``delta`` (from :func:`encode_delta`) makes of ``prev``."""
+    (record,) = _decode_table(delta.get("f", {}), [{k: v for k, v in prev.items() if k != "assets"}])
+    for key, columns in delta.get("c", {}).items():
+        record[key] = _decode_table(columns, prev[key])
+    prev_by_id = {a["id"]: a for a in prev["assets"]}
+    ids = delta["ids"] if "ids" in delta else [a["id"] for a in prev["assets"]]
+    record["assets"] = _decode_table(delta.get("a", {}), [prev_by_id.get(i, {}) for i in ids])
+    return record
