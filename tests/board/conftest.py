@@ -90,14 +90,24 @@ class BoardProcess:
             args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
         )
         self._lines: queue.Queue[str] = queue.Queue()
+        self._errors: list[str] = []  # stderr, drained so a chatty board never blocks on a full pipe
         self._pump_thread = threading.Thread(target=self._pump, daemon=True)
         self._pump_thread.start()
+        self._error_thread = threading.Thread(
+            target=lambda: self._errors.extend(self.proc.stderr), daemon=True
+        )
+        self._error_thread.start()
         first = self.read_line(timeout_s=30.0)
         match = re.search(r"(http://127\.0\.0\.1:\d+)/", first)
         if match is None:
             self.kill()
-            raise RuntimeError(f"board did not start: {first!r} {self.proc.stderr.read()[-2000:]}")
+            raise RuntimeError(f"board did not start: {first!r} {self.stderr_text[-2000:]}")
         self.url = match.group(1)
+
+    @property
+    def stderr_text(self) -> str:
+        """What the board wrote on stderr so far (all of it once :meth:`kill` returned)."""
+        return "".join(self._errors)
 
     def read_line(self, timeout_s: float = 10.0) -> str:
         """The next line the board printed, or "" if none came within ``timeout_s``."""
@@ -116,6 +126,7 @@ class BoardProcess:
             os.kill(self.proc.pid, signal.SIGKILL)
         self.proc.wait(timeout=10)
         self._pump_thread.join(timeout=5)
+        self._error_thread.join(timeout=5)
         for stream in (self.proc.stdout, self.proc.stderr):
             stream.close()
 

@@ -82,6 +82,8 @@ def _step(prev: Any, cur: Any) -> decimal.Decimal | None:
     if isinstance(cur, float) and not (math.isfinite(prev) and math.isfinite(cur)):
         return None
     step = _DECIMAL.subtract(decimal.Decimal(repr(cur)), decimal.Decimal(repr(prev)))
+    if step.is_zero():  # -0.0 → 0.0: a zero entry would read as "unchanged"
+        return None
     return step if _same(_apply_step(prev, step), cur) else None
 
 

@@ -128,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
 
     apply_threads(args.threads)
     check_inputs_and_outputs(args)
+    token = board_token(args) if args.board else None
     if len(args.input) == 1 and args.input[0].is_dir():
         dataset = _labelled_dataset(args)
     else:
@@ -151,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     if args.board:
         from patriot.board.client import BoardClient
 
-        client = BoardClient(args.board, board_token(args))
+        client = BoardClient(args.board, token)
         run_id = client.start_run("patriot track")
         print(f"track: posting to the board at {args.board} as run {run_id}", file=sys.stderr)
         on_record = lambda record: client.post_poses(record.to_json())  # noqa: E731

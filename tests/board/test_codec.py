@@ -1,0 +1,137 @@
+"""Compact storage of poses records: every record comes back exactly as it was logged."""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+
+import pytest
+
+from patriot.board.codec import KEYFRAME_EVERY, decode_delta, encode_delta, pack, unpack
+from patriot.board.store import CODEC_DELTA, CODEC_KEYFRAME, EventStore
+from tests.board.conftest import pose, record
+
+ODD_NUMBERS = [0.0, -0.0, 1e-300, -1e300, 0.1 + 0.2, 1 / 3, 2**53 + 1.0, 5e-324, 123456.789012345678]
+
+
+def _identical(a, b) -> bool:
+    """Equal, with the same types, floats bit for bit: the reference for "exact"."""
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True) and _bits(a) == _bits(b)
+
+
+def _bits(value):
+    if isinstance(value, float):
+        return ("f", value.hex())
+    if isinstance(value, dict):
+        return {k: _bits(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_bits(v) for v in value]
+    return (type(value).__name__, value)
+
+
+def _random_record(rng: random.Random, frame: int, ids: list[str]) -> dict:
+    """A record with random assets drawn from ``ids`` (some left out, order shuffled), numbers at
+    tracker precision, odd floats, and optional fields that come and go."""
+    present = [i for i in ids if rng.random() < 0.85]
+    rng.shuffle(present) if rng.random() < 0.2 else None
+    assets = []
+    for asset_id in present:
+        number = rng.choice(
+            [round(rng.uniform(-300, 300), 4), rng.uniform(-300, 300), rng.choice(ODD_NUMBERS)]
+        )
+        asset = {
+            "id": asset_id,
+            "class": rng.choice(["fa18", "person", "tow_tractor"]),
+            "x": number,
+            "y": round(rng.uniform(-40, 40), rng.choice([0, 2, 4, 7])),
+            "yaw_deg": rng.choice([None, round(rng.uniform(-180, 180), 4), -0.0]),
+            "confidence": rng.choice([1.0, 0.99, round(rng.random(), 4), 1]),
+            "state": rng.choice(["confirmed", "coasting", None]),
+            "predicted": rng.choice([True, False, None, 0]),
+            "last_seen_t": rng.choice([None, frame * 0.1, round(frame * 0.1, 6)]),
+        }
+        if rng.random() < 0.3:
+            asset["wings"] = rng.choice(["spread", "folded"])
+        assets.append(asset)
+    body = {"frame": frame + rng.choice([0, 1, 1, 1, 7]), "t": frame * 0.1, "camera": None, "assets": assets}
+    if rng.random() < 0.7:
+        body["capture_t"] = 1.7e9 + frame * 0.1 + rng.random()
+        cameras = rng.choice([2, 3])
+        body["cameras"] = [
+            {
+                "name": f"cam{c}",
+                "stale": rng.random() < 0.2,
+                "age_s": rng.choice([None, round(rng.random(), 3)]),
+            }
+            for c in range(cameras)
+        ]
+    if rng.random() < 0.1:
+        body["camera"] = "pano_1"
+    return body
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_random_records_round_trip_bit_for_bit(seed):
+    rng = random.Random(seed)
+    ids = [f"T{i}" for i in range(12)]
+    previous = _random_record(rng, 0, ids)
+    for frame in range(1, 120):
+        current = _random_record(rng, frame, ids)
+        delta = unpack(pack(encode_delta(previous, current)))  # through the stored bytes
+        assert _identical(decode_delta(delta, previous), current), (previous, current)
+        previous = current
+
+
+def test_an_unchanged_record_is_a_tiny_delta():
+    body = record(0, 0.0, pose("T1", 100.25, 3.5), pose("T2", 200.0, -7.125))
+    later = record(0, 0.0, pose("T1", 100.25, 3.5), pose("T2", 200.0, -7.125))
+    assert encode_delta(body, later) == {}
+    moved = record(1, 0.1, pose("T1", 100.2501, 3.5), pose("T2", 200.0, -7.125))
+    assert encode_delta(body, moved) == {"f": {"frame": [0, 1], "t": [1, 1]}, "a": {"x": [4, 1, 0]}}
+
+
+def test_the_store_gives_back_every_record_across_keyframes(tmp_path):
+    """More than two keyframe intervals of records, read whole, from the middle and singly."""
+    rng = random.Random(7)
+    store = EventStore(tmp_path / "board.sqlite3")
+    run = store.add_run("r1", started_wall=1.7e9).key
+    ids = [f"T{i}" for i in range(8)]
+    logged = []
+    for frame in range(2 * KEYFRAME_EVERY + 30):
+        body = _random_record(rng, frame, ids)  # the store keeps any JSON record
+        logged.append((store.append("poses", body, t=body["t"], run=run), body))
+        if frame % 37 == 0:
+            store.append("label", {"id": "T1", "side_number": str(frame)}, t=body["t"], run=run)
+    codecs = [
+        row[0] for row in store._db.execute("SELECT codec FROM events WHERE kind = 'poses' ORDER BY seq")
+    ]
+    assert codecs.count(CODEC_KEYFRAME) == 3 and codecs.count(CODEC_DELTA) == len(codecs) - 3
+    poses = [e for e in store.events(run) if e.kind == "poses"]
+    assert all(
+        _identical(e.payload, body) and e.seq == seq for e, (seq, body) in zip(poses, logged, strict=True)
+    )
+    middle = logged[KEYFRAME_EVERY + 17][0]
+    tail = [e for e in store.events(run, after_seq=middle) if e.kind == "poses"]
+    assert [e.seq for e in tail] == [seq for seq, _ in logged if seq > middle]
+    assert all(
+        _identical(e.payload, body) for e, (_, body) in zip(tail, logged[KEYFRAME_EVERY + 18 :], strict=True)
+    )
+    seq, body = logged[-5]
+    (only,) = store.events(run, after_seq=seq - 1, until_seq=seq)
+    assert _identical(only.payload, body)
+    store.close()
+    reopened = EventStore(tmp_path / "board.sqlite3")  # the next record after a restart: still exact
+    body = _random_record(rng, 999, ids)
+    seq = reopened.append("poses", body, t=body["t"], run=run)
+    (again,) = reopened.events(run, after_seq=seq - 1)
+    assert _identical(again.payload, body)
+    reopened.close()
+
+
+def test_odd_floats_are_kept_not_approximated():
+    previous = record(0, 0.0, pose("T1", 0.1 + 0.2, 1.0))
+    for value in ODD_NUMBERS:
+        current = record(1, 0.1, pose("T1", value, 1.0))
+        decoded = decode_delta(encode_delta(previous, current), previous)["assets"][0]["x"]
+        assert decoded.hex() == value.hex() and math.copysign(1, decoded) == math.copysign(1, value)
