@@ -82,7 +82,10 @@ def test_board_in_a_real_browser(board_process, tmp_path, fa18):
             page.on("pageerror", lambda exc: errors.append(str(exc)))
             page.goto(url + "/")
             page.wait_for_selector("#deck-layer polygon.deck-surface", state="attached")
-            page.wait_for_function("() => document.getElementById('connection').textContent === 'FEED LIVE'")
+            # connected: FEED LIVE, or NO POSE FEED when the browser took over 3 s to start after the post
+            page.wait_for_function(
+                "() => /^(FEED LIVE|NO POSE FEED)/.test(document.getElementById('connection').textContent)"
+            )
 
             # the current picture at once, drawn at its pose: translate(x, -y) rotate(-yaw)
             page.wait_for_selector('#asset-layer g.asset[data-id="AC101"]')

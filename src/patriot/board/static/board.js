@@ -21,6 +21,7 @@ const board = {
   view: DEFAULT_VIEW.slice(),
   socketOpen: false,
   lastFeedAt: performance.now(),
+  feedStale: false,  // no new poses record for FEED_TIMEOUT_MS while live
 };
 
 const $ = (id) => document.getElementById(id);
@@ -86,25 +87,45 @@ function tile(parent, name, occupancy, picture) {
   parent.appendChild(div);
 }
 
-function renderPanels(picture) {
+// The deck status: NO DATA before the run's first record (nothing is known, so the deck is not
+// "clear"), FOUL DECK, STALE when the feed has stopped (the last picture may be out of date), or
+// DECK CLEAR.
+function renderAlert(picture) {
   const d = picture.derived;
   const foul = $("foul");
   const alert = $("deck-alert");
-  if (d.foul_deck) {
+  const stale = board.feedStale && !board.history;
+  const silent = Math.round((performance.now() - board.lastFeedAt) / 1000);
+  if (picture.received_t === null || picture.received_t === undefined) {
+    foul.className = "foul nodata";
+    foul.textContent = "NO DATA — NO POSES RECEIVED YET";
+    alert.className = "pill nodata";
+    alert.textContent = "NO DATA";
+  } else if (d.foul_deck) {
     const who = d.foul_assets.map((id) => {
       const a = picture.assets.find((x) => x.id === id);
       return a && a.side_number ? a.side_number : id;
     });
     foul.className = "foul fouled";
-    foul.textContent = `FOUL DECK — ${who.join(", ")} IN LANDING AREA`;
+    foul.textContent = `FOUL DECK — ${who.join(", ")} IN LANDING AREA${stale ? ` (FEED STALE ${silent} s)` : ""}`;
     alert.className = "pill alarm";
-    alert.textContent = "FOUL DECK";
+    alert.textContent = stale ? "FOUL DECK · STALE" : "FOUL DECK";
+  } else if (stale) {
+    foul.className = "foul stale";
+    foul.textContent = `STALE — NO POSES FOR ${silent} s, DECK STATUS UNKNOWN`;
+    alert.className = "pill history";
+    alert.textContent = "STALE";
   } else {
     foul.className = "foul clear";
     foul.textContent = "DECK CLEAR — LANDING AREA OPEN";
     alert.className = "pill ok";
     alert.textContent = "DECK CLEAR";
   }
+}
+
+function renderPanels(picture) {
+  const d = picture.derived;
+  renderAlert(picture);
   $("landing-area")?.classList.toggle("fouled", d.foul_deck);
   const cats = $("catapults"), els = $("elevators");
   cats.replaceChildren(); els.replaceChildren();
@@ -248,7 +269,10 @@ const FEED_TIMEOUT_MS = 3000;
 
 function checkFeed() {
   const silent = performance.now() - board.lastFeedAt;
-  const stale = board.socketOpen && board.live !== null && board.live.t_last !== null && silent > FEED_TIMEOUT_MS;
+  const stale = board.socketOpen && board.live !== null && board.live.received_t !== null && silent > FEED_TIMEOUT_MS;
+  const changed = stale !== board.feedStale;
+  board.feedStale = stale;
+  if ((changed || stale) && board.shown) renderAlert(board.shown);
   document.body.classList.toggle("feed-stale", stale && !board.history);
   if (board.socketOpen) {
     const status = $("connection");
@@ -259,7 +283,12 @@ function checkFeed() {
 
 async function onPicture(picture) {
   await ensureClasses(picture);
-  if (!board.live || picture.t !== board.live.t) board.lastFeedAt = performance.now();
+  if (!board.live || picture.received_t !== board.live.received_t || picture.run !== board.live.run) {
+    // a new record (or run); on the first picture, one that arrived long ago is already stale
+    // (by the browser's clock against the board's: only this first check depends on them agreeing)
+    const age = board.live || picture.received_t === null ? 0 : Date.now() - picture.received_t * 1000;
+    board.lastFeedAt = performance.now() - Math.max(0, age);
+  }
   board.live = picture;
   if (!board.history) render(picture);
   else render(board.shown);
