@@ -7,6 +7,7 @@ import socket
 import threading
 import time
 
+import httpx
 import pytest
 
 from patriot.board.client import BoardClient
@@ -83,3 +84,21 @@ def test_client_errors_are_one_line(board_process):
         BoardClient("127.0.0.1:8000", TOKEN)
     with pytest.raises(PatriotError, match="token is needed"):
         BoardClient("http://127.0.0.1:8000", "")
+
+
+def test_a_feed_posts_into_a_run_of_its_own(board_process):
+    """Two feeds, as two `patriot track --board` runs would be: each registered, each its own history."""
+    ids = []
+    for x in (120.0, 60.0):
+        with BoardClient(board_process.url, TOKEN) as feed:
+            ids.append(feed.start_run("patriot track", started_wall=1.74e9 + x))
+            feed.post_poses(record(0, 0.0, pose("T1", x, -10, 90)))
+            feed.post_poses(record(1, 0.5, pose("T1", x + 1, -10, 90)))
+            with pytest.raises(PatriotError, match=r"HTTP 409: record t=0.2 s is older than run"):
+                feed.post_poses(record(2, 0.2, pose("T1", x + 2, -10, 90)))
+    listed = {r["id"]: r for r in httpx.get(f"{board_process.url}/api/runs").json()["runs"]}
+    assert [(listed[i]["source"], listed[i]["records"], listed[i]["started_wall"]) for i in ids] == [
+        ("patriot track", 2, 1.74e9 + 120.0),
+        ("patriot track", 2, 1.74e9 + 60.0),
+    ]
+    assert ids[0] != ids[1] and listed[ids[1]]["current"]
