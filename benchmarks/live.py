@@ -22,7 +22,6 @@ import os
 import platform
 import secrets
 import socket
-import sqlite3
 import subprocess
 import sys
 import tempfile
@@ -31,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from patriot.board.client import wait_for_board
+from patriot.board.store import EventStore
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
 from patriot.evaluation.experiment import aircraft_truth
@@ -110,11 +110,11 @@ def run(args: argparse.Namespace) -> dict[str, object]:
         board.wait(timeout=30)
     records = read_jsonl(live_out)
     steps = [r for r in records if r.get("capture_t") is not None]
-    with sqlite3.connect(work / "board.sqlite3") as db:
-        rows = [
-            (json.loads(p), wall)
-            for p, wall in db.execute("SELECT payload, wall FROM events WHERE kind='poses'")
-        ]
+    store = EventStore(work / "board.sqlite3")
+    try:
+        rows = [(event.payload, event.wall) for event in store.events() if event.kind == "poses"]
+    finally:
+        store.close()
     glass = [wall - p["capture_t"] for p, wall in rows if p.get("capture_t") is not None]
     summary = json.loads(live_out.with_suffix(".summary.json").read_text())
 

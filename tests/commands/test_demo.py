@@ -54,7 +54,7 @@ def _free_port() -> int:
 
 
 def test_demo_live_feeds_the_board_from_the_render_played_as_streams(tmp_path, capsys):
-    import sqlite3
+    from patriot.board.store import EventStore
 
     work = tmp_path / "demo"
     argv = ["demo", "--live", "--scale", "0.1", "--workdir", str(work), "--pipelines", "oracle"]
@@ -67,9 +67,10 @@ def test_demo_live_feeds_the_board_from_the_render_played_as_streams(tmp_path, c
     summary = json.loads((work / "live-poses.summary.json").read_text())
     assert summary["reason"] == "max-seconds" and summary["board_failures"] == 0
     # every record reached the board's event log, with its capture time
-    with sqlite3.connect(work / "board-live.sqlite3") as db:
-        payloads = [
-            json.loads(row[0]) for row in db.execute("SELECT payload FROM events WHERE kind = 'poses'")
-        ]
+    store = EventStore(work / "board-live.sqlite3")
+    try:
+        payloads = [event.payload for event in store.events() if event.kind == "poses"]
+    finally:
+        store.close()
     assert len(payloads) == len(records)
     assert [p.get("capture_t") for p in payloads] == [r["capture_t"] for r in records]

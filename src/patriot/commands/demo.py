@@ -242,25 +242,17 @@ def run_live_demo(args: argparse.Namespace, render_dir: Path, pipelines: list[st
     try:
         wait_for_board(url, server)
         print(f"demo: the board is at {url}/ (operator token {token}); live [{pipeline}] on 7 streams")
-        live_args = argparse.Namespace(
-            source=render_dir,
-            cameras=None,
-            pipeline=pipeline,
-            out=args.workdir / "live-poses.jsonl",
-            realtime=True,
-            loop=True,
-            max_seconds=args.max_seconds,
-            sync_tolerance=0.25,
-            stale_after=1.0,
-            no_outline=False,
-            outline_budget=0.5,
-            runtime=DEFAULT_RUNTIME,
-            noise_px=0.5,
-            board=url,
-            board_token=token,
-            board_token_file=None,
-            threads=args.threads,
-        )
+        # live's own parser, so the demo takes its defaults (an argv parsed in this process:
+        # the token is on no command line)
+        live_parser = argparse.ArgumentParser(prog="patriot live")
+        live.add_arguments(live_parser)
+        live_argv = [str(render_dir), "--pipeline", pipeline, "--out", str(args.workdir / "live-poses.jsonl")]
+        live_argv += ["--realtime", "--loop", "--board", url, "--board-token", token]
+        live_argv += ["--runtime", DEFAULT_RUNTIME]
+        if args.max_seconds is not None:
+            live_argv += ["--max-seconds", str(args.max_seconds)]
+        live_args = live_parser.parse_args(live_argv)
+        live_args.threads = args.threads
         return live.run(live_args)
     finally:
         server.terminate()

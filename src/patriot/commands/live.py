@@ -143,34 +143,6 @@ def _camera_file(args: argparse.Namespace) -> Path:
     raise PatriotError(f"{args.source}: give the camera file with --cameras")
 
 
-class BoardFeed:
-    """Posts live records to a board, as one run of its own (registered now, or with the first
-    record the board takes); a failed post is reported (once a minute at most) and the run goes on,
-    since the poses file keeps every record."""
-
-    def __init__(self, url: str, token: str) -> None:
-        from patriot.board.client import BoardClient
-
-        self.client = BoardClient(url, token)
-        self.failures = 0
-        self._last_report = -1e9
-        self._guarded(lambda: self.client.start_run("patriot live"))
-        print(f"live: posting to the board at {url} as run {self.client.run}", file=sys.stderr)
-
-    def post(self, record: dict) -> None:
-        self._guarded(lambda: self.client.post_poses(record))
-
-    def _guarded(self, action) -> None:
-        try:
-            action()
-        except PatriotError as exc:
-            self.failures += 1
-            now = time.monotonic()
-            if now - self._last_report > 60:
-                print(f"patriot live: warning: {exc} (the poses file keeps every record)", file=sys.stderr)
-                self._last_report = now
-
-
 def run(args: argparse.Namespace) -> int:
     from patriot.data.rendered import RenderedDataset
     from patriot.geometry.camera import load_cameras
@@ -194,7 +166,10 @@ def run(args: argparse.Namespace) -> int:
         labels = LabelledFrames(RenderedDataset(args.source))
     feed = None
     if args.board:
+        from patriot.live.board_feed import BoardFeed
+
         feed = BoardFeed(args.board, board_token(args))
+        print(f"live: posting to the board at {args.board} as run {feed.run}", file=sys.stderr)
     outline = False if args.no_outline else OutlineConfig(budget_s=args.outline_budget)
     options: dict[str, object] = {} if args.pipeline == "oracle" else {"runtime": args.runtime}
     if args.pipeline == "hrnet":
@@ -259,6 +234,8 @@ def run(args: argparse.Namespace) -> int:
             reader.stop()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if feed is not None:
+            feed.close()
     path = out.finish()
     statuses = {name: reader.status() for name, reader in readers.items()}
     report = {
@@ -275,6 +252,7 @@ def run(args: argparse.Namespace) -> int:
         },
         "late_frames": summary.late_frames,
         "board_failures": 0 if feed is None else feed.failures,
+        "board_dropped": 0 if feed is None else feed.dropped,
         "cameras": {
             name: {"frames": s.frames, "dropped": s.dropped, "reconnects": s.reconnects, "error": s.error}
             for name, s in statuses.items()
