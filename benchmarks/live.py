@@ -31,6 +31,7 @@ import numpy as np
 
 from patriot.board.client import wait_for_board
 from patriot.board.store import EventStore
+from patriot.commands.live import DEFAULT_DETECTOR_CAMERAS
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
 from patriot.evaluation.experiment import aircraft_truth
@@ -104,10 +105,16 @@ def run(args: argparse.Namespace) -> dict[str, object]:
         command = _patriot("live", str(args.data), "--realtime", "--pipeline", args.pipeline)
         command += ["--out", str(live_out), "--max-seconds", str(duration), "--threads", str(args.threads)]
         command += ["--board", f"http://127.0.0.1:{port}", "--runtime", args.runtime]
+        if args.pipeline == "hrnet":
+            command += ["--detector-cameras", str(args.detector_cameras)]
+        if args.no_refine_track_crops:
+            command += ["--no-refine-track-crops"]
+        load_before = os.getloadavg()[0]
         subprocess.run(command, check=True, env={**os.environ, "PATRIOT_BOARD_TOKEN": token})
     finally:
         board.terminate()
         board.wait(timeout=30)
+    load_after = os.getloadavg()[0]
     records = read_jsonl(live_out)
     steps = [r for r in records if r.get("capture_t") is not None]
     store = EventStore(work / "board.sqlite3")
@@ -142,7 +149,14 @@ def run(args: argparse.Namespace) -> dict[str, object]:
         "clip_fps": round(len(truth) / (duration + 1e-9), 2) if args.seconds is None else None,
         "seconds": summary["seconds"],
         "threads": args.threads,
-        "machine": {"cpu": _cpu_model(), "cores": os.cpu_count()},
+        "machine": {
+            "cpu": _cpu_model(),
+            "cores": os.cpu_count(),
+            "load_average_1min_before": round(load_before, 2),
+            "load_average_1min_after": round(load_after, 2),
+        },
+        "detector_cameras": args.detector_cameras if args.pipeline == "hrnet" else None,
+        "refine_track_crops": not args.no_refine_track_crops,
         "steps": len(steps),
         "processed_hz": summary["processed_hz"],
         "record_latency_s": _percentiles([r["latency_s"] for r in steps]),
@@ -182,6 +196,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     parser.add_argument(
         "--runtime", choices=RUNTIMES, default=DEFAULT_RUNTIME, help=f"default {DEFAULT_RUNTIME}"
+    )
+    parser.add_argument(
+        "--detector-cameras",
+        type=int,
+        default=DEFAULT_DETECTOR_CAMERAS,
+        help=f"hrnet: patriot live --detector-cameras (default {DEFAULT_DETECTOR_CAMERAS}; 0: every camera)",
+    )
+    parser.add_argument(
+        "--no-refine-track-crops", action="store_true", help="hrnet: patriot live --no-refine-track-crops"
     )
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/live.json"))
     args = parser.parse_args(argv)

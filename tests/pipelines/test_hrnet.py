@@ -154,3 +154,26 @@ def test_with_a_detector_rotation_the_other_cameras_are_cropped_at_the_tracks(cl
         # the camera left out is cropped where the track projects (a hint crop: detector score 0)
         assert (other, 0.0) in cropped[0]
     assert searched[-2] != searched[-1]  # the turn moved on to the other camera
+
+
+@pytest.mark.parametrize("refine_track_crops", [True, False])
+def test_the_crops_at_the_tracks_skip_the_refine_pass_when_asked(clip, weights, refine_track_crops):
+    dataset = RenderedDataset(clip)
+    pipeline = build_pipeline(
+        "hrnet",
+        checkpoint=weights / "hrnet.pt",
+        detector_checkpoint=weights / "detector.pt",
+        device="cpu",
+        detector_cameras=1,
+        refine_track_crops=refine_track_crops,
+        outline=False,
+    )
+    passes: list[list[float]] = []  # per keypoint pass: the detector scores of its crops (0: a track's)
+    estimate = pipeline._estimate
+    pipeline._estimate = lambda crops: passes.append([c.score for c in crops]) or estimate(crops)
+    frame_set = dataset.frames()[0]
+    aircraft = [pose for pose in frame_set.truth.assets if pose.class_name == "fa18"]
+    pipeline.keypoints(load_images(frame_set.image_paths), dataset.camera_by_name, hints=aircraft)
+    first, refined = passes
+    assert 0.0 in first  # the camera the detector left out this turn is cropped at the track
+    assert (0.0 in refined) is refine_track_crops

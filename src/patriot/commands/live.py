@@ -105,6 +105,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "searched for new aircraft every ceil(cameras / K) steps; 0: every camera every step)",
     )
     parser.add_argument(
+        "--no-refine-track-crops",
+        action="store_true",
+        help="hrnet: no second keypoint pass on the crops at the tracks' predictions (their box is "
+        "the projected model's already; one keypoint pass per tracked aircraft and camera saved)",
+    )
+    parser.add_argument(
         "--noise-px", type=float, default=0.5, help="oracle keypoint noise σ in px (default 0.5)"
     )
     parser.add_argument("--board", metavar="URL", help="also post each record to a running `patriot board`")
@@ -174,7 +180,11 @@ def run(args: argparse.Namespace) -> int:
     options: dict[str, object] = {} if args.pipeline == "oracle" else {"runtime": args.runtime}
     if args.pipeline == "hrnet":
         # one pipeline sees these frames: no detections to share, no image hashing on the hot path
-        options.update(share_detections=False, detector_cameras=args.detector_cameras or None)
+        options.update(
+            share_detections=False,
+            detector_cameras=args.detector_cameras or None,
+            refine_track_crops=not args.no_refine_track_crops,
+        )
     pipeline = build_pipeline(args.pipeline, noise_px=args.noise_px, outline=outline, **options)
     readers = open_readers(args.source, cameras, realtime=args.realtime, loop=args.loop)
     stop = threading.Event()

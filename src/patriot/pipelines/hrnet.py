@@ -56,7 +56,9 @@ class HRNetPipeline:
     (:mod:`patriot.pipelines.outline`); None keeps the solver's poses. ``detector_cameras``: run
     the detector on this many cameras a time step, in turn, and crop the others where the tracker
     expects its aircraft (:mod:`patriot.pipelines.detector_rotation`; needs ``track_hints``);
-    None: every camera every step."""
+    None: every camera every step. ``refine_track_crops``: False skips the ``refine_passes`` of
+    the crops at the tracks' predictions, whose box is already the projected model's, as tight as
+    a keypoint box (a keypoint pass per tracked aircraft and camera saved)."""
 
     needs_images = True
 
@@ -79,6 +81,7 @@ class HRNetPipeline:
         refine_passes: int = 1,
         outline: OutlineRefiner | None = None,
         detector_cameras: int | None = None,
+        refine_track_crops: bool = True,
     ):
         self.name = "hrnet"
         self.detector, self.model, self.config = detector, keypoint_model.eval(), config
@@ -93,6 +96,7 @@ class HRNetPipeline:
         if detector_cameras is not None and not track_hints:
             raise PatriotError("hrnet: detector_cameras needs track_hints (the crops of the other cameras)")
         self.rotation = DetectorRotation(detector_cameras)
+        self.refine_track_crops = refine_track_crops
 
     @torch.no_grad()
     def keypoints(
@@ -123,7 +127,8 @@ class HRNetPipeline:
             again = {
                 key: box
                 for key, (xy, conf, _) in found.items()
-                if (box := _keypoint_box(xy, conf)) is not None
+                if (self.refine_track_crops or key not in from_hints)
+                and (box := _keypoint_box(xy, conf)) is not None
             }
             found.update(
                 self._estimate(crop_boxes(images, again, detections, self.config.input_size, self.padding))
@@ -221,6 +226,7 @@ def build_hrnet_pipeline(
     outline: bool | OutlineConfig = True,
     runtime: Runtime = "torch",
     detector_cameras: int | None = None,
+    refine_track_crops: bool = True,
     share_detections: bool = True,
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
@@ -258,4 +264,5 @@ def build_hrnet_pipeline(
         refine_passes=refine_passes,
         outline=outline_refiner(outline),
         detector_cameras=detector_cameras,
+        refine_track_crops=refine_track_crops,
     )
