@@ -1,7 +1,9 @@
 """Benchmark of the two runtimes (``torch``, ``onnx``: :mod:`patriot.runtime`) on the ``hrnet``
 pipeline with the outline stage: median milliseconds per camera frame of each stage (detector,
 keypoints, solver+fusion, outline) and of their sum, the torch / onnx ratio of each, and how far
-apart the two runtimes' poses are.
+apart the two runtimes' poses are; beside them ``onnx_live``, ONNX Runtime with `patriot live`'s
+settings (the detector on 2 of the cameras a step in turn, the others cropped at a tracker's
+predictions without a second keypoint pass: it runs with a tracker, the others without).
 
 Both pipelines run in the same process on the same time steps, alternating step by step (torch,
 then onnx), so that load from other jobs on the machine falls on both alike. The first time step
@@ -31,16 +33,19 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from patriot.commands.live import DEFAULT_DETECTOR_CAMERAS
 from patriot.data.crops import fit_size, image_to_tensor_layout, resize_image
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
 from patriot.io import write_json
 from patriot.pipelines.registry import build_pipeline
-from patriot.pipelines.runner import load_images
+from patriot.pipelines.runner import default_tracker, load_images, process_step
 from patriot.pipelines.topdown import DetectorStage, crop_detections
 from patriot.records import DeckPose
 from patriot.runtime import RUNTIMES
 from patriot.runtime.session import providers, session_options
+
+LIVE = "onnx_live"  # the onnx runtime with patriot live's settings (detector rotation, tracker crops)
 
 
 def _yaw_gap(a: float | None, b: float | None) -> float:
@@ -154,16 +159,33 @@ def main(argv: list[str] | None = None) -> int:
         pipelines = {
             name: build_pipeline("hrnet", runtime=name, device="cpu", outline=True) for name in RUNTIMES
         }
-        per_stage: dict[str, dict[str, list[float]]] = {name: {} for name in RUNTIMES}
+        # patriot live's settings: the detector on DEFAULT_DETECTOR_CAMERAS cameras a step in turn,
+        # the rest cropped at the tracker's predictions without a second keypoint pass
+        pipelines[LIVE] = build_pipeline(
+            "hrnet",
+            runtime="onnx",
+            device="cpu",
+            outline=True,
+            detector_cameras=DEFAULT_DETECTOR_CAMERAS,
+            refine_track_crops=False,
+            share_detections=False,
+        )
+        live_tracker = default_tracker()
+        variants = [*RUNTIMES, LIVE]
+        per_stage: dict[str, dict[str, list[float]]] = {name: {} for name in variants}
         gaps: list[tuple[float, float]] = []
         solver_gaps: list[tuple[float, float]] = []  # the per-camera poses before fusion and outline
-        in_spec: dict[str, list[bool]] = {name: [] for name in RUNTIMES}
+        in_spec: dict[str, list[bool]] = {name: [] for name in variants}
         for index, frame_set in enumerate(tqdm(steps, desc="hrnet torch vs onnx", unit="step")):
             images = load_images(frame_set.image_paths)
             estimates = {
                 name: pipeline.process(frame_set, dataset.camera_by_name, images)
                 for name, pipeline in pipelines.items()
+                if name != LIVE
             }
+            estimates[LIVE] = process_step(
+                frame_set, dataset.camera_by_name, pipelines[LIVE], live_tracker, images
+            ).estimate
             if index == 0:
                 continue
             cameras = len(images)
@@ -192,6 +214,12 @@ def main(argv: list[str] | None = None) -> int:
             "unit": "milliseconds per camera frame (median over time steps)",
             "torch": medians["torch"],
             "onnx": medians["onnx"],
+            LIVE: medians[LIVE],
+            "torch_over_onnx_live": {
+                stage: round(medians["torch"][stage] / medians[LIVE][stage], 3)
+                for stage in medians[LIVE]
+                if medians[LIVE][stage] > 0 and stage in medians["torch"]
+            },
             "torch_over_onnx": {
                 stage: round(medians["torch"][stage] / medians["onnx"][stage], 3)
                 for stage in medians["onnx"]
@@ -213,16 +241,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.sweep_repeats > 0:
             onnx_pipeline = pipelines["onnx"]
             config = onnx_pipeline.detector.config
-            detector_inputs = np.stack(
-                [
-                    image_to_tensor_layout(
-                        resize_image(image, fit_size(*image.shape[1::-1], config.min_size, config.max_size))[
-                            0
-                        ]
-                    )
-                    for image in images.values()
-                ]
-            )
+            first = next(iter(images.values()))  # the ONNX detector runs one frame at a time
+            detector_inputs = image_to_tensor_layout(
+                resize_image(first, fit_size(*first.shape[1::-1], config.min_size, config.max_size))[0]
+            )[None]
             crops = crop_detections(
                 images, onnx_pipeline.detector(images), onnx_pipeline.config.input_size, onnx_pipeline.padding
             )

@@ -47,7 +47,10 @@ def _wait(url: str, check, what: str, timeout_s: float) -> dict:
         if state.get("feed") and check(state):
             return state
         time.sleep(0.1)
-    raise AssertionError(f"the board never showed {what} within {timeout_s} s: feed={state.get('feed')}")
+    raise AssertionError(
+        f"the board never showed {what} within {timeout_s} s: feed={state.get('feed')} "
+        f"assets={[(a['id'], a['state'], a['predicted']) for a in state.get('assets', [])]}"
+    )
 
 
 def test_a_lost_stream_is_stale_on_the_board_its_aircraft_coasts_and_it_reconnects(
