@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from patriot.assets import aircraft_classes, load_aircraft
@@ -11,6 +11,7 @@ from patriot.evaluation.coco_truth import observable_from_coco, truth_keypoints_
 from patriot.evaluation.keypoint_metrics import keypoint_pixel_errors
 from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluate_poses
 from patriot.evaluation.report import write_report
+from patriot.evaluation.type_confusion import TypeConfusion, type_confusion
 from patriot.outputs import OutputDir, output_directory, prepare_output_dir
 from patriot.pipelines.registry import BOTTOM_UP_PIPELINES, build_pipeline
 from patriot.pipelines.runner import RunResult, run_pipeline
@@ -101,6 +102,59 @@ def frame_timings(run: RunResult) -> list[FrameTiming]:
     ]
 
 
+@dataclass
+class DatasetScores:
+    """Every variant's scores on one dataset, keyed by the variant's label: the pose ``results``,
+    the ``tracking`` metrics (py-motmetrics, 1 m gate), the ``keypoint_errors``, the
+    ``type_confusion`` and the ``runs`` behind them; ``time_steps`` and ``cameras`` describe the
+    dataset."""
+
+    dataset_dir: Path
+    time_steps: int
+    cameras: int
+    results: dict[str, PipelineResult] = field(default_factory=dict)
+    tracking: dict[str, dict] = field(default_factory=dict)
+    keypoint_errors: dict[str, dict] = field(default_factory=dict)
+    type_confusion: dict[str, TypeConfusion] = field(default_factory=dict)
+    runs: dict[str, RunResult] = field(default_factory=dict)
+
+
+def score_dataset(
+    dataset_dir: Path,
+    variants_to_run: list[Variant],
+    *,
+    seed: int = 0,
+    progress: bool = True,
+    runtime: Runtime | None = None,
+) -> DatasetScores:
+    """Run each variant (its networks on ``runtime``) over the dataset and score its tracked poses
+    against the aircraft truth; nothing is written."""
+    dataset = RenderedDataset(dataset_dir)
+    truth = aircraft_truth(dataset)
+    where = str(dataset.root / "annotations.json")
+    observable = observable_from_coco(dataset.coco, min_visible=6, where=where)
+    aircraft = set(aircraft_classes())
+    true_keypoints = [
+        (frame, kp)
+        for frame, kp in truth_keypoints_from_coco(dataset.coco, where=where)
+        if kp.class_name in aircraft
+    ]
+    keypoint_names = load_aircraft("fa18").keypoint_names
+    scores = DatasetScores(Path(dataset_dir), len(dataset), len(dataset.cameras))
+    for variant in variants_to_run:
+        run = run_variant(dataset, variant, seed=seed, progress=progress, runtime=runtime)
+        label = variant.label
+        scores.runs[label] = run
+        scores.results[label] = evaluate_poses(
+            truth, run.tracked, timings=frame_timings(run), observable=observable
+        )
+        scores.tracking[label] = tracking_metrics(truth, run.tracked, gate_m=1.0)
+        estimated = [(frame, kp) for frame, sets in run.keypoints.items() for kp in sets]
+        scores.keypoint_errors[label] = keypoint_pixel_errors(true_keypoints, estimated, keypoint_names)
+        scores.type_confusion[label] = type_confusion(truth, run.tracked)
+    return scores
+
+
 def evaluate_dataset(
     dataset_dir: Path,
     out_dir: Path | OutputDir,
@@ -123,32 +177,9 @@ def evaluate_dataset(
         if isinstance(out_dir, OutputDir)
         else prepare_output_dir(out_dir, "eval", force=force, inputs=[dataset_dir])
     )
-    dataset = RenderedDataset(dataset_dir)
-    truth = aircraft_truth(dataset)
-    where = str(dataset.root / "annotations.json")
-    observable = observable_from_coco(dataset.coco, min_visible=6, where=where)
-    aircraft = set(aircraft_classes())
-    true_keypoints = [
-        (frame, kp)
-        for frame, kp in truth_keypoints_from_coco(dataset.coco, where=where)
-        if kp.class_name in aircraft
-    ]
-    keypoint_names = load_aircraft("fa18").keypoint_names
-    results: dict[str, PipelineResult] = {}
-    runs: dict[str, RunResult] = {}
-    tracking: dict[str, dict] = {}
-    keypoint_errors: dict[str, dict] = {}
-    for variant in variants_to_run:
-        run = run_variant(dataset, variant, seed=seed, progress=progress, runtime=runtime)
-        runs[variant.label] = run
-        results[variant.label] = evaluate_poses(
-            truth, run.tracked, timings=frame_timings(run), observable=observable
-        )
-        tracking[variant.label] = tracking_metrics(truth, run.tracked, gate_m=1.0)
-        estimated = [(frame, kp) for frame, sets in run.keypoints.items() for kp in sets]
-        keypoint_errors[variant.label] = keypoint_pixel_errors(true_keypoints, estimated, keypoint_names)
+    scores = score_dataset(dataset_dir, variants_to_run, seed=seed, progress=progress, runtime=runtime)
     notes = [
-        f"Dataset: {dataset_dir} ({len(dataset)} time steps × {len(dataset.cameras)} cameras).",
+        f"Dataset: {dataset_dir} ({scores.time_steps} time steps × {scores.cameras} cameras).",
         "Poses are scored for aircraft; an asset counts as observable in a frame when some camera sees "
         "≥ 6 of its keypoints.",
         "Times are per time step (all cameras) on this machine, from reading the frames to the tracker's output.",
@@ -156,10 +187,11 @@ def evaluate_dataset(
     with output_directory(target) as tmp:
         write_report(
             tmp,
-            results,
+            scores.results,
             scenario_name=Path(dataset_dir).name,
-            tracking=tracking,
-            keypoint_errors=keypoint_errors,
+            tracking=scores.tracking,
+            keypoint_errors=scores.keypoint_errors,
+            type_confusion={label: c.to_json() for label, c in scores.type_confusion.items()},
             notes=notes,
         )
-    return results, runs
+    return scores.results, scores.runs

@@ -3,7 +3,7 @@
 ``report.md`` follows the paper's table layout — one row per pipeline and asset: % of frames in
 spec, median/p95 distance error, median/p95 angle error, median/p95 time per frame, false
 positives per frame — then the published prototype's rows (clearly the paper's numbers on the
-paper's data), the tracking metrics, the per-stage timings, the keypoint pixel errors, the plots.
+paper's data), the tracking metrics, the aircraft type confusion, the per-stage timings, the keypoint pixel errors, the plots.
 Every file is written atomically; the plots and ``metrics.json`` first and ``report.md`` last, so a
 ``report.md`` on disk means the report is complete. Other files in the folder are left alone.
 """
@@ -49,8 +49,16 @@ TRACKING_LABELS = {
     "num_fragmentations": "Fragmentations",
 }
 
+TYPE_CONFUSION_NOTE = (
+    "Time steps by true type (rows) and reported type (columns): per time step every aircraft "
+    "estimate is matched to the true aircraft on distance alone (Hungarian, 5 m gate, any type); "
+    '"missed": true aircraft with no estimate within the gate; "false aircraft": estimates with no '
+    "true aircraft."
+)
 
-def _number(value: float | None, digits: int) -> str:
+
+def format_number(value: float | None, digits: int) -> str:
+    """``value`` with ``digits`` decimals, or "—" when it is None or not finite."""
     return "—" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
@@ -60,15 +68,15 @@ def _pose_row(pipeline: str, row: AssetMetrics) -> list[str]:
         row.asset_id,
         row.class_name,
         str(row.frames),
-        _number(row.in_spec_pct, 1),
-        _number(row.in_spec_observable_pct, 1),
-        _number(row.distance_median_m, 3),
-        _number(row.distance_p95_m, 3),
-        _number(row.angle_median_deg, 2),
-        _number(row.angle_p95_deg, 2),
-        _number(row.time_median_ms, 1),
-        _number(row.time_p95_ms, 1),
-        _number(row.false_positives_per_frame, 2),
+        format_number(row.in_spec_pct, 1),
+        format_number(row.in_spec_observable_pct, 1),
+        format_number(row.distance_median_m, 3),
+        format_number(row.distance_p95_m, 3),
+        format_number(row.angle_median_deg, 2),
+        format_number(row.angle_p95_deg, 2),
+        format_number(row.time_median_ms, 1),
+        format_number(row.time_p95_ms, 1),
+        format_number(row.false_positives_per_frame, 2),
     ]
 
 
@@ -117,20 +125,20 @@ def paper_table() -> str:
                 row.paper_name,
                 row.pipeline,
                 f"{low:.0f}–{high:.0f}" if low != high else f"{low:.0f}",
-                _number(row.distance_median_m, 1),
-                _number(row.angle_median_deg, 1),
-                _number(row.time_ms, 0),
+                format_number(row.distance_median_m, 1),
+                format_number(row.angle_median_deg, 1),
+                format_number(row.time_ms, 0),
             ]
         )
     return markdown_table(["Pipeline (paper)", "Ours", "% in spec", "Median m", "Median °", "ms/frame"], rows)
 
 
-def _plain(value: Any) -> Any:
+def plain_json(value: Any) -> Any:
     """``value`` with NumPy scalars/arrays made plain and NaN/inf made None, for JSON."""
     if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): plain_json(v) for k, v in value.items()}
     if isinstance(value, list | tuple | np.ndarray):
-        return [_plain(v) for v in value]
+        return [plain_json(v) for v in value]
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
@@ -144,7 +152,7 @@ def _cell(value: Any) -> str:
     if isinstance(value, int | np.integer):
         return str(int(value))
     if isinstance(value, float | np.floating):
-        return _number(float(value), 3)
+        return format_number(float(value), 3)
     return str(value)
 
 
@@ -174,12 +182,25 @@ def keypoint_table(keypoint_errors: Mapping[str, Mapping[str, Any]]) -> str:
         for errors in keypoint_errors.values():
             stats = errors.get("all", {}) if name == "all" else errors.get("keypoints", {}).get(name, {})
             row += [
-                _number(stats.get("median_px"), 2),
-                _number(stats.get("p95_px"), 2),
+                format_number(stats.get("median_px"), 2),
+                format_number(stats.get("p95_px"), 2),
                 _cell(stats.get("missed")),
             ]
         rows.append(row)
     return markdown_table(header, rows)
+
+
+def confusion_table(confusion: Mapping[str, Any]) -> str:
+    """One pipeline's aircraft type confusion (a :meth:`TypeConfusion.to_json` record) as Markdown:
+    a row per true type (matched time steps by reported type, then the misses), and a last row of
+    the false aircraft by reported type."""
+    classes = list(confusion["classes"])
+    rows = [
+        [name, *(str(confusion["counts"][name][other]) for other in classes), str(confusion["missed"][name])]
+        for name in classes
+    ]
+    rows.append(["false aircraft", *(str(confusion["false_aircraft"][name]) for name in classes), ""])
+    return markdown_table(["true \\ reported", *classes, "missed"], rows)
 
 
 def stage_table(results: Mapping[str, PipelineResult]) -> str | None:
@@ -189,9 +210,21 @@ def stage_table(results: Mapping[str, PipelineResult]) -> str | None:
         if result.timing is None:
             continue
         for stage, median in result.timing.stages_median_ms.items():
-            rows.append([pipeline, stage, _number(median, 1), _number(result.timing.stages_p95_ms[stage], 1)])
+            rows.append(
+                [
+                    pipeline,
+                    stage,
+                    format_number(median, 1),
+                    format_number(result.timing.stages_p95_ms[stage], 1),
+                ]
+            )
         rows.append(
-            [pipeline, "total", _number(result.timing.median_ms, 1), _number(result.timing.p95_ms, 1)]
+            [
+                pipeline,
+                "total",
+                format_number(result.timing.median_ms, 1),
+                format_number(result.timing.p95_ms, 1),
+            ]
         )
     if not any(row[1] != "total" for row in rows):
         return None
@@ -231,6 +264,7 @@ def write_report(
     scenario_name: str,
     tracking: dict[str, dict] | None = None,
     keypoint_errors: dict[str, dict] | None = None,
+    type_confusion: dict[str, dict] | None = None,
     notes: list[str] | None = None,
 ) -> None:
     """Write ``out_dir/report.md``, ``out_dir/metrics.json`` and ``out_dir/plots/*.png``.
@@ -238,8 +272,9 @@ def write_report(
     ``results``: pipeline name → :func:`~patriot.evaluation.pose_metrics.evaluate_poses` result;
     ``tracking``: pipeline name → tracking metrics (MOTA, IDF1, ID switches, ...);
     ``keypoint_errors``: pipeline name →
-    :func:`~patriot.evaluation.keypoint_metrics.keypoint_pixel_errors` result; ``notes``: lines
-    added to the report as a list.
+    :func:`~patriot.evaluation.keypoint_metrics.keypoint_pixel_errors` result; ``type_confusion``:
+    pipeline name → :meth:`~patriot.evaluation.type_confusion.TypeConfusion.to_json` record;
+    ``notes``: lines added to the report as a list.
     """
     out_dir = Path(out_dir)
     plots = write_plots(out_dir, results)
@@ -261,13 +296,14 @@ def write_report(
         ],
         "tracking": tracking,
         "keypoint_errors": keypoint_errors,
+        "type_confusion": type_confusion,
         "notes": list(notes or []),
         "plots": plots,
     }
-    write_json(out_dir / "metrics.json", _plain(metrics))
+    write_json(out_dir / "metrics.json", plain_json(metrics))
     with atomic_open(out_dir / "report.md") as handle:
         sections = _markdown_sections(
-            results, scenario_name, settings, tracking, keypoint_errors, notes, plots
+            results, scenario_name, settings, tracking, keypoint_errors, type_confusion, notes, plots
         )
         for index, section in enumerate(sections):
             handle.write(("\n\n" if index else "") + section)
@@ -280,6 +316,7 @@ def _markdown_sections(
     settings: Mapping[str, Any],
     tracking: Mapping[str, Mapping[str, Any]] | None,
     keypoint_errors: Mapping[str, Mapping[str, Any]] | None,
+    type_confusion: Mapping[str, Mapping[str, Any]] | None,
     notes: Sequence[str] | None,
     plots: Sequence[str],
 ) -> Iterator[str]:
@@ -308,6 +345,12 @@ def _markdown_sections(
     if tracking:
         yield "## Tracking (deck plane)"
         yield tracking_table(tracking)
+    if type_confusion:
+        yield "## Aircraft type confusion"
+        yield TYPE_CONFUSION_NOTE
+        for pipeline, confusion in type_confusion.items():
+            yield f"**{pipeline}**"
+            yield confusion_table(confusion)
     stages = stage_table(results)
     if stages:
         yield "## Time per stage"
