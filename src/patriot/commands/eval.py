@@ -1,4 +1,5 @@
-"""The evaluation experiment (SPEC 5): run pipelines on a rendered dataset and score them.
+"""The evaluation experiment (SPEC 5): run pipelines on a rendered dataset, or on every scenario of
+a suite, and score them.
 
 Per frame, estimates are matched to the truth (Hungarian on distance, 5 m gate, same class); an
 aircraft is in spec when estimated within 1 m and 0.5°, and a missed aircraft is out of spec.
@@ -9,8 +10,17 @@ REPORT_DIR is checked before any pipeline runs: an existing one is replaced only
 a PATRIOT output (any other directory is refused unless --force, and so is one that is or holds
 the dataset); the report is built in a temporary sibling and moved into place when complete.
 
+With --suite NAME (instead of DIR): every scenario of a built-in suite (validation: where
+thresholds may be chosen; evaluation: what is reported, never tuned on) or of a suite folder is
+rendered into a cache (--cache, default REPORT_DIR's parent/render-cache; one folder per scenario
+named by a hash of its content, reused while the scenario, rig and scale are unchanged; the cache
+never deletes anything), every pipeline runs on it, and ONE report is written: REPORT_DIR/report.md
+(the suite summary, then a table per scenario) and REPORT_DIR/metrics.json (per scenario, pipeline
+and aircraft: in-spec %, median/p95 errors, false aircraft per step, ID switches, type confusion).
+
 examples:
   patriot eval runs/demo/render --pipelines oracle --out runs/report
+  patriot eval --suite validation --pipelines oracle,hrnet --solvers deck --out runs/suite-validation
   patriot eval DIR --pipelines oracle --solvers deck --oracle-noise 0.5,1,2 --out REPORT_DIR
   patriot eval runs/demo/render --pipelines hrnet,encdec --solvers deck --outline both --out REPORT_DIR
 """
@@ -19,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from patriot.commands.grouping import add_grouping_argument
 from patriot.commands.outputs import add_force_argument
@@ -28,6 +39,10 @@ from patriot.errors import PatriotError
 from patriot.outputs import prepare_output_dir
 from patriot.pipelines.registry import BUILDERS
 from patriot.pipelines.solving import SOLVERS
+from patriot.synth.suites import BUILTIN_SUITES
+
+if TYPE_CHECKING:
+    from patriot.evaluation.experiment import Variant
 
 HELP = "score pipelines against the renderer's truth; writes report.md, metrics.json, plots"
 OUTLINE_SETTINGS = {"on": (True,), "off": (False,), "both": (False, True)}
@@ -38,7 +53,20 @@ def comma_list(text: str) -> list[str]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", type=Path, help="dataset directory (from patriot render)")
+    parser.add_argument(
+        "input", type=Path, nargs="?", help="dataset directory (from patriot render); or give --suite"
+    )
+    parser.add_argument(
+        "--suite",
+        metavar="NAME",
+        help=f"a scenario suite instead of a dataset: {', '.join(BUILTIN_SUITES)}, or a suite folder / its suite.json",
+    )
+    parser.add_argument(
+        "--cache",
+        type=Path,
+        metavar="DIR",
+        help="with --suite: where the scenarios are rendered (default: REPORT_DIR's parent/render-cache)",
+    )
     parser.add_argument(
         "--pipelines", required=True, type=comma_list, help=f"comma-separated names ({', '.join(BUILDERS)})"
     )
@@ -76,6 +104,10 @@ def run(args: argparse.Namespace) -> int:
     from patriot.evaluation.experiment import evaluate_dataset, variants
     from patriot.evaluation.report import format_table
 
+    if (args.input is None) == (args.suite is None):
+        raise PatriotError("give exactly one of DIR (a rendered dataset) and --suite NAME")
+    if args.cache is not None and args.suite is None:
+        raise PatriotError("--cache goes with --suite (a dataset DIR is already rendered)")
     apply_threads(args.threads)
     for name in args.pipelines:
         if name not in BUILDERS:
@@ -83,16 +115,36 @@ def run(args: argparse.Namespace) -> int:
     for solver in args.solvers:
         if solver not in SOLVERS:
             raise PatriotError(f"unknown solver {solver!r} (choose from {', '.join(SOLVERS)})")
-    target = prepare_output_dir(args.out, "eval", force=args.force, inputs=[args.input])
-    results, _ = evaluate_dataset(
-        args.input,
-        target,
-        variants(
-            args.pipelines, args.solvers, args.oracle_noise, OUTLINE_SETTINGS[args.outline], args.grouping
-        ),
-        seed=args.seed,
-        runtime=args.runtime,
+    rows = variants(
+        args.pipelines, args.solvers, args.oracle_noise, OUTLINE_SETTINGS[args.outline], args.grouping
     )
+    if args.suite is not None:
+        return _run_suite(args, rows)
+    target = prepare_output_dir(args.out, "eval", force=args.force, inputs=[args.input])
+    results, _ = evaluate_dataset(args.input, target, rows, seed=args.seed, runtime=args.runtime)
     print(format_table(results))
+    print(f"\nreport: {args.out / 'report.md'}")
+    return 0
+
+
+def _run_suite(args: argparse.Namespace, rows: list[Variant]) -> int:
+    from patriot.evaluation.report import text_table
+    from patriot.evaluation.suite import evaluate_suite
+    from patriot.evaluation.suite_report import SUMMARY_COLUMNS, summary_rows
+    from patriot.synth.suites import load_suite
+
+    suite = load_suite(args.suite)
+    cache_dir = args.cache if args.cache is not None else args.out.parent / "render-cache"
+    target = prepare_output_dir(
+        args.out, "eval", force=args.force, inputs=[cache_dir, suite.index_path.parent]
+    )
+    command = " ".join(["patriot eval --suite", args.suite, "--pipelines", ",".join(args.pipelines)])
+    command += f" --solvers {','.join(args.solvers)} --outline {args.outline}"
+    if "oracle" in args.pipelines:
+        command += f" --oracle-noise {','.join(f'{n:g}' for n in args.oracle_noise)} --seed {args.seed}"
+    metrics = evaluate_suite(
+        suite, target, cache_dir, rows, seed=args.seed, runtime=args.runtime, notes=[f"Command: `{command}`."]
+    )
+    print(text_table(SUMMARY_COLUMNS, summary_rows(metrics["summary"])))
     print(f"\nreport: {args.out / 'report.md'}")
     return 0
