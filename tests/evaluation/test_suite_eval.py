@@ -52,6 +52,9 @@ def test_the_report_covers_every_scenario_pipeline_and_aircraft(suite_run):
     assert set(summary["by_scenario"]) == set(metrics["scenarios"])
     assert set(summary["by_kind"]) == {"fa18 spread", "e2 folded"}
     assert summary["type_confusion"]["time_steps"] == 4
+    rows = [row for s in metrics["scenarios"].values() for row in s["pipelines"][LABEL]["aircraft"].values()]
+    pooled = sum(row["in_spec_pct"] * row["steps"] for row in rows) / sum(row["steps"] for row in rows)
+    assert summary["in_spec_pct"] == pytest.approx(pooled, abs=1e-9)  # float sums of the same counts
 
     report = (suite_run / "report" / "report.md").read_text()
     assert report.startswith("# Suite: tiny\n")

@@ -4,11 +4,12 @@ a suite, and score them.
 Per frame, estimates are matched to the truth (Hungarian on distance, 5 m gate, same class); an
 aircraft is in spec when estimated within 1 m and 0.5°, and a missed aircraft is out of spec.
 Writes REPORT_DIR/report.md (per pipeline and aircraft: % of frames in spec, median and p95
-distance and angle errors, time per frame, false positives per frame, tracking metrics, and the
-published prototype's rows), REPORT_DIR/metrics.json and REPORT_DIR/plots/ (error over time).
-REPORT_DIR is checked before any pipeline runs: an existing one is replaced only when it is empty or
-a PATRIOT output (any other directory is refused unless --force, and so is one that is or holds
-the dataset); the report is built in a temporary sibling and moved into place when complete.
+distance and angle errors, time per frame, false positives per frame, tracking metrics, the
+aircraft type confusion, and the published prototype's rows), REPORT_DIR/metrics.json and
+REPORT_DIR/plots/ (error over time). REPORT_DIR is checked before any pipeline runs: an existing
+one is replaced only when it is empty or a PATRIOT output (any other directory is refused unless
+--force, and so is one that is or holds the dataset); the report is built in a temporary sibling
+and moved into place when complete.
 
 With --suite NAME (instead of DIR): every scenario of a built-in suite (validation: where
 thresholds may be chosen; evaluation: what is reported, never tuned on) or of a suite folder is
