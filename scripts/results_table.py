@@ -1,11 +1,14 @@
-"""Write README.md's results table from the committed benchmark results.
+"""Write README.md's results table and docs/results.md's suite tables from committed results.
 
 The table between ``<!-- results:begin -->`` and ``<!-- results:end -->`` in README.md is made
 here from the JSON files under ``benchmarks/results/`` (each written by the benchmark named in its
-row), never typed by hand. Rerun this after a benchmark rewrites its file:
+row), and the tables between ``<!-- suite:begin -->`` and ``<!-- suite:end -->`` in
+docs/results.md from the evaluation suite's ``docs/results/evaluation/metrics.json`` (written by
+``patriot eval --suite evaluation``); none is typed by hand. Rerun this after a benchmark or the
+suite run rewrites its file:
 
-    .venv/bin/python scripts/results_table.py            # rewrite the table in README.md
-    .venv/bin/python scripts/results_table.py --check    # exit 1 when README.md is out of date
+    .venv/bin/python scripts/results_table.py            # rewrite the tables
+    .venv/bin/python scripts/results_table.py --check    # exit 1 when a table is out of date
 
 The full results, with the evaluation protocol and the command behind each number, are in
 docs/results.md.
@@ -24,6 +27,9 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 RESULTS = ROOT / "benchmarks" / "results"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+RESULTS_DOC = ROOT / "docs" / "results.md"
+SUITE_METRICS = ROOT / "docs" / "results" / "evaluation" / "metrics.json"
+SUITE_BEGIN, SUITE_END = "<!-- suite:begin -->", "<!-- suite:end -->"
 
 HEADER = (
     "| measured | in spec (1 m, 0.5°) | median / p95 position error (m) | median / p95 yaw error (°) "
@@ -193,34 +199,97 @@ def table() -> str:
     return "\n".join(lines)
 
 
+def _cell(value: float | None, digits: int) -> str:
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
+def suite_tables(metrics: dict[str, Any]) -> str:
+    """The suite run's summary (one row per pipeline, every aircraft step pooled), then the
+    in-spec share per scenario and per aircraft type and wing state, as Markdown."""
+    summary, labels = metrics["summary"], list(metrics["pipelines"])
+    lines = [
+        "| pipeline | time steps | aircraft steps | in spec (1 m, 0.5°) | median / p95 position error (m) "
+        "| median / p95 yaw error (°) | false aircraft a step | ID switches | type right |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label in labels:
+        row = summary[label]
+        confusion = row["type_confusion"]
+        right = 100.0 * confusion["correct"] / confusion["matched"] if confusion["matched"] else None
+        lines.append(
+            f"| `{label}` | {row['steps']} | {row['aircraft_steps']} | {_cell(row['in_spec_pct'], 1)} % "
+            f"| {_cell(row['distance_median_m'], 3)} / {_cell(row['distance_p95_m'], 3)} "
+            f"| {_cell(row['angle_median_deg'], 2)} / {_cell(row['angle_p95_deg'], 2)} "
+            f"| {_cell(row['false_aircraft_per_step'], 2)} | {row['id_switches']} | {_cell(right, 1)} % |"
+        )
+    header = " | ".join(f"`{label}`" for label in labels)
+    lines += [
+        "",
+        f"| scenario (% of aircraft steps in spec) | covers | {header} |",
+        "|---|---|" + "---|" * len(labels),
+    ]
+    for name, scenario in metrics["scenarios"].items():
+        cells = " | ".join(_cell(summary[label]["by_scenario"].get(name), 1) for label in labels)
+        lines.append(f"| `{name}` | {', '.join(scenario['covers'])} | {cells} |")
+    kinds = sorted({kind for label in labels for kind in summary[label]["by_kind"]})
+    lines += [
+        "",
+        f"| aircraft (% of steps in spec) | aircraft steps | {header} |",
+        "|---|---|" + "---|" * len(labels),
+    ]
+    for kind in kinds:
+        by_kind = [summary[label]["by_kind"].get(kind, {}) for label in labels]
+        steps = max(k.get("aircraft_steps", 0) for k in by_kind)
+        cells = " | ".join(_cell(k.get("in_spec_pct"), 1) for k in by_kind)
+        lines.append(f"| {kind} | {steps} | {cells} |")
+    return "\n".join(lines)
+
+
+def replace_between(text: str, begin: str, end: str, body: str, where: Path) -> str:
+    """``text`` with the part between the ``begin`` and ``end`` markers replaced by ``body``."""
+    start, stop = text.find(begin), text.find(end)
+    if start < 0 or stop < start:
+        raise SystemExit(f"{where}: no {begin} ... {end} markers")
+    return text[: start + len(begin)] + "\n" + body + "\n" + text[stop:]
+
+
 def rewrite(text: str) -> str:
-    """``text`` with the part between the results markers replaced by the current table."""
-    start, end = text.find(BEGIN), text.find(END)
-    if start < 0 or end < start:
-        raise SystemExit(f"{README}: no {BEGIN} ... {END} markers")
-    return text[: start + len(BEGIN)] + "\n" + table() + "\n" + text[end:]
+    """README.md's ``text`` with the part between the results markers replaced by the current table."""
+    return replace_between(text, BEGIN, END, table(), README)
+
+
+def rewrite_results_doc(text: str, metrics_path: Path = SUITE_METRICS) -> str:
+    """docs/results.md's ``text`` with the suite tables made from ``metrics_path``."""
+    metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
+    return replace_between(text, SUITE_BEGIN, SUITE_END, suite_tables(metrics), RESULTS_DOC)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--check", action="store_true", help="exit 1 if README.md's table is out of date")
+    parser.add_argument("--check", action="store_true", help="exit 1 if a table is out of date")
     parser.add_argument("--readme", type=Path, default=README, help="the file to rewrite (default README.md)")
+    parser.add_argument(
+        "--results-doc",
+        type=Path,
+        default=RESULTS_DOC,
+        help="the suite tables' file (default docs/results.md)",
+    )
     args = parser.parse_args(argv)
-    text = args.readme.read_text(encoding="utf-8")
-    updated = rewrite(text)
-    if args.check:
-        if updated != text:
-            print(
-                f"{args.readme}: the results table is out of date; run scripts/results_table.py",
-                file=sys.stderr,
-            )
-            return 1
-        return 0
-    if updated != text:
-        args.readme.write_text(updated, encoding="utf-8")
-    return 0
+    stale = []
+    for path, update in ((args.readme, rewrite), (args.results_doc, rewrite_results_doc)):
+        text = path.read_text(encoding="utf-8")
+        updated = update(text)
+        if updated == text:
+            continue
+        if args.check:
+            stale.append(path)
+        else:
+            path.write_text(updated, encoding="utf-8")
+    for path in stale:
+        print(f"{path}: a results table is out of date; run scripts/results_table.py", file=sys.stderr)
+    return 1 if stale else 0
 
 
 if __name__ == "__main__":
