@@ -27,6 +27,15 @@ rate. A change of motion is a persistent bias that crosses it within a few frame
   becomes a long running mean (low jitter) and a prediction through occlusion stays put (no
   drift). The bias test at the much smaller ``parked_false_alarm`` ends the mode: the pose and rate
   uncertainty are re-inflated before the update and the filter catches up with the moving asset.
+
+**Coasting** (a moving asset unmeasured for more than one time step, e.g. behind the island): from
+the second prediction without a measurement, the yaw rate decays with the time constant
+``coast_yaw_rate_decay_s`` (and the speed with ``coast_speed_decay_s``, 0: kept) instead of being
+extrapolated, the rate's variance relaxing towards its initial spread (a first-order Gauss-Markov
+rate, as in Singer's manoeuvre model). A taxiing turn is a few seconds long; extrapolated through a
+gap it runs the heading away once the turn has ended, while a decayed rate turns the heading by
+at most ``rate × τ`` whatever the gap. A measured track, predicted one step at a time, keeps its
+constant-rate model.
 """
 
 from __future__ import annotations
@@ -48,7 +57,16 @@ _POSE_H = np.hstack([np.eye(3), np.zeros((3, 3))])  # (3, 6): measures x, y, yaw
 
 @dataclass
 class FilterConfig:
-    """Process noise and the parked/moving rules of :class:`ConstantVelocityPoseFilter`."""
+    """Process noise and the parked/moving/coasting rules of :class:`ConstantVelocityPoseFilter`
+    (module doc); metres, degrees, seconds.
+
+    ``coast_yaw_rate_decay_s``: the time constant of the yaw rate's decay while coasting (0: the
+    rate is extrapolated). 1 s: the heading turns at most ``rate × 1 s`` in any gap (20° at a brisk
+    20°/s taxiing turn), and over a 1.6 s gap by 0.8 × the extrapolation's turn, halfway between
+    a turn that goes on and one that ended as the gap began: the least worst of the two.
+    ``coast_speed_decay_s``: the same for the speed (0: extrapolated, the default: a taxiing
+    aircraft hidden behind the island goes on at its speed far more often than it stops there).
+    """
 
     accel_sigma_mps2: float = 0.3
     yaw_accel_sigma_dps2: float = 0.3
@@ -68,6 +86,8 @@ class FilterConfig:
     jump_false_alarm: float = 1e-4
     still_confidence: float = 0.99
     max_yaw_rate_dps: float = 40.0
+    coast_yaw_rate_decay_s: float = 1.0
+    coast_speed_decay_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -225,6 +245,8 @@ class ConstantVelocityPoseFilter:
             transition[0, 3] = transition[1, 4] = transition[2, 5] = dt
         yaw_var = math.radians(cfg.yaw_accel_sigma_dps2 * noise_scale) ** 2 if self._has_yaw else 0.0
         q = _white_noise_q(dt, (cfg.accel_sigma_mps2 * noise_scale) ** 2, yaw_var)
+        if not self._stationary and self._since_update_s > 0.0:  # coasting: the rates decay
+            self._decay_rates(dt, transition, q)
         if not self._has_yaw:  # the yaw states are unused: keep them constant
             transition[2, 5] = 0.0
         self._kf.predict(F=transition, Q=q)
@@ -264,6 +286,22 @@ class ConstantVelocityPoseFilter:
                 self._enter_stationary()
 
     # --- internals ---------------------------------------------------------------------------
+    def _decay_rates(self, dt: float, transition: np.ndarray, q: np.ndarray) -> None:
+        """Coasting (module doc): the (6, 6) ``transition`` and process noise ``q`` of a prediction
+        by ``dt`` s with the speed and yaw rate decaying (time constants ``coast_*_decay_s``), the
+        rate variance relaxing towards its initial spread (``initial_*_sigma``)."""
+        cfg = self.config
+        spread = (cfg.initial_speed_sigma_mps, cfg.initial_speed_sigma_mps)
+        spread += (math.radians(cfg.initial_yaw_rate_sigma_dps),)
+        taus = (cfg.coast_speed_decay_s, cfg.coast_speed_decay_s, cfg.coast_yaw_rate_decay_s)
+        for axis, (tau, sigma) in enumerate(zip(taus, spread, strict=True)):
+            if tau <= 0.0 or (axis == 2 and not self._has_yaw):
+                continue
+            decay = math.exp(-dt / tau)
+            transition[axis, axis + 3] = tau * (1.0 - decay)  # the decaying rate's exact integral
+            transition[axis + 3, axis + 3] = decay
+            q[axis + 3, axis + 3] += sigma**2 * (1.0 - decay**2)
+
     def _start_yaw(self, yaw_rad: float, yaw_var: float) -> None:
         """Take the first measured heading as the yaw state (uncorrelated with the rest)."""
         P = self._kf.P
