@@ -95,12 +95,45 @@ class Keypoints:
             raise ValueError("Keypoints: xy and confidence differ in length")
 
 
+@dataclass(frozen=True)
+class TypeFit:
+    """How well one aircraft type's keypoint model fitted one aircraft's keypoints at one time step.
+
+    ``class_name``: the type tried; ``wings``: the wing model that fitted better; ``residuals_px``:
+    the reprojection error (pixels) of every keypoint the solve used, all cameras, in order (the
+    same keypoints for every type tried on one aircraft); ``rms_px``: RMS over the inliers;
+    ``n_inliers``: keypoints not rejected as outliers.
+    """
+
+    class_name: str
+    wings: str
+    residuals_px: tuple[float, ...]
+    rms_px: float
+    n_inliers: int
+
+
+@dataclass(frozen=True)
+class TypeEvidence:
+    """What one fused aircraft pose says about the aircraft's type, for the tracker's type belief
+    (:mod:`patriot.tracking.type_belief`).
+
+    ``votes``: (class, confidence) of each camera's detection of it, the class the detector named
+    (sets cropped where a track predicted the aircraft, which carry the track's class, are left
+    out); ``fits``: one :class:`TypeFit` per type the solver fitted (empty: no types compared).
+    """
+
+    votes: tuple[tuple[str, float], ...] = ()
+    fits: tuple[TypeFit, ...] = ()
+
+
 @dataclass
 class DeckPose:
     """One asset's pose on the deck (SPEC 1): reference point (x, y) in metres, yaw in degrees.
 
     ``yaw_deg`` is None when the pipeline cannot tell the heading (e.g. a person).
     ``covariance`` is the optional (3, 3) covariance of (x [m], y [m], yaw [rad]).
+    ``type_evidence``: what a keypoint pipeline measured about an aircraft's type (None: only
+    ``class_name`` at ``confidence``); not written to poses files.
     """
 
     id: str
@@ -111,6 +144,7 @@ class DeckPose:
     confidence: float = 1.0
     covariance: np.ndarray | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    type_evidence: TypeEvidence | None = None
 
     def to_json(self) -> dict[str, Any]:
         record: dict[str, Any] = {
@@ -189,6 +223,8 @@ class Track:
     heading is unknown). ``state`` is one of :data:`TRACK_STATES`: ``"tentative"`` until confirmed,
     ``"confirmed"`` while measured, ``"coasting"`` while confirmed but unseen (the pose is predicted).
     ``hits`` counts the measurements used; ``stationary`` is the filter's parked flag.
+    ``type_confidence``: the tracker's probability that ``class_name`` is the aircraft's type;
+    ``wings_confidence``: its probability of ``attributes["wings"]`` (None where not tracked).
     """
 
     id: str
@@ -205,7 +241,9 @@ class Track:
     last_seen_t: float
     hits: int
     stationary: bool = False
-    attributes: dict[str, Any] = field(default_factory=dict)  # last measured extras, e.g. wings
+    attributes: dict[str, Any] = field(default_factory=dict)  # measured extras, e.g. wings
+    type_confidence: float | None = None
+    wings_confidence: float | None = None
 
     def __post_init__(self) -> None:
         if self.state not in TRACK_STATES:
@@ -235,5 +273,13 @@ class Track:
                 "age_s": round(float(self.t - self.born_t), 6),
                 "stationary": bool(self.stationary),
                 **self.attributes,
+                **{
+                    name: round(float(value), 4)
+                    for name, value in (
+                        ("type_confidence", self.type_confidence),
+                        ("wings_confidence", self.wings_confidence),
+                    )
+                    if value is not None
+                },
             },
         )

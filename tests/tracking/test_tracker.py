@@ -10,7 +10,7 @@ import pytest
 
 from patriot.errors import PatriotError
 from patriot.records import DeckPose, wrap_deg
-from patriot.tracking import ConstantVelocityPoseFilter, DeckTracker, TrackerConfig
+from patriot.tracking import ConstantVelocityPoseFilter, DeckTracker, FilterConfig, TrackerConfig
 from patriot.tracking.tracker import position_sigma_m
 
 FPS = 10.0
@@ -67,6 +67,7 @@ def test_crossing_paths_keep_their_ids(trajectory, measure, crossing_deg):
         [(0, *(meet + offset - direction), crossing_deg), (20, *(meet + offset + direction), crossing_deg)]
     )
 
+    # tow tractors: two aircraft never pass 1.8 m apart (their footprints would be one airframe's)
     tracker = DeckTracker()
     accumulator = motmetrics.MOTAccumulator(auto_id=True)
     numbers: dict[str, int] = {}
@@ -74,7 +75,9 @@ def test_crossing_paths_keep_their_ids(trajectory, measure, crossing_deg):
     for t in times(20):
         truth = {1: a(t), 2: b(t)}
         closest = min(closest, math.dist(truth[1][:2], truth[2][:2]))
-        reported = tracker.update(t, [measure(truth[1]), measure(truth[2])])
+        reported = tracker.update(
+            t, [measure(truth[1], class_name="tractor"), measure(truth[2], class_name="tractor")]
+        )
         truth_xy = np.array([truth[1][:2], truth[2][:2]])
         track_xy = np.array([[p.x, p.y] for p in reported]).reshape(-1, 2)
         distances = motmetrics.distances.norm2squared_matrix(truth_xy, track_xy, max_d2=1.0)
@@ -275,14 +278,26 @@ def test_bad_input_is_reported_in_one_line(measure):
         TrackerConfig(max_coast_s=-1.0)
 
 
-def test_track_reports_the_last_measured_wing_state(trajectory, measure):
-    path = trajectory([(0, 100, 0, 0), (4, 110, 0, 0)])
+def test_track_reports_the_wing_state_its_measurements_settle_on(trajectory, measure):
+    """Wings folded for 4 s, then spread: the reported state follows within the number of measured
+    steps that turn a saturated belief over, ln 2 / −ln(forgetting) (23 at 0.97), and the
+    reported probability is the belief's: at least ½, near 1 once settled."""
+    path = trajectory([(0, 100, 0, 0), (8, 110, 0, 0)])
     tracker = DeckTracker(TrackerConfig(confirm_at_start=True))
-    for t in times(4):
+    forgetting = tracker.config.type_belief.forgetting
+    turnover = math.ceil(math.log(2.0) / -math.log(forgetting))
+    reported_wings = []
+    for t in times(8):
         detection = measure(path(t))
-        detection.extra["wings"] = "folded" if t < 2 else "spread"
+        detection.extra["wings"] = "folded" if t < 4 else "spread"
         (track,) = tracker.update(t, [detection])
-        assert track.extra["wings"] == detection.extra["wings"]
+        reported_wings.append(track.extra["wings"])
+        assert 0.5 <= track.extra["wings_confidence"] <= 1.0
+    assert reported_wings[:40] == ["folded"] * 40
+    change = reported_wings.index("spread")
+    assert 40 < change <= 40 + turnover
+    assert reported_wings[change:] == ["spread"] * (80 - change)
+    assert track.extra["wings_confidence"] > 0.99  # 40 steps at ln 4 each, forgetting 0.97: 1 − 1e-8
 
 
 def test_predictions_extrapolate_without_changing_the_tracker():
@@ -337,8 +352,8 @@ def test_an_aircraft_whose_type_the_detector_confuses_keeps_one_track(trajectory
     assert len(tracker.tracks) == 1 and [pose.class_name for pose in reported] == ["fa18"]
     tracker.update(4.0, [measure(path(4.0), class_name="person")])
     assert sorted(track.class_name for track in tracker.tracks) == ["fa18", "person"]  # its own track
-    # with every class its own kind (the old rule, one class a track) the aircraft splits
-    strict = DeckTracker(TrackerConfig(confirm_at_start=True, kind=lambda name: name))
+    # with every class its own kind (one class a track) and no footprint rule, the aircraft splits
+    strict = DeckTracker(TrackerConfig(confirm_at_start=True, kind=lambda name: name, footprint_rules=False))
     for step, t in enumerate(times(4.0)):
         strict.update(t, [measure(path(t), class_name="e2" if step % 4 == 1 else "fa18")])
     assert len(strict.tracks) > 1
@@ -349,8 +364,12 @@ def test_noisy_detections_of_a_well_tracked_aircraft_keep_one_track(trajectory, 
     # a taxiing aircraft seen with 2 m of noise (and a covariance that says so): the track's own σ
     # soon falls under a metre, so a gate on it alone (3 m) misses a third of the detections, each
     # one of which starts a track of its own
+    # (one airframe one aircraft would also cut those tracks: off here, to see the gate alone)
     path = trajectory([(0, 50, 0, 0), (20, 150, 0, 0)])
-    tracker = DeckTracker(TrackerConfig(confirm_at_start=True, gate_on_innovation=gate_on_innovation))
+    config = TrackerConfig(
+        confirm_at_start=True, gate_on_innovation=gate_on_innovation, footprint_rules=False
+    )
+    tracker = DeckTracker(config)
     ids: set[str] = set()
     for t in times(20):
         reported = tracker.update(t, [measure(path(t), sigma_m=2.0, sigma_deg=3.0)])
@@ -465,3 +484,52 @@ def test_a_turn_between_slow_steps_keeps_the_track(trajectory, measure):
     assert grown == {"num_switches": 0, "num_misses": 0, "num_false_positives": 0}
     fixed = TrackerConfig(confirm_at_start=True, gate_speed_mps=0.0, gate_yaw_rate_dps=0.0)
     assert _slow_loop_counts(path, measure, fixed)["num_misses"] >= 3
+
+
+def turning_path(turn_start_s: float, turn_end_s: float, rate_dps: float, speed_mps: float = 3.0):
+    """Keyframes every 0.05 s of a taxi at ``speed_mps`` heading 0°, turning at ``rate_dps`` from
+    ``turn_start_s`` to ``turn_end_s`` (the arc integrated in 1 ms steps), for 12 s."""
+    keys, x, y = [], 100.0, 0.0
+    fine = np.arange(0.0, 12.0 + 1e-9, 0.001)
+    for index, t in enumerate(fine):
+        heading = rate_dps * float(np.clip(t - turn_start_s, 0.0, turn_end_s - turn_start_s))
+        if index % 50 == 0:
+            keys.append((t, x, y, heading))
+        x += speed_mps * math.cos(math.radians(heading)) * 0.001
+        y += speed_mps * math.sin(math.radians(heading)) * 0.001
+    return keys
+
+
+@pytest.mark.parametrize("turn_end_s", [6.0, 9.0])
+def test_a_turn_rate_decays_while_coasting_rather_than_running_the_heading_away(
+    trajectory, measure, turn_end_s
+):
+    """A 20°/s turn from t = 3 s, last measured at 4.9 s, unseen until 7 s. The first unseen step
+    extrapolates (0.1 s, 2°), then the rate decays (τ = 1 s): by 6.9 s the track has turned
+    2 + 20·(1 − e^−1.9) = 19.0°, by 6.0 s 2 + 20·(1 − e^−1) = 14.6°. A turn that ends at 6 s, in
+    the gap, turns the truth 22° by then and no more: the decayed heading is 7.4° behind at 6.0 s
+    and 3° ahead at 6.9 s, while extrapolated it runs to 40°, 18° off. A turn that goes on (to
+    9 s) turns 40° by 6.9 s: extrapolation is right, the decay 21° short, the price of the rule."""
+    worst, last = {}, {}
+    for label, tau in (("decayed", 1.0), ("extrapolated", 0.0)):
+        path = trajectory(turning_path(3.0, turn_end_s, 20.0))
+        config = TrackerConfig(confirm_at_start=True, filter=FilterConfig(coast_yaw_rate_decay_s=tau))
+        tracker = DeckTracker(config)
+        gap, ids = [], set()
+        for t in times(9.0):
+            hidden = 5.0 <= t < 7.0
+            reported = tracker.update(t, [] if hidden else [measure(path(t))])
+            ids |= {p.id for p in reported}
+            if hidden:
+                (track,) = reported
+                gap.append(abs(wrap_deg(track.yaw_deg - path(t)[2])))
+        assert len(ids) == 1  # found again after the gap
+        worst[label], last[label] = max(gap), gap[-1]
+    # the filter's heading and rate at 4.9 s are within ~0.5° and ~0.3°/s (measured σ 0.5° at
+    # 10 Hz for 2 s of turn): 0.6° more over 2 s, so 1.5° on the computed errors suffices
+    if turn_end_s == 6.0:
+        assert worst["decayed"] < 7.4 + 1.5 and last["decayed"] < 3.0 + 1.5
+        assert worst["extrapolated"] > 18.0 - 1.5
+    else:
+        assert worst["extrapolated"] < 1.5
+        assert worst["decayed"] < 21.0 + 1.5

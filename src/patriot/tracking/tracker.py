@@ -27,8 +27,18 @@ Measurement noise is each detection's ``covariance`` when it has one, else ``sig
 (``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
 A detection associates with a track of the same ``kind`` (default :func:`patriot.assets.asset_kind`:
 every aircraft type is one kind, as in the fusion): a detector that calls an F/A-18 an E-2 in one
-camera or frame does not start a second track; a track's class is the one its detections voted
-for most (summed confidences).
+camera or frame does not start a second track. A track's class and wing state are the argmax of its
+belief (:mod:`patriot.tracking.type_belief`), updated each measured step from its detections'
+classes and, where the solver fitted several types (``DeckPose.type_evidence``), how well each
+fitted; the tracks report ``type_confidence`` and ``wings_confidence``, and a track unsure of its
+type asks the solver, through :meth:`DeckTracker.predictions`, to fit its rivals too.
+
+One airframe is one aircraft (``footprint_rules``, :mod:`patriot.tracking.footprint`): an aircraft
+detection left to start a track, and a tentative aircraft track, inside the footprint of an
+aircraft track measured this step (its type's length × span at its pose) are taken for a second
+detection of that aircraft: no track is born (its type evidence goes to the aircraft's track).
+Two established aircraft tracks whose footprints share at least ``merge_overlap`` of the smaller
+one for ``merge_after_steps`` steps in a row are merged into the older (its id stays).
 
 Example::
 
@@ -47,12 +57,14 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from patriot.assets import asset_kind
+from patriot.assets import WINGS, aircraft_classes, asset_kind
 from patriot.errors import PatriotError
-from patriot.records import DeckPose, Track, wrap_deg
+from patriot.records import DeckPose, Track, TypeEvidence, wrap_deg
 from patriot.tracking.association import Gate, assign, association_cost, position_sigma_m
 from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseFilter, PoseMeasurement
+from patriot.tracking.footprint import Footprint, aircraft_footprint, footprint_overlap
 from patriot.tracking.fusion import pose_covariance
+from patriot.tracking.type_belief import TypeBelief, TypeBeliefConfig
 
 FilterFactory = Callable[[PoseMeasurement, FilterConfig], PoseFilter]
 
@@ -73,6 +85,14 @@ class TrackerConfig:
     out detections known to several (the built-in scenario's network-only ``encdec``, σ ≈ 4.5 m:
     the track fell behind an aircraft that sped up, and each detection it missed started a false
     one; ``references/tracker_replay.py``).
+    ``type_belief``: the weights of each track's type and wing belief
+    (:class:`patriot.tracking.type_belief.TypeBeliefConfig`).
+    ``footprint_rules``: one airframe, one aircraft (module doc). ``merge_overlap``: the share of
+    the smaller footprint two tracks must cover together to be one airframe (0.5: two aircraft
+    stand clear of each other, wings and tails at most over a neighbour's edge, while one airframe
+    measured twice a few metres apart, or as two types, shares 70–80 %). ``merge_after_steps``:
+    steps in a row that overlap before a merge (3, as many hits as confirm a track: a moment's
+    overlap of two crossing estimates is not enough).
     """
 
     gate_m: float = 3.0
@@ -99,6 +119,10 @@ class TrackerConfig:
     coast_confidence_half_life_s: float = 2.0
     id_prefix: str = "T"
     filter: FilterConfig = field(default_factory=FilterConfig)
+    type_belief: TypeBeliefConfig = field(default_factory=TypeBeliefConfig)
+    footprint_rules: bool = True
+    merge_overlap: float = 0.5
+    merge_after_steps: int = 3
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -114,6 +138,8 @@ class TrackerConfig:
             raise PatriotError("tracker config: gate_m and gate_deg must be > 0")
         if not 0.0 < self.confidence_smoothing <= 1.0:
             raise PatriotError("tracker config: confidence_smoothing must be in (0, 1]")
+        if not 0.0 < self.merge_overlap <= 1.0 or self.merge_after_steps < 1:
+            raise PatriotError("tracker config: need 0 < merge_overlap <= 1 and merge_after_steps >= 1")
 
     @property
     def gate(self) -> Gate:
@@ -129,34 +155,51 @@ class TrackerConfig:
 
 @dataclass
 class _TrackEntry:
-    """The tracker's own bookkeeping for one track (the public snapshot is :class:`Track`)."""
+    """The tracker's own bookkeeping for one track (the public snapshot is :class:`Track`).
+
+    ``serial``: the order of birth (the older of two tracks has the smaller); ``evidence`` and
+    ``wings_seen``: the type evidence and wing states of this step's detections, for the belief
+    (a newborn's belief has taken its first detection's at once: ``observed``)."""
 
     id: str
+    serial: int
     filter: PoseFilter
     born_t: float
     last_seen_t: float
     confidence: float
+    belief: TypeBelief
     state: str = "tentative"
     hits: int = 1
     steps: int = 1
-    attributes: dict[str, object] = field(default_factory=dict)
-    class_votes: dict[str, float] = field(default_factory=dict)  # class → summed confidence
+    evidence: list[TypeEvidence] = field(default_factory=list)
+    wings_seen: list[str] = field(default_factory=list)
+    observed: tuple[list[TypeEvidence], list[str]] = field(default_factory=lambda: ([], []))
 
     @property
     def class_name(self) -> str:
-        """The track's class: the one its detections voted for most."""
-        return max(self.class_votes, key=lambda name: (self.class_votes[name], name))
+        """The track's class: its belief's most probable one."""
+        return self.belief.best()[0]
 
-    def vote(self, class_name: str, confidence: float) -> None:
-        """Add a detection's class at its confidence."""
-        self.class_votes[class_name] = self.class_votes.get(class_name, 0.0) + max(confidence, 1e-6)
+    def take(self, detection: DeckPose) -> None:
+        """Keep a detection's type evidence and wing state for this step's belief update."""
+        self.evidence.append(_type_evidence(detection))
+        wings = detection.extra.get("wings")
+        if wings in WINGS:
+            self.wings_seen.append(str(wings))
+
+    def observe(self) -> None:
+        """Update the belief with this step's evidence, if any (a measured step)."""
+        if self.evidence or self.wings_seen:
+            self.belief.observe(self.evidence, self.wings_seen)
+        self.observed = (self.evidence, self.wings_seen)
+        self.evidence, self.wings_seen = [], []
 
 
-CARRIED_FIELDS = ("wings",)  # detection extras a track keeps and reports (last measured value)
-
-
-def _carried(detection: DeckPose) -> dict[str, object]:
-    return {k: detection.extra[k] for k in CARRIED_FIELDS if k in detection.extra}
+def _type_evidence(detection: DeckPose) -> TypeEvidence:
+    """A detection's type evidence: the pipeline's, else its class at its confidence."""
+    if detection.type_evidence is not None:
+        return detection.type_evidence
+    return TypeEvidence(votes=((detection.class_name, float(detection.confidence)),))
 
 
 def _default_filter_factory(first: PoseMeasurement, config: FilterConfig) -> PoseFilter:
@@ -174,6 +217,7 @@ class DeckTracker:
         self._entries: list[_TrackEntry] = []
         self._next_number = 1
         self._t: float | None = None
+        self._overlap_steps: dict[tuple[int, int], int] = {}  # (older, younger serial) → steps in a row
 
     @property
     def tracks(self) -> list[Track]:
@@ -183,7 +227,9 @@ class DeckTracker:
     def predictions(self, t: float) -> list[DeckPose]:
         """Where the confirmed and coasting tracks are expected at time ``t`` [s] (the filters'
         predictions; the tracker itself is not changed): one :class:`DeckPose` each, as ``update``
-        reports them. Empty before the first update."""
+        reports them, and, for a track unsure of its type, ``extra["type_candidates"]``: the types
+        for the solver to fit (:meth:`TypeBelief.candidates`, most probable first). Empty before
+        the first update."""
         if self._t is None:
             return []
         dt = max(0.0, float(t) - self._t)
@@ -193,7 +239,11 @@ class DeckTracker:
                 continue
             ahead = copy.deepcopy(entry)
             ahead.filter.predict(dt)
-            out.append(self._snapshot(ahead).to_pose())
+            pose = self._snapshot(ahead).to_pose()
+            candidates = entry.belief.candidates()
+            if len(candidates) > 1:
+                pose.extra["type_candidates"] = candidates
+            out.append(pose)
         return out
 
     def update(self, t: float, detections: list[DeckPose]) -> list[DeckPose]:
@@ -247,7 +297,14 @@ class DeckTracker:
 
         self._entries = [e for row, e in enumerate(self._entries) if row in matched or self._miss(e, t)]
         confirm_now = first_step and cfg.confirm_at_start
-        self._entries += [self._birth(high[col], t, confirmed=confirm_now) for col in high_left]
+        born = [self._birth(high[col], t, confirmed=confirm_now) for col in high_left]
+        if cfg.footprint_rules:
+            born = self._one_airframe_one_track(born)
+        self._entries += born
+        for entry in self._entries:
+            entry.observe()
+        if cfg.footprint_rules:
+            self._merge_overlapping()
 
         reported = [
             self._snapshot(entry).to_pose()
@@ -278,17 +335,19 @@ class DeckTracker:
         return PoseMeasurement(detection.x, detection.y, yaw, np.where(np.isfinite(cov), cov, 0.0))
 
     def _birth(self, detection: DeckPose, t: float, confirmed: bool) -> _TrackEntry:
-        track_id = f"{self.config.id_prefix}{self._next_number:03d}"
+        serial = self._next_number
         self._next_number += 1
         entry = _TrackEntry(
-            id=track_id,
+            id=f"{self.config.id_prefix}{serial:03d}",
+            serial=serial,
             filter=self.filter_factory(self._measurement(detection), self.config.filter),
             born_t=t,
             last_seen_t=t,
             confidence=float(detection.confidence),
-            attributes=_carried(detection),
+            belief=TypeBelief.start(detection.class_name, self.config.type_belief),
         )
-        entry.vote(detection.class_name, float(detection.confidence))
+        entry.take(detection)
+        entry.observe()
         if confirmed or self.config.confirm_hits <= 1:
             entry.state = "confirmed"
         return entry
@@ -296,10 +355,9 @@ class DeckTracker:
     def _correct(self, entry: _TrackEntry, detection: DeckPose, t: float) -> None:
         cfg = self.config
         entry.filter.update(self._measurement(detection))
-        entry.vote(detection.class_name, float(detection.confidence))
+        entry.take(detection)
         entry.hits += 1
         entry.last_seen_t = t
-        entry.attributes.update(_carried(detection))
         alpha = cfg.confidence_smoothing
         entry.confidence = alpha * float(detection.confidence) + (1.0 - alpha) * entry.confidence
         if entry.state == "coasting" or (entry.state == "tentative" and entry.hits >= cfg.confirm_hits):
@@ -319,6 +377,77 @@ class DeckTracker:
             and position_sigma_m(entry.filter.covariance) <= cfg.max_coast_sigma_m
         )
 
+    # --- one airframe, one aircraft ----------------------------------------------------------
+    def _footprint(self, entry: _TrackEntry) -> Footprint | None:
+        """The track's aircraft footprint at its filtered pose (None: no aircraft, no heading)."""
+        if not entry.filter.has_yaw:
+            return None
+        wings = entry.belief.best_wings()
+        mean = entry.filter.mean
+        return aircraft_footprint(
+            entry.class_name, None if wings is None else wings[0], mean[0], mean[1], math.degrees(mean[2])
+        )
+
+    def _one_airframe_one_track(self, born: list[_TrackEntry]) -> list[_TrackEntry]:
+        """Drop the newborn and tentative aircraft tracks that lie inside the footprint of an
+        aircraft measured this step (a confirmed track, or a newborn taken before them: the more
+        confident first), handing their evidence to it; return the newborns kept."""
+        aircraft = set(aircraft_classes())
+        covering = [e for e in self._entries if e.state == "confirmed" and e.last_seen_t == self._t]
+        footprints = [(e, f) for e in covering if (f := self._footprint(e)) is not None]
+        dropped: set[int] = set()
+        newborn = {e.serial for e in born}
+        tentative = [e for e in self._entries if e.state == "tentative"]
+        for entry in sorted(tentative, key=lambda e: -e.confidence) + sorted(
+            born, key=lambda e: -e.confidence
+        ):
+            x, y = entry.filter.mean[:2]
+            host = next((e for e, f in footprints if f.contains(x, y)), None)
+            if entry.class_name in aircraft and host is not None:
+                evidence, wings = (
+                    entry.observed if entry.serial in newborn else (entry.evidence, entry.wings_seen)
+                )
+                host.evidence += evidence
+                host.wings_seen += wings
+                dropped.add(entry.serial)
+            elif entry.serial in newborn and (footprint := self._footprint(entry)) is not None:
+                footprints.append((entry, footprint))
+        self._entries = [e for e in self._entries if e.serial not in dropped]
+        return [e for e in born if e.serial not in dropped]
+
+    def _merge_overlapping(self) -> None:
+        """Merge established aircraft tracks whose footprints overlapped for ``merge_after_steps``
+        steps in a row (:meth:`_merge`)."""
+        cfg = self.config
+        established = [(e, f) for e in self._entries if e.state != "tentative" and (f := self._footprint(e))]
+        established.sort(key=lambda item: item[0].serial)
+        counts: dict[tuple[int, int], int] = {}
+        for i, (older, a) in enumerate(established):
+            for younger, b in established[i + 1 :]:
+                if footprint_overlap(a, b) >= cfg.merge_overlap:
+                    pair = (older.serial, younger.serial)
+                    counts[pair] = self._overlap_steps.get(pair, 0) + 1
+        self._overlap_steps = counts
+        gone: set[int] = set()
+        by_serial = {e.serial: e for e in self._entries}
+        for (older, younger), steps in sorted(counts.items()):
+            if steps >= cfg.merge_after_steps and not {older, younger} & gone:
+                self._merge(by_serial[older], by_serial[younger])
+                gone.add(younger)
+        if gone:
+            self._entries = [e for e in self._entries if e.serial not in gone]
+            self._overlap_steps = {pair: n for pair, n in counts.items() if not set(pair) & gone}
+
+    @staticmethod
+    def _merge(keep: _TrackEntry, other: _TrackEntry) -> None:
+        """``other`` (the younger) into ``keep``: its belief is absorbed; the filter of the one
+        measured last (the older's on a tie) goes on under the older id."""
+        keep.belief.absorb(other.belief)
+        if other.last_seen_t > keep.last_seen_t:
+            keep.filter, keep.last_seen_t, keep.state = other.filter, other.last_seen_t, other.state
+        keep.hits = max(keep.hits, other.hits)
+        keep.confidence = max(keep.confidence, other.confidence)
+
     def _snapshot(self, entry: _TrackEntry) -> Track:
         cfg = self.config
         t = self._t if self._t is not None else entry.born_t
@@ -327,9 +456,11 @@ class DeckTracker:
         unseen_s = t - entry.last_seen_t
         half_life = cfg.coast_confidence_half_life_s
         fade = 0.5 ** (unseen_s / half_life) if half_life > 0 else 1.0
+        class_name, type_probability = entry.belief.best()
+        wings = entry.belief.best_wings()
         return Track(
             id=entry.id,
-            class_name=entry.class_name,
+            class_name=class_name,
             state=entry.state,
             t=t,
             x=float(mean[0]),
@@ -342,5 +473,7 @@ class DeckTracker:
             last_seen_t=entry.last_seen_t,
             hits=entry.hits,
             stationary=entry.filter.stationary,
-            attributes=dict(entry.attributes),
+            attributes={} if wings is None else {"wings": wings[0]},
+            type_confidence=type_probability if len(entry.belief.types) > 1 else None,
+            wings_confidence=None if wings is None else wings[1],
         )
