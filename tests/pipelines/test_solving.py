@@ -12,6 +12,7 @@ from patriot.geometry.deck_pose_batch import solve_deck_poses, solve_deck_poses_
 from patriot.geometry.pose import observe_keypoints
 from patriot.pipelines.solving import candidate_types, solve_keypoint_sets
 from patriot.records import DeckPose, Keypoints
+from patriot.tracking import DeckTracker, TrackerConfig
 
 
 def fleet(rng, aircraft: int = 8) -> list[DeckPose]:
@@ -211,7 +212,64 @@ def test_a_mixed_group_seeded_from_a_track_is_solved_as_the_tracks_type_only():
         extra = {"camera": "c", **({"track_seed": seed} if seed else {})}
         return DeckPose("", class_name, 0.0, 0.0, 0.0, 0.9, None, extra)
 
-    tracks = {"T1": "fa18"}
+    tracks = {"T1": ("fa18",), "T2": ("mh60", "fa18")}
     assert candidate_types([member("e2"), member("fa18", "T1")], tracks) == ["fa18"]
     assert candidate_types([member("e2"), member("fa18")], tracks) == ["e2", "fa18"]
     assert candidate_types([member("e2", "T9"), member("fa18")], tracks) == ["e2", "fa18"]
+    # a track unsure of its type: its rivals are fitted, whatever the cameras named
+    assert candidate_types([member("e2", "T2")], tracks) == ["fa18", "mh60"]
+    assert candidate_types([member("e2", "T2"), member("fa18", "T1")], tracks) == ["e2", "fa18"]
+
+
+def test_an_unsure_track_has_its_rival_types_fitted_and_the_fits_reach_the_pose(rig, rng):
+    """A folded E-2 whose every camera's detector says F/A-18, seeded from a track unsure between
+    the three types: each type is fitted to the same keypoints, and the E-2's model (the true one)
+    fits best: the fused pose is an E-2, its evidence the cameras' F/A-18 votes and all three fits."""
+    truth = DeckPose("AC0", "e2", 150.0, 10.0, 30.0, extra={"wings": "folded"})
+    sets = [
+        Keypoints(k.camera, "fa18", k.xy, k.confidence * 0.8, f"{k.camera}#0")
+        for k in observed_sets(rig, rng, [truth])
+    ]
+    (prior,) = predicted([truth], rng)
+    prior.class_name, prior.extra["type_candidates"] = "fa18", ["fa18", "e2", "mh60"]
+    (fused,), _ = solve_keypoint_sets(sets, {c.name: c for c in rig}, priors=[prior])
+    evidence = fused.type_evidence
+    assert fused.class_name == "e2" and math.hypot(fused.x - truth.x, fused.y - truth.y) < 0.1
+    assert sorted(f.class_name for f in evidence.fits) == ["e2", "fa18", "mh60"]
+    rms = {f.class_name: f.rms_px for f in evidence.fits}
+    assert rms["e2"] < 2.0 < 10.0 < min(rms["fa18"], rms["mh60"])  # 0.8 px noise vs a wrong model
+    assert [name for name, _ in evidence.votes] == ["fa18"] * len(sets)
+    # a set cropped at a track's prediction carries the track's class: not a detector's vote
+    cropped = [Keypoints(k.camera, k.class_name, k.xy, k.confidence, f"{k.camera}#1@T1") for k in sets]
+    (fused,), _ = solve_keypoint_sets(cropped, {c.name: c for c in rig}, priors=[prior])
+    assert fused.type_evidence.votes == ()
+
+
+def test_a_folded_e2_the_detector_calls_an_fa18_is_tracked_as_one_e2(rig, rng):
+    """Solver and tracker in a loop over 3 s: a parked, folded E-2 that every camera's detector
+    calls an F/A-18 (keypoints with 3 px noise). One camera's F/A-18 solve alone lands metres off
+    (two aircraft at the first step, one E-2 from the second, as the new track is unsure and its
+    rival types are fitted); from then on one track, an E-2, whose probability stays above 0.75:
+    the detector's steady F/A-18 vote takes it under 0.9 (unsure_below) within a few steps, and the
+    fits of the rivals, then asked for, put it back (0.84–0.99 measured)."""
+    cameras = {c.name: c for c in rig}
+    model = load_aircraft("e2").points("folded")
+    tracker = DeckTracker(TrackerConfig(confirm_at_start=True, high_confidence=0.3))
+    for step in range(30):
+        t = step / 10.0
+        seen = observe_keypoints(
+            rig, model, 150.0, 10.0, math.radians(30.0), noise_px=3.0, rng=rng, min_visible=8
+        )
+        sets = [
+            Keypoints(o.camera.name, "fa18", np.nan_to_num(o.pixels), 0.8 * o.weights, f"{o.camera.name}#0")
+            for o in seen
+        ]
+        fused, _ = solve_keypoint_sets(sets, cameras, priors=tracker.predictions(t))
+        for index, pose in enumerate(fused):
+            pose.id = f"D{index}"
+        reported = tracker.update(t, fused)
+        if step >= 2:
+            (track,) = reported
+            assert track.class_name == "e2" and track.extra["wings"] == "folded"
+            assert track.extra["type_confidence"] > 0.75
+            assert math.hypot(track.x - 150.0, track.y - 10.0) < 0.5

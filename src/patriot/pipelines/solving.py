@@ -11,7 +11,14 @@
 3. ``deck`` solver: one joint deck-constrained solve over all keypoints of a group, seeded with the
    group's fused pose and its cameras' majority wing model first, with the type of the track that
    seeded its sets, else each type its cameras named (the best fit, as for the wing models, wins).
+   A track unsure of its type names its rival types (``extra["type_candidates"]`` of its predicted
+   pose, :meth:`patriot.tracking.tracker.DeckTracker.predictions`): they are all fitted, for a
+   group of one camera too.
    ``pnp-svd``: the paper's per-camera poses fused by their covariances.
+4. Each fused pose carries ``type_evidence`` (:class:`patriot.records.TypeEvidence`) for the
+   tracker's type belief: its cameras' detected classes with their confidences (not those of sets
+   cropped at a track's prediction, which carry the track's class), and each fitted type's
+   residuals where several were fitted.
 
 With the tracker's predicted poses (``priors``), a keypoint set that matches one is solved from it
 (its wing model first) instead of from the closed-form seed with both wing models.
@@ -28,11 +35,11 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from patriot.assets import WINGS, AircraftModel, asset_kind, load_aircraft
+from patriot.assets import WINGS, AircraftModel, aircraft_classes, asset_kind, load_aircraft
 from patriot.choices import DEFAULT_SOLVER, SOLVERS, Solver
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
@@ -42,7 +49,7 @@ from patriot.geometry.pose import KeypointObservation, PoseSolution
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.outline import OutlineRefiner, refine_estimate_poses
 from patriot.pipelines.track_hints import TrackHint, match_hints, project_hints
-from patriot.records import DeckPose, Keypoints
+from patriot.records import DeckPose, Keypoints, TypeEvidence, TypeFit
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
 
 # One camera's two aircraft poses closer than this fraction of the (longer) aircraft's length are
@@ -144,15 +151,60 @@ def _solve_wing_models(
     return found
 
 
-def candidate_types(members: list[DeckPose], track_types: dict[str, str]) -> list[str]:
-    """The aircraft types a group's joint solve tries: the type of the track its cameras' sets were
-    seeded from, when they name one (the detector's type is the less certain part), else every
-    type its cameras named."""
-    seeded = {track_types[m.extra["track_seed"]] for m in members if m.extra.get("track_seed") in track_types}
-    return sorted(seeded) if len(seeded) == 1 else sorted({m.class_name for m in members})
+def candidate_types(members: list[DeckPose], track_types: dict[str, tuple[str, ...]]) -> list[str]:
+    """The aircraft types a group's joint solve tries: the types of the track its cameras' sets were
+    seeded from (its class, or its rivals too where it is unsure: ``track_types`` maps a track id
+    to them), when they name one track's (the detector's type is the less certain part), else
+    every type its cameras named."""
+    seeded = {
+        tuple(track_types[m.extra["track_seed"]]) for m in members if m.extra.get("track_seed") in track_types
+    }
+    return sorted(next(iter(seeded))) if len(seeded) == 1 else sorted({m.class_name for m in members})
 
 
-def _to_pose(solution: PoseSolution, class_name: str, wings: str, confidence: float, **extra) -> DeckPose:
+def track_candidates(priors: list[DeckPose] | None) -> dict[str, tuple[str, ...]]:
+    """Track id → the types to fit for it: its predicted pose's ``extra["type_candidates"]``
+    where it is unsure of its type, else its class."""
+    return {
+        prior.id: tuple(prior.extra.get("type_candidates") or (prior.class_name,)) for prior in priors or []
+    }
+
+
+def _offered_to_every_type(hints: dict[str, list[TrackHint]]) -> dict[str, list[TrackHint]]:
+    """Each aircraft hint (projected with its track's type) also under every other aircraft type,
+    so that a set the detector named another type still matches the track's prediction and is
+    solved from it, with the track's type (and rivals) in the joint solve: the detector's type is
+    the less certain part (:func:`match_hints` pairs sets and hints of one class)."""
+    types = aircraft_classes()
+    return {
+        camera: [
+            replace(hint, class_name=name) if name != hint.class_name else hint
+            for hint in found
+            for name in (types if hint.class_name in types else [hint.class_name])
+        ]
+        for camera, found in hints.items()
+    }
+
+
+def from_track_crop(keypoints: Keypoints) -> bool:
+    """Whether a keypoint set was cropped where a track predicted its aircraft: the hrnet
+    pipeline names such a set ``camera#index@track`` (its class is the track's, not a detector's)."""
+    return "@" in (keypoints.asset_id or "")
+
+
+def _type_fit(solution: PoseSolution, class_name: str, wings: str) -> TypeFit:
+    residuals = tuple(float(r) for r in solution.residuals_px)
+    return TypeFit(class_name, wings, residuals, float(solution.rms_px), solution.n_inliers)
+
+
+def _to_pose(
+    solution: PoseSolution,
+    class_name: str,
+    wings: str,
+    confidence: float,
+    type_evidence: TypeEvidence | None = None,
+    **extra,
+) -> DeckPose:
     return DeckPose(
         id="",
         class_name=class_name,
@@ -162,6 +214,7 @@ def _to_pose(solution: PoseSolution, class_name: str, wings: str, confidence: fl
         confidence=confidence,
         covariance=solution.covariance,
         extra={"wings": wings, "rms_px": round(float(solution.rms_px), 3), **extra},
+        type_evidence=type_evidence,
     )
 
 
@@ -202,7 +255,9 @@ def solve_keypoint_sets(
     hints: list[TrackHint | None] = [None] * len(keypoint_sets)
     if priors:
         seen = {name: cameras[name] for name in {k.camera for k in keypoint_sets}}
-        hints = match_hints(keypoint_sets, project_hints(priors, seen), prior_agreement)
+        hints = match_hints(
+            keypoint_sets, _offered_to_every_type(project_hints(priors, seen)), prior_agreement
+        )
     groups = [
         SolveGroup([_observation(k, cameras[k.camera])], load_aircraft(k.class_name), *_start(hint))
         for k, hint in zip(keypoint_sets, hints, strict=True)
@@ -222,32 +277,46 @@ def solve_keypoint_sets(
     ranks = [_score(s.solution) for s in singles]
     kept = suppress_duplicates(camera_poses, radii, rank=ranks, kind=asset_kind)
     singles, camera_poses = [singles[i] for i in kept], [camera_poses[i] for i in kept]
-    track_types = {prior.id: prior.class_name for prior in priors or []}
+    track_types = track_candidates(priors)
     fused: list[DeckPose] = []
+    votes: list[tuple[tuple[str, float], ...]] = []  # per fused pose: its detectors' (class, confidence)
     joint = []  # (index into fused, members, aircraft type, SolveGroup) of each joint solve
     for cluster in cluster_camera_poses(camera_poses, gate_m=gate_m, kind=asset_kind):
         members = [camera_poses[i] for i in cluster]
         combined = fuse_cluster(members)
         wings = [m.extra["wings"] for m in members]
         combined.extra["wings"] = max(set(wings), key=wings.count)
-        if solver == "deck" and len(cluster) > 1:
+        detected = [i for i in cluster if not from_track_crop(singles[i].keypoints)]
+        votes.append(tuple((camera_poses[i].class_name, float(camera_poses[i].confidence)) for i in detected))
+        types = candidate_types(members, track_types)
+        if solver == "deck" and (len(cluster) > 1 or len(types) > 1):
             observations = [
                 _observation(singles[i].keypoints, cameras[singles[i].keypoints.camera]) for i in cluster
             ]
             init = (combined.x, combined.y, math.radians(combined.yaw_deg or 0.0))
-            for class_name in candidate_types(members, track_types):
+            for class_name in types:
                 group = SolveGroup(observations, load_aircraft(class_name), init, combined.extra["wings"])
                 joint.append((len(fused), members, class_name, group))
         fused.append(combined)
     found_joint = _solve_wing_models([group for *_, group in joint], solver, solve_deck)
     best: dict[int, tuple[PoseSolution, str, str, list[DeckPose]]] = {}
+    fits: dict[int, list[TypeFit]] = {}
     for (index, members, class_name, _), found in zip(joint, found_joint, strict=True):
+        if found is not None:
+            fits.setdefault(index, []).append(_type_fit(found[0], class_name, found[1]))
         if found is not None and (index not in best or _score(found[0]) < _score(best[index][0])):
             best[index] = (found[0], found[1], class_name, members)
-    for index, (solution, wings, class_name, members) in best.items():
-        fused[index] = _to_pose(
-            solution, class_name, wings, fused[index].confidence, cameras=[m.extra["camera"] for m in members]
-        )
+    for index, pose in enumerate(fused):
+        compared = fits.get(index, [])
+        evidence = TypeEvidence(votes=votes[index], fits=tuple(compared) if len(compared) > 1 else ())
+        if index in best:
+            solution, wings, class_name, members = best[index]
+            cameras_used = [m.extra["camera"] for m in members]
+            fused[index] = _to_pose(
+                solution, class_name, wings, pose.confidence, evidence, cameras=cameras_used
+            )
+        else:
+            pose.type_evidence = evidence
     return fused, camera_poses
 
 
