@@ -424,7 +424,8 @@ class DeckTracker:
         counts: dict[tuple[int, int], int] = {}
         for i, (older, a) in enumerate(established):
             for younger, b in established[i + 1 :]:
-                if footprint_overlap(a, b) >= cfg.merge_overlap:
+                reach = math.hypot(a.length, a.width) / 2 + math.hypot(b.length, b.width) / 2
+                if math.hypot(a.x - b.x, a.y - b.y) < reach and footprint_overlap(a, b) >= cfg.merge_overlap:
                     pair = (older.serial, younger.serial)
                     counts[pair] = self._overlap_steps.get(pair, 0) + 1
         self._overlap_steps = counts
