@@ -4,6 +4,8 @@
 - :mod:`~patriot.tracking.filters`: the per-asset Kalman filter (filterpy) with a parked mode
 - :mod:`~patriot.tracking.association`: gated costs and the Hungarian assignment
 - :mod:`~patriot.tracking.tracker`: ``DeckTracker``, ``TrackerConfig``
+- :mod:`~patriot.tracking.corrections`: ``Correction`` (an operator's place, move, remove, merge or
+  undo from the board) and what ``DeckTracker.apply_correction`` keeps of it for later steps
 - :mod:`~patriot.tracking.metrics`: ``tracking_metrics`` (MOTA, IDF1, ID switches via py-motmetrics)
 """
 

@@ -51,6 +51,7 @@ from patriot.assets import asset_kind
 from patriot.errors import PatriotError
 from patriot.records import DeckPose, Track, wrap_deg
 from patriot.tracking.association import Gate, assign, association_cost, position_sigma_m
+from patriot.tracking.corrections import Correction, CorrectionMemory
 from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseFilter, PoseMeasurement
 from patriot.tracking.fusion import pose_covariance
 
@@ -174,6 +175,7 @@ class DeckTracker:
         self._entries: list[_TrackEntry] = []
         self._next_number = 1
         self._t: float | None = None
+        self.corrections = CorrectionMemory()
 
     @property
     def tracks(self) -> list[Track]:
@@ -210,6 +212,7 @@ class DeckTracker:
         dt = 0.0 if first_step else t - self._t
         self._t = t
         cfg = self.config
+        detections = self.corrections.screen(t, detections, cfg.low_confidence, cfg.high_confidence)
         for entry in self._entries:
             entry.filter.predict(dt)
             entry.steps += 1
@@ -255,6 +258,49 @@ class DeckTracker:
             if cfg.report_tentative or entry.state != "tentative"
         ]
         return reported
+
+    def apply_correction(self, correction: Correction, t: float) -> bool:
+        """Take an operator's correction from the board at time ``t`` [s] as a strong measurement
+        that the next frames do not overwrite (:mod:`patriot.tracking.corrections`). Returns False,
+        changing nothing, when it names a track this tracker does not have."""
+        entries = {entry.id: entry for entry in self._entries}
+        memory = self.corrections
+        if correction.action == "place" and correction.asset_id not in entries:
+            pose = memory.operator_pose(correction, correction.class_name)
+            entry = self._birth(pose, t, confirmed=True)
+            entry.id = correction.asset_id  # named by the board, not numbered: give the number back
+            self._next_number -= 1
+            if correction.side_number:
+                entry.attributes["side_number"] = correction.side_number
+            self._entries.append(entry)
+            memory.placed_track(correction, pose)
+        elif correction.action == "move" and correction.asset_id in entries:
+            entry = entries[correction.asset_id]
+            before = self._snapshot(entry).to_pose()
+            pose = memory.operator_pose(correction, entry.class_name)
+            entry.filter = self.filter_factory(self._measurement(pose), self.config.filter)
+            entry.last_seen_t, entry.state = t, "confirmed"
+            memory.moved_track(correction, before, pose, t)
+        elif correction.action == "remove" and correction.asset_id in entries:
+            entry = entries[correction.asset_id]
+            memory.deleted_track(correction, self._snapshot(entry).to_pose(), entry, t)
+            self._entries.remove(entry)
+        elif correction.action == "merge" and {correction.asset_id, correction.merged_id} <= entries.keys():
+            kept, merged = entries[correction.asset_id], entries[correction.merged_id]
+            kept.hits += merged.hits
+            kept.last_seen_t = max(kept.last_seen_t, merged.last_seen_t)
+            memory.deleted_track(correction, self._snapshot(merged).to_pose(), merged, t)
+            self._entries.remove(merged)
+        elif correction.action == "undo":
+            lifted, placed, restored = memory.undo(correction.undoes)
+            if not lifted:
+                return False
+            self._entries = [entry for entry in self._entries if entry.id != placed]
+            if isinstance(restored, _TrackEntry) and restored.id not in entries:
+                self._entries.append(restored)
+        else:
+            return False
+        return True
 
     # --- lifecycle ---------------------------------------------------------------------------
     def _checked(self, detection: DeckPose, index: int) -> DeckPose:
