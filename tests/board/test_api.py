@@ -121,8 +121,14 @@ def test_history_rejects_non_finite_time(client):
 
 def test_state_after_posts(client):
     person = pose("P1", 60, 2, None, "person")
-    assert post(client, record(0, 0.0, pose("T1", 100, 5, 30), person)).json() == {"seq": 1}
-    assert post(client, record(1, 0.1, pose("T1", 101, 5, 190), person)).json() == {"seq": 2}
+    assert post(client, record(0, 0.0, pose("T1", 100, 5, 30), person)).json() == {
+        "seq": 1,
+        "corrections_seq": 0,
+    }
+    assert post(client, record(1, 0.1, pose("T1", 101, 5, 190), person)).json() == {
+        "seq": 2,
+        "corrections_seq": 0,
+    }
     state = client.get("/api/state").json()
     assert state["t"] == pytest.approx(0.1) and state["frame"] == 1 and state["seq"] == 2
     assert (state["t_first"], state["t_last"]) == (0.0, pytest.approx(0.1))

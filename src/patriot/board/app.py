@@ -1,11 +1,13 @@
 """The Ouija board web app (SPEC 4a): FastAPI routes over a :class:`BoardService`.
 
 Reading is open: ``GET /`` (the page), ``/api/state``, ``/api/derived``, ``/api/history?t=&run=``,
-``/api/runs``, ``/api/deck``, ``/api/classes`` and the ``/ws`` WebSocket, which sends the current
-picture at once and then every change. Every write needs ``Authorization: Bearer TOKEN`` (401
-without, 403 with a wrong token, compared in constant time): ``POST /api/runs``,
-``POST /api/runs/{run}/poses``, ``POST /api/poses``, ``POST /api/assets/{id}/label``,
-``POST /api/assets/{id}/markers``, ``POST /api/auth`` (checks a token). A refused write is logged
+``/api/runs``, ``/api/runs/{run}/corrections?after=``, ``/api/corrections``, ``/api/deck``,
+``/api/classes`` and the ``/ws`` WebSocket, which sends the current picture at once and then every
+change. Every write needs ``Authorization: Bearer TOKEN`` (401 without, 403 with a wrong token,
+compared in constant time): ``POST /api/runs``, ``POST /api/runs/{run}/poses``, ``POST
+/api/poses``, ``POST /api/assets/{id}/label``, ``POST /api/assets/{id}/markers``, ``POST
+/api/corrections/{place,move,remove,merge,undo}`` (a refused correction is 404, 409 or 422 with a
+one-line reason), ``POST /api/auth`` (checks a token). A refused write is logged
 (logger ``patriot.board``) and kept in the store's audit table with the client's address and the
 route. The token is checked before the body is read; bodies over ``max_body_bytes`` get 413,
 malformed JSON or fields 422; a record older than its run's latest is 409.
@@ -32,17 +34,31 @@ from pydantic import BaseModel, ValidationError
 from patriot.board.schemas import (
     ASSET_ID_PATTERN,
     ClassInfo,
+    CorrectionOut,
+    CorrectionsOut,
     DerivedOut,
     LabelIn,
     MarkersIn,
+    MergeIn,
+    MoveIn,
+    PlaceIn,
     PosesIn,
+    RemoveIn,
     RunId,
     RunIn,
     RunOut,
     RunsOut,
     StateOut,
+    UndoIn,
 )
-from patriot.board.service import BoardService, OutOfOrder, RunConflict, UnknownAsset, UnknownRun
+from patriot.board.service import (
+    BoardService,
+    CorrectionRefused,
+    OutOfOrder,
+    RunConflict,
+    UnknownAsset,
+    UnknownRun,
+)
 from patriot.board.state import class_info
 
 STATIC_DIR = Path(str(resources.files("patriot") / "board" / "static"))
@@ -90,7 +106,7 @@ class TokenCheck:
             raise HTTPException(403, "wrong board token")
 
     def _refuse(self, request: Request, status: int, why: str) -> None:
-        client = "unknown" if request.client is None else f"{request.client.host}:{request.client.port}"
+        client = _client(request)
         route = f"{request.method} {request.url.path}"
         log.warning("write refused: HTTP %d %s from %s (%s)", status, route, client, why)
         try:
@@ -174,9 +190,23 @@ def create_app(
 
     @app.post("/api/runs/{run_id}/poses", dependencies=operator)
     async def post_run_poses(request: Request, run_id: RunIdPath) -> dict[str, int]:
-        """Log one poses record of run ``run_id``; 409 when older than the run's latest."""
+        """Log one poses record of run ``run_id``; 409 when older than the run's latest. Replies
+        ``{"seq": N, "corrections_seq": M}``, M the seq of the run's newest correction."""
         record = _parse_body(PosesIn, await request.body())
-        return {"seq": await asyncio.to_thread(service.ingest_poses, record, run_id)}
+        return await asyncio.to_thread(service.post_poses, record, run_id)
+
+    @app.get("/api/runs/{run_id}/corrections", response_model=CorrectionsOut)
+    def get_run_corrections(
+        run_id: RunIdPath, after: Annotated[int, Query(ge=0, description="only those after this seq")] = 0
+    ) -> dict[str, Any]:
+        """The run's operator corrections after ``after``, oldest first: the audit trail (who,
+        when, before, after) and what a feed applies to its tracker."""
+        return service.corrections(run_id, after)
+
+    @app.get("/api/corrections", response_model=CorrectionsOut)
+    def get_corrections(after: Annotated[int, Query(ge=0)] = 0) -> dict[str, Any]:
+        """The current run's operator corrections after ``after``, oldest first."""
+        return service.corrections(None, after)
 
     @app.get("/api/deck")
     def get_deck() -> dict[str, Any]:
@@ -198,7 +228,7 @@ def create_app(
         """Log and show one poses record (SPEC 3) of a writer that registers no run; committed
         before the reply."""
         record = _parse_body(PosesIn, await request.body())
-        return {"seq": await asyncio.to_thread(service.ingest_poses, record)}
+        return await asyncio.to_thread(service.post_poses, record)
 
     @app.post("/api/assets/{asset_id}/label", dependencies=operator)
     async def post_label(request: Request, asset_id: AssetIdPath) -> dict[str, int]:
@@ -211,6 +241,28 @@ def create_app(
         """Set status markers (down, fuel, ordnance, launch_wave, chained, engine_turning)."""
         markers = _parse_body(MarkersIn, await request.body())
         return {"seq": await _operator(service.set_markers, asset_id, markers)}
+
+    def correction_route(action: str, model: type[BaseModel], summary: str) -> None:
+        async def post_correction(request: Request) -> dict[str, Any]:
+            body = _parse_body(model, await request.body())
+            return await asyncio.to_thread(service.correct, action, body, _client(request))
+
+        post_correction.__doc__ = summary
+        app.post(
+            f"/api/corrections/{action}",
+            dependencies=operator,
+            response_model=CorrectionOut,
+            name=f"correction_{action}",
+            openapi_extra={
+                "requestBody": {"content": {"application/json": {"schema": model.model_json_schema()}}}
+            },
+        )(post_correction)
+
+    correction_route("place", PlaceIn, "Place an asset the feed does not show, at the operator's pose.")
+    correction_route("move", MoveIn, "Correct an asset's pose; shown there until the feed answers.")
+    correction_route("remove", RemoveIn, "Remove a false asset: hidden until the removal is undone.")
+    correction_route("merge", MergeIn, "Merge two tracks that are one aircraft into the older one.")
+    correction_route("undo", UndoIn, "Undo a correction of the current run (default: the newest).")
 
     @app.websocket("/ws")
     async def push(websocket: WebSocket) -> None:
@@ -247,6 +299,10 @@ def create_app(
         detail = f"no run {exc.args[0]!r} on this board: register it with POST /api/runs"
         return JSONResponse({"detail": detail}, status_code=404)
 
+    @app.exception_handler(CorrectionRefused)
+    async def correction_refused(_: Request, exc: CorrectionRefused) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=exc.status)
+
     @app.exception_handler(OutOfOrder)
     async def out_of_order(_: Request, exc: OutOfOrder) -> JSONResponse:
         return JSONResponse({"detail": str(exc)}, status_code=409)
@@ -256,6 +312,11 @@ def create_app(
         return JSONResponse({"detail": str(exc)}, status_code=409)
 
     return app
+
+
+def _client(request: Request) -> str:
+    """The client's address, ``host:port`` (what the audit keeps when no operator name is given)."""
+    return "unknown" if request.client is None else f"{request.client.host}:{request.client.port}"
 
 
 async def _operator(action: Any, asset_id: str, fields: BaseModel) -> int:

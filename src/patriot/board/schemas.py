@@ -8,7 +8,7 @@ marker name is a 422 rather than a silent no-op.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator, model_validator
 
@@ -72,7 +72,9 @@ class PosesIn(BaseModel):
 
     Records written live (``patriot live``) also carry ``capture_t`` (seconds since the epoch when
     the step's frames were captured; null for a record made while no camera delivered),
-    ``latency_s`` (capture to the record being made), ``processed_hz`` and ``cameras``.
+    ``latency_s`` (capture to the record being made), ``processed_hz`` and ``cameras``. A feed
+    that applies the board's corrections to its tracker sends ``corrections_seq``: the newest
+    correction its tracker had taken when the record was made.
     """
 
     model_config = ConfigDict(extra="ignore")
@@ -85,6 +87,7 @@ class PosesIn(BaseModel):
     latency_s: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] | None = None
     processed_hz: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] | None = None
     cameras: Annotated[list[CameraHealthIn], Field(max_length=64)] | None = None
+    corrections_seq: Annotated[int, Field(ge=0)] | None = None
 
     @model_validator(mode="after")
     def _unique_ids(self) -> PosesIn:
@@ -99,7 +102,7 @@ class PosesIn(BaseModel):
         """The record as stored in the event log (SPEC 3 field names, extras dropped; the live
         fields only when given)."""
         event = self.model_dump(by_alias=True)
-        for key in ("capture_t", "latency_s", "processed_hz", "cameras"):
+        for key in ("capture_t", "latency_s", "processed_hz", "cameras", "corrections_seq"):
             if event[key] is None:
                 del event[key]
         return event
@@ -183,7 +186,8 @@ class AssetOut(BaseModel):
 
     x, y in deck metres, yaw in degrees (SPEC 1); ``stale`` is true when the asset is predicted or
     was last seen more than the board's stale time ago; ``zones`` are the deck zones holding its
-    reference point.
+    reference point; ``corrected``: shown where an operator's correction put it (placed, moved,
+    or restored by an undo) until the feed answers the correction (docs/board.md).
     """
 
     model_config = ConfigDict(populate_by_name=True)
@@ -203,6 +207,7 @@ class AssetOut(BaseModel):
     side_number: str = ""
     squadron: str = ""
     markers: Markers
+    corrected: Literal["placed", "moved", "restored"] | None = None
 
 
 class Occupancy(BaseModel):
@@ -275,3 +280,109 @@ class ClassInfo(BaseModel):
     length: float
     span: float
     span_folded: float
+
+
+# -- operator corrections -------------------------------------------------------------------------
+
+OperatorName = Annotated[str, Field(pattern=r"^[A-Za-z0-9 ._\-]{1,32}$")]
+SideNumber = Annotated[str, Field(pattern=r"^[A-Za-z0-9\-]{0,8}$")]
+
+
+class CorrectionIn(BaseModel):
+    """What every correction carries: ``operator``, the name the audit log keeps (left out: the
+    client's address), and ``run``, the run the operator sees (left out: the current run; another
+    run is 409, as its track ids are not the current run's)."""
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+    operator: OperatorName | None = None
+    run: RunId | None = None
+
+
+class PlaceIn(CorrectionIn):
+    """Place an asset the feed does not show: its type, pose (deck m, SPEC yaw in degrees; null
+    for no heading), side number, and id (left out: the board makes one, ``OP1``, ``OP2``, ...)."""
+
+    id: AssetId | None = None
+    class_name: ClassName = Field(alias="class")
+    x: DeckMetres
+    y: DeckMetres
+    yaw_deg: FiniteFloat | None = None
+    side_number: SideNumber = ""
+
+    @field_validator("yaw_deg")
+    @classmethod
+    def _wrap_yaw(cls, value: float | None) -> float | None:
+        return None if value is None else wrap_deg(value)
+
+
+class MoveIn(CorrectionIn):
+    """Correct an asset's pose (deck m, SPEC yaw in degrees; ``yaw_deg`` left out or null keeps
+    the heading shown)."""
+
+    id: AssetId
+    x: DeckMetres
+    y: DeckMetres
+    yaw_deg: FiniteFloat | None = None
+
+    @field_validator("yaw_deg")
+    @classmethod
+    def _wrap_yaw(cls, value: float | None) -> float | None:
+        return None if value is None else wrap_deg(value)
+
+
+class RemoveIn(CorrectionIn):
+    """Remove a false asset: hidden from the board until the removal is undone."""
+
+    id: AssetId
+
+
+class MergeIn(CorrectionIn):
+    """Two tracks that are one aircraft: the older (first on the board) keeps its id."""
+
+    ids: Annotated[list[AssetId], Field(min_length=2, max_length=2)]
+
+    @model_validator(mode="after")
+    def _two_ids(self) -> MergeIn:
+        if self.ids[0] == self.ids[1]:
+            raise ValueError("merge needs two different ids")
+        return self
+
+
+class UndoIn(CorrectionIn):
+    """Undo correction ``seq`` of the current run (left out: the newest one not undone)."""
+
+    seq: Annotated[int, Field(ge=1)] | None = None
+
+
+CorrectionAction = Literal["place", "move", "remove", "merge", "undo"]
+
+
+class CorrectionOut(BaseModel):
+    """One correction in the audit log: its event ``seq``, run, board time ``t`` [s] and ``wall``
+    time [Unix s], who made it (the operator's name, else the client's address), the ids it names
+    (``id``: the asset placed, moved, removed or kept by a merge; ``merged_id``: the one merged
+    away; ``undoes``: an undo's target), the asset ``before`` and ``after`` (null where there is
+    none), and ``undone_by`` (the undo's seq, or null)."""
+
+    seq: int
+    run: str
+    t: float
+    wall: float
+    action: CorrectionAction
+    who: str
+    id: str | None
+    merged_id: str | None = None
+    undoes: int | None = None
+    before: dict[str, Any] | None
+    after: dict[str, Any] | None
+    undone_by: int | None = None
+
+
+class CorrectionsOut(BaseModel):
+    """``GET /api/runs/{run}/corrections``: the run's corrections after ``after``, oldest first,
+    and ``last``, the seq of its newest (0 if none)."""
+
+    run: str
+    last: int
+    corrections: list[CorrectionOut]

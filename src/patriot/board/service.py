@@ -3,8 +3,9 @@
 The board shows the *current run*: the feed run registered last (:mod:`patriot.board.store`). A
 feed registers its run when it starts (:meth:`BoardService.start_run`), which makes it current (the
 page then shows an empty deck until its first record), and posts its records into it. Records of
-an older run are still logged in that run's history. Operator labels and markers belong to the
-current run, since they name its track ids.
+an older run are still logged in that run's history. Operator labels, markers and corrections
+(:meth:`BoardService.correct`: place, move, remove, merge, undo) belong to the current run, since
+they name its track ids.
 
 A record older than its run's latest (smaller ``t``) is refused (:class:`OutOfOrder`, HTTP 409):
 a run's history is append-only. A record posted without a run goes to the newest *unregistered*
@@ -30,12 +31,30 @@ from typing import Any
 from tqdm import tqdm
 
 from patriot.assets import Deck, load_deck
+from patriot.board.corrections import CorrectionRefused, audit_entry, check_pose_on_deck, known_class
 from patriot.board.hub import Hub
-from patriot.board.schemas import LabelIn, MarkersIn, PosesIn
-from patriot.board.state import STALE_AFTER_S, STATE_VERSION, BoardState, snapshot
+from patriot.board.schemas import (
+    CorrectionIn,
+    LabelIn,
+    MarkersIn,
+    MergeIn,
+    MoveIn,
+    PlaceIn,
+    PosesIn,
+    RemoveIn,
+    UndoIn,
+)
+from patriot.board.state import (
+    EQUIPMENT_SIZES,
+    PERSON_CLASSES,
+    STALE_AFTER_S,
+    STATE_VERSION,
+    BoardState,
+    snapshot,
+)
 from patriot.board.store import UNREGISTERED, Event, EventStore, Run, RunConflict, new_run_id
 
-__all__ = ["BoardService", "OutOfOrder", "RunConflict", "UnknownAsset", "UnknownRun"]
+__all__ = ["BoardService", "CorrectionRefused", "OutOfOrder", "RunConflict", "UnknownAsset", "UnknownRun"]
 
 
 class UnknownAsset(KeyError):
@@ -60,6 +79,7 @@ class RunStatus:
     t_last: float | None
     records: int
     last_wall: float | None
+    last_correction: int = 0
 
     def to_json(self, current: bool) -> dict[str, Any]:
         return {
@@ -100,8 +120,9 @@ class BoardService:
         for run in store.runs():
             extent = store.extent(run.key)
             self._runs[run.id] = RunStatus(
-                run, extent.t_first, extent.t_last, extent.records, extent.last_wall
-            )
+                run, extent.t_first, extent.t_last, extent.records, extent.last_wall,
+                store.last_correction(run.key),
+            )  # fmt: skip
         self._current: RunStatus | None = None
         self._state = BoardState()
         self._pictures = 0
@@ -183,6 +204,11 @@ class BoardService:
     def ingest_poses(self, record: PosesIn | dict[str, Any], run_id: str | None = None) -> int:
         """Log and apply one poses record (SPEC 3) of run ``run_id`` (None: an unregistered
         writer's); returns the event's sequence number."""
+        return self.post_poses(record, run_id)["seq"]
+
+    def post_poses(self, record: PosesIn | dict[str, Any], run_id: str | None = None) -> dict[str, int]:
+        """:meth:`ingest_poses`, replying ``{"seq": N, "corrections_seq": M}``: M is the seq of
+        the run's newest correction (0: none), so a feed knows when to fetch them."""
         if not isinstance(record, PosesIn):
             record = PosesIn.model_validate(record)
         with self._lock:
@@ -197,7 +223,8 @@ class BoardService:
                     f"record t={record.t:g} s is older than run {status.run.id}'s latest (t={status.t_last:g} s):"
                     " a run's history is append-only; start a new run to feed from an earlier time"
                 )
-            return self._commit("poses", record.to_event(), record.t, status)
+            seq = self._commit("poses", record.to_event(), record.t, status)
+            return {"seq": seq, "corrections_seq": status.last_correction}
 
     def _unregistered_run(self, t: float) -> RunStatus:
         """The run for a record posted without one (module doc)."""
@@ -222,6 +249,135 @@ class BoardService:
                 raise UnknownAsset(asset_id)
             t = self._state.t if self._state.t is not None else 0.0
             return self._commit(kind, {"id": asset_id, **fields}, t, self._current)
+
+    # -- corrections ----------------------------------------------------------------------------
+
+    def correct(self, action: str, body: CorrectionIn, client: str) -> dict[str, Any]:
+        """Log and apply one operator correction (``place``, ``move``, ``remove``, ``merge``,
+        ``undo``; :mod:`patriot.board.corrections`) to the current run, made by ``body.operator``
+        (else ``client``, the address it came from); returns it as ``GET .../corrections`` lists it.
+        A correction the board cannot take is a :class:`CorrectionRefused` (404, 409 or 422)."""
+        planners = {
+            "place": self._plan_place,
+            "move": self._plan_move,
+            "remove": self._plan_remove,
+            "merge": self._plan_merge,
+            "undo": self._plan_undo,
+        }
+        with self._lock:
+            status = self._correctable(body.run)
+            payload = {"action": action, "who": body.operator or client, "id": None, "merged_id": None}
+            payload |= {"undoes": None, "before": None, "after": None}
+            payload.update(planners[action](body))
+            t = self._state.t if self._state.t is not None else 0.0
+            seq = self._commit("correction", payload, t, status)
+            status.last_correction = seq
+            return _correction_json(
+                Event(seq, t, status.last_wall or 0.0, "correction", payload), status.run.id
+            )
+
+    def corrections(self, run_id: str | None = None, after_seq: int = 0) -> dict[str, Any]:
+        """Run ``run_id``'s corrections (default: the current run's) after ``after_seq``, with the
+        seq of its newest (``GET /api/runs/{run}/corrections``)."""
+        with self._lock:
+            status = self._current if run_id is None else self._runs.get(run_id)
+            if status is None:
+                raise (
+                    UnknownRun(run_id)
+                    if run_id is not None
+                    else CorrectionRefused(409, "no run on the board")
+                )
+        events = self.store.corrections(status.run.key)
+        undone_by = {e.payload["undoes"]: e.seq for e in events if e.payload["action"] == "undo"}
+        return {
+            "run": status.run.id,
+            "last": events[-1].seq if events else 0,
+            "corrections": [
+                _correction_json(e, status.run.id, undone_by.get(e.seq)) for e in events if e.seq > after_seq
+            ],
+        }
+
+    def _correctable(self, run_id: str | None) -> RunStatus:
+        if self._current is None:
+            raise CorrectionRefused(409, "no run on the board to correct")
+        if run_id is not None and run_id != self._current.run.id:
+            if run_id not in self._runs:
+                raise UnknownRun(run_id)
+            raise CorrectionRefused(
+                409, f"run {run_id} is not the current run ({self._current.run.id}): reload the board"
+            )
+        return self._current
+
+    def _shown(self, asset_id: str) -> dict[str, Any]:
+        """The asset as the current picture shows it, as the audit keeps it; 404 for an id never on
+        the board in this run, 409 for one not shown now."""
+        state = self._state
+        if asset_id not in state.known_ids:
+            raise UnknownAsset(asset_id)
+        asset = state.shown_asset(asset_id)
+        if asset is None:
+            hiding = state.corrections.hidden.get(asset_id)
+            why = "is not on the deck now"
+            if hiding is not None:
+                why = f"is hidden by correction {hiding} (undo it to show the asset again)"
+            raise CorrectionRefused(409, f"asset {asset_id!r} {why}")
+        label = state.labels.get(asset_id, {})
+        labels = {key: label.get(key, "") for key in ("side_number", "squadron")}
+        return audit_entry({**asset, "class": asset["class_name"], **labels})
+
+    def _plan_place(self, body: PlaceIn) -> dict[str, Any]:
+        known_class(body.class_name, PERSON_CLASSES, set(EQUIPMENT_SIZES))
+        check_pose_on_deck(self.deck, body.x, body.y)
+        known = self._state.known_ids
+        asset_id = body.id or next(f"OP{n}" for n in range(1, len(known) + 2) if f"OP{n}" not in known)
+        if asset_id in known:
+            raise CorrectionRefused(409, f"asset {asset_id!r} has already been on the board in this run")
+        after = {"id": asset_id, "class": body.class_name, "x": body.x, "y": body.y}
+        after |= {"yaw_deg": body.yaw_deg, "side_number": body.side_number}
+        return {"id": asset_id, "after": after}
+
+    def _plan_move(self, body: MoveIn) -> dict[str, Any]:
+        asset = self._shown(body.id)
+        check_pose_on_deck(self.deck, body.x, body.y)
+        yaw = body.yaw_deg if body.yaw_deg is not None else asset["yaw_deg"]
+        before = {key: asset[key] for key in ("x", "y", "yaw_deg")}
+        return {"id": body.id, "before": before, "after": {"x": body.x, "y": body.y, "yaw_deg": yaw}}
+
+    def _plan_remove(self, body: RemoveIn) -> dict[str, Any]:
+        return {"id": body.id, "before": self._shown(body.id)}
+
+    def _plan_merge(self, body: MergeIn) -> dict[str, Any]:
+        first, second = (self._shown(asset_id) for asset_id in body.ids)
+        seen = self._state.first_seen
+        kept, merged = sorted((first, second), key=lambda a: (seen.get(a["id"], 0.0), a["id"]))
+        label = {key: kept[key] or merged[key] for key in ("side_number", "squadron")}
+        return {
+            "id": kept["id"],
+            "merged_id": merged["id"],
+            "before": {"kept": kept, "merged": merged},
+            "after": {"id": kept["id"], **label},
+        }
+
+    def _plan_undo(self, body: UndoIn) -> dict[str, Any]:
+        layer = self._state.corrections
+        run = self._current.run.id
+        target = body.seq if body.seq is not None else layer.newest_active()
+        if target is None:
+            raise CorrectionRefused(409, f"nothing to undo in run {run}")
+        if target in layer.undone:
+            raise CorrectionRefused(
+                409, f"correction {target} was already undone (by {layer.undone[target]})"
+            )
+        if target not in layer.active:
+            raise CorrectionRefused(404, f"no correction {target} in run {run}")
+        done = layer.active[target]
+        return {
+            "id": done["id"],
+            "merged_id": done.get("merged_id"),
+            "undoes": target,
+            "before": done.get("after"),
+            "after": done.get("before"),
+        }
 
     def _commit(self, kind: str, payload: dict[str, Any], t: float, status: RunStatus) -> int:
         with self._lock:
@@ -302,3 +458,22 @@ class BoardService:
             start.apply(event)
         with self._lock:
             return self._render(start, status, at_t=t)
+
+
+def _correction_json(event: Event, run_id: str, undone_by: int | None = None) -> dict[str, Any]:
+    """A correction event as ``GET /api/runs/{run}/corrections`` lists it (``CorrectionOut``)."""
+    payload = event.payload
+    return {
+        "seq": event.seq,
+        "run": run_id,
+        "t": event.t,
+        "wall": event.wall,
+        "action": payload["action"],
+        "who": payload["who"],
+        "id": payload.get("id"),
+        "merged_id": payload.get("merged_id"),
+        "undoes": payload.get("undoes"),
+        "before": payload.get("before"),
+        "after": payload.get("after"),
+        "undone_by": undone_by,
+    }

@@ -1,6 +1,7 @@
 """The board's picture of the deck, built by replaying the event log, and the facts derived from it.
 
-:class:`BoardState` applies events (poses records, operator labels and markers) in log order.
+:class:`BoardState` applies events (poses records, operator labels, markers and corrections) in
+log order; the corrections' overlays and hidden ids are :mod:`patriot.board.corrections`'.
 A fused poses record (``camera`` null) is the whole picture at its time: assets it does not list
 leave the deck. A per-camera record updates only the assets it lists; those not updated for
 ``drop_after_s`` of board time leave. Operator labels and markers are keyed by the track id and are
@@ -23,6 +24,7 @@ import numpy as np
 from matplotlib.path import Path as PolygonPath
 
 from patriot.assets import Deck, aircraft_classes, load_aircraft
+from patriot.board.corrections import CorrectionLayer
 from patriot.board.schemas import ClassInfo, Markers
 from patriot.board.store import Event
 
@@ -33,7 +35,7 @@ DROP_AFTER_S = 60.0
 
 PERSON_CLASSES = {"person", "crew", "deck_crew"}
 #: Version of :meth:`BoardState.to_json`; snapshots of another version are ignored (replayed instead).
-STATE_VERSION = 3
+STATE_VERSION = 4
 #: Footprints (length along the front, width) in metres of support equipment without a model file.
 EQUIPMENT_SIZES = {
     "tow_tractor": (3.6, 2.2),
@@ -127,6 +129,8 @@ class BoardState:
     markers: dict[str, dict[str, Any]] = field(default_factory=dict)
     known_ids: set[str] = field(default_factory=set)
     feed: FeedStatus | None = None
+    first_seen: dict[str, float] = field(default_factory=dict)
+    corrections: CorrectionLayer = field(default_factory=CorrectionLayer)
 
     def copy(self) -> BoardState:
         return copy.deepcopy(self)
@@ -144,6 +148,8 @@ class BoardState:
             "markers": self.markers,
             "known_ids": sorted(self.known_ids),
             "feed": None if self.feed is None else asdict(self.feed),
+            "first_seen": self.first_seen,
+            "corrections": self.corrections.to_json(),
         }
 
     @classmethod
@@ -159,6 +165,8 @@ class BoardState:
             markers=data["markers"],
             known_ids=set(data["known_ids"]),
             feed=None if data.get("feed") is None else FeedStatus(**data["feed"]),
+            first_seen=dict(data["first_seen"]),
+            corrections=CorrectionLayer.from_json(data["corrections"]),
         )
 
     def apply(self, event: Event) -> None:
@@ -169,6 +177,7 @@ class BoardState:
         if event.kind == "poses":
             self.received_t = event.wall
             self._apply_poses(event.payload)
+            self.corrections.answer(event.payload)
             if "cameras" in event.payload or "capture_t" in event.payload:
                 self.feed = FeedStatus(
                     capture_t=event.payload.get("capture_t"),
@@ -183,6 +192,35 @@ class BoardState:
         elif event.kind == "markers":
             marks = self.markers.setdefault(event.payload["id"], Markers().model_dump())
             marks.update({k: v for k, v in event.payload.items() if k != "id"})
+        elif event.kind == "correction":
+            if event.payload["action"] == "place":
+                self.known_ids.add(event.payload["id"])
+                self.first_seen.setdefault(event.payload["id"], event.t)
+            on_feed = self.assets.__contains__
+            self.corrections.apply(event.seq, event.t, event.payload, self.shown_asset, on_feed, self.labels)
+
+    def shown_asset(self, asset_id: str) -> dict[str, Any] | None:
+        """The asset as the picture shows it (:class:`LiveAsset` fields): where a correction put
+        it, else the feed's; None when hidden or not on the deck."""
+        if asset_id in self.corrections.hidden:
+            return None
+        overlay = self.corrections.overlays.get(asset_id)
+        if overlay is not None:
+            return dict(overlay.asset)
+        asset = self.assets.get(asset_id)
+        return None if asset is None else asdict(asset)
+
+    def shown_assets(self) -> list[tuple[LiveAsset, str | None]]:
+        """Every asset the picture shows, by id, with the kind of correction that placed it there
+        (``placed``, ``moved``, ``restored``) or None for the feed's own pose."""
+        layer = self.corrections
+        shown: dict[str, tuple[LiveAsset, str | None]] = {
+            a.id: (a, None) for a in self.assets.values() if a.id not in layer.hidden
+        }
+        for asset_id, overlay in layer.overlays.items():
+            if asset_id not in layer.hidden:
+                shown[asset_id] = (LiveAsset(**overlay.asset), overlay.kind)
+        return [shown[asset_id] for asset_id in sorted(shown)]
 
     def _apply_poses(self, record: dict[str, Any]) -> None:
         t = float(record["t"])
@@ -192,6 +230,7 @@ class BoardState:
         for pose in record["assets"]:
             listed.add(pose["id"])
             self.known_ids.add(pose["id"])
+            self.first_seen.setdefault(pose["id"], t)
             predicted = bool(pose.get("predicted") or False)
             previous = self.assets.get(pose["id"])
             last_seen = pose.get("last_seen_t")
@@ -275,11 +314,12 @@ def snapshot(
 
     ``at_t`` [s] is the board time the picture is for (a history query); default the last event's.
     """
-    live = sorted(state.assets.values(), key=lambda a: a.id)
+    shown = state.shown_assets()
+    live = [a for a, _ in shown]
     derived, zones_of = derive_facts(live, deck)
     t = at_t if at_t is not None else (state.t if state.t is not None else 0.0)
     assets = []
-    for a in live:
+    for a, corrected in shown:
         label = state.labels.get(a.id, {})
         assets.append(
             {
@@ -291,13 +331,15 @@ def snapshot(
                 "confidence": a.confidence,
                 "state": a.state,
                 "predicted": a.predicted,
-                "stale": a.predicted or (t - a.last_seen_t) > stale_after_s,
+                # an operator's pose is current until the feed answers it
+                "stale": corrected is None and (a.predicted or (t - a.last_seen_t) > stale_after_s),
                 "last_seen_t": a.last_seen_t,
                 "wings": a.wings,
                 "zones": zones_of.get(a.id, []),
                 "side_number": label.get("side_number", ""),
                 "squadron": label.get("squadron", ""),
                 "markers": state.markers.get(a.id, Markers().model_dump()),
+                "corrected": corrected,
             }
         )
     return {

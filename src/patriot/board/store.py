@@ -8,7 +8,9 @@ HTTP request survives a crash of the board process or of the machine. A run's pi
 by replaying its events in ``seq`` order; ``seq`` is one sequence over the whole log.
 
 Event kinds: ``"poses"`` (payload: one poses record, SPEC 3), ``"label"`` (payload: ``id`` plus the
-label fields set) and ``"markers"`` (payload: ``id`` plus the marker fields set). Each event carries
+label fields set), ``"markers"`` (payload: ``id`` plus the marker fields set) and ``"correction"``
+(an operator's place, move, remove, merge or undo: ``action``, ``who``, ``id``, ``merged_id``,
+``undoes``, ``before``, ``after``; :mod:`patriot.board.corrections`). Each event carries
 ``t``, the board time in seconds (the poses record's ``t``; for an operator action, the board time
 when it was made), and ``wall``, the Unix time it was received.
 
@@ -21,7 +23,8 @@ start); the log alone is the truth. ``audit`` records rejected writes (401/403):
 client address, on which route.
 
 A log written before runs existed is converted when first opened: its events are split into runs
-wherever board time goes backwards (a writer that started again from t = 0).
+wherever board time goes backwards (a writer that started again from t = 0). A log from before
+corrections has its events table rebuilt once (its CHECK constraint names the event kinds).
 """
 
 from __future__ import annotations
@@ -41,19 +44,19 @@ import platformdirs
 from patriot.board.codec import KEYFRAME_EVERY, decode_delta, encode_delta, pack, unpack
 from patriot.errors import PatriotError
 
-EVENT_KINDS = ("poses", "label", "markers")
-SCHEMA_VERSION = 2
+EVENT_KINDS = ("poses", "label", "markers", "correction")
+SCHEMA_VERSION = 3
 #: ``events.codec``: JSON text, zlib of the JSON (a keyframe), zlib of a delta (see codec).
 CODEC_TEXT, CODEC_KEYFRAME, CODEC_DELTA = 0, 1, 2
 #: The source of the runs the board opens itself, for records posted without a run.
 UNREGISTERED = "unregistered"
 
 _EVENTS = """
-CREATE TABLE IF NOT EXISTS events (
+CREATE TABLE IF NOT EXISTS {name} (
     seq     INTEGER PRIMARY KEY AUTOINCREMENT,
     t       REAL    NOT NULL,
     wall    REAL    NOT NULL,
-    kind    TEXT    NOT NULL CHECK (kind IN ('poses', 'label', 'markers')),
+    kind    TEXT    NOT NULL CHECK (kind IN ('poses', 'label', 'markers', 'correction')),
     payload BLOB    NOT NULL,
     run     INTEGER NOT NULL,
     codec   INTEGER NOT NULL DEFAULT 0
@@ -69,6 +72,7 @@ CREATE TABLE IF NOT EXISTS runs (
 );
 CREATE INDEX IF NOT EXISTS events_run ON events (run);
 CREATE INDEX IF NOT EXISTS events_run_t ON events (run, t);
+CREATE INDEX IF NOT EXISTS events_corrections ON events (run, seq) WHERE kind = 'correction';
 CREATE TABLE IF NOT EXISTS snapshots (
     seq     INTEGER PRIMARY KEY,
     run     INTEGER NOT NULL,
@@ -186,20 +190,36 @@ class EventStore:
         unversioned = has_events is not None and version < SCHEMA_VERSION
         self._db.execute("BEGIN IMMEDIATE")
         try:
-            if unversioned:
+            if unversioned and version < 2:
                 self._db.execute("ALTER TABLE events ADD COLUMN run INTEGER NOT NULL DEFAULT 0")
                 self._db.execute("ALTER TABLE events ADD COLUMN codec INTEGER NOT NULL DEFAULT 0")
                 self._db.execute("DROP TABLE IF EXISTS snapshots")  # a cache, in the old layout
-            for statement in (_EVENTS + _SCHEMA).split(";"):
+            if unversioned:
+                self._allow_every_kind()
+            for statement in (_EVENTS.format(name="events") + _SCHEMA).split(";"):
                 if statement.strip():
                     self._db.execute(statement)
-            if unversioned:
+            if unversioned and version < 2:
                 self._split_into_runs()
             self._db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
             self._db.execute("COMMIT")
         except BaseException:
             self._db.execute("ROLLBACK")
             raise
+
+    def _allow_every_kind(self) -> None:
+        """Rebuild an older log's events table, whose CHECK constraint (which SQLite cannot alter)
+        lacks the newer event kinds; rows, sequence numbers and the next number are kept."""
+        self._db.execute(_EVENTS.format(name="events_rebuilt"))
+        self._db.execute(
+            "INSERT INTO events_rebuilt (seq, t, wall, kind, payload, run, codec)"
+            " SELECT seq, t, wall, kind, payload, run, codec FROM events ORDER BY seq"
+        )
+        last = self._db.execute("SELECT seq FROM sqlite_sequence WHERE name = 'events'").fetchone()
+        self._db.execute("DROP TABLE events")
+        self._db.execute("ALTER TABLE events_rebuilt RENAME TO events")
+        if last is not None:  # AUTOINCREMENT never reuses a number, even one whose row was deleted
+            self._db.execute("UPDATE sqlite_sequence SET seq = MAX(seq, ?) WHERE name = 'events'", last)
 
     def _split_into_runs(self) -> None:
         """Give a log from before runs its runs: a new run wherever board time goes backwards."""
@@ -361,6 +381,25 @@ class EventStore:
             if len(rows) < chunk:
                 return
             start = rows[-1][0]
+
+    def corrections(self, run: int, after_seq: int = 0) -> list[Event]:
+        """Run ``run``'s correction events with ``seq > after_seq``, in log order (an index holds
+        only these rows, so a feed polling them does not scan its run's poses)."""
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT seq, t, wall, kind, payload, run, codec FROM events"
+                " WHERE run = ? AND kind = 'correction' AND seq > ? ORDER BY seq",
+                (run, after_seq),
+            ).fetchall()
+        return [_decode(row, {}) for row in rows]
+
+    def last_correction(self, run: int) -> int:
+        """Sequence number of run ``run``'s newest correction event (0 if none)."""
+        with self._lock:
+            row = self._db.execute(
+                "SELECT MAX(seq) FROM events WHERE run = ? AND kind = 'correction'", (run,)
+            ).fetchone()
+        return int(row[0] or 0)
 
     def last_seq_at(self, run: int, t: float) -> int:
         """Sequence number of run ``run``'s last event up to board time ``t`` (0 if none).
