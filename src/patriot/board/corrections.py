@@ -60,15 +60,18 @@ class Overlay:
 class CorrectionLayer:
     """What a run's corrections add to its feed's picture (module doc): ``overlays`` (id →
     :class:`Overlay`), ``hidden`` (id → seq of the correction hiding it), ``active`` (seq →
-    payload of each correction not undone) and ``undone`` (seq → seq of the undo)."""
+    payload of each correction not undone), ``undone`` (seq → seq of the undo) and ``last_seq``
+    (the newest correction's seq, 0 before any)."""
 
     overlays: dict[str, Overlay] = field(default_factory=dict)
     hidden: dict[str, int] = field(default_factory=dict)
     active: dict[int, dict[str, Any]] = field(default_factory=dict)
     undone: dict[int, int] = field(default_factory=dict)
+    last_seq: int = 0
 
     def to_json(self) -> dict[str, Any]:
         return {
+            "last_seq": self.last_seq,
             "overlays": {k: asdict(v) for k, v in self.overlays.items()},
             "hidden": self.hidden,
             "active": {str(k): v for k, v in self.active.items()},
@@ -82,6 +85,7 @@ class CorrectionLayer:
             hidden=dict(data["hidden"]),
             active={int(k): v for k, v in data["active"].items()},
             undone={int(k): int(v) for k, v in data["undone"].items()},
+            last_seq=int(data["last_seq"]),
         )
 
     # -- replaying the log ------------------------------------------------------------------------
@@ -99,6 +103,7 @@ class CorrectionLayer:
         as the picture shows it now (LiveAsset fields) or None; ``on_feed(id)``: whether the feed's
         last records list it; ``labels``: the run's labels, which a place and a merge set."""
         action, asset_id = payload["action"], payload.get("id")
+        self.last_seq = seq
         if action == "undo":
             self._undo(seq, t, payload["undoes"], shown, on_feed, labels)
             return

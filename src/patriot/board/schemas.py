@@ -257,7 +257,7 @@ class StateOut(BaseModel):
 
     ``run``: the run pictured (null before any); ``received_t``: when the picture's last poses
     record reached the board [Unix s] (null before any); ``t_first``/``t_last``: the run's board
-    time range.
+    time range; ``corrections_seq``: the seq of the run's newest operator correction (0: none).
     """
 
     t: float
@@ -270,6 +270,7 @@ class StateOut(BaseModel):
     assets: list[AssetOut]
     derived: DerivedOut
     feed: FeedOut | None = None
+    corrections_seq: int = 0
 
 
 class ClassInfo(BaseModel):

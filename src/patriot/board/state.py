@@ -352,6 +352,7 @@ def snapshot(
         "assets": assets,
         "derived": derived,
         "feed": _feed_json(state.feed),
+        "corrections_seq": state.corrections.last_seq,
     }
 
 

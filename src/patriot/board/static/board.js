@@ -1,6 +1,7 @@
 // PATRIOT Ouija board page: draws the deck from /api/deck, assets from /ws pushes (or
 // /api/history in history mode), and posts operator actions with the token kept in sessionStorage.
-// The drawing itself (deck, symbols, tags; frames and units) is in deckmap.js, loaded first.
+// The drawing itself (deck, symbols, tags; frames and units) is in deckmap.js, loaded first;
+// the operators' corrections (drag to move, place, remove, merge, undo) in corrections.js.
 //
 // Each asset's group is transform="translate(x, -y) rotate(-yaw_deg)": deck metres, bow right,
 // port up.
@@ -45,30 +46,40 @@ function renderAssets(picture) {
     let tag = tags.querySelector(`g.tag[data-id="${CSS.escape(asset.id)}"]`);
     if (!group) {
       group = svgEl("g", { "data-id": asset.id }, layer);
-      group.addEventListener("click", () => select(asset.id));
+      group.addEventListener("click", () => { if (!board.justDragged) select(asset.id); });
+      group.addEventListener("pointerdown", (event) => {
+        if (startAssetDrag(event, group.asset)) event.stopPropagation();
+      });
       tag = svgEl("g", { "data-id": asset.id, class: "tag" }, tags);
     }
+    group.asset = asset;
     const info = classInfo(asset.class);
     if (group.dataset.shapeKey !== `${asset.class}/${asset.wings || ""}/${info.length}`) {
       buildSymbol(group, asset, info);
     }
     const yaw = asset.yaw_deg === null ? 0 : asset.yaw_deg;
-    group.setAttribute("transform",
-      `translate(${asset.x.toFixed(3)} ${(-asset.y).toFixed(3)}) rotate(${(-yaw).toFixed(3)})`);
+    const dragged = board.drag && board.drag.moved && board.drag.id === asset.id;  // under the pointer
+    if (!dragged) {
+      group.setAttribute("transform",
+        `translate(${asset.x.toFixed(3)} ${(-asset.y).toFixed(3)}) rotate(${(-yaw).toFixed(3)})`);
+    }
     const classes = ["asset", info.category, `shape-${info.shape}`];
     if (asset.stale) classes.push("stale");
     if (asset.predicted) classes.push("predicted");
     if (asset.markers && asset.markers.down) classes.push("is-down");
     if (picture.derived.foul_assets.includes(asset.id)) classes.push("fouling");
     if (asset.id === board.selected) classes.push("selected");
+    if (asset.corrected) classes.push("corrected");
+    if (dragged) classes.push("dragging");
     group.setAttribute("class", classes.join(" "));
-    tag.setAttribute("transform", `translate(${asset.x.toFixed(3)} ${(-asset.y).toFixed(3)})`);
+    if (!dragged) tag.setAttribute("transform", `translate(${asset.x.toFixed(3)} ${(-asset.y).toFixed(3)})`);
     tag.setAttribute("class", `tag ${info.category}${asset.stale ? " stale" : ""}`);
     drawTag(tag, asset, info);
   }
   for (const el of [...layer.children, ...tags.children]) {
     if (!present.has(el.dataset.id)) el.remove();
   }
+  declutterNames();
 }
 
 // ---------------------------------------------------------------- panels
@@ -160,7 +171,7 @@ function renderTable(picture) {
     const zone = a.zones.filter((z) => z !== "landing area").join(", ") || (a.zones.length ? "" : "—");
     const cells = [a.side_number || "—", a.id, a.class, a.squadron || "", 
       (a.zones.includes("landing area") ? "LANDING AREA " : "") + zone, a.state + (a.predicted ? " (pred)" : ""),
-      `${Math.round(a.confidence * 100)}%`, fmt(a.x), fmt(a.y), fmt(a.yaw_deg, 0),
+      `${Math.round(a.confidence * 100)}%`, fmt(a.x), fmt(a.y), formatHeading(a.yaw_deg),
       markerNuts(a).map((n) => n[2]).join(", ")];
     for (const text of cells) {
       const td = document.createElement("td");
@@ -185,8 +196,10 @@ function renderSelected(picture) {
     return;
   }
   $("sel-title").textContent = `${a.side_number || a.id} · ${a.class.toUpperCase()}`;
-  const rows = [["TRACK", a.id], ["STATE", a.state + (a.predicted ? ", predicted" : "")],
-    ["POSITION", `x ${fmt(a.x)} m, y ${fmt(a.y)} m`], ["HEADING", `${fmt(a.yaw_deg)}°`],
+  const corrected = a.corrected ? `, ${a.corrected} by an operator` : "";
+  const rows = [["TRACK", a.id], ["STATE", a.state + (a.predicted ? ", predicted" : "") + corrected],
+    ["POSITION", `x ${fmt(a.x)} m, y ${fmt(a.y)} m`],
+    ["HEADING", a.yaw_deg === null ? "—" : `${formatHeading(a.yaw_deg)}° (clockwise from the bow)`],
     ["CONFIDENCE", `${Math.round(a.confidence * 100)}%`], ["LAST SEEN", `t = ${fmt(a.last_seen_t)} s`],
     ["ZONES", a.zones.join(", ") || "—"]];
   for (const [k, v] of rows) {
@@ -234,7 +247,11 @@ function render(picture) {
   renderAssets(picture);
   renderPanels(picture);
   renderFeed(picture);
+  renderCorrections(picture);
   $("board-time").textContent = `${fmt(picture.t, 1)} s`;
+  const wall = picture.received_t === null || picture.received_t === undefined ? null : new Date(picture.received_t * 1000);
+  $("wall-time").textContent = wall ? wall.toLocaleTimeString("en-GB", { hour12: false }) : "—";
+  $("wall-time").title = wall ? wall.toISOString() : "";
   const slider = $("history-slider");
   const live = board.live || picture;
   if (live.t_first !== null) {
@@ -251,6 +268,7 @@ function render(picture) {
 function select(id) {
   board.selected = id;
   $("label-form").dataset.dirty = "0";
+  $("move-form").dataset.dirty = "0";
   if (board.shown) render(board.shown);
 }
 
@@ -376,7 +394,8 @@ function setOperator(ok, message = "", forget = true) {
   $("sign-in").hidden = ok;
   $("sign-out").hidden = !ok;
   if (message) opStatus(message, !ok);
-  if (board.shown) renderSelected(board.shown);
+  board.correctionsSeq = -1;  // the log's UNDO buttons are for operators
+  if (board.shown) render(board.shown);
 }
 
 async function signIn(token) {
@@ -463,6 +482,7 @@ async function start() {
   $("marker-form").addEventListener("change", saveMarker);
   $("history-slider").addEventListener("input", onSlider);
   $("go-live").addEventListener("click", goLive);
+  setUpCorrections();
   setOperator(false, "", false);
   if (board.token) signIn(board.token);
   connect();

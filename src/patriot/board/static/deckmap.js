@@ -173,3 +173,38 @@ function drawTag(tag, asset, info) {
     svgEl("text", { y: 0.55 }, g).textContent = text;
   });
 }
+
+// ---------------------------------------------------------------- headings as deck crews read them
+
+// The records keep SPEC yaw: degrees counter-clockwise from the bow seen from above, in
+// (-180, 180]. Deck crews read a heading as 0–359° clockwise from the bow (090 = to starboard,
+// 270 = to port). These convert for display and for the operator's entries only.
+function deckHeading(yaw) {
+  if (yaw === null || yaw === undefined) return null;
+  return ((Math.round(-yaw) % 360) + 360) % 360;
+}
+
+function formatHeading(yaw) {
+  const heading = deckHeading(yaw);
+  return heading === null ? "—" : String(heading).padStart(3, "0");
+}
+
+function yawFromHeading(heading) {
+  const yaw = ((-Number(heading) % 360) + 360) % 360;  // [0, 360)
+  return yaw > 180 ? yaw - 360 : yaw;                  // (-180, 180]
+}
+
+// ---------------------------------------------------------------- labels clear of the map's names
+
+// Zone, fixture and island names that an asset or its tag covers are hidden (class
+// "name-covered"), so the live labels stay readable; they show again when the deck clears.
+function declutterNames() {
+  const covers = [...document.querySelectorAll("#tag-layer text, #asset-layer .body")]
+    .map((el) => el.getBoundingClientRect()).filter((r) => r.width > 0 && r.height > 0);
+  for (const name of document.querySelectorAll("#deck-layer .zone-name, #deck-layer .fixture-name, #deck-layer .island-name")) {
+    name.classList.remove("name-covered");
+    const box = name.getBoundingClientRect();
+    const hit = covers.some((r) => r.left < box.right && box.left < r.right && r.top < box.bottom && box.top < r.bottom);
+    name.classList.toggle("name-covered", hit);
+  }
+}
