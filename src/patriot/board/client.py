@@ -4,7 +4,8 @@ A feed starts its own run on the board (:meth:`BoardClient.start_run`: a new run
 time, registered with ``POST /api/runs``) and then posts each record into it
 (``POST /api/runs/{run}/poses``), so a second feed into the same board never mixes with the first's
 history. Without a run, records go to ``POST /api/poses`` (the board files them under an
-unregistered run).
+unregistered run). :class:`CorrectionFeed` brings the operators' corrections of the run back to
+the feed's tracker.
 
 >>> board = BoardClient("http://127.0.0.1:8000", token="...")   # doctest: +SKIP
 >>> board.start_run("patriot track")   # doctest: +SKIP
@@ -15,15 +16,17 @@ unregistered run).
 from __future__ import annotations
 
 import subprocess
+import sys
 import time
 from types import TracebackType
-from typing import Any
+from typing import Any, Protocol
 
 import httpx
 
 from patriot.board.store import new_run_id
 from patriot.board.tokens import TOKEN_ENV
 from patriot.errors import PatriotError
+from patriot.tracking.corrections import Correction
 
 
 class BoardClient:
@@ -66,15 +69,22 @@ class BoardClient:
         self._post("/api/runs", body)
         self._registered = True
 
-    def post_poses(self, record: dict[str, Any]) -> None:
+    def post_poses(self, record: dict[str, Any]) -> dict[str, Any]:
         """POST one poses record (SPEC 3) into this client's run (``/api/runs/{run}/poses``; without
-        a run, ``/api/poses``); returns once the board committed it."""
+        a run, ``/api/poses``); returns the board's reply once it committed it (``seq`` and
+        ``corrections_seq``, the run's newest correction)."""
         if self.run is None:
-            self._post("/api/poses", record)
-            return
+            return self._post("/api/poses", record)
         if not self._registered:
             self._register()
-        self._post(f"/api/runs/{self.run}/poses", record)
+        return self._post(f"/api/runs/{self.run}/poses", record)
+
+    def corrections(self, after_seq: int = 0) -> list[Correction]:
+        """The operators' corrections of this client's run after ``after_seq``, oldest first."""
+        if self.run is None:
+            return []
+        reply = self._send("GET", f"/api/runs/{self.run}/corrections", None, {"after": after_seq}).json()
+        return [Correction.from_json(item) for item in reply["corrections"]]
 
     def set_label(self, asset_id: str, side_number: str | None = None, squadron: str | None = None) -> None:
         """Attach a side number and/or squadron to track ``asset_id``."""
@@ -85,12 +95,15 @@ class BoardClient:
         """The board's current picture (``GET /api/state``)."""
         return self._send("GET", "/api/state", None).json()
 
-    def _post(self, path: str, body: dict[str, Any]) -> None:
-        self._send("POST", path, body)
+    def _post(self, path: str, body: dict[str, Any]) -> dict[str, Any]:
+        response = self._send("POST", path, body)
+        return response.json() if response.content else {}
 
-    def _send(self, method: str, path: str, body: dict[str, Any] | None) -> httpx.Response:
+    def _send(
+        self, method: str, path: str, body: dict[str, Any] | None, params: dict[str, Any] | None = None
+    ) -> httpx.Response:
         try:
-            response = self._http.request(method, path, json=body)
+            response = self._http.request(method, path, json=body, params=params)
         except httpx.TransportError as exc:
             raise PatriotError(f"board {self.url}: unreachable ({type(exc).__name__}: {exc})") from None
         except (TypeError, ValueError) as exc:
@@ -111,6 +124,46 @@ class BoardClient:
         self, kind: type[BaseException] | None, value: BaseException | None, traceback: TracebackType | None
     ) -> None:
         self.close()
+
+
+class CorrectionTaker(Protocol):
+    """What takes the board's corrections: :class:`patriot.tracking.tracker.DeckTracker`."""
+
+    def apply_correction(self, correction: Correction, t: float) -> bool: ...
+
+
+class CorrectionFeed:
+    """A feed's records to the board and the board's corrections back to the feed's tracker.
+
+    Each record goes out with ``corrections_seq``: the newest correction the tracker had taken
+    when the record was made (the board shows an operator's correction until a record answers
+    it). When the board's reply names a newer correction, the new ones are fetched
+    (``GET /api/runs/{run}/corrections?after=SEQ``) and applied to ``tracker`` at the record's
+    time, so the next record is made with them; a feed without a run takes none.
+    """
+
+    def __init__(self, client: BoardClient, tracker: CorrectionTaker, verb: str = "patriot") -> None:
+        self.client = client
+        self.tracker = tracker
+        self.taken = 0
+        self._verb = verb
+
+    def post(self, record: dict[str, Any]) -> list[Correction]:
+        """Post ``record`` (a poses record's JSON); returns the corrections it brought back."""
+        reply = self.client.post_poses({**record, "corrections_seq": self.taken})
+        if self.client.run is None or int(reply.get("corrections_seq") or 0) <= self.taken:
+            return []
+        new = self.client.corrections(self.taken)
+        for correction in new:
+            applied = self.tracker.apply_correction(correction, float(record["t"]))
+            self.taken = correction.seq
+            target = correction.asset_id if correction.action != "undo" else f"correction {correction.undoes}"
+            outcome = "applied" if applied else "names no track here"
+            print(
+                f"{self._verb}: board correction {correction.seq} ({correction.action} {target}): {outcome}",
+                file=sys.stderr,
+            )
+        return new
 
 
 def _reason(response: httpx.Response) -> str:

@@ -15,7 +15,8 @@ coasting in the tracker) and its reader reconnects with back-off until the strea
 pipeline always takes the newest complete step and drops what it cannot keep up with, so the
 latency does not grow. Each record goes to --out as it is made (OUT.partial until the run ends,
 then renamed) and, with --board, to a running `patriot board`; every record carries capture_t,
-latency_s, processed_hz and the cameras' health. The poses file and its .summary.json are checked
+latency_s, processed_hz and the cameras' health; the operators' corrections made on the board
+(place, move, remove, merge, undo) come back to the tracker as it goes. The poses file and its .summary.json are checked
 before the run (not a directory, not an input, a place they can be written); existing files of
 those names are replaced. Ctrl-C, SIGTERM or --max-seconds end the run with
 the poses file complete. A summary (processed rate, latency percentiles, dropped frames) goes to
@@ -145,20 +146,22 @@ def _camera_file(args: argparse.Namespace) -> Path:
 
 class BoardFeed:
     """Posts live records to a board, as one run of its own (registered now, or with the first
-    record the board takes); a failed post is reported (once a minute at most) and the run goes on,
-    since the poses file keeps every record."""
+    record the board takes), and brings the operators' corrections back to ``tracker``; a failed
+    post is reported (once a minute at most) and the run goes on, since the poses file keeps every
+    record."""
 
-    def __init__(self, url: str, token: str) -> None:
-        from patriot.board.client import BoardClient
+    def __init__(self, url: str, token: str, tracker) -> None:
+        from patriot.board.client import BoardClient, CorrectionFeed
 
         self.client = BoardClient(url, token)
+        self.corrections = CorrectionFeed(self.client, tracker, "live")
         self.failures = 0
         self._last_report = -1e9
         self._guarded(lambda: self.client.start_run("patriot live"))
         print(f"live: posting to the board at {url} as run {self.client.run}", file=sys.stderr)
 
     def post(self, record: dict) -> None:
-        self._guarded(lambda: self.client.post_poses(record))
+        self._guarded(lambda: self.corrections.post(record))
 
     def _guarded(self, action) -> None:
         try:
@@ -192,9 +195,10 @@ def run(args: argparse.Namespace) -> int:
         if not (args.source.is_dir() and (args.source / "annotations.json").is_file()):
             raise PatriotError("the oracle pipeline reads labels: give it a rendered dataset directory")
         labels = LabelledFrames(RenderedDataset(args.source))
+    tracker = default_tracker()
     feed = None
     if args.board:
-        feed = BoardFeed(args.board, board_token(args))
+        feed = BoardFeed(args.board, board_token(args), tracker)
     outline = False if args.no_outline else OutlineConfig(budget_s=args.outline_budget)
     options: dict[str, object] = {} if args.pipeline == "oracle" else {"runtime": args.runtime}
     if args.pipeline == "hrnet":
@@ -242,7 +246,7 @@ def run(args: argparse.Namespace) -> int:
             assembler,
             {c.name: c for c in cameras},
             pipeline,
-            default_tracker(),
+            tracker,
             on_record=on_record,
             stop=stop,
             sources_ended=ended,

@@ -8,6 +8,8 @@ decodes). Each time step's camera frames go through the pipeline
 outline in every image that sees it → deck tracker); the output is a SPEC
 poses file with one line per time step (camera null) holding every tracked asset, track id, state
 (tentative / confirmed / coasting) and whether the pose is predicted through an occlusion.
+With --board, each record is also posted to a running `patriot board`, and the operators'
+corrections made there (place, move, remove, merge, undo) come back to the tracker as it goes.
 Stage timings go to OUT with the suffix .timings.json ("frames"; with each frame's work counts in
 "counts", e.g. the outline's fits and the aircraft its budget left unrefined). Both files are
 checked before the run (not a directory, not an input, a place they can be written) and written
@@ -124,7 +126,7 @@ def check_inputs_and_outputs(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from patriot.pipelines.runner import run_pipeline
+    from patriot.pipelines.runner import default_tracker, run_pipeline
 
     apply_threads(args.threads)
     check_inputs_and_outputs(args)
@@ -148,15 +150,17 @@ def run(args: argparse.Namespace) -> int:
         grouping=args.grouping,
         runtime=args.runtime,
     )
+    tracker = default_tracker()
     on_record = None
     if args.board:
-        from patriot.board.client import BoardClient
+        from patriot.board.client import BoardClient, CorrectionFeed
 
         client = BoardClient(args.board, token)
         run_id = client.start_run("patriot track")
         print(f"track: posting to the board at {args.board} as run {run_id}", file=sys.stderr)
-        on_record = lambda record: client.post_poses(record.to_json())  # noqa: E731
-    result = run_pipeline(dataset, pipeline, on_record=on_record)
+        feed = CorrectionFeed(client, tracker, "track")
+        on_record = lambda record: feed.post(record.to_json())  # noqa: E731
+    result = run_pipeline(dataset, pipeline, tracker=tracker, on_record=on_record)
     write_jsonl(args.out, [record.to_json() for record in result.tracked])
     timings = timings_path(args.out)
     write_json(timings, {"pipeline": pipeline.name, "frames": result.timings, "counts": result.counts})
