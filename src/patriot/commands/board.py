@@ -4,7 +4,10 @@ Open the printed URL in a browser: the deck is drawn from the deck data file, ea
 to-scale silhouette at its tracked pose (dashed and faded when predicted or not seen recently),
 people and equipment as their own symbols; a side panel shows the catapults, elevators, zones and
 the FOUL DECK alert, and lets an operator (after entering the token) set side numbers, squadrons
-and status markers. The history slider replays the deck at any past time.
+and status markers, and correct the picture: place an asset, drag one to where it stands, remove a
+false one, merge two tracks of one aircraft, undo (each correction kept with who made it; the
+feeding `patriot track` and `patriot live` apply them to their tracker). Headings read 0-359°
+clockwise from the bow. The history slider replays the deck at any past time.
 
 Inputs: poses records (SPEC 3) from `patriot track --board URL` and `patriot live --board URL`,
 each run of them a feed run of its own on the board, or a poses file replayed with --replay. Writes
@@ -43,7 +46,7 @@ from pathlib import Path
 from patriot.board.tokens import TOKEN_ENV, resolve_token
 from patriot.errors import PatriotError
 
-HELP = "serve the live Ouija board web app (deck map, operator markers, history)"
+HELP = "serve the live Ouija board web app (deck map, operator markers and corrections, history)"
 __all__ = ["TOKEN_ENV", "add_arguments", "parse_duration", "run"]
 _UNITS_S = {"s": 1.0, "m": 60.0, "h": 3600.0, "d": 86400.0, "w": 604800.0}
 #: How often [s] the board looks for runs older than --keep (at most; a tenth of --keep if shorter).
