@@ -15,7 +15,8 @@ coasting in the tracker) and its reader reconnects with back-off until the strea
 pipeline always takes the newest complete step and drops what it cannot keep up with, so the
 latency does not grow. Each record goes to --out as it is made (OUT.partial until the run ends,
 then renamed) and, with --board, to a running `patriot board`; every record carries capture_t,
-latency_s, processed_hz and the cameras' health. The poses file and its .summary.json are checked
+latency_s, processed_hz and the cameras' health; the operators' corrections made on the board
+(place, move, remove, merge, undo) come back to the tracker as it goes. The poses file and its .summary.json are checked
 before the run (not a directory, not an input, a place they can be written); existing files of
 those names are replaced. Ctrl-C, SIGTERM or --max-seconds end the run with
 the poses file complete. A summary (processed rate, latency percentiles, dropped frames) goes to
@@ -170,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
         if not (args.source.is_dir() and (args.source / "annotations.json").is_file()):
             raise PatriotError("the oracle pipeline reads labels: give it a rendered dataset directory")
         labels = LabelledFrames(RenderedDataset(args.source))
+    tracker = default_tracker()
     feed = None
     if args.board:
         from patriot.live.board_feed import BoardFeed
@@ -200,7 +202,10 @@ def run(args: argparse.Namespace) -> int:
         data = record.to_json()
         out.write(data)
         if feed is not None:
+            # the record as made: with the operators' corrections the tracker had taken so far;
+            # those the board has sent back since go into the tracker before the next step
             feed.post(data)
+            feed.apply_corrections(tracker, record.record.t)
         if record.capture_t is not None and out.lines % 10 == 1:
             print(
                 f"live: frame {record.record.frame}, {record.processed_hz:.2f} steps/s, "
@@ -227,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
             assembler,
             {c.name: c for c in cameras},
             pipeline,
-            default_tracker(),
+            tracker,
             on_record=on_record,
             stop=stop,
             sources_ended=ended,

@@ -6,6 +6,13 @@ Records are posted in the order they were made (the board refuses a record older
 latest). When the board falls behind by ``max_pending`` records, the oldest waiting one is dropped
 (the board shows the newest picture; the poses file keeps every record) and counted. A failed post
 is counted and reported on stderr once a minute at most; the run goes on.
+
+The operators' corrections come back the same way as for ``patriot track --board``
+(:class:`patriot.board.client.CorrectionFeed`), split between the two threads: the sender sees in
+the board's reply that there are newer corrections and fetches them; the loop's thread, which
+alone touches the tracker, applies them between two steps (:meth:`BoardFeed.apply_corrections`).
+Each record carries ``corrections_seq``, the newest correction its tracker had taken when the
+record was made, so the board keeps showing a correction until a record made with it arrives.
 """
 
 from __future__ import annotations
@@ -16,8 +23,9 @@ import threading
 import time
 from typing import Any
 
-from patriot.board.client import BoardClient
+from patriot.board.client import BoardClient, CorrectionTaker
 from patriot.errors import PatriotError
+from patriot.tracking.corrections import Correction
 
 
 class BoardFeed:
@@ -28,6 +36,9 @@ class BoardFeed:
         self.client = BoardClient(url, token)
         self.failures = 0
         self.dropped = 0
+        self.taken = 0  # the newest correction applied to the tracker (loop thread)
+        self._fetched = 0  # the newest correction fetched from the board (sender thread)
+        self._arrived: list[Correction] = []  # fetched, not yet applied
         self._max_pending = max_pending
         self._pending: collections.deque[dict[str, Any]] = collections.deque()
         self._wake = threading.Condition()
@@ -43,7 +54,9 @@ class BoardFeed:
         return self.client.run
 
     def post(self, record: dict[str, Any]) -> None:
-        """Queue one poses record (SPEC 3) for the board; never blocks."""
+        """Queue one poses record (SPEC 3) for the board, stamped with the corrections taken so
+        far; never blocks."""
+        record = {**record, "corrections_seq": self.taken}
         with self._wake:
             if len(self._pending) >= self._max_pending:
                 self._pending.popleft()
@@ -61,6 +74,22 @@ class BoardFeed:
             self.dropped += len(self._pending)
             self._pending.clear()
 
+    def apply_corrections(self, tracker: CorrectionTaker, t: float) -> list[Correction]:
+        """Apply the corrections fetched since the last call to ``tracker`` at time ``t`` [s] (call
+        from the thread that runs the tracker, between steps); returns them."""
+        with self._wake:
+            arrived, self._arrived = self._arrived, []
+        for correction in arrived:
+            applied = tracker.apply_correction(correction, t)
+            self.taken = correction.seq
+            target = correction.asset_id if correction.action != "undo" else f"correction {correction.undoes}"
+            outcome = "applied" if applied else "names no track here"
+            print(
+                f"live: board correction {correction.seq} ({correction.action} {target}): {outcome}",
+                file=sys.stderr,
+            )
+        return arrived
+
     def idle(self) -> bool:
         """Nothing waiting and nothing being sent."""
         with self._wake:
@@ -75,9 +104,19 @@ class BoardFeed:
                     return
                 record = self._pending.popleft()
                 self._busy = True
-            self._guarded(lambda record=record: self.client.post_poses(record))
+            self._guarded(lambda record=record: self._post_and_fetch(record))
             with self._wake:
                 self._busy = False
+
+    def _post_and_fetch(self, record: dict[str, Any]) -> None:
+        reply = self.client.post_poses(record)
+        if self.client.run is None or int(reply.get("corrections_seq") or 0) <= self._fetched:
+            return
+        new = self.client.corrections(self._fetched)
+        if new:
+            self._fetched = new[-1].seq
+            with self._wake:
+                self._arrived.extend(new)
 
     def _guarded(self, action) -> None:
         try:
