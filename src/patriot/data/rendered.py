@@ -35,6 +35,27 @@ class TrueKeypoints:
 
 
 @dataclass
+class TrueBox:
+    """One asset's labelled box in one camera image (from the COCO annotations, every class).
+
+    bbox: (4,) [x0, y0, x1, y1] pixels of the visible mesh; amodal: (4,) the same for the whole
+    projected mesh clipped to the image (None when the file has none): where the two differ, an
+    occluder (or the image border) cut the visible box.
+    """
+
+    asset_id: str
+    class_name: str
+    camera: str
+    bbox: np.ndarray
+    amodal: np.ndarray | None = None
+
+
+def _corners(xywh: Any) -> np.ndarray:
+    x, y, w, h = (float(v) for v in xywh)
+    return np.array([x, y, x + w, y + h])
+
+
+@dataclass
 class FrameSet:
     """Everything seen at one time step: each camera's image (path, or decoded frame for video
     input) and, for a labelled dataset, its annotations and the truth."""
@@ -44,6 +65,7 @@ class FrameSet:
     image_paths: dict[str, Path]
     keypoints: list[TrueKeypoints] = field(default_factory=list)
     truth: PosesRecord | None = None
+    boxes: list[TrueBox] = field(default_factory=list)  # every labelled asset's box (people too)
     images: dict[str, np.ndarray] | None = None  # decoded frames (video input); else read from image_paths
 
 
@@ -98,6 +120,22 @@ class RenderedDataset:
             category = categories.get(annotation.get("category_id"))
             if category is None:
                 raise PatriotError(f"{path}: annotation {annotation.get('id')!r} has an unknown category_id")
+            if "bbox" in annotation:
+                amodal = annotation.get("amodal_bbox")
+                try:
+                    frames[int(image["frame"])].boxes.append(
+                        TrueBox(
+                            asset_id=str(annotation.get("asset_id", annotation.get("id"))),
+                            class_name=category["name"],
+                            camera=image["camera"],
+                            bbox=_corners(annotation["bbox"]),
+                            amodal=None if amodal is None else _corners(amodal),
+                        )
+                    )
+                except (TypeError, ValueError):
+                    raise PatriotError(
+                        f"{path}: annotation {annotation.get('id')!r} has a malformed bbox"
+                    ) from None
             raw = annotation.get("keypoints") or []
             if not raw:
                 continue

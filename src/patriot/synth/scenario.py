@@ -32,6 +32,7 @@ first/last keyframe.
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -140,6 +141,17 @@ class ScenarioAsset:
     def is_aircraft(self) -> bool:
         return self.class_name in AIRCRAFT_CLASSES
 
+    @property
+    def jersey(self) -> str | None:
+        """A person's jersey colour (a :data:`JERSEYS` name): its ``paint``, else one chosen from
+        its id (stable between runs); None for other classes."""
+        if self.class_name != "person":
+            return None
+        if self.paint:
+            return self.paint
+        names = sorted(JERSEYS)
+        return names[zlib.crc32(self.id.encode()) % len(names)]
+
     def pose_at(self, t: float) -> tuple[float, float, float]:
         """(x [m], y [m], yaw [deg] wrapped to (-180, 180]) at time t (s)."""
         frames = self.keyframes
@@ -182,11 +194,14 @@ class Scenario:
         return np.arange(count) / self.fps
 
     def poses_at(self, t: float) -> list[DeckPose]:
-        """Every asset's true pose at time t (confidence 1), wings in ``extra`` for aircraft."""
+        """Every asset's true pose at time t (confidence 1), wings in ``extra`` for aircraft, the
+        jersey colour as ``role`` for people (SPEC 3)."""
         poses = []
         for asset in self.assets:
             x, y, yaw = asset.pose_at(t)
             extra = {"wings": asset.wings} if asset.is_aircraft else {}
+            if asset.jersey is not None:
+                extra["role"] = asset.jersey
             poses.append(DeckPose(asset.id, asset.class_name, x, y, yaw, 1.0, extra=extra))
         return poses
 

@@ -10,7 +10,6 @@ same description). Instance ids are what the renderer writes into its id image:
 from __future__ import annotations
 
 import math
-import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -63,11 +62,8 @@ def asset_paint(asset: ScenarioAsset) -> tuple[float, float, float]:
 
     People without a ``paint`` get a jersey colour chosen from their id (stable between runs).
     """
-    if asset.class_name == "person":
-        if asset.paint:
-            return JERSEYS[asset.paint]
-        names = sorted(JERSEYS)
-        return JERSEYS[names[zlib.crc32(asset.id.encode()) % len(names)]]
+    if asset.jersey is not None:
+        return JERSEYS[asset.jersey]
     return LIVERIES[asset.paint or DEFAULT_PAINT.get(asset.class_name, "navy-grey")]
 
 
