@@ -39,6 +39,9 @@ aircraft's length (the keypoint pipelines' rule, :data:`patriot.pipelines.solvin
 DUPLICATE_FRACTION`) are cut to the one with the largest box (:func:`patriot.tracking.fusion.
 suppress_duplicates`): a part box is smaller than the whole aircraft's, while the confidence did
 not tell them apart.
+
+The people and tractors the same detector pass found are placed on the deck from their boxes
+(:mod:`patriot.pipelines.ground_assets`).
 """
 
 from __future__ import annotations
@@ -63,6 +66,7 @@ from patriot.models.encdec import (
     reconstruction_confidence,
 )
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.ground_assets import GroundAssetPlacer, add_ground_assets, boxes_from_detections
 from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner, refine_estimate_poses
 from patriot.pipelines.solving import DUPLICATE_FRACTION, duplicate_radii
 from patriot.pipelines.topdown import (
@@ -159,6 +163,7 @@ class EncDecPipeline:
         self.yaw_sigma_deg = config.yaw_sigma_deg if yaw_sigma_deg is None else yaw_sigma_deg
         self.gate_m, self.batch_size = gate_m, batch_size
         self.duplicate_fraction = duplicate_fraction
+        self.ground = GroundAssetPlacer()  # people and vehicles from the detector's boxes
 
     @torch.no_grad()
     def camera_poses(
@@ -260,7 +265,7 @@ class EncDecPipeline:
         priors = hints if self.uses_track_hints else None
         counts: dict[str, int] = {}
         fused = refine_estimate_poses(self.outline, fused, images, cameras, stages, priors, counts)
-        return FrameEstimate(
+        estimate = FrameEstimate(
             frame=frame_set.frame,
             t=frame_set.t,
             poses=fused,
@@ -268,6 +273,8 @@ class EncDecPipeline:
             stage_seconds=stages,
             stage_counts=counts,
         )
+        people_and_vehicles = boxes_from_detections(self.detector.last_ground)  # the same detector pass
+        return add_ground_assets(estimate, self.ground, people_and_vehicles, cameras, images)
 
 
 def build_encdec_pipeline(

@@ -7,7 +7,9 @@ estimate from the mirrored crop (:mod:`patriot.pipelines.flip_test`, on by defau
 back through each crop's affine; each keypoint's heatmap peak is its confidence (the solver's weight),
 keypoints below ``min_keypoint_confidence`` are dropped, sets with fewer than ``min_keypoints`` left
 are dropped. Then :func:`patriot.pipelines.solving.solve_keypoint_sets` and the outline refinement
-of each fused pose (:mod:`patriot.pipelines.outline`, unless built with ``outline=False``).
+of each fused pose (:mod:`patriot.pipelines.outline`, unless built with ``outline=False``). The
+people and tractors the same detector pass found are placed on the deck from their boxes
+(:mod:`patriot.pipelines.ground_assets`).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from patriot.models.hrnet import HRNetConfig
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.detector_rotation import DetectorRotation
 from patriot.pipelines.flip_test import merge_estimates, unflip_keypoints
+from patriot.pipelines.ground_assets import GroundAssetPlacer, add_ground_assets, boxes_from_detections
 from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.pipelines.topdown import (
@@ -93,6 +96,7 @@ class HRNetPipeline:
         if detector_cameras is not None and not track_hints:
             raise PatriotError("hrnet: detector_cameras needs track_hints (the crops of the other cameras)")
         self.rotation = DetectorRotation(detector_cameras)
+        self.ground = GroundAssetPlacer()  # people and vehicles from the detector's boxes
 
     @torch.no_grad()
     def keypoints(
@@ -181,7 +185,8 @@ class HRNetPipeline:
             raise ValueError("the hrnet pipeline needs the camera images")
         hints = hints if self.uses_track_hints else None
         keypoint_sets, stages = self.keypoints(images, cameras, hints)
-        return estimate_from_keypoints(
+        people_and_vehicles = boxes_from_detections(self.detector.last_ground)  # the same detector pass
+        estimate = estimate_from_keypoints(
             frame_set,
             cameras,
             keypoint_sets,
@@ -191,6 +196,7 @@ class HRNetPipeline:
             images=images,
             outline=self.outline,
         )
+        return add_ground_assets(estimate, self.ground, people_and_vehicles, cameras, images)
 
 
 def _keypoint_box(xy: np.ndarray, confidence: np.ndarray, min_keypoints: int = 4) -> np.ndarray | None:

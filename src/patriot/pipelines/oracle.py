@@ -1,5 +1,7 @@
 """The ``oracle`` pipeline: the true keypoints (visible ones only) plus Gaussian pixel noise, through
-the same solvers as the networks — the accuracy limit of the geometry (SPEC 5)."""
+the same solvers as the networks — the accuracy limit of the geometry (SPEC 5). People and tractors
+come from their labelled boxes with the same noise on each edge, placed by
+:mod:`patriot.pipelines.ground_assets` (no images: no jersey reading)."""
 
 from __future__ import annotations
 
@@ -12,6 +14,12 @@ from patriot.choices import DEFAULT_SOLVER, Solver
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.ground_assets import (
+    GroundAssetPlacer,
+    GroundConfig,
+    add_ground_assets,
+    boxes_from_truth,
+)
 from patriot.pipelines.solving import estimate_from_keypoints
 from patriot.records import Keypoints
 
@@ -33,6 +41,10 @@ class OraclePipeline:
         self.min_keypoints = int(min_keypoints)
         self.name = "oracle"
         self._aircraft = set(aircraft_classes())
+        # truth boxes: their edges are known to the noise (and the half pixel of the id image's grid)
+        self.ground = GroundAssetPlacer(
+            GroundConfig(edge_sigma_px=max(self.noise_px, 0.5), edge_sigma_fraction=0.0)
+        )
 
     def keypoints(self, frame_set: FrameSet) -> list[Keypoints]:
         """The frame's noisy visible true keypoints, one set per aircraft per camera."""
@@ -54,4 +66,7 @@ class OraclePipeline:
         start = time.perf_counter()
         keypoint_sets = self.keypoints(frame_set)
         stages = {"keypoints": time.perf_counter() - start}
-        return estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages)
+        estimate = estimate_from_keypoints(frame_set, cameras, keypoint_sets, self.solver, stages)
+        rng = np.random.default_rng([self.seed, frame_set.frame, 1])
+        boxes = boxes_from_truth(frame_set, cameras, self.noise_px, rng)
+        return add_ground_assets(estimate, self.ground, boxes, cameras)

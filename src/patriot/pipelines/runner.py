@@ -16,6 +16,7 @@ from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.pipelines.base import FrameEstimate, Pipeline
 from patriot.records import Keypoints, PosesRecord
+from patriot.tracking.roles import CrewTracker
 from patriot.tracking.tracker import DeckTracker, TrackerConfig
 
 
@@ -48,8 +49,10 @@ def default_tracker() -> DeckTracker:
     """The tracker every run uses unless given one: assets present when the run starts are
     confirmed at once (as ByteTrack does on its first frame), and tracks are born from pose
     confidence 0.3 (the keypoint pipelines' pose confidence is the mean heatmap peak, which stays
-    under 0.5 for weakly trained networks)."""
-    return DeckTracker(TrackerConfig(confirm_at_start=True, high_confidence=0.3))
+    under 0.5 for weakly trained networks). People and vehicles are followed by position (their
+    poses come without a heading) and a person's track reports the role its jersey readings
+    elect (:class:`patriot.tracking.roles.CrewTracker`)."""
+    return CrewTracker(TrackerConfig(confirm_at_start=True, high_confidence=0.3))
 
 
 @dataclass

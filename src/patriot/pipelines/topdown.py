@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +19,7 @@ from patriot.devices import pick_device
 from patriot.errors import PatriotError
 from patriot.models.checkpoint import Checkpoint, load_checkpoint, load_model
 from patriot.models.detector import DetectorConfig, detect
+from patriot.pipelines.ground_assets import ground_detections
 from patriot.pipelines.weights import weights_dir
 from patriot.records import Detections
 from patriot.runtime import Runtime
@@ -64,8 +65,8 @@ def load_network(
 
 # Detections of identical images by identical detector settings, shared by the top-down pipelines
 # of one process (`patriot demo` and `patriot eval` run hrnet and encdec on the same frames):
-# key → (detections, the seconds they took when computed).
-_SHARED: dict[tuple, tuple[dict[str, Detections], float]] = {}
+# key → (aircraft detections, people and vehicle detections, the seconds they took when computed).
+_SHARED: dict[tuple, tuple[dict[str, Detections], dict[str, Detections], float]] = {}
 _SHARED_LIMIT = 4096
 
 
@@ -86,7 +87,9 @@ class DetectorStage:
     the detections of identical images from another pipeline with the same detector file and
     settings (``last_seconds`` then reports the time they took when computed, so that stage
     timings stay honest); ``weights`` names the detector file for that. ``runtime``: where
-    ``model`` runs (torch, or an ONNX Runtime stand-in, :func:`load_network`)."""
+    ``model`` runs (torch, or an ONNX Runtime stand-in, :func:`load_network`). The same pass's
+    people and vehicles (:func:`patriot.pipelines.ground_assets.ground_detections`, at most
+    ``max_ground_detections`` a camera) are left in ``last_ground`` for the ground-asset stage."""
 
     model: torch.nn.Module
     config: DetectorConfig
@@ -98,6 +101,8 @@ class DetectorStage:
     weights: str = ""
     runtime: Runtime = "torch"
     last_seconds: float = 0.0
+    max_ground_detections: int = 50
+    last_ground: dict[str, Detections] = field(default_factory=dict)
 
     @classmethod
     def load(
@@ -122,14 +127,15 @@ class DetectorStage:
             )
             key = (*settings, self.batch_cameras, _images_digest(images))
             if key in _SHARED:
-                found, self.last_seconds = _SHARED[key]
+                found, ground, self.last_seconds = _SHARED[key]
+                self.last_ground = dict(ground)
                 return dict(found)
         out = self._detect(images)
         self.last_seconds = time.perf_counter() - start
         if key is not None:
             if len(_SHARED) >= _SHARED_LIMIT:
                 _SHARED.pop(next(iter(_SHARED)))
-            _SHARED[key] = (dict(out), self.last_seconds)
+            _SHARED[key] = (dict(out), dict(self.last_ground), self.last_seconds)
         return out
 
     def _detect(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
@@ -141,6 +147,9 @@ class DetectorStage:
                 found.update(
                     detect(self.model, self.config, {name: image}, self.device, self.score_threshold)
                 )
+        self.last_ground = {
+            name: ground_detections(d, self.max_ground_detections) for name, d in found.items()
+        }
         return {name: aircraft_detections(d, self.max_detections) for name, d in found.items()}
 
 

@@ -1,0 +1,232 @@
+"""People and vehicles on the deck: their boxes in each camera → one fused deck position each.
+
+The aircraft pipelines find the deck crew and the tow tractors in the same detector pass as the
+aircraft (the detector is trained on every asset class) or, for the oracle, in the labels' boxes.
+This stage places them:
+
+1. each box gets a deck position in its camera (:mod:`patriot.geometry.ground_point`): a person
+   from the foot and head rays of an upright body of :data:`~patriot.geometry.ground_point.
+   PERSON_HEIGHT_M`, a vehicle from its cuboid fitted to the box (:data:`VEHICLE_SIZES`); the
+   covariance follows from the box edges' σ (``edge_sigma_px``, or ``edge_sigma_fraction`` × the
+   box height when larger: a detector's box edges are that loose);
+2. a person whose head is in view also gets a jersey reading (:mod:`patriot.pipelines.jersey`)
+   when the images are given;
+3. one camera's two boxes on one asset (:func:`patriot.tracking.fusion.suppress_duplicates`) are
+   cut to the most confident, then each class's camera poses are grouped across cameras on the deck
+   (:func:`patriot.tracking.fusion.cluster_camera_poses`, ``person_gate_m`` / ``vehicle_gate_m``)
+   and fused by their covariances (:func:`~patriot.tracking.fusion.fuse_cluster`); the fused
+   person's ``role`` is the jersey colour its cameras' readings agree on most (their shares summed).
+
+No heading is measured: a person's facing does not show in a box, and a box leaves a cuboid's
+heading ambiguous (``yaw_deg`` None; the tracker follows them by position).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torchvision
+
+from patriot.data.rendered import FrameSet
+from patriot.geometry.camera import Camera
+from patriot.geometry.ground_point import BoxEnds, GroundPoint, ends_inside_image, place_cuboid, place_upright
+from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.jersey import UNKNOWN_ROLE, classify_jersey
+from patriot.records import DeckPose, Detections
+from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
+
+PERSON_CLASS = "person"
+# Support equipment with a cuboid model: (length along its front, width, height), metres. The tow
+# tractor: a low cab-less aircraft tow tractor about 3.7 × 1.9 × 1.3 m.
+VEHICLE_SIZES: dict[str, tuple[float, float, float]] = {"tractor": (3.7, 1.9, 1.3)}
+GROUND_CLASSES: tuple[str, ...] = (PERSON_CLASS, *VEHICLE_SIZES)
+
+
+@dataclass
+class GroundBox:
+    """One person's or vehicle's box in one camera: ``box`` [x0, y0, x1, y1] px, ``confidence``
+    in [0, 1], ``ends`` the edges that show the object's own extent (None: the edges inside the
+    image) and ``source`` (a detection index or truth id, for the records)."""
+
+    camera: str
+    class_name: str
+    box: np.ndarray
+    confidence: float
+    ends: BoxEnds | None = None
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class GroundConfig:
+    """The placement's settings: box edge σ in pixels (``edge_sigma_px``, or ``edge_sigma_fraction``
+    × the box height where larger), the fusion gates and duplicate radii in metres, and whether to
+    read the jerseys (``roles``)."""
+
+    edge_sigma_px: float = 1.0
+    edge_sigma_fraction: float = 0.05
+    person_gate_m: float = 2.0
+    vehicle_gate_m: float = 3.0
+    person_duplicate_m: float = 0.5
+    vehicle_duplicate_m: float = 2.0
+    roles: bool = True
+
+
+@dataclass
+class GroundAssetPlacer:
+    """Boxes of one time step → per-camera and fused :class:`DeckPose` s of people and vehicles."""
+
+    config: GroundConfig = field(default_factory=GroundConfig)
+
+    def place(self, box: GroundBox, camera: Camera) -> GroundPoint | None:
+        """One box's deck position in its camera, or None (its ends not seen, its rays above the horizon)."""
+        ends = box.ends or ends_inside_image(box.box, camera)
+        height = float(box.box[3] - box.box[1])
+        sigma = max(self.config.edge_sigma_px, self.config.edge_sigma_fraction * height)
+        if box.class_name == PERSON_CLASS:
+            return place_upright(camera, box.box, ends, edge_sigma_px=sigma)
+        return place_cuboid(camera, box.box, VEHICLE_SIZES[box.class_name], ends, edge_sigma_px=sigma)
+
+    def camera_poses(
+        self,
+        boxes: list[GroundBox],
+        cameras: dict[str, Camera],
+        images: dict[str, np.ndarray] | None = None,
+    ) -> list[DeckPose]:
+        """Each placed box as a pose with ``extra["camera"]``, ``extra["box"]`` and, for a person
+        whose head shows in a given image, ``extra["role"]`` and ``extra["role_share"]``."""
+        poses = []
+        for box in boxes:
+            camera = cameras[box.camera]
+            point = self.place(box, camera)
+            if point is None or not np.all(np.isfinite(point.covariance)):
+                continue
+            covariance = np.zeros((3, 3))
+            covariance[:2, :2] = point.covariance
+            covariance[2, 2] = np.inf
+            extra: dict[str, object] = {"camera": box.camera, "box": [round(float(v), 2) for v in box.box]}
+            ends = box.ends or ends_inside_image(box.box, camera)
+            image = None if images is None else images.get(box.camera)
+            if self.config.roles and box.class_name == PERSON_CLASS and ends.top and image is not None:
+                reading = classify_jersey(image, box.box)
+                extra.update(role=reading.role, role_share=round(reading.share, 3))
+            poses.append(
+                DeckPose(
+                    id=box.source or f"{box.camera}#{len(poses)}",
+                    class_name=box.class_name,
+                    x=float(point.xy[0]),
+                    y=float(point.xy[1]),
+                    yaw_deg=None,
+                    confidence=float(box.confidence),
+                    covariance=covariance,
+                    extra=extra,
+                )
+            )
+        return poses
+
+    def fuse(self, camera_poses: list[DeckPose]) -> tuple[list[DeckPose], list[DeckPose]]:
+        """(fused poses, one per asset; the camera poses left after the duplicate cut)."""
+        cfg = self.config
+        radii = {
+            name: cfg.person_duplicate_m if name == PERSON_CLASS else cfg.vehicle_duplicate_m
+            for name in {p.class_name for p in camera_poses}
+        }
+        kept = [camera_poses[i] for i in suppress_duplicates(camera_poses, radii)] if camera_poses else []
+        fused = []
+        for class_name in sorted({p.class_name for p in kept}):
+            members = [p for p in kept if p.class_name == class_name]
+            gate = cfg.person_gate_m if class_name == PERSON_CLASS else cfg.vehicle_gate_m
+            for cluster in cluster_camera_poses(members, gate_m=gate):
+                group = [members[i] for i in cluster]
+                pose = fuse_cluster(group)
+                pose.id = ""  # the runner names fused poses
+                if class_name == PERSON_CLASS and any("role" in p.extra for p in group):
+                    pose.extra["role"] = fused_role(group)
+                fused.append(pose)
+        return fused, kept
+
+    def __call__(
+        self,
+        boxes: list[GroundBox],
+        cameras: dict[str, Camera],
+        images: dict[str, np.ndarray] | None = None,
+    ) -> tuple[list[DeckPose], list[DeckPose]]:
+        """(fused poses, camera poses) of a time step's boxes."""
+        return self.fuse(self.camera_poses(boxes, cameras, images))
+
+
+def fused_role(poses: list[DeckPose]) -> str:
+    """The jersey colour the cameras' readings (``extra["role"]``, weighed by ``extra["role_share"]``)
+    agree on most, ``"unknown"`` when none read one."""
+    weights: dict[str, float] = {}
+    for pose in poses:
+        role = pose.extra.get("role", UNKNOWN_ROLE)
+        if role != UNKNOWN_ROLE:
+            weights[role] = weights.get(role, 0.0) + float(pose.extra.get("role_share", 1.0))
+    return max(weights, key=lambda name: (weights[name], name)) if weights else UNKNOWN_ROLE
+
+
+def ground_detections(detections: Detections, max_detections: int = 50, nms_iou: float = 0.5) -> Detections:
+    """The people and vehicles among one camera's detections, best first, at most
+    ``max_detections``, one class's overlapping boxes suppressed at ``nms_iou`` (torchvision's
+    ``ops.batched_nms``)."""
+    mask = np.array([c in GROUND_CLASSES for c in detections.class_names], dtype=bool)
+    kept = detections[mask]
+    if len(kept) > 1:
+        labels = torch.tensor([GROUND_CLASSES.index(c) for c in kept.class_names])
+        survivors = torchvision.ops.batched_nms(
+            torch.from_numpy(kept.boxes).float(), torch.from_numpy(kept.confidence).float(), labels, nms_iou
+        ).numpy()
+        kept = kept[np.sort(survivors)]
+    order = np.argsort(-kept.confidence, kind="stable")[:max_detections]
+    return kept[order]
+
+
+def boxes_from_detections(detections: dict[str, Detections]) -> list[GroundBox]:
+    """Every camera's person and vehicle detections as :class:`GroundBox` es (ends: inside the image)."""
+    return [
+        GroundBox(
+            name, found.class_names[i], found.boxes[i], float(found.confidence[i]), source=f"{name}#g{i}"
+        )
+        for name, found in sorted(detections.items())
+        for i in range(len(found))
+        if found.class_names[i] in GROUND_CLASSES
+    ]
+
+
+def boxes_from_truth(
+    frame_set: FrameSet, cameras: dict[str, Camera], noise_px: float, rng: np.random.Generator
+) -> list[GroundBox]:
+    """The labelled person and vehicle boxes of a time step, each edge moved by N(0, noise_px²).
+    An edge is seen when it lies inside the image and the visible box reaches the whole mesh's
+    box there (within 1.5 px): where the two differ, an occluder cut it (the boxes' counterpart of
+    the oracle's visible keypoints)."""
+    boxes = []
+    for truth in frame_set.boxes:
+        if truth.class_name not in GROUND_CLASSES or truth.camera not in cameras:
+            continue
+        inside = ends_inside_image(truth.bbox, cameras[truth.camera]).as_array()
+        whole = np.ones(4, dtype=bool) if truth.amodal is None else np.abs(truth.bbox - truth.amodal) <= 1.5
+        seen = inside & whole
+        box = truth.bbox + rng.normal(0.0, noise_px, 4)
+        boxes.append(GroundBox(truth.camera, truth.class_name, box, 1.0, BoxEnds(*seen), truth.asset_id))
+    return boxes
+
+
+def add_ground_assets(
+    estimate: FrameEstimate,
+    placer: GroundAssetPlacer,
+    boxes: list[GroundBox],
+    cameras: dict[str, Camera],
+    images: dict[str, np.ndarray] | None = None,
+) -> FrameEstimate:
+    """``estimate`` (a time step's aircraft) with the people and vehicles of ``boxes`` added to its
+    poses and camera poses, and the stage's time as ``stage_seconds["ground"]``."""
+    start = time.perf_counter()
+    fused, camera_poses = placer(boxes, cameras, images)
+    estimate.poses.extend(fused)
+    estimate.camera_poses.extend(camera_poses)
+    estimate.stage_seconds["ground"] = time.perf_counter() - start
+    return estimate
