@@ -9,6 +9,12 @@ from patriot.assets import aircraft_classes, load_aircraft
 from patriot.choices import DEFAULT_GROUPING, Grouping, Solver
 from patriot.data.rendered import RenderedDataset
 from patriot.evaluation.coco_truth import observable_from_coco, truth_keypoints_from_coco
+from patriot.evaluation.ground_metrics import (
+    GroundClassMetrics,
+    evaluate_ground,
+    records_of_classes,
+    seen_in_boxes,
+)
 from patriot.evaluation.keypoint_metrics import keypoint_pixel_errors
 from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluate_poses
 from patriot.evaluation.report import write_report
@@ -65,12 +71,9 @@ def variants(
 
 
 def aircraft_truth(dataset: RenderedDataset) -> list[PosesRecord]:
-    """Truth records restricted to aircraft: the classes every pose pipeline estimates."""
-    classes = set(aircraft_classes())
-    return [
-        PosesRecord(r.frame, r.t, None, [a for a in r.assets if a.class_name in classes])
-        for r in sorted(dataset.truth.values(), key=lambda r: r.frame)
-    ]
+    """Truth records restricted to aircraft: the classes of the pose table (people and vehicles
+    have a table of their own, :mod:`patriot.evaluation.ground_metrics`)."""
+    return records_of_classes(list(dataset.truth.values()), frozenset(aircraft_classes()))
 
 
 def run_variant(
@@ -141,19 +144,24 @@ def evaluate_dataset(
     runs: dict[str, RunResult] = {}
     tracking: dict[str, dict] = {}
     keypoint_errors: dict[str, dict] = {}
+    ground: dict[str, dict[str, GroundClassMetrics]] = {}
+    all_truth = sorted(dataset.truth.values(), key=lambda r: r.frame)
+    seen = seen_in_boxes(dataset.frames())
     for variant in variants_to_run:
         run = run_variant(dataset, variant, seed=seed, progress=progress, runtime=runtime)
         runs[variant.label] = run
+        tracked_aircraft = records_of_classes(run.tracked, aircraft)
         results[variant.label] = evaluate_poses(
-            truth, run.tracked, timings=frame_timings(run), observable=observable
+            truth, tracked_aircraft, timings=frame_timings(run), observable=observable
         )
-        tracking[variant.label] = tracking_metrics(truth, run.tracked, gate_m=1.0)
+        tracking[variant.label] = tracking_metrics(truth, tracked_aircraft, gate_m=1.0)
+        ground[variant.label] = evaluate_ground(all_truth, run.tracked, seen=seen)
         estimated = [(frame, kp) for frame, sets in run.keypoints.items() for kp in sets]
         keypoint_errors[variant.label] = keypoint_pixel_errors(true_keypoints, estimated, keypoint_names)
     notes = [
         f"Dataset: {dataset_dir} ({len(dataset)} time steps × {len(dataset.cameras)} cameras).",
-        "Poses are scored for aircraft; an asset counts as observable in a frame when some camera sees "
-        "≥ 6 of its keypoints.",
+        "The pose table scores the aircraft; an asset counts as observable in a frame when some camera "
+        "sees ≥ 6 of its keypoints. People and vehicles are scored in a table of their own.",
         "Times are per time step (all cameras) on this machine, from reading the frames to the tracker's output.",
     ]
     with output_directory(target) as tmp:
@@ -164,5 +172,6 @@ def evaluate_dataset(
             tracking=tracking,
             keypoint_errors=keypoint_errors,
             notes=notes,
+            ground=ground,
         )
     return results, runs

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from patriot.evaluation.ground_metrics import GroundClassMetrics
 from patriot.evaluation.paper import PAPER_LABEL, PAPER_ROWS
 from patriot.evaluation.plots import plot_error_over_time, plot_yaw_histogram
 from patriot.evaluation.pose_metrics import AssetMetrics, PipelineResult
@@ -100,6 +101,53 @@ def text_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
         )
 
     return "\n".join([line(header), "  ".join("-" * w for w in widths), *(line(r) for r in rows)])
+
+
+GROUND_COLUMNS = (
+    "Pipeline",
+    "Class",
+    "Assets",
+    "Frames",
+    "% within 1 m",
+    "% within 1 m (seen)",
+    "Median m",
+    "p95 m",
+    "ID switches",
+    "FP/frame",
+    "Role frames",
+    "Role correct %",
+    "Role unknown %",
+    "Role wrong %",
+)
+
+
+def ground_table_rows(ground: Mapping[str, Mapping[str, GroundClassMetrics]]) -> list[list[str]]:
+    """The people-and-vehicles table's cells: one row per pipeline and class."""
+    return [
+        [
+            pipeline,
+            row.class_name,
+            str(row.assets),
+            str(row.frames),
+            _number(row.within_spec_pct, 1),
+            _number(row.within_spec_seen_pct, 1),
+            _number(row.distance_median_m, 3),
+            _number(row.distance_p95_m, 3),
+            _cell(row.id_switches),
+            _number(row.false_positives_per_frame, 2),
+            str(row.role_frames),
+            _number(row.role_correct_pct, 1),
+            _number(row.role_unknown_pct, 1),
+            _number(row.role_wrong_pct, 1),
+        ]
+        for pipeline, rows in ground.items()
+        for row in rows.values()
+    ]
+
+
+def format_ground_table(ground: Mapping[str, Mapping[str, GroundClassMetrics]]) -> str:
+    """The people-and-vehicles table of :func:`write_report` as plain text."""
+    return text_table(GROUND_COLUMNS, ground_table_rows(ground))
 
 
 def format_table(results: Mapping[str, PipelineResult]) -> str:
@@ -232,6 +280,7 @@ def write_report(
     tracking: dict[str, dict] | None = None,
     keypoint_errors: dict[str, dict] | None = None,
     notes: list[str] | None = None,
+    ground: dict[str, dict[str, GroundClassMetrics]] | None = None,
 ) -> None:
     """Write ``out_dir/report.md``, ``out_dir/metrics.json`` and ``out_dir/plots/*.png``.
 
@@ -239,7 +288,8 @@ def write_report(
     ``tracking``: pipeline name → tracking metrics (MOTA, IDF1, ID switches, ...);
     ``keypoint_errors``: pipeline name →
     :func:`~patriot.evaluation.keypoint_metrics.keypoint_pixel_errors` result; ``notes``: lines
-    added to the report as a list.
+    added to the report as a list; ``ground``: pipeline name → class →
+    :func:`~patriot.evaluation.ground_metrics.evaluate_ground` row (the people and vehicles).
     """
     out_dir = Path(out_dir)
     plots = write_plots(out_dir, results)
@@ -260,6 +310,9 @@ def write_report(
             for r in PAPER_ROWS
         ],
         "tracking": tracking,
+        "ground": None
+        if ground is None
+        else {name: {c: row.to_json() for c, row in rows.items()} for name, rows in ground.items()},
         "keypoint_errors": keypoint_errors,
         "notes": list(notes or []),
         "plots": plots,
@@ -267,7 +320,7 @@ def write_report(
     write_json(out_dir / "metrics.json", _plain(metrics))
     with atomic_open(out_dir / "report.md") as handle:
         sections = _markdown_sections(
-            results, scenario_name, settings, tracking, keypoint_errors, notes, plots
+            results, scenario_name, settings, tracking, keypoint_errors, notes, plots, ground
         )
         for index, section in enumerate(sections):
             handle.write(("\n\n" if index else "") + section)
@@ -282,6 +335,7 @@ def _markdown_sections(
     keypoint_errors: Mapping[str, Mapping[str, Any]] | None,
     notes: Sequence[str] | None,
     plots: Sequence[str],
+    ground: Mapping[str, Mapping[str, GroundClassMetrics]] | None = None,
 ) -> Iterator[str]:
     """The report's Markdown, section by section (written as they come)."""
     spec_m, spec_deg = settings.get("spec_m", 1.0), settings.get("spec_deg", 0.5)
@@ -308,6 +362,18 @@ def _markdown_sections(
     if tracking:
         yield "## Tracking (deck plane)"
         yield tracking_table(tracking)
+    if ground and any(ground.values()):
+        yield "## People and vehicles"
+        yield (
+            "Per class, over every truth asset and frame: % of frames estimated within "
+            f'{spec_m:g} m (a missed asset is out; no heading is scored; "seen": over the frames where '
+            "some camera has a box of the asset), the median and 95th "
+            "percentile of the planar error over the matched frames, the tracks' ID switches "
+            "(py-motmetrics, matched within 2 m), unmatched estimates per frame, and for people "
+            "whose truth names a jersey colour the share of matched frames whose estimated role "
+            "is that colour, unknown, or another colour."
+        )
+        yield markdown_table(GROUND_COLUMNS, ground_table_rows(ground))
     stages = stage_table(results)
     if stages:
         yield "## Time per stage"
