@@ -23,6 +23,8 @@ DeckMetres = Annotated[float, Field(allow_inf_nan=False, ge=-10_000.0, le=10_000
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 
 TrackState = Literal["tentative", "confirmed", "coasting"]
+#: A deck crew member's role (SPEC 3): the jersey colour read (``yellow``, ``blue``, ...) or ``unknown``.
+Role = Annotated[str, Field(pattern=r"^[a-z]{1,16}$")]
 FuelState = Literal["unknown", "low", "fueling", "full"]
 OrdnanceState = Literal["none", "loaded", "armed"]
 
@@ -44,6 +46,7 @@ class AssetPoseIn(BaseModel):
     predicted: StrictBool | None = None
     last_seen_t: FiniteFloat | None = None
     wings: Literal["spread", "folded"] | None = None
+    role: Role | None = None
 
     @field_validator("yaw_deg")
     @classmethod
@@ -199,6 +202,7 @@ class AssetOut(BaseModel):
     stale: bool
     last_seen_t: float
     wings: Literal["spread", "folded"] | None = None
+    role: Role | None = None
     zones: list[str]
     side_number: str = ""
     squadron: str = ""

@@ -96,6 +96,7 @@ class LiveAsset:
     last_seen_t: float
     updated_t: float
     wings: str | None = None
+    role: str | None = None  # a person's jersey colour (SPEC 3)
 
 
 @dataclass
@@ -209,6 +210,7 @@ class BoardState:
                 last_seen_t=float(last_seen),
                 updated_t=t,
                 wings=pose.get("wings"),
+                role=pose.get("role"),
             )
         for asset_id in list(self.assets):
             gone = asset_id not in listed and (fused or t - self.assets[asset_id].updated_t > DROP_AFTER_S)
@@ -294,6 +296,7 @@ def snapshot(
                 "stale": a.predicted or (t - a.last_seen_t) > stale_after_s,
                 "last_seen_t": a.last_seen_t,
                 "wings": a.wings,
+                "role": a.role,
                 "zones": zones_of.get(a.id, []),
                 "side_number": label.get("side_number", ""),
                 "squadron": label.get("squadron", ""),

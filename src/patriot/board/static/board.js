@@ -62,6 +62,7 @@ function renderAssets(picture) {
     if (picture.derived.foul_assets.includes(asset.id)) classes.push("fouling");
     if (asset.id === board.selected) classes.push("selected");
     group.setAttribute("class", classes.join(" "));
+    styleGroundAsset(group, asset, info);  // groundassets.js: role colours, unknown headings
     tag.setAttribute("transform", `translate(${asset.x.toFixed(3)} ${(-asset.y).toFixed(3)})`);
     tag.setAttribute("class", `tag ${info.category}${asset.stale ? " stale" : ""}`);
     drawTag(tag, asset, info);
