@@ -115,7 +115,7 @@ def evaluate_ground(
             [r for r in estimates if r.frame in {t.frame for t in class_truth}], wanted
         )
         scored = evaluate_poses(
-            class_truth, class_estimates, gate_m=gate_m, spec_m=spec_m, heading_classes=()
+            class_truth, class_estimates, gate_m=gate_m, spec_m=spec_m, heading_classes=(), observable=seen
         )
         identity = tracking_metrics(class_truth, class_estimates, gate_m=id_gate_m)
         role_frames, counts = role_scores(class_truth, class_estimates, gate_m)

@@ -101,13 +101,39 @@ def place_upright(
 ) -> GroundPoint | None:
     """The deck position of an upright body of ``height_m`` whose box in ``camera`` is ``box``
     [x0, y0, x1, y1] px, from the foot and head rays that ``ends`` marks as seen (default: those
-    inside the image), by the weighted least squares of the module docstring. ``edge_sigma_px``:
-    the σ of the box's top and bottom edges. None when neither end is seen or the rays miss the
-    deck (a box above the horizon)."""
+    inside the image), by :func:`place_upright_points`. ``edge_sigma_px``: the σ of the box's top
+    and bottom edges. None when neither end is seen or the rays miss the deck (a box above the
+    horizon)."""
     box = np.asarray(box, dtype=float).reshape(4)
     ends = ends or ends_inside_image(box, camera)
-    rays = [(foot_point(box), 0.0, True)] if ends.bottom else []
-    rays += [(head_point(box), height_m, False)] if ends.top else []
+    return place_upright_points(
+        camera,
+        foot_point(box) if ends.bottom else None,
+        head_point(box) if ends.top else None,
+        height_m=height_m,
+        height_sigma_m=height_sigma_m,
+        footprint_radius_m=footprint_radius_m,
+        edge_sigma_px=edge_sigma_px,
+    )
+
+
+def place_upright_points(
+    camera: Camera,
+    foot_px: np.ndarray | None,
+    head_px: np.ndarray | None,
+    *,
+    height_m: float = PERSON_HEIGHT_M,
+    height_sigma_m: float = PERSON_HEIGHT_SIGMA_M,
+    footprint_radius_m: float = PERSON_FOOTPRINT_RADIUS_M,
+    edge_sigma_px: float = 1.0,
+) -> GroundPoint | None:
+    """The deck position (x, y) of an upright body of ``height_m`` whose foot appears at pixel
+    ``foot_px`` (2,) and head at ``head_px`` (2,) (either None when not seen): the weighted least
+    squares over the seen rays of the module docstring, each ray's σ from ``edge_sigma_px`` at its
+    range (the head's also from ``height_sigma_m``). None with no pixel, or a ray that never comes
+    down to its point's height in front of the camera."""
+    rays = [] if foot_px is None else [(np.asarray(foot_px, dtype=float), 0.0, True)]
+    rays += [] if head_px is None else [(np.asarray(head_px, dtype=float), height_m, False)]
     if not rays:
         return None
     centre, directions = pixel_rays(camera, np.array([pixel for pixel, _, _ in rays]))

@@ -76,7 +76,7 @@ from patriot.pipelines.topdown import (
     crops_tensor,
     load_top_down,
 )
-from patriot.records import DeckPose, wrap_deg
+from patriot.records import DeckPose, Detections, wrap_deg
 from patriot.runtime import Runtime
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
 
@@ -164,6 +164,7 @@ class EncDecPipeline:
         self.gate_m, self.batch_size = gate_m, batch_size
         self.duplicate_fraction = duplicate_fraction
         self.ground = GroundAssetPlacer()  # people and vehicles from the detector's boxes
+        self.ground_detections: dict[str, Detections] = {}  # the last detector pass's, by camera
 
     @torch.no_grad()
     def camera_poses(
@@ -171,6 +172,7 @@ class EncDecPipeline:
     ) -> tuple[list[DeckPose], dict[str, float]]:
         """Per-camera poses (``extra["camera"]`` set) of the detected aircraft, and stage seconds."""
         detections = self.detector(images)
+        self.ground_detections = getattr(self.detector, "last_ground", {})  # a stand-in may have none
         detected = time.perf_counter()
         detector_seconds = self.detector.last_seconds  # its own clock: shared detections cost it once
         side = self.config.input_size
@@ -273,7 +275,7 @@ class EncDecPipeline:
             stage_seconds=stages,
             stage_counts=counts,
         )
-        people_and_vehicles = boxes_from_detections(self.detector.last_ground)  # the same detector pass
+        people_and_vehicles = boxes_from_detections(self.ground_detections)  # the same detector pass
         return add_ground_assets(estimate, self.ground, people_and_vehicles, cameras, images)
 
 

@@ -97,6 +97,7 @@ class HRNetPipeline:
             raise PatriotError("hrnet: detector_cameras needs track_hints (the crops of the other cameras)")
         self.rotation = DetectorRotation(detector_cameras)
         self.ground = GroundAssetPlacer()  # people and vehicles from the detector's boxes
+        self.ground_detections: dict[str, Detections] = {}  # the last detector pass's, by camera
 
     @torch.no_grad()
     def keypoints(
@@ -114,6 +115,7 @@ class HRNetPipeline:
         projected = project_hints(hints, cameras) if hints and cameras is not None else {}
         searched = self.rotation.cameras(list(images), tracking=any(projected.values()))
         detections = self.detector({name: images[name] for name in searched})
+        self.ground_detections = getattr(self.detector, "last_ground", {})  # a stand-in may have none
         detected = time.perf_counter()
         detector_seconds = self.detector.last_seconds  # its own clock: shared detections cost it once
         for name in images:  # cameras left out this turn: only the tracks' crops
@@ -185,7 +187,7 @@ class HRNetPipeline:
             raise ValueError("the hrnet pipeline needs the camera images")
         hints = hints if self.uses_track_hints else None
         keypoint_sets, stages = self.keypoints(images, cameras, hints)
-        people_and_vehicles = boxes_from_detections(self.detector.last_ground)  # the same detector pass
+        people_and_vehicles = boxes_from_detections(self.ground_detections)  # the same detector pass
         estimate = estimate_from_keypoints(
             frame_set,
             cameras,

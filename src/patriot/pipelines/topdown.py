@@ -89,7 +89,8 @@ class DetectorStage:
     timings stay honest); ``weights`` names the detector file for that. ``runtime``: where
     ``model`` runs (torch, or an ONNX Runtime stand-in, :func:`load_network`). The same pass's
     people and vehicles (:func:`patriot.pipelines.ground_assets.ground_detections`, at most
-    ``max_ground_detections`` a camera) are left in ``last_ground`` for the ground-asset stage."""
+    ``max_ground_detections`` a camera, above ``ground_score_threshold``, by default the
+    aircraft's) are left in ``last_ground`` for the ground-asset stage."""
 
     model: torch.nn.Module
     config: DetectorConfig
@@ -102,6 +103,7 @@ class DetectorStage:
     runtime: Runtime = "torch"
     last_seconds: float = 0.0
     max_ground_detections: int = 50
+    ground_score_threshold: float | None = None  # None: ``score_threshold``
     last_ground: dict[str, Detections] = field(default_factory=dict)
 
     @classmethod
@@ -124,6 +126,7 @@ class DetectorStage:
                 str(self.device),
                 self.score_threshold,
                 self.max_detections,
+                self.ground_score_threshold,
             )
             key = (*settings, self.batch_cameras, _images_digest(images))
             if key in _SHARED:
@@ -139,18 +142,24 @@ class DetectorStage:
         return out
 
     def _detect(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
+        ground_threshold = (
+            self.score_threshold if self.ground_score_threshold is None else self.ground_score_threshold
+        )
+        threshold = min(self.score_threshold, ground_threshold)
         if self.batch_cameras:
-            found = detect(self.model, self.config, images, self.device, self.score_threshold)
+            found = detect(self.model, self.config, images, self.device, threshold)
         else:
             found = {}
             for name, image in images.items():
-                found.update(
-                    detect(self.model, self.config, {name: image}, self.device, self.score_threshold)
-                )
+                found.update(detect(self.model, self.config, {name: image}, self.device, threshold))
         self.last_ground = {
-            name: ground_detections(d, self.max_ground_detections) for name, d in found.items()
+            name: ground_detections(d[d.confidence >= ground_threshold], self.max_ground_detections)
+            for name, d in found.items()
         }
-        return {name: aircraft_detections(d, self.max_detections) for name, d in found.items()}
+        return {
+            name: aircraft_detections(d[d.confidence >= self.score_threshold], self.max_detections)
+            for name, d in found.items()
+        }
 
 
 def aircraft_detections(detections: Detections, max_detections: int, nms_iou: float = 0.5) -> Detections:

@@ -6,7 +6,7 @@ DeckTracker` with a ballot per person track: after each update, every person tra
 this step is paired with the detection that measured it (the nearest person detection within
 ``gate_m``, Hungarian, ``scipy.optimize.linear_sum_assignment``), the detection's ``role`` adds its
 ``role_share`` (or 1) to the ballot, and the track reports the role with the most votes once it
-holds at least ``min_majority`` of them (else ``"unknown"``). Tracks whose detections carry no
+holds more than ``min_majority`` of them (else ``"unknown"``). Tracks whose detections carry no
 role report none.
 """
 
@@ -67,4 +67,4 @@ class CrewTracker(DeckTracker):
         if not total:
             return UNKNOWN_ROLE
         best = max(ballot, key=lambda name: (ballot[name], name))
-        return best if ballot[best] >= self.min_majority * total else UNKNOWN_ROLE
+        return best if ballot[best] > self.min_majority * total else UNKNOWN_ROLE
