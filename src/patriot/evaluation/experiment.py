@@ -9,6 +9,12 @@ from patriot.assets import aircraft_classes, load_aircraft
 from patriot.choices import DEFAULT_GROUPING, Grouping, Solver
 from patriot.data.rendered import RenderedDataset
 from patriot.evaluation.coco_truth import observable_from_coco, truth_keypoints_from_coco
+from patriot.evaluation.ground_metrics import (
+    GroundClassMetrics,
+    evaluate_ground,
+    records_of_classes,
+    seen_in_boxes,
+)
 from patriot.evaluation.keypoint_metrics import keypoint_pixel_errors
 from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluate_poses
 from patriot.evaluation.report import write_report
@@ -66,12 +72,9 @@ def variants(
 
 
 def aircraft_truth(dataset: RenderedDataset) -> list[PosesRecord]:
-    """Truth records restricted to aircraft: the classes every pose pipeline estimates."""
-    classes = set(aircraft_classes())
-    return [
-        PosesRecord(r.frame, r.t, None, [a for a in r.assets if a.class_name in classes])
-        for r in sorted(dataset.truth.values(), key=lambda r: r.frame)
-    ]
+    """Truth records restricted to aircraft: the classes of the pose table (people and vehicles
+    have a table of their own, :mod:`patriot.evaluation.ground_metrics`)."""
+    return records_of_classes(list(dataset.truth.values()), frozenset(aircraft_classes()))
 
 
 def run_variant(
@@ -109,8 +112,8 @@ def frame_timings(run: RunResult) -> list[FrameTiming]:
 class DatasetScores:
     """Every variant's scores on one dataset, keyed by the variant's label: the pose ``results``,
     the ``tracking`` metrics (py-motmetrics, 1 m gate), the ``keypoint_errors``, the
-    ``type_confusion`` and the ``runs`` behind them; ``time_steps`` and ``cameras`` describe the
-    dataset."""
+    ``type_confusion``, the people and vehicles' ``ground`` rows and the ``runs`` behind them;
+    ``time_steps`` and ``cameras`` describe the dataset."""
 
     dataset_dir: Path
     time_steps: int
@@ -119,6 +122,7 @@ class DatasetScores:
     tracking: dict[str, dict] = field(default_factory=dict)
     keypoint_errors: dict[str, dict] = field(default_factory=dict)
     type_confusion: dict[str, TypeConfusion] = field(default_factory=dict)
+    ground: dict[str, dict[str, GroundClassMetrics]] = field(default_factory=dict)
     runs: dict[str, RunResult] = field(default_factory=dict)
 
 
@@ -144,17 +148,21 @@ def score_dataset(
     ]
     keypoint_names = load_aircraft("fa18").keypoint_names
     scores = DatasetScores(Path(dataset_dir), len(dataset), len(dataset.cameras))
+    all_truth = sorted(dataset.truth.values(), key=lambda r: r.frame)
+    seen = seen_in_boxes(dataset.frames())
     for variant in variants_to_run:
         run = run_variant(dataset, variant, seed=seed, progress=progress, runtime=runtime)
         label = variant.label
         scores.runs[label] = run
+        tracked_aircraft = records_of_classes(run.tracked, aircraft)
         scores.results[label] = evaluate_poses(
-            truth, run.tracked, timings=frame_timings(run), observable=observable
+            truth, tracked_aircraft, timings=frame_timings(run), observable=observable
         )
-        scores.tracking[label] = tracking_metrics(truth, run.tracked, gate_m=1.0)
+        scores.tracking[label] = tracking_metrics(truth, tracked_aircraft, gate_m=1.0)
         estimated = [(frame, kp) for frame, sets in run.keypoints.items() for kp in sets]
         scores.keypoint_errors[label] = keypoint_pixel_errors(true_keypoints, estimated, keypoint_names)
-        scores.type_confusion[label] = type_confusion(truth, run.tracked)
+        scores.type_confusion[label] = type_confusion(truth, tracked_aircraft)
+        scores.ground[label] = evaluate_ground(all_truth, run.tracked, seen=seen)
     return scores
 
 
@@ -183,8 +191,8 @@ def evaluate_dataset(
     scores = score_dataset(dataset_dir, variants_to_run, seed=seed, progress=progress, runtime=runtime)
     notes = [
         f"Dataset: {dataset_dir} ({scores.time_steps} time steps × {scores.cameras} cameras).",
-        "Poses are scored for aircraft; an asset counts as observable in a frame when some camera sees "
-        "≥ 6 of its keypoints.",
+        "The pose table scores the aircraft; an asset counts as observable in a frame when some camera "
+        "sees ≥ 6 of its keypoints. People and vehicles are scored in a table of their own.",
         "Times are per time step (all cameras) on this machine, from reading the frames to the tracker's output.",
     ]
     with output_directory(target) as tmp:
@@ -196,5 +204,6 @@ def evaluate_dataset(
             keypoint_errors=scores.keypoint_errors,
             type_confusion={label: c.to_json() for label, c in scores.type_confusion.items()},
             notes=notes,
+            ground=scores.ground,
         )
     return scores.results, scores.runs

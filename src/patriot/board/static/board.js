@@ -72,6 +72,7 @@ function renderAssets(picture) {
     if (asset.corrected) classes.push("corrected");
     if (dragged) classes.push("dragging");
     group.setAttribute("class", classes.join(" "));
+    styleGroundAsset(group, asset, info);  // groundassets.js: role colours, unknown headings
     if (!dragged) tag.setAttribute("transform", `translate(${asset.x.toFixed(3)} ${(-asset.y).toFixed(3)})`);
     tag.setAttribute("class", `tag ${info.category}${asset.stale ? " stale" : ""}`);
     drawTag(tag, asset, info);
