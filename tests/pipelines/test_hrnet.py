@@ -4,6 +4,8 @@ clip: tests/pipelines/test_topdown_rendered.py."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -121,9 +123,20 @@ def test_one_aircraft_boxed_as_two_classes_keeps_the_better_box():
     assert len(topdown.aircraft_detections(found[np.array([3])], max_detections=10)) == 0
 
 
+def tracked_aircraft(frame_set, sigma_m: float) -> list:
+    """The frame's true aircraft as a tracker's predictions known to ``sigma_m`` metres."""
+    covariance = np.diag([sigma_m**2, sigma_m**2, np.radians(1.0) ** 2])
+    return [
+        dataclasses.replace(pose, covariance=covariance)
+        for pose in frame_set.truth.assets
+        if pose.class_name == "fa18"
+    ]
+
+
 def test_with_a_detector_rotation_the_other_cameras_are_cropped_at_the_tracks(clip, weights):
-    """``detector_cameras=1``: with an aircraft tracked, the detector sees one camera a step, in
-    turn, and the other camera's keypoints come from the crop at the track's prediction."""
+    """``detector_cameras=1``: with an aircraft tracked to within a metre, the detector sees one
+    camera a step, in turn, and the other camera's keypoints come from the crop at the track's
+    prediction; while a prediction is known only to metres, every camera is searched."""
     dataset = RenderedDataset(clip)
     pipeline = build_pipeline(
         "hrnet",
@@ -143,8 +156,11 @@ def test_with_a_detector_rotation_the_other_cameras_are_cropped_at_the_tracks(cl
     pipeline._estimate = lambda crops: cropped.append({(c.camera, c.score) for c in crops}) or estimate(crops)
     frame_set = dataset.frames()[0]
     images = load_images(frame_set.image_paths)
-    aircraft = [pose for pose in frame_set.truth.assets if pose.class_name == "fa18"]
+    aircraft = tracked_aircraft(frame_set, sigma_m=0.1)
     pipeline.keypoints(images, dataset.camera_by_name, hints=[])  # nothing tracked: every camera
+    assert searched[-1] == sorted(images)
+    # a prediction known only to metres (a new track's, a coasting one's): every camera too
+    pipeline.keypoints(images, dataset.camera_by_name, hints=tracked_aircraft(frame_set, sigma_m=3.0))
     assert searched[-1] == sorted(images)
     for _ in range(2):
         cropped.clear()
@@ -172,7 +188,7 @@ def test_the_crops_at_the_tracks_skip_the_refine_pass_when_asked(clip, weights, 
     estimate = pipeline._estimate
     pipeline._estimate = lambda crops: passes.append([c.score for c in crops]) or estimate(crops)
     frame_set = dataset.frames()[0]
-    aircraft = [pose for pose in frame_set.truth.assets if pose.class_name == "fa18"]
+    aircraft = tracked_aircraft(frame_set, sigma_m=0.1)
     pipeline.keypoints(load_images(frame_set.image_paths), dataset.camera_by_name, hints=aircraft)
     first, refined = passes
     assert 0.0 in first  # the camera the detector left out this turn is cropped at the track

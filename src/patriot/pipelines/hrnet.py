@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from patriot.assets import load_aircraft
+from patriot.assets import aircraft_classes, load_aircraft
 from patriot.data.coco_dataset import flip_permutation
 from patriot.data.codecs import HeatmapCodec
 from patriot.data.crops import apply_affine, invert_affine
@@ -45,6 +45,13 @@ from patriot.pipelines.topdown import (
 from patriot.pipelines.track_hints import TrackHint, add_hint_boxes, agrees_with_hint, project_hints
 from patriot.records import DeckPose, Detections, Keypoints
 from patriot.runtime import Runtime
+from patriot.tracking.association import position_sigma_m
+
+# The detector rotation (``detector_cameras``) crops at the tracks' predictions only while every
+# tracked aircraft's predicted position is known to this (the larger σ of its covariance, metres):
+# a crop padded by a quarter around a 10–20 m aircraft takes a metre's error in its stride, while a
+# new track's prediction (its velocity a guess) or a coasting one's can be metres off.
+ROTATION_MAX_SIGMA_M = 1.0
 
 
 class HRNetPipeline:
@@ -117,7 +124,7 @@ class HRNetPipeline:
         cropped again around its own keypoints (a box that fits the aircraft better than the
         detector's) and re-estimated."""
         projected = project_hints(hints, cameras) if hints and cameras is not None else {}
-        searched = self.rotation.cameras(list(images), tracking=any(projected.values()))
+        searched = self.rotation.cameras(list(images), tracking=self._predictions_hold(hints, projected))
         detections = self.detector({name: images[name] for name in searched})
         self.ground_detections = getattr(self.detector, "last_ground", {})  # a stand-in may have none
         detected = time.perf_counter()
@@ -152,6 +159,19 @@ class HRNetPipeline:
             sets.append(Keypoints(crop.camera, crop.class_name, xy, conf, source, box))
         done = time.perf_counter()
         return sets, {"detector": detector_seconds, "keypoints": done - detected}
+
+    def _predictions_hold(self, hints: list[DeckPose] | None, projected: dict[str, list[TrackHint]]) -> bool:
+        """Whether the tracks' predictions are good enough to crop at instead of detecting: some
+        aircraft is expected in view, and every predicted aircraft's position is known to
+        ``ROTATION_MAX_SIGMA_M`` (a new track's velocity, or a coasting one's pose, is not)."""
+        if not any(projected.values()):
+            return False
+        for pose in hints or []:
+            if pose.class_name not in aircraft_classes():
+                continue
+            if pose.covariance is None or position_sigma_m(pose.covariance) > ROTATION_MAX_SIGMA_M:
+                return False
+        return True
 
     def _estimate(
         self, crops: list[Crop]
