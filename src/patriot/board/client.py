@@ -154,16 +154,22 @@ class CorrectionFeed:
         if self.client.run is None or int(reply.get("corrections_seq") or 0) <= self.taken:
             return []
         new = self.client.corrections(self.taken)
-        for correction in new:
-            applied = self.tracker.apply_correction(correction, float(record["t"]))
-            self.taken = correction.seq
-            target = correction.asset_id if correction.action != "undo" else f"correction {correction.undoes}"
-            outcome = "applied" if applied else "names no track here"
-            print(
-                f"{self._verb}: board correction {correction.seq} ({correction.action} {target}): {outcome}",
-                file=sys.stderr,
-            )
+        self.taken = apply_corrections(self.tracker, new, float(record["t"]), self._verb) or self.taken
         return new
+
+
+def apply_corrections(tracker: CorrectionTaker, corrections: list[Correction], t: float, verb: str) -> int:
+    """Apply ``corrections`` (oldest first) to ``tracker`` at time ``t`` [s], saying each on stderr
+    (``verb: board correction …``); returns the newest one's sequence number (0: none)."""
+    for correction in corrections:
+        applied = tracker.apply_correction(correction, t)
+        target = correction.asset_id if correction.action != "undo" else f"correction {correction.undoes}"
+        outcome = "applied" if applied else "names no track here"
+        print(
+            f"{verb}: board correction {correction.seq} ({correction.action} {target}): {outcome}",
+            file=sys.stderr,
+        )
+    return corrections[-1].seq if corrections else 0
 
 
 def _reason(response: httpx.Response) -> str:
