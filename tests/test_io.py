@@ -46,3 +46,15 @@ def test_bad_json_lines_are_named(tmp_path):
     path.write_text('{"frame": 0}\n{"frame": \n')
     with pytest.raises(PatriotError, match="line 2"):
         read_jsonl(path)
+
+
+@pytest.mark.parametrize(
+    ("data", "named"),
+    [(b"\xff\xfe{}", "not UTF-8 text"), (b"[" * 100_000, "nested too deeply")],
+)
+@pytest.mark.parametrize("reader", [read_json, read_jsonl])
+def test_undecodable_or_too_deep_json_is_a_one_line_error(tmp_path, reader, data, named):
+    path = tmp_path / "bad.json"
+    path.write_bytes(data)
+    with pytest.raises(PatriotError, match=named):
+        reader(path)

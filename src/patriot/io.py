@@ -61,26 +61,34 @@ def read_json(path: str | Path) -> Any:
     """Read a JSON file; a missing or malformed file is a one-line :class:`PatriotError`."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise PatriotError(f"{path}: no such file") from None
     except OSError as exc:
         raise PatriotError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise PatriotError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise PatriotError(
             f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
         ) from None
+    except RecursionError:
+        raise PatriotError(f"{path}: JSON nested too deeply to read") from None
 
 
 def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
     """Read a JSON-lines file; a bad line is an error naming its line number."""
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
+        lines = path.read_text(encoding="utf-8").splitlines()
     except FileNotFoundError:
         raise PatriotError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise PatriotError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise PatriotError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     records = []
     for number, line in enumerate(lines, start=1):
         if not line.strip():
@@ -89,6 +97,8 @@ def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
             records.append(json.loads(line))
         except json.JSONDecodeError as exc:
             raise PatriotError(f"{path}: line {number} is not valid JSON ({exc.msg})") from None
+        except RecursionError:
+            raise PatriotError(f"{path}: line {number}: JSON nested too deeply to read") from None
     return records
 
 
