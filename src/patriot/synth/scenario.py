@@ -292,12 +292,20 @@ def _number(
             raise PatriotError(f"{where}: missing key {key!r}")
         return float(default)
     value = data[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value):
         raise PatriotError(f"{where}: {key!r} must be a number, got {value!r}")
     if (low is not None and value < low) or (high is not None and value > high):
         bounds = f"[{'-inf' if low is None else low}, {'inf' if high is None else high}]"
         raise PatriotError(f"{where}: {key!r} = {value} is outside {bounds}")
     return float(value)
+
+
+def _finite(value: int | float) -> bool:
+    """Whether ``value`` is a finite number a float can hold (a JSON integer may be far larger)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def _integer(data: dict[str, Any], key: str, where: str, default: int) -> int:
@@ -342,10 +350,10 @@ def _asset(data: Any, where: str) -> ScenarioAsset:
         if key not in data:
             raise PatriotError(f"{where}: missing key {key!r}")
     class_name = data["class"]
-    if class_name not in ASSET_CLASSES:
+    if not isinstance(class_name, str) or class_name not in ASSET_CLASSES:
         raise PatriotError(f"{where}: unknown class {class_name!r} (known: {', '.join(ASSET_CLASSES)})")
     wings = data.get("wings", "spread")
-    if wings not in WINGS:
+    if not isinstance(wings, str) or wings not in WINGS:
         raise PatriotError(f"{where}: 'wings' must be 'spread' or 'folded', got {wings!r}")
     if "wings" in data and class_name not in AIRCRAFT_CLASSES:
         raise PatriotError(f"{where}: 'wings' applies to aircraft only, not {class_name!r}")
@@ -354,7 +362,7 @@ def _asset(data: Any, where: str) -> ScenarioAsset:
         raise PatriotError(f"{where}: 'side_number' must be digits, got {side_number!r}")
     paint = data.get("paint")
     palette = JERSEYS if class_name == "person" else LIVERIES
-    if paint is not None and paint not in palette:
+    if paint is not None and (not isinstance(paint, str) or paint not in palette):
         raise PatriotError(f"{where}: unknown paint {paint!r} (known: {', '.join(palette)})")
     frames = data["keyframes"]
     if not isinstance(frames, list) or not frames:
