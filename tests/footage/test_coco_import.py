@@ -108,6 +108,26 @@ def test_import_round_trip(export):
         (lambda d: d["images"][0].update(file_name="missing.jpg"), "no such file"),
         (lambda d: d["images"][0].update(width=640), "width/height 640×48 but the file is 64×48"),
         (lambda d: d["images"][1].update(camera="cam_z"), "no camera"),
+        (lambda d: d["images"][1].update(camera=["cam_a"]), "no camera"),
+        (lambda d: d["images"][1].update(t="noon"), "'t' must be a finite number"),
+        (lambda d: d["categories"][1].update(id=[8]), "every category needs an integer 'id'"),
+        (lambda d: d["categories"][0].update(keypoints="nose"), "'keypoints' must be a list of names"),
+        (lambda d: d["annotations"][0].update(category_id=[7]), "unknown category_id [7]"),
+        (lambda d: d["annotations"][0].update(image_id={"id": 1}), "unknown image_id {'id': 1}"),
+        (
+            lambda d: d["annotations"][0].update(bbox=[3.5, 4.5, float("nan"), 30]),
+            "'bbox' must be [x, y, width",
+        ),
+        (lambda d: d["annotations"][0].update(keypoints=17), "'keypoints' must be a list of numbers"),
+        (
+            lambda d: d["annotations"][0]["keypoints"].__setitem__(0, float("nan")),
+            "is not three finite numbers",
+        ),
+        (lambda d: d["annotations"][0].update(area=float("inf")), "'area' must be a non-negative number"),
+        (lambda d: d["annotations"][0].update(id="a"), "'id' must be an integer"),
+        (lambda d: d["annotations"][0].update(wings=7), "'wings' must be 'spread' or 'folded'"),
+        (lambda d: d["annotations"][0]["pose"].pop("x"), "'pose' must be {x, y, yaw_deg}"),
+        (lambda d: d["annotations"][0]["pose"].update(y=float("nan")), "'pose' must be {x, y, yaw_deg}"),
     ],
 )
 def test_bad_exports_are_one_line_errors_naming_the_field(export, edit, named):

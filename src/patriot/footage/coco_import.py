@@ -21,6 +21,7 @@ labelled keypoints lie in the image. Pixel coordinates: labelling tools use COCO
 
 from __future__ import annotations
 
+import math
 import re
 import shutil
 import sys
@@ -88,7 +89,11 @@ def import_coco(
     for key in ("images", "annotations", "categories"):
         if not isinstance(document.get(key), list):
             raise PatriotError(f"{where}: missing COCO list {key!r}")
-    used = {a.get("category_id") for a in document["annotations"] if isinstance(a, dict)}
+    used = {
+        a.get("category_id")
+        for a in document["annotations"]
+        if isinstance(a, dict) and _is_id(a.get("category_id"))
+    }
     categories = _categories(document["categories"], used, class_map or {}, where)
     images = _images(document["images"], images_dir, cameras, camera, fps, where)
     by_id = {image["id"]: image for image in images}
@@ -124,8 +129,12 @@ def _categories(
     """Source category id → {"class", "order": our keypoint index for each source keypoint}."""
     result = {}
     for entry in raw:
-        if not isinstance(entry, dict) or "id" not in entry or "name" not in entry:
-            raise PatriotError(f"{where}: every category needs an 'id' and a 'name'")
+        if (
+            not isinstance(entry, dict)
+            or not _is_id(entry.get("id"))
+            or not isinstance(entry.get("name"), str)
+        ):
+            raise PatriotError(f"{where}: every category needs an integer 'id' and a string 'name'")
         name = class_map.get(entry["name"], entry["name"])
         if name not in ASSET_CLASSES:
             if entry["id"] in used:
@@ -138,6 +147,10 @@ def _categories(
         if name in AIRCRAFT_CLASSES:
             ours = list(load_aircraft(name).keypoint_names)
             theirs = entry.get("keypoints") or []
+            if not isinstance(theirs, list) or not all(isinstance(k, str) for k in theirs):
+                raise PatriotError(
+                    f"{where}: category {entry['name']!r}: 'keypoints' must be a list of names"
+                )
             unknown = [k for k in theirs if k not in ours]
             if unknown:
                 raise PatriotError(
@@ -163,7 +176,7 @@ def _images(
     for entry in sorted(raw, key=lambda e: str(e.get("file_name", "")) if isinstance(e, dict) else ""):
         if (
             not isinstance(entry, dict)
-            or not isinstance(entry.get("id"), int)
+            or not _is_id(entry.get("id"))
             or not isinstance(entry.get("file_name"), str)
         ):
             raise PatriotError(f"{where}: every image needs an integer 'id' and a 'file_name'")
@@ -188,7 +201,7 @@ def _images(
                 f"{label}: width/height {entry.get('width')}×{entry.get('height')} but the file is {width}×{height}"
             )
         name = entry.get("camera") or camera or source.parent.name
-        if name not in cameras:
+        if not isinstance(name, str) or name not in cameras:
             raise PatriotError(
                 f"{label}: no camera (its 'camera' field, --camera NAME or its folder's name must be a camera of the camera file; has {', '.join(cameras)})"
             )
@@ -201,13 +214,15 @@ def _images(
         if frame is None:
             digits = re.findall(r"\d+", source.stem)
             frame = int(digits[-1]) if digits else next_frame[name]
-        if not isinstance(frame, int) or frame < 0:
+        if not _is_id(frame) or frame < 0:
             raise PatriotError(f"{label}: 'frame' must be a non-negative integer")
         if (name, frame) in taken:
             raise PatriotError(f"{label}: camera {name!r} already has an image for frame {frame}")
         taken.add((name, frame))
         next_frame[name] = max(next_frame[name], frame + 1)
-        t = frame / fps if fps else float(entry.get("t", frame))
+        t = frame / fps if fps else _finite(entry.get("t", frame))
+        if t is None:
+            raise PatriotError(f"{label}: 't' must be a finite number of seconds")
         record = coco.image_record(
             entry["id"], f"frames/{name}/{frame:06d}.png", width, height, name, frame, t
         )
@@ -229,31 +244,34 @@ def _annotation(
     if not isinstance(raw, dict):
         raise PatriotError(f"{where}: annotations[{index}] is not an object")
     label = f"{where}: annotation {raw.get('id', index)!r}"
-    image = images.get(raw.get("image_id"))
+    if "id" in raw and not _is_id(raw["id"]):
+        raise PatriotError(f"{label}: 'id' must be an integer")
+    image = images.get(raw.get("image_id")) if _is_id(raw.get("image_id")) else None
     if image is None:
         raise PatriotError(f"{label}: unknown image_id {raw.get('image_id')!r}")
-    category = categories.get(raw.get("category_id"))
+    category = categories.get(raw.get("category_id")) if _is_id(raw.get("category_id")) else None
     if category is None:
         raise PatriotError(f"{label}: unknown category_id {raw.get('category_id')!r}")
     width, height = image["width"], image["height"]
-    try:
-        x, y, w, h = (float(v) for v in raw["bbox"])
-    except (KeyError, TypeError, ValueError):
-        raise PatriotError(f"{label}: 'bbox' must be [x, y, width, height]") from None
+    box_numbers = [_finite(v) for v in raw["bbox"]] if isinstance(raw.get("bbox"), list) else []
+    if len(box_numbers) != 4 or None in box_numbers:
+        raise PatriotError(f"{label}: 'bbox' must be [x, y, width, height] (finite numbers)")
+    x, y, w, h = box_numbers
     if w <= 0 or h <= 0 or x < -1 or y < -1 or x + w > width + 1 or y + h > height + 1:
         raise PatriotError(f"{label}: bbox {raw['bbox']} is empty or outside the {width}×{height} image")
     keypoints: list[float] = []
     if category["class"] in AIRCRAFT_CLASSES:
         source = raw.get("keypoints") or []
         order = category["order"]
-        if len(source) != 3 * len(order):
+        if not isinstance(source, list) or len(source) != 3 * len(order):
+            if not isinstance(source, list):
+                raise PatriotError(f"{label}: 'keypoints' must be a list of numbers")
             raise PatriotError(f"{label}: {len(source)} keypoint numbers, expected 3 × {len(order)}")
         keypoints = [0.0] * 51
         for k, target in enumerate(order):
-            try:
-                kx, ky, v = (float(n) for n in source[3 * k : 3 * k + 3])
-            except (TypeError, ValueError):
-                raise PatriotError(f"{label}: keypoint {k} is not three numbers") from None
+            kx, ky, v = (_finite(n) for n in source[3 * k : 3 * k + 3])
+            if kx is None or ky is None or v is None:
+                raise PatriotError(f"{label}: keypoint {k} is not three finite numbers")
             if v not in (0, 1, 2):
                 raise PatriotError(f"{label}: keypoint {k} has visibility {v!r} (0, 1 or 2)")
             if v > 0:
@@ -262,6 +280,16 @@ def _annotation(
                         f"{label}: keypoint {k} ({kx}, {ky}) lies outside the {width}×{height} image"
                     )
                 keypoints[3 * target : 3 * target + 3] = [kx + shift, ky + shift, v]
+    area = _finite(raw.get("area", w * h))
+    if area is None or area < 0:
+        raise PatriotError(f"{label}: 'area' must be a non-negative number")
+    if raw.get("wings") not in (None, "spread", "folded"):
+        raise PatriotError(f"{label}: 'wings' must be 'spread' or 'folded'")
+    pose = raw.get("pose")
+    if isinstance(pose, dict) and not _is_pose(pose):
+        raise PatriotError(
+            f"{label}: 'pose' must be {{x, y, yaw_deg}} in finite numbers (yaw_deg may be null)"
+        )
     box = Box(x + shift, y + shift, x + shift + w, y + shift + h)
     record = coco.annotation_record(
         int(raw.get("id", index + 1)),
@@ -270,7 +298,7 @@ def _annotation(
         str(raw.get("asset_id") or raw.get("track_id") or f"{category['class']}-{raw.get('id', index + 1)}"),
         None,
         box,
-        int(raw.get("area", w * h)),
+        int(area),
         None,
         keypoints,
         raw.get("wings"),
@@ -278,6 +306,32 @@ def _annotation(
     if isinstance(raw.get("pose"), dict):
         record["pose"] = raw["pose"]
     return record
+
+
+def _is_id(value: Any) -> bool:
+    """Whether ``value`` is a JSON integer (not a boolean), as COCO ids and frame numbers are."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _finite(value: Any) -> float | None:
+    """``value`` as a float when it is a finite JSON number (not a boolean), else None."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _is_pose(pose: dict[str, Any]) -> bool:
+    """Whether an annotation's "pose" has finite x, y (deck metres) and a finite or null yaw_deg."""
+    yaw = pose.get("yaw_deg")
+    return (
+        _finite(pose.get("x")) is not None
+        and _finite(pose.get("y")) is not None
+        and (yaw is None or _finite(yaw) is not None)
+    )
 
 
 def _truth(records: list[dict[str, Any]], images: dict[int, dict[str, Any]]) -> list[dict[str, Any]]:
