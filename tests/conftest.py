@@ -1,8 +1,11 @@
-"""Shared fixtures: the default rig, the F/A-18 model, random poses on the deck; and a check
-that the session left the repository's tree as it found it (tests write under tmp_path only)."""
+"""Shared fixtures: the default rig, the F/A-18 model, random poses on the deck; a check that the
+session left the repository's tree as it found it (tests write under tmp_path only); and the
+Hypothesis profiles: "default" (small and derandomized, so every run draws the same examples) and
+"fuzz" (2,000 examples per property, fresh ones each run), chosen by ``HYPOTHESIS_PROFILE``."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 from pathlib import Path
 
@@ -10,13 +13,31 @@ import numpy as np
 import pytest
 import torch
 import torchvision  # noqa: F401  (before any EGL context: loading it after one segfaults here)
+from hypothesis import HealthCheck, settings
 
 from patriot.assets import load_aircraft, load_deck, load_rig
 
 torch.set_num_threads(1)  # tiny test networks run 10-100x slower with 2 threads on a shared machine
 
+settings.register_profile(
+    "default",
+    max_examples=100,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+settings.register_profile(
+    "fuzz",
+    max_examples=2000,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
+
 REPOSITORY = Path(__file__).resolve().parents[1]
-TOOL_CACHES = {"__pycache__", ".pytest_cache", ".ruff_cache"}  # Python's and the tools' own
+TOOL_CACHES = {"__pycache__", ".pytest_cache", ".ruff_cache", ".hypothesis"}  # Python's and the tools' own
 
 
 def repository_changes() -> set[str] | None:
