@@ -177,3 +177,13 @@ def test_import_refuses_a_foreign_out_and_one_holding_its_inputs(export, capsys)
     assert main([*argv, "--out", str(root / "mine"), "--force"]) == 0
     assert not (root / "mine" / "a.txt").exists() and (root / "mine" / "annotations.json").exists()
     assert len(list((root / "images").iterdir())) == 3
+
+
+def test_only_the_pose_fields_are_kept_from_an_annotation_pose(export):
+    root, document, _ = export
+    document["annotations"][0]["pose"]["note"] = float("nan")  # not JSON: must not be copied
+    (root / "odd.json").write_text(json.dumps(document))
+    import_coco(root / "odd.json", root / "cameras.json", root / "images", root / "out", camera="cam_a",
+                class_map={"hornet": "fa18"}, progress=False)  # fmt: skip
+    written = json.loads((root / "out" / "annotations.json").read_text(), parse_constant=pytest.fail)
+    assert written["annotations"][0]["pose"] == {"x": 250.0, "y": 1.0, "yaw_deg": 30.0}

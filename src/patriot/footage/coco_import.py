@@ -303,8 +303,8 @@ def _annotation(
         keypoints,
         raw.get("wings"),
     )
-    if isinstance(raw.get("pose"), dict):
-        record["pose"] = raw["pose"]
+    if isinstance(pose, dict):  # the validated fields only: anything else it holds is dropped
+        record["pose"] = {"x": pose["x"], "y": pose["y"], "yaw_deg": pose.get("yaw_deg")}
     return record
 
 
