@@ -5,11 +5,20 @@ from __future__ import annotations
 import json
 import math
 import random
+import zlib
 
 import pytest
 
-from patriot.board.codec import KEYFRAME_EVERY, decode_delta, encode_delta, pack, unpack
-from patriot.board.store import CODEC_DELTA, CODEC_KEYFRAME, EventStore
+from patriot.board.codec import (
+    KEYFRAME_EVERY,
+    decode_delta,
+    encode_delta,
+    pack,
+    pack_delta,
+    unpack,
+    unpack_delta,
+)
+from patriot.board.store import CODEC_DELTA, CODEC_KEYFRAME, CODEC_PACKED_DELTA, EventStore
 from tests.board.conftest import pose, record
 
 ODD_NUMBERS = [0.0, -0.0, 1e-300, -1e300, 0.1 + 0.2, 1 / 3, 2**53 + 1.0, 5e-324, 123456.789012345678]
@@ -78,9 +87,19 @@ def test_random_records_round_trip_bit_for_bit(seed):
     previous = _random_record(rng, 0, ids)
     for frame in range(1, 120):
         current = _random_record(rng, frame, ids)
-        delta = unpack(pack(encode_delta(previous, current)))  # through the stored bytes
-        assert _identical(decode_delta(delta, previous), current), (previous, current)
+        delta = encode_delta(previous, current)
+        for stored in (unpack(pack(delta)), unpack_delta(pack_delta(delta))):  # both stored forms
+            assert _identical(stored, delta)
+            assert _identical(decode_delta(stored, previous), current), (previous, current)
         previous = current
+
+
+def test_packed_columns_keep_integers_of_every_width():
+    column = [4, 0, 1, -1, 127, -128, 128, -32769, 2**31, -(2**63) + 1, 2**63 - 1]
+    delta = {"f": {"frame": [0, 1]}, "ids": ["T1", "T2"], "a": {"x": column, "y": [2, [1.5], 3, []]}}
+    assert _identical(unpack_delta(pack_delta(delta)), delta)
+    small = {"a": {"x": [4, *range(-100, 100)]}}  # a byte a number, where JSON text takes up to five
+    assert len(zlib.decompress(pack_delta(small))) < len(json.dumps(small)) / 2
 
 
 def test_an_unchanged_record_is_a_tiny_delta():
@@ -106,7 +125,7 @@ def test_the_store_gives_back_every_record_across_keyframes(tmp_path):
     codecs = [
         row[0] for row in store._db.execute("SELECT codec FROM events WHERE kind = 'poses' ORDER BY seq")
     ]
-    assert codecs.count(CODEC_KEYFRAME) == 3 and codecs.count(CODEC_DELTA) == len(codecs) - 3
+    assert codecs.count(CODEC_KEYFRAME) == 3 and codecs.count(CODEC_PACKED_DELTA) == len(codecs) - 3
     poses = [e for e in store.events(run) if e.kind == "poses"]
     assert all(
         _identical(e.payload, body) and e.seq == seq for e, (seq, body) in zip(poses, logged, strict=True)
@@ -135,3 +154,27 @@ def test_odd_floats_are_kept_not_approximated():
         current = record(1, 0.1, pose("T1", value, 1.0))
         decoded = decode_delta(encode_delta(previous, current), previous)["assets"][0]["x"]
         assert decoded.hex() == value.hex() and math.copysign(1, decoded) == math.copysign(1, value)
+
+
+def test_deltas_stored_as_json_by_an_older_board_still_read(tmp_path):
+    path = tmp_path / "board.sqlite3"
+    store = EventStore(path)
+    run = store.add_run("r1", started_wall=1.7e9).key
+    rng = random.Random(3)
+    logged = [_random_record(rng, frame, [f"T{i}" for i in range(6)]) for frame in range(40)]
+    for body in logged:
+        store.append("poses", body, t=body["t"], run=run)
+    rows = store._db.execute(
+        "SELECT seq, payload FROM events WHERE codec = ?", (CODEC_PACKED_DELTA,)
+    ).fetchall()
+    with store._db:  # rewrite as the JSON deltas an older board wrote
+        for seq, blob in rows:
+            store._db.execute(
+                "UPDATE events SET codec = ?, payload = ? WHERE seq = ?",
+                (CODEC_DELTA, pack(unpack_delta(blob)), seq),
+            )
+    store.close()
+    reopened = EventStore(path)
+    assert len(rows) == len(logged) - 1
+    assert all(_identical(e.payload, body) for e, body in zip(reopened.events(run), logged, strict=True))
+    reopened.close()

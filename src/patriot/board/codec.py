@@ -40,6 +40,8 @@ import math
 import zlib
 from typing import Any
 
+import numpy as np
+
 #: A run's poses record number ``n`` (0, 1, 2, ...) is stored whole when ``n % KEYFRAME_EVERY == 0``
 #: (at 10 Hz, one keyframe every 10 s of feed).
 KEYFRAME_EVERY = 100
@@ -201,3 +203,85 @@ def decode_delta(delta: dict[str, Any], prev: dict[str, Any]) -> dict[str, Any]:
     ids = delta["ids"] if "ids" in delta else [a["id"] for a in prev["assets"]]
     record["assets"] = _decode_table(delta.get("a", {}), [prev_by_id.get(i, {}) for i in ids])
     return record
+
+
+# Packed deltas: the same delta document, its integer columns as binary ---------------------------
+
+#: Widths (bytes) of the unsigned integers a packed column may use, smallest first.
+_WIDTHS = {1: "<u1", 2: "<u2", 4: "<u4", 8: "<u8"}
+
+
+def _packable(column: Any) -> bool:
+    """A column ``[scale, k1, k2, ...]`` whose entries are all plain integers (no ``[value]``)."""
+    return (
+        isinstance(column, list)
+        and len(column) > 1
+        and all(type(entry) is int for entry in column)
+        and all(-(2**63) <= entry < 2**63 for entry in column[1:])
+    )
+
+
+def _shuffled(values: list[int]) -> tuple[int, bytes]:
+    """Zigzag codes (0, -1, 1, -2, ... → 0, 1, 2, 3, ...) of ``values`` in the narrowest width
+    that holds them all, stored byte plane by byte plane (every number's lowest byte, then every
+    number's next byte, ...): a jitter's high bytes are mostly zero, which zlib then squeezes."""
+    signed = np.array(values, dtype=np.int64)
+    codes = (signed.astype(np.uint64) << np.uint64(1)) ^ (signed >> np.int64(63)).astype(np.uint64)
+    peak = int(codes.max())
+    width = next(w for w in _WIDTHS if peak < 2 ** (8 * w))
+    planes = codes.astype(_WIDTHS[width]).view(np.uint8).reshape(-1, width).T
+    return width, planes.tobytes()
+
+
+def _unshuffled(data: bytes, width: int, count: int) -> list[int]:
+    """The inverse of :func:`_shuffled` for ``count`` numbers."""
+    planes = np.frombuffer(data, dtype=np.uint8, count=width * count).reshape(width, count)
+    codes = np.ascontiguousarray(planes.T).view(_WIDTHS[width]).ravel().astype(np.uint64)
+    signed = (codes >> np.uint64(1)).astype(np.int64) ^ -((codes & np.uint64(1)).astype(np.int64))
+    return [int(v) for v in signed]
+
+
+def pack_delta(delta: dict[str, Any]) -> bytes:
+    """zlib of a delta with its all-integer columns moved out of the JSON into binary.
+
+    Layout before compression: a 4-byte little-endian length ``n``, ``n`` bytes of the delta's
+    compact JSON in which each all-integer column ``[e, k1, ..., km]`` became the text ``"e:w:m"``
+    (a column is otherwise always a list), then for each such column, in the JSON's order, its
+    ``m`` integers as :func:`_shuffled` writes them, ``w`` bytes each. A column of millimetre
+    jitter takes about half the bytes of its zlib'd JSON text.
+    """
+    chunks: list[bytes] = []
+
+    def convert(node: Any) -> Any:
+        if isinstance(node, dict):
+            return {key: value if key == "ids" else convert(value) for key, value in node.items()}
+        if _packable(node):
+            width, data = _shuffled(node[1:])
+            chunks.append(data)
+            return f"{node[0]}:{width}:{len(node) - 1}"
+        return node
+
+    header = json.dumps(convert(delta), separators=(",", ":"), allow_nan=False).encode()
+    body = len(header).to_bytes(4, "little") + header + b"".join(chunks)
+    return zlib.compress(body, ZLIB_LEVEL)
+
+
+def unpack_delta(blob: bytes) -> dict[str, Any]:
+    """The inverse of :func:`pack_delta`."""
+    body = zlib.decompress(blob)
+    size = int.from_bytes(body[:4], "little")
+    header = json.loads(body[4 : 4 + size])
+    offset = 4 + size
+
+    def restore(node: Any) -> Any:
+        nonlocal offset
+        if isinstance(node, str):  # a packed column (module doc)
+            scale, width, count = (int(part) for part in node.split(":"))
+            values = _unshuffled(body[offset:], width, count)
+            offset += width * count
+            return [scale, *values]
+        if isinstance(node, dict):
+            return {key: value if key == "ids" else restore(value) for key, value in node.items()}
+        return node
+
+    return restore(header)

@@ -41,13 +41,23 @@ from typing import Any
 
 import platformdirs
 
-from patriot.board.codec import KEYFRAME_EVERY, decode_delta, encode_delta, pack, unpack
+from patriot.board.codec import (
+    KEYFRAME_EVERY,
+    decode_delta,
+    encode_delta,
+    pack,
+    pack_delta,
+    unpack,
+    unpack_delta,
+)
 from patriot.errors import PatriotError
 
 EVENT_KINDS = ("poses", "label", "markers", "correction")
 SCHEMA_VERSION = 3
-#: ``events.codec``: JSON text, zlib of the JSON (a keyframe), zlib of a delta (see codec).
-CODEC_TEXT, CODEC_KEYFRAME, CODEC_DELTA = 0, 1, 2
+#: ``events.codec``: JSON text, zlib of the JSON (a keyframe), zlib of a delta's JSON, a delta
+#: with its integer columns packed as binary (see codec; what the store writes, the older delta
+#: rows stay readable).
+CODEC_TEXT, CODEC_KEYFRAME, CODEC_DELTA, CODEC_PACKED_DELTA = 0, 1, 2, 3
 #: The source of the runs the board opens itself, for records posted without a run.
 UNREGISTERED = "unregistered"
 
@@ -70,7 +80,7 @@ CREATE TABLE IF NOT EXISTS runs (
     registered_wall REAL    NOT NULL,
     source          TEXT    NOT NULL DEFAULT ''
 );
-CREATE INDEX IF NOT EXISTS events_run ON events (run);
+DROP INDEX IF EXISTS events_run;  -- (run) alone: events_run_t serves every query on run
 CREATE INDEX IF NOT EXISTS events_run_t ON events (run, t);
 CREATE INDEX IF NOT EXISTS events_corrections ON events (run, seq) WHERE kind = 'correction';
 CREATE TABLE IF NOT EXISTS snapshots (
@@ -326,7 +336,7 @@ class EventStore:
                 if previous is None or count % KEYFRAME_EVERY == 0:
                     codec, blob = CODEC_KEYFRAME, pack(payload)
                 else:
-                    codec, blob = CODEC_DELTA, pack(encode_delta(previous, payload))
+                    codec, blob = CODEC_PACKED_DELTA, pack_delta(encode_delta(previous, payload))
                 tail = (payload, count + 1)
             cursor = self._db.execute(
                 "INSERT INTO events (t, wall, kind, payload, run, codec) VALUES (?, ?, ?, ?, ?, ?)",
@@ -358,8 +368,8 @@ class EventStore:
         if run is not None:
             with self._lock:  # decoding starts at the keyframe the first wanted record builds on
                 keyframe = self._db.execute(
-                    "SELECT MAX(seq) FROM events WHERE run = ? AND kind = 'poses' AND codec != ? AND seq <= ?",
-                    (run, CODEC_DELTA, after_seq),
+                    "SELECT MAX(seq) FROM events WHERE run = ? AND kind = 'poses' AND codec NOT IN (?, ?) AND seq <= ?",
+                    (run, CODEC_DELTA, CODEC_PACKED_DELTA, after_seq),
                 ).fetchone()[0]
             start = after_seq if keyframe is None else keyframe - 1
         elif after_seq:
@@ -469,8 +479,10 @@ def _decode(row: tuple, tails: dict[int, dict[str, Any]]) -> Event:
         data = json.loads(payload)
     elif codec == CODEC_KEYFRAME:
         data = unpack(payload)
-    else:
+    elif codec == CODEC_DELTA:
         data = decode_delta(unpack(payload), tails[run])
+    else:
+        data = decode_delta(unpack_delta(payload), tails[run])
     if kind == "poses":
         tails[run] = data
     return Event(seq, t, wall, kind, data, run)
