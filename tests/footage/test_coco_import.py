@@ -108,6 +108,26 @@ def test_import_round_trip(export):
         (lambda d: d["images"][0].update(file_name="missing.jpg"), "no such file"),
         (lambda d: d["images"][0].update(width=640), "width/height 640×48 but the file is 64×48"),
         (lambda d: d["images"][1].update(camera="cam_z"), "no camera"),
+        (lambda d: d["images"][1].update(camera=["cam_a"]), "no camera"),
+        (lambda d: d["images"][1].update(t="noon"), "'t' must be a finite number"),
+        (lambda d: d["categories"][1].update(id=[8]), "every category needs an integer 'id'"),
+        (lambda d: d["categories"][0].update(keypoints="nose"), "'keypoints' must be a list of names"),
+        (lambda d: d["annotations"][0].update(category_id=[7]), "unknown category_id [7]"),
+        (lambda d: d["annotations"][0].update(image_id={"id": 1}), "unknown image_id {'id': 1}"),
+        (
+            lambda d: d["annotations"][0].update(bbox=[3.5, 4.5, float("nan"), 30]),
+            "'bbox' must be [x, y, width",
+        ),
+        (lambda d: d["annotations"][0].update(keypoints=17), "'keypoints' must be a list of numbers"),
+        (
+            lambda d: d["annotations"][0]["keypoints"].__setitem__(0, float("nan")),
+            "is not three finite numbers",
+        ),
+        (lambda d: d["annotations"][0].update(area=float("inf")), "'area' must be a non-negative number"),
+        (lambda d: d["annotations"][0].update(id="a"), "'id' must be an integer"),
+        (lambda d: d["annotations"][0].update(wings=7), "'wings' must be 'spread' or 'folded'"),
+        (lambda d: d["annotations"][0]["pose"].pop("x"), "'pose' must be {x, y, yaw_deg}"),
+        (lambda d: d["annotations"][0]["pose"].update(y=float("nan")), "'pose' must be {x, y, yaw_deg}"),
     ],
 )
 def test_bad_exports_are_one_line_errors_naming_the_field(export, edit, named):
@@ -157,3 +177,13 @@ def test_import_refuses_a_foreign_out_and_one_holding_its_inputs(export, capsys)
     assert main([*argv, "--out", str(root / "mine"), "--force"]) == 0
     assert not (root / "mine" / "a.txt").exists() and (root / "mine" / "annotations.json").exists()
     assert len(list((root / "images").iterdir())) == 3
+
+
+def test_only_the_pose_fields_are_kept_from_an_annotation_pose(export):
+    root, document, _ = export
+    document["annotations"][0]["pose"]["note"] = float("nan")  # not JSON: must not be copied
+    (root / "odd.json").write_text(json.dumps(document))
+    import_coco(root / "odd.json", root / "cameras.json", root / "images", root / "out", camera="cam_a",
+                class_map={"hornet": "fa18"}, progress=False)  # fmt: skip
+    written = json.loads((root / "out" / "annotations.json").read_text(), parse_constant=pytest.fail)
+    assert written["annotations"][0]["pose"] == {"x": 250.0, "y": 1.0, "yaw_deg": 30.0}
