@@ -107,8 +107,8 @@ def run(args: argparse.Namespace) -> dict[str, object]:
         command += ["--board", f"http://127.0.0.1:{port}", "--runtime", args.runtime]
         if args.pipeline == "hrnet":
             command += ["--detector-cameras", str(args.detector_cameras)]
-        if args.no_refine_track_crops:
-            command += ["--no-refine-track-crops"]
+        if args.refine_track_crops:
+            command += ["--refine-track-crops"]
         load_before = os.getloadavg()[0]
         subprocess.run(command, check=True, env={**os.environ, "PATRIOT_BOARD_TOKEN": token})
     finally:
@@ -156,7 +156,7 @@ def run(args: argparse.Namespace) -> dict[str, object]:
             "load_average_1min_after": round(load_after, 2),
         },
         "detector_cameras": args.detector_cameras if args.pipeline == "hrnet" else None,
-        "refine_track_crops": not args.no_refine_track_crops,
+        "refine_track_crops": args.refine_track_crops,
         "steps": len(steps),
         "processed_hz": summary["processed_hz"],
         "record_latency_s": _percentiles([r["latency_s"] for r in steps]),
@@ -204,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         help=f"hrnet: patriot live --detector-cameras (default {DEFAULT_DETECTOR_CAMERAS}; 0: every camera)",
     )
     parser.add_argument(
-        "--no-refine-track-crops", action="store_true", help="hrnet: patriot live --no-refine-track-crops"
+        "--refine-track-crops", action="store_true", help="hrnet: patriot live --refine-track-crops"
     )
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/live.json"))
     args = parser.parse_args(argv)

@@ -48,8 +48,9 @@ from patriot.errors import PatriotError
 from patriot.outputs import check_output_file
 from patriot.pipelines.registry import BUILDERS
 
-# Cameras the hrnet detector searches per live time step (--detector-cameras), chosen on the
-# validation clip of benchmarks/live.py.
+# Cameras the hrnet detector searches per live time step (--detector-cameras), with the crops at
+# the tracks' predictions not refined again, chosen on the validation clip
+# benchmarks/scenarios/live_validation.json (benchmarks/results/live_validation.json).
 DEFAULT_DETECTOR_CAMERAS = 2
 HELP = "run a pipeline live on camera streams (or a recording played as live) into the board"
 
@@ -106,10 +107,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "searched for new aircraft every ceil(cameras / K) steps; 0: every camera every step)",
     )
     parser.add_argument(
-        "--no-refine-track-crops",
+        "--refine-track-crops",
         action="store_true",
-        help="hrnet: no second keypoint pass on the crops at the tracks' predictions (their box is "
-        "the projected model's already; one keypoint pass per tracked aircraft and camera saved)",
+        help="hrnet: a second keypoint pass on the crops at the tracks' predictions too (off by "
+        "default: their box is the projected model's already, and the pass costs one keypoint "
+        "network run per tracked aircraft and camera)",
     )
     parser.add_argument(
         "--noise-px", type=float, default=0.5, help="oracle keypoint noise σ in px (default 0.5)"
@@ -185,7 +187,7 @@ def run(args: argparse.Namespace) -> int:
         options.update(
             share_detections=False,
             detector_cameras=args.detector_cameras or None,
-            refine_track_crops=not args.no_refine_track_crops,
+            refine_track_crops=args.refine_track_crops,
         )
     pipeline = build_pipeline(args.pipeline, noise_px=args.noise_px, outline=outline, **options)
     readers = open_readers(args.source, cameras, realtime=args.realtime, loop=args.loop)
