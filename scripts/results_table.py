@@ -162,6 +162,22 @@ def runtime_rows() -> list[str]:
     ]
 
 
+def live_settings_rows() -> list[str]:
+    """The hrnet pipeline with `patriot live`'s settings beside torch, measured in one run."""
+    data = _load("runtime.json")
+    if "onnx_live" not in data:
+        return []
+    torch_ms, live_ms = data["torch"]["total"], data["onnx_live"]["total"]
+    return [
+        f"| `hrnet` with `patriot live`'s settings (ONNX Runtime, the detector on 2 cameras a step "
+        f"in turn, the rest cropped at the tracks) vs torch, one camera frame at "
+        f"{data['image_size'][0]}×{data['image_size'][1]} ({data['threads']} CPU threads) "
+        f"| {data['in_spec_pct']['onnx_live']:.1f} % vs {data['in_spec_pct']['torch']:.1f} % (single steps) "
+        f"| | | {live_ms:.0f} vs {torch_ms:.0f} ms ({torch_ms / live_ms:.2f}×) "
+        f"| `benchmarks/runtime.py --frames {data['time_steps']} --sweep-repeats 0` |"
+    ]
+
+
 def live_rows() -> list[str]:
     """`patriot live` on the built-in scenario played as 7 live streams into a real board."""
     rows = []
@@ -187,6 +203,7 @@ SECTIONS: tuple[Callable[[], list[str]], ...] = (
     bottomup_rows,
     render_rows,
     runtime_rows,
+    live_settings_rows,
     live_rows,
 )
 
