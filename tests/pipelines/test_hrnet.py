@@ -133,19 +133,25 @@ def tracked_aircraft(frame_set, sigma_m: float) -> list:
     ]
 
 
-def test_with_a_detector_rotation_the_other_cameras_are_cropped_at_the_tracks(clip, weights):
-    """``detector_cameras=1``: with an aircraft tracked to within a metre, the detector sees one
-    camera a step, in turn, and the other camera's keypoints come from the crop at the track's
-    prediction; while a prediction is known only to metres, every camera is searched."""
-    dataset = RenderedDataset(clip)
-    pipeline = build_pipeline(
+def rotating_pipeline(weights, **options):
+    """The tiny-weights hrnet pipeline with the detector on one camera a step, no outline stage."""
+    return build_pipeline(
         "hrnet",
         checkpoint=weights / "hrnet.pt",
         detector_checkpoint=weights / "detector.pt",
         device="cpu",
         detector_cameras=1,
         outline=False,
+        **options,
     )
+
+
+def test_with_a_detector_rotation_the_other_cameras_are_cropped_at_the_tracks(clip, weights):
+    """``detector_cameras=1``: with an aircraft tracked to within a metre, the detector sees one
+    camera a step, in turn, and the other camera's keypoints come from the crop at the track's
+    prediction; while a prediction is known only to metres, every camera is searched."""
+    dataset = RenderedDataset(clip)
+    pipeline = rotating_pipeline(weights)
     searched: list[list[str]] = []
     stage = pipeline.detector
     stage.share = False
@@ -175,15 +181,7 @@ def test_with_a_detector_rotation_the_other_cameras_are_cropped_at_the_tracks(cl
 @pytest.mark.parametrize("refine_track_crops", [True, False])
 def test_the_crops_at_the_tracks_skip_the_refine_pass_when_asked(clip, weights, refine_track_crops):
     dataset = RenderedDataset(clip)
-    pipeline = build_pipeline(
-        "hrnet",
-        checkpoint=weights / "hrnet.pt",
-        detector_checkpoint=weights / "detector.pt",
-        device="cpu",
-        detector_cameras=1,
-        refine_track_crops=refine_track_crops,
-        outline=False,
-    )
+    pipeline = rotating_pipeline(weights, refine_track_crops=refine_track_crops)
     passes: list[list[float]] = []  # per keypoint pass: the detector scores of its crops (0: a track's)
     estimate = pipeline._estimate
     pipeline._estimate = lambda crops: passes.append([c.score for c in crops]) or estimate(crops)

@@ -23,8 +23,8 @@ def steps(start_s: float, end_s: float) -> list[float]:
     return [i * DT for i in range(round(start_s * FPS), round(end_s * FPS))]
 
 
-def tracker() -> DeckTracker:
-    return DeckTracker(TrackerConfig(confirm_at_start=True))
+def tracker(**options) -> DeckTracker:
+    return DeckTracker(TrackerConfig(confirm_at_start=True, **options))
 
 
 def run(track: DeckTracker, times: list[float], detect) -> list[dict[str, object]]:
@@ -105,7 +105,9 @@ def test_a_removed_false_track_is_not_born_again_in_its_footprint_for_a_while(me
 
 
 def test_merged_tracks_become_the_older_one_and_its_duplicate_is_not_born_again(measure):
-    track = tracker()
+    # the footprint rules would fold the duplicate into the aircraft by themselves: without them,
+    # the duplicate is a track of its own, for the operator to merge
+    track = tracker(footprint_rules=False)
     aircraft = (230.0, -10.0, 0.0)
     duplicate = (230.0, -4.0, 0.0)  # a second pose of it, beyond the gate: a track of its own
     run(track, steps(0, 1), lambda t: [measure(aircraft)])

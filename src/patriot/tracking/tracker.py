@@ -160,7 +160,8 @@ class _TrackEntry:
 
     ``serial``: the order of birth (the older of two tracks has the smaller); ``evidence`` and
     ``wings_seen``: the type evidence and wing states of this step's detections, for the belief
-    (a newborn's belief has taken its first detection's at once: ``observed``)."""
+    (a newborn's belief has taken its first detection's at once: ``observed``); ``attributes``:
+    fields an operator gave the track (its side number), reported with it."""
 
     id: str
     serial: int
@@ -175,6 +176,7 @@ class _TrackEntry:
     evidence: list[TypeEvidence] = field(default_factory=list)
     wings_seen: list[str] = field(default_factory=list)
     observed: tuple[list[TypeEvidence], list[str]] = field(default_factory=lambda: ([], []))
+    attributes: dict[str, object] = field(default_factory=dict)  # given by an operator (side number)
 
     @property
     def class_name(self) -> str:
@@ -520,7 +522,7 @@ class DeckTracker:
             last_seen_t=entry.last_seen_t,
             hits=entry.hits,
             stationary=entry.filter.stationary,
-            attributes={} if wings is None else {"wings": wings[0]},
+            attributes={**entry.attributes, **({} if wings is None else {"wings": wings[0]})},
             type_confidence=type_probability if len(entry.belief.types) > 1 else None,
             wings_confidence=None if wings is None else wings[1],
         )
