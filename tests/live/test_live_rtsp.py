@@ -53,12 +53,6 @@ def _wait(url: str, check, what: str, timeout_s: float) -> dict:
     )
 
 
-@pytest.mark.xfail(
-    reason="open regression: under this harness the aircraft's tracks are lost within the first "
-    "steps, before pano_2 is stopped (a video folder or a manual RTSP run of the same clip keeps "
-    "them); the stale flag, the reconnect and the complete poses file are still checked when it runs",
-    strict=False,
-)
 def test_a_lost_stream_is_stale_on_the_board_its_aircraft_coasts_and_it_reconnects(
     clip, rtsp_server, tmp_path
 ):
@@ -77,7 +71,16 @@ def test_a_lost_stream_is_stale_on_the_board_its_aircraft_coasts_and_it_reconnec
         def flowing(state: dict) -> bool:
             return not state["feed"]["stale_cameras"] and any(not a["predicted"] for a in state["assets"])
 
-        _wait(board.url, flowing, "both cameras live and an aircraft measured", timeout_s=180)
+        measured_steps: set[float] = set()  # capture times of records with the aircraft measured
+
+        def tracked(state: dict) -> bool:
+            # measured in 5 steps: its velocity is known, so it coasts when its camera goes (a
+            # track one measurement old is dropped as soon as its position is lost)
+            if flowing(state):
+                measured_steps.add(state["feed"]["capture_t"])
+            return flowing(state) and len(measured_steps) >= 5
+
+        _wait(board.url, tracked, "both cameras live and an aircraft measured in 5 steps", timeout_s=180)
         streams.stop("pano_2")
         lost = time.monotonic()
         state = _wait(board.url, lambda s: s["feed"]["stale_cameras"] == ["pano_2"], "pano_2 stale", 120)
