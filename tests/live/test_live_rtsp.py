@@ -19,6 +19,7 @@ from pathlib import Path
 import httpx
 import pytest
 
+from patriot.assets import aircraft_classes
 from tests.board.conftest import TOKEN, BoardProcess
 from tests.live.conftest import h264_video, require_rtsp_server, terminate
 
@@ -37,6 +38,11 @@ def clip(tmp_path_factory) -> Path:
     for camera in ("pano_2", "pano_3"):
         h264_video(out / "frames" / camera, out / f"{camera}.mp4", fps=FPS)
     return out
+
+
+def aircraft(state: dict) -> list[dict]:
+    """The aircraft on the board (people and tractors seen by the other camera stay measured)."""
+    return [a for a in state["assets"] if a.get("class") in aircraft_classes()]
 
 
 def _wait(url: str, check, what: str, timeout_s: float) -> dict:
@@ -69,7 +75,7 @@ def test_a_lost_stream_is_stale_on_the_board_its_aircraft_coasts_and_it_reconnec
     try:
 
         def flowing(state: dict) -> bool:
-            return not state["feed"]["stale_cameras"] and any(not a["predicted"] for a in state["assets"])
+            return not state["feed"]["stale_cameras"] and any(not a["predicted"] for a in aircraft(state))
 
         measured_steps: set[float] = set()  # capture times of records with the aircraft measured
 
@@ -87,9 +93,9 @@ def test_a_lost_stream_is_stale_on_the_board_its_aircraft_coasts_and_it_reconnec
         flagged_after_s = time.monotonic() - lost
         # pano_2 was the aircraft's only camera: it coasts (predicted) on the board meanwhile
         state = _wait(
-            board.url, lambda s: s["assets"] and all(a["predicted"] for a in s["assets"]), "coasting", 30
+            board.url, lambda s: aircraft(s) and all(a["predicted"] for a in aircraft(s)), "coasting", 30
         )
-        assert all(a["state"] == "coasting" for a in state["assets"])
+        assert all(a["state"] == "coasting" for a in aircraft(state))
         streams.start("pano_2")
         _wait(board.url, flowing, "pano_2 back and the aircraft measured again", timeout_s=120)
     finally:
