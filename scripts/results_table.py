@@ -165,8 +165,6 @@ def runtime_rows() -> list[str]:
 def live_settings_rows() -> list[str]:
     """The hrnet pipeline with `patriot live`'s settings beside torch, measured in one run."""
     data = _load("runtime.json")
-    if "onnx_live" not in data:
-        return []
     torch_ms, live_ms = data["torch"]["total"], data["onnx_live"]["total"]
     return [
         f"| `hrnet` with `patriot live`'s settings (ONNX Runtime, the detector on 2 cameras a step "

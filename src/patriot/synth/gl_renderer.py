@@ -108,7 +108,7 @@ def _load_torchvision_first() -> None:
 
     With Mesa llvmpipe, importing torchvision in a process that already created an
     EGL context segfaults; in the other order both work. The networks use torchvision, so a
-    process that renders and then detects (or a test session) needs this order.
+    process that renders and then detects (a test run, say) needs this order.
     """
     import importlib.util
 
