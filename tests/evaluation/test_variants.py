@@ -42,3 +42,66 @@ def test_a_variant_builds_its_pipeline_with_its_grouping(monkeypatch):
     with pytest.raises(RuntimeError, match="built"):
         experiment.run_variant(None, Variant("hrnet", "deck"), runtime="torch")
     assert built["runtime"] == "torch"
+
+
+def test_a_checkpoint_goes_to_the_network_pipelines_and_names_their_rows(monkeypatch, tmp_path):
+    weights = tmp_path / "pifpaf_shufflenet.pt"
+    rows = variants(["oracle", "pifpaf"], ["deck"], [0.5], (True,), checkpoint=weights)
+    assert [v.label for v in rows] == ["oracle σ=0.5px [deck]", "pifpaf (pifpaf_shufflenet) [deck+outline]"]
+    assert rows[0].checkpoint is None  # the oracle reads labels: no weights
+    built = {}
+
+    def fake_build(name, *, solver, **options):
+        built.update(name=name, **options)
+        raise RuntimeError("built")
+
+    monkeypatch.setattr(experiment, "build_pipeline", fake_build)
+    with pytest.raises(RuntimeError, match="built"):
+        experiment.run_variant(None, rows[1])
+    assert built["checkpoint"] == weights
+
+
+@pytest.mark.parametrize(
+    ("pipelines", "message"),
+    [("hrnet,pifpaf", "exactly one network pipeline"), ("oracle", "exactly one network pipeline")],
+)
+def test_eval_refuses_a_checkpoint_without_one_network_pipeline(tmp_path, capsys, pipelines, message):
+    from patriot.cli import main
+
+    weights = tmp_path / "w.pt"
+    weights.write_bytes(b"")
+    status = main(
+        [
+            "eval",
+            str(tmp_path),
+            "--pipelines",
+            pipelines,
+            "--checkpoint",
+            str(weights),
+            "--out",
+            str(tmp_path / "r"),
+        ]
+    )
+    assert status != 0
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+def test_eval_refuses_a_missing_checkpoint(tmp_path, capsys):
+    from patriot.cli import main
+
+    missing = tmp_path / "missing.pt"
+    status = main(
+        [
+            "eval",
+            str(tmp_path),
+            "--pipelines",
+            "pifpaf",
+            "--checkpoint",
+            str(missing),
+            "--out",
+            str(tmp_path / "r"),
+        ]
+    )
+    assert status != 0
+    assert "no such file" in capsys.readouterr().err

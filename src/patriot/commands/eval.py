@@ -27,6 +27,8 @@ examples:
   patriot eval --suite validation --rig island-plus --pipelines oracle --solvers deck --out runs/val-plus
   patriot eval DIR --pipelines oracle --solvers deck --oracle-noise 0.5,1,2 --out REPORT_DIR
   patriot eval runs/demo/render --pipelines hrnet,encdec --solvers deck --outline both --out REPORT_DIR
+  patriot eval runs/demo/render --pipelines pifpaf --checkpoint src/patriot/weights/pifpaf_shufflenet.pt \\
+      --solvers deck --out REPORT_DIR
 """
 
 from __future__ import annotations
@@ -106,6 +108,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "off: the solver's poses (rows [SOLVER]); both: a row group of each (default: on)",
     )
     add_grouping_argument(parser)
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        metavar="CKPT",
+        help="weights for the one network pipeline of --pipelines instead of its shipped file (e.g. "
+        "src/patriot/weights/pifpaf_shufflenet.pt for pifpaf on a ShuffleNetV2); its rows are named "
+        "after the file",
+    )
     add_runtime_argument(parser)
     parser.add_argument("--seed", type=int, default=0, help="seed for the oracle's noise (default 0)")
     add_threads_argument(parser)
@@ -128,8 +138,21 @@ def run(args: argparse.Namespace) -> int:
     for solver in args.solvers:
         if solver not in SOLVERS:
             raise PatriotError(f"unknown solver {solver!r} (choose from {', '.join(SOLVERS)})")
+    if args.checkpoint is not None:
+        networks = [name for name in args.pipelines if name != "oracle"]
+        if len(networks) != 1:
+            raise PatriotError(
+                f"--checkpoint goes with exactly one network pipeline, got {networks or 'none'}"
+            )
+        if not args.checkpoint.is_file():
+            raise PatriotError(f"--checkpoint {args.checkpoint}: no such file")
     rows = variants(
-        args.pipelines, args.solvers, args.oracle_noise, OUTLINE_SETTINGS[args.outline], args.grouping
+        args.pipelines,
+        args.solvers,
+        args.oracle_noise,
+        OUTLINE_SETTINGS[args.outline],
+        args.grouping,
+        checkpoint=args.checkpoint,
     )
     if args.suite is not None:
         return _run_suite(args, rows)
@@ -157,6 +180,8 @@ def _run_suite(args: argparse.Namespace, rows: list[Variant]) -> int:
     if args.rig is not None:
         command = command.replace(" --pipelines", f" --rig {args.rig} --pipelines", 1)
     command += f" --solvers {','.join(args.solvers)} --outline {args.outline}"
+    if args.checkpoint is not None:
+        command += f" --checkpoint {args.checkpoint}"
     if "oracle" in args.pipelines:
         command += f" --oracle-noise {','.join(f'{n:g}' for n in args.oracle_noise)} --seed {args.seed}"
     metrics = evaluate_suite(

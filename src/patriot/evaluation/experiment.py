@@ -35,22 +35,25 @@ class Variant:
     an image pipeline whether its poses are refined on the outline (:mod:`patriot.pipelines.outline`;
     None for the oracle, which reads labels); for a bottom-up pipeline, who groups its keypoints
     into aircraft (:data:`patriot.choices.GROUPINGS`; the default, "deck", is not
-    named in the label; None: the pipeline's default)."""
+    named in the label; None: the pipeline's default); ``checkpoint``: the network's weights
+    instead of its shipped file (named in the label by the file's stem)."""
 
     pipeline: str
     solver: Solver
     noise_px: float | None = None
     outline: bool | None = None
     grouping: Grouping | None = None
+    checkpoint: Path | None = None
 
     @property
     def label(self) -> str:
         noise = f" σ={self.noise_px:g}px" if self.noise_px is not None else ""
+        weights = f" ({self.checkpoint.stem})" if self.checkpoint is not None else ""
         outline = "+outline" if self.outline else ""
         grouping = (
             f", {self.grouping} grouping" if self.grouping and self.grouping != DEFAULT_GROUPING else ""
         )
-        return f"{self.pipeline}{noise} [{self.solver}{outline}{grouping}]"
+        return f"{self.pipeline}{weights}{noise} [{self.solver}{outline}{grouping}]"
 
 
 def variants(
@@ -59,9 +62,11 @@ def variants(
     oracle_noise: list[float],
     outline: tuple[bool, ...] = (True,),
     grouping: Grouping = DEFAULT_GROUPING,
+    checkpoint: Path | None = None,
 ) -> list[Variant]:
     """Every pipeline × solver, the oracle × ``oracle_noise``, the others × ``outline`` settings;
-    the bottom-up pipelines with ``grouping``."""
+    the bottom-up pipelines with ``grouping``; the network pipelines from ``checkpoint`` when given
+    (None: their shipped weights)."""
     out = []
     for name in pipelines:
         grouped = grouping if name in BOTTOM_UP_PIPELINES else None
@@ -69,7 +74,10 @@ def variants(
             if name == "oracle":
                 out.extend(Variant(name, solver, noise) for noise in oracle_noise)
             else:
-                out.extend(Variant(name, solver, outline=refine, grouping=grouped) for refine in outline)
+                out.extend(
+                    Variant(name, solver, outline=refine, grouping=grouped, checkpoint=checkpoint)
+                    for refine in outline
+                )
     return out
 
 
@@ -96,6 +104,8 @@ def run_variant(
         options["outline"] = variant.outline
     if variant.grouping is not None:
         options["grouping"] = variant.grouping
+    if variant.checkpoint is not None:
+        options["checkpoint"] = variant.checkpoint
     pipeline = build_pipeline(variant.pipeline, solver=variant.solver, **options)
     return run_pipeline(dataset, pipeline, progress=progress, on_record=on_record)
 
