@@ -139,7 +139,7 @@ def test_exact_recovery_without_noise_single_and_multi_camera(rig, fa18, rng, wi
         observations = views(rig, model, pose, rng)
         for subset in (observations, [best_view(observations)]):
             solution = solve_deck_pose(subset, model)
-            assert solution.success, solution.extra
+            assert solution.success, solution.reason
             distance, yaw_error = errors(solution, pose)
             assert distance <= 1e-6 and yaw_error <= 1e-6
             assert solution.rms_px < 1e-6
@@ -282,13 +282,13 @@ def test_failures_return_success_false(rig, fa18, rng):
     weights = np.zeros(17)
     weights[[0, 4, 5]] = 1.0
     three = solve_deck_pose([KeypointObservation(observation.camera, observation.pixels, weights)], model)
-    assert not three.success and "3 keypoints" in three.extra["reason"] and math.isnan(three.x)
+    assert not three.success and "3 keypoints" in three.reason and math.isnan(three.x)
     assert len(three.inlier_mask) == 1 and not three.inlier_mask[0].any()
     position = np.array([192.0, -27.0, 31.0])
     R = look_at_rotation(position, position + np.array([-50.0, 0.0, 40.0]))  # looking at the sky
     sky_camera = Camera("sky", 1920, 1080, rig[2].K, np.zeros(5), R, -R @ position)
     above = solve_deck_pose([KeypointObservation(sky_camera, observation.pixels, np.ones(17))], model)
-    assert not above.success and "miss the deck" in above.extra["reason"]
+    assert not above.success and "miss the deck" in above.reason
     assert not solve_deck_pose([], model).success
 
 

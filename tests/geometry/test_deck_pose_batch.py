@@ -55,13 +55,13 @@ def random_problem(rig, rng, noise_px: float = 1.0) -> DeckPoseProblem:
 
 
 def assert_same(batch, reference, covariance_rtol: float = 1e-3) -> None:
-    """The batched solution equals scipy's: pose 1e-4 m / 1e-5 rad, inliers, covariance, extra keys.
+    """The batched solution equals scipy's: pose 1e-4 m / 1e-5 rad, inliers, covariance, fit statistics.
 
     Covariance: within ``covariance_rtol`` of sqrt(Σii·Σjj), plus 1e-12 for noise-free (~1e-30) ones.
     """
-    assert batch.success == reference.success, (batch.extra, reference.extra)
-    assert batch.extra.get("reason") == reference.extra.get("reason")
-    assert sorted(batch.extra) == sorted(reference.extra)
+    assert batch.success == reference.success, (batch.reason, reference.reason)
+    assert batch.reason == reference.reason
+    assert (batch.deck_fit is None) == (reference.deck_fit is None)
     assert len(batch.inlier_mask) == len(reference.inlier_mask)
     for mine, theirs in zip(batch.inlier_mask, reference.inlier_mask, strict=True):
         np.testing.assert_array_equal(mine, theirs)
@@ -75,11 +75,11 @@ def assert_same(batch, reference, covariance_rtol: float = 1e-3) -> None:
     assert np.all(np.abs(batch.covariance - reference.covariance) <= covariance_rtol * scale + 1e-12)
     np.testing.assert_allclose(batch.residuals_px, reference.residuals_px, atol=1e-3)
     assert batch.rms_px == pytest.approx(reference.rms_px, rel=1e-3, abs=1e-6)
-    for key in ("n_used", "n_inliers"):
-        assert batch.extra[key] == reference.extra[key]
+    assert batch.n_used == reference.n_used and batch.n_inliers == reference.n_inliers
     for key in ("sigma_px", "inlier_threshold_px"):
-        assert batch.extra[key] == pytest.approx(reference.extra[key], rel=1e-3, abs=1e-6)
-    np.testing.assert_allclose(batch.extra["seed"], reference.extra["seed"], atol=1e-9)
+        mine, theirs = getattr(batch.deck_fit, key), getattr(reference.deck_fit, key)
+        assert mine == pytest.approx(theirs, rel=1e-3, abs=1e-6)
+    np.testing.assert_allclose(batch.deck_fit.seed, reference.deck_fit.seed, atol=1e-9)
 
 
 def test_random_problems_match_scipy(rig, rng):
@@ -89,7 +89,7 @@ def test_random_problems_match_scipy(rig, rng):
     for problem, solution in zip(problems, batch, strict=True):
         assert_same(solution, solve_deck_pose(problem.observations, problem.model_points, init=problem.init))
     assert sum(s.success for s in batch) >= 55
-    assert any(s.n_inliers < s.extra["n_used"] for s in batch)  # the outlier refit was exercised
+    assert any(s.n_inliers < s.n_used for s in batch)  # the outlier refit was exercised
 
 
 @pytest.mark.parametrize("loss", ["linear", "huber", "soft_l1", "cauchy", "arctan"])
@@ -145,7 +145,7 @@ def test_failures_match_scipy_inside_a_batch(rig, fa18, rng):
     batch = solve_deck_poses(problems, min_keypoints=5)
     for solution, reference in zip(batch, solve_deck_poses_scipy(problems, min_keypoints=5), strict=True):
         assert_same(solution, reference)
-    reasons = [s.extra.get("reason", "") for s in batch]
+    reasons = [s.reason or "" for s in batch]
     assert "3 keypoints used, need 5" in reasons[1] and "0 keypoints used" in reasons[2]
     assert "miss the deck" in reasons[3] and "4 inlier keypoints, need 5" in reasons[5]
     assert batch[0].success and batch[4].success and batch[6].success
@@ -156,7 +156,7 @@ def test_no_cross_talk_between_problems(rig, rng):
     together = solve_deck_poses(problems)
     for problem, solution in zip(problems, together, strict=True):
         (alone,) = solve_deck_poses([problem])
-        assert solution.success == alone.success and solution.extra.get("reason") == alone.extra.get("reason")
+        assert solution.success == alone.success and solution.reason == alone.reason
         if solution.success:
             # alone and in a batch the same rows are summed, but NumPy's vectorised loops may group
             # float64 sums differently with the arrays' length and alignment: ulps (~1e-14 m),

@@ -49,11 +49,11 @@ def test_pnp_step_matches_opencv_solvepnp(rig, fa18, rng):
             model, observation.pixels, camera.K, camera.dist, flags=cv2.SOLVEPNP_ITERATIVE
         )
         assert found and solution.success
-        np.testing.assert_allclose(solution.extra["rvec"], rvec.reshape(3), atol=1e-7)
-        np.testing.assert_allclose(solution.extra["tvec"], tvec.reshape(3), atol=1e-6)
+        np.testing.assert_allclose(solution.rigid_pose.rvec, rvec.reshape(3), atol=1e-7)
+        np.testing.assert_allclose(solution.rigid_pose.tvec, tvec.reshape(3), atol=1e-6)
         # the SVD step composes to the same deck pose as R_cam⁻¹ ∘ (rvec, tvec)
         R_deck_model = camera.R.T @ cv2.Rodrigues(rvec)[0]
-        np.testing.assert_allclose(solution.extra["R_deck_model"], R_deck_model, atol=1e-7)
+        np.testing.assert_allclose(solution.rigid_pose.R_deck_model, R_deck_model, atol=1e-7)
 
 
 @pytest.mark.parametrize("wings", ["spread", "folded"])
@@ -62,16 +62,16 @@ def test_exact_recovery_without_noise_single_and_multi_camera(rig, fa18, rng, wi
     for _ in range(15):
         pose, observation = random_view(rig, model, rng)
         single = solve_pnp_svd(observation, model)
-        assert single.success, single.extra
+        assert single.success, single.reason
         distance, yaw_error = errors(single, pose)
         assert distance <= 1e-6 and yaw_error <= 1e-6
-        assert abs(single.extra["height_m"]) < 1e-6
-        assert abs(single.extra["roll_deg"]) < 1e-6 and abs(single.extra["pitch_deg"]) < 1e-6
+        assert abs(single.rigid_pose.height_m) < 1e-6
+        assert abs(single.rigid_pose.roll_deg) < 1e-6 and abs(single.rigid_pose.pitch_deg) < 1e-6
         observations = observe_keypoints(rig, model, *pose, min_visible=6)
         multi = solve_pnp_svd_multi(observations, model)
         distance, yaw_error = errors(multi, pose)
         assert multi.success and distance <= 1e-6 and yaw_error <= 1e-6
-        assert multi.extra["n_cameras_solved"] == len(observations)
+        assert [c.solution.success for c in multi.cameras] == [True] * len(observations)
 
 
 def test_exact_recovery_through_a_distorted_skewed_camera(rig, fa18, rng):
@@ -156,7 +156,7 @@ def test_covariance_is_positive_definite_and_scales_with_noise(rig, fa18, rng):
         ]
         for solution in solutions:
             assert solution.success and np.all(np.linalg.eigvalsh(solution.covariance) > 0)
-            assert np.all(np.linalg.eigvalsh(solution.extra["covariance_6dof"]) > 0)
+            assert np.all(np.linalg.eigvalsh(solution.rigid_pose.covariance_6dof) > 0)
         ratios.append(math.sqrt(solutions[1].covariance[2, 2] / solutions[0].covariance[2, 2]))
         s = solutions[1]
         error = np.array([s.x - pose[0], s.y - pose[1], math.remainder(s.yaw - pose[2], 2 * math.pi)])
@@ -171,7 +171,7 @@ def test_covariance_matches_a_finite_difference_jacobian(rig, fa18, rng):
     model = fa18.points("spread")
     _, observation = random_view(rig, model, rng, noise_px=1.0)
     solution = solve_pnp_svd(observation, model)
-    R0, t0 = np.array(solution.extra["R_deck_model"]), np.array(solution.extra["t_deck_model"])
+    R0, t0 = np.array(solution.rigid_pose.R_deck_model), np.array(solution.rigid_pose.t_deck_model)
 
     def residuals(params):
         R = Rotation.from_rotvec(params[3:]).as_matrix() @ R0
@@ -183,7 +183,7 @@ def test_covariance_matches_a_finite_difference_jacobian(rig, fa18, rng):
     jacobian = np.column_stack([(residuals(step * e) - residuals(-step * e)) / (2 * step) for e in np.eye(6)])
     r = residuals(np.zeros(6))
     expected = (r @ r) / (len(r) - 6) * np.linalg.inv(jacobian.T @ jacobian)
-    np.testing.assert_allclose(solution.extra["covariance_6dof"], expected, rtol=1e-4, atol=1e-14)
+    np.testing.assert_allclose(solution.rigid_pose.covariance_6dof, expected, rtol=1e-4, atol=1e-14)
 
 
 def test_fusion_is_tighter_than_each_camera_and_handles_the_yaw_wrap(rig, fa18, rng):
@@ -212,14 +212,14 @@ def test_failures_return_success_false(rig, fa18, rng):
         weights = np.zeros(17)
         weights[rng.choice(17, keep, replace=False)] = 1.0
         solution = solve_pnp_svd(KeypointObservation(observation.camera, observation.pixels, weights), model)
-        assert (
-            not solution.success and math.isnan(solution.x) and "keypoints used" in solution.extra["reason"]
-        )
+        assert not solution.success and math.isnan(solution.x) and "keypoints used" in solution.reason
     # one camera with too few keypoints: the others still give a fused pose; its rows are NaN
     few = KeypointObservation(observation.camera, observation.pixels, np.r_[np.ones(3), np.zeros(14)])
     fused = solve_pnp_svd_multi([observation, few], model)
     assert fused.success and errors(fused, pose)[0] < 1e-6
-    assert [c["success"] for c in fused.extra["cameras"]] == [True, False]
+    assert [c.solution.success for c in fused.cameras] == [True, False]
+    assert [c.camera for c in fused.cameras] == [observation.camera.name] * 2
+    assert "keypoints used" in fused.cameras[1].solution.reason
     assert np.isnan(fused.residuals_px[-3:]).all() and not fused.inlier_mask[1].any()
     assert not solve_pnp_svd_multi([few], model).success
     with pytest.raises(ValueError):

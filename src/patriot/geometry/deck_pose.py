@@ -39,6 +39,7 @@ from scipy.optimize import least_squares
 
 from patriot.geometry.camera import intersect_rays_with_plane, pixel_rays
 from patriot.geometry.pose import (
+    DeckFit,
     KeypointObservation,
     ObservationRows,
     PoseSolution,
@@ -121,15 +122,13 @@ def solve_deck_pose(
         rms_px=float(np.sqrt(np.mean(pixel_errors[inlier] ** 2))),
         success=bool(np.all(np.isfinite(covariance))),
         method=METHOD,
-        extra={
-            "seed": [float(v) for v in seed],
-            "n_used": len(rows),
-            "n_inliers": int(inlier.sum()),
-            "sigma_px": sigma_px,
-            "inlier_threshold_px": threshold_px,
-            "nfev": int(fit.nfev),
-            **({} if np.all(np.isfinite(covariance)) else {"reason": "singular Jacobian"}),
-        },
+        reason=None if np.all(np.isfinite(covariance)) else "singular Jacobian",
+        deck_fit=DeckFit(
+            seed=np.array(seed, dtype=float),
+            sigma_px=sigma_px,
+            inlier_threshold_px=threshold_px,
+            nfev=int(fit.nfev),
+        ),
     )
 
 

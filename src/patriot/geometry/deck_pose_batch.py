@@ -5,9 +5,10 @@
 robust loss of each x and y weighted reprojection residual, as scipy applies it), the same seed
 (:func:`~patriot.geometry.deck_pose.seed_deck_pose` per problem), the same outlier rule
 (``max(3·f_scale_px, 3.5·σ̂)``, refit on the inliers), covariance over the inliers, failure reasons,
-``success`` and ``extra`` keys. The scipy solver stays the reference: the tests hold this one to it
-(x, y within 1e-4 m, yaw within 1e-5 rad, same inliers, covariance within 1e-3). One difference:
-residuals that are not finite at the start (a NaN ``init``) fail the problem, where scipy raises.
+``success`` and :class:`~patriot.geometry.pose.DeckFit`. The scipy solver stays the reference: the
+tests hold this one to it (x, y within 1e-4 m, yaw within 1e-5 rad, same inliers, covariance within
+1e-3). One difference: residuals that are not finite at the start (a NaN ``init``) fail the
+problem, where scipy raises.
 
 Why hand-written instead of ``scipy.optimize.least_squares``: a time step with 40 aircraft is ~90
 solves (two wing models each) of 3 unknowns and ~17 rows, where scipy's per-call and per-iteration
@@ -34,6 +35,7 @@ import numpy as np
 
 from patriot.geometry.deck_pose import METHOD, RAYLEIGH_MEDIAN, seed_deck_pose, solve_deck_pose
 from patriot.geometry.pose import (
+    DeckFit,
     KeypointObservation,
     ObservationRows,
     PoseSolution,
@@ -162,15 +164,13 @@ def solve_deck_poses(
                 rms_px=float(np.sqrt(np.mean(pixel_errors[part][used] ** 2))),
                 success=finite,
                 method=METHOD,
-                extra={
-                    "seed": [float(v) for v in seeds[j]],
-                    "n_used": int(counts[j]),
-                    "n_inliers": good,
-                    "sigma_px": float(sigma_px[j]),
-                    "inlier_threshold_px": float(threshold_px[j]),
-                    "nfev": int(nfev[j]),
-                    **({} if finite else {"reason": "singular Jacobian"}),
-                },
+                reason=None if finite else "singular Jacobian",
+                deck_fit=DeckFit(
+                    seed=np.array(seeds[j], dtype=float),
+                    sigma_px=float(sigma_px[j]),
+                    inlier_threshold_px=float(threshold_px[j]),
+                    nfev=int(nfev[j]),
+                ),
             )
     return results  # type: ignore[return-value]
 

@@ -13,7 +13,7 @@ For one camera (:func:`solve_pnp_svd`):
    keypoints and so a pipeline could hand it triangulated points instead.)
 4. **Onto the deck**: (x, y) = t_deck_model[:2], the reference point dropped onto the deck; yaw =
    the heading of the aligned model's +x axis projected on the deck. Height, roll and pitch, which
-   should be ~0 for an aircraft on deck, are kept in ``extra`` as a sanity check.
+   should be ~0 for an aircraft on deck, are kept in the solution's ``rigid_pose`` as a sanity check.
 
 The covariance is the marginal (x, y, yaw) block of the 6-DoF Gauss–Newton covariance. Keypoint
 weights only select keypoints (weight > 0): OpenCV's PnP is unweighted.
@@ -29,7 +29,7 @@ Example::
     >>> model = load_aircraft("fa18").points("folded")
     >>> views = observe_keypoints(load_rig("island"), model, 120.0, -10.0, -2.0, min_visible=17)
     >>> solution = solve_pnp_svd(views[0], model)
-    >>> round(solution.x, 6), round(solution.y, 6), round(solution.yaw_deg, 4), round(solution.extra["height_m"], 6)
+    >>> round(solution.x, 6), round(solution.y, 6), round(solution.yaw_deg, 4), round(solution.rigid_pose.height_m, 6)
     (120.0, -10.0, -114.5916, 0.0)
 """
 
@@ -43,9 +43,11 @@ from scipy.spatial.transform import Rotation
 
 from patriot.geometry.camera import Camera, project_points, undistort_pixels
 from patriot.geometry.pose import (
+    CameraSolution,
     KeypointObservation,
     ObservationRows,
     PoseSolution,
+    RigidPose,
     align_rigid,
     covariance_from_jacobian,
     project_rows,
@@ -74,9 +76,7 @@ def solve_pnp_svd(
     observation: the keypoints in one camera; model_points: (k, 3) model-frame keypoints (metres).
     ransac_threshold_px: reprojection error above which a keypoint is an outlier. Fewer than
     ``min_keypoints`` used or inlier keypoints, a failed PnP or points behind the camera give
-    ``success=False``. ``extra`` holds the 6-DoF pose: ``R_deck_model``, ``t_deck_model``,
-    ``height_m``, ``roll_deg``, ``pitch_deg``, the camera-frame ``rvec``/``tvec`` and
-    ``covariance_6dof`` (of t_deck_model and a small deck-frame rotation vector).
+    ``success=False``. ``rigid_pose`` holds the 6-DoF pose (:class:`~patriot.geometry.pose.RigidPose`).
     """
     model_points = validate_model_points(model_points, [observation])
     if min_keypoints < 4:
@@ -153,20 +153,17 @@ def solve_pnp_svd(
         rms_px=float(np.sqrt(np.mean(errors[inlier] ** 2))),
         success=bool(np.all(np.isfinite(covariance))),
         method=METHOD,
-        extra={
-            "camera": camera.name,
-            "R_deck_model": R_deck_model.tolist(),
-            "t_deck_model": t_deck_model.tolist(),
-            "height_m": float(t_deck_model[2]),
-            "roll_deg": math.degrees(roll),
-            "pitch_deg": math.degrees(pitch),
-            "rvec": rvec.reshape(3).tolist(),
-            "tvec": tvec.reshape(3).tolist(),
-            "covariance_6dof": covariance_6dof.tolist(),
-            "n_used": len(used),
-            "n_inliers": int(inlier.sum()),
-            **({} if np.all(np.isfinite(covariance)) else {"reason": "singular Jacobian"}),
-        },
+        reason=None if np.all(np.isfinite(covariance)) else "singular Jacobian",
+        rigid_pose=RigidPose(
+            camera=camera.name,
+            R_deck_model=R_deck_model,
+            t_deck_model=t_deck_model,
+            rvec=rvec.reshape(3).copy(),
+            tvec=tvec.reshape(3).copy(),
+            covariance_6dof=covariance_6dof,
+            roll_deg=math.degrees(roll),
+            pitch_deg=math.degrees(pitch),
+        ),
     )
 
 
@@ -182,26 +179,18 @@ def solve_pnp_svd_multi(
     Fused (x, y, yaw) = (Σ Cᵢ⁻¹)⁻¹ Σ Cᵢ⁻¹ pᵢ over the cameras that succeeded (yaws unwrapped around
     the first one's), covariance (Σ Cᵢ⁻¹)⁻¹. ``residuals_px`` concatenates each camera's residuals
     against its own pose, NaN for the rows of cameras whose solve failed (their rows are not inliers).
-    ``extra["cameras"]`` lists each camera's own result.
+    ``cameras`` holds each camera's own solution, in order.
     """
     model_points = validate_model_points(model_points, observations)
     per_camera = [
         solve_pnp_svd(o, model_points, ransac_threshold_px=ransac_threshold_px, min_keypoints=min_keypoints)
         for o in observations
     ]
-    summary = [
-        {
-            "camera": o.camera.name,
-            "success": s.success,
-            **({"x": s.x, "y": s.y, "yaw_deg": s.yaw_deg, "rms_px": s.rms_px} if s.success else {}),
-            **({"reason": s.extra["reason"]} if "reason" in s.extra else {}),
-        }
-        for o, s in zip(observations, per_camera, strict=True)
-    ]
+    cameras = [CameraSolution(o.camera.name, s) for o, s in zip(observations, per_camera, strict=True)]
     solved = [s for s in per_camera if s.success]
     if not solved:
         failure = PoseSolution.failed(METHOD, observations, "no camera could be solved")
-        failure.extra["cameras"] = summary
+        failure.cameras = cameras
         return failure
 
     reference_yaw = solved[0].yaw
@@ -236,7 +225,7 @@ def solve_pnp_svd_multi(
         rms_px=float(np.sqrt(np.mean(inlier_residuals**2))),
         success=True,
         method=METHOD,
-        extra={"cameras": summary, "n_cameras_solved": len(solved)},
+        cameras=cameras,
     )
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -64,6 +63,56 @@ class KeypointObservation:
         return cls(camera, keypoints.xy, keypoints.confidence)
 
 
+@dataclass(frozen=True)
+class DeckFit:
+    """How the deck solver's robust least squares went (method ``deck``).
+
+    seed: (3,) its start (x m, y m, yaw rad): the closed-form seed or the caller's ``init``.
+    sigma_px: σ̂, the median-based noise scale of the weighted reprojection errors, px.
+    inlier_threshold_px: the outlier cut ``max(3·f_scale_px, 3.5·σ̂)``, px.
+    nfev: residual evaluations of the last refinement.
+    """
+
+    seed: np.ndarray
+    sigma_px: float
+    inlier_threshold_px: float
+    nfev: int
+
+
+@dataclass(frozen=True)
+class RigidPose:
+    """The 6-DoF pose behind a one-camera PnP solution (method ``pnp-svd``).
+
+    camera: the name of the camera it was solved in. R_deck_model (3, 3), t_deck_model (3,) m:
+    ``X_deck = R_deck_model · X_model + t_deck_model``. rvec (3,) rad (Rodrigues), tvec (3,) m: the
+    model → camera pose as OpenCV returns it. covariance_6dof: (6, 6) of (t_deck_model m, δ rad), δ a
+    small deck-frame rotation vector. roll_deg, pitch_deg: the aligned model's tilt (ZYX Euler
+    angles), degrees; like :attr:`height_m` ~0 for an aircraft on deck, a sanity check.
+    """
+
+    camera: str
+    R_deck_model: np.ndarray
+    t_deck_model: np.ndarray
+    rvec: np.ndarray
+    tvec: np.ndarray
+    covariance_6dof: np.ndarray
+    roll_deg: float
+    pitch_deg: float
+
+    @property
+    def height_m(self) -> float:
+        """Height of the model's reference point above the deck, metres."""
+        return float(self.t_deck_model[2])
+
+
+@dataclass(frozen=True)
+class CameraSolution:
+    """One camera's own solution inside a multi-camera fusion: the camera's name and its answer."""
+
+    camera: str
+    solution: PoseSolution
+
+
 @dataclass
 class PoseSolution:
     """A solver's answer for one aircraft.
@@ -74,7 +123,11 @@ class PoseSolution:
     residuals_px: (n_used,) reprojection error (px) of every used keypoint row, observations in
     order. inlier_mask: per observation, (k,) bool: used and not rejected as an outlier.
     rms_px: RMS reprojection error over the inliers. ``success`` False means: skip this solve
-    (``extra["reason"]`` says why; the numbers are NaN).
+    (``reason`` says why; the numbers are NaN). ``reason`` is also set on a solution whose
+    covariance came out singular.
+
+    What each solver adds: ``deck_fit`` (method ``deck``), ``rigid_pose`` (``pnp-svd`` in one
+    camera), ``cameras`` (``pnp-svd`` fused over several: every camera's own solution, in order).
     """
 
     x: float
@@ -86,7 +139,10 @@ class PoseSolution:
     rms_px: float
     success: bool
     method: str
-    extra: dict[str, Any] = field(default_factory=dict)
+    reason: str | None = None
+    deck_fit: DeckFit | None = None
+    rigid_pose: RigidPose | None = None
+    cameras: list[CameraSolution] = field(default_factory=list)
 
     @property
     def yaw_deg(self) -> float:
@@ -95,11 +151,18 @@ class PoseSolution:
 
     @property
     def n_inliers(self) -> int:
+        """Keypoint rows used and not rejected as outliers, over all observations."""
         return int(sum(int(np.count_nonzero(m)) for m in self.inlier_mask))
+
+    @property
+    def n_used(self) -> int:
+        """Keypoint rows used (weight > 0, finite pixel) over all observations: ``len(residuals_px)``,
+        so 0 for a failed solve, which has no residuals."""
+        return len(self.residuals_px)
 
     @classmethod
     def failed(cls, method: str, observations: list[KeypointObservation], reason: str) -> PoseSolution:
-        """A ``success=False`` solution (NaN pose) whose ``extra["reason"]`` says why."""
+        """A ``success=False`` solution (NaN pose) whose ``reason`` says why."""
         return cls(
             x=math.nan,
             y=math.nan,
@@ -110,7 +173,7 @@ class PoseSolution:
             rms_px=math.nan,
             success=False,
             method=method,
-            extra={"reason": reason},
+            reason=reason,
         )
 
     def to_deck_pose(self, asset_id: str, class_name: str, confidence: float = 1.0) -> DeckPose:
