@@ -107,7 +107,7 @@ def test_a_tracks_pose_writes_the_track_fields_in_order_rounded():
     track = Track(
         "T001", "fa18", "coasting", t=10.0, x=1.0, y=2.0, yaw_deg=190.0, velocity=np.zeros(3),
         covariance=np.eye(3), confidence=0.9, born_t=1.0000004, last_seen_t=9.1234567, hits=4,
-        attributes={"side_number": "305", "wings": "spread"}, type_confidence=0.123456, wings_confidence=0.98765,
+        side_number="305", wings="spread", type_confidence=0.123456, wings_confidence=0.98765,
     )  # fmt: skip
     written = track.to_pose().to_json()
     assert list(written.items())[6:] == [

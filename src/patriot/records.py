@@ -8,11 +8,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import KW_ONLY, dataclass, field
-from typing import Any, overload
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 
 from patriot.errors import PatriotError
+
+if TYPE_CHECKING:
+    from patriot.assets import Wings
 
 
 def _wrap(angle: float | np.ndarray, half_turn: float) -> float | np.ndarray:
@@ -358,8 +361,10 @@ class Track:
     heading is unknown). ``state`` is one of :data:`TRACK_STATES`: ``"tentative"`` until confirmed,
     ``"confirmed"`` while measured, ``"coasting"`` while confirmed but unseen (the pose is predicted).
     ``hits`` counts the measurements used; ``stationary`` is the filter's parked flag.
+    ``side_number``: the aircraft's side number, as an operator gave it (None: not given).
+    ``wings``: the most probable wing state (None: not an aircraft, or none measured yet).
     ``type_confidence``: the tracker's probability that ``class_name`` is the aircraft's type;
-    ``wings_confidence``: its probability of ``attributes["wings"]`` (None where not tracked).
+    ``wings_confidence``: its probability of ``wings`` (None where not tracked).
     """
 
     id: str
@@ -376,7 +381,8 @@ class Track:
     last_seen_t: float
     hits: int
     stationary: bool = False
-    attributes: dict[str, Any] = field(default_factory=dict)  # measured extras, e.g. wings
+    side_number: str | None = None
+    wings: Wings | None = None
     type_confidence: float | None = None
     wings_confidence: float | None = None
 
@@ -393,7 +399,6 @@ class Track:
 
     def to_pose(self) -> DeckPose:
         """The track as a :class:`DeckPose` (id = track id) with the SPEC track fields set."""
-        known = {"side_number", "wings"}
         return DeckPose(
             id=self.id,
             class_name=self.class_name,
@@ -407,11 +412,10 @@ class Track:
             last_seen_t=round(float(self.last_seen_t), 6),
             age_s=round(float(self.t - self.born_t), 6),
             stationary=bool(self.stationary),
-            side_number=self.attributes.get("side_number"),
-            wings=self.attributes.get("wings"),
+            side_number=self.side_number,
+            wings=self.wings,
             type_confidence=None if self.type_confidence is None else round(float(self.type_confidence), 4),
             wings_confidence=None
             if self.wings_confidence is None
             else round(float(self.wings_confidence), 4),
-            other={k: v for k, v in self.attributes.items() if k not in known},
         )

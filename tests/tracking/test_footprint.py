@@ -101,7 +101,7 @@ def test_one_airframe_measured_as_two_types_3_m_apart_is_one_track(rng, confirm_
     assert len(numbers) == 1 and len(tracker.tracks) == 1
     (track,) = tracker.tracks
     assert track.class_name == "e2" and track.type_confidence > 0.9
-    assert track.attributes["wings"] == "folded"
+    assert track.wings == "folded"
 
 
 def test_two_tracks_of_one_airframe_are_merged_into_the_older():

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import cv2
 import numpy as np
@@ -20,7 +20,14 @@ from patriot.errors import PatriotError
 from patriot.io import read_json
 
 ASSETS_DIR = Path(str(resources.files("patriot") / "assets"))
-WINGS = ("spread", "folded")  # an aircraft's wing states, each with its own keypoints and mesh
+Wings = Literal["spread", "folded"]
+"""An aircraft's wing states, each with its own keypoints and mesh."""
+WINGS: tuple[Wings, ...] = get_args(Wings)
+
+
+def wing_state(value: object) -> Wings | None:
+    """The wing state ``value`` names (one of :data:`WINGS`), else None."""
+    return next((state for state in WINGS if state == value), None)
 
 
 #: How far outside a polygon a point may lie and still count as on it, metres. OpenCV measures in

@@ -68,7 +68,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from patriot.assets import WINGS, aircraft_classes, asset_kind, load_aircraft
+from patriot.assets import Wings, aircraft_classes, asset_kind, load_aircraft, wing_state
 from patriot.errors import PatriotError
 from patriot.records import DeckPose, Track, TypeEvidence, wrap_deg
 from patriot.tracking.association import Gate, assign, association_cost, position_sigma_m
@@ -209,8 +209,8 @@ class _TrackEntry:
 
     ``serial``: the order of birth (the older of two tracks has the smaller); ``evidence`` and
     ``wings_seen``: the type evidence and wing states of this step's detections, for the belief
-    (a newborn's belief has taken its first detection's at once: ``observed``); ``attributes``:
-    fields an operator gave the track (its side number), reported with it."""
+    (a newborn's belief has taken its first detection's at once: ``observed``); ``side_number``:
+    the side number an operator gave the track (None: none given), reported with it."""
 
     id: str
     serial: int
@@ -223,9 +223,9 @@ class _TrackEntry:
     hits: int = 1
     steps: int = 1
     evidence: list[TypeEvidence] = field(default_factory=list)
-    wings_seen: list[str] = field(default_factory=list)
-    observed: tuple[list[TypeEvidence], list[str]] = field(default_factory=lambda: ([], []))
-    attributes: dict[str, object] = field(default_factory=dict)  # given by an operator (side number)
+    wings_seen: list[Wings] = field(default_factory=list)
+    observed: tuple[list[TypeEvidence], list[Wings]] = field(default_factory=lambda: ([], []))
+    side_number: str | None = None
 
     @property
     def class_name(self) -> str:
@@ -235,9 +235,9 @@ class _TrackEntry:
     def take(self, detection: DeckPose) -> None:
         """Keep a detection's type evidence and wing state for this step's belief update."""
         self.evidence.append(_type_evidence(detection))
-        wings = detection.wings
-        if wings in WINGS:
-            self.wings_seen.append(str(wings))
+        wings = wing_state(detection.wings)
+        if wings is not None:
+            self.wings_seen.append(wings)
 
     def observe(self) -> None:
         """Update the belief with this step's evidence, if any (a measured step)."""
@@ -390,7 +390,7 @@ class DeckTracker:
             entry.id = correction.asset_id  # named by the board, not numbered: give the number back
             self._next_number -= 1
             if correction.side_number:
-                entry.attributes["side_number"] = correction.side_number
+                entry.side_number = correction.side_number
             self._entries.append(entry)
             memory.placed_track(correction, pose)
         elif correction.action == "move" and correction.asset_id in entries:
@@ -661,7 +661,8 @@ class DeckTracker:
             last_seen_t=entry.last_seen_t,
             hits=entry.hits,
             stationary=entry.filter.stationary,
-            attributes={**entry.attributes, **({} if wings is None else {"wings": wings[0]})},
+            side_number=entry.side_number,
+            wings=None if wings is None else wings[0],
             type_confidence=type_probability if len(entry.belief.types) > 1 else None,
             wings_confidence=None if wings is None else wings[1],
         )

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 from scipy.special import logsumexp, softmax
 
-from patriot.assets import WINGS, aircraft_classes
+from patriot.assets import WINGS, Wings, aircraft_classes
 from patriot.records import TypeEvidence, TypeFit
 
 
@@ -192,7 +192,7 @@ class TypeBelief:
         name = min(probabilities, key=lambda n: (-probabilities[n], n))
         return name, probabilities[name]
 
-    def best_wings(self) -> tuple[str, float] | None:
+    def best_wings(self) -> tuple[Wings, float] | None:
         """The most probable wing state and its probability; None before one is measured."""
         if not self.wings:
             return None
