@@ -5,7 +5,10 @@
 - :mod:`~patriot.tracking.kinematic`: ``KinematicPoseFilter``, the unicycle (heading = direction
   of travel) extended Kalman filter for aircraft, with the same rules
 - :mod:`~patriot.tracking.association`: gated costs and the Hungarian assignment
-- :mod:`~patriot.tracking.tracker`: ``DeckTracker``, ``TrackerConfig``
+- :mod:`~patriot.tracking.tracker`: ``DeckTracker``; its rules ``TrackerConfig``
+  (:mod:`~patriot.tracking.tracker_config`), its record of each track ``TrackEntry``
+  (:mod:`~patriot.tracking.track_entry`) and the one-airframe-one-aircraft rules
+  (:mod:`~patriot.tracking.one_airframe`)
 - :mod:`~patriot.tracking.corrections`: ``Correction`` (an operator's place, move, remove, merge or
   undo from the board) and what ``DeckTracker.apply_correction`` keeps of it for later steps
 - :mod:`~patriot.tracking.metrics`: ``tracking_metrics`` (MOTA, IDF1, ID switches via py-motmetrics)
