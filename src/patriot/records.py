@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import KW_ONLY, dataclass, field
-from typing import TYPE_CHECKING, Any, overload
+from typing import TYPE_CHECKING, Any, Literal, get_args, overload
 
 import numpy as np
 
@@ -348,7 +348,9 @@ class PosesRecord:
             raise PatriotError(f"{where}: bad value ({exc})") from None
 
 
-TRACK_STATES = ("tentative", "confirmed", "coasting")
+TrackState = Literal["tentative", "confirmed", "coasting"]
+"""A track's place in its lifecycle (:class:`Track`)."""
+TRACK_STATES: tuple[TrackState, ...] = get_args(TrackState)
 
 
 @dataclass
@@ -369,7 +371,7 @@ class Track:
 
     id: str
     class_name: str
-    state: str
+    state: TrackState
     t: float
     x: float
     y: float

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -227,7 +228,7 @@ def calibrate_camera(
     name: str = "camera",
     intrinsics: Camera | None = None,
     ransac_threshold_px: float = DEFAULT_RANSAC_THRESHOLD_PX,
-    distortion_terms: int | str = "auto",
+    distortion_terms: int | Literal["auto"] = "auto",
     labels: Sequence[str] | None = None,
     seed: int = 0,
 ) -> CalibrationResult:

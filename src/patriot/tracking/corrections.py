@@ -44,7 +44,7 @@ from patriot.errors import PatriotError
 from patriot.records import DeckPose, wrap_deg
 
 CorrectionAction = Literal["place", "move", "remove", "merge", "undo"]
-CORRECTION_ACTIONS: tuple[str, ...] = get_args(CorrectionAction)
+CORRECTION_ACTIONS: tuple[CorrectionAction, ...] = get_args(CorrectionAction)
 #: Footprint (length, width) in metres of a class without a model file (people, equipment).
 OTHER_FOOTPRINT_M = (4.0, 3.0)
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from patriot.assets import Wings, wing_state
-from patriot.records import DeckPose, Track, TypeEvidence, wrap_deg
+from patriot.records import DeckPose, Track, TrackState, TypeEvidence, wrap_deg
 from patriot.tracking.filters import PoseFilter
 from patriot.tracking.footprint import Footprint, aircraft_footprint
 from patriot.tracking.type_belief import TypeBelief
@@ -35,7 +35,7 @@ class TrackEntry:
     last_seen_t: float
     confidence: float
     belief: TypeBelief
-    state: str = "tentative"
+    state: TrackState = "tentative"
     hits: int = 1
     steps: int = 1
     evidence: list[TypeEvidence] = field(default_factory=list)

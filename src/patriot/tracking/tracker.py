@@ -88,7 +88,7 @@ from patriot.tracking.keypoint_update import (
 )
 from patriot.tracking.one_airframe import OverlapHistory, drop_second_sightings
 from patriot.tracking.track_entry import TrackEntry
-from patriot.tracking.tracker_config import MOTION_MODELS, FilterFactory, TrackerConfig
+from patriot.tracking.tracker_config import MOTION_MODELS, FilterFactory, MotionModel, TrackerConfig
 from patriot.tracking.type_belief import TypeBelief
 
 __all__ = ["MOTION_MODELS", "DeckTracker", "FilterFactory", "TrackerConfig", "position_sigma_m"]
@@ -325,7 +325,7 @@ class DeckTracker:
         if self.filter_factory is not None:
             return self.filter_factory(first, self.config.filter)
         cfg = self.config
-        model = "constant_velocity"
+        model: MotionModel = "constant_velocity"
         if first.yaw_rad is not None and cfg.kind(detection.class_name) == "aircraft":
             model = cfg.aircraft_motion
         return MOTION_MODELS[model](first, cfg.filter)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
+from typing import Literal
 
 from patriot.assets import asset_kind
 from patriot.errors import PatriotError
@@ -16,7 +17,9 @@ from patriot.tracking.lifecycle import PERSON_LIFECYCLE, Lifecycle
 from patriot.tracking.type_belief import TypeBeliefConfig
 
 FilterFactory = Callable[[PoseMeasurement, FilterConfig], PoseFilter]
-MOTION_MODELS: dict[str, FilterFactory] = {
+MotionModel = Literal["constant_velocity", "kinematic"]
+"""The motion model of a track's filter (:data:`MOTION_MODELS`)."""
+MOTION_MODELS: dict[MotionModel, FilterFactory] = {
     "constant_velocity": ConstantVelocityPoseFilter,
     "kinematic": KinematicPoseFilter,
 }
@@ -76,7 +79,7 @@ class TrackerConfig:
     report_tentative: bool = False
     confirm_at_start: bool = False
     position_only_classes: tuple[str, ...] = ("person",)
-    aircraft_motion: str = "constant_velocity"
+    aircraft_motion: MotionModel = "constant_velocity"
     kind: Callable[[str], str] = asset_kind
     default_position_sigma_m: float = 0.5
     default_yaw_sigma_deg: float = 2.0
