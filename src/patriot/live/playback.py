@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import threading
+from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +39,7 @@ class SharedStart:
             return self._t0
 
 
-class FrameSequence:
+class FrameSequence(ABC):
     """A finite sequence of frames: indices (frame numbers), times (s, from the first frame),
     period (s, one pass including the last frame's interval), read(position) → image."""
 
@@ -47,10 +48,12 @@ class FrameSequence:
     period: float
     where: str
 
+    @abstractmethod
     def read(self, position: int) -> np.ndarray | None:
-        raise NotImplementedError
+        """The frame at ``position`` (0 … len(indices) - 1) as (H, W, 3) uint8 BGR, or None when
+        it cannot be read."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - an optional hook: a sequence of files holds no decoder
         """Release the decoder."""
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -65,7 +66,7 @@ class ReaderStatus:
     ended: bool = False
 
 
-class CameraReader:
+class CameraReader(ABC):
     """One camera's reader thread; it keeps ONLY the newest frame (no growing queue).
 
     Subclasses implement ``_run`` (the thread body) with ``_publish`` and ``_sleep``.
@@ -160,10 +161,11 @@ class CameraReader:
 
     # -- reader side -----------------------------------------------------------------------------
 
-    def _run(self) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def _run(self) -> None:
+        """The reader thread's loop: deliver frames until :meth:`stop` is called."""
 
-    def _close(self) -> None:
+    def _close(self) -> None:  # noqa: B027 - an optional hook: not every reader holds a capture
         """Release what the reader holds (called after the thread has ended)."""
 
     def _run_guarded(self) -> None:
