@@ -27,7 +27,8 @@ from patriot.board.codec import (
     unpack,
     unpack_delta,
 )
-from patriot.board.store import CODEC_BLOCK, CODEC_DELTA, CODEC_KEYFRAME, CODEC_PACKED_DELTA, EventStore
+from patriot.board.log_blocks import CODEC_BLOCK, CODEC_DELTA, CODEC_KEYFRAME, CODEC_PACKED_DELTA
+from patriot.board.store import EventStore
 from tests.board.conftest import pose, record
 
 ODD_NUMBERS = [0.0, -0.0, 1e-300, -1e300, 0.1 + 0.2, 1 / 3, 2**53 + 1.0, 5e-324, 123456.789012345678]

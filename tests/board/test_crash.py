@@ -11,8 +11,9 @@ import time
 import httpx
 
 from patriot.board.codec import KEYFRAME_EVERY
+from patriot.board.log_blocks import CODEC_BLOCK
 from patriot.board.schemas import PosesIn
-from patriot.board.store import CODEC_BLOCK, EventStore
+from patriot.board.store import EventStore
 from tests.board.conftest import TOKEN, BoardProcess, pose, record
 
 WRITERS = 4

@@ -20,10 +20,11 @@ from patriot.board.danger_rules import (
     signed_distance,
     to_deck,
 )
+from patriot.board.log_records import Event
 from patriot.board.schemas import MarkersIn
 from patriot.board.service import BoardService
 from patriot.board.state import BoardState
-from patriot.board.store import Event, EventStore
+from patriot.board.store import EventStore
 from patriot.errors import PatriotError
 from tests.board.conftest import pose, record
 

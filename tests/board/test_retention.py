@@ -7,9 +7,10 @@ import threading
 import time
 
 from patriot.board.codec import KEYFRAME_EVERY
+from patriot.board.log_blocks import CODEC_BLOCK, CODEC_KEYFRAME
 from patriot.board.schemas import LabelIn, PosesIn
 from patriot.board.service import BoardService
-from patriot.board.store import CODEC_BLOCK, CODEC_KEYFRAME, EventStore
+from patriot.board.store import EventStore
 from patriot.commands.board import retain_until_stopped
 from tests.board.conftest import pose, record
 

@@ -7,10 +7,11 @@ import time
 
 import pytest
 
+from patriot.board.log_records import UNREGISTERED, Event
 from patriot.board.schemas import PosesIn
 from patriot.board.service import BoardService
 from patriot.board.state import BoardState, snapshot
-from patriot.board.store import UNREGISTERED, Event, EventStore
+from patriot.board.store import EventStore
 from patriot.commands.board import parse_duration
 from patriot.errors import PatriotError
 from tests.board.conftest import AUTH, pose, record

@@ -23,7 +23,7 @@ from typing import Any, Protocol
 
 import httpx
 
-from patriot.board.store import new_run_id
+from patriot.board.log_records import new_run_id
 from patriot.board.tokens import TOKEN_ENV
 from patriot.errors import PatriotError
 from patriot.tracking.corrections import Correction

@@ -38,6 +38,7 @@ from patriot.assets import Deck, load_deck
 from patriot.board.corrections import CorrectionRefused, audit_entry, check_pose_on_deck, known_class
 from patriot.board.danger import alert_ends, alert_transitions, danger_picture
 from patriot.board.hub import Hub
+from patriot.board.log_records import UNREGISTERED, Event, Run, RunConflict, new_run_id
 from patriot.board.schemas import (
     CorrectionIn,
     HealthIn,
@@ -61,7 +62,7 @@ from patriot.board.state import (
     landing_area,
     snapshot,
 )
-from patriot.board.store import UNREGISTERED, Event, EventStore, Run, RunConflict, new_run_id
+from patriot.board.store import EventStore
 
 __all__ = ["BoardService", "CorrectionRefused", "OutOfOrder", "RunConflict", "UnknownAsset", "UnknownRun"]
 

@@ -28,8 +28,8 @@ import numpy as np
 from patriot.assets import Deck, aircraft_classes, load_aircraft
 from patriot.board.corrections import CorrectionLayer
 from patriot.board.danger_state import DANGER_EVENT_KINDS, DangerState
+from patriot.board.log_records import Event
 from patriot.board.schemas import ClassInfo, Markers
-from patriot.board.store import Event
 from patriot.errors import PatriotError
 
 #: Board time [s] after which an asset not seen (or only predicted) is drawn as stale.
