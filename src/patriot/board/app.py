@@ -34,9 +34,12 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ValidationError
 
+from patriot.board.correction_plans import UnknownAsset
+from patriot.board.corrections import CorrectionRefused
 from patriot.board.coverage_layer import CoverageLayer, add_coverage_routes
 from patriot.board.danger_routes import add_danger_routes
 from patriot.board.danger_schemas import DangerStateOut
+from patriot.board.log_records import RunConflict
 from patriot.board.schemas import (
     ASSET_ID_PATTERN,
     CORRECTION_BODIES,
@@ -53,14 +56,7 @@ from patriot.board.schemas import (
     RunOut,
     RunsOut,
 )
-from patriot.board.service import (
-    BoardService,
-    CorrectionRefused,
-    OutOfOrder,
-    RunConflict,
-    UnknownAsset,
-    UnknownRun,
-)
+from patriot.board.service import BoardService, OutOfOrder, UnknownRun
 from patriot.board.state import class_info
 
 STATIC_DIR = Path(str(resources.files("patriot") / "board" / "static"))

@@ -29,6 +29,7 @@ import numpy as np
 
 from patriot.assets import Deck
 from patriot.board.danger_rules import DangerRules, load_rules, rectangle, to_deck
+from patriot.board.log_records import Event
 from patriot.board.state import PERSON_CLASSES, BoardState, LiveAsset, class_info
 
 LANDING_AREA_ID = "deck/landing_area"
@@ -224,4 +225,19 @@ def danger_picture(state: BoardState, deck: Deck, rules: DangerRules | None = No
         ],
         "alerts": [alert_json(alert) for alert in open_alerts],
         "people": sorted({alert["person"] for alert in open_alerts}),
+    }
+
+
+def alert_event_json(event: Event) -> dict[str, Any]:
+    """An alert event as ``GET /api/alerts`` lists it (``AlertEventOut``)."""
+    payload = event.payload
+    fields = ("action", "key", "kind", "area", "source", "source_class", "person", "role", "x", "y")
+    return {
+        "seq": event.seq,
+        "t": event.t,
+        "wall": event.wall,
+        **{name: payload.get(name) for name in fields},
+        "depth_m": payload.get("depth_m"),
+        "reason": payload.get("reason"),
+        "started_seq": payload.get("started_seq"),
     }

@@ -4,8 +4,8 @@ The board shows the *current run*: the feed run registered last (:mod:`patriot.b
 feed registers its run when it starts (:meth:`BoardService.start_run`), which makes it current (the
 page then shows an empty deck until its first record), and posts its records into it. Records of
 an older run are still logged in that run's history. Operator labels, markers and corrections
-(:meth:`BoardService.correct`: place, move, remove, merge, undo) belong to the current run, since
-they name its track ids.
+(:meth:`BoardService.correct`: place, move, remove, merge, undo, each checked against the picture
+by :mod:`patriot.board.correction_plans`) belong to the current run, since they name its track ids.
 
 A record older than its run's latest (smaller ``t``) is refused (:class:`OutOfOrder`, HTTP 409):
 a run's history is append-only. A record posted without a run goes to the newest *unregistered*
@@ -35,25 +35,13 @@ from typing import Any
 from tqdm import tqdm
 
 from patriot.assets import Deck, load_deck
-from patriot.board.corrections import CorrectionRefused, audit_entry, check_pose_on_deck, known_class
-from patriot.board.danger import alert_ends, alert_transitions, danger_picture
+from patriot.board.correction_plans import UnknownAsset, correction_json, plan_correction
+from patriot.board.corrections import CorrectionRefused
+from patriot.board.danger import alert_ends, alert_event_json, alert_transitions, danger_picture
 from patriot.board.hub import Hub
-from patriot.board.log_records import UNREGISTERED, Event, Run, RunConflict, new_run_id
-from patriot.board.schemas import (
-    CorrectionIn,
-    HealthIn,
-    LabelIn,
-    MarkersIn,
-    MergeIn,
-    MoveIn,
-    PlaceIn,
-    PosesIn,
-    RemoveIn,
-    UndoIn,
-)
+from patriot.board.log_records import UNREGISTERED, Event, Run, new_run_id
+from patriot.board.schemas import CorrectionIn, HealthIn, LabelIn, MarkersIn, PosesIn
 from patriot.board.state import (
-    EQUIPMENT_SIZES,
-    PERSON_CLASSES,
     STALE_AFTER_S,
     STATE_VERSION,
     BoardState,
@@ -63,12 +51,6 @@ from patriot.board.state import (
     snapshot,
 )
 from patriot.board.store import EventStore
-
-__all__ = ["BoardService", "CorrectionRefused", "OutOfOrder", "RunConflict", "UnknownAsset", "UnknownRun"]
-
-
-class UnknownAsset(KeyError):
-    """An operator action names an id the current run has never seen."""
 
 
 class UnknownRun(KeyError):
@@ -173,7 +155,7 @@ class BoardService:
     ) -> str:
         """Register a feed run (a new id when ``run_id`` is None) and make it current; returns its
         id. Registering an id again with the same start time is a no-op (a retried request); with
-        another start time it is a :class:`RunConflict`."""
+        another start time it is a :class:`~patriot.board.log_records.RunConflict`."""
         with self._lock:
             status, created = self._register(run_id, started_wall, source)
             if created:
@@ -299,6 +281,20 @@ class BoardService:
             self.hub.publish(self._pictures, self.message())
             return {"shown": True}
 
+    def _named_run(self, run_id: str | None) -> RunStatus | None:
+        """Run ``run_id``, or the current run for None (None: there is none); an id the board has
+        not registered is an :class:`UnknownRun`. Lock held."""
+        if run_id is None:
+            return self._current
+        if run_id not in self._runs:
+            raise UnknownRun(run_id)
+        return self._runs[run_id]
+
+    @property
+    def _board_t(self) -> float:
+        """The current run's board time [s] (0 before its first record): an operator action's t."""
+        return self._state.t if self._state.t is not None else 0.0
+
     def _unregistered_run(self, t: float) -> RunStatus:
         """The run for a record posted without one (module doc)."""
         for status in reversed(self._runs.values()):
@@ -320,8 +316,7 @@ class BoardService:
         with self._lock:
             if self._current is None or asset_id not in self._state.known_ids:
                 raise UnknownAsset(asset_id)
-            t = self._state.t if self._state.t is not None else 0.0
-            return self._commit(kind, {"id": asset_id, **fields}, t, self._current)
+            return self._commit(kind, {"id": asset_id, **fields}, self._board_t, self._current)
 
     # -- corrections ----------------------------------------------------------------------------
 
@@ -330,22 +325,15 @@ class BoardService:
         ``undo``; :mod:`patriot.board.corrections`) to the current run, made by ``body.operator``
         (else ``client``, the address it came from); returns it as ``GET .../corrections`` lists it.
         A correction the board cannot take is a :class:`CorrectionRefused` (404, 409 or 422)."""
-        planners = {
-            "place": self._plan_place,
-            "move": self._plan_move,
-            "remove": self._plan_remove,
-            "merge": self._plan_merge,
-            "undo": self._plan_undo,
-        }
         with self._lock:
             status = self._correctable(body.run)
             payload = {"action": action, "who": body.operator or client, "id": None, "merged_id": None}
             payload |= {"undoes": None, "before": None, "after": None}
-            payload.update(planners[action](body))
-            t = self._state.t if self._state.t is not None else 0.0
+            payload.update(plan_correction(action, body, self._state, self.deck, status.run.id))
+            t = self._board_t
             seq = self._commit("correction", payload, t, status)
             status.last_correction = seq
-            return _correction_json(
+            return correction_json(
                 Event(seq, t, status.last_wall or 0.0, "correction", payload), status.run.id
             )
 
@@ -353,20 +341,16 @@ class BoardService:
         """Run ``run_id``'s corrections (default: the current run's) after ``after_seq``, with the
         seq of its newest (``GET /api/runs/{run}/corrections``)."""
         with self._lock:
-            status = self._current if run_id is None else self._runs.get(run_id)
+            status = self._named_run(run_id)
             if status is None:
-                raise (
-                    UnknownRun(run_id)
-                    if run_id is not None
-                    else CorrectionRefused(409, "no run on the board")
-                )
+                raise CorrectionRefused(409, "no run on the board")
         events = self.store.corrections(status.run.key)
         undone_by = {e.payload["undoes"]: e.seq for e in events if e.payload["action"] == "undo"}
         return {
             "run": status.run.id,
             "last": events[-1].seq if events else 0,
             "corrections": [
-                _correction_json(e, status.run.id, undone_by.get(e.seq)) for e in events if e.seq > after_seq
+                correction_json(e, status.run.id, undone_by.get(e.seq)) for e in events if e.seq > after_seq
             ],
         }
 
@@ -380,77 +364,6 @@ class BoardService:
                 409, f"run {run_id} is not the current run ({self._current.run.id}): reload the board"
             )
         return self._current
-
-    def _shown(self, asset_id: str) -> dict[str, Any]:
-        """The asset as the current picture shows it, as the audit keeps it; 404 for an id never on
-        the board in this run, 409 for one not shown now."""
-        state = self._state
-        if asset_id not in state.known_ids:
-            raise UnknownAsset(asset_id)
-        asset = state.shown_asset(asset_id)
-        if asset is None:
-            hiding = state.corrections.hidden.get(asset_id)
-            why = "is not on the deck now"
-            if hiding is not None:
-                why = f"is hidden by correction {hiding} (undo it to show the asset again)"
-            raise CorrectionRefused(409, f"asset {asset_id!r} {why}")
-        label = state.labels.get(asset_id, {})
-        labels = {key: label.get(key, "") for key in ("side_number", "squadron")}
-        return audit_entry({**asset, "class": asset["class_name"], **labels})
-
-    def _plan_place(self, body: PlaceIn) -> dict[str, Any]:
-        known_class(body.class_name, PERSON_CLASSES, set(EQUIPMENT_SIZES))
-        check_pose_on_deck(self.deck, body.x, body.y)
-        known = self._state.known_ids
-        asset_id = body.id or next(f"OP{n}" for n in range(1, len(known) + 2) if f"OP{n}" not in known)
-        if asset_id in known:
-            raise CorrectionRefused(409, f"asset {asset_id!r} has already been on the board in this run")
-        after = {"id": asset_id, "class": body.class_name, "x": body.x, "y": body.y}
-        after |= {"yaw_deg": body.yaw_deg, "side_number": body.side_number}
-        return {"id": asset_id, "after": after}
-
-    def _plan_move(self, body: MoveIn) -> dict[str, Any]:
-        asset = self._shown(body.id)
-        check_pose_on_deck(self.deck, body.x, body.y)
-        yaw = body.yaw_deg if body.yaw_deg is not None else asset["yaw_deg"]
-        before = {key: asset[key] for key in ("x", "y", "yaw_deg")}
-        return {"id": body.id, "before": before, "after": {"x": body.x, "y": body.y, "yaw_deg": yaw}}
-
-    def _plan_remove(self, body: RemoveIn) -> dict[str, Any]:
-        return {"id": body.id, "before": self._shown(body.id)}
-
-    def _plan_merge(self, body: MergeIn) -> dict[str, Any]:
-        first, second = (self._shown(asset_id) for asset_id in body.ids)
-        seen = self._state.first_seen
-        kept, merged = sorted((first, second), key=lambda a: (seen.get(a["id"], 0.0), a["id"]))
-        label = {key: kept[key] or merged[key] for key in ("side_number", "squadron")}
-        return {
-            "id": kept["id"],
-            "merged_id": merged["id"],
-            "before": {"kept": kept, "merged": merged},
-            "after": {"id": kept["id"], **label},
-        }
-
-    def _plan_undo(self, body: UndoIn) -> dict[str, Any]:
-        layer = self._state.corrections
-        run = self._current.run.id
-        target = body.seq if body.seq is not None else layer.newest_active()
-        if target is None:
-            raise CorrectionRefused(409, f"nothing to undo in run {run}")
-        if target in layer.undone:
-            raise CorrectionRefused(
-                409, f"correction {target} was already undone (by {layer.undone[target]})"
-            )
-        if target not in layer.active:
-            raise CorrectionRefused(404, f"no correction {target} in run {run}")
-        done = layer.active[target]
-        return {
-            "id": done["id"],
-            "merged_id": done.get("merged_id"),
-            "undoes": target,
-            "before": done.get("after"),
-            "after": done.get("before"),
-        }
 
     def _commit(self, kind: str, payload: dict[str, Any], t: float, status: RunStatus) -> int:
         with self._lock:
@@ -477,7 +390,7 @@ class BoardService:
         self._log_alerts(status, alert_ends(self._state, reason))
 
     def _log_alerts(self, status: RunStatus, payloads: list[dict[str, Any]]) -> None:
-        t = self._state.t if self._state.t is not None else 0.0
+        t = self._board_t
         for payload in payloads:
             wall = time.time()
             seq = self.store.append("alert", payload, t, wall, run=status.run.key)
@@ -489,17 +402,15 @@ class BoardService:
         the run the operator sees, must be it: 409 otherwise, as for a correction)."""
         with self._lock:
             self._correctable(run_id)
-            t = self._state.t if self._state.t is not None else 0.0
-            return self._commit("danger", {"setting": setting, "value": value, "who": who}, t, self._current)
+            payload = {"setting": setting, "value": value, "who": who}
+            return self._commit("danger", payload, self._board_t, self._current)
 
     def alerts(self, run_id: str | None = None, after_seq: int = 0) -> dict[str, Any]:
         """Run ``run_id``'s (default: the current run's) alert events after ``after_seq`` and,
         for the current run, the alerts open now (``GET /api/alerts``)."""
         with self._lock:
-            status = self._current if run_id is None else self._runs.get(run_id)
+            status = self._named_run(run_id)
             if status is None:
-                if run_id is not None:
-                    raise UnknownRun(run_id)
                 return {"run": None, "last": 0, "active": [], "events": []}
             active = self._picture["danger"]["alerts"] if status is self._current else []
         events = self.store.alerts(status.run.key)
@@ -507,7 +418,7 @@ class BoardService:
             "run": status.run.id,
             "last": events[-1].seq if events else 0,
             "active": active,
-            "events": [_alert_event_json(e) for e in events if e.seq > after_seq],
+            "events": [alert_event_json(e) for e in events if e.seq > after_seq],
         }
 
     def _publish(self) -> None:
@@ -568,10 +479,8 @@ class BoardService:
         """The picture of run ``run_id`` (default: the current run) at its board time ``t`` [s]:
         every event of the run up to ``t`` replayed."""
         with self._lock:
-            status = self._current if run_id is None else self._runs.get(run_id)
+            status = self._named_run(run_id)
             if status is None:
-                if run_id is not None:
-                    raise UnknownRun(run_id)
                 return self._render(BoardState(), None, at_t=t)
         target = self.store.last_seq_at(status.run.key, t)
         start = self._resume(status.run.key, target) if target else BoardState()
@@ -579,37 +488,3 @@ class BoardService:
             start.apply(event)
         with self._lock:
             return self._render(start, status, at_t=t)
-
-
-def _correction_json(event: Event, run_id: str, undone_by: int | None = None) -> dict[str, Any]:
-    """A correction event as ``GET /api/runs/{run}/corrections`` lists it (``CorrectionOut``)."""
-    payload = event.payload
-    return {
-        "seq": event.seq,
-        "run": run_id,
-        "t": event.t,
-        "wall": event.wall,
-        "action": payload["action"],
-        "who": payload["who"],
-        "id": payload.get("id"),
-        "merged_id": payload.get("merged_id"),
-        "undoes": payload.get("undoes"),
-        "before": payload.get("before"),
-        "after": payload.get("after"),
-        "undone_by": undone_by,
-    }
-
-
-def _alert_event_json(event: Event) -> dict[str, Any]:
-    """An alert event as ``GET /api/alerts`` lists it (``AlertEventOut``)."""
-    payload = event.payload
-    fields = ("action", "key", "kind", "area", "source", "source_class", "person", "role", "x", "y")
-    return {
-        "seq": event.seq,
-        "t": event.t,
-        "wall": event.wall,
-        **{name: payload.get(name) for name in fields},
-        "depth_m": payload.get("depth_m"),
-        "reason": payload.get("reason"),
-        "started_seq": payload.get("started_seq"),
-    }
