@@ -211,6 +211,16 @@ class PoseFilter(Protocol):
         """True while the filter treats the asset as parked."""
 
 
+def decay_over(dt: float, tau: float) -> tuple[float, float]:
+    """How a rate decaying with time constant ``tau`` [s] (e^(−s/τ)) acts over ``dt`` [s]: the
+    distance it carries, per unit of rate (∫₀^dt e^(−s/τ) ds = τ·(1 − e^(−dt/τ)), s), and the factor
+    the rate is left at (e^(−dt/τ)). ``tau`` 0: gone at once, (0, 0)."""
+    if tau <= 0.0:
+        return 0.0, 0.0
+    factor = math.exp(-dt / tau)
+    return tau * (1.0 - factor), factor
+
+
 def _white_noise_q(dt: float, position_var: float, yaw_var: float) -> np.ndarray:
     """(6, 6) process noise of the state order [x, y, yaw, vx, vy, yaw_rate]."""
     q = np.zeros((6, 6))
@@ -224,11 +234,21 @@ def _white_noise_q(dt: float, position_var: float, yaw_var: float) -> np.ndarray
 class ConstantVelocityPoseFilter:
     """Constant-velocity + yaw-rate Kalman filter (filterpy) with a parked mode; see module doc.
 
+    The update rules, the bias tests and the parked mode read the state through its layout: the
+    pose (x, y, yaw) first, then the rates, ``speed_rows`` (the state rows of the translational
+    rates) and ``yaw_rate_row``. A filter on another state layout (the unicycle's one signed
+    speed: :class:`patriot.tracking.kinematic.KinematicPoseFilter`) sets those two and shares the
+    rules.
+
     >>> f = ConstantVelocityPoseFilter(PoseMeasurement(10.0, 2.0, 0.5, np.eye(3) * 0.01))
     >>> f.predict(0.1); f.update(PoseMeasurement(10.1, 2.0, 0.5, np.eye(3) * 0.01))
     >>> bool(abs(f.mean[0] - 10.05) < 0.05)
     True
     """
+
+    #: state rows of the translational rates (vx, vy) and of the yaw rate
+    speed_rows: tuple[int, ...] = (3, 4)
+    yaw_rate_row: int = 5
 
     def __init__(self, first: PoseMeasurement, config: FilterConfig | None = None) -> None:
         self.config = config or FilterConfig()
@@ -257,8 +277,8 @@ class ConstantVelocityPoseFilter:
         self._manoeuvre_gate = tuple(
             float(chi2.ppf(1 - cfg.manoeuvre_false_alarm, df) * ewma_var) for df in (2, 1)
         )
-        # velocity "not significant": chi-square quantile for 2 (x, y) or 3 (with yaw rate) rates
-        self._still_gate = {df: float(chi2.ppf(cfg.still_confidence, df=df)) for df in (2, 3)}
+        # velocity "not significant": chi-square quantile for the number of rates tested
+        self._still_gate = {df: float(chi2.ppf(cfg.still_confidence, df=df)) for df in (1, 2, 3)}
 
     # --- state -------------------------------------------------------------------------------
     @property
@@ -297,9 +317,7 @@ class ConstantVelocityPoseFilter:
         transition = np.eye(6)
         noise_scale = 1.0
         if self._stationary:
-            tau = cfg.velocity_decay_s
-            decay = math.exp(-dt / tau) if tau > 0 else 0.0
-            travel = tau * (1.0 - decay)  # exact integral of a velocity decaying with time constant tau
+            travel, decay = decay_over(dt, cfg.velocity_decay_s)
             transition[0, 3] = transition[1, 4] = transition[2, 5] = travel
             transition[3, 3] = transition[4, 4] = transition[5, 5] = decay
             noise_scale = cfg.stationary_noise_scale
@@ -406,8 +424,7 @@ class ConstantVelocityPoseFilter:
         for axis, (tau, sigma) in enumerate(zip(taus, spread, strict=True)):
             if tau <= 0.0 or (axis == 2 and not self._has_yaw):
                 continue
-            decay = math.exp(-dt / tau)
-            transition[axis, axis + 3] = tau * (1.0 - decay)  # the decaying rate's exact integral
+            transition[axis, axis + 3], decay = decay_over(dt, tau)
             transition[axis + 3, axis + 3] = decay
             q[axis + 3, axis + 3] += sigma**2 * (1.0 - decay**2)
 
@@ -451,11 +468,11 @@ class ConstantVelocityPoseFilter:
         P = self._kf.P
         if position:
             P[:2, :2] += measurement_cov[:2, :2]
-            P[3, 3] += cfg.manoeuvre_speed_sigma_mps**2
-            P[4, 4] += cfg.manoeuvre_speed_sigma_mps**2
+            for row in self.speed_rows:
+                P[row, row] += cfg.manoeuvre_speed_sigma_mps**2
         if yaw:
             P[2, 2] += measurement_cov[2, 2]
-            P[5, 5] += math.radians(cfg.manoeuvre_yaw_rate_sigma_dps) ** 2
+            P[self.yaw_rate_row, self.yaw_rate_row] += math.radians(cfg.manoeuvre_yaw_rate_sigma_dps) ** 2
 
     def _widen_to_innovation(self, innovation: np.ndarray, position: bool, yaw: bool) -> None:
         """After a detected change, let the prior be as uncertain as the change it missed.
@@ -472,33 +489,46 @@ class ConstantVelocityPoseFilter:
         dt = max(self._since_update_s, 1e-3)
         if position:
             P[:2, :2] += np.outer(innovation[:2], innovation[:2])
-            P[3, 3] += (innovation[0] / dt) ** 2
-            P[4, 4] += (innovation[1] / dt) ** 2
+            self._widen_rates_to_miss(innovation[:2], dt)
         if yaw and len(innovation) == 3:
             P[2, 2] += innovation[2] ** 2
             if abs(innovation[2]) <= math.radians(self.config.max_yaw_rate_dps) * dt:
-                P[5, 5] += (innovation[2] / dt) ** 2
+                P[self.yaw_rate_row, self.yaw_rate_row] += (innovation[2] / dt) ** 2
+
+    def _widen_rates_to_miss(self, miss: np.ndarray, dt: float) -> None:
+        """A position ``miss`` (2,) m over ``dt`` s widens each velocity's variance by its share."""
+        P = self._kf.P
+        P[3, 3] += (miss[0] / dt) ** 2
+        P[4, 4] += (miss[1] / dt) ** 2
+
+    # --- the parked mode (shared by every state layout: speed_rows, yaw_rate_row) -------------
+    def _rate_rows(self) -> list[int]:
+        """The state rows of the rates the parked test reads: the speeds, and the yaw rate once a
+        heading is known."""
+        return [*self.speed_rows, *((self.yaw_rate_row,) if self._has_yaw else ())]
 
     def _looks_still(self) -> bool:
         """Speed and yaw rate below the parked thresholds, or not significantly different from zero."""
         cfg = self.config
-        rates = slice(3, 6) if self._has_yaw else slice(3, 5)
-        velocity = self._kf.x[rates]
-        significance = float(velocity @ np.linalg.solve(self._kf.P[rates, rates], velocity))
-        if significance < self._still_gate[velocity.size]:
+        rows = self._rate_rows()
+        rates = self._kf.x[rows]
+        significance = float(rates @ np.linalg.solve(self._kf.P[np.ix_(rows, rows)], rates))
+        if significance < self._still_gate[rates.size]:
             return True
-        speed = float(np.hypot(velocity[0], velocity[1]))
-        yaw_rate = abs(math.degrees(velocity[2])) if self._has_yaw else 0.0
+        speed = math.hypot(*self._kf.x[list(self.speed_rows)])
+        yaw_rate = abs(math.degrees(self._kf.x[self.yaw_rate_row])) if self._has_yaw else 0.0
         return speed < cfg.stationary_speed_mps and yaw_rate < cfg.stationary_yaw_rate_dps
 
     def _enter_stationary(self) -> None:
         """Parked: zero the rates (small, uncorrelated uncertainty); the motion test starts afresh."""
         cfg = self.config
         P = self._kf.P
-        self._kf.x[3:6] = 0.0
-        P[3:6, :] = P[:, 3:6] = 0.0
-        P[3, 3] = P[4, 4] = (cfg.stationary_speed_mps / 2.0) ** 2
-        P[5, 5] = math.radians(cfg.stationary_yaw_rate_dps / 2.0) ** 2
+        rows = [*self.speed_rows, self.yaw_rate_row]
+        self._kf.x[rows] = 0.0
+        P[rows, :] = P[:, rows] = 0.0
+        for row in self.speed_rows:
+            P[row, row] = (cfg.stationary_speed_mps / 2.0) ** 2
+        P[self.yaw_rate_row, self.yaw_rate_row] = math.radians(cfg.stationary_yaw_rate_dps / 2.0) ** 2
         self._stationary = True
         self._bias_position = np.zeros(2)
         self._bias_yaw = 0.0
@@ -509,10 +539,10 @@ class ConstantVelocityPoseFilter:
         P = self._kf.P
         size = len(measurement_cov)
         P[:size, :size] += measurement_cov
-        P[3, 3] += cfg.initial_speed_sigma_mps**2
-        P[4, 4] += cfg.initial_speed_sigma_mps**2
+        for row in self.speed_rows:
+            P[row, row] += cfg.initial_speed_sigma_mps**2
         if self._has_yaw:
-            P[5, 5] += math.radians(cfg.initial_yaw_rate_sigma_dps) ** 2
+            P[self.yaw_rate_row, self.yaw_rate_row] += math.radians(cfg.initial_yaw_rate_sigma_dps) ** 2
         self._stationary = False
         self._still_s = 0.0
         self._still_updates = 0

@@ -25,7 +25,9 @@ rate with ``velocity_decay_s`` and scales the process noise, a detected change o
 the speed and yaw-rate uncertainty, and coasting decays the yaw rate (``coast_yaw_rate_decay_s``)
 and the speed (``coast_speed_decay_s``): a rate decaying with time constant τ turns the heading by
 ``rate · τ · (1 − e^(−dt/τ))`` over ``dt``, and the position follows the arc of that turn. Only what
-depends on the state layout is written here. The heading is needed from the first measurement (a
+depends on the state layout is written here: the prediction, the EKF update, the state rows of the
+rates (``speed_rows``, ``yaw_rate_row``: the parked mode is the constant-velocity filter's own) and
+how a position miss widens the speed and heading. The heading is needed from the first measurement (a
 filter without one has no direction to move in: use the constant-velocity filter).
 """
 
@@ -39,7 +41,7 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import ExtendedKalmanFilter
 
 from patriot.records import wrap_rad
-from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseMeasurement
+from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseMeasurement, decay_over
 
 SPEED, YAW_RATE = 3, 4  # indices of the rates in the state
 
@@ -112,12 +114,10 @@ def unicycle_noise(
     return q
 
 
-def _decayed(dt: float, tau: float) -> tuple[float, float]:
-    """(integral, factor) of a rate decaying with time constant ``tau`` over ``dt`` (tau 0: kept)."""
-    if tau <= 0.0:
-        return dt, 1.0
-    factor = math.exp(-dt / tau)
-    return tau * (1.0 - factor), factor
+def _coasted(dt: float, tau: float) -> tuple[float, float]:
+    """(integral, factor) of a rate over ``dt`` s while coasting: decaying with time constant
+    ``tau`` (:func:`~patriot.tracking.filters.decay_over`), or kept (tau 0)."""
+    return (dt, 1.0) if tau <= 0.0 else decay_over(dt, tau)
 
 
 class _UnicycleEKF(ExtendedKalmanFilter):
@@ -138,6 +138,9 @@ class KinematicPoseFilter(ConstantVelocityPoseFilter):
     >>> bool(f.velocity[0] < -1.0 and abs(f.mean[2]) < 0.05)  # pushed back: negative speed, same heading
     True
     """
+
+    speed_rows = (SPEED,)
+    yaw_rate_row = YAW_RATE
 
     def __init__(self, first: PoseMeasurement, config: FilterConfig | None = None) -> None:
         if first.yaw_rad is None:
@@ -169,12 +172,12 @@ class KinematicPoseFilter(ConstantVelocityPoseFilter):
         kf = self._kf
         noise_scale = 1.0
         if self._stationary:
-            travel, factor = _decayed(dt, cfg.velocity_decay_s if cfg.velocity_decay_s > 0 else 1e-9)
+            travel, factor = decay_over(dt, cfg.velocity_decay_s)
             step = UnicycleStep(travel, travel, factor, factor)
             noise_scale = cfg.stationary_noise_scale
         elif self._since_update_s > 0.0:  # coasting: the rates decay (module doc)
-            travel, speed_factor = _decayed(dt, cfg.coast_speed_decay_s)
-            turn, yaw_rate_factor = _decayed(dt, cfg.coast_yaw_rate_decay_s)
+            travel, speed_factor = _coasted(dt, cfg.coast_speed_decay_s)
+            turn, yaw_rate_factor = _coasted(dt, cfg.coast_yaw_rate_decay_s)
             step = UnicycleStep(travel, turn, speed_factor, yaw_rate_factor)
         else:
             step = UnicycleStep(dt, dt)
@@ -214,63 +217,23 @@ class KinematicPoseFilter(ConstantVelocityPoseFilter):
         self._kf.update(z, HJacobian=lambda _: H, Hx=lambda state: H @ state, R=R)
 
     def _manoeuvre(self, measurement_cov: np.ndarray, position: bool, yaw: bool) -> None:
-        cfg = self.config
-        P = self._kf.P
-        if position:  # a speed change, or a turn the heading has not shown (unmeasured)
-            P[:2, :2] += measurement_cov[:2, :2]
-            P[SPEED, SPEED] += cfg.manoeuvre_speed_sigma_mps**2
-            P[YAW_RATE, YAW_RATE] += math.radians(cfg.manoeuvre_yaw_rate_sigma_dps) ** 2
-        if yaw:
-            P[2, 2] += measurement_cov[2, 2]
-            P[YAW_RATE, YAW_RATE] += math.radians(cfg.manoeuvre_yaw_rate_sigma_dps) ** 2
+        super()._manoeuvre(measurement_cov, position, yaw)
+        if position:  # a biased position may be a turn the heading has not shown (unmeasured)
+            self._kf.P[YAW_RATE, YAW_RATE] += math.radians(self.config.manoeuvre_yaw_rate_sigma_dps) ** 2
 
     def _widen_to_innovation(self, innovation: np.ndarray, position: bool, yaw: bool) -> None:
-        P = self._kf.P
-        dt = max(self._since_update_s, 1e-3)
-        if position:
-            P[:2, :2] += np.outer(innovation[:2], innovation[:2])
-            P[SPEED, SPEED] += float(innovation[:2] @ innovation[:2]) / dt**2
-            # across the heading, the miss is a heading error: the one it takes over the step's
-            # travel, at most the turn an aircraft makes in the time (``max_yaw_rate_dps``)
-            yaw = self._kf.x[2]
-            across = abs(float(innovation[1] * math.cos(yaw) - innovation[0] * math.sin(yaw)))
-            travel = abs(self._kf.x[SPEED]) * dt
-            most = math.radians(self.config.max_yaw_rate_dps) * dt
-            P[2, 2] += most**2 if across >= most * travel else (across / travel) ** 2
-        if yaw and len(innovation) == 3:
-            P[2, 2] += innovation[2] ** 2
-            if abs(innovation[2]) <= math.radians(self.config.max_yaw_rate_dps) * dt:
-                P[YAW_RATE, YAW_RATE] += (innovation[2] / dt) ** 2
+        # in the unicycle a position miss is a heading miss too: the pose's heading widens by the
+        # measured heading's miss as well (and the yaw rate by it, within what an aircraft turns)
+        super()._widen_to_innovation(innovation, position, yaw or position)
 
-    def _looks_still(self) -> bool:
-        cfg = self.config
-        rates = self._kf.x[SPEED:]
-        significance = float(rates @ np.linalg.solve(self._kf.P[SPEED:, SPEED:], rates))
-        if significance < self._still_gate[2]:
-            return True
-        return (
-            abs(rates[0]) < cfg.stationary_speed_mps
-            and abs(math.degrees(rates[1])) < cfg.stationary_yaw_rate_dps
-        )
-
-    def _enter_stationary(self) -> None:
-        cfg = self.config
+    def _widen_rates_to_miss(self, miss: np.ndarray, dt: float) -> None:
+        """The speed's variance grows by the whole miss; across the heading, the miss is a heading
+        error: the one it takes over the step's travel, at most the turn an aircraft makes in the
+        time (``max_yaw_rate_dps``)."""
         P = self._kf.P
-        self._kf.x[SPEED:] = 0.0
-        P[SPEED:, :] = P[:, SPEED:] = 0.0
-        P[SPEED, SPEED] = (cfg.stationary_speed_mps / 2.0) ** 2
-        P[YAW_RATE, YAW_RATE] = math.radians(cfg.stationary_yaw_rate_dps / 2.0) ** 2
-        self._stationary = True
-        self._bias_position = np.zeros(2)
-        self._bias_yaw = 0.0
-
-    def _leave_stationary(self, measurement_cov: np.ndarray) -> None:
-        cfg = self.config
-        P = self._kf.P
-        size = len(measurement_cov)
-        P[:size, :size] += measurement_cov
-        P[SPEED, SPEED] += cfg.initial_speed_sigma_mps**2
-        P[YAW_RATE, YAW_RATE] += math.radians(cfg.initial_yaw_rate_sigma_dps) ** 2
-        self._stationary = False
-        self._still_s = 0.0
-        self._still_updates = 0
+        P[SPEED, SPEED] += float(miss @ miss) / dt**2
+        yaw = self._kf.x[2]
+        across = abs(float(miss[1] * math.cos(yaw) - miss[0] * math.sin(yaw)))
+        travel = abs(self._kf.x[SPEED]) * dt
+        most = math.radians(self.config.max_yaw_rate_dps) * dt
+        P[2, 2] += most**2 if across >= most * travel else (across / travel) ** 2
