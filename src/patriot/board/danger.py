@@ -33,6 +33,8 @@ from patriot.board.log_records import Event
 from patriot.board.state import PERSON_CLASSES, BoardState, LiveAsset, class_info
 
 LANDING_AREA_ID = "deck/landing_area"
+#: The fields of an alert's payload that name it and its area (an alert's person comes after them).
+AREA_FIELDS = ("key", "kind", "area", "source", "source_class")
 
 
 @dataclass(frozen=True)
@@ -152,7 +154,7 @@ def alert_transitions(
             reason = "left the area"
         else:
             continue
-        fields = {name: alert[name] for name in ("key", "kind", "area", "source", "source_class")}
+        fields = {name: alert[name] for name in AREA_FIELDS}
         events.append(
             {"action": "end", **fields, **_person_fields(person, alert), "depth_m": depth,
              "reason": reason, "started_seq": alert["seq"]}
@@ -180,7 +182,7 @@ def alert_ends(state: BoardState, reason: str) -> list[dict[str, Any]]:
     ends = []
     for key in sorted(state.danger.alerts):
         alert = state.danger.alerts[key]
-        fields = {name: alert.get(name) for name in ("key", "kind", "area", "source", "source_class")}
+        fields = {name: alert.get(name) for name in AREA_FIELDS}
         ends.append(
             {"action": "end", **fields, **_person_fields(None, alert), "depth_m": None, "reason": reason,
              "started_seq": alert["seq"]}
@@ -191,12 +193,7 @@ def alert_ends(state: BoardState, reason: str) -> list[dict[str, Any]]:
 def alert_json(alert: dict[str, Any]) -> dict[str, Any]:
     """An open alert as the picture and ``GET /api/alerts`` give it (:class:`AlertOut`)."""
     return {
-        "key": alert["key"],
-        "kind": alert["kind"],
-        "area": alert["area"],
-        "source": alert["source"],
-        "source_class": alert["source_class"],
-        "person": alert["person"],
+        **{name: alert[name] for name in (*AREA_FIELDS, "person")},
         "role": alert.get("role"),
         "start_seq": alert["seq"],
         "start_t": alert["t"],
@@ -231,7 +228,7 @@ def danger_picture(state: BoardState, deck: Deck, rules: DangerRules | None = No
 def alert_event_json(event: Event) -> dict[str, Any]:
     """An alert event as ``GET /api/alerts`` lists it (``AlertEventOut``)."""
     payload = event.payload
-    fields = ("action", "key", "kind", "area", "source", "source_class", "person", "role", "x", "y")
+    fields = ("action", *AREA_FIELDS, "person", "role", "x", "y")
     return {
         "seq": event.seq,
         "t": event.t,

@@ -27,9 +27,9 @@ class DangerAreaOut(BaseModel):
     alerted: bool
 
 
-class AlertOut(BaseModel):
-    """An open alert: ``key`` (``AREA/PERSON``), the area (its kind, id, asset and class), the
-    person and the jersey role read, and the seq, board time [s] and wall time [Unix s] it started."""
+class AlertSubject(BaseModel):
+    """What an alert is about: ``key`` (``AREA/PERSON``), the area (its kind, id, asset and class),
+    the person and the jersey role read."""
 
     key: str
     kind: AreaKind
@@ -38,6 +38,12 @@ class AlertOut(BaseModel):
     source_class: str | None
     person: str
     role: str | None
+
+
+class AlertOut(AlertSubject):
+    """An open alert (:class:`AlertSubject`) and the seq, board time [s] and wall time [Unix s] it
+    started."""
+
     start_seq: int
     start_t: float
     start_wall: float
@@ -53,9 +59,9 @@ class DangerOut(BaseModel):
     people: list[str]
 
 
-class AlertEventOut(BaseModel):
-    """One alert event of the log: ``seq``, board time ``t`` [s], ``wall`` [Unix s], ``action``
-    (``start`` or ``end``), the alert's key, area and person, the person's deck position [m] (null
+class AlertEventOut(AlertSubject):
+    """One alert event of the log: the alert (:class:`AlertSubject`), ``seq``, board time ``t``
+    [s], ``wall`` [Unix s], ``action`` (``start`` or ``end``), the person's deck position [m] (null
     once gone), ``depth_m`` (how far inside the area, m; negative outside, null when either is
     gone), and for an end its ``reason`` (``left the area``, ``area inactive``, ``person gone``,
     ``run ended``) and ``started_seq``."""
@@ -64,13 +70,6 @@ class AlertEventOut(BaseModel):
     t: float
     wall: float
     action: Literal["start", "end"]
-    key: str
-    kind: AreaKind
-    area: str
-    source: str | None
-    source_class: str | None
-    person: str
-    role: str | None
     x: float | None
     y: float | None
     depth_m: float | None
