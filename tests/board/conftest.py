@@ -23,6 +23,8 @@ from fastapi.testclient import TestClient
 from patriot.board.app import create_app
 from patriot.board.service import BoardService
 from patriot.board.store import EventStore
+from patriot.evaluation.coverage import rig_coverage, summarise
+from patriot.evaluation.coverage_file import coverage_file, write_coverage_file
 
 TOKEN = "test-token-9f2c"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -93,6 +95,18 @@ def pose(asset_id: str, x: float, y: float, yaw: float | None = 0.0, cls: str = 
 
 def record(frame: int, t: float, *assets: dict, camera: str | None = None) -> dict:
     return {"frame": frame, "t": t, "camera": camera, "assets": list(assets)}
+
+
+@pytest.fixture(scope="session")
+def coverage_path(tmp_path_factory, rig, deck) -> Path:
+    """A small coverage.json of the island rig: 3 m cells (111 × 26), written once for every test
+    that reads it."""
+    coverage = rig_coverage(rig, deck, cell_m=3.0)
+    path = tmp_path_factory.mktemp("coverage") / "coverage.json"
+    write_coverage_file(
+        path, coverage_file(coverage, summarise(coverage, deck), deck=deck.name, rig="island")
+    )
+    return path
 
 
 @pytest.fixture

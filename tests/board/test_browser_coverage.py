@@ -6,13 +6,9 @@ from __future__ import annotations
 
 import json
 import time
-from pathlib import Path
 
 import numpy as np
-import pytest
 
-from patriot.evaluation.coverage import rig_coverage, summarise
-from patriot.evaluation.coverage_file import coverage_file, write_coverage_file
 from tests.board.conftest import NEEDS_CHROMIUM, BoardProcess, pose
 from tests.board.test_feed import live_record
 
@@ -54,17 +50,6 @@ async () => {
           note: document.getElementById("coverage-note").hidden ? null : document.getElementById("coverage-note").textContent};
 }
 """
-
-
-@pytest.fixture(scope="module")
-def coverage_path(tmp_path_factory, rig, deck) -> Path:
-    """A small coverage.json of the island rig: 3 m cells (111 × 26)."""
-    coverage = rig_coverage(rig, deck, cell_m=3.0)
-    path = tmp_path_factory.mktemp("coverage") / "coverage.json"
-    write_coverage_file(
-        path, coverage_file(coverage, summarise(coverage, deck), deck=deck.name, rig="island")
-    )
-    return path
 
 
 def _expected(data: dict, without: str | None = None) -> np.ndarray:

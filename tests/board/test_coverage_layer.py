@@ -15,21 +15,8 @@ from fastapi.testclient import TestClient
 from patriot.board.app import create_app
 from patriot.board.coverage_layer import load_coverage_layer
 from patriot.cli import main
-from patriot.evaluation.coverage import rig_coverage, summarise
-from patriot.evaluation.coverage_file import coverage_file, write_coverage_file
 from patriot.geometry.camera import save_cameras
 from tests.board.conftest import TOKEN, BoardProcess
-
-
-@pytest.fixture(scope="module")
-def coverage_path(tmp_path_factory, rig, deck) -> Path:
-    """A small coverage.json of the island rig: 3 m cells (111 × 26)."""
-    coverage = rig_coverage(rig, deck, cell_m=3.0)
-    path = tmp_path_factory.mktemp("coverage") / "coverage.json"
-    write_coverage_file(
-        path, coverage_file(coverage, summarise(coverage, deck), deck=deck.name, rig="island")
-    )
-    return path
 
 
 def _decoded(reply: dict, field: str, dtype: str) -> np.ndarray:
