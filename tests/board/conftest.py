@@ -109,6 +109,20 @@ def coverage_path(tmp_path_factory, rig, deck) -> Path:
     return path
 
 
+def old_log_schema(version: int, kinds: tuple[str, ...]) -> str:
+    """The SQL of an older board's empty log (schema ``version``, 2 or 3: events with a run and a
+    codec but no blocks, runs, no indexes) whose events CHECK names only ``kinds``."""
+    named = ", ".join(f"'{kind}'" for kind in kinds)
+    return f"""
+CREATE TABLE events (seq INTEGER PRIMARY KEY AUTOINCREMENT, t REAL NOT NULL, wall REAL NOT NULL,
+    kind TEXT NOT NULL CHECK (kind IN ({named})), payload BLOB NOT NULL,
+    run INTEGER NOT NULL, codec INTEGER NOT NULL DEFAULT 0);
+CREATE TABLE runs (key INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT NOT NULL UNIQUE,
+    started_wall REAL NOT NULL, registered_wall REAL NOT NULL, source TEXT NOT NULL DEFAULT '');
+PRAGMA user_version = {version};
+"""
+
+
 @pytest.fixture
 def db_path(tmp_path: Path) -> Path:
     return tmp_path / "board.sqlite3"

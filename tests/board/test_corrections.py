@@ -11,7 +11,7 @@ import pytest
 
 from patriot.board.service import BoardService
 from patriot.board.store import EventStore
-from tests.board.conftest import AUTH, pose, record
+from tests.board.conftest import AUTH, old_log_schema, pose, record
 
 RUN = "20250301T101500Z-3fa2c1"
 
@@ -272,14 +272,7 @@ def test_corrections_survive_a_restart_and_replay_in_history(db_path, deck, clie
     reopened.store.close()
 
 
-V2_EVENTS = """
-CREATE TABLE events (seq INTEGER PRIMARY KEY AUTOINCREMENT, t REAL NOT NULL, wall REAL NOT NULL,
-    kind TEXT NOT NULL CHECK (kind IN ('poses', 'label', 'markers')), payload BLOB NOT NULL,
-    run INTEGER NOT NULL, codec INTEGER NOT NULL DEFAULT 0);
-CREATE TABLE runs (key INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT NOT NULL UNIQUE,
-    started_wall REAL NOT NULL, registered_wall REAL NOT NULL, source TEXT NOT NULL DEFAULT '');
-PRAGMA user_version = 2;
-"""
+V2_EVENTS = old_log_schema(2, ("poses", "label", "markers"))
 
 
 def test_a_log_from_before_corrections_takes_them_and_keeps_its_numbers(tmp_path, deck):

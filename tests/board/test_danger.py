@@ -26,7 +26,7 @@ from patriot.board.service import BoardService
 from patriot.board.state import BoardState
 from patriot.board.store import EventStore
 from patriot.errors import PatriotError
-from tests.board.conftest import pose, record
+from tests.board.conftest import old_log_schema, pose, record
 
 RULES = load_rules()
 # The F/A-18's left intake lip in its model frame [m], as the data file places it.
@@ -324,14 +324,7 @@ def test_the_picture_draws_the_active_areas(service):
     assert intake == pytest.approx(expected, abs=0.005 + 1e-9)  # rounded to the centimetre
 
 
-V3_EVENTS = """
-CREATE TABLE events (seq INTEGER PRIMARY KEY AUTOINCREMENT, t REAL NOT NULL, wall REAL NOT NULL,
-    kind TEXT NOT NULL CHECK (kind IN ('poses', 'label', 'markers', 'correction')), payload BLOB NOT NULL,
-    run INTEGER NOT NULL, codec INTEGER NOT NULL DEFAULT 0);
-CREATE TABLE runs (key INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT NOT NULL UNIQUE,
-    started_wall REAL NOT NULL, registered_wall REAL NOT NULL, source TEXT NOT NULL DEFAULT '');
-PRAGMA user_version = 3;
-"""
+V3_EVENTS = old_log_schema(3, ("poses", "label", "markers", "correction"))
 
 
 def test_a_log_from_before_alerts_takes_them(tmp_path, deck):
