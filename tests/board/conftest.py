@@ -23,6 +23,8 @@ from fastapi.testclient import TestClient
 from patriot.board.app import create_app
 from patriot.board.service import BoardService
 from patriot.board.store import EventStore
+from patriot.evaluation.coverage import rig_coverage, summarise
+from patriot.evaluation.coverage_file import coverage_file, write_coverage_file
 
 TOKEN = "test-token-9f2c"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -93,6 +95,32 @@ def pose(asset_id: str, x: float, y: float, yaw: float | None = 0.0, cls: str = 
 
 def record(frame: int, t: float, *assets: dict, camera: str | None = None) -> dict:
     return {"frame": frame, "t": t, "camera": camera, "assets": list(assets)}
+
+
+@pytest.fixture(scope="session")
+def coverage_path(tmp_path_factory, rig, deck) -> Path:
+    """A small coverage.json of the island rig: 3 m cells (111 × 26), written once for every test
+    that reads it."""
+    coverage = rig_coverage(rig, deck, cell_m=3.0)
+    path = tmp_path_factory.mktemp("coverage") / "coverage.json"
+    write_coverage_file(
+        path, coverage_file(coverage, summarise(coverage, deck), deck=deck.name, rig="island")
+    )
+    return path
+
+
+def old_log_schema(version: int, kinds: tuple[str, ...]) -> str:
+    """The SQL of an older board's empty log (schema ``version``, 2 or 3: events with a run and a
+    codec but no blocks, runs, no indexes) whose events CHECK names only ``kinds``."""
+    named = ", ".join(f"'{kind}'" for kind in kinds)
+    return f"""
+CREATE TABLE events (seq INTEGER PRIMARY KEY AUTOINCREMENT, t REAL NOT NULL, wall REAL NOT NULL,
+    kind TEXT NOT NULL CHECK (kind IN ({named})), payload BLOB NOT NULL,
+    run INTEGER NOT NULL, codec INTEGER NOT NULL DEFAULT 0);
+CREATE TABLE runs (key INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT NOT NULL UNIQUE,
+    started_wall REAL NOT NULL, registered_wall REAL NOT NULL, source TEXT NOT NULL DEFAULT '');
+PRAGMA user_version = {version};
+"""
 
 
 @pytest.fixture
