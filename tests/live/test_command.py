@@ -107,6 +107,13 @@ def test_bad_input_is_one_line_before_anything_runs(clip, tmp_path, capsys):
     assert "oracle" in error(
         ["live", str(sources), "--cameras", str(clip / "cameras.json"), "--pipeline", "oracle", "--out", out]
     )
+    missing = str(tmp_path / "missing.pt")
+    assert "--checkpoint" in error(
+        ["live", str(clip), "--pipeline", "pifpaf", "--checkpoint", missing, "--out", out]
+    )
+    assert "no network" in error(
+        ["live", str(clip), "--pipeline", "oracle", "--checkpoint", missing, "--out", out]
+    )
     assert not os.path.exists(out)
 
 
@@ -129,3 +136,35 @@ def test_the_live_pipeline_takes_the_live_settings(flags, tmp_path):
         None if "--detector-cameras" in flags else live.DEFAULT_DETECTOR_CAMERAS
     )
     assert (pipeline.flip_permutation is None) is ("--no-flip-test" in flags)
+
+
+def test_a_checkpoint_reaches_the_live_pipeline(tmp_path, monkeypatch):
+    """--checkpoint: the pipeline's network from that file (the registry's builder gets it)."""
+    import argparse
+
+    from patriot.commands import live
+    from patriot.pipelines import registry
+
+    built = {}
+
+    def fake_build(name, **options):
+        built.update(name=name, **options)
+        return "pipeline"
+
+    monkeypatch.setattr(registry, "build_pipeline", fake_build)
+    parser = argparse.ArgumentParser()
+    live.add_arguments(parser)
+    weights = tmp_path / "pifpaf_shufflenet.pt"
+    args = parser.parse_args(
+        [
+            str(tmp_path),
+            "--pipeline",
+            "pifpaf",
+            "--checkpoint",
+            str(weights),
+            "--out",
+            str(tmp_path / "p.jsonl"),
+        ]
+    )
+    assert live.live_pipeline(args) == "pipeline"
+    assert built["name"] == "pifpaf" and built["checkpoint"] == weights

@@ -68,6 +68,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--cameras", type=Path, help="camera file (default: SOURCE/cameras.json for a dataset directory)"
     )
     parser.add_argument("--pipeline", default="hrnet", choices=sorted(BUILDERS), help="default: hrnet")
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        metavar="CKPT",
+        help="the pipeline's network weights instead of its shipped file (e.g. "
+        "src/patriot/weights/pifpaf_shufflenet.pt: pifpaf on a ShuffleNetV2)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="poses file to write (JSON lines)")
     parser.add_argument(
         "--realtime",
@@ -140,6 +147,8 @@ def live_pipeline(args: argparse.Namespace) -> Pipeline:
 
     outline = False if args.no_outline else OutlineConfig(budget_s=args.outline_budget)
     options: dict[str, object] = {} if args.pipeline == "oracle" else {"runtime": args.runtime}
+    if args.checkpoint is not None:
+        options["checkpoint"] = args.checkpoint
     if args.pipeline == "hrnet":
         # one pipeline sees these frames: no detections to share, no image hashing on the hot path
         options.update(
@@ -164,6 +173,11 @@ def _check_options(args: argparse.Namespace) -> None:
         raise PatriotError(f"--stale-after {args.stale_after}: must be between 0 and 60 s")
     if not args.source.exists():
         raise PatriotError(f"{args.source}: no such sources file, dataset or video folder")
+    if args.checkpoint is not None:
+        if args.pipeline == "oracle":
+            raise PatriotError("--checkpoint: the oracle pipeline reads labels and has no network")
+        if not args.checkpoint.is_file():
+            raise PatriotError(f"--checkpoint {args.checkpoint}: no such file")
     inputs = [args.source, args.cameras]
     check_output_file(args.out, inputs=inputs)
     check_output_file(args.out.with_suffix(".summary.json"), inputs=inputs, flag="--out (summary)")
