@@ -12,6 +12,8 @@ against the targets (p95 glass-to-board ≤ 1.5 s, ≥ 1 processed step a second
 2 points of offline). Prints JSON and writes it atomically to ``--out``. Not run in CI (minutes).
 
     .venv/bin/python benchmarks/live.py --data runs/demo/render --pipeline hrnet
+    .venv/bin/python benchmarks/live.py --data runs/demo/render --pipeline pifpaf \\
+        --checkpoint src/patriot/weights/pifpaf_shufflenet.pt --out benchmarks/results/live_pifpaf_shufflenet.json
 """
 
 from __future__ import annotations
@@ -107,6 +109,8 @@ def run(args: argparse.Namespace) -> dict[str, object]:
         command += ["--board", f"http://127.0.0.1:{port}", "--runtime", args.runtime]
         if args.pipeline == "hrnet":
             command += ["--detector-cameras", str(args.detector_cameras)]
+        if args.checkpoint is not None:
+            command += ["--checkpoint", str(args.checkpoint)]
         if args.refine_track_crops:
             command += ["--refine-track-crops"]
         if args.no_flip_test:
@@ -131,6 +135,8 @@ def run(args: argparse.Namespace) -> dict[str, object]:
         offline_out = work / "offline.jsonl"
         command = _patriot("track", str(args.data), "--pipeline", args.pipeline, "--out", str(offline_out))
         command += ["--runtime", args.runtime]
+        if args.checkpoint is not None:
+            command += ["--checkpoint", str(args.checkpoint)]
         subprocess.run([*command, "--threads", str(args.threads)], check=True)
     else:
         offline_out = args.offline
@@ -145,6 +151,7 @@ def run(args: argparse.Namespace) -> dict[str, object]:
         "data": str(args.data),
         "offline": "patriot track (this run)" if args.offline is None else str(args.offline),
         "pipeline": args.pipeline,
+        "checkpoint": None if args.checkpoint is None else args.checkpoint.name,
         "runtime": args.runtime,
         "cameras": len(dataset.cameras),
         "resolution": f"{camera.width}x{camera.height}",
@@ -187,6 +194,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--data", type=Path, default=Path("runs/demo/render"), help="a rendered clip")
     parser.add_argument("--pipeline", default="hrnet", help="default hrnet")
+    parser.add_argument(
+        "--checkpoint", type=Path, help="the pipeline's network weights instead of its shipped file"
+    )
     parser.add_argument("--seconds", type=float, help="how long to run live (default: the clip's length)")
     parser.add_argument(
         "--offline", type=Path, help="an offline poses file of the clip instead of running track"
