@@ -1,28 +1,32 @@
-"""Write README.md's results table and docs/results.md's suite tables from committed results.
+"""Write the generated tables of README.md and docs/results.md from committed results.
 
-The table between ``<!-- results:begin -->`` and ``<!-- results:end -->`` in README.md is made
-here from the JSON files under ``benchmarks/results/`` (each written by the benchmark named in its
-row), and the tables between ``<!-- suite:begin -->`` and ``<!-- suite:end -->`` in
-docs/results.md from the evaluation suite's ``docs/results/evaluation/metrics.json`` (written by
-``patriot eval --suite evaluation``), as is its live table (between ``<!-- live:begin -->`` and
-``<!-- live:end -->``) from the live benchmarks' files; none is typed by hand. Rerun this after a benchmark or the
-suite run rewrites its file:
+Each generated block of those files lies between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->``
+and is made by the :class:`GeneratedBlock` of that NAME (README_BLOCKS, RESULTS_DOC_BLOCKS) from
+committed JSON only: the benchmarks' files under ``benchmarks/results/`` (each written by the
+benchmark its table names) and the evaluation reports' ``metrics.json`` under ``docs/results/``
+(written by ``patriot eval``; the suite tables from ``docs/results/evaluation/``). None is typed
+by hand, and a marker with no generator, or a generator whose markers are missing, is an error.
+Rerun this after a benchmark or an evaluation rewrites its file:
 
     .venv/bin/python scripts/results_table.py            # rewrite the tables
     .venv/bin/python scripts/results_table.py --check    # exit 1 when a table is out of date
 
-The full results, with the evaluation protocol and the command behind each number, are in
-docs/results.md.
+The tables of docs/results.md are made in scripts/doc_tables.py.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import doc_tables  # scripts/doc_tables.py, beside this file
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -195,12 +199,19 @@ def live_rows() -> list[str]:
     return rows
 
 
+LIVE_TARGETS = {
+    "glass_to_board_p95": "p95 glass to board",
+    "processed_hz": "processed rate",
+    "in_spec_gap": "in spec within 2 points",
+}
+
+
 def live_table() -> str:
     """docs/results.md's table of the live runs on the built-in scenario, from their JSON files."""
     lines = [
         "| clip | processed rate | glass to board p50 / p95 | in spec live / offline (same frames) "
-        "| load average |",
-        "|---|---:|---:|---:|---:|",
+        "| load average | targets missed |",
+        "|---|---:|---:|---:|---:|---|",
     ]
     for name in ("live.json", "live_1080p.json"):
         data = _load(name)
@@ -209,7 +220,8 @@ def live_table() -> str:
             f"| {data['resolution'].replace('x', '×')} (`benchmarks/results/{name}`) "
             f"| {data['processed_hz']:.2f} steps/s | {glass['p50']:.2f} / {glass['p95']:.2f} s "
             f"| {_pct(spec['live_processed_steps'])} / {_pct(spec['offline_same_frames'])} "
-            f"| {data['machine']['load_average_1min_before']:.1f} |"
+            f"| {data['machine']['load_average_1min_before']:.1f} "
+            f"| {', '.join(LIVE_TARGETS[k] for k, met in data['meets'].items() if not met) or 'none'} |"
         )
     return "\n".join(lines)
 
@@ -281,17 +293,76 @@ def suite_tables(metrics: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class GeneratedBlock:
+    """One generated part of a Markdown file: the text between ``<!-- NAME:begin -->`` and
+    ``<!-- NAME:end -->``, made by ``make`` from committed JSON."""
+
+    name: str
+    make: Callable[[], str]
+
+    @property
+    def markers(self) -> tuple[str, str]:
+        return f"<!-- {self.name}:begin -->", f"<!-- {self.name}:end -->"
+
+
+MARKER = re.compile(r"<!-- ([a-z0-9-]+):begin -->")
+BUILTIN = ("builtin/oracle/metrics.json",)
+TOPDOWN = ("builtin/hrnet*/metrics.json", "builtin/encdec*/metrics.json")
+POORER = ("builtin-degraded/*/metrics.json", "builtin-harsh/*/metrics.json")
+CREW = ("crew-noon/oracle*/metrics.json", "crew-noon/hrnet*/metrics.json")
+BOTTOMUP = ("builtin/pifpaf*/metrics.json", "builtin/higherhrnet*/metrics.json")
+
+README_BLOCKS = (GeneratedBlock("results", table),)
+RESULTS_DOC_BLOCKS = (
+    GeneratedBlock("suite", lambda: suite_tables(json.loads(SUITE_METRICS.read_text(encoding="utf-8")))),
+    GeneratedBlock("oracle", lambda: doc_tables.eval_table(BUILTIN)),
+    GeneratedBlock("paper", lambda: doc_tables.paper_table(BUILTIN)),
+    GeneratedBlock("topdown", lambda: doc_tables.eval_table(TOPDOWN)),
+    GeneratedBlock("topdown-frame", doc_tables.topdown_frame_table),
+    GeneratedBlock("outline", doc_tables.outline_table),
+    GeneratedBlock(
+        "poorer-effects",
+        lambda: doc_tables.effects_table(("two-aircraft-degraded.json", "two-aircraft-harsh.json")),
+    ),
+    GeneratedBlock("poorer", lambda: doc_tables.eval_table(POORER)),
+    GeneratedBlock("bottomup-frame", doc_tables.bottomup_frame_table),
+    GeneratedBlock("solvers", doc_tables.solvers_table),
+    GeneratedBlock("solver-batch", doc_tables.solver_batch_table),
+    GeneratedBlock("render", doc_tables.render_table),
+    GeneratedBlock("live-validation", doc_tables.live_validation_table),
+    GeneratedBlock("live", live_table),
+    GeneratedBlock("live-runtime", doc_tables.runtime_table),
+    GeneratedBlock("live-profile", doc_tables.live_profile_table),
+    GeneratedBlock("people-tiles", doc_tables.people_tiles_table),
+    GeneratedBlock("jerseys", doc_tables.jersey_table),
+    GeneratedBlock("vehicle-heading", doc_tables.vehicle_heading_table),
+)
+
+
 def replace_between(text: str, begin: str, end: str, body: str, where: Path) -> str:
     """``text`` with the part between the ``begin`` and ``end`` markers replaced by ``body``."""
     start, stop = text.find(begin), text.find(end)
-    if start < 0 or stop < start:
-        raise SystemExit(f"{where}: no {begin} ... {end} markers")
+    if start < 0 or stop < start or text.find(begin, start + 1) >= 0:
+        raise SystemExit(f"{where}: needs one {begin} ... {end} pair")
     return text[: start + len(begin)] + "\n" + body + "\n" + text[stop:]
+
+
+def rewrite_blocks(text: str, blocks: Sequence[GeneratedBlock], where: Path) -> str:
+    """``text`` with every block of ``blocks`` made afresh. A marker in ``text`` that no block
+    makes, or a block whose markers ``text`` lacks, is an error: no table is left typed."""
+    known = {block.name for block in blocks}
+    unknown = sorted(set(MARKER.findall(text)) - known)
+    if unknown:
+        raise SystemExit(f"{where}: no generator for the blocks {', '.join(unknown)}")
+    for block in blocks:
+        text = replace_between(text, *block.markers, block.make(), where)
+    return text
 
 
 def rewrite(text: str) -> str:
     """README.md's ``text`` with the part between the results markers replaced by the current table."""
-    return replace_between(text, BEGIN, END, table(), README)
+    return rewrite_blocks(text, README_BLOCKS, README)
 
 
 def rewrite_results_doc(text: str, metrics_path: Path = SUITE_METRICS) -> str:
@@ -305,6 +376,11 @@ def rewrite_live_table(text: str) -> str:
     return replace_between(text, LIVE_BEGIN, LIVE_END, live_table(), RESULTS_DOC)
 
 
+def rewrite_doc(text: str) -> str:
+    """docs/results.md's ``text`` with every generated block made afresh."""
+    return rewrite_blocks(text, RESULTS_DOC_BLOCKS, RESULTS_DOC)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -315,15 +391,11 @@ def main(argv: list[str] | None = None) -> int:
         "--results-doc",
         type=Path,
         default=RESULTS_DOC,
-        help="the suite tables' file (default docs/results.md)",
+        help="the results document to rewrite (default docs/results.md)",
     )
     args = parser.parse_args(argv)
     stale = []
-    updates = (
-        (args.readme, rewrite),
-        (args.results_doc, lambda text: rewrite_live_table(rewrite_results_doc(text))),
-    )
-    for path, update in updates:
+    for path, update in ((args.readme, rewrite), (args.results_doc, rewrite_doc)):
         text = path.read_text(encoding="utf-8")
         updated = update(text)
         if updated == text:
@@ -333,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             path.write_text(updated, encoding="utf-8")
     for path in stale:
-        print(f"{path}: a results table is out of date; run scripts/results_table.py", file=sys.stderr)
+        print(f"{path}: a generated table is out of date; run scripts/results_table.py", file=sys.stderr)
     return 1 if stale else 0
 
 

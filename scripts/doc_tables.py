@@ -1,0 +1,542 @@
+"""The tables of docs/results.md, each made from committed JSON (see scripts/results_table.py).
+
+Two kinds of source:
+
+- an evaluation report's ``metrics.json`` (written by ``patriot eval DIR --out REPORT_DIR``,
+  committed under ``docs/results/``): :func:`eval_table` makes one row per pipeline variant and
+  aircraft of every report its globs match, so a new pipeline or variant is a new committed
+  report folder, not new code;
+- a benchmark's JSON under ``benchmarks/results/`` (written by the ``benchmarks/*.py`` script its
+  table names): one function per benchmark, since each file has its own layout.
+
+Every function returns the table as Markdown (lines joined by ``\\n``), with no absolute path or
+timestamp in it, so the same committed files give the same text on any machine.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+DOC_RESULTS = ROOT / "docs" / "results"
+SCENARIOS = ROOT / "benchmarks" / "scenarios"
+
+
+def load(path: Path) -> Any:
+    """The JSON document at ``path``."""
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def benchmark(name: str) -> Any:
+    """``benchmarks/results/NAME``'s JSON document."""
+    return load(RESULTS / name)
+
+
+def cell(value: float | None, digits: int) -> str:
+    """``value`` with ``digits`` decimals, or "—" when unknown."""
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
+def pair(median: float | None, p95: float | None, digits: int) -> str:
+    """The "median / p95" cell, each with ``digits`` decimals."""
+    return f"{cell(median, digits)} / {cell(p95, digits)}"
+
+
+def resolution(name: str) -> str:
+    """A resolution name, "960x540", as "960×540"."""
+    return name.replace("x", "×")
+
+
+def markdown(header: Sequence[str], rows: Sequence[Sequence[str]], align: str = "---") -> str:
+    """A Markdown table: ``header``'s cells, a rule, then one line per row."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(align for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+# --- evaluation reports -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EvalReport:
+    """One committed evaluation report: its name (its folder under docs/results/), the folder as
+    docs/results.md links to it, and its metrics."""
+
+    name: str  # e.g. "builtin/hrnet"
+    folder: str  # e.g. "results/builtin/hrnet": relative to docs/, where results.md links from
+    metrics: dict[str, Any]
+
+    @property
+    def link(self) -> str:
+        """A Markdown link to the report, named by its folder."""
+        return f"[{self.name}]({self.folder}/report.md)"
+
+
+def eval_reports(globs: Sequence[str], root: Path = DOC_RESULTS) -> list[EvalReport]:
+    """The reports whose ``metrics.json`` match ``globs`` (relative to ``root``, docs/results/),
+    in the order of the globs, each glob's matches sorted by name, none twice. A glob that
+    matches nothing is an error: a table must not silently lose its rows."""
+    seen: list[Path] = []
+    for pattern in globs:
+        matches = sorted(root.glob(pattern))
+        if not matches:
+            raise SystemExit(f"{root.name}/{pattern}: no evaluation report matches")
+        seen += [path for path in matches if path not in seen]
+    names = [path.parent.relative_to(root).as_posix() for path in seen]
+    return [
+        EvalReport(name, f"{root.name}/{name}", load(path)) for name, path in zip(names, seen, strict=True)
+    ]
+
+
+def _stages(timing: dict[str, Any]) -> str:
+    """The "detector 1114, keypoints 1091, ..." of a report's median stage times (ms), stages
+    under half a millisecond left out."""
+    stages = timing.get("stages_median_ms") or {}
+    return ", ".join(
+        f"{name.replace('+', ' + ').replace('_', ' ')} {ms:.0f}"
+        for name, ms in stages.items()
+        if ms is not None and ms >= 0.5
+    )
+
+
+EVAL_HEADER = (
+    "report",
+    "pipeline",
+    "aircraft",
+    "% frames in spec (1 m, 0.5°)",
+    "median / p95 distance (m)",
+    "median / p95 yaw (°)",
+    "false aircraft a step",
+    "MOTA / IDF1 / ID switches",
+    "ms per time step (its stages)",
+)
+
+
+def eval_table(globs: Sequence[str], root: Path = DOC_RESULTS) -> str:
+    """Per pipeline variant of every matched report (in the report's order), one row per
+    aircraft; the variant's false aircraft, tracking and time on its first row."""
+    rows = []
+    for report in eval_reports(globs, root):
+        tracking = report.metrics.get("tracking") or {}
+        for number, (variant, result) in enumerate(report.metrics["pipelines"].items()):
+            overall, timing = result["overall"], result["timing"]
+            track = tracking.get(variant)
+            for index, (asset, row) in enumerate(result["assets"].items()):
+                first = index == 0
+                rows.append(
+                    (
+                        report.link if first and number == 0 else "",
+                        f"`{variant}`" if first else "",
+                        asset,
+                        cell(row["in_spec_pct"], 1),
+                        pair(row["distance_median_m"], row["distance_p95_m"], 3),
+                        pair(row["angle_median_deg"], row["angle_p95_deg"], 2),
+                        cell(overall.get("false_positives_per_frame"), 2) if first else "",
+                        (
+                            f"{track['mota']:.2f} / {track['idf1']:.2f} / {track['id_switches']}"
+                            if first and track
+                            else ""
+                        ),
+                        f"{timing['median_ms']:.0f} ({_stages(timing)})" if first else "",
+                    )
+                )
+    return markdown(EVAL_HEADER, rows)
+
+
+def paper_table(globs: Sequence[str], root: Path = DOC_RESULTS) -> str:
+    """The published prototype's rows as every evaluation report carries them (the first
+    matched report's copy): the paper's numbers on the paper's data."""
+    (report, *_) = eval_reports(globs, root)
+    rows = [
+        (
+            row["paper_name"],
+            f"`{row['pipeline']}`",
+            "–".join(f"{pct:g}" for pct in row["in_spec_pct_range"]),
+            cell(row["distance_median_m"], 1),
+            cell(row["angle_median_deg"], 1),
+            cell(row["time_ms"], 0),
+        )
+        for row in report.metrics["paper"]
+    ]
+    header = ("published prototype", "PATRIOT's counterpart", "% in spec", "median m", "median °", "ms")
+    return markdown(header, rows)
+
+
+EFFECT_LABELS = {
+    "noise": "sensor noise (grey levels)",
+    "motion_blur_px": "motion blur (px)",
+    "exposure_ev": "exposure (EV)",
+    "jpeg_quality": "JPEG quality",
+    "calibration_jitter_deg": "calibration error (°)",
+    "calibration_jitter_focal": "focal calibration error (fraction)",
+}
+
+
+def effects_table(scenario_files: Sequence[str]) -> str:
+    """The camera effects of ``benchmarks/scenarios/`` files, one column per scenario."""
+    scenarios = [(name, load(SCENARIOS / name).get("effects", {})) for name in scenario_files]
+    rows = [
+        (label, *(f"{effects.get(key, 0):g}" for _, effects in scenarios))
+        for key, label in EFFECT_LABELS.items()
+        if any(effects.get(key) for _, effects in scenarios)
+    ]
+    return markdown(("effect", *(f"`{name}`" for name, _ in scenarios)), rows)
+
+
+def ground_table(globs: Sequence[str], root: Path = DOC_RESULTS) -> str:
+    """The people and vehicles of every matched report: per pipeline variant and class, the share
+    of asset-frames within spec (a person 1 m; a vehicle 1 m and 5°, or 1 m where its heading is
+    not scored), over all frames and over those where some camera has a labelled box of it."""
+    rows = []
+    for report in eval_reports(globs, root):
+        for number, (variant, classes) in enumerate((report.metrics.get("ground") or {}).items()):
+            for index, (name, row) in enumerate(classes.items()):
+                heading = "" if row["heading_scored"] else ", position only"
+                rows.append(
+                    (
+                        report.link if number == 0 and index == 0 else "",
+                        f"`{variant}`" if index == 0 else "",
+                        f"{name} ({row['assets']}){heading}",
+                        cell(row["within_spec_pct"], 1),
+                        cell(row["within_spec_seen_pct"], 1),
+                        pair(row["distance_median_m"], row["distance_p95_m"], 3),
+                        pair(row["heading_median_deg"], row["heading_p95_deg"], 1)
+                        if row["heading_scored"]
+                        else "",
+                        "—" if row["id_switches"] is None else str(row["id_switches"]),
+                        cell(row["false_positives_per_frame"], 2),
+                    )
+                )
+    header = (
+        "report",
+        "pipeline",
+        "class (assets)",
+        "% within spec",
+        "% within spec (seen)",
+        "median / p95 m",
+        "median / p95 heading °",
+        "ID switches",
+        "false a frame",
+    )
+    return markdown(header, rows)
+
+
+# --- benchmarks ---------------------------------------------------------------------------------
+
+SOLVER_LABELS = {
+    "deck": "`deck`, all cameras",
+    "deck-1cam": "`deck`, best camera",
+    "pnp-svd": "`pnp-svd`, one camera (paper)",
+    "pnp-svd-multi": "`pnp-svd`, fused over cameras",
+}
+
+
+def solvers_table() -> str:
+    """``benchmarks/solvers.py``: per keypoint noise and solver, random poses over the deck."""
+    data = benchmark("solvers.json")
+    rows = []
+    for noise, solvers in data["noise"].items():
+        for solver, row in solvers.items():
+            if not isinstance(row, dict):
+                continue  # the count of cases with too few keypoints in view
+            rows.append(
+                (
+                    f"{float(noise.removesuffix('px')):g} px",
+                    SOLVER_LABELS.get(solver, f"`{solver}`"),
+                    cell(row["in_spec_pct"], 1),
+                    pair(row["distance_m"]["median"], row["distance_m"]["p95"], 3),
+                    pair(row["yaw_deg"]["median"], row["yaw_deg"]["p95"], 3),
+                    cell(row["time_ms_median"], 1),
+                )
+            )
+    header = (
+        "noise",
+        "solver",
+        "% in spec",
+        "median / p95 distance (m)",
+        "median / p95 yaw (°)",
+        "ms per solve",
+    )
+    return markdown(header, rows)
+
+
+def solver_batch_table() -> str:
+    """``benchmarks/solver_batch.py``: a time step's deck solves batched against one scipy
+    ``least_squares`` per problem, by aircraft in view."""
+    data = benchmark("solver_batch.json")
+    rows = [
+        (
+            count,
+            str(row["keypoint_sets_median"]),
+            f"{row['scipy_ms']:.1f}",
+            f"{row['batched_ms']:.1f}",
+            f"{row['speedup']:.2f}×",
+            f"{row['largest_difference']['position_m']:.0e} / {row['largest_difference']['yaw_deg']:.0e}",
+        )
+        for count, row in sorted(data["aircraft"].items(), key=lambda item: int(item[0]))
+    ]
+    header = ("aircraft", "keypoint sets", "scipy ms", "batched ms", "speed-up", "largest difference m / °")
+    return markdown(header, rows)
+
+
+def render_table() -> str:
+    """``benchmarks/render.py``: the renderer on one deck scene, per resolution."""
+    data = benchmark("render.json")
+    rows = [
+        (
+            resolution(name),
+            f"{row['render_images_per_s']:.1f}",
+            f"{row['dataset_images_per_s']:.1f}",
+            f"{row['scene_triangles'] / 1000:.0f}k",
+            f"{data['peak_memory_mb']:.0f}",
+        )
+        for name, row in data["resolutions"].items()
+    ]
+    header = (
+        "resolution",
+        "images/s, rendering alone",
+        "images/s, with labels and PNG",
+        "triangles",
+        "peak MB",
+    )
+    scene = data["scene"]
+    caption = (
+        f"Scene: {scene['aircraft']} aircraft, {scene['people']} people, {scene['tractors']} tractors; "
+        f"load average {data['machine']['load_average_1min_before']:.1f} on {data['machine']['cpus']} cores before the run."
+    )
+    return markdown(header, rows) + "\n\n" + caption
+
+
+def topdown_frame_table() -> str:
+    """``benchmarks/topdown.py``: the top-down pipelines' median stage times per camera frame,
+    the 7 cameras batched into one detector pass and one camera at a time."""
+    data = benchmark("topdown.json")
+    rows = []
+    for name in ("hrnet", "encdec"):
+        for layout in ("one_camera_at_a_time", "batched_cameras"):
+            stages = data[name][layout]
+            split = ", ".join(
+                f"{k.replace('+', ' + ')} {v * 1000:.0f}" for k, v in stages.items() if k != "total"
+            )
+            rows.append((f"`{name}`", layout.replace("_", " "), f"{stages['total'] * 1000:.0f}", split))
+    header = ("pipeline", "detector pass", "ms per camera frame", "its stages (ms)")
+    caption = (
+        f"{data['runtime']} on {data['threads']} CPU threads, {data['time_steps']} time steps × "
+        f"{data['cameras']} cameras, medians; batching the detector runs at "
+        f"{data['hrnet']['detector_batching_speedup']:.2f}× the one-camera-at-a-time speed."
+    )
+    return markdown(header, rows) + "\n\n" + caption
+
+
+def outline_table() -> str:
+    """``benchmarks/outline.py``: true poses pushed off, then refined on the outline alone."""
+    data = benchmark("outline.json")
+    push = data["push"]
+    rows = [
+        (
+            label,
+            cell(row["in_spec_pct"], 1),
+            pair(row["median_m"], row["p95_m"], 3),
+            pair(row["median_deg"], row["p95_deg"], 2),
+        )
+        for label, row in (
+            (f"true poses pushed {push['m']:g} m / {push['deg']:g}° off", data["pushed"]),
+            ("refined on the outline", data["refined"]),
+        )
+    ]
+    header = ("poses", "% in spec", "median / p95 distance (m)", "median / p95 yaw (°)")
+    caption = (
+        f"{data['time_steps']} time steps, single frames (no tracker); {data['ms_per_aircraft']:.0f} ms an aircraft, "
+        f"{data['ms_per_aircraft_view']:.0f} ms an aircraft-camera view; {data['fits_kept_pct']:.0f} % of the fits kept."
+    )
+    return markdown(header, rows) + "\n\n" + caption
+
+
+def bottomup_frame_table() -> str:
+    """``benchmarks/bottomup.py``: per camera frame, the networks alone and the frame's work
+    with 2 and with 40 aircraft in view (seconds), and its growth."""
+    data = benchmark("bottomup.json")[0]
+    few, many = data["aircraft_in_view_2"], data["aircraft_in_view_40"]
+    rows = []
+    for label, network, frame in (
+        ("`pifpaf` (tracked pipeline)", "pifpaf_network_s", "pifpaf_pipeline"),
+        ("`pifpaf` (network + decoding)", "pifpaf_network_s", "pifpaf_frame"),
+        ("`higherhrnet` (network + grouping)", "higherhrnet_network_s", "higherhrnet_frame"),
+        ("`hrnet` (detector + keypoints)", "detector_network_s", "hrnet_frame"),
+        ("`hrnet` with the flip test", "detector_network_s", "hrnet_flip_frame"),
+    ):
+        growth = data.get(f"{frame}_growth")
+        rows.append(
+            (
+                label,
+                f"{data[network]:.2f}",
+                f"{data[f'{frame}_{few}_s']:.2f}",
+                f"{data[f'{frame}_{many}_s']:.2f}",
+                f"{growth:.2f}×" if growth is not None else "—",
+            )
+        )
+    header = ("pipeline", "network s", f"s with {few} aircraft", f"s with {many} aircraft", "growth")
+    caption = (
+        f"Input {resolution(data['input'])}, {data['threads']} CPU thread, {data['repeats']} repeats; "
+        f"load average {data['load_1min_start']:.1f} at the start. The network column is the detector's "
+        "for `hrnet`; the outline stage is in none of these."
+    )
+    return markdown(header, rows) + "\n\n" + caption
+
+
+def live_validation_table() -> str:
+    """``benchmarks/live.py`` on the live validation clip, with and without the flip test."""
+    data = benchmark("live_validation.json")
+    rows = [
+        (
+            variant,
+            str(row["steps"]),
+            f"{row['processed_hz']:.2f}",
+            pair(row["glass_to_board_s"]["p50"], row["glass_to_board_s"]["p95"], 2),
+            f"{row['in_spec_pct']['live_processed_steps']:.1f} / {row['in_spec_pct']['offline_same_frames']:.1f}",
+        )
+        for variant, row in data["compared"].items()
+    ]
+    header = (
+        "variant",
+        "steps",
+        "steps/s",
+        "glass to board p50 / p95 (s)",
+        "% in spec live / offline (same frames)",
+    )
+    return markdown(header, rows)
+
+
+def runtime_table() -> str:
+    """``benchmarks/runtime.py``: per camera frame, torch, ONNX Runtime and the live settings."""
+    data = benchmark("runtime.json")
+    variants = (("torch", "torch, detector on every camera"), ("onnx", "ONNX Runtime, detector on every camera"),
+                ("onnx_live", "`patriot live`'s settings (ONNX Runtime)"))  # fmt: skip
+    stages = [k for k in data["torch"] if k != "total"]
+    rows = [
+        (
+            label,
+            f"{data[key]['total']:.1f}",
+            *(f"{data[key][stage]:.1f}" for stage in stages),
+            cell(data["in_spec_pct"].get(key), 1),
+        )
+        for key, label in variants
+    ]
+    header = ("variant", "ms per camera frame", *(f"{s.replace('+', ' + ')} ms" for s in stages), "% in spec")
+    caption = (
+        f"{resolution('x'.join(map(str, data['image_size'])))}, {data['threads']} CPU threads, "
+        f"{data['time_steps']} time steps × {data['cameras']} cameras; torch over the live settings "
+        f"{data['torch_over_onnx_live']['total']:.2f}×."
+    )
+    return markdown(header, rows) + "\n\n" + caption
+
+
+def live_profile_table() -> str:
+    """``benchmarks/live_profile.py``: where a live step's time goes, stage by stage (indented
+    stages are parts of the one above)."""
+    data = benchmark("live_profile.json")
+    rows = []
+    for name, row in data["stages"].items():
+        if name == "pipeline":
+            continue  # the sum of the stages below it
+        label = f"&nbsp;&nbsp;{name.strip()}" if name.startswith(" ") else name
+        rows.append((label, f"{row['share_pct']:.1f} %", f"{row['ms_per_step']:.1f} ms"))
+    header = ("stage", "share", "per step")
+    load_before, load_after = data["load_average_1min"]
+    caption = (
+        f"{resolution('x'.join(map(str, data['image_size'])))}, {data['cameras']} cameras, "
+        f"{data['time_steps']} time steps, {data['threads']} threads; {data['ms_per_step']:.0f} ms a step; "
+        f"load average {load_before:.1f} → {load_after:.1f}."
+    )
+    return markdown(header, rows, "---:").replace("|---:|", "|---|", 1) + "\n\n" + caption
+
+
+def jersey_table() -> str:
+    """``benchmarks/jersey_roles.py``: each person's labelled box read for its jersey colour."""
+    data = benchmark("jersey_roles.json")
+    rows = [
+        (
+            f"`{Path(name).name}`",
+            str(row["boxes"]),
+            f"{100 * row['correct']:.1f}",
+            f"{100 * row['unknown']:.1f}",
+            f"{100 * row['wrong']:.1f}",
+        )
+        for name, row in data.items()
+    ]
+    return markdown(("dataset", "readings", "% its colour", "% unknown", "% another colour"), rows)
+
+
+HEADING_LABELS = {
+    "joint": "axis, hull fitted to every camera's box",
+    "joint_fused_position": "axis, hull fitted to every camera's box, fused position",
+    "largest_view": "axis, the largest box alone",
+    "joint_cuboid": "axis, a plain cuboid fitted to every box",
+}
+
+
+def _heading_row(label: str, row: dict[str, Any]) -> tuple[str, ...]:
+    return (
+        label,
+        str(row["steps"]),
+        cell(row["within_1m_5deg_pct"], 1),
+        cell(row["heading_reported_pct"], 1),
+        cell(row["median_deg"], 2),
+        cell(row["p95_deg"], 2),
+    )
+
+
+def vehicle_heading_table() -> str:
+    """``benchmarks/vehicle_heading.py``: the vehicles' heading per estimate, then tracked per
+    vehicle."""
+    data = benchmark("vehicle_heading.json")
+    rows = [
+        _heading_row(HEADING_LABELS.get(k, f"axis, `{k}`"), row) for k, row in data["per_frame_axis"].items()
+    ]
+    rows.append(_heading_row("heading, tracked (front from the motion)", data["tracked_heading"]))
+    rows += [
+        _heading_row(f"&nbsp;&nbsp;tracked, `{vehicle}`", row)
+        for vehicle, row in data["tracked_heading_per_vehicle"].items()
+    ]
+    header = ("estimate", "steps", "% within 1 m and 5°", "% with a heading", "median °", "p95 °")
+    return markdown(header, rows)
+
+
+def people_tiles_table() -> str:
+    """``benchmarks/people_tiles.py``: the shipped detector's person recall per layout of the
+    frame (full frame, plus tiles), at the pipelines' score threshold and a diagnostic one."""
+    data = benchmark("people_tiles.json")
+    recall = data["recall"]
+    rows = [
+        (
+            layout["layout"],
+            f"{layout['people_scale_vs_full_frame']:.2f}×",
+            str(layout["truth_boxes"]),
+            cell(layout["recall_pct"], 1),
+            cell(layout["recall_at_diagnostic_score_pct"], 1),
+            f"{layout['matched_person_score_median']:.3f} / {layout['matched_person_score_max']:.3f}",
+            f"{layout['unmatched_person_boxes_per_camera_frame_at_diagnostic_score']:.1f}",
+            f"{layout['detector_seconds_per_camera_frame']:.2f}",
+        )
+        for layout in recall["layouts"]
+    ]
+    header = (
+        "layout",
+        "people's size",
+        "true boxes",
+        f"% recall at {data['score_threshold']:g}",
+        f"% recall at {data['diagnostic_score']:g}",
+        "matched score median / max",
+        f"false boxes a camera frame at {data['diagnostic_score']:g}",
+        "detector s a camera frame",
+    )
+    caption = (
+        f"`{Path(recall['scenario']).name}`, {recall['time_steps']} time steps × {len(recall['cameras'])} cameras "
+        f"at {resolution(recall['resolution'])}; a match: {data['match']}."
+    )
+    return markdown(header, rows) + "\n\n" + caption
