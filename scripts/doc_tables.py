@@ -312,6 +312,9 @@ def render_table() -> str:
     return markdown(header, rows) + "\n\n" + caption
 
 
+RUNTIMES = {"onnx": "ONNX Runtime", "torch": "torch"}
+
+
 def topdown_frame_table() -> str:
     """``benchmarks/topdown.py``: the top-down pipelines' median stage times per camera frame,
     the 7 cameras batched into one detector pass and one camera at a time."""
@@ -326,7 +329,7 @@ def topdown_frame_table() -> str:
             rows.append((f"`{name}`", layout.replace("_", " "), f"{stages['total'] * 1000:.0f}", split))
     header = ("pipeline", "detector pass", "ms per camera frame", "its stages (ms)")
     caption = (
-        f"{data['runtime']} on {data['threads']} CPU threads, {data['time_steps']} time steps × "
+        f"{RUNTIMES.get(data['runtime'], data['runtime'])} on {data['threads']} CPU threads, {data['time_steps']} time steps × "
         f"{data['cameras']} cameras, medians; batching the detector runs at "
         f"{data['hrnet']['detector_batching_speedup']:.2f}× the one-camera-at-a-time speed."
     )
