@@ -311,7 +311,7 @@ BUILTIN = ("builtin/oracle/metrics.json",)
 TOPDOWN = ("builtin/hrnet*/metrics.json", "builtin/encdec*/metrics.json")
 POORER = ("builtin-degraded/*/metrics.json", "builtin-harsh/*/metrics.json")
 CREW = ("crew-noon/oracle*/metrics.json", "crew-noon/hrnet*/metrics.json")
-BOTTOMUP = ("builtin/pifpaf*/metrics.json", "builtin/higherhrnet*/metrics.json")
+BOTTOMUP = ("builtin/pifpaf*/metrics.json",)
 
 README_BLOCKS = (GeneratedBlock("results", table),)
 RESULTS_DOC_BLOCKS = (
@@ -326,6 +326,7 @@ RESULTS_DOC_BLOCKS = (
         lambda: doc_tables.effects_table(("two-aircraft-degraded.json", "two-aircraft-harsh.json")),
     ),
     GeneratedBlock("poorer", lambda: doc_tables.eval_table(POORER)),
+    GeneratedBlock("bottomup", lambda: doc_tables.eval_table(BOTTOMUP)),
     GeneratedBlock("bottomup-frame", doc_tables.bottomup_frame_table),
     GeneratedBlock("solvers", doc_tables.solvers_table),
     GeneratedBlock("solver-batch", doc_tables.solver_batch_table),
