@@ -196,18 +196,17 @@ def ground_table(globs: Sequence[str], root: Path = DOC_RESULTS) -> str:
     for report in eval_reports(globs, root):
         for number, (variant, classes) in enumerate((report.metrics.get("ground") or {}).items()):
             for index, (name, row) in enumerate(classes.items()):
-                heading = "" if row["heading_scored"] else ", position only"
                 rows.append(
                     (
                         report.link if number == 0 and index == 0 else "",
                         f"`{variant}`" if index == 0 else "",
-                        f"{name} ({row['assets']}){heading}",
+                        f"{name} ({row['assets']})",
                         cell(row["within_spec_pct"], 1),
                         cell(row["within_spec_seen_pct"], 1),
                         pair(row["distance_median_m"], row["distance_p95_m"], 3),
                         pair(row["heading_median_deg"], row["heading_p95_deg"], 1)
                         if row["heading_scored"]
-                        else "",
+                        else "not scored",
                         "—" if row["id_switches"] is None else str(row["id_switches"]),
                         cell(row["false_positives_per_frame"], 2),
                     )

@@ -310,7 +310,7 @@ MARKER = re.compile(r"<!-- ([a-z0-9-]+):begin -->")
 BUILTIN = ("builtin/oracle/metrics.json",)
 TOPDOWN = ("builtin/hrnet*/metrics.json", "builtin/encdec*/metrics.json")
 POORER = ("builtin-degraded/*/metrics.json", "builtin-harsh/*/metrics.json")
-CREW = ("crew-noon/oracle*/metrics.json", "crew-noon/hrnet*/metrics.json")
+CREW = ("crew-noon/oracle*/metrics.json",)
 BOTTOMUP = ("builtin/pifpaf*/metrics.json", "builtin/higherhrnet*/metrics.json")
 
 README_BLOCKS = (GeneratedBlock("results", table),)
@@ -335,6 +335,7 @@ RESULTS_DOC_BLOCKS = (
     GeneratedBlock("live", live_table),
     GeneratedBlock("live-runtime", doc_tables.runtime_table),
     GeneratedBlock("live-profile", doc_tables.live_profile_table),
+    GeneratedBlock("people", lambda: doc_tables.ground_table(CREW)),
     GeneratedBlock("people-tiles", doc_tables.people_tiles_table),
     GeneratedBlock("jerseys", doc_tables.jersey_table),
     GeneratedBlock("vehicle-heading", doc_tables.vehicle_heading_table),

@@ -182,7 +182,7 @@ def test_a_people_table_shows_each_class_of_each_variant(tmp_path):
     (tmp_path / "oracle" / "metrics.json").write_text(json.dumps(metrics))
     lines = doc_tables.ground_table(("oracle*/metrics.json",), tmp_path).splitlines()
     assert lines[2] == (
-        f"| [oracle]({tmp_path.name}/oracle/report.md) | `oracle σ=0.5px [deck]` | person (10), position only "
-        "| 90.8 | 98.5 | 0.093 / 0.240 |  | 0 | 0.00 |"
+        f"| [oracle]({tmp_path.name}/oracle/report.md) | `oracle σ=0.5px [deck]` | person (10) "
+        "| 90.8 | 98.5 | 0.093 / 0.240 | not scored | 0 | 0.00 |"
     )
     assert lines[3] == "|  |  | tractor (2) | 90.8 | 98.5 | 0.093 / 0.240 | 1.3 / 4.0 | — | 0.00 |"
