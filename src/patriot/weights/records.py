@@ -121,6 +121,29 @@ SHIPPED_WEIGHTS: dict[str, WeightsRecord] = {
             log="pifpaf.log.jsonl",
         ),
         WeightsRecord(
+            file="pifpaf_shufflenet.pt",
+            sha256="d11151dab8c27fc4e0452fe96f0185ab436a1a459576afdeeb06977207f73d13",
+            model="pifpaf",
+            network="pifpaf (CIF + CAF) on a torchvision ShuffleNetV2 ×1.0 from scratch, fields at stride 8, "
+            "640×352 input",
+            command="patriot train pifpaf --data runs/dataD/train --out runs/train/pifpaf-sn2.pt "
+            "--val runs/dataC/val --epochs 3 --batch-size 8 --lr 0.0005 --seed 1 --weight-decay 0.0001 "
+            "--warmup-steps 100 --input-size 640 --confidence-loss balanced --backbone shufflenet_v2_x1_0 "
+            "--crop 320 --init runs/train/pifpaf-sn2-from.pt",
+            recipe="four epochs from scratch (seed 0), then three from that export at half the rate (seed 1): "
+            "references/train_bottomup.sh",
+            data=DATA_D + ", 320-px windows at 640 px",
+            validation_data=DATA_C_VAL + ", 60 frames at the instance selection's min_score",
+            validation={
+                "selection_min_score": 0.75,
+                "selection_recall": 0.607,
+                "selection_false_per_frame": 3.82,
+                "selection_f1": 0.498,
+                "px_median": 19.3,
+            },
+            log="pifpaf_shufflenet.log.jsonl",
+        ),
+        WeightsRecord(
             file="higherhrnet.pt",
             sha256="d36a71e417baca1c24aaf7323046f633f738132d0b32491d2fc8ede76e5050e4",
             model="higherhrnet",
