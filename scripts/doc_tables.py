@@ -391,6 +391,45 @@ def bottomup_frame_table() -> str:
     return markdown(header, rows) + "\n\n" + caption
 
 
+def pifpaf_backbones_table() -> str:
+    """``benchmarks/pifpaf_backbones.py``: the pifpaf network on each backbone, its validation
+    numbers and its network time per camera frame, measured in one run."""
+    data = benchmark("pifpaf_backbones.json")
+    rows = [
+        (
+            f"`{row['checkpoint']}`",
+            f"{row['backbone']}, fields at stride {row['fields_stride']}",
+            resolution(row["input"]),
+            f"{row['parameters_m']:.2f}",
+            f"{row['network_ms']:.0f} ({row['network_ratio']:.2f}×)",
+            f"{row['selection_recall']:.2f}",
+            f"{row['selection_false_per_frame']:.2f}",
+            f"{row['selection_f1']:.2f}",
+            f"{row['px_median']:.1f} / {row['px_p95']:.0f}",
+            f"{row['oks_AP']:.3f}",
+        )
+        for row in data["backbones"]
+    ]
+    header = (
+        "weights",
+        "backbone",
+        "input",
+        "parameters (M)",
+        "network ms per frame",
+        "recall",
+        "false instances a frame",
+        "F1",
+        "keypoint px median / p95",
+        "OKS AP",
+    )
+    caption = (
+        f"Validation on {data['val_frames']} frames of `{data['val']}` at each network's own instance "
+        f"selection; times on {data['threads']} CPU thread, median of {data['repeats']} passes taken in "
+        f"turns, load average {data['load_1min_start']:.1f} at the start."
+    )
+    return markdown(header, rows) + "\n\n" + caption
+
+
 def live_validation_table() -> str:
     """``benchmarks/live.py`` on the live validation clip, with and without the flip test."""
     data = benchmark("live_validation.json")

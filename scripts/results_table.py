@@ -209,15 +209,17 @@ LIVE_TARGETS = {
 def live_table() -> str:
     """docs/results.md's table of the live runs on the built-in scenario, from their JSON files."""
     lines = [
-        "| clip | processed rate | glass to board p50 / p95 | in spec live / offline (same frames) "
+        "| clip | pipeline | processed rate | glass to board p50 / p95 | in spec live / offline (same frames) "
         "| load average | targets missed |",
-        "|---|---:|---:|---:|---:|---|",
+        "|---|---|---:|---:|---:|---:|---|",
     ]
-    for name in ("live.json", "live_1080p.json"):
+    for name in ("live.json", "live_1080p.json", "live_pifpaf_shufflenet.json"):
         data = _load(name)
         spec, glass = data["in_spec_pct"], data["glass_to_board_s"]
+        weights = data.get("checkpoint")
+        pipeline = f"`{data['pipeline']}`" + (f" on `{weights}`" if weights else "")
         lines.append(
-            f"| {data['resolution'].replace('x', '×')} (`benchmarks/results/{name}`) "
+            f"| {data['resolution'].replace('x', '×')} (`benchmarks/results/{name}`) | {pipeline} "
             f"| {data['processed_hz']:.2f} steps/s | {glass['p50']:.2f} / {glass['p95']:.2f} s "
             f"| {_pct(spec['live_processed_steps'])} / {_pct(spec['offline_same_frames'])} "
             f"| {data['machine']['load_average_1min_before']:.1f} "
@@ -328,6 +330,7 @@ RESULTS_DOC_BLOCKS = (
     GeneratedBlock("poorer", lambda: doc_tables.eval_table(POORER)),
     GeneratedBlock("bottomup", lambda: doc_tables.eval_table(BOTTOMUP)),
     GeneratedBlock("bottomup-frame", doc_tables.bottomup_frame_table),
+    GeneratedBlock("pifpaf-backbones", doc_tables.pifpaf_backbones_table),
     GeneratedBlock("solvers", doc_tables.solvers_table),
     GeneratedBlock("solver-batch", doc_tables.solver_batch_table),
     GeneratedBlock("render", doc_tables.render_table),
