@@ -22,6 +22,7 @@ from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluat
 from patriot.evaluation.report import write_report
 from patriot.evaluation.type_confusion import TypeConfusion, type_confusion
 from patriot.outputs import OutputDir, output_directory, prepare_output_dir
+from patriot.pipelines.outline import OutlineConfig
 from patriot.pipelines.registry import BOTTOM_UP_PIPELINES, build_pipeline
 from patriot.pipelines.runner import RunResult, run_pipeline
 from patriot.records import PosesRecord
@@ -33,14 +34,15 @@ from patriot.tracking.metrics import tracking_metrics
 class Variant:
     """One row group of the report: a pipeline with its solver (and the oracle's noise), and for
     an image pipeline whether its poses are refined on the outline (:mod:`patriot.pipelines.outline`;
-    None for the oracle, which reads labels); for a bottom-up pipeline, who groups its keypoints
+    an :class:`OutlineConfig`: refined with those settings; None for the oracle, which reads
+    labels); for a bottom-up pipeline, who groups its keypoints
     into aircraft (:data:`patriot.choices.GROUPINGS`; the default, "deck", is not
     named in the label; None: the pipeline's default)."""
 
     pipeline: str
     solver: Solver
     noise_px: float | None = None
-    outline: bool | None = None
+    outline: bool | OutlineConfig | None = None
     grouping: Grouping | None = None
 
     @property
