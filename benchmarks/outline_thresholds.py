@@ -114,6 +114,7 @@ def main() -> None:
     base = OutlineConfig(workers=1)
     results: dict[str, Any] = {
         "suite": suite.name,
+        "candidates": args.set,
         "pipeline": "hrnet [deck+outline]",
         "defaults": {k: v for k, v in asdict(base).items() if k != "workers"},
         "runs": [],
