@@ -40,7 +40,7 @@ from patriot.evaluation.experiment import Variant
 from patriot.evaluation.suite import evaluate_suite
 from patriot.io import write_json
 from patriot.outputs import prepare_output_dir
-from patriot.pipelines.outline import OutlineConfig
+from patriot.pipelines.outline_config import OutlineConfig
 from patriot.synth.suites import load_suite
 
 SUMMARY_KEYS = ("in_spec_pct", "angle_p95_deg", "distance_p95_m", "false_aircraft_per_step")

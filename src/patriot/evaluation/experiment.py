@@ -22,7 +22,7 @@ from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluat
 from patriot.evaluation.report import write_report
 from patriot.evaluation.type_confusion import TypeConfusion, type_confusion
 from patriot.outputs import OutputDir, output_directory, prepare_output_dir
-from patriot.pipelines.outline import OutlineConfig
+from patriot.pipelines.outline_config import OutlineConfig
 from patriot.pipelines.registry import BOTTOM_UP_PIPELINES, build_pipeline
 from patriot.pipelines.runner import RunResult, run_pipeline
 from patriot.records import PosesRecord

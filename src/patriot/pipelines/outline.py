@@ -1,66 +1,26 @@
 """Outline refinement: each fused aircraft pose of a time step, moved until the aircraft's outline
-meets the image edges in every camera that sees it (:mod:`patriot.geometry.outline`).
+meets the image edges in every camera that sees it (:mod:`patriot.geometry.outline`); the settings,
+and what each threshold means, in :mod:`patriot.pipelines.outline_config`.
 
-The keypoint solve gets the pose to about a degree (keypoints 2–3 px off); the outline, hundreds of
-pixels long, gets it to a few tenths. The model is the aircraft type's mesh (the renderer's,
-:mod:`patriot.synth.meshes`: on a ship, the type's CAD outline) with the wing state the solver
-chose. Where a nearer aircraft covers this one in a camera, its silhouette (grown by
-``occluder_margin_px``) is blocked for the search; with the tracker's predictions, another pose
-whose nearest prediction (within ``duplicate_prior_m``) is this one's is taken for a second estimate
-of the same aircraft, not an occluder (encdec's truncated boxes at a seam between two cameras give
-poses metres off along the ray, and their silhouettes masked the aircraft out). A fit is kept only
-when it is well supported (``min_points`` edge points, ``min_inlier_fraction`` of the outline within
-1 px of an edge, or ``min_supported_fraction`` with ``min_supported_inliers`` such points: a far
-camera among the views pulls the fraction down) and stays near the start (``max_shift_m``,
-``max_turn_deg``: the edge search only reaches a few pixels, so a far move means it locked onto
-something else). A pose whose fit is not trusted is tried again with the other wing state (the
-solver's call can be wrong), then from the tracker's prediction (the nearest within
-``prior_gate_m``), then turned by each of ``retry_turns_deg``; for a new aircraft (no prediction),
-then moved by each of ``new_aircraft_shifts_m`` along the ray from its cameras and turned by 0 and
-each retry turn (encdec's box-centre position is 2–2.5 m off along that ray in a new aircraft's
-first frames, beyond ``max_shift_m``); then, where still nothing fits, turned by each of
-``sweep_turns_deg`` (±12–36°) from the prediction (or the pose, for a new aircraft): the encdec
-network's heading is often 15–35° off, outside the edge search's reach, and a new track's prediction
-inherits that in its first frames; if none is trusted, the solver's
-pose stands. A pose with no prediction within ``prior_gate_m`` but one within ``duplicate_prior_m``
-is taken for a second estimate of that tracked aircraft (a box on part of it, a seam), not a new
-one: it gets no slide and no sweep (the outline stage's dearest searches). One search schedule (``search_px``) from 30° off can end on the way, a few degrees off
-with under ``min_inlier_fraction`` of the outline on edges; a fit with at least
-``polish_from_fraction`` is run once more from where it ended. A trusted fit that lands farther than
-``prior_agreement_m`` / ``prior_agreement_deg`` from the prediction is checked against the fit from
-the prediction, and the one with more edge points within 1 px is kept: along its fuselage an
-aircraft's outline is much alike over metres, so a start a few metres off (encdec's network) can
-settle there, well supported and wrong. Whatever its start, a fit beyond those bounds overrules the
-prediction only with ``min_inliers_to_overrule`` edge points within 1 px: a partly hidden aircraft's
-outline fits a wrong pose as well as the right one (an aircraft half behind another can hold as
-many edge points within 1 px a metre and several degrees off as at its true pose), while a fit
-that puts a biased track right holds far more. Where fits were found but none may
-overrule the prediction and the pose's position agrees with it (``prior_agreement_m``), the pose
-goes on without its heading (``heading_contested``): the image cannot settle it and the
-solver's heading is as far off (an HRNet keypoint solve 5° off beside the 0.01°-off prediction), so
-the tracker updates the position and keeps its own heading. A pose farther off (encdec's network,
-metres) is left as it is, for the tracker's gate: without a heading it passed as a position and
-dragged the track. A kept pose carries ``outline_px`` (RMS point-to-edge distance) and its
-covariance is the fit's, times ``covariance_inflation`` (neighbouring outline points' errors are
-correlated, so the formal σ²·(JᵀJ)⁻¹ is too small).
+The keypoint solve gets the pose to about a degree; the outline, hundreds of pixels long, to a few
+tenths. The model is the type's mesh (:mod:`patriot.synth.meshes`) with the solver's wing state,
+unless the refiner is given each aircraft's own (``models``). A nearer aircraft's silhouette is
+blocked for the search, unless it is a second estimate of the same aircraft. Where the fit from
+the pose is not trusted, the search tries the other wing state, the tracker's prediction, small
+turns, for a new aircraft slides along its cameras' ray, then a heading sweep
+(:meth:`OutlineRefiner._searching`); a fit far from the prediction must be well supported to
+overrule it, and one whose median residual tells a wrong shape is not kept (``outline`` =
+"mismatch"). If nothing is trusted, the solver's pose stands. A kept pose carries ``outline_px`` (RMS point-to-edge distance) and the fit's
+covariance times ``covariance_inflation``.
 
 A time step's aircraft are searched side by side on ``workers`` threads, each against the fused
 poses as given (never another's refined pose), so the poses do not depend on the workers. A step
-runs at most ``max_fits_per_step`` fits (a fit: the search from one start pose; one with no wing
-state tries both models) and starts no search stage after ``budget_s`` wall seconds: the stages
-run in turn over all aircraft (the fit from the pose itself, the other wing state, the prediction,
-the retry turns, the slide, the sweep; :mod:`patriot.pipelines.outline_budget`), so the slides and
-sweeps, tens of fits each, are what a crowded deck loses first, and within a stage the aircraft go
-in :meth:`OutlineRefiner._priority` order (new aircraft first, then the tracked ones farthest from
-their prediction). A search the budget stops keeps what its fits so far settle on, and the solver's
-pose where none ran, with ``outline`` = "cut" or "unrefined".
-
-The model is the type's nominal mesh unless the refiner is given each aircraft's own
-(``models``), and a real airframe differs from it (part scales a few percent off, stores,
-antennas, chocks). A supported fit whose matched outline points lie farther from their edges than a
-matching mesh's do (median over ``max_median_residual_px``) is a fit of the wrong shape and is not
-kept: the solver's pose stands with ``outline`` = "mismatch" (:meth:`OutlineRefiner._mismatched`
-says how the limit was chosen and why the keypoint pose's covariance cannot tell it).
+runs at most ``max_fits_per_step`` fits and starts no search stage after ``budget_s`` wall
+seconds: the stages run in turn over all aircraft (:mod:`patriot.pipelines.outline_budget`), so
+the slides and sweeps, tens of fits each, are what a crowded deck loses first, and within a stage
+the aircraft go in :meth:`OutlineRefiner._priority` order. A search the budget stops keeps what
+its fits so far settle on, and the solver's pose where none ran, with ``outline`` = "cut" or
+"unrefined".
 """
 
 from __future__ import annotations
@@ -88,59 +48,8 @@ from patriot.geometry.outline import (
 )
 from patriot.geometry.pose import planar_pose_to_deck
 from patriot.pipelines.outline_budget import OutlineWork, Search, Stage, StepBudget, run_searches
+from patriot.pipelines.outline_config import OutlineConfig
 from patriot.records import DeckPose, wrap_deg, wrap_rad
-
-
-@dataclass(frozen=True)
-class OutlineConfig:
-    """When to refine and when to trust it (module doc). Lengths in metres, angles in degrees,
-    image quantities in pixels / grey levels per pixel."""
-
-    search_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.0, 2.0)
-    min_edge: float = 8.0
-    max_shift_m: float = 1.5
-    max_turn_deg: float = 5.0
-    min_points: int = 60
-    min_inlier_fraction: float = 0.4
-    min_supported_fraction: float = 0.3  # enough with min_supported_inliers edge points within 1 px
-    min_supported_inliers: int = 350
-    polish_from_fraction: float = 0.2
-    covariance_inflation: float = 10.0
-    occluder_margin_px: int = 2
-    prior_gate_m: float = 5.0  # encdec's network positions are up to 3-5 m off (p95)
-    duplicate_prior_m: float = 12.0
-    prior_agreement_m: float = 0.5
-    prior_agreement_deg: float = 1.0
-    min_inliers_to_overrule: int = 250  # edge points within 1 px (at the demo's 960x540 frames)
-    retry_turns_deg: tuple[float, ...] = (-8.0, -4.0, 4.0, 8.0)
-    sweep_turns_deg: tuple[float, ...] = tuple(
-        float(turn) for turn in (*range(-36, -11, 4), *range(12, 37, 4))
-    )  # ±12°, ±16°, ... ±36°
-    new_aircraft_shifts_m: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)  # along the camera ray
-    # threads searching the step's aircraft side by side; 1: one after another, in the calling
-    # thread. The poses are the same whatever the number.
-    workers: int = 2
-    # at most this many fits in a time step (a fit: the search from one start pose); a search stage
-    # whose fits are more than those left does not run. With the default retries one search runs
-    # at most 40 fits (a new aircraft: 1 + 1 + 4 + 20 + 14; a tracked one 21, a second estimate
-    # of one 6), so a step of two aircraft is never cut. None: no bound.
-    max_fits_per_step: int | None = 120
-    # wall seconds from the step's start after which no search stage starts (one running finishes:
-    # a step overruns it by up to a stage); what it cuts depends on the machine and its load.
-    # None: no bound.
-    budget_s: float | None = None
-    # the shape-mismatch check (OutlineRefiner._mismatched): a fit whose median point-to-edge
-    # distance over all its matched outline points exceeds this is a fit of a model that is not
-    # the aircraft's shape; None: off
-    max_median_residual_px: float | None = 0.6
-
-    def __post_init__(self) -> None:
-        if self.workers < 1:
-            raise ValueError(f"workers must be at least 1, got {self.workers}")
-        if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
-            raise ValueError(f"max_fits_per_step must be 0 or more, got {self.max_fits_per_step}")
-        if self.budget_s is not None and self.budget_s < 0:
-            raise ValueError(f"budget_s must be 0 or more, got {self.budget_s}")
 
 
 @dataclass(frozen=True)
@@ -509,22 +418,11 @@ class OutlineRefiner:
         return refined, fit.inliers
 
     def _mismatched(self, refined: DeckPose) -> bool:
-        """Whether a refined pose's fit is of a model that is not the aircraft's shape.
-
-        How it knows: with the aircraft's own mesh, the matched outline points lie on their edges
-        to the image's edge noise: a median point-to-edge distance of 0.34–0.39 px on clean
-        validation renders (960x540, sensor noise σ 2), up to 0.45–0.55 px under the degraded and
-        harsh scenarios' noise, blur and JPEG. A model grossly unlike the aircraft that the support
-        gates still let through (8 % scaled, the other wing state) puts part of its outline a pixel
-        or more off the edges the rest has settled on: 0.5–0.8 px. A fit above
-        ``max_median_residual_px`` (0.6: above every matching-mesh fit seen, below the worse of
-        those) is not trusted and the keypoint pose stands (:meth:`_fallback`). A mesh only 2–4 %
-        off in its parts (0.43–0.55 px) is not told from image noise this way and its fit is kept; it pulls the heading right
-        (the keypoint model is as far off) at a cost of about a decimetre in position
-        (benchmarks/outline_mismatch.py). The disagreement with the keypoint pose beyond its
-        covariance does not tell a wrong shape either: the keypoint model is off by as much as the
-        mesh, so a matching mesh's fit sits as many σ from the keypoint pose as a mismatched one's.
-        """
+        """Whether a refined pose's fit is of a model that is not the aircraft's shape: its median
+        point-to-edge distance over ``max_median_residual_px`` (the config's module doc, Shape).
+        The disagreement with the keypoint pose beyond its covariance does not tell a wrong shape:
+        the keypoint model is off by as much as the mesh, so a matching mesh's fit sits as many σ
+        from the keypoint pose as a mismatched one's."""
         limit = self.config.max_median_residual_px
         median = refined.outline_median_px
         return limit is not None and median is not None and float(median) > limit

@@ -1,0 +1,175 @@
+"""The outline refinement's settings (:mod:`patriot.pipelines.outline`): how far it searches, when
+it trusts a fit, when a fit may overrule the tracker's prediction, and what a time step may spend.
+
+Thresholds that decide what is kept are chosen on the validation suite
+(``benchmarks/outline_thresholds.py`` → ``benchmarks/results/outline_thresholds_validation.json``:
+the ``hrnet`` pipeline over the suite with one field moved at a time around its default); results
+are reported on the evaluation suite. The search's reach, the occluder margin, the covariance's
+scale and the budgets are bounds of the geometry or of the machine, and each field says why its
+value is what it is.
+
+Support. A fit is kept only when enough of the outline lies on edges: ``min_points`` edge points
+found and ``min_inlier_fraction`` of them within 1 px, or ``min_supported_fraction`` with
+``min_supported_inliers`` such points (a far camera among the views pulls the fraction down while
+the near ones hold hundreds). It must also stay near its start (``max_shift_m``,
+``max_turn_deg``): the edge search reaches a few pixels, so a far move means it locked onto
+something else.
+
+The prediction. Along its fuselage an aircraft's outline is much alike over metres, so a start a
+few metres off can settle there, well supported and wrong; and a partly hidden aircraft's outline
+fits a wrong pose as well as the right one (an aircraft half behind another can hold as many edge
+points within 1 px a metre and several degrees off as at its true pose), while a fit that puts a
+biased track right holds far more. So a fit farther than ``prior_agreement_m`` /
+``prior_agreement_deg`` from the tracker's prediction stands only with
+``min_inliers_to_overrule`` edge points within 1 px.
+
+Shape. The model is the type's nominal mesh unless the refiner is given each aircraft's own. With
+a matching mesh the matched outline points lie on their edges to the image's edge noise (a median
+point-to-edge distance of 0.34–0.39 px on clean 960x540 renders with sensor noise σ 2, up to
+0.45–0.55 px under heavy noise, blur and JPEG); a model grossly unlike the aircraft that the
+support gates let through (8 % scaled, the other wing state) puts part of its outline a pixel or
+more off the edges the rest has settled on (0.5–0.8 px). A fit whose median exceeds
+``max_median_residual_px`` is of the wrong shape and is not kept. A mesh only 2–4 % off in its
+parts (0.43–0.55 px) is not told from image noise this way and its fit is kept; it pulls the
+heading right at a cost of about a decimetre in position (``benchmarks/outline_mismatch.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+VALIDATION_SWEEP = "benchmarks/outline_thresholds.py → benchmarks/results/outline_thresholds_validation.json"
+
+
+@dataclass(frozen=True)
+class OutlineConfig:
+    """When to refine and when to trust it (module doc). Lengths in metres, angles in degrees,
+    image quantities in pixels / grey levels per pixel. Each field's note says what it does and
+    where its value comes from: chosen on the validation suite (:data:`VALIDATION_SWEEP`), a bound
+    of the geometry or the machine, or not swept yet."""
+
+    search_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.0, 2.0)
+    """Half-length (px) of each point's search along its normal, one entry per pass of the fit.
+    A bound of the geometry: the first pass reaches past the keypoint solve's 2–3 px error with
+    room to spare, and the range shrinks pass by pass so the last ones look only near the edge the
+    fit has settled on."""
+
+    min_edge: float = 8.0
+    """Weakest image gradient (grey levels per px, of the blurred Sobel gradient) taken for an edge.
+    Sensor noise alone (σ 2 grey levels) gives gradients under 1 grey level per px; the floor keeps
+    the search on contrast edges, not on deck texture. Not swept (``--set min_edge=...`` does)."""
+
+    max_shift_m: float = 1.5
+    """Farthest (m) a trusted fit may move from its start; farther, the search locked onto
+    something else. Not swept (``--set max_shift_m=...`` does)."""
+
+    max_turn_deg: float = 5.0
+    """Largest turn (deg) a trusted fit may make from its start (as ``max_shift_m``). Not swept
+    (``--set max_turn_deg=...`` does)."""
+
+    min_points: int = 60
+    """Fewest edge points (the outline's points whose search found an edge) for a fit to count at
+    all; below it the few points do not pin three degrees of freedom. Not swept (``--set
+    min_points=...`` does)."""
+
+    min_inlier_fraction: float = 0.4
+    """Share of the found edge points within 1 px of their edge that makes a fit supported.
+    Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
+
+    min_supported_fraction: float = 0.3
+    """Lower share that is enough with ``min_supported_inliers`` points within 1 px (a far camera
+    among the views pulls the share down while the near ones hold hundreds). Not swept (``--set
+    min_supported_fraction=...`` does)."""
+
+    min_supported_inliers: int = 350
+    """Edge points within 1 px that, at ``min_supported_fraction``, make a fit supported (at the
+    suites' 960x540 frames).
+    Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
+
+    polish_from_fraction: float = 0.2
+    """A fit not supported but with at least this share within 1 px is run once more from where it
+    ended (one search schedule from about 30° off can end on the way). Not swept: the polish only
+    adds a fit, which must pass the support gates."""
+
+    covariance_inflation: float = 10.0
+    """Factor on the fit's formal covariance σ²·(JᵀJ)⁻¹ handed to the tracker. Neighbouring outline
+    points' errors are correlated (one image edge, one blur, points 0.15 m apart on the mesh), so
+    the formal covariance, which takes hundreds of points as independent, is too small: 10 counts
+    about ten neighbouring points as one independent measurement. It scales the tracker's weight
+    of the outline pose and decides no fit's fate, so it is not a threshold of the sweep."""
+
+    occluder_margin_px: int = 2
+    """Pixels a nearer aircraft's silhouette is grown by before it blocks the search: the gradient's
+    σ 0.8 px smoothing and 3×3 Sobel (:func:`patriot.geometry.outline.edge_gradients`) spread its
+    edge over about a pixel each side. A bound of the edge filter."""
+
+    prior_gate_m: float = 5.0
+    """Farthest (m) the tracker's prediction may be from a pose to be taken for its prior: the
+    encdec network's positions are up to 3–5 m off (p95). A bound of the networks' error."""
+
+    duplicate_prior_m: float = 12.0
+    """A pose with no prior within ``prior_gate_m`` but one within this (m) is taken for a second
+    estimate of that aircraft (a box on part of it, a seam between cameras), not an occluder nor a
+    new aircraft: under the types' 17–20 m lengths, as a box on part of an aircraft puts its pose
+    within the aircraft. Not swept (``--set duplicate_prior_m=...`` does)."""
+
+    prior_agreement_m: float = 0.5
+    """Distance (m) from the prediction within which a fit agrees with it; a fit farther must hold
+    ``min_inliers_to_overrule`` points within 1 px.
+    Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
+
+    prior_agreement_deg: float = 1.0
+    """Turn (deg) from the prediction within which a fit agrees with it (as
+    ``prior_agreement_m``).
+    Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
+
+    min_inliers_to_overrule: int = 250
+    """Edge points within 1 px (at the suites' 960x540 frames) a fit beyond the agreement bounds
+    needs to overrule the prediction.
+    Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
+
+    retry_turns_deg: tuple[float, ...] = (-8.0, -4.0, 4.0, 8.0)
+    """Turns (deg) from the pose tried when no fit from it or the prediction is trusted: steps of
+    4°, under twice ``max_turn_deg``, so with the pose itself the starts' reach runs to ±13°
+    without a gap. A bound of the fit's reach."""
+
+    sweep_turns_deg: tuple[float, ...] = tuple(
+        float(turn) for turn in (*range(-36, -11, 4), *range(12, 37, 4))
+    )
+    """Turns (deg) of the heading sweep where nothing else fits: ±12°, ±16°, ... ±36°, in steps of
+    4° (under twice ``max_turn_deg``: no gap between the starts' reach), from the retry turns' reach
+    past the encdec network's 15–35° heading errors. A bound of the networks' error."""
+
+    new_aircraft_shifts_m: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)
+    """Moves (m) along the camera ray tried for a new aircraft: steps of ``max_shift_m``, past the
+    2–2.5 m the encdec network's box-centre position is off along that ray in a new aircraft's
+    first frames. A bound of the networks' error."""
+
+    workers: int = 2
+    """Threads searching the step's aircraft side by side; 1: one after another, in the calling
+    thread. The poses are the same whatever the number."""
+
+    max_fits_per_step: int | None = 120
+    """At most this many fits in a time step (a fit: the search from one start pose); a search
+    stage whose fits are more than those left does not run. With the default retries one search
+    runs at most 40 fits (a new aircraft: 1 + 1 + 4 + 20 + 14; a tracked one 21, a second estimate
+    of one 6), so a step of two aircraft is never cut. None: no bound."""
+
+    budget_s: float | None = None
+    """Wall seconds from the step's start after which no search stage starts (one running
+    finishes: a step overruns it by up to a stage); what it cuts depends on the machine and its
+    load. None: no bound."""
+
+    max_median_residual_px: float | None = 0.6
+    """Largest median point-to-edge distance (px) over a fit's matched outline points for the fit
+    to be taken for the aircraft's shape (module doc: Shape); above it the keypoint pose stands,
+    marked ``outline = "mismatch"``. None: off.
+    Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise ValueError(f"workers must be at least 1, got {self.workers}")
+        if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
+            raise ValueError(f"max_fits_per_step must be 0 or more, got {self.max_fits_per_step}")
+        if self.budget_s is not None and self.budget_s < 0:
+            raise ValueError(f"budget_s must be 0 or more, got {self.budget_s}")
