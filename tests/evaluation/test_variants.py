@@ -6,6 +6,7 @@ import pytest
 
 from patriot.evaluation import experiment
 from patriot.evaluation.experiment import Variant, variants
+from patriot.pipelines.outline import OutlineConfig, outline_refiner
 
 
 def test_the_grouping_goes_to_the_bottom_up_pipelines_only():
@@ -42,3 +43,23 @@ def test_a_variant_builds_its_pipeline_with_its_grouping(monkeypatch):
     with pytest.raises(RuntimeError, match="built"):
         experiment.run_variant(None, Variant("hrnet", "deck"), runtime="torch")
     assert built["runtime"] == "torch"
+
+
+def test_a_variant_with_outline_settings_builds_its_pipeline_with_them(monkeypatch):
+    """An OutlineConfig in the variant reaches the builder as its ``outline`` option (the builders
+    take True, False or a config: :func:`patriot.pipelines.outline.outline_refiner`), and the row
+    is named as any refined one."""
+    built = {}
+
+    def fake_build(name, *, solver, **options):
+        built.update(options)
+        raise RuntimeError("built")
+
+    monkeypatch.setattr(experiment, "build_pipeline", fake_build)
+    settings = OutlineConfig(min_inliers_to_overrule=100, workers=1)
+    variant = Variant("hrnet", "deck", outline=settings)
+    with pytest.raises(RuntimeError, match="built"):
+        experiment.run_variant(None, variant)
+    assert built["outline"] is settings
+    assert variant.label == "hrnet [deck+outline]"
+    assert outline_refiner(settings).config is settings
