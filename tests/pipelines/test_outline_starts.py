@@ -161,16 +161,19 @@ def test_where_the_solvers_wing_state_does_not_fit_the_other_is_tried_from_the_p
 
 
 def test_a_fit_with_hundreds_of_edge_points_needs_less_of_its_outline_on_edges():
-    """Over every fit of both network pipelines on the built-in scenario, those with 30-40 % of
-    the outline within 1 px and 350 or more such points were right (a far camera among the views
-    pulls the fraction down); with fewer points, that fraction is no evidence."""
+    """A fit is supported with ``min_inlier_fraction`` of its outline within 1 px, or with the
+    lower ``min_supported_fraction`` and at least ``min_supported_inliers`` such points (a far
+    camera among the views pulls the fraction down); with fewer points, that fraction is not
+    enough."""
     refiner = OutlineRefiner()
+    cfg = refiner.config
+    between = (cfg.min_supported_fraction + cfg.min_inlier_fraction) / 2
 
     def fit(fraction: float, inliers: int, points: int = 1000):
         return SimpleNamespace(inlier_fraction=fraction, inliers=inliers, points=points)
 
-    assert refiner._supported(fit(0.45, 100))
-    assert refiner._supported(fit(0.37, 450))
-    assert not refiner._supported(fit(0.37, 300))
-    assert not refiner._supported(fit(0.29, 600))
+    assert refiner._supported(fit(cfg.min_inlier_fraction, 100))
+    assert refiner._supported(fit(between, cfg.min_supported_inliers))
+    assert not refiner._supported(fit(between, cfg.min_supported_inliers - 1))
+    assert not refiner._supported(fit(cfg.min_supported_fraction - 0.01, 600))
     assert not refiner._supported(fit(0.9, 50, points=50))  # too few edge points found at all
