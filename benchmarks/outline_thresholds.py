@@ -1,10 +1,12 @@
 """The outline refinement's thresholds on a scenario suite: each :class:`OutlineConfig` field
-moved one at a time around its default, the ``hrnet`` pipeline (deck solver, outline on) run over
-the whole suite for each candidate value.
+moved one at a time around its default, an image pipeline (``hrnet`` unless ``--pipeline``; deck solver,
+outline on) run over the whole suite for each candidate value.
 
     PYTHONPATH=src .venv/bin/python benchmarks/outline_thresholds.py --suite validation \\
         --cache /tmp/kp/cache --threads 1 \\
         --set min_supported_inliers=210,525 --set min_inliers_to_overrule=150,375 \\
+        --set prior_agreement_m=0.3,0.75 --set prior_agreement_deg=0.6,1.5 \\
+        --set max_median_residual_px=0.5,0.75 --set min_inlier_fraction=0.3,0.5 \\
         --out benchmarks/results/outline_thresholds_validation.json
 
 The defaults run once (the baseline), then every ``--set NAME=V1,V2,...`` value with all other
@@ -18,6 +20,12 @@ The thresholds are chosen here, on the validation suite; the evaluation suite, w
 reported, is refused unless ``--final-report`` says the run reports the chosen settings (no
 candidates are then allowed). A candidate replaces a default only where it raises the suite's
 in-spec share without more false aircraft or ID switches.
+
+The settings serve every image pipeline; ``--pipeline`` (default ``hrnet``) says which one a run
+measures. A pipeline whose poses start closer than others' (HRNet's keypoint solve, about a degree
+off) seldom meets the starts far off that the looser gates would let a wrong fit through from
+(the encdec network's, tens of degrees), so a candidate that helps it must also keep
+``tests/pipelines/test_outline_rendered.py``'s far-start searches right.
 
 The refiner searches on one thread here (``workers=1``): the poses do not depend on the number
 (:class:`OutlineConfig`), and one thread keeps a run off cores other jobs use.
@@ -41,6 +49,7 @@ from patriot.evaluation.suite import evaluate_suite
 from patriot.io import write_json
 from patriot.outputs import prepare_output_dir
 from patriot.pipelines.outline_config import OutlineConfig
+from patriot.pipelines.registry import BUILDERS
 from patriot.synth.suites import load_suite
 
 SUMMARY_KEYS = ("in_spec_pct", "angle_p95_deg", "distance_p95_m", "false_aircraft_per_step")
@@ -93,6 +102,9 @@ def main() -> None:
     parser.add_argument("--suite", default="validation", help="suite name or folder (default: validation)")
     parser.add_argument("--cache", type=Path, required=True, help="render cache folder")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=V1,V2,...")
+    parser.add_argument(
+        "--pipeline", default="hrnet", help="image pipeline refined on the outline (default: hrnet)"
+    )
     parser.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument(
         "--final-report",
@@ -102,6 +114,10 @@ def main() -> None:
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     candidates = parse_candidates(args.set)
+    if args.pipeline not in BUILDERS or args.pipeline == "oracle":
+        raise SystemExit(
+            f"--pipeline {args.pipeline!r}: not an image pipeline ({', '.join(sorted(BUILDERS))})"
+        )
     suite = load_suite(args.suite)
     if suite.name == EVALUATION_SUITE and not args.final_report:
         raise SystemExit(
@@ -115,13 +131,13 @@ def main() -> None:
     results: dict[str, Any] = {
         "suite": suite.name,
         "candidates": args.set,
-        "pipeline": "hrnet [deck+outline]",
+        "pipeline": Variant(args.pipeline, "deck", outline=True).label,
         "defaults": {k: v for k, v in asdict(base).items() if k != "workers"},
         "runs": [],
     }
     for name, value in [(None, None), *candidates]:
         config = base if name is None else replace(base, **{name: value})
-        variant = Variant("hrnet", "deck", outline=config)
+        variant = Variant(args.pipeline, "deck", outline=config)
         began = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
             target = prepare_output_dir(Path(tmp) / "report", "eval", inputs=[args.cache])

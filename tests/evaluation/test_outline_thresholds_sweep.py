@@ -58,3 +58,11 @@ def test_candidates_are_one_per_value_in_the_fields_type():
 def test_a_candidate_that_is_not_a_scalar_field_value_is_refused(item):
     with pytest.raises(SystemExit, match="--set"):
         sweep_script().parse_candidates([item])
+
+
+def test_the_oracle_or_an_unknown_pipeline_is_refused_before_any_work(monkeypatch, tmp_path):
+    script = sweep_script()
+    for name in ("oracle", "no-such-pipeline"):
+        message = run_main(script, monkeypatch, "--pipeline", name, "--cache", str(tmp_path))
+        assert f"--pipeline {name!r}: not an image pipeline" in message
+    assert not any(tmp_path.iterdir())
