@@ -22,6 +22,7 @@ from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluat
 from patriot.evaluation.report import write_report
 from patriot.evaluation.type_confusion import TypeConfusion, type_confusion
 from patriot.outputs import OutputDir, output_directory, prepare_output_dir
+from patriot.pipelines.outline_config import OutlineConfig
 from patriot.pipelines.registry import BOTTOM_UP_PIPELINES, build_pipeline
 from patriot.pipelines.runner import RunResult, run_pipeline
 from patriot.records import PosesRecord
@@ -33,7 +34,8 @@ from patriot.tracking.metrics import tracking_metrics
 class Variant:
     """One row group of the report: a pipeline with its solver (and the oracle's noise), and for
     an image pipeline whether its poses are refined on the outline (:mod:`patriot.pipelines.outline`;
-    None for the oracle, which reads labels); for a bottom-up pipeline, who groups its keypoints
+    an :class:`OutlineConfig`: refined with those settings; None for the oracle, which reads
+    labels); for a bottom-up pipeline, who groups its keypoints
     into aircraft (:data:`patriot.choices.GROUPINGS`; the default, "deck", is not
     named in the label; None: the pipeline's default); ``checkpoint``: the network's weights
     instead of its shipped file (named in the label by the file's stem)."""
@@ -41,7 +43,7 @@ class Variant:
     pipeline: str
     solver: Solver
     noise_px: float | None = None
-    outline: bool | None = None
+    outline: bool | OutlineConfig | None = None
     grouping: Grouping | None = None
     checkpoint: Path | None = None
 
