@@ -28,13 +28,15 @@
 #   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_pt2 RUN=pt2 SEED=7 EPOCHS=2 WIDTH=960 CROP=320 \
 #     LR=5e-4 THREADS=1 BACKBONE=hrnet_w18_small_v2 FROM=runs/weights_pt1/pifpaf.pt references/train_bottomup.sh pifpaf
 # The shipped src/patriot/weights/pifpaf_shufflenet.pt: four epochs from scratch on a ShuffleNetV2 at 640 px, then
-# three more from that export at half the rate:
+# three more from that export at lr 5e-4 and three more from that one at lr 3e-4:
 #   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_sn RUN=sn SEED=0 EPOCHS=4 WIDTH=640 CROP=320 \
 #     THREADS=1 references/train_bottomup.sh pifpaf
 #   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_sn2 RUN=sn2 SEED=1 EPOCHS=3 WIDTH=640 CROP=320 \
 #     LR=5e-4 THREADS=1 BACKBONE=shufflenet_v2_x1_0 FROM=runs/weights_sn/pifpaf.pt references/train_bottomup.sh pifpaf
-#   cp runs/weights_sn2/pifpaf.pt src/patriot/weights/pifpaf_shufflenet.pt
-#   cat runs/weights_sn/pifpaf.log.jsonl runs/weights_sn2/pifpaf.log.jsonl > src/patriot/weights/pifpaf_shufflenet.log.jsonl
+#   DATA=runs/dataD VAL=runs/dataC/val WEIGHTS=runs/weights_sn3 RUN=sn3 SEED=2 EPOCHS=3 WIDTH=640 CROP=320 \
+#     LR=3e-4 THREADS=2 BACKBONE=shufflenet_v2_x1_0 FROM=runs/weights_sn2/pifpaf.pt references/train_bottomup.sh pifpaf
+#   cp runs/weights_sn3/pifpaf.pt src/patriot/weights/pifpaf_shufflenet.pt
+#   cat runs/weights_sn{,2,3}/pifpaf.log.jsonl > src/patriot/weights/pifpaf_shufflenet.log.jsonl
 # The shipped src/patriot/weights/higherhrnet.pt: one epoch on an earlier top-down hrnet
 # (git show f874195:src/patriot/weights/hrnet.pt > runs/hrnet-earlier.pt), with CornerNet's hinge
 # push and the tags weighed 0.1, then its validation with the instance selection, which sets its min_score:

@@ -122,24 +122,24 @@ SHIPPED_WEIGHTS: dict[str, WeightsRecord] = {
         ),
         WeightsRecord(
             file="pifpaf_shufflenet.pt",
-            sha256="d11151dab8c27fc4e0452fe96f0185ab436a1a459576afdeeb06977207f73d13",
+            sha256="c886c8239312626b7db1652df527e8ef0d771bee6ae96f50596193b44913b318",
             model="pifpaf",
             network="pifpaf (CIF + CAF) on a torchvision ShuffleNetV2 ×1.0 from scratch, fields at stride 8, "
             "640×352 input",
-            command="patriot train pifpaf --data runs/dataD/train --out runs/train/pifpaf-sn2.pt "
-            "--val runs/dataC/val --epochs 3 --batch-size 8 --lr 0.0005 --seed 1 --weight-decay 0.0001 "
+            command="patriot train pifpaf --data runs/dataD/train --out runs/train/pifpaf-sn3.pt "
+            "--val runs/dataC/val --epochs 3 --batch-size 8 --lr 0.0003 --seed 2 --weight-decay 0.0001 "
             "--warmup-steps 100 --input-size 640 --confidence-loss balanced --backbone shufflenet_v2_x1_0 "
-            "--crop 320 --init runs/train/pifpaf-sn2-from.pt",
-            recipe="four epochs from scratch (seed 0), then three from that export at half the rate (seed 1): "
-            "references/train_bottomup.sh",
+            "--crop 320 --init runs/train/pifpaf-sn3-from.pt",
+            recipe="four epochs from scratch (seed 0), three from that export at lr 5e-4 (seed 1), three more "
+            "from that one at lr 3e-4 (seed 2): references/train_bottomup.sh",
             data=DATA_D + ", 320-px windows at 640 px",
             validation_data=DATA_C_VAL + ", 60 frames at the instance selection's min_score",
             validation={
-                "selection_min_score": 0.75,
-                "selection_recall": 0.607,
-                "selection_false_per_frame": 3.82,
-                "selection_f1": 0.498,
-                "px_median": 19.3,
+                "selection_min_score": 0.7,
+                "selection_recall": 0.706,
+                "selection_false_per_frame": 3.7,
+                "selection_f1": 0.562,
+                "px_median": 18.2,
             },
             log="pifpaf_shufflenet.log.jsonl",
         ),
