@@ -42,11 +42,12 @@ from patriot.errors import PatriotError
 from patriot.io import write_json
 from patriot.pipelines.outline import OutlineConfig, OutlineRefiner
 from patriot.pipelines.runner import load_images
+from patriot.records import wrap_deg
 
 
 def _errors(estimates, truth) -> list[tuple[float, float]]:
     return [
-        (math.hypot(e.x - t.x, e.y - t.y), abs((e.yaw_deg - t.yaw_deg + 180.0) % 360.0 - 180.0))
+        (math.hypot(e.x - t.x, e.y - t.y), abs(wrap_deg(e.yaw_deg - t.yaw_deg)))
         for e, t in zip(estimates, truth, strict=True)
     ]
 

@@ -42,7 +42,7 @@ from patriot.io import write_json
 from patriot.pipelines.oracle import OraclePipeline
 from patriot.pipelines.outline import OutlineConfig, OutlineRefiner
 from patriot.pipelines.runner import load_images
-from patriot.records import DeckPose
+from patriot.records import DeckPose, wrap_deg
 from patriot.synth.dataset import RenderOptions, render_scenario
 from patriot.synth.meshes import asset_mesh
 from patriot.synth.meshes.airframe import Airframe
@@ -102,7 +102,7 @@ def _errors(poses: list[DeckPose], truth: dict[str, DeckPose]) -> list[tuple[flo
     out = []
     for p in poses:
         t = truth[p.id]
-        out.append((math.hypot(p.x - t.x, p.y - t.y), abs((p.yaw_deg - t.yaw_deg + 180.0) % 360.0 - 180.0)))
+        out.append((math.hypot(p.x - t.x, p.y - t.y), abs(wrap_deg(p.yaw_deg - t.yaw_deg))))
     return out
 
 

@@ -41,7 +41,7 @@ from patriot.io import write_json
 from patriot.pipelines.registry import build_pipeline
 from patriot.pipelines.runner import default_tracker, load_images, process_step
 from patriot.pipelines.topdown import DetectorStage, crop_detections
-from patriot.records import DeckPose
+from patriot.records import DeckPose, wrap_deg
 from patriot.runtime import RUNTIMES
 from patriot.runtime.session import providers, session_options
 
@@ -51,7 +51,7 @@ LIVE = "onnx_live"  # the onnx runtime with patriot live's settings (detector ro
 def _yaw_gap(a: float | None, b: float | None) -> float:
     if a is None or b is None:
         return 0.0
-    return abs((a - b + 180.0) % 360.0 - 180.0)
+    return abs(wrap_deg(a - b))
 
 
 def pose_gaps(ours: list[DeckPose], theirs: list[DeckPose]) -> list[tuple[float, float]]:

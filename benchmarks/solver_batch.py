@@ -38,7 +38,7 @@ from patriot.geometry.pose import KeypointObservation, ObservationRows, observe_
 from patriot.geometry.rigs import load_rig
 from patriot.io import write_json
 from patriot.pipelines.solving import WINGS, solve_keypoint_sets
-from patriot.records import Keypoints
+from patriot.records import Keypoints, wrap_deg
 
 PATHS = {"scipy": solve_deck_poses_scipy, "batched": solve_deck_poses}
 
@@ -78,7 +78,7 @@ def largest_difference(a, b) -> dict[str, float]:
     pairs = [(p, q) for mine, theirs in zip(a, b, strict=True) for p, q in zip(mine, theirs, strict=True)]
     return {
         "position_m": max(max(abs(p.x - q.x), abs(p.y - q.y)) for p, q in pairs),
-        "yaw_deg": max(abs((p.yaw_deg - q.yaw_deg + 180) % 360 - 180) for p, q in pairs),
+        "yaw_deg": max(abs(wrap_deg(p.yaw_deg - q.yaw_deg)) for p, q in pairs),
     }
 
 

@@ -46,7 +46,7 @@ from patriot.pipelines.ground_assets import VEHICLE_SIZES
 from patriot.pipelines.oracle import OraclePipeline
 from patriot.pipelines.runner import default_tracker
 from patriot.pipelines.vehicle_heading import HeadingConfig, camera_views, vehicle_hull
-from patriot.records import DeckPose
+from patriot.records import DeckPose, wrap_deg
 
 SCENARIO = Path(__file__).resolve().parent / "scenarios" / "vehicles-towing.json"
 WAYS = ("joint", "largest_view", "joint_fused_position", "joint_cuboid")
@@ -165,9 +165,7 @@ def main(argv: list[str] | None = None) -> int:
             tracked = [p for p in tracker.update(frame_set.t, detections) if p.class_name in VEHICLE_SIZES]
             for truth_id, pose in matched(truth, tracked).items():
                 true = next(t for t in truth if t.id == truth_id)
-                heading = (
-                    math.nan if pose.yaw_deg is None else abs((pose.yaw_deg - true.yaw_deg + 180) % 360 - 180)
-                )
+                heading = math.nan if pose.yaw_deg is None else abs(wrap_deg(pose.yaw_deg - true.yaw_deg))
                 tracked_errors.setdefault(truth_id, []).append(
                     (math.hypot(pose.x - true.x, pose.y - true.y), heading)
                 )

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from patriot.assets import own_kind
-from patriot.records import DeckPose
+from patriot.records import DeckPose, wrap_deg
 
 _FORBIDDEN = 1e9  # finite stand-in for a gated-out pair, so the assignment always exists
 
@@ -143,7 +143,7 @@ def association_cost(
     detection_yaw = np.array([np.nan if d.yaw_deg is None else d.yaw_deg for d in detections], dtype=float)
     both = np.isfinite(track_yaw)[:, None] & np.isfinite(detection_yaw)[None]
     difference = np.nan_to_num(detection_yaw[None] - track_yaw[:, None])
-    heading_error = np.abs((difference + 180.0) % 360.0 - 180.0)  # wrapped to [0, 180]
+    heading_error = np.abs(wrap_deg(difference))  # wrapped to [0, 180]
     heading_gate = np.minimum(gate.gate_deg + gate.yaw_rate_dps * unseen, 180.0)[:, None]
     allowed &= ~both | (heading_error <= heading_gate)
     value = value + np.where(both, (heading_error / gate.gate_deg) ** 2, 0.0)
