@@ -191,3 +191,25 @@ def test_init_accepts_a_calibrated_encdec_and_a_resized_hrnet(toy, tmp_path):
     wider = KeypointTask(toy, config=dataclasses.replace(TINY_HRNET, sigma=3.0), seed=0)
     with pytest.raises(PatriotError, match="another configuration"):
         train(wider, config(max_steps=1, init=str(tmp_path / "hrnet.pt")), tmp_path / "h.pt")
+
+
+def test_detector_init_keeps_its_classes_when_the_data_lists_unused_ones(toy, tmp_path):
+    """Continuing a detector on data whose COCO file lists categories it has no instance of (assets
+    added after the detector was trained) keeps the detector's classes; data with instances of a
+    class the detector lacks is refused, naming the class."""
+    from patriot.commands.train import detector_classes
+
+    classes = tuple(toy.class_names)
+    start = DetectorTask(toy, config=dataclasses.replace(TINY_DETECTOR, class_names=classes), seed=0)
+    train(start, config(max_steps=0), tmp_path / "det.pt")
+    new_id = max(toy.categories) + 1
+    listed = dataclasses.replace(toy, categories={**toy.categories, new_id: {"id": new_id, "name": "crane"}})
+    assert detector_classes(listed, None) == (*classes, "crane")
+    assert detector_classes(listed, tmp_path / "det.pt") == classes
+    image = next(iter(listed.annotations))
+    labelled = dataclasses.replace(
+        listed,
+        annotations={**listed.annotations, image: [*listed.annotations[image], {"category_id": new_id}]},
+    )
+    with pytest.raises(PatriotError, match="no class crane"):
+        detector_classes(labelled, tmp_path / "det.pt")

@@ -249,12 +249,36 @@ def build_task(args: argparse.Namespace, size: int | None):
     train_data = load_coco(args.data)
     val_data = load_coco(args.val) if args.val else None
     if args.model == "detector":
-        config = DetectorConfig(tuple(train_data.class_names), min_size=args.min_size, max_size=args.max_size)
+        classes = detector_classes(train_data, args.init)
+        config = DetectorConfig(classes, min_size=args.min_size, max_size=args.max_size)
         return DetectorTask(train_data, val_data, config=config, seed=args.seed)
     if args.model == "hrnet":
         config = HRNetConfig(num_keypoints=len(train_data.keypoint_names), input_size=(size, size))
         return KeypointTask(train_data, val_data, config=config, seed=args.seed)
     return YawTask(train_data, val_data, config=EncDecConfig(input_size=size), seed=args.seed)
+
+
+def detector_classes(train_data, init: Path | str | None) -> tuple[str, ...]:
+    """The detector's classes: the training data's categories, or, continuing ``init``, that
+    checkpoint's classes, so a dataset that lists categories it has no instance of (newer assets)
+    still continues an older detector. Refused when the data has instances of a class ``init``
+    lacks (its head has no output for it)."""
+    if init is None:
+        return tuple(train_data.class_names)
+    from patriot.models.checkpoint import load_checkpoint
+
+    known = tuple(load_checkpoint(init, "detector").config["class_names"])
+    used = {
+        train_data.categories[a["category_id"]]["name"]
+        for anns in train_data.annotations.values()
+        for a in anns
+    }
+    unknown = sorted(used - set(known))
+    if unknown:
+        raise PatriotError(
+            f"--init {init}: the detector has no class {', '.join(unknown)} that the data labels"
+        )
+    return known
 
 
 def build_bottom_up_task(args: argparse.Namespace, size: int):
