@@ -126,3 +126,46 @@ def test_a_variant_with_outline_settings_builds_its_pipeline_with_them(monkeypat
     assert built["outline"] is settings
     assert variant.label == "hrnet [deck+outline]"
     assert outline_refiner(settings).config is settings
+
+
+def test_a_detector_checkpoint_goes_to_the_top_down_pipelines_only(monkeypatch, tmp_path):
+    detector = tmp_path / "detector_dusk.pt"
+    rows = variants(["oracle", "hrnet", "pifpaf"], ["deck"], [0.5], (True,), detector_checkpoint=detector)
+    assert [v.label for v in rows] == [
+        "oracle σ=0.5px [deck]",
+        "hrnet (detector detector_dusk) [deck+outline]",
+        "pifpaf [deck+outline]",  # whole frames: no detector
+    ]
+    built = {}
+
+    def fake_build(name, *, solver, **options):
+        built.update(name=name, **options)
+        raise RuntimeError("built")
+
+    monkeypatch.setattr(experiment, "build_pipeline", fake_build)
+    with pytest.raises(RuntimeError, match="built"):
+        experiment.run_variant(None, rows[1])
+    assert built["detector_checkpoint"] == detector and "checkpoint" not in built
+
+
+@pytest.mark.parametrize(
+    ("pipelines", "message"), [("oracle,pifpaf", "top-down pipeline"), ("hrnet", "no such file")]
+)
+def test_eval_refuses_a_detector_checkpoint_it_cannot_use(tmp_path, capsys, pipelines, message):
+    from patriot.cli import main
+
+    status = main(
+        [
+            "eval",
+            str(tmp_path),
+            "--pipelines",
+            pipelines,
+            "--detector-checkpoint",
+            str(tmp_path / "missing.pt"),
+            "--out",
+            str(tmp_path / "r"),
+        ]
+    )
+    assert status != 0
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()

@@ -116,6 +116,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "src/patriot/weights/pifpaf_shufflenet.pt for pifpaf on a ShuffleNetV2); its rows are named "
         "after the file",
     )
+    parser.add_argument(
+        "--detector-checkpoint",
+        type=Path,
+        metavar="CKPT",
+        help="detector weights for the top-down pipelines of --pipelines (hrnet, encdec) instead of "
+        "the shipped detector.pt; their rows name it",
+    )
     add_runtime_argument(parser)
     parser.add_argument("--seed", type=int, default=0, help="seed for the oracle's noise (default 0)")
     add_threads_argument(parser)
@@ -146,6 +153,12 @@ def run(args: argparse.Namespace) -> int:
             )
         if not args.checkpoint.is_file():
             raise PatriotError(f"--checkpoint {args.checkpoint}: no such file")
+    if args.detector_checkpoint is not None:
+        top_down = [name for name in args.pipelines if name in ("hrnet", "encdec")]
+        if not top_down:
+            raise PatriotError("--detector-checkpoint goes with a top-down pipeline (hrnet, encdec)")
+        if not args.detector_checkpoint.is_file():
+            raise PatriotError(f"--detector-checkpoint {args.detector_checkpoint}: no such file")
     rows = variants(
         args.pipelines,
         args.solvers,
@@ -153,6 +166,7 @@ def run(args: argparse.Namespace) -> int:
         OUTLINE_SETTINGS[args.outline],
         args.grouping,
         checkpoint=args.checkpoint,
+        detector_checkpoint=args.detector_checkpoint,
     )
     if args.suite is not None:
         return _run_suite(args, rows)
@@ -182,6 +196,8 @@ def _run_suite(args: argparse.Namespace, rows: list[Variant]) -> int:
     command += f" --solvers {','.join(args.solvers)} --outline {args.outline}"
     if args.checkpoint is not None:
         command += f" --checkpoint {args.checkpoint}"
+    if args.detector_checkpoint is not None:
+        command += f" --detector-checkpoint {args.detector_checkpoint}"
     if "oracle" in args.pipelines:
         command += f" --oracle-noise {','.join(f'{n:g}' for n in args.oracle_noise)} --seed {args.seed}"
     metrics = evaluate_suite(

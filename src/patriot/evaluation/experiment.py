@@ -38,7 +38,9 @@ class Variant:
     labels); for a bottom-up pipeline, who groups its keypoints
     into aircraft (:data:`patriot.choices.GROUPINGS`; the default, "deck", is not
     named in the label; None: the pipeline's default); ``checkpoint``: the network's weights
-    instead of its shipped file (named in the label by the file's stem)."""
+    instead of its shipped file (named in the label by the file's stem); ``detector_checkpoint``: a
+    top-down pipeline's detector weights instead of the shipped ``detector.pt`` (named in the label
+    as ``detector STEM``)."""
 
     pipeline: str
     solver: Solver
@@ -46,11 +48,15 @@ class Variant:
     outline: bool | OutlineConfig | None = None
     grouping: Grouping | None = None
     checkpoint: Path | None = None
+    detector_checkpoint: Path | None = None
 
     @property
     def label(self) -> str:
         noise = f" σ={self.noise_px:g}px" if self.noise_px is not None else ""
-        weights = f" ({self.checkpoint.stem})" if self.checkpoint is not None else ""
+        named = [self.checkpoint.stem] if self.checkpoint is not None else []
+        if self.detector_checkpoint is not None:
+            named.append(f"detector {self.detector_checkpoint.stem}")
+        weights = f" ({', '.join(named)})" if named else ""
         outline = "+outline" if self.outline else ""
         grouping = (
             f", {self.grouping} grouping" if self.grouping and self.grouping != DEFAULT_GROUPING else ""
@@ -65,10 +71,11 @@ def variants(
     outline: tuple[bool, ...] = (True,),
     grouping: Grouping = DEFAULT_GROUPING,
     checkpoint: Path | None = None,
+    detector_checkpoint: Path | None = None,
 ) -> list[Variant]:
     """Every pipeline × solver, the oracle × ``oracle_noise``, the others × ``outline`` settings;
     the bottom-up pipelines with ``grouping``; the network pipelines from ``checkpoint`` when given
-    (None: their shipped weights)."""
+    (None: their shipped weights), the top-down ones' detector from ``detector_checkpoint``."""
     out = []
     for name in pipelines:
         grouped = grouping if name in BOTTOM_UP_PIPELINES else None
@@ -76,8 +83,16 @@ def variants(
             if name == "oracle":
                 out.extend(Variant(name, solver, noise) for noise in oracle_noise)
             else:
+                detector = detector_checkpoint if name not in BOTTOM_UP_PIPELINES else None
                 out.extend(
-                    Variant(name, solver, outline=refine, grouping=grouped, checkpoint=checkpoint)
+                    Variant(
+                        name,
+                        solver,
+                        outline=refine,
+                        grouping=grouped,
+                        checkpoint=checkpoint,
+                        detector_checkpoint=detector,
+                    )
                     for refine in outline
                 )
     return out
@@ -108,6 +123,8 @@ def run_variant(
         options["grouping"] = variant.grouping
     if variant.checkpoint is not None:
         options["checkpoint"] = variant.checkpoint
+    if variant.detector_checkpoint is not None:
+        options["detector_checkpoint"] = variant.detector_checkpoint
     pipeline = build_pipeline(variant.pipeline, solver=variant.solver, **options)
     return run_pipeline(dataset, pipeline, progress=progress, on_record=on_record)
 
