@@ -84,7 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="gl",
         help="back end: gl (OpenGL rasterizer, the default, for bulk data) or blender (Cycles path "
         "tracer, photoreal, 17–36 s per frame: for validation and photoreal subsets; needs "
-        "pip install --no-deps bpy==4.5.15)",
+        "pip install --no-deps bpy==4.5.15); blender-fast: Cycles with 4 samples instead of 16",
     )
     add_worker_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

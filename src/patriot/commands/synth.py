@@ -26,6 +26,7 @@ Example:
   patriot synth --out data/synth --scenes 200 --seed 1
   patriot synth --out data/small --scenes 20 --seed 2 --scale 0.5 --cameras-per-scene 2
   patriot synth --out data/big --scenes 5000 --seed 1 --ray-address auto --yes
+  patriot synth --out data/photoreal --scenes 40 --scale 0.3 --renderer blender-fast --perturb-airframes
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from pathlib import Path
 from patriot.commands.outputs import add_force_yes_arguments
 from patriot.commands.workers import add_worker_arguments, workers_from
 from patriot.outputs import prepare_output_dir
+from patriot.synth.labeller import RENDERERS
 from patriot.synth.randomize import SynthOptions, synthesize
 
 HELP = "render a randomized training/validation dataset (COCO keypoints), deterministic for a seed"
@@ -66,6 +68,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="give every aircraft a seeded random airframe (part scales 2-4%% off, stores, antennas, "
         "chocks); recorded in truth.jsonl, keypoints as perturbed",
     )
+    parser.add_argument(
+        "--renderer",
+        choices=RENDERERS,
+        default="gl",
+        help="back end: gl (OpenGL rasterizer, the default) or Blender Cycles, photoreal and slow: "
+        "blender (16 samples) or blender-fast (4 samples, for photoreal training sets; needs pip "
+        "install --no-deps bpy==4.5.15)",
+    )
     add_worker_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -80,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
         cameras_per_scene=args.cameras_per_scene,
         rig=args.rig,
         perturb_airframes=args.perturb_airframes,
+        renderer=args.renderer,
         progress=not args.quiet,
         workers=workers_from(args),
     )

@@ -25,6 +25,10 @@ hair of) the pixel centre: on the test views the id images equal the OpenGL back
 pixel (96×54 and 480×270) and depth agrees to 2·10⁻⁴. ``exact_passes=True`` renders them again in
 a one-sample pass with a 0.01 px filter, for a pixel filter wide enough to matter.
 
+Its materials differ from the OpenGL ones where real decks and airframes do: the paint is
+weathered (blotchy grime and uneven gloss), the non-skid holds puddles (glossy patches, more of
+the deck glossy when wet), the canopies are a mirror-like glass.
+
 Not carried over from the OpenGL shading: haze (fog), the deck's wet reflections of the sky beyond
 a glossier material, and the sea's ripple normal map (a noise bump stands in).
 """
@@ -230,6 +234,10 @@ class BlenderRenderer:
         bsdf.inputs["Specular IOR Level"].default_value = specular
         if code == SEA:
             bsdf.inputs["IOR"].default_value = 1.33
+        if code == PAINT:
+            self._weather_paint(material, colour, bsdf)
+        if code == DECK:
+            self._wet_patches(material, bsdf)
         if code in _BUMPS:  # waves on the sea, grain on the non-skid: noise → bump → normal
             scale, strength = _BUMPS[code]
             coordinates = nodes.new("ShaderNodeTexCoord")
@@ -243,6 +251,55 @@ class BlenderRenderer:
             links.new(noise.outputs["Fac"], bump.inputs["Height"])
             links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
         return material
+
+    def _weather_paint(self, material: Any, colour: Any, bsdf: Any) -> None:
+        """Weathered paint: the livery darkened in blotches (grime, touch-up patches: a noise of
+        about 0.7 m features mapped to 0.72–1.0 × the colour) and its roughness varying 0.3–0.7
+        with a finer noise (worn and fresh patches), both fixed to the object."""
+        nodes, links = material.node_tree.nodes, material.node_tree.links
+        coordinates = nodes.new("ShaderNodeTexCoord")
+        grime = nodes.new("ShaderNodeTexNoise")
+        grime.inputs["Scale"].default_value = 1.5
+        grime.inputs["Detail"].default_value = 6.0
+        shade = nodes.new("ShaderNodeMapRange")
+        shade.inputs["To Min"].default_value, shade.inputs["To Max"].default_value = 0.72, 1.0
+        shade.inputs["From Min"].default_value, shade.inputs["From Max"].default_value = 0.35, 0.65
+        shade.clamp = True
+        darken = nodes.new("ShaderNodeVectorMath")
+        darken.operation = "SCALE"
+        links.new(coordinates.outputs["Object"], grime.inputs["Vector"])
+        links.new(grime.outputs["Fac"], shade.inputs["Value"])
+        links.new(colour.outputs["Color"], darken.inputs[0])
+        links.new(shade.outputs["Result"], darken.inputs["Scale"])
+        links.new(darken.outputs["Vector"], bsdf.inputs["Base Color"])
+        wear = nodes.new("ShaderNodeTexNoise")
+        wear.inputs["Scale"].default_value = 6.0
+        rough = nodes.new("ShaderNodeMapRange")
+        rough.inputs["To Min"].default_value, rough.inputs["To Max"].default_value = 0.3, 0.7
+        links.new(coordinates.outputs["Object"], wear.inputs["Vector"])
+        links.new(wear.outputs["Fac"], rough.inputs["Value"])
+        links.new(rough.outputs["Result"], bsdf.inputs["Roughness"])
+
+    def _wet_patches(self, material: Any, bsdf: Any) -> None:
+        """Standing water on the non-skid: where a coarse noise (features of about 7 m) exceeds
+        0.58 the roughness falls from the dry deck's (set per scene in :meth:`prepare`, glossier
+        when the environment is wet) to a puddle's 0.06."""
+        nodes, links = material.node_tree.nodes, material.node_tree.links
+        coordinates = nodes.new("ShaderNodeTexCoord")
+        noise = nodes.new("ShaderNodeTexNoise")
+        noise.inputs["Scale"].default_value = 0.15
+        noise.inputs["Detail"].default_value = 3.0
+        mask = nodes.new("ShaderNodeMapRange")
+        mask.inputs["From Min"].default_value, mask.inputs["From Max"].default_value = 0.58, 0.62
+        mask.clamp = True
+        mix = nodes.new("ShaderNodeMix")
+        mix.name = "deck_roughness"
+        mix.data_type = "FLOAT"
+        mix.inputs["B"].default_value = 0.06
+        links.new(coordinates.outputs["Object"], noise.inputs["Vector"])
+        links.new(noise.outputs["Fac"], mask.inputs["Value"])
+        links.new(mask.outputs["Result"], mix.inputs["Factor"])
+        links.new(mix.outputs["Result"], bsdf.inputs["Roughness"])
 
     def _compositor(self) -> Any:
         """Render Layers → one File Output node writing colour, Z and object index as float EXRs."""
@@ -349,8 +406,8 @@ class BlenderRenderer:
         self._sun.data.angle = np.radians(0.53 + 20.0 * light.shadow_soft)
         self._sun.matrix_world = _matrix(_sun_matrix(light.sun_direction))
         # a wet non-skid deck is glossier (the GL shader's wet sheen)
-        deck_bsdf = self._materials[DECK].node_tree.nodes["Principled BSDF"]
-        deck_bsdf.inputs["Roughness"].default_value = _SURFACES[DECK][0] * (1.0 - 0.7 * light.wet)
+        deck_roughness = self._materials[DECK].node_tree.nodes["deck_roughness"]
+        deck_roughness.inputs["A"].default_value = _SURFACES[DECK][0] * (1.0 - 0.7 * light.wet)
         ramp = self._sky_ramp
         # a world's Generated coordinate is the view direction: z from 0 (horizon) to 1 (zenith)
         ramp.elements[0].position, ramp.elements[1].position = 0.0, 1.0

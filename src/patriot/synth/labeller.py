@@ -102,15 +102,18 @@ class FrameLabeller:
         return views
 
 
-RENDERERS = ("gl", "blender")
+RENDERERS = ("gl", "blender", "blender-fast")
+# Cycles samples per pixel of each Blender back end (then OpenImageDenoise): "blender-fast" trades
+# noise the denoiser mostly removes for about a third of the time, for photoreal training sets
+BLENDER_SAMPLES = {"blender": 16, "blender-fast": 4}
 
 
 def open_renderer(name: str, deck: str = "nimitz") -> Any:
-    """A renderer back end by name (both take a Scene and return RenderOutput; context managers)."""
+    """A renderer back end by name (all take a Scene and return RenderOutput; context managers)."""
     if name == "gl":
         return GLRenderer(deck)
-    if name == "blender":
+    if name in BLENDER_SAMPLES:
         from patriot.synth.blender_renderer import BlenderRenderer  # optional extra: imports bpy
 
-        return BlenderRenderer(deck)
+        return BlenderRenderer(deck, samples=BLENDER_SAMPLES[name])
     raise PatriotError(f"--renderer must be one of {', '.join(RENDERERS)}, got {name!r}")

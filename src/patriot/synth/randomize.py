@@ -36,6 +36,7 @@ from patriot.synth.dataset import render_pending
 from patriot.synth.executor import Workers, open_pool
 from patriot.synth.frame_store import FrameStore
 from patriot.synth.frames import FrameJob, fingerprint
+from patriot.synth.labeller import RENDERERS
 from patriot.synth.layouts import LAYOUTS, random_assets
 from patriot.synth.meshes.airframe import draw_airframe
 from patriot.synth.plan import NOISY_BYTES_PER_PIXEL, RenderPlan, check_plan
@@ -56,6 +57,9 @@ class SynthOptions:
     cameras_per_scene: int = 3
     rig: str = "island"
     perturb_airframes: bool = False  # a seeded random airframe per aircraft (patriot.synth.meshes.airframe)
+    renderer: str = (
+        "gl"  # back end (patriot.synth.labeller.RENDERERS): "gl", or Cycles "blender", "blender-fast"
+    )
     progress: bool = True
     workers: Workers = field(default_factory=Workers)  # this process, or Ray workers
 
@@ -68,6 +72,8 @@ class SynthOptions:
             raise PatriotError(f"--scale must be in (0, 4], got {self.scale}")
         if self.max_burst < 1 or self.cameras_per_scene < 1:
             raise PatriotError("--max-burst and --cameras-per-scene must be at least 1")
+        if self.renderer not in RENDERERS:
+            raise PatriotError(f"--renderer must be one of {', '.join(RENDERERS)}, got {self.renderer!r}")
 
 
 @dataclass
@@ -196,10 +202,15 @@ def synthesize(
     specs = [random_scene(i, options, rig, n_val) for i in range(options.scenes)]
     jobs = scene_jobs(specs, by_name, options.seed)
     manifest: dict[str, Any] = {"options": recorded_options(options), "scenes": []}
-    info = {"generator": "patriot synth", "seed": options.seed, "scale": options.scale, "renderer": "gl"}
-    work = fingerprint(jobs, renderer="gl", info=info, rig=[asdict(c) for c in rig])
+    info = {
+        "generator": "patriot synth",
+        "seed": options.seed,
+        "scale": options.scale,
+        "renderer": options.renderer,
+    }
+    work = fingerprint(jobs, renderer=options.renderer, info=info, rig=[asdict(c) for c in rig])
     with (
-        open_pool(options.workers, "gl", "nimitz") as pool,
+        open_pool(options.workers, options.renderer, "nimitz") as pool,
         resumable_output_directory(target, work) as build,
     ):
         store = FrameStore(build.path)
@@ -247,6 +258,8 @@ def recorded_options(options: SynthOptions) -> dict[str, Any]:
     recorded = {key: value for key, value in asdict(options).items() if key != "workers"}
     if not options.perturb_airframes:  # off: synth.json names no such option
         recorded.pop("perturb_airframes")
+    if options.renderer == "gl":  # the default: synth.json names no renderer, as before it had one
+        recorded.pop("renderer")
     return recorded
 
 
