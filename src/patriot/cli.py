@@ -27,6 +27,7 @@ COMMAND_MODULES: dict[str, str] = {
     "track": "track",
     "live": "live",
     "eval": "eval",
+    "experiment": "experiment",
     "board": "board",
     "demo": "demo",
 }

@@ -20,6 +20,7 @@ from patriot.evaluation.ground_metrics import (
 from patriot.evaluation.keypoint_metrics import keypoint_pixel_errors
 from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluate_poses
 from patriot.evaluation.report import write_report
+from patriot.evaluation.true_meshes import FrameFollowingPipeline, TrueMeshes
 from patriot.evaluation.type_confusion import TypeConfusion, type_confusion
 from patriot.outputs import OutputDir, output_directory, prepare_output_dir
 from patriot.pipelines.outline_config import OutlineConfig
@@ -38,7 +39,9 @@ class Variant:
     labels); for a bottom-up pipeline, who groups its keypoints
     into aircraft (:data:`patriot.choices.GROUPINGS`; the default, "deck", is not
     named in the label; None: the pipeline's default); ``checkpoint``: the network's weights
-    instead of its shipped file (named in the label by the file's stem)."""
+    instead of its shipped file (named in the label by the file's stem); ``outline_mesh``: the
+    outline fitted with each type's ``"nominal"`` mesh, or with each aircraft's ``"true"`` one
+    from the dataset's truth (:mod:`patriot.evaluation.true_meshes`)."""
 
     pipeline: str
     solver: Solver
@@ -46,12 +49,15 @@ class Variant:
     outline: bool | OutlineConfig | None = None
     grouping: Grouping | None = None
     checkpoint: Path | None = None
+    outline_mesh: str = "nominal"
 
     @property
     def label(self) -> str:
         noise = f" σ={self.noise_px:g}px" if self.noise_px is not None else ""
         weights = f" ({self.checkpoint.stem})" if self.checkpoint is not None else ""
         outline = "+outline" if self.outline else ""
+        if self.outline and self.outline_mesh != "nominal":
+            outline += f"({self.outline_mesh} mesh)"
         grouping = (
             f", {self.grouping} grouping" if self.grouping and self.grouping != DEFAULT_GROUPING else ""
         )
@@ -109,6 +115,10 @@ def run_variant(
     if variant.checkpoint is not None:
         options["checkpoint"] = variant.checkpoint
     pipeline = build_pipeline(variant.pipeline, solver=variant.solver, **options)
+    if variant.outline_mesh == "true" and getattr(pipeline, "outline", None) is not None:
+        meshes = TrueMeshes(dataset)
+        pipeline.outline.models = meshes
+        pipeline = FrameFollowingPipeline(pipeline, meshes)
     return run_pipeline(dataset, pipeline, progress=progress, on_record=on_record)
 
 
