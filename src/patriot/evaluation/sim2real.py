@@ -481,10 +481,38 @@ def score_network(
         "px": scores.keypoint_errors[keypoint_label]["all"],
         "poses": {},
     }
+    record["outline"] = {}
     for name, variant in variants.items():
         overall = scores.results[variant.label].overall.to_json()
         record["poses"][name] = {k: overall.get(k) for k in POSE_FIELDS}
+        if name != "keypoints":
+            record["outline"][name] = outline_outcomes(scores.runs[variant.label].fused)
     return record
+
+
+def outline_outcomes(fused: list) -> dict[str, int]:
+    """What the outline refinement did to each fused aircraft pose of a run: ``refined`` (a
+    trusted fit moved it), ``mismatch`` (a supported fit refused by the shape check: its median
+    point-to-edge residual over ``max_median_residual_px``, so the keypoint pose stands),
+    ``unrefined`` (the step's budget ran out first) and ``no_fit`` (no fit with enough support
+    near the start and the prediction)."""
+    from patriot.assets import aircraft_classes
+
+    aircraft = set(aircraft_classes())
+    counts = {"refined": 0, "mismatch": 0, "unrefined": 0, "no_fit": 0}
+    for record in fused:
+        for pose in record.assets:
+            if pose.class_name not in aircraft:
+                continue
+            if pose.outline == "mismatch":
+                counts["mismatch"] += 1
+            elif pose.outline_px is not None:
+                counts["refined"] += 1
+            elif pose.outline == "unrefined":
+                counts["unrefined"] += 1
+            else:
+                counts["no_fit"] += 1
+    return counts
 
 
 def keypoint_scores(clip_dir: Path, keypoints: dict[int, list]) -> dict[str, Any]:

@@ -95,6 +95,7 @@ def targets(scores: dict[str, dict[str, dict[str, Any]]], networks: tuple[str, .
         rows = []
         met = True
         for regime in REGIMES:
+            outcome = real[regime].get("outline", {}).get("outline_nominal")
             poses = real[regime]["poses"]
             plain, nominal = poses["keypoints"], poses["outline_nominal"]
             better = (nominal["in_spec_pct"] or 0.0) >= (plain["in_spec_pct"] or 0.0) and (
@@ -106,6 +107,12 @@ def targets(scores: dict[str, dict[str, dict[str, Any]]], networks: tuple[str, .
             rows.append(
                 f"{regime}: {_fmt(plain['in_spec_pct'], 1)} → {_fmt(nominal['in_spec_pct'], 1)} % in spec, "
                 f"median yaw {_fmt(plain['angle_median_deg'], 2)}° → {_fmt(nominal['angle_median_deg'], 2)}°"
+                + (
+                    f" (refined {outcome['refined']}, refused by the shape check {outcome['mismatch']}, "
+                    f"no trusted fit {outcome['no_fit']})"
+                    if outcome
+                    else ""
+                )
             )
         found.append(
             {
@@ -313,6 +320,26 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
     lines += [
         "",
         "On the synthetic clip every aircraft is its nominal mesh, so the true-mesh row is the nominal one.",
+        "",
+        "## What the outline refinement did",
+        "",
+        "Fused aircraft poses of each run: refined by a trusted fit; refused by the shape check (a "
+        "supported fit whose median point-to-edge residual exceeds `max_median_residual_px`, the "
+        "keypoint pose standing); no fit with enough support; left by the step's budget.",
+        "",
+        "| network | regime | clip | mesh | refined | refused (shape) | no trusted fit | budget |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for network in networks:
+        for regime in REGIMES:
+            for clip in CLIPS:
+                for row_name, n in scores[clip][network][regime].get("outline", {}).items():
+                    lines.append(
+                        f"| {network} | {regime} | {clip.replace('_test', '')} | {row_name.split('_')[1]} | "
+                        f"{n['refined']} | {n['mismatch']} | {n['no_fit']} | {n['unrefined']} |"
+                    )
+    lines += [
+        "",
         "The outline refinement keeps a fit only where it is trusted: enough of the outline on image "
         "edges (support), near its start and the tracker's prediction, and a median point-to-edge "
         "residual under `max_median_residual_px` — a model of the wrong shape leaves part of its outline "
