@@ -432,11 +432,15 @@ class Experiment:
             data = read_json(root / "annotations.json")
             return {"images": len(data.get("images", [])), "annotations": len(data.get("annotations", []))}
 
+        def where(path: Path) -> str:  # inside DIR: relative to it, so the record travels with it
+            path = Path(path).absolute()
+            return str(path.relative_to(self.root)) if self.root in path.parents else str(path)
+
         return {
-            "real_train": {"dir": str(train_dir), **(count(train_dir) or {})},
-            "real_val": None if val_dir is None else {"dir": str(val_dir), **(count(val_dir) or {})},
+            "real_train": {"dir": where(train_dir), **(count(train_dir) or {})},
+            "real_val": None if val_dir is None else {"dir": where(val_dir), **(count(val_dir) or {})},
             **{
-                clip: {"dir": str(self.root / "data" / clip), **(count(self.root / "data" / clip) or {})}
+                clip: {"dir": where(self.root / "data" / clip), **(count(self.root / "data" / clip) or {})}
                 for clip in CLIPS
             },
         }
