@@ -174,7 +174,7 @@ def plot_in_spec(path: Path, scores: dict[str, dict[str, dict[str, Any]]], netwo
         ax.set_xticks(np.arange(len(REGIMES)) + width * (len(rows) - 1) / 2, REGIMES)
         ax.set_title(f"{network} on the {clip.replace('_', ' ')} clip")
         ax.legend(fontsize=7)
-    axes[0].set_ylabel(f"% of aircraft-frames in spec ({IN_SPEC})")
+    axes[0].set_ylabel("% of aircraft-frames in spec (1 m, 0.5°)")
     figure.tight_layout()
     _save(figure, path)
 
@@ -304,8 +304,8 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
         "",
         "## Poses",
         "",
-        "| network | regime | clip | pose | in spec % | median m | p95 m | median ° | p95 ° |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| network | regime | clip | pose | aircraft-frames (matched) | in spec % | median m | p95 m | median ° | p95 ° |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for network in networks:
         for regime in REGIMES:
@@ -313,7 +313,7 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
                 for row_name, poses in metrics["regimes"][regime]["networks"][network][clip]["poses"].items():
                     lines.append(
                         f"| {network} | {regime} | {clip.replace('_test', '')} | {POSE_ROWS[row_name]} | "
-                        f"{_fmt(poses['in_spec_pct'], 1)} | {_fmt(poses['distance_median_m'], 2)} | "
+                        f"{poses.get('frames')} ({poses.get('matched_frames')}) | {_fmt(poses['in_spec_pct'], 1)} | {_fmt(poses['distance_median_m'], 2)} | "
                         f"{_fmt(poses['distance_p95_m'], 2)} | {_fmt(poses['angle_median_deg'], 2)} | "
                         f"{_fmt(poses['angle_p95_deg'], 2)} |"
                     )
