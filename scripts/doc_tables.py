@@ -581,3 +581,39 @@ def people_tiles_table() -> str:
         f"at {resolution(recall['resolution'])}; a match: {data['match']}."
     )
     return markdown(header, rows) + "\n\n" + caption
+
+
+# --- the sim2real experiment --------------------------------------------------------------------
+
+
+def sim2real_table(path: Path = DOC_RESULTS / "sim2real" / "metrics.json") -> str:
+    """The sim2real experiment's primary network per regime: OKS AP on the "real" clip and the
+    in-spec share of each pose row on both clips (``patriot experiment sim2real``'s metrics.json)."""
+    metrics = load(path)
+    network = metrics["primary_network"]
+
+    def spec(poses: dict[str, Any], rows: Sequence[str]) -> str:
+        return " / ".join(f"{cell(poses[row]['in_spec_pct'], 1)}" for row in rows) + " %"
+
+    rows = []
+    for regime, entry in metrics["regimes"].items():
+        numbers = entry["networks"][network]
+        rows.append(
+            (
+                regime,
+                cell(numbers["real_test"]["oks_ap"], 3),
+                cell(numbers["real_test"]["px_median"], 1),
+                spec(numbers["real_test"]["poses"], ("keypoints", "outline_nominal", "outline_true")),
+                cell(numbers["synthetic_test"]["oks_ap"], 3),
+                spec(numbers["synthetic_test"]["poses"], ("keypoints", "outline_nominal")),
+            )
+        )
+    header = (
+        f"{network}: regime",
+        "OKS AP, real clip",
+        "median px, real clip",
+        "in spec, real clip: keypoints / outline nominal / outline true mesh",
+        "OKS AP, synthetic clip",
+        "in spec, synthetic clip: keypoints / outline",
+    )
+    return markdown(header, rows)
