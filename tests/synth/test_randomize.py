@@ -144,3 +144,13 @@ def test_bad_options_are_one_line_errors(tmp_path, capsys):
         synthesize(tmp_path / "x", SynthOptions(scenes=0))
     assert main(["synth", "--out", str(tmp_path / "y"), "--scenes", "2", "--val-fraction", "1.5"]) == 2
     assert "--val-fraction must be in [0, 1)" in capsys.readouterr().err
+    with pytest.raises(PatriotError, match="--renderer must be one of gl, blender, blender-fast"):
+        synthesize(tmp_path / "z", SynthOptions(scenes=1, renderer="povray"))
+    assert not (tmp_path / "z").exists()
+
+
+def test_synth_json_names_the_renderer_only_when_not_the_default():
+    from patriot.synth.randomize import recorded_options
+
+    assert "renderer" not in recorded_options(SynthOptions(scenes=1))
+    assert recorded_options(SynthOptions(scenes=1, renderer="blender-fast"))["renderer"] == "blender-fast"
