@@ -8,7 +8,7 @@ import pytest
 
 from patriot.assets import load_aircraft
 from patriot.data.coco_dataset import load_coco
-from patriot.training.validation import bbox_map, keypoint_ap, pixel_errors
+from patriot.evaluation.coco_scores import bbox_map, keypoint_ap, pixel_errors
 from tests.models.tiny import toy_dataset
 
 

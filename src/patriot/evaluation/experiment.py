@@ -20,6 +20,7 @@ from patriot.evaluation.ground_metrics import (
 from patriot.evaluation.keypoint_metrics import keypoint_pixel_errors
 from patriot.evaluation.pose_metrics import FrameTiming, PipelineResult, evaluate_poses
 from patriot.evaluation.report import write_report
+from patriot.evaluation.true_meshes import FrameFollowingPipeline, TrueMeshes
 from patriot.evaluation.type_confusion import TypeConfusion, type_confusion
 from patriot.outputs import OutputDir, output_directory, prepare_output_dir
 from patriot.pipelines.outline_config import OutlineConfig
@@ -40,7 +41,9 @@ class Variant:
     named in the label; None: the pipeline's default); ``checkpoint``: the network's weights
     instead of its shipped file (named in the label by the file's stem); ``detector_checkpoint``: a
     top-down pipeline's detector weights instead of the shipped ``detector.pt`` (named in the label
-    as ``detector STEM``)."""
+    as ``detector STEM``); ``outline_mesh``: the outline fitted with each type's ``"nominal"``
+    mesh, or with each aircraft's ``"true"`` one from the dataset's truth
+    (:mod:`patriot.evaluation.true_meshes`)."""
 
     pipeline: str
     solver: Solver
@@ -49,6 +52,7 @@ class Variant:
     grouping: Grouping | None = None
     checkpoint: Path | None = None
     detector_checkpoint: Path | None = None
+    outline_mesh: str = "nominal"
 
     @property
     def label(self) -> str:
@@ -58,6 +62,8 @@ class Variant:
             named.append(f"detector {self.detector_checkpoint.stem}")
         weights = f" ({', '.join(named)})" if named else ""
         outline = "+outline" if self.outline else ""
+        if self.outline and self.outline_mesh != "nominal":
+            outline += f"({self.outline_mesh} mesh)"
         grouping = (
             f", {self.grouping} grouping" if self.grouping and self.grouping != DEFAULT_GROUPING else ""
         )
@@ -126,6 +132,10 @@ def run_variant(
     if variant.detector_checkpoint is not None:
         options["detector_checkpoint"] = variant.detector_checkpoint
     pipeline = build_pipeline(variant.pipeline, solver=variant.solver, **options)
+    if variant.outline_mesh == "true" and getattr(pipeline, "outline", None) is not None:
+        meshes = TrueMeshes(dataset)
+        pipeline.outline.models = meshes
+        pipeline = FrameFollowingPipeline(pipeline, meshes)
     return run_pipeline(dataset, pipeline, progress=progress, on_record=on_record)
 
 

@@ -28,7 +28,7 @@ COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#1
 LOG_FLOOR = 1e-3  # errors below this (metres or degrees) are drawn at it on the log axes
 
 
-def _save(figure: Figure, path: Path) -> None:
+def save_figure(figure: Figure, path: Path) -> None:
     FigureCanvasAgg(figure)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110)
@@ -100,7 +100,7 @@ def plot_error_over_time(
     labels.append("missed frame")
     figure.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 7), fontsize=9)
     figure.suptitle(f"{asset_id} ({first.class_name}): pose error over time", fontsize=11)
-    _save(figure, path)
+    save_figure(figure, path)
 
 
 def plot_yaw_histogram(path: Path, pipeline: str, yaw_errors_deg: np.ndarray, spec_deg: float) -> None:
@@ -133,4 +133,4 @@ def plot_yaw_histogram(path: Path, pipeline: str, yaw_errors_deg: np.ndarray, sp
         f"{within:.1f}% within ±{spec_deg:g}°, {outside} beyond ±5°",
         fontsize=11,
     )
-    _save(figure, path)
+    save_figure(figure, path)

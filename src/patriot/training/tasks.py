@@ -32,6 +32,7 @@ from patriot.data.coco_dataset import (
 )
 from patriot.data.codecs import HeatmapCodec, YawBinCodec
 from patriot.data.crops import apply_affine, invert_affine
+from patriot.evaluation.coco_scores import bbox_map, keypoint_ap, pixel_errors
 from patriot.geometry.camera import pixels_to_deck
 from patriot.models.detector import DetectorConfig, build_detector
 from patriot.models.encdec import (
@@ -45,7 +46,6 @@ from patriot.models.encdec import (
 )
 from patriot.models.hrnet import HRNetConfig, HRNetKeypoints, coordinate_loss, heatmap_loss
 from patriot.records import wrap_deg
-from patriot.training.validation import bbox_map, keypoint_ap, pixel_errors
 
 DETECTOR_AUGMENTATION = Augmentation(scale=(0.8, 1.6), shift=0.15, rotation_deg=0.0)
 KEYPOINT_AUGMENTATION = Augmentation()

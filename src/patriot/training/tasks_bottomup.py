@@ -56,6 +56,7 @@ from patriot.data.crops import (
 from patriot.data.fields import FieldCodec
 from patriot.data.tags import multi_instance_heatmaps, tag_indices
 from patriot.errors import PatriotError
+from patriot.evaluation.coco_scores import keypoint_ap, pixel_errors
 from patriot.models.checkpoint import load_checkpoint
 from patriot.models.higherhrnet import (
     HigherHRNet,
@@ -75,7 +76,6 @@ from patriot.models.pifpaf import (
 from patriot.models.pifpaf import start_from_topdown as start_pifpaf_from_topdown
 from patriot.training.selection_sweep import best_point, sweep_min_score
 from patriot.training.tasks import aircraft_category_names, data_record, spread, stack
-from patriot.training.validation import keypoint_ap, pixel_errors
 
 BOTTOM_UP_AUGMENTATION = Augmentation(scale=(0.8, 1.25), shift=0.1, rotation_deg=5.0)
 

@@ -1,4 +1,4 @@
-"""Validation metrics through pycocotools: box mAP (``COCOeval(..., "bbox")``) and keypoint OKS AP
+"""COCO metrics through pycocotools (training validation and the experiments): box mAP (``COCOeval(..., "bbox")``) and keypoint OKS AP
 (``COCOeval(..., "keypoints")`` with the per-keypoint sigmas of the aircraft's keypoint file as
 ``params.kpt_oks_sigmas``), plus the keypoint pixel errors that the 0.5° requirement is about.
 """
