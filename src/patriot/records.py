@@ -117,17 +117,42 @@ class TypeFit:
 
 
 @dataclass(frozen=True)
+class OutlineTypeFit:
+    """How well one aircraft type's mesh outline fitted one aircraft's image edges at one time step
+    (:mod:`patriot.pipelines.outline_types`: every type compared is fitted from the same start,
+    in the same cameras, with the same occluders).
+
+    ``class_name``: the type tried; ``wings``: its wing model; ``searched``: outline points
+    searched for an edge, all cameras (one per silhouette pixel); ``inliers``: those within 1 px of
+    an edge after the fit; ``median_px``: median point-to-edge distance over the points that found
+    an edge (px; inf where none did); ``log_likelihood``: the type's robust log-likelihood
+    relative to the best type compared (nats, in ``[−cap, 0]``, 0 for the best), as the type
+    belief weighs it.
+    """
+
+    class_name: str
+    wings: str
+    searched: int
+    inliers: int
+    median_px: float
+    log_likelihood: float
+
+
+@dataclass(frozen=True)
 class TypeEvidence:
     """What one fused aircraft pose says about the aircraft's type, for the tracker's type belief
     (:mod:`patriot.tracking.type_belief`).
 
     ``votes``: (class, confidence) of each camera's detection of it, the class the detector named
     (sets cropped where a track predicted the aircraft, which carry the track's class, are left
-    out); ``fits``: one :class:`TypeFit` per type the solver fitted (empty: no types compared).
+    out); ``fits``: one :class:`TypeFit` per type the solver fitted (empty: no types compared);
+    ``outline_fits``: one :class:`OutlineTypeFit` per type whose outline was fitted to the images
+    (empty: no outlines compared).
     """
 
     votes: tuple[tuple[str, float], ...] = ()
     fits: tuple[TypeFit, ...] = ()
+    outline_fits: tuple[OutlineTypeFit, ...] = ()
 
 
 #: A person's ``role`` (SPEC 3) when no jersey colour could be read: from one frame or voted on a track.

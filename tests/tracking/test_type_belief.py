@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from patriot.records import DeckPose, TypeEvidence, TypeFit
+from patriot.records import DeckPose, OutlineTypeFit, TypeEvidence, TypeFit
 from patriot.tracking import DeckTracker, TrackerConfig
 from patriot.tracking.type_belief import TypeBelief, TypeBeliefConfig, fit_log_likelihoods
 
@@ -163,3 +163,65 @@ def test_tracks_report_their_type_probability_and_ask_for_rivals_while_unsure():
         0.0, [DeckPose("p", "person", 50.0, 0.0, None, 1.0)]
     )
     assert person.type_confidence is None  # one class: nothing to be unsure of
+
+
+def outline(class_name: str, log_likelihood: float) -> OutlineTypeFit:
+    return OutlineTypeFit(class_name, "folded", 500, 300, 0.4, log_likelihood)
+
+
+def test_outline_fits_move_probability_among_the_outlined_types_by_their_log_likelihood():
+    """One step's outlines, fa18 0 and e2 −3 nats: the log-odds fa18 : e2 move by exactly 3, the
+    two keep their total probability, and mh60 (not fitted) keeps its share."""
+    belief = TypeBelief.start("fa18")
+    before = belief.probabilities()
+    belief.observe([TypeEvidence(outline_fits=(outline("fa18", 0.0), outline("e2", -3.0)))])
+    after = belief.probabilities()
+    assert log_odds(belief, "fa18", "e2") == pytest.approx(3.0, rel=1e-12)  # float round-off
+    assert after["mh60"] == pytest.approx(before["mh60"], abs=1e-12)
+    assert after["fa18"] + after["e2"] == pytest.approx(before["fa18"] + before["e2"], abs=1e-12)
+
+
+def test_a_steps_outline_evidence_is_bounded_by_its_worst_fit_and_averaged_over_its_poses():
+    """Two poses of one track in a step (two camera groups), one saying e2 −3, the other e2 −1:
+    the step moves the log-odds by their mean, 2, never more than the larger, 3; a single outline
+    fit (nothing compared) moves nothing; a positive log-likelihood counts as 0 (the best)."""
+    belief = TypeBelief.start("fa18")
+    belief.observe(
+        [
+            TypeEvidence(outline_fits=(outline("fa18", 0.0), outline("e2", -3.0))),
+            TypeEvidence(outline_fits=(outline("fa18", 0.0), outline("e2", -1.0))),
+        ]
+    )
+    assert log_odds(belief, "fa18", "e2") == pytest.approx(2.0, rel=1e-12)
+    alone = TypeBelief.start("fa18")
+    alone.observe([TypeEvidence(outline_fits=(outline("e2", -3.0),))])
+    assert log_odds(alone, "fa18", "e2") == pytest.approx(0.0, abs=1e-12)
+    positive = TypeBelief.start("fa18")
+    positive.observe([TypeEvidence(outline_fits=(outline("fa18", 2.0), outline("e2", -1.0)))])
+    assert log_odds(positive, "fa18", "e2") == pytest.approx(1.0, rel=1e-12)
+
+
+def test_steady_outline_evidence_outweighs_a_wrong_detector_within_the_forgetting_bound():
+    """A belief saturated on fa18 by the detector (log-odds E/(1 − λ) = 23 nats), then every step
+    the detector still says fa18 (+ln 2) while the outlines say e2 by 3 nats: the log-odds
+    L ← λ·L + ln 2 − 3 cross 0 at the first n with λⁿ·23.1 < (3 − ln 2)·(1 − λⁿ)/(1 − λ): n = 9."""
+    config = TypeBeliefConfig()
+    belief = TypeBelief.start("fa18", config)
+    for _ in range(2000):
+        belief.observe([VOTE])
+    level = config.detector_log_odds / (1 - config.forgetting)
+    net = 3.0 - config.detector_log_odds
+    expected = next(
+        n
+        for n in range(1, 100)
+        if config.forgetting**n * level < net * (1 - config.forgetting**n) / (1 - config.forgetting)
+    )
+    evidence = TypeEvidence(votes=(("fa18", 1.0),), outline_fits=(outline("fa18", -3.0), outline("e2", 0.0)))
+    turned = None
+    for step in range(1, 100):
+        belief.observe([evidence])
+        if belief.best()[0] == "e2":
+            turned = step
+            break
+    assert turned == expected
+    assert expected == 9

@@ -487,14 +487,20 @@ def refine_estimate_poses(
     """``refiner`` applied to a time step's fused poses (with the tracker's ``priors``), its time in
     ``stage_seconds["outline"]`` and, with ``stage_counts``, its work there: ``outline_fits`` (fits
     run), ``outline_cut`` and ``outline_unrefined`` (aircraft whose search the budget stopped
-    after some fits, or before any: :class:`OutlineWork`); the poses unchanged without a refiner
-    or images."""
+    after some fits, or before any: :class:`OutlineWork`), ``outline_type_fits`` (the rival types'
+    fits, with the comparison on: :mod:`patriot.pipelines.outline_types`); the poses unchanged without a refiner or images."""
     if refiner is None or images is None:
         return poses
+    from patriot.pipelines.outline_types import compare_outline_types  # it builds on this module
+
     result = refiner.refine(poses, images, cameras, priors)
-    stage_seconds["outline"] = result.work.seconds
+    began = time.perf_counter()
+    refined, type_fits = compare_outline_types(refiner, poses, result, images, cameras, priors)
+    stage_seconds["outline"] = result.work.seconds + (time.perf_counter() - began)
     if stage_counts is not None:
         stage_counts["outline_fits"] = result.work.fits
         stage_counts["outline_cut"] = result.work.cut
         stage_counts["outline_unrefined"] = result.work.unrefined
-    return result.poses
+        if refiner.config.types.enabled:
+            stage_counts["outline_type_fits"] = type_fits
+    return refined

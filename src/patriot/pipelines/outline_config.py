@@ -36,7 +36,9 @@ heading right at a cost of about a decimetre in position (``benchmarks/outline_m
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+from patriot.pipelines.outline_types_config import OutlineTypesConfig
 
 VALIDATION_SWEEP = "benchmarks/outline_thresholds.py → benchmarks/results/outline_thresholds_validation.json"
 
@@ -165,6 +167,10 @@ class OutlineConfig:
     to be taken for the aircraft's shape (module doc: Shape); above it the keypoint pose stands,
     marked ``outline = "mismatch"``. None: off.
     Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
+
+    types: OutlineTypesConfig = field(default_factory=OutlineTypesConfig)
+    """Whether the rival types' outlines are fitted where a track is unsure of its type, and how
+    their fits weigh as type evidence (:mod:`patriot.pipelines.outline_types`)."""
 
     def __post_init__(self) -> None:
         if self.workers < 1:

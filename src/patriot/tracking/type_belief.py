@@ -22,7 +22,12 @@ Each time step in which the track is measured, :meth:`TypeBelief.observe` applie
    discriminates less), times ``fit_weight``, relative to the best type and capped at
    ``−max_fit_log_odds``. The fit evidence redistributes probability among the types fitted only
    (a type not fitted keeps its share: nothing was measured about it).
-4. **the wings**: the measured wing state gains ``wing_log_odds``.
+4. **the outlines** (:class:`patriot.records.OutlineTypeFit`, where the outline stage fitted
+   several types' meshes to the images: :mod:`patriot.pipelines.outline_types`): each type's
+   log-likelihood as the outline stage scored it (nats relative to the best, bounded there by
+   ``OutlineTypesConfig.max_log_odds``), redistributing probability among the types fitted only,
+   averaged over the step's poses that carry outline fits, as the keypoint fits are.
+5. **the wings**: the measured wing state gains ``wing_log_odds``.
 
 The reported type is the argmax with its probability (``type_confidence``), the wing state
 likewise. Where the top probability is under ``unsure_below``, :meth:`TypeBelief.candidates` names
@@ -43,7 +48,7 @@ import numpy as np
 from scipy.special import logsumexp, softmax
 
 from patriot.assets import WINGS, Wings, aircraft_classes
-from patriot.records import TypeEvidence, TypeFit
+from patriot.records import OutlineTypeFit, TypeEvidence, TypeFit
 
 
 @dataclass(frozen=True)
@@ -120,6 +125,16 @@ def fit_log_likelihoods(fits: list[TypeFit], config: TypeBeliefConfig) -> dict[s
     }
 
 
+def outline_log_likelihoods(fits: list[OutlineTypeFit]) -> dict[str, float]:
+    """Each type's outline log-likelihood (nats, ≤ 0: relative to the best, as the outline stage
+    scored it); a type fitted twice keeps its better fit."""
+    out: dict[str, float] = {}
+    for fit in fits:
+        value = min(0.0, float(fit.log_likelihood)) if math.isfinite(fit.log_likelihood) else -math.inf
+        out[fit.class_name] = max(out.get(fit.class_name, -math.inf), value)
+    return {name: value for name, value in out.items() if math.isfinite(value)}
+
+
 @dataclass
 class TypeBelief:
     """The log-weights over classes (``types``) and wing states (``wings``, empty until one is
@@ -150,6 +165,9 @@ class TypeBelief:
         fitted = [item for item in evidence if len(item.fits) > 1]
         for item in fitted:
             self._add_fit(fit_log_likelihoods(list(item.fits), cfg), 1.0 / len(fitted))
+        outlined = [item for item in evidence if len(item.outline_fits) > 1]
+        for item in outlined:
+            self._add_fit(outline_log_likelihoods(list(item.outline_fits)), 1.0 / len(outlined))
         states = [state for state in wings or [] if state in WINGS]
         if states and not self.wings:
             self.wings = {state: 0.0 for state in WINGS}
