@@ -9,7 +9,8 @@ the rival types' outline fits off and on at each candidate cap of their evidence
 
 ``--max-log-odds off,3,1``: one run per entry ("off": the comparison off, the shipped defaults
 otherwise; a number: the comparison on with that ``OutlineTypesConfig.max_log_odds``).
-``--add NAME=METRICS``: a row from a ``patriot eval --suite ... --outline on`` run's
+``--mismatched off``: the on runs compare types only where the track is unsure (not where the
+own type's outline is a mismatch). ``--add NAME=METRICS``: a row from a ``patriot eval --suite ... --outline on`` run's
 ``metrics.json`` of the same pipeline instead of running it again (the suite must match).
 Per row: the suite's % of aircraft steps with the right type (of those matched to an estimate),
 false aircraft per step, ID switches, % in spec, and each scenario's in-spec % and type right %.
@@ -99,6 +100,12 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, required=True, help="render cache folder")
     parser.add_argument("--max-log-odds", default="", help="comma-separated: off or caps in nats")
     parser.add_argument("--add", action="append", default=[], metavar="NAME=METRICS_JSON")
+    parser.add_argument(
+        "--mismatched",
+        choices=("on", "off"),
+        default="on" if OutlineTypesConfig().compare_mismatched else "off",
+        help="the on runs' compare_mismatched: compare every type where the own outline is a mismatch",
+    )
     parser.add_argument("--pipeline", default="hrnet", help="image pipeline (default: hrnet)")
     parser.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument("--out", type=Path)
@@ -132,13 +139,19 @@ def main() -> None:
     for name, path, metrics in added:
         results["runs"].append({"run": name, "from": path, **scores(metrics, label)})
     for cap in caps:
-        types = OutlineTypesConfig() if cap is None else OutlineTypesConfig(enabled=True, max_log_odds=cap)
+        mismatched = args.mismatched == "on"
+        types = (
+            OutlineTypesConfig()
+            if cap is None
+            else OutlineTypesConfig(enabled=True, max_log_odds=cap, compare_mismatched=mismatched)
+        )
         variant = Variant(args.pipeline, "deck", outline=replace(OutlineConfig(workers=1), types=types))
         began = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
             target = prepare_output_dir(Path(tmp) / "report", "eval", inputs=[args.cache])
             metrics = evaluate_suite(suite, target, args.cache, [variant], progress=False, log=lambda _: None)
-        row = {"run": "off" if cap is None else f"max_log_odds={cap:g}", **scores(metrics, variant.label)}
+        name = "off" if cap is None else f"max_log_odds={cap:g}" + ("" if mismatched else ", mismatched off")
+        row = {"run": name, **scores(metrics, variant.label)}
         row["seconds"] = round(time.perf_counter() - began, 1)
         results["runs"].append(row)
         print(

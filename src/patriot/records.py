@@ -106,7 +106,8 @@ class TypeFit:
     ``class_name``: the type tried; ``wings``: the wing model that fitted better; ``residuals_px``:
     the reprojection error (pixels) of every keypoint the solve used, all cameras, in order (the
     same keypoints for every type tried on one aircraft); ``rms_px``: RMS over the inliers;
-    ``n_inliers``: keypoints not rejected as outliers.
+    ``n_inliers``: keypoints not rejected as outliers; ``pose``: the type's solved deck pose
+    (x m, y m, yaw deg; None: not kept), where the outline comparison starts that type's fit.
     """
 
     class_name: str
@@ -114,6 +115,7 @@ class TypeFit:
     residuals_px: tuple[float, ...]
     rms_px: float
     n_inliers: int
+    pose: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)

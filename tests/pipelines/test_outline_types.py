@@ -182,3 +182,33 @@ def test_the_pipeline_fits_the_rivals_for_unsure_tracks_and_their_belief_grows_f
         assert 1.0 - on.type_confidence < 0.5 * (
             1.0 - off.type_confidence
         )  # the rivals' share halved at least
+
+
+def test_a_mismatched_outline_compares_every_type_only_when_asked():
+    pose = DeckPose(id="", class_name="mh60", x=0.0, y=0.0, yaw_deg=0.0)
+    assert compared_types(pose, None, mismatched=True) == ["mh60", "e2", "fa18"]
+    assert compared_types(pose, None, mismatched=False) == []
+    assert OutlineTypesConfig().compare_mismatched is False
+
+
+def test_a_rival_the_solver_fitted_is_also_started_from_its_own_keypoint_solve(scene):
+    """The second F/A-18 solved as an 'E-2' 2 m away and 6° turned: each type is fitted from the
+    refined pose and from its own keypoint solve (the refinement moved the pose off the F/A-18's
+    solve, so that is a second start too; the wing state is known: one model), four fits; the
+    F/A-18 still wins by at least 1 nat."""
+    cameras, images, truth = scene
+    pose = _pushed(truth[1], -0.15, 0.2, -0.6)
+    fits = (
+        TypeFit("fa18", str(pose.wings), (1.0,), 1.0, 1, (pose.x, pose.y, pose.yaw_deg)),
+        TypeFit("e2", str(pose.wings), (1.0,), 1.0, 1, (pose.x + 2.0, pose.y, pose.yaw_deg + 6.0)),
+    )
+    unsure = replace(pose, type_evidence=TypeEvidence(votes=(("fa18", 0.5),), fits=fits))
+    counts: dict[str, int] = {}
+    off = OutlineRefiner(OutlineConfig(workers=1))
+    (refined,) = refine_estimate_poses(off, [unsure], images, cameras, {})
+    (compared,) = refine_estimate_poses(OutlineRefiner(ON), [unsure], images, cameras, {}, None, counts)
+    moved = abs(refined.x - pose.x) > 0.05 or abs(refined.yaw_deg - pose.yaw_deg) > 0.2
+    assert moved  # the refinement moved the pose: the F/A-18's own solve is a second start
+    assert counts["outline_type_fits"] == 2 + 2
+    scores = _outline_fits(compared)
+    assert scores["fa18"] == 0.0 and scores["e2"] <= -1.0

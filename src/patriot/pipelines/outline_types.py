@@ -8,8 +8,9 @@ The types compared for an aircraft: its pose's type, the types the keypoint solv
 (:meth:`patriot.tracking.tracker.DeckTracker.predictions`), and every type where the refinement
 found its own type's outline of the wrong shape (``outline = "mismatch"``, with
 ``compare_mismatched``); with fewer than two, nothing is fitted.
-Every type is fitted (:func:`patriot.geometry.outline.fit_outline`) from the same start, the
-refined pose (the solver's where the refinement kept none), in the same cameras, with the nearer
+Every type is fitted (:func:`patriot.geometry.outline.fit_outline`) from the refined pose (the
+solver's where the refinement kept none) and, where the solver fitted that type, from its own
+keypoint solve too (the better fit counts), in the same cameras, with the nearer
 aircraft's silhouettes blocked as in the refinement, and scored by
 :func:`outline_log_likelihoods` (the score in :mod:`patriot.pipelines.outline_types_config`). A fit
 that moves farther than the refinement trusts (``max_shift_m``, ``max_turn_deg``) locked onto
@@ -138,6 +139,26 @@ def compared_types(pose: DeckPose, prior: DeckPose | None, mismatched: bool = Fa
     return unique if len(unique) > 1 else []
 
 
+def _starts(pose: DeckPose, refined: DeckPose, class_name: str) -> list[tuple[float, float, float]]:
+    """Where ``class_name``'s outline fit starts (x m, y m, yaw rad): the refined pose (the fused
+    one where the refinement left no heading) and, where the solver fitted that type to the
+    keypoints, its own solved pose too (a rival's reference point and heading can sit apart from
+    the winning type's solve); the better of the fits counts (:func:`outline_log_likelihoods`)."""
+    at = refined if refined.yaw_deg is not None else pose
+    starts = [(at.x, at.y, math.radians(at.yaw_deg or 0.0))]
+    fits = pose.type_evidence.fits if pose.type_evidence is not None else ()
+    for fit in fits:
+        if fit.class_name == class_name and fit.pose is not None:
+            x, y, yaw_deg = fit.pose
+            own = (x, y, math.radians(yaw_deg))
+            moved = math.hypot(x - starts[0][0], y - starts[0][1])
+            turned = math.degrees(abs(wrap_rad(own[2] - starts[0][2])))
+            if moved > 0.05 or turned > 0.2:  # farther than one fit's own convergence
+                starts.append(own)
+            break
+    return starts
+
+
 def _with_outline_fits(pose: DeckPose, fits: list[OutlineTypeFit]) -> DeckPose:
     evidence = pose.type_evidence or TypeEvidence(votes=((pose.class_name, float(pose.confidence)),))
     return replace(pose, type_evidence=replace(evidence, outline_fits=tuple(fits)))
@@ -174,7 +195,7 @@ def compare_outline_types(
         names = compared_types(pose, refiner._nearest_prior(pose, priors), mismatched)
         views_of = refiner.views_of(pose, images, cameras)
         wings = [str(refined.wings)] if refined.wings in WINGS else list(WINGS)
-        needed = len(names) * len(wings)
+        needed = sum(len(_starts(pose, refined, name)) for name in names) * len(wings)
         if not names or not views_of:
             continue
         if (fits_left is not None and needed > fits_left) or (
@@ -199,16 +220,15 @@ def compare_outline_types(
             )
             for name in views_of
         ]
-        at = refined if refined.yaw_deg is not None else pose
-        start = (at.x, at.y, math.radians(at.yaw_deg or 0.0))
         scores = []
         for class_name in names:
-            for wing in wings:
-                model = refiner.models(replace(pose, class_name=class_name), wing)
-                fit = fit_outline(model, start, views, search_px=cfg.search_px, min_edge=cfg.min_edge)
-                scores.append(
-                    score_fit(class_name, wing, fit, start, types_cfg, cfg.max_shift_m, cfg.max_turn_deg)
-                )
+            for start in _starts(pose, refined, class_name):
+                for wing in wings:
+                    model = refiner.models(replace(pose, class_name=class_name), wing)
+                    fit = fit_outline(model, start, views, search_px=cfg.search_px, min_edge=cfg.min_edge)
+                    scores.append(
+                        score_fit(class_name, wing, fit, start, types_cfg, cfg.max_shift_m, cfg.max_turn_deg)
+                    )
         runs += needed
         if fits_left is not None:
             fits_left -= needed

@@ -25,7 +25,10 @@ class OutlineTypesConfig:
     prediction names ``type_candidates``) or the solver compared several types.
     ``compare_mismatched``: fit every type where the refinement found the pose's own type's
     outline of the wrong shape (its median residual over ``max_median_residual_px``), a sure
-    track's too: the outline itself says the type may be wrong.
+    track's too. Off: an MH-60 with its rotors spread fits its own mesh at a median of about
+    0.77 px (its thin blades), over that bound at every step, so it is compared at every step and
+    a rival fitted from the MH-60's keypoint pose wins often enough to turn its belief (on the
+    validation suite, ``benchmarks/results/outline_types_validation.json``).
     ``sigma_px``: the residual scale: a matching mesh's points lie a median 0.34–0.55 px from their
     edges (:mod:`patriot.pipelines.outline_config`, Shape), so 0.5 px is the image's edge noise.
     ``outlier_sigmas``: beyond this many σ a point is an outlier at a fixed cost; 2 σ = 1 px, the
@@ -40,7 +43,7 @@ class OutlineTypesConfig:
     """
 
     enabled: bool = False
-    compare_mismatched: bool = True
+    compare_mismatched: bool = False
     sigma_px: float = 0.5
     outlier_sigmas: float = 2.0
     points_per_independent: float = 10.0

@@ -199,7 +199,8 @@ def from_track_crop(keypoints: Keypoints) -> bool:
 
 def _type_fit(solution: PoseSolution, class_name: str, wings: str) -> TypeFit:
     residuals = tuple(float(r) for r in solution.residuals_px)
-    return TypeFit(class_name, wings, residuals, float(solution.rms_px), solution.n_inliers)
+    pose = (float(solution.x), float(solution.y), math.degrees(solution.yaw))
+    return TypeFit(class_name, wings, residuals, float(solution.rms_px), solution.n_inliers, pose)
 
 
 def _to_pose(
