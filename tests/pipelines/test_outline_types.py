@@ -212,3 +212,17 @@ def test_a_rival_the_solver_fitted_is_also_started_from_its_own_keypoint_solve(s
     assert counts["outline_type_fits"] == 2 + 2
     scores = _outline_fits(compared)
     assert scores["fa18"] == 0.0 and scores["e2"] <= -1.0
+
+
+def test_no_evidence_where_the_best_types_fit_is_not_supported():
+    """From a start too far off, one type's outline partly locked onto edges (unsupported) against
+    the others' failed fits: no type is told from another, so nothing is handed on."""
+    config = OutlineTypesConfig()
+    partial = replace(_score("e2", 600, [0.0] * 200), supported=False)
+    failed = OutlineScore("mh60", "folded", 800, np.zeros(0), 0, float("inf"), False)
+    assert outline_log_likelihoods([partial, failed], config) == []
+    supported = replace(partial, supported=True)
+    assert {f.class_name: f.log_likelihood for f in outline_log_likelihoods([supported, failed], config)} == {
+        "e2": 0.0,
+        "mh60": -config.max_log_odds,
+    }

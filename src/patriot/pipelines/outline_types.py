@@ -14,7 +14,8 @@ keypoint solve too (the better fit counts), in the same cameras, with the nearer
 aircraft's silhouettes blocked as in the refinement, and scored by
 :func:`outline_log_likelihoods` (the score in :mod:`patriot.pipelines.outline_types_config`). A fit
 that moves farther than the refinement trusts (``max_shift_m``, ``max_turn_deg``) locked onto
-something else: all its points count as outliers. The pose itself is left as the refinement gave
+something else: all its points count as outliers; where the best-scoring type's fit does not
+pass the refinement's support gates, the comparison says nothing. The pose itself is left as the refinement gave
 it: the comparison is evidence about the type, never a pose.
 
 The fits come out of the step's outline budget: what the refinement's searches left of
@@ -43,8 +44,9 @@ from patriot.records import DeckPose, OutlineTypeFit, TypeEvidence, wrap_rad
 class OutlineScore:
     """One type's outline fit reduced to its score: ``searched`` outline points (all cameras),
     ``costs`` (per point that found an edge, ``min(r² / σ², outlier_sigmas²)``), ``inliers``
-    (points within 1 px) and ``median_px`` (median |r| over the points that found an edge; inf:
-    none did)."""
+    (points within 1 px), ``median_px`` (median |r| over the points that found an edge; inf:
+    none did) and ``supported``: whether the fit passed the refinement's support gates
+    (:meth:`patriot.pipelines.outline.OutlineRefiner._supported`) within its moves."""
 
     class_name: str
     wings: str
@@ -52,6 +54,7 @@ class OutlineScore:
     costs: np.ndarray
     inliers: int
     median_px: float
+    supported: bool = True
 
     def mean_cost(self, outlier_cost: float) -> float:
         """Mean cost per searched point, a point without an edge at ``outlier_cost``."""
@@ -82,25 +85,31 @@ def score_fit(
     config: OutlineTypesConfig,
     max_shift_m: float,
     max_turn_deg: float,
+    supported: bool = True,
 ) -> OutlineScore:
-    """``fit`` (from ``start``: x m, y m, yaw rad) as an :class:`OutlineScore`; no fit, or one that
-    moved beyond ``max_shift_m`` / ``max_turn_deg``, scores every point as an outlier."""
+    """``fit`` (from ``start``: x m, y m, yaw rad; ``supported``: it passed the support gates) as an
+    :class:`OutlineScore`; no fit, or one that moved beyond ``max_shift_m`` / ``max_turn_deg``,
+    scores every point as an outlier, unsupported."""
     if fit is None:
-        return OutlineScore(class_name, wings, 0, np.zeros(0), 0, math.inf)
+        return OutlineScore(class_name, wings, 0, np.zeros(0), 0, math.inf, False)
     searched = sum(m.searched for m in fit.matches)
     turn = math.degrees(abs(wrap_rad(fit.yaw - start[2])))
     if math.hypot(fit.x - start[0], fit.y - start[1]) > max_shift_m or turn > max_turn_deg:
-        return OutlineScore(class_name, wings, searched, np.zeros(0), 0, math.inf)
+        return OutlineScore(class_name, wings, searched, np.zeros(0), 0, math.inf, False)
     residuals = fit_residuals_px(fit)
     costs = np.minimum((residuals / config.sigma_px) ** 2, config.outlier_sigmas**2)
     median = float(np.median(np.abs(residuals))) if len(residuals) else math.inf
-    return OutlineScore(class_name, wings, searched, costs, int(np.sum(np.abs(residuals) <= 1.0)), median)
+    inliers = int(np.sum(np.abs(residuals) <= 1.0))
+    return OutlineScore(class_name, wings, searched, costs, inliers, median, supported)
 
 
 def outline_log_likelihoods(scores: list[OutlineScore], config: OutlineTypesConfig) -> list[OutlineTypeFit]:
     """Each scored type's log-likelihood relative to the best (nats, in ``[−max_log_odds, 0]``;
     the formula in :mod:`patriot.pipelines.outline_types_config`). A type scored twice (both wing
-    models) keeps its better score. Empty when fewer than two types have outline points."""
+    models) keeps its better score. Empty when fewer than two types have outline points, or when
+    the best-scoring type's fit is not ``supported``: from a start too far off for any type's
+    outline to settle, a part of one type's outline locked onto some edges beats the others'
+    failed fits without telling the type."""
     outlier = config.outlier_sigmas**2
     best_of: dict[str, tuple[float, OutlineScore]] = {}
     for score in scores:
@@ -111,7 +120,9 @@ def outline_log_likelihoods(scores: list[OutlineScore], config: OutlineTypesConf
     if len(best_of) < 2 or not searched:
         return []
     independent = min(searched) / config.points_per_independent
-    lowest = min(cost for cost, _ in best_of.values())
+    lowest, best = min(best_of.values(), key=lambda item: item[0])
+    if not best.supported:
+        return []
     return [
         OutlineTypeFit(
             class_name=name,
@@ -226,8 +237,18 @@ def compare_outline_types(
                 for wing in wings:
                     model = refiner.models(replace(pose, class_name=class_name), wing)
                     fit = fit_outline(model, start, views, search_px=cfg.search_px, min_edge=cfg.min_edge)
+                    supported = fit is not None and refiner._supported(fit)
                     scores.append(
-                        score_fit(class_name, wing, fit, start, types_cfg, cfg.max_shift_m, cfg.max_turn_deg)
+                        score_fit(
+                            class_name,
+                            wing,
+                            fit,
+                            start,
+                            types_cfg,
+                            cfg.max_shift_m,
+                            cfg.max_turn_deg,
+                            supported,
+                        )
                     )
         runs += needed
         if fits_left is not None:
