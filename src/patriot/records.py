@@ -106,7 +106,8 @@ class TypeFit:
     ``class_name``: the type tried; ``wings``: the wing model that fitted better; ``residuals_px``:
     the reprojection error (pixels) of every keypoint the solve used, all cameras, in order (the
     same keypoints for every type tried on one aircraft); ``rms_px``: RMS over the inliers;
-    ``n_inliers``: keypoints not rejected as outliers.
+    ``n_inliers``: keypoints not rejected as outliers; ``pose``: the type's solved deck pose
+    (x m, y m, yaw deg; None: not kept), where the outline comparison starts that type's fit.
     """
 
     class_name: str
@@ -114,6 +115,29 @@ class TypeFit:
     residuals_px: tuple[float, ...]
     rms_px: float
     n_inliers: int
+    pose: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class OutlineTypeFit:
+    """How well one aircraft type's mesh outline fitted one aircraft's image edges at one time step
+    (:mod:`patriot.pipelines.outline_types`: every type compared is fitted from the same start,
+    in the same cameras, with the same occluders).
+
+    ``class_name``: the type tried; ``wings``: its wing model; ``searched``: outline points
+    searched for an edge, all cameras (one per silhouette pixel); ``inliers``: those within 1 px of
+    an edge after the fit; ``median_px``: median point-to-edge distance over the points that found
+    an edge (px; inf where none did); ``log_likelihood``: the type's robust log-likelihood
+    relative to the best type compared (nats, in ``[−cap, 0]``, 0 for the best), as the type
+    belief weighs it.
+    """
+
+    class_name: str
+    wings: str
+    searched: int
+    inliers: int
+    median_px: float
+    log_likelihood: float
 
 
 @dataclass(frozen=True)
@@ -123,11 +147,14 @@ class TypeEvidence:
 
     ``votes``: (class, confidence) of each camera's detection of it, the class the detector named
     (sets cropped where a track predicted the aircraft, which carry the track's class, are left
-    out); ``fits``: one :class:`TypeFit` per type the solver fitted (empty: no types compared).
+    out); ``fits``: one :class:`TypeFit` per type the solver fitted (empty: no types compared);
+    ``outline_fits``: one :class:`OutlineTypeFit` per type whose outline was fitted to the images
+    (empty: no outlines compared).
     """
 
     votes: tuple[tuple[str, float], ...] = ()
     fits: tuple[TypeFit, ...] = ()
+    outline_fits: tuple[OutlineTypeFit, ...] = ()
 
 
 #: A person's ``role`` (SPEC 3) when no jersey colour could be read: from one frame or voted on a track.
