@@ -98,7 +98,7 @@ def test_stage_fields_are_never_written():
         edges_seen=(True, False, True, True), edge_sigma_px=2.0, track_seed="T001", cameras=("a", None),
         member_ids=("x", "y"), rms_px=1.5, yaw_axis=True, axis_sigma_deg=3.0, axis_rival_gap=9.0,
         axis_deg=30.0, outline_px=0.8, outline_points=120, outline="cut", heading_contested=True,
-        type_candidates=("fa18", "e2"),
+        outline_share=0.5, type_candidates=("fa18", "e2"),
     )  # fmt: skip
     assert list(pose.to_json()) == list(POSE_JSON)
 

@@ -193,7 +193,9 @@ class DeckPose:
       (their median, px), ``outline_points`` (outline points fitted), ``outline`` (``"cut"``: the
       time budget stopped the search after some fits, ``"unrefined"``: before any, ``"mismatch"``:
       the fit was of the wrong shape and the keypoint pose stands), ``heading_contested`` (fits too weak to overrule
-      the track's prediction: ``yaw_deg`` dropped);
+      the track's prediction: ``yaw_deg`` dropped), ``outline_share`` (the outline fit's weight in
+      the yaw where it was combined with the keypoint pose by information, in [0, 1]; 1: the
+      fit stands alone; :mod:`patriot.pipelines.outline_trust`);
     - a track's prediction: ``type_candidates`` (the types for the solver to fit, most probable
       first; None: sure of ``class_name``).
     """
@@ -242,6 +244,7 @@ class DeckPose:
     outline_points: int | None = None
     outline: str | None = None
     heading_contested: bool = False
+    outline_share: float | None = None
     # a track's prediction
     type_candidates: tuple[str, ...] | None = None
 

@@ -10,8 +10,13 @@ the pose is not trusted, the search tries the other wing state, the tracker's pr
 turns, for a new aircraft slides along its cameras' ray, then a heading sweep
 (:meth:`OutlineRefiner._searching`); a fit far from the prediction must be well supported to
 overrule it, and one whose median residual tells a wrong shape is not kept (``outline`` =
-"mismatch"). If nothing is trusted, the solver's pose stands. A kept pose carries ``outline_px`` (RMS point-to-edge distance) and the fit's
-covariance times ``covariance_inflation``.
+"mismatch"). If nothing is trusted, the solver's pose stands. A kept fit is combined with the
+keypoint pose by their information (:meth:`OutlineRefiner._weighed`,
+:mod:`patriot.pipelines.outline_trust`): where the outline pins the pose far tighter than the
+keypoints (an aircraft seen large, in several cameras) the pose is the fit's; where it does not (one
+far camera) the pose lies between the two. A kept pose carries ``outline_px`` (RMS point-to-edge
+distance), ``outline_share`` (the fit's weight in its yaw) and the combined covariance (the fit's
+times ``covariance_inflation`` where it stands alone).
 
 A time step's aircraft are searched side by side on ``workers`` threads, each against the fused
 poses as given (never another's refined pose), so the poses do not depend on the workers. A step
@@ -49,6 +54,7 @@ from patriot.geometry.outline import (
 from patriot.geometry.pose import planar_pose_to_deck
 from patriot.pipelines.outline_budget import OutlineWork, Search, Stage, StepBudget, run_searches
 from patriot.pipelines.outline_config import OutlineConfig
+from patriot.pipelines.outline_trust import fuse_outline_with_keypoints
 from patriot.records import DeckPose, wrap_deg, wrap_rad
 
 
@@ -174,9 +180,43 @@ class OutlineRefiner:
         settled = run_searches([search for _, _, search in queued], budget, cfg.workers, work)
         out = list(poses)
         for (_, index, _), pose in zip(queued, settled, strict=True):
-            out[index] = pose
+            out[index] = self._weighed(poses[index], pose)
         work.seconds = time.perf_counter() - start
         return OutlineResult(out, work)
+
+    def _weighed(self, given: DeckPose, settled: DeckPose) -> DeckPose:
+        """The pose a search settled on, combined with the keypoint pose ``given`` by their
+        information where it is an outline fit (:mod:`patriot.pipelines.outline_trust`): the
+        keypoint covariance times ``keypoint_covariance_inflation``, the fit's as handed to the
+        tracker. The fit stands alone where the option is off, either covariance is unusable or
+        the two disagree beyond ``fusion_max_chi2``; ``outline_share`` says how much of the fit's
+        yaw the pose took (1: all of it)."""
+        inflation = self.config.keypoint_covariance_inflation
+        if (
+            inflation is None
+            or settled.outline_px is None
+            or settled.yaw_deg is None
+            or given.yaw_deg is None
+            or given.covariance is None
+        ):
+            return settled
+        fused = fuse_outline_with_keypoints(
+            _pose_tuple(given),
+            np.asarray(given.covariance, float) * inflation,
+            _pose_tuple(settled),
+            settled.covariance,
+            self.config.fusion_max_chi2,
+        )
+        if fused is None:
+            return replace(settled, outline_share=1.0)
+        return replace(
+            settled,
+            x=fused.x,
+            y=fused.y,
+            yaw_deg=math.degrees(fused.yaw),
+            covariance=fused.covariance,
+            outline_share=round(fused.outline_share, 3),
+        )
 
     def _priority(self, pose: DeckPose, prior: DeckPose | None, beside_track: bool) -> tuple[int, float]:
         """The order in which the step's aircraft are searched, smallest first (:meth:`refine`): a

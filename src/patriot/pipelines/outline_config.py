@@ -32,11 +32,22 @@ more off the edges the rest has settled on (0.5–0.8 px). A fit whose median ex
 ``max_median_residual_px`` is of the wrong shape and is not kept. A mesh only 2–4 % off in its
 parts (0.43–0.55 px) is not told from image noise this way and its fit is kept; it pulls the
 heading right at a cost of about a decimetre in position (``benchmarks/outline_mismatch.py``).
+
+Trust. A kept fit and the keypoint pose it started from are two estimates of one pose, each with
+a covariance from its own residuals and Jacobian, so each says how well what entered it (the
+cameras, the keypoints, the outline's pixels) pins x, y and yaw. They are combined by their
+information (``keypoint_covariance_inflation``; :mod:`patriot.pipelines.outline_trust`): an
+aircraft seen large in several cameras takes the outline's pose, whose yaw its hundreds of
+pixels pin far tighter; one seen in a single far camera, small or cut by the image's edge, whose
+outline pins the yaw no better than the keypoints, lies between the two. Where they disagree
+beyond ``fusion_max_chi2`` the fit stands alone.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from patriot.pipelines.outline_trust import CHI2_99_3DOF
 
 VALIDATION_SWEEP = "benchmarks/outline_thresholds.py → benchmarks/results/outline_thresholds_validation.json"
 
@@ -166,10 +177,27 @@ class OutlineConfig:
     marked ``outline = "mismatch"``. None: off.
     Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
 
+    keypoint_covariance_inflation: float | None = 1.0
+    """Factor on the keypoint solve's covariance where a kept outline fit is combined with the
+    keypoint pose by their information (module doc: Trust; :mod:`patriot.pipelines.outline_trust`).
+    1: the solve's own σ²·(JᵀJ)⁻¹, its keypoints taken as independent (one network output each);
+    None: the outline fit stands alone.
+    Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
+
+    fusion_max_chi2: float = CHI2_99_3DOF
+    """Mahalanobis χ² of the outline fit's difference from the keypoint pose (over the sum of
+    their covariances) above which the two are not combined and the fit stands alone: one of them
+    is grossly wrong. The 99 % point of χ² with 3 degrees of freedom (11.34), a bound of the
+    estimates' noise, not swept."""
+
     def __post_init__(self) -> None:
         if self.workers < 1:
             raise ValueError(f"workers must be at least 1, got {self.workers}")
         if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
             raise ValueError(f"max_fits_per_step must be 0 or more, got {self.max_fits_per_step}")
+        if self.keypoint_covariance_inflation is not None and not self.keypoint_covariance_inflation > 0:
+            raise ValueError(
+                f"keypoint_covariance_inflation must be above 0 or None, got {self.keypoint_covariance_inflation}"
+            )
         if self.budget_s is not None and self.budget_s < 0:
             raise ValueError(f"budget_s must be 0 or more, got {self.budget_s}")
