@@ -111,6 +111,11 @@ def main() -> None:
         action="store_true",
         help="allow the evaluation suite: a run that reports the chosen settings, with no --set",
     )
+    parser.add_argument(
+        "--no-baseline",
+        action="store_true",
+        help="run the --set candidates only, not the defaults (a sweep split across processes)",
+    )
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     candidates = parse_candidates(args.set)
@@ -135,7 +140,9 @@ def main() -> None:
         "defaults": {k: v for k, v in asdict(base).items() if k != "workers"},
         "runs": [],
     }
-    for name, value in [(None, None), *candidates]:
+    if args.no_baseline and not candidates:
+        raise SystemExit("--no-baseline runs the --set candidates only; give at least one")
+    for name, value in ([] if args.no_baseline else [(None, None)]) + candidates:
         config = base if name is None else replace(base, **{name: value})
         variant = Variant(args.pipeline, "deck", outline=config)
         began = time.perf_counter()

@@ -66,3 +66,9 @@ def test_the_oracle_or_an_unknown_pipeline_is_refused_before_any_work(monkeypatc
         message = run_main(script, monkeypatch, "--pipeline", name, "--cache", str(tmp_path))
         assert f"--pipeline {name!r}: not an image pipeline" in message
     assert not any(tmp_path.iterdir())
+
+
+def test_no_baseline_without_candidates_is_refused_before_any_work(monkeypatch, tmp_path):
+    message = run_main(sweep_script(), monkeypatch, "--cache", str(tmp_path), "--no-baseline")
+    assert "--no-baseline runs the --set candidates only" in message
+    assert not any(tmp_path.iterdir())
