@@ -106,13 +106,14 @@ def _poses():
 
 def test_the_refiner_combines_a_kept_fit_and_leaves_the_rest():
     given, fit = _poses()
-    fused = OutlineRefiner()._weighed(given, fit)
+    fused = OutlineRefiner(OutlineConfig(keypoint_covariance_inflation=1.0))._weighed(given, fit)
     assert 0.0 < wrap_deg(fused.yaw_deg - 180.0) < 0.6 and 0.3 < fused.outline_share < 0.7
     assert fused.outline_px == fit.outline_px  # the fit's record stays
     alone = OutlineRefiner(OutlineConfig(keypoint_covariance_inflation=None))._weighed(given, fit)
     assert alone is fit
     looser = OutlineRefiner(OutlineConfig(keypoint_covariance_inflation=4.0))._weighed(given, fit)
-    assert looser.outline_share > fused.outline_share  # keypoints trusted less: more of the fit
+    # keypoints trusted less, more of the fit: σ² 0.33² × 4 against 0.3² → share 0.83
+    assert looser.outline_share == pytest.approx(4 * 0.33**2 / (4 * 0.33**2 + 0.3**2), abs=1e-3)
     unrefined = replace(fit, outline_px=None)
     assert OutlineRefiner()._weighed(given, unrefined) is unrefined  # no fit: nothing to weigh
     turned = replace(fit, yaw_deg=205.0)  # 25° off the keypoints: the search's turned start won

@@ -95,24 +95,30 @@ def far_view(tmp_path_factory):
 
 def test_in_a_single_far_view_the_keypoints_hold_the_yaw_the_outline_misses(far_view):
     """The outline fit alone settles half a degree off (0.45–0.6° from starts near the truth), at
-    the edge of the spec, while the keypoint pose is a fifth of a degree off; the outline pins the
-    yaw no better than the keypoints do (σ within a factor of 2), so the pose takes part of each
-    and lands well in spec, nearer the truth than the fit."""
+    the edge of the spec, while the keypoint pose is a fifth of a degree off on the other side;
+    the outline pins the yaw no better than the keypoints do (σ within a factor of 2), so the pose
+    takes part of each: between the two, nearer the truth than the fit and in spec. The less the
+    keypoints' covariance is inflated, the more of their yaw it takes."""
     cameras, images, truth = far_view
     given = keypoint_pose(truth, cameras, seed=0)
     (alone,) = OutlineRefiner(NO_FUSION)([given], images, cameras)
-    (fused,) = OutlineRefiner(OutlineConfig(workers=1))([given], images, cameras)
-    assert alone.outline_px is not None and fused.outline_px is not None  # both refined
     fit_m, fit_deg = errors(alone, truth)
     given_m, given_deg = errors(given, truth)
-    fused_m, fused_deg = errors(fused, truth)
+    assert alone.outline_px is not None and fit_m < 0.15 and given_m < 0.15
     assert fit_deg > 0.4 and given_deg < fit_deg - 0.2  # the renderer's truth: the keypoints are better
-    sigma_ratio = math.sqrt(alone.covariance[2, 2] / given.covariance[2, 2])
-    assert 0.5 < sigma_ratio < 2.0
-    assert 0.2 < fused.outline_share < 0.8
-    assert fused_deg < 0.4 and fused_deg < fit_deg - 0.1
-    assert fused_m < 0.15 and fit_m < 0.15 and given_m < 0.15  # the position: both are close
-    assert fused.covariance[2, 2] < min(alone.covariance[2, 2], given.covariance[2, 2])
+    assert 0.5 < math.sqrt(alone.covariance[2, 2] / given.covariance[2, 2]) < 2.0
+    fit_turn = wrap_deg(alone.yaw_deg - given.yaw_deg)
+    shares = []
+    for inflation in (OutlineConfig().keypoint_covariance_inflation, 1.0):
+        config = OutlineConfig(workers=1, keypoint_covariance_inflation=inflation)
+        (fused,) = OutlineRefiner(config)([given], images, cameras)
+        fused_m, fused_deg = errors(fused, truth)
+        turn = wrap_deg(fused.yaw_deg - given.yaw_deg)
+        assert 0.0 < turn / fit_turn < 0.95  # between the keypoints' yaw and the fit's
+        assert fused_deg < 0.5 and fused_deg < fit_deg - 0.05 and fused_m < 0.15
+        assert fused.covariance[2, 2] < min(alone.covariance[2, 2], given.covariance[2, 2])
+        shares.append(fused.outline_share)
+    assert 0.3 < shares[1] < shares[0] < 0.95  # σ 2× → the share from about 0.65 to 0.88
 
 
 def test_a_well_seen_aircraft_takes_the_outlines_pose(outline_scene):

@@ -50,6 +50,12 @@ from dataclasses import dataclass
 from patriot.pipelines.outline_trust import CHI2_99_3DOF
 
 VALIDATION_SWEEP = "benchmarks/outline_thresholds.py → benchmarks/results/outline_thresholds_validation.json"
+TRUST_SWEEP = (
+    "benchmarks/outline_thresholds.py with keypoint_covariance_inflation 1 as the default: "
+    "--set keypoint_covariance_inflation=none → benchmarks/results/outline_trust_validation.json; "
+    "--no-baseline --set keypoint_covariance_inflation=4 → "
+    "benchmarks/results/outline_trust_validation_inflation4.json"
+)
 
 
 @dataclass(frozen=True)
@@ -177,12 +183,15 @@ class OutlineConfig:
     marked ``outline = "mismatch"``. None: off.
     Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
 
-    keypoint_covariance_inflation: float | None = 1.0
+    keypoint_covariance_inflation: float | None = 4.0
     """Factor on the keypoint solve's covariance where a kept outline fit is combined with the
     keypoint pose by their information (module doc: Trust; :mod:`patriot.pipelines.outline_trust`).
-    1: the solve's own σ²·(JᵀJ)⁻¹, its keypoints taken as independent (one network output each);
-    None: the outline fit stands alone.
-    Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
+    1 would take the solve's own σ²·(JᵀJ)⁻¹, its keypoints as independent; 4 (σ doubled) counts
+    their errors as partly shared (one network's heatmaps, one keypoint model that departs from
+    the airframe) and also widens the χ² gate by as much. None: the outline fit stands alone.
+    Chosen on the validation suite (:data:`TRUST_SWEEP`): with the hrnet pipeline, in spec 75.2 %
+    alone, 78.7 % at 1, 78.8 % at 4 (heading p95 2.37°, 2.36°, 1.98°; false aircraft and identity
+    switches the same)."""
 
     fusion_max_chi2: float = CHI2_99_3DOF
     """Mahalanobis χ² of the outline fit's difference from the keypoint pose (over the sum of
