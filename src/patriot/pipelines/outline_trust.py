@@ -2,8 +2,9 @@
 aircraft's (x, y, yaw) combined by their information (inverse covariance).
 
 Both are Gauss–Newton estimates with a covariance from their own residuals and Jacobian: the
-keypoint solve's σ²·(JᵀJ)⁻¹ over its keypoints in every camera, the outline fit's over its outline
-points (times the refiner's ``covariance_inflation``). Each covariance says how well its estimate
+keypoint solve's σ²·(JᵀJ)⁻¹ over its keypoints in every camera (times the refiner's
+``keypoint_covariance_inflation``), the outline fit's over its outline points (times its
+``covariance_inflation``). Each covariance says how well its estimate
 is determined by what enters it: how many cameras, how many keypoints or outline pixels, and how
 far apart they lie in each image. An aircraft seen large in several cameras has an outline of
 hundreds of well-spread pixels, whose yaw is pinned far tighter than by its keypoints (its
