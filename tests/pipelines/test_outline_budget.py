@@ -17,8 +17,9 @@ import pytest
 from patriot.assets import aircraft_classes
 from patriot.cli import main
 from patriot.data.rendered import RenderedDataset
-from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, refine_estimate_poses
+from patriot.pipelines.outline import OutlineConfig, OutlineRefiner
 from patriot.pipelines.outline_budget import STAGE_ORDER, OutlineWork, Stage, StepBudget, run_searches
+from patriot.pipelines.outline_stage import refine_estimate_poses
 from patriot.records import DeckPose
 from tests.pose_fields import carried
 

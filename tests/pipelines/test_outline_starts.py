@@ -172,8 +172,8 @@ def test_a_fit_with_hundreds_of_edge_points_needs_less_of_its_outline_on_edges()
     def fit(fraction: float, inliers: int, points: int = 1000):
         return SimpleNamespace(inlier_fraction=fraction, inliers=inliers, points=points)
 
-    assert refiner._supported(fit(cfg.min_inlier_fraction, 100))
-    assert refiner._supported(fit(between, cfg.min_supported_inliers))
-    assert not refiner._supported(fit(between, cfg.min_supported_inliers - 1))
-    assert not refiner._supported(fit(cfg.min_supported_fraction - 0.01, 600))
-    assert not refiner._supported(fit(0.9, 50, points=50))  # too few edge points found at all
+    assert refiner.supported(fit(cfg.min_inlier_fraction, 100))
+    assert refiner.supported(fit(between, cfg.min_supported_inliers))
+    assert not refiner.supported(fit(between, cfg.min_supported_inliers - 1))
+    assert not refiner.supported(fit(cfg.min_supported_fraction - 0.01, 600))
+    assert not refiner.supported(fit(0.9, 50, points=50))  # too few edge points found at all

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from patriot.pipelines.oracle import OraclePipeline
-from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, refine_estimate_poses
+from patriot.pipelines.outline import OutlineConfig, OutlineRefiner
+from patriot.pipelines.outline_stage import refine_estimate_poses
 from patriot.pipelines.outline_types import OutlineScore, compared_types, outline_log_likelihoods
 from patriot.pipelines.outline_types_config import OutlineTypesConfig
 from patriot.pipelines.runner import process_step

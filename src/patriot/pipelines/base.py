@@ -21,7 +21,7 @@ class FrameEstimate:
     them (``camera`` set); keypoints: per-camera keypoint estimates (for keypoint errors);
     stage_seconds: wall time per stage (e.g. detector, keypoints, solver, fusion), seconds;
     stage_counts: work done per stage where a stage counts it (e.g. the outline's fits, and the
-    aircraft its budget left unrefined: :func:`patriot.pipelines.outline.refine_estimate_poses`).
+    aircraft its budget left unrefined: :func:`patriot.pipelines.outline_stage.refine_estimate_poses`).
     """
 
     frame: int

@@ -68,7 +68,8 @@ from patriot.models.encdec import (
 )
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.ground_assets import GroundAssetPlacer, add_ground_assets, boxes_from_detections
-from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner, refine_estimate_poses
+from patriot.pipelines.outline import OutlineConfig, OutlineRefiner, outline_refiner
+from patriot.pipelines.outline_stage import refine_estimate_poses
 from patriot.pipelines.solving import DUPLICATE_FRACTION, duplicate_radii
 from patriot.pipelines.topdown import (
     Crop,

@@ -10,8 +10,13 @@ the pose is not trusted, the search tries the other wing state, the tracker's pr
 turns, for a new aircraft slides along its cameras' ray, then a heading sweep
 (:meth:`OutlineRefiner._searching`); a fit far from the prediction must be well supported to
 overrule it, and one whose median residual tells a wrong shape is not kept (``outline`` =
-"mismatch"). If nothing is trusted, the solver's pose stands. A kept pose carries ``outline_px`` (RMS point-to-edge distance) and the fit's
-covariance times ``covariance_inflation``.
+"mismatch"). If nothing is trusted, the solver's pose stands. A kept fit is combined with the
+keypoint pose by their information (:meth:`OutlineRefiner._weighed`,
+:mod:`patriot.pipelines.outline_trust`): where the outline pins the pose far tighter than the
+keypoints (an aircraft seen large, in several cameras) the pose is the fit's; where it does not (one
+far camera) the pose lies between the two. A kept pose carries ``outline_px`` (RMS point-to-edge
+distance), ``outline_share`` (the fit's weight in its yaw) and the combined covariance (the fit's
+times ``covariance_inflation`` where it stands alone).
 
 A time step's aircraft are searched side by side on ``workers`` threads, each against the fused
 poses as given (never another's refined pose), so the poses do not depend on the workers. A step
@@ -49,6 +54,7 @@ from patriot.geometry.outline import (
 from patriot.geometry.pose import planar_pose_to_deck
 from patriot.pipelines.outline_budget import OutlineWork, Search, Stage, StepBudget, run_searches
 from patriot.pipelines.outline_config import OutlineConfig
+from patriot.pipelines.outline_trust import fuse_outline_with_keypoints
 from patriot.records import DeckPose, wrap_deg, wrap_rad
 
 
@@ -133,7 +139,7 @@ class OutlineRefiner:
         priors = priors or []
         gradients: dict[str, EdgeGradients] = {}
         silhouettes: dict[tuple[str, int], np.ndarray] = {}  # each aircraft drawn once per camera
-        track_of = [self._nearest_prior_index(p, priors, cfg.duplicate_prior_m) for p in poses]
+        track_of = [self.nearest_prior_index(p, priors, cfg.duplicate_prior_m) for p in poses]
         queued: list[tuple[tuple[int, float], int, Search]] = []
         for index, pose in enumerate(poses):
             if pose.class_name not in self.aircraft or pose.yaw_deg is None:
@@ -157,14 +163,14 @@ class OutlineRefiner:
                     OutlineView(
                         cameras[name],
                         gradients[name],
-                        self._blocked(
+                        self.blocked(
                             cameras[name], poses[index], poses, others, images[name].shape[:2], silhouettes
                         ),
                     )
                     for name in names
                 ]
 
-            prior = self._nearest_prior(pose, priors)
+            prior = self.nearest_prior(pose, priors)
             beside_track = prior is None and track_of[index] is not None
             search = self._searching(pose, views, prior, beside_track=beside_track)
             queued.append((self._priority(pose, prior, beside_track), index, search))
@@ -174,9 +180,43 @@ class OutlineRefiner:
         settled = run_searches([search for _, _, search in queued], budget, cfg.workers, work)
         out = list(poses)
         for (_, index, _), pose in zip(queued, settled, strict=True):
-            out[index] = pose
+            out[index] = self._weighed(poses[index], pose)
         work.seconds = time.perf_counter() - start
         return OutlineResult(out, work)
+
+    def _weighed(self, given: DeckPose, settled: DeckPose) -> DeckPose:
+        """The pose a search settled on, combined with the keypoint pose ``given`` by their
+        information where it is an outline fit (:mod:`patriot.pipelines.outline_trust`): the
+        keypoint covariance times ``keypoint_covariance_inflation``, the fit's as handed to the
+        tracker. The fit stands alone where the option is off, either covariance is unusable or
+        the two disagree beyond ``fusion_max_chi2``; ``outline_share`` says how much of the fit's
+        yaw the pose took (1: all of it)."""
+        inflation = self.config.keypoint_covariance_inflation
+        if (
+            inflation is None
+            or settled.outline_px is None
+            or settled.yaw_deg is None
+            or given.yaw_deg is None
+            or given.covariance is None
+        ):
+            return settled
+        fused = fuse_outline_with_keypoints(
+            _pose_tuple(given),
+            np.asarray(given.covariance, float) * inflation,
+            _pose_tuple(settled),
+            settled.covariance,
+            self.config.fusion_max_chi2,
+        )
+        if fused is None:
+            return replace(settled, outline_share=1.0)
+        return replace(
+            settled,
+            x=fused.x,
+            y=fused.y,
+            yaw_deg=math.degrees(fused.yaw),
+            covariance=fused.covariance,
+            outline_share=round(fused.outline_share, 3),
+        )
 
     def _priority(self, pose: DeckPose, prior: DeckPose | None, beside_track: bool) -> tuple[int, float]:
         """The order in which the step's aircraft are searched, smallest first (:meth:`refine`): a
@@ -200,11 +240,11 @@ class OutlineRefiner:
         """The cameras with an image in which the pose's reference point, 1 m up, is in view."""
         return [name for name, camera in cameras.items() if name in images and _sees(camera, pose)]
 
-    def _nearest_prior(self, pose: DeckPose, priors: list[DeckPose]) -> DeckPose | None:
-        index = self._nearest_prior_index(pose, priors, self.config.prior_gate_m)
+    def nearest_prior(self, pose: DeckPose, priors: list[DeckPose]) -> DeckPose | None:
+        index = self.nearest_prior_index(pose, priors, self.config.prior_gate_m)
         return None if index is None else priors[index]
 
-    def _nearest_prior_index(self, pose: DeckPose, priors: list[DeckPose], within_m: float) -> int | None:
+    def nearest_prior_index(self, pose: DeckPose, priors: list[DeckPose], within_m: float) -> int | None:
         """The index of the aircraft prediction (with a heading) nearest ``pose`` within ``within_m``."""
         near = [
             (math.hypot(p.x - pose.x, p.y - pose.y), i)
@@ -214,7 +254,7 @@ class OutlineRefiner:
         near = [(d, i) for d, i in near if d <= within_m]
         return min(near)[1] if near else None
 
-    def _blocked(
+    def blocked(
         self,
         camera: Camera,
         pose: DeckPose,
@@ -433,7 +473,7 @@ class OutlineRefiner:
         point-to-edge distance (px)."""
         return replace(pose, outline="mismatch", outline_median_px=refined.outline_median_px)
 
-    def _supported(self, fit: OutlineFit) -> bool:
+    def supported(self, fit: OutlineFit) -> bool:
         """Enough of the outline on edges: ``min_points`` found and ``min_inlier_fraction`` within
         1 px, or ``min_supported_inliers`` points within 1 px at ``min_supported_fraction`` (a far
         camera among the views pulls the fraction down while the near ones hold hundreds)."""
@@ -452,14 +492,14 @@ class OutlineRefiner:
         if (
             fit is not None
             and fit.points >= cfg.min_points
-            and not self._supported(fit)
+            and not self.supported(fit)
             and fit.inlier_fraction >= cfg.polish_from_fraction
         ):  # on its way but not there (a start ~30° off): one more search schedule from where it ended
             again = fit_outline(
                 model, (fit.x, fit.y, fit.yaw), views, search_px=cfg.search_px, min_edge=cfg.min_edge
             )
             fit = again if again is not None and again.inliers > fit.inliers else fit
-        if fit is None or not self._supported(fit):
+        if fit is None or not self.supported(fit):
             return None
         turn = math.degrees(abs(wrap_rad(fit.yaw - math.radians(start.yaw_deg or 0.0))))
         if math.hypot(fit.x - start.x, fit.y - start.y) > cfg.max_shift_m or turn > cfg.max_turn_deg:
@@ -473,34 +513,3 @@ def outline_refiner(outline: bool | OutlineConfig) -> OutlineRefiner | None:
     if isinstance(outline, OutlineConfig):
         return OutlineRefiner(outline)
     return OutlineRefiner() if outline else None
-
-
-def refine_estimate_poses(
-    refiner: OutlineRefiner | None,
-    poses: list[DeckPose],
-    images: dict[str, np.ndarray] | None,
-    cameras: dict[str, Camera],
-    stage_seconds: dict[str, float],
-    priors: list[DeckPose] | None = None,
-    stage_counts: dict[str, int] | None = None,
-) -> list[DeckPose]:
-    """``refiner`` applied to a time step's fused poses (with the tracker's ``priors``), its time in
-    ``stage_seconds["outline"]`` and, with ``stage_counts``, its work there: ``outline_fits`` (fits
-    run), ``outline_cut`` and ``outline_unrefined`` (aircraft whose search the budget stopped
-    after some fits, or before any: :class:`OutlineWork`), ``outline_type_fits`` (the rival types'
-    fits, with the comparison on: :mod:`patriot.pipelines.outline_types`); the poses unchanged without a refiner or images."""
-    if refiner is None or images is None:
-        return poses
-    from patriot.pipelines.outline_types import compare_outline_types  # it builds on this module
-
-    result = refiner.refine(poses, images, cameras, priors)
-    began = time.perf_counter()
-    refined, type_fits = compare_outline_types(refiner, poses, result, images, cameras, priors)
-    stage_seconds["outline"] = result.work.seconds + (time.perf_counter() - began)
-    if stage_counts is not None:
-        stage_counts["outline_fits"] = result.work.fits
-        stage_counts["outline_cut"] = result.work.cut
-        stage_counts["outline_unrefined"] = result.work.unrefined
-        if refiner.config.types.enabled:
-            stage_counts["outline_type_fits"] = type_fits
-    return refined

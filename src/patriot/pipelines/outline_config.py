@@ -32,15 +32,31 @@ more off the edges the rest has settled on (0.5–0.8 px). A fit whose median ex
 ``max_median_residual_px`` is of the wrong shape and is not kept. A mesh only 2–4 % off in its
 parts (0.43–0.55 px) is not told from image noise this way and its fit is kept; it pulls the
 heading right at a cost of about a decimetre in position (``benchmarks/outline_mismatch.py``).
+
+Trust. A kept fit and the keypoint pose it started from are two estimates of one pose, each with
+a covariance from its own residuals and Jacobian, so each says how well what entered it (the
+cameras, the keypoints, the outline's pixels) pins x, y and yaw. They are combined by their
+information (``keypoint_covariance_inflation``; :mod:`patriot.pipelines.outline_trust`): an
+aircraft seen large in several cameras takes the outline's pose, whose yaw its hundreds of
+pixels pin far tighter; one seen in a single far camera, small or cut by the image's edge, whose
+outline pins the yaw no better than the keypoints, lies between the two. Where they disagree
+beyond ``fusion_max_chi2`` the fit stands alone.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from patriot.pipelines.outline_trust import CHI2_99_3DOF
 from patriot.pipelines.outline_types_config import OutlineTypesConfig
 
 VALIDATION_SWEEP = "benchmarks/outline_thresholds.py → benchmarks/results/outline_thresholds_validation.json"
+TRUST_SWEEP = (
+    "benchmarks/outline_thresholds.py with keypoint_covariance_inflation 1 as the default: "
+    "--set keypoint_covariance_inflation=none → benchmarks/results/outline_trust_validation.json; "
+    "--no-baseline --set keypoint_covariance_inflation=4 → "
+    "benchmarks/results/outline_trust_validation_inflation4.json"
+)
 
 
 @dataclass(frozen=True)
@@ -172,10 +188,30 @@ class OutlineConfig:
     """Whether the rival types' outlines are fitted where a track is unsure of its type, and how
     their fits weigh as type evidence (:mod:`patriot.pipelines.outline_types`)."""
 
+    keypoint_covariance_inflation: float | None = 4.0
+    """Factor on the keypoint solve's covariance where a kept outline fit is combined with the
+    keypoint pose by their information (module doc: Trust; :mod:`patriot.pipelines.outline_trust`).
+    1 would take the solve's own σ²·(JᵀJ)⁻¹, its keypoints as independent; 4 (σ doubled) counts
+    their errors as partly shared (one network's heatmaps, one keypoint model that departs from
+    the airframe) and also widens the χ² gate by as much. None: the outline fit stands alone.
+    Chosen on the validation suite (:data:`TRUST_SWEEP`): with the hrnet pipeline, in spec 75.2 %
+    alone, 78.7 % at 1, 78.8 % at 4 (heading p95 2.37°, 2.36°, 1.98°; false aircraft and identity
+    switches the same)."""
+
+    fusion_max_chi2: float = CHI2_99_3DOF
+    """Mahalanobis χ² of the outline fit's difference from the keypoint pose (over the sum of
+    their covariances) above which the two are not combined and the fit stands alone: one of them
+    is grossly wrong. The 99 % point of χ² with 3 degrees of freedom (11.34), a bound of the
+    estimates' noise, not swept."""
+
     def __post_init__(self) -> None:
         if self.workers < 1:
             raise ValueError(f"workers must be at least 1, got {self.workers}")
         if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
             raise ValueError(f"max_fits_per_step must be 0 or more, got {self.max_fits_per_step}")
+        if self.keypoint_covariance_inflation is not None and not self.keypoint_covariance_inflation > 0:
+            raise ValueError(
+                f"keypoint_covariance_inflation must be above 0 or None, got {self.keypoint_covariance_inflation}"
+            )
         if self.budget_s is not None and self.budget_s < 0:
             raise ValueError(f"budget_s must be 0 or more, got {self.budget_s}")

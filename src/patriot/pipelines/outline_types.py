@@ -46,7 +46,7 @@ class OutlineScore:
     ``costs`` (per point that found an edge, ``min(r² / σ², outlier_sigmas²)``), ``inliers``
     (points within 1 px), ``median_px`` (median |r| over the points that found an edge; inf:
     none did) and ``supported``: whether the fit passed the refinement's support gates
-    (:meth:`patriot.pipelines.outline.OutlineRefiner._supported`) within its moves."""
+    (:meth:`patriot.pipelines.outline.OutlineRefiner.supported`) within its moves."""
 
     class_name: str
     wings: str
@@ -194,7 +194,7 @@ def compare_outline_types(
     fits_left = None if cfg.max_fits_per_step is None else cfg.max_fits_per_step - result.work.fits
     deadline = None if cfg.budget_s is None else started + cfg.budget_s - result.work.seconds
     priors = priors or []
-    track_of = [refiner._nearest_prior_index(p, priors, cfg.duplicate_prior_m) for p in fused]
+    track_of = [refiner.nearest_prior_index(p, priors, cfg.duplicate_prior_m) for p in fused]
     gradients: dict[str, EdgeGradients] = {}
     silhouettes: dict[tuple[str, int], np.ndarray] = {}
     out = list(result.poses)
@@ -203,7 +203,7 @@ def compare_outline_types(
         if pose.class_name not in refiner.aircraft or pose.yaw_deg is None:
             continue
         mismatched = types_cfg.compare_mismatched and refined.outline == "mismatch"
-        names = compared_types(pose, refiner._nearest_prior(pose, priors), mismatched)
+        names = compared_types(pose, refiner.nearest_prior(pose, priors), mismatched)
         views_of = refiner.views_of(pose, images, cameras)
         wings = [str(refined.wings)] if refined.wings in WINGS else list(WINGS)
         needed = sum(len(_starts(pose, refined, name)) for name in names) * len(wings)
@@ -227,7 +227,7 @@ def compare_outline_types(
             OutlineView(
                 cameras[name],
                 gradients[name],
-                refiner._blocked(cameras[name], pose, fused, others, images[name].shape[:2], silhouettes),
+                refiner.blocked(cameras[name], pose, fused, others, images[name].shape[:2], silhouettes),
             )
             for name in views_of
         ]
@@ -237,7 +237,7 @@ def compare_outline_types(
                 for wing in wings:
                     model = refiner.models(replace(pose, class_name=class_name), wing)
                     fit = fit_outline(model, start, views, search_px=cfg.search_px, min_edge=cfg.min_edge)
-                    supported = fit is not None and refiner._supported(fit)
+                    supported = fit is not None and refiner.supported(fit)
                     scores.append(
                         score_fit(
                             class_name,

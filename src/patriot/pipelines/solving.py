@@ -47,7 +47,8 @@ from patriot.geometry.deck_pose_batch import DeckPoseProblem, solve_deck_poses
 from patriot.geometry.pnp_svd import solve_pnp_svd
 from patriot.geometry.pose import KeypointObservation, PoseSolution
 from patriot.pipelines.base import FrameEstimate
-from patriot.pipelines.outline import OutlineRefiner, refine_estimate_poses
+from patriot.pipelines.outline import OutlineRefiner
+from patriot.pipelines.outline_stage import refine_estimate_poses
 from patriot.pipelines.track_hints import TrackHint, match_hints, project_hints
 from patriot.records import DeckPose, Keypoints, TypeEvidence, TypeFit
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
