@@ -170,3 +170,43 @@ def test_a_person_seen_by_two_cameras_is_fused_into_one(noon):
     assert len(fused) == 1 and len(camera_poses) == len(boxes)
     # two independent readings of one asset: the fused confidence is "at least one is right"
     assert fused[0].confidence == pytest.approx(1 - 0.1 ** len(boxes))
+
+
+def test_the_oracle_reads_each_persons_jersey_inside_its_labelled_box(noon):
+    dataset = RenderedDataset(noon)
+    frame_set = dataset.frames()[1]
+    estimate = build_pipeline("oracle", solver="deck", noise_px=0.0).process(
+        frame_set, dataset.camera_by_name
+    )
+    truth = {a.id: a for a in frame_set.truth.assets if a.class_name == "person"}
+    people = [p for p in estimate.poses if p.class_name == "person"]
+    assert "read_images" in estimate.stage_seconds
+    roles = {}
+    for person in people:
+        nearest = min(truth.values(), key=lambda a: math.hypot(person.x - a.x, person.y - a.y))
+        roles[nearest.role] = person.role
+    # the classifier reads every jersey of this render in its colour or as unknown (the test above);
+    # from the labelled boxes the oracle reads the same, fused over the cameras
+    assert all(read in (colour, "unknown") for colour, read in roles.items()), roles
+    assert sum(colour == read for colour, read in roles.items()) >= 6, roles
+
+
+def test_a_labels_only_dataset_gives_the_oracle_no_roles_and_no_error(noon, tmp_path):
+    for name in ("cameras.json", "truth.jsonl", "annotations.json"):
+        (tmp_path / name).write_bytes((noon / name).read_bytes())
+    dataset = RenderedDataset(tmp_path)  # the same labels, no frames/ folder
+    estimate = build_pipeline("oracle", noise_px=0.0).process(dataset.frames()[1], dataset.camera_by_name)
+    people = [p for p in estimate.poses if p.class_name == "person"]
+    assert len(people) == 7 and all(p.role is None for p in people)
+
+
+def test_tracked_oracle_people_report_their_jersey(noon, tmp_path):
+    out = tmp_path / "poses.jsonl"
+    assert main(["track", str(noon), "--pipeline", "oracle", "--out", str(out)]) == 0
+    last = json.loads(out.read_text().splitlines()[-1])
+    truth = RenderedDataset(noon).truth[last["frame"]]
+    people = [a for a in last["assets"] if a["class"] == "person"]
+    for true_pose in (a for a in truth.assets if a.class_name == "person"):
+        nearest = min(people, key=lambda a: math.hypot(a["x"] - true_pose.x, a["y"] - true_pose.y))
+        assert nearest["role"] in (true_pose.role, "unknown"), (true_pose.id, nearest["role"])
+    assert sum(a["role"] != "unknown" for a in people) >= 6

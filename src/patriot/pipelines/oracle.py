@@ -3,12 +3,18 @@ the same solvers as the networks — the accuracy limit of the geometry (SPEC 5)
 fewer than ``min_keypoints`` visible in a camera is not solved there: its visible keypoints go to
 the tracker as they are (``FrameEstimate.unsolved``, pixel σ = the noise). People and tractors
 come from their labelled boxes with the same noise on each edge, placed by
-:mod:`patriot.pipelines.ground_assets` (no images: no jersey reading)."""
+:mod:`patriot.pipelines.ground_assets`. Where the dataset's images exist, each person whose head
+is in a box is read for the jersey by the image pipelines' classifier
+(:func:`patriot.pipelines.jersey.classify_jersey`) inside that labelled box, so the role's
+accuracy is the classifier's alone, the boxes perfect; only the cameras with such a box are read
+(``stage_seconds["read_images"]``), and a labels-only dataset gets no roles."""
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
+import cv2
 import numpy as np
 
 from patriot.assets import aircraft_classes
@@ -17,7 +23,9 @@ from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.ground_assets import (
+    PERSON_CLASS,
     GroundAssetPlacer,
+    GroundBox,
     GroundConfig,
     add_ground_assets,
     boxes_from_truth,
@@ -33,13 +41,19 @@ MIN_SIGMA_PX = 0.1
 class OraclePipeline:
     """True visible keypoints + N(0, noise_px²) per coordinate → solver → poses.
 
-    The noise is drawn from a generator seeded per frame, so a run is reproducible.
+    The noise is drawn from a generator seeded per frame, so a run is reproducible. ``roles``:
+    read the jerseys in the dataset's images where they exist (module docstring).
     """
 
     needs_images = False
 
     def __init__(
-        self, noise_px: float = 0.5, solver: Solver = DEFAULT_SOLVER, seed: int = 0, min_keypoints: int = 4
+        self,
+        noise_px: float = 0.5,
+        solver: Solver = DEFAULT_SOLVER,
+        seed: int = 0,
+        min_keypoints: int = 4,
+        roles: bool = True,
     ):
         self.noise_px = float(noise_px)
         self.solver = solver
@@ -49,7 +63,7 @@ class OraclePipeline:
         self._aircraft = set(aircraft_classes())
         # truth boxes: their edges are known to the noise (and the half pixel of the id image's grid)
         self.ground = GroundAssetPlacer(
-            GroundConfig(edge_sigma_px=max(self.noise_px, 0.5), edge_sigma_fraction=0.0)
+            GroundConfig(edge_sigma_px=max(self.noise_px, 0.5), edge_sigma_fraction=0.0, roles=roles)
         )
 
     def keypoints(self, frame_set: FrameSet) -> list[Keypoints]:
@@ -94,4 +108,29 @@ class OraclePipeline:
         )
         rng = np.random.default_rng([self.seed, frame_set.frame, 1])
         boxes = boxes_from_truth(frame_set, cameras, self.noise_px, rng)
-        return add_ground_assets(estimate, self.ground, boxes, cameras)
+        if images is None:
+            start = time.perf_counter()
+            images = self.jersey_images(frame_set, boxes)
+            estimate.stage_seconds["read_images"] = time.perf_counter() - start
+        return add_ground_assets(estimate, self.ground, boxes, cameras, images)
+
+    def jersey_images(self, frame_set: FrameSet, boxes: list[GroundBox]) -> dict[str, np.ndarray]:
+        """The time step's images (camera → (H, W, 3) uint8 BGR, OpenCV's ``imread``) of the
+        cameras where a person's head is in its box, those that exist on disk; none when the
+        jerseys are not read."""
+        if not self.ground.config.roles:
+            return {}
+        wanted = {
+            b.camera for b in boxes if b.class_name == PERSON_CLASS and b.ends is not None and b.ends.top
+        }
+        if frame_set.images is not None:  # decoded frames given with the labels
+            return {name: image for name, image in frame_set.images.items() if name in wanted}
+        images = {}
+        for camera in sorted(wanted):
+            path = frame_set.image_paths.get(camera)
+            image = (
+                None if path is None or not Path(path).is_file() else cv2.imread(str(path), cv2.IMREAD_COLOR)
+            )
+            if image is not None:
+                images[camera] = image
+        return images
