@@ -1,11 +1,13 @@
 """The fuel truck and the spotting dolly beside a tow tractor, rendered (`patriot render`, three
 cameras at half size) and placed by the oracle from their labelled boxes: a box each, a position
-and heading axis each, a track each, a row each in the people-and-vehicles scores."""
+and heading axis each from the boxes, a heading each from the outline fit with the vehicle's mesh,
+a track each, a row each in the people-and-vehicles scores."""
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -56,8 +58,16 @@ def test_every_vehicle_is_labelled_with_its_class(rendered):
     assert {(name, spec[0]) for name, spec in VEHICLES.items()} <= classes
 
 
+def boxes_only(pipeline):
+    """``pipeline`` (the oracle) with the vehicles' outline fit off: their poses from the boxes."""
+    config = pipeline.ground.config
+    off = replace(config.vehicle_outline, enabled=False)
+    pipeline.ground = replace(pipeline.ground, config=replace(config, vehicle_outline=off))
+    return pipeline
+
+
 def test_the_oracle_places_each_vehicle_and_its_heading_axis(rendered):
-    pipeline = build_pipeline("oracle", solver="deck", noise_px=0.0)
+    pipeline = boxes_only(build_pipeline("oracle", solver="deck", noise_px=0.0))
     for frame_set in rendered.frames():
         estimate = pipeline.process(frame_set, rendered.camera_by_name)
         for truth in frame_set.truth.assets:
@@ -70,6 +80,25 @@ def test_the_oracle_places_each_vehicle_and_its_heading_axis(rendered):
             # the vehicles' 5°
             assert pose.yaw_deg is not None and pose.yaw_axis, truth.id
             assert abs(math.remainder(pose.yaw_deg - truth.yaw_deg, 180.0)) < 5.0, truth.id
+
+
+def test_the_outline_fit_places_each_vehicle_and_names_its_front(rendered):
+    pipeline = build_pipeline("oracle", solver="deck", noise_px=0.0)
+    fronts = 0
+    for frame_set in rendered.frames():
+        estimate = pipeline.process(frame_set, rendered.camera_by_name)
+        assert estimate.stage_counts["vehicle_outline_fits"] >= 2 * len(VEHICLES)
+        for truth in frame_set.truth.assets:
+            pose = next(p for p in estimate.poses if p.class_name == truth.class_name)
+            # the outline's hundreds of edge points pin the pose within the boxes' bound above,
+            # and where the mesh's ends differ enough (cab, tank, hitch) the front it names is
+            # the right one: the heading itself within 5°, else the axis
+            assert pose.outline_points is not None and pose.outline_points >= 40, truth.id
+            assert math.hypot(pose.x - truth.x, pose.y - truth.y) < 0.3, truth.id
+            period = 180.0 if pose.yaw_axis else 360.0
+            assert abs(math.remainder(pose.yaw_deg - truth.yaw_deg, period)) < 5.0, (truth.id, pose.yaw_axis)
+            fronts += not pose.yaw_axis
+    assert fronts >= 2 * len(rendered.frames())  # the truck's and the dolly's fronts at least
 
 
 def test_each_vehicle_is_tracked_and_scored_in_its_own_row(rendered):

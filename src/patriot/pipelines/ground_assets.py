@@ -19,7 +19,12 @@ This stage places them:
 
 4. each fused vehicle gets its heading axis (yaw modulo 180°) where the cuboid fitted to all its
    boxes at once tells it (:mod:`patriot.pipelines.vehicle_heading`, ``heading``); the tracker
-   picks the end in front from the motion (:mod:`patriot.tracking.heading_axis`).
+   picks the end in front from the motion (:mod:`patriot.tracking.heading_axis`);
+
+5. where the images are given, each fused vehicle's pose is refined by the outline fit with its
+   own mesh (:mod:`patriot.pipelines.vehicle_outline`, ``vehicle_outline``; the aircraft of the
+   time step and the other vehicles block the edges they cover), which also names its front where
+   the fit tells it; the boxes' pose stands where no fit is trusted.
 
 A person's facing does not show in a box: people are placed by position only (``yaw_deg`` None).
 """
@@ -40,6 +45,7 @@ from patriot.geometry.ground_point import BoxEnds, GroundPoint, ends_inside_imag
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.jersey import classify_jersey
 from patriot.pipelines.vehicle_heading import HeadingConfig, add_vehicle_headings
+from patriot.pipelines.vehicle_outline import VehicleOutlineConfig, add_vehicle_outlines
 from patriot.records import UNKNOWN_ROLE, DeckPose, Detections
 from patriot.tracking.fusion import cluster_camera_poses, fuse_cluster, suppress_duplicates
 
@@ -71,7 +77,8 @@ class GroundBox:
 class GroundConfig:
     """The placement's settings: box edge σ in pixels (``edge_sigma_px``, or ``edge_sigma_fraction``
     × the box height where larger), the fusion gates and duplicate radii in metres, and whether to
-    read the jerseys (``roles``); ``heading``: when a vehicle's heading axis counts as known."""
+    read the jerseys (``roles``); ``heading``: when a vehicle's heading axis counts as known;
+    ``vehicle_outline``: the vehicles' outline fit (``enabled`` False: the boxes' pose alone)."""
 
     edge_sigma_px: float = 1.0
     edge_sigma_fraction: float = 0.05
@@ -81,6 +88,7 @@ class GroundConfig:
     vehicle_duplicate_m: float = 2.0
     roles: bool = True
     heading: HeadingConfig = field(default_factory=HeadingConfig)
+    vehicle_outline: VehicleOutlineConfig = field(default_factory=VehicleOutlineConfig)
 
 
 @dataclass
@@ -245,10 +253,23 @@ def add_ground_assets(
     images: dict[str, np.ndarray] | None = None,
 ) -> FrameEstimate:
     """``estimate`` (a time step's aircraft) with the people and vehicles of ``boxes`` added to its
-    poses and camera poses, and the stage's time as ``stage_seconds["ground"]``."""
+    poses and camera poses, the stage's time as ``stage_seconds["ground"]`` and, with ``images``,
+    the vehicles refined by their outlines (the estimate's aircraft as occluders; its time as
+    ``stage_seconds["vehicle_outline"]``)."""
     start = time.perf_counter()
     fused, camera_poses = placer(boxes, cameras, images)
+    estimate.stage_seconds["ground"] = time.perf_counter() - start
+    if images and any(p.class_name in VEHICLE_SIZES for p in fused):
+        every = add_vehicle_outlines(
+            estimate.poses + fused,
+            VEHICLE_SIZES,
+            images,
+            cameras,
+            placer.config.vehicle_outline,
+            estimate.stage_seconds,
+            estimate.stage_counts,
+        )
+        fused = every[len(estimate.poses) :]
     estimate.poses.extend(fused)
     estimate.camera_poses.extend(camera_poses)
-    estimate.stage_seconds["ground"] = time.perf_counter() - start
     return estimate

@@ -6,8 +6,10 @@ come from their labelled boxes with the same noise on each edge, placed by
 :mod:`patriot.pipelines.ground_assets`. Where the dataset's images exist, each person whose head
 is in a box is read for the jersey by the image pipelines' classifier
 (:func:`patriot.pipelines.jersey.classify_jersey`) inside that labelled box, so the role's
-accuracy is the classifier's alone, the boxes perfect; only the cameras with such a box are read
-(``stage_seconds["read_images"]``), and a labels-only dataset gets no roles."""
+accuracy is the classifier's alone, the boxes perfect, and each vehicle's pose is refined by its
+outline (:mod:`patriot.pipelines.vehicle_outline`), as in the image pipelines. Only the cameras
+with such a box are read (``stage_seconds["read_images"]``); a labels-only dataset gets no roles
+and the vehicles' poses from their boxes."""
 
 from __future__ import annotations
 
@@ -110,19 +112,22 @@ class OraclePipeline:
         boxes = boxes_from_truth(frame_set, cameras, self.noise_px, rng)
         if images is None:
             start = time.perf_counter()
-            images = self.jersey_images(frame_set, boxes)
+            images = self.label_images(frame_set, boxes)
             estimate.stage_seconds["read_images"] = time.perf_counter() - start
         return add_ground_assets(estimate, self.ground, boxes, cameras, images)
 
-    def jersey_images(self, frame_set: FrameSet, boxes: list[GroundBox]) -> dict[str, np.ndarray]:
+    def label_images(self, frame_set: FrameSet, boxes: list[GroundBox]) -> dict[str, np.ndarray]:
         """The time step's images (camera → (H, W, 3) uint8 BGR, OpenCV's ``imread``) of the
-        cameras where a person's head is in its box, those that exist on disk; none when the
-        jerseys are not read."""
-        if not self.ground.config.roles:
-            return {}
-        wanted = {
-            b.camera for b in boxes if b.class_name == PERSON_CLASS and b.ends is not None and b.ends.top
-        }
+        cameras where a person's head is in its box (with ``roles``) or a vehicle has a box (with
+        the vehicle outline fit), those that exist on disk."""
+        config = self.ground.config
+        wanted = set()
+        for box in boxes:
+            if box.class_name == PERSON_CLASS:
+                if config.roles and box.ends is not None and box.ends.top:
+                    wanted.add(box.camera)
+            elif config.vehicle_outline.enabled:
+                wanted.add(box.camera)
         if frame_set.images is not None:  # decoded frames given with the labels
             return {name: image for name, image in frame_set.images.items() if name in wanted}
         images = {}

@@ -1,0 +1,264 @@
+"""Vehicles' deck pose (x, y, heading) by the outline fit with the vehicle's own mesh.
+
+The aircraft's outline refinement (:func:`patriot.geometry.outline.fit_outline`: the projected
+silhouette's edge points searched along their normals for the image's edges, the pose solved by
+point-to-line distances over every camera) applied to a support vehicle, with the class's mesh
+(:func:`patriot.synth.meshes.asset_mesh`) as its outline model. A box tells a vehicle's pose from
+its four edges; the outline, a hundred or more pixels long even for a tractor 80 m away, pins it
+down from all of them.
+
+Each fused vehicle pose of a time step (after :mod:`patriot.pipelines.vehicle_heading`) is fitted
+from a few starts at its position: where the boxes told its axis, the axis and its reverse (the
+mesh is not the same turned by 180°: the seat back, the hitch), each also turned by the
+``axis_turns_deg`` (a start a few degrees off can settle a dozen degrees off on a small vehicle);
+else every ``sweep_step_deg`` round the turn. A fit is trusted with ``min_points`` edge points
+found, ``min_inlier_fraction`` of them within 1 px, a median point-to-edge distance within
+``max_median_residual_px`` (the aircraft's shape check), within ``max_turn_deg`` of its start and
+no farther
+from the boxes' position than they allow (:func:`shift_gate_m`): a small vehicle seen by one
+camera can lock onto its shadow or a deck marking a metre along the viewing ray with as good
+support as at its place. The trusted fit whose outline lies closest on the edges (the lowest
+median point-to-edge distance: a vehicle's mirror image, or the body slid along its length, can
+hold as many edge points within 1 px as its pose, not as close) gives the pose; its heading counts
+as a heading (which end is the front, ``yaw_axis`` False) when the best trusted fit facing the
+other way lies ``front_margin_px`` farther off its edges, else as an axis (``yaw_axis`` True, the
+tracker names the front from the motion). Where no fit is trusted
+the pose from the boxes stands.
+
+The silhouettes of the assets nearer to a camera (the aircraft at their fused poses, the other
+vehicles), grown by ``occluder_margin_px``, are blocked for the edge search, as for the aircraft.
+Thresholds are chosen on the validation scenario ``benchmarks/scenarios/vehicles-towing.json``
+(``benchmarks/vehicle_heading.py``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from patriot.assets import aircraft_classes
+from patriot.geometry.camera import Camera
+from patriot.geometry.outline import (
+    EdgeGradients,
+    OutlineFit,
+    OutlineModel,
+    OutlineView,
+    edge_gradients,
+    fit_outline,
+    mesh_edge_points,
+    silhouette_mask,
+)
+from patriot.geometry.pose import planar_pose_to_deck
+from patriot.pipelines.outline import outline_model
+from patriot.records import DeckPose, wrap_deg
+
+
+@dataclass(frozen=True)
+class VehicleOutlineConfig:
+    """The vehicle outline fit's settings (module docstring); lengths in metres, angles in
+    degrees, image quantities in pixels and grey levels per pixel. ``enabled`` False: the boxes'
+    pose stands."""
+
+    enabled: bool = True
+    search_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.0, 2.0)  # the aircraft's schedule
+    min_edge: float = 8.0  # the aircraft's floor: contrast edges, not deck texture
+    min_points: int = 40
+    min_inlier_fraction: float = 0.4
+    min_shift_gate_m: float = 0.5
+    shift_gate_sigmas: float = 3.0
+    max_turn_deg: float = 15.0
+    axis_turns_deg: tuple[float, ...] = (0.0, -6.0, 6.0)
+    sweep_step_deg: float = 30.0
+    max_median_residual_px: float = 0.6  # the aircraft's shape bound
+    front_margin_px: float = 0.05
+    occluder_margin_px: int = 2
+    covariance_inflation: float = 4.0
+
+
+@lru_cache(maxsize=8)
+def vehicle_outline_model(class_name: str) -> OutlineModel:
+    """The outline model of a vehicle class: its mesh's triangles and edge points, model frame (m)."""
+    from patriot.synth.meshes import asset_mesh
+
+    triangles = asset_mesh(class_name).positions.astype(float).reshape(-1, 3, 3)
+    return OutlineModel(triangles, mesh_edge_points(triangles))
+
+
+@dataclass(frozen=True)
+class VehicleOutlineFit:
+    """A vehicle's outline result: ``fit`` (the trusted fit of the lowest median point-to-edge
+    distance, None: none), ``rival_median_px`` (that of the best trusted fit facing the other
+    way, inf without one) and ``fits`` (fits run)."""
+
+    fit: OutlineFit | None
+    rival_median_px: float
+    fits: int
+
+
+def shift_gate_m(pose: DeckPose, config: VehicleOutlineConfig) -> float:
+    """How far (m) an outline fit may move from the boxes' position: ``shift_gate_sigmas`` × the
+    larger σ of the pose's position covariance, at least ``min_shift_gate_m`` (a hull fitted to a
+    vehicle's boxes is off by up to a few decimetres on the validation scenario, whatever its σ)."""
+    if pose.covariance is None:
+        return config.min_shift_gate_m
+    block = np.asarray(pose.covariance, dtype=float)[:2, :2]
+    if not np.all(np.isfinite(block)):
+        return config.min_shift_gate_m
+    sigma = math.sqrt(max(float(np.linalg.eigvalsh(block).max()), 0.0))
+    return max(config.min_shift_gate_m, config.shift_gate_sigmas * sigma)
+
+
+def start_headings(pose: DeckPose, config: VehicleOutlineConfig) -> list[float]:
+    """The headings (degrees) to fit from: the pose's axis and its reverse, each turned by the
+    ``axis_turns_deg``, or a sweep every ``sweep_step_deg``."""
+    if pose.yaw_deg is not None:
+        return [float(pose.yaw_deg) + end + turn for end in (0.0, 180.0) for turn in config.axis_turns_deg]
+    return [float(a) for a in np.arange(0.0, 360.0, config.sweep_step_deg)]
+
+
+def fit_vehicle(
+    pose: DeckPose, views: list[OutlineView], config: VehicleOutlineConfig | None = None
+) -> VehicleOutlineFit:
+    """The outline fits of vehicle ``pose`` from each of :func:`start_headings` (module docstring)."""
+    config = config or VehicleOutlineConfig()
+    model = vehicle_outline_model(pose.class_name)
+    trusted: list[OutlineFit] = []
+    gate_m = shift_gate_m(pose, config)
+    starts = start_headings(pose, config)
+    for heading in starts:
+        fit = fit_outline(
+            model,
+            (pose.x, pose.y, math.radians(heading)),
+            views,
+            search_px=config.search_px,
+            min_edge=config.min_edge,
+        )
+        if (
+            fit is None
+            or fit.points < config.min_points
+            or fit.inlier_fraction < config.min_inlier_fraction
+            or fit.median_px > config.max_median_residual_px
+        ):
+            continue
+        turn = abs(wrap_deg(math.degrees(fit.yaw) - heading))
+        if math.hypot(fit.x - pose.x, fit.y - pose.y) > gate_m or turn > config.max_turn_deg:
+            continue
+        if np.all(np.isfinite(fit.covariance)):
+            trusted.append(fit)
+    if not trusted:
+        return VehicleOutlineFit(None, math.inf, len(starts))
+    best = min(trusted, key=lambda fit: fit.median_px)
+    rivals = [fit.median_px for fit in trusted if abs(wrap_deg(math.degrees(fit.yaw - best.yaw))) > 90.0]
+    return VehicleOutlineFit(best, min(rivals, default=math.inf), len(starts))
+
+
+def refined_pose(pose: DeckPose, result: VehicleOutlineFit, config: VehicleOutlineConfig) -> DeckPose:
+    """``pose`` at the outline fit's (x, y, yaw) with its covariance × ``covariance_inflation``:
+    a heading where the fit tells the front (``front_margin_px``), else an axis in (−90°, 90°];
+    the pose unchanged without a trusted fit."""
+    fit = result.fit
+    if fit is None:
+        return pose
+    heading = wrap_deg(math.degrees(fit.yaw))
+    front_known = result.rival_median_px >= fit.median_px + config.front_margin_px
+    if not front_known:
+        heading = math.remainder(heading, 180.0)
+        heading = 90.0 if heading == -90.0 else heading
+    return replace(
+        pose,
+        x=fit.x,
+        y=fit.y,
+        yaw_deg=float(heading),
+        yaw_axis=not front_known,
+        covariance=fit.covariance * config.covariance_inflation,
+        outline_px=round(fit.rms_px, 3),
+        outline_median_px=round(fit.median_px, 3),
+        outline_points=fit.points,
+    )
+
+
+def occluder_mask(
+    camera: Camera, pose: DeckPose, others: list[DeckPose], shape: tuple[int, int], margin_px: int
+) -> np.ndarray | None:
+    """(H, W) bool: the silhouettes in ``camera`` of the aircraft and vehicles of ``others`` nearer
+    to it than ``pose`` (an aircraft with its ``wings``, default spread), grown by ``margin_px``;
+    None where none is nearer."""
+    aircraft = set(aircraft_classes())
+    distance = float(np.linalg.norm(camera.center[:2] - [pose.x, pose.y]))
+    mask = np.zeros(shape, np.uint8)
+    for other in others:
+        if other is pose or other.yaw_deg is None:
+            continue
+        if float(np.linalg.norm(camera.center[:2] - [other.x, other.y])) >= distance:
+            continue
+        if other.class_name in aircraft:
+            model = outline_model(other.class_name, other.wings or "spread")
+        else:
+            model = vehicle_outline_model(other.class_name)
+        triangles = planar_pose_to_deck(
+            model.triangles.reshape(-1, 3), other.x, other.y, math.radians(other.yaw_deg)
+        )
+        mask |= silhouette_mask(triangles, camera, shape)
+    if not mask.any():
+        return None
+    size = 2 * margin_px + 1
+    return cv2.dilate(mask, np.ones((size, size), np.uint8)) > 0
+
+
+def refine_vehicles(
+    poses: list[DeckPose],
+    vehicle_classes: set[str] | frozenset[str] | dict[str, object],
+    images: dict[str, np.ndarray],
+    cameras: dict[str, Camera],
+    config: VehicleOutlineConfig | None = None,
+) -> tuple[list[DeckPose], int]:
+    """(``poses`` with each vehicle of ``vehicle_classes`` refined by its outline in the cameras
+    its boxes came from (``cameras`` of the fused pose) that have an image, fits run); the other
+    poses, and the occluders (every pose with a heading), as given."""
+    config = config or VehicleOutlineConfig()
+    if not config.enabled:
+        return poses, 0
+    gradients: dict[str, EdgeGradients] = {}
+    out, fits = [], 0
+    for pose in poses:
+        names = sorted({n for n in pose.cameras if n in images and n in cameras})
+        if pose.class_name not in vehicle_classes or not names:
+            out.append(pose)
+            continue
+        views = []
+        for name in names:
+            if name not in gradients:
+                gradients[name] = edge_gradients(images[name])
+            blocked = occluder_mask(
+                cameras[name], pose, poses, images[name].shape[:2], config.occluder_margin_px
+            )
+            views.append(OutlineView(cameras[name], gradients[name], blocked))
+        result = fit_vehicle(pose, views, config)
+        fits += result.fits
+        out.append(refined_pose(pose, result, config))
+    return out, fits
+
+
+def add_vehicle_outlines(
+    poses: list[DeckPose],
+    vehicle_classes: set[str] | frozenset[str] | dict[str, object],
+    images: dict[str, np.ndarray] | None,
+    cameras: dict[str, Camera],
+    config: VehicleOutlineConfig,
+    stage_seconds: dict[str, float],
+    stage_counts: dict[str, int],
+) -> list[DeckPose]:
+    """:func:`refine_vehicles` as a pipeline stage: its time in ``stage_seconds["vehicle_outline"]``
+    and its fits in ``stage_counts["vehicle_outline_fits"]``; the poses unchanged without images."""
+    if not images or not config.enabled:
+        return poses
+    start = time.perf_counter()
+    refined, fits = refine_vehicles(poses, vehicle_classes, images, cameras, config)
+    stage_seconds["vehicle_outline"] = time.perf_counter() - start
+    stage_counts["vehicle_outline_fits"] = fits
+    return refined

@@ -1,0 +1,137 @@
+"""The vehicles' outline fit (patriot.pipelines.vehicle_outline) against the renderer's truth: a tow
+tractor beside an F/A-18 (`patriot render`, two cameras at half size), fitted from starts off its
+pose, with and without a heading axis; and the rules that turn fits into a pose."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from patriot.cli import main
+from patriot.data.rendered import RenderedDataset
+from patriot.geometry.outline import OutlineFit, OutlineView, edge_gradients
+from patriot.pipelines.vehicle_outline import (
+    VehicleOutlineConfig,
+    VehicleOutlineFit,
+    fit_vehicle,
+    occluder_mask,
+    refine_vehicles,
+    refined_pose,
+    shift_gate_m,
+    start_headings,
+)
+from patriot.records import DeckPose
+from tests.egl import skip_without_egl
+
+TRACTOR = (240.0, -2.0, 30.0)  # deck x, y metres, heading degrees
+AIRCRAFT = (232.0, -10.0, 10.0)
+CAMERAS = ("pano_2", "fixed_fwd")
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    skip_without_egl()
+    folder = tmp_path_factory.mktemp("vehicle-outline")
+    assets = [
+        {"id": name, "class": class_name, "keyframes": [{"t": 0, "x": x, "y": y, "yaw_deg": yaw}]}
+        for name, class_name, (x, y, yaw) in (("TR1", "tractor", TRACTOR), ("AC1", "fa18", AIRCRAFT))
+    ]
+    scenario = {"name": "tow", "fps": 5, "duration_s": 0.0, "rig": "island", "assets": assets}
+    path = folder / "scenario.json"
+    path.write_text(json.dumps(scenario))
+    out = folder / "render"
+    argv = ["render", str(path), "--out", str(out), "--scale", "0.5", "--max-frames", "1", "--quiet"]
+    assert main([*argv, "--cameras", *CAMERAS]) == 0
+    dataset = RenderedDataset(out)
+    frame_set = dataset.frames()[0]
+    images = {name: cv2.imread(str(p)) for name, p in frame_set.image_paths.items()}
+    return dataset.camera_by_name, images
+
+
+def tractor_pose(x: float, y: float, yaw_deg: float | None, **extra) -> DeckPose:
+    return DeckPose("", "tractor", x, y, yaw_deg, cameras=CAMERAS, member_ids=("a", "b"), **extra)
+
+
+def views(rendered, pose: DeckPose, others: list[DeckPose]) -> list[OutlineView]:
+    cameras, images = rendered
+    return [
+        OutlineView(
+            cameras[n],
+            edge_gradients(images[n]),
+            occluder_mask(cameras[n], pose, others, images[n].shape[:2], 2),
+        )
+        for n in CAMERAS
+    ]
+
+
+@pytest.mark.parametrize("start_yaw", [TRACTOR[2] + 4.0, None], ids=["from-an-axis", "sweep"])
+def test_the_fit_finds_the_tractors_pose_and_front_from_a_start_off_it(rendered, start_yaw):
+    # the start: 0.3 m off (a hull fit to boxes is off by tenths) and, with an axis, 4° and the
+    # axis's reverse; without one, the sweep
+    axis = None if start_yaw is None else math.remainder(start_yaw, 180.0)
+    pose = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1] - 0.22, axis, yaw_axis=axis is not None)
+    result = fit_vehicle(pose, views(rendered, pose, [pose]))
+    assert result.fit is not None and result.fits == (6 if axis is not None else 12)
+    refined = refined_pose(pose, result, VehicleOutlineConfig())
+    # a half-size frame's pixel is 6–9 cm at these ranges, and the fit meets hundreds of edge
+    # points to a fraction of one: within 5 cm and 1°, with the front named
+    assert math.hypot(refined.x - TRACTOR[0], refined.y - TRACTOR[1]) < 0.05
+    assert not refined.yaw_axis
+    assert abs(math.remainder(refined.yaw_deg - TRACTOR[2], 360.0)) < 1.0
+    assert refined.outline_points >= 40
+
+
+def test_a_nearer_aircraft_is_blocked_and_the_fit_refines_only_vehicles(rendered):
+    cameras, images = rendered
+    aircraft = DeckPose("A", "fa18", *AIRCRAFT, wings="spread")
+    tractor = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1], TRACTOR[2] - 183.0, yaw_axis=True)
+    masks = [occluder_mask(cameras[n], tractor, [aircraft, tractor], images[n].shape[:2], 2) for n in CAMERAS]
+    nearer = [
+        np.linalg.norm(cameras[n].center[:2] - AIRCRAFT[:2])
+        < np.linalg.norm(cameras[n].center[:2] - TRACTOR[:2])
+        for n in CAMERAS
+    ]
+    # blocked only where the aircraft is the nearer of the two (and in the picture)
+    assert all(near for mask, near in zip(masks, nearer, strict=True) if mask is not None)
+    assert any(mask is not None and mask.any() for mask in masks)
+    poses, fits = refine_vehicles([aircraft, tractor], {"tractor"}, images, cameras)
+    assert poses[0] is aircraft and fits == 6
+    assert math.hypot(poses[1].x - TRACTOR[0], poses[1].y - TRACTOR[1]) < 0.05
+
+
+def test_without_images_or_disabled_the_boxes_pose_stands(rendered):
+    cameras, images = rendered
+    tractor = tractor_pose(*TRACTOR)
+    assert refine_vehicles([tractor], {"tractor"}, {}, cameras) == ([tractor], 0)
+    off = VehicleOutlineConfig(enabled=False)
+    assert refine_vehicles([tractor], {"tractor"}, images, cameras, off) == ([tractor], 0)
+
+
+def test_the_start_headings_and_the_shift_gate():
+    config = VehicleOutlineConfig()
+    assert start_headings(tractor_pose(0, 0, 10.0), config) == [10.0, 4.0, 16.0, 190.0, 184.0, 196.0]
+    assert start_headings(tractor_pose(0, 0, None), config) == [30.0 * i for i in range(12)]
+    assert shift_gate_m(tractor_pose(0, 0, None), config) == config.min_shift_gate_m
+    covariance = np.diag([0.04, 0.01, 0.001])  # σ 0.2 m along x: 3σ beyond the floor
+    assert shift_gate_m(tractor_pose(0, 0, None, covariance=covariance), config) == pytest.approx(0.6)
+
+
+def fit(yaw_deg: float, median_px: float) -> OutlineFit:
+    return OutlineFit(1.0, 2.0, math.radians(yaw_deg), np.eye(3) * 1e-4, [], 0.4, 0.8, 120, median_px)
+
+
+def test_the_front_is_named_only_when_the_reverse_fits_worse():
+    config = VehicleOutlineConfig()
+    pose = tractor_pose(0.0, 0.0, 20.0, yaw_axis=True)
+    named = refined_pose(pose, VehicleOutlineFit(fit(-160.0, 0.2), 0.3, 6), config)
+    assert (named.x, named.y, named.yaw_axis) == (1.0, 2.0, False)
+    assert named.yaw_deg == pytest.approx(-160.0)
+    # the reverse fits as closely: the axis in (−90°, 90°]
+    axis = refined_pose(pose, VehicleOutlineFit(fit(-160.0, 0.2), 0.22, 6), config)
+    assert axis.yaw_axis and axis.yaw_deg == pytest.approx(20.0)
+    assert np.allclose(axis.covariance, np.eye(3) * 1e-4 * config.covariance_inflation)
+    assert refined_pose(pose, VehicleOutlineFit(None, math.inf, 6), config) is pose
