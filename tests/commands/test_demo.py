@@ -23,6 +23,11 @@ def test_demo_renders_tracks_and_reports(tmp_path, capsys):
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "AC101" in out and "AC102" in out and "% in spec" in out
+    # the people and the tractor of the scenario: a row each below the aircraft's table
+    rows = {tuple(line.split()[:4]): line.split() for line in out.splitlines()}
+    people, tractor = (rows.get(("oracle", "σ=0.5px", "[deck]", name)) for name in ("person", "tractor"))
+    assert "% within spec (seen)" in out and people is not None and tractor is not None
+    assert people[4] == "3" and tractor[4] == "1"  # assets of the class
     metrics = json.loads((work / "report" / "metrics.json").read_text())
     assert "oracle σ=0.5px [deck]" in metrics["pipelines"]
     assert metrics["tracking"]["oracle σ=0.5px [deck]"]["id_switches"] == 0

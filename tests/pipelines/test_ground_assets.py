@@ -210,3 +210,17 @@ def test_tracked_oracle_people_report_their_jersey(noon, tmp_path):
         nearest = min(people, key=lambda a: math.hypot(a["x"] - true_pose.x, a["y"] - true_pose.y))
         assert nearest["role"] in (true_pose.role, "unknown"), (true_pose.id, nearest["role"])
     assert sum(a["role"] != "unknown" for a in people) >= 6
+
+
+def test_patriot_eval_prints_the_people_and_vehicle_rows_with_the_roles(noon, tmp_path, capsys):
+    args = ["eval", str(noon), "--pipelines", "oracle", "--solvers", "deck", "--oracle-noise", "0.5"]
+    assert main([*args, "--out", str(tmp_path / "report")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header = next(line for line in lines if line.startswith("Pipeline") and "Role correct %" in line)
+    columns = [c.strip() for c in header.split("  ") if c.strip()]
+    rows = {tuple(line.split()[:4]): line.split() for line in lines}
+    person, tractor = (rows[("oracle", "σ=0.5px", "[deck]", name)] for name in ("person", "tractor"))
+    # the seven crew, each read in its colour (the jersey tests above): no wrong role
+    assert person[3:5] == ["person", "7"] and person[-1] == "0.0"
+    assert float(person[-4]) > 0 and columns[-1] == "Role wrong %"
+    assert tractor[3:5] == ["tractor", "1"]

@@ -238,7 +238,7 @@ def run(args: argparse.Namespace) -> int:
     from patriot.data.rendered import RenderedDataset
     from patriot.evaluation.experiment import evaluate_dataset
     from patriot.evaluation.overlays import write_estimate_overlays
-    from patriot.evaluation.report import format_table
+    from patriot.evaluation.report import format_ground_table, format_table
     from patriot.io import write_jsonl
     from patriot.pipelines.registry import BUILDERS, shipped_pipelines
 
@@ -283,9 +283,12 @@ def run(args: argparse.Namespace) -> int:
                 if row == followed:
                     client.post_poses(record.to_json())
 
-        results, runs = evaluate_dataset(render_dir, report_dir, rows, on_record=on_record)
+        results, runs, ground = evaluate_dataset(render_dir, report_dir, rows, on_record=on_record)
     print()
     print(format_table(results))
+    if any(ground.values()):
+        print()
+        print(format_ground_table(ground))
     poses_path = work / "poses.jsonl"
     write_jsonl(poses_path, [record.to_json() for record in runs[followed.label].tracked])
     overlays = write_estimate_overlays(RenderedDataset(render_dir), runs[followed.label], overlays_dir)

@@ -123,7 +123,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from patriot.evaluation.experiment import evaluate_dataset, variants
-    from patriot.evaluation.report import format_table
+    from patriot.evaluation.report import format_ground_table, format_table
 
     if (args.input is None) == (args.suite is None):
         raise PatriotError("give exactly one of DIR (a rendered dataset) and --suite NAME")
@@ -157,8 +157,10 @@ def run(args: argparse.Namespace) -> int:
     if args.suite is not None:
         return _run_suite(args, rows)
     target = prepare_output_dir(args.out, "eval", force=args.force, inputs=[args.input])
-    results, _ = evaluate_dataset(args.input, target, rows, seed=args.seed, runtime=args.runtime)
+    results, _, ground = evaluate_dataset(args.input, target, rows, seed=args.seed, runtime=args.runtime)
     print(format_table(results))
+    if any(ground.values()):
+        print(f"\n{format_ground_table(ground)}")
     print(f"\nreport: {args.out / 'report.md'}")
     return 0
 

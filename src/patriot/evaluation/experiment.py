@@ -194,9 +194,10 @@ def evaluate_dataset(
     force: bool = False,
     runtime: Runtime | None = None,
     on_record: Callable[[Variant, PosesRecord], None] | None = None,
-) -> tuple[dict[str, PipelineResult], dict[str, RunResult]]:
+) -> tuple[dict[str, PipelineResult], dict[str, RunResult], dict[str, dict[str, GroundClassMetrics]]]:
     """Run each variant (its networks on ``runtime``), score it, write REPORT_DIR (report.md,
-    metrics.json, plots/); ``on_record`` as in :func:`score_dataset`.
+    metrics.json, plots/); ``on_record`` as in :func:`score_dataset`. Returns the aircraft's
+    scores, the runs and the people and vehicles' rows (variant → class → row), each by variant.
 
     ``out_dir`` is checked before any run (:func:`patriot.outputs.prepare_output_dir`: an existing
     directory is replaced only when empty, a PATRIOT output, or with ``force``) and the report is
@@ -227,4 +228,4 @@ def evaluate_dataset(
             notes=notes,
             ground=scores.ground,
         )
-    return scores.results, scores.runs
+    return scores.results, scores.runs, scores.ground

@@ -116,10 +116,12 @@ GROUND_COLUMNS = (
     "Class",
     "Assets",
     "Frames",
-    "% within 1 m",
-    "% within 1 m (seen)",
+    "% within spec",
+    "% within spec (seen)",
     "Median m",
     "p95 m",
+    "Median °",
+    "p95 °",
     "ID switches",
     "FP/frame",
     "Role frames",
@@ -141,6 +143,8 @@ def ground_table_rows(ground: Mapping[str, Mapping[str, GroundClassMetrics]]) ->
             format_number(row.within_spec_seen_pct, 1),
             format_number(row.distance_median_m, 3),
             format_number(row.distance_p95_m, 3),
+            format_number(row.heading_median_deg, 1) if row.heading_scored else "not scored",
+            format_number(row.heading_p95_deg, 1) if row.heading_scored else "not scored",
             _cell(row.id_switches),
             format_number(row.false_positives_per_frame, 2),
             str(row.role_frames),
@@ -408,10 +412,12 @@ def _markdown_sections(
     if ground and any(ground.values()):
         yield "## People and vehicles"
         yield (
-            "Per class, over every truth asset and frame: % of frames estimated within "
-            f'{spec_m:g} m (a missed asset is out; no heading is scored; "seen": over the frames where '
+            "Per class, over every truth asset and frame: % of frames estimated within spec, "
+            f"{spec_m:g} m for a person and {spec_m:g} m and 5° for a vehicle (a missed asset, or "
+            'a vehicle without a heading, is out; "seen": over the frames where '
             "some camera has a box of the asset), the median and 95th "
-            "percentile of the planar error over the matched frames, the tracks' ID switches "
+            "percentile of the planar error over the matched frames and of a vehicle's heading "
+            "error over those with a heading, the tracks' ID switches "
             "(py-motmetrics, matched within 2 m), unmatched estimates per frame, and for people "
             "whose truth names a jersey colour the share of matched frames whose estimated role "
             "is that colour, unknown, or another colour."
