@@ -60,3 +60,19 @@ def test_a_vehicle_that_backs_up_later_keeps_its_front():
 def test_a_parked_vehicle_has_no_heading():
     tracks = run(lambda t: (230.0, 0.0, 60.0))
     assert all(p.yaw_deg is None for p in tracks)
+
+
+def test_a_parked_vehicles_named_front_is_kept_through_a_step_that_names_the_other_end():
+    # an outline fit names the front (a full heading, yaw_axis False); at step 8 it names the
+    # other end: the track neither turns round nor splits in two
+    tracker = DeckTracker(TrackerConfig(confirm_at_start=True))
+    covariance = np.diag([0.05**2, 0.05**2, math.radians(1.0) ** 2])
+    headings = []
+    for i in range(15):
+        heading = 210.0 if i == 8 else 30.0
+        detection = DeckPose("d", "tractor", 230.0, -5.0, heading, 0.9, covariance)
+        tracked = tracker.update(0.2 * i, [detection])
+        assert len(tracked) == 1 and tracked[0].id == "T001", (i, [t.id for t in tracked])
+        headings.append(tracked[0].yaw_deg)
+    assert headings[0] is None  # the birth step: position only
+    assert all(h is not None and heading_error(h, 30.0) < 1.0 for h in headings[1:])

@@ -35,7 +35,12 @@ Measurement noise is each detection's ``covariance`` when it has one, else ``sig
 (``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
 A detection whose heading is an axis (``yaw_axis``: a vehicle's yaw modulo 180°) is
 associated by position; once matched, the track turns the axis into a heading
-(:mod:`patriot.tracking.heading_axis`, ``axis_min_speed_mps``) or uses its position only.
+(:mod:`patriot.tracking.heading_axis`, ``axis_min_speed_mps``) or uses its position only. A
+vehicle's full heading (its outline fit named the front) is taken the same way, except that a
+track with neither a heading nor the motion to name the front takes the one named: a track that
+has a heading keeps its end (a vehicle does not turn by 180° between two steps), so one step's
+wrongly named front neither turns the track round nor, failing the heading gate, starts a second
+one.
 A detection associates with a track of the same ``kind`` (default :func:`patriot.assets.asset_kind`:
 every aircraft type is one kind, as in the fusion): a detector that calls an F/A-18 an E-2 in one
 camera or frame does not start a second track. A track's class and wing state are the argmax of its
@@ -71,7 +76,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from patriot.assets import aircraft_classes, load_aircraft
+from patriot.assets import aircraft_classes, load_aircraft, vehicle_classes
 from patriot.errors import PatriotError
 from patriot.records import DeckPose, Track
 from patriot.tracking.association import assign, association_cost, position_sigma_m
@@ -107,6 +112,7 @@ class DeckTracker:
         self._t: float | None = None
         self._overlaps = OverlapHistory()
         self.corrections = CorrectionMemory()
+        self._vehicles = frozenset(vehicle_classes())
 
     @property
     def tracks(self) -> list[Track]:
@@ -312,7 +318,7 @@ class DeckTracker:
             values.append(detection.yaw_deg)
         if not all(math.isfinite(float(v)) for v in values):
             raise PatriotError(f"tracker: detection {index} ({detection.id!r}) has a non-finite value")
-        if detection.yaw_axis and detection.yaw_deg is not None:
+        if detection.yaw_deg is not None and (detection.yaw_axis or detection.class_name in self._vehicles):
             return replace(detection, yaw_deg=None, axis_deg=float(detection.yaw_deg))
         if detection.class_name in self.config.position_only_classes and detection.yaw_deg is not None:
             return replace(detection, yaw_deg=None, type_evidence=None)
@@ -359,6 +365,8 @@ class DeckTracker:
         if detection.axis_deg is not None and detection.class_name not in cfg.position_only_classes:
             axis = math.radians(detection.axis_deg)
             heading = heading_from_axis(axis, entry.filter, cfg.axis_min_speed_mps)
+            if heading is None and not detection.yaw_axis:  # a heading with its front named
+                heading = axis
             if heading is not None:
                 detection = replace(detection, yaw_deg=math.degrees(heading))
         entry.filter.update(self._measurement(detection))
