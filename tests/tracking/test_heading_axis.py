@@ -74,5 +74,4 @@ def test_a_parked_vehicles_named_front_is_kept_through_a_step_that_names_the_oth
         tracked = tracker.update(0.2 * i, [detection])
         assert len(tracked) == 1 and tracked[0].id == "T001", (i, [t.id for t in tracked])
         headings.append(tracked[0].yaw_deg)
-    assert headings[0] is None  # the birth step: position only
-    assert all(h is not None and heading_error(h, 30.0) < 1.0 for h in headings[1:])
+    assert all(h is not None and heading_error(h, 30.0) < 1.0 for h in headings)

@@ -348,7 +348,7 @@ class DeckTracker:
         entry = TrackEntry(
             id=f"{self.config.id_prefix}{serial:03d}",
             serial=serial,
-            filter=self._new_filter(detection),
+            filter=self._new_filter(self._named_front(detection)),
             born_t=t,
             last_seen_t=t,
             confidence=float(detection.confidence),
@@ -359,6 +359,14 @@ class DeckTracker:
         if confirmed or self.config.confirm_rule(entry.class_name)[0] <= 1:
             entry.state = "confirmed"
         return entry
+
+    @staticmethod
+    def _named_front(detection: DeckPose) -> DeckPose:
+        """A vehicle detection whose heading names its front (kept aside as ``axis_deg`` by
+        :meth:`_checked`) with that heading back: a track born from it starts with it."""
+        if detection.axis_deg is not None and not detection.yaw_axis:
+            return replace(detection, yaw_deg=detection.axis_deg)
+        return detection
 
     def _correct(self, entry: TrackEntry, detection: DeckPose, t: float) -> None:
         cfg = self.config
