@@ -3,17 +3,21 @@ tractors towing, turning, backing up and parked (benchmarks/scenarios/vehicles-t
 validation scenario: the heading thresholds are chosen on it).
 
 The oracle pipeline's labelled boxes (edge noise ``--noise-px``) of every time step, fused per
-vehicle, then each vehicle's heading fitted four ways:
+vehicle, then each vehicle's heading fitted five ways:
 
-- ``joint``: the class mesh's convex hull fitted to every camera's box at once (the pipeline's);
+- ``outline``: the ``joint`` pose refined by the outline fit with the class's mesh in every camera
+  that boxes it (:mod:`patriot.pipelines.vehicle_outline`, the pipelines' default);
+- ``joint``: the class mesh's convex hull fitted to every camera's box at once;
 - ``largest_view``: the same fit on the camera with the largest box alone (what one camera tells);
 - ``joint_fused_position``: the joint fit's axis, the per-camera positions' fusion as position;
 - ``joint_cuboid``: the joint fit with a plain cuboid of the class's size for the body.
 
 Per way: over the truth vehicles' time steps, the share where the fused pose is within 1 m and its
 **axis** within 5° (yaw modulo 180°), the share with an axis reported at all, and the median axis
-error; then, with the default tracker (which picks the front from the motion), the share of time
-steps where the tracked vehicle is within 1 m and its **heading** within 5°, per vehicle too.
+error; for ``outline``, also the share of time steps whose front it names, right and wrong. Then,
+with the default tracker (which picks the front from the motion where a pose gives an axis only),
+fed the ``joint`` poses and the ``outline`` poses, the share of time steps where the tracked
+vehicle is within 1 m and its **heading** within 5°, per vehicle too.
 Prints JSON and writes it atomically to ``--out``. Not run in CI.
 
     PYTHONPATH=src .venv/bin/python benchmarks/vehicle_heading.py \\
@@ -35,6 +39,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
@@ -46,10 +51,12 @@ from patriot.pipelines.ground_assets import VEHICLE_SIZES
 from patriot.pipelines.oracle import OraclePipeline
 from patriot.pipelines.runner import default_tracker
 from patriot.pipelines.vehicle_heading import HeadingConfig, camera_views, vehicle_hull
+from patriot.pipelines.vehicle_outline import VehicleOutlineConfig, refine_vehicles
 from patriot.records import DeckPose, wrap_deg
 
 SCENARIO = Path(__file__).resolve().parent / "scenarios" / "vehicles-towing.json"
-WAYS = ("joint", "largest_view", "joint_fused_position", "joint_cuboid")
+WAYS = ("outline", "joint", "largest_view", "joint_fused_position", "joint_cuboid")
+TRACKED = ("joint", "outline")
 
 
 def render(out: Path, scale: float, cameras: list[str]) -> None:
@@ -95,6 +102,17 @@ def way_poses(pose: DeckPose, camera_poses, cameras, config: HeadingConfig) -> d
     return out
 
 
+def fronts(poses: list[tuple[DeckPose, DeckPose]], steps: int) -> dict[str, float | None]:
+    """Shares (%) of ``steps`` truth time steps whose (estimate, truth) pair names the front
+    (a heading, not an axis): within 90° of the truth's heading (right) or beyond (wrong)."""
+    named = [(p, t) for p, t in poses if p.yaw_deg is not None and not p.yaw_axis]
+    right = sum(abs(wrap_deg(p.yaw_deg - t.yaw_deg)) < 90.0 for p, t in named)
+    return {
+        "front_right_pct": round(100.0 * right / steps, 1) if steps else None,
+        "front_wrong_pct": round(100.0 * (len(named) - right) / steps, 1) if steps else None,
+    }
+
+
 def summary(errors: list[tuple[float, float]], steps: int) -> dict[str, float | int | None]:
     """Shares (%) of ``steps`` truth time steps: within 1 m and 5°, with a heading at all."""
     within = sum(d < 1.0 and a < 5.0 for d, a in errors)
@@ -129,19 +147,31 @@ def main(argv: list[str] | None = None) -> int:
         pipeline = OraclePipeline(noise_px=args.noise_px)
         # positions only from the pipeline: the headings are fitted here, each way
         position_only = replace(config, enabled=False)
+        off = replace(VehicleOutlineConfig(), enabled=False)
         pipeline.ground = replace(
-            pipeline.ground, config=replace(pipeline.ground.config, heading=position_only)
+            pipeline.ground,
+            config=replace(pipeline.ground.config, heading=position_only, vehicle_outline=off),
         )
-        tracker = default_tracker()
+        trackers = {way: default_tracker() for way in TRACKED}
         frame_errors = {way: [] for way in WAYS}
-        tracked_errors: dict[str, list[tuple[float, float]]] = {}
+        outline_pairs: list[tuple[DeckPose, DeckPose]] = []
+        tracked_errors: dict[str, dict[str, list[tuple[float, float]]]] = {way: {} for way in TRACKED}
         steps: dict[str, int] = {}
-        seconds = []
+        seconds, outline_seconds, outline_fits = [], [], []
         for frame_set in dataset.frames():
             start = time.perf_counter()
             estimate = pipeline.process(frame_set, cameras)
             vehicles = [p for p in estimate.poses if p.class_name in VEHICLE_SIZES]
             ways = [way_poses(p, estimate.camera_poses, cameras, config) for p in vehicles]
+            others = [p for p in estimate.poses if p.class_name not in VEHICLE_SIZES]
+            images = {name: cv2.imread(str(path)) for name, path in frame_set.image_paths.items()}
+            boxed = [by_way["joint"] for by_way in ways]
+            fitting = time.perf_counter()
+            refined, fits = refine_vehicles(others + boxed, VEHICLE_SIZES, images, cameras)
+            outline_seconds.append(time.perf_counter() - fitting)
+            outline_fits.append(fits)
+            for by_way, pose in zip(ways, refined[len(others) :], strict=True):
+                by_way["outline"] = pose
             seconds.append(time.perf_counter() - start)
             truth = [a for a in frame_set.truth.assets if a.class_name in VEHICLE_SIZES]
             for item in truth:
@@ -158,17 +188,20 @@ def main(argv: list[str] | None = None) -> int:
                         )
                     )
                     frame_errors[way].append((math.hypot(pose.x - true.x, pose.y - true.y), axis))
-            others = [p for p in estimate.poses if p.class_name not in VEHICLE_SIZES]
-            detections = others + [by_way["joint"] for by_way in ways]
-            for index, pose in enumerate(detections):
-                pose.id = pose.id or f"D{index}"
-            tracked = [p for p in tracker.update(frame_set.t, detections) if p.class_name in VEHICLE_SIZES]
-            for truth_id, pose in matched(truth, tracked).items():
-                true = next(t for t in truth if t.id == truth_id)
-                heading = math.nan if pose.yaw_deg is None else abs(wrap_deg(pose.yaw_deg - true.yaw_deg))
-                tracked_errors.setdefault(truth_id, []).append(
-                    (math.hypot(pose.x - true.x, pose.y - true.y), heading)
-                )
+                    if way == "outline":
+                        outline_pairs.append((pose, true))
+            for way, tracker in trackers.items():
+                detections = [replace(p) for p in others] + [replace(by_way[way]) for by_way in ways]
+                for index, pose in enumerate(detections):
+                    pose.id = pose.id or f"D{index}"
+                update = tracker.update(frame_set.t, detections)
+                tracked = [p for p in update if p.class_name in VEHICLE_SIZES]
+                for truth_id, pose in matched(truth, tracked).items():
+                    true = next(t for t in truth if t.id == truth_id)
+                    heading = math.nan if pose.yaw_deg is None else abs(wrap_deg(pose.yaw_deg - true.yaw_deg))
+                    tracked_errors[way].setdefault(truth_id, []).append(
+                        (math.hypot(pose.x - true.x, pose.y - true.y), heading)
+                    )
         total = sum(steps.values())
         result = {
             "scenario": SCENARIO.name,
@@ -182,10 +215,19 @@ def main(argv: list[str] | None = None) -> int:
             },
             "frames": len(dataset),
             "step_with_all_fits_median_ms": round(1000 * float(np.median(seconds)), 1),
+            "outline_step_median_ms": round(1000 * float(np.median(outline_seconds)), 1),
+            "outline_fits_per_step_median": float(np.median(outline_fits)),
             "per_frame_axis": {way: summary(frame_errors[way], total) for way in WAYS},
-            "tracked_heading": summary([e for errors in tracked_errors.values() for e in errors], total),
-            "tracked_heading_per_vehicle": {
-                name: summary(tracked_errors.get(name, []), count) for name, count in sorted(steps.items())
+            "outline_fronts": fronts(outline_pairs, total),
+            "tracked": {
+                way: {
+                    "all": summary([e for errors in tracked_errors[way].values() for e in errors], total),
+                    "per_vehicle": {
+                        name: summary(tracked_errors[way].get(name, []), count)
+                        for name, count in sorted(steps.items())
+                    },
+                }
+                for way in TRACKED
             },
         }
     print(json.dumps(result, indent=1))

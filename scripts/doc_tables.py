@@ -191,7 +191,8 @@ def effects_table(scenario_files: Sequence[str]) -> str:
 def ground_table(globs: Sequence[str], root: Path = DOC_RESULTS) -> str:
     """The people and vehicles of every matched report: per pipeline variant and class, the share
     of asset-frames within spec (a person 1 m; a vehicle 1 m and 5°, or 1 m where its heading is
-    not scored), over all frames and over those where some camera has a labelled box of it."""
+    not scored), over all frames and over those where some camera has a labelled box of it; for
+    people, the role's shares of the matched frames (its jersey colour / unknown / another)."""
     rows = []
     for report in eval_reports(globs, root):
         for number, (variant, classes) in enumerate((report.metrics.get("ground") or {}).items()):
@@ -209,6 +210,7 @@ def ground_table(globs: Sequence[str], root: Path = DOC_RESULTS) -> str:
                         else "not scored",
                         "—" if row["id_switches"] is None else str(row["id_switches"]),
                         cell(row["false_positives_per_frame"], 2),
+                        role_cell(row),
                     )
                 )
     header = (
@@ -221,8 +223,17 @@ def ground_table(globs: Sequence[str], root: Path = DOC_RESULTS) -> str:
         "median / p95 heading °",
         "ID switches",
         "false a frame",
+        "role % right / unknown / wrong",
     )
     return markdown(header, rows)
+
+
+def role_cell(row: dict[str, Any]) -> str:
+    """A class row's role shares, "right / unknown / wrong" (% of the matched frames whose truth
+    names a jersey), or "—" where no estimate carries a role."""
+    if not row.get("role_frames"):
+        return "—"
+    return " / ".join(cell(row[key], 1) for key in ("role_correct_pct", "role_unknown_pct", "role_wrong_pct"))
 
 
 # --- benchmarks ---------------------------------------------------------------------------------
@@ -514,10 +525,15 @@ def jersey_table() -> str:
 
 
 HEADING_LABELS = {
+    "outline": "outline fit with the vehicle's mesh, from the hull's pose",
     "joint": "axis, hull fitted to every camera's box",
     "joint_fused_position": "axis, hull fitted to every camera's box, fused position",
     "largest_view": "axis, the largest box alone",
     "joint_cuboid": "axis, a plain cuboid fitted to every box",
+}
+TRACKED_LABELS = {
+    "joint": "tracked from the hull's axis (front from the motion)",
+    "outline": "tracked from the outline fit (front from the fit or the motion)",
 }
 
 
@@ -534,18 +550,23 @@ def _heading_row(label: str, row: dict[str, Any]) -> tuple[str, ...]:
 
 def vehicle_heading_table() -> str:
     """``benchmarks/vehicle_heading.py``: the vehicles' heading per estimate, then tracked per
-    vehicle."""
+    vehicle, from the boxes' axis and from the outline fit; the outline's named fronts below."""
     data = benchmark("vehicle_heading.json")
     rows = [
         _heading_row(HEADING_LABELS.get(k, f"axis, `{k}`"), row) for k, row in data["per_frame_axis"].items()
     ]
-    rows.append(_heading_row("heading, tracked (front from the motion)", data["tracked_heading"]))
-    rows += [
-        _heading_row(f"&nbsp;&nbsp;tracked, `{vehicle}`", row)
-        for vehicle, row in data["tracked_heading_per_vehicle"].items()
-    ]
+    for way, tracked in data["tracked"].items():
+        rows.append(_heading_row(TRACKED_LABELS.get(way, f"tracked, `{way}`"), tracked["all"]))
+        rows += [
+            _heading_row(f"&nbsp;&nbsp;`{vehicle}`", row) for vehicle, row in tracked["per_vehicle"].items()
+        ]
+    fronts = data["outline_fronts"]
+    caption = (
+        f"The outline fit names the front in {cell(fronts['front_right_pct'], 1)} % of the time steps "
+        f"rightly and in {cell(fronts['front_wrong_pct'], 1)} % wrongly (the rest: an axis)."
+    )
     header = ("estimate", "steps", "% within 1 m and 5°", "% with a heading", "median °", "p95 °")
-    return markdown(header, rows)
+    return markdown(header, rows) + "\n\n" + caption
 
 
 def people_tiles_table() -> str:

@@ -312,7 +312,7 @@ MARKER = re.compile(r"<!-- ([a-z0-9-]+):begin -->")
 BUILTIN = ("builtin/oracle/metrics.json",)
 TOPDOWN = ("builtin/hrnet*/metrics.json", "builtin/encdec*/metrics.json")
 POORER = ("builtin-degraded/*/metrics.json", "builtin-harsh/*/metrics.json")
-CREW = ("crew-noon/oracle*/metrics.json", "crew-noon/hrnet*/metrics.json")
+CREW = ("crew-noon/oracle*/metrics.json", "crew-dusk/oracle*/metrics.json", "crew-noon/hrnet*/metrics.json")
 BOTTOMUP = ("builtin/pifpaf*/metrics.json", "builtin/higherhrnet*/metrics.json")
 
 README_BLOCKS = (GeneratedBlock("results", table),)

@@ -174,15 +174,16 @@ def test_a_people_table_shows_each_class_of_each_variant(tmp_path):
     doc_tables = results_table_script().doc_tables
     person = {"assets": 10, "within_spec_pct": 90.8, "within_spec_seen_pct": 98.5, "distance_median_m": 0.0931,
               "distance_p95_m": 0.24, "heading_scored": False, "heading_median_deg": None,
-              "heading_p95_deg": None, "id_switches": 0, "false_positives_per_frame": 0.0}  # fmt: skip
+              "heading_p95_deg": None, "id_switches": 0, "false_positives_per_frame": 0.0,
+              "role_frames": 400, "role_correct_pct": 97.24, "role_unknown_pct": 2.76, "role_wrong_pct": 0.0}  # fmt: skip
     tractor = {**person, "assets": 2, "heading_scored": True, "heading_median_deg": 1.34, "heading_p95_deg": 4.0,
-               "id_switches": None}  # fmt: skip
+               "id_switches": None, "role_frames": 0}  # fmt: skip
     (tmp_path / "oracle").mkdir()
     metrics = {"ground": {"oracle σ=0.5px [deck]": {"person": person, "tractor": tractor}}}
     (tmp_path / "oracle" / "metrics.json").write_text(json.dumps(metrics))
     lines = doc_tables.ground_table(("oracle*/metrics.json",), tmp_path).splitlines()
     assert lines[2] == (
         f"| [oracle]({tmp_path.name}/oracle/report.md) | `oracle σ=0.5px [deck]` | person (10) "
-        "| 90.8 | 98.5 | 0.093 / 0.240 | not scored | 0 | 0.00 |"
+        "| 90.8 | 98.5 | 0.093 / 0.240 | not scored | 0 | 0.00 | 97.2 / 2.8 / 0.0 |"
     )
-    assert lines[3] == "|  |  | tractor (2) | 90.8 | 98.5 | 0.093 / 0.240 | 1.3 / 4.0 | — | 0.00 |"
+    assert lines[3] == "|  |  | tractor (2) | 90.8 | 98.5 | 0.093 / 0.240 | 1.3 / 4.0 | — | 0.00 | — |"
