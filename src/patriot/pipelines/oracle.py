@@ -3,12 +3,20 @@ the same solvers as the networks — the accuracy limit of the geometry (SPEC 5)
 fewer than ``min_keypoints`` visible in a camera is not solved there: its visible keypoints go to
 the tracker as they are (``FrameEstimate.unsolved``, pixel σ = the noise). People and tractors
 come from their labelled boxes with the same noise on each edge, placed by
-:mod:`patriot.pipelines.ground_assets` (no images: no jersey reading)."""
+:mod:`patriot.pipelines.ground_assets`. Where the dataset's images exist, each person whose head
+is in a box is read for the jersey by the image pipelines' classifier
+(:func:`patriot.pipelines.jersey.classify_jersey`) inside that labelled box, so the role's
+accuracy is the classifier's alone, the boxes perfect, and each vehicle's pose is refined by its
+outline (:mod:`patriot.pipelines.vehicle_outline`), as in the image pipelines. Only the cameras
+with such a box are read (``stage_seconds["read_images"]``); a labels-only dataset gets no roles
+and the vehicles' poses from their boxes."""
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
+import cv2
 import numpy as np
 
 from patriot.assets import aircraft_classes
@@ -17,7 +25,9 @@ from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.ground_assets import (
+    PERSON_CLASS,
     GroundAssetPlacer,
+    GroundBox,
     GroundConfig,
     add_ground_assets,
     boxes_from_truth,
@@ -33,13 +43,19 @@ MIN_SIGMA_PX = 0.1
 class OraclePipeline:
     """True visible keypoints + N(0, noise_px²) per coordinate → solver → poses.
 
-    The noise is drawn from a generator seeded per frame, so a run is reproducible.
+    The noise is drawn from a generator seeded per frame, so a run is reproducible. ``roles``:
+    read the jerseys in the dataset's images where they exist (module docstring).
     """
 
     needs_images = False
 
     def __init__(
-        self, noise_px: float = 0.5, solver: Solver = DEFAULT_SOLVER, seed: int = 0, min_keypoints: int = 4
+        self,
+        noise_px: float = 0.5,
+        solver: Solver = DEFAULT_SOLVER,
+        seed: int = 0,
+        min_keypoints: int = 4,
+        roles: bool = True,
     ):
         self.noise_px = float(noise_px)
         self.solver = solver
@@ -49,7 +65,7 @@ class OraclePipeline:
         self._aircraft = set(aircraft_classes())
         # truth boxes: their edges are known to the noise (and the half pixel of the id image's grid)
         self.ground = GroundAssetPlacer(
-            GroundConfig(edge_sigma_px=max(self.noise_px, 0.5), edge_sigma_fraction=0.0)
+            GroundConfig(edge_sigma_px=max(self.noise_px, 0.5), edge_sigma_fraction=0.0, roles=roles)
         )
 
     def keypoints(self, frame_set: FrameSet) -> list[Keypoints]:
@@ -94,4 +110,32 @@ class OraclePipeline:
         )
         rng = np.random.default_rng([self.seed, frame_set.frame, 1])
         boxes = boxes_from_truth(frame_set, cameras, self.noise_px, rng)
-        return add_ground_assets(estimate, self.ground, boxes, cameras)
+        if images is None:
+            start = time.perf_counter()
+            images = self.label_images(frame_set, boxes)
+            estimate.stage_seconds["read_images"] = time.perf_counter() - start
+        return add_ground_assets(estimate, self.ground, boxes, cameras, images)
+
+    def label_images(self, frame_set: FrameSet, boxes: list[GroundBox]) -> dict[str, np.ndarray]:
+        """The time step's images (camera → (H, W, 3) uint8 BGR, OpenCV's ``imread``) of the
+        cameras where a person's head is in its box (with ``roles``) or a vehicle has a box (with
+        the vehicle outline fit), those that exist on disk."""
+        config = self.ground.config
+        wanted = set()
+        for box in boxes:
+            if box.class_name == PERSON_CLASS:
+                if config.roles and box.ends is not None and box.ends.top:
+                    wanted.add(box.camera)
+            elif config.vehicle_outline.enabled:
+                wanted.add(box.camera)
+        if frame_set.images is not None:  # decoded frames given with the labels
+            return {name: image for name, image in frame_set.images.items() if name in wanted}
+        images = {}
+        for camera in sorted(wanted):
+            path = frame_set.image_paths.get(camera)
+            image = (
+                None if path is None or not Path(path).is_file() else cv2.imread(str(path), cv2.IMREAD_COLOR)
+            )
+            if image is not None:
+                images[camera] = image
+        return images
