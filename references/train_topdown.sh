@@ -12,7 +12,9 @@
 #              runs/data; the shipped weights trained on runs/dataD), VAL (validation directory, default $DATA/val),
 #              RUN (suffix of the runs/train/MODEL-RUN.pt checkpoint, default none),
 #              DETECTOR_EPOCHS (default 5), HRNET_EPOCHS (default 18), ENCDEC_EPOCHS (default 15),
-#              SEED (every model's seed, default 0).
+#              SEED (every model's seed, default 0), FROM (weights to start the one MODEL from with
+#              `--init`, e.g. an earlier export; default: from scratch), LR (peak learning rate,
+#              default: each model's below), WARMUP (warm-up steps, default 100).
 # The body is one function called on the last line, followed by `exit` on that same line, so
 # editing this file while a run uses it cannot break the running copy (bash reads a script as it
 # goes).
@@ -33,18 +35,25 @@ MODELS=${*:-detector hrnet encdec}
 DATA=${DATA:-runs/data}
 RUN=${RUN:+-$RUN}
 VAL=${VAL:-$DATA/val}
-COMMON=(--data "$DATA/train" --val "$VAL" --device "$DEVICE" --threads "$THREADS" --resume)
+COMMON=(--data "$DATA/train" --val "$VAL" --device "$DEVICE" --threads "$THREADS" --resume
+  --warmup-steps "${WARMUP:-100}")
 mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   name=$model
   case $model in
-    detector) args=(train detector --seed "$SEED" --epochs "${DETECTOR_EPOCHS:-5}" --batch-size 2 --lr 3e-4 --min-size 288 --max-size 512 --val-limit 80) ;;
-    hrnet) args=(train hrnet --seed "$SEED" --epochs "${HRNET_EPOCHS:-18}" --batch-size 16 --lr 1e-3 --input-size 192 --val-limit 300) ;;
-    encdec) args=(train encdec --seed "$SEED" --epochs "${ENCDEC_EPOCHS:-15}" --batch-size 32 --lr 1e-3 --input-size 128 --val-limit 400) ;;
+    detector) args=(train detector --seed "$SEED" --epochs "${DETECTOR_EPOCHS:-5}" --batch-size 2 --lr "${LR:-3e-4}" --min-size 288 --max-size 512 --val-limit 80) ;;
+    hrnet) args=(train hrnet --seed "$SEED" --epochs "${HRNET_EPOCHS:-18}" --batch-size 16 --lr "${LR:-1e-3}" --input-size 192 --val-limit 300) ;;
+    encdec) args=(train encdec --seed "$SEED" --epochs "${ENCDEC_EPOCHS:-15}" --batch-size 32 --lr "${LR:-1e-3}" --input-size 128 --val-limit 400) ;;
     *) echo "unknown model $model" >&2; exit 2 ;;
   esac
   out="runs/train/$model$RUN.pt"
-  .venv/bin/patriot "${args[@]}" "${COMMON[@]}" --out "$out" --export "$WEIGHTS/$name.pt"
+  init=()
+  if [ -n "${FROM:-}" ]; then
+    start="runs/train/$model$RUN-from.pt"
+    [ -f "$start" ] || cp "$FROM" "$start"  # FROM may be overwritten by this run's export
+    init=(--init "$start")
+  fi
+  .venv/bin/patriot "${args[@]}" "${COMMON[@]}" "${init[@]}" --out "$out" --export "$WEIGHTS/$name.pt"
   cp "$out.log.jsonl" "$WEIGHTS/$name.log.jsonl"
 done
 }
