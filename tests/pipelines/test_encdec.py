@@ -160,7 +160,10 @@ class _RecordingOutline:
     """An outline stage that moves nothing and records the priors it was given."""
 
     def __init__(self) -> None:
+        from patriot.pipelines.outline import OutlineConfig
+
         self.priors: list = []
+        self.config = OutlineConfig()  # the defaults: no rival-type comparison after refine()
 
     def refine(self, poses, images, cameras, priors=None):
         from patriot.pipelines.outline import OutlineResult, OutlineWork
