@@ -24,7 +24,7 @@ What a box leaves unknown:
 
 - a cuboid is the same turned by 180° (and a vehicle nearly so), so only the heading's **axis** is measured (yaw modulo
   180°, reported in (−90°, 90°]); which end is the front is for the tracker to say from the
-  motion (:mod:`patriot.tracking.heading_axis`);
+  motion (:mod:`patriot.tracking.vehicle_front`);
 - one camera's box is nearly the same for a cuboid and its mirror image about the viewing ray, so
   a single view often has two minima of nearly equal cost; a second camera from another side tells
   them apart. The fit keeps the best cost of a minimum whose axis is more than

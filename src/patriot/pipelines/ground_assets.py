@@ -19,7 +19,7 @@ This stage places them:
 
 4. each fused vehicle gets its heading axis (yaw modulo 180°) where the cuboid fitted to all its
    boxes at once tells it (:mod:`patriot.pipelines.vehicle_heading`, ``heading``); the tracker
-   picks the end in front from the motion (:mod:`patriot.tracking.heading_axis`);
+   picks the end in front from the motion (:mod:`patriot.tracking.vehicle_front`);
 
 5. where the images are given, each fused vehicle's pose is refined by the outline fit with its
    own mesh (:mod:`patriot.pipelines.vehicle_outline`, ``vehicle_outline``; the aircraft of the

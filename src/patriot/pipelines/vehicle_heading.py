@@ -13,7 +13,7 @@ the fit tells the axis (:meth:`~patriot.geometry.vehicle_heading.CuboidFit.axis_
 
 - ``yaw_deg``: the axis in (−90°, 90°] and ``yaw_axis`` True: the heading is known
   modulo 180° (a box is the same for either end in front); the tracker picks the end
-  (:mod:`patriot.tracking.heading_axis`);
+  (:mod:`patriot.tracking.vehicle_front`);
 - the fit's position and its (3, 3) covariance of (x, y, yaw) when ``position_from_fit`` (the
   joint fit of every camera's box, which knows the heading, against the fusion of per-camera
   positions each marginalised over it);

@@ -210,6 +210,9 @@ class PoseFilter(Protocol):
     def stationary(self) -> bool:
         """True while the filter treats the asset as parked."""
 
+    def turn_round(self) -> None:
+        """Turn the heading by 180° (the other end is the front; needs ``has_yaw``)."""
+
 
 def decay_over(dt: float, tau: float) -> tuple[float, float]:
     """How a rate decaying with time constant ``tau`` [s] (e^(−s/τ)) acts over ``dt`` [s]: the
@@ -427,6 +430,12 @@ class ConstantVelocityPoseFilter:
             transition[axis, axis + 3], decay = decay_over(dt, tau)
             transition[axis + 3, axis + 3] = decay
             q[axis + 3, axis + 3] += sigma**2 * (1.0 - decay**2)
+
+    def turn_round(self) -> None:
+        """Turn the heading by 180°, its uncertainty and the motion kept (a vehicle's front is
+        the other end); nothing without a heading."""
+        if self._has_yaw:
+            self._kf.x[2] = wrap_rad(self._kf.x[2] + math.pi)
 
     def _start_yaw(self, yaw_rad: float, yaw_var: float) -> None:
         """Take the first measured heading as the yaw state (uncorrelated with the rest)."""

@@ -165,6 +165,15 @@ class KinematicPoseFilter(ConstantVelocityPoseFilter):
         """Signed speed along the heading, m/s (negative: moving tail first)."""
         return float(self._kf.x[SPEED])
 
+    def turn_round(self) -> None:
+        """Turn the heading by 180° and the signed speed with it: the same motion, the other end
+        in front (the speed's covariance terms change sign with it)."""
+        kf = self._kf
+        kf.x[2] = wrap_rad(kf.x[2] + math.pi)
+        kf.x[SPEED] = -kf.x[SPEED]
+        kf.P[SPEED, :] *= -1.0
+        kf.P[:, SPEED] *= -1.0
+
     def predict(self, dt: float) -> None:
         if dt <= 0.0:
             return

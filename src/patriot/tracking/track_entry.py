@@ -14,6 +14,7 @@ from patriot.records import DeckPose, Track, TrackState, TypeEvidence, wrap_deg
 from patriot.tracking.filters import PoseFilter
 from patriot.tracking.footprint import Footprint, aircraft_footprint
 from patriot.tracking.type_belief import TypeBelief
+from patriot.tracking.vehicle_front import VehicleFront
 
 
 @dataclass
@@ -26,7 +27,7 @@ class TrackEntry:
     ``evidence`` and ``wings_seen``: the type evidence and wing states of this step's detections,
     for the belief (a newborn's belief has taken its first detection's at once: ``observed``);
     ``side_number``: the side number an operator gave the track (None: none given), reported with
-    it."""
+    it; ``front``: a vehicle track's front evidence (:mod:`patriot.tracking.vehicle_front`)."""
 
     id: str
     serial: int
@@ -42,6 +43,7 @@ class TrackEntry:
     wings_seen: list[Wings] = field(default_factory=list)
     observed: tuple[list[TypeEvidence], list[Wings]] = field(default_factory=lambda: ([], []))
     side_number: str | None = None
+    front: VehicleFront = field(default_factory=VehicleFront)
 
     @property
     def class_name(self) -> str:

@@ -33,14 +33,14 @@ Each :meth:`DeckTracker.update` call (one time step):
 
 Measurement noise is each detection's ``covariance`` when it has one, else ``sigma / confidence``
 (``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
-A detection whose heading is an axis (``yaw_axis``: a vehicle's yaw modulo 180°) is
-associated by position; once matched, the track turns the axis into a heading
-(:mod:`patriot.tracking.heading_axis`, ``axis_min_speed_mps``) or uses its position only. A
-vehicle's full heading (its outline fit named the front) is taken the same way, except that a
-track with neither a heading nor the motion to name the front takes the one named: a track that
-has a heading keeps its end (a vehicle does not turn by 180° between two steps), so one step's
-wrongly named front neither turns the track round nor, failing the heading gate, starts a second
-one.
+A vehicle detection's heading is taken as an axis (yaw modulo 180°) and associated by position;
+once matched, the track's front evidence (:mod:`patriot.tracking.vehicle_front`, ``front``) turns
+the axis into a heading or leaves the measurement of position only: the direction of travel names
+the front of a moving vehicle (and overrides a front named before), a front the outline fit named
+(``yaw_axis`` False) is taken only by a vehicle that has never moved and only once it is sustained
+over steps, and a track that has a heading keeps its end (a vehicle does not turn by 180° between
+two steps), so one step's wrongly named front neither turns the track round nor, failing the
+heading gate, starts a second one.
 A detection associates with a track of the same ``kind`` (default :func:`patriot.assets.asset_kind`:
 every aircraft type is one kind, as in the fusion): a detector that calls an F/A-18 an E-2 in one
 camera or frame does not start a second track. A track's class and wing state are the argmax of its
@@ -83,7 +83,6 @@ from patriot.tracking.association import assign, association_cost, position_sigm
 from patriot.tracking.corrections import Correction, CorrectionMemory
 from patriot.tracking.filters import PoseFilter, PoseMeasurement
 from patriot.tracking.fusion import pose_covariance
-from patriot.tracking.heading_axis import heading_from_axis
 from patriot.tracking.keypoint_measurement import KeypointMeasurement
 from patriot.tracking.keypoint_update import (
     TrackPrediction,
@@ -95,6 +94,7 @@ from patriot.tracking.one_airframe import OverlapHistory, drop_second_sightings
 from patriot.tracking.track_entry import TrackEntry
 from patriot.tracking.tracker_config import MOTION_MODELS, FilterFactory, MotionModel, TrackerConfig
 from patriot.tracking.type_belief import TypeBelief
+from patriot.tracking.vehicle_front import VehicleFront
 
 __all__ = ["MOTION_MODELS", "DeckTracker", "FilterFactory", "TrackerConfig", "position_sigma_m"]
 
@@ -345,14 +345,16 @@ class DeckTracker:
     def _birth(self, detection: DeckPose, t: float, confirmed: bool) -> TrackEntry:
         serial = self._next_number
         self._next_number += 1
+        front = VehicleFront()
         entry = TrackEntry(
             id=f"{self.config.id_prefix}{serial:03d}",
             serial=serial,
-            filter=self._new_filter(self._named_front(detection)),
+            filter=self._new_filter(self._first_front(detection, front)),
             born_t=t,
             last_seen_t=t,
             confidence=float(detection.confidence),
             belief=TypeBelief.start(detection.class_name, self.config.type_belief),
+            front=front,
         )
         entry.take(detection)
         entry.observe()
@@ -360,23 +362,41 @@ class DeckTracker:
             entry.state = "confirmed"
         return entry
 
-    @staticmethod
-    def _named_front(detection: DeckPose) -> DeckPose:
-        """A vehicle detection whose heading names its front (kept aside as ``axis_deg`` by
-        :meth:`_checked`) with that heading back: a track born from it starts with it."""
-        if detection.axis_deg is not None and not detection.yaw_axis:
-            return replace(detection, yaw_deg=detection.axis_deg)
-        return detection
+    def _first_front(self, detection: DeckPose, front: VehicleFront) -> DeckPose:
+        """A new vehicle track's first detection (its heading kept aside as ``axis_deg`` by
+        :meth:`_checked`) with the heading ``front`` gives it from that one step (none unless a
+        single named front suffices: ``front.named_steps``)."""
+        if detection.axis_deg is None or detection.class_name in self.config.position_only_classes:
+            return detection
+        decision = front.decide(
+            math.radians(detection.axis_deg),
+            not detection.yaw_axis,
+            None,
+            (0.0, 0.0),
+            False,
+            self.config.front,
+        )
+        if decision.heading_rad is None:
+            return detection
+        return replace(detection, yaw_deg=math.degrees(decision.heading_rad))
 
     def _correct(self, entry: TrackEntry, detection: DeckPose, t: float) -> None:
         cfg = self.config
         if detection.axis_deg is not None and detection.class_name not in cfg.position_only_classes:
-            axis = math.radians(detection.axis_deg)
-            heading = heading_from_axis(axis, entry.filter, cfg.axis_min_speed_mps)
-            if heading is None and not detection.yaw_axis:  # a heading with its front named
-                heading = axis
-            if heading is not None:
-                detection = replace(detection, yaw_deg=math.degrees(heading))
+            track = entry.filter
+            vx, vy = (float(v) for v in track.velocity[:2])
+            decision = entry.front.decide(
+                math.radians(detection.axis_deg),
+                not detection.yaw_axis,
+                float(track.mean[2]) if track.has_yaw else None,
+                (vx, vy),
+                track.stationary,
+                cfg.front,
+            )
+            if decision.turn_round:
+                track.turn_round()
+            if decision.heading_rad is not None:
+                detection = replace(detection, yaw_deg=math.degrees(decision.heading_rad))
         entry.filter.update(self._measurement(detection))
         entry.take(detection)
         entry.hits += 1

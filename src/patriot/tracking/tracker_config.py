@@ -15,6 +15,7 @@ from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, P
 from patriot.tracking.kinematic import KinematicPoseFilter
 from patriot.tracking.lifecycle import PERSON_LIFECYCLE, Lifecycle
 from patriot.tracking.type_belief import TypeBeliefConfig
+from patriot.tracking.vehicle_front import FrontConfig
 
 FilterFactory = Callable[[PoseMeasurement, FilterConfig], PoseFilter]
 MotionModel = Literal["constant_velocity", "kinematic"]
@@ -58,8 +59,8 @@ class TrackerConfig:
     measured twice a few metres apart, or as two types, shares 70–80 %). ``merge_after_steps``:
     steps in a row that overlap before a merge (3, as many hits as confirm a track: a moment's
     overlap of two crossing estimates is not enough).
-    ``axis_min_speed_mps``: how fast a track without a heading must move for its direction of
-    travel to name the front of a heading axis (:mod:`patriot.tracking.heading_axis`).
+    ``front``: which end of a vehicle is its front, from its travel or a sustained named front
+    (:class:`patriot.tracking.vehicle_front.FrontConfig`).
     """
 
     gate_m: float = 3.0
@@ -94,7 +95,7 @@ class TrackerConfig:
     keypoint_updates: bool = True
     keypoint_gate_false_alarm: float = 1e-3
     keypoint_updates_measured: bool = True
-    axis_min_speed_mps: float = 1.0
+    front: FrontConfig = field(default_factory=FrontConfig)
     lifecycles: dict[str, Lifecycle] = field(default_factory=lambda: {"person": PERSON_LIFECYCLE})
 
     def __post_init__(self) -> None:
