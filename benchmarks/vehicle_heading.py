@@ -1,6 +1,8 @@
 """Benchmark of the vehicles' heading (``patriot.pipelines.vehicle_heading``) on a rendered clip of
-tractors towing, turning, backing up and parked (benchmarks/scenarios/vehicles-towing.json, a
-validation scenario: the heading thresholds are chosen on it).
+tractors towing, turning, backing up and parked: ``--scenario``, one of the validation scenarios
+the heading and front thresholds are chosen on, benchmarks/scenarios/vehicles-towing.json (a sun
+at 50°, the default) and vehicles-dusk.json (a sun at 7°, other paths and places, and a tractor
+that stands, then drives off).
 
 The oracle pipeline's labelled boxes (edge noise ``--noise-px``) of every time step, fused per
 vehicle, then each vehicle's heading fitted five ways:
@@ -17,11 +19,17 @@ Per way: over the truth vehicles' time steps, the share where the fused pose is 
 error; for ``outline``, also the share of time steps whose front it names, right and wrong. Then,
 with the default tracker (which picks the front from the motion where a pose gives an axis only),
 fed the ``joint`` poses and the ``outline`` poses, the share of time steps where the tracked
-vehicle is within 1 m and its **heading** within 5°, per vehicle too.
+vehicle is within 1 m and its **heading** within 5°, per vehicle too, and the share whose heading
+points the wrong way (more than 90° off). The tracker's front rule
+(:mod:`patriot.tracking.vehicle_front`) is also run with each of ``--named-steps`` (the steps a
+named front must lead by before a vehicle that has never moved takes it) on the ``outline``
+poses: ``named_steps_sweep``, where its threshold is chosen.
 Prints JSON and writes it atomically to ``--out``. Not run in CI.
 
     PYTHONPATH=src .venv/bin/python benchmarks/vehicle_heading.py \\
         --out benchmarks/results/vehicle_heading.json
+    PYTHONPATH=src .venv/bin/python benchmarks/vehicle_heading.py \\
+        --scenario benchmarks/scenarios/vehicles-dusk.json --out benchmarks/results/vehicle_heading_dusk.json
 
 ``--data``: an existing render of the scenario instead of rendering it (into a temporary folder,
 ``--scale`` of full size, ``--cameras``).
@@ -53,14 +61,15 @@ from patriot.pipelines.runner import default_tracker
 from patriot.pipelines.vehicle_heading import HeadingConfig, camera_views, vehicle_hull
 from patriot.pipelines.vehicle_outline import VehicleOutlineConfig, refine_vehicles
 from patriot.records import DeckPose, wrap_deg
+from patriot.tracking.roles import CrewTracker
 
 SCENARIO = Path(__file__).resolve().parent / "scenarios" / "vehicles-towing.json"
 WAYS = ("outline", "joint", "largest_view", "joint_fused_position", "joint_cuboid")
 TRACKED = ("joint", "outline")
 
 
-def render(out: Path, scale: float, cameras: list[str]) -> None:
-    command = [sys.executable, "-m", "patriot", "render", str(SCENARIO), "--out", str(out)]
+def render(scenario: Path, out: Path, scale: float, cameras: list[str]) -> None:
+    command = [sys.executable, "-m", "patriot", "render", str(scenario), "--out", str(out)]
     command += ["--scale", str(scale), "--quiet", "--cameras", *cameras]
     subprocess.run(command, check=True)
 
@@ -113,35 +122,67 @@ def fronts(poses: list[tuple[DeckPose, DeckPose]], steps: int) -> dict[str, floa
     }
 
 
-def summary(errors: list[tuple[float, float]], steps: int) -> dict[str, float | int | None]:
-    """Shares (%) of ``steps`` truth time steps: within 1 m and 5°, with a heading at all."""
+def summary(
+    errors: list[tuple[float, float]], steps: int, reversed_share: bool = False
+) -> dict[str, float | int | None]:
+    """Shares (%) of ``steps`` truth time steps: within 1 m and 5°, with a heading at all (and,
+    ``reversed_share``, with one more than 90° off: the wrong end in front)."""
     within = sum(d < 1.0 and a < 5.0 for d, a in errors)
     angles = [a for _, a in errors if math.isfinite(a)]
-    return {
+    out: dict[str, float | int | None] = {
         "steps": steps,
         "within_1m_5deg_pct": round(100.0 * within / steps, 1) if steps else None,
         "heading_reported_pct": round(100.0 * len(angles) / steps, 1) if steps else None,
         "median_deg": round(float(np.median(angles)), 2) if angles else None,
         "p95_deg": round(float(np.percentile(angles, 95)), 2) if angles else None,
     }
+    if reversed_share:
+        wrong_end = sum(a > 90.0 for a in angles)
+        out["wrong_end_pct"] = round(100.0 * wrong_end / steps, 1) if steps else None
+    return out
+
+
+def front_tracker(named_steps: int) -> CrewTracker:
+    """The default tracker with the front rule's ``named_steps`` set."""
+    config = default_tracker().config
+    return CrewTracker(replace(config, front=replace(config.front, named_steps=named_steps)))
+
+
+def tracked_summary(errors: dict[str, list[tuple[float, float]]], steps: dict[str, int]) -> dict:
+    """:func:`summary` of the tracked vehicles' errors (truth id → per step), over all and per
+    vehicle (``steps``: truth id → its time steps)."""
+    return {
+        "all": summary([e for per in errors.values() for e in per], sum(steps.values()), True),
+        "per_vehicle": {
+            name: summary(errors.get(name, []), count, True) for name, count in sorted(steps.items())
+        },
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", type=Path, default=SCENARIO, help="the scenario (default: %(default)s)")
     parser.add_argument("--data", type=Path, help="an existing render of the scenario")
     parser.add_argument("--scale", type=float, default=1.0)
     parser.add_argument("--cameras", nargs="+", default=["pano_1", "pano_2", "fixed_fwd"])
     parser.add_argument("--noise-px", type=float, default=0.5)
     parser.add_argument("--max-axis-sigma-deg", type=float, default=HeadingConfig().max_axis_sigma_deg)
     parser.add_argument("--min-rival-gap", type=float, default=HeadingConfig().min_rival_gap)
+    parser.add_argument(
+        "--named-steps", type=int, nargs="+", default=[1, 2, 3, 5, 8, 12], help="the front rule's sweep"
+    )
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
+    if not args.scenario.is_file():
+        raise SystemExit(f"vehicle_heading: no scenario file {args.scenario}")
+    if any(n < 1 for n in args.named_steps):
+        raise SystemExit("vehicle_heading: --named-steps must be >= 1")
     config = HeadingConfig(max_axis_sigma_deg=args.max_axis_sigma_deg, min_rival_gap=args.min_rival_gap)
     with tempfile.TemporaryDirectory() as scratch:
         data = args.data
         if data is None:
             data = Path(scratch) / "render"
-            render(data, args.scale, args.cameras)
+            render(args.scenario, data, args.scale, args.cameras)
         dataset = RenderedDataset(data)
         cameras = dataset.camera_by_name
         pipeline = OraclePipeline(noise_px=args.noise_px)
@@ -153,6 +194,8 @@ def main(argv: list[str] | None = None) -> int:
             config=replace(pipeline.ground.config, heading=position_only, vehicle_outline=off),
         )
         trackers = {way: default_tracker() for way in TRACKED}
+        sweep = {n: front_tracker(n) for n in args.named_steps}
+        sweep_errors: dict[int, dict[str, list[tuple[float, float]]]] = {n: {} for n in sweep}
         frame_errors = {way: [] for way in WAYS}
         outline_pairs: list[tuple[DeckPose, DeckPose]] = []
         tracked_errors: dict[str, dict[str, list[tuple[float, float]]]] = {way: {} for way in TRACKED}
@@ -190,7 +233,9 @@ def main(argv: list[str] | None = None) -> int:
                     frame_errors[way].append((math.hypot(pose.x - true.x, pose.y - true.y), axis))
                     if way == "outline":
                         outline_pairs.append((pose, true))
-            for way, tracker in trackers.items():
+            runs = [(tracker, way, tracked_errors[way]) for way, tracker in trackers.items()]
+            runs += [(tracker, "outline", sweep_errors[n]) for n, tracker in sweep.items()]
+            for tracker, way, errors_by_vehicle in runs:
                 detections = [replace(p) for p in others] + [replace(by_way[way]) for by_way in ways]
                 for index, pose in enumerate(detections):
                     pose.id = pose.id or f"D{index}"
@@ -199,12 +244,12 @@ def main(argv: list[str] | None = None) -> int:
                 for truth_id, pose in matched(truth, tracked).items():
                     true = next(t for t in truth if t.id == truth_id)
                     heading = math.nan if pose.yaw_deg is None else abs(wrap_deg(pose.yaw_deg - true.yaw_deg))
-                    tracked_errors[way].setdefault(truth_id, []).append(
+                    errors_by_vehicle.setdefault(truth_id, []).append(
                         (math.hypot(pose.x - true.x, pose.y - true.y), heading)
                     )
         total = sum(steps.values())
         result = {
-            "scenario": SCENARIO.name,
+            "scenario": args.scenario.name,
             "data": "given"
             if args.data
             else f"rendered at scale {args.scale}, cameras {' '.join(args.cameras)}",
@@ -213,22 +258,18 @@ def main(argv: list[str] | None = None) -> int:
                 "max_axis_sigma_deg": config.max_axis_sigma_deg,
                 "min_rival_gap": config.min_rival_gap,
             },
+            "front_config": {
+                "min_speed_mps": default_tracker().config.front.min_speed_mps,
+                "named_steps": default_tracker().config.front.named_steps,
+            },
             "frames": len(dataset),
             "step_with_all_fits_median_ms": round(1000 * float(np.median(seconds)), 1),
             "outline_step_median_ms": round(1000 * float(np.median(outline_seconds)), 1),
             "outline_fits_per_step_median": float(np.median(outline_fits)),
             "per_frame_axis": {way: summary(frame_errors[way], total) for way in WAYS},
             "outline_fronts": fronts(outline_pairs, total),
-            "tracked": {
-                way: {
-                    "all": summary([e for errors in tracked_errors[way].values() for e in errors], total),
-                    "per_vehicle": {
-                        name: summary(tracked_errors[way].get(name, []), count)
-                        for name, count in sorted(steps.items())
-                    },
-                }
-                for way in TRACKED
-            },
+            "tracked": {way: tracked_summary(tracked_errors[way], steps) for way in TRACKED},
+            "named_steps_sweep": {str(n): tracked_summary(sweep_errors[n], steps) for n in sweep},
         }
     print(json.dumps(result, indent=1))
     if args.out:

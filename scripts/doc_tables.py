@@ -533,7 +533,7 @@ HEADING_LABELS = {
 }
 TRACKED_LABELS = {
     "joint": "tracked from the hull's axis (front from the motion)",
-    "outline": "tracked from the outline fit (front from the fit or the motion)",
+    "outline": "tracked from the outline fit (front from the motion, else the fit's named fronts)",
 }
 
 
@@ -548,10 +548,11 @@ def _heading_row(label: str, row: dict[str, Any]) -> tuple[str, ...]:
     )
 
 
-def vehicle_heading_table() -> str:
-    """``benchmarks/vehicle_heading.py``: the vehicles' heading per estimate, then tracked per
-    vehicle, from the boxes' axis and from the outline fit; the outline's named fronts below."""
-    data = benchmark("vehicle_heading.json")
+def vehicle_heading_table(name: str = "vehicle_heading.json") -> str:
+    """``benchmarks/vehicle_heading.py`` (its result ``name``): the vehicles' heading per
+    estimate, then tracked per vehicle, from the boxes' axis and from the outline fit; the
+    outline's named fronts below."""
+    data = benchmark(name)
     rows = [
         _heading_row(HEADING_LABELS.get(k, f"axis, `{k}`"), row) for k, row in data["per_frame_axis"].items()
     ]
@@ -567,6 +568,33 @@ def vehicle_heading_table() -> str:
     )
     header = ("estimate", "steps", "% within 1 m and 5°", "% with a heading", "median °", "p95 °")
     return markdown(header, rows) + "\n\n" + caption
+
+
+VEHICLE_FRONT_RESULTS = ("vehicle_heading.json", "vehicle_heading_dusk.json")
+
+
+def vehicle_front_sweep_table() -> str:
+    """``benchmarks/vehicle_heading.py``'s ``named_steps_sweep`` on each validation scenario:
+    the tracked vehicles within 1 m and 5° and with the wrong end in front, per value of the
+    front rule's ``named_steps``."""
+    rows = []
+    for name in VEHICLE_FRONT_RESULTS:
+        data = benchmark(name)
+        chosen = data["front_config"]["named_steps"]
+        for steps, tracked in data["named_steps_sweep"].items():
+            row = tracked["all"]
+            label = f"{steps} (the default)" if int(steps) == chosen else steps
+            rows.append(
+                (
+                    f"`{data['scenario']}`",
+                    label,
+                    cell(row["within_1m_5deg_pct"], 1),
+                    cell(row["heading_reported_pct"], 1),
+                    cell(row["wrong_end_pct"], 1),
+                )
+            )
+    header = ("scenario", "named_steps", "% within 1 m and 5°", "% with a heading", "% wrong end")
+    return markdown(header, rows)
 
 
 def people_tiles_table() -> str:

@@ -342,6 +342,10 @@ RESULTS_DOC_BLOCKS = (
     GeneratedBlock("people-tiles", doc_tables.people_tiles_table),
     GeneratedBlock("jerseys", doc_tables.jersey_table),
     GeneratedBlock("vehicle-heading", doc_tables.vehicle_heading_table),
+    GeneratedBlock(
+        "vehicle-heading-dusk", lambda: doc_tables.vehicle_heading_table("vehicle_heading_dusk.json")
+    ),
+    GeneratedBlock("vehicle-front-sweep", doc_tables.vehicle_front_sweep_table),
     GeneratedBlock("sim2real", doc_tables.sim2real_table),
 )
 

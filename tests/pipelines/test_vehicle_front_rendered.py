@@ -1,0 +1,85 @@
+"""Two tow tractors rendered under a low sun (`patriot render`, three cameras at half size), one
+driving on, one driving and then backing up slowly, tracked from the oracle's outline-refined
+poses: each track's front is the renderer's, whichever end the outline fit names."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from patriot.cli import main
+from patriot.data.rendered import RenderedDataset
+from patriot.pipelines.registry import build_pipeline
+from patriot.pipelines.runner import run_pipeline
+from tests.egl import skip_without_egl
+
+DT = 0.2  # s, 5 fps
+DURATION_S = 3.0
+
+
+def keyframes(x: float, y: float, heading_deg: float, speeds: list[tuple[float, float]]) -> list[dict]:
+    """Keyframes of a tractor facing ``heading_deg`` throughout, moving along it at each (until
+    [s], speed [m/s]) of ``speeds`` in turn (negative: backing up)."""
+    r = math.radians(heading_deg)
+    frames = [{"t": 0.0, "x": x, "y": y, "yaw_deg": heading_deg}]
+    t, s = 0.0, 0.0
+    for until, speed in speeds:
+        s += speed * (until - t)
+        t = until
+        frames.append({"t": t, "x": x + s * math.cos(r), "y": y + s * math.sin(r), "yaw_deg": heading_deg})
+    return frames
+
+
+TRACTORS = {
+    "DRIVE": keyframes(224.0, 5.0, -25.0, [(DURATION_S, 2.0)]),
+    "BACK": keyframes(258.0, 10.0, -60.0, [(1.6, 2.0), (DURATION_S, -1.0)]),
+}
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    skip_without_egl()
+    folder = tmp_path_factory.mktemp("vehicle-front")
+    scenario = {
+        "name": "tractors-low-sun",
+        "fps": round(1 / DT),
+        "duration_s": DURATION_S,
+        "seed": 5,
+        "environment": {"sun_elevation_deg": 6, "sun_azimuth_deg": 255, "overcast": 0.3, "haze": 0.2},
+        "rig": "island",
+        "assets": [
+            {"id": name, "class": "tractor", "paint": "yellow", "keyframes": frames}
+            for name, frames in TRACTORS.items()
+        ],
+    }
+    path = folder / "scenario.json"
+    path.write_text(json.dumps(scenario))
+    out = folder / "render"
+    argv = ["render", str(path), "--out", str(out), "--scale", "0.5", "--quiet"]
+    assert main([*argv, "--cameras", "pano_1", "pano_2", "fixed_fwd"]) == 0
+    return RenderedDataset(out)
+
+
+def test_each_tractors_track_has_the_renderers_front_once_it_has_a_heading(rendered):
+    run = run_pipeline(rendered, build_pipeline("oracle", solver="deck", noise_px=0.5), progress=False)
+    last_headings = {}
+    for record in run.tracked:
+        truth = rendered.truth[record.frame]
+        for true in truth.assets:
+            near = [
+                p
+                for p in record.assets
+                if p.class_name == "tractor" and math.hypot(p.x - true.x, p.y - true.y) < 1.0
+            ]
+            assert len(near) == 1, (record.frame, true.id)
+            if near[0].yaw_deg is None:
+                continue
+            error = abs(math.remainder(near[0].yaw_deg - true.yaw_deg, 360.0))
+            assert error < 90.0, (record.frame, true.id, near[0].yaw_deg, true.yaw_deg)  # the right end
+            last_headings[true.id] = error
+    # both have a heading by the end, within the vehicles' 5° (the outline fit's heading is good
+    # to a degree or two at these ranges): the one backing up kept the front it drove with
+    assert set(last_headings) == set(TRACTORS)
+    assert all(error < 5.0 for error in last_headings.values()), last_headings
