@@ -1,18 +1,21 @@
 """Two tow tractors rendered under a low sun (`patriot render`, three cameras at half size), one
 driving on, one driving and then backing up slowly, tracked from the oracle's outline-refined
-poses: each track's front is the renderer's, whichever end the outline fit names."""
+poses: each track's front is the renderer's, also (once they drive) when every front the outline names is the
+reversed one (as a low sun can make it)."""
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import pytest
 
 from patriot.cli import main
 from patriot.data.rendered import RenderedDataset
 from patriot.pipelines.registry import build_pipeline
-from patriot.pipelines.runner import run_pipeline
+from patriot.pipelines.runner import default_tracker, run_pipeline
+from patriot.records import DeckPose, PosesRecord
 from tests.egl import skip_without_egl
 
 DT = 0.2  # s, 5 fps
@@ -62,12 +65,15 @@ def rendered(tmp_path_factory):
     return RenderedDataset(out)
 
 
-def test_each_tractors_track_has_the_renderers_front_once_it_has_a_heading(rendered):
-    run = run_pipeline(rendered, build_pipeline("oracle", solver="deck", noise_px=0.5), progress=False)
+def assert_right_fronts(rendered: RenderedDataset, tracked: list[PosesRecord], from_t: float = 0.0) -> None:
+    """Every tracked tractor heading, once given, has the renderer's end in front (from ``from_t``
+    [s] on), and both tractors end within the vehicles' 5° (the outline fit's heading is good to a
+    degree or two at these ranges): the one backing up kept the front it drove with."""
     last_headings = {}
-    for record in run.tracked:
-        truth = rendered.truth[record.frame]
-        for true in truth.assets:
+    for record in tracked:
+        if record.t < from_t:
+            continue
+        for true in rendered.truth[record.frame].assets:
             near = [
                 p
                 for p in record.assets
@@ -79,7 +85,34 @@ def test_each_tractors_track_has_the_renderers_front_once_it_has_a_heading(rende
             error = abs(math.remainder(near[0].yaw_deg - true.yaw_deg, 360.0))
             assert error < 90.0, (record.frame, true.id, near[0].yaw_deg, true.yaw_deg)  # the right end
             last_headings[true.id] = error
-    # both have a heading by the end, within the vehicles' 5° (the outline fit's heading is good
-    # to a degree or two at these ranges): the one backing up kept the front it drove with
     assert set(last_headings) == set(TRACTORS)
     assert all(error < 5.0 for error in last_headings.values()), last_headings
+
+
+def test_each_tractors_track_has_the_renderers_front(rendered):
+    run = run_pipeline(rendered, build_pipeline("oracle", solver="deck", noise_px=0.5), progress=False)
+    assert_right_fronts(rendered, run.tracked)
+
+
+def reversed_front(pose: DeckPose) -> DeckPose:
+    """``pose`` with the other end named its front, where the outline fit named one."""
+    if pose.class_name != "tractor" or pose.yaw_deg is None or pose.yaw_axis:
+        return pose
+    return replace(pose, yaw_deg=math.remainder(pose.yaw_deg + 180.0, 360.0))
+
+
+def test_each_tractors_track_has_the_renderers_front_though_every_named_front_is_reversed(rendered):
+    pipeline = build_pipeline("oracle", solver="deck", noise_px=0.5)
+    tracker = default_tracker()
+    tracked, named = [], 0
+    for frame_set in rendered.frames():
+        estimate = pipeline.process(frame_set, rendered.camera_by_name)
+        poses = [reversed_front(p) for p in estimate.poses]
+        named += sum(p.class_name == "tractor" and p.yaw_deg is not None and not p.yaw_axis for p in poses)
+        for index, pose in enumerate(poses):
+            pose.id = pose.id or f"D{index}"
+        tracked.append(PosesRecord(frame_set.frame, frame_set.t, None, tracker.update(frame_set.t, poses)))
+    assert named >= len(rendered.frames())  # the outline named (the wrong) fronts on many steps
+    # the first named front is taken while the tracks' speeds are not yet known; within a second
+    # (5 steps) both tractors drive at 2 m/s and their travel has named the right end
+    assert_right_fronts(rendered, tracked, from_t=1.0)
