@@ -112,7 +112,10 @@ def test_live_follows_mjpeg_streams_flags_them_stale_and_reconnects(clip, tmp_pa
     assert summary["reason"] == "stopped" and summary["board_failures"] == 0
     assert summary["board_health_messages"] > 0
     for camera in CAMERAS:
-        assert summary["cameras"][camera]["frames"] > 10  # more than one loop of the clip
+        # three steps of its frames before the server stopped, one of new frames after it came
+        # back: the reader's count runs on across the reconnect (how many more arrive in between
+        # depends on the machine's speed, so no more is asserted)
+        assert summary["cameras"][camera]["frames"] >= len(captured) + 1
         assert summary["cameras"][camera]["reconnects"] >= 1
     # the served pictures were seen: an aircraft tracked where the renderer put one. Over the
     # clip's 2 s its aircraft move under 3 m and lie 40 m apart, so 5 m picks out one of them
