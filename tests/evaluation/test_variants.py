@@ -9,6 +9,21 @@ from patriot.evaluation.experiment import Variant, variants
 from patriot.pipelines.outline import OutlineConfig, outline_refiner
 
 
+def built_with(monkeypatch, variant: Variant, **run_options) -> dict:
+    """What :func:`experiment.run_variant` hands the pipeline builder for ``variant``: its name,
+    solver and options (the builder is replaced by one that records them and stops the run)."""
+    built: dict = {}
+
+    def fake_build(name, *, solver, **options):
+        built.update(name=name, solver=solver, **options)
+        raise RuntimeError("built")  # stop before running anything
+
+    monkeypatch.setattr(experiment, "build_pipeline", fake_build)
+    with pytest.raises(RuntimeError, match="built"):
+        experiment.run_variant(None, variant, **run_options)
+    return built
+
+
 def test_the_grouping_goes_to_the_bottom_up_pipelines_only():
     rows = variants(["oracle", "hrnet", "pifpaf"], ["deck"], [0.5], (False, True), grouping="network")
     assert [v.label for v in rows] == [
@@ -23,15 +38,7 @@ def test_the_grouping_goes_to_the_bottom_up_pipelines_only():
 
 
 def test_a_variant_builds_its_pipeline_with_its_grouping(monkeypatch):
-    built = {}
-
-    def fake_build(name, *, solver, **options):
-        built.update(name=name, solver=solver, **options)
-        raise RuntimeError("built")  # stop before running anything
-
-    monkeypatch.setattr(experiment, "build_pipeline", fake_build)
-    with pytest.raises(RuntimeError, match="built"):
-        experiment.run_variant(None, Variant("pifpaf", "deck", outline=True, grouping="network"))
+    built = built_with(monkeypatch, Variant("pifpaf", "deck", outline=True, grouping="network"))
     assert built == {
         "name": "pifpaf",
         "solver": "deck",
@@ -40,9 +47,7 @@ def test_a_variant_builds_its_pipeline_with_its_grouping(monkeypatch):
         "outline": True,
         "grouping": "network",
     }
-    with pytest.raises(RuntimeError, match="built"):
-        experiment.run_variant(None, Variant("hrnet", "deck"), runtime="torch")
-    assert built["runtime"] == "torch"
+    assert built_with(monkeypatch, Variant("hrnet", "deck"), runtime="torch")["runtime"] == "torch"
 
 
 def test_a_checkpoint_goes_to_the_network_pipelines_and_names_their_rows(monkeypatch, tmp_path):
@@ -50,15 +55,7 @@ def test_a_checkpoint_goes_to_the_network_pipelines_and_names_their_rows(monkeyp
     rows = variants(["oracle", "pifpaf"], ["deck"], [0.5], (True,), checkpoint=weights)
     assert [v.label for v in rows] == ["oracle σ=0.5px [deck]", "pifpaf (pifpaf_shufflenet) [deck+outline]"]
     assert rows[0].checkpoint is None  # the oracle reads labels: no weights
-    built = {}
-
-    def fake_build(name, *, solver, **options):
-        built.update(name=name, **options)
-        raise RuntimeError("built")
-
-    monkeypatch.setattr(experiment, "build_pipeline", fake_build)
-    with pytest.raises(RuntimeError, match="built"):
-        experiment.run_variant(None, rows[1])
+    built = built_with(monkeypatch, rows[1])
     assert built["checkpoint"] == weights
 
 
@@ -112,18 +109,9 @@ def test_a_variant_with_outline_settings_builds_its_pipeline_with_them(monkeypat
     """An OutlineConfig in the variant reaches the builder as its ``outline`` option (the builders
     take True, False or a config: :func:`patriot.pipelines.outline.outline_refiner`), and the row
     is named as any refined one."""
-    built = {}
-
-    def fake_build(name, *, solver, **options):
-        built.update(options)
-        raise RuntimeError("built")
-
-    monkeypatch.setattr(experiment, "build_pipeline", fake_build)
     settings = OutlineConfig(min_inliers_to_overrule=100, workers=1)
     variant = Variant("hrnet", "deck", outline=settings)
-    with pytest.raises(RuntimeError, match="built"):
-        experiment.run_variant(None, variant)
-    assert built["outline"] is settings
+    assert built_with(monkeypatch, variant)["outline"] is settings
     assert variant.label == "hrnet [deck+outline]"
     assert outline_refiner(settings).config is settings
 
@@ -136,15 +124,7 @@ def test_a_detector_checkpoint_goes_to_the_top_down_pipelines_only(monkeypatch, 
         "hrnet (detector detector_dusk) [deck+outline]",
         "pifpaf [deck+outline]",  # whole frames: no detector
     ]
-    built = {}
-
-    def fake_build(name, *, solver, **options):
-        built.update(name=name, **options)
-        raise RuntimeError("built")
-
-    monkeypatch.setattr(experiment, "build_pipeline", fake_build)
-    with pytest.raises(RuntimeError, match="built"):
-        experiment.run_variant(None, rows[1])
+    built = built_with(monkeypatch, rows[1])
     assert built["detector_checkpoint"] == detector and "checkpoint" not in built
 
 
