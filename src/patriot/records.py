@@ -222,7 +222,9 @@ class DeckPose:
       the fit was of the wrong shape and the keypoint pose stands), ``heading_contested`` (fits too weak to overrule
       the track's prediction: ``yaw_deg`` dropped), ``outline_share`` (the outline fit's weight in
       the yaw where it was combined with the keypoint pose by information, in [0, 1]; 1: the
-      fit stands alone; :mod:`patriot.pipelines.outline_trust`);
+      fit stands alone; :mod:`patriot.pipelines.outline_trust`), ``outline_scales`` (the model's
+      (length, span) scales fitted with the pose where the airframe was found off its model;
+      None: the model's own scales);
     - a track's prediction: ``type_candidates`` (the types for the solver to fit, most probable
       first; None: sure of ``class_name``).
     """
@@ -272,6 +274,7 @@ class DeckPose:
     outline: str | None = None
     heading_contested: bool = False
     outline_share: float | None = None
+    outline_scales: tuple[float, float] | None = None
     # a track's prediction
     type_candidates: tuple[str, ...] | None = None
 

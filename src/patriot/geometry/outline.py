@@ -15,6 +15,15 @@ tracking (Harris's RAPiD; Drummond & Cipolla, "Real-time visual tracking of comp
    (point-to-line distances, a robust soft-L1 loss, SciPy's ``least_squares``) over every camera.
 
 Repeat with a shrinking search range. Coordinates are OpenCV's (pixel centres at integers, SPEC 1).
+
+A real airframe is not its type's model: its length and span can be a few percent off. With a
+:class:`ScalePrior` the fit also moves the model's length scale (model x) and span scale (model
+y), both about the model origin, as nuisance parameters of the same least squares: the model's
+points are scaled before they are posed, each pass's silhouette is drawn from the scaled mesh, and
+a Gaussian prior N(1, σ²) on each scale enters as one more residual row, so an airframe whose
+outline does not pin a scale stays at the model's. The pose's covariance is then the marginal
+over the scales (the (x, y, yaw) block of the five parameters' covariance), wider where a scale
+trades against the position or the heading.
 Nothing here knows where the model came from: :mod:`patriot.pipelines.outline` builds it from the
 renderer's meshes and decides when to trust the answer.
 """
@@ -22,6 +31,7 @@ renderer's meshes and decides when to trust the answer.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -43,6 +53,29 @@ class OutlineModel:
 
     triangles: np.ndarray
     edge_points: np.ndarray
+
+
+@dataclass(frozen=True)
+class ScalePrior:
+    """Fit the model's length and span scales with the pose (module doc), each with the Gaussian
+    prior N(1, ``sigma``²). ``weight_px``: the residual (px) a one-σ departure of a scale counts
+    as beside the point-to-edge distances, i.e. the σ of one point's distance times the square
+    root of the number of neighbouring points whose errors are as one (the prior row must weigh
+    as one independent measurement against correlated ones)."""
+
+    sigma: float
+    weight_px: float
+
+    def __post_init__(self) -> None:
+        if not (self.sigma > 0 and self.weight_px > 0):
+            raise ValueError(f"scale prior sigma and weight_px must be above 0, got {self}")
+
+
+def scaled_model(model: OutlineModel, length_scale: float, span_scale: float) -> OutlineModel:
+    """``model`` with its x multiplied by ``length_scale`` and y by ``span_scale`` (about the
+    model origin)."""
+    factors = np.array([length_scale, span_scale, 1.0])
+    return OutlineModel(model.triangles * factors, model.edge_points * factors)
 
 
 @dataclass(frozen=True)
@@ -87,7 +120,9 @@ class OutlineFit:
     the final inliers); matches per view; rms_px: RMS point-to-edge distance of the inliers;
     inliers: the final outline points within ``inlier_px`` of their edge, inlier_fraction: their
     share of the outline points searched; median_px: the median point-to-edge distance over all the
-    matched points (inliers or not), the shape check's measure."""
+    matched points (inliers or not), the shape check's measure. With a :class:`ScalePrior`:
+    length_scale, span_scale, the model's fitted scales, scale_covariance their (2, 2)
+    covariance, and covariance the pose's marginal over them."""
 
     x: float
     y: float
@@ -98,6 +133,9 @@ class OutlineFit:
     inlier_fraction: float
     inliers: int
     median_px: float = 0.0  # median point-to-edge distance over all matched outline points
+    length_scale: float = 1.0  # the model's fitted length (x) scale; 1 where no ScalePrior
+    span_scale: float = 1.0  # the model's fitted span (y) scale; 1 where no ScalePrior
+    scale_covariance: np.ndarray | None = None  # (2, 2) of (length, span) scale; None: not fitted
 
     @property
     def points(self) -> int:
@@ -291,25 +329,58 @@ def _across_gradient(gradients: EdgeGradients, samples: np.ndarray, normals: np.
     return np.abs(values).reshape(samples.shape[:2])
 
 
-def _residuals(params: np.ndarray, matches: list[EdgeMatches]) -> np.ndarray:
-    """Signed point-to-edge-line distances (px) of every match at pose ``params`` (x, y, yaw)."""
-    out = []
-    for match in matches:
-        pixels, _ = project_points(match.camera, planar_pose_to_deck(match.points_model, *params))
-        out.append(np.sum((pixels - match.targets) * match.normals, axis=1))
+def _posed_points(match: EdgeMatches, params: np.ndarray) -> np.ndarray:
+    """(k, 2) pixels of a view's matched model points at ``params`` (x, y, yaw[, length scale,
+    span scale])."""
+    points = match.points_model
+    if len(params) > 3:
+        points = points * np.array([params[3], params[4], 1.0])
+    pixels, _ = project_points(match.camera, planar_pose_to_deck(points, *params[:3]))
+    return pixels
+
+
+def _residuals(params: np.ndarray, matches: list[EdgeMatches], prior: ScalePrior | None = None) -> np.ndarray:
+    """Signed point-to-edge-line distances (px) of every match at ``params`` (x, y, yaw; with a
+    ``prior`` also the length and span scales, whose two prior rows, px, come last)."""
+    out = [np.sum((_posed_points(m, params) - m.targets) * m.normals, axis=1) for m in matches]
+    if prior is not None:
+        out.append(prior.weight_px * (params[3:5] - 1.0) / prior.sigma)
     return np.concatenate(out) if out else np.zeros(0)
 
 
-def _jacobian(params: np.ndarray, matches: list[EdgeMatches], step: float = 1e-5) -> np.ndarray:
-    """(m, 3) central-difference Jacobian of :func:`_residuals` (the residuals are smooth in the pose)."""
+def _jacobian(
+    params: np.ndarray, matches: list[EdgeMatches], prior: ScalePrior | None = None, step: float = 1e-5
+) -> np.ndarray:
+    """(m, p) central-difference Jacobian of :func:`_residuals` (the residuals are smooth in the
+    parameters)."""
     columns = []
     for i in range(len(params)):
         delta = np.zeros_like(params)
         delta[i] = step
         columns.append(
-            (_residuals(params + delta, matches) - _residuals(params - delta, matches)) / (2 * step)
+            (_residuals(params + delta, matches, prior) - _residuals(params - delta, matches, prior))
+            / (2 * step)
         )
     return np.stack(columns, axis=1)
+
+
+def _soft_l1_but_last(rows: int) -> Callable[[np.ndarray], np.ndarray]:
+    """SciPy ``least_squares`` loss ρ(z) (value, first and second derivative, (3, m)): soft-L1 on
+    every row but the last ``rows`` (the scale prior's: Gaussian, ρ(z) = z)."""
+
+    def loss(z: np.ndarray) -> np.ndarray:
+        out = np.empty((3, len(z)))
+        root = np.sqrt(1.0 + z)
+        out[0] = 2.0 * (root - 1.0)
+        out[1] = 1.0 / root
+        out[2] = -0.5 / root**3
+        if rows:
+            out[0, -rows:] = z[-rows:]
+            out[1, -rows:] = 1.0
+            out[2, -rows:] = 0.0
+        return out
+
+    return loss
 
 
 def fit_outline(
@@ -320,17 +391,26 @@ def fit_outline(
     search_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.0, 2.0),
     min_edge: float = 8.0,
     inlier_px: float = 1.0,
+    scale_prior: ScalePrior | None = None,
 ) -> OutlineFit | None:
     """Move ``start`` (x m, y m, yaw rad) until the model's outline lies on the image edges in
-    every view; one edge search and solve per entry of ``search_px``. None when no view has
-    outline points that found an edge."""
-    pose = np.asarray(start, dtype=float)
+    every view; one edge search and solve per entry of ``search_px``. With ``scale_prior`` the
+    model's length and span scales are fitted too (module doc). None when no view has outline
+    points that found an edge."""
+    params = np.asarray(start, dtype=float)
+    x_scale = [0.1, 0.1, math.radians(0.2)]
+    if scale_prior is not None:
+        params = np.concatenate([params, [1.0, 1.0]])
+        x_scale += [0.01, 0.01]
+    prior_rows = 0 if scale_prior is None else 2
     matches: list[EdgeMatches] = []
     for search in search_px:
+        shape_model = model if scale_prior is None else scaled_model(model, params[3], params[4])
+        unscale = np.array([1.0, 1.0, 1.0]) if scale_prior is None else np.array([params[3], params[4], 1.0])
         matches = []
         for view in views:
             points, pixels, normals = outline_points(
-                model, tuple(pose), view.camera, view.gradients.shape, view.blocked
+                shape_model, tuple(params[:3]), view.camera, view.gradients.shape, view.blocked
             )
             if not len(points):
                 continue
@@ -338,7 +418,7 @@ def fit_outline(
             matches.append(
                 EdgeMatches(
                     view.camera,
-                    points[found],
+                    points[found] / unscale,
                     pixels[found] + offsets[found, None] * normals[found],
                     normals[found],
                     len(points),
@@ -348,29 +428,56 @@ def fit_outline(
             return None
         solution = least_squares(
             _residuals,
-            pose,
-            args=(matches,),
-            loss="soft_l1",
+            params,
+            args=(matches, scale_prior),
+            loss=_soft_l1_but_last(prior_rows) if prior_rows else "soft_l1",
             f_scale=inlier_px,
-            x_scale=[0.1, 0.1, math.radians(0.2)],
+            x_scale=x_scale,
             diff_step=1e-4,
         )
-        pose = solution.x
-    residuals = _residuals(pose, matches)
+        params = solution.x
+    residuals = _residuals(params, matches, scale_prior)
+    jacobian = _jacobian(params, matches, scale_prior)
+    if prior_rows:
+        residuals, prior_jacobian = residuals[:-prior_rows], jacobian[-prior_rows:]
+        jacobian = jacobian[:-prior_rows]
     inliers = np.abs(residuals) <= inlier_px
     searched = sum(m.searched for m in matches)
-    if inliers.sum() <= 3:
+    if inliers.sum() <= len(params):
         return None
-    jacobian = _jacobian(pose, matches)
-    covariance = covariance_from_jacobian(jacobian[inliers], residuals[inliers])
+    if prior_rows:
+        full = _covariance_with_prior(jacobian[inliers], residuals[inliers], prior_jacobian)
+        covariance, scale_covariance = full[:3, :3], full[3:, 3:]
+    else:
+        covariance, scale_covariance = covariance_from_jacobian(jacobian[inliers], residuals[inliers]), None
     return OutlineFit(
-        x=float(pose[0]),
-        y=float(pose[1]),
-        yaw=float(pose[2]),
+        x=float(params[0]),
+        y=float(params[1]),
+        yaw=float(params[2]),
         covariance=covariance,
         matches=matches,
         rms_px=float(np.sqrt(np.mean(residuals[inliers] ** 2))),
         inlier_fraction=float(inliers.sum() / max(searched, 1)),
         inliers=int(inliers.sum()),
         median_px=float(np.median(np.abs(residuals))),
+        length_scale=float(params[3]) if prior_rows else 1.0,
+        span_scale=float(params[4]) if prior_rows else 1.0,
+        scale_covariance=scale_covariance,
     )
+
+
+def _covariance_with_prior(
+    jacobian: np.ndarray, residuals: np.ndarray, prior_jacobian: np.ndarray
+) -> np.ndarray:
+    """(p, p) Gauss–Newton covariance σ²·(JᵀJ + JₚᵀJₚ)⁻¹ of the pose and scales: J (m, p) of the
+    inlier point-to-edge distances, σ² their Σr²/(m − p), Jₚ (2, p) of the prior rows (px per
+    unit of the parameters, so the prior adds its information in the distances' units). NaN where
+    the information is singular."""
+    m, p = jacobian.shape
+    sigma2 = float(residuals @ residuals) / max(m - p, 1)
+    information = jacobian.T @ jacobian + prior_jacobian.T @ prior_jacobian
+    try:
+        covariance = sigma2 * np.linalg.inv(information)
+    except np.linalg.LinAlgError:
+        return np.full((p, p), np.nan)
+    return 0.5 * (covariance + covariance.T)

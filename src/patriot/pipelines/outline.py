@@ -10,7 +10,11 @@ the pose is not trusted, the search tries the other wing state, the tracker's pr
 turns, for a new aircraft slides along its cameras' ray, then a heading sweep
 (:meth:`OutlineRefiner._searching`); a fit far from the prediction must be well supported to
 overrule it, and one whose median residual tells a wrong shape is not kept (``outline`` =
-"mismatch"). If nothing is trusted, the solver's pose stands. A kept fit is combined with the
+"mismatch"). A trusted fit is fitted again with the model's length and span scales free (a real
+airframe is a few percent off its type's model) and that fit kept where its scales depart from
+1 by as much as a real airframe does (:meth:`OutlineRefiner._with_scales`; the config's module
+doc, Shape): the pose then carries ``outline_scales`` and a covariance marginal over them. If
+nothing is trusted, the solver's pose stands. A kept fit is combined with the
 keypoint pose by their information (:meth:`OutlineRefiner._weighed`,
 :mod:`patriot.pipelines.outline_trust`): where the outline pins the pose far tighter than the
 keypoints (an aircraft seen large, in several cameras) the pose is the fit's; where it does not (one
@@ -454,6 +458,11 @@ class OutlineRefiner:
             outline_px=round(fit.rms_px, 3),
             outline_median_px=round(fit.median_px, 3),
             outline_points=fit.points,
+            outline_scales=(
+                None
+                if fit.scale_covariance is None
+                else (round(fit.length_scale, 4), round(fit.span_scale, 4))
+            ),
         )
         return refined, fit.inliers
 
@@ -485,7 +494,8 @@ class OutlineRefiner:
         )
 
     def _trusted_fit(self, start: DeckPose, views: list[OutlineView], wings: str) -> OutlineFit | None:
-        """The fit from ``start`` with the ``wings`` model, or None where it is not to be trusted."""
+        """The fit from ``start`` with the ``wings`` model, or None where it is not to be trusted;
+        with its scales fitted where :meth:`_with_scales` finds the airframe off the model."""
         cfg = self.config
         model = self.models(start, wings)
         fit = fit_outline(model, _pose_tuple(start), views, search_px=cfg.search_px, min_edge=cfg.min_edge)
@@ -499,12 +509,47 @@ class OutlineRefiner:
                 model, (fit.x, fit.y, fit.yaw), views, search_px=cfg.search_px, min_edge=cfg.min_edge
             )
             fit = again if again is not None and again.inliers > fit.inliers else fit
-        if fit is None or not self.supported(fit):
+        if fit is None or not self.supported(fit) or not self._near_start(fit, start):
             return None
+        if not np.all(np.isfinite(fit.covariance)):
+            return None
+        return self._with_scales(fit, start, views, model)
+
+    def _near_start(self, fit: OutlineFit, start: DeckPose) -> bool:
+        """A fit within ``max_shift_m`` and ``max_turn_deg`` of its start."""
+        cfg = self.config
         turn = math.degrees(abs(wrap_rad(fit.yaw - math.radians(start.yaw_deg or 0.0))))
-        if math.hypot(fit.x - start.x, fit.y - start.y) > cfg.max_shift_m or turn > cfg.max_turn_deg:
-            return None
-        return fit if np.all(np.isfinite(fit.covariance)) else None
+        return math.hypot(fit.x - start.x, fit.y - start.y) <= cfg.max_shift_m and turn <= cfg.max_turn_deg
+
+    def _with_scales(
+        self, fit: OutlineFit, start: DeckPose, views: list[OutlineView], model: OutlineModel
+    ) -> OutlineFit:
+        """The trusted fit ``fit`` of the model at its own scales, or where the scale fit is on
+        (``scale_prior_sigma``) and finds the airframe off the model, the fit of the pose with the
+        model's length and span scales from where ``fit`` ended (``scale_search_px``): kept where
+        it is supported, near the start, and the larger departure of its scales from 1 lies
+        within [``min_scale_departure``, ``max_scale_departure``] (config module doc: Shape)."""
+        cfg = self.config
+        prior = cfg.scale_prior()
+        if prior is None:
+            return fit
+        scaled = fit_outline(
+            model,
+            (fit.x, fit.y, fit.yaw),
+            views,
+            search_px=cfg.scale_search_px,
+            min_edge=cfg.min_edge,
+            scale_prior=prior,
+        )
+        if (
+            scaled is None
+            or not self.supported(scaled)
+            or not self._near_start(scaled, start)
+            or not np.all(np.isfinite(scaled.covariance))
+        ):
+            return fit
+        departure = max(abs(scaled.length_scale - 1.0), abs(scaled.span_scale - 1.0))
+        return scaled if cfg.min_scale_departure <= departure <= cfg.max_scale_departure else fit
 
 
 def outline_refiner(outline: bool | OutlineConfig) -> OutlineRefiner | None:

@@ -29,9 +29,27 @@ point-to-edge distance of 0.34–0.39 px on clean 960x540 renders with sensor no
 0.45–0.55 px under heavy noise, blur and JPEG); a model grossly unlike the aircraft that the
 support gates let through (8 % scaled, the other wing state) puts part of its outline a pixel or
 more off the edges the rest has settled on (0.5–0.8 px). A fit whose median exceeds
-``max_median_residual_px`` is of the wrong shape and is not kept. A mesh only 2–4 % off in its
-parts (0.43–0.55 px) is not told from image noise this way and its fit is kept; it pulls the
-heading right at a cost of about a decimetre in position (``benchmarks/outline_mismatch.py``).
+``max_median_residual_px`` is of the wrong shape and is not kept.
+
+A real airframe of the type, its length and span a few percent off the model's (2–4 %), is not
+told from image noise this way (0.43–0.55 px), and its fit at the model's scales is biased: the
+outline's far ends sit a pixel off and pull the heading and the position (on the validation
+scenario ``benchmarks/scenarios/airframe-mismatch.json`` a median 0.26–0.35° and 0.13 m off,
+p95 0.7°), while its covariance, from hundreds of points, says it is precise. So a trusted fit
+is fitted once more with the model's length and span scales as nuisance parameters
+(``scale_prior_sigma``; :class:`patriot.geometry.outline.ScalePrior`) from where it ended, and
+that fit is kept where the larger of its scales' departures from 1 lies between
+``min_scale_departure`` and ``max_scale_departure``: under the lower bound the airframe is the
+model (a nominal airframe's scale fit finds its span up to a percent short, the blur of thin
+wing tips and fins, and the extra freedom costs a few hundredths of a degree: the fit at the
+model's scales stands, unchanged), above the upper one the model is wrong, not a real airframe
+of its type (an 8 %-small mesh's scale fit ends 5.5–7 % off; its fit at its own scales is kept
+or refused by the shape check as before). A kept scale fit's covariance is the pose's marginal
+over the scales, so the information combination with the keypoint pose weighs what the outline
+still pins down. On that scenario the scale fit finds each airframe's length and span within
+0.3 % and puts every pose in spec (1 m, 0.5°) from oracle or HRNet keypoint starts, where the fit
+at the model's scales has 65 % (``benchmarks/outline_mismatch.py``). The tail height is not
+fitted (a fin's height moves few outline points in the deck cameras' views).
 
 Trust. A kept fit and the keypoint pose it started from are two estimates of one pose, each with
 a covariance from its own residuals and Jacobian, so each says how well what entered it (the
@@ -45,8 +63,10 @@ beyond ``fusion_max_chi2`` the fit stands alone.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
+from patriot.geometry.outline import ScalePrior
 from patriot.pipelines.outline_trust import CHI2_99_3DOF
 from patriot.pipelines.outline_types_config import OutlineTypesConfig
 
@@ -184,6 +204,42 @@ class OutlineConfig:
     marked ``outline = "mismatch"``. None: off.
     Chosen on the validation suite (:data:`VALIDATION_SWEEP`)."""
 
+    scale_prior_sigma: float | None = 0.02
+    """σ of the Gaussian prior N(1, σ²) on the model's length and span scales, fitted with the
+    pose as nuisance parameters (module doc: Shape; :class:`patriot.geometry.outline.ScalePrior`).
+    None: the model's scales are held at 1. 0.03: real airframes of a type differ from its model
+    by a few percent in their parts.
+    Chosen on the validation scenario ``benchmarks/scenarios/airframe-mismatch.json``
+    (``benchmarks/outline_mismatch.py`` → ``benchmarks/results/outline_mismatch.json``)."""
+
+    scale_search_px: tuple[float, ...] = (3.0, 2.0, 2.0, 2.0)
+    """Half-lengths (px) of the scale fit's passes (as ``search_px``), from where the fit at the
+    model's scales ended, within a pixel or two of the edges. Under the robust loss the outline's
+    ends, the points a scale moves most, count fully only once within a pixel of their edges, so
+    the scales settle over a few passes: on a rendered airframe 3 % long (the scale-fit test's),
+    three passes leave the length 0.6 % short, four 0.2 %. A bound of the fit's convergence."""
+
+    min_scale_departure: float = 0.015
+    """Smallest departure of a fitted scale from 1 (either of the two) for the scale fit to be
+    kept over the fit at the model's scales (module doc: Shape). Chosen on the validation
+    scenario (``benchmarks/outline_mismatch.py``) and the built-in scenario's nominal airframes
+    (``benchmarks/outline.py``)."""
+
+    max_scale_departure: float = 0.05
+    """Largest departure of a fitted scale from 1 for the scale fit to be kept: beyond it the
+    model is not this airframe's type a few percent off but a wrong model, whose fit at its own
+    scales the shape check judges (module doc: Shape). Real airframes are 2–4 % off (the
+    "real" stand-in draws them so); the fitted scales are within half a percent of theirs.
+    Chosen on the validation scenario (``benchmarks/outline_mismatch.py``: the 8 %-small model's
+    scale fit ends 5.5–7 % off)."""
+
+    scale_prior_edge_noise_px: float = 0.5
+    """σ (px) of one outline point's distance to its edge with a matching model, which with
+    ``covariance_inflation`` sets how much the scale prior weighs beside the points: the prior
+    row counts as ``sqrt(covariance_inflation) × scale_prior_edge_noise_px`` px per σ, so that
+    after the inflation the prior's information is its own 1/σ². A matching mesh's inliers lie
+    0.4–0.5 px RMS from their edges (module doc: Shape); a bound of the image's edge noise."""
+
     types: OutlineTypesConfig = field(default_factory=OutlineTypesConfig)
     """Whether the rival types' outlines are fitted where a track is unsure of its type, and how
     their fits weigh as type evidence (:mod:`patriot.pipelines.outline_types`)."""
@@ -213,5 +269,23 @@ class OutlineConfig:
             raise ValueError(
                 f"keypoint_covariance_inflation must be above 0 or None, got {self.keypoint_covariance_inflation}"
             )
+        if self.scale_prior_sigma is not None and not self.scale_prior_sigma > 0:
+            raise ValueError(f"scale_prior_sigma must be above 0 or None, got {self.scale_prior_sigma}")
+        if not 0 <= self.min_scale_departure <= self.max_scale_departure:
+            raise ValueError(
+                "min_scale_departure must be 0 or more and at most max_scale_departure, got "
+                f"{self.min_scale_departure} and {self.max_scale_departure}"
+            )
+        if not self.scale_prior_edge_noise_px > 0:
+            raise ValueError(
+                f"scale_prior_edge_noise_px must be above 0, got {self.scale_prior_edge_noise_px}"
+            )
         if self.budget_s is not None and self.budget_s < 0:
             raise ValueError(f"budget_s must be 0 or more, got {self.budget_s}")
+
+    def scale_prior(self) -> ScalePrior | None:
+        """The fit's prior on the model's scales (``scale_prior_sigma``), or None where off."""
+        if self.scale_prior_sigma is None:
+            return None
+        weight = math.sqrt(self.covariance_inflation) * self.scale_prior_edge_noise_px
+        return ScalePrior(self.scale_prior_sigma, weight)
