@@ -80,7 +80,9 @@ def test_tiny_run_writes_report_metrics_and_plots(tiny_run):
     assert not any(a.get("airframe") for a in synthetic[0]["assets"])
     scores = json.loads((tiny_run / "scores" / "real_test" / "hrnet-synthetic.json").read_text())
     for outcome in scores["outline"].values():  # every fused aircraft pose in one of the outcomes
-        assert set(outcome) == {"refined", "mismatch", "unrefined", "no_fit"} and sum(outcome.values()) > 0
+        assert set(outcome) == {"refined", "scaled", "mismatch", "unrefined", "no_fit"}
+        assert outcome["refined"] + outcome["mismatch"] + outcome["unrefined"] + outcome["no_fit"] > 0
+        assert outcome["scaled"] <= outcome["refined"]
     # the two regimes that train are real checkpoints in DIR; synthetic is the shipped file
     assert (tiny_run / "train" / "hrnet-real.pt").is_file()
     assert (tiny_run / "train" / "hrnet-synthetic_plus_real.pt").is_file()
@@ -236,13 +238,15 @@ def test_outline_outcomes_sort_each_fused_aircraft_pose():
 
     poses = [
         DeckPose("A", "fa18", 0, 0, 0, 1, outline_px=0.4, outline_median_px=0.3),
+        DeckPose("S", "fa18", 40, 0, 0, 1, outline_px=0.4, outline_scales=(1.03, 0.97)),
         DeckPose("B", "fa18", 9, 0, 0, 1, outline="mismatch", outline_median_px=0.9),
         DeckPose("C", "e2", 20, 0, 0, 1, outline="unrefined"),
         DeckPose("D", "mh60", 30, 0, 0, 1),
         DeckPose("P", "person", 5, 5, None, 1),
     ]
     assert outline_outcomes([PosesRecord(0, 0.0, None, poses)]) == {
-        "refined": 1,
+        "refined": 2,
+        "scaled": 1,
         "mismatch": 1,
         "unrefined": 1,
         "no_fit": 1,

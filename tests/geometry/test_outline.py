@@ -13,6 +13,7 @@ from patriot.geometry.outline import (
     EdgeGradients,
     OutlineModel,
     OutlineView,
+    ScalePrior,
     edge_gradients,
     fit_outline,
     mesh_edge_points,
@@ -159,3 +160,49 @@ def test_blocked_pixels_are_not_matched():
     image = _render_box(camera, triangles, truth)
     everything = np.ones((camera.height, camera.width), bool)
     assert fit_outline(model, truth, [OutlineView(camera, edge_gradients(image), everything)]) is None
+
+
+def test_the_scale_fit_recovers_the_scales_of_a_drawn_box_and_its_pose():
+    """A box drawn 4 % long and 3 % narrow, fitted with the nominal box: its length comes back
+    within 0.4 % and its span within 0.8 % (a third of a pixel over the 3 m side's ~40 px: the
+    drawn box's rasterised edges read it up to 0.7 % wide, the matching box too, next test), and
+    its pose as well as the matching box's fit does (test above)."""
+    camera = _camera()
+    triangles = _box_triangles(12.0, 3.0, 2.0)
+    model = OutlineModel(triangles, mesh_edge_points(triangles))
+    truth = (1.0, -0.5, math.radians(30.0))
+    image = _render_box(camera, triangles * [1.04, 0.97, 1.0], truth)
+    start = (truth[0] + 0.2, truth[1] - 0.1, truth[2] + math.radians(1.0))
+    views = [OutlineView(camera, edge_gradients(image))]
+    fit = fit_outline(model, start, views, scale_prior=ScalePrior(sigma=0.03, weight_px=1.5))
+    assert fit is not None
+    assert fit.length_scale == pytest.approx(1.04, abs=0.004)
+    assert fit.span_scale == pytest.approx(0.97, abs=0.008)
+    assert math.hypot(fit.x - truth[0], fit.y - truth[1]) < 0.05
+    assert abs(math.degrees(fit.yaw - truth[2])) < 0.1
+    assert fit.scale_covariance.shape == (2, 2) and np.all(np.isfinite(fit.scale_covariance))
+    held = fit_outline(model, start, views)  # the scales held at 1: the ends sit off their edges
+    assert held.rms_px > fit.rms_px
+
+
+def test_the_scale_prior_holds_a_nominal_box_at_scale_1_and_a_tight_one_holds_any():
+    """The matching box's scales stay within 0.8 % of 1 (the previous test's third of a pixel);
+    a prior of σ 0.0001 keeps a 4 % long box's scales within 0.1 % of 1 (the prior row outweighs
+    the points)."""
+    camera = _camera()
+    triangles = _box_triangles(12.0, 3.0, 2.0)
+    model = OutlineModel(triangles, mesh_edge_points(triangles))
+    truth = (1.0, -0.5, math.radians(30.0))
+    start = (truth[0] + 0.2, truth[1] - 0.1, truth[2] + math.radians(1.0))
+    nominal = [OutlineView(camera, edge_gradients(_render_box(camera, triangles, truth)))]
+    fit = fit_outline(model, start, nominal, scale_prior=ScalePrior(sigma=0.03, weight_px=1.5))
+    assert abs(fit.length_scale - 1.0) < 0.008 and abs(fit.span_scale - 1.0) < 0.008
+    long_box = _render_box(camera, triangles * [1.04, 1.0, 1.0], truth)
+    views = [OutlineView(camera, edge_gradients(long_box))]
+    held = fit_outline(model, start, views, scale_prior=ScalePrior(sigma=1e-4, weight_px=1.5))
+    assert abs(held.length_scale - 1.0) < 0.001 and abs(held.span_scale - 1.0) < 0.001
+
+
+def test_a_scale_prior_of_zero_width_is_refused():
+    with pytest.raises(ValueError, match="scale prior"):
+        ScalePrior(sigma=0.0, weight_px=1.5)

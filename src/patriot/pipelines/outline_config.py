@@ -222,8 +222,13 @@ class OutlineConfig:
     min_scale_departure: float = 0.015
     """Smallest departure of a fitted scale from 1 (either of the two) for the scale fit to be
     kept over the fit at the model's scales (module doc: Shape). Chosen on the validation
-    scenario (``benchmarks/outline_mismatch.py``) and the built-in scenario's nominal airframes
-    (``benchmarks/outline.py``)."""
+    scenario (``benchmarks/outline_mismatch.py``: its airframes' fits depart 2.3–3.8 %) and on
+    nominal airframes: the built-in scenario's (``benchmarks/outline.py``: their scale fits depart
+    up to 1.1 %, so every fit stays at the model's scales, the poses as without the scale fit) and
+    two validation suite scenes (``benchmarks/outline_thresholds.py --suite
+    benchmarks/scenarios/validation-two`` → ``benchmarks/results/outline_scale_validation.json``,
+    ``--set scale_prior_sigma=none`` → ``outline_scale_validation_held.json``: 96.25 % in spec
+    either way, heading p95 0.32° against 0.29°, distance p95 0.13 m against 0.20 m)."""
 
     max_scale_departure: float = 0.05
     """Largest departure of a fitted scale from 1 for the scale fit to be kept: beyond it the
