@@ -490,14 +490,15 @@ def score_network(
 
 def outline_outcomes(fused: list) -> dict[str, int]:
     """What the outline refinement did to each fused aircraft pose of a run: ``refined`` (a
-    trusted fit moved it), ``mismatch`` (a supported fit refused by the shape check: its median
+    trusted fit moved it; ``scaled`` of them with the model's length and span scales fitted, the
+    airframe found off its model), ``mismatch`` (a supported fit refused by the shape check: its median
     point-to-edge residual over ``max_median_residual_px``, so the keypoint pose stands),
     ``unrefined`` (the step's budget ran out first) and ``no_fit`` (no fit with enough support
     near the start and the prediction)."""
     from patriot.assets import aircraft_classes
 
     aircraft = set(aircraft_classes())
-    counts = {"refined": 0, "mismatch": 0, "unrefined": 0, "no_fit": 0}
+    counts = {"refined": 0, "scaled": 0, "mismatch": 0, "unrefined": 0, "no_fit": 0}
     for record in fused:
         for pose in record.assets:
             if pose.class_name not in aircraft:
@@ -506,6 +507,7 @@ def outline_outcomes(fused: list) -> dict[str, int]:
                 counts["mismatch"] += 1
             elif pose.outline_px is not None:
                 counts["refined"] += 1
+                counts["scaled"] += pose.outline_scales is not None
             elif pose.outline == "unrefined":
                 counts["unrefined"] += 1
             else:

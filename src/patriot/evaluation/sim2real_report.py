@@ -108,7 +108,8 @@ def targets(scores: dict[str, dict[str, dict[str, Any]]], networks: tuple[str, .
                 f"{regime}: {_fmt(plain['in_spec_pct'], 1)} → {_fmt(nominal['in_spec_pct'], 1)} % in spec, "
                 f"median yaw {_fmt(plain['angle_median_deg'], 2)}° → {_fmt(nominal['angle_median_deg'], 2)}°"
                 + (
-                    f" (refined {outcome['refined']}, refused by the shape check {outcome['mismatch']}, "
+                    f" (refined {outcome['refined']}, {outcome.get('scaled', 0)} of them with the scales fitted, "
+                    f"refused by the shape check {outcome['mismatch']}, "
                     f"no trusted fit {outcome['no_fit']})"
                     if outcome
                     else ""
@@ -323,12 +324,13 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
         "",
         "## What the outline refinement did",
         "",
-        "Fused aircraft poses of each run: refined by a trusted fit; refused by the shape check (a "
-        "supported fit whose median point-to-edge residual exceeds `max_median_residual_px`, the "
-        "keypoint pose standing); no fit with enough support; left by the step's budget.",
+        "Fused aircraft poses of each run: refined by a trusted fit (and of them, with the model's "
+        "length and span scales fitted); refused by the shape check (a supported fit whose median "
+        "point-to-edge residual exceeds `max_median_residual_px`, the keypoint pose standing); no fit "
+        "with enough support; left by the step's budget.",
         "",
-        "| network | regime | clip | mesh | refined | refused (shape) | no trusted fit | budget |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| network | regime | clip | mesh | refined | scales fitted | refused (shape) | no trusted fit | budget |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for network in networks:
         for regime in REGIMES:
@@ -336,15 +338,21 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
                 for row_name, n in scores[clip][network][regime].get("outline", {}).items():
                     lines.append(
                         f"| {network} | {regime} | {clip.replace('_test', '')} | {row_name.split('_')[1]} | "
-                        f"{n['refined']} | {n['mismatch']} | {n['no_fit']} | {n['unrefined']} |"
+                        f"{n['refined']} | {n.get('scaled', 0)} | {n['mismatch']} | {n['no_fit']} | "
+                        f"{n['unrefined']} |"
                     )
     lines += [
         "",
         "The outline refinement keeps a fit only where it is trusted: enough of the outline on image "
         "edges (support), near its start and the tracker's prediction, and a median point-to-edge "
         "residual under `max_median_residual_px` — a model of the wrong shape leaves part of its outline "
-        "a pixel or more off the edges and is refused, the keypoint pose standing "
-        "(`src/patriot/pipelines/outline_config.py`).",
+        "a pixel or more off the edges and is refused, the keypoint pose standing. A trusted fit is "
+        "fitted once more with the model's length and span scales as nuisance parameters (a Gaussian "
+        "prior N(1, `scale_prior_sigma`²) on each); that fit is kept where the larger departure of its "
+        "scales from 1 lies between `min_scale_departure` and `max_scale_departure` (an airframe a few "
+        "percent off its type's model; under it the model's scales stand, above it the model is wrong), "
+        "and the pose's covariance is then its marginal over the scales. A kept fit is combined with "
+        "the keypoint pose by their information (`src/patriot/pipelines/outline_config.py`).",
         "",
         "## Targets",
         "",
