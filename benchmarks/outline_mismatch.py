@@ -25,7 +25,7 @@ pose included), in these cases:
 Reports per case the position (m) and heading (°) errors against the truth (median, p95, max),
 the share of aircraft-steps the outline changed, how often the mismatch check fell back to the
 keypoint pose, and where the scales are fitted, the fitted scales' errors against each
-airframe's truth (median |Δ| of the length and span scale over every trusted scale fit; the
+airframe's truth (median |Δ| of the length and span scale over every scale fit kept; the
 scales are the fitted model's, so for the 8 %-small model they are not the airframe's). Prints JSON and writes it atomically
 to ``--out``. Not run in CI.
 
