@@ -35,21 +35,21 @@ A real airframe of the type, its length and span a few percent off the model's (
 told from image noise this way (0.43–0.55 px), and its fit at the model's scales is biased: the
 outline's far ends sit a pixel off and pull the heading and the position (on the validation
 scenario ``benchmarks/scenarios/airframe-mismatch.json`` a median 0.26–0.35° and 0.13 m off,
-p95 0.7°), while its covariance, from hundreds of points, says it is precise. So a trusted fit
-is fitted once more with the model's length and span scales as nuisance parameters
+p95 0.70–0.76°), while its covariance, from hundreds of points, says it is precise. So a trusted
+fit is fitted once more with the model's length and span scales as nuisance parameters
 (``scale_prior_sigma``; :class:`patriot.geometry.outline.ScalePrior`) from where it ended, and
 that fit is kept where the larger of its scales' departures from 1 lies between
 ``min_scale_departure`` and ``max_scale_departure``: under the lower bound the airframe is the
-model (a nominal airframe's scale fit finds its span up to a percent short, the blur of thin
+model (a nominal airframe's scale fit finds its span up to about a percent short, the blur of thin
 wing tips and fins, and the extra freedom costs a few hundredths of a degree: the fit at the
 model's scales stands, unchanged), above the upper one the model is wrong, not a real airframe
-of its type (an 8 %-small mesh's scale fit ends 5.5–7 % off; its fit at its own scales is kept
-or refused by the shape check as before). A kept scale fit's covariance is the pose's marginal
+of its type (an 8 %-small mesh's scale fit ends 5.5–7 % off; its fit at its own scales goes to
+the shape check). A kept scale fit's covariance is the pose's marginal
 over the scales, so the information combination with the keypoint pose weighs what the outline
 still pins down. On that scenario the scale fit finds each airframe's length and span within
 0.3 % and puts every pose in spec (1 m, 0.5°) from oracle or HRNet keypoint starts, where the fit
 at the model's scales has 65 % (``benchmarks/outline_mismatch.py``). The tail height is not
-fitted (a fin's height moves few outline points in the deck cameras' views).
+fitted.
 
 Trust. A kept fit and the keypoint pose it started from are two estimates of one pose, each with
 a covariance from its own residuals and Jacobian, so each says how well what entered it (the
