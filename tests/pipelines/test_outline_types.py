@@ -161,18 +161,19 @@ def _track_steps(clip, config: OutlineConfig, steps: int):
     return result, [track for track in result.tracked.assets if track.class_name in ("fa18", "e2", "mh60")]
 
 
-def test_the_pipeline_fits_the_rivals_for_unsure_tracks_and_their_belief_grows_faster(outline_clip):
-    """Two F/A-18s, new tracks (a belief of ½ after one vote: unsure). With the comparison on,
-    the second step's prediction names the rivals, the solver and the outline fit all three and
-    the fused poses carry outline fits with the F/A-18 best, and both tracks are F/A-18s more
-    surely than with the comparison off (the same keypoints, the same votes)."""
-    result, tracks_on = _track_steps(outline_clip, ON, 2)
+def test_the_pipeline_fits_the_rivals_of_new_aircraft_and_their_belief_grows_faster(outline_clip):
+    """Two F/A-18s at the first step: no track seeds them, so the solver fits all three types to
+    their keypoints and, with the comparison on, the outline stage fits all three meshes too; the
+    fused poses carry outline fits with the F/A-18 best, and both new tracks are F/A-18s more
+    surely than with the comparison off (the same keypoints, the same votes, the same keypoint
+    fits)."""
+    result, tracks_on = _track_steps(outline_clip, ON, 1)
     assert result.estimate.stage_counts["outline_type_fits"] >= 2 * 3
     outlined = [p for p in result.estimate.poses if p.type_evidence and p.type_evidence.outline_fits]
     assert len(outlined) == 2
     for pose in outlined:
         assert _outline_fits(pose)["fa18"] == 0.0
-    off, tracks_off = _track_steps(outline_clip, OutlineConfig(workers=1), 2)
+    off, tracks_off = _track_steps(outline_clip, OutlineConfig(workers=1), 1)
     assert "outline_type_fits" not in off.estimate.stage_counts
     assert len(tracks_on) == len(tracks_off) == 2
     for on, off in zip(

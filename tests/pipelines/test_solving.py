@@ -209,17 +209,27 @@ def test_cameras_disagreeing_on_the_aircraft_type_give_one_aircraft_of_the_fitti
     assert math.hypot(tracked[0].x - clean[0].x, tracked[0].y - clean[0].y) < 0.05
 
 
-def test_a_mixed_group_seeded_from_a_track_is_solved_as_the_tracks_type_only():
+def test_a_group_is_solved_as_its_tracks_types_and_as_every_type_where_no_track_seeded_it():
+    """The types a group's joint solve tries (:func:`candidate_types`)."""
+
     def member(class_name, seed=None):
         return DeckPose("", class_name, 0.0, 0.0, 0.0, 0.9, None, camera="c", track_seed=seed or None)
 
     tracks = {"T1": ("fa18",), "T2": ("mh60", "fa18")}
     assert candidate_types([member("e2"), member("fa18", "T1")], tracks) == ["fa18"]
-    assert candidate_types([member("e2"), member("fa18")], tracks) == ["e2", "fa18"]
-    assert candidate_types([member("e2", "T9"), member("fa18")], tracks) == ["e2", "fa18"]
     # a track unsure of its type: its rivals are fitted, whatever the cameras named
     assert candidate_types([member("e2", "T2")], tracks) == ["fa18", "mh60"]
-    assert candidate_types([member("e2", "T2"), member("fa18", "T1")], tracks) == ["e2", "fa18"]
+    # no one track seeded the group (none, an unknown one, two): no track is sure of it, every
+    # aircraft type is fitted, whatever the cameras named
+    every = ["e2", "fa18", "mh60"]
+    assert candidate_types([member("e2"), member("fa18")], tracks) == every
+    assert candidate_types([member("fa18")], tracks) == every
+    assert candidate_types([member("fa18")], {}) == every  # a tracker with no tracks yet
+    assert candidate_types([member("e2", "T9"), member("fa18")], tracks) == every
+    assert candidate_types([member("e2", "T2"), member("fa18", "T1")], tracks) == every
+    # a pipeline that does not follow the tracker: the types its cameras named
+    assert candidate_types([member("e2"), member("fa18")], None) == ["e2", "fa18"]
+    assert candidate_types([member("fa18")], None) == ["fa18"]
 
 
 def test_an_unsure_track_has_its_rival_types_fitted_and_the_fits_reach_the_pose(rig, rng):

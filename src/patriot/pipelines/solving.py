@@ -10,10 +10,12 @@
    detector may call one aircraft an F/A-18 in one camera and an E-2 in another.
 3. ``deck`` solver: one joint deck-constrained solve over all keypoints of a group, seeded with the
    group's fused pose and its cameras' majority wing model first, with the type of the track that
-   seeded its sets, else each type its cameras named (the best fit, as for the wing models, wins).
-   A track unsure of its type names its rival types (``type_candidates`` of its predicted
-   pose, :meth:`patriot.tracking.tracker.DeckTracker.predictions`): they are all fitted, for a
-   group of one camera too.
+   seeded its sets, else every aircraft type where the pipeline follows the tracker (a group no
+   track seeded is one no track is sure of: :func:`candidate_types`), else each type its cameras
+   named (the best fit, as for the wing models, wins). A track unsure of its
+   type names its rival types (``type_candidates`` of its predicted pose,
+   :meth:`patriot.tracking.tracker.DeckTracker.predictions`): they are all fitted, for a group of
+   one camera too.
    ``pnp-svd``: the paper's per-camera poses fused by their covariances.
 4. Each fused pose carries ``type_evidence`` (:class:`patriot.records.TypeEvidence`) for the
    tracker's type belief: its cameras' detected classes with their confidences (not those of sets
@@ -157,23 +159,37 @@ def _solve_wing_models(
     return found
 
 
-def candidate_types(members: list[DeckPose], track_types: dict[str, tuple[str, ...]]) -> list[str]:
+def candidate_types(members: list[DeckPose], track_types: dict[str, tuple[str, ...]] | None) -> list[str]:
     """The aircraft types a group's joint solve tries: the types of the track its cameras' sets were
     seeded from (its class, or its rivals too where it is unsure: ``track_types`` maps a track id
     to them), when they name one track's (the detector's type is the less certain part), else
-    every type its cameras named."""
+    every aircraft type; with no tracker to follow (``track_types`` None) and for a group that is
+    not all aircraft, every type its cameras named.
+
+    A group no track seeded is an aircraft no track is sure of: a new one, or one whose sets moved
+    too far from its prediction to match it. Its type rests on the detector alone, which the type
+    belief weighs at most ``TypeBeliefConfig.detector_log_odds`` (ln 2) a step: a fresh belief
+    after one detection is under ``unsure_below`` (:class:`patriot.tracking.type_belief.TypeBelief`),
+    so its rivals are fitted as an unsure track's are."""
     seeded = {
         tuple(track_types[m.track_seed])
         for m in members
-        if m.track_seed is not None and m.track_seed in track_types
+        if track_types is not None and m.track_seed is not None and m.track_seed in track_types
     }
-    return sorted(next(iter(seeded))) if len(seeded) == 1 else sorted({m.class_name for m in members})
+    if len(seeded) == 1:
+        return sorted(next(iter(seeded)))
+    named = {m.class_name for m in members}
+    aircraft = aircraft_classes()
+    return sorted(aircraft) if track_types is not None and named <= set(aircraft) else sorted(named)
 
 
-def track_candidates(priors: list[DeckPose] | None) -> dict[str, tuple[str, ...]]:
+def track_candidates(priors: list[DeckPose] | None) -> dict[str, tuple[str, ...]] | None:
     """Track id → the types to fit for it: its predicted pose's ``type_candidates``
-    where it is unsure of its type, else its class."""
-    return {prior.id: tuple(prior.type_candidates or (prior.class_name,)) for prior in priors or []}
+    where it is unsure of its type, else its class; None without ``priors`` (a pipeline that does
+    not follow the tracker; an empty list: a tracker with no tracks yet)."""
+    if priors is None:
+        return None
+    return {prior.id: tuple(prior.type_candidates or (prior.class_name,)) for prior in priors}
 
 
 def _offered_to_every_type(hints: dict[str, list[TrackHint]]) -> dict[str, list[TrackHint]]:
