@@ -24,11 +24,11 @@ class OutlineTypesConfig:
     ``enabled``: fit the rival types' outlines where the track is unsure of its type (its
     prediction names ``type_candidates``) or the solver compared several types. Off by default:
     on the validation suite (``hrnet``, deck solver, outline on; ``benchmarks/outline_types.py`` →
-    ``benchmarks/results/outline_types_validation.json``) it lowered the share of aircraft steps
-    with the right type (99.0 % → 96.2 % at a cap of 3 nats) and raised the false aircraft a step
-    (0.065 → 0.11–0.14): the hrnet keypoint poses of a spread-rotor MH-60 are 10–25° off, past the
-    outline's reach, and a rival's outline partly locked onto its edges outscored the failed fits.
-    An unsupported best fit now gives no evidence (:func:`patriot.pipelines.outline_types.outline_log_likelihoods`).
+    ``benchmarks/results/outline_types_validation.json``) it gave the same share of aircraft steps
+    with the right type, the same false aircraft a step and the same share in spec as with it off,
+    scenario by scenario (an unsupported best fit gives no evidence:
+    :func:`patriot.pipelines.outline_types.outline_log_likelihoods`), while its fits come out of
+    the step's outline budget.
     ``compare_mismatched``: fit every type where the refinement found the pose's own type's
     outline of the wrong shape (its median residual over ``max_median_residual_px``), a sure
     track's too. Off: an MH-60 with its rotors spread fits its own mesh at a median of about
