@@ -39,9 +39,9 @@ class MislabelledOracle:
 
 def test_an_aircraft_the_detector_names_wrongly_is_its_true_type_from_the_first_step(outline_clip):
     """Three steps (0.1 s apart) of the clip's frame: at each, one track per true F/A-18, an
-    F/A-18 within 0.1 m of the truth (the keypoint solve with 0.5 px noise lands within
-    centimetres; an MH-60's model solved to the same keypoints lands metres off or fails), and the
-    first step's fused poses carry the keypoint fits of all three types, the F/A-18's the best."""
+    F/A-18 within 0.1 m of the truth (0.5 px keypoint noise on a solve over three cameras moves
+    the pose by centimetres), and the first step's fused poses carry the keypoint fits of all three
+    types, the F/A-18's with the lowest RMS."""
     frame = outline_clip.frames()[0]
     truth = [a for a in frame.truth.assets if a.class_name == "fa18"]
     assert len(truth) == 2
