@@ -1,8 +1,9 @@
 """Benchmark of the vehicles' heading (``patriot.pipelines.vehicle_heading``) on a rendered clip of
 tractors towing, turning, backing up and parked: ``--scenario``, one of the validation scenarios
 the heading and front thresholds are chosen on, benchmarks/scenarios/vehicles-towing.json (a sun
-at 50°, the default) and vehicles-dusk.json (a sun at 7°, other paths and places, and a tractor
-that stands, then drives off).
+at 50°, the default), vehicles-dusk.json (a sun at 7°, other paths and places, and a tractor
+that stands, then drives off), vehicles-parked-low.json and vehicles-parked-high.json (tractors, a
+spotting dolly and a fuel truck parked at headings all round, under a sun at 7° and at 62°).
 
 The oracle pipeline's labelled boxes (edge noise ``--noise-px``) of every time step, fused per
 vehicle, then each vehicle's heading fitted five ways:
@@ -21,9 +22,11 @@ with the default tracker (which picks the front from the motion where a pose giv
 fed the ``joint`` poses and the ``outline`` poses, the share of time steps where the tracked
 vehicle is within 1 m and its **heading** within 5°, per vehicle too, and the share whose heading
 points the wrong way (more than 90° off). The tracker's front rule
-(:mod:`patriot.tracking.vehicle_front`) is also run with each of ``--named-steps`` (the steps a
-named front must lead by before a vehicle that has never moved takes it) on the ``outline``
-poses: ``named_steps_sweep``, where its threshold is chosen.
+(:mod:`patriot.tracking.vehicle_front`) is also run with each of ``--named-evidence`` (how far the
+evidence for one end must lead before a vehicle that has never moved takes it) on the ``outline``
+poses: ``named_evidence_sweep``, where its threshold is chosen; and the outline fit with each of
+``--front-margin`` (the step's least evidence to name a front), with the default tracker:
+``front_margin_sweep``.
 Prints JSON and writes it atomically to ``--out``. Not run in CI.
 
     PYTHONPATH=src .venv/bin/python benchmarks/vehicle_heading.py \\
@@ -59,7 +62,7 @@ from patriot.pipelines.ground_assets import VEHICLE_SIZES
 from patriot.pipelines.oracle import OraclePipeline
 from patriot.pipelines.runner import default_tracker
 from patriot.pipelines.vehicle_heading import HeadingConfig, camera_views, vehicle_hull
-from patriot.pipelines.vehicle_outline import VehicleOutlineConfig, refine_vehicles
+from patriot.pipelines.vehicle_outline import VehicleOutlineConfig, fit_vehicles, refined_pose
 from patriot.records import DeckPose, wrap_deg
 from patriot.tracking.roles import CrewTracker
 
@@ -142,10 +145,10 @@ def summary(
     return out
 
 
-def front_tracker(named_steps: int) -> CrewTracker:
-    """The default tracker with the front rule's ``named_steps`` set."""
+def front_tracker(named_evidence: float) -> CrewTracker:
+    """The default tracker with the front rule's ``named_evidence`` set."""
     config = default_tracker().config
-    return CrewTracker(replace(config, front=replace(config.front, named_steps=named_steps)))
+    return CrewTracker(replace(config, front=replace(config.front, named_evidence=named_evidence)))
 
 
 def tracked_summary(errors: dict[str, list[tuple[float, float]]], steps: dict[str, int]) -> dict:
@@ -169,14 +172,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-axis-sigma-deg", type=float, default=HeadingConfig().max_axis_sigma_deg)
     parser.add_argument("--min-rival-gap", type=float, default=HeadingConfig().min_rival_gap)
     parser.add_argument(
-        "--named-steps", type=int, nargs="+", default=[1, 2, 3, 5, 8, 12], help="the front rule's sweep"
+        "--named-evidence",
+        type=float,
+        nargs="+",
+        default=[0.02, 0.05, 0.1, 0.2, 0.4, 0.8],
+        help="the front rule's sweep",
+    )
+    parser.add_argument(
+        "--front-margin", type=float, nargs="+", default=[0.0, 0.01, 0.02, 0.05], help="the fit's sweep"
     )
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
     if not args.scenario.is_file():
         raise SystemExit(f"vehicle_heading: no scenario file {args.scenario}")
-    if any(n < 1 for n in args.named_steps):
-        raise SystemExit("vehicle_heading: --named-steps must be >= 1")
+    if any(not n > 0 for n in args.named_evidence):
+        raise SystemExit("vehicle_heading: --named-evidence must be > 0")
+    if any(not m >= 0 for m in args.front_margin):
+        raise SystemExit("vehicle_heading: --front-margin must be >= 0")
     config = HeadingConfig(max_axis_sigma_deg=args.max_axis_sigma_deg, min_rival_gap=args.min_rival_gap)
     with tempfile.TemporaryDirectory() as scratch:
         data = args.data
@@ -188,14 +200,17 @@ def main(argv: list[str] | None = None) -> int:
         pipeline = OraclePipeline(noise_px=args.noise_px)
         # positions only from the pipeline: the headings are fitted here, each way
         position_only = replace(config, enabled=False)
-        off = replace(VehicleOutlineConfig(), enabled=False)
+        outline_config = VehicleOutlineConfig()
+        off = replace(outline_config, enabled=False)
         pipeline.ground = replace(
             pipeline.ground,
             config=replace(pipeline.ground.config, heading=position_only, vehicle_outline=off),
         )
         trackers = {way: default_tracker() for way in TRACKED}
-        sweep = {n: front_tracker(n) for n in args.named_steps}
-        sweep_errors: dict[int, dict[str, list[tuple[float, float]]]] = {n: {} for n in sweep}
+        sweep = {n: front_tracker(n) for n in args.named_evidence}
+        sweep_errors: dict[float, dict[str, list[tuple[float, float]]]] = {n: {} for n in sweep}
+        margins = {m: default_tracker() for m in args.front_margin}
+        margin_errors: dict[float, dict[str, list[tuple[float, float]]]] = {m: {} for m in margins}
         frame_errors = {way: [] for way in WAYS}
         outline_pairs: list[tuple[DeckPose, DeckPose]] = []
         tracked_errors: dict[str, dict[str, list[tuple[float, float]]]] = {way: {} for way in TRACKED}
@@ -210,11 +225,17 @@ def main(argv: list[str] | None = None) -> int:
             images = {name: cv2.imread(str(path)) for name, path in frame_set.image_paths.items()}
             boxed = [by_way["joint"] for by_way in ways]
             fitting = time.perf_counter()
-            refined, fits = refine_vehicles(others + boxed, VEHICLE_SIZES, images, cameras)
+            results = fit_vehicles(others + boxed, VEHICLE_SIZES, images, cameras, outline_config).results
             outline_seconds.append(time.perf_counter() - fitting)
-            outline_fits.append(fits)
-            for by_way, pose in zip(ways, refined[len(others) :], strict=True):
-                by_way["outline"] = pose
+            outline_fits.append(sum(r.fits for r in results.values()))
+            for index, (by_way, pose) in enumerate(zip(ways, boxed, strict=True)):
+                result = results.get(len(others) + index)
+                for margin in margins:
+                    config_m = replace(outline_config, front_margin=margin)
+                    by_way[f"margin {margin}"] = (
+                        pose if result is None else refined_pose(pose, result, config_m)
+                    )
+                by_way["outline"] = pose if result is None else refined_pose(pose, result, outline_config)
             seconds.append(time.perf_counter() - start)
             truth = [a for a in frame_set.truth.assets if a.class_name in VEHICLE_SIZES]
             for item in truth:
@@ -235,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
                         outline_pairs.append((pose, true))
             runs = [(tracker, way, tracked_errors[way]) for way, tracker in trackers.items()]
             runs += [(tracker, "outline", sweep_errors[n]) for n, tracker in sweep.items()]
+            runs += [(tracker, f"margin {m}", margin_errors[m]) for m, tracker in margins.items()]
             for tracker, way, errors_by_vehicle in runs:
                 detections = [replace(p) for p in others] + [replace(by_way[way]) for by_way in ways]
                 for index, pose in enumerate(detections):
@@ -260,7 +282,8 @@ def main(argv: list[str] | None = None) -> int:
             },
             "front_config": {
                 "min_speed_mps": default_tracker().config.front.min_speed_mps,
-                "named_steps": default_tracker().config.front.named_steps,
+                "named_evidence": default_tracker().config.front.named_evidence,
+                "front_margin": outline_config.front_margin,
             },
             "frames": len(dataset),
             "step_with_all_fits_median_ms": round(1000 * float(np.median(seconds)), 1),
@@ -269,7 +292,8 @@ def main(argv: list[str] | None = None) -> int:
             "per_frame_axis": {way: summary(frame_errors[way], total) for way in WAYS},
             "outline_fronts": fronts(outline_pairs, total),
             "tracked": {way: tracked_summary(tracked_errors[way], steps) for way in TRACKED},
-            "named_steps_sweep": {str(n): tracked_summary(sweep_errors[n], steps) for n in sweep},
+            "named_evidence_sweep": {str(n): tracked_summary(sweep_errors[n], steps) for n in sweep},
+            "front_margin_sweep": {str(m): tracked_summary(margin_errors[m], steps) for m in margins},
         }
     print(json.dumps(result, indent=1))
     if args.out:

@@ -215,7 +215,9 @@ class DeckPose:
     - a vehicle's heading: ``yaw_axis`` (``yaw_deg`` is an axis, known modulo 180°),
       ``axis_sigma_deg`` (its σ, degrees), ``axis_rival_gap`` (how much more the best rival
       axis costs, χ²; None: no rival), ``axis_deg`` (the tracker's copy of the axis, degrees,
-      with ``yaw_deg`` None);
+      with ``yaw_deg`` None), ``front_evidence`` (how strongly the outline fit tells that the end
+      ``yaw_deg`` points to is the front: the margin of its inlier fraction over the reversed
+      fit's; None: a named front without a measure of its strength);
     - outline refinement: ``outline_px`` (RMS point-to-edge distance, px), ``outline_median_px``
       (their median, px), ``outline_points`` (outline points fitted), ``outline`` (``"cut"``: the
       time budget stopped the search after some fits, ``"unrefined"``: before any, ``"mismatch"``:
@@ -265,6 +267,7 @@ class DeckPose:
     axis_sigma_deg: float | None = None
     axis_rival_gap: float | None = None
     axis_deg: float | None = None
+    front_evidence: float | None = None
     # outline refinement
     outline_px: float | None = None
     outline_median_px: float | None = None

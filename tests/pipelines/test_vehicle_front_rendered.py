@@ -1,7 +1,7 @@
-"""Two tow tractors rendered under a low sun (`patriot render`, three cameras at half size), one
-driving on, one driving and then backing up slowly, tracked from the oracle's outline-refined
-poses: each track's front is the renderer's, also (once they drive) when every front the outline names is the
-reversed one (as a low sun can make it)."""
+"""Tow tractors rendered under a low sun (`patriot render`, at half size), tracked from the oracle's
+outline-refined poses. Two driving (three cameras), one on, one then backing up slowly: each track's
+front is the renderer's, also (once they drive) when every front the outline names is the reversed
+one. Two parked (two cameras): each track's front, where it has one, is the renderer's."""
 
 from __future__ import annotations
 
@@ -116,3 +116,62 @@ def test_each_tractors_track_has_the_renderers_front_though_every_named_front_is
     # the first named front is taken while the tracks' speeds are not yet known; within a second
     # (5 steps) both tractors drive at 2 m/s and their travel has named the right end
     assert_right_fronts(rendered, tracked, from_t=1.0)
+
+
+PARKED = {  # deck x, y m, heading degrees
+    "PK1": (215.0, -4.0, -120.0),
+    "PK2": (258.0, 4.0, 40.0),
+    "PK3": (200.0, 16.0, 95.0),
+    "PK4": (275.0, -12.0, -15.0),
+    "PK5": (245.0, 18.0, 160.0),
+    "PK6": (228.0, -10.0, 30.0),
+}
+
+
+@pytest.fixture(scope="module")
+def parked_low_sun(tmp_path_factory):
+    skip_without_egl()
+    folder = tmp_path_factory.mktemp("parked-low-sun")
+    scenario = {
+        "name": "tractors-parked-low-sun",
+        "fps": round(1 / DT),
+        "duration_s": 2.0,
+        "seed": 9,
+        "environment": {"sun_elevation_deg": 6, "sun_azimuth_deg": 250, "overcast": 0.2, "haze": 0.15},
+        "rig": "island",
+        "assets": [
+            {
+                "id": name,
+                "class": "tractor",
+                "paint": "white",
+                "keyframes": [{"t": 0.0, "x": x, "y": y, "yaw_deg": heading}],
+            }
+            for name, (x, y, heading) in PARKED.items()
+        ],
+    }
+    path = folder / "scenario.json"
+    path.write_text(json.dumps(scenario))
+    out = folder / "render"
+    argv = ["render", str(path), "--out", str(out), "--scale", "0.5", "--quiet"]
+    assert main([*argv, "--cameras", "pano_2", "fixed_fwd"]) == 0
+    return RenderedDataset(out)
+
+
+def test_a_parked_tractor_in_low_sun_gets_its_front_or_none_never_the_other_end(parked_low_sun):
+    # tractors that never move: the front comes from the outline's named ends alone; a step may
+    # leave it unknown ("not sure"), never give the reversed end
+    run = run_pipeline(parked_low_sun, build_pipeline("oracle", solver="deck", noise_px=1.0), progress=False)
+    errors: dict[str, list[float | None]] = {name: [] for name in PARKED}
+    for record in run.tracked:
+        for true in parked_low_sun.truth[record.frame].assets:
+            near = [p for p in record.assets if math.hypot(p.x - true.x, p.y - true.y) < 1.0]
+            assert len(near) == 1, (record.frame, true.id)
+            heading = near[0].yaw_deg
+            errors[true.id].append(
+                None if heading is None else abs(math.remainder(heading - true.yaw_deg, 360.0))
+            )
+    for name, per_step in errors.items():
+        assert all(e is None or e < 90.0 for e in per_step), (name, per_step)  # never the reversed end
+    # and mostly told: within the vehicles' 5° on at least half of all the tractors' steps
+    every = [e for per_step in errors.values() for e in per_step]
+    assert sum(e is not None and e < 5.0 for e in every) >= len(every) / 2, errors

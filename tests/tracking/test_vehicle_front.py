@@ -1,4 +1,5 @@
-"""The tracker names a vehicle's front: by its direction of travel, else by a sustained named front."""
+"""The tracker names a vehicle's front: by its direction of travel, else by the named fronts' evidence
+summed over steps."""
 
 from __future__ import annotations
 
@@ -67,60 +68,104 @@ def test_a_parked_vehicle_has_no_heading():
 COVARIANCE = np.diag([0.05**2, 0.05**2, math.radians(1.0) ** 2])
 
 
-def named_detection(x: float, y: float, heading_deg: float) -> DeckPose:
-    """A tractor detection whose outline fit named its front: ``heading_deg`` is a full heading."""
-    return DeckPose("d", "tractor", x, y, heading_deg, 0.9, COVARIANCE)
+def named_detection(x: float, y: float, heading_deg: float, evidence: float | None = None) -> DeckPose:
+    """A tractor detection whose outline fit named its front: ``heading_deg`` is a full heading,
+    ``evidence`` its ``front_evidence`` (None: not measured)."""
+    return DeckPose("d", "tractor", x, y, heading_deg, 0.9, COVARIANCE, front_evidence=evidence)
 
 
-def run_named(path, named_heading, steps: int = 20, dt: float = 0.2, config: TrackerConfig | None = None):
-    """Feed ``path(t) -> (x, y)`` with the named heading ``named_heading(t)`` to a tracker."""
+def run_named(
+    path,
+    named_heading,
+    steps: int = 20,
+    dt: float = 0.2,
+    config: TrackerConfig | None = None,
+    evidence=lambda t: None,
+):
+    """Feed ``path(t) -> (x, y)`` with the named heading ``named_heading(t)`` and its evidence
+    ``evidence(t)`` to a tracker."""
     tracker = DeckTracker(config or TrackerConfig(confirm_at_start=True))
     out = []
     for i in range(steps):
         t = i * dt
-        tracked = tracker.update(t, [named_detection(*path(t), named_heading(t))])
+        tracked = tracker.update(t, [named_detection(*path(t), named_heading(t), evidence(t))])
         assert len(tracked) == 1 and tracked[0].id == "T001", (i, [p.id for p in tracked])
         out.append(tracked[0])
     return out
 
 
-def test_a_parked_vehicles_named_front_is_taken_once_sustained_and_kept_through_a_step_naming_the_other_end():
-    # named_steps 3: taken at the third step naming it
-    # the outline names the front 30° on every step but step 8, which names the other end
-    steps = 3
-    config = TrackerConfig(confirm_at_start=True, front=FrontConfig(named_steps=steps))
+def test_a_parked_vehicles_named_front_is_taken_once_its_evidence_leads_and_kept_through_a_step_naming_the_other_end():
+    # each step names the front 30° with evidence 0.04 but step 8, which names the other end: with
+    # named_evidence 0.1 the front is taken at the third step (0.12) and step 8 leaves it 0.28 ahead
+    config = TrackerConfig(confirm_at_start=True, front=FrontConfig(named_evidence=0.1))
     tracks = run_named(
-        lambda t: (230.0, -5.0), lambda t: 210.0 if round(t / 0.2) == 8 else 30.0, config=config
+        lambda t: (230.0, -5.0),
+        lambda t: 210.0 if round(t / 0.2) == 8 else 30.0,
+        config=config,
+        evidence=lambda t: 0.04,
     )
-    assert all(p.yaw_deg is None for p in tracks[: steps - 1])  # not sustained yet
-    assert all(p.yaw_deg is not None and heading_error(p.yaw_deg, 30.0) < 1.0 for p in tracks[steps:])
+    assert all(p.yaw_deg is None for p in tracks[:2])  # not enough evidence yet: not sure
+    assert all(p.yaw_deg is not None and heading_error(p.yaw_deg, 30.0) < 1.0 for p in tracks[2:])
 
 
-def test_a_front_named_as_often_one_way_as_the_other_is_not_taken():
-    config = TrackerConfig(confirm_at_start=True, front=FrontConfig(named_steps=3))
+def test_a_front_named_as_strongly_one_way_as_the_other_is_not_taken():
+    config = TrackerConfig(confirm_at_start=True, front=FrontConfig(named_evidence=0.1))
     tracks = run_named(
-        lambda t: (230.0, -5.0), lambda t: 30.0 if round(t / 0.2) % 2 else 210.0, config=config
+        lambda t: (230.0, -5.0),
+        lambda t: 30.0 if round(t / 0.2) % 2 else 210.0,
+        config=config,
+        evidence=lambda t: 0.06,
     )
     assert all(p.yaw_deg is None for p in tracks)
 
 
-@pytest.mark.parametrize("named_steps", [1, 3])
-def test_a_run_of_wrongly_named_first_steps_is_undone_by_the_steps_that_follow(named_steps):
-    # parked; the outline names 210° on the first three steps, then 30° (the right end)
-    config = TrackerConfig(confirm_at_start=True, front=FrontConfig(named_steps=named_steps))
+def test_one_strongly_named_step_outweighs_weakly_named_steps_the_other_way():
+    # the first three steps name 210° weakly (0.04 each: taken at the third), then 30° strongly
+    config = TrackerConfig(confirm_at_start=True, front=FrontConfig(named_evidence=0.1))
+    tracks = run_named(
+        lambda t: (230.0, -5.0),
+        lambda t: 210.0 if round(t / 0.2) < 3 else 30.0,
+        config=config,
+        evidence=lambda t: 0.04 if round(t / 0.2) < 3 else 0.3,
+    )
+    assert heading_error(tracks[2].yaw_deg, 210.0) < 1.0
+    assert all(heading_error(p.yaw_deg, 30.0) < 1.0 for p in tracks[3:])
+
+
+@pytest.mark.parametrize("named_evidence", [0.05, 0.15])
+def test_a_run_of_wrongly_named_first_steps_is_undone_by_the_steps_that_follow(named_evidence):
+    # parked; the outline names 210° on the first three steps, then 30° (the right end), each
+    # step's evidence unmeasured (it counts named_evidence)
+    config = TrackerConfig(confirm_at_start=True, front=FrontConfig(named_evidence=named_evidence))
     tracks = run_named(
         lambda t: (230.0, -5.0), lambda t: 210.0 if round(t / 0.2) < 3 else 30.0, steps=25, config=config
     )
-    if named_steps == 1:
-        assert heading_error(tracks[0].yaw_deg, 210.0) < 1.0  # taken at once, then turned round
+    assert heading_error(tracks[0].yaw_deg, 210.0) < 1.0  # taken at once, then turned round
     assert all(heading_error(p.yaw_deg, 30.0) < 1.0 for p in tracks[-5:])
 
 
-@pytest.mark.parametrize("named_steps", [1, 5])
-def test_a_moving_vehicles_travel_overrules_a_front_named_the_other_way(named_steps):
+@pytest.mark.parametrize("min_travel_m", [1.0, 0.0])
+def test_a_parked_vehicle_whose_position_jitters_along_its_body_keeps_its_named_front(min_travel_m):
+    # parked facing 60°; every other step the measurement slides 0.4 m back along the body (a fit
+    # of the reversed mesh): the filter reads that as well over 1 m/s, but the track never lies
+    # 1 m from its first measurement, so its travel names no front; with no such bound it does
+    r = math.radians(60.0)
+
+    def path(t: float) -> tuple[float, float]:
+        back = 0.4 * (round(t / 0.2) % 2)
+        return 230.0 - back * math.cos(r), -5.0 - back * math.sin(r)
+
+    config = TrackerConfig(confirm_at_start=True, front=FrontConfig(min_travel_m=min_travel_m))
+    tracks = run_named(path, lambda t: 60.0, config=config, evidence=lambda t: 0.2)
+    wrong = [p for p in tracks if p.yaw_deg is not None and heading_error(p.yaw_deg, 60.0) > 90.0]
+    assert (not wrong) if min_travel_m == 1.0 else wrong
+
+
+@pytest.mark.parametrize("named_evidence", [0.05, 0.5])
+def test_a_moving_vehicles_travel_overrules_a_front_named_the_other_way(named_evidence):
     # driving along 40° from the start, the outline naming 220° (the reversed end) on every step
     r = math.radians(40.0)
-    config = TrackerConfig(confirm_at_start=True, front=FrontConfig(named_steps=named_steps))
+    config = TrackerConfig(confirm_at_start=True, front=FrontConfig(named_evidence=named_evidence))
     tracks = run_named(
         lambda t: (230.0 + 2.0 * t * math.cos(r), 2.0 * t * math.sin(r)), lambda t: 220.0, config=config
     )
@@ -149,8 +194,10 @@ def test_a_vehicle_that_backs_up_after_driving_keeps_its_front_against_a_named_r
 
 
 def test_the_front_rule_checks_its_thresholds():
-    with pytest.raises(PatriotError, match="named_steps"):
-        FrontConfig(named_steps=0)
+    with pytest.raises(PatriotError, match="named_evidence"):
+        FrontConfig(named_evidence=0.0)
+    with pytest.raises(PatriotError, match="min_travel_m"):
+        FrontConfig(min_travel_m=-1.0)
     with pytest.raises(PatriotError, match="min_speed_mps"):
         FrontConfig(min_speed_mps=0.0)
 

@@ -19,11 +19,20 @@ from the boxes' position than they allow (:func:`shift_gate_m`): a small vehicle
 camera can lock onto its shadow or a deck marking a metre along the viewing ray with as good
 support as at its place. The trusted fit whose outline lies closest on the edges (the lowest
 median point-to-edge distance: a vehicle's mirror image, or the body slid along its length, can
-hold as many edge points within 1 px as its pose, not as close) gives the pose; its heading counts
-as a heading (which end is the front, ``yaw_axis`` False) when the best trusted fit facing the
-other way lies ``front_margin_px`` farther off its edges, else as an axis (``yaw_axis`` True, the
-tracker names the front from the motion). Where no fit is trusted
-the pose from the boxes stands.
+hold as many edge points within 1 px as its pose, not as close) gives the pose's position and axis.
+
+Which end of that axis is the front is told by the share of the outline's searched points that
+lie within 1 px of an edge (the fit's inlier fraction), the best of the fits that end up facing
+each end and within the shift gate (turned more than ``max_turn_deg`` or not: a fit that settles
+off its start's axis still tells how much of the outline that end holds): the reversed mesh slides a few decimetres along the body to lay its ends on the
+vehicle's, and the outline points it then leaves without an edge drop out of its median
+point-to-edge distance but count against its inlier fraction (on a parked tractor seen by one
+camera the reversed fit's median is the lower on most steps, its inlier fraction on few). The
+margin of the better end over the other (``front_evidence``, a fraction of the outline; the
+other end's score is 0 where none of its fits stayed within the shift gate) is the step's evidence for
+that end: a heading (``yaw_axis`` False) where it reaches ``front_margin``, else an axis
+(``yaw_axis`` True); the tracker adds the evidence of the steps
+(:mod:`patriot.tracking.vehicle_front`). Where no fit is trusted the pose from the boxes stands.
 
 The silhouettes of the assets nearer to a camera (the aircraft at their fused poses, the other
 vehicles), grown by ``occluder_margin_px``, are blocked for the edge search, as for the aircraft.
@@ -42,6 +51,7 @@ import cv2
 import numpy as np
 
 from patriot.assets import aircraft_classes
+from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.geometry.outline import (
     EdgeGradients,
@@ -51,6 +61,7 @@ from patriot.geometry.outline import (
     edge_gradients,
     fit_outline,
     mesh_edge_points,
+    outline_points,
     silhouette_mask,
 )
 from patriot.geometry.pose import planar_pose_to_deck
@@ -62,7 +73,14 @@ from patriot.records import DeckPose, wrap_deg
 class VehicleOutlineConfig:
     """The vehicle outline fit's settings (module docstring); lengths in metres, angles in
     degrees, image quantities in pixels and grey levels per pixel. ``enabled`` False: the boxes'
-    pose stands."""
+    pose stands.
+
+    ``min_outline_points``: a vehicle with fewer outline points at the boxes' pose
+    (:func:`outline_point_count`, over its cameras) is not fitted, the boxes' pose stands: too
+    few pixels to tell its heading, still less its front. ``max_fits_per_step`` (fits: searches
+    from one start pose) and ``budget_s`` (wall seconds from the stage's start): a time step's
+    vehicles are fitted largest outline first while both hold; a vehicle reached after either
+    ran out keeps the boxes' pose, marked ``outline="unrefined"`` (None: no bound)."""
 
     enabled: bool = True
     search_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.0, 2.0)  # the aircraft's schedule
@@ -75,9 +93,24 @@ class VehicleOutlineConfig:
     axis_turns_deg: tuple[float, ...] = (0.0, -6.0, 6.0)
     sweep_step_deg: float = 30.0
     max_median_residual_px: float = 0.6  # the aircraft's shape bound
-    front_margin_px: float = 0.05
+    front_margin: float = 0.02  # inlier fraction
     occluder_margin_px: int = 2
     covariance_inflation: float = 4.0
+    min_outline_points: int = 0
+    max_fits_per_step: int | None = None
+    budget_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.min_outline_points < 0:
+            raise PatriotError(
+                f"vehicle outline: min_outline_points must be >= 0, got {self.min_outline_points}"
+            )
+        if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
+            raise PatriotError(
+                f"vehicle outline: max_fits_per_step must be >= 0, got {self.max_fits_per_step}"
+            )
+        if self.budget_s is not None and not (math.isfinite(self.budget_s) and self.budget_s >= 0.0):
+            raise PatriotError(f"vehicle outline: budget_s must be >= 0, got {self.budget_s}")
 
 
 @lru_cache(maxsize=8)
@@ -92,12 +125,22 @@ def vehicle_outline_model(class_name: str) -> OutlineModel:
 @dataclass(frozen=True)
 class VehicleOutlineFit:
     """A vehicle's outline result: ``fit`` (the trusted fit of the lowest median point-to-edge
-    distance, None: none), ``rival_median_px`` (that of the best trusted fit facing the other
-    way, inf without one) and ``fits`` (fits run)."""
+    distance, None: none), ``end_scores`` (the best inlier fraction of the fits within the shift
+    gate facing the end ``fit`` faces and the other end, 0 without one) and ``fits`` (fits run)."""
 
     fit: OutlineFit | None
-    rival_median_px: float
+    end_scores: tuple[float, float]
     fits: int
+
+    @property
+    def front_reversed(self) -> bool:
+        """True when the other end than ``fit``'s scores better: the front is ``fit``'s yaw + 180°."""
+        return self.end_scores[1] > self.end_scores[0]
+
+    @property
+    def front_evidence(self) -> float:
+        """The better end's score less the other's (a fraction of the outline, ≥ 0)."""
+        return abs(self.end_scores[0] - self.end_scores[1])
 
 
 def shift_gate_m(pose: DeckPose, config: VehicleOutlineConfig) -> float:
@@ -128,6 +171,7 @@ def fit_vehicle(
     config = config or VehicleOutlineConfig()
     model = vehicle_outline_model(pose.class_name)
     trusted: list[OutlineFit] = []
+    placed: list[OutlineFit] = []
     gate_m = shift_gate_m(pose, config)
     starts = start_headings(pose, config)
     for heading in starts:
@@ -138,34 +182,40 @@ def fit_vehicle(
             search_px=config.search_px,
             min_edge=config.min_edge,
         )
+        if fit is None:
+            continue
+        if math.hypot(fit.x - pose.x, fit.y - pose.y) > gate_m:
+            continue
+        placed.append(fit)
+        if abs(wrap_deg(math.degrees(fit.yaw) - heading)) > config.max_turn_deg:
+            continue
         if (
-            fit is None
-            or fit.points < config.min_points
+            fit.points < config.min_points
             or fit.inlier_fraction < config.min_inlier_fraction
             or fit.median_px > config.max_median_residual_px
         ):
             continue
-        turn = abs(wrap_deg(math.degrees(fit.yaw) - heading))
-        if math.hypot(fit.x - pose.x, fit.y - pose.y) > gate_m or turn > config.max_turn_deg:
-            continue
         if np.all(np.isfinite(fit.covariance)):
             trusted.append(fit)
     if not trusted:
-        return VehicleOutlineFit(None, math.inf, len(starts))
+        return VehicleOutlineFit(None, (0.0, 0.0), len(starts))
     best = min(trusted, key=lambda fit: fit.median_px)
-    rivals = [fit.median_px for fit in trusted if abs(wrap_deg(math.degrees(fit.yaw - best.yaw))) > 90.0]
-    return VehicleOutlineFit(best, min(rivals, default=math.inf), len(starts))
+    facing = [abs(wrap_deg(math.degrees(fit.yaw - best.yaw))) <= 90.0 for fit in placed]
+    same = max((f.inlier_fraction for f, ok in zip(placed, facing, strict=True) if ok), default=0.0)
+    other = max((f.inlier_fraction for f, ok in zip(placed, facing, strict=True) if not ok), default=0.0)
+    return VehicleOutlineFit(best, (same, other), len(starts))
 
 
 def refined_pose(pose: DeckPose, result: VehicleOutlineFit, config: VehicleOutlineConfig) -> DeckPose:
     """``pose`` at the outline fit's (x, y, yaw) with its covariance × ``covariance_inflation``:
-    a heading where the fit tells the front (``front_margin_px``), else an axis in (−90°, 90°];
-    the pose unchanged without a trusted fit."""
+    a heading where the ends' scores differ by ``front_margin`` or more (the better end's, with the
+    margin as ``front_evidence``), else an axis in (−90°, 90°]; the pose unchanged without a
+    trusted fit."""
     fit = result.fit
     if fit is None:
         return pose
-    heading = wrap_deg(math.degrees(fit.yaw))
-    front_known = result.rival_median_px >= fit.median_px + config.front_margin_px
+    heading = wrap_deg(math.degrees(fit.yaw) + (180.0 if result.front_reversed else 0.0))
+    front_known = result.front_evidence >= config.front_margin
     if not front_known:
         heading = math.remainder(heading, 180.0)
         heading = 90.0 if heading == -90.0 else heading
@@ -175,6 +225,7 @@ def refined_pose(pose: DeckPose, result: VehicleOutlineFit, config: VehicleOutli
         y=fit.y,
         yaw_deg=float(heading),
         yaw_axis=not front_known,
+        front_evidence=round(result.front_evidence, 4) if front_known else None,
         covariance=fit.covariance * config.covariance_inflation,
         outline_px=round(fit.rms_px, 3),
         outline_median_px=round(fit.median_px, 3),
@@ -210,25 +261,51 @@ def occluder_mask(
     return cv2.dilate(mask, np.ones((size, size), np.uint8)) > 0
 
 
-def refine_vehicles(
+def outline_point_count(pose: DeckPose, views: list[OutlineView]) -> int:
+    """The outline points of the vehicle ``pose`` in ``views``: its mesh's edge points on the
+    silhouette's rim, at most one a pixel, off the blocked pixels, summed over the views, at its
+    heading (0 without one: the count hardly depends on it). What the fit has to work with."""
+    model = vehicle_outline_model(pose.class_name)
+    start = (pose.x, pose.y, math.radians(pose.yaw_deg or 0.0))
+    return sum(
+        len(outline_points(model, start, view.camera, view.gradients.shape, view.blocked)[0])
+        for view in views
+    )
+
+
+@dataclass(frozen=True)
+class VehicleWork:
+    """What a time step's vehicle fits did: ``results`` (index in the poses → its fit result),
+    ``small`` (indices of the vehicles too few pixels to fit), ``unrefined`` (those the budget
+    reached no more), ``fits`` (fits run)."""
+
+    results: dict[int, VehicleOutlineFit]
+    small: tuple[int, ...] = ()
+    unrefined: tuple[int, ...] = ()
+
+    @property
+    def fits(self) -> int:
+        return sum(result.fits for result in self.results.values())
+
+
+def fit_vehicles(
     poses: list[DeckPose],
     vehicle_classes: set[str] | frozenset[str] | dict[str, object],
     images: dict[str, np.ndarray],
     cameras: dict[str, Camera],
     config: VehicleOutlineConfig | None = None,
-) -> tuple[list[DeckPose], int]:
-    """(``poses`` with each vehicle of ``vehicle_classes`` refined by its outline in the cameras
-    its boxes came from (``cameras`` of the fused pose) that have an image, fits run); the other
-    poses, and the occluders (every pose with a heading), as given."""
+) -> VehicleWork:
+    """The outline fits of each vehicle of ``vehicle_classes`` among ``poses`` in the cameras its
+    boxes came from (``cameras`` of the fused pose) that have an image, the occluders every pose
+    with a heading; largest outline first, within the step's budget (:class:`VehicleOutlineConfig`)."""
     config = config or VehicleOutlineConfig()
-    if not config.enabled:
-        return poses, 0
+    start = time.perf_counter()
     gradients: dict[str, EdgeGradients] = {}
-    out, fits = [], 0
-    for pose in poses:
+    candidates: list[tuple[int, int, list[OutlineView]]] = []
+    small = []
+    for index, pose in enumerate(poses):
         names = sorted({n for n in pose.cameras if n in images and n in cameras})
         if pose.class_name not in vehicle_classes or not names:
-            out.append(pose)
             continue
         views = []
         for name in names:
@@ -238,10 +315,49 @@ def refine_vehicles(
                 cameras[name], pose, poses, images[name].shape[:2], config.occluder_margin_px
             )
             views.append(OutlineView(cameras[name], gradients[name], blocked))
-        result = fit_vehicle(pose, views, config)
-        fits += result.fits
-        out.append(refined_pose(pose, result, config))
-    return out, fits
+        size = outline_point_count(pose, views)
+        if size < config.min_outline_points:
+            small.append(index)
+        else:
+            candidates.append((index, size, views))
+    results: dict[int, VehicleOutlineFit] = {}
+    unrefined = []
+    fits_left = config.max_fits_per_step
+    deadline = None if config.budget_s is None else start + config.budget_s
+    for index, _, views in sorted(candidates, key=lambda c: (-c[1], c[0])):
+        starts = len(start_headings(poses[index], config))
+        out_of_time = deadline is not None and time.perf_counter() >= deadline
+        if out_of_time or (fits_left is not None and starts > fits_left):
+            unrefined.append(index)
+            continue
+        results[index] = fit_vehicle(poses[index], views, config)
+        if fits_left is not None:
+            fits_left -= starts
+    return VehicleWork(results, tuple(small), tuple(sorted(unrefined)))
+
+
+def refine_vehicles(
+    poses: list[DeckPose],
+    vehicle_classes: set[str] | frozenset[str] | dict[str, object],
+    images: dict[str, np.ndarray],
+    cameras: dict[str, Camera],
+    config: VehicleOutlineConfig | None = None,
+) -> tuple[list[DeckPose], int]:
+    """(``poses`` with each vehicle of ``vehicle_classes`` refined by its outline
+    (:func:`fit_vehicles`, :func:`refined_pose`; a vehicle the budget did not reach marked
+    ``outline="unrefined"``), fits run); the other poses as given."""
+    config = config or VehicleOutlineConfig()
+    if not config.enabled:
+        return poses, 0
+    work = fit_vehicles(poses, vehicle_classes, images, cameras, config)
+    out = []
+    for index, pose in enumerate(poses):
+        if index in work.results:
+            pose = refined_pose(pose, work.results[index], config)
+        elif index in work.unrefined:
+            pose = replace(pose, outline="unrefined")
+        out.append(pose)
+    return out, work.fits
 
 
 def add_vehicle_outlines(
@@ -253,12 +369,14 @@ def add_vehicle_outlines(
     stage_seconds: dict[str, float],
     stage_counts: dict[str, int],
 ) -> list[DeckPose]:
-    """:func:`refine_vehicles` as a pipeline stage: its time in ``stage_seconds["vehicle_outline"]``
-    and its fits in ``stage_counts["vehicle_outline_fits"]``; the poses unchanged without images."""
+    """:func:`refine_vehicles` as a pipeline stage: its time in ``stage_seconds["vehicle_outline"]``,
+    its fits in ``stage_counts["vehicle_outline_fits"]`` and the vehicles the budget did not reach
+    in ``stage_counts["vehicle_outline_unrefined"]``; the poses unchanged without images."""
     if not images or not config.enabled:
         return poses
     start = time.perf_counter()
     refined, fits = refine_vehicles(poses, vehicle_classes, images, cameras, config)
     stage_seconds["vehicle_outline"] = time.perf_counter() - start
     stage_counts["vehicle_outline_fits"] = fits
+    stage_counts["vehicle_outline_unrefined"] = sum(p.outline == "unrefined" for p in refined)
     return refined

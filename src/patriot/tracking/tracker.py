@@ -37,8 +37,8 @@ A vehicle detection's heading is taken as an axis (yaw modulo 180°) and associa
 once matched, the track's front evidence (:mod:`patriot.tracking.vehicle_front`, ``front``) turns
 the axis into a heading or leaves the measurement of position only: the direction of travel names
 the front of a moving vehicle (and overrides a front named before), a front the outline fit named
-(``yaw_axis`` False) is taken only by a vehicle that has never moved and only once it is sustained
-over steps, and a track that has a heading keeps its end (a vehicle does not turn by 180° between
+(``yaw_axis`` False) is taken only by a vehicle that has never moved and only once the evidence
+of the steps for that end leads the other's, and a track that has a heading keeps its end (a vehicle does not turn by 180° between
 two steps), so one step's wrongly named front neither turns the track round nor, failing the
 heading gate, starts a second one.
 A detection associates with a track of the same ``kind`` (default :func:`patriot.assets.asset_kind`:
@@ -365,16 +365,18 @@ class DeckTracker:
     def _first_front(self, detection: DeckPose, front: VehicleFront) -> DeckPose:
         """A new vehicle track's first detection (its heading kept aside as ``axis_deg`` by
         :meth:`_checked`) with the heading ``front`` gives it from that one step (none unless a
-        single named front suffices: ``front.named_steps``)."""
+        single step's named front suffices: ``front.named_evidence``)."""
         if detection.axis_deg is None or detection.class_name in self.config.position_only_classes:
             return detection
         decision = front.decide(
             math.radians(detection.axis_deg),
             not detection.yaw_axis,
+            detection.front_evidence,
             None,
             (0.0, 0.0),
             False,
             self.config.front,
+            (float(detection.x), float(detection.y)),
         )
         if decision.heading_rad is None:
             return detection
@@ -388,10 +390,12 @@ class DeckTracker:
             decision = entry.front.decide(
                 math.radians(detection.axis_deg),
                 not detection.yaw_axis,
+                detection.front_evidence,
                 float(track.mean[2]) if track.has_yaw else None,
                 (vx, vy),
                 track.stationary,
                 cfg.front,
+                (float(detection.x), float(detection.y)),
             )
             if decision.turn_round:
                 track.turn_round()

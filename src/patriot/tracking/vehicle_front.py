@@ -9,22 +9,26 @@ better, for every step of a run). The travel of a moving tractor does not depend
 tractors drive forward most of the time, and back up slowly and briefly. So a track's front
 (:class:`VehicleFront`, one a track) comes, in this order of trust, from:
 
-- **travel**: once the track moves at ``min_speed_mps`` or more (and is not parked), the end of
+- **travel**: once the track moves at ``min_speed_mps`` or more (and is not parked) and lies
+  a measurement ``min_travel_m`` or more from its first, the end of
   the axis nearer its direction of travel. This overrides a front taken from the outline before
   (the track's heading is turned round where the two disagree), once: a front named by travel is
   kept from then on, also while the vehicle backs up (a vehicle does not turn by 180° between
   two steps, so each later axis takes the branch nearer the track's predicted heading);
-- **named**: a vehicle that has never moved takes the front the outline names once it has named
-  that end on ``named_steps`` more steps than the other (net votes over the track's life, each
-  step's named heading compared with the end leading so far); until then the track's heading
-  stays unknown. The votes go on counting: should the other end come to lead by ``named_steps``,
-  the track turns round to it, so a run of wrongly named first steps is undone by the steps that
-  follow, and one wrongly named step among many right ones changes nothing;
+- **named**: a vehicle that has never moved takes the front the outline names once the evidence
+  for that end leads the evidence for the other by ``named_evidence``: each step that names a
+  front adds its ``front_evidence`` (the margin of that end's outline fit over the reversed one's,
+  :mod:`patriot.pipelines.vehicle_outline`; a step naming a front without a measure of its
+  strength counts ``named_evidence``) for its end, so a few strongly named steps or many weakly
+  named ones decide. Until then the track's heading stays unknown: a parked vehicle whose ends
+  fit about as well is "not sure" rather than given an end. The evidence goes on adding up:
+  should the other end come to lead by ``named_evidence``, the track turns round to it, so a run
+  of wrongly named first steps is undone by the steps that follow;
 - otherwise none: the measurement is of position only (a vehicle seen parked, its front not
   sustained).
 
 A vehicle whose first motion is backing up is given the wrong end by travel; a parked vehicle
-whose outline names the wrong end for ``named_steps`` steps keeps it until it drives.
+whose outline names the wrong end more strongly than the right one keeps it until it drives.
 """
 
 from __future__ import annotations
@@ -53,26 +57,29 @@ def opposed(a_rad: float, b_rad: float) -> bool:
 @dataclass(frozen=True)
 class FrontConfig:
     """The front rule's thresholds (module doc), chosen on the validation scenarios
-    ``benchmarks/scenarios/vehicles-towing.json`` and ``vehicles-dusk.json``
+    ``benchmarks/scenarios/vehicles-towing.json``, ``vehicles-dusk.json``,
+    ``vehicles-parked-low.json`` and ``vehicles-parked-high.json``
     (``benchmarks/vehicle_heading.py``).
 
     ``min_speed_mps`` [m/s]: how fast a track must move for its travel to name the front (1.0: a
     parked track's velocity noise stays well under it, a tractor under way is above it within a
-    second). ``named_steps``: how many more steps the outline must name one end than the other
-    before a track that has never moved takes it, or turns round to it (1: the first named front
-    is taken, and the lead of the votes is followed). 1 scores best on both validation scenarios
-    (``named_steps_sweep``), which name the wrong end on at most 1 % of their steps: each step of
-    waiting costs a parked vehicle's track a step without a heading, and no wrongly named run
-    there is undone by waiting longer."""
+    second). ``min_travel_m`` [m]: how far a track's measurement must lie from its first one for its
+    travel to name the front (1.0: a parked vehicle seen by one camera has its fitted position
+    jump by up to 0.4 m between steps, along its body, which the filter reads as up to 2 m/s). ``named_evidence`` (a fraction of the outline, summed over steps): how far the
+    evidence for one end must lead the other's before a track that has never moved takes it, or
+    turns round to it (``named_evidence_sweep`` of the benchmark)."""
 
     min_speed_mps: float = 1.0
-    named_steps: int = 1
+    min_travel_m: float = 1.0
+    named_evidence: float = 0.1
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.min_speed_mps) and self.min_speed_mps > 0.0):
             raise PatriotError(f"front config: min_speed_mps must be > 0, got {self.min_speed_mps}")
-        if self.named_steps < 1:
-            raise PatriotError(f"front config: named_steps must be >= 1, got {self.named_steps}")
+        if not (math.isfinite(self.min_travel_m) and self.min_travel_m >= 0.0):
+            raise PatriotError(f"front config: min_travel_m must be >= 0, got {self.min_travel_m}")
+        if not (math.isfinite(self.named_evidence) and self.named_evidence > 0.0):
+            raise PatriotError(f"front config: named_evidence must be > 0, got {self.named_evidence}")
 
 
 @dataclass(frozen=True)
@@ -90,29 +97,39 @@ class VehicleFront:
     """One vehicle track's front evidence and its source (module doc).
 
     ``source``: where the track's heading came from; ``candidate_rad``: the end the outline's
-    named fronts point to so far (None: none named yet); ``votes``: the steps that named that end
-    less the steps that named the other."""
+    named fronts point to so far (None: none named yet); ``votes``: the evidence of the steps
+    that named that end less that of the steps that named the other; ``origin_xy``: the track's first
+    measured position [m] (None: not yet)."""
 
     source: FrontSource = "none"
     candidate_rad: float | None = None
-    votes: int = 0
+    votes: float = 0.0
+    origin_xy: tuple[float, float] | None = None
 
     def decide(
         self,
         axis_rad: float,
         named: bool,
+        evidence: float | None,
         track_yaw_rad: float | None,
         velocity_xy: tuple[float, float],
         parked: bool,
         config: FrontConfig,
+        position_xy: tuple[float, float] = (0.0, 0.0),
     ) -> FrontDecision:
         """The heading this step's measurement (axis ``axis_rad``; ``named``: the detection names
-        its front, so ``axis_rad`` is that heading) means for the track whose predicted heading is
+        its front, so ``axis_rad`` is that heading, with ``evidence`` for it: None counts
+        ``named_evidence``) means for the track whose predicted heading is
         ``track_yaw_rad`` (None: none yet), moving at ``velocity_xy`` [m/s] (``parked``: the filter
-        holds it parked). Updates the evidence and the source."""
-        self._vote(axis_rad, named)
+        holds it parked), measured at ``position_xy`` [m]. Updates the evidence and the source."""
+        weight = (config.named_evidence if evidence is None else max(float(evidence), 0.0)) if named else 0.0
+        self._vote(axis_rad, weight)
+        if self.origin_xy is None:
+            self.origin_xy = (float(position_xy[0]), float(position_xy[1]))
         speed = math.hypot(*velocity_xy)
-        if self.source != "travel" and not parked and speed >= config.min_speed_mps:
+        travelled = math.dist(position_xy, self.origin_xy)
+        moving = not parked and speed >= config.min_speed_mps and travelled >= config.min_travel_m
+        if self.source != "travel" and moving:
             travel = math.atan2(velocity_xy[1], velocity_xy[0])
             heading = nearer_branch(axis_rad, travel)
             turn = track_yaw_rad is not None and opposed(heading, track_yaw_rad)
@@ -130,21 +147,22 @@ class VehicleFront:
         return FrontDecision(None)
 
     def _leads(self, config: FrontConfig) -> bool:
-        """True when the named fronts point to one end by ``named_steps`` or more."""
-        return self.candidate_rad is not None and self.votes >= config.named_steps
+        """True when the named fronts' evidence points to one end by ``named_evidence`` or more
+        (less a rounding margin: evidence summed over steps)."""
+        return self.candidate_rad is not None and self.votes >= config.named_evidence - 1e-9
 
-    def _vote(self, axis_rad: float, named: bool) -> None:
-        """Count this step's named front (if any) for or against the end held so far; the end
-        follows the axis as the vehicle turns."""
+    def _vote(self, axis_rad: float, weight: float) -> None:
+        """Add this step's evidence ``weight`` (0: no front named) for or against the end held so
+        far; the end follows the axis as the vehicle turns."""
         if self.candidate_rad is not None:
             self.candidate_rad = nearer_branch(axis_rad, self.candidate_rad)
-        if not named:
+        if weight <= 0.0:
             return
         if self.candidate_rad is None:
-            self.candidate_rad, self.votes = float(wrap_rad(axis_rad)), 1
+            self.candidate_rad, self.votes = float(wrap_rad(axis_rad)), weight
         elif opposed(axis_rad, self.candidate_rad):
-            self.votes -= 1
-            if self.votes < 0:  # the other end now leads
-                self.candidate_rad, self.votes = float(wrap_rad(axis_rad)), 1
+            self.votes -= weight
+            if self.votes < 0.0:  # the other end now leads
+                self.candidate_rad, self.votes = float(wrap_rad(axis_rad)), -self.votes
         else:
-            self.votes += 1
+            self.votes += weight
