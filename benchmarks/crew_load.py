@@ -8,7 +8,9 @@ unchanged (:func:`patriot.synth.crew_load.with_people`). Each cut is rendered at
 the run's tracker (:func:`patriot.pipelines.runner.run_pipeline`). Per time step the benchmark
 takes the stages that grow with the crew from the run's timings: ``solver+fusion`` (the aircraft
 solve and their fusion, fixed here), ``ground`` (placing and fusing the people's and tractors'
-boxes) and ``tracking`` (the tracker's update). Each cut is run once untimed (warm-up: imports,
+boxes), ``vehicle_outline`` (the tractors' outline fits, fixed here but for the crew that hides
+them; ``--vehicle-budget-s`` and ``--vehicle-max-fits`` bound it, :class:`VehicleOutlineConfig`)
+and ``tracking`` (the tracker's update). Each cut is run once untimed (warm-up: imports,
 caches), then ``--repeats`` times; a step's stage time is the fastest of its repeats (the machine
 may be shared: the rest is other processes' time), and ``cpu_s_per_step`` is the process's CPU
 time per step of the whole run (``time.process_time``), the least of the repeats.
@@ -32,20 +34,23 @@ import platform
 import statistics
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from patriot.data.rendered import RenderedDataset
+from patriot.errors import PatriotError
 from patriot.io import write_json
 from patriot.pipelines.oracle import OraclePipeline
 from patriot.pipelines.runner import run_pipeline
+from patriot.pipelines.vehicle_outline import VehicleOutlineConfig
 from patriot.synth.crew_load import CrewLoad, crew_load_scenario, with_people
 from patriot.synth.dataset import RenderOptions, render_scenario
 from patriot.synth.scenario import load_scenario
 
 PEOPLE = (0, 15, 30, 45, 60)
-STAGES = ("solver+fusion", "ground", "tracking")
+STAGES = ("solver+fusion", "ground", "vehicle_outline", "tracking")
 RESULT = Path(__file__).parent / "results" / "crew_load.json"
 
 
@@ -69,7 +74,17 @@ def growth_exponents(rows: list[dict], clock: str) -> dict:
     }
 
 
-def measure(people: int, frames: int, scale: float, work: Path, repeats: int) -> dict:
+def pipeline(vehicles: VehicleOutlineConfig) -> OraclePipeline:
+    """The oracle pipeline with the vehicles' outline fit set to ``vehicles``."""
+    oracle = OraclePipeline()
+    config = replace(oracle.ground.config, vehicle_outline=vehicles)
+    oracle.ground = replace(oracle.ground, config=config)
+    return oracle
+
+
+def measure(
+    people: int, frames: int, scale: float, work: Path, repeats: int, vehicles: VehicleOutlineConfig
+) -> dict:
     """Render the cut with ``people`` crew, run it, and return its per-step stage medians [s]."""
     load = CrewLoad(duration_s=frames / CrewLoad.fps)
     scenario = load_scenario(with_people(crew_load_scenario(load), people))
@@ -77,11 +92,11 @@ def measure(people: int, frames: int, scale: float, work: Path, repeats: int) ->
     if not (out / "annotations.json").exists():
         render_scenario(scenario, out, RenderOptions(scale=scale, progress=False))
     dataset = RenderedDataset(out)
-    run_pipeline(dataset, OraclePipeline(), progress=False)  # warm-up: imports, caches, first solves
+    run_pipeline(dataset, pipeline(vehicles), progress=False)  # warm-up: imports, caches, first solves
     runs, cpu = [], []
     for _ in range(repeats):
         start = time.process_time()
-        runs.append(run_pipeline(dataset, OraclePipeline(), progress=False))
+        runs.append(run_pipeline(dataset, pipeline(vehicles), progress=False))
         cpu.append((time.process_time() - start) / len(dataset))
     # per step, the fastest of the repeats: what the work costs, less the time other processes took
     steps = [
@@ -100,6 +115,12 @@ def measure(people: int, frames: int, scale: float, work: Path, repeats: int) ->
         "step_s_min": min(per_step),
         "cpu_s_per_step": min(cpu),
         "stages_s_median": per_stage,
+        "vehicle_fits_per_step_median": statistics.median(
+            float(run.counts[i].get("vehicle_outline_fits", 0)) for i in range(len(dataset))
+        ),
+        "vehicles_unrefined_per_step_median": statistics.median(
+            float(run.counts[i].get("vehicle_outline_unrefined", 0)) for i in range(len(dataset))
+        ),
         "tracked_people_last_step": sum(a.class_name == "person" for a in tracked),
         "tracked_assets_last_step": len(tracked),
     }
@@ -114,16 +135,30 @@ def main() -> None:
         "--renders", type=Path, help="keep the renders here and reuse them (default: a temp dir)"
     )
     parser.add_argument("--out", type=Path, default=RESULT, help=f"result file (default {RESULT})")
+    parser.add_argument("--vehicle-budget-s", type=float, help="the vehicle fits' seconds a step")
+    parser.add_argument("--vehicle-max-fits", type=int, help="the vehicle fits a step")
     args = parser.parse_args()
+    try:
+        vehicles = VehicleOutlineConfig(
+            budget_s=args.vehicle_budget_s, max_fits_per_step=args.vehicle_max_fits
+        )
+    except PatriotError as error:
+        raise SystemExit(f"crew_load: {error}") from None
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="crew-load-") as temp:
         work = args.renders or Path(temp)
-        rows = [measure(n, args.frames, args.scale, work, args.repeats) for n in PEOPLE]
+        rows = [measure(n, args.frames, args.scale, work, args.repeats, vehicles) for n in PEOPLE]
     load_after = os.getloadavg()
     fixed = rows[0]["assets"]
     growth = {clock: growth_exponents(rows, clock) for clock in ("step_s_median", "cpu_s_per_step")}
     result = {
-        "what": "tracked oracle pipeline, time per time step (solver+fusion + ground + tracking) vs deck crew",
+        "what": "tracked oracle pipeline, time per time step (solver+fusion + ground + vehicle_outline + "
+        "tracking) vs deck crew",
+        "vehicle_outline": {
+            "budget_s": vehicles.budget_s,
+            "max_fits_per_step": vehicles.max_fits_per_step,
+            "min_px_per_m": vehicles.min_px_per_m,
+        },
         "scale": args.scale,
         "frames": args.frames,
         "cameras": 7,

@@ -26,7 +26,11 @@ points the wrong way (more than 90° off). The tracker's front rule
 evidence for one end must lead before a vehicle that has never moved takes it) on the ``outline``
 poses: ``named_evidence_sweep``, where its threshold is chosen; and the outline fit with each of
 ``--front-margin`` (the step's least evidence to name a front), with the default tracker:
-``front_margin_sweep``.
+``front_margin_sweep``; and with each of ``--min-px-per-m`` (the pixels a metre a vehicle must
+span in its finest camera to be fitted, fewer: the ``joint`` pose stands), per frame and tracked:
+``min_px_per_m_sweep``, with the per-frame axis and front of the ``outline`` way by its vehicle's
+pixels a metre (``outline_by_px_per_m``), where the size gate is chosen (on a render of a
+validation scenario at a small ``--scale``).
 Prints JSON and writes it atomically to ``--out``. Not run in CI.
 
     PYTHONPATH=src .venv/bin/python benchmarks/vehicle_heading.py \\
@@ -145,6 +149,32 @@ def summary(
     return out
 
 
+def points_table(
+    rows: list[tuple[float, float, float, bool | None]], edges=(0, 4, 6, 7, 8, 9, 10, 12, 16)
+) -> dict:
+    """Per bin of pixels a metre (``edges``, the last open) of the matched ``outline`` poses
+    (pixels a metre, distance, axis error, front right / wrong / None: not named): their count,
+    the shares (%) with an axis within 5° and with the front named right and wrong, and the
+    median axis error (degrees)."""
+    out = {}
+    for low, high in zip(edges, (*edges[1:], math.inf), strict=True):
+        chosen = [(a, right) for n, _, a, right in rows if low <= n < high]
+        angles = [a for a, _ in chosen if math.isfinite(a)]
+        total = len(chosen)
+
+        def share(k: int, total: int = total) -> float | None:
+            return round(100.0 * k / total, 1) if total else None
+
+        out[f"{low}-{high}"] = {
+            "steps": len(chosen),
+            "axis_within_5deg_pct": share(sum(a < 5.0 for a in angles)),
+            "front_right_pct": share(sum(right is True for _, right in chosen)),
+            "front_wrong_pct": share(sum(right is False for _, right in chosen)),
+            "median_deg": round(float(np.median(angles)), 2) if angles else None,
+        }
+    return out
+
+
 def front_tracker(named_evidence: float) -> CrewTracker:
     """The default tracker with the front rule's ``named_evidence`` set."""
     config = default_tracker().config
@@ -181,6 +211,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--front-margin", type=float, nargs="+", default=[0.0, 0.01, 0.02, 0.05], help="the fit's sweep"
     )
+    parser.add_argument(
+        "--min-px-per-m",
+        type=float,
+        nargs="+",
+        default=[0.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0],
+        help="the size gate's sweep",
+    )
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
     if not args.scenario.is_file():
@@ -210,6 +247,10 @@ def main(argv: list[str] | None = None) -> int:
         sweep = {n: front_tracker(n) for n in args.named_evidence}
         sweep_errors: dict[float, dict[str, list[tuple[float, float]]]] = {n: {} for n in sweep}
         margins = {m: default_tracker() for m in args.front_margin}
+        gates = {g: default_tracker() for g in args.min_px_per_m}
+        gate_errors: dict[float, dict[str, list[tuple[float, float]]]] = {g: {} for g in gates}
+        gate_frame_errors: dict[float, list[tuple[float, float]]] = {g: [] for g in gates}
+        by_points: list[tuple[float, float, float, bool | None]] = []
         margin_errors: dict[float, dict[str, list[tuple[float, float]]]] = {m: {} for m in margins}
         frame_errors = {way: [] for way in WAYS}
         outline_pairs: list[tuple[DeckPose, DeckPose]] = []
@@ -225,17 +266,23 @@ def main(argv: list[str] | None = None) -> int:
             images = {name: cv2.imread(str(path)) for name, path in frame_set.image_paths.items()}
             boxed = [by_way["joint"] for by_way in ways]
             fitting = time.perf_counter()
-            results = fit_vehicles(others + boxed, VEHICLE_SIZES, images, cameras, outline_config).results
+            # every vehicle fitted (no size gate), the gate applied below per value
+            ungated = replace(outline_config, min_px_per_m=0.0)
+            work = fit_vehicles(others + boxed, VEHICLE_SIZES, images, cameras, ungated)
             outline_seconds.append(time.perf_counter() - fitting)
-            outline_fits.append(sum(r.fits for r in results.values()))
+            outline_fits.append(work.fits)
             for index, (by_way, pose) in enumerate(zip(ways, boxed, strict=True)):
-                result = results.get(len(others) + index)
+                result = work.results.get(len(others) + index)
+                resolution = work.px_per_m.get(len(others) + index, 0.0)
+                fitted = result is not None and resolution >= outline_config.min_px_per_m
                 for margin in margins:
                     config_m = replace(outline_config, front_margin=margin)
-                    by_way[f"margin {margin}"] = (
-                        pose if result is None else refined_pose(pose, result, config_m)
-                    )
-                by_way["outline"] = pose if result is None else refined_pose(pose, result, outline_config)
+                    by_way[f"margin {margin}"] = refined_pose(pose, result, config_m) if fitted else pose
+                by_way["outline"] = refined_pose(pose, result, outline_config) if fitted else pose
+                by_way["points"] = resolution
+                for gate in gates:
+                    ok = result is not None and resolution >= gate
+                    by_way[f"gate {gate}"] = refined_pose(pose, result, outline_config) if ok else pose
             seconds.append(time.perf_counter() - start)
             truth = [a for a in frame_set.truth.assets if a.class_name in VEHICLE_SIZES]
             for item in truth:
@@ -254,9 +301,26 @@ def main(argv: list[str] | None = None) -> int:
                     frame_errors[way].append((math.hypot(pose.x - true.x, pose.y - true.y), axis))
                     if way == "outline":
                         outline_pairs.append((pose, true))
+                        count = next(b["points"] for b in ways if b["outline"] is pose)
+                        named = pose.yaw_deg is not None and not pose.yaw_axis
+                        right = abs(wrap_deg(pose.yaw_deg - true.yaw_deg)) < 90.0 if named else None
+                        by_points.append((count, *frame_errors[way][-1], right))
+            for gate in gates:
+                poses = [by_way[f"gate {gate}"] for by_way in ways]
+                for truth_id, pose in matched(truth, poses).items():
+                    true = next(t for t in truth if t.id == truth_id)
+                    axis = (
+                        math.nan
+                        if pose.yaw_deg is None
+                        else math.degrees(
+                            axis_difference(math.radians(pose.yaw_deg), math.radians(true.yaw_deg))
+                        )
+                    )
+                    gate_frame_errors[gate].append((math.hypot(pose.x - true.x, pose.y - true.y), axis))
             runs = [(tracker, way, tracked_errors[way]) for way, tracker in trackers.items()]
             runs += [(tracker, "outline", sweep_errors[n]) for n, tracker in sweep.items()]
             runs += [(tracker, f"margin {m}", margin_errors[m]) for m, tracker in margins.items()]
+            runs += [(tracker, f"gate {g}", gate_errors[g]) for g, tracker in gates.items()]
             for tracker, way, errors_by_vehicle in runs:
                 detections = [replace(p) for p in others] + [replace(by_way[way]) for by_way in ways]
                 for index, pose in enumerate(detections):
@@ -275,6 +339,7 @@ def main(argv: list[str] | None = None) -> int:
             "data": "given"
             if args.data
             else f"rendered at scale {args.scale}, cameras {' '.join(args.cameras)}",
+            "image_size": "{}×{}".format(*max((c.width, c.height) for c in cameras.values())),
             "noise_px": args.noise_px,
             "heading_config": {
                 "max_axis_sigma_deg": config.max_axis_sigma_deg,
@@ -284,6 +349,7 @@ def main(argv: list[str] | None = None) -> int:
                 "min_speed_mps": default_tracker().config.front.min_speed_mps,
                 "named_evidence": default_tracker().config.front.named_evidence,
                 "front_margin": outline_config.front_margin,
+                "min_px_per_m": outline_config.min_px_per_m,
             },
             "frames": len(dataset),
             "step_with_all_fits_median_ms": round(1000 * float(np.median(seconds)), 1),
@@ -294,6 +360,14 @@ def main(argv: list[str] | None = None) -> int:
             "tracked": {way: tracked_summary(tracked_errors[way], steps) for way in TRACKED},
             "named_evidence_sweep": {str(n): tracked_summary(sweep_errors[n], steps) for n in sweep},
             "front_margin_sweep": {str(m): tracked_summary(margin_errors[m], steps) for m in margins},
+            "min_px_per_m_sweep": {
+                str(g): {
+                    "per_frame_axis": summary(gate_frame_errors[g], total),
+                    "tracked": tracked_summary(gate_errors[g], steps),
+                }
+                for g in gates
+            },
+            "outline_by_px_per_m": points_table(by_points),
         }
     print(json.dumps(result, indent=1))
     if args.out:

@@ -16,6 +16,7 @@ timestamp in it, so the same committed files give the same text on any machine.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -570,30 +571,66 @@ def vehicle_heading_table(name: str = "vehicle_heading.json") -> str:
     return markdown(header, rows) + "\n\n" + caption
 
 
-VEHICLE_FRONT_RESULTS = ("vehicle_heading.json", "vehicle_heading_dusk.json")
+VEHICLE_FRONT_RESULTS = (
+    "vehicle_heading.json",
+    "vehicle_heading_dusk.json",
+    "vehicle_heading_parked_low.json",
+    "vehicle_heading_parked_low_1px.json",
+    "vehicle_heading_parked_high.json",
+    "vehicle_heading_parked_high_1px.json",
+)
+
+
+def _sweep_rows(data: dict, sweep: str, chosen: float) -> list[tuple[str, ...]]:
+    """One row per value of ``data``'s ``sweep``: the tracked vehicles within 1 m and 5°, with a
+    heading, and with the wrong end in front (``chosen``: the default's value)."""
+    rows = []
+    for value, result in data[sweep].items():
+        row = result["tracked"]["all"] if "tracked" in result else result["all"]
+        label = f"{value} (the default)" if math.isclose(float(value), chosen) else value
+        rows.append(
+            (
+                f"`{data['scenario']}`, σ {data['noise_px']} px",
+                label,
+                cell(row["within_1m_5deg_pct"], 1),
+                cell(row["heading_reported_pct"], 1),
+                cell(row["wrong_end_pct"], 1),
+            )
+        )
+    return rows
 
 
 def vehicle_front_sweep_table() -> str:
-    """``benchmarks/vehicle_heading.py``'s ``named_steps_sweep`` on each validation scenario:
-    the tracked vehicles within 1 m and 5° and with the wrong end in front, per value of the
-    front rule's ``named_steps``."""
+    """``benchmarks/vehicle_heading.py``'s ``named_evidence_sweep`` on each validation run: the
+    tracked vehicles within 1 m and 5° and with the wrong end in front, per value of the front
+    rule's ``named_evidence``."""
     rows = []
     for name in VEHICLE_FRONT_RESULTS:
         data = benchmark(name)
-        chosen = data["front_config"]["named_steps"]
-        for steps, tracked in data["named_steps_sweep"].items():
-            row = tracked["all"]
-            label = f"{steps} (the default)" if int(steps) == chosen else steps
-            rows.append(
-                (
-                    f"`{data['scenario']}`",
-                    label,
-                    cell(row["within_1m_5deg_pct"], 1),
-                    cell(row["heading_reported_pct"], 1),
-                    cell(row["wrong_end_pct"], 1),
-                )
-            )
-    header = ("scenario", "named_steps", "% within 1 m and 5°", "% with a heading", "% wrong end")
+        rows += _sweep_rows(data, "named_evidence_sweep", data["front_config"]["named_evidence"])
+    header = ("scenario", "named_evidence", "% within 1 m and 5°", "% with a heading", "% wrong end")
+    return markdown(header, rows)
+
+
+VEHICLE_SIZE_RESULTS = (
+    "vehicle_size_parked_low_quarter.json",
+    "vehicle_size_parked_high_quarter.json",
+    "vehicle_heading_parked_low.json",
+    "vehicle_heading_parked_high.json",
+)
+
+
+def vehicle_size_gate_table() -> str:
+    """``benchmarks/vehicle_heading.py``'s ``min_px_per_m_sweep`` on the parked validation
+    scenarios rendered at a quarter and at half size: the tracked vehicles per value of the size
+    gate ``min_px_per_m``."""
+    rows = []
+    for name in VEHICLE_SIZE_RESULTS:
+        data = benchmark(name)
+        label = data.get("image_size", data["data"])
+        for row in _sweep_rows(data, "min_px_per_m_sweep", data["front_config"]["min_px_per_m"]):
+            rows.append((f"{row[0]}, {label}", *row[1:]))
+    header = ("scenario", "min_px_per_m", "% within 1 m and 5°", "% with a heading", "% wrong end")
     return markdown(header, rows)
 
 

@@ -346,6 +346,7 @@ RESULTS_DOC_BLOCKS = (
         "vehicle-heading-dusk", lambda: doc_tables.vehicle_heading_table("vehicle_heading_dusk.json")
     ),
     GeneratedBlock("vehicle-front-sweep", doc_tables.vehicle_front_sweep_table),
+    GeneratedBlock("vehicle-size-gate", doc_tables.vehicle_size_gate_table),
     GeneratedBlock("sim2real", doc_tables.sim2real_table),
 )
 

@@ -89,8 +89,19 @@ def assert_right_fronts(rendered: RenderedDataset, tracked: list[PosesRecord], f
     assert all(error < 5.0 for error in last_headings.values()), last_headings
 
 
+def without_size_gate(pipeline):
+    """``pipeline`` (the oracle) fitting every vehicle's outline, however few pixels a metre it
+    spans: ``DRIVE`` is seen by the wide fixed camera alone, at 6.6 px a metre at half size, under
+    the pipelines' gate (8), and these tests are of the front rule, not of the gate."""
+    config = pipeline.ground.config
+    ungated = replace(config.vehicle_outline, min_px_per_m=0.0)
+    pipeline.ground = replace(pipeline.ground, config=replace(config, vehicle_outline=ungated))
+    return pipeline
+
+
 def test_each_tractors_track_has_the_renderers_front(rendered):
-    run = run_pipeline(rendered, build_pipeline("oracle", solver="deck", noise_px=0.5), progress=False)
+    pipeline = without_size_gate(build_pipeline("oracle", solver="deck", noise_px=0.5))
+    run = run_pipeline(rendered, pipeline, progress=False)
     assert_right_fronts(rendered, run.tracked)
 
 
@@ -102,7 +113,7 @@ def reversed_front(pose: DeckPose) -> DeckPose:
 
 
 def test_each_tractors_track_has_the_renderers_front_though_every_named_front_is_reversed(rendered):
-    pipeline = build_pipeline("oracle", solver="deck", noise_px=0.5)
+    pipeline = without_size_gate(build_pipeline("oracle", solver="deck", noise_px=0.5))
     tracker = default_tracker()
     tracked, named = [], 0
     for frame_set in rendered.frames():

@@ -23,6 +23,7 @@ from patriot.pipelines.vehicle_outline import (
     fit_vehicle,
     occluder_mask,
     outline_point_count,
+    pixels_per_metre,
     refine_vehicles,
     refined_pose,
     shift_gate_m,
@@ -128,16 +129,16 @@ def fit(yaw_deg: float, median_px: float) -> OutlineFit:
     return OutlineFit(1.0, 2.0, math.radians(yaw_deg), np.eye(3) * 1e-4, [], 0.4, 0.8, 120, median_px)
 
 
-def test_the_front_is_the_end_whose_fits_hold_more_of_the_outline_on_edges():
+def test_the_front_is_named_where_the_closest_fits_end_also_holds_more_of_the_outline_on_edges():
     config = VehicleOutlineConfig()
     pose = tractor_pose(0.0, 0.0, 20.0, yaw_axis=True)
     named = refined_pose(pose, VehicleOutlineFit(fit(-160.0, 0.2), (0.8, 0.7), 6), config)
     assert (named.x, named.y, named.yaw_axis) == (1.0, 2.0, False)
     assert named.yaw_deg == pytest.approx(-160.0) and named.front_evidence == pytest.approx(0.1)
-    # the reversed fits hold more of the outline: the front is the other end of the best fit's axis
-    turned = refined_pose(pose, VehicleOutlineFit(fit(-160.0, 0.2), (0.6, 0.75), 6), config)
-    assert not turned.yaw_axis and turned.yaw_deg == pytest.approx(20.0)
-    assert turned.front_evidence == pytest.approx(0.15)
+    # the reversed fits hold more of the outline though the closest fit faces -160°: the cues
+    # disagree, not sure (the axis)
+    split = refined_pose(pose, VehicleOutlineFit(fit(-160.0, 0.2), (0.6, 0.75), 6), config)
+    assert split.yaw_axis and split.yaw_deg == pytest.approx(20.0) and split.front_evidence is None
     # the ends hold as much as each other: the axis in (−90°, 90°], no front named
     axis = refined_pose(pose, VehicleOutlineFit(fit(-160.0, 0.2), (0.7, 0.69), 6), config)
     assert axis.yaw_axis and axis.yaw_deg == pytest.approx(20.0) and axis.front_evidence is None
@@ -148,13 +149,14 @@ def test_the_front_is_the_end_whose_fits_hold_more_of_the_outline_on_edges():
 def test_a_vehicle_too_few_pixels_in_the_image_is_not_fitted(rendered):
     cameras, images = rendered
     tractor = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1], TRACTOR[2] - 3.0, yaw_axis=True)
-    size = outline_point_count(tractor, views(rendered, tractor, [tractor]))
-    assert size > 40  # a tractor some 50 m from two cameras at half size: about a hundred
-    small = VehicleOutlineConfig(min_outline_points=size + 1)
+    resolution = pixels_per_metre(tractor, [cameras[n] for n in CAMERAS])
+    # pano_2 (f 1078 px at half size) 60 m from the tractor's middle: 18 px a metre
+    assert 15.0 < resolution < 20.0
+    small = VehicleOutlineConfig(min_px_per_m=resolution + 0.1)
     poses, fits = refine_vehicles([tractor], {"tractor"}, images, cameras, small)
     assert poses == [tractor] and fits == 0
     poses, fits = refine_vehicles(
-        [tractor], {"tractor"}, images, cameras, replace(small, min_outline_points=size)
+        [tractor], {"tractor"}, images, cameras, replace(small, min_px_per_m=resolution - 0.1)
     )
     assert fits == 6 and math.hypot(poses[0].x - TRACTOR[0], poses[0].y - TRACTOR[1]) < 0.05
 
@@ -166,19 +168,19 @@ def test_the_step_budget_fits_the_largest_vehicles_first_and_marks_the_rest_unre
     sizes = [outline_point_count(p, views(rendered, p, [near, far])) for p in (near, far)]
     assert sizes[0] > sizes[1]
     # one vehicle's six starts fit within a budget of 6 fits, not two vehicles' 12
-    budget = VehicleOutlineConfig(max_fits_per_step=6)
+    budget = VehicleOutlineConfig(max_fits_per_step=6, min_px_per_m=0.0)  # no size gate
     poses, fits = refine_vehicles([far, near], {"tractor"}, images, cameras, budget)
     assert fits == 6
     assert poses[0] == replace(far, outline="unrefined")
     assert math.hypot(poses[1].x - TRACTOR[0], poses[1].y - TRACTOR[1]) < 0.05
     # no time left: none fitted, both kept as the boxes placed them
     poses, fits = refine_vehicles(
-        [far, near], {"tractor"}, images, cameras, VehicleOutlineConfig(budget_s=0.0)
+        [far, near], {"tractor"}, images, cameras, replace(budget, max_fits_per_step=None, budget_s=0.0)
     )
     assert fits == 0 and [p.outline for p in poses] == ["unrefined", "unrefined"]
 
 
 def test_the_vehicle_fit_checks_its_settings():
-    for field, value in (("min_outline_points", -1), ("max_fits_per_step", -1), ("budget_s", -0.1)):
+    for field, value in (("min_px_per_m", -1.0), ("max_fits_per_step", -1), ("budget_s", -0.1)):
         with pytest.raises(PatriotError, match=field):
             VehicleOutlineConfig(**{field: value})

@@ -21,18 +21,22 @@ support as at its place. The trusted fit whose outline lies closest on the edges
 median point-to-edge distance: a vehicle's mirror image, or the body slid along its length, can
 hold as many edge points within 1 px as its pose, not as close) gives the pose's position and axis.
 
-Which end of that axis is the front is told by the share of the outline's searched points that
-lie within 1 px of an edge (the fit's inlier fraction), the best of the fits that end up facing
-each end and within the shift gate (turned more than ``max_turn_deg`` or not: a fit that settles
-off its start's axis still tells how much of the outline that end holds): the reversed mesh slides a few decimetres along the body to lay its ends on the
-vehicle's, and the outline points it then leaves without an edge drop out of its median
-point-to-edge distance but count against its inlier fraction (on a parked tractor seen by one
-camera the reversed fit's median is the lower on most steps, its inlier fraction on few). The
-margin of the better end over the other (``front_evidence``, a fraction of the outline; the
-other end's score is 0 where none of its fits stayed within the shift gate) is the step's evidence for
-that end: a heading (``yaw_axis`` False) where it reaches ``front_margin``, else an axis
-(``yaw_axis`` True); the tracker adds the evidence of the steps
-(:mod:`patriot.tracking.vehicle_front`). Where no fit is trusted the pose from the boxes stands.
+Which end of that axis is the front takes two cues to agree: the end the best fit faces (the
+lowest median) and the share of the outline's searched points that lie within 1 px of an edge
+(the fit's inlier fraction), the best of the fits that end up facing each end within the shift
+gate (turned more than ``max_turn_deg`` or not: a fit that settles off its start's axis still
+tells how much of the outline that end holds). Either can mislead alone. The reversed mesh slides
+a few decimetres along the body to lay its ends on the vehicle's, and the outline points it then
+leaves without an edge drop out of its median point-to-edge distance but count against its
+inlier fraction (on a parked tractor seen by one camera the reversed fit's median is the lower on
+most steps, its inlier fraction on few); and a long body slid half a metre can hold more of its
+outline within 1 px, not as close (a fuel truck seen by two cameras). The margin of the best
+fit's end over the other (``front_evidence``, a fraction of the outline; the other end's score
+is 0 where none of its fits stayed within the shift gate) is the step's evidence for that end: a
+heading (``yaw_axis`` False) where it reaches ``front_margin``, else (the cues disagree, or
+hardly differ) an axis (``yaw_axis`` True: not sure); the tracker adds up the evidence of the
+steps (:mod:`patriot.tracking.vehicle_front`). Where no fit is trusted the pose from the boxes
+stands.
 
 The silhouettes of the assets nearer to a camera (the aircraft at their fused poses, the other
 vehicles), grown by ``occluder_margin_px``, are blocked for the edge search, as for the aircraft.
@@ -75,9 +79,11 @@ class VehicleOutlineConfig:
     degrees, image quantities in pixels and grey levels per pixel. ``enabled`` False: the boxes'
     pose stands.
 
-    ``min_outline_points``: a vehicle with fewer outline points at the boxes' pose
-    (:func:`outline_point_count`, over its cameras) is not fitted, the boxes' pose stands: too
-    few pixels to tell its heading, still less its front. ``max_fits_per_step`` (fits: searches
+    ``min_px_per_m``: a vehicle seen at fewer pixels a metre (:func:`pixels_per_metre`, its
+    finest camera) is not fitted, the boxes' pose stands: too few pixels to tell its heading,
+    still less its front (8: on the parked validation scenarios rendered at a quarter of full
+    size, the fits of vehicles under 8 px a metre name the wrong end on 5 to 30 % of their steps
+    and their tracks keep it on up to 29 % of the steps; from 8 on, none). ``max_fits_per_step`` (fits: searches
     from one start pose) and ``budget_s`` (wall seconds from the stage's start): a time step's
     vehicles are fitted largest outline first while both hold; a vehicle reached after either
     ran out keeps the boxes' pose, marked ``outline="unrefined"`` (None: no bound)."""
@@ -96,15 +102,13 @@ class VehicleOutlineConfig:
     front_margin: float = 0.02  # inlier fraction
     occluder_margin_px: int = 2
     covariance_inflation: float = 4.0
-    min_outline_points: int = 0
+    min_px_per_m: float = 8.0  # chosen on the parked validation scenarios at a quarter size
     max_fits_per_step: int | None = None
     budget_s: float | None = None
 
     def __post_init__(self) -> None:
-        if self.min_outline_points < 0:
-            raise PatriotError(
-                f"vehicle outline: min_outline_points must be >= 0, got {self.min_outline_points}"
-            )
+        if not (math.isfinite(self.min_px_per_m) and self.min_px_per_m >= 0.0):
+            raise PatriotError(f"vehicle outline: min_px_per_m must be >= 0, got {self.min_px_per_m}")
         if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
             raise PatriotError(
                 f"vehicle outline: max_fits_per_step must be >= 0, got {self.max_fits_per_step}"
@@ -133,14 +137,10 @@ class VehicleOutlineFit:
     fits: int
 
     @property
-    def front_reversed(self) -> bool:
-        """True when the other end than ``fit``'s scores better: the front is ``fit``'s yaw + 180°."""
-        return self.end_scores[1] > self.end_scores[0]
-
-    @property
     def front_evidence(self) -> float:
-        """The better end's score less the other's (a fraction of the outline, ≥ 0)."""
-        return abs(self.end_scores[0] - self.end_scores[1])
+        """The score of the end ``fit`` faces less the other's (a fraction of the outline;
+        negative: the cues disagree)."""
+        return self.end_scores[0] - self.end_scores[1]
 
 
 def shift_gate_m(pose: DeckPose, config: VehicleOutlineConfig) -> float:
@@ -208,13 +208,13 @@ def fit_vehicle(
 
 def refined_pose(pose: DeckPose, result: VehicleOutlineFit, config: VehicleOutlineConfig) -> DeckPose:
     """``pose`` at the outline fit's (x, y, yaw) with its covariance × ``covariance_inflation``:
-    a heading where the ends' scores differ by ``front_margin`` or more (the better end's, with the
-    margin as ``front_evidence``), else an axis in (−90°, 90°]; the pose unchanged without a
+    a heading where the end the fit faces scores ``front_margin`` or more above the other (with
+    that margin as ``front_evidence``), else an axis in (−90°, 90°]; the pose unchanged without a
     trusted fit."""
     fit = result.fit
     if fit is None:
         return pose
-    heading = wrap_deg(math.degrees(fit.yaw) + (180.0 if result.front_reversed else 0.0))
+    heading = wrap_deg(math.degrees(fit.yaw))
     front_known = result.front_evidence >= config.front_margin
     if not front_known:
         heading = math.remainder(heading, 180.0)
@@ -273,13 +273,33 @@ def outline_point_count(pose: DeckPose, views: list[OutlineView]) -> int:
     )
 
 
+def pixels_per_metre(pose: DeckPose, cameras: list[Camera]) -> float:
+    """How many pixels a metre at the vehicle ``pose`` spans in the finest of ``cameras``: the
+    focal length (px, the geometric mean of fx and fy) over the range from the camera centre to
+    the middle of the vehicle's height (m); 0 without a camera."""
+    model = vehicle_outline_model(pose.class_name)
+    middle = np.array([pose.x, pose.y, 0.5 * float(model.triangles[..., 2].max())])
+    return max(
+        (
+            math.sqrt(float(camera.K[0, 0]) * float(camera.K[1, 1]))
+            / max(float(np.linalg.norm(camera.center - middle)), 1e-6)
+            for camera in cameras
+        ),
+        default=0.0,
+    )
+
+
 @dataclass(frozen=True)
 class VehicleWork:
     """What a time step's vehicle fits did: ``results`` (index in the poses → its fit result),
-    ``small`` (indices of the vehicles too few pixels to fit), ``unrefined`` (those the budget
-    reached no more), ``fits`` (fits run)."""
+    ``counts`` (index → its :func:`outline_point_count`, every vehicle with a view),
+    ``px_per_m`` (index → its :func:`pixels_per_metre`, the same vehicles), ``small``
+    (indices of the vehicles too few pixels to fit), ``unrefined`` (those the budget reached no
+    more), ``fits`` (fits run)."""
 
     results: dict[int, VehicleOutlineFit]
+    counts: dict[int, int]
+    px_per_m: dict[int, float]
     small: tuple[int, ...] = ()
     unrefined: tuple[int, ...] = ()
 
@@ -303,6 +323,8 @@ def fit_vehicles(
     gradients: dict[str, EdgeGradients] = {}
     candidates: list[tuple[int, int, list[OutlineView]]] = []
     small = []
+    counts: dict[int, int] = {}
+    resolution: dict[int, float] = {}
     for index, pose in enumerate(poses):
         names = sorted({n for n in pose.cameras if n in images and n in cameras})
         if pose.class_name not in vehicle_classes or not names:
@@ -315,11 +337,12 @@ def fit_vehicles(
                 cameras[name], pose, poses, images[name].shape[:2], config.occluder_margin_px
             )
             views.append(OutlineView(cameras[name], gradients[name], blocked))
-        size = outline_point_count(pose, views)
-        if size < config.min_outline_points:
+        resolution[index] = pixels_per_metre(pose, [cameras[name] for name in names])
+        counts[index] = outline_point_count(pose, views)
+        if resolution[index] < config.min_px_per_m:
             small.append(index)
         else:
-            candidates.append((index, size, views))
+            candidates.append((index, counts[index], views))
     results: dict[int, VehicleOutlineFit] = {}
     unrefined = []
     fits_left = config.max_fits_per_step
@@ -333,7 +356,7 @@ def fit_vehicles(
         results[index] = fit_vehicle(poses[index], views, config)
         if fits_left is not None:
             fits_left -= starts
-    return VehicleWork(results, tuple(small), tuple(sorted(unrefined)))
+    return VehicleWork(results, counts, resolution, tuple(small), tuple(sorted(unrefined)))
 
 
 def refine_vehicles(

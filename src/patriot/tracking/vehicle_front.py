@@ -71,7 +71,7 @@ class FrontConfig:
 
     min_speed_mps: float = 1.0
     min_travel_m: float = 1.0
-    named_evidence: float = 0.1
+    named_evidence: float = 0.05
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.min_speed_mps) and self.min_speed_mps > 0.0):
