@@ -634,6 +634,42 @@ def vehicle_size_gate_table() -> str:
     return markdown(header, rows)
 
 
+CREW_LOAD_VEHICLE_RESULTS = ("crew_load_vehicles.json", "crew_load_vehicles_budget.json")
+
+
+def crew_load_vehicles_table() -> str:
+    """``benchmarks/crew_load.py`` with and without a budget on the vehicles' outline fits: per
+    crew count, the time a step and the vehicle fits' share of it."""
+    rows = []
+    for name in CREW_LOAD_VEHICLE_RESULTS:
+        data = benchmark(name)
+        budget = data["vehicle_outline"]
+        bound = (
+            "none"
+            if budget["max_fits_per_step"] is None and budget["budget_s"] is None
+            else ", ".join(
+                f"{key} {value}"
+                for key, value in budget.items()
+                if key != "min_px_per_m" and value is not None
+            )
+        )
+        for row in data["rows"]:
+            rows.append(
+                (
+                    bound,
+                    str(row["people"]),
+                    f"{1000 * row['step_s_median']:.0f}",
+                    f"{1000 * row['stages_s_median']['vehicle_outline']:.0f}",
+                    f"{row['vehicle_fits_per_step_median']:.0f}",
+                    f"{row['vehicles_unrefined_per_step_median']:.0f}",
+                )
+            )
+        growth = data["growth"]["cpu_s_per_step"]["crew_part"]
+        rows.append((bound, "growth", "", "", "", f"crew part slope {cell(growth, 2)}"))
+    header = ("vehicle budget", "people", "step ms", "vehicle fits ms", "vehicle fits", "vehicles unrefined")
+    return markdown(header, rows) + f"\n\n{data['scale']}× size, {data['frames']} frames a cut, 7 cameras."
+
+
 def people_tiles_table() -> str:
     """``benchmarks/people_tiles.py``: the shipped detector's person recall per layout of the
     frame (full frame, plus tiles), at the pipelines' score threshold and a diagnostic one."""

@@ -40,7 +40,10 @@ stands.
 
 The silhouettes of the assets nearer to a camera (the aircraft at their fused poses, the other
 vehicles), grown by ``occluder_margin_px``, are blocked for the edge search, as for the aircraft.
-Thresholds are chosen on the validation scenario ``benchmarks/scenarios/vehicles-towing.json``
+Too small a vehicle in the images (``min_px_per_m``) is not fitted, and a time step's fits keep
+within a budget (``max_fits_per_step``, ``budget_s``; :func:`fit_vehicles`). Thresholds are
+chosen on the validation scenarios ``benchmarks/scenarios/vehicles-towing.json``,
+``vehicles-dusk.json``, ``vehicles-parked-low.json`` and ``vehicles-parked-high.json``
 (``benchmarks/vehicle_heading.py``).
 """
 
@@ -99,7 +102,8 @@ class VehicleOutlineConfig:
     axis_turns_deg: tuple[float, ...] = (0.0, -6.0, 6.0)
     sweep_step_deg: float = 30.0
     max_median_residual_px: float = 0.6  # the aircraft's shape bound
-    front_margin: float = 0.02  # inlier fraction
+    # inlier fraction; 0 to 0.05 track the same on the validation runs but one (front_margin_sweep)
+    front_margin: float = 0.02
     occluder_margin_px: int = 2
     covariance_inflation: float = 4.0
     min_px_per_m: float = 8.0  # chosen on the parked validation scenarios at a quarter size
