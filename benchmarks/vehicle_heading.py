@@ -37,9 +37,19 @@ Prints JSON and writes it atomically to ``--out``. Not run in CI.
         --out benchmarks/results/vehicle_heading.json
     PYTHONPATH=src .venv/bin/python benchmarks/vehicle_heading.py \\
         --scenario benchmarks/scenarios/vehicles-dusk.json --out benchmarks/results/vehicle_heading_dusk.json
+    patriot render benchmarks/scenarios/vehicles-parked-low.json --out /tmp/parked-low --scale 0.5
+    PYTHONPATH=src .venv/bin/python benchmarks/vehicle_heading.py \
+        --scenario benchmarks/scenarios/vehicles-parked-low.json --data /tmp/parked-low \
+        --out benchmarks/results/vehicle_heading_parked_low.json  # --noise-px 1: ..._low_1px.json
+
+and the same for ``vehicles-parked-high.json``; at ``--scale 0.25`` into
+``vehicle_size_parked_{low,high}_quarter.json``. The sweeps' flags for the committed files:
+``--named-evidence 0.02 0.05 0.1 0.2 0.4 --front-margin 0.0 0.02 0.05 --min-px-per-m 0 6 7 8 9 10``.
 
 ``--data``: an existing render of the scenario instead of rendering it (into a temporary folder,
-``--scale`` of full size, ``--cameras``).
+``--scale`` of full size, ``--cameras``; the committed moving-vehicle files are of such renders,
+the parked ones of all 7 cameras). The outline fits are run on every vehicle, the size gate
+applied after (``outline_step_median_ms`` includes the fits the gate then drops).
 """
 
 from __future__ import annotations
