@@ -236,6 +236,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("vehicle_heading: --named-evidence must be > 0")
     if any(not m >= 0 for m in args.front_margin):
         raise SystemExit("vehicle_heading: --front-margin must be >= 0")
+    if any(not g >= 0 for g in args.min_px_per_m):
+        raise SystemExit("vehicle_heading: --min-px-per-m must be >= 0")
     config = HeadingConfig(max_axis_sigma_deg=args.max_axis_sigma_deg, min_rival_gap=args.min_rival_gap)
     with tempfile.TemporaryDirectory() as scratch:
         data = args.data
