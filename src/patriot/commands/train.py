@@ -11,6 +11,10 @@ MODEL is one of:
   pifpaf    bottom-up composite fields (CIF + CAF) on whole frames, on a ShuffleNetV2 or (--backbone,
             --init-backbone) the top-down HRNet. Validation: as
             higherhrnet. For both, --input-size is the frame width (height: 16:9, to a multiple of 32).
+  people    centre-point people detector (stride-4 heatmap + box size) on whole frames at
+            --input-size px wide (default 960), trained on --crop windows (default 256).
+            Validation: COCO box AP of the person class, recall / false boxes / F1 over a score
+            ladder; the best-F1 score becomes its score threshold.
 
 Input: --data DIR (and optionally --val DIR) as written by `patriot synth` / `patriot render`:
 DIR/annotations.json (COCO keypoints), DIR/frames/..., DIR/cameras.json. Output: the checkpoint
@@ -49,7 +53,9 @@ DEFAULTS = {
     "encdec": (30, 32, 1e-3, 128),
     "higherhrnet": (40, 4, 1e-3, 640),
     "pifpaf": (40, 8, 1e-3, 640),
+    "people": (30, 16, 2e-3, 960),
 }
+PEOPLE_CROP = 256  # default training window of the people detector (px)
 BOTTOM_UP = ("higherhrnet", "pifpaf")
 # pifpaf's backbones: (field stride, neck width). An HRNet's fields come straight from its stride-4
 # branch, and its neck is the top-down head's width (None) so that --init-backbone can fill it.
@@ -228,6 +234,8 @@ def canonical_command(args: argparse.Namespace, config, size: int | None) -> str
         parts += ["--tag-push", args.tag_push]
     if args.model in BOTTOM_UP and args.crop:
         parts += ["--crop", str(args.crop)]
+    if args.model == "people":
+        parts += ["--crop", str(args.crop or PEOPLE_CROP)]
     if config.max_steps is not None:
         parts += ["--max-steps", str(config.max_steps)]
     if config.init is not None:
@@ -246,6 +254,8 @@ def build_task(args: argparse.Namespace, size: int | None):
 
     if args.model in BOTTOM_UP:
         return build_bottom_up_task(args, size)
+    if args.model == "people":
+        return build_people_task(args, size)
     train_data = load_coco(args.data)
     val_data = load_coco(args.val) if args.val else None
     if args.model == "detector":
@@ -279,6 +289,17 @@ def detector_classes(train_data, init: Path | str | None) -> tuple[str, ...]:
             f"--init {init}: the detector has no class {', '.join(unknown)} that the data labels"
         )
     return known
+
+
+def build_people_task(args: argparse.Namespace, size: int):
+    from patriot.data.coco_dataset import load_coco
+    from patriot.models.people import PeopleConfig
+    from patriot.training.tasks_people import PeopleTask
+
+    train_data = load_coco(args.data)
+    val_data = load_coco(args.val) if args.val else None
+    config = PeopleConfig(input_width=size, train_crop=args.crop or PEOPLE_CROP)
+    return PeopleTask(train_data, val_data, config=config, seed=args.seed)
 
 
 def build_bottom_up_task(args: argparse.Namespace, size: int):
@@ -368,8 +389,10 @@ def run(args: argparse.Namespace) -> int:
     )
     if config.epochs < 1 or config.batch_size < 1:
         raise PatriotError("--epochs and --batch-size must be at least 1")
-    if args.crop and (args.model not in BOTTOM_UP or args.crop < 32 or args.crop % 32):
-        raise PatriotError(f"--crop {args.crop}: bottom-up models only, a multiple of 32, at least 32")
+    if args.crop and (args.model not in (*BOTTOM_UP, "people") or args.crop < 32 or args.crop % 32):
+        raise PatriotError(
+            f"--crop {args.crop}: bottom-up and people models only, a multiple of 32, at least 32"
+        )
     if args.backbone and args.model != "pifpaf":
         raise PatriotError(f"--backbone: pifpaf only ({args.model}'s backbone is fixed by its recipe)")
     check_outputs(args)

@@ -1,6 +1,7 @@
 """The networks (no training code here: that is :mod:`patriot.training` and ``references/``).
 
 - :mod:`~patriot.models.detector`: Faster R-CNN MobileNetV3-FPN (boxes + classes).
+- :mod:`~patriot.models.people`: the centre-point people detector (small people on whole frames).
 - :mod:`~patriot.models.hrnet`: HRNet top-down keypoint heatmaps.
 - :mod:`~patriot.models.encdec`: the encoder-decoder with a yaw-bin head.
 - :mod:`~patriot.models.higherhrnet`, :mod:`~patriot.models.pifpaf`: the bottom-up networks.
@@ -13,7 +14,7 @@ from typing import Any
 
 from torch import nn
 
-MODEL_NAMES = ("detector", "hrnet", "encdec", "higherhrnet", "pifpaf")
+MODEL_NAMES = ("detector", "hrnet", "encdec", "higherhrnet", "pifpaf", "people")
 
 
 def config_from_json(name: str, data: dict[str, Any]) -> Any:
@@ -38,6 +39,10 @@ def config_from_json(name: str, data: dict[str, Any]) -> Any:
         from patriot.models.pifpaf import PifPafConfig
 
         return PifPafConfig.from_json(data)
+    if name == "people":
+        from patriot.models.people import PeopleConfig
+
+        return PeopleConfig.from_json(data)
     raise ValueError(f"unknown model {name!r} (known: {', '.join(MODEL_NAMES)})")
 
 
@@ -63,4 +68,8 @@ def build_model(name: str, config: Any) -> nn.Module:
         from patriot.models.pifpaf import PifPaf
 
         return PifPaf(config)
+    if name == "people":
+        from patriot.models.people import build_people_detector
+
+        return build_people_detector(config)
     raise ValueError(f"unknown model {name!r} (known: {', '.join(MODEL_NAMES)})")
