@@ -294,12 +294,16 @@ def build_encdec_pipeline(
     outline: bool | OutlineConfig = True,
     track_priors: bool = True,
     runtime: Runtime = "torch",
+    people_detector: bool = True,
+    people_checkpoint: str | Path | None = None,
 ) -> EncDecPipeline:
     """The ``encdec`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/encdec.pt``)
     or the given checkpoints. It solves no keypoints, so it takes no ``solver``.
     ``outline``: refine the fused poses against the images (:mod:`patriot.pipelines.outline`), also
     from the tracker's predictions with ``track_priors``. ``runtime``: torch or ONNX Runtime
-    (:mod:`patriot.runtime`)."""
+    (:mod:`patriot.runtime`). ``people_detector``: the person boxes from the people detector
+    (``people_checkpoint``, else the shipped ``weights/people.pt`` when present;
+    :mod:`patriot.pipelines.people_stage`); False: from the detector."""
     detector, model, config, _ = load_top_down(
         "encdec",
         checkpoint,
@@ -309,6 +313,8 @@ def build_encdec_pipeline(
         score_threshold=score_threshold,
         max_detections=max_detections,
         batch_cameras=batch_cameras,
+        people_detector=people_detector,
+        people_checkpoint=people_checkpoint,
     )
     return EncDecPipeline(
         detector,

@@ -309,6 +309,9 @@ def build_hrnet_pipeline(
     refine_track_crops: bool = True,
     share_detections: bool = True,
     ground_tiles: tuple[int, int] | str | None = None,
+    people_detector: bool = True,
+    people_checkpoint: str | Path | None = None,
+    people_score_threshold: float | None = None,
 ) -> HRNetPipeline:
     """The ``hrnet`` pipeline from the shipped weights (``weights/detector.pt``, ``weights/hrnet.pt``)
     or the given checkpoints; a missing file is a one-line error naming the `patriot train` command.
@@ -320,7 +323,10 @@ def build_hrnet_pipeline(
     tractors (:mod:`patriot.pipelines.ground_tiles`; C·R more detector passes a frame); None, the
     default: the full-frame pass only. The shipped detector scores the crew below
     ``score_threshold`` even in a 3×3 tile's 2.7× view, so tiles find few more of them
-    (``benchmarks/results/people_tiles.json``)."""
+    (``benchmarks/results/people_tiles.json``). ``people_detector``: take the person boxes from the
+    people detector (``people_checkpoint``, else the shipped ``weights/people.pt`` when present;
+    :mod:`patriot.pipelines.people_stage`) at ``people_score_threshold`` (None: the one its
+    training chose on validation); False: from the detector."""
     tiles = tile_layout(ground_tiles)  # a malformed layout is refused before any file is read
     detector, model, config, keypoint_names = load_top_down(
         "hrnet",
@@ -333,6 +339,9 @@ def build_hrnet_pipeline(
         batch_cameras=batch_cameras,
         share=share_detections,
         ground_tiles=tiles,
+        people_detector=people_detector,
+        people_checkpoint=people_checkpoint,
+        people_score_threshold=people_score_threshold,
     )
     # checkpoints record their keypoint set; one that does not is taken to use the F/A-18 file's
     keypoint_names = keypoint_names or list(load_aircraft("fa18").keypoint_names)

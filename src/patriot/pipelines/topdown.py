@@ -21,6 +21,7 @@ from patriot.models.checkpoint import Checkpoint, load_checkpoint, load_model
 from patriot.models.detector import DetectorConfig, detect
 from patriot.pipelines.ground_assets import ground_detections
 from patriot.pipelines.ground_tiles import TileLayout, concatenate, detect_in_tiles
+from patriot.pipelines.people_stage import PeopleStage, load_people_stage, replace_people
 from patriot.pipelines.weights import weights_dir
 from patriot.records import Detections
 from patriot.runtime import Runtime
@@ -93,7 +94,10 @@ class DetectorStage:
     ``max_ground_detections`` a camera, above ``ground_score_threshold``, by default the
     aircraft's) are left in ``last_ground`` for the ground-asset stage. ``ground_tiles``: also look
     for them in overlapping tiles of each image, each at the detector's input size, merged with the
-    full frame's (:mod:`patriot.pipelines.ground_tiles`; None: the full-frame pass only)."""
+    full frame's (:mod:`patriot.pipelines.ground_tiles`; None: the full-frame pass only).
+    ``people``: the people detector (:mod:`patriot.pipelines.people_stage`), whose person boxes
+    replace this detector's in ``last_ground`` (its time is counted in ``last_seconds``); None:
+    this detector's own person boxes."""
 
     model: torch.nn.Module
     config: DetectorConfig
@@ -109,15 +113,32 @@ class DetectorStage:
     ground_score_threshold: float | None = None  # None: ``score_threshold``
     last_ground: dict[str, Detections] = field(default_factory=dict)
     ground_tiles: TileLayout | None = None
+    people: PeopleStage | None = None
 
     @classmethod
     def load(
-        cls, checkpoint: str | Path | None, device: torch.device, runtime: Runtime = "torch", **options
+        cls,
+        checkpoint: str | Path | None,
+        device: torch.device,
+        runtime: Runtime = "torch",
+        *,
+        people_detector: bool = True,
+        people_checkpoint: str | Path | None = None,
+        people_score_threshold: float | None = None,
+        **options,
     ) -> DetectorStage:
+        """The detector from ``checkpoint`` (or the shipped one) and, with ``people_detector``, the
+        people detector from ``people_checkpoint`` or the shipped ``people.pt`` when present."""
+        people = None
+        if people_detector:
+            people_device = device if runtime == "torch" else torch.device("cpu")
+            people = load_people_stage(people_checkpoint, people_device, people_score_threshold)
         path = weights_path("detector", checkpoint)
         model, saved = load_network("detector", path, device, runtime)
         config = saved.model_config()
-        return cls(model, config, device, weights=str(path.resolve()), runtime=runtime, **options)
+        return cls(
+            model, config, device, weights=str(path.resolve()), runtime=runtime, people=people, **options
+        )
 
     def __call__(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
         """Each camera's aircraft detections, best first; sets ``last_seconds``."""
@@ -132,6 +153,7 @@ class DetectorStage:
                 self.max_detections,
                 self.ground_score_threshold,
                 self.ground_tiles,
+                None if self.people is None else (self.people.weights, self.people.score_threshold),
             )
             key = (*settings, self.batch_cameras, _images_digest(images))
             if key in _SHARED:
@@ -168,9 +190,12 @@ class DetectorStage:
                 images, self.ground_tiles, lambda tiles: self._detect_images(tiles, ground_threshold)
             )
             ground = {name: concatenate(d, tiled[name]) for name, d in found.items()}
+        ground = {name: d[d.confidence >= ground_threshold] for name, d in ground.items()}
+        if self.people is not None:
+            people = self.people(images)
+            ground = {name: replace_people(d, people[name]) for name, d in ground.items()}
         self.last_ground = {
-            name: ground_detections(d[d.confidence >= ground_threshold], self.max_ground_detections)
-            for name, d in ground.items()
+            name: ground_detections(d, self.max_ground_detections) for name, d in ground.items()
         }
         return {
             name: aircraft_detections(d[d.confidence >= self.score_threshold], self.max_detections)

@@ -1,0 +1,85 @@
+"""The people detector's stage in the top-down pipelines: where its weights are present
+(``people.pt`` in :func:`patriot.pipelines.weights.weights_dir`, or a given checkpoint), the
+pipelines' person boxes come from it (:mod:`patriot.models.people`: a stride-4 centre heatmap on
+the whole frame at 960 px wide, made for crew 6–50 px tall), and the aircraft and vehicles still
+from the Faster R-CNN detector (:class:`patriot.pipelines.topdown.DetectorStage`), whose person
+boxes are then dropped. Without the file the detector's own person boxes stay.
+
+The stage runs on torch whatever the pipeline's runtime (a 0.35 M-parameter network, one batch of
+the time step's cameras); its score threshold is the one its training set from validation
+(``PeopleConfig.score_threshold``) unless one is given.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from patriot.errors import PatriotError
+from patriot.models.checkpoint import load_model
+from patriot.models.people import PERSON, PeopleConfig, PeopleNet, detect_people
+from patriot.pipelines.weights import weights_dir
+from patriot.records import Detections
+
+TRAIN_COMMAND = "patriot train people --data DIR --out runs/people.pt --export src/patriot/weights/people.pt"
+
+
+@dataclass
+class PeopleStage:
+    """The people detector over a time step's images: person boxes above ``score_threshold`` in
+    each image's pixels; ``last_seconds`` its own clock; ``weights`` the file it came from."""
+
+    model: PeopleNet
+    config: PeopleConfig
+    device: torch.device
+    score_threshold: float
+    weights: str = ""
+    last_seconds: float = 0.0
+
+    def __call__(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
+        start = time.perf_counter()
+        found = detect_people(self.model, self.config, images, self.device, self.score_threshold)
+        self.last_seconds = time.perf_counter() - start
+        return found
+
+
+def people_weights(given: str | Path | None) -> Path | None:
+    """``given`` (a missing file is a one-line error), else ``people.pt`` in :func:`weights_dir`
+    when it is there, else None (the detector's own person boxes)."""
+    if given is not None:
+        path = Path(given)
+        if not path.is_file():
+            raise PatriotError(f"no people detector weights at {path}; make them with `{TRAIN_COMMAND}`")
+        return path
+    path = weights_dir() / "people.pt"
+    return path if path.is_file() else None
+
+
+def load_people_stage(
+    given: str | Path | None, device: torch.device, score_threshold: float | None = None
+) -> PeopleStage | None:
+    """The stage from ``given`` or the shipped ``people.pt``; None where there is neither."""
+    path = people_weights(given)
+    if path is None:
+        return None
+    if score_threshold is not None and not 0.0 < score_threshold < 1.0:
+        raise PatriotError(f"people score threshold {score_threshold!r}: must be in (0, 1)")
+    model, saved = load_model(path, "people", device)
+    config = saved.model_config()
+    threshold = config.score_threshold if score_threshold is None else float(score_threshold)
+    return PeopleStage(model, config, device, threshold, weights=str(path.resolve()))
+
+
+def replace_people(ground: Detections, people: Detections) -> Detections:
+    """One camera's ground detections with its person boxes replaced by the people detector's."""
+    others = ground[np.array([c != PERSON for c in ground.class_names], dtype=bool)]
+    return Detections(
+        ground.camera,
+        np.concatenate([others.boxes, people.boxes]),
+        np.concatenate([others.confidence, people.confidence]),
+        [*others.class_names, *people.class_names],
+    )

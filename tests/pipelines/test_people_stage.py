@@ -1,0 +1,104 @@
+"""The people detector in the top-down pipelines: its person boxes replace the detector's, the
+aircraft and vehicles stay the detector's, and it is loaded exactly when its weights are there."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pytest
+import torch
+
+from patriot.errors import PatriotError
+from patriot.models.checkpoint import Checkpoint, save_checkpoint
+from patriot.models.detector import DetectorConfig
+from patriot.models.people import build_people_detector
+from patriot.pipelines.people_stage import load_people_stage
+from patriot.pipelines.registry import build_pipeline
+from patriot.pipelines.topdown import DetectorStage
+from patriot.records import Detections
+from tests.models.test_people import TINY_PEOPLE
+from tests.models.tiny import write_tiny_weights
+
+CLASSES = ("fa18", "person", "tractor")
+AIRCRAFT, PERSON, TRACTOR = (10.0, 10.0, 200.0, 120.0), (300.0, 40.0, 306.0, 60.0), (400.0, 50.0, 440.0, 70.0)
+
+
+class FixedDetector(torch.nn.Module):
+    """A Faster R-CNN stand-in: in every (3, H, W) input an F/A-18, a person and a tractor at fixed
+    input-pixel boxes, all scored 0.9 (labels 1 + the class index)."""
+
+    def forward(self, images: list[torch.Tensor]) -> list[dict[str, torch.Tensor]]:
+        boxes = torch.tensor([AIRCRAFT, PERSON, TRACTOR])
+        return [
+            {"boxes": boxes, "scores": torch.full((3,), 0.9), "labels": torch.tensor([1, 2, 3])}
+            for _ in images
+        ]
+
+
+@dataclass
+class FixedPeople:
+    """A people-stage stand-in: two people per camera at given frame boxes."""
+
+    boxes: np.ndarray
+    weights: str = "fixed"
+    score_threshold: float = 0.4
+
+    def __call__(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
+        return {name: Detections(name, self.boxes, [0.8, 0.5], ["person", "person"]) for name in images}
+
+
+def stage(people=None) -> DetectorStage:
+    config = DetectorConfig(class_names=CLASSES, min_size=540, max_size=960)
+    return DetectorStage(FixedDetector(), config, torch.device("cpu"), share=False, people=people)
+
+
+def test_person_boxes_come_from_the_people_stage_and_the_rest_from_the_detector():
+    images = {"cam": np.zeros((540, 960, 3), dtype=np.uint8)}
+    alone = stage()
+    aircraft = alone(images)["cam"]
+    assert alone.last_ground["cam"].class_names.count("person") == 1
+    people_boxes = np.array([[500.0, 300.0, 508.0, 320.0], [600.0, 200.0, 604.0, 210.0]])
+    with_people = stage(FixedPeople(people_boxes))
+    assert with_people(images)["cam"].class_names == aircraft.class_names == ["fa18"]
+    ground = with_people.last_ground["cam"]
+    assert sorted(ground.class_names) == ["person", "person", "tractor"]
+    person = np.array([c == "person" for c in ground.class_names])
+    np.testing.assert_array_equal(ground.boxes[person], people_boxes)  # best first: 0.8 then 0.5
+    np.testing.assert_allclose(ground.boxes[~person], [TRACTOR], atol=1e-4)  # input = frame px here
+
+
+def tiny_people_weights(path, threshold=0.45):
+    torch.manual_seed(0)
+    config = replace(TINY_PEOPLE, score_threshold=threshold)
+    model = build_people_detector(config)
+    save_checkpoint(
+        path, Checkpoint("people", config.to_json(), model.state_dict(), classes=["person"]), half=True
+    )
+    return path
+
+
+def test_the_stage_loads_only_where_its_weights_are(tmp_path, monkeypatch):
+    monkeypatch.setenv("PATRIOT_WEIGHTS", str(tmp_path / "empty"))
+    assert load_people_stage(None, torch.device("cpu")) is None
+    with pytest.raises(PatriotError, match=r"no people detector weights at .*patriot train people"):
+        load_people_stage(tmp_path / "missing.pt", torch.device("cpu"))
+    path = tiny_people_weights(tmp_path / "people.pt")
+    loaded = load_people_stage(path, torch.device("cpu"))
+    assert loaded.score_threshold == 0.45 and loaded.config.neck_channels == TINY_PEOPLE.neck_channels
+    assert load_people_stage(path, torch.device("cpu"), 0.6).score_threshold == 0.6
+    with pytest.raises(PatriotError, match=r"people score threshold 1\.5"):
+        load_people_stage(path, torch.device("cpu"), 1.5)
+
+
+def test_the_hrnet_pipeline_takes_people_from_the_people_detector_when_its_weights_ship(
+    tmp_path, monkeypatch
+):
+    weights = write_tiny_weights(tmp_path / "weights")
+    monkeypatch.setenv("PATRIOT_WEIGHTS", str(weights))
+    assert build_pipeline("hrnet", device="cpu").detector.people is None
+    tiny_people_weights(weights / "people.pt")
+    pipeline = build_pipeline("hrnet", device="cpu")
+    assert pipeline.detector.people is not None and pipeline.detector.people.weights.endswith("people.pt")
+    assert build_pipeline("hrnet", device="cpu", people_detector=False).detector.people is None
+    assert build_pipeline("encdec", device="cpu").detector.people is not None
