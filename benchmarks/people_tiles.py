@@ -107,6 +107,7 @@ def recall_study(
         ground_tiles=layout,
         ground_score_threshold=DIAGNOSTIC_SCORE,
         max_ground_detections=500,
+        people_detector=False,  # this detector's own person boxes (the people detector: people_detector.py)
     )
     # per truth person box: distance m, box height px, matched, matched at the diagnostic score, its score
     truth_rows: list[tuple[float, float, bool, bool, float | None]] = []
@@ -208,7 +209,12 @@ def people_rows(dataset: RenderedDataset, layout: TileLayout | None, device: str
     """The ``person`` row of the people-and-vehicles table for the ``hrnet`` pipeline with ``layout``."""
     tiles = None if layout is None else (layout.columns, layout.rows)
     pipeline = build_pipeline(
-        "hrnet", outline=False, ground_tiles=tiles, device=device, share_detections=False
+        "hrnet",
+        outline=False,
+        ground_tiles=tiles,
+        device=device,
+        share_detections=False,
+        people_detector=False,
     )
     start = time.perf_counter()
     run = run_pipeline(dataset, pipeline, progress=False)
@@ -227,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--recall-scenario", type=Path, default=REPO / "references/scenarios/crew-noon.json")
+    parser.add_argument("--recall-scenario", type=Path, default=REPO / "benchmarks/scenarios/crew-noon.json")
     parser.add_argument(
         "--recall-frames",
         type=int,
