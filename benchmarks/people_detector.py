@@ -39,6 +39,7 @@ import torch
 from people_tiles import (
     DISTANCE_BINS_M,
     HEIGHT_BINS_PX,
+    PIPELINE_SCORE,
     REPO,
     binned,
     match_boxes,
@@ -158,7 +159,12 @@ def main(argv: list[str] | None = None) -> int:
         default=REPO / "src/patriot/synth/scenarios/validation/val_crew_tow_bow.json",
     )
     parser.add_argument("--eval-cameras", default="pano_1,pano_2,fixed_fwd")
-    parser.add_argument("--eval-frames", type=int, default=5, help="time steps tracked (default 5; 0: none)")
+    parser.add_argument(
+        "--eval-frames",
+        type=int,
+        default=20,
+        help="time steps tracked (default 20: the scenario's all; 0: none)",
+    )
     parser.add_argument(
         "--people-checkpoint",
         type=Path,
@@ -179,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         results: dict[str, object] = {
             "machine": {"cpus": os.cpu_count(), "threads": args.threads, "device": args.device},
             "match": f"one-to-one, IoU >= {args.iou:g} with the truth person box (no centre-in-box fallback)",
+            "faster_rcnn_score_threshold": PIPELINE_SCORE,
         }
         with tempfile.TemporaryDirectory() as scratch:
             recall_data = render(

@@ -632,6 +632,72 @@ def people_tiles_table() -> str:
     return markdown(header, rows) + "\n\n" + caption
 
 
+def people_detector_table() -> str:
+    """``benchmarks/people_detector.py``: the people detector's person recall per distance and box
+    height beside the Faster R-CNN's full-frame pass, and the hrnet pipeline's people rows with
+    each."""
+    data = benchmark("people_detector.json")
+    recall = data["recall"]
+    header = ["detector", "score", "true boxes", "% recall"]
+    bins = recall["detectors"][0]
+    header += [f"% recall {b['distance_m']} m" for b in bins["recall_by_distance"]]
+    header += [f"% recall {b['box_height_px']} px tall" for b in bins["recall_by_box_height"]]
+    header += ["false boxes a camera frame", "s a camera frame"]
+    rows = []
+    for found in recall["detectors"]:
+        seconds = found.get("seconds_per_camera_frame", found.get("detector_seconds_per_camera_frame"))
+        score = found.get("score_threshold", data.get("faster_rcnn_score_threshold"))
+        rows.append(
+            (
+                found["detector"],
+                cell(score, 2),
+                str(found["truth_boxes"]),
+                cell(found["recall_pct"], 1),
+                *(cell(b["recall_pct"], 1) for b in found["recall_by_distance"]),
+                *(cell(b["recall_pct"], 1) for b in found["recall_by_box_height"]),
+                f"{found['unmatched_person_boxes_per_camera_frame']:.2f}",
+                f"{seconds:.2f}",
+            )
+        )
+    caption = (
+        f"`{Path(recall['scenario']).name}`, {recall['time_steps']} time steps × {len(recall['cameras'])} cameras "
+        f"at {resolution(recall['resolution'])}; a match: {data['match']}."
+    )
+    text = markdown(header, rows) + "\n\n" + caption
+    people = data.get("people_rows")
+    if people:
+        row_header = (
+            "person boxes from",
+            "% within 1 m",
+            "median / p95 m",
+            "ID switches",
+            "false a time step",
+            "s a time step",
+        )
+        lines = [
+            (
+                run["person_boxes_from"],
+                cell(run["person"]["within_spec_pct"], 1),
+                pair(run["person"]["distance_median_m"], run["person"]["distance_p95_m"], 3),
+                str(run["person"]["id_switches"]),
+                f"{run['person']['false_positives_per_frame']:.2f}",
+                f"{run['pipeline_seconds_per_time_step']:.2f}",
+            )
+            for run in people["runs"]
+        ]
+        text += (
+            "\n\n"
+            + markdown(row_header, lines)
+            + "\n\n"
+            + (
+                f"`{Path(people['scenario']).name}` (a validation scenario), {people['time_steps']} time steps × "
+                f"{len(people['cameras'])} cameras at {resolution(people['resolution'])}, {people['pipeline']}; "
+                f"{people['runs'][0]['person']['assets']} crew."
+            )
+        )
+    return text
+
+
 # --- the sim2real experiment --------------------------------------------------------------------
 
 

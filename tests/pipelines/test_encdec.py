@@ -77,8 +77,12 @@ def test_encdec_camera_poses_are_fused_per_asset(clip, weights):
     from patriot.pipelines.runner import load_images
 
     dataset = RenderedDataset(clip)
-    pipeline = build_pipeline(
-        "encdec", checkpoint=weights / "encdec.pt", detector_checkpoint=weights / "detector.pt", device="cpu"
+    pipeline = build_pipeline(  # the aircraft alone: the people detector's crew poses left out
+        "encdec",
+        checkpoint=weights / "encdec.pt",
+        detector_checkpoint=weights / "detector.pt",
+        device="cpu",
+        people_detector=False,
     )
     frame_set = dataset.frames()[0]
     estimate = pipeline.process(frame_set, dataset.camera_by_name, load_images(frame_set.image_paths))

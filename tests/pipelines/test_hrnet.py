@@ -200,8 +200,12 @@ def test_the_crops_at_the_tracks_skip_the_refine_pass_when_asked(clip, weights, 
 
 def test_aircraft_with_too_few_keypoints_reach_the_tracker_unsolved(clip, weights):
     dataset = RenderedDataset(clip)
-    pipeline = build_pipeline(
-        "hrnet", checkpoint=weights / "hrnet.pt", detector_checkpoint=weights / "detector.pt", device="cpu"
+    pipeline = build_pipeline(  # the aircraft alone: the people detector's crew poses left out
+        "hrnet",
+        checkpoint=weights / "hrnet.pt",
+        detector_checkpoint=weights / "detector.pt",
+        device="cpu",
+        people_detector=False,
     )
     frame_set = dataset.frames()[0]
     images = load_images(frame_set.image_paths)

@@ -102,3 +102,40 @@ def test_the_hrnet_pipeline_takes_people_from_the_people_detector_when_its_weigh
     assert pipeline.detector.people is not None and pipeline.detector.people.weights.endswith("people.pt")
     assert build_pipeline("hrnet", device="cpu", people_detector=False).detector.people is None
     assert build_pipeline("encdec", device="cpu").detector.people is not None
+
+
+@pytest.fixture(scope="module")
+def crew_frames(tmp_path_factory):
+    """The first 960×540 frame of the validation crew scenario from the three cameras that see its
+    crew (seven crew boxes)."""
+    from patriot.cli import main
+    from patriot.data.coco_dataset import load_coco
+    from tests.egl import skip_without_egl
+
+    skip_without_egl()
+    out = tmp_path_factory.mktemp("render") / "crew"
+    scenario = "src/patriot/synth/scenarios/validation/val_crew_tow_bow.json"
+    argv = ["render", scenario, "--out", str(out), "--scale", "0.5", "--max-frames", "1"]
+    assert main([*argv, "--cameras", "pano_1", "pano_2", "fixed_fwd", "--quiet"]) == 0
+    return load_coco(out)
+
+
+def test_the_shipped_people_detector_finds_the_rendered_crew_at_their_truth_boxes(crew_frames, monkeypatch):
+    """At its own threshold the shipped detector's validation recall is 0.81 with 0.25 false boxes
+    a frame (data C): of seven crew boxes it must find at least five (IoU ≥ 0.3, one-to-one, with
+    the renderer's boxes) and put at most one box where no one is."""
+    from patriot.data.people import person_boxes
+    from patriot.training.tasks_people import match_boxes
+
+    monkeypatch.delenv("PATRIOT_WEIGHTS", raising=False)
+    shipped = load_people_stage(None, torch.device("cpu"))
+    assert shipped is not None, "people.pt ships in patriot/weights/"
+    images = {crew_frames.images[i]["camera"]: crew_frames.read_image(i) for i in crew_frames.images}
+    found = shipped(images)
+    matched = false = truths = 0
+    for image_id, info in crew_frames.images.items():
+        truth, boxes = person_boxes(crew_frames, image_id), found[info["camera"]].boxes
+        hits = int(match_boxes(truth, boxes, 0.3).sum())
+        matched, false, truths = matched + hits, false + len(boxes) - hits, truths + len(truth)
+    assert truths == 7
+    assert matched >= 5 and false <= 1, (matched, false)

@@ -104,6 +104,9 @@ def test_onnx_gives_the_same_poses_as_torch_with_the_shipped_weights(render):
     for a, b in zip(ours, theirs, strict=True):
         assert a.class_name == b.class_name
         assert math.hypot(a.x - b.x, a.y - b.y) < 0.003  # 3 mm
+        if a.yaw_deg is None or b.yaw_deg is None:  # a person: placed by position only
+            assert a.yaw_deg is b.yaw_deg is None and a.class_name == "person"
+            continue
         assert abs((a.yaw_deg - b.yaw_deg + 180) % 360 - 180) < 0.01
 
 

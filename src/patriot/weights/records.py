@@ -165,6 +165,22 @@ SHIPPED_WEIGHTS: dict[str, WeightsRecord] = {
             },
             log="higherhrnet.log.jsonl",
         ),
+        WeightsRecord(
+            file="people.pt",
+            sha256="e4fdfeb1129be9a05ff78196b875ba18b065cc0b9559d981861f9c8bfeea7172",
+            model="people",
+            network="centre-point people detector (stride-4 heatmap + box head) on timm regnetx_002, 960 px wide frames",
+            command="patriot train people --data /work/main/runs/dataD/train --out runs/people/people.pt "
+            "--val /work/main/runs/dataC/val --epochs 16 --batch-size 16 --lr 0.002 --seed 0 "
+            "--weight-decay 0.0001 --warmup-steps 100 --input-size 960 --crop 256",
+            recipe="patriot train people --data runs/dataD/train --val runs/dataC/val --out runs/people/people.pt "
+            "--epochs 16 --batch-size 16 --lr 2e-3 --seed 0 --threads 1 --val-limit 114 "
+            "--export src/patriot/weights/people.pt",
+            data=DATA_D,
+            validation_data=DATA_C_VAL + ", whole frames; recall and F1 at the chosen score 0.4, IoU ≥ 0.3",
+            validation={"bbox_AP": 0.274, "bbox_AP50": 0.738, "best_f1": 0.859, "best_f1_score": 0.4},
+            log="people.log.jsonl",
+        ),
     )
 }
 
