@@ -143,7 +143,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--input-size",
         type=int,
-        help="crop side in px (hrnet default 256, encdec default 128); bottom-up: frame width (default 640)",
+        help="crop side in px (hrnet default 256, encdec default 128); bottom-up: frame width (default "
+        "640); people: the frame width it runs at (default 960)",
     )
     parser.add_argument(
         "--crop",
@@ -152,7 +153,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="bottom-up: train on N×N windows (a multiple of 32) of the frame resized to the input "
         "size, mostly centred on an aircraft; the network still runs on whole frames (default 0: "
-        "whole frames)",
+        "whole frames); people: the N×N training windows, mostly near a person (default 256)",
     )
     parser.add_argument(
         "--min-size", type=int, default=360, help="detector input short side in px (default 360)"
