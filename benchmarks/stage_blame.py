@@ -32,17 +32,17 @@ tracked poses is put on the FIRST stage that failed, in pipeline order:
 
 Why these thresholds suffice to name a stage. IoU 0.5 is the detection benchmarks' own test of
 "this box is that object"; a box that does not reach it yields a crop the keypoint network was
-not trained on (training crops are the truth box grown by the same padding). 3 px separates
-keypoints that can still give a pose in spec from keypoints that cannot: the oracle pipeline,
-fed the truth keypoints with 1 px of Gaussian noise per axis (a median error of 1.18 px), is in
-spec on 93 % of the evaluation suite's aircraft steps, so a median error under 3 px is within
-about three times the noise at which the solver still delivers; a median error over it, in every
-camera, means most keypoints are off by more than a few pixels, which at 960×540 (an aircraft
-100–300 px long) is a yaw error of a degree or more from any one camera: the keypoints, not the
-solver, lost the step. The output also gives, for the steps in spec, the distribution of the best
-camera's median error, so the margin to 3 px can be read off the run itself. The stage named is
-the first that failed; a later stage may have failed too (the counts of steps that the outline
-brought back in spec after a solver failure are given apart).
+not trained on (training crops are the truth box grown by the same padding). 3 px is what the
+solver is known to cope with: the oracle pipeline, fed the truth keypoints with 1 px of Gaussian
+noise per axis (a median error of σ·√(2 ln 2) = 1.18 px), is in spec on about 97 % of the
+validation suite's aircraft steps (``docs/results/rigs/report.md``), so keypoints within about
+three times that median leave the pose to the solver, and keypoints beyond it in every camera
+that boxed the aircraft are poorer than that measurement covers. At 960×540 an
+aircraft is 100–300 px long, so 3 px is 1–3 % of it. The fusion of several cameras and the
+outline can still bring such a step into spec; the output gives, for the steps in spec, the best
+camera's median error (its distribution and how many exceed the threshold), so the margin can be
+read off the run itself. The stage named is the first that failed; a later stage may have failed
+too (the steps the outline brought back in spec after a solver failure are counted apart).
 
 Output (``--out``, written atomically): per scenario and overall, the aircraft steps, those in
 spec, the count per stage and the same per aircraft type and wing state, and the out-of-spec
