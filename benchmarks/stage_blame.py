@@ -45,8 +45,10 @@ read off the run itself. The stage named is the first that failed; a later stage
 too (the steps the outline brought back in spec after a solver failure are counted apart).
 
 Output (``--out``, written atomically): per scenario and overall, the aircraft steps, those in
-spec, the count per stage and the same per aircraft type and wing state, and the out-of-spec
-steps one by one (the stage and each seeing camera's match and keypoint error).
+spec, the count per stage, a detail of the detector's (no box, or boxes of another type only) and
+the solver's failures (no solved pose of the type within 5 m), the counts again at other keypoint
+thresholds (:data:`SENSITIVITY_PX`), the same per aircraft type and wing state, and the
+out-of-spec steps one by one (the stage and each seeing camera's match and keypoint error).
 """
 
 from __future__ import annotations
@@ -83,6 +85,7 @@ MATCH_IOU = 0.5  # a detector box is the aircraft's when IoU ≥ this (COCO/PASC
 KEYPOINT_PX = 3.0  # median visible-keypoint error, render pixels, above which a camera's keypoints are bad
 VISIBLE = 2  # COCO keypoint visibility: labelled and visible
 
+SENSITIVITY_PX = (1.5, 2.0, 3.0, 4.5, 6.0)  # other keypoint thresholds the counts are also given at
 STAGES = ("unseen", "detector", "keypoints", "solver", "outline", "tracker")
 
 
@@ -150,27 +153,34 @@ class AircraftStep:
     solved_in_spec: bool = False
     refined_in_spec: bool = False
     tracked_in_spec: bool = False
+    solved_matched: bool = False  # a solved pose of its type within the report's 5 m gate
 
     @property
     def group(self) -> str:
         return f"{self.class_name}-{self.wings or 'unknown'}"
 
-    def good_keypoint_views(self) -> list[CameraView]:
-        return [v for v in self.right_class_views() if (v.keypoint_median_px or math.inf) <= KEYPOINT_PX]
+    def good_keypoint_views(self, keypoint_px: float = KEYPOINT_PX) -> list[CameraView]:
+        return [v for v in self.right_class_views() if (v.keypoint_median_px or math.inf) <= keypoint_px]
 
     def right_class_views(self) -> list[CameraView]:
         return [v for v in self.views if v.detected_class == self.class_name]
 
 
-def first_failed_stage(step: AircraftStep) -> str | None:
-    """The first stage (:data:`STAGES`) that lost ``step``; None when the tracked pose is in spec."""
+def _boxed(step: AircraftStep) -> bool:
+    """Whether some seeing camera has a detector box matched to the aircraft (of any type)."""
+    return any(v.detected_class is not None for v in step.views)
+
+
+def first_failed_stage(step: AircraftStep, keypoint_px: float = KEYPOINT_PX) -> str | None:
+    """The first stage (:data:`STAGES`) that lost ``step``; None when the tracked pose is in spec.
+    ``keypoint_px``: the keypoint stage's threshold (render pixels)."""
     if step.tracked_in_spec:
         return None
     if not step.views:
         return "unseen"
     if not step.right_class_views():
         return "detector"  # no box matched in any seeing camera, or only boxes of another type
-    if not step.good_keypoint_views():
+    if not step.good_keypoint_views(keypoint_px):
         return "keypoints"
     if not step.solved_in_spec:
         return "solver"
@@ -246,12 +256,15 @@ def camera_views(
     return views
 
 
-def _in_spec(truth: list[PosesRecord], estimates: list[PosesRecord]) -> dict[tuple[int, str], bool]:
+def _scored(
+    truth: list[PosesRecord], estimates: list[PosesRecord]
+) -> dict[tuple[int, str], tuple[bool, bool]]:
+    """(frame, truth id) → (in spec, matched) by the report's scoring."""
     result = evaluate_poses(truth, estimates)
     return {
-        (int(frame), asset_id): bool(ok)
+        (int(frame), asset_id): (bool(ok), bool(matched))
         for asset_id, series in result.series.items()
-        for frame, ok in zip(series.frames, series.in_spec, strict=True)
+        for frame, ok, matched in zip(series.frames, series.in_spec, series.matched, strict=True)
     }
 
 
@@ -292,7 +305,7 @@ def blame_dataset(
         views[frame_set.frame] = camera_views(frame_set, detector.last, sets)
     kept = {f.frame for f in frames}
     truth = [r for r in aircraft_truth(dataset) if r.frame in kept]
-    flags = [_in_spec(truth, records) for records in (solved, refined, tracked)]
+    scored = [_scored(truth, records) for records in (solved, refined, tracked)]
     steps = []
     for record in truth:
         for pose in record.assets:
@@ -305,7 +318,8 @@ def blame_dataset(
                     pose.class_name,
                     pose.wings,
                     views.get(record.frame, {}).get(pose.id, []),
-                    *(flag.get(key, False) for flag in flags),
+                    *(flag.get(key, (False, False))[0] for flag in scored),
+                    scored[0].get(key, (False, False))[1],
                 )
             )
     return steps
@@ -326,10 +340,28 @@ def summarize(steps: Sequence[AircraftStep]) -> dict[str, Any]:
             "aircraft_steps": len(group),
             "in_spec": stages.pop(None, 0),
             "stages": {stage: stages.get(stage, 0) for stage in STAGES},
-            # solver failures whose pose the outline brought back in spec (the tracker then lost it)
-            "solver_failed_outline_recovered": sum(
-                1 for s in group if first_failed_stage(s) == "solver" and s.refined_in_spec
-            ),
+            "detail": {
+                # the detector: no box in any seeing camera, or boxes of another type only
+                "detector_no_box": sum(
+                    1 for s in group if first_failed_stage(s) == "detector" and not _boxed(s)
+                ),
+                "detector_wrong_class": sum(
+                    1 for s in group if first_failed_stage(s) == "detector" and _boxed(s)
+                ),
+                # the solver: no solved pose of the type within 5 m, or one out of spec
+                "solver_no_pose": sum(
+                    1 for s in group if first_failed_stage(s) == "solver" and not s.solved_matched
+                ),
+                # solver failures whose pose the outline brought back in spec (the tracker then lost it)
+                "solver_failed_outline_recovered": sum(
+                    1 for s in group if first_failed_stage(s) == "solver" and s.refined_in_spec
+                ),
+            },
+            # the counts again with the keypoint stage's threshold at other values (render pixels)
+            "by_keypoint_threshold_px": {
+                f"{px:g}": dict(Counter(first_failed_stage(s, px) for s in group if not s.tracked_in_spec))
+                for px in SENSITIVITY_PX
+            },
         }
 
     groups = sorted({s.group for s in steps})

@@ -46,6 +46,7 @@ def test_the_stages_are_tried_in_pipeline_order(blame):
     assert blame.first_failed_stage(step([missed, wrong])) == "detector"
     assert blame.first_failed_stage(step([far, wrong, missed])) == "keypoints"
     assert blame.first_failed_stage(step([far, good])) == "solver"
+    assert blame.first_failed_stage(step([far, good]), keypoint_px=0.5) == "keypoints"  # 1 px > 0.5 px
     assert blame.first_failed_stage(step([good], solved=True)) == "outline"
     assert blame.first_failed_stage(step([good], solved=True, refined=True)) == "tracker"
 
