@@ -20,7 +20,9 @@ tracked poses is put on the FIRST stage that failed, in pipeline order:
 - ``detector``: in no camera that has a truth box is there a detector box of it. Per camera the
   truth aircraft boxes (the visible mesh's) and the detector's aircraft boxes are matched one to
   one by SciPy's Hungarian method on IoU (torchvision ``ops.box_iou``) with IoU ≥ ``MATCH_IOU``
-  (0.5, the COCO/PASCAL match of a detection to its object); or every match has the wrong class;
+  (0.5, the COCO/PASCAL match of a detection to its object); or every match has the wrong class.
+  The crops the pipeline adds at a track's prediction are not the detector's boxes: an aircraft
+  found only through them is still the detector's loss;
 - ``keypoints``: in every camera where a detector box of the right class matched, the median
   pixel error of the truth's visible keypoints (COCO v = 2) exceeds ``KEYPOINT_PX`` (3 px at the
   render's scale); a visible keypoint the network did not report counts as infinitely off, and a
