@@ -115,6 +115,8 @@ def run(args: argparse.Namespace) -> dict[str, object]:
             command += ["--refine-track-crops"]
         if args.no_flip_test:
             command += ["--no-flip-test"]
+        if args.no_people_detector:
+            command += ["--no-people-detector"]
         load_before = os.getloadavg()[0]
         subprocess.run(command, check=True, env={**os.environ, "PATRIOT_BOARD_TOKEN": token})
     finally:
@@ -167,6 +169,7 @@ def run(args: argparse.Namespace) -> dict[str, object]:
         "detector_cameras": args.detector_cameras if args.pipeline == "hrnet" else None,
         "refine_track_crops": args.refine_track_crops,
         "flip_test": not args.no_flip_test,
+        "people_detector": not args.no_people_detector,
         "steps": len(steps),
         "processed_hz": summary["processed_hz"],
         "record_latency_s": _percentiles([r["latency_s"] for r in steps]),
@@ -220,6 +223,9 @@ def main(argv: list[str] | None = None) -> int:
         "--refine-track-crops", action="store_true", help="hrnet: patriot live --refine-track-crops"
     )
     parser.add_argument("--no-flip-test", action="store_true", help="hrnet: patriot live --no-flip-test")
+    parser.add_argument(
+        "--no-people-detector", action="store_true", help="hrnet: patriot live --no-people-detector"
+    )
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/live.json"))
     args = parser.parse_args(argv)
     try:

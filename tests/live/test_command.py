@@ -117,10 +117,13 @@ def test_bad_input_is_one_line_before_anything_runs(clip, tmp_path, capsys):
     assert not os.path.exists(out)
 
 
-@pytest.mark.parametrize("flags", [[], ["--no-flip-test", "--detector-cameras", "0"]])
+@pytest.mark.parametrize(
+    "flags", [[], ["--no-flip-test", "--detector-cameras", "0", "--no-people-detector"]]
+)
 def test_the_live_pipeline_takes_the_live_settings(flags, tmp_path):
     """hrnet with the shipped weights: no shared detections, the detector rotation, one keypoint
-    pass on the tracks' crops, and the flip test unless --no-flip-test."""
+    pass on the tracks' crops, the flip test unless --no-flip-test, and the shipped people
+    detector unless --no-people-detector."""
     import argparse
 
     from patriot.commands import live
@@ -136,6 +139,7 @@ def test_the_live_pipeline_takes_the_live_settings(flags, tmp_path):
         None if "--detector-cameras" in flags else live.DEFAULT_DETECTOR_CAMERAS
     )
     assert (pipeline.flip_permutation is None) is ("--no-flip-test" in flags)
+    assert (pipeline.detector.people is None) is ("--no-people-detector" in flags)
 
 
 def test_a_checkpoint_reaches_the_live_pipeline(tmp_path, monkeypatch):

@@ -132,6 +132,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "the estimate is the crop's alone)",
     )
     parser.add_argument(
+        "--no-people-detector",
+        action="store_true",
+        help="hrnet, encdec: take the crew's boxes from the aircraft detector rather than the people "
+        "detector (people.pt): one network less a step, but the aircraft detector finds few people",
+    )
+    parser.add_argument(
         "--noise-px", type=float, default=0.5, help="oracle keypoint noise σ in px (default 0.5)"
     )
     parser.add_argument("--board", metavar="URL", help="also post each record to a running `patriot board`")
@@ -157,6 +163,8 @@ def live_pipeline(args: argparse.Namespace) -> Pipeline:
             refine_track_crops=args.refine_track_crops,
             flip_test=not args.no_flip_test,
         )
+    if args.pipeline in ("hrnet", "encdec") and args.no_people_detector:
+        options["people_detector"] = False
     return build_pipeline(args.pipeline, noise_px=args.noise_px, outline=outline, **options)
 
 
