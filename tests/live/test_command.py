@@ -117,9 +117,7 @@ def test_bad_input_is_one_line_before_anything_runs(clip, tmp_path, capsys):
     assert not os.path.exists(out)
 
 
-@pytest.mark.parametrize(
-    "flags", [[], ["--no-flip-test", "--detector-cameras", "0", "--no-people-detector"]]
-)
+@pytest.mark.parametrize("flags", [[], ["--no-flip-test", "--detector-cameras", "0", "--no-people-detector"]])
 def test_the_live_pipeline_takes_the_live_settings(flags, tmp_path):
     """hrnet with the shipped weights: no shared detections, the detector rotation, one keypoint
     pass on the tracks' crops, the flip test unless --no-flip-test, and the shipped people
