@@ -36,7 +36,8 @@ def default_threads() -> int:
 def session_options(threads: int | None = None):
     """All graph optimisations (constant folding, conv + batch-norm / activation fusion, layout
     transforms), ``threads`` intra-op threads (default :func:`default_threads`), one inter-op
-    thread (the graphs are one chain of convolutions: a second pool only competes for the cores)."""
+    thread (the graphs are one chain of convolutions: a second pool only competes for the cores),
+and threads that sleep between runs rather than spin."""
     import onnxruntime
 
     options = onnxruntime.SessionOptions()
@@ -45,6 +46,10 @@ def session_options(threads: int | None = None):
     options.inter_op_num_threads = 1
     options.execution_mode = onnxruntime.ExecutionMode.ORT_SEQUENTIAL
     options.log_severity_level = 3  # errors only: the CPU provider's fallback notes are not news
+    # no busy-waiting for the next run: ONNX Runtime's pool otherwise spins its threads after each
+    # run and takes the cores from whatever comes next (torch, OpenCV, SciPy); on 2 cores a live
+    # hrnet step took 4-5x as long with it (benchmarks/results/live.json shows the rate without)
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     return options
 
 
