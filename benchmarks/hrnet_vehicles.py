@@ -1,8 +1,14 @@
 """Where the ``hrnet`` pipeline loses the vehicles, stage by stage, on rendered validation clips.
 
     patriot render src/patriot/synth/scenarios/validation/val_crew_tow_bow.json --out /tmp/tow --scale 0.5
-    PYTHONPATH=src .venv/bin/python benchmarks/hrnet_vehicles.py --data /tmp/tow /tmp/towing \\
-        --steps 6 --vehicle-score 0.3 0.2 0.1 --threads 1 --out benchmarks/results/hrnet_vehicles.json
+    patriot render benchmarks/scenarios/vehicles-towing.json --out /tmp/towing --scale 0.5 --max-frames 8
+    PYTHONPATH=src .venv/bin/python benchmarks/hrnet_vehicles.py --data /tmp/tow /tmp/towing \
+        --steps 6 --vehicle-score 0.3 0.15 --out benchmarks/results/hrnet_vehicles_moving.json
+
+and ``vehicles-dusk.json`` (``--max-frames 8``), ``vehicles-parked-low.json`` and
+``vehicles-parked-high.json`` (``--max-frames 4``) the same way, ``--steps 4`` into
+``hrnet_vehicles_dusk_parked.json``; the boxes alone with tiles (val-crew-tow-bow, towing and
+parked-high): ``--steps 3 --tiles 2x2 3x3 --no-pipeline`` into ``hrnet_vehicles_tiles.json``.
 
 ``--data``: rendered datasets (``patriot render``; the validation scenarios, e.g.
 ``val_crew_tow_bow.json`` and ``benchmarks/scenarios/vehicles-*.json`` at ``--scale 0.5``), their
@@ -32,8 +38,8 @@ first ``--steps`` time steps. Two measurements per dataset:
    (:func:`patriot.evaluation.ground_metrics.evaluate_ground`: within 1 m and 5°, false vehicles a
    step) of the fused and of the tracked vehicles, the tracked share (truth vehicle steps with a
    tracked vehicle within the 5 m match gate) and the aircraft's row
-   (:func:`patriot.evaluation.pose_metrics.evaluate_poses`: within 1 m and 0.5°), which a vehicle
-   threshold must leave as it is. The same with the detector's vehicle boxes replaced by the
+   (:func:`patriot.evaluation.pose_metrics.evaluate_poses`: within 1 m and 0.5°; None without
+   aircraft), which a vehicle threshold must leave as it is. The same with the detector's vehicle boxes replaced by the
    labelled boxes (score 1; the row ``labelled``): what the stages after the detector make of
    boxes that are right.
 
@@ -319,16 +325,18 @@ def pipeline_run(
         }
 
     aircraft = frozenset(aircraft_classes())
-    aircraft_result = evaluate_poses(
-        records_of_classes(truth_records, aircraft), records_of_classes(tracked_records, aircraft)
-    )
+    aircraft_truth = records_of_classes(truth_records, aircraft)
+    aircraft_in_spec = None  # a clip without aircraft has no aircraft row
+    if any(r.assets for r in aircraft_truth):
+        result = evaluate_poses(aircraft_truth, records_of_classes(tracked_records, aircraft))
+        aircraft_in_spec = round(result.overall.in_spec_pct, 1)
     return {
         "vehicle_steps": vehicle_steps,
         "first_lost_stage": {name: stages.get(name, 0) for name in STAGES},
         "tracked_share_pct": _pct(tracked_steps, vehicle_steps),
         "fused": vehicle_rows(fused_records),
         "tracked": vehicle_rows(tracked_records),
-        "aircraft_tracked_in_spec_pct": round(aircraft_result.overall.in_spec_pct, 1),
+        "aircraft_tracked_in_spec_pct": aircraft_in_spec,
     }
 
 
