@@ -39,8 +39,8 @@ DEFAULT_TRACKER = runner.default_tracker
 def tracker_factory(motion: str, filter_config: FilterConfig):
     """The run's default tracker (:func:`runner.default_tracker`) with ``motion`` for aircraft."""
 
-    def make() -> CrewTracker:
-        base = DEFAULT_TRACKER()
+    def make(pipeline=None) -> CrewTracker:
+        base = DEFAULT_TRACKER(pipeline)
         return CrewTracker(replace(base.config, aircraft_motion=motion, filter=filter_config))
 
     return make

@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
             refine_track_crops=False,
             share_detections=False,
         )
-        live_tracker = default_tracker()
+        live_tracker = default_tracker(pipelines[LIVE])
         variants = [*RUNTIMES, LIVE]
         per_stage: dict[str, dict[str, list[float]]] = {name: {} for name in variants}
         gaps: list[tuple[float, float]] = []

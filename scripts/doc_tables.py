@@ -705,6 +705,45 @@ def people_tiles_table() -> str:
     return markdown(header, rows) + "\n\n" + caption
 
 
+def people_step_blame_table() -> str:
+    """``benchmarks/people_step_blame.py``: per validation dataset and person rule, the person-steps
+    within 1 m and the cause of each one that is not, with the ghosts and ID switches."""
+    data = benchmark("people_step_blame.json")
+    causes = list(data["in_use"]["datasets"][0]["causes"])
+    header = [
+        "dataset",
+        "person rule",
+        "% within 1 m",
+        "median m",
+        *causes[1:],
+        "ghosts a step",
+        "ID switches",
+    ]
+    rows = []
+    rules = (("other_person_boxes_rule", "other person boxes"), ("in_use", "people detector"))
+    for index, dataset in enumerate(data["datasets"]):
+        for key, label in rules:
+            rule = data[key]
+            row = rule["datasets"][index]
+            rows.append(
+                (
+                    f"`{Path(dataset['scenario']).name}`",
+                    f"{label}: {rule['birth_confidence']:g} × {rule['confirm_hits']} of {rule['confirm_window']}",
+                    cell(row["within_1m_pct"], 1),
+                    cell(row["distance_median_m"], 3),
+                    *(str(row["causes"][c]) for c in causes[1:]),
+                    f"{row['ghosts_per_step']:.2f}",
+                    str(row["id_switches"]),
+                )
+            )
+    first = data["datasets"][0]
+    caption = (
+        f"{data['pipeline']}; {', '.join(first['cameras'])} at {resolution(first['resolution'])}; "
+        "person rule: birth confidence × hits to confirm of the first steps; causes in person-steps."
+    )
+    return markdown(header, rows) + "\n\n" + caption
+
+
 def people_detector_table() -> str:
     """``benchmarks/people_detector.py``: the people detector's person recall per distance and box
     height beside the Faster R-CNN's full-frame pass, and the hrnet pipeline's people rows with

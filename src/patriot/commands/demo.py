@@ -224,7 +224,8 @@ def estimate_seconds(render_dir: Path, rows: list[Variant]) -> dict[str, float]:
     for row in rows:
         if row.pipeline in per_pipeline:
             continue
-        pipeline, tracker = build_pipeline(row.pipeline, solver=row.solver), default_tracker()
+        pipeline = build_pipeline(row.pipeline, solver=row.solver)
+        tracker = default_tracker(pipeline)
         seconds = 0.0
         for frame_set in first:
             started = time.perf_counter()

@@ -215,7 +215,6 @@ def run(args: argparse.Namespace) -> int:
         if not (args.source.is_dir() and (args.source / "annotations.json").is_file()):
             raise PatriotError("the oracle pipeline reads labels: give it a rendered dataset directory")
         labels = LabelledFrames(RenderedDataset(args.source))
-    tracker = default_tracker()
     feed = None
     if args.board:
         from patriot.live.board_feed import BoardFeed
@@ -223,6 +222,7 @@ def run(args: argparse.Namespace) -> int:
         feed = BoardFeed(args.board, board_token(args))
         print(f"live: posting to the board at {args.board} as run {feed.run}", file=sys.stderr)
     pipeline = live_pipeline(args)
+    tracker = default_tracker(pipeline)
     readers = open_readers(args.source, cameras, realtime=args.realtime, loop=args.loop)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}

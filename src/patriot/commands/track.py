@@ -160,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
         runtime=args.runtime,
         ground_tiles=args.ground_tiles,
     )
-    tracker = default_tracker()
+    tracker = default_tracker(pipeline)
     on_record = None
     if args.board:
         from patriot.board.client import BoardClient, CorrectionFeed

@@ -56,5 +56,5 @@ def warm_up(
         frame_set = FrameSet(0, 0.0, {}, images=images)
         if labels is not None and labels.by_frame:
             frame_set = labels.labelled(min(labels.by_frame), 0.0, images)
-        process_step(frame_set, cameras, pipeline, default_tracker(), images)
+        process_step(frame_set, cameras, pipeline, default_tracker(pipeline), images)
     return time.perf_counter() - start

@@ -16,6 +16,7 @@ from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.pipelines.base import FrameEstimate, Pipeline
 from patriot.records import Keypoints, PosesRecord
+from patriot.tracking.lifecycle import DETECTED_PERSON_LIFECYCLE, PERSON_LIFECYCLE, Lifecycle
 from patriot.tracking.roles import CrewTracker
 from patriot.tracking.tracker import DeckTracker, TrackerConfig
 
@@ -45,16 +46,29 @@ def load_images(paths: dict[str, object]) -> dict[str, np.ndarray]:
     return images
 
 
-def default_tracker() -> DeckTracker:
+def person_lifecycle(pipeline: Pipeline | None) -> Lifecycle:
+    """The birth and death rule of ``pipeline``'s person tracks: :data:`DETECTED_PERSON_LIFECYCLE`
+    where its person boxes come from the people detector (its detector stage has one), else
+    :data:`PERSON_LIFECYCLE`."""
+    detector = getattr(pipeline, "detector", None)
+    if getattr(detector, "people", None) is not None:
+        return DETECTED_PERSON_LIFECYCLE
+    return PERSON_LIFECYCLE
+
+
+def default_tracker(pipeline: Pipeline | None = None) -> DeckTracker:
     """The tracker every run uses unless given one: assets present when the run starts are
     confirmed at once (as ByteTrack does on its first frame), and tracks are born from pose
     confidence 0.3 (the keypoint pipelines' pose confidence is the mean heatmap peak, which stays
     under 0.5 for weakly trained networks). People are born and confirmed by rules of their own
-    (:data:`patriot.tracking.lifecycle.PERSON_LIFECYCLE`: a shadow or a deck marking starts no
-    track), so the crew on deck at the start are reported from their fourth hit. People and
-    vehicles are followed by position (their poses come without a heading) and a person's track
-    reports the role its jersey readings elect (:class:`patriot.tracking.roles.CrewTracker`)."""
-    return CrewTracker(TrackerConfig(confirm_at_start=True, high_confidence=0.3))
+    (:func:`person_lifecycle` of ``pipeline``: a shadow or a deck marking starts no track), so the
+    crew on deck at the start are reported from their third hit (people detector) or fourth
+    (other person boxes). People and vehicles are followed by position (their poses come without
+    a heading) and a person's track reports the role its jersey readings elect
+    (:class:`patriot.tracking.roles.CrewTracker`)."""
+    config = TrackerConfig(confirm_at_start=True, high_confidence=0.3)
+    config.lifecycles = {**config.lifecycles, "person": person_lifecycle(pipeline)}
+    return CrewTracker(config)
 
 
 @dataclass
@@ -108,7 +122,7 @@ def run_pipeline(
     progress: bool = True,
 ) -> RunResult:
     """Process every time step of ``dataset`` in order; ``on_record`` gets each tracked record."""
-    tracker = tracker or default_tracker()
+    tracker = tracker or default_tracker(pipeline)
     cameras = dataset.camera_by_name
     result = RunResult(pipeline.name)
     frames = tqdm(
