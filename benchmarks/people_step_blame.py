@@ -27,8 +27,9 @@ applies:
 
 Ghosts (unmatched reported people a step), ID switches and the median error are the people row of
 :func:`~patriot.evaluation.ground_metrics.evaluate_ground`. The chosen rule (:func:`choose`) holds
-ghosts to ``--max-ghosts`` a step on every dataset, adds no ID switch and has the most person-steps
-within 1 m. Each dataset also reports the people detector's false boxes (matching no labelled person
+ghosts to ``--max-ghosts`` a step on every dataset and on the validation suite's renders
+(``--suite-ghosts``, ``benchmarks/people_ghosts.py``: seven cameras, the suite's false boxes), adds
+no ID switch and has the most person-steps within 1 m. Each dataset also reports the people detector's false boxes (matching no labelled person
 at IoU 0.1) per camera frame. Writes JSON atomically to ``--out``.
 
     PYTHONPATH=src .venv/bin/python benchmarks/people_step_blame.py --threads 1 \
@@ -298,14 +299,33 @@ def summary(run: dict[str, object]) -> dict[str, object]:
     }
 
 
-def choose(grid: list[dict[str, object]], reference: dict[str, object], max_ghosts: float) -> dict | None:
-    """The rule that keeps every dataset's ghosts to ``max_ghosts`` a step and its ID switches to
-    ``reference``'s (:data:`PERSON_LIFECYCLE`), with the most person-steps within 1 m over the datasets; ties go to more
-    hits, then the higher birth confidence (the stricter rule)."""
+def choose(
+    grid: list[dict[str, object]],
+    reference: dict[str, object],
+    max_ghosts: float,
+    suite_ghosts: dict[tuple[float, int], float] | None = None,
+) -> dict | None:
+    """The rule that keeps every dataset's ghosts to ``max_ghosts`` a step (and, given
+    ``suite_ghosts``, (birth confidence, hits) → ghosts a step of ``benchmarks/people_ghosts.py``
+    on the validation suite's renders, those to ``max_ghosts`` or to the reference's there, whichever
+    is more; a rule it lacks does not pass) and its ID
+    switches to ``reference``'s (:data:`PERSON_LIFECYCLE`), with the most person-steps within 1 m
+    over the datasets; ties go to more hits, then the higher birth confidence (the stricter rule)."""
+
+    def suite(g) -> float | None:
+        return suite_ghosts.get((round(g["birth_confidence"], 3), g["confirm_hits"]))
+
+    def suite_ok(g) -> bool:
+        if suite_ghosts is None:
+            return True
+        bar = max(max_ghosts, suite(reference) or 0.0)  # no worse than the reference where it is over
+        return suite(g) is not None and suite(g) <= bar
+
     passing = [
         g
         for g in grid
-        if all(
+        if suite_ok(g)
+        and all(
             d["ghosts_per_step"] <= max_ghosts and d["id_switches"] <= u["id_switches"]
             for d, u in zip(g["datasets"], reference["datasets"], strict=True)
         )
@@ -333,6 +353,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--cameras", help="comma-separated camera names (default: all of each dataset's)")
     parser.add_argument("--max-ghosts", type=float, default=0.05, help="ghost people a step (default 0.05)")
+    parser.add_argument(
+        "--suite-ghosts",
+        type=Path,
+        default=REPO / "benchmarks/results/people_ghosts.json",
+        help="benchmarks/people_ghosts.py's result: a rule must hold ghosts there too (default: the committed one)",
+    )
     parser.add_argument("--iou", type=float, default=0.3, help="IoU a detection needs (default 0.3)")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument("--device", default="cpu")
@@ -373,7 +399,11 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(json.dumps({k: v for k, v in grid[-1].items() if k != "datasets"}), flush=True)
     before, in_use = grid[0], grid[1]
-    chosen = choose(grid[2:], before, args.max_ghosts)
+    suite = None
+    if args.suite_ghosts.is_file():
+        rows = json.loads(args.suite_ghosts.read_text())["overall"]
+        suite = {(round(r["birth_confidence"], 3), r["confirm_hits"]): r["ghosts_per_step"] for r in rows}
+    chosen = choose(grid[2:], before, args.max_ghosts, suite)
     result = {
         "machine": {"cpus": os.cpu_count(), "threads": args.threads, "device": args.device},
         "pipeline": "hrnet, outline off, people detector boxes",
@@ -388,6 +418,7 @@ def main(argv: list[str] | None = None) -> int:
             for s, d, m in zip(args.scenario or [None] * len(datasets), datasets, made, strict=True)
         ],
         "max_ghosts_per_step": args.max_ghosts,
+        "suite_ghosts": None if suite is None else str(args.suite_ghosts.resolve().relative_to(REPO)),
         "other_person_boxes_rule": before,
         "in_use": in_use,
         "chosen": chosen,

@@ -744,6 +744,29 @@ def people_step_blame_table() -> str:
     return markdown(header, rows) + "\n\n" + caption
 
 
+def people_ghosts_table() -> str:
+    """``benchmarks/people_ghosts.py``: ghost people a step per person rule over the validation
+    suite's renders, and the scenes each rule makes ghosts on."""
+    data = benchmark("people_ghosts.json")
+    header = ["person rule", "ghosts a step", "scenes with a ghost", "time steps"]
+    rows = []
+    for index, rule in enumerate(data["overall"]):
+        scenes = sum(1 for row in data["datasets"] if row["rules"][index]["ghosts"] > 0)
+        rows.append(
+            (
+                f"{rule['birth_confidence']:g} × {rule['confirm_hits']} of {rule['confirm_window']}",
+                f"{rule['ghosts_per_step']:.3f}",
+                f"{scenes} of {len(data['datasets'])}",
+                str(rule["time_steps"]),
+            )
+        )
+    caption = (
+        f"people detector at {data['people_score_threshold']:g}, ground stage, the run's tracker; "
+        "the first two rows: the rule for other person boxes, the rule in use."
+    )
+    return markdown(header, rows) + "\n\n" + caption
+
+
 def people_detector_table() -> str:
     """``benchmarks/people_detector.py``: the people detector's person recall per distance and box
     height beside the Faster R-CNN's full-frame pass, and the hrnet pipeline's people rows with

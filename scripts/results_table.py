@@ -342,6 +342,7 @@ RESULTS_DOC_BLOCKS = (
     GeneratedBlock("people-tiles", doc_tables.people_tiles_table),
     GeneratedBlock("people-detector", doc_tables.people_detector_table),
     GeneratedBlock("people-step-blame", doc_tables.people_step_blame_table),
+    GeneratedBlock("people-ghosts", doc_tables.people_ghosts_table),
     GeneratedBlock("jerseys", doc_tables.jersey_table),
     GeneratedBlock("vehicle-heading", doc_tables.vehicle_heading_table),
     GeneratedBlock(

@@ -49,16 +49,15 @@ PERSON_LIFECYCLE = Lifecycle(
 )
 
 #: Deck crew placed from the people detector's boxes (:mod:`patriot.pipelines.people_stage`): a
-#: person track is born from a fused confidence of 0.4, the shipped detector's own score threshold
-#: (the operating point its training chose on validation F1; a crew member one camera sees scores
-#: 0.4–0.7 there, so a higher birth confidence never starts a track for them), confirmed by 3 hits
-#: of that confidence within its first 5 steps (0.4–0.8 s at 5 Hz), and deleted after 5 s unseen.
-#: The numbers are the rule of a grid (birth confidence 0.4–0.6 × 2–5 hits) with the most
-#: person-steps within 1 m among those that hold ghosts to 0.05 a step and add no ID switch on the
-#: detector's own tracked validation renders (``benchmarks/people_step_blame.py``); the one-frame
-#: and flickering false boxes of :mod:`patriot.evaluation.ghost_crew` are a harsher model of false
-#: boxes than this detector makes there, so :data:`PERSON_LIFECYCLE` stays the rule for any other
-#: source of person boxes.
+#: person track is born from a fused confidence of 0.5, confirmed by 4 hits of that confidence
+#: within its first 5 steps (0.6–0.8 s at 5 Hz), and deleted after 5 s unseen. The detector scores
+#: a crew member whom two cameras see, or one camera well, 0.5–0.9, where :data:`PERSON_LIFECYCLE`'s
+#: 0.6 leaves many unborn; below 0.5 its scores for crew seen by one camera far off (0.4–0.5) and
+#: for the deck-edge lights at the stern in the aft camera (0.45) overlap, so those crew stay
+#: unreported. The numbers are the rule of a grid (birth confidence 0.4–0.6 × 2–5 hits) with the
+#: most person-steps within 1 m among those that make no more ghosts than :data:`PERSON_LIFECYCLE`
+#: on the validation suite's renders (``benchmarks/people_ghosts.py``), hold them to 0.05 a step and
+#: add no ID switch on two tracked validation crew renders (``benchmarks/people_step_blame.py``).
 DETECTED_PERSON_LIFECYCLE = Lifecycle(
-    birth_confidence=0.4, confirm_hits=3, confirm_window=5, confirm_at_start=False, max_coast_s=5.0
+    birth_confidence=0.5, confirm_hits=4, confirm_window=5, confirm_at_start=False, max_coast_s=5.0
 )
