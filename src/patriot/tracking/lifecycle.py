@@ -47,3 +47,17 @@ class Lifecycle:
 PERSON_LIFECYCLE = Lifecycle(
     birth_confidence=0.6, confirm_hits=4, confirm_window=5, confirm_at_start=False, max_coast_s=5.0
 )
+
+#: Deck crew placed from the people detector's boxes (:mod:`patriot.pipelines.people_stage`): a
+#: person track is born from a fused confidence of 0.5, confirmed by 4 hits of that confidence
+#: within its first 5 steps (0.6–0.8 s at 5 Hz), and deleted after 5 s unseen. The detector scores
+#: a crew member whom two cameras see, or one camera well, 0.5–0.9, where :data:`PERSON_LIFECYCLE`'s
+#: 0.6 leaves many unborn; below 0.5 its scores for crew seen by one camera far off (0.4–0.5) and
+#: for the deck-edge lights at the stern in the aft camera (0.45) overlap, so those crew stay
+#: unreported. The numbers are the rule of a grid (birth confidence 0.4–0.6 × 2–5 hits) with the
+#: most person-steps within 1 m among those that make no more ghosts than :data:`PERSON_LIFECYCLE`
+#: on the validation suite's renders (``benchmarks/people_ghosts.py``), hold them to 0.05 a step and
+#: add no ID switch on two tracked validation crew renders (``benchmarks/people_step_blame.py``).
+DETECTED_PERSON_LIFECYCLE = Lifecycle(
+    birth_confidence=0.5, confirm_hits=4, confirm_window=5, confirm_at_start=False, max_coast_s=5.0
+)
