@@ -35,9 +35,9 @@ def default_threads() -> int:
 
 def session_options(threads: int | None = None):
     """All graph optimisations (constant folding, conv + batch-norm / activation fusion, layout
-    transforms), ``threads`` intra-op threads (default :func:`default_threads`), one inter-op
-    thread (the graphs are one chain of convolutions: a second pool only competes for the cores),
-and threads that sleep between runs rather than spin."""
+        transforms), ``threads`` intra-op threads (default :func:`default_threads`), one inter-op
+        thread (the graphs are one chain of convolutions: a second pool only competes for the cores),
+    and threads that sleep between runs rather than spin."""
     import onnxruntime
 
     options = onnxruntime.SessionOptions()
