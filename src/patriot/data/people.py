@@ -14,7 +14,7 @@ offset.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -23,9 +23,22 @@ from torch.utils.data import Dataset
 from patriot.data.augment import Augmentation, sample_rng
 from patriot.data.coco_dataset import CocoSet, xywh_to_xyxy
 from patriot.data.crops import apply_affine, crop_affine, image_to_tensor_layout, warp_crop
-from patriot.models.people import PERSON, PeopleConfig
 
 MAX_PEOPLE = 64  # box targets per window (a window holds far fewer)
+PERSON = "person"  # the people class's name in datasets and detections
+
+
+class WindowGeometry(Protocol):
+    """What the training windows are cut by (:class:`patriot.models.people.PeopleConfig` is one):
+    ``train_crop`` px square windows of frames scaled to ``input_width`` px wide, targets on
+    ``stride`` px cells, CenterNet's Gaussian radius keeping IoU ≥ ``min_overlap``."""
+
+    train_crop: int
+    input_width: int
+    stride: int
+    min_overlap: float
+
+
 PERSON_CENTRED = 0.8  # share of windows centred near a person (when the frame has one)
 MIN_VISIBLE = 0.5  # a box cut by the window edge is learnt when at least this share of it is inside
 
@@ -108,7 +121,12 @@ class PeopleWindowDataset(Dataset):
     photometric part, all drawn from the (seed, epoch, index) generator (exact resume)."""
 
     def __init__(
-        self, data: CocoSet, config: PeopleConfig, *, augmentation: Augmentation | None = None, seed: int = 0
+        self,
+        data: CocoSet,
+        config: WindowGeometry,
+        *,
+        augmentation: Augmentation | None = None,
+        seed: int = 0,
     ):
         self.data, self.config = data, config
         self.image_ids = sorted(data.images)

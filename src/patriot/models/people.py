@@ -32,9 +32,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from patriot.data.crops import apply_affine, image_to_tensor_layout, invert_affine, resize_image
+from patriot.data.people import PERSON
 from patriot.records import Detections
 
-PERSON = "person"
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
