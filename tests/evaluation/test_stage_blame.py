@@ -85,11 +85,13 @@ def unaltered(blame, clip):
     return {(s.frame, s.asset_id): s for s in blame.blame_dataset(clip, "clip")}
 
 
-TARGET = "AC101"  # the F/A-18 with folded wings, in spec at both steps of the unaltered run
+# the F/A-18 with folded wings, in spec in the unaltered run from its second step (at the first,
+# before any track, its group is fitted as every type and the joint solve may take a rival's pose)
+TARGET = "AC101"
 
 
 def test_dropping_one_aircrafts_boxes_is_put_on_the_detector(blame, clip, unaltered):
-    assert all(unaltered[(f.frame, TARGET)].tracked_in_spec for f in clip.frames())
+    assert unaltered[(clip.frames()[-1].frame, TARGET)].tracked_in_spec
     target_boxes = [b for f in clip.frames() for b in f.boxes if b.asset_id == TARGET]
 
     def without_target(found: dict[str, Detections]) -> dict[str, Detections]:
