@@ -34,16 +34,11 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 from people_tiles import (
-    DISTANCE_BINS_M,
-    HEIGHT_BINS_PX,
     PIPELINE_SCORE,
     REPO,
-    binned,
-    match_boxes,
-    percent,
+    PersonRecall,
     recall_study,
     render,
 )
@@ -65,57 +60,25 @@ def people_recall(dataset: RenderedDataset, stage: PeopleStage, iou: float) -> d
     people stage at its own threshold (and the diagnostic one)."""
     threshold = stage.score_threshold
     stage.score_threshold = DIAGNOSTIC_SCORE
-    rows: list[tuple[float, float, bool, bool, float | None]] = []
-    seconds, unmatched, camera_frames = [], 0, 0
-    ladder = {score: [0, 0] for score in SCORE_LADDER}
+    recall = PersonRecall(threshold, iou, SCORE_LADDER)
+    seconds: list[float] = []
     for index, frame_set in enumerate(dataset.frames()):
         images = load_images(frame_set.image_paths)
         found_all = stage(images)
         if index > 0:  # the first step is a warm-up (oneDNN primitive creation)
             seconds.append(stage.last_seconds / len(images))
-        positions = {a.id: np.array([a.x, a.y, 0.0]) for a in frame_set.truth.assets}
         for name in images:
-            camera = dataset.camera_by_name[name]
-            camera_frames += 1
-            people = [b for b in frame_set.boxes if b.camera == name and b.class_name == "person"]
-            truth = np.array([b.bbox for b in people], float).reshape(-1, 4)
             found = found_all[name]
-            confident = found.confidence >= threshold
-            hit, _ = match_boxes(truth, found.boxes[confident], iou)
-            hit_any, column = match_boxes(truth, found.boxes, iou)
-            unmatched += int(confident.sum()) - int(hit.sum())
-            for score, tally in ladder.items():
-                above = found.confidence >= score
-                matched, _ = match_boxes(truth, found.boxes[above], iou)
-                tally[0] += int(matched.sum())
-                tally[1] += int(above.sum()) - int(matched.sum())
-            for box, b, ok, ok_any, j in zip(truth, people, hit, hit_any, column, strict=True):
-                distance = float(np.linalg.norm(positions[b.asset_id] - camera.center))
-                score = float(found.confidence[j]) if ok_any else None
-                rows.append((distance, float(box[3] - box[1]), bool(ok), bool(ok_any), score))
+            recall.add(frame_set, dataset.camera_by_name[name], found.boxes, found.confidence)
     stage.score_threshold = threshold
-    total = len(rows)
-    scores = [r[4] for r in rows if r[4] is not None]
+    summary = recall.summary()
+    summary.pop("matched_person_score_max")
     return {
         "detector": "people detector",
         "weights": os.path.relpath(stage.weights, REPO),
         "input": f"frame scaled to {stage.config.input_width} px wide, heatmap stride {stage.config.stride}",
         "score_threshold": threshold,
-        "recall_by_distance": binned(rows, 0, DISTANCE_BINS_M, "distance_m"),
-        "recall_by_box_height": binned(rows, 1, HEIGHT_BINS_PX, "box_height_px"),
-        "truth_boxes": total,
-        "by_score_threshold": [
-            {
-                "score": score,
-                "recall_pct": percent(tally[0], total),
-                "unmatched_person_boxes_per_camera_frame": round(tally[1] / max(camera_frames, 1), 3),
-            }
-            for score, tally in ladder.items()
-        ],
-        "recall_pct": percent(sum(r[2] for r in rows), total),
-        "recall_at_diagnostic_score_pct": percent(sum(r[3] for r in rows), total),
-        "matched_person_score_median": round(statistics.median(scores), 3) if scores else None,
-        "unmatched_person_boxes_per_camera_frame": round(unmatched / max(camera_frames, 1), 3),
+        **summary,
         "seconds_per_camera_frame": round(statistics.median(seconds), 4) if seconds else None,
     }
 

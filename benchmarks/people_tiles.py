@@ -38,6 +38,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -95,6 +96,76 @@ def match_boxes(truth: np.ndarray, found: np.ndarray, iou: float) -> tuple[np.nd
     return matched, column
 
 
+@dataclass
+class PersonRecall:
+    """Truth person boxes matched to one detector's person boxes, camera frame by camera frame.
+
+    ``rows``: per truth box (distance m from the camera, box height px, matched at ``threshold``,
+    matched at any score, its matched box's score or None); ``ladder``: each of ``ladder_scores``
+    → [truth boxes matched, unmatched boxes]; ``unmatched`` / ``unmatched_any``: person boxes matching no truth
+    box at ``threshold`` / at any score."""
+
+    threshold: float
+    iou: float
+    ladder_scores: tuple[float, ...]
+    rows: list[tuple[float, float, bool, bool, float | None]] = field(default_factory=list)
+    ladder: dict[float, list[int]] = field(init=False)
+    unmatched: int = 0
+    unmatched_any: int = 0
+    camera_frames: int = 0
+
+    def __post_init__(self) -> None:
+        self.ladder = {score: [0, 0] for score in self.ladder_scores}
+
+    def add(self, frame_set, camera, found_boxes: np.ndarray, found_scores: np.ndarray) -> None:
+        """One camera frame: ``found_boxes`` (n, 4) xyxy px and ``found_scores`` (n,) are its
+        person boxes at every score the detector gave."""
+        self.camera_frames += 1
+        positions = {a.id: np.array([a.x, a.y, 0.0]) for a in frame_set.truth.assets}
+        people = [b for b in frame_set.boxes if b.camera == camera.name and b.class_name == "person"]
+        truth = np.array([b.bbox for b in people], float).reshape(-1, 4)
+        confident = found_scores >= self.threshold
+        hit, _ = match_boxes(truth, found_boxes[confident], self.iou)
+        hit_any, column = match_boxes(truth, found_boxes, self.iou)
+        self.unmatched += int(confident.sum()) - int(hit.sum())
+        self.unmatched_any += len(found_boxes) - int(hit_any.sum())
+        for score, tally in self.ladder.items():
+            above = found_scores >= score
+            matched, _ = match_boxes(truth, found_boxes[above], self.iou)
+            tally[0] += int(matched.sum())
+            tally[1] += int(above.sum()) - int(matched.sum())
+        for box, b, ok, ok_any, j in zip(truth, people, hit, hit_any, column, strict=True):
+            distance = float(np.linalg.norm(positions[b.asset_id] - camera.center))
+            score = float(found_scores[j]) if ok_any else None
+            self.rows.append((distance, float(box[3] - box[1]), bool(ok), bool(ok_any), score))
+
+    def per_camera_frame(self, count: int) -> float:
+        return round(count / max(self.camera_frames, 1), 3)
+
+    def summary(self) -> dict[str, object]:
+        """The recall bins, the score ladder, the overall recalls and the matched scores' median."""
+        total = len(self.rows)
+        scores = [r[4] for r in self.rows if r[4] is not None]
+        return {
+            "recall_by_distance": binned(self.rows, 0, DISTANCE_BINS_M, "distance_m"),
+            "recall_by_box_height": binned(self.rows, 1, HEIGHT_BINS_PX, "box_height_px"),
+            "truth_boxes": total,
+            "by_score_threshold": [
+                {
+                    "score": score,
+                    "recall_pct": percent(tally[0], total),
+                    "unmatched_person_boxes_per_camera_frame": self.per_camera_frame(tally[1]),
+                }
+                for score, tally in self.ladder.items()
+            ],
+            "recall_pct": percent(sum(r[2] for r in self.rows), total),
+            "recall_at_diagnostic_score_pct": percent(sum(r[3] for r in self.rows), total),
+            "matched_person_score_median": round(statistics.median(scores), 3) if scores else None,
+            "matched_person_score_max": round(max(scores), 3) if scores else None,
+            "unmatched_person_boxes_per_camera_frame": self.per_camera_frame(self.unmatched),
+        }
+
+
 def recall_study(
     dataset: RenderedDataset, layout: TileLayout | None, iou: float, device: torch.device
 ) -> dict[str, object]:
@@ -109,11 +180,9 @@ def recall_study(
         max_ground_detections=500,
         people_detector=False,  # this detector's own person boxes (the people detector: people_detector.py)
     )
-    # per truth person box: distance m, box height px, matched, matched at the diagnostic score, its score
-    truth_rows: list[tuple[float, float, bool, bool, float | None]] = []
-    seconds, unmatched, unmatched_any, camera_frames = [], 0, 0, 0
+    recall = PersonRecall(PIPELINE_SCORE, iou, SCORE_LADDER)
+    seconds: list[float] = []
     input_scale = None
-    ladder = {score: [0, 0] for score in SCORE_LADDER}  # score → [truth boxes matched, unmatched boxes]
     for index, frame_set in enumerate(dataset.frames()):
         images = load_images(frame_set.image_paths)
         if input_scale is None:
@@ -121,52 +190,16 @@ def recall_study(
         stage(images)
         if index > 0:  # the first step is a warm-up (oneDNN primitive creation)
             seconds.append(stage.last_seconds / len(images))
-        positions = {a.id: np.array([a.x, a.y, 0.0]) for a in frame_set.truth.assets}
         for name in images:
-            camera = dataset.camera_by_name[name]
-            camera_frames += 1
-            people = [b for b in frame_set.boxes if b.camera == name and b.class_name == "person"]
-            truth = np.array([b.bbox for b in people], float).reshape(-1, 4)
             found = stage.last_ground[name]
             person = np.array([c == "person" for c in found.class_names], dtype=bool)
-            confident = person & (found.confidence >= PIPELINE_SCORE)
-            hit, _ = match_boxes(truth, found.boxes[confident], iou)
-            hit_any, column = match_boxes(truth, found.boxes[person], iou)
-            unmatched += int(confident.sum()) - int(hit.sum())
-            unmatched_any += int(person.sum()) - int(hit_any.sum())
-            for score, tally in ladder.items():
-                above = person & (found.confidence >= score)
-                matched, _ = match_boxes(truth, found.boxes[above], iou)
-                tally[0] += int(matched.sum())
-                tally[1] += int(above.sum()) - int(matched.sum())
-            scores = found.confidence[person]
-            for box, b, ok, ok_any, j in zip(truth, people, hit, hit_any, column, strict=True):
-                distance = float(np.linalg.norm(positions[b.asset_id] - camera.center))
-                score = float(scores[j]) if ok_any else None
-                truth_rows.append((distance, float(box[3] - box[1]), bool(ok), bool(ok_any), score))
-    total = len(truth_rows)
-    found_scores = [row[4] for row in truth_rows if row[4] is not None]
+            recall.add(frame_set, dataset.camera_by_name[name], found.boxes[person], found.confidence[person])
     return {
         "layout": layout_name(layout),
         "people_scale_vs_full_frame": input_scale,
-        "recall_by_distance": binned(truth_rows, 0, DISTANCE_BINS_M, "distance_m"),
-        "recall_by_box_height": binned(truth_rows, 1, HEIGHT_BINS_PX, "box_height_px"),
-        "truth_boxes": total,
-        "by_score_threshold": [
-            {
-                "score": score,
-                "recall_pct": percent(tally[0], total),
-                "unmatched_person_boxes_per_camera_frame": round(tally[1] / max(camera_frames, 1), 3),
-            }
-            for score, tally in ladder.items()
-        ],
-        "recall_pct": percent(sum(r[2] for r in truth_rows), total),
-        "recall_at_diagnostic_score_pct": percent(sum(r[3] for r in truth_rows), total),
-        "matched_person_score_median": round(statistics.median(found_scores), 3) if found_scores else None,
-        "matched_person_score_max": round(max(found_scores), 3) if found_scores else None,
-        "unmatched_person_boxes_per_camera_frame": round(unmatched / max(camera_frames, 1), 3),
-        "unmatched_person_boxes_per_camera_frame_at_diagnostic_score": round(
-            unmatched_any / max(camera_frames, 1), 3
+        **recall.summary(),
+        "unmatched_person_boxes_per_camera_frame_at_diagnostic_score": recall.per_camera_frame(
+            recall.unmatched_any
         ),
         "detector_seconds_per_camera_frame": round(statistics.median(seconds), 4) if seconds else None,
     }
