@@ -191,11 +191,10 @@ def detect_people(
     for names in by_size.values():
         prepared = [frame_tensor(images_bgr[name], config.input_width) for name in names]
         batch = torch.from_numpy(np.stack([p[0] for p in prepared])).to(device)
-        with torch.inference_mode():  # no autograd graph: a third less time, far less memory
-            outputs = model(batch)
-            decoded = decode_people(
-                outputs["heatmap"], outputs["box"], config.stride, threshold, config.max_detections
-            )
+        outputs = model(batch)
+        decoded = decode_people(
+            outputs["heatmap"], outputs["box"], config.stride, threshold, config.max_detections
+        )
         for name, (_, affine), found in zip(names, prepared, decoded, strict=True):
             boxes = apply_affine(invert_affine(affine), found.boxes.reshape(-1, 2, 2)).reshape(-1, 4)
             result[name] = Detections(name, boxes, found.scores, [PERSON] * len(boxes))
