@@ -100,6 +100,15 @@ def matched(truth: list[DeckPose], estimates: list[DeckPose], gate_m: float = 5.
     return {truth[r].id: estimates[c] for r, c in zip(rows, cols, strict=True) if cost[r, c] <= gate_m}
 
 
+def position_and_axis_errors(pose: DeckPose, true: DeckPose) -> tuple[float, float]:
+    """(planar distance m, axis error °; NaN where ``pose`` has no heading) of ``pose`` to ``true``."""
+    if pose.yaw_deg is None:
+        axis = math.nan
+    else:
+        axis = math.degrees(axis_difference(math.radians(pose.yaw_deg), math.radians(true.yaw_deg)))
+    return math.hypot(pose.x - true.x, pose.y - true.y), axis
+
+
 def way_poses(pose: DeckPose, camera_poses, cameras, config: HeadingConfig) -> dict[str, DeckPose]:
     """The fused vehicle ``pose`` (position only) with its heading axis by each of :data:`WAYS`
     (``yaw_deg`` None where not known)."""
@@ -303,14 +312,7 @@ def main(argv: list[str] | None = None) -> int:
                 poses = [by_way[way] for by_way in ways]
                 for truth_id, pose in matched(truth, poses).items():
                     true = next(t for t in truth if t.id == truth_id)
-                    axis = (
-                        math.nan
-                        if pose.yaw_deg is None
-                        else math.degrees(
-                            axis_difference(math.radians(pose.yaw_deg), math.radians(true.yaw_deg))
-                        )
-                    )
-                    frame_errors[way].append((math.hypot(pose.x - true.x, pose.y - true.y), axis))
+                    frame_errors[way].append(position_and_axis_errors(pose, true))
                     if way == "outline":
                         outline_pairs.append((pose, true))
                         count = next(b["points"] for b in ways if b["outline"] is pose)
@@ -321,14 +323,7 @@ def main(argv: list[str] | None = None) -> int:
                 poses = [by_way[f"gate {gate}"] for by_way in ways]
                 for truth_id, pose in matched(truth, poses).items():
                     true = next(t for t in truth if t.id == truth_id)
-                    axis = (
-                        math.nan
-                        if pose.yaw_deg is None
-                        else math.degrees(
-                            axis_difference(math.radians(pose.yaw_deg), math.radians(true.yaw_deg))
-                        )
-                    )
-                    gate_frame_errors[gate].append((math.hypot(pose.x - true.x, pose.y - true.y), axis))
+                    gate_frame_errors[gate].append(position_and_axis_errors(pose, true))
             runs = [(tracker, way, tracked_errors[way]) for way, tracker in trackers.items()]
             runs += [(tracker, "outline", sweep_errors[n]) for n, tracker in sweep.items()]
             runs += [(tracker, f"margin {m}", margin_errors[m]) for m, tracker in margins.items()]
