@@ -139,3 +139,26 @@ def test_the_shipped_people_detector_finds_the_rendered_crew_at_their_truth_boxe
         matched, false, truths = matched + hits, false + len(boxes) - hits, truths + len(truth)
     assert truths == 7
     assert matched >= 5 and false <= 1, (matched, false)
+
+
+def test_the_people_stage_on_onnx_runtime_finds_torchs_boxes(crew_frames, tmp_path, monkeypatch):
+    """The ONNX export (made into its own cache on first use) against the torch network on the same
+    rendered frames: the same boxes, each within the export check's box tolerance (0.5 px; fp32
+    torch and ONNX Runtime differ in summation order only, ~1e-4 px), the same scores to 1e-3 (the
+    export check's relative limit on the heatmap)."""
+    from patriot.runtime.export import BOX_TOLERANCE_PX
+    from patriot.runtime.networks import OnnxNetwork
+
+    monkeypatch.delenv("PATRIOT_WEIGHTS", raising=False)
+    monkeypatch.setenv("PATRIOT_ONNX_CACHE", str(tmp_path))
+    on_torch = load_people_stage(None, torch.device("cpu"))
+    on_onnx = load_people_stage(None, torch.device("cpu"), runtime="onnx")
+    assert isinstance(on_onnx.model, OnnxNetwork)
+    images = {crew_frames.images[i]["camera"]: crew_frames.read_image(i) for i in crew_frames.images}
+    theirs, ours = on_torch(images), on_onnx(images)
+    assert list(tmp_path.glob("people-*.onnx")), "the export is made into the cache"
+    assert sum(len(d.boxes) for d in theirs.values()) >= 5
+    for name in images:
+        assert len(ours[name].boxes) == len(theirs[name].boxes)
+        np.testing.assert_allclose(ours[name].boxes, theirs[name].boxes, atol=BOX_TOLERANCE_PX)
+        np.testing.assert_allclose(ours[name].confidence, theirs[name].confidence, atol=1e-3)

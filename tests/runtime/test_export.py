@@ -23,13 +23,16 @@ from patriot.runtime.metadata import FORMAT, file_sha256
 from patriot.runtime.session import OnnxModel
 from tests.models.bottomup_tiny import write_tiny_bottomup_weights
 from tests.models.tiny import toy_dataset, write_tiny_weights
+from tests.pipelines.test_people_stage import tiny_people_weights
 
 torch.set_num_threads(1)
+NETWORKS = ("detector", "hrnet", "encdec", "higherhrnet", "pifpaf", "people")
 
 
 @pytest.fixture(scope="module")
 def weights(tmp_path_factory):
     directory = write_tiny_weights(tmp_path_factory.mktemp("weights"))
+    tiny_people_weights(directory / "people.pt")
     return write_tiny_bottomup_weights(directory)
 
 
@@ -47,7 +50,7 @@ def exported(weights, frame, tmp_path_factory):
     """Each network exported once: name → (ExportResult, checkpoint path)."""
     out = tmp_path_factory.mktemp("onnx")
     results = {}
-    for name in ("detector", "hrnet", "encdec", "higherhrnet", "pifpaf"):
+    for name in NETWORKS:
         path = weights / f"{name}.pt"
         inputs, scale = export.check_inputs(name, load_checkpoint(path).model_config(), *frame)
         results[name] = (
@@ -57,7 +60,7 @@ def exported(weights, frame, tmp_path_factory):
     return results
 
 
-@pytest.mark.parametrize("name", ["detector", "hrnet", "encdec", "higherhrnet", "pifpaf"])
+@pytest.mark.parametrize("name", NETWORKS)
 def test_export_round_trips_within_the_limits_and_carries_its_metadata(exported, name):
     result, checkpoint = exported[name]
     if name == "detector":
@@ -76,6 +79,24 @@ def test_export_round_trips_within_the_limits_and_carries_its_metadata(exported,
     model = OnnxModel(result.path, model_name=name, checkpoint_sha256=file_sha256(checkpoint))
     assert model.metadata == result.metadata
     assert model.providers[-1] == "CPUExecutionProvider"
+
+
+def test_the_people_graph_takes_frames_of_another_size(exported):
+    """Its frames are whole camera images of any size (multiples of 32): an export checked on one
+    size runs on another and gives torch's outputs there too, to the check's relative limit."""
+    from patriot.models.checkpoint import load_model
+
+    result, checkpoint = exported["people"]
+    images = np.random.default_rng(0).random((2, 3, 352, 640), dtype=np.float32)
+    assert (images.shape[3], images.shape[2]) != tuple(result.metadata.input_size)
+    got = OnnxModel(result.path).run(images)
+    model, _ = load_model(checkpoint, "people", "cpu")
+    with torch.no_grad():
+        want = model.float().eval()(torch.from_numpy(images))
+    for name, value in want.items():
+        assert got[name].shape == tuple(value.shape) == (2, {"box": 4, "heatmap": 1}[name], 88, 160)
+        scale = max(1.0, float(value.abs().max()))
+        assert float(np.abs(got[name] - value.numpy()).max()) / scale <= export.RELATIVE_TOLERANCE
 
 
 def test_a_model_whose_metadata_does_not_match_is_refused_in_one_line(exported):

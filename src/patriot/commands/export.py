@@ -1,7 +1,7 @@
 """Export a network to ONNX, for ONNX Runtime (the pipelines' ``--runtime onnx``) or any other
 ONNX consumer.
 
-MODEL is one of detector, hrnet, encdec, higherhrnet, pifpaf: the shipped weights of that network
+MODEL is one of detector, hrnet, encdec, higherhrnet, pifpaf, people: the shipped weights of that network
 (src/patriot/weights/MODEL.pt, or $PATRIOT_WEIGHTS) unless --checkpoint names another checkpoint.
 The file records in its ONNX metadata (metadata_props) the model name, classes, keypoint set,
 input size, batch, input normalisation and the source checkpoint's sha256; the pipelines refuse

@@ -5,9 +5,12 @@ the whole frame at 960 px wide, made for crew 6–50 px tall), and the aircraft 
 from the Faster R-CNN detector (:class:`patriot.pipelines.topdown.DetectorStage`), whose person
 boxes are then dropped. Without the file the detector's own person boxes stay.
 
-The stage runs on torch whatever the pipeline's runtime (a 0.35 M-parameter network, one batch of
-the time step's cameras); its score threshold is the one its training set from validation
-(``PeopleConfig.score_threshold``) unless one is given.
+The stage runs on the pipeline's runtime: torch, or ONNX Runtime (an export of the checkpoint made
+once into the ONNX cache and checked against torch, :class:`patriot.runtime.networks.OnnxNetwork`,
+whose graph takes frames of any size), one batch of the time step's cameras; on this project's
+2-core CPU the ONNX graph takes about half of torch's time on two 960×544 frames
+(``benchmarks/people_runtime.py``). Its score threshold is the one its training set from
+validation (``PeopleConfig.score_threshold``) unless one is given.
 """
 
 from __future__ import annotations
@@ -20,10 +23,11 @@ import numpy as np
 import torch
 
 from patriot.errors import PatriotError
-from patriot.models.checkpoint import load_model
+from patriot.models.checkpoint import load_checkpoint, load_model
 from patriot.models.people import PERSON, PeopleConfig, PeopleNet, detect_people
 from patriot.pipelines.weights import weights_dir
 from patriot.records import Detections
+from patriot.runtime import Runtime
 
 TRAIN_COMMAND = "patriot train people --data DIR --out runs/people.pt --export src/patriot/weights/people.pt"
 
@@ -33,7 +37,7 @@ class PeopleStage:
     """The people detector over a time step's images: person boxes above ``score_threshold`` in
     each image's pixels; ``last_seconds`` its own clock; ``weights`` the file it came from."""
 
-    model: PeopleNet
+    model: PeopleNet  # or its ONNX Runtime stand-in, called alike
     config: PeopleConfig
     device: torch.device
     score_threshold: float
@@ -60,15 +64,26 @@ def people_weights(given: str | Path | None) -> Path | None:
 
 
 def load_people_stage(
-    given: str | Path | None, device: torch.device, score_threshold: float | None = None
+    given: str | Path | None,
+    device: torch.device,
+    score_threshold: float | None = None,
+    runtime: Runtime = "torch",
 ) -> PeopleStage | None:
-    """The stage from ``given`` or the shipped ``people.pt``; None where there is neither."""
+    """The stage from ``given`` or the shipped ``people.pt`` on ``runtime`` (``onnx``: ONNX Runtime
+    on the CPU); None where there is neither."""
     path = people_weights(given)
     if path is None:
         return None
     if score_threshold is not None and not 0.0 < score_threshold < 1.0:
         raise PatriotError(f"people score threshold {score_threshold!r}: must be in (0, 1)")
-    model, saved = load_model(path, "people", device)
+    if runtime == "onnx":
+        from patriot.runtime.networks import OnnxNetwork
+
+        saved = load_checkpoint(path, "people")
+        model = OnnxNetwork("people", path, saved, None)
+        device = torch.device("cpu")
+    else:
+        model, saved = load_model(path, "people", device)
     config = saved.model_config()
     threshold = config.score_threshold if score_threshold is None else float(score_threshold)
     return PeopleStage(model, config, device, threshold, weights=str(path.resolve()))

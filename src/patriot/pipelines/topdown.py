@@ -131,8 +131,7 @@ class DetectorStage:
         people detector from ``people_checkpoint`` or the shipped ``people.pt`` when present."""
         people = None
         if people_detector:
-            people_device = device if runtime == "torch" else torch.device("cpu")
-            people = load_people_stage(people_checkpoint, people_device, people_score_threshold)
+            people = load_people_stage(people_checkpoint, device, people_score_threshold, runtime)
         path = weights_path("detector", checkpoint)
         model, saved = load_network("detector", path, device, runtime)
         config = saved.model_config()

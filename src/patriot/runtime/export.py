@@ -10,7 +10,9 @@ What each graph takes and gives (all images: :data:`~patriot.runtime.metadata.NO
   ``classes[i]``), ``image_index`` (m,) int64: all images' detections in one list;
 - ``hrnet``: ``images`` (n, 3, h, w) crops → ``heatmaps`` (n, k, h/stride, w/stride);
 - ``encdec``, ``higherhrnet``, ``pifpaf``: ``images`` (n, 3, h, w) → the torch network's dict
-  outputs, one graph output per key (sorted).
+  outputs, one graph output per key (sorted);
+- ``people``: ``images`` (n, 3, H, W) whole frames, H and W free (multiples of 32: the network is
+  fully convolutional) → ``box`` (n, 4, H/4, W/4) and ``heatmap`` (n, 1, H/4, W/4).
 
 The check (:func:`check_outputs`): each detection with a score ≥ ``score_floor`` must have one of the
 same image and class on the other side within :data:`BOX_TOLERANCE_PX`; each heatmap's decoded keypoint
@@ -42,6 +44,9 @@ KEYPOINT_TOLERANCE_PX = 0.05
 BOX_TOLERANCE_PX = 0.5
 RELATIVE_TOLERANCE = 1e-3
 HEATMAP_OUTPUTS = ("heatmaps", "heatmaps_high", "heatmaps_low")
+# Graphs that take any image size besides the detector's: the people detector sees whole frames of
+# whatever size and aspect each camera has.
+FREE_SIZE_MODELS = ("people",)
 MIN_KEYPOINT_CONFIDENCE = 0.2  # the pipelines drop weaker keypoints; their position is not checked
 
 
@@ -120,7 +125,10 @@ def export_network(
             output_dict = isinstance(reference, dict)
             output_names = sorted(reference) if output_dict else ["heatmaps"]
             wrapper = _TupleOutputs(model, output_names) if output_dict else model
-            dynamic = {"images": {0: "batch"}, **{name: {0: "batch"} for name in output_names}}
+            free = model_name in FREE_SIZE_MODELS
+            image_axes = {0: "batch", 2: "height", 3: "width"} if free else {0: "batch"}
+            output_axes = {0: "batch", 2: "out_height", 3: "out_width"} if free else {0: "batch"}
+            dynamic = {"images": image_axes, **{name: output_axes for name in output_names}}
         expected = [t.numpy() for t in _as_tuple(wrapper(sample))]
         buffer = io.BytesIO()
         with warnings.catch_warnings():
@@ -309,7 +317,7 @@ def check_inputs(
     one time step's camera images (BGR uint8 (H, W, 3), by name) and aircraft boxes ((camera,
     [x0, y0, x1, y1] px), for the crops of the top-down networks) → ((n, 3, H, W) float32, the
     original-image pixels per input pixel). The detector gets every camera's resized frame (n is
-    its batch), the bottom-up networks the first camera's."""
+    its batch), the bottom-up networks and the people detector the first camera's."""
     from patriot.data.crops import (
         box_to_centre_size,
         crop_affine,
@@ -330,6 +338,12 @@ def check_inputs(
             resized.append(resize_image(image, size)[0])
         scale = images[names[0]].shape[1] / resized[0].shape[1]
         return np.stack([image_to_tensor_layout(image) for image in resized]), scale
+    if model_name == "people":
+        from patriot.models.people import frame_tensor
+
+        image = images[names[0]]
+        tensor, affine = frame_tensor(image, config.input_width)  # type: ignore[attr-defined]
+        return tensor[None], 1.0 / float(affine[0, 0])
     size = config.input_size  # type: ignore[attr-defined]
     size = (size, size) if isinstance(size, int) else tuple(size)
     if model_name in ("higherhrnet", "pifpaf"):

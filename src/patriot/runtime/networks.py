@@ -62,25 +62,26 @@ class _CachedExport:
 
 class OnnxNetwork(_CachedExport):
     """A keypoint / encoder-decoder / bottom-up network: ``(n, 3, H, W)`` tensor → its output
-    tensor, or dict of tensors, as the torch module returns them (on the CPU)."""
+    tensor, or dict of tensors, as the torch module returns them (on the CPU). ``input_size``:
+    the (width, height) its export must have been made for; None for a graph of free size (the
+    people detector's whole frames)."""
 
     def __init__(
         self,
         model_name: str,
         path: str | Path,
         saved: Checkpoint,
-        input_size: tuple[int, int],
+        input_size: tuple[int, int] | None,
         threads: int | None = None,
     ):
         super().__init__(model_name, path, saved, threads)
-        self.input_size = tuple(input_size)
+        self.input_size = None if input_size is None else tuple(input_size)
 
     def __call__(self, images: torch.Tensor) -> torch.Tensor | dict[str, torch.Tensor]:
         array = images.detach().float().cpu().numpy()
         if self.model is None:
-            self.model = self.load(
-                array, f"{self.model_name}-{self.sha256}.onnx", input_size=self.input_size, batch=0
-            )
+            sized = {} if self.input_size is None else {"input_size": self.input_size}
+            self.model = self.load(array, f"{self.model_name}-{self.sha256}.onnx", batch=0, **sized)
         outputs = self.model.run(array)
         if not self.model.metadata.output_dict:
             return torch.from_numpy(next(iter(outputs.values())))
