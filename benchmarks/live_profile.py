@@ -37,6 +37,7 @@ import patriot.data.codecs as codecs
 import patriot.models.detector as detector_module
 import patriot.pipelines.hrnet as hrnet_module
 import patriot.pipelines.outline as outline_module
+import patriot.pipelines.people_stage as people_stage_module
 import patriot.pipelines.solving as solving_module
 import patriot.pipelines.topdown as topdown_module
 import patriot.runtime.networks as networks
@@ -58,6 +59,7 @@ STAGES: list[tuple[str, object, str]] = [
     ("  detector: resize", detector_module, "resize_image"),
     ("  detector: colour + float layout", detector_module, "image_to_tensor_layout"),
     ("  detector: network", networks.OnnxDetector, "__call__"),
+    ("  detector: people detector", people_stage_module.PeopleStage, "__call__"),
     ("crops (cv2.warpAffine)", topdown_module, "warp_crop"),
     ("crops → tensor", hrnet_module, "crops_tensor"),
     ("keypoint network + flip test", hrnet_module.HRNetPipeline, "_crop_keypoints"),
@@ -66,6 +68,7 @@ STAGES: list[tuple[str, object, str]] = [
     ("solver + fusion", solving_module, "solve_keypoint_sets_reporting_failures"),
     ("outline refinement", solving_module, "refine_estimate_poses"),
     ("  outline: edge gradients", outline_module, "edge_gradients"),
+    ("  outline: scale fits", outline_module.OutlineRefiner, "_with_scales"),
     ("ground assets", hrnet_module, "add_ground_assets"),
 ]
 

@@ -139,8 +139,8 @@ class RecordingRefiner(OutlineRefiner):
         super().__init__(*args, **kwargs)
         self.scales: dict[str, list[tuple[float, float]]] = {}
 
-    def _trusted_fit(self, start, views, wings):
-        fit = super()._trusted_fit(start, views, wings)
+    def _trusted_fit(self, start, views, wings, scales=True):
+        fit = super()._trusted_fit(start, views, wings, scales)
         if fit is not None and fit.scale_covariance is not None:
             self.scales.setdefault(start.id, []).append((fit.length_scale, fit.span_scale))
         return fit

@@ -22,7 +22,7 @@ def _stub_fits(refiner: OutlineRefiner, fits: dict[tuple, tuple[DeckPose, int] |
     tried = []
     refiner.other_wings_tried = []
 
-    def refine_one(start, views, pose):
+    def refine_one(start, views, pose, scales=True):
         if pose.wings != POSE.wings:
             refiner.other_wings_tried.append((start.x, start.yaw_deg, pose.wings))
             return fits.get(refiner.other_wings_tried[-1])

@@ -58,6 +58,7 @@ from patriot.geometry.outline import (
 from patriot.geometry.pose import planar_pose_to_deck
 from patriot.pipelines.outline_budget import OutlineWork, Search, Stage, StepBudget, run_searches
 from patriot.pipelines.outline_config import OutlineConfig
+from patriot.pipelines.outline_scale_memory import ScaleKey, ScaleMemory
 from patriot.pipelines.outline_trust import fuse_outline_with_keypoints
 from patriot.records import DeckPose, wrap_deg, wrap_rad
 
@@ -113,6 +114,7 @@ class OutlineRefiner:
         self.config = config or OutlineConfig()
         self.models = models or nominal_model
         self.aircraft = set(aircraft_classes())
+        self.scale_memory = ScaleMemory(self.config.scale_confirmations, self.config.scale_skip_steps)
 
     def __call__(
         self,
@@ -144,7 +146,9 @@ class OutlineRefiner:
         gradients: dict[str, EdgeGradients] = {}
         silhouettes: dict[tuple[str, int], np.ndarray] = {}  # each aircraft drawn once per camera
         track_of = [self.nearest_prior_index(p, priors, cfg.duplicate_prior_m) for p in poses]
+        self.scale_memory.begin_step(priors)
         queued: list[tuple[tuple[int, float], int, Search]] = []
+        scale_keys: dict[int, tuple[ScaleKey | None, bool]] = {}
         for index, pose in enumerate(poses):
             if pose.class_name not in self.aircraft or pose.yaw_deg is None:
                 continue
@@ -176,7 +180,10 @@ class OutlineRefiner:
 
             prior = self.nearest_prior(pose, priors)
             beside_track = prior is None and track_of[index] is not None
-            search = self._searching(pose, views, prior, beside_track=beside_track)
+            key = ScaleMemory.key(pose, prior)
+            scales = self.scale_memory.fits_scales(key)
+            scale_keys[index] = (key, scales)
+            search = self._searching(pose, views, prior, beside_track=beside_track, scales=scales)
             queued.append((self._priority(pose, prior, beside_track), index, search))
         queued.sort(key=lambda item: (item[0], item[1]))
         work = OutlineWork()
@@ -185,6 +192,7 @@ class OutlineRefiner:
         out = list(poses)
         for (_, index, _), pose in zip(queued, settled, strict=True):
             out[index] = self._weighed(poses[index], pose)
+            self.scale_memory.record(*scale_keys[index], pose)
         work.seconds = time.perf_counter() - start
         return OutlineResult(out, work)
 
@@ -287,10 +295,16 @@ class OutlineRefiner:
         return cv2.dilate(mask, np.ones((size, size), np.uint8)) > 0
 
     def _refine_from_starts(
-        self, pose: DeckPose, views: list[OutlineView], prior: DeckPose | None, *, beside_track: bool = False
+        self,
+        pose: DeckPose,
+        views: list[OutlineView],
+        prior: DeckPose | None,
+        *,
+        beside_track: bool = False,
+        scales: bool = True,
     ) -> DeckPose:
         """:meth:`_searching` run to its end, every stage granted."""
-        search = self._searching(pose, lambda: views, prior, beside_track=beside_track)
+        search = self._searching(pose, lambda: views, prior, beside_track=beside_track, scales=scales)
         try:
             next(search)
             while True:
@@ -305,6 +319,7 @@ class OutlineRefiner:
         prior: DeckPose | None,
         *,
         beside_track: bool = False,
+        scales: bool = True,
     ) -> Search:
         """The search for ``pose``'s outline, stage by stage (:class:`Stage`: each yielded before
         it runs, sent True to run it; ``views`` are made when the first one runs). The first
@@ -319,19 +334,20 @@ class OutlineRefiner:
         disagrees with the prior counts only with ``min_inliers_to_overrule`` edge points within
         1 px; where all fits found fall short of that, the pose without its heading if it is near
         the prior in position. Else the pose itself. Sent False before a stage, the search ends
-        there with what its fits so far settle on (:meth:`_stopped`)."""
+        there with what its fits so far settle on (:meth:`_stopped`). ``scales``: whether its fits
+        run the scale fit (:mod:`patriot.pipelines.outline_scale_memory`)."""
         fits: list[tuple[DeckPose, int] | None] = []
         if not (yield Stage("own", 1)):
             return self._stopped(pose, fits, prior)
         seen = views()
-        own = self._refine_one(pose, seen, pose)
+        own = self._refine_one(pose, seen, pose, scales)
         mismatched = own is not None and self._mismatched(own[0])
         known = pose.wings
         if (own is None or mismatched) and known in WINGS:  # the solver's wing state may be wrong
             if not (yield Stage("other_wings", 1)):
                 return self._stopped(pose, [None if mismatched else own], prior)
             other = next(w for w in WINGS if w != known)
-            second = self._refine_one(pose, seen, replace(pose, wings=other))
+            second = self._refine_one(pose, seen, replace(pose, wings=other), scales)
             if second is not None and not self._mismatched(second[0]):
                 own, mismatched = second, False
             elif second is not None or own is not None:
@@ -342,12 +358,12 @@ class OutlineRefiner:
         if prior is not None and (own is None or not self._agrees(own[0], prior)):
             if not (yield Stage("prior", 1)):
                 return self._stopped(pose, fits, prior)
-            fits.append(self._refine_one(_moved_to(pose, prior), seen, pose))
+            fits.append(self._refine_one(_moved_to(pose, prior), seen, pose, scales))
         retry = self.config.retry_turns_deg
         if all(fit is None for fit in fits) and retry:
             if not (yield Stage("turns", len(retry))):
                 return self._stopped(pose, fits, prior)
-            fits += self._turned_fits(pose, retry, seen, pose)
+            fits += self._turned_fits(pose, retry, seen, pose, scales)
         if beside_track:  # a second estimate of a tracked aircraft, not a new one: no wide search
             return self._settled(pose, fits, prior)
         shifted = self._along_ray(pose, seen) if prior is None else []
@@ -355,13 +371,13 @@ class OutlineRefiner:
             if not (yield Stage("slide", len(shifted) * (1 + len(retry)))):
                 return self._stopped(pose, fits, prior)
             for start in shifted:
-                fits += self._turned_fits(start, (0.0, *retry), seen, pose)
+                fits += self._turned_fits(start, (0.0, *retry), seen, pose, scales)
         sweep = self.config.sweep_turns_deg
         if all(fit is None for fit in fits) and sweep:  # off by more than the turns reach: sweep
             if not (yield Stage("sweep", len(sweep))):
                 return self._stopped(pose, fits, prior)
             base = pose if prior is None else _moved_to(pose, prior)
-            fits += self._turned_fits(base, sweep, seen, pose)
+            fits += self._turned_fits(base, sweep, seen, pose, scales)
         return self._settled(pose, fits, prior)
 
     def _stopped(
@@ -406,11 +422,17 @@ class OutlineRefiner:
         ]
 
     def _turned_fits(
-        self, base: DeckPose, turns_deg: tuple[float, ...], views: list[OutlineView], pose: DeckPose
+        self,
+        base: DeckPose,
+        turns_deg: tuple[float, ...],
+        views: list[OutlineView],
+        pose: DeckPose,
+        scales: bool = True,
     ) -> list[tuple[DeckPose, int] | None]:
         """:meth:`_refine_one` of ``pose`` from ``base`` turned by each of ``turns_deg``."""
         return [
-            self._refine_one(replace(base, yaw_deg=base.yaw_deg + turn), views, pose) for turn in turns_deg
+            self._refine_one(replace(base, yaw_deg=base.yaw_deg + turn), views, pose, scales)
+            for turn in turns_deg
         ]
 
     def _may_stand(self, found: tuple[DeckPose, int], prior: DeckPose | None) -> bool:
@@ -432,18 +454,19 @@ class OutlineRefiner:
         )
 
     def _refine_one(
-        self, start: DeckPose, views: list[OutlineView], pose: DeckPose
+        self, start: DeckPose, views: list[OutlineView], pose: DeckPose, scales: bool = True
     ) -> tuple[DeckPose, int] | None:
         """``pose`` refined from ``start`` and its fit's edge points within 1 px, or None where no
         fit is trusted. A pose without ``wings`` (the encdec pipeline's) tries both wing
-        models and keeps the fit with more edge points within 1 px."""
+        models and keeps the fit with more edge points within 1 px. ``scales``: the fits may run
+        the scale fit (:meth:`_trusted_fit`)."""
         if not views:
             return None
         known = pose.wings
         trusted = [
             (fit, wings)
             for wings in ([str(known)] if known else list(WINGS))
-            if (fit := self._trusted_fit(start, views, wings)) is not None
+            if (fit := self._trusted_fit(start, views, wings, scales)) is not None
         ]
         if not trusted:
             return None
@@ -493,9 +516,12 @@ class OutlineRefiner:
             fit.inlier_fraction >= cfg.min_supported_fraction and fit.inliers >= cfg.min_supported_inliers
         )
 
-    def _trusted_fit(self, start: DeckPose, views: list[OutlineView], wings: str) -> OutlineFit | None:
+    def _trusted_fit(
+        self, start: DeckPose, views: list[OutlineView], wings: str, scales: bool = True
+    ) -> OutlineFit | None:
         """The fit from ``start`` with the ``wings`` model, or None where it is not to be trusted;
-        with its scales fitted where :meth:`_with_scales` finds the airframe off the model."""
+        with ``scales``, its scales fitted where :meth:`_with_scales` finds the airframe off the
+        model."""
         cfg = self.config
         model = self.models(start, wings)
         fit = fit_outline(model, _pose_tuple(start), views, search_px=cfg.search_px, min_edge=cfg.min_edge)
@@ -513,7 +539,7 @@ class OutlineRefiner:
             return None
         if not np.all(np.isfinite(fit.covariance)):
             return None
-        return self._with_scales(fit, start, views, model)
+        return self._with_scales(fit, start, views, model) if scales else fit
 
     def _near_start(self, fit: OutlineFit, start: DeckPose) -> bool:
         """A fit within ``max_shift_m`` and ``max_turn_deg`` of its start."""

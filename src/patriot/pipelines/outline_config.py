@@ -238,6 +238,24 @@ class OutlineConfig:
     Chosen on the validation scenario (``benchmarks/outline_mismatch.py``: the 8 %-small model's
     scale fit ends 5.5–7 % off)."""
 
+    scale_confirmations: int = 3
+    """Scale fits in a row that leave a track's airframe at the model's scales before its fits
+    skip the scale fit (:mod:`patriot.pipelines.outline_scale_memory`); ≤ 0: every fit runs it.
+    More than one, so that one fit read short of a departure (a blurred far view) does not stop a
+    mismatched airframe's scale fits. Measured against every fit scaled (``scale_skip_steps=0``)
+    with the hrnet pipeline, tracked, on the validation scenario
+    ``benchmarks/scenarios/airframe-mismatch.json`` (its airframes 2–4 % off their model:
+    ``benchmarks/results/outline_scale_memory_mismatch.json``) and two validation suite scenes of
+    nominal airframes (``outline_scale_memory_validation.json``; both by
+    ``benchmarks/outline_thresholds.py --set scale_skip_steps=0``): the same in spec, p95 errors,
+    false aircraft and ID switches on both."""
+
+    scale_skip_steps: int = 10
+    """Time steps a confirmed track's fits skip the scale fit before it runs once more (its check);
+    ≤ 0: every fit runs it. An airframe's scales do not change: the check is there for a track that
+    the tracker hands to another airframe. 10 steps, 2 s at the rigs' 5 Hz, is a tenth of the
+    scale fit's cost on a tracked nominal airframe (``benchmarks/live_profile.py``)."""
+
     scale_prior_edge_noise_px: float = 0.5
     """σ (px) of one outline point's distance to its edge with a matching model, which with
     ``covariance_inflation`` sets how much the scale prior weighs beside the points: the prior
