@@ -4,8 +4,9 @@ The scale fit (:meth:`patriot.pipelines.outline.OutlineRefiner._with_scales`) re
 outline fit with the model's length and span scales free, and keeps that fit only where the
 airframe is a few percent off its model. An airframe's scales do not change from one time step to
 the next, yet the refit costs most of the outline stage where an aircraft is tracked (the first fit
-starts at the prediction and converges in a pass or two, the scale fit runs all of its passes): on
-the built-in clip at 960×540, ``benchmarks/live_profile.py`` puts 0.8 of the outline's time in it.
+starts at the prediction, the scale fit then runs all of its passes): on the built-in clip at
+960×540 it was about half of the outline's CPU time in a tracked time step (``benchmarks/
+live_profile.py`` times it as its own stage).
 
 So the memory here keeps, per track (its id, the type and the wing state its pose is fitted as:
 another model is another question), how many of its scale fits in a row left it at the model's
