@@ -122,6 +122,35 @@ def test_playback_without_realtime_delivers_every_frame_and_loops(tmp_path: Path
         stop_all(readers)
 
 
+def test_playback_without_realtime_makes_every_step_however_long_each_one_takes(tmp_path: Path):
+    """Played without realtime, a frame is released when the previous one is taken and waits for
+    the next step: a consumer slower than the assembler's ``stale_after_s`` still gets every
+    frame of every camera, in order, and no camera is reported stale."""
+    from patriot.live.steps import StepAssembler
+
+    root = write_dataset(tmp_path / "r", CAMERAS, [0.0, 0.1, 0.2, 0.3])
+    clock = FakeClock(1000.0)
+    readers = started(open_readers(root, CAMERAS, realtime=False, clock=clock))
+    assembler = StepAssembler(readers, stale_after_s=1.0, clock=clock)
+    try:
+        frames = []
+        deadline = time.monotonic() + 20.0
+        while len(frames) < 4 and time.monotonic() < deadline:
+            step = assembler.next_step()
+            if step is None:
+                time.sleep(0.005)
+                continue
+            assert not any(camera.stale for camera in step.cameras)
+            assert set(step.frames) == {c.name for c in CAMERAS}
+            frames.append(step.frame)
+            while step.frame < 3 and any(r.peek().index == step.frame for r in readers.values()):
+                time.sleep(0.005)  # the next frames are released (stamped now) ...
+            clock.set(clock() + 3.0)  # ... and the step takes three times stale_after_s
+        assert frames == [0, 1, 2, 3]
+    finally:
+        stop_all(readers)
+
+
 def test_slow_consumer_gets_the_newest_frame_and_drops_never_a_backlog(tmp_path: Path):
     times = [0.02 * i for i in range(30)]
     root = write_dataset(tmp_path / "r", CAMERAS[:1], times)

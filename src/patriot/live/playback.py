@@ -132,6 +132,11 @@ class PlaybackReader(CameraReader):
         self.realtime = realtime
         self.loop = loop
 
+    @property
+    def waits_for_consumer(self) -> bool:
+        """Without ``realtime`` the next frame is released only once this one is taken."""
+        return not self.realtime
+
     def _run(self) -> None:
         seq = self.sequence
         self._set_state(connected=True, error=None)

@@ -91,6 +91,12 @@ class CameraReader(ABC):
 
     # -- consumer side ---------------------------------------------------------------------------
 
+    @property
+    def waits_for_consumer(self) -> bool:
+        """Whether the reader holds its newest frame until it is taken (then its frame's age says
+        how long the consumer took, not that the camera stopped): False for a live camera."""
+        return False
+
     def start(self) -> None:
         """Start the reader thread (once)."""
         if self._thread is not None:

@@ -9,7 +9,9 @@ frame; older ones are left out of this step (counted as ``late``). Frames a read
 a step took them are dropped there, never queued, so the step is always the newest there is.
 
 A camera is **stale** when its newest frame is older than ``stale_after_s`` (or it has delivered
-none): it is left out of steps, and the step's camera health says so. The first step waits up to
+none): it is left out of steps, and the step's camera health says so. A reader that holds its frame
+until it is taken (a recording played without ``--realtime``: ``waits_for_consumer``) is never
+stale for its frame's age, which there only says how long the last step took. The first step waits up to
 ``stale_after_s`` for every camera's first frame, so a run does not start with cameras missing.
 """
 
@@ -115,6 +117,12 @@ class StepAssembler:
         used = self._used.get(name)
         return used is None or (frame.index, frame.capture_t) != used
 
+    def _is_stale(self, name: str, frame: LiveFrame | None, now: float) -> bool:
+        if frame is None:
+            return True
+        waits = getattr(self.readers[name], "waits_for_consumer", False)
+        return not waits and now - frame.capture_t > self.stale_after_s
+
     def health(
         self, newest: dict[str, LiveFrame | None], in_step: set[str], now: float
     ) -> tuple[CameraHealth, ...]:
@@ -122,8 +130,7 @@ class StepAssembler:
         for name in self.readers:
             frame = newest.get(name)
             age = None if frame is None else max(0.0, now - frame.capture_t)
-            stale = age is None or age > self.stale_after_s
-            out.append(CameraHealth(name, stale, age, name in in_step))
+            out.append(CameraHealth(name, self._is_stale(name, frame, now), age, name in in_step))
         return tuple(out)
 
     def cameras_now(self, now: float | None = None) -> tuple[CameraHealth, ...]:
@@ -139,7 +146,7 @@ class StepAssembler:
         fresh = {
             name: frame
             for name, frame in newest.items()
-            if frame is not None and now - frame.capture_t <= self.stale_after_s
+            if frame is not None and not self._is_stale(name, frame, now)
         }
         new = {name: frame for name, frame in fresh.items() if self._is_new(name, frame)}
         if not new:
