@@ -4,7 +4,8 @@ For each rendered dataset (the validation suite's renders: shadows, deck marking
 haze, aircraft and tractors, few or no crew), every time step's frames go through the people
 detector (:mod:`patriot.pipelines.people_stage`, at its own score threshold), the pipelines'
 person-box cut (:func:`patriot.pipelines.ground_assets.ground_detections`) and the ground stage
-(:class:`patriot.pipelines.ground_assets.GroundAssetPlacer`: foot ray, fusion across cameras), as
+(:class:`patriot.pipelines.ground_assets.GroundAssetPlacer`: the person boxes' height check as
+``--height-gate`` says, foot ray, fusion across cameras), as
 the top-down pipelines place people; the fused person poses are then tracked by the run's tracker
 (:func:`patriot.pipelines.runner.default_tracker`) with each person rule: :data:`PERSON_LIFECYCLE`,
 :data:`DETECTED_PERSON_LIFECYCLE` and a grid (birth confidence 0.4–0.55 × 2–4 hits). A ghost is a reported person track that
@@ -22,7 +23,7 @@ import json
 import os
 import sys
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import torch
@@ -31,10 +32,12 @@ from people_tiles import REPO
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
 from patriot.evaluation.matching import match_frame
+from patriot.geometry.person_height import PersonHeightGate
 from patriot.io import write_json
 from patriot.pipelines.ground_assets import (
     PERSON_CLASS,
     GroundAssetPlacer,
+    GroundConfig,
     boxes_from_detections,
     ground_detections,
 )
@@ -53,6 +56,14 @@ RULES: tuple[Lifecycle, ...] = (
         for n in (2, 3, 4)
     ),
 )
+
+
+def height_gate_config(choice: str) -> GroundConfig:
+    """The ground stage's settings with the person height check ``choice``: ``default`` (as the
+    stage ships), ``on`` (:class:`PersonHeightGate` at its defaults) or ``off``."""
+    if choice == "default":
+        return GroundConfig()
+    return replace(GroundConfig(), person_height=PersonHeightGate() if choice == "on" else None)
 
 
 def placed_people(
@@ -92,6 +103,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", type=Path, default=REPO / "benchmarks/results/people_ghosts.json")
     parser.add_argument(
+        "--height-gate",
+        choices=("default", "on", "off"),
+        default="default",
+        help="the person boxes' height check: the ground stage's default, PersonHeightGate(), or none",
+    )
+    parser.add_argument(
         "--append",
         action="store_true",
         help="add these datasets to those already in --out (a dataset of the same name is replaced)",
@@ -106,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     except PatriotError as error:
         print(f"benchmarks/people_ghosts.py: {error}", file=sys.stderr)
         return 2
-    placer = GroundAssetPlacer()
+    placer = GroundAssetPlacer(height_gate_config(args.height_gate))
     rows = []
     if args.append and args.out.is_file():
         names = {path.name for path in args.data}
@@ -134,6 +151,9 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "machine": {"cpus": os.cpu_count(), "threads": args.threads, "device": args.device},
         "people_score_threshold": stage.score_threshold,
+        "person_height_gate": None
+        if placer.config.person_height is None
+        else asdict(placer.config.person_height),
         "seconds_last_run": round(time.perf_counter() - start, 1),
         "datasets": rows,
         "overall": [

@@ -48,11 +48,12 @@ import json
 import os
 import sys
 from collections import Counter
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
+from people_ghosts import height_gate_config
 from people_tiles import REPO, match_boxes
 
 from patriot.data.rendered import FrameSet, RenderedDataset
@@ -213,13 +214,17 @@ class RecordedStep:
     estimate: FrameEstimate
 
 
-def record(dataset: RenderedDataset, device: str) -> tuple[list[RecordedStep], Lifecycle, float]:
-    """Run the ``hrnet`` pipeline (outline off) over ``dataset`` with the run's tracker, keeping
+def record(
+    dataset: RenderedDataset, device: str, height_gate: str = "default"
+) -> tuple[list[RecordedStep], Lifecycle, float]:
+    """Run the ``hrnet`` pipeline (outline off; the person boxes' height check as ``height_gate``
+    says, :func:`people_ghosts.height_gate_config`) over ``dataset`` with the run's tracker, keeping
     every step's people boxes and estimate → (the steps, the person rule the run uses, the people
     detector's boxes that match no labelled person per camera frame)."""
     pipeline = build_pipeline("hrnet", outline=False, device=device, share_detections=False)
     if pipeline.detector.people is None:
         raise PatriotError("no people.pt in the weights directory")
+    pipeline.ground.config = height_gate_config(height_gate)
     recorder = RecordingPeopleStage(pipeline.detector.people)
     pipeline.detector.people = recorder
     tracker = default_tracker(pipeline)
@@ -337,6 +342,12 @@ def choose(
     )
 
 
+def gate_json(choice: str) -> dict | None:
+    """The person height check in force under ``choice``, as JSON (None: none)."""
+    gate = height_gate_config(choice).person_height
+    return None if gate is None else asdict(gate)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -363,6 +374,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", type=Path, default=REPO / "benchmarks/results/people_step_blame.json")
+    parser.add_argument(
+        "--height-gate",
+        choices=("default", "on", "off"),
+        default="default",
+        help="the person boxes' height check: the ground stage's default, PersonHeightGate(), or none",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     if args.scenario and len(args.scenario) != len(args.data):
@@ -371,7 +388,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cameras = args.cameras.split(",") if args.cameras else None
         datasets = [restricted(RenderedDataset(path), cameras) for path in args.data]
-        made = [record(dataset, args.device) for dataset in datasets]
+        made = [record(dataset, args.device, args.height_gate) for dataset in datasets]
     except PatriotError as error:
         print(f"benchmarks/people_step_blame.py: {error}", file=sys.stderr)
         return 2
@@ -407,6 +424,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "machine": {"cpus": os.cpu_count(), "threads": args.threads, "device": args.device},
         "pipeline": "hrnet, outline off, people detector boxes",
+        "person_height_gate": gate_json(args.height_gate),
         "datasets": [
             {
                 "scenario": str(s.resolve().relative_to(REPO)) if s else None,

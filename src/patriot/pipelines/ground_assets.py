@@ -4,24 +4,27 @@ The aircraft pipelines find the deck crew and the tow tractors in the same detec
 aircraft (the detector is trained on every asset class) or, for the oracle, in the labels' boxes.
 This stage places them:
 
-1. each box gets a deck position in its camera (:mod:`patriot.geometry.ground_point`): a person
+1. a person box whose top and bottom both show is kept only where its pixel height is a person's
+   at the range its foot ray gives (``person_height``, :mod:`patriot.geometry.person_height`;
+   None: every person box is kept);
+2. each box gets a deck position in its camera (:mod:`patriot.geometry.ground_point`): a person
    from the foot and head rays of an upright body of :data:`~patriot.geometry.ground_point.
    PERSON_HEIGHT_M`, a vehicle from its cuboid fitted to the box (:data:`VEHICLE_SIZES`); the
    covariance follows from the box edges' σ (``edge_sigma_px``, or ``edge_sigma_fraction`` × the
    box height when larger: a detector's box edges are that loose);
-2. a person whose head is in view also gets a jersey reading (:mod:`patriot.pipelines.jersey`)
+3. a person whose head is in view also gets a jersey reading (:mod:`patriot.pipelines.jersey`)
    when the images are given;
-3. one camera's two boxes on one asset (:func:`patriot.tracking.fusion.suppress_duplicates`) are
+4. one camera's two boxes on one asset (:func:`patriot.tracking.fusion.suppress_duplicates`) are
    cut to the most confident, then each class's camera poses are grouped across cameras on the deck
    (:func:`patriot.tracking.fusion.cluster_camera_poses`, ``person_gate_m`` / ``vehicle_gate_m``)
    and fused by their covariances (:func:`~patriot.tracking.fusion.fuse_cluster`); the fused
    person's ``role`` is the jersey colour its cameras' readings agree on most (their shares summed).
 
-4. each fused vehicle gets its heading axis (yaw modulo 180°) where the cuboid fitted to all its
+5. each fused vehicle gets its heading axis (yaw modulo 180°) where the cuboid fitted to all its
    boxes at once tells it (:mod:`patriot.pipelines.vehicle_heading`, ``heading``); the tracker
    picks the end in front from the motion (:mod:`patriot.tracking.vehicle_front`);
 
-5. where the images are given, each fused vehicle's pose is refined by the outline fit with its
+6. where the images are given, each fused vehicle's pose is refined by the outline fit with its
    own mesh (:mod:`patriot.pipelines.vehicle_outline`, ``vehicle_outline``; the aircraft of the
    time step and the other vehicles block the edges they cover), which also names its front where
    the fit tells it; the boxes' pose stands where no fit is trusted.
@@ -42,6 +45,7 @@ from patriot.assets import load_vehicle, vehicle_classes
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
 from patriot.geometry.ground_point import BoxEnds, GroundPoint, ends_inside_image, place_cuboid, place_upright
+from patriot.geometry.person_height import PersonHeightGate
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.jersey import classify_jersey
 from patriot.pipelines.vehicle_heading import HeadingConfig, add_vehicle_headings
@@ -78,7 +82,8 @@ class GroundConfig:
     """The placement's settings: box edge σ in pixels (``edge_sigma_px``, or ``edge_sigma_fraction``
     × the box height where larger), the fusion gates and duplicate radii in metres, and whether to
     read the jerseys (``roles``); ``heading``: when a vehicle's heading axis counts as known;
-    ``vehicle_outline``: the vehicles' outline fit (``enabled`` False: the boxes' pose alone)."""
+    ``vehicle_outline``: the vehicles' outline fit (``enabled`` False: the boxes' pose alone);
+    ``person_height``: the height check of person boxes (None: none)."""
 
     edge_sigma_px: float = 1.0
     edge_sigma_fraction: float = 0.05
@@ -89,6 +94,7 @@ class GroundConfig:
     roles: bool = True
     heading: HeadingConfig = field(default_factory=HeadingConfig)
     vehicle_outline: VehicleOutlineConfig = field(default_factory=VehicleOutlineConfig)
+    person_height: PersonHeightGate | None = None
 
 
 @dataclass
@@ -116,12 +122,20 @@ class GroundAssetPlacer:
         cameras: dict[str, Camera],
         images: dict[str, np.ndarray] | None = None,
     ) -> list[DeckPose]:
-        """Each placed box as a pose with ``camera``, ``box`` and, for a person whose head shows
-        in a given image, ``role`` and ``role_share``; for a vehicle, ``edges_seen`` and
-        ``edge_sigma_px`` (its heading fit's input)."""
+        """Each placed box (a person box only where ``person_height``, when set, finds it
+        plausible) as a pose with ``camera``, ``box`` and, for a person whose head shows in a given
+        image, ``role`` and ``role_share``; for a vehicle, ``edges_seen`` and ``edge_sigma_px``
+        (its heading fit's input)."""
         poses = []
+        gate = self.config.person_height
         for box in boxes:
             camera = cameras[box.camera]
+            if (
+                gate is not None
+                and box.class_name == PERSON_CLASS
+                and not gate.plausible(camera, box.box, box.ends)
+            ):
+                continue
             point = self.place(box, camera)
             if point is None or not np.all(np.isfinite(point.covariance)):
                 continue

@@ -1,0 +1,131 @@
+"""Is a box as tall as a person standing where its foot ray meets the deck?
+
+A person box's foot point (bottom centre) gives, through the camera, the deck point where the body
+stands (:func:`patriot.geometry.camera.pixels_to_deck`); an upright body of ``height_m`` standing
+there has a known height in that camera's image (:func:`expected_person_height_px`: the foot
+ray's deck point and the top of the head above the body's far side, both projected with the
+camera model, :func:`patriot.geometry.camera.project_points`, OpenCV's ``projectPoints``). A crew
+member far off is small but as small as his range says; a deck light, a glint or a marking that
+the detector takes for a person is a few pixels tall wherever its foot ray lands, far shorter
+than a person there.
+
+:class:`PersonHeightGate` compares the two: a box is plausible when its pixel height lies within
+``tolerance_sigma`` σ of the expected height, σ the spread the box would have for a true person:
+
+    σ² = box_sigma_px² + (box_sigma_fraction · h)² + (height_sigma_m / height_m · h)²
+
+with h the expected height in pixels. The first two terms are the people detector's box-height
+error against the renderer's truth boxes (``benchmarks/people_box_height.py``, its JSON in
+``benchmarks/results/people_box_height.json``), measured on the validation renders at 1920×1080
+(the detector sees them at 960 px wide): a floor of about 1 px and about 8 % of the height, the
+spread of the truth box's own height about the upright model included (walking legs, the
+helmet); the third is the spread of body heights across the crew
+(:data:`~patriot.geometry.ground_point.PERSON_HEIGHT_SIGMA_M`). A box is judged only when both
+its top and bottom are its own (not cut by the image border or an occluder): a person whose feet
+or head are hidden has a short box for a reason the height cannot tell.
+
+Boxes are [x0, y0, x1, y1] in pixels (SPEC 1 convention), deck points in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from patriot.errors import PatriotError
+from patriot.geometry.camera import Camera, pixel_rays, project_points
+from patriot.geometry.ground_point import (
+    PERSON_FOOTPRINT_RADIUS_M,
+    PERSON_HEIGHT_M,
+    PERSON_HEIGHT_SIGMA_M,
+    BoxEnds,
+    ends_inside_image,
+    foot_point,
+)
+
+
+def expected_person_height_px(
+    camera: Camera,
+    foot_px: np.ndarray,
+    *,
+    height_m: float = PERSON_HEIGHT_M,
+    footprint_radius_m: float = PERSON_FOOTPRINT_RADIUS_M,
+) -> np.ndarray:
+    """(n,) image heights in pixels of upright bodies of ``height_m`` whose boxes' foot points are
+    ``foot_px`` (n, 2): the foot ray meets the deck at the near edge of the footprint, the box's
+    top is the head's far edge (``2 · footprint_radius_m`` further along the ray's azimuth,
+    ``height_m`` up), as :func:`patriot.geometry.ground_point.place_upright` models a box. NaN
+    where the foot ray misses the deck in front of the camera or the head is behind it."""
+    foot_px = np.asarray(foot_px, dtype=float).reshape(-1, 2)
+    if len(foot_px) == 0:
+        return np.zeros(0)
+    centre, directions = pixel_rays(camera, foot_px)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reach = -centre[2] / directions[:, 2]
+    hits = np.isfinite(reach) & (reach > 0.0)
+    near = centre + np.where(hits, reach, np.nan)[:, None] * directions
+    horizontal = near[:, :2] - centre[:2]
+    horizontal /= np.maximum(np.linalg.norm(horizontal, axis=1, keepdims=True), 1e-12)
+    top = near + np.column_stack([2.0 * footprint_radius_m * horizontal, np.full(len(near), height_m)])
+    pixels, depth = project_points(camera, np.concatenate([near, top]))
+    n = len(foot_px)
+    height = pixels[:n, 1] - pixels[n:, 1]
+    valid = hits & (depth[:n] > 0) & (depth[n:] > 0)
+    return np.where(valid, height, np.nan)
+
+
+@dataclass(frozen=True)
+class PersonHeightGate:
+    """Whether person boxes are as tall as a person at the range their foot rays give (module
+    docstring). ``box_sigma_px`` and ``box_sigma_fraction``: the 1σ of a true person box's height
+    about the model, pixels and share of the expected height; ``tolerance_sigma``: how many σ a
+    box may be off; the body's ``height_m``, ``height_sigma_m`` and ``footprint_radius_m`` in
+    metres."""
+
+    box_sigma_px: float = 0.4
+    box_sigma_fraction: float = 0.175
+    tolerance_sigma: float = 3.0
+    height_m: float = PERSON_HEIGHT_M
+    height_sigma_m: float = PERSON_HEIGHT_SIGMA_M
+    footprint_radius_m: float = PERSON_FOOTPRINT_RADIUS_M
+
+    def __post_init__(self) -> None:
+        values = (self.box_sigma_px, self.box_sigma_fraction, self.height_sigma_m, self.footprint_radius_m)
+        if not all(math.isfinite(v) and v >= 0.0 for v in values):
+            raise PatriotError("person height gate: sigmas and footprint radius must be numbers >= 0")
+        if not (math.isfinite(self.height_m) and self.height_m > 0.0):
+            raise PatriotError(f"person height gate: height_m {self.height_m!r} must be > 0")
+        if not (math.isfinite(self.tolerance_sigma) and self.tolerance_sigma > 0.0):
+            raise PatriotError(f"person height gate: tolerance_sigma {self.tolerance_sigma!r} must be > 0")
+
+    def expected(self, camera: Camera, boxes: np.ndarray) -> np.ndarray:
+        """(n,) expected pixel heights of boxes (n, 4) (NaN: the foot ray misses the deck)."""
+        boxes = np.asarray(boxes, dtype=float).reshape(-1, 4)
+        feet = np.array([foot_point(b) for b in boxes]).reshape(-1, 2)
+        return expected_person_height_px(
+            camera, feet, height_m=self.height_m, footprint_radius_m=self.footprint_radius_m
+        )
+
+    def sigma_px(self, expected_px: np.ndarray) -> np.ndarray:
+        """(n,) the 1σ in pixels of a true person box's height about ``expected_px`` (n,)."""
+        h = np.asarray(expected_px, dtype=float)
+        relative2 = self.box_sigma_fraction**2 + (self.height_sigma_m / self.height_m) ** 2
+        return np.sqrt(self.box_sigma_px**2 + relative2 * h**2)
+
+    def z_scores(self, camera: Camera, boxes: np.ndarray) -> np.ndarray:
+        """(n,) (box height − expected height) / σ of boxes (n, 4) (NaN: the foot ray misses)."""
+        boxes = np.asarray(boxes, dtype=float).reshape(-1, 4)
+        expected = self.expected(camera, boxes)
+        return (boxes[:, 3] - boxes[:, 1] - expected) / self.sigma_px(expected)
+
+    def plausible(self, camera: Camera, box: np.ndarray, ends: BoxEnds | None = None) -> bool:
+        """Whether one box (4,) may be a person: True when its top or bottom is not its own
+        (``ends``; default: the edges inside the image), else whether its height is within
+        ``tolerance_sigma`` σ of the expected one (False where its foot ray misses the deck)."""
+        ends = ends or ends_inside_image(np.asarray(box, dtype=float), camera)
+        if not (ends.top and ends.bottom):
+            return True
+        z = float(self.z_scores(camera, box)[0])
+        return bool(math.isfinite(z) and abs(z) <= self.tolerance_sigma)
