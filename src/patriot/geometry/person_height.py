@@ -7,7 +7,9 @@ ray's deck point and the top of the head above the body's far side, both project
 camera model, :func:`patriot.geometry.camera.project_points`, OpenCV's ``projectPoints``). A crew
 member far off is small but as small as his range says; a deck light, a glint or a marking that
 the detector takes for a person is a few pixels tall wherever its foot ray lands, far shorter
-than a person there.
+than a person there, unless it lies so far off that a person there is as small: the deck-edge
+lights at the stern, 160 m from the aft island camera, are 6 px tall in its 960×540 image and so
+would a person standing there be; no height tells those apart.
 
 :class:`PersonHeightGate` compares the two: a box is plausible when its pixel height lies within
 ``tolerance_sigma`` σ of the expected height, σ the spread the box would have for a true person:
@@ -15,12 +17,16 @@ than a person there.
     σ² = box_sigma_px² + (box_sigma_fraction · h)² + (height_sigma_m / height_m · h)²
 
 with h the expected height in pixels. The first two terms are the people detector's box-height
-error against the renderer's truth boxes (``benchmarks/people_box_height.py``, its JSON in
-``benchmarks/results/people_box_height.json``), measured on the validation renders at 1920×1080
-(the detector sees them at 960 px wide): a floor of about 1 px and about 8 % of the height, the
-spread of the truth box's own height about the upright model included (walking legs, the
-helmet); the third is the spread of body heights across the crew
-(:data:`~patriot.geometry.ground_point.PERSON_HEIGHT_SIGMA_M`). A box is judged only when both
+error about the model, fitted to its boxes on the validation renders against the renderer's
+truth boxes (``benchmarks/people_box_height.py``, its JSON in
+``benchmarks/results/people_box_height.json``: the detected box's height minus the expected one
+at its own foot ray, robust σ per height bin, ``σ² = a² + c² h²`` by non-negative least squares):
+at 1920×1080 no floor and 17.5 % of the height, at 960×540 0.37 px and 14.8 % (the detector sees
+both at 960 px wide); the defaults take the larger of each, 0.4 px and 17.5 %. The truth boxes
+themselves spread 0.1–0.6 px (σ) about the upright model, so nearly all of it is the detector's.
+The third term is the spread of body heights across the crew
+(:data:`~patriot.geometry.ground_point.PERSON_HEIGHT_SIGMA_M`). ``tolerance_sigma`` 3 passes every
+matched true person box of those renders at the fitted σ. A box is judged only when both
 its top and bottom are its own (not cut by the image border or an occluder): a person whose feet
 or head are hidden has a short box for a reason the height cannot tell.
 

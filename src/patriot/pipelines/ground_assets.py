@@ -5,8 +5,8 @@ aircraft (the detector is trained on every asset class) or, for the oracle, in t
 This stage places them:
 
 1. a person box whose top and bottom both show is kept only where its pixel height is a person's
-   at the range its foot ray gives (``person_height``, :mod:`patriot.geometry.person_height`;
-   None: every person box is kept);
+   at the range its foot ray gives (``person_height``, :mod:`patriot.geometry.person_height`; the
+   oracle's labelled boxes skip it);
 2. each box gets a deck position in its camera (:mod:`patriot.geometry.ground_point`): a person
    from the foot and head rays of an upright body of :data:`~patriot.geometry.ground_point.
    PERSON_HEIGHT_M`, a vehicle from its cuboid fitted to the box (:data:`VEHICLE_SIZES`); the
@@ -83,7 +83,9 @@ class GroundConfig:
     × the box height where larger), the fusion gates and duplicate radii in metres, and whether to
     read the jerseys (``roles``); ``heading``: when a vehicle's heading axis counts as known;
     ``vehicle_outline``: the vehicles' outline fit (``enabled`` False: the boxes' pose alone);
-    ``person_height``: the height check of person boxes (None: none)."""
+    ``person_height``: the height check of person boxes (None: none; on by default: on the
+    validation crew renders it drops the boxes that would pull a person's track off, with no
+    more ghosts, ``benchmarks/people_step_blame.py`` and ``benchmarks/people_ghosts.py``)."""
 
     edge_sigma_px: float = 1.0
     edge_sigma_fraction: float = 0.05
@@ -94,7 +96,7 @@ class GroundConfig:
     roles: bool = True
     heading: HeadingConfig = field(default_factory=HeadingConfig)
     vehicle_outline: VehicleOutlineConfig = field(default_factory=VehicleOutlineConfig)
-    person_height: PersonHeightGate | None = None
+    person_height: PersonHeightGate | None = field(default_factory=PersonHeightGate)
 
 
 @dataclass

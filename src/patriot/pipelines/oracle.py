@@ -63,9 +63,15 @@ class OraclePipeline:
         self.min_keypoints = int(min_keypoints)
         self.name = "oracle"
         self._aircraft = set(aircraft_classes())
-        # truth boxes: their edges are known to the noise (and the half pixel of the id image's grid)
+        # truth boxes: their edges are known to the noise (and the half pixel of the id image's
+        # grid); every labelled person box is a person, so no height check
         self.ground = GroundAssetPlacer(
-            GroundConfig(edge_sigma_px=max(self.noise_px, 0.5), edge_sigma_fraction=0.0, roles=roles)
+            GroundConfig(
+                edge_sigma_px=max(self.noise_px, 0.5),
+                edge_sigma_fraction=0.0,
+                roles=roles,
+                person_height=None,
+            )
         )
 
     def keypoints(self, frame_set: FrameSet) -> list[Keypoints]:
