@@ -720,10 +720,13 @@ def people_step_blame_table() -> str:
         "ID switches",
     ]
     rows = []
-    rules = (("other_person_boxes_rule", "other person boxes"), ("in_use", "people detector"))
+    rules = [(data, "other_person_boxes_rule", "other person boxes"), (data, "in_use", "people detector")]
+    if (RESULTS / "people_step_blame_no_height_gate.json").is_file():
+        ungated = benchmark("people_step_blame_no_height_gate.json")
+        rules.append((ungated, "in_use", "people detector, no height check"))
     for index, dataset in enumerate(data["datasets"]):
-        for key, label in rules:
-            rule = data[key]
+        for source, key, label in rules:
+            rule = source[key]
             row = rule["datasets"][index]
             rows.append(
                 (
@@ -739,7 +742,8 @@ def people_step_blame_table() -> str:
     first = data["datasets"][0]
     caption = (
         f"{data['pipeline']}; {', '.join(first['cameras'])} at {resolution(first['resolution'])}; "
-        "person rule: birth confidence × hits to confirm of the first steps; causes in person-steps."
+        "person rule: birth confidence × hits to confirm of the first steps; causes in person-steps; "
+        "person boxes through the height check (`geometry/person_height.py`) but in the rows that say none."
     )
     return markdown(header, rows) + "\n\n" + caption
 
@@ -761,10 +765,72 @@ def people_ghosts_table() -> str:
             )
         )
     caption = (
-        f"people detector at {data['people_score_threshold']:g}, ground stage, the run's tracker; "
+        f"people detector at {data['people_score_threshold']:g}, ground stage"
+        f"{' with the person height check' if data.get('person_height_gate') else ''}, the run's tracker; "
         "the first two rows: the rule for other person boxes, the rule in use."
     )
     return markdown(header, rows) + "\n\n" + caption
+
+
+def people_box_height_table() -> str:
+    """``benchmarks/people_box_height.py``: the people detector's box-height error against the
+    truth boxes per truth-height bin and image size, and the share of true and false person boxes
+    the person height check passes at each tolerance."""
+    data = benchmark("people_box_height.json")
+    header = [
+        "image",
+        "truth box px",
+        "boxes",
+        "detected − truth px: median / σ",
+        "truth − model px: median / σ",
+        "detected − model px: median / σ",
+    ]
+    rows = []
+    for size, found in data["by_image_size"].items():
+        for row in found["bins"]:
+            low, high = row["truth_height_px"]
+            rows.append(
+                (
+                    resolution(size),
+                    f"{low:g}–{high:g}" if high is not None else f"{low:g}+",
+                    str(row["gate"]["count"]),
+                    *(
+                        pair(row[k]["median_px"], row[k]["sigma_px"], 1)
+                        for k in ("detector", "model", "gate")
+                    ),
+                )
+            )
+    shipped = data["shipped_gate"]
+    check = [
+        "image",
+        "fitted σ: floor px / share",
+        "tolerance σ",
+        "% true boxes passed",
+        "false boxes passed",
+    ]
+    checks = []
+    for size, found in data["by_image_size"].items():
+        fitted = found["fitted"]
+        false_count = len(found["false_boxes"])
+        for row in found["shipped_gate_pass"]:
+            passed = row["false_boxes_passed_pct"]
+            checks.append(
+                (
+                    resolution(size),
+                    f"{fitted['box_sigma_px']:.2f} / {100 * fitted['box_sigma_fraction']:.1f} %",
+                    f"{row['tolerance_sigma']:g}",
+                    cell(row["true_boxes_passed_pct"], 1),
+                    "—" if passed is None else f"{round(passed * false_count / 100)} of {false_count}",
+                )
+            )
+    names = ", ".join(f"`{d['dataset']}`" for d in data["datasets"])
+    caption = (
+        f"{names}; people detector at {data['people_score_threshold']:g}; whole truth boxes matched one-to-one at IoU "
+        f">= {data['iou']:g}; σ: 1.4826 × MAD; model: an upright {shipped['height_m']:g} m body at the foot ray's "
+        f"range. The passes: at the shipped check's σ (floor {shipped['box_sigma_px']:g} px, "
+        f"{100 * shipped['box_sigma_fraction']:g} % of the height, the body heights' spread)."
+    )
+    return markdown(header, rows) + "\n\n" + markdown(check, checks) + "\n\n" + caption
 
 
 def people_detector_table() -> str:

@@ -312,7 +312,12 @@ MARKER = re.compile(r"<!-- ([a-z0-9-]+):begin -->")
 BUILTIN = ("builtin/oracle/metrics.json",)
 TOPDOWN = ("builtin/hrnet*/metrics.json", "builtin/encdec*/metrics.json")
 POORER = ("builtin-degraded/*/metrics.json", "builtin-harsh/*/metrics.json")
-CREW = ("crew-noon/oracle*/metrics.json", "crew-dusk/oracle*/metrics.json", "crew-noon/hrnet*/metrics.json")
+CREW = (
+    "crew-noon/oracle*/metrics.json",
+    "crew-dusk/oracle*/metrics.json",
+    "crew-noon/hrnet*/metrics.json",
+    "crew-dusk/hrnet*/metrics.json",
+)
 BOTTOMUP = ("builtin/pifpaf*/metrics.json", "builtin/higherhrnet*/metrics.json")
 
 README_BLOCKS = (GeneratedBlock("results", table),)
@@ -343,6 +348,7 @@ RESULTS_DOC_BLOCKS = (
     GeneratedBlock("people-detector", doc_tables.people_detector_table),
     GeneratedBlock("people-step-blame", doc_tables.people_step_blame_table),
     GeneratedBlock("people-ghosts", doc_tables.people_ghosts_table),
+    GeneratedBlock("people-box-height", doc_tables.people_box_height_table),
     GeneratedBlock("jerseys", doc_tables.jersey_table),
     GeneratedBlock("vehicle-heading", doc_tables.vehicle_heading_table),
     GeneratedBlock(
