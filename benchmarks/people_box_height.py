@@ -10,8 +10,8 @@ on every edge: no occluder cut them) count. For each matched pair:
 
 - ``detector``: the detected box's height − the truth box's height, px;
 - ``model``: the truth box's height − the expected height of an upright body of
-  :data:`~patriot.geometry.ground_point.PERSON_HEIGHT_M` at the truth box's foot ray
-  (:func:`~patriot.geometry.person_height.expected_person_height_px`), px;
+  :data:`~patriot.geometry.ground_point.PERSON_HEIGHT_M` facing the camera at the truth box's
+  foot ray (:func:`~patriot.geometry.person_height.expected_person_height_px`), px;
 - ``gate``: the detected box's height − the expected height at the detected box's foot ray, px:
   what :class:`~patriot.geometry.person_height.PersonHeightGate` sees of a true person.
 
@@ -21,7 +21,8 @@ to the ``gate`` bins' σ² by SciPy's non-negative least squares (``scipy.optimi
 by their counts: ``a`` is ``box_sigma_px``, and ``box_sigma_fraction`` = √(c² − (σ_H / H)²) (the
 body-height term is the gate's own). Detected boxes that overlap no labelled person at IoU 0.1
 are false boxes; for them and for the true ones, the share that the gate (at the fitted σ, and at
-the shipped :class:`PersonHeightGate`) passes at each of ``TOLERANCES``.
+the shipped :class:`PersonHeightGate`) passes at each of ``TOLERANCES``: within that many σ of the
+expected range (the body facing the camera to side-on).
 
     PYTHONPATH=src .venv/bin/python benchmarks/people_box_height.py --threads 1 \
         --data RENDERED_VAL_CREW_TOW_BOW RENDERED_VAL_CREW_WAIST ...
@@ -67,6 +68,7 @@ class TruePersonBox:
     detected_px: float
     expected_at_truth_px: float
     expected_at_detected_px: float
+    expected_side_on_at_detected_px: float
     detected_box: list[float]
     score: float
 
@@ -80,6 +82,7 @@ class FalsePersonBox:
     camera: str
     detected_px: float
     expected_px: float
+    expected_side_on_px: float
     score: float
     box: list[float]
 
@@ -107,6 +110,7 @@ def collect(dataset: RenderedDataset, stage, gate: PersonHeightGate, iou: float)
                     continue
                 detected = detections.boxes[j]
                 expected = gate.expected(camera, np.stack([box.bbox, detected]))
+                side_on = gate.expected(camera, detected, gate.body_radius_m)
                 true_rows.append(
                     TruePersonBox(
                         name,
@@ -115,6 +119,7 @@ def collect(dataset: RenderedDataset, stage, gate: PersonHeightGate, iou: float)
                         float(detected[3] - detected[1]),
                         float(expected[0]),
                         float(expected[1]),
+                        float(side_on[0]),
                         [round(float(v), 1) for v in detected],
                         float(detections.confidence[j]),
                     )
@@ -128,6 +133,7 @@ def collect(dataset: RenderedDataset, stage, gate: PersonHeightGate, iou: float)
                         camera_name,
                         float(box[3] - box[1]),
                         float(gate.expected(camera, box)[0]),
+                        float(gate.expected(camera, box, gate.body_radius_m)[0]),
                         float(detections.confidence[j]),
                         [round(float(v), 1) for v in box],
                     )
@@ -188,16 +194,35 @@ def fit_sigma(bins: list[dict[str, object]], gate: PersonHeightGate) -> PersonHe
     )
 
 
-def pass_rates(gate: PersonHeightGate, true_rows, false_rows) -> list[dict[str, object]]:
-    """Share of true and of false boxes within each tolerance of ``TOLERANCES``."""
+def passes(gate: PersonHeightGate, row: TruePersonBox) -> bool:
+    """Whether ``gate`` passes one true person's detected box."""
+    narrow, wide = row.expected_at_detected_px, row.expected_side_on_at_detected_px
+    z = gate.z_from_heights(
+        np.array([row.detected_px]), np.array([min(narrow, wide)]), np.array([max(narrow, wide)])
+    )
+    return bool(abs(float(z[0])) <= gate.tolerance_sigma)
 
-    def z(detected: np.ndarray, expected: np.ndarray) -> np.ndarray:
-        return (detected - expected) / gate.sigma_px(expected)
+
+def pass_rates(gate: PersonHeightGate, true_rows, false_rows) -> list[dict[str, object]]:
+    """Share of true and of false boxes within each tolerance of ``TOLERANCES`` of the expected
+    range (the body facing the camera to side-on, :meth:`PersonHeightGate.z_from_heights`)."""
+
+    def z(height, narrow, wide) -> np.ndarray:
+        narrow, wide = np.array(narrow, float), np.array(wide, float)
+        return gate.z_from_heights(
+            np.array(height, float), np.minimum(narrow, wide), np.maximum(narrow, wide)
+        )
 
     true_z = z(
-        np.array([r.detected_px for r in true_rows]), np.array([r.expected_at_detected_px for r in true_rows])
+        [r.detected_px for r in true_rows],
+        [r.expected_at_detected_px for r in true_rows],
+        [r.expected_side_on_at_detected_px for r in true_rows],
     )
-    false_z = z(np.array([r.detected_px for r in false_rows]), np.array([r.expected_px for r in false_rows]))
+    false_z = z(
+        [r.detected_px for r in false_rows],
+        [r.expected_px for r in false_rows],
+        [r.expected_side_on_px for r in false_rows],
+    )
     rows = []
     for k in TOLERANCES:
         rows.append(
@@ -267,15 +292,7 @@ def main(argv: list[str] | None = None) -> int:
                 "fitted_gate_pass": pass_rates(fitted, true_rows, false_rows),
                 "shipped_gate_pass": pass_rates(shipped, true_rows, false_rows),
                 "false_boxes": [asdict(r) for r in false_rows],
-                "true_boxes_outside_shipped_gate": [
-                    asdict(r)
-                    for r in true_rows
-                    if abs(
-                        (r.detected_px - r.expected_at_detected_px)
-                        / float(shipped.sigma_px(np.array(r.expected_at_detected_px)))
-                    )
-                    > shipped.tolerance_sigma
-                ],
+                "true_boxes_outside_shipped_gate": [asdict(r) for r in true_rows if not passes(shipped, r)],
             }
             print(json.dumps({size: {k: v for k, v in sizes[size].items() if "boxes" not in k}}), flush=True)
     except PatriotError as error:

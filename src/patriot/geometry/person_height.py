@@ -12,7 +12,11 @@ lights at the stern, 160 m from the aft island camera, are 6 px tall in its 960�
 would a person standing there be; no height tells those apart.
 
 :class:`PersonHeightGate` compares the two: a box is plausible when its pixel height lies within
-``tolerance_sigma`` σ of the expected height, σ the spread the box would have for a true person:
+``tolerance_sigma`` σ of the expected height, σ the spread the box would have for a true person.
+The expected height is a range: the box spans the body's depth along the line of sight as well as
+its height, and that depth runs from the boots' (facing the camera) to the arms' span (side-on);
+where a camera looks steeply down on a person the two differ by much, elsewhere by little. Below
+the range or above it, the distance to it counts in σ of its end:
 
     σ² = box_sigma_px² + (box_sigma_fraction · h)² + (height_sigma_m / height_m · h)²
 
@@ -51,6 +55,8 @@ from patriot.geometry.ground_point import (
     foot_point,
 )
 
+RING_POINTS = 16  # points on each of the body's foot and head circles
+
 
 def expected_person_height_px(
     camera: Camera,
@@ -59,11 +65,13 @@ def expected_person_height_px(
     height_m: float = PERSON_HEIGHT_M,
     footprint_radius_m: float = PERSON_FOOTPRINT_RADIUS_M,
 ) -> np.ndarray:
-    """(n,) image heights in pixels of upright bodies of ``height_m`` whose boxes' foot points are
-    ``foot_px`` (n, 2): the foot ray meets the deck at the near edge of the footprint, the box's
-    top is the head's far edge (``2 · footprint_radius_m`` further along the ray's azimuth,
-    ``height_m`` up), as :func:`patriot.geometry.ground_point.place_upright` models a box. NaN
-    where the foot ray misses the deck in front of the camera or the head is behind it."""
+    """(n,) image heights in pixels of upright bodies whose boxes' foot points are ``foot_px``
+    (n, 2): each body a vertical cylinder of radius ``footprint_radius_m`` and ``height_m`` tall
+    whose near edge (toward the camera, along the foot ray's azimuth) stands where the foot ray
+    meets the deck, as :func:`patriot.geometry.ground_point.place_upright` models a box; its
+    height is the span of image rows over :data:`RING_POINTS` points on each of its foot and head
+    circles (so the body's width counts where the image's verticals lean, toward its edges). NaN
+    where the foot ray misses the deck in front of the camera or a point lies behind it."""
     foot_px = np.asarray(foot_px, dtype=float).reshape(-1, 2)
     if len(foot_px) == 0:
         return np.zeros(0)
@@ -74,12 +82,25 @@ def expected_person_height_px(
     near = centre + np.where(hits, reach, np.nan)[:, None] * directions
     horizontal = near[:, :2] - centre[:2]
     horizontal /= np.maximum(np.linalg.norm(horizontal, axis=1, keepdims=True), 1e-12)
-    top = near + np.column_stack([2.0 * footprint_radius_m * horizontal, np.full(len(near), height_m)])
-    pixels, depth = project_points(camera, np.concatenate([near, top]))
-    n = len(foot_px)
-    height = pixels[:n, 1] - pixels[n:, 1]
-    valid = hits & (depth[:n] > 0) & (depth[n:] > 0)
+    middle = near[:, :2] + footprint_radius_m * horizontal  # (n, 2) the body's axis on the deck
+    angles = np.linspace(0.0, 2.0 * math.pi, RING_POINTS, endpoint=False)
+    ring = footprint_radius_m * np.column_stack([np.cos(angles), np.sin(angles)])  # (k, 2)
+    n, k = len(foot_px), len(angles)
+    xy = (middle[:, None, :] + ring[None, :, :]).reshape(-1, 2)  # (n·k, 2)
+    points = np.concatenate(
+        [np.column_stack([xy, np.zeros(n * k)]), np.column_stack([xy, np.full(n * k, height_m)])]
+    )
+    pixels, depth = project_points(camera, points)
+    rows = pixels[:, 1].reshape(2, n, k)
+    height = rows.max(axis=(0, 2)) - rows.min(axis=(0, 2))
+    valid = hits & np.all(depth.reshape(2, n, k) > 0, axis=(0, 2))
     return np.where(valid, height, np.nan)
+
+
+# The widest half-extent of a crew member about his centre, metres: the arms' outer edges (the
+# renderer's body: a 0.46 m torso with 0.12 m arms beside it), his depth along a camera's line of
+# sight when he stands side-on to it.
+PERSON_BODY_RADIUS_M = 0.36
 
 
 @dataclass(frozen=True)
@@ -87,8 +108,9 @@ class PersonHeightGate:
     """Whether person boxes are as tall as a person at the range their foot rays give (module
     docstring). ``box_sigma_px`` and ``box_sigma_fraction``: the 1σ of a true person box's height
     about the model, pixels and share of the expected height; ``tolerance_sigma``: how many σ a
-    box may be off; the body's ``height_m``, ``height_sigma_m`` and ``footprint_radius_m`` in
-    metres."""
+    box may be off; the body's ``height_m`` and ``height_sigma_m``, and its half-depth along the
+    line of sight, from ``footprint_radius_m`` (facing the camera) to ``body_radius_m``
+    (side-on), metres."""
 
     box_sigma_px: float = 0.4
     box_sigma_fraction: float = 0.175
@@ -96,23 +118,34 @@ class PersonHeightGate:
     height_m: float = PERSON_HEIGHT_M
     height_sigma_m: float = PERSON_HEIGHT_SIGMA_M
     footprint_radius_m: float = PERSON_FOOTPRINT_RADIUS_M
+    body_radius_m: float = PERSON_BODY_RADIUS_M
 
     def __post_init__(self) -> None:
         values = (self.box_sigma_px, self.box_sigma_fraction, self.height_sigma_m, self.footprint_radius_m)
         if not all(math.isfinite(v) and v >= 0.0 for v in values):
             raise PatriotError("person height gate: sigmas and footprint radius must be numbers >= 0")
+        if not (math.isfinite(self.body_radius_m) and self.body_radius_m >= self.footprint_radius_m):
+            raise PatriotError("person height gate: body_radius_m must be a number >= footprint_radius_m")
         if not (math.isfinite(self.height_m) and self.height_m > 0.0):
             raise PatriotError(f"person height gate: height_m {self.height_m!r} must be > 0")
         if not (math.isfinite(self.tolerance_sigma) and self.tolerance_sigma > 0.0):
             raise PatriotError(f"person height gate: tolerance_sigma {self.tolerance_sigma!r} must be > 0")
 
-    def expected(self, camera: Camera, boxes: np.ndarray) -> np.ndarray:
-        """(n,) expected pixel heights of boxes (n, 4) (NaN: the foot ray misses the deck)."""
+    def expected(self, camera: Camera, boxes: np.ndarray, radius_m: float | None = None) -> np.ndarray:
+        """(n,) expected pixel heights of boxes (n, 4) for a body whose half-depth along the line
+        of sight is ``radius_m`` (default ``footprint_radius_m``; NaN: the foot ray misses the deck)."""
         boxes = np.asarray(boxes, dtype=float).reshape(-1, 4)
         feet = np.array([foot_point(b) for b in boxes]).reshape(-1, 2)
-        return expected_person_height_px(
-            camera, feet, height_m=self.height_m, footprint_radius_m=self.footprint_radius_m
-        )
+        radius = self.footprint_radius_m if radius_m is None else radius_m
+        return expected_person_height_px(camera, feet, height_m=self.height_m, footprint_radius_m=radius)
+
+    def expected_range(self, camera: Camera, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """((n,), (n,)) the least and the most expected pixel heights of boxes (n, 4), over the
+        body's half-depths from ``footprint_radius_m`` to ``body_radius_m`` (they differ where a
+        camera looks steeply down on the body; NaN: the foot ray misses the deck)."""
+        narrow = self.expected(camera, boxes)
+        wide = self.expected(camera, boxes, self.body_radius_m)
+        return np.minimum(narrow, wide), np.maximum(narrow, wide)
 
     def sigma_px(self, expected_px: np.ndarray) -> np.ndarray:
         """(n,) the 1σ in pixels of a true person box's height about ``expected_px`` (n,)."""
@@ -120,16 +153,25 @@ class PersonHeightGate:
         relative2 = self.box_sigma_fraction**2 + (self.height_sigma_m / self.height_m) ** 2
         return np.sqrt(self.box_sigma_px**2 + relative2 * h**2)
 
+    def z_from_heights(self, height_px: np.ndarray, low_px: np.ndarray, high_px: np.ndarray) -> np.ndarray:
+        """(n,) how many σ box heights (n,) lie outside their expected ranges [low, high] (n,):
+        (height − low) / σ(low) below, (height − high) / σ(high) above, 0 inside."""
+        height = np.asarray(height_px, dtype=float)
+        below = (height - low_px) / self.sigma_px(low_px)
+        above = (height - high_px) / self.sigma_px(high_px)
+        return np.where(height < low_px, below, np.where(height > high_px, above, 0.0 * below))
+
     def z_scores(self, camera: Camera, boxes: np.ndarray) -> np.ndarray:
-        """(n,) (box height − expected height) / σ of boxes (n, 4) (NaN: the foot ray misses)."""
+        """(n,) how many σ the heights of boxes (n, 4) lie outside their expected ranges
+        (:meth:`z_from_heights`; NaN: the foot ray misses)."""
         boxes = np.asarray(boxes, dtype=float).reshape(-1, 4)
-        expected = self.expected(camera, boxes)
-        return (boxes[:, 3] - boxes[:, 1] - expected) / self.sigma_px(expected)
+        low, high = self.expected_range(camera, boxes)
+        return self.z_from_heights(boxes[:, 3] - boxes[:, 1], low, high)
 
     def plausible(self, camera: Camera, box: np.ndarray, ends: BoxEnds | None = None) -> bool:
         """Whether one box (4,) may be a person: True when its top or bottom is not its own
         (``ends``; default: the edges inside the image), else whether its height is within
-        ``tolerance_sigma`` σ of the expected one (False where its foot ray misses the deck)."""
+        ``tolerance_sigma`` σ of the expected range (False where its foot ray misses the deck)."""
         ends = ends or ends_inside_image(np.asarray(box, dtype=float), camera)
         if not (ends.top and ends.bottom):
             return True
