@@ -2,9 +2,10 @@
 
 A person box's foot point (bottom centre) gives, through the camera, the deck point where the body
 stands (:func:`patriot.geometry.camera.pixels_to_deck`); an upright body of ``height_m`` standing
-there has a known height in that camera's image (:func:`expected_person_height_px`: the foot
-ray's deck point and the top of the head above the body's far side, both projected with the
-camera model, :func:`patriot.geometry.camera.project_points`, OpenCV's ``projectPoints``). A crew
+there has a known height in that camera's image (:func:`expected_person_height_px`: an upright
+cylinder whose near edge stands on the foot ray's deck point, its foot and head circles projected
+with the camera model, :func:`patriot.geometry.camera.project_points`, OpenCV's
+``projectPoints``). A crew
 member far off is small but as small as his range says; a deck light, a glint or a marking that
 the detector takes for a person is a few pixels tall wherever its foot ray lands, far shorter
 than a person there, unless it lies so far off that a person there is as small: the deck-edge
@@ -25,14 +26,18 @@ error about the model, fitted to its boxes on the validation renders against the
 truth boxes (``benchmarks/people_box_height.py``, its JSON in
 ``benchmarks/results/people_box_height.json``: the detected box's height minus the expected one
 at its own foot ray, robust σ per height bin, ``σ² = a² + c² h²`` by non-negative least squares):
-at 1920×1080 no floor and 17.5 % of the height, at 960×540 0.37 px and 14.8 % (the detector sees
-both at 960 px wide); the defaults take the larger of each, 0.4 px and 17.5 %. The truth boxes
-themselves spread 0.1–0.6 px (σ) about the upright model, so nearly all of it is the detector's.
+at 1920×1080 no floor and 17.7 % of the height, at 960×540 0.24 px and 14.9 % (the detector sees
+both at 960 px wide); the defaults take the larger of each, rounded up: 0.25 px and 18 %. The
+truth boxes themselves spread 0.15–0.7 px (σ) about the upright model facing the camera, so
+nearly all of it is the detector's.
 The third term is the spread of body heights across the crew
 (:data:`~patriot.geometry.ground_point.PERSON_HEIGHT_SIGMA_M`). ``tolerance_sigma`` 3 passes every
 matched true person box of those renders at the fitted σ. A box is judged only when both
-its top and bottom are its own (not cut by the image border or an occluder): a person whose feet
-or head are hidden has a short box for a reason the height cannot tell.
+its top and bottom are its own (not cut by the image border or, where labels tell it, an
+occluder): a person whose feet or head are cut off has a short box for a reason the height cannot
+tell. A detector's box says nothing of occluders, so a person half hidden behind an aircraft or a
+tractor is judged on what shows: a box much shorter than a person there is dropped, as its foot
+ray would land beyond him.
 
 Boxes are [x0, y0, x1, y1] in pixels (SPEC 1 convention), deck points in metres.
 """
@@ -112,8 +117,8 @@ class PersonHeightGate:
     line of sight, from ``footprint_radius_m`` (facing the camera) to ``body_radius_m``
     (side-on), metres."""
 
-    box_sigma_px: float = 0.4
-    box_sigma_fraction: float = 0.175
+    box_sigma_px: float = 0.25
+    box_sigma_fraction: float = 0.18
     tolerance_sigma: float = 3.0
     height_m: float = PERSON_HEIGHT_M
     height_sigma_m: float = PERSON_HEIGHT_SIGMA_M

@@ -54,10 +54,12 @@ PERSON_LIFECYCLE = Lifecycle(
 #: a crew member whom two cameras see, or one camera well, 0.5–0.9, where :data:`PERSON_LIFECYCLE`'s
 #: 0.6 leaves many unborn; below 0.5 its scores for crew seen by one camera far off (0.4–0.5) and
 #: for the deck-edge lights at the stern in the aft camera (0.45) overlap, so those crew stay
-#: unreported. The numbers are the rule of a grid (birth confidence 0.4–0.6 × 2–5 hits) with the
+#: unreported (nor do the lights' boxes fail the person height check of the ground stage,
+#: :mod:`patriot.geometry.person_height`: 160 m off, a person is as small). The numbers are the rule of a grid (birth confidence 0.4–0.6 × 2–5 hits) with the
 #: most person-steps within 1 m among those that make no more ghosts than :data:`PERSON_LIFECYCLE`
 #: on the validation suite's renders (``benchmarks/people_ghosts.py``), hold them to 0.05 a step and
-#: add no ID switch on two tracked validation crew renders (``benchmarks/people_step_blame.py``).
+#: add no ID switch on two tracked validation crew renders (``benchmarks/people_step_blame.py``),
+#: the ground stage's person boxes through its height check.
 DETECTED_PERSON_LIFECYCLE = Lifecycle(
     birth_confidence=0.5, confirm_hits=4, confirm_window=5, confirm_at_start=False, max_coast_s=5.0
 )
