@@ -826,8 +826,9 @@ def people_box_height_table() -> str:
     names = ", ".join(f"`{d['dataset']}`" for d in data["datasets"])
     caption = (
         f"{names}; people detector at {data['people_score_threshold']:g}; whole truth boxes matched one-to-one at IoU "
-        f">= {data['iou']:g}; σ: 1.4826 × MAD; model: an upright {shipped['height_m']:g} m body at the foot ray's "
-        f"range. The passes: at the shipped check's σ (floor {shipped['box_sigma_px']:g} px, "
+        f">= {data['iou']:g}; σ: 1.4826 × MAD; model: an upright {shipped['height_m']:g} m body facing the camera "
+        f"at the foot ray's range. The passes: within the tolerance of the expected range (the body facing the "
+        f"camera to side-on) at the shipped check's σ (floor {shipped['box_sigma_px']:g} px, "
         f"{100 * shipped['box_sigma_fraction']:g} % of the height, the body heights' spread)."
     )
     return markdown(header, rows) + "\n\n" + markdown(check, checks) + "\n\n" + caption
