@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -331,3 +332,26 @@ def test_a_new_aircraft_is_the_type_whose_fit_explains_its_keypoints_not_the_one
     assert fits["fa18"].rms_px < 2.0 < 10.0 < min(fits["e2"].rms_px, fits["mh60"].rms_px)
     assert fused.class_name == "fa18"
     assert math.hypot(fused.x - x, fused.y - y) < 0.3
+
+
+@pytest.mark.parametrize("camera_index", [0, 1])
+def test_one_cameras_set_the_detector_names_another_type_is_solved_as_its_tracks_type(rig, rng, camera_index):
+    """A parked F/A-18 seen by one camera whose detector calls it an E-2, seeded by a track sure it
+    is an F/A-18: its pose is the F/A-18 model's solve at the true pose (within 0.1 m and 0.5°:
+    0.8 px noise over a dozen keypoints), not the E-2 model's metres off along the aircraft, which
+    the track would take as a jump."""
+    truth = DeckPose("AC0", "fa18", 150.0, 10.0, 30.0, wings="folded")
+    views = observed_sets(rig, rng, [truth])
+    assert len(views) > camera_index
+    view = views[camera_index]
+    named_e2 = [Keypoints(view.camera, "e2", view.xy, view.confidence * 0.7, f"{view.camera}#0")]
+    (prior,) = predicted([truth], rng, error_m=0.05, error_deg=0.2)
+    cameras = {c.name: c for c in rig}
+    (as_e2,), _ = solve_keypoint_sets(named_e2, cameras, priors=[replace(prior, class_name="e2")])
+    assert math.hypot(as_e2.x - truth.x, as_e2.y - truth.y) > 0.5  # the premise: the E-2 model misfits
+    (fused,), (camera_pose,) = solve_keypoint_sets(named_e2, cameras, priors=[prior])
+    assert camera_pose.class_name == "e2" and camera_pose.track_seed == prior.id
+    assert fused.class_name == "fa18"
+    assert math.hypot(fused.x - truth.x, fused.y - truth.y) < 0.1
+    assert abs(fused.yaw_deg - truth.yaw_deg) < 0.5
+    assert [name for name, _ in fused.type_evidence.votes] == ["e2"]

@@ -10,7 +10,8 @@
    detector may call one aircraft an F/A-18 in one camera and an E-2 in another.
 3. ``deck`` solver: one joint deck-constrained solve over all keypoints of a group, seeded with the
    group's fused pose and its cameras' majority wing model first, with the type of the track that
-   seeded its sets, else every aircraft type where the pipeline follows the tracker (a group no
+   seeded its sets (a one-camera group too, where its detector named another type), else every
+   aircraft type where the pipeline follows the tracker (a group no
    track seeded is one no track is sure of: :func:`candidate_types`), else each type its cameras
    named. The type whose pose explains the keypoints best under the solver's own noise model wins
    (:func:`type_rank`: the likelihood, not the inlier count the wing models are chosen by). A
@@ -356,7 +357,10 @@ def solve_keypoint_sets_reporting_failures(
         detected = [i for i in cluster if not from_track_crop(singles[i].keypoints)]
         votes.append(tuple((camera_poses[i].class_name, float(camera_poses[i].confidence)) for i in detected))
         types = candidate_types(members, track_types)
-        if solver == "deck" and (len(cluster) > 1 or len(types) > 1):
+        # One camera's pose stands only where it was solved as the one type to try: a set the
+        # detector named otherwise (an E-2 for a track sure it is an F/A-18) was solved with the
+        # wrong model, metres off along the aircraft, and is solved again as the track's type.
+        if solver == "deck" and (len(cluster) > 1 or types != [members[0].class_name]):
             observations = [
                 _observation(singles[i].keypoints, cameras[singles[i].keypoints.camera]) for i in cluster
             ]
