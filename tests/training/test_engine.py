@@ -213,3 +213,25 @@ def test_detector_init_keeps_its_classes_when_the_data_lists_unused_ones(toy, tm
     )
     with pytest.raises(PatriotError, match="no class crane"):
         detector_classes(labelled, tmp_path / "det.pt")
+
+
+def test_camera_effects_are_a_detector_probability_recorded_in_its_command(toy, tmp_path, capsys):
+    from patriot.cli import build_parser
+    from patriot.commands.train import canonical_command
+
+    common = ["--data", str(toy.root), "--out", str(tmp_path / "x.pt"), "--no-progress", "--threads", "1"]
+    assert main(["train", "detector", *common, "--camera-effects", "1.5"]) == 2
+    assert (
+        capsys.readouterr().err.strip()
+        == "patriot train: error: --camera-effects 1.5: a probability, from 0 to 1"
+    )
+    assert main(["train", "hrnet", *common, "--camera-effects", "0.3"]) == 2
+    assert "--camera-effects: detector only" in capsys.readouterr().err
+    assert not (tmp_path / "x.pt").exists()
+
+    def command(*extra: str) -> str:
+        args = build_parser().parse_args(["train", "detector", *common, *extra])
+        return canonical_command(args, config(), None)
+
+    assert command("--camera-effects", "0.3").endswith("--min-size 360 --max-size 640 --camera-effects 0.3")
+    assert "--camera-effects" not in command()  # the recipes of the shipped detector read as before

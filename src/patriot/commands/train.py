@@ -162,6 +162,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--max-size", type=int, default=640, help="detector input long side in px (default 640)"
     )
     parser.add_argument(
+        "--camera-effects",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="detector: also degrade each training image as real cameras do, each effect with "
+        "probability P: a low-sun colour cast, haze toward a grey-blue airlight, motion blur and JPEG "
+        "compression (on top of the colour jitter, blur and noise; default 0: none)",
+    )
+    parser.add_argument(
         "--confidence-loss",
         choices=CONFIDENCE_LOSS_NAMES,
         default="balanced",
@@ -228,6 +237,8 @@ def canonical_command(args: argparse.Namespace, config, size: int | None) -> str
         parts += ["--input-size", str(size)]
     if args.model == "detector":
         parts += ["--min-size", str(args.min_size), "--max-size", str(args.max_size)]
+        if args.camera_effects:
+            parts += ["--camera-effects", f"{args.camera_effects:g}"]
     if args.model == "pifpaf":
         parts += ["--confidence-loss", args.confidence_loss, "--backbone", pifpaf_backbone(args)]
     if args.model == "higherhrnet":
@@ -251,7 +262,7 @@ def build_task(args: argparse.Namespace, size: int | None):
     from patriot.models.detector import DetectorConfig
     from patriot.models.encdec import EncDecConfig
     from patriot.models.hrnet import HRNetConfig
-    from patriot.training.tasks import DetectorTask, KeypointTask, YawTask
+    from patriot.training.tasks import DetectorTask, KeypointTask, YawTask, detector_augmentation
 
     if args.model in BOTTOM_UP:
         return build_bottom_up_task(args, size)
@@ -262,7 +273,8 @@ def build_task(args: argparse.Namespace, size: int | None):
     if args.model == "detector":
         classes = detector_classes(train_data, args.init)
         config = DetectorConfig(classes, min_size=args.min_size, max_size=args.max_size)
-        return DetectorTask(train_data, val_data, config=config, seed=args.seed)
+        augmentation = detector_augmentation(args.camera_effects)
+        return DetectorTask(train_data, val_data, config=config, augmentation=augmentation, seed=args.seed)
     if args.model == "hrnet":
         config = HRNetConfig(num_keypoints=len(train_data.keypoint_names), input_size=(size, size))
         return KeypointTask(train_data, val_data, config=config, seed=args.seed)
@@ -393,6 +405,12 @@ def run(args: argparse.Namespace) -> int:
     if args.crop and (args.model not in (*BOTTOM_UP, "people") or args.crop < 32 or args.crop % 32):
         raise PatriotError(
             f"--crop {args.crop}: bottom-up and people models only, a multiple of 32, at least 32"
+        )
+    if not 0.0 <= args.camera_effects <= 1.0:
+        raise PatriotError(f"--camera-effects {args.camera_effects:g}: a probability, from 0 to 1")
+    if args.camera_effects and args.model != "detector":
+        raise PatriotError(
+            f"--camera-effects: detector only ({args.model}'s augmentation is fixed by its recipe)"
         )
     if args.backbone and args.model != "pifpaf":
         raise PatriotError(f"--backbone: pifpaf only ({args.model}'s backbone is fixed by its recipe)")

@@ -49,6 +49,16 @@ from patriot.records import wrap_deg
 
 DETECTOR_AUGMENTATION = Augmentation(scale=(0.8, 1.6), shift=0.15, rotation_deg=0.0)
 KEYPOINT_AUGMENTATION = Augmentation()
+
+
+def detector_augmentation(camera_effects: float = 0.0) -> Augmentation:
+    """The detector's augmentation; with ``camera_effects`` > 0 each real-camera degradation
+    (low-sun cast, haze, motion blur, JPEG) is added with that probability."""
+    if camera_effects <= 0:
+        return DETECTOR_AUGMENTATION
+    return Augmentation.camera(DETECTOR_AUGMENTATION, camera_effects)
+
+
 # hrnet: weight of the soft-argmax L1 (cells) beside the heatmap MSE; ≈ 3× the MSE at the start
 # (errors ≈ 15 cells), a tenth of it once keypoints are within ≈ 0.2 cells
 COORDINATE_LOSS_WEIGHT = 1e-3
