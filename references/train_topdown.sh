@@ -14,7 +14,9 @@
 #              DETECTOR_EPOCHS (default 5), HRNET_EPOCHS (default 18), ENCDEC_EPOCHS (default 15),
 #              SEED (every model's seed, default 0), FROM (weights to start the one MODEL from with
 #              `--init`, e.g. an earlier export; default: from scratch), LR (peak learning rate,
-#              default: each model's below), WARMUP (warm-up steps, default 100).
+#              default: each model's below), WARMUP (warm-up steps, default 100), CAMERA_EFFECTS
+#              (detector: the probability of each real-camera degradation, `--camera-effects`;
+#              default none).
 # The body is one function called on the last line, followed by `exit` on that same line, so
 # editing this file while a run uses it cannot break the running copy (bash reads a script as it
 # goes).
@@ -41,7 +43,7 @@ mkdir -p runs/train "$WEIGHTS"
 for model in $MODELS; do
   name=$model
   case $model in
-    detector) args=(train detector --seed "$SEED" --epochs "${DETECTOR_EPOCHS:-5}" --batch-size 2 --lr "${LR:-3e-4}" --min-size 288 --max-size 512 --val-limit 80) ;;
+    detector) args=(train detector --seed "$SEED" --epochs "${DETECTOR_EPOCHS:-5}" --batch-size 2 --lr "${LR:-3e-4}" --min-size 288 --max-size 512 --val-limit 80 ${CAMERA_EFFECTS:+--camera-effects "$CAMERA_EFFECTS"}) ;;
     hrnet) args=(train hrnet --seed "$SEED" --epochs "${HRNET_EPOCHS:-18}" --batch-size 16 --lr "${LR:-1e-3}" --input-size 192 --val-limit 300) ;;
     encdec) args=(train encdec --seed "$SEED" --epochs "${ENCDEC_EPOCHS:-15}" --batch-size 32 --lr "${LR:-1e-3}" --input-size 128 --val-limit 400) ;;
     *) echo "unknown model $model" >&2; exit 2 ;;
