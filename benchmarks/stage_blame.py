@@ -3,8 +3,8 @@
     PYTHONPATH=src .venv/bin/python benchmarks/stage_blame.py --suite validation \\
         --cache /tmp/kp/cache --threads 1 --out benchmarks/results/stage_blame_validation.json
 
-The pipeline (deck solver, outline on, the shipped weights: the suite's ``hrnet [deck+outline]``
-row) runs over each scenario's cached render (:func:`patriot.synth.render_cache.plan_cache`; a
+The pipeline (deck solver, outline on, the shipped weights or ``$PATRIOT_WEIGHTS``'s, as the notes
+of the output say: the suite's ``hrnet [deck+outline]`` row) runs over each scenario's cached render (:func:`patriot.synth.render_cache.plan_cache`; a
 scenario not in the cache is refused, nothing is rendered) with the runner's own step
 (:func:`patriot.pipelines.runner.process_step`) and tracker. Two recorders sit in the pipeline
 without changing it: one around its detector stage (the aircraft boxes of each camera) and one
@@ -58,6 +58,7 @@ from __future__ import annotations
 import argparse
 import copy
 import math
+import os
 import sys
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -79,6 +80,7 @@ from patriot.evaluation.pose_metrics import evaluate_poses
 from patriot.io import write_json
 from patriot.pipelines.registry import build_pipeline
 from patriot.pipelines.runner import default_tracker, process_step
+from patriot.pipelines.weights import ENVIRONMENT as WEIGHTS_ENVIRONMENT
 from patriot.records import DeckPose, Detections, Keypoints, PosesRecord
 from patriot.synth.render_cache import plan_cache
 from patriot.synth.suites import load_suite
@@ -422,6 +424,12 @@ def blame_report(
     }
 
 
+def weights_note() -> str:
+    """Which weights the pipeline loaded: the shipped ones, or ``$PATRIOT_WEIGHTS``'s."""
+    chosen = os.environ.get(WEIGHTS_ENVIRONMENT)
+    return f"Weights: ${WEIGHTS_ENVIRONMENT}={chosen}." if chosen else "Weights: the shipped ones."
+
+
 def _datasets(args: argparse.Namespace) -> tuple[str | None, list[tuple[str, Path]]]:
     """(suite name, [(scenario, render folder)]); every render checked before any run."""
     suite = load_suite(args.suite)
@@ -466,7 +474,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PatriotError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    notes = [f"Renders: {args.cache}; torch threads {args.threads}."]
+    notes = [f"Renders: {args.cache}; torch threads {args.threads}.", weights_note()]
     if args.max_steps:
         notes.append(f"First {args.max_steps} time steps of each scenario.")
     report = blame_report(by_scenario, suite, notes)

@@ -127,3 +127,10 @@ def test_moving_every_keypoint_is_put_on_the_keypoints(blame, clip, unaltered):
         expected = "keypoints" if before.right_class_views() else "detector"
         assert blame.first_failed_stage(s) == expected, (s.frame, s.asset_id)
     assert any(blame.first_failed_stage(s) == "keypoints" for s in steps)
+
+
+def test_the_notes_say_which_weights_ran(blame, monkeypatch, tmp_path):
+    monkeypatch.delenv("PATRIOT_WEIGHTS", raising=False)
+    assert blame.weights_note() == "Weights: the shipped ones."
+    monkeypatch.setenv("PATRIOT_WEIGHTS", str(tmp_path))
+    assert blame.weights_note() == f"Weights: $PATRIOT_WEIGHTS={tmp_path}."
