@@ -75,7 +75,7 @@ def test_onnx_gives_the_same_detections_and_keypoints_as_torch(clip, weights, tm
         poses += len(ours.poses)
     assert poses > 0, "the biased tiny detector must give the solver something"
     exports = sorted(p.name.split("-")[0] for p in cache_dir().glob("*.onnx"))
-    assert exports == ["detector", "hrnet", "people"]  # the people detector (shipped people.pt) too
+    assert exports == ["detector", "hrnet"]  # the people detector stays on PEOPLE_RUNTIME (torch)
 
 
 @pytest.fixture(scope="module")

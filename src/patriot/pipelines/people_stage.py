@@ -5,12 +5,12 @@ the whole frame at 960 px wide, made for crew 6–50 px tall), and the aircraft 
 from the Faster R-CNN detector (:class:`patriot.pipelines.topdown.DetectorStage`), whose person
 boxes are then dropped. Without the file the detector's own person boxes stay.
 
-The stage runs on the pipeline's runtime: torch, or ONNX Runtime (an export of the checkpoint made
-once into the ONNX cache and checked against torch, :class:`patriot.runtime.networks.OnnxNetwork`,
-whose graph takes frames of any size), one batch of the time step's cameras; on this project's
-2-core CPU the ONNX graph takes about half of torch's time on two 960×544 frames
-(``benchmarks/people_runtime.py``). Its score threshold is the one its training set from
-validation (``PeopleConfig.score_threshold``) unless one is given.
+The stage runs on :data:`PEOPLE_RUNTIME` whatever the pipeline's runtime, one batch of the time
+step's cameras; ``load_people_stage(..., runtime="onnx")`` runs it on ONNX Runtime instead (an
+export of the checkpoint made once into the ONNX cache and checked against torch,
+:class:`patriot.runtime.networks.OnnxNetwork`, whose graph takes frames of any size; ``patriot
+export people`` writes one). Its score threshold is the one its training set from validation
+(``PeopleConfig.score_threshold``) unless one is given.
 """
 
 from __future__ import annotations
@@ -29,6 +29,11 @@ from patriot.pipelines.weights import weights_dir
 from patriot.records import Detections
 from patriot.runtime import Runtime
 
+# Where the pipelines run the people detector. torch: with it `patriot live` hrnet at 960×540 made
+# 1.56 steps/s (glass to board p95 1.37 s), with ONNX Runtime 0.90 (p95 1.72 s), the same quiet
+# 2-core machine and code otherwise (`benchmarks/live.py`), although alone, on a loaded machine, the
+# ONNX graph takes half of torch's time (`benchmarks/people_runtime.py`).
+PEOPLE_RUNTIME: Runtime = "torch"
 TRAIN_COMMAND = "patriot train people --data DIR --out runs/people.pt --export src/patriot/weights/people.pt"
 
 

@@ -21,7 +21,7 @@ from patriot.models.checkpoint import Checkpoint, load_checkpoint, load_model
 from patriot.models.detector import DetectorConfig, detect
 from patriot.pipelines.ground_assets import ground_detections
 from patriot.pipelines.ground_tiles import TileLayout, concatenate, detect_in_tiles
-from patriot.pipelines.people_stage import PeopleStage, load_people_stage, replace_people
+from patriot.pipelines.people_stage import PEOPLE_RUNTIME, PeopleStage, load_people_stage, replace_people
 from patriot.pipelines.weights import weights_dir
 from patriot.records import Detections
 from patriot.runtime import Runtime
@@ -131,7 +131,12 @@ class DetectorStage:
         people detector from ``people_checkpoint`` or the shipped ``people.pt`` when present."""
         people = None
         if people_detector:
-            people = load_people_stage(people_checkpoint, device, people_score_threshold, runtime)
+            people_device = (
+                device if PEOPLE_RUNTIME == "torch" and runtime == "torch" else torch.device("cpu")
+            )
+            people = load_people_stage(
+                people_checkpoint, people_device, people_score_threshold, PEOPLE_RUNTIME
+            )
         path = weights_path("detector", checkpoint)
         model, saved = load_network("detector", path, device, runtime)
         config = saved.model_config()
