@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from people_tiles import REPO, match_boxes
+from people_tiles import REPO, match_boxes, shipped_people_stage
 from scipy.optimize import nnls
 
 from patriot.data.rendered import RenderedDataset
@@ -48,7 +48,6 @@ from patriot.errors import PatriotError
 from patriot.geometry.ground_point import ends_inside_image
 from patriot.geometry.person_height import PersonHeightGate
 from patriot.io import write_json
-from patriot.pipelines.people_stage import load_people_stage
 from patriot.pipelines.runner import load_images
 
 WHOLE_PX = 1.5  # the visible box within this of the whole mesh's box on every edge: not cut
@@ -251,9 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     try:
-        stage = load_people_stage(None, torch.device(args.device))
-        if stage is None:
-            raise PatriotError("no people.pt in the weights directory")
+        stage = shipped_people_stage(args.device)
         datasets = [RenderedDataset(path) for path in args.data]
     except PatriotError as error:
         print(f"benchmarks/people_box_height.py: {error}", file=sys.stderr)

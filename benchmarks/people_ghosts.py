@@ -27,7 +27,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 import torch
-from people_tiles import REPO
+from people_tiles import REPO, shipped_people_stage
 
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
@@ -41,7 +41,6 @@ from patriot.pipelines.ground_assets import (
     boxes_from_detections,
     ground_detections,
 )
-from patriot.pipelines.people_stage import load_people_stage
 from patriot.pipelines.runner import default_tracker, load_images
 from patriot.records import DeckPose
 from patriot.tracking.lifecycle import DETECTED_PERSON_LIFECYCLE, PERSON_LIFECYCLE, Lifecycle
@@ -116,9 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     try:
-        stage = load_people_stage(None, torch.device(args.device))
-        if stage is None:
-            raise PatriotError("no people.pt in the weights directory")
+        stage = shipped_people_stage(args.device)
         datasets = [RenderedDataset(path) for path in args.data]
     except PatriotError as error:
         print(f"benchmarks/people_ghosts.py: {error}", file=sys.stderr)

@@ -60,6 +60,18 @@ from patriot.pipelines.runner import load_images, run_pipeline
 from patriot.pipelines.topdown import DetectorStage
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def shipped_people_stage(device: str):
+    """The people detector from the shipped ``people.pt`` (a PatriotError where there is none)."""
+    from patriot.pipelines.people_stage import load_people_stage
+
+    stage = load_people_stage(None, torch.device(device))
+    if stage is None:
+        raise PatriotError("no people.pt in the weights directory")
+    return stage
+
+
 DISTANCE_BINS_M = (0.0, 50.0, 100.0, 150.0, float("inf"))
 HEIGHT_BINS_PX = (0.0, 20.0, 40.0, float("inf"))  # the truth box's height in the frame
 DIAGNOSTIC_SCORE = 0.05  # the shipped detector's own score floor (DetectorConfig.score_threshold)

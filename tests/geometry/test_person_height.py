@@ -23,15 +23,7 @@ from patriot.geometry.person_height import (
     expected_person_height_px,
 )
 from patriot.pipelines.ground_assets import GroundAssetPlacer, GroundBox, GroundConfig
-
-
-def island_camera() -> Camera:
-    """A distorted camera 30 m up on the island looking over the deck (no skew: OpenCV has none)."""
-    position = np.array([190.0, -27.0, 30.0])
-    R = look_at_rotation(position, np.array([240.0, 5.0, 0.0]))
-    K = np.array([[1500.0, 0.0, 955.0], [0.0, 1490.0, 545.0], [0.0, 0.0, 1.0]])
-    dist = np.array([-0.12, 0.05, 0.001, -0.0008, -0.01])
-    return Camera("island", 1920, 1080, K, dist, R, -R @ position)
+from tests.geometry.test_ground_point import island_camera
 
 
 def aft_camera() -> Camera:
