@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import threading
+import time
 from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,11 @@ from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.live.readers import CameraReader, Clock
 
-_POLL_S = 0.01  # longest real sleep while waiting for a due time (the clock may be injected)
+# Longest real sleep while waiting for a due time on an injected clock (a test's, moved by hand).
+# On the wall clock a reader sleeps until the frame is due: seven readers polling every 10 ms took
+# the GIL 700 times a second from the pipeline (`patriot live` hrnet at 1920x1080: 0.80 steps/s
+# polling, 1.28 steps/s at most 10 wake-ups a second, benchmarks/live.py).
+_POLL_S = 0.01
 
 
 class SharedStart:
@@ -197,7 +202,7 @@ class PlaybackReader(CameraReader):
                 return "skip"
             if now >= due:
                 return "go"
-            if self._sleep(min(due - now, _POLL_S)):
+            if self._sleep(due - now if self._clock is time.time else min(due - now, _POLL_S)):
                 return "stop"
 
     def _close(self) -> None:
