@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from people_tiles import REPO, match_boxes, shipped_people_stage
+from people_tiles import REPO, match_boxes, shipped_stage_and_datasets
 from scipy.optimize import nnls
 
 from patriot.data.rendered import RenderedDataset
@@ -250,8 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     try:
-        stage = shipped_people_stage(args.device)
-        datasets = [RenderedDataset(path) for path in args.data]
+        stage, datasets = shipped_stage_and_datasets(args.device, args.data)
     except PatriotError as error:
         print(f"benchmarks/people_box_height.py: {error}", file=sys.stderr)
         return 2

@@ -27,7 +27,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 import torch
-from people_tiles import REPO, shipped_people_stage
+from people_tiles import REPO, shipped_stage_and_datasets
 
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
@@ -115,8 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     try:
-        stage = shipped_people_stage(args.device)
-        datasets = [RenderedDataset(path) for path in args.data]
+        stage, datasets = shipped_stage_and_datasets(args.device, args.data)
     except PatriotError as error:
         print(f"benchmarks/people_ghosts.py: {error}", file=sys.stderr)
         return 2

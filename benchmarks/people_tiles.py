@@ -62,14 +62,16 @@ from patriot.pipelines.topdown import DetectorStage
 REPO = Path(__file__).resolve().parents[1]
 
 
-def shipped_people_stage(device: str):
-    """The people detector from the shipped ``people.pt`` (a PatriotError where there is none)."""
+def shipped_stage_and_datasets(device: str, paths: list[Path]):
+    """The people detector from the shipped ``people.pt`` and the rendered datasets at ``paths``
+    (a PatriotError where there is no ``people.pt`` or a path is no dataset)."""
+    from patriot.data.rendered import RenderedDataset
     from patriot.pipelines.people_stage import load_people_stage
 
     stage = load_people_stage(None, torch.device(device))
     if stage is None:
         raise PatriotError("no people.pt in the weights directory")
-    return stage
+    return stage, [RenderedDataset(path) for path in paths]
 
 
 DISTANCE_BINS_M = (0.0, 50.0, 100.0, 150.0, float("inf"))
