@@ -7,7 +7,12 @@ dataset once with the run's tracker (:func:`patriot.pipelines.runner.default_tra
 time step the people detector's boxes per camera and the estimate handed to the tracker. The
 estimates are then tracked again with each person rule (:class:`patriot.tracking.lifecycle.
 Lifecycle`: birth confidence × hits to confirm within 5 steps): :data:`PERSON_LIFECYCLE`, the rule
-the run uses for the people detector (:func:`~patriot.pipelines.runner.person_lifecycle`) and a grid.
+the run uses for the people detector (:func:`~patriot.pipelines.runner.person_lifecycle`), a grid
+of hit rules and the rules that also ask for summed birth evidence
+(:data:`people_ghosts.EVIDENCE_RULES`, :mod:`patriot.pipelines.person_evidence`). With
+``--boxes-cache`` the people are placed from the people detector's boxes alone through the ground
+stage, as the pipeline places them (the boxes kept in that directory for the next run,
+:func:`people_ghosts.detected_boxes`): the same person poses at a fraction of the time.
 Each truth person-step (a person of the truth record, deck metres) gets one cause, the first that
 applies:
 
@@ -37,7 +42,8 @@ at IoU 0.1) per camera frame. Writes JSON atomically to ``--out``.
         --scenario src/patriot/synth/scenarios/validation/val_crew_tow_bow.json \
         benchmarks/scenarios/val-crew-waist.json
 
-(each dataset ``patriot render SCENARIO --out DIR --cameras pano_1 pano_2 fixed_fwd``, full size).
+(each dataset ``patriot render SCENARIO --out DIR --cameras pano_1 pano_2 fixed_fwd``, full size;
+add ``--boxes-cache DIR --suite-ghosts GHOSTS_JSON`` to score the evidence rules).
 """
 
 from __future__ import annotations
@@ -53,8 +59,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from people_ghosts import height_gate_config
-from people_tiles import REPO, match_boxes
+from people_ghosts import (
+    EVIDENCE_RULES,
+    detected_boxes,
+    evidence_config,
+    height_gate_config,
+    rule_key,
+)
+from people_tiles import REPO, match_boxes, shipped_stage_and_datasets
 
 from patriot.data.rendered import FrameSet, RenderedDataset
 from patriot.errors import PatriotError
@@ -62,11 +74,12 @@ from patriot.evaluation.ground_metrics import evaluate_ground, seen_in_boxes
 from patriot.evaluation.matching import match_frame
 from patriot.io import write_json
 from patriot.pipelines.base import FrameEstimate
+from patriot.pipelines.ground_assets import GroundAssetPlacer, boxes_from_detections, ground_detections
 from patriot.pipelines.people_stage import PeopleStage
 from patriot.pipelines.registry import build_pipeline
 from patriot.pipelines.runner import default_tracker, person_lifecycle, process_step
 from patriot.records import DeckPose, Detections, PosesRecord
-from patriot.tracking.lifecycle import PERSON_LIFECYCLE, Lifecycle
+from patriot.tracking.lifecycle import DETECTED_PERSON_LIFECYCLE, PERSON_LIFECYCLE, Lifecycle
 
 CAUSES = (
     "within_1m",
@@ -241,6 +254,38 @@ def record(
     return steps, person_lifecycle(pipeline), unmatched / max(camera_frames, 1)
 
 
+def record_from_boxes(
+    dataset: RenderedDataset, device: str, height_gate: str, evidence: str, cache: Path
+) -> tuple[list[RecordedStep], Lifecycle, float]:
+    """As :func:`record`, the people's part only: the people detector's boxes (kept in, or read
+    from, ``cache``: :func:`people_ghosts.detected_boxes`) through the ground stage as the
+    pipeline places them (the height check as ``height_gate``, the birth evidence as ``evidence``
+    says, :func:`people_ghosts.evidence_config`). The pipeline's person poses are these; its
+    aircraft and vehicles, left out, never meet a person track (the tracker associates a kind with
+    its own)."""
+    stage, _ = shipped_stage_and_datasets(device, [])
+    placer = GroundAssetPlacer(
+        replace(height_gate_config(height_gate), person_evidence=evidence_config(evidence))
+    )
+    frames = detected_boxes(dataset, stage, cache)
+    steps, unmatched, camera_frames = [], 0, 0
+    for frame_set, boxes in zip(dataset.frames(), frames, strict=True):
+        boxes = {name: found for name, found in boxes.items() if name in dataset.camera_by_name}
+        ground = boxes_from_detections({name: ground_detections(found) for name, found in boxes.items()})
+        fused, kept = placer(ground, dataset.camera_by_name)
+        people = [p for p in fused if p.class_name == "person"]
+        for index, pose in enumerate(people):
+            pose.id = f"D{index}"
+        estimate = FrameEstimate(frame_set.frame, frame_set.t, people, kept)
+        steps.append(RecordedStep(frame_set, boxes, estimate))
+        for camera, found in boxes.items():
+            truth = [b.bbox for b in frame_set.boxes if b.camera == camera and b.class_name == "person"]
+            hit, _ = match_boxes(np.array(truth, float).reshape(-1, 4), found.boxes, IOU_FALSE_BOX)
+            unmatched += len(found.boxes) - int(hit.sum())
+            camera_frames += 1
+    return steps, DETECTED_PERSON_LIFECYCLE, unmatched / max(camera_frames, 1)
+
+
 def replay(steps: list[RecordedStep], rule: Lifecycle, iou: float) -> dict[str, object]:
     """Track the recorded estimates with ``rule`` as the person lifecycle and blame every
     person-step (module docstring). The pipeline's estimates do not depend on the person rule
@@ -269,11 +314,7 @@ def replay(steps: list[RecordedStep], rule: Lifecycle, iou: float) -> dict[str, 
     for r in rows:
         per_person.setdefault(str(r["person"]), Counter())[str(r["cause"])] += 1
     return {
-        "person_rule": {
-            "birth_confidence": rule.birth_confidence,
-            "confirm_hits": rule.confirm_hits,
-            "confirm_window": rule.confirm_window,
-        },
+        "person_rule": rule_key(rule),
         "person_steps": len(rows),
         "causes": {cause: counts.get(cause, 0) for cause in CAUSES},
         "causes_pct": {cause: round(100.0 * counts.get(cause, 0) / max(len(rows), 1), 1) for cause in CAUSES},
@@ -308,23 +349,20 @@ def choose(
     grid: list[dict[str, object]],
     reference: dict[str, object],
     max_ghosts: float,
-    suite_ghosts: dict[tuple[float, int], float] | None = None,
+    suite_ghosts: dict[tuple, float] | None = None,
 ) -> dict | None:
     """The rule that keeps every dataset's ghosts to ``max_ghosts`` a step (and, given
-    ``suite_ghosts``, (birth confidence, hits) → ghosts a step of ``benchmarks/people_ghosts.py``
-    on the validation suite's renders, those to ``max_ghosts`` or to the reference's there, whichever
-    is more; a rule it lacks does not pass) and its ID
-    switches to ``reference``'s (:data:`PERSON_LIFECYCLE`), with the most person-steps within 1 m
-    over the datasets; ties go to more hits, then the higher birth confidence (the stricter rule)."""
-
-    def suite(g) -> float | None:
-        return suite_ghosts.get((round(g["birth_confidence"], 3), g["confirm_hits"]))
+    ``suite_ghosts``, :func:`suite_key` → ghosts a step of ``benchmarks/people_ghosts.py`` on the
+    validation suite's renders, those to ``max_ghosts`` too; a rule it lacks does not pass) and its
+    ID switches to ``reference``'s (:data:`PERSON_LIFECYCLE`), with the most person-steps within 1 m
+    over the datasets; ties go to more hits, then the higher birth confidence, then the more
+    evidence asked (the stricter rule)."""
 
     def suite_ok(g) -> bool:
         if suite_ghosts is None:
             return True
-        bar = max(max_ghosts, suite(reference) or 0.0)  # no worse than the reference where it is over
-        return suite(g) is not None and suite(g) <= bar
+        ghosts = suite_ghosts.get(suite_key(g))
+        return ghosts is not None and ghosts <= max_ghosts
 
     passing = [
         g
@@ -337,9 +375,32 @@ def choose(
     ]
     return max(
         passing,
-        key=lambda g: (g["within_1m_steps"], g["confirm_hits"], g["birth_confidence"]),
+        key=lambda g: (
+            g["within_1m_steps"],
+            g["confirm_hits"],
+            g["birth_confidence"],
+            g["confirm_evidence"] is not None,
+            g["confirm_evidence"] or 0.0,
+        ),
         default=None,
     )
+
+
+def suite_key(rule: dict) -> tuple:
+    """A rule's key in the ghost benchmark's ``overall`` rows (a row without ``confirm_evidence``
+    asks for none)."""
+    return (
+        round(rule["birth_confidence"], 3),
+        rule["confirm_hits"],
+        rule.get("confirm_window", 5),
+        rule.get("confirm_evidence"),
+    )
+
+
+def shown_path(path: Path) -> str:
+    """``path`` relative to the repository when inside it, else absolute."""
+    path = path.resolve()
+    return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else str(path)
 
 
 def gate_json(choice: str) -> dict | None:
@@ -380,6 +441,18 @@ def main(argv: list[str] | None = None) -> int:
         default="default",
         help="the person boxes' height check: the ground stage's default, PersonHeightGate(), or none",
     )
+    parser.add_argument(
+        "--evidence",
+        choices=("default", "scores", "off"),
+        default="default",
+        help="with --boxes-cache, the fused people's birth evidence (benchmarks/people_ghosts.py --evidence)",
+    )
+    parser.add_argument(
+        "--boxes-cache",
+        type=Path,
+        help="place the people from the people detector's boxes alone, kept in this directory "
+        "(benchmarks/people_ghosts.py --boxes-cache), instead of running the whole pipeline",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     if args.scenario and len(args.scenario) != len(args.data):
@@ -388,17 +461,23 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cameras = args.cameras.split(",") if args.cameras else None
         datasets = [restricted(RenderedDataset(path), cameras) for path in args.data]
-        made = [record(dataset, args.device, args.height_gate) for dataset in datasets]
+        made = [
+            record(dataset, args.device, args.height_gate)
+            if args.boxes_cache is None
+            else record_from_boxes(dataset, args.device, args.height_gate, args.evidence, args.boxes_cache)
+            for dataset in datasets
+        ]
     except PatriotError as error:
         print(f"benchmarks/people_step_blame.py: {error}", file=sys.stderr)
         return 2
     recorded = [m[0] for m in made]
     rule_in_use = made[0][1]
-    rules = [PERSON_LIFECYCLE, rule_in_use] + [
+    hit_grid = [
         replace(PERSON_LIFECYCLE, birth_confidence=c, confirm_hits=n)
         for c in BIRTH_CONFIDENCES
         for n in CONFIRM_HITS
     ]
+    rules = [PERSON_LIFECYCLE, rule_in_use, *hit_grid, *EVIDENCE_RULES]
     grid, details = [], []
     for rule in rules:
         runs = [replay(steps, rule, args.iou) for steps in recorded]
@@ -406,9 +485,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = [summary(r) for r in runs]
         grid.append(
             {
-                "birth_confidence": rule.birth_confidence,
-                "confirm_hits": rule.confirm_hits,
-                "confirm_window": rule.confirm_window,
+                **rule_key(rule),
                 "within_1m_steps": sum(r["causes"]["within_1m"] for r in runs),
                 "person_steps": sum(r["person_steps"] for r in runs),
                 "datasets": rows,
@@ -419,12 +496,17 @@ def main(argv: list[str] | None = None) -> int:
     suite = None
     if args.suite_ghosts.is_file():
         rows = json.loads(args.suite_ghosts.read_text())["overall"]
-        suite = {(round(r["birth_confidence"], 3), r["confirm_hits"]): r["ghosts_per_step"] for r in rows}
+        suite = {suite_key(r): r["ghosts_per_step"] for r in rows}
     chosen = choose(grid[2:], before, args.max_ghosts, suite)
     result = {
         "machine": {"cpus": os.cpu_count(), "threads": args.threads, "device": args.device},
-        "pipeline": "hrnet, outline off, people detector boxes",
+        "pipeline": "hrnet, outline off, people detector boxes"
+        if args.boxes_cache is None
+        else "the people detector's boxes through the ground stage (the hrnet pipeline's people)",
         "person_height_gate": gate_json(args.height_gate),
+        "person_evidence": None
+        if args.boxes_cache is None or evidence_config(args.evidence) is None
+        else asdict(evidence_config(args.evidence)),
         "datasets": [
             {
                 "scenario": str(s.resolve().relative_to(REPO)) if s else None,
@@ -436,7 +518,7 @@ def main(argv: list[str] | None = None) -> int:
             for s, d, m in zip(args.scenario or [None] * len(datasets), datasets, made, strict=True)
         ],
         "max_ghosts_per_step": args.max_ghosts,
-        "suite_ghosts": None if suite is None else str(args.suite_ghosts.resolve().relative_to(REPO)),
+        "suite_ghosts": None if suite is None else shown_path(args.suite_ghosts),
         "other_person_boxes_rule": before,
         "in_use": in_use,
         "chosen": chosen,

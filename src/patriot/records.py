@@ -211,7 +211,9 @@ class DeckPose:
       body's ends, not the image's), ``edge_sigma_px`` (σ of those edges, px), ``track_seed``
       (the id of the track whose prediction seeded the keypoint set);
     - a fused pose: ``cameras`` and ``member_ids``, the camera and id of each estimate fused,
-      in order; ``rms_px``: the keypoint solve's reprojection RMS (px);
+      in order; ``rms_px``: the keypoint solve's reprojection RMS (px); ``birth_evidence``: a
+      fused person's log-likelihood ratio, person against clutter, of its time step (nats,
+      :mod:`patriot.pipelines.person_evidence`);
     - a vehicle's heading: ``yaw_axis`` (``yaw_deg`` is an axis, known modulo 180°),
       ``axis_sigma_deg`` (its σ, degrees), ``axis_rival_gap`` (how much more the best rival
       axis costs, χ²; None: no rival), ``axis_deg`` (the tracker's copy of the axis, degrees,
@@ -264,6 +266,7 @@ class DeckPose:
     cameras: tuple[str | None, ...] = ()
     member_ids: tuple[str, ...] = ()
     rms_px: float | None = None
+    birth_evidence: float | None = None
     # a vehicle's heading axis
     yaw_axis: bool = False
     axis_sigma_deg: float | None = None

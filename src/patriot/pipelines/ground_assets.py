@@ -19,6 +19,10 @@ This stage places them:
    (:func:`patriot.tracking.fusion.cluster_camera_poses`, ``person_gate_m`` / ``vehicle_gate_m``)
    and fused by their covariances (:func:`~patriot.tracking.fusion.fuse_cluster`); the fused
    person's ``role`` is the jersey colour its cameras' readings agree on most (their shares summed).
+   Each fused person gets its ``birth_evidence``: the log-likelihood ratio, person against clutter,
+   of its cameras' box scores and of the cameras that view its deck point well and found no
+   person there (:mod:`patriot.pipelines.person_evidence`, ``person_evidence``); the person
+   lifecycle of the people detector's boxes confirms tracks by it.
 
 5. each fused vehicle gets its heading axis (yaw modulo 180°) where the cuboid fitted to all its
    boxes at once tells it (:mod:`patriot.pipelines.vehicle_heading`, ``heading``); the tracker
@@ -48,6 +52,7 @@ from patriot.geometry.ground_point import BoxEnds, GroundPoint, ends_inside_imag
 from patriot.geometry.person_height import PersonHeightGate
 from patriot.pipelines.base import FrameEstimate
 from patriot.pipelines.jersey import classify_jersey
+from patriot.pipelines.person_evidence import PersonEvidenceConfig, add_birth_evidence
 from patriot.pipelines.vehicle_heading import HeadingConfig, add_vehicle_headings
 from patriot.pipelines.vehicle_outline import VehicleOutlineConfig, add_vehicle_outlines
 from patriot.records import UNKNOWN_ROLE, DeckPose, Detections
@@ -85,7 +90,9 @@ class GroundConfig:
     ``vehicle_outline``: the vehicles' outline fit (``enabled`` False: the boxes' pose alone);
     ``person_height``: the height check of person boxes (None: none; on by default: on the
     validation crew renders it drops the boxes that would pull a person's track off, with no
-    more ghosts, ``benchmarks/people_step_blame.py`` and ``benchmarks/people_ghosts.py``)."""
+    more ghosts, ``benchmarks/people_step_blame.py`` and ``benchmarks/people_ghosts.py``);
+    ``person_evidence``: each fused person's ``birth_evidence``
+    (:mod:`patriot.pipelines.person_evidence`; None: not set)."""
 
     edge_sigma_px: float = 1.0
     edge_sigma_fraction: float = 0.05
@@ -97,6 +104,7 @@ class GroundConfig:
     heading: HeadingConfig = field(default_factory=HeadingConfig)
     vehicle_outline: VehicleOutlineConfig = field(default_factory=VehicleOutlineConfig)
     person_height: PersonHeightGate | None = field(default_factory=PersonHeightGate)
+    person_evidence: PersonEvidenceConfig | None = field(default_factory=PersonEvidenceConfig)
 
 
 @dataclass
@@ -198,6 +206,13 @@ class GroundAssetPlacer:
     ) -> tuple[list[DeckPose], list[DeckPose]]:
         """(fused poses, camera poses) of a time step's boxes."""
         fused, kept = self.fuse(self.camera_poses(boxes, cameras, images))
+        if self.config.person_evidence is not None:
+            person_boxes = {
+                name: np.array([b.box for b in boxes if b.camera == name and b.class_name == PERSON_CLASS])
+                for name in cameras
+            }
+            members = {(p.camera, p.id): p for p in kept}
+            add_birth_evidence(fused, members, person_boxes, cameras, self.config.person_evidence)
         return add_vehicle_headings(fused, kept, cameras, VEHICLE_SIZES, self.config.heading), kept
 
 

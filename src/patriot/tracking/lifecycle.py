@@ -16,7 +16,14 @@ class Lifecycle:
     confidence, and only detections this confident are hits of a tentative track; ``confirm_hits``
     of them within its first ``confirm_window`` steps confirm it;
     ``confirm_at_start``: whether tracks born at the very first step are confirmed at once;
-    ``max_coast_s``: a confirmed track unseen this long is deleted, parked or not.
+    ``max_coast_s``: a confirmed track unseen this long is deleted, parked or not;
+    ``confirm_evidence``: None, or the evidence (nats) a tentative track must also have summed
+    over its last ``confirm_window`` steps: each measured step adds its detection's
+    ``birth_evidence`` (the log-likelihood ratio person against clutter of
+    :mod:`patriot.pipelines.person_evidence`; a detection without one adds ``logit`` of its
+    confidence), an unmeasured one nothing; with it, ``confirm_hits`` is the fewest hits that
+    confirm, so a person seen well by several cameras is confirmed after that many steps and a
+    fixed artefact that one camera sees and another, viewing the point, does not never is.
     """
 
     birth_confidence: float
@@ -24,6 +31,7 @@ class Lifecycle:
     confirm_window: int
     confirm_at_start: bool = True
     max_coast_s: float = 10.0
+    confirm_evidence: float | None = None
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.birth_confidence <= 1.0 and 1 <= self.confirm_hits <= self.confirm_window):
@@ -32,6 +40,8 @@ class Lifecycle:
             )
         if not (math.isfinite(self.max_coast_s) and self.max_coast_s >= 0):
             raise PatriotError("tracker lifecycle: max_coast_s must be a number >= 0")
+        if self.confirm_evidence is not None and not math.isfinite(self.confirm_evidence):
+            raise PatriotError("tracker lifecycle: confirm_evidence must be a finite number of nats")
 
 
 #: Deck crew: a person track is born from a fused confidence of 0.6, confirmed by 4 hits of that

@@ -27,7 +27,9 @@ class TrackEntry:
     ``evidence`` and ``wings_seen``: the type evidence and wing states of this step's detections,
     for the belief (a newborn's belief has taken its first detection's at once: ``observed``);
     ``side_number``: the side number an operator gave the track (None: none given), reported with
-    it; ``front``: a vehicle track's front evidence (:mod:`patriot.tracking.vehicle_front`)."""
+    it; ``front``: a vehicle track's front evidence (:mod:`patriot.tracking.vehicle_front`);
+    ``birth_nats``: a tentative track's birth evidence of each step lived, nats (0: unmeasured;
+    :class:`patriot.tracking.lifecycle.Lifecycle`'s ``confirm_evidence``)."""
 
     id: str
     serial: int
@@ -44,6 +46,7 @@ class TrackEntry:
     observed: tuple[list[TypeEvidence], list[Wings]] = field(default_factory=lambda: ([], []))
     side_number: str | None = None
     front: VehicleFront = field(default_factory=VehicleFront)
+    birth_nats: list[float] = field(default_factory=list)
 
     @property
     def class_name(self) -> str:

@@ -75,6 +75,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+from scipy.special import logit
 
 from patriot.assets import aircraft_classes, load_aircraft, vehicle_classes
 from patriot.errors import PatriotError
@@ -358,9 +359,20 @@ class DeckTracker:
         )
         entry.take(detection)
         entry.observe()
-        if confirmed or self.config.confirm_rule(entry.class_name)[0] <= 1:
+        entry.birth_nats.append(birth_nats(detection))
+        if confirmed or self._confirms(entry):
             entry.state = "confirmed"
         return entry
+
+    def _confirms(self, entry: TrackEntry) -> bool:
+        """Whether a tentative track has what its class's rule asks to be confirmed: its hits and,
+        where the rule asks for it, its birth evidence over its last ``confirm_window`` steps."""
+        cfg = self.config
+        confirm_hits, confirm_window = cfg.confirm_rule(entry.class_name)
+        needed = cfg.confirm_evidence(entry.class_name)
+        if entry.hits < confirm_hits:
+            return False
+        return needed is None or sum(entry.birth_nats[-confirm_window:]) >= needed
 
     def _first_front(self, detection: DeckPose, front: VehicleFront) -> DeckPose:
         """A new vehicle track's first detection (its heading kept aside as ``axis_deg`` by
@@ -407,14 +419,16 @@ class DeckTracker:
         entry.last_seen_t = t
         alpha = cfg.confidence_smoothing
         entry.confidence = alpha * float(detection.confidence) + (1.0 - alpha) * entry.confidence
-        confirm_hits = cfg.confirm_rule(entry.class_name)[0]
-        if entry.state == "coasting" or (entry.state == "tentative" and entry.hits >= confirm_hits):
+        if entry.state == "tentative":
+            entry.birth_nats.append(birth_nats(detection))
+        if entry.state == "coasting" or (entry.state == "tentative" and self._confirms(entry)):
             entry.state = "confirmed"
 
     def _miss(self, entry: TrackEntry, t: float) -> bool:
         """Apply a missed step to ``entry``; return False when the track is to be deleted."""
         cfg = self.config
         if entry.state == "tentative":
+            entry.birth_nats.append(0.0)
             confirm_hits, confirm_window = cfg.confirm_rule(entry.class_name)
             steps_left = confirm_window - entry.steps
             return entry.hits + steps_left >= confirm_hits
@@ -432,3 +446,11 @@ class DeckTracker:
     def _snapshot(self, entry: TrackEntry) -> Track:
         t = self._t if self._t is not None else entry.born_t
         return entry.snapshot(t, self.config.coast_confidence_half_life_s)
+
+
+def birth_nats(detection: DeckPose) -> float:
+    """A detection's birth evidence, nats: its ``birth_evidence``, else ``logit`` of its
+    confidence (SciPy's ``special.logit``, the confidence clipped to [1e-3, 1 − 1e-3])."""
+    if detection.birth_evidence is not None:
+        return float(detection.birth_evidence)
+    return float(logit(min(max(float(detection.confidence), 1e-3), 1.0 - 1e-3)))

@@ -1,0 +1,150 @@
+"""How much a fused person pose's time step says for a person there rather than clutter.
+
+A person standing on the deck is seen by every camera that views that deck point with enough
+pixels for the detector; a fixed feature the detector takes for a person (a deck-edge light, a
+stretch of marking in haze) looks like a person from one camera's angle and range only. So the
+step's evidence for a candidate at deck point (x, y) is a log-likelihood ratio, person against
+clutter, in nats, summed over the cameras:
+
+- each camera whose box is in the fused pose adds the log-odds of its box's score,
+  ``logit(s)`` (SciPy's ``special.logit``; the detector's score taken as the probability that
+  the box is a person, so ``logit(s)`` is the ratio of the two likelihoods at even odds): a box
+  at 0.9 adds 2.2, one at 0.45 (the stern lights in the aft camera) −0.2;
+- each camera that views the point well and has no person box near it adds
+  ``log(1 − P_D)``, ``P_D`` the detector's recall for a person at least ``min_height_px``
+  tall (``detection_probability``): the miss a real person would seldom give and a camera-specific
+  artefact always gives. A camera views the point well where an upright body there
+  (:data:`~patriot.geometry.ground_point.PERSON_HEIGHT_M` tall) projects inside its image with
+  its foot and head, in front of it, at least ``min_height_px`` tall
+  (:func:`patriot.geometry.person_height.expected_person_height_px`, OpenCV's projection), and the
+  lines of sight to its foot and head clear the island (:func:`patriot.geometry.occlusion.
+  segments_blocked` on the renderer's island mesh). A box is near when its foot point (bottom
+  centre) lies within ``near_heights`` expected body heights of the projected foot: a box there
+  that the height check dropped, or whose foot ray placed it a little off, is no miss. Aircraft and
+  vehicles are not occluders here: a crew member behind one reads as a miss, a cost the rule's
+  choice weighs (``benchmarks/people_step_blame.py``).
+
+The evidence goes on the fused pose as ``birth_evidence``; a tentative person track sums it over
+its last steps (:class:`patriot.tracking.lifecycle.Lifecycle`'s ``confirm_evidence``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+from scipy.special import logit
+
+from patriot.errors import PatriotError
+from patriot.geometry.camera import Camera, in_image, project_points
+from patriot.geometry.ground_point import PERSON_HEIGHT_M
+from patriot.geometry.occlusion import segments_blocked
+from patriot.geometry.person_height import expected_person_height_px
+from patriot.records import DeckPose
+
+SCORE_CLIP = 1e-3  # a score of 0 or 1 would be infinite evidence: clipped to [1e-3, 1 - 1e-3]
+
+
+@dataclass(frozen=True)
+class PersonEvidenceConfig:
+    """The evidence's settings: ``detection_probability`` (P_D, in (0, 1)) of a person a camera
+    views at least ``min_height_px`` tall; ``near_heights``: how near a box's foot point, in
+    expected body heights, counts as a box on the point; ``deck``: the deck whose island occludes."""
+
+    detection_probability: float = 0.8
+    min_height_px: float = 10.0
+    near_heights: float = 1.0
+    deck: str = "nimitz"
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.detection_probability < 1.0:
+            raise PatriotError("person evidence: detection_probability must be in (0, 1)")
+        if not (math.isfinite(self.min_height_px) and self.min_height_px > 0 and self.near_heights > 0):
+            raise PatriotError("person evidence: min_height_px and near_heights must be > 0")
+
+    @property
+    def miss_nats(self) -> float:
+        """What one camera's miss adds, nats: ``log(1 − P_D)`` (< 0)."""
+        return math.log1p(-self.detection_probability)
+
+
+@cache
+def island_triangles(deck: str) -> np.ndarray:
+    """(t, 3, 3) triangles of the deck's island, metres (the renderer's mesh)."""
+    from patriot.assets import load_deck
+    from patriot.evaluation.coverage import island_occluders
+
+    return island_occluders(load_deck(deck))
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """How one camera sees an upright person standing at a deck point: ``foot_px`` (2,) the foot's
+    pixel, ``height_px`` the body's expected image height (NaN: not in front of it), ``viewed``
+    whether it views the point well (module doc)."""
+
+    foot_px: np.ndarray
+    height_px: float
+    viewed: bool
+
+
+def camera_views(camera: Camera, xy: np.ndarray, config: PersonEvidenceConfig) -> list[CameraView]:
+    """For deck points ``xy`` (n, 2) metres: how ``camera`` sees a person standing at each."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    n = len(xy)
+    if n == 0:
+        return []
+    foot = np.column_stack([xy, np.zeros(n)])
+    head = np.column_stack([xy, np.full(n, PERSON_HEIGHT_M)])
+    pixels, depth = project_points(camera, np.concatenate([foot, head]))
+    inside = in_image(camera, pixels, depth).reshape(2, n).all(axis=0)
+    height = expected_person_height_px(camera, pixels[:n])
+    clear = ~segments_blocked(camera.center, foot, island_triangles(config.deck))
+    clear &= ~segments_blocked(camera.center, head, island_triangles(config.deck))
+    tall = np.nan_to_num(height, nan=0.0) >= config.min_height_px
+    viewed = inside & clear & tall
+    return [CameraView(pixels[i], float(height[i]), bool(viewed[i])) for i in range(n)]
+
+
+def box_near(boxes: np.ndarray, view: CameraView, near_heights: float) -> bool:
+    """Whether a box of ``boxes`` (m, 4) [x0, y0, x1, y1] px has its foot point within
+    ``near_heights`` × the view's expected height of the view's foot pixel."""
+    boxes = np.asarray(boxes, dtype=float).reshape(-1, 4)
+    if not len(boxes):
+        return False
+    feet = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2.0, boxes[:, 3]])
+    return bool(np.any(np.hypot(*(feet - view.foot_px).T) <= near_heights * max(view.height_px, 1.0)))
+
+
+def add_birth_evidence(
+    fused: list[DeckPose],
+    members: dict[tuple[str | None, str], DeckPose],
+    person_boxes: dict[str, np.ndarray],
+    cameras: dict[str, Camera],
+    config: PersonEvidenceConfig,
+) -> None:
+    """Set ``birth_evidence`` (nats, module doc) on each fused person pose of ``fused``.
+
+    members: the camera poses by (camera, id) (a fused pose's ``cameras`` and ``member_ids``);
+    person_boxes: every person box of the step per camera, (m, 4) px, the height
+    check's rejects too; cameras: the step's cameras by name."""
+    people = [p for p in fused if p.class_name == "person"]
+    if not people:
+        return
+    xy = np.array([[p.x, p.y] for p in people])
+    views = {name: camera_views(camera, xy, config) for name, camera in cameras.items()}
+    for index, pose in enumerate(people):
+        scores = {}
+        for key in zip(pose.cameras, pose.member_ids, strict=True):
+            scores[key[0]] = max(scores.get(key[0], 0.0), float(members[key].confidence))
+        clipped = np.clip(list(scores.values()), SCORE_CLIP, 1.0 - SCORE_CLIP)
+        nats = float(np.sum(logit(clipped)))
+        for name, camera_view in views.items():
+            view = camera_view[index]
+            if name in scores or not view.viewed:
+                continue
+            if not box_near(person_boxes.get(name, np.zeros((0, 4))), view, config.near_heights):
+                nats += config.miss_nats
+        pose.birth_evidence = round(nats, 4)
