@@ -11,7 +11,7 @@ people; the fused person poses are then tracked by the run's tracker
 (:func:`patriot.pipelines.runner.default_tracker`) with each person rule: :data:`PERSON_LIFECYCLE`,
 :data:`DETECTED_PERSON_LIFECYCLE`, a grid of hit rules (birth confidence 0.4–0.55 × 2–4 hits,
 :data:`HIT_RULES`) and one of rules that also ask for summed birth evidence (birth confidence
-0.4–0.5 × 2–3 hits × 0–3 nats, :data:`EVIDENCE_RULES`). A ghost is a reported person track that
+0.4 or 0.5 × 3–4 hits favouring a person or 2 hits and 1–3 nats, :data:`EVIDENCE_RULES`). A ghost is a reported person track that
 matches no truth person (one-to-one, Hungarian on planar distance within the evaluation's 5 m gate,
 :func:`patriot.evaluation.matching.match_frame`). Each dataset also counts, per bin of a person's
 expected height, the camera frames that view a truth person and those with a person box near him:
@@ -64,12 +64,19 @@ HIT_RULES: tuple[Lifecycle, ...] = (
         for n in (2, 3, 4)
     ),
 )
-# rules that also ask for birth evidence (nats over the last 5 steps, patriot.pipelines.person_evidence)
+# rules by birth evidence (patriot.pipelines.person_evidence): hits that favour a person, or two
+# hits and the nats of the last 5 steps
 EVIDENCE_RULES: tuple[Lifecycle, ...] = tuple(
+    replace(PERSON_LIFECYCLE, birth_confidence=c, confirm_hits=n, confirm_evidence=e, evidence_hits=2)
+    for c in (0.4, 0.5)
+    for n in (3, 4)
+    for e in (1.0, 1.5, 2.0, 3.0)
+)
+RULES: tuple[Lifecycle, ...] = tuple(
     replace(PERSON_LIFECYCLE, birth_confidence=c, confirm_hits=n, confirm_evidence=e)
-    for c in (0.4, 0.45, 0.5)
-    for n in (2, 3)
-    for e in (0.0, 0.5, 1.0, 2.0, 3.0)
+    for c in (0.4, 0.5)
+    for n in (1, 2, 3)
+    for e in (0.5, 1.0, 1.5, 2.0, 3.0)
 )
 RULES: tuple[Lifecycle, ...] = tuple(
     dict.fromkeys((PERSON_LIFECYCLE, DETECTED_PERSON_LIFECYCLE, *HIT_RULES, *EVIDENCE_RULES))
@@ -84,6 +91,7 @@ def rule_key(rule: Lifecycle) -> dict:
         "confirm_hits": rule.confirm_hits,
         "confirm_window": rule.confirm_window,
         "confirm_evidence": rule.confirm_evidence,
+        "evidence_hits": rule.evidence_hits if rule.confirm_evidence is not None else None,
     }
 
 
@@ -295,6 +303,7 @@ def main(argv: list[str] | None = None) -> int:
         if placer.config.person_evidence is None
         else asdict(placer.config.person_evidence),
         "seconds_last_run": round(time.perf_counter() - start, 1),
+        "detector_boxes": "computed" if args.boxes_cache is None else "from --boxes-cache where kept there",
         "person_views": list(views.values()),
         "datasets": rows,
         "overall": overall,

@@ -51,6 +51,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import math
 import os
 import sys
 from collections import Counter
@@ -65,6 +66,7 @@ from people_ghosts import (
     evidence_config,
     height_gate_config,
     rule_key,
+    view_counts,
 )
 from people_tiles import REPO, match_boxes, shipped_stage_and_datasets
 
@@ -283,7 +285,11 @@ def record_from_boxes(
             hit, _ = match_boxes(np.array(truth, float).reshape(-1, 4), found.boxes, IOU_FALSE_BOX)
             unmatched += len(found.boxes) - int(hit.sum())
             camera_frames += 1
+    VIEWS[dataset.root.name] = view_counts(dataset, frames)
     return steps, DETECTED_PERSON_LIFECYCLE, unmatched / max(camera_frames, 1)
+
+
+VIEWS: dict[str, list[dict]] = {}  # dataset name → people_ghosts.view_counts of its cached boxes
 
 
 def replay(steps: list[RecordedStep], rule: Lifecycle, iou: float) -> dict[str, object]:
@@ -350,19 +356,31 @@ def choose(
     reference: dict[str, object],
     max_ghosts: float,
     suite_ghosts: dict[tuple, float] | None = None,
+    stream_ghosts: dict[tuple, float] | None = None,
+    in_use: dict | None = None,
 ) -> dict | None:
     """The rule that keeps every dataset's ghosts to ``max_ghosts`` a step (and, given
     ``suite_ghosts``, :func:`suite_key` → ghosts a step of ``benchmarks/people_ghosts.py`` on the
-    validation suite's renders, those to ``max_ghosts`` too; a rule it lacks does not pass) and its
+    validation suite's renders, those to ``max_ghosts`` too; a rule it lacks does not pass; the same
+    for ``stream_ghosts``, ``benchmarks/person_evidence_streams.py`` on the validation ghost
+    streams, whose false boxes are far denser than the detector's, there to ``max_ghosts`` or to
+    those of the rule ``in_use`` by its hits alone (its birth confidence and hits, no evidence),
+    whichever is more) and its
     ID switches to ``reference``'s (:data:`PERSON_LIFECYCLE`), with the most person-steps within 1 m
     over the datasets; ties go to more hits, then the higher birth confidence, then the more
     evidence asked (the stricter rule)."""
 
     def suite_ok(g) -> bool:
-        if suite_ghosts is None:
-            return True
-        ghosts = suite_ghosts.get(suite_key(g))
-        return ghosts is not None and ghosts <= max_ghosts
+        for table in (suite_ghosts, stream_ghosts):
+            if table is None:
+                continue
+            bar = max_ghosts
+            if table is stream_ghosts and in_use is not None:  # no worse than the in-use hits alone
+                by_hits = {**in_use, "confirm_evidence": None, "evidence_hits": None}
+                bar = max(bar, table.get(suite_key(by_hits), 0.0))
+            if table.get(suite_key(g), math.inf) > bar:
+                return False
+        return True
 
     passing = [
         g
@@ -394,6 +412,7 @@ def suite_key(rule: dict) -> tuple:
         rule["confirm_hits"],
         rule.get("confirm_window", 5),
         rule.get("confirm_evidence"),
+        rule.get("evidence_hits"),
     )
 
 
@@ -453,6 +472,13 @@ def main(argv: list[str] | None = None) -> int:
         help="place the people from the people detector's boxes alone, kept in this directory "
         "(benchmarks/people_ghosts.py --boxes-cache), instead of running the whole pipeline",
     )
+    parser.add_argument(
+        "--stream-ghosts",
+        type=Path,
+        default=REPO / "benchmarks/results/person_evidence_streams.json",
+        help="benchmarks/person_evidence_streams.py's result: a rule must hold ghosts there too "
+        "(default: the committed one; ignored when absent)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     if args.scenario and len(args.scenario) != len(args.data):
@@ -497,7 +523,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.suite_ghosts.is_file():
         rows = json.loads(args.suite_ghosts.read_text())["overall"]
         suite = {suite_key(r): r["ghosts_per_step"] for r in rows}
-    chosen = choose(grid[2:], before, args.max_ghosts, suite)
+    streams = None
+    if args.stream_ghosts.is_file():
+        rows = json.loads(args.stream_ghosts.read_text())["rows"]
+        streams = {suite_key(r): r["ghosts_per_step"] for r in rows}
+    chosen = choose(grid[2:], before, args.max_ghosts, suite, streams, in_use)
     result = {
         "machine": {"cpus": os.cpu_count(), "threads": args.threads, "device": args.device},
         "pipeline": "hrnet, outline off, people detector boxes"
@@ -514,11 +544,13 @@ def main(argv: list[str] | None = None) -> int:
                 "cameras": sorted(d.camera_by_name),
                 "resolution": "1920x1080",
                 "people_detector_false_boxes_per_camera_frame": round(m[2], 3),
+                "person_views": VIEWS.get(d.root.name),
             }
             for s, d, m in zip(args.scenario or [None] * len(datasets), datasets, made, strict=True)
         ],
         "max_ghosts_per_step": args.max_ghosts,
         "suite_ghosts": None if suite is None else shown_path(args.suite_ghosts),
+        "stream_ghosts": None if streams is None else shown_path(args.stream_ghosts),
         "other_person_boxes_rule": before,
         "in_use": in_use,
         "chosen": chosen,

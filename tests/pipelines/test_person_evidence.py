@@ -13,14 +13,16 @@ from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera, look_at_rotation
 from patriot.pipelines.ground_assets import GroundAssetPlacer, GroundBox
 from patriot.pipelines.person_evidence import PersonEvidenceConfig, camera_views
-from patriot.tracking.lifecycle import Lifecycle
+from patriot.tracking.lifecycle import DETECTED_PERSON_LIFECYCLE, Lifecycle
 from patriot.tracking.tracker import DeckTracker, TrackerConfig
 from tests.geometry.test_person_height import body_points, opencv_pixels
 
 SPOT = np.array([120.0, 0.0])  # the deck point, metres
 SCORE = 0.8  # the detector's score of each box
 STEPS = 20
-EVIDENCE_RULE = Lifecycle(0.4, confirm_hits=2, confirm_window=5, confirm_at_start=False, confirm_evidence=3.0)
+EVIDENCE_RULE = Lifecycle(
+    0.4, confirm_hits=4, confirm_window=5, confirm_at_start=False, confirm_evidence=3.0, evidence_hits=2
+)
 HITS_RULE = Lifecycle(0.5, confirm_hits=4, confirm_window=5, confirm_at_start=False)
 
 
@@ -90,7 +92,7 @@ def test_a_person_seen_by_two_cameras_carries_both_boxes_log_odds():
 def test_a_person_seen_by_two_cameras_is_confirmed_in_fewer_steps():
     pose = fused_person(("aft", "port"))
     with_evidence, by_hits = first_reported(pose, EVIDENCE_RULE), first_reported(pose, HITS_RULE)
-    assert with_evidence == EVIDENCE_RULE.confirm_hits
+    assert with_evidence == EVIDENCE_RULE.evidence_hits
     assert by_hits == HITS_RULE.confirm_hits
     assert with_evidence < by_hits
 
@@ -120,8 +122,9 @@ def test_a_box_near_the_spot_in_the_other_camera_is_no_miss():
 
 def test_the_rule_sums_the_evidence_of_its_last_window_of_steps():
     # evidence −1 nat a step for six steps, then +2: the window of 5 steps sums 2 − 4 = −2 at the
-    # seventh step, 4 − 3 = 1 at the eighth, 6 − 2 = 4 ≥ 3 at the ninth (confirmed); a running
-    # sum from birth would still be below 0 there
+    # seventh step, 4 − 3 = 1 at the eighth, 6 − 2 = 4 ≥ 3 at the ninth (confirmed, with 3 hits
+    # favouring a person of the 4 the hit path asks); a running sum from birth would still be
+    # below 0 there
     pose = replace(fused_person(("aft", "port")), id="D0")
     config = TrackerConfig(high_confidence=0.3)
     config.lifecycles = {"person": EVIDENCE_RULE}
@@ -133,6 +136,24 @@ def test_the_rule_sums_the_evidence_of_its_last_window_of_steps():
     assert reported.index(True) == 8
 
 
+def test_a_modest_single_camera_sighting_is_confirmed_by_its_hits_that_favour_a_person():
+    # +0.3 nats a step (one camera at a score of 0.57): never the 3 nats, but each step favours
+    # a person: confirmed at the rule's fourth hit, as by hits alone; at −0.3 never
+    pose = replace(fused_person(("aft", "port")), id="D0")
+    for nats, expected in ((0.3, EVIDENCE_RULE.confirm_hits), (-0.3, None)):
+        assert first_reported(replace(pose, birth_evidence=nats), EVIDENCE_RULE) == expected
+
+
 def test_a_rule_asking_for_infinite_evidence_is_refused():
     with pytest.raises(PatriotError, match="confirm_evidence"):
         Lifecycle(0.5, 2, 5, confirm_evidence=math.inf)
+    with pytest.raises(PatriotError, match="evidence_hits"):
+        Lifecycle(0.5, 2, 5, confirm_evidence=1.0, evidence_hits=6)
+
+
+def test_the_shipped_rule_confirms_two_cameras_sooner_and_never_the_point_one_misses():
+    rule = DETECTED_PERSON_LIFECYCLE
+    assert rule.confirm_evidence is not None
+    seen_twice = first_reported(fused_person(("aft", "port")), rule)
+    assert seen_twice == rule.evidence_hits < rule.confirm_hits
+    assert first_reported(fused_person(("aft",)), rule) is None

@@ -1,7 +1,7 @@
 """The person birth rule of the people detector's boxes: a pipeline whose person boxes come from
 the people detector tracks people by :data:`DETECTED_PERSON_LIFECYCLE`, and on a rendered crew
-scene every person placed within 1 m of the renderer's truth at as many steps as the rule's hits
-is reported within 1 m at the last of them, without a false person."""
+scene every person placed within 1 m of the renderer's truth with the birth evidence the rule
+asks is reported within 1 m, without a false person."""
 
 from __future__ import annotations
 
@@ -73,28 +73,50 @@ def people_within(record, truth) -> tuple[set[str], int]:
     return found, len(people) - len(match_frame(crew, people, GATE_M))
 
 
-def placed(estimate, truth) -> set[str]:
+def placed(estimate, truth) -> dict[str, float]:
     """Truth people with a fused person pose of ``estimate`` within 1 m and confident enough to be
-    a hit of a tentative track (:data:`DETECTED_PERSON_LIFECYCLE`'s birth confidence)."""
+    a hit of a tentative track (:data:`DETECTED_PERSON_LIFECYCLE`'s birth confidence) → that
+    pose's birth evidence (nats)."""
     floor = DETECTED_PERSON_LIFECYCLE.birth_confidence
-    hits = [p for p in estimate.poses if p.confidence >= floor]
-    return people_within(PosesRecord(estimate.frame, estimate.t, None, hits), truth)[0]
+    out = {}
+    for person in (a for a in truth.assets if a.class_name == "person"):
+        near = [
+            p
+            for p in estimate.poses
+            if p.class_name == "person"
+            and p.confidence >= floor
+            and math.hypot(p.x - person.x, p.y - person.y) <= SPEC_M
+        ]
+        if near:
+            out[person.id] = float(near[0].birth_evidence)
+    return out
 
 
-def test_every_person_placed_at_its_confirming_steps_is_reported_within_a_metre(crew_run):
+def test_every_person_placed_with_the_rules_evidence_is_reported_within_a_metre(crew_run):
+    # a person placed at every step so far is due once his placements' evidence meets the rule:
+    # confirm_hits of them favouring a person, or evidence_hits of them summing to confirm_evidence
+    # over the last confirm_window steps; the two cameras' crew are due at their second step
     dataset, estimates, tracked = crew_run
-    hits = DETECTED_PERSON_LIFECYCLE.confirm_hits
-    assert hits < STEPS
-    for record in tracked[: hits - 1]:  # nobody reported before the confirming hit
-        assert not [a for a in record.assets if a.class_name == "person"]
-    for step in range(hits - 1, STEPS):
+    rule = DETECTED_PERSON_LIFECYCLE
+    assert rule.confirm_evidence is not None and rule.evidence_hits < rule.confirm_hits < STEPS
+    due_at = []
+    for step in range(STEPS):
         truth = dataset.truth[tracked[step].frame]
-        hit_each_step = set.intersection(
-            *(placed(e, dataset.truth[e.frame]) for e in estimates[step - hits + 1 : step + 1])
-        )
+        history = [placed(e, dataset.truth[e.frame]) for e in estimates[: step + 1]]
+        due = set()
+        for person in set.intersection(*(set(h) for h in history)):
+            window = [h[person] for h in history][-rule.confirm_window :]
+            favouring = sum(1 for nats in window if nats > 0.0)
+            strong = len(history) >= rule.evidence_hits and sum(window) >= rule.confirm_evidence
+            if favouring >= rule.confirm_hits or strong:
+                due.add(person)
         found, ghosts = people_within(tracked[step], truth)
-        assert len(hit_each_step) >= 2  # the scene's crew scored over the birth confidence
-        assert hit_each_step <= found and ghosts == 0
+        assert due <= found and ghosts == 0
+        if step < rule.evidence_hits - 1:  # nobody reported before the first confirming step
+            assert not [a for a in tracked[step].assets if a.class_name == "person"]
+        due_at.append(due)
+    assert len(due_at[rule.evidence_hits - 1]) >= 2  # confirmed before the hits alone would
+    assert len(due_at[-1]) >= 2
 
 
 def test_the_rule_for_other_person_boxes_reports_fewer_person_steps_within_a_metre(crew_run):

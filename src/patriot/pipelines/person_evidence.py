@@ -24,6 +24,19 @@ clutter, in nats, summed over the cameras:
   vehicles are not occluders here: a crew member behind one reads as a miss, a cost the rule's
   choice weighs (``benchmarks/people_step_blame.py``).
 
+``P_D`` = 0.88 is the people detector's recall in that sense on the validation renders: of the
+camera frames that view a truth person at least 10 px tall, those with a person box near him,
+454 of 515 (the suite's renders at 960×540, 146 of 168, ``person_views`` of
+``benchmarks/results/people_ghosts.json``; the two crew renders at 1920×1080, 308 of 347,
+``benchmarks/results/people_step_blame.json``); 10 px is the smallest bin the crew renders fill,
+found 20 of 20 (a miss costs 2.1 nats). Which cue, and why this one: a fixed artefact is seen by
+one camera, at one angle; the deck's painted lines are everywhere a person may stand, so a foot
+point on a marking says nothing; a stationary candidate is what a crew member waiting by an
+aircraft is too. On the validation ghost streams (:mod:`patriot.evaluation.ghost_crew`: one-frame
+boxes where several cameras look) the misses cut the ghosts of the shipped rule from 0.38 a step
+(box scores alone) to 0.057 (``benchmarks/person_evidence_streams.py``); on the renders the box
+scores' log-odds alone already hold the suite's ghosts to none.
+
 The evidence goes on the fused pose as ``birth_evidence``; a tentative person track sums it over
 its last steps (:class:`patriot.tracking.lifecycle.Lifecycle`'s ``confirm_evidence``).
 """
@@ -53,7 +66,7 @@ class PersonEvidenceConfig:
     views at least ``min_height_px`` tall; ``near_heights``: how near a box's foot point, in
     expected body heights, counts as a box on the point; ``deck``: the deck whose island occludes."""
 
-    detection_probability: float = 0.8
+    detection_probability: float = 0.88
     min_height_px: float = 10.0
     near_heights: float = 1.0
     deck: str = "nimitz"

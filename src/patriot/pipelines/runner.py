@@ -62,8 +62,9 @@ def default_tracker(pipeline: Pipeline | None = None) -> DeckTracker:
     confidence 0.3 (the keypoint pipelines' pose confidence is the mean heatmap peak, which stays
     under 0.5 for weakly trained networks). People are born and confirmed by rules of their own
     (:func:`person_lifecycle` of ``pipeline``: a shadow or a deck marking starts no track), so the
-    crew on deck at the start are reported from their fourth hit. People and vehicles are followed by position (their poses come without
-    a heading) and a person's track reports the role its jersey readings elect
+    crew on deck at the start are reported from their second hit where two cameras see them well,
+    else from their fourth. People and vehicles are followed by position (their poses come
+    without a heading) and a person's track reports the role its jersey readings elect
     (:class:`patriot.tracking.roles.CrewTracker`)."""
     config = TrackerConfig(confirm_at_start=True, high_confidence=0.3)
     config.lifecycles = {**config.lifecycles, "person": person_lifecycle(pipeline)}

@@ -17,13 +17,16 @@ class Lifecycle:
     of them within its first ``confirm_window`` steps confirm it;
     ``confirm_at_start``: whether tracks born at the very first step are confirmed at once;
     ``max_coast_s``: a confirmed track unseen this long is deleted, parked or not;
-    ``confirm_evidence``: None, or the evidence (nats) a tentative track must also have summed
-    over its last ``confirm_window`` steps: each measured step adds its detection's
-    ``birth_evidence`` (the log-likelihood ratio person against clutter of
-    :mod:`patriot.pipelines.person_evidence`; a detection without one adds ``logit`` of its
-    confidence), an unmeasured one nothing; with it, ``confirm_hits`` is the fewest hits that
-    confirm, so a person seen well by several cameras is confirmed after that many steps and a
-    fixed artefact that one camera sees and another, viewing the point, does not never is.
+    ``confirm_evidence``: None (hits alone confirm), or a rule by birth evidence: each measured step
+    of a tentative track carries its detection's ``birth_evidence`` (the log-likelihood ratio,
+    person against clutter, of :mod:`patriot.pipelines.person_evidence`, nats; a detection without
+    one carries ``logit`` of its confidence), an unmeasured one 0; a hit is then a step whose
+    evidence favours a person (> 0), ``confirm_hits`` of them within the last ``confirm_window``
+    steps confirm, and so, sooner, do ``evidence_hits`` hits once the evidence of the last
+    ``confirm_window`` steps sums to ``confirm_evidence``: a person seen well by two cameras is
+    confirmed at his second step, one seen by one camera at a modest score by as many hits as
+    before, and a fixed artefact whose score is below even odds, or that another camera viewing
+    the point does not see, never.
     """
 
     birth_confidence: float
@@ -32,6 +35,7 @@ class Lifecycle:
     confirm_at_start: bool = True
     max_coast_s: float = 10.0
     confirm_evidence: float | None = None
+    evidence_hits: int = 2
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.birth_confidence <= 1.0 and 1 <= self.confirm_hits <= self.confirm_window):
@@ -42,6 +46,8 @@ class Lifecycle:
             raise PatriotError("tracker lifecycle: max_coast_s must be a number >= 0")
         if self.confirm_evidence is not None and not math.isfinite(self.confirm_evidence):
             raise PatriotError("tracker lifecycle: confirm_evidence must be a finite number of nats")
+        if not 1 <= self.evidence_hits <= self.confirm_window:
+            raise PatriotError("tracker lifecycle: need 1 <= evidence_hits <= confirm_window")
 
 
 #: Deck crew: a person track is born from a fused confidence of 0.6, confirmed by 4 hits of that
@@ -59,17 +65,32 @@ PERSON_LIFECYCLE = Lifecycle(
 )
 
 #: Deck crew placed from the people detector's boxes (:mod:`patriot.pipelines.people_stage`): a
-#: person track is born from a fused confidence of 0.5, confirmed by 4 hits of that confidence
-#: within its first 5 steps (0.6–0.8 s at 5 Hz), and deleted after 5 s unseen. The detector scores
-#: a crew member whom two cameras see, or one camera well, 0.5–0.9, where :data:`PERSON_LIFECYCLE`'s
-#: 0.6 leaves many unborn; below 0.5 its scores for crew seen by one camera far off (0.4–0.5) and
-#: for the deck-edge lights at the stern in the aft camera (0.45) overlap, so those crew stay
-#: unreported (nor do the lights' boxes fail the person height check of the ground stage,
-#: :mod:`patriot.geometry.person_height`: 160 m off, a person is as small). The numbers are the rule of a grid (birth confidence 0.4–0.6 × 2–5 hits) with the
-#: most person-steps within 1 m among those that make no more ghosts than :data:`PERSON_LIFECYCLE`
-#: on the validation suite's renders (``benchmarks/people_ghosts.py``), hold them to 0.05 a step and
-#: add no ID switch on two tracked validation crew renders (``benchmarks/people_step_blame.py``),
-#: the ground stage's person boxes through its height check.
+#: person track is born from a fused confidence of 0.5 and confirmed by its birth evidence (the
+#: log-likelihood ratio, person against clutter, of each step's cameras,
+#: :mod:`patriot.pipelines.person_evidence`): by 4 hits that favour a person within its first 5
+#: steps, or by 2 hits once its last 5 steps sum to 1.5 nats (a crew member whom two cameras score
+#: 0.7 or more: at his second step); deleted after 5 s unseen. Why the evidence and not hits of the
+#: fused confidence: the fused confidence, ``1 - prod(1 - s)``, takes two cameras' boxes as
+#: independent chances that a person is there, so two boxes at 0.41 on one stretch of marking in
+#: haze fuse to 0.65 and make a ghost on 17 of 20 steps whatever the hits ask; summed per camera
+#: their log-odds are -0.7 nats, while a person two cameras score 0.9 brings +4.4. The deck-edge
+#: lights at the stern (one camera, 0.45 every frame) are below even odds, and a second camera
+#: views that deck point with a person's pixels and finds nothing. Against 4 hits of 5 at a fused
+#: confidence of 0.5, on the validation renders (``benchmarks/people_ghosts.py``,
+#: ``benchmarks/people_step_blame.py``): suite ghosts 0 against 0.085 a step, crew person-steps
+#: within 1 m 198 against 184 of 260, no ID switch; on the far denser synthetic false boxes of the
+#: validation ghost streams (``benchmarks/person_evidence_streams.py``) 0.057 against 0.093 ghosts
+#: a step, and 0.38 with the box scores alone (no camera's miss counted): there the misses carry
+#: it, as one-frame boxes fall where several cameras look. The numbers are those of the grid (birth confidence 0.4 or 0.5 x 3-4 hits x 1-3 nats)
+#: with the most crew person-steps within 1 m that holds ghosts to 0.05 a step on both render sets
+#: and to no more than those 4 hits alone on the streams. A person whom one camera alone sees at a
+#: score below 0.5 stays unreported: nothing in his boxes tells him from the lights.
 DETECTED_PERSON_LIFECYCLE = Lifecycle(
-    birth_confidence=0.5, confirm_hits=4, confirm_window=5, confirm_at_start=False, max_coast_s=5.0
+    birth_confidence=0.5,
+    confirm_hits=4,
+    confirm_window=5,
+    confirm_at_start=False,
+    max_coast_s=5.0,
+    confirm_evidence=1.5,
+    evidence_hits=2,
 )

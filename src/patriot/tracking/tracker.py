@@ -29,7 +29,9 @@ Each :meth:`DeckTracker.update` call (one time step):
    stays within a metre or two through seconds of occlusion.
    Classes with a :class:`~patriot.tracking.lifecycle.Lifecycle` of their own (``lifecycles``;
    people by default, :data:`~patriot.tracking.lifecycle.PERSON_LIFECYCLE`) are born, confirmed and deleted by it instead: a shadow or a deck
-   marking that a detector reports now and then starts no person track.
+   marking that a detector reports now and then starts no person track; such a rule may confirm
+   by the detections' birth evidence (``DeckPose.birth_evidence``, summed over the last steps)
+   rather than by hits alone.
 
 Measurement noise is each detection's ``covariance`` when it has one, else ``sigma / confidence``
 (``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
@@ -365,14 +367,18 @@ class DeckTracker:
         return entry
 
     def _confirms(self, entry: TrackEntry) -> bool:
-        """Whether a tentative track has what its class's rule asks to be confirmed: its hits and,
-        where the rule asks for it, its birth evidence over its last ``confirm_window`` steps."""
+        """Whether a tentative track has what its class's rule asks to be confirmed: its hits or,
+        where the rule goes by birth evidence (:class:`Lifecycle`'s ``confirm_evidence``), the hits
+        whose evidence favours a person, or the evidence of its last steps."""
         cfg = self.config
         confirm_hits, confirm_window = cfg.confirm_rule(entry.class_name)
-        needed = cfg.confirm_evidence(entry.class_name)
-        if entry.hits < confirm_hits:
-            return False
-        return needed is None or sum(entry.birth_nats[-confirm_window:]) >= needed
+        rule = cfg.lifecycle(entry.class_name)
+        if rule is None or rule.confirm_evidence is None:
+            return entry.hits >= confirm_hits
+        window = entry.birth_nats[-confirm_window:]
+        if sum(1 for nats in window if nats > 0.0) >= confirm_hits:
+            return True
+        return entry.hits >= rule.evidence_hits and sum(window) >= rule.confirm_evidence
 
     def _first_front(self, detection: DeckPose, front: VehicleFront) -> DeckPose:
         """A new vehicle track's first detection (its heading kept aside as ``axis_deg`` by

@@ -139,11 +139,9 @@ class TrackerConfig:
         rule = self.lifecycles.get(class_name)
         return (rule.confirm_hits, rule.confirm_window) if rule else (self.confirm_hits, self.confirm_window)
 
-    def confirm_evidence(self, class_name: str) -> float | None:
-        """The summed birth evidence (nats) a tentative track of the class also needs to be
-        confirmed (None: hits alone confirm)."""
-        rule = self.lifecycles.get(class_name)
-        return None if rule is None else rule.confirm_evidence
+    def lifecycle(self, class_name: str) -> Lifecycle | None:
+        """The class's own :class:`Lifecycle` (None: the general rules)."""
+        return self.lifecycles.get(class_name)
 
     def birth_confidence(self, class_name: str) -> float:
         """The fused confidence from which a detection of the class starts a track."""
