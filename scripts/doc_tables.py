@@ -705,6 +705,16 @@ def people_tiles_table() -> str:
     return markdown(header, rows) + "\n\n" + caption
 
 
+def person_rule_label(rule: dict) -> str:
+    """A person rule of the people benchmarks' JSON in a few words: birth confidence × hits of the
+    window, and for a rule by birth evidence the hits that favour a person, or ``evidence_hits``
+    hits and the nats of the window."""
+    label = f"{rule['birth_confidence']:g} × {rule['confirm_hits']} of {rule['confirm_window']}"
+    if rule.get("confirm_evidence") is None:
+        return label
+    return f"{label} favouring, or {rule['evidence_hits']} and {rule['confirm_evidence']:g} nats"
+
+
 def people_step_blame_table() -> str:
     """``benchmarks/people_step_blame.py``: per validation dataset and person rule, the person-steps
     within 1 m and the cause of each one that is not, with the ghosts and ID switches."""
@@ -721,6 +731,17 @@ def people_step_blame_table() -> str:
     ]
     rows = []
     rules = [(data, "other_person_boxes_rule", "other person boxes"), (data, "in_use", "people detector")]
+    hits_alone = {
+        **data["in_use"],
+        "confirm_evidence": None,
+        "evidence_hits": None,
+    }
+    keys = ("birth_confidence", "confirm_hits", "confirm_window", "confirm_evidence")
+    for rule in data["grid"]:
+        if data["in_use"].get("confirm_evidence") is not None and all(
+            rule.get(k) == hits_alone.get(k) for k in keys
+        ):
+            rules.append(({"grid_rule": rule}, "grid_rule", "people detector, hits alone"))
     if (RESULTS / "people_step_blame_no_height_gate.json").is_file():
         ungated = benchmark("people_step_blame_no_height_gate.json")
         rules.append((ungated, "in_use", "people detector, no height check"))
@@ -731,7 +752,7 @@ def people_step_blame_table() -> str:
             rows.append(
                 (
                     f"`{Path(dataset['scenario']).name}`",
-                    f"{label}: {rule['birth_confidence']:g} × {rule['confirm_hits']} of {rule['confirm_window']}",
+                    f"{label}: {person_rule_label(rule)}",
                     cell(row["within_1m_pct"], 1),
                     cell(row["distance_median_m"], 3),
                     *(str(row["causes"][c]) for c in causes[1:]),
@@ -742,7 +763,8 @@ def people_step_blame_table() -> str:
     first = data["datasets"][0]
     caption = (
         f"{data['pipeline']}; {', '.join(first['cameras'])} at {resolution(first['resolution'])}; "
-        "person rule: birth confidence × hits to confirm of the first steps; causes in person-steps; "
+        "person rule: birth confidence × hits to confirm of the first steps (by birth evidence: the "
+        "hits that favour a person, or two hits and the nats of those steps); causes in person-steps; "
         "person boxes through the height check (`geometry/person_height.py`) but in the rows that say none."
     )
     return markdown(header, rows) + "\n\n" + caption
@@ -758,7 +780,7 @@ def people_ghosts_table() -> str:
         scenes = sum(1 for row in data["datasets"] if row["rules"][index]["ghosts"] > 0)
         rows.append(
             (
-                f"{rule['birth_confidence']:g} × {rule['confirm_hits']} of {rule['confirm_window']}",
+                person_rule_label(rule),
                 f"{rule['ghosts_per_step']:.3f}",
                 f"{scenes} of {len(data['datasets'])}",
                 str(rule["time_steps"]),
