@@ -64,13 +64,15 @@ class OraclePipeline:
         self.name = "oracle"
         self._aircraft = set(aircraft_classes())
         # truth boxes: their edges are known to the noise (and the half pixel of the id image's
-        # grid); every labelled person box is a person, so no height check
+        # grid); every labelled person box is a person, so no height check and no birth evidence
+        # (the oracle's people follow PERSON_LIFECYCLE, by hits)
         self.ground = GroundAssetPlacer(
             GroundConfig(
                 edge_sigma_px=max(self.noise_px, 0.5),
                 edge_sigma_fraction=0.0,
                 roles=roles,
                 person_height=None,
+                person_evidence=None,
             )
         )
 
