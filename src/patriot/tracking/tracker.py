@@ -29,7 +29,9 @@ Each :meth:`DeckTracker.update` call (one time step):
    stays within a metre or two through seconds of occlusion.
    Classes with a :class:`~patriot.tracking.lifecycle.Lifecycle` of their own (``lifecycles``;
    people by default, :data:`~patriot.tracking.lifecycle.PERSON_LIFECYCLE`) are born, confirmed and deleted by it instead: a shadow or a deck
-   marking that a detector reports now and then starts no person track.
+   marking that a detector reports now and then starts no person track; such a rule may confirm
+   by the detections' birth evidence (``DeckPose.birth_evidence``, summed over the last steps)
+   rather than by hits alone.
 
 Measurement noise is each detection's ``covariance`` when it has one, else ``sigma / confidence``
 (``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
@@ -75,6 +77,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+from scipy.special import logit
 
 from patriot.assets import aircraft_classes, load_aircraft, vehicle_classes
 from patriot.errors import PatriotError
@@ -358,9 +361,24 @@ class DeckTracker:
         )
         entry.take(detection)
         entry.observe()
-        if confirmed or self.config.confirm_rule(entry.class_name)[0] <= 1:
+        entry.birth_nats.append(birth_nats(detection))
+        if confirmed or self._confirms(entry):
             entry.state = "confirmed"
         return entry
+
+    def _confirms(self, entry: TrackEntry) -> bool:
+        """Whether a tentative track has what its class's rule asks to be confirmed: its hits or,
+        where the rule goes by birth evidence (:class:`Lifecycle`'s ``confirm_evidence``), the hits
+        whose evidence favours a person, or the evidence of its last steps."""
+        cfg = self.config
+        confirm_hits, confirm_window = cfg.confirm_rule(entry.class_name)
+        rule = cfg.lifecycle(entry.class_name)
+        if rule is None or rule.confirm_evidence is None:
+            return entry.hits >= confirm_hits
+        window = entry.birth_nats[-confirm_window:]
+        if sum(1 for nats in window if nats > 0.0) >= confirm_hits:
+            return True
+        return entry.hits >= rule.evidence_hits and sum(window) >= rule.confirm_evidence
 
     def _first_front(self, detection: DeckPose, front: VehicleFront) -> DeckPose:
         """A new vehicle track's first detection (its heading kept aside as ``axis_deg`` by
@@ -407,14 +425,16 @@ class DeckTracker:
         entry.last_seen_t = t
         alpha = cfg.confidence_smoothing
         entry.confidence = alpha * float(detection.confidence) + (1.0 - alpha) * entry.confidence
-        confirm_hits = cfg.confirm_rule(entry.class_name)[0]
-        if entry.state == "coasting" or (entry.state == "tentative" and entry.hits >= confirm_hits):
+        if entry.state == "tentative":
+            entry.birth_nats.append(birth_nats(detection))
+        if entry.state == "coasting" or (entry.state == "tentative" and self._confirms(entry)):
             entry.state = "confirmed"
 
     def _miss(self, entry: TrackEntry, t: float) -> bool:
         """Apply a missed step to ``entry``; return False when the track is to be deleted."""
         cfg = self.config
         if entry.state == "tentative":
+            entry.birth_nats.append(0.0)
             confirm_hits, confirm_window = cfg.confirm_rule(entry.class_name)
             steps_left = confirm_window - entry.steps
             return entry.hits + steps_left >= confirm_hits
@@ -432,3 +452,11 @@ class DeckTracker:
     def _snapshot(self, entry: TrackEntry) -> Track:
         t = self._t if self._t is not None else entry.born_t
         return entry.snapshot(t, self.config.coast_confidence_half_life_s)
+
+
+def birth_nats(detection: DeckPose) -> float:
+    """A detection's birth evidence, nats: its ``birth_evidence``, else ``logit`` of its
+    confidence (SciPy's ``special.logit``, the confidence clipped to [1e-3, 1 − 1e-3])."""
+    if detection.birth_evidence is not None:
+        return float(detection.birth_evidence)
+    return float(logit(min(max(float(detection.confidence), 1e-3), 1.0 - 1e-3)))

@@ -139,6 +139,10 @@ class TrackerConfig:
         rule = self.lifecycles.get(class_name)
         return (rule.confirm_hits, rule.confirm_window) if rule else (self.confirm_hits, self.confirm_window)
 
+    def lifecycle(self, class_name: str) -> Lifecycle | None:
+        """The class's own :class:`Lifecycle` (None: the general rules)."""
+        return self.lifecycles.get(class_name)
+
     def birth_confidence(self, class_name: str) -> float:
         """The fused confidence from which a detection of the class starts a track."""
         rule = self.lifecycles.get(class_name)
