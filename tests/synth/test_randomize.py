@@ -11,6 +11,7 @@ from pycocotools.coco import COCO
 from patriot.cli import main
 from patriot.errors import PatriotError
 from patriot.synth.layouts import (
+    ALL_LAYOUTS,
     LAYOUTS,
     DeckLayout,
     footprint_size,
@@ -34,7 +35,7 @@ def test_separating_axis_overlap_against_brute_force(rng):
             assert polygons_overlap(a, b) == both.any()
 
 
-@pytest.mark.parametrize("layout", ["parked", "taxi", "crowded", "sparse"])
+@pytest.mark.parametrize("layout", ["parked", "taxi", "crowded", "sparse", "equipment"])
 def test_random_layouts_do_not_collide_and_stand_on_the_deck(layout, deck):
     from matplotlib.path import Path
 
@@ -154,3 +155,39 @@ def test_synth_json_names_the_renderer_only_when_not_the_default():
 
     assert "renderer" not in recorded_options(SynthOptions(scenes=1))
     assert recorded_options(SynthOptions(scenes=1, renderer="blender-fast"))["renderer"] == "blender-fast"
+
+
+def test_layouts_place_fuel_trucks_and_dollies_the_same_for_a_seed(deck):
+    """Every layout may place fuel trucks and spotting dollies, each a footprint of its asset file's
+    size; the equipment deck always holds several of each; one seed, one placement."""
+    from patriot.assets import load_vehicle
+
+    def vehicles(seed: int, layout: str) -> list[tuple]:
+        assets = random_assets(deck, np.random.default_rng(seed), layout, duration_s=0.4)
+        return [
+            (a.id, a.class_name, a.keyframes, a.paint)
+            for a in assets
+            if a.class_name in ("fuel_truck", "spotting_dolly")
+        ]
+
+    equipment = vehicles(21, "equipment")
+    assert equipment == vehicles(21, "equipment") and equipment != vehicles(22, "equipment")
+    classes = [v[1] for v in equipment]
+    assert classes.count("fuel_truck") >= 2 and classes.count("spotting_dolly") >= 3
+    found = {v[1] for seed in range(12) for layout in LAYOUTS for v in vehicles(seed, layout)}
+    assert found == {"fuel_truck", "spotting_dolly"}
+    for name in ("fuel_truck", "spotting_dolly"):
+        size = load_vehicle(name).size
+        assert footprint_size(name, "spread") == pytest.approx((size[0] + 0.2, size[1] + 0.2))
+
+
+def test_synth_layout_option_fixes_every_scenes_layout(rig):
+    from patriot.synth.randomize import random_scene, recorded_options
+
+    options = SynthOptions(scenes=4, seed=3, layout="equipment")
+    specs = [random_scene(i, options, rig, 0) for i in range(4)]
+    assert {s.layout for s in specs} == {"equipment"}
+    assert all(any(a.class_name == "fuel_truck" for a in s.assets) for s in specs)
+    assert "layout" not in recorded_options(SynthOptions(scenes=1))  # the random mix, as before
+    with pytest.raises(PatriotError, match="--layout must be one of " + ", ".join(ALL_LAYOUTS)):
+        SynthOptions(scenes=1, layout="hangar").validate()

@@ -38,6 +38,7 @@ from patriot.commands.outputs import add_force_yes_arguments
 from patriot.commands.workers import add_worker_arguments, workers_from
 from patriot.outputs import prepare_output_dir
 from patriot.synth.labeller import RENDERERS
+from patriot.synth.layouts import ALL_LAYOUTS
 from patriot.synth.randomize import SynthOptions, synthesize
 
 HELP = "render a randomized training/validation dataset (COCO keypoints), deterministic for a seed"
@@ -76,6 +77,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "blender (16 samples) or blender-fast (4 samples, for photoreal training sets; needs pip "
         "install --no-deps bpy==4.5.15)",
     )
+    parser.add_argument(
+        "--layout",
+        choices=ALL_LAYOUTS,
+        default=None,
+        help="every scene this deck layout instead of the random mix of parked, taxi, crowded and "
+        "sparse decks; equipment: a few aircraft among many tractors, fuel trucks and spotting dollies",
+    )
     add_worker_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -91,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         rig=args.rig,
         perturb_airframes=args.perturb_airframes,
         renderer=args.renderer,
+        layout=args.layout,
         progress=not args.quiet,
         workers=workers_from(args),
     )

@@ -1,4 +1,5 @@
-"""Random flight-deck layouts: parked rows, taxiing aircraft, crew and tractors, without collisions.
+"""Random flight-deck layouts: parked rows, taxiing aircraft, crew and support equipment (tow
+tractors, fuel trucks, spotting dollies), without collisions.
 
 Footprints are oriented rectangles (length × span, or folded span) tested with the separating-axis
 theorem; an aircraft's wheels (its gear keypoints) must stand on the deck, its tail may overhang the
@@ -9,21 +10,32 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from matplotlib.path import Path as PolygonPath
 
-from patriot.assets import Deck, load_aircraft
-from patriot.synth.meshes.crew import TRACTOR_SIZE
+from patriot.assets import Deck, load_aircraft, load_vehicle
+from patriot.errors import PatriotError
 from patriot.synth.scenario import AIRCRAFT_CLASSES, JERSEYS, Keyframe, ScenarioAsset
 
 AIRCRAFT_WEIGHTS = {"fa18": 0.65, "e2": 0.2, "mh60": 0.15}
 PAINT_WEIGHTS = {"navy-grey": 0.6, "light-grey": 0.15, "dark-grey": 0.15, "tan": 0.05, "blue": 0.05}
-LAYOUTS = ("parked", "taxi", "crowded", "sparse")
+LAYOUTS = ("parked", "taxi", "crowded", "sparse")  # the random mix of `patriot synth`
+# A deck given over to support equipment (a few aircraft, many vehicles): `patriot synth --layout
+# equipment` makes training sets for the vehicle classes, which the random mix shows rarely.
+EQUIPMENT_LAYOUT = "equipment"
+ALL_LAYOUTS = (*LAYOUTS, EQUIPMENT_LAYOUT)
+VEHICLE_CLASSES = ("tractor", "fuel_truck", "spotting_dolly")
 # Share of parked aircraft with their wings spread (just recovered, waiting to launch, in
 # maintenance). Parked rows alone were all folded, and they outnumber the taxiing aircraft, so the
 # first `patriot synth` sets held 6 % spread F/A-18s: the HRNet trained on them put a spread
 # aircraft's wingtips where folded ones would be, and the solver then took its folded model.
+VEHICLE_PAINTS = {
+    "tractor": ("yellow", "white", "yellow", "dark-grey"),
+    "fuel_truck": ("white", "yellow", "white", "light-grey"),
+    "spotting_dolly": ("yellow", "yellow", "white", "dark-grey"),
+}
 PARKED_SPREAD = 0.5  # → about a third of all aircraft spread (tests/synth/test_randomize.py)
 
 
@@ -63,8 +75,9 @@ def footprint_size(class_name: str, wings: str) -> tuple[float, float]:
         model = load_aircraft(class_name)
         span = float(model.raw.get("span_folded", model.span)) if wings == "folded" else model.span
         return model.length, span
-    if class_name == "tractor":
-        return TRACTOR_SIZE[0] + 0.2, TRACTOR_SIZE[1] + 0.2
+    if class_name in VEHICLE_CLASSES:
+        size = load_vehicle(class_name).size
+        return size[0] + 0.2, size[1] + 0.2
     return 0.7, 0.7
 
 
@@ -203,37 +216,87 @@ def _choice(rng: np.random.Generator, weights: dict[str, float]) -> str:
     return names[int(rng.choice(len(names), p=p / p.sum()))]
 
 
-def random_assets(
-    deck: Deck, rng: np.random.Generator, layout: str, duration_s: float
-) -> list[ScenarioAsset]:
-    """The assets of one random scene (``layout`` in LAYOUTS), keyframed over ``duration_s``."""
-    place = DeckLayout(deck, rng)
-    parked: list[Placed] = []
-    movers: list[Placed] = []
-    counts = {
-        "parked": dict(
+def layout_counts(layout: str, rng: np.random.Generator) -> dict[str, Any]:
+    """How much of each kind a ``layout`` (one of ``ALL_LAYOUTS``) holds: aircraft rows (count and
+    aircraft per row, drawn here), taxiing aircraft, and (min, max) people and vehicles of each
+    class (drawn by :func:`random_assets`)."""
+    if layout == "parked":
+        return dict(
             rows=int(rng.integers(2, 4)),
             per_row=8,
             taxi=int(rng.integers(0, 2)),
             people=(4, 10),
             tractors=(1, 3),
-        ),
-        "taxi": dict(
+            fuel_truck=(0, 1),
+            spotting_dolly=(0, 2),
+        )
+    if layout == "taxi":
+        return dict(
             rows=int(rng.integers(0, 2)),
             per_row=5,
             taxi=int(rng.integers(1, 4)),
             people=(2, 8),
             tractors=(0, 2),
-        ),
-        "crowded": dict(
+            fuel_truck=(0, 1),
+            spotting_dolly=(0, 1),
+        )
+    if layout == "crowded":
+        return dict(
             rows=int(rng.integers(3, 6)),
             per_row=10,
             taxi=int(rng.integers(1, 3)),
             people=(10, 25),
             tractors=(2, 6),
-        ),
-        "sparse": dict(rows=0, per_row=0, taxi=int(rng.integers(0, 3)), people=(0, 4), tractors=(0, 2)),
-    }[layout]
+            fuel_truck=(0, 2),
+            spotting_dolly=(1, 3),
+        )
+    if layout == "sparse":
+        return dict(
+            rows=0,
+            per_row=0,
+            taxi=int(rng.integers(0, 3)),
+            people=(0, 4),
+            tractors=(0, 2),
+            fuel_truck=(0, 1),
+            spotting_dolly=(0, 1),
+        )
+    if layout == EQUIPMENT_LAYOUT:
+        return dict(
+            rows=int(rng.integers(0, 2)),
+            per_row=5,
+            taxi=int(rng.integers(0, 2)),
+            people=(2, 8),
+            tractors=(2, 5),
+            fuel_truck=(2, 4),
+            spotting_dolly=(3, 6),
+        )
+    raise PatriotError(f"unknown deck layout {layout!r} (known: {', '.join(ALL_LAYOUTS)})")
+
+
+def place_vehicle(
+    place: DeckLayout, rng: np.random.Generator, class_name: str, parked: list[Placed]
+) -> Placed | None:
+    """A fuel truck or spotting dolly: a dolly half the time under a parked aircraft's tail (at its
+    main gear, facing it, as one moves an aircraft by its wheels), else anywhere at any heading."""
+    if class_name == "spotting_dolly" and parked and rng.random() < 0.5:
+        target = parked[int(rng.integers(len(parked)))]
+        length = footprint_size(target.class_name, target.wings)[0]
+        c, s = math.cos(math.radians(target.yaw_deg)), math.sin(math.radians(target.yaw_deg))
+        x, y = target.x - c * (length / 2 + 2.0), target.y - s * (length / 2 + 2.0)
+        placed = place.fits(class_name, x, y, target.yaw_deg, "spread")
+        if placed is not None:
+            return place.add(placed)
+    return place.try_random(class_name, "spread", float(rng.uniform(-180, 180)))
+
+
+def random_assets(
+    deck: Deck, rng: np.random.Generator, layout: str, duration_s: float
+) -> list[ScenarioAsset]:
+    """The assets of one random scene (``layout`` in ALL_LAYOUTS), keyframed over ``duration_s``."""
+    place = DeckLayout(deck, rng)
+    parked: list[Placed] = []
+    movers: list[Placed] = []
+    counts = layout_counts(layout, rng)
     for _ in range(counts["rows"]):
         parked += place.park_row(int(rng.integers(2, counts["per_row"] + 1)))
     if layout in ("parked", "crowded"):
@@ -259,6 +322,11 @@ def random_assets(
             placed = place.try_random("tractor", "spread", float(rng.uniform(-180, 180)))
         if placed is not None:
             crew.append(placed)
+    for class_name in ("fuel_truck", "spotting_dolly"):
+        for _ in range(int(rng.integers(*counts[class_name], endpoint=True))):
+            placed = place_vehicle(place, rng, class_name, parked)
+            if placed is not None:
+                crew.append(placed)
     for _ in range(int(rng.integers(*counts["people"], endpoint=True))):
         placed = place.try_random("person", "spread", float(rng.uniform(-180, 180)))
         if placed is not None:
@@ -295,8 +363,8 @@ def _asset(
         paint = _choice(rng, PAINT_WEIGHTS)
     elif item.class_name == "person":
         paint = str(rng.choice(sorted(JERSEYS)))
-    elif item.class_name == "tractor":
-        paint = str(rng.choice(["yellow", "white", "yellow", "dark-grey"]))
+    elif item.class_name in VEHICLE_CLASSES:
+        paint = str(rng.choice(VEHICLE_PAINTS[item.class_name]))
     side_number = str(int(rng.integers(100, 1000))) if aircraft and rng.random() < 0.7 else None
     return ScenarioAsset(
         asset_id, item.class_name, tuple(frames), item.wings if aircraft else "spread", side_number, paint

@@ -1,7 +1,8 @@
 """``patriot synth``: a randomized training/validation dataset, deterministic for a seed.
 
 Each scene draws a deck layout (:mod:`patriot.synth.layouts`: parked rows of mostly folded-wing aircraft,
-taxiing aircraft, crowded or sparse decks, crew and tractors), light and weather, camera effects
+taxiing aircraft, crowded or sparse decks, crew and support equipment; ``layout`` fixes one, e.g. the
+vehicle-rich ``equipment`` deck), light and weather, camera effects
 (noise, blur, exposure, JPEG, a per-camera calibration error), a random subset of the rig's cameras
 and a burst of 1 … N time steps at 5 Hz. Scene k depends only on (seed, k), so a bigger dataset
 with the same seed starts with the same scenes.
@@ -37,7 +38,7 @@ from patriot.synth.executor import Workers, open_pool
 from patriot.synth.frame_store import FrameStore
 from patriot.synth.frames import FrameJob, fingerprint
 from patriot.synth.labeller import RENDERERS
-from patriot.synth.layouts import LAYOUTS, random_assets
+from patriot.synth.layouts import ALL_LAYOUTS, LAYOUTS, VEHICLE_CLASSES, random_assets
 from patriot.synth.meshes.airframe import draw_airframe
 from patriot.synth.plan import NOISY_BYTES_PER_PIXEL, RenderPlan, check_plan
 from patriot.synth.scenario import Effects, Environment, ScenarioAsset
@@ -60,6 +61,7 @@ class SynthOptions:
     renderer: str = (
         "gl"  # back end (patriot.synth.labeller.RENDERERS): "gl", or Cycles "blender", "blender-fast"
     )
+    layout: str | None = None  # every scene this layout (one of ALL_LAYOUTS); None: the random mix
     progress: bool = True
     workers: Workers = field(default_factory=Workers)  # this process, or Ray workers
 
@@ -72,6 +74,8 @@ class SynthOptions:
             raise PatriotError(f"--scale must be in (0, 4], got {self.scale}")
         if self.max_burst < 1 or self.cameras_per_scene < 1:
             raise PatriotError("--max-burst and --cameras-per-scene must be at least 1")
+        if self.layout is not None and self.layout not in ALL_LAYOUTS:
+            raise PatriotError(f"--layout must be one of {', '.join(ALL_LAYOUTS)}, got {self.layout!r}")
         if self.renderer not in RENDERERS:
             raise PatriotError(f"--renderer must be one of {', '.join(RENDERERS)}, got {self.renderer!r}")
 
@@ -141,10 +145,13 @@ def random_scene(index: int, options: SynthOptions, cameras: list[Camera], n_val
     """Scene ``index`` of a dataset with ``options`` (deterministic in (seed, index)).
 
     Cameras are drawn with weights 0.2 + the number of aircraft in their view (+ 0.1 per other
-    asset), so that most images show aircraft and a few show an empty stretch of deck.
+    asset; + 1 per vehicle on the ``equipment`` deck), so that most images show aircraft (or
+    there, vehicles) and a few show an empty stretch of deck.
     """
     rng = np.random.default_rng([options.seed, index])
     layout = str(rng.choice(LAYOUTS, p=[0.3, 0.25, 0.25, 0.2]))
+    if options.layout is not None:
+        layout = options.layout
     burst = int(rng.integers(1, options.max_burst + 1))
     times = [i / BURST_FPS for i in range(burst)]
     assets = random_assets(load_deck(), rng, layout, times[-1])
@@ -160,7 +167,17 @@ def random_scene(index: int, options: SynthOptions, cameras: list[Camera], n_val
     count = min(options.cameras_per_scene, len(cameras))
     aircraft = [a for a in assets if a.is_aircraft]
     others = [a for a in assets if not a.is_aircraft]
-    weights = np.array([0.2 + assets_in_view(c, aircraft) + 0.1 * assets_in_view(c, others) for c in cameras])
+    vehicles = [a for a in assets if a.class_name in VEHICLE_CLASSES]
+    vehicle_weight = 1.0 if layout == "equipment" else 0.0
+    weights = np.array(
+        [
+            0.2
+            + assets_in_view(c, aircraft)
+            + 0.1 * assets_in_view(c, others)
+            + vehicle_weight * assets_in_view(c, vehicles)
+            for c in cameras
+        ]
+    )
     chosen = sorted(rng.choice(len(cameras), size=count, replace=False, p=weights / weights.sum()))
     split = "val" if index >= options.scenes - n_val else "train"
     return SceneSpec(
@@ -260,6 +277,8 @@ def recorded_options(options: SynthOptions) -> dict[str, Any]:
         recorded.pop("perturb_airframes")
     if options.renderer == "gl":  # the default: synth.json names no renderer, as before it had one
         recorded.pop("renderer")
+    if options.layout is None:  # the random mix: synth.json names no layout
+        recorded.pop("layout")
     return recorded
 
 
