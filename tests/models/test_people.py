@@ -3,6 +3,7 @@ boxes they came from, its losses, its frame geometry and its checkpoint round tr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -149,3 +150,82 @@ def test_detect_maps_boxes_to_frame_pixels_and_the_checkpoint_round_trips(tmp_pa
     assert saved.model_config() == TINY_PEOPLE
     again = detect_people(loaded, TINY_PEOPLE, {"cam": image}, score_threshold=0.0)["cam"]
     np.testing.assert_allclose(again.boxes, found.boxes, atol=1e-3)
+
+
+def test_decoder_names_the_class_of_each_peak_and_applies_each_class_its_threshold():
+    """Three channels (person, tractor, fuel_truck) on a 10×12 map: a person peak at (col 3, row 2)
+    p 0.9, a tractor peak at (col 8, row 6) p 0.5, a fuel-truck peak at the person's very cell
+    p 0.7 (peaks are local maxima of their own channel, so both stay) and a fuel-truck peak at
+    (col 11, row 9) p 0.35, under that class's threshold 0.4 but above the others' 0.3."""
+    probability = np.full((1, 3, 10, 12), 0.01)
+    probability[0, 0, 2, 3] = 0.9
+    probability[0, 1, 6, 8] = 0.5
+    probability[0, 2, 2, 3] = 0.7
+    probability[0, 2, 9, 11] = 0.35
+    box = np.zeros((1, 4, 10, 12), dtype=np.float32)
+    box[0, :, 2, 3] = (math.log(8), math.log(20), 0.5, 0.5)
+    box[0, :, 6, 8] = (math.log(16), math.log(8), 0.5, 0.5)
+    (found,) = decode_people(logits_of(probability), torch.from_numpy(box), 4, (0.3, 0.3, 0.4), 10)
+    np.testing.assert_allclose(found.scores, [0.9, 0.7, 0.5], atol=1e-6)
+    assert found.classes.tolist() == [0, 2, 1]
+    # float32 exp/log of sizes ≤ 20 px: ≤ 1e-5 px off
+    np.testing.assert_allclose(
+        found.boxes[2],
+        [8.5 * 4 - 0.5 - 8, 6.5 * 4 - 0.5 - 4, 8.5 * 4 - 0.5 + 8, 6.5 * 4 - 0.5 + 4],
+        atol=1e-4,
+    )
+    np.testing.assert_allclose(found.boxes[0], found.boxes[1], atol=0)  # one shared box head
+    (single,) = decode_people(logits_of(probability), torch.from_numpy(box), 4, 0.3, 10)
+    assert single.classes.tolist() == [0, 2, 1, 2]
+    with pytest.raises(ValueError, match="2 score thresholds for 3 heatmap channels"):
+        decode_people(logits_of(probability), torch.from_numpy(box), 4, (0.3, 0.3), 10)
+
+
+def test_targets_of_several_classes_peak_on_their_own_channel():
+    boxes = np.array([[10.0, 20.0, 16.0, 41.0], [100.0, 50.0, 140.0, 70.0]])
+    targets = centre_targets(boxes, (64, 40), 4, 0.7, labels=np.array([0, 2]), num_classes=3)
+    heatmap = targets["heatmap"]
+    assert heatmap.shape == (3, 40, 64) and heatmap[1].max() == 0.0
+    # centres (13, 30.5) and (120, 60) px → cells (3, 7) and (30, 15) at stride 4
+    assert heatmap[0, 7, 3] == 1.0 and heatmap[2, 15, 30] == 1.0
+    assert (heatmap[0] == 1.0).sum() == 1 and (heatmap[2] == 1.0).sum() == 1
+
+
+def test_detections_carry_the_checkpoints_class_names():
+    torch.manual_seed(0)
+    config = dataclasses.replace(TINY_PEOPLE, classes=("person", "tractor"))
+    model = build_people_detector(config)
+    assert model.heatmap[-1].out_channels == 2
+    with torch.no_grad():  # every cell of the tractor channel a peak candidate, none of the person's
+        model.heatmap[-1].bias[:] = torch.tensor([-20.0, 20.0])
+        model.heatmap[-1].weight.zero_()
+    found = detect_people(model, config, {"cam": np.zeros((144, 256, 3), np.uint8)}, score_threshold=0.5)
+    assert found["cam"].class_names and set(found["cam"].class_names) == {"tractor"}
+
+
+def test_a_people_only_checkpoint_without_the_classes_field_loads_as_the_person_detector(tmp_path):
+    """A checkpoint written before the configuration named its classes (no ``classes`` nor
+    ``class_score_thresholds`` in its config) loads as a one-channel person detector."""
+    torch.manual_seed(0)
+    model = build_people_detector(TINY_PEOPLE)
+    old_config = {
+        k: v for k, v in TINY_PEOPLE.to_json().items() if k not in ("classes", "class_score_thresholds")
+    }
+    save_checkpoint(
+        tmp_path / "old.pt", Checkpoint("people", old_config, model.state_dict(), classes=["person"])
+    )
+    loaded, saved = load_model(tmp_path / "old.pt", "people")
+    config = saved.model_config()
+    assert config.classes == ("person",) and config.thresholds() == (TINY_PEOPLE.score_threshold,)
+    image = np.random.default_rng(0).integers(0, 256, (144, 256, 3), dtype=np.uint8)
+    found = detect_people(loaded, config, {"cam": image}, score_threshold=0.0)["cam"]
+    assert len(found) > 0 and set(found.class_names) == {"person"}
+
+
+def test_the_configuration_refuses_mismatched_class_thresholds():
+    with pytest.raises(ValueError, match="1 class score thresholds for 2 classes"):
+        PeopleConfig(classes=("person", "tractor"), class_score_thresholds=(0.3,))
+    with pytest.raises(ValueError, match="each once"):
+        PeopleConfig(classes=("person", "person"))
+    round_trip = PeopleConfig(classes=("person", "tractor"), class_score_thresholds=(0.4, 0.25))
+    assert PeopleConfig.from_json(round_trip.to_json()) == round_trip

@@ -127,3 +127,72 @@ def test_the_task_refuses_data_without_a_person_category(toy):
     stripped = dataclasses.replace(toy, coco=coco, categories=categories)
     with pytest.raises(PatriotError, match="no 'person' category"):
         PeopleTask(stripped, config=TINY_PEOPLE)
+
+
+def test_new_train_options_are_one_line_errors_before_any_work(toy, tmp_path, capsys):
+    from patriot.models.checkpoint import Checkpoint, save_checkpoint
+    from patriot.models.people import PeopleConfig, build_people_detector
+
+    wide = PeopleConfig(classes=("person", "tractor", "fuel_truck"))  # the verb's default sizes
+    save_checkpoint(
+        tmp_path / "wide.pt",
+        Checkpoint(
+            "people", wide.to_json(), build_people_detector(wide).state_dict(), classes=list(wide.classes)
+        ),
+    )
+    out = tmp_path / "p.pt"
+    data = ["--data", str(toy.root)]
+    cases = [
+        (["people", *data, "--classes", "person,bus"], "--classes: unknown class bus"),
+        (["people", *data, "--classes", "tractor,person"], "person must come first"),
+        (["people", *data, "--classes", "person,tractor,tractor"], "a class named twice"),
+        (["people", *data, "--classes", "person,,tractor"], "an empty class name"),
+        (
+            ["people", *data, "--classes", "person,fuel_truck"],
+            "no fuel_truck boxes to train the people detector on",
+        ),
+        (
+            ["people", "--data", str(toy.root), str(tmp_path / "nowhere")],
+            "--data " + str(tmp_path / "nowhere"),
+        ),
+        (["hrnet", *data, "--classes", "person,tractor"], "--classes: people only"),
+        (["hrnet", "--data", str(toy.root), str(toy.root)], "--data: one directory for hrnet"),
+        (
+            ["people", *data, "--classes", "person,tractor", "--init", str(tmp_path / "wide.pt")],
+            "its class fuel_truck is not among this run's classes",
+        ),
+    ]
+    for argv, message in cases:
+        assert main(["train", *argv, "--out", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and len(err.splitlines()) == 1, err
+        assert not out.exists() and not (tmp_path / "p.pt.log.jsonl").exists()
+
+
+def test_a_run_with_vehicle_classes_starts_from_a_people_only_detector(toy, tmp_path):
+    """--init from a one-class detector into person + tractor (no step taken): every weight is the
+    start's but the heatmap's output layer, whose person channel is the start's and whose tractor
+    channel is the fresh network's (the focal-loss prior bias); the checkpoint names both classes."""
+    start = train(PeopleTask(toy, config=TINY_PEOPLE, seed=1), config(max_steps=2), tmp_path / "one.pt")
+    two = dataclasses.replace(TINY_PEOPLE, classes=("person", "tractor"))
+    task = PeopleTask(toy, toy, config=two, seed=1)
+    run = train(task, config(max_steps=0, init=str(tmp_path / "one.pt")), tmp_path / "two.pt")
+    weights, before = run.state_dict, start.state_dict
+    for key, value in before.items():
+        if key.startswith("heatmap.2."):
+            continue
+        assert torch.equal(weights[key].float(), value.float()), key
+    assert torch.equal(weights["heatmap.2.weight"][0].float(), before["heatmap.2.weight"][0].float())
+    assert weights["heatmap.2.bias"][0] == before["heatmap.2.bias"][0]
+    assert float(weights["heatmap.2.bias"][1]) == pytest.approx(-np.log(9.0), abs=1e-6)  # p = 0.1
+    saved = load_checkpoint(tmp_path / "two.pt", "people")
+    assert saved.classes == ["person", "tractor"] and saved.config["classes"] == ["person", "tractor"]
+    assert len(saved.config["class_score_thresholds"]) == 2
+
+
+def test_validation_sets_each_class_its_own_threshold():
+    two = dataclasses.replace(TINY_PEOPLE, classes=("person", "tractor", "fuel_truck"))
+    metrics = {"best_f1_score": 0.4, "classes": {"tractor": {"best_f1_score": 0.2}, "fuel_truck": {}}}
+    chosen = PeopleTask.final_config(None, two, metrics)
+    # a class validation has no box of keeps the person's
+    assert chosen.score_threshold == 0.4 and chosen.class_score_thresholds == (0.4, 0.2, 0.4)

@@ -12,9 +12,11 @@ MODEL is one of:
             --init-backbone) the top-down HRNet. Validation: as
             higherhrnet. For both, --input-size is the frame width (height: 16:9, to a multiple of 32).
   people    centre-point people detector (stride-4 heatmap + box size) on whole frames at
-            --input-size px wide (default 960), trained on --crop windows (default 256).
-            Validation: COCO box AP of the person class, recall / false boxes / F1 over a score
-            ladder; the best-F1 score becomes its score threshold.
+            --input-size px wide (default 960), trained on --crop windows (default 256);
+            --classes person,tractor,... adds a heatmap channel per vehicle class (one pass, the
+            box head shared). Validation: COCO box AP of each class, recall / false boxes / F1
+            over a score ladder; each class's best-F1 score becomes its score threshold. Several
+            --data (and --val) directories are read as one set.
 
 Input: --data DIR (and optionally --val DIR) as written by `patriot synth` / `patriot render`:
 DIR/annotations.json (COCO keypoints), DIR/frames/..., DIR/cameras.json. Output: the checkpoint
@@ -56,6 +58,7 @@ DEFAULTS = {
     "people": (30, 16, 2e-3, 960),
 }
 PEOPLE_CROP = 256  # default training window of the people detector (px)
+PEOPLE_EXTRA_CLASSES = ("tractor", "fuel_truck", "spotting_dolly")  # classes the people detector may add
 BOTTOM_UP = ("higherhrnet", "pifpaf")
 # pifpaf's backbones: (field stride, neck width). An HRNet's fields come straight from its stride-4
 # branch, and its neck is the top-down head's width (None) so that --init-backbone can fill it.
@@ -70,14 +73,34 @@ def frame_size(width: int) -> tuple[int, int]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", choices=sorted(DEFAULTS), help="which network to train")
-    parser.add_argument("--data", type=Path, required=True, help="training dataset directory")
+    parser.add_argument(
+        "--data",
+        type=Path,
+        nargs="+",
+        required=True,
+        metavar="DIR",
+        help="training dataset directory (people: one or more, read as one set)",
+    )
     parser.add_argument(
         "--out",
         type=Path,
         required=True,
         help="checkpoint file to write (.pt); an existing one is only continued, with --resume",
     )
-    parser.add_argument("--val", type=Path, help="validation dataset directory (default: a subset of --data)")
+    parser.add_argument(
+        "--val",
+        type=Path,
+        nargs="+",
+        metavar="DIR",
+        help="validation dataset directory (default: a subset of --data; people: one or more)",
+    )
+    parser.add_argument(
+        "--classes",
+        metavar="NAMES",
+        help="people: its heatmap classes, comma-separated, person first, then support-equipment "
+        f"classes ({', '.join(PEOPLE_EXTRA_CLASSES)}); default person. With --init from a detector of "
+        "fewer classes, the new classes' channels start fresh and the rest is loaded",
+    )
     parser.add_argument("--epochs", type=int, help="epochs (default: detector 12, hrnet 30, encdec 30)")
     parser.add_argument(
         "--batch-size", type=int, help="batch size (default: detector 4, hrnet 16, encdec 32)"
@@ -219,9 +242,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def canonical_command(args: argparse.Namespace, config, size: int | None) -> str:
     """The full command line with every resolved option (recorded in the checkpoint)."""
-    parts = ["patriot", "train", args.model, "--data", str(args.data), "--out", str(args.out)]
+    parts = ["patriot", "train", args.model, "--data", *map(str, as_list(args.data)), "--out", str(args.out)]
     if args.val:
-        parts += ["--val", str(args.val)]
+        parts += ["--val", *map(str, as_list(args.val))]
+    if args.model == "people" and args.classes:
+        parts += ["--classes", ",".join(people_classes(args.classes))]
     parts += [
         "--epochs",
         str(config.epochs),
@@ -304,14 +329,39 @@ def detector_classes(train_data, init: Path | str | None) -> tuple[str, ...]:
     return known
 
 
+def as_list(value) -> list:
+    return list(value) if isinstance(value, (list, tuple)) else [value]
+
+
+def people_classes(text: str | None) -> tuple[str, ...]:
+    """``--classes`` → the people detector's classes (person first); a one-line error naming a
+    class it cannot learn, a repeated one or a missing person."""
+    if text is None:
+        return ("person",)
+    names = tuple(n.strip() for n in text.split(","))
+    if any(not n for n in names):
+        raise PatriotError(f"--classes {text!r}: an empty class name (comma-separated names)")
+    unknown = [n for n in names if n not in ("person", *PEOPLE_EXTRA_CLASSES)]
+    if unknown:
+        raise PatriotError(
+            f"--classes: unknown class {', '.join(unknown)} (person, {', '.join(PEOPLE_EXTRA_CLASSES)})"
+        )
+    if len(set(names)) != len(names):
+        raise PatriotError(f"--classes {text!r}: a class named twice")
+    if names[0] != "person":
+        raise PatriotError(f"--classes {text!r}: person must come first (the people detector's channel 0)")
+    return names
+
+
 def build_people_task(args: argparse.Namespace, size: int):
     from patriot.data.coco_dataset import load_coco
     from patriot.models.people import PeopleConfig
     from patriot.training.tasks_people import PeopleTask
 
-    train_data = load_coco(args.data)
-    val_data = load_coco(args.val) if args.val else None
-    config = PeopleConfig(input_width=size, train_crop=args.crop or PEOPLE_CROP)
+    classes = people_classes(args.classes)
+    train_data = [load_coco(d) for d in as_list(args.data)]
+    val_data = [load_coco(d) for d in as_list(args.val)] if args.val else None
+    config = PeopleConfig(input_width=size, train_crop=args.crop or PEOPLE_CROP, classes=classes)
     return PeopleTask(train_data, val_data, config=config, seed=args.seed)
 
 
@@ -358,12 +408,31 @@ def pifpaf_backbone(args: argparse.Namespace) -> str:
     return "hrnet_w18_small_v2" if args.init_backbone else "shufflenet_v2_x1_0"
 
 
+def check_people_options(args: argparse.Namespace) -> None:
+    """Before any work: several --data / --val and --classes are the people detector's; every
+    --data / --val directory exists. Other models get their one --data / --val back as a path."""
+    for flag, value in (("--data", args.data), ("--val", args.val)):
+        for path in as_list(value) if value is not None else []:
+            if not Path(path).is_dir():
+                raise PatriotError(f"{flag} {path}: not a dataset directory")
+    if args.model == "people":
+        people_classes(args.classes)
+        return
+    if args.classes:
+        raise PatriotError(f"--classes: people only ({args.model}'s classes come from its data)")
+    for flag, value in (("--data", args.data), ("--val", args.val)):
+        if value is not None and len(as_list(value)) > 1:
+            raise PatriotError(f"{flag}: one directory for {args.model} (several only for people)")
+    args.data = as_list(args.data)[0]
+    args.val = as_list(args.val)[0] if args.val else None
+
+
 def check_outputs(args: argparse.Namespace) -> None:
     """Before the data is read: --out (and its log, and --export) can be written, and an existing
     --out is only continued with --resume."""
     from patriot.training.engine import log_path
 
-    inputs = [args.data, args.val, args.init, args.init_backbone]
+    inputs = [*as_list(args.data), *as_list(args.val), args.init, args.init_backbone]
     check_output_file(args.out, inputs=inputs)
     check_output_file(log_path(args.out), inputs=inputs, flag="--out (log)")
     if args.out.exists() and not args.resume:
@@ -377,6 +446,7 @@ def run(args: argparse.Namespace) -> int:
     from patriot.training.engine import TrainConfig, train
 
     epochs, batch_size, lr, size = DEFAULTS[args.model]
+    check_people_options(args)
     size = args.input_size or size
     if size is not None and (size < 32 or size % 32):
         raise PatriotError(f"--input-size {size}: must be a multiple of 32, at least 32")

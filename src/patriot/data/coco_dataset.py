@@ -130,6 +130,49 @@ def load_coco(root: str | Path) -> CocoSet:
     return CocoSet(root, coco, images, annotations, categories, cameras)
 
 
+def concatenate_coco(sets: list[CocoSet]) -> CocoSet:
+    """Several dataset directories as one :class:`CocoSet`: images and annotations renumbered in
+    turn, image files named by absolute path, categories joined by name (the first set's ids
+    first, new names after). Its ``root`` is the first set's; one set is returned as it is."""
+    if len(sets) == 1:
+        return sets[0]
+    ids: dict[str, int] = {}
+    categories: dict[int, dict[str, Any]] = {}
+    images: dict[int, dict[str, Any]] = {}
+    annotations: dict[int, list[dict[str, Any]]] = {}
+    next_image = next_annotation = 1
+    for data in sets:
+        to_new: dict[int, int] = {}
+        for old_id, category in sorted(data.categories.items()):
+            if category["name"] not in ids:
+                ids[category["name"]] = old_id if old_id not in categories else max(categories) + 1
+                categories[ids[category["name"]]] = {**category, "id": ids[category["name"]]}
+            to_new[old_id] = ids[category["name"]]
+        for old_id in sorted(data.images):
+            image = dict(data.images[old_id])
+            image["id"], image["file_name"] = next_image, str(data.image_path(old_id).resolve())
+            images[next_image] = image
+            annotations[next_image] = []
+            for ann in data.annotations[old_id]:
+                annotations[next_image].append(
+                    {
+                        **ann,
+                        "id": next_annotation,
+                        "image_id": next_image,
+                        "category_id": to_new[ann["category_id"]],
+                    }
+                )
+                next_annotation += 1
+            next_image += 1
+    coco = {
+        "images": list(images.values()),
+        "annotations": [a for anns in annotations.values() for a in anns],
+        "categories": list(categories.values()),
+    }
+    cameras = {name: camera for data in sets for name, camera in data.cameras.items()}
+    return CocoSet(sets[0].root, coco, images, annotations, categories, cameras)
+
+
 def flip_permutation(keypoint_names: list[str], class_name: str = "fa18") -> np.ndarray:
     """(k,) index permutation that swaps left/right keypoints under a mirror, from the flip pairs
     of the class's keypoint file (:func:`patriot.assets.load_aircraft`)."""

@@ -1,5 +1,7 @@
 """The people detector: a centre-point network ("Objects as Points", Zhou et al. 2019) made for deck
-crew 6–50 px tall, run on the whole frame at 960 px wide.
+crew 6–50 px tall, run on the whole frame at 960 px wide; the same pass finds the support equipment
+(tow tractors, fuel trucks, spotting dollies, 5–60 px tall there) where its checkpoint has those
+classes: one heatmap channel per class, the box head shared, as CenterNet does for COCO's 80.
 
 Why not torchvision's Faster R-CNN (:mod:`patriot.models.detector`): its MobileNetV3-FPN has feature
 maps at strides 16 and 32 only and sees a 1920×1080 frame at 512–640 px, so a crew member is 3–10 px
@@ -13,8 +15,9 @@ backbone pass.
 Network: a small timm backbone built from scratch (``timm.create_model(..., pretrained=False,
 features_only=True)``: nothing is downloaded) gives features at strides 4, 8 and 16; an FPN-style
 top-down neck (1×1 laterals, nearest upsampling, sums) brings them to stride 4; two heads (3×3 conv,
-ReLU, 1×1 conv) give the centre heatmap logits (1 channel) and the box (4 channels: log width, log
-height in input pixels, sub-cell offset x, y in cells).
+ReLU, 1×1 conv) give the centre heatmap logits (one channel per class of ``PeopleConfig.classes``,
+the first ``person``) and the box (4 channels: log width, log height in input pixels, sub-cell
+offset x, y in cells), shared by every class.
 
 Coordinates: an input pixel x (centre at integer x, SPEC 1) lies at the continuous cell coordinate
 u = (x + 0.5) / stride; cell k spans [k, k + 1); a centre's cell is ⌊u⌋ and its offset u − ⌊u⌋.
@@ -23,6 +26,7 @@ u = (x + 0.5) / stride; cell k spans [k, k + 1); a centre's cell is ⌊u⌋ and 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -44,7 +48,10 @@ class PeopleConfig:
     """What builds the people detector (stored in its checkpoint). Sizes in pixels of the network
     input; ``input_width``: frames are scaled to this width (aspect kept) and padded to a multiple
     of 32; ``train_crop``: the side of the square training windows; ``score_threshold``: the
-    heatmap peak a detection needs (set from validation at the end of training)."""
+    heatmap peak a detection needs (set from validation at the end of training); ``classes``: the
+    heatmap's channels in order (a checkpoint without the field is the people-only detector);
+    ``class_score_thresholds``: one threshold per class, each set from validation (empty: every
+    class at ``score_threshold``)."""
 
     backbone: str = "regnetx_002"
     input_width: int = 960
@@ -55,17 +62,41 @@ class PeopleConfig:
     score_threshold: float = 0.3
     max_detections: int = 100
     min_overlap: float = 0.7  # CenterNet's Gaussian radius rule (a box within it keeps IoU ≥ this)
+    classes: tuple[str, ...] = (PERSON,)
+    class_score_thresholds: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.classes or len(set(self.classes)) != len(self.classes):
+            raise ValueError(f"classes {self.classes!r}: at least one, each once")
+        if self.class_score_thresholds and len(self.class_score_thresholds) != len(self.classes):
+            raise ValueError(
+                f"{len(self.class_score_thresholds)} class score thresholds for {len(self.classes)} classes"
+            )
+
+    def thresholds(self) -> tuple[float, ...]:
+        """The score each class's peaks need, in ``classes`` order."""
+        if self.class_score_thresholds:
+            return tuple(float(t) for t in self.class_score_thresholds)
+        return (float(self.score_threshold),) * len(self.classes)
 
     def to_json(self) -> dict:
-        return asdict(self)
+        data = asdict(self)
+        data["classes"] = list(self.classes)
+        data["class_score_thresholds"] = list(self.class_score_thresholds)
+        return data
 
     @classmethod
     def from_json(cls, data: dict) -> PeopleConfig:
-        return cls(**data)
+        values = dict(data)
+        for key in ("classes", "class_score_thresholds"):
+            if key in values:
+                values[key] = tuple(values[key])
+        return cls(**values)
 
 
 class PeopleNet(nn.Module):
-    """(B, 3, H, W) RGB in [0, 1], H and W multiples of 32 → {"heatmap": (B, 1, H/4, W/4) logits,
+    """(B, 3, H, W) RGB in [0, 1], H and W multiples of 32 → {"heatmap": (B, C, H/4, W/4) logits
+    for the C ``config.classes``,
     "box": (B, 4, H/4, W/4): log w, log h (input px), offset x, y (cells)}."""
 
     def __init__(self, config: PeopleConfig):
@@ -83,9 +114,9 @@ class PeopleNet(nn.Module):
         self.smooth = nn.Sequential(
             nn.Conv2d(width, width, 3, padding=1, bias=False), nn.BatchNorm2d(width), nn.ReLU(inplace=True)
         )
-        self.heatmap = _head(width, config.head_channels, 1)
+        self.heatmap = _head(width, config.head_channels, len(config.classes))
         self.box = _head(width, config.head_channels, 4)
-        # focal-loss start (Lin et al. 2017): every cell a person with probability 0.1
+        # focal-loss start (Lin et al. 2017): every cell an object of a class with probability 0.1
         nn.init.constant_(self.heatmap[-1].bias, -math.log((1 - 0.1) / 0.1))
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
@@ -113,42 +144,60 @@ def build_people_detector(config: PeopleConfig) -> PeopleNet:
 @dataclass(frozen=True)
 class PeakBoxes:
     """Decoded detections of one image: ``boxes`` (n, 4) [x0, y0, x1, y1] in network-input pixels,
-    ``scores`` (n,) heatmap peaks in [0, 1], best first."""
+    ``scores`` (n,) heatmap peaks in [0, 1], best first, ``classes`` (n,) int heatmap channel of
+    each (an index into ``PeopleConfig.classes``)."""
 
     boxes: np.ndarray
     scores: np.ndarray
+    classes: np.ndarray
 
 
 def decode_people(
     heatmap_logits: torch.Tensor,
     box: torch.Tensor,
     stride: int,
-    score_threshold: float,
+    score_threshold: float | Sequence[float],
     max_detections: int,
 ) -> list[PeakBoxes]:
-    """CenterNet decoding: the heatmap's local maxima (3×3 max pooling keeps a cell equal to its
-    neighbourhood's maximum, the paper's stand-in for NMS) with a score ≥ ``score_threshold``, the
-    ``max_detections`` best, each a box of the regressed size around (cell + offset) · stride.
+    """CenterNet decoding: each class channel's local maxima (3×3 max pooling keeps a cell equal to
+    its neighbourhood's maximum in that channel, the paper's stand-in for NMS) with a score at
+    least that class's ``score_threshold`` (one float for all, or one per channel), the
+    ``max_detections`` best over all channels, each a box of the regressed size around
+    (cell + offset) · stride.
 
-    heatmap_logits: (B, 1, h, w); box: (B, 4, h, w) as :class:`PeopleNet` gives them."""
+    heatmap_logits: (B, C, h, w); box: (B, 4, h, w) as :class:`PeopleNet` gives them."""
     scores = torch.sigmoid(heatmap_logits.float())
     peaks = scores * (F.max_pool2d(scores, 3, stride=1, padding=1) == scores)
-    batch, _, _, width = scores.shape
-    flat = peaks.view(batch, -1)
+    batch, channels, height, width = scores.shape
+    thresholds = torch.as_tensor(
+        [float(score_threshold)] * channels
+        if isinstance(score_threshold, (int, float))
+        else [float(t) for t in score_threshold],
+        dtype=scores.dtype,
+        device=scores.device,
+    )
+    if len(thresholds) != channels:
+        raise ValueError(f"{len(thresholds)} score thresholds for {channels} heatmap channels")
+    flat = peaks.reshape(batch, -1)
     k = min(max_detections, flat.shape[1])
     top_scores, top_index = flat.topk(k, dim=1)
     out = []
     for b in range(batch):
-        keep = top_scores[b] >= score_threshold
-        index = top_index[b][keep]
+        channel = top_index[b] // (height * width)
+        keep = top_scores[b] >= thresholds[channel]
+        index = top_index[b][keep] % (height * width)
         rows, columns = index // width, index % width
-        values = box[b].float().view(4, -1)[:, index]
+        values = box[b].float().reshape(4, -1)[:, index]
         cx = (columns.float() + values[2]) * stride - 0.5
         cy = (rows.float() + values[3]) * stride - 0.5
         w, h = values[0].clamp(max=8.0).exp(), values[1].clamp(max=8.0).exp()
         boxes = torch.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], dim=1)
         out.append(
-            PeakBoxes(boxes.cpu().numpy().astype(float), top_scores[b][keep].cpu().numpy().astype(float))
+            PeakBoxes(
+                boxes.cpu().numpy().astype(float),
+                top_scores[b][keep].cpu().numpy().astype(float),
+                channel[keep].cpu().numpy().astype(int),
+            )
         )
     return out
 
@@ -178,12 +227,14 @@ def detect_people(
     config: PeopleConfig,
     images_bgr: dict[str, np.ndarray],
     device: torch.device | str = "cpu",
-    score_threshold: float | None = None,
+    score_threshold: float | Sequence[float] | None = None,
 ) -> dict[str, Detections]:
-    """People in each camera's BGR uint8 frame → :class:`Detections` per camera (class
-    ``"person"``), boxes in the frame's pixels. Frames of one size go through in one batch."""
+    """People (and the checkpoint's other classes) in each camera's BGR uint8 frame →
+    :class:`Detections` per camera, class names from ``config.classes``, boxes in the frame's
+    pixels. ``score_threshold``: one for every class or one per class (default
+    ``config.thresholds()``). Frames of one size go through in one batch."""
     model.eval()
-    threshold = config.score_threshold if score_threshold is None else score_threshold
+    threshold = config.thresholds() if score_threshold is None else score_threshold
     result: dict[str, Detections] = {}
     by_size: dict[tuple[int, ...], list[str]] = {}
     for name, image in images_bgr.items():
@@ -197,5 +248,6 @@ def detect_people(
         )
         for name, (_, affine), found in zip(names, prepared, decoded, strict=True):
             boxes = apply_affine(invert_affine(affine), found.boxes.reshape(-1, 2, 2)).reshape(-1, 4)
-            result[name] = Detections(name, boxes, found.scores, [PERSON] * len(boxes))
+            names_found = [config.classes[c] for c in found.classes]
+            result[name] = Detections(name, boxes, found.scores, names_found)
     return {name: result[name] for name in images_bgr}

@@ -170,7 +170,13 @@ def log_path(out: Path) -> Path:
 def _start_from(model: nn.Module, model_config: Any, path: str, task: TrainingTask) -> None:
     """Load the weights of checkpoint ``path`` (shipped or training) into the fresh ``model``: the
     same model and configuration (but for the task's ``init_may_differ`` fields), else a one-line
-    error. Optimizer and schedule start anew."""
+    error. A task with its own ``start_from(model, model_config, path)`` (one that may start from
+    weights of another shape, e.g. a detector given new classes) loads them itself. Optimizer and
+    schedule start anew."""
+    own = getattr(task, "start_from", None)
+    if own is not None:
+        own(model, model_config, path)
+        return
     saved = load_checkpoint(path, task.name)
 
     def shape(config: dict) -> dict:
