@@ -13,7 +13,7 @@ from patriot.errors import PatriotError
 from patriot.models.checkpoint import Checkpoint, save_checkpoint
 from patriot.models.detector import DetectorConfig
 from patriot.models.people import build_people_detector
-from patriot.pipelines.people_stage import load_people_stage
+from patriot.pipelines.people_stage import PeopleStage, load_people_stage
 from patriot.pipelines.registry import build_pipeline
 from patriot.pipelines.topdown import DetectorStage
 from patriot.records import Detections
@@ -43,6 +43,10 @@ class FixedPeople:
     boxes: np.ndarray
     weights: str = "fixed"
     score_threshold: float = 0.4
+    classes: tuple[str, ...] = ("person",)
+
+    def thresholds(self) -> tuple[float, ...]:
+        return (self.score_threshold,)
 
     def __call__(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
         return {name: Detections(name, self.boxes, [0.8, 0.5], ["person", "person"]) for name in images}
@@ -66,6 +70,45 @@ def test_person_boxes_come_from_the_people_stage_and_the_rest_from_the_detector(
     person = np.array([c == "person" for c in ground.class_names])
     np.testing.assert_array_equal(ground.boxes[person], people_boxes)  # best first: 0.8 then 0.5
     np.testing.assert_allclose(ground.boxes[~person], [TRACTOR], atol=1e-4)  # input = frame px here
+
+
+class PeaksNetwork(torch.nn.Module):
+    """A people-network stand-in for a (B, 3, 544, 960) input: heatmap logits −10 everywhere but a
+    person peak (+5) at cell (col 50, row 20) and a tractor peak at (col 100, row 40), sizes
+    8×20 and 40×20 px, offsets half a cell."""
+
+    def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
+        batch, _, height, width = images.shape
+        heatmap = torch.full((batch, 2, height // 4, width // 4), -10.0)
+        heatmap[:, 0, 20, 50] = heatmap[:, 1, 40, 100] = 5.0
+        box = torch.zeros(batch, 4, height // 4, width // 4)
+        box[:, :, 20, 50] = torch.tensor([np.log(8.0), np.log(20.0), 0.5, 0.5])
+        box[:, :, 40, 100] = torch.tensor([np.log(40.0), np.log(20.0), 0.5, 0.5])
+        return {"heatmap": heatmap, "box": box}
+
+
+def test_vehicle_boxes_come_from_the_people_stage_where_it_has_vehicle_classes():
+    """A people stage of classes person + tractor (a stand-in network, decoded by the stage):
+    the ground boxes' person and tractor are its peaks' boxes (centre (cell + ½)·4 − ½ px: the
+    frame is 960 px wide, so input px are frame px), the detector's tractor is dropped, its
+    aircraft stay."""
+    config = replace(
+        TINY_PEOPLE, input_width=960, classes=("person", "tractor"), class_score_thresholds=(0.5, 0.5)
+    )
+    people = PeopleStage(PeaksNetwork(), config, torch.device("cpu"), score_threshold=0.5)
+    assert people.classes == ("person", "tractor")
+    with_people = stage(people)
+    images = {"cam": np.zeros((540, 960, 3), dtype=np.uint8)}
+    assert with_people(images)["cam"].class_names == ["fa18"]
+    ground = with_people.last_ground["cam"]
+    assert sorted(ground.class_names) == ["person", "tractor"]
+    by_class = {c: ground.boxes[i] for i, c in enumerate(ground.class_names)}
+    # float32 exp/log of sizes ≤ 40 px: ≤ 1e-5 px off
+    np.testing.assert_allclose(by_class["person"], [197.5, 71.5, 205.5, 91.5], atol=1e-3)
+    np.testing.assert_allclose(by_class["tractor"], [381.5, 151.5, 421.5, 171.5], atol=1e-3)
+    people.config = replace(config, class_score_thresholds=(0.5, 0.999))  # the tractor's own threshold
+    with_people(images)
+    assert with_people.last_ground["cam"].class_names == ["person"]
 
 
 def tiny_people_weights(path, threshold=0.45):

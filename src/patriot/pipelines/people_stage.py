@@ -1,21 +1,26 @@
 """The people detector's stage in the top-down pipelines: where its weights are present
 (``people.pt`` in :func:`patriot.pipelines.weights.weights_dir`, or a given checkpoint), the
 pipelines' person boxes come from it (:mod:`patriot.models.people`: a stride-4 centre heatmap on
-the whole frame at 960 px wide, made for crew 6–50 px tall), and the aircraft and vehicles still
-from the Faster R-CNN detector (:class:`patriot.pipelines.topdown.DetectorStage`), whose person
-boxes are then dropped. Without the file the detector's own person boxes stay.
+the whole frame at 960 px wide, made for crew 6–50 px tall), and so do the vehicle boxes of every
+vehicle class its checkpoint has (``PeopleConfig.classes``, e.g. tractor, fuel_truck,
+spotting_dolly: the same pass, one heatmap channel each); the Faster R-CNN detector's
+(:class:`patriot.pipelines.topdown.DetectorStage`) boxes of those classes are then dropped, and
+the aircraft (and any class the people detector lacks) still come from it. Without the file the
+detector's own person and vehicle boxes stay.
 
 The stage runs on :data:`PEOPLE_RUNTIME` whatever the pipeline's runtime, one batch of the time
 step's cameras; ``load_people_stage(..., runtime="onnx")`` runs it on ONNX Runtime instead (an
 export of the checkpoint made once into the ONNX cache and checked against torch,
 :class:`patriot.runtime.networks.OnnxNetwork`, whose graph takes frames of any size; ``patriot
-export people`` writes one). Its score threshold is the one its training set from validation
-(``PeopleConfig.score_threshold``) unless one is given.
+export people`` writes one). Its person score threshold is the one its training set from
+validation (``PeopleConfig.score_threshold``) unless one is given; each vehicle class keeps its own
+from validation (``PeopleConfig.class_score_thresholds``).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,8 +44,10 @@ TRAIN_COMMAND = "patriot train people --data DIR --out runs/people.pt --export s
 
 @dataclass
 class PeopleStage:
-    """The people detector over a time step's images: person boxes above ``score_threshold`` in
-    each image's pixels; ``last_seconds`` its own clock; ``weights`` the file it came from."""
+    """The people detector over a time step's images: person boxes above ``score_threshold`` and
+    the boxes of its other ``classes`` each above its own validated threshold
+    (``config.thresholds()``), in each image's pixels; ``last_seconds`` its own clock; ``weights``
+    the file it came from."""
 
     model: PeopleNet  # or its ONNX Runtime stand-in, called alike
     config: PeopleConfig
@@ -49,9 +56,21 @@ class PeopleStage:
     weights: str = ""
     last_seconds: float = 0.0
 
+    @property
+    def classes(self) -> tuple[str, ...]:
+        """The classes whose boxes come from this stage (person first)."""
+        return tuple(self.config.classes)
+
+    def thresholds(self) -> tuple[float, ...]:
+        """The score each class needs, in ``classes`` order (the person's ``score_threshold``)."""
+        return tuple(
+            float(self.score_threshold) if name == PERSON else threshold
+            for name, threshold in zip(self.config.classes, self.config.thresholds(), strict=True)
+        )
+
     def __call__(self, images: dict[str, np.ndarray]) -> dict[str, Detections]:
         start = time.perf_counter()
-        found = detect_people(self.model, self.config, images, self.device, self.score_threshold)
+        found = detect_people(self.model, self.config, images, self.device, self.thresholds())
         self.last_seconds = time.perf_counter() - start
         return found
 
@@ -94,9 +113,10 @@ def load_people_stage(
     return PeopleStage(model, config, device, threshold, weights=str(path.resolve()))
 
 
-def replace_people(ground: Detections, people: Detections) -> Detections:
-    """One camera's ground detections with its person boxes replaced by the people detector's."""
-    others = ground[np.array([c != PERSON for c in ground.class_names], dtype=bool)]
+def replace_people(ground: Detections, people: Detections, classes: Sequence[str] = (PERSON,)) -> Detections:
+    """One camera's ground detections with its boxes of ``classes`` (the people detector's classes)
+    replaced by the people detector's."""
+    others = ground[np.array([c not in classes for c in ground.class_names], dtype=bool)]
     return Detections(
         ground.camera,
         np.concatenate([others.boxes, people.boxes]),

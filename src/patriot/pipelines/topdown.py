@@ -95,9 +95,10 @@ class DetectorStage:
     aircraft's) are left in ``last_ground`` for the ground-asset stage. ``ground_tiles``: also look
     for them in overlapping tiles of each image, each at the detector's input size, merged with the
     full frame's (:mod:`patriot.pipelines.ground_tiles`; None: the full-frame pass only).
-    ``people``: the people detector (:mod:`patriot.pipelines.people_stage`), whose person boxes
-    replace this detector's in ``last_ground`` (its time is counted in ``last_seconds``); None:
-    this detector's own person boxes."""
+    ``people``: the people detector (:mod:`patriot.pipelines.people_stage`), whose boxes of its
+    classes (person, and the vehicle classes where its checkpoint has them) replace this
+    detector's in ``last_ground`` (its time is counted in ``last_seconds``); None: this
+    detector's own person and vehicle boxes."""
 
     model: torch.nn.Module
     config: DetectorConfig
@@ -157,7 +158,7 @@ class DetectorStage:
                 self.max_detections,
                 self.ground_score_threshold,
                 self.ground_tiles,
-                None if self.people is None else (self.people.weights, self.people.score_threshold),
+                None if self.people is None else (self.people.weights, self.people.thresholds()),
             )
             key = (*settings, self.batch_cameras, _images_digest(images))
             if key in _SHARED:
@@ -197,7 +198,8 @@ class DetectorStage:
         ground = {name: d[d.confidence >= ground_threshold] for name, d in ground.items()}
         if self.people is not None:
             people = self.people(images)
-            ground = {name: replace_people(d, people[name]) for name, d in ground.items()}
+            classes = self.people.classes
+            ground = {name: replace_people(d, people[name], classes) for name, d in ground.items()}
         self.last_ground = {
             name: ground_detections(d, self.max_ground_detections) for name, d in ground.items()
         }
