@@ -10,6 +10,13 @@ and ``vehicles-dusk.json`` (``--max-frames 8``), ``vehicles-parked-low.json`` an
 ``hrnet_vehicles_dusk_parked.json``; the boxes alone with tiles (val-crew-tow-bow, towing and
 parked-high): ``--steps 3 --tiles 2x2 3x3 --no-pipeline`` into ``hrnet_vehicles_tiles.json``.
 
+``--people-checkpoint CKPT``: a people detector with vehicle classes (``patriot train people
+--classes person,tractor,fuel_truck,spotting_dolly``) gives the vehicle boxes instead: measurement
+1 is its vehicle boxes (decoded at :data:`RAW_SCORE`), measurement 2 runs the pipeline with it (its
+vehicle boxes at the per-class thresholds its training chose on validation, the Faster R-CNN's
+vehicle boxes dropped; the row ``people_detector``) and the labelled boxes; ``--vehicle-score`` is
+then not used. Into ``hrnet_vehicles_people_detector.json``.
+
 ``--data``: rendered datasets (``patriot render``; the validation scenarios, e.g.
 ``val_crew_tow_bow.json`` and ``benchmarks/scenarios/vehicles-*.json`` at ``--scale 0.5``), their
 first ``--steps`` time steps. Two measurements per dataset:
@@ -72,6 +79,7 @@ from patriot.evaluation.matching import gated_assignment
 from patriot.evaluation.pose_metrics import evaluate_poses
 from patriot.io import write_json
 from patriot.models.detector import detect
+from patriot.models.people import detect_people
 from patriot.pipelines.ground_assets import VEHICLE_SIZES
 from patriot.pipelines.ground_tiles import concatenate, detect_in_tiles, tile_layout
 from patriot.pipelines.registry import build_pipeline
@@ -159,11 +167,14 @@ def detector_boxes(
     """Measurement 1 (module docstring) over ``frames``, the full frame's boxes and, with
     ``tiles`` (a layout, ``"CxR"``), those of its tiles."""
     stage = pipeline.detector
+    people = stage.people if stage.people is not None and VEHICLES & set(stage.people.classes) else None
     matches: list[BoxMatch] = []
     false_by_threshold = Counter()
     camera_frames = 0
 
     def boxes(images: dict[str, np.ndarray]) -> dict[str, Detections]:
+        if people is not None:  # the vehicle boxes come from the people detector's pass
+            return detect_people(people.model, people.config, images, people.device, RAW_SCORE)
         return detect(stage.model, stage.config, images, stage.device, RAW_SCORE)
 
     for frame_set in frames:
@@ -184,6 +195,7 @@ def detector_boxes(
         )
     scores = np.array([m.score for m in matches])
     return {
+        "boxes_from": "people detector" if people is not None else "Faster R-CNN detector",
         "labelled_boxes": len(matches),
         "camera_frames": camera_frames,
         "best_score_quantiles": {
@@ -278,15 +290,26 @@ class LabelledVehicles:
         return getattr(self.stage, name)
 
 
+def build_hrnet(people_checkpoint: Path | None) -> Any:
+    """The ``hrnet`` pipeline (deck solver, seed 0), its people stage from ``people_checkpoint``
+    where one is given (else the shipped ``people.pt``)."""
+    return build_pipeline("hrnet", solver="deck", seed=0, people_checkpoint=people_checkpoint)
+
+
 def pipeline_run(
-    dataset: RenderedDataset, frames: Sequence[FrameSet], vehicle_score: float | None
+    dataset: RenderedDataset,
+    frames: Sequence[FrameSet],
+    vehicle_score: float | None,
+    people_checkpoint: Path | None = None,
+    labelled_boxes: bool = False,
 ) -> dict[str, Any]:
-    """Measurement 2 (module docstring) at one vehicle score (None: the labelled boxes)."""
-    pipeline = build_pipeline("hrnet", solver="deck", seed=0)
+    """Measurement 2 (module docstring) at one Faster R-CNN vehicle score (None: the people
+    detector's own thresholds), or with ``labelled_boxes``."""
+    pipeline = build_hrnet(people_checkpoint)
     labelled = None
-    if vehicle_score is None:
+    if labelled_boxes:
         labelled = pipeline.detector = LabelledVehicles(pipeline.detector)
-    else:
+    elif vehicle_score is not None:
         pipeline.detector.ground_score_threshold = vehicle_score
     tracker = default_tracker()
     stages: Counter[str] = Counter()
@@ -297,7 +320,9 @@ def pipeline_run(
         if labelled is not None:
             labelled.frame_set = frame_set
         step = process_step(frame_set, dataset.camera_by_name, pipeline, tracker, images)
-        matches, _ = match_boxes(frame_set, pipeline.detector.last_ground, vehicle_score or 1.0)
+        matches, _ = match_boxes(
+            frame_set, pipeline.detector.last_ground, 1.0 if labelled_boxes else vehicle_score or RAW_SCORE
+        )
         detected = {m.asset_id for m in matches if m.score > 0}
         boxed = {m.asset_id for m in matches}
         truth = [a for a in frame_set.truth.assets if a.class_name in VEHICLES] if frame_set.truth else []
@@ -348,6 +373,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--box-thresholds", type=float, nargs="+", default=[0.5, 0.3, 0.2, 0.1, 0.05])
     parser.add_argument("--tiles", nargs="*", default=[], help="tile layouts CxR for the box recall")
     parser.add_argument("--no-pipeline", action="store_true", help="the detector's boxes only")
+    parser.add_argument(
+        "--no-labelled", action="store_true", help="no pipeline run on the labelled boxes (the row labelled)"
+    )
+    parser.add_argument(
+        "--people-checkpoint",
+        type=Path,
+        help="a people detector with vehicle classes: its vehicle boxes instead of the Faster R-CNN's",
+    )
     parser.add_argument("--threads", type=positive_int, default=1)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
@@ -359,16 +392,27 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise PatriotError("--vehicle-score and --box-thresholds must lie in (0, 1]")
         for layout in args.tiles:
             tile_layout(layout)  # a malformed layout is refused before any work
+        if args.people_checkpoint is not None:
+            stage = build_hrnet(args.people_checkpoint).detector.people
+            if not VEHICLES & set(stage.classes):
+                raise PatriotError(f"--people-checkpoint {args.people_checkpoint}: no vehicle classes")
     except PatriotError as error:
         print(f"hrnet_vehicles: {error}", file=sys.stderr)
         return 2
     apply_threads(args.threads)
     result: dict[str, Any] = {"steps": args.steps, "datasets": {}}
+    if args.people_checkpoint is not None:
+        stage = build_hrnet(args.people_checkpoint).detector.people
+        result["people_detector"] = {
+            "weights": str(args.people_checkpoint),
+            "classes": list(stage.classes),
+            "thresholds": dict(zip(stage.classes, stage.thresholds(), strict=True)),
+        }
     for path in args.data:
         dataset = RenderedDataset(path)
         frames = dataset.frames()[: args.steps]
         scenario = json.loads((path / "annotations.json").read_text())["info"]["scenario"]
-        probe = build_pipeline("hrnet", solver="deck", seed=0)
+        probe = build_hrnet(args.people_checkpoint)
         result["datasets"][scenario] = {
             "detector_boxes": detector_boxes(frames, probe, args.box_thresholds),
             "tiled": {
@@ -377,8 +421,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             "pipeline": {}
             if args.no_pipeline
             else {
-                **{f"{s:g}": pipeline_run(dataset, frames, s) for s in args.vehicle_score},
-                "labelled": pipeline_run(dataset, frames, None),
+                **(
+                    {"people_detector": pipeline_run(dataset, frames, None, args.people_checkpoint)}
+                    if args.people_checkpoint is not None
+                    else {f"{s:g}": pipeline_run(dataset, frames, s) for s in args.vehicle_score}
+                ),
+                **(
+                    {}
+                    if args.no_labelled
+                    else {
+                        "labelled": pipeline_run(
+                            dataset, frames, None, args.people_checkpoint, labelled_boxes=True
+                        )
+                    }
+                ),
             },
         }
     write_json(args.out, result)

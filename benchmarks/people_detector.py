@@ -34,6 +34,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 from people_tiles import (
     PIPELINE_SCORE,
@@ -68,7 +69,8 @@ def people_recall(dataset: RenderedDataset, stage: PeopleStage, iou: float) -> d
         if index > 0:  # the first step is a warm-up (oneDNN primitive creation)
             seconds.append(stage.last_seconds / len(images))
         for name in images:
-            found = found_all[name]
+            found = found_all[name]  # its person boxes (a detector with vehicle classes has more)
+            found = found[np.array([c == "person" for c in found.class_names], dtype=bool)]
             recall.add(frame_set, dataset.camera_by_name[name], found.boxes, found.confidence)
     stage.score_threshold = threshold
     summary = recall.summary()

@@ -153,7 +153,7 @@ def test_new_train_options_are_one_line_errors_before_any_work(toy, tmp_path, ca
         ),
         (
             ["people", "--data", str(toy.root), str(tmp_path / "nowhere")],
-            "--data " + str(tmp_path / "nowhere"),
+            str(tmp_path / "nowhere") + ": not a dataset directory",
         ),
         (["hrnet", *data, "--classes", "person,tractor"], "--classes: people only"),
         (["hrnet", "--data", str(toy.root), str(toy.root)], "--data: one directory for hrnet"),

@@ -409,12 +409,8 @@ def pifpaf_backbone(args: argparse.Namespace) -> str:
 
 
 def check_people_options(args: argparse.Namespace) -> None:
-    """Before any work: several --data / --val and --classes are the people detector's; every
-    --data / --val directory exists. Other models get their one --data / --val back as a path."""
-    for flag, value in (("--data", args.data), ("--val", args.val)):
-        for path in as_list(value) if value is not None else []:
-            if not Path(path).is_dir():
-                raise PatriotError(f"{flag} {path}: not a dataset directory")
+    """Before any work: several --data / --val and --classes are the people detector's. Other
+    models get their one --data / --val back as a path."""
     if args.model == "people":
         people_classes(args.classes)
         return

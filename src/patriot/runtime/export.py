@@ -12,7 +12,7 @@ What each graph takes and gives (all images: :data:`~patriot.runtime.metadata.NO
 - ``encdec``, ``higherhrnet``, ``pifpaf``: ``images`` (n, 3, h, w) → the torch network's dict
   outputs, one graph output per key (sorted);
 - ``people``: ``images`` (n, 3, H, W) whole frames, H and W free (multiples of 32: the network is
-  fully convolutional) → ``box`` (n, 4, H/4, W/4) and ``heatmap`` (n, 1, H/4, W/4).
+  fully convolutional) → ``box`` (n, 4, H/4, W/4) and ``heatmap`` (n, C, H/4, W/4) for its C classes.
 
 The check (:func:`check_outputs`): each detection with a score ≥ ``score_floor`` must have one of the
 same image and class on the other side within :data:`BOX_TOLERANCE_PX`; each heatmap's decoded keypoint
