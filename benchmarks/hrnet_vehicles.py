@@ -15,7 +15,9 @@ parked-high): ``--steps 3 --tiles 2x2 3x3 --no-pipeline`` into ``hrnet_vehicles_
 1 is its vehicle boxes (decoded at :data:`RAW_SCORE`), measurement 2 runs the pipeline with it (its
 vehicle boxes at the per-class thresholds its training chose on validation, the Faster R-CNN's
 vehicle boxes dropped; the row ``people_detector``) and the labelled boxes; ``--vehicle-score`` is
-then not used. Into ``hrnet_vehicles_people_detector.json``.
+then not used; ``--no-labelled`` leaves out the labelled row (the same as the Faster R-CNN
+run's). The moving clips (``--steps 6``) into ``hrnet_vehicles_people_detector_moving.json``, dusk
+and parked (``--steps 4``) into ``hrnet_vehicles_people_detector_dusk_parked.json``.
 
 ``--data``: rendered datasets (``patriot render``; the validation scenarios, e.g.
 ``val_crew_tow_bow.json`` and ``benchmarks/scenarios/vehicles-*.json`` at ``--scale 0.5``), their
