@@ -12,7 +12,7 @@ beside the ladders, the row at the checkpoint's own per-class threshold. The tim
 1920×1080 frame, at ``--threads`` torch threads.
 
     PYTHONPATH=src .venv/bin/python benchmarks/people_classes_val.py \
-        --checkpoints src/patriot/weights/people.pt runs/people/people4.pt \
+        --checkpoints src/patriot/weights/people.pt runs/people/people4c.pt \
         --person-val /work/main/runs/dataC/val --vehicle-val runs/dataV/val \
         --out benchmarks/results/people_classes_val.json
 
