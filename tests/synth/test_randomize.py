@@ -158,8 +158,9 @@ def test_synth_json_names_the_renderer_only_when_not_the_default():
 
 
 def test_layouts_place_fuel_trucks_and_dollies_the_same_for_a_seed(deck):
-    """Every layout may place fuel trucks and spotting dollies, each a footprint of its asset file's
-    size; the equipment deck always holds several of each; one seed, one placement."""
+    """The equipment deck always holds several fuel trucks and spotting dollies, each a footprint of
+    its asset file's size; one seed, one placement. The random mix places none (its seeds draw the
+    scenes they always drew: tests/synth/test_recorded_datasets.py)."""
     from patriot.assets import load_vehicle
 
     def vehicles(seed: int, layout: str) -> list[tuple]:
@@ -175,7 +176,7 @@ def test_layouts_place_fuel_trucks_and_dollies_the_same_for_a_seed(deck):
     classes = [v[1] for v in equipment]
     assert classes.count("fuel_truck") >= 2 and classes.count("spotting_dolly") >= 3
     found = {v[1] for seed in range(12) for layout in LAYOUTS for v in vehicles(seed, layout)}
-    assert found == {"fuel_truck", "spotting_dolly"}
+    assert found == set()
     for name in ("fuel_truck", "spotting_dolly"):
         size = load_vehicle(name).size
         assert footprint_size(name, "spread") == pytest.approx((size[0] + 0.2, size[1] + 0.2))

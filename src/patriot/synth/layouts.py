@@ -219,47 +219,13 @@ def _choice(rng: np.random.Generator, weights: dict[str, float]) -> str:
 def layout_counts(layout: str, rng: np.random.Generator) -> dict[str, Any]:
     """How much of each kind a ``layout`` (one of ``ALL_LAYOUTS``) holds: aircraft rows (count and
     aircraft per row, drawn here), taxiing aircraft, and (min, max) people and vehicles of each
-    class (drawn by :func:`random_assets`)."""
-    if layout == "parked":
-        return dict(
-            rows=int(rng.integers(2, 4)),
-            per_row=8,
-            taxi=int(rng.integers(0, 2)),
-            people=(4, 10),
-            tractors=(1, 3),
-            fuel_truck=(0, 1),
-            spotting_dolly=(0, 2),
-        )
-    if layout == "taxi":
-        return dict(
-            rows=int(rng.integers(0, 2)),
-            per_row=5,
-            taxi=int(rng.integers(1, 4)),
-            people=(2, 8),
-            tractors=(0, 2),
-            fuel_truck=(0, 1),
-            spotting_dolly=(0, 1),
-        )
-    if layout == "crowded":
-        return dict(
-            rows=int(rng.integers(3, 6)),
-            per_row=10,
-            taxi=int(rng.integers(1, 3)),
-            people=(10, 25),
-            tractors=(2, 6),
-            fuel_truck=(0, 2),
-            spotting_dolly=(1, 3),
-        )
-    if layout == "sparse":
-        return dict(
-            rows=0,
-            per_row=0,
-            taxi=int(rng.integers(0, 3)),
-            people=(0, 4),
-            tractors=(0, 2),
-            fuel_truck=(0, 1),
-            spotting_dolly=(0, 1),
-        )
+    class (drawn by :func:`random_assets`).
+
+    The random mix (``LAYOUTS``) draws exactly what it always drew, in the same order (every
+    layout's row and taxi counts, then the one asked for), and places no fuel trucks or spotting
+    dollies: a recorded ``patriot synth`` command (the shipped weights' training data) still
+    renders its scenes (tests/synth/test_recorded_datasets.py). The two newer vehicle classes come
+    with the ``equipment`` layout only."""
     if layout == EQUIPMENT_LAYOUT:
         return dict(
             rows=int(rng.integers(0, 2)),
@@ -270,7 +236,21 @@ def layout_counts(layout: str, rng: np.random.Generator) -> dict[str, Any]:
             fuel_truck=(2, 4),
             spotting_dolly=(3, 6),
         )
-    raise PatriotError(f"unknown deck layout {layout!r} (known: {', '.join(ALL_LAYOUTS)})")
+    if layout not in LAYOUTS:
+        raise PatriotError(f"unknown deck layout {layout!r} (known: {', '.join(ALL_LAYOUTS)})")
+    mix = {
+        "parked": dict(
+            rows=int(rng.integers(2, 4)), per_row=8, taxi=int(rng.integers(0, 2)), people=(4, 10), tractors=(1, 3)
+        ),
+        "taxi": dict(
+            rows=int(rng.integers(0, 2)), per_row=5, taxi=int(rng.integers(1, 4)), people=(2, 8), tractors=(0, 2)
+        ),
+        "crowded": dict(
+            rows=int(rng.integers(3, 6)), per_row=10, taxi=int(rng.integers(1, 3)), people=(10, 25), tractors=(2, 6)
+        ),
+        "sparse": dict(rows=0, per_row=0, taxi=int(rng.integers(0, 3)), people=(0, 4), tractors=(0, 2)),
+    }
+    return mix[layout]
 
 
 def place_vehicle(
@@ -323,6 +303,8 @@ def random_assets(
         if placed is not None:
             crew.append(placed)
     for class_name in ("fuel_truck", "spotting_dolly"):
+        if class_name not in counts:  # the random mix: none (layout_counts)
+            continue
         for _ in range(int(rng.integers(*counts[class_name], endpoint=True))):
             placed = place_vehicle(place, rng, class_name, parked)
             if placed is not None:
