@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from patriot.geometry.rigs import load_rig
-from patriot.synth.randomize import SynthOptions, random_scene
 from patriot.synth.cameras import scale_camera
+from patriot.synth.randomize import SynthOptions, random_scene
 
 RECORD = json.loads((Path(__file__).parent / "data_d_scenes.json").read_text())
 

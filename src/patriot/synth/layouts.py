@@ -240,13 +240,25 @@ def layout_counts(layout: str, rng: np.random.Generator) -> dict[str, Any]:
         raise PatriotError(f"unknown deck layout {layout!r} (known: {', '.join(ALL_LAYOUTS)})")
     mix = {
         "parked": dict(
-            rows=int(rng.integers(2, 4)), per_row=8, taxi=int(rng.integers(0, 2)), people=(4, 10), tractors=(1, 3)
+            rows=int(rng.integers(2, 4)),
+            per_row=8,
+            taxi=int(rng.integers(0, 2)),
+            people=(4, 10),
+            tractors=(1, 3),
         ),
         "taxi": dict(
-            rows=int(rng.integers(0, 2)), per_row=5, taxi=int(rng.integers(1, 4)), people=(2, 8), tractors=(0, 2)
+            rows=int(rng.integers(0, 2)),
+            per_row=5,
+            taxi=int(rng.integers(1, 4)),
+            people=(2, 8),
+            tractors=(0, 2),
         ),
         "crowded": dict(
-            rows=int(rng.integers(3, 6)), per_row=10, taxi=int(rng.integers(1, 3)), people=(10, 25), tractors=(2, 6)
+            rows=int(rng.integers(3, 6)),
+            per_row=10,
+            taxi=int(rng.integers(1, 3)),
+            people=(10, 25),
+            tractors=(2, 6),
         ),
         "sparse": dict(rows=0, per_row=0, taxi=int(rng.integers(0, 3)), people=(0, 4), tractors=(0, 2)),
     }
