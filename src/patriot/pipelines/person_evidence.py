@@ -87,9 +87,9 @@ class PersonEvidenceConfig:
 def island_triangles(deck: str) -> np.ndarray:
     """(t, 3, 3) triangles of the deck's island, metres (the renderer's mesh)."""
     from patriot.assets import load_deck
-    from patriot.evaluation.coverage import island_occluders
+    from patriot.synth.meshes.ship import island_mesh
 
-    return island_occluders(load_deck(deck))
+    return island_mesh(load_deck(deck)).positions.reshape(-1, 3, 3).astype(float)
 
 
 @dataclass(frozen=True)
