@@ -16,6 +16,15 @@ rate. A change of motion is a persistent bias that crosses it within a few frame
   uncertainty by ``manoeuvre_*_sigma`` before the update, so the filter follows a turn or a stop.
   (A single yaw jump beyond what an aircraft turns in the time, ``max_yaw_rate_dps``, widens the
   yaw, not the yaw rate: it is a correction, not a turn.)
+  A position innovation beyond the **jump gate** (the chi-square quantile of ``jump_false_alarm``,
+  2 dof) is a manoeuvre at once where an aircraft could have made it: a change of velocity of at
+  most ``max_speed_change_mps`` since the last measurement (a turn or a stop starting at a
+  keyframe). One farther than that (a wrong measurement: a keypoint set on the wrong part of the
+  aircraft, metres off, 4.6 m in 0.2 s is 23 m/s) is no motion: it is held as an outlier (not used;
+  it counts in the bias average as an innovation on the gate), and only if the next measurement is
+  beyond the gate too is it a jump of the pose, taken as the yaw's correction is: the pose
+  widens by it, the velocity does not. One wrong measurement leaves the track as it was; a
+  jump that lasts is followed from its second step.
   A track whose velocity stays below ``stationary_speed_mps`` and ``stationary_yaw_rate_dps``, or
   not significantly different from zero (chi-square at ``still_confidence``), for
   ``stationary_after_s`` and at least ``stationary_after_updates`` measurements in a row (at one
@@ -80,6 +89,9 @@ class FilterConfig:
     aircraft hidden behind the island goes on at its speed far more often than it stops there).
     ``huber_k``: the keypoint update's Huber threshold in σ (0: plain least squares);
     ``projection_iterations``: its Gauss–Newton iterations (1: the plain extended Kalman update).
+    ``max_speed_change_mps``: the largest change of velocity between two measurements that a
+    position jump may be read as (module doc): a deck taxi speed, ≈ 10 kt (the tracker's
+    ``gate_speed_mps``), from taxiing to a stop or back.
     ``lateral_sigma_mps``: the kinematic filter's white drift across the heading, and
     ``crab_sigma_mps`` the drift it allows where a heading is measured as well as the position
     (:mod:`patriot.tracking.kinematic`; both unused by the constant-velocity filter).
@@ -101,6 +113,7 @@ class FilterConfig:
     parked_false_alarm: float = 1e-6
     manoeuvre_false_alarm: float = 1e-3
     jump_false_alarm: float = 1e-4
+    max_speed_change_mps: float = 5.0
     still_confidence: float = 0.99
     max_yaw_rate_dps: float = 40.0
     coast_yaw_rate_decay_s: float = 1.0
@@ -214,6 +227,19 @@ class PoseFilter(Protocol):
         """Turn the heading by 180° (the other end is the front; needs ``has_yaw``)."""
 
 
+@dataclass(frozen=True)
+class BiasTest:
+    """What the bias tests (module doc) found in one innovation: ``position`` / ``yaw``: a change
+    of motion (or of the pose) to widen for; ``held``: a position jump no aircraft makes, not yet
+    confirmed: the measurement is an outlier, not used; ``jump``: such a jump confirmed by the
+    measurement after it: the pose widens, the velocity does not."""
+
+    position: bool
+    yaw: bool
+    held: bool
+    jump: bool
+
+
 def decay_over(dt: float, tau: float) -> tuple[float, float]:
     """How a rate decaying with time constant ``tau`` [s] (e^(−s/τ)) acts over ``dt`` [s]: the
     distance it carries, per unit of rate (∫₀^dt e^(−s/τ) ds = τ·(1 − e^(−dt/τ)), s), and the factor
@@ -272,6 +298,7 @@ class ConstantVelocityPoseFilter:
         self._since_update_s = 0.0
         self._bias_position = np.zeros(2)
         self._bias_yaw = 0.0
+        self._jump_held = False  # the last measurement's position was held as an outlier
         ewma_var = cfg.bias_ewma_alpha / (2.0 - cfg.bias_ewma_alpha)
         # (position, yaw) thresholds of the bias tests, for leaving the parked mode and for manoeuvres
         self._parked_gate = tuple(float(chi2.ppf(1 - cfg.parked_false_alarm, df) * ewma_var) for df in (2, 1))
@@ -347,12 +374,17 @@ class ConstantVelocityPoseFilter:
         H = pose_rows(len(z), len(self._kf.x))
         # the bias tests run on the prior innovation, so a detected change already counts fully now
         innovation = z - H @ self._kf.x
-        position_biased, yaw_biased = self._bias_detected(innovation, H @ self._kf.P @ H.T + R)
+        innovation_cov = H @ self._kf.P @ H.T + R
+        test = self._bias_detected(innovation, innovation_cov)
+        if test.held:  # a jump no aircraft makes, not confirmed yet: an outlier, not used
+            self._after_update(False)
+            return
+        position_biased, yaw_biased = test.position, test.yaw
         if self._stationary and (position_biased or yaw_biased):
             self._leave_stationary(R)
         elif position_biased or yaw_biased:
             self._manoeuvre(R, position_biased, yaw_biased)
-            self._widen_to_innovation(innovation, position_biased, yaw_biased)
+            self._widen_to_innovation(innovation, position_biased, yaw_biased, moved=not test.jump)
         self._linear_update(z, R, H)
         if measurement.yaw_rad is not None and not self._has_yaw:
             self._start_yaw(measurement.yaw_rad, cov[2, 2])
@@ -371,12 +403,16 @@ class ConstantVelocityPoseFilter:
         correction = gain @ innovation
         correction_cov = gain @ jacobian @ self._kf.P[:3, :3]
         correction_cov += np.eye(3) * 1e-12 * max(float(np.trace(correction_cov)), 1e-12)
-        position_biased, yaw_biased = self._bias_detected(correction, correction_cov)
+        test = self._bias_detected(correction, correction_cov)
+        if test.held:  # a jump no aircraft makes, not confirmed yet: an outlier, not used
+            self._after_update(False)
+            return
+        position_biased, yaw_biased = test.position, test.yaw
         if self._stationary and (position_biased or yaw_biased):
             self._leave_stationary(correction_cov)
         elif position_biased or yaw_biased:
             self._manoeuvre(correction_cov, position_biased, yaw_biased)
-            self._widen_to_innovation(correction, position_biased, yaw_biased)
+            self._widen_to_innovation(correction, position_biased, yaw_biased, moved=not test.jump)
         prior_x, prior_P = self._kf.x.copy(), self._kf.P.copy()
         estimate = prior_x.copy()
         for _ in range(max(1, int(cfg.projection_iterations))):
@@ -447,19 +483,28 @@ class ConstantVelocityPoseFilter:
         self._kf.x[5] = 0.0
         self._has_yaw = True
 
-    def _bias_detected(self, innovation: np.ndarray, innovation_cov: np.ndarray) -> tuple[bool, bool]:
-        """The bias tests (module doc) on one prior innovation (m,) with covariance (m, m).
-
-        Returns (position biased, yaw biased); a component that fires starts its average afresh.
-        """
+    def _bias_detected(self, innovation: np.ndarray, innovation_cov: np.ndarray) -> BiasTest:
+        """The bias tests (module doc) on one prior innovation (m,) with covariance (m, m); a
+        component that fires starts its average afresh."""
         alpha = self.config.bias_ewma_alpha
         chol = np.linalg.cholesky(innovation_cov[:2, :2])
         white_position = np.linalg.solve(chol, innovation[:2])
+        distance2 = float(white_position @ white_position)
+        beyond = not self._stationary and distance2 > self._jump_gate[0]
+        elapsed = max(self._since_update_s, 1e-3)
+        implausible = (
+            beyond and float(np.linalg.norm(innovation[:2])) > self.config.max_speed_change_mps * elapsed
+        )
+        held = implausible and not self._jump_held
+        self._jump_held = held
+        if held:
+            on_gate = white_position * math.sqrt(self._jump_gate[0] / distance2)
+            self._bias_position = alpha * on_gate + (1.0 - alpha) * self._bias_position
+            return BiasTest(position=False, yaw=False, held=True, jump=False)
         self._bias_position = alpha * white_position + (1.0 - alpha) * self._bias_position
         gate = self._parked_gate if self._stationary else self._manoeuvre_gate
-        position_biased = float(self._bias_position @ self._bias_position) > gate[0]
+        position_biased = beyond or float(self._bias_position @ self._bias_position) > gate[0]
         jump = not self._stationary
-        position_biased |= jump and float(white_position @ white_position) > self._jump_gate[0]
         yaw_biased = False
         if len(innovation) == 3:
             white_yaw = innovation[2] / math.sqrt(innovation_cov[2, 2])
@@ -469,7 +514,7 @@ class ConstantVelocityPoseFilter:
             self._bias_position = np.zeros(2)
         if yaw_biased:
             self._bias_yaw = 0.0
-        return position_biased, yaw_biased
+        return BiasTest(position=position_biased, yaw=yaw_biased, held=False, jump=implausible)
 
     def _manoeuvre(self, measurement_cov: np.ndarray, position: bool, yaw: bool) -> None:
         """A moving asset changed its motion: widen the rate (and pose) uncertainty that is biased."""
@@ -483,7 +528,9 @@ class ConstantVelocityPoseFilter:
             P[2, 2] += measurement_cov[2, 2]
             P[self.yaw_rate_row, self.yaw_rate_row] += math.radians(cfg.manoeuvre_yaw_rate_sigma_dps) ** 2
 
-    def _widen_to_innovation(self, innovation: np.ndarray, position: bool, yaw: bool) -> None:
+    def _widen_to_innovation(
+        self, innovation: np.ndarray, position: bool, yaw: bool, moved: bool = True
+    ) -> None:
         """After a detected change, let the prior be as uncertain as the change it missed.
 
         A turn that starts between two frames leaves the prediction a few degrees off; widening
@@ -492,13 +539,16 @@ class ConstantVelocityPoseFilter:
         jump larger than any aircraft turns in the time (``max_yaw_rate_dps`` × dt) is no turn
         but a correction (a precise, outline-refined heading after a stretch of biased network
         ones): the yaw variance grows, the yaw rate's does not, or the next biased heading would
-        drag the track back (the built-in scenario's encdec AC102).
+        drag the track back (the built-in scenario's encdec AC102). A confirmed position jump no
+        aircraft makes (``moved`` False, module doc) is such a correction too: the position
+        variance grows, the velocity's does not.
         """
         P = self._kf.P
         dt = max(self._since_update_s, 1e-3)
         if position:
             P[:2, :2] += np.outer(innovation[:2], innovation[:2])
-            self._widen_rates_to_miss(innovation[:2], dt)
+            if moved:
+                self._widen_rates_to_miss(innovation[:2], dt)
         if yaw and len(innovation) == 3:
             P[2, 2] += innovation[2] ** 2
             if abs(innovation[2]) <= math.radians(self.config.max_yaw_rate_dps) * dt:

@@ -230,10 +230,12 @@ class KinematicPoseFilter(ConstantVelocityPoseFilter):
         if position:  # a biased position may be a turn the heading has not shown (unmeasured)
             self._kf.P[YAW_RATE, YAW_RATE] += math.radians(self.config.manoeuvre_yaw_rate_sigma_dps) ** 2
 
-    def _widen_to_innovation(self, innovation: np.ndarray, position: bool, yaw: bool) -> None:
+    def _widen_to_innovation(
+        self, innovation: np.ndarray, position: bool, yaw: bool, moved: bool = True
+    ) -> None:
         # in the unicycle a position miss is a heading miss too: the pose's heading widens by the
         # measured heading's miss as well (and the yaw rate by it, within what an aircraft turns)
-        super()._widen_to_innovation(innovation, position, yaw or position)
+        super()._widen_to_innovation(innovation, position, yaw or (position and moved), moved)
 
     def _widen_rates_to_miss(self, miss: np.ndarray, dt: float) -> None:
         """The speed's variance grows by the whole miss; across the heading, the miss is a heading

@@ -1,0 +1,111 @@
+"""The moving filter's jump test against simulated trajectories: one wrong measurement is not a
+manoeuvre (the velocity stays near the truth), while a jump that lasts and a real turn are followed.
+
+Both motion models (:data:`patriot.tracking.MOTION_MODELS`) share the rule and are run alike."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from patriot.records import wrap_deg
+from patriot.tracking import FilterConfig, PoseMeasurement
+from patriot.tracking.tracker_config import MOTION_MODELS
+
+DT = 0.2  # s, the 5 Hz time step of the scenarios
+SIGMA_M, SIGMA_DEG = 0.1, 0.5  # a keypoint pipeline's pose noise on a well-seen aircraft
+SPEED = 3.0  # m/s, a taxi
+
+
+def straight(t: float) -> np.ndarray:
+    """Taxiing east at SPEED along y = 0 from x = 100 m, heading 0 (x m, y m, yaw rad)."""
+    return np.array([100.0 + SPEED * t, 0.0, 0.0])
+
+
+def measured(truth: np.ndarray, rng: np.random.Generator) -> PoseMeasurement:
+    noise = rng.normal(0.0, [SIGMA_M, SIGMA_M, math.radians(SIGMA_DEG)])
+    cov = np.diag([SIGMA_M**2, SIGMA_M**2, math.radians(SIGMA_DEG) ** 2])
+    return PoseMeasurement(*(truth + noise), cov)
+
+
+def run(motion: str, path, rng, offset_at=lambda t: np.zeros(3), steps: int = 40):
+    """Filter the measured ``path`` (t → truth) plus ``offset_at(t)`` every DT; the filter after
+    each step: [(t, position (2,), velocity (2,))]."""
+    track = MOTION_MODELS[motion](measured(path(0.0), rng), FilterConfig())
+    out = []
+    for step in range(1, steps):
+        t = step * DT
+        track.predict(DT)
+        track.update(measured(path(t) + offset_at(t), rng))
+        out.append((t, track.mean[:2].copy(), track.velocity[:2].copy()))
+    return out
+
+
+@pytest.mark.parametrize("motion", sorted(MOTION_MODELS))
+@pytest.mark.parametrize("seed", range(5))
+def test_one_wrong_measurement_leaves_the_velocity_near_the_truth(motion, seed):
+    """At t = 4 s one measurement lies 4.6 m across the path (a keypoint set of the wrong part of
+    the aircraft): 46 σ off, far past the jump gate. Read as a manoeuvre it would widen the
+    velocity by 4.6 m / 0.2 s = 23 m/s and the track would follow it. As an outlier it pulls the
+    pose by centimetres and the velocity stays within 0.5 m/s of the truth at every step (the
+    filter's own velocity σ here is about 0.15 m/s; a 23 m/s reading is 40× that)."""
+    rng = np.random.default_rng(seed)
+    wrong = 20  # the step at t = 4 s
+
+    def offset(t: float) -> np.ndarray:
+        return np.array([0.0, 4.6, 0.0]) if round(t / DT) == wrong else np.zeros(3)
+
+    steps = run(motion, straight, rng, offset)
+    for t, position, velocity in steps[10:]:
+        assert np.linalg.norm(velocity - [SPEED, 0.0]) < 0.5, (t, velocity)
+        assert np.linalg.norm(position - straight(t)[:2]) < 0.5, (t, position)
+
+
+@pytest.mark.parametrize("motion", sorted(MOTION_MODELS))
+@pytest.mark.parametrize("seed", range(3))
+def test_a_jump_that_lasts_is_followed_from_the_next_step(motion, seed):
+    """From t = 4 s every measurement lies 4.6 m across the path (the track had been placed on
+    the wrong aircraft part and is now measured right, or the aircraft was moved): the second
+    such measurement confirms the jump, and from the third the track is on the new path to
+    0.5 m, its velocity back within 1 m/s of the truth by the tenth (2 s)."""
+    rng = np.random.default_rng(seed)
+
+    def offset(t: float) -> np.ndarray:
+        return np.array([0.0, 4.6, 0.0]) if t >= 4.0 - 1e-9 else np.zeros(3)
+
+    steps = run(motion, straight, rng, offset)
+    after = [(t, p, v) for t, p, v in steps if t >= 4.0 - 1e-9]
+    for index, (t, position, velocity) in enumerate(after):
+        if index >= 2:
+            assert np.linalg.norm(position - (straight(t)[:2] + np.array([0.0, 4.6]))) < 0.5, (t, position)
+        if index >= 10:
+            assert np.linalg.norm(velocity - [SPEED, 0.0]) < 1.0, (t, velocity)
+
+
+def turn(t: float) -> np.ndarray:
+    """Straight at SPEED until 2 s, then a 30°/s left turn (radius 5.7 m), heading along the path."""
+    rate = math.radians(30.0)
+    if t <= 2.0:
+        return straight(t)
+    radius, yaw = SPEED / rate, rate * (t - 2.0)
+    x0 = straight(2.0)[0]
+    return np.array([x0 + radius * math.sin(yaw), radius * (1.0 - math.cos(yaw)), yaw])
+
+
+@pytest.mark.parametrize("motion", sorted(MOTION_MODELS))
+def test_a_sharp_turn_is_still_followed(motion):
+    """A 30°/s turn starting between two steps (0.6 m/s² sideways, 6° of heading a step): the
+    pose follows it, within 0.5 m and 2° of the truth at every step of the turn (4 σ of the
+    measured heading; the bias test widens the rates within a few steps, while a filter that held
+    every large innovation as an outlier would fall metres and tens of degrees behind)."""
+    rng = np.random.default_rng(7)
+    track = MOTION_MODELS[motion](measured(turn(0.0), rng), FilterConfig())
+    for step in range(1, 30):
+        t = step * DT
+        track.predict(DT)
+        track.update(measured(turn(t), rng))
+        truth = turn(t)
+        assert np.linalg.norm(track.mean[:2] - truth[:2]) < 0.5, (t, track.mean, truth)
+        assert abs(wrap_deg(math.degrees(track.mean[2] - truth[2]))) < 2.0, (t, track.mean, truth)
