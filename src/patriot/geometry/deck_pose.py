@@ -57,6 +57,11 @@ SEED_THRESHOLD_PX = 10.0  # truncation of the MSAC score of seed hypotheses
 MAX_SEED_PAIRS = 160  # all pairs when there are fewer, else a seeded random sample
 MIN_PAIR_BASELINE_M = 1.0  # model keypoints closer than this in (x, y) give no usable heading
 RAYLEIGH_MEDIAN = math.sqrt(2 * math.log(2))  # median of ‖e‖ for 2D Gaussian e with unit σ
+# The solver's noise model: a Cauchy (Lorentzian) density of scale F_SCALE_PX for each x and y
+# residual of a keypoint of weight 1 (a keypoint of confidence w: scale F_SCALE_PX / √w). Its
+# negative log-likelihood, log(1 + r²/F_SCALE_PX²) a component, is the loss the refinement minimises.
+LOSS = "cauchy"
+F_SCALE_PX = 1.5
 
 
 def solve_deck_pose(
@@ -64,8 +69,8 @@ def solve_deck_pose(
     model_points: np.ndarray,
     *,
     init: tuple[float, float, float] | None = None,
-    loss: str = "cauchy",
-    f_scale_px: float = 1.5,
+    loss: str = LOSS,
+    f_scale_px: float = F_SCALE_PX,
     min_keypoints: int = 4,
 ) -> PoseSolution:
     """Solve (x m, y m, yaw rad) of a level aircraft on the deck from keypoints in any cameras.

@@ -28,12 +28,20 @@ A problem's answer does not depend on the other problems in its batch.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from patriot.geometry.deck_pose import METHOD, RAYLEIGH_MEDIAN, seed_deck_pose, solve_deck_pose
+from patriot.geometry.deck_pose import (
+    F_SCALE_PX,
+    LOSS,
+    METHOD,
+    RAYLEIGH_MEDIAN,
+    seed_deck_pose,
+    solve_deck_pose,
+)
 from patriot.geometry.pose import (
     DeckFit,
     KeypointObservation,
@@ -78,7 +86,11 @@ class DeckPoseProblem:
 
 
 def solve_deck_poses(
-    problems: list[DeckPoseProblem], *, loss: str = "cauchy", f_scale_px: float = 1.5, min_keypoints: int = 4
+    problems: list[DeckPoseProblem],
+    *,
+    loss: str = LOSS,
+    f_scale_px: float = F_SCALE_PX,
+    min_keypoints: int = 4,
 ) -> list[PoseSolution]:
     """Solve every problem as :func:`solve_deck_pose` would, all of them vectorised together.
 
@@ -178,6 +190,37 @@ def solve_deck_poses(
 def solve_deck_poses_scipy(problems: list[DeckPoseProblem], **options) -> list[PoseSolution]:
     """The reference: :func:`solve_deck_pose` (scipy) on each problem alone, same arguments."""
     return [solve_deck_pose(p.observations, p.model_points, init=p.init, **options) for p in problems]
+
+
+def negative_log_likelihood(
+    problem: DeckPoseProblem, solution: PoseSolution, *, loss: str = LOSS, f_scale_px: float = F_SCALE_PX
+) -> float:
+    """How badly ``solution``'s pose explains every used keypoint of ``problem`` (nats): the robust
+    cost Σ ρ(rᵢ² / f_scale_px²) over the x and y weighted residual of each used row, inliers and
+    the rows the solver rejected alike, at the solved pose.
+
+    With the solver's loss (Cauchy, :data:`patriot.geometry.deck_pose.LOSS`) and scale this is the
+    negative log-likelihood of the keypoints under the solver's own noise model, up to a constant
+    that depends on the rows and their weights only: poses of different aircraft models fitted to
+    the same keypoints compare by it directly (each has the same three unknowns). An outlier costs
+    about 2·log(r / f_scale_px), so neither one wrong keypoint nor a pose that rejects many decides
+    alone. inf for a failed solution or a row behind its camera.
+    """
+    if loss not in LOSSES:
+        raise ValueError(f"loss must be one of {sorted(LOSSES)}, got {loss!r}")
+    if not solution.success:
+        return math.inf
+    model_points = validate_model_points(problem.model_points, problem.observations)
+    rows = ObservationRows.stack(problem.observations)
+    if len(rows) == 0:
+        return 0.0
+    pose = np.array([[solution.x, solution.y, solution.yaw]], dtype=float)
+    residuals, _, depth = _residuals_and_jacobian(
+        rows, np.zeros(len(rows), dtype=int), model_points[rows.keypoint], pose
+    )
+    if np.any(depth <= 0) or not np.all(np.isfinite(residuals)):
+        return math.inf
+    return float(LOSSES[loss](residuals**2 / f_scale_px**2)[0].sum())
 
 
 def _rows_of(keep: np.ndarray, problem: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -12,10 +12,12 @@
    group's fused pose and its cameras' majority wing model first, with the type of the track that
    seeded its sets (a one-camera group too, where its detector named another type), else every
    aircraft type where the pipeline follows the tracker (a group no track seeded is one no track
-   is sure of: :func:`candidate_types`), else each type its cameras named (the best fit, as for
-   the wing models, wins). A track unsure of its type names its rival types (``type_candidates``
-   of its predicted pose, :meth:`patriot.tracking.tracker.DeckTracker.predictions`): they are all
-   fitted, for a group of one camera too.
+   is sure of: :func:`candidate_types`), else each type its cameras named. The type whose pose
+   explains the keypoints best under the solver's own noise model wins (:func:`type_rank`: the
+   likelihood, not the inlier count the wing models are chosen by). A track unsure of its type
+   names its rival types (``type_candidates`` of its predicted pose,
+   :meth:`patriot.tracking.tracker.DeckTracker.predictions`): they are all fitted, for a group of
+   one camera too.
    ``pnp-svd``: the paper's per-camera poses fused by their covariances.
 4. Each fused pose carries ``type_evidence`` (:class:`patriot.records.TypeEvidence`) for the
    tracker's type belief: its cameras' detected classes with their confidences (not those of sets
@@ -45,7 +47,7 @@ from patriot.assets import WINGS, AircraftModel, aircraft_classes, asset_kind, l
 from patriot.choices import DEFAULT_SOLVER, SOLVERS, Solver
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
-from patriot.geometry.deck_pose_batch import DeckPoseProblem, solve_deck_poses
+from patriot.geometry.deck_pose_batch import DeckPoseProblem, negative_log_likelihood, solve_deck_poses
 from patriot.geometry.pnp_svd import solve_pnp_svd
 from patriot.geometry.pose import KeypointObservation, PoseSolution
 from patriot.pipelines.base import FrameEstimate
@@ -157,6 +159,22 @@ def _solve_wing_models(
                 best = (solution, wings)
         found.append(best)
     return found
+
+
+def type_rank(group: SolveGroup, solution: PoseSolution, wings: str) -> tuple[float, tuple[int, float]]:
+    """How a joint solve's candidate type ranks against the group's other types (lower is better):
+    first the negative log-likelihood of the group's keypoints at its pose under the deck
+    solver's own noise model (a Cauchy density of scale
+    :data:`patriot.geometry.deck_pose.F_SCALE_PX` / √confidence for each pixel coordinate:
+    :func:`patriot.geometry.deck_pose_batch.negative_log_likelihood`), then
+    more inliers and the lower RMS (:func:`_score`) on a tie.
+
+    Every type is fitted to the same keypoints (17 per camera for each model) with the same three
+    unknowns, so the likelihoods compare as they are, with no term for model size. The inlier
+    count alone does not: a rival's pose that keeps one more keypoint at a 48 px RMS is a worse
+    explanation than the right type's at 6 px with that keypoint rejected."""
+    problem = DeckPoseProblem(group.observations, group.model.points(wings), group.init)
+    return negative_log_likelihood(problem, solution), _score(solution)
 
 
 def candidate_types(members: list[DeckPose], track_types: dict[str, tuple[str, ...]] | None) -> list[str]:
@@ -353,12 +371,16 @@ def solve_keypoint_sets_reporting_failures(
         fused.append(combined)
     found_joint = _solve_wing_models([group for *_, group in joint], solver, solve_deck)
     best: dict[int, tuple[PoseSolution, str, str, list[DeckPose]]] = {}
+    best_rank: dict[int, tuple[float, tuple[int, float]]] = {}
     fits: dict[int, list[TypeFit]] = {}
-    for (index, members, class_name, _), found in zip(joint, found_joint, strict=True):
-        if found is not None:
-            fits.setdefault(index, []).append(_type_fit(found[0], class_name, found[1]))
-        if found is not None and (index not in best or _score(found[0]) < _score(best[index][0])):
-            best[index] = (found[0], found[1], class_name, members)
+    for (index, members, class_name, group), found in zip(joint, found_joint, strict=True):
+        if found is None:
+            continue
+        solution, wings = found
+        fits.setdefault(index, []).append(_type_fit(solution, class_name, wings))
+        rank = type_rank(group, solution, wings)
+        if index not in best or rank < best_rank[index]:
+            best[index], best_rank[index] = (solution, wings, class_name, members), rank
     for index, pose in enumerate(fused):
         compared = fits.get(index, [])
         evidence = TypeEvidence(votes=votes[index], fits=tuple(compared) if len(compared) > 1 else ())
