@@ -149,12 +149,15 @@ class TypeEvidence:
     (sets cropped where a track predicted the aircraft, which carry the track's class, are left
     out); ``fits``: one :class:`TypeFit` per type the solver fitted (empty: no types compared);
     ``outline_fits``: one :class:`OutlineTypeFit` per type whose outline was fitted to the images
-    (empty: no outlines compared).
+    (empty: no outlines compared); ``unexplained``: the pose is a new aircraft that one camera's
+    keypoints alone say is there, and no type's fit explains them under the networks' keypoint
+    noise (:mod:`patriot.pipelines.solving`, step 5): the tracker starts no track from it.
     """
 
     votes: tuple[tuple[str, float], ...] = ()
     fits: tuple[TypeFit, ...] = ()
     outline_fits: tuple[OutlineTypeFit, ...] = ()
+    unexplained: bool = False
 
 
 #: A person's ``role`` (SPEC 3) when no jersey colour could be read: from one frame or voted on a track.

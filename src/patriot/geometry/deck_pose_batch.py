@@ -208,19 +208,30 @@ def negative_log_likelihood(
     """
     if loss not in LOSSES:
         raise ValueError(f"loss must be one of {sorted(LOSSES)}, got {loss!r}")
-    if not solution.success:
+    residuals = weighted_residuals(problem, solution)
+    if residuals is None:
         return math.inf
+    return float(LOSSES[loss](residuals**2 / f_scale_px**2)[0].sum())
+
+
+def weighted_residuals(problem: DeckPoseProblem, solution: PoseSolution) -> np.ndarray | None:
+    """(n, 2) px: the x and y reprojection residual of each of the n used keypoint rows of
+    ``problem`` at ``solution``'s pose, times √weight (the residuals the solver's loss is taken
+    of), inliers and the rows the solver rejected alike; None for a failed solution or a row
+    behind its camera."""
+    if not solution.success:
+        return None
     model_points = validate_model_points(problem.model_points, problem.observations)
     rows = ObservationRows.stack(problem.observations)
     if len(rows) == 0:
-        return 0.0
+        return np.zeros((0, 2))
     pose = np.array([[solution.x, solution.y, solution.yaw]], dtype=float)
     residuals, _, depth = _residuals_and_jacobian(
         rows, np.zeros(len(rows), dtype=int), model_points[rows.keypoint], pose
     )
     if np.any(depth <= 0) or not np.all(np.isfinite(residuals)):
-        return math.inf
-    return float(LOSSES[loss](residuals**2 / f_scale_px**2)[0].sum())
+        return None
+    return residuals
 
 
 def _rows_of(keep: np.ndarray, problem: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

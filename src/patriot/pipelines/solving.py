@@ -23,6 +23,13 @@
    tracker's type belief: its cameras' detected classes with their confidences (not those of sets
    cropped at a track's prediction, which carry the track's class), and each fitted type's
    residuals where several were fitted.
+5. A group one camera saw and no track seeded (a new aircraft, on that camera's word alone) is
+   ``unexplained`` (``TypeEvidence.unexplained``) where even the best type's pose does not explain
+   its keypoints under the networks' keypoint noise (:func:`explains_keypoints`: a chi-square
+   test of its inliers): a second box on an aircraft, a box on a shadow or on deck gear, whose
+   keypoints every model fits at 10–25 px RMS where a right fit is at 2–3 px. The tracker starts and confirms no track from it (it may still keep one:
+   ByteTrack's second pass). A group of two or more cameras is corroborated by their independent
+   solves agreeing on the deck; one seeded by a track is that track's.
 
 With the tracker's predicted poses (``priors``), a keypoint set that matches one is solved from it
 (its wing model first) instead of from the closed-form seed with both wing models.
@@ -47,7 +54,13 @@ from patriot.assets import WINGS, AircraftModel, aircraft_classes, asset_kind, l
 from patriot.choices import DEFAULT_SOLVER, SOLVERS, Solver
 from patriot.data.rendered import FrameSet
 from patriot.geometry.camera import Camera
-from patriot.geometry.deck_pose_batch import DeckPoseProblem, negative_log_likelihood, solve_deck_poses
+from patriot.geometry.deck_pose_batch import (
+    DeckPoseProblem,
+    negative_log_likelihood,
+    solve_deck_poses,
+    weighted_residuals,
+)
+from patriot.geometry.fit_acceptance import KEYPOINT_SIGMA_PX, fit_acceptance
 from patriot.geometry.pnp_svd import solve_pnp_svd
 from patriot.geometry.pose import KeypointObservation, PoseSolution
 from patriot.pipelines.base import FrameEstimate
@@ -68,7 +81,7 @@ DUPLICATE_FRACTION = 0.4
 # The pixel σ given to keypoints no pose was solved from when the pipeline does not know its own
 # (the oracle does: its noise): a network's keypoint at the 960×540 evaluation scale is found to a
 # few pixels; the tracker's robust update bounds what a wrong one can pull.
-UNSOLVED_SIGMA_PX = 3.0
+UNSOLVED_SIGMA_PX = KEYPOINT_SIGMA_PX
 
 
 def duplicate_radii(poses: list[DeckPose], fraction: float = DUPLICATE_FRACTION) -> dict[str, float]:
@@ -175,6 +188,29 @@ def type_rank(group: SolveGroup, solution: PoseSolution, wings: str) -> tuple[fl
     explanation than the right type's at 6 px with that keypoint rejected."""
     problem = DeckPoseProblem(group.observations, group.model.points(wings), group.init)
     return negative_log_likelihood(problem, solution), _score(solution)
+
+
+def seen_anew_by_one_camera(members: list[DeckPose]) -> bool:
+    """Whether a group's camera poses are of one camera and no track seeded them: an aircraft only
+    that camera's keypoints say is there (module doc, step 5)."""
+    return len({m.camera for m in members}) == 1 and all(m.track_seed is None for m in members)
+
+
+def explains_keypoints(group: SolveGroup, solution: PoseSolution, wings: str) -> bool:
+    """Whether ``solution`` (``group`` solved with its ``wings`` model) explains the group's
+    keypoints: the chi-square test of :func:`patriot.geometry.fit_acceptance.fit_acceptance` on
+    its inliers' weighted residuals at the solved pose, under the pipelines' keypoint noise
+    (:data:`patriot.geometry.fit_acceptance.KEYPOINT_SIGMA_PX` at the evaluation scale) at its
+    false-alarm rate (:data:`patriot.geometry.fit_acceptance.FALSE_ALARM`)."""
+    problem = DeckPoseProblem(group.observations, group.model.points(wings), group.init)
+    residuals = weighted_residuals(problem, solution)
+    if residuals is None:
+        return False
+    inliers = np.concatenate(
+        [mask[o.used] for o, mask in zip(group.observations, solution.inlier_mask, strict=True)]
+    )
+    width = max(o.camera.width for o in group.observations)
+    return fit_acceptance(residuals, inliers, width).explained
 
 
 def candidate_types(members: list[DeckPose], track_types: dict[str, tuple[str, ...]] | None) -> list[str]:
@@ -370,7 +406,7 @@ def solve_keypoint_sets_reporting_failures(
                 joint.append((len(fused), members, class_name, group))
         fused.append(combined)
     found_joint = _solve_wing_models([group for *_, group in joint], solver, solve_deck)
-    best: dict[int, tuple[PoseSolution, str, str, list[DeckPose]]] = {}
+    best: dict[int, tuple[PoseSolution, str, str, list[DeckPose], SolveGroup]] = {}
     best_rank: dict[int, tuple[float, tuple[int, float]]] = {}
     fits: dict[int, list[TypeFit]] = {}
     for (index, members, class_name, group), found in zip(joint, found_joint, strict=True):
@@ -380,12 +416,14 @@ def solve_keypoint_sets_reporting_failures(
         fits.setdefault(index, []).append(_type_fit(solution, class_name, wings))
         rank = type_rank(group, solution, wings)
         if index not in best or rank < best_rank[index]:
-            best[index], best_rank[index] = (solution, wings, class_name, members), rank
+            best[index], best_rank[index] = (solution, wings, class_name, members, group), rank
     for index, pose in enumerate(fused):
         compared = fits.get(index, [])
         evidence = TypeEvidence(votes=votes[index], fits=tuple(compared) if len(compared) > 1 else ())
         if index in best:
-            solution, wings, class_name, members = best[index]
+            solution, wings, class_name, members, group = best[index]
+            if seen_anew_by_one_camera(members):
+                evidence = replace(evidence, unexplained=not explains_keypoints(group, solution, wings))
             cameras_used = tuple(m.camera for m in members)
             fused[index] = _to_pose(
                 solution, class_name, wings, pose.confidence, evidence, cameras=cameras_used

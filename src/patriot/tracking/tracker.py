@@ -3,7 +3,9 @@
 Each :meth:`DeckTracker.update` call (one time step):
 
 1. predicts every track to ``t`` with its filter (:mod:`patriot.tracking.filters`);
-2. drops detections under ``low_confidence``; splits the rest at ``high_confidence``;
+2. drops detections under ``low_confidence``; splits the rest at ``high_confidence``; a detection
+   whose keypoints no aircraft type explains (``TypeEvidence.unexplained``,
+   :mod:`patriot.pipelines.solving`) is a low-confidence one whatever its confidence;
 3. first pass: confirmed and coasting tracks ↔ high-confidence detections (Hungarian, gated,
    :mod:`patriot.tracking.association`);
 4. second pass (ByteTrack, Zhang et al. 2022): those tracks left unmatched ↔ low-confidence
@@ -99,6 +101,11 @@ from patriot.tracking.vehicle_front import VehicleFront
 __all__ = ["MOTION_MODELS", "DeckTracker", "FilterFactory", "TrackerConfig", "position_sigma_m"]
 
 
+def unexplained(detection: DeckPose) -> bool:
+    """Whether the solver found that no aircraft type explains the detection's keypoints."""
+    return detection.type_evidence is not None and detection.type_evidence.unexplained
+
+
 class DeckTracker:
     """Multi-asset tracker on the deck plane (module doc). ``update`` once per time step."""
 
@@ -164,8 +171,12 @@ class DeckTracker:
             entry.steps += 1
 
         checked = [self._checked(detection, index) for index, detection in enumerate(detections)]
-        high = [d for d in checked if d.confidence >= cfg.high_confidence]
-        low = [d for d in checked if cfg.low_confidence <= d.confidence < cfg.high_confidence]
+        high = [d for d in checked if d.confidence >= cfg.high_confidence and not unexplained(d)]
+        low = [
+            d
+            for d in checked
+            if cfg.low_confidence <= d.confidence and (d.confidence < cfg.high_confidence or unexplained(d))
+        ]
 
         predicted = [self._snapshot(entry).to_pose() for entry in self._entries]
         established = [row for row, entry in enumerate(self._entries) if entry.state != "tentative"]

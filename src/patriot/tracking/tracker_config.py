@@ -30,6 +30,11 @@ MOTION_MODELS: dict[MotionModel, FilterFactory] = {
 class TrackerConfig:
     """Every rule of :class:`DeckTracker`; distances in metres, angles in degrees, times in seconds.
 
+    ``high_confidence``: the fused confidence from which a detection is matched in the first pass
+    and may start and confirm a track (of a class without a :class:`Lifecycle` of its own); the
+    tracker every run uses (:func:`patriot.pipelines.runner.default_tracker`) sets it to 0.3, the
+    keypoint pipelines' pose confidence being a mean heatmap peak. A detection under it, or one
+    whose keypoints no aircraft type explains (``TypeEvidence.unexplained``), only keeps a track.
     ``confirm_hits`` / ``confirm_window`` are counted in update steps (frames).
     ``gate_speed_mps`` / ``gate_yaw_rate_dps``: the gates' growth per second a track goes
     unmeasured (:mod:`patriot.tracking.association`), what an asset can do that the motion model
