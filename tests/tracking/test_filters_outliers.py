@@ -109,3 +109,22 @@ def test_a_sharp_turn_is_still_followed(motion):
         truth = turn(t)
         assert np.linalg.norm(track.mean[:2] - truth[:2]) < 0.5, (t, track.mean, truth)
         assert abs(wrap_deg(math.degrees(track.mean[2] - truth[2]))) < 2.0, (t, track.mean, truth)
+
+
+@pytest.mark.parametrize("motion", sorted(MOTION_MODELS))
+def test_a_measurement_after_a_gap_the_track_coasted_behind_a_turn_is_followed(motion):
+    """Unseen for 0.6 s (three steps) while the aircraft turned: the next measurement (σ 0.3 m,
+    a far camera's) lies 3.5 m across the coasted path, 5.8 m/s over the gap, past the 5 m/s an
+    aircraft changes its velocity by. A change of 5 m/s × 0.6 s = 3 m explains all but 0.5 m of
+    it, which the coasted track's uncertainty covers: a manoeuvre, followed at once (the track
+    within 1 m of the measurement), not an outlier held for a step."""
+    rng = np.random.default_rng(5)
+    track = MOTION_MODELS[motion](measured(straight(0.0), rng), FilterConfig())
+    for step in range(1, 21):
+        track.predict(DT)
+        track.update(measured(straight(step * DT), rng))
+    for _ in range(3):
+        track.predict(DT)
+    seen = straight(4.6) + np.array([0.0, 3.5, math.radians(20.0)])
+    track.update(PoseMeasurement(*seen, np.diag([0.3**2, 0.3**2, math.radians(2.0) ** 2])))
+    assert np.linalg.norm(track.mean[:2] - seen[:2]) < 1.0, track.mean

@@ -17,14 +17,15 @@ rate. A change of motion is a persistent bias that crosses it within a few frame
   (A single yaw jump beyond what an aircraft turns in the time, ``max_yaw_rate_dps``, widens the
   yaw, not the yaw rate: it is a correction, not a turn.)
   A position innovation beyond the **jump gate** (the chi-square quantile of ``jump_false_alarm``,
-  2 dof) is a manoeuvre at once where an aircraft could have made it: a change of velocity of at
-  most ``max_speed_change_mps`` since the last measurement (a turn or a stop starting at a
-  keyframe). One farther than that (a wrong measurement: a keypoint set on the wrong part of the
-  aircraft, metres off, 4.6 m in 0.2 s is 23 m/s) is no motion: it is held as an outlier (not used;
-  it counts in the bias average as an innovation on the gate), and only if the next measurement is
-  beyond the gate too is it a jump of the pose, taken as the yaw's correction is: the pose
-  widens by it, the velocity does not. One wrong measurement leaves the track as it was; a
-  jump that lasts is followed from its second step.
+  2 dof) is a manoeuvre at once where an aircraft could have made it: where a change of velocity
+  of at most ``max_speed_change_mps`` since the last measurement (a turn or a stop starting at a
+  keyframe, a turn the track coasted behind) brings it within the gate. One farther than that (a
+  wrong measurement: a keypoint set on the wrong part of the aircraft, 4.6 m off in 0.2 s, where
+  an aircraft changes its motion by 1 m) is no motion: it is held as an outlier (not used; it
+  counts in the bias average as an innovation on the gate), and only if the next measurement is
+  beyond the gate too is it a jump of the pose, taken as the yaw's correction is: the pose widens
+  by it, the velocity does not. One wrong measurement leaves the track as it was; a jump that
+  lasts is followed from its second step.
   A track whose velocity stays below ``stationary_speed_mps`` and ``stationary_yaw_rate_dps``, or
   not significantly different from zero (chi-square at ``still_confidence``), for
   ``stationary_after_s`` and at least ``stationary_after_updates`` measurements in a row (at one
@@ -491,10 +492,7 @@ class ConstantVelocityPoseFilter:
         white_position = np.linalg.solve(chol, innovation[:2])
         distance2 = float(white_position @ white_position)
         beyond = not self._stationary and distance2 > self._jump_gate[0]
-        elapsed = max(self._since_update_s, 1e-3)
-        implausible = (
-            beyond and float(np.linalg.norm(innovation[:2])) > self.config.max_speed_change_mps * elapsed
-        )
+        implausible = beyond and self._beyond_any_manoeuvre(innovation[:2], chol)
         held = implausible and not self._jump_held
         self._jump_held = held
         if held:
@@ -515,6 +513,19 @@ class ConstantVelocityPoseFilter:
         if yaw_biased:
             self._bias_yaw = 0.0
         return BiasTest(position=position_biased, yaw=yaw_biased, held=False, jump=implausible)
+
+    def _beyond_any_manoeuvre(self, miss: np.ndarray, chol: np.ndarray) -> bool:
+        """Whether a position ``miss`` (2,) m is beyond the jump gate even after the largest
+        change of motion an aircraft makes since the last measurement is taken off it
+        (``max_speed_change_mps`` × the time, along the miss); ``chol``: the Cholesky factor of
+        the miss's covariance. A track that coasted behind a turn may be metres behind it, and
+        the measurement's own error adds to that: only what no manoeuvre explains is tested."""
+        reach = self.config.max_speed_change_mps * max(self._since_update_s, 1e-3)
+        length = float(np.linalg.norm(miss))
+        if length <= reach:
+            return False
+        rest = np.linalg.solve(chol, miss * (1.0 - reach / length))
+        return float(rest @ rest) > self._jump_gate[0]
 
     def _manoeuvre(self, measurement_cov: np.ndarray, position: bool, yaw: bool) -> None:
         """A moving asset changed its motion: widen the rate (and pose) uncertainty that is biased."""
