@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import torchvision
 
 from patriot.cli import main
 from patriot.data.rendered import RenderedDataset
@@ -98,12 +99,13 @@ def test_dropping_one_aircrafts_boxes_is_put_on_the_detector(blame, clip, unalte
         out = {}
         for camera, detections in found.items():
             truth = np.array([b.bbox for b in target_boxes if b.camera == camera]).reshape(-1, 4)
-            keep = np.ones(len(detections), dtype=bool)
-            for i, box in enumerate(detections.boxes):
-                keep[i] = not any(
-                    m for m in blame.box_matches(truth, box[None]) if m[2] >= 0.3
-                )  # any overlap a match could come from
-            out[camera] = detections[keep]
+            # every box that overlaps the aircraft at all (torchvision's IoU > 0), not only the
+            # ones a match would take: a box of half the aircraft also gives its keypoints
+            overlap = torchvision.ops.box_iou(
+                torch.as_tensor(truth, dtype=torch.float64),
+                torch.as_tensor(detections.boxes.reshape(-1, 4), dtype=torch.float64),
+            ).numpy()
+            out[camera] = detections[~(overlap > 0).any(axis=0)]
         return out
 
     steps = blame.blame_dataset(clip, "clip", alter_detections=without_target)
