@@ -10,8 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseMeasurement
+from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig
 from patriot.tracking.kinematic import KinematicPoseFilter
+from patriot.tracking.measurements import PoseMeasurement
 
 DT_S = 0.25  # a binary fraction: the parked wait adds up to stationary_after_s exactly
 START_MOVING, STOP_MOVING, STEPS = 12, 24, 60  # measurement indices

@@ -12,8 +12,9 @@ import pytest
 
 from patriot.records import DeckPose, wrap_deg
 from patriot.tracking import DeckTracker, TrackerConfig
-from patriot.tracking.filters import ConstantVelocityPoseFilter, PoseMeasurement
+from patriot.tracking.filters import ConstantVelocityPoseFilter
 from patriot.tracking.kinematic import KinematicPoseFilter, UnicycleStep, unicycle_step
+from patriot.tracking.measurements import PoseMeasurement
 
 FILTERS = {"constant_velocity": ConstantVelocityPoseFilter, "kinematic": KinematicPoseFilter}
 

@@ -10,7 +10,8 @@ import pytest
 
 from patriot.errors import PatriotError
 from patriot.records import DeckPose
-from patriot.tracking.filters import FilterConfig, PoseMeasurement
+from patriot.tracking.filters import FilterConfig
+from patriot.tracking.measurements import PoseMeasurement
 from patriot.tracking.tracker import MOTION_MODELS, DeckTracker, TrackerConfig
 from patriot.tracking.vehicle_front import FrontConfig, nearer_branch
 

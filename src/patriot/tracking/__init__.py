@@ -14,9 +14,10 @@
 - :mod:`~patriot.tracking.metrics`: ``tracking_metrics`` (MOTA, IDF1, ID switches via py-motmetrics)
 """
 
-from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseFilter, PoseMeasurement
+from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseFilter
 from patriot.tracking.fusion import cluster_camera_poses, fuse_camera_poses, fuse_cluster
 from patriot.tracking.kinematic import KinematicPoseFilter
+from patriot.tracking.measurements import PoseMeasurement
 from patriot.tracking.tracker import DeckTracker, TrackerConfig
 
 __all__ = [

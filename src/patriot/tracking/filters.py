@@ -59,8 +59,7 @@ model fits, so a turn seen only through keypoints still widens the yaw rate.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -69,6 +68,12 @@ from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
 from patriot.records import wrap_rad
+from patriot.tracking.measurements import (
+    PoseMeasurement,
+    ProjectionMeasurement,
+    huber_weights,
+    projection_innovation,
+)
 
 
 def pose_rows(measured: int, state_size: int) -> np.ndarray:
@@ -135,61 +140,6 @@ class FilterConfig:
         for name in ("parked_false_alarm", "manoeuvre_false_alarm", "jump_false_alarm"):
             if not 0.0 < getattr(self, name) < 1.0:
                 raise ValueError(f"FilterConfig.{name} must be in (0, 1)")
-
-
-@dataclass
-class PoseMeasurement:
-    """One measured pose for a filter: deck position in metres, yaw in radians or None.
-
-    ``covariance`` is the (3, 3) covariance of (x, y, yaw); only ``[:2, :2]`` is used when
-    ``yaw_rad`` is None.
-    """
-
-    x: float
-    y: float
-    yaw_rad: float | None
-    covariance: np.ndarray = field(default_factory=lambda: np.eye(3))
-
-    def __post_init__(self) -> None:
-        self.covariance = np.asarray(self.covariance, dtype=float).reshape(3, 3)
-
-
-@dataclass
-class ProjectionMeasurement:
-    """Keypoint pixels of one asset (any cameras) and the model that predicts them from its pose.
-
-    pixels: (m, 2) measured pixels; sigma_px: (m,) their σ per coordinate, pixels; project: pose
-    (3,) (x m, y m, yaw rad) → (predicted pixels (m, 2), their Jacobian d pixels / d pose (2m, 3),
-    rows ordered u₀, v₀, u₁, v₁, ...).
-    """
-
-    pixels: np.ndarray
-    sigma_px: np.ndarray
-    project: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
-
-    def __post_init__(self) -> None:
-        self.pixels = np.asarray(self.pixels, dtype=float).reshape(-1, 2)
-        self.sigma_px = np.broadcast_to(np.asarray(self.sigma_px, dtype=float), (len(self.pixels),)).copy()
-
-
-def huber_weights(standardized: np.ndarray, k: float) -> np.ndarray:
-    """(m,) Huber weights of (m,) standardized residual norms: 1 within ``k``, ``k / e`` beyond
-    (the IRLS weights of Huber's loss; ``k`` = 0 gives 1 everywhere)."""
-    e = np.abs(np.asarray(standardized, dtype=float))
-    if k <= 0:
-        return np.ones_like(e)
-    return np.where(e <= k, 1.0, k / np.maximum(e, 1e-12))
-
-
-def projection_innovation(
-    mean: np.ndarray, covariance: np.ndarray, measurement: ProjectionMeasurement
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """At the pose ``mean`` (3,) with ``covariance`` (3, 3): the innovation (2m,) px, its covariance
-    S = H·P·Hᵀ + R (2m, 2m) and H (2m, 3)."""
-    predicted, jacobian = measurement.project(np.asarray(mean, dtype=float))
-    innovation = (measurement.pixels - predicted).reshape(-1)
-    noise = np.diag(np.repeat(measurement.sigma_px**2, 2))
-    return innovation, jacobian @ covariance @ jacobian.T + noise, jacobian
 
 
 class PoseFilter(Protocol):

@@ -30,8 +30,8 @@ from scipy.optimize import linear_sum_assignment
 from scipy.stats import chi2
 
 from patriot.geometry.pose import KeypointObservation, ObservationRows, project_rows
-from patriot.tracking.filters import ProjectionMeasurement, projection_innovation
 from patriot.tracking.keypoint_measurement import KeypointMeasurement
+from patriot.tracking.measurements import ProjectionMeasurement, projection_innovation
 
 _FORBIDDEN = 1e9  # finite stand-in for a gated-out pair
 

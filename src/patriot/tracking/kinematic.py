@@ -41,7 +41,8 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import ExtendedKalmanFilter
 
 from patriot.records import wrap_rad
-from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseMeasurement, decay_over
+from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, decay_over
+from patriot.tracking.measurements import PoseMeasurement
 
 SPEED, YAW_RATE = 3, 4  # indices of the rates in the state
 

@@ -86,7 +86,7 @@ from patriot.errors import PatriotError
 from patriot.records import DeckPose, Track
 from patriot.tracking.association import assign, association_cost, position_sigma_m
 from patriot.tracking.corrections import Correction, CorrectionMemory
-from patriot.tracking.filters import PoseFilter, PoseMeasurement
+from patriot.tracking.filters import PoseFilter
 from patriot.tracking.fusion import pose_covariance
 from patriot.tracking.keypoint_measurement import KeypointMeasurement
 from patriot.tracking.keypoint_update import (
@@ -95,6 +95,7 @@ from patriot.tracking.keypoint_update import (
     gate_covariance,
     projection_measurement,
 )
+from patriot.tracking.measurements import PoseMeasurement
 from patriot.tracking.one_airframe import OverlapHistory, drop_second_sightings
 from patriot.tracking.track_entry import TrackEntry
 from patriot.tracking.tracker_config import MOTION_MODELS, FilterFactory, MotionModel, TrackerConfig

@@ -11,9 +11,10 @@ from typing import Literal
 from patriot.assets import asset_kind
 from patriot.errors import PatriotError
 from patriot.tracking.association import Gate
-from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseFilter, PoseMeasurement
+from patriot.tracking.filters import ConstantVelocityPoseFilter, FilterConfig, PoseFilter
 from patriot.tracking.kinematic import KinematicPoseFilter
 from patriot.tracking.lifecycle import PERSON_LIFECYCLE, Lifecycle
+from patriot.tracking.measurements import PoseMeasurement
 from patriot.tracking.type_belief import TypeBeliefConfig
 from patriot.tracking.vehicle_front import FrontConfig
 
