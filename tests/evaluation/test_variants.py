@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from patriot.evaluation import experiment
@@ -145,6 +147,44 @@ def test_eval_refuses_a_detector_checkpoint_it_cannot_use(tmp_path, capsys, pipe
             "--out",
             str(tmp_path / "r"),
         ]
+    )
+    assert status != 0
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_people_checkpoint_goes_to_the_top_down_pipelines_only(monkeypatch, tmp_path):
+    people = tmp_path / "people_vehicles.pt"
+    rows = variants(["oracle", "encdec", "pifpaf"], ["deck"], [0.5], (True,), people_checkpoint=people)
+    assert [v.label for v in rows] == [
+        "oracle σ=0.5px [deck]",
+        "encdec (people people_vehicles) [deck+outline]",
+        "pifpaf [deck+outline]",
+    ]
+    built = built_with(monkeypatch, rows[1])
+    assert built["people_checkpoint"] == people and "detector_checkpoint" not in built
+
+
+@pytest.mark.parametrize(
+    ("verb", "pipelines", "weights", "message"),
+    [
+        ("eval", "oracle,pifpaf", "missing.pt", "top-down pipeline"),
+        ("eval", "hrnet", "missing.pt", "no such file"),
+        ("eval", "hrnet", "detector.pt", "this is a 'detector' checkpoint, not 'people'"),
+        ("track", "oracle", "missing.pt", "top-down pipeline"),
+        ("track", "encdec", "detector.pt", "this is a 'detector' checkpoint, not 'people'"),
+    ],
+)
+def test_track_and_eval_refuse_a_people_checkpoint_they_cannot_use(
+    tmp_path, capsys, verb, pipelines, weights, message
+):
+    from patriot.cli import main
+
+    shipped = Path(__file__).parents[2] / "src/patriot/weights"
+    checkpoint = shipped / weights if weights == "detector.pt" else tmp_path / weights
+    option = ["--pipelines", pipelines] if verb == "eval" else ["--pipeline", pipelines]
+    status = main(
+        [verb, str(tmp_path), *option, "--people-checkpoint", str(checkpoint), "--out", str(tmp_path / "r")]
     )
     assert status != 0
     assert message in capsys.readouterr().err

@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING
 from patriot.choices import SOLVERS
 from patriot.commands.grouping import add_grouping_argument
 from patriot.commands.outputs import add_force_argument
+from patriot.commands.people_option import add_people_checkpoint_argument, check_people_checkpoint
 from patriot.commands.runtime_option import add_runtime_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.errors import PatriotError
@@ -123,6 +124,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="detector weights for the top-down pipelines of --pipelines (hrnet, encdec) instead of "
         "the shipped detector.pt; their rows name it",
     )
+    add_people_checkpoint_argument(parser, "; their rows name it")
     add_runtime_argument(parser)
     parser.add_argument("--seed", type=int, default=0, help="seed for the oracle's noise (default 0)")
     add_threads_argument(parser)
@@ -159,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
             raise PatriotError("--detector-checkpoint goes with a top-down pipeline (hrnet, encdec)")
         if not args.detector_checkpoint.is_file():
             raise PatriotError(f"--detector-checkpoint {args.detector_checkpoint}: no such file")
+    check_people_checkpoint(args.people_checkpoint, args.pipelines)
     rows = variants(
         args.pipelines,
         args.solvers,
@@ -167,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
         args.grouping,
         checkpoint=args.checkpoint,
         detector_checkpoint=args.detector_checkpoint,
+        people_checkpoint=args.people_checkpoint,
     )
     if args.suite is not None:
         return _run_suite(args, rows)
@@ -200,6 +204,8 @@ def _run_suite(args: argparse.Namespace, rows: list[Variant]) -> int:
         command += f" --checkpoint {args.checkpoint}"
     if args.detector_checkpoint is not None:
         command += f" --detector-checkpoint {args.detector_checkpoint}"
+    if args.people_checkpoint is not None:
+        command += f" --people-checkpoint {args.people_checkpoint}"
     if "oracle" in args.pipelines:
         command += f" --oracle-noise {','.join(f'{n:g}' for n in args.oracle_noise)} --seed {args.seed}"
     metrics = evaluate_suite(

@@ -35,6 +35,7 @@ from pathlib import Path
 from patriot.choices import SOLVERS
 from patriot.commands.board_feed import add_board_token_arguments, board_token
 from patriot.commands.grouping import add_grouping_argument
+from patriot.commands.people_option import add_people_checkpoint_argument, check_people_checkpoint
 from patriot.commands.runtime_option import add_runtime_argument
 from patriot.commands.threads import add_threads_argument, apply_threads
 from patriot.data.rendered import RenderedDataset
@@ -76,6 +77,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--detector-checkpoint", type=Path, help="detector checkpoint instead of the shipped weights"
     )
+    add_people_checkpoint_argument(parser)
     parser.add_argument(
         "--no-outline",
         action="store_true",
@@ -139,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
     apply_threads(args.threads)
     tile_layout(args.ground_tiles)  # a malformed --ground-tiles is named before the inputs are read
     check_inputs_and_outputs(args)
+    check_people_checkpoint(args.people_checkpoint, [args.pipeline])
     token = board_token(args) if args.board else None
     if len(args.input) == 1 and args.input[0].is_dir():
         dataset = _labelled_dataset(args)
@@ -155,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         checkpoint=args.checkpoint,
         detector_checkpoint=args.detector_checkpoint,
+        people_checkpoint=args.people_checkpoint,
         outline=not args.no_outline,
         grouping=args.grouping,
         runtime=args.runtime,

@@ -41,7 +41,8 @@ class Variant:
     named in the label; None: the pipeline's default); ``checkpoint``: the network's weights
     instead of its shipped file (named in the label by the file's stem); ``detector_checkpoint``: a
     top-down pipeline's detector weights instead of the shipped ``detector.pt`` (named in the label
-    as ``detector STEM``); ``outline_mesh``: the outline fitted with each type's ``"nominal"``
+    as ``detector STEM``); ``people_checkpoint``: their people detector's weights instead of the
+    shipped ``people.pt`` (named as ``people STEM``); ``outline_mesh``: the outline fitted with each type's ``"nominal"``
     mesh, or with each aircraft's ``"true"`` one from the dataset's truth
     (:mod:`patriot.evaluation.true_meshes`)."""
 
@@ -52,6 +53,7 @@ class Variant:
     grouping: Grouping | None = None
     checkpoint: Path | None = None
     detector_checkpoint: Path | None = None
+    people_checkpoint: Path | None = None
     outline_mesh: str = "nominal"
 
     @property
@@ -60,6 +62,8 @@ class Variant:
         named = [self.checkpoint.stem] if self.checkpoint is not None else []
         if self.detector_checkpoint is not None:
             named.append(f"detector {self.detector_checkpoint.stem}")
+        if self.people_checkpoint is not None:
+            named.append(f"people {self.people_checkpoint.stem}")
         weights = f" ({', '.join(named)})" if named else ""
         outline = "+outline" if self.outline else ""
         if self.outline and self.outline_mesh != "nominal":
@@ -78,10 +82,12 @@ def variants(
     grouping: Grouping = DEFAULT_GROUPING,
     checkpoint: Path | None = None,
     detector_checkpoint: Path | None = None,
+    people_checkpoint: Path | None = None,
 ) -> list[Variant]:
     """Every pipeline × solver, the oracle × ``oracle_noise``, the others × ``outline`` settings;
     the bottom-up pipelines with ``grouping``; the network pipelines from ``checkpoint`` when given
-    (None: their shipped weights), the top-down ones' detector from ``detector_checkpoint``."""
+    (None: their shipped weights), the top-down ones' detector from ``detector_checkpoint`` and
+    their people detector from ``people_checkpoint``."""
     out = []
     for name in pipelines:
         grouped = grouping if name in BOTTOM_UP_PIPELINES else None
@@ -90,6 +96,7 @@ def variants(
                 out.extend(Variant(name, solver, noise) for noise in oracle_noise)
             else:
                 detector = detector_checkpoint if name not in BOTTOM_UP_PIPELINES else None
+                people = people_checkpoint if name not in BOTTOM_UP_PIPELINES else None
                 out.extend(
                     Variant(
                         name,
@@ -98,6 +105,7 @@ def variants(
                         grouping=grouped,
                         checkpoint=checkpoint,
                         detector_checkpoint=detector,
+                        people_checkpoint=people,
                     )
                     for refine in outline
                 )
@@ -131,6 +139,8 @@ def run_variant(
         options["checkpoint"] = variant.checkpoint
     if variant.detector_checkpoint is not None:
         options["detector_checkpoint"] = variant.detector_checkpoint
+    if variant.people_checkpoint is not None:
+        options["people_checkpoint"] = variant.people_checkpoint
     pipeline = build_pipeline(variant.pipeline, solver=variant.solver, **options)
     if variant.outline_mesh == "true" and getattr(pipeline, "outline", None) is not None:
         meshes = TrueMeshes(dataset)

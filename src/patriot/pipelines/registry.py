@@ -63,6 +63,7 @@ SHARED_OPTIONS = frozenset(
         "seed",
         "checkpoint",
         "detector_checkpoint",
+        "people_checkpoint",
         "outline",
         "grouping",
         "ground_tiles",
