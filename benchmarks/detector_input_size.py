@@ -62,6 +62,7 @@ class SizeRow:
 
     max_size: int
     min_size: int
+    grouped: bool
     ap_aircraft: float
     ap50_aircraft: float
     ap_small_aircraft: float
@@ -91,10 +92,13 @@ def coco_ap(truth, results: list[dict], image_ids: list[int], category_ids: list
     return np.maximum(evaluator.stats, 0.0)  # −1 where a size class has no object
 
 
-def measure(checkpoint: Path, data: CocoSet, max_size: int) -> SizeRow:
-    """Every image of ``data`` through the detector at ``max_size``."""
+def measure(checkpoint: Path, data: CocoSet, max_size: int, grouped: bool = False) -> SizeRow:
+    """Every image of ``data`` through the detector at ``max_size``; ``grouped``: the aircraft
+    classes scored as one (:class:`~patriot.models.detector.DetectorConfig` ``grouped_classes``)."""
     saved = load_checkpoint(checkpoint, "detector")
     config = sized(saved.model_config(), max_size)
+    aircraft_classes = tuple(name for name in AIRCRAFT_CLASSES if name in config.class_names)
+    config = dataclasses.replace(config, grouped_classes=aircraft_classes if grouped else ())
     model = build_model("detector", config)
     load_weights(model, saved.state_dict, str(checkpoint))
     model = fast_layout(model).eval()
@@ -139,6 +143,7 @@ def measure(checkpoint: Path, data: CocoSet, max_size: int) -> SizeRow:
     return SizeRow(
         max_size=config.max_size,
         min_size=config.min_size,
+        grouped=grouped,
         ap_aircraft=round(float(pooled[0]), 4),
         ap50_aircraft=round(float(pooled[1]), 4),
         ap_small_aircraft=round(float(pooled[3]), 4),

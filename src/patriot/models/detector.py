@@ -15,17 +15,29 @@ Changes to torchvision's ``fasterrcnn_mobilenet_v3_large_fpn``, each for this pr
   13.9 M parameters, this one 3.3 M, so a checkpoint stays within 25 MB.
 
 Class label ``i + 1`` is ``class_names[i]`` (0 is the background).
+
+``grouped_classes``: classes scored as one (torchvision scores each class of a region on its own,
+after a softmax over all of them). An aircraft the box head cannot place among the types splits
+its probability over them (an MH-60 at 0.25, an F/A-18 at 0.2 on the same region) and falls under
+a per-class threshold although the region is surely an aircraft; grouped, the region's score is
+the sum of the group's probabilities (the probability that it is *some* aircraft), its class the
+group's most probable one with that class's box, and non-maximum suppression runs over the group
+as one class (two types' boxes of one region are one detection). The other classes keep
+torchvision's per-class scores. The type is then the pipelines' to decide from the keypoints.
 """
 
 from __future__ import annotations
 
+import types
 from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torchvision.models.detection import FasterRCNN, fasterrcnn_mobilenet_v3_large_fpn
 from torchvision.models.detection.anchor_utils import AnchorGenerator
 from torchvision.models.detection.faster_rcnn import FastRCNNPredictor, TwoMLPHead
+from torchvision.ops import boxes as box_ops
 
 from patriot.data.crops import apply_affine, fit_size, image_to_tensor_layout, invert_affine, resize_image
 from patriot.records import Detections
@@ -44,6 +56,7 @@ class DetectorConfig:
     detections_per_image: int = 50
     test_proposals: int = 300
     rois_per_image: int = 512
+    grouped_classes: tuple[str, ...] = ()
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -53,6 +66,7 @@ class DetectorConfig:
         values = dict(data)
         values["class_names"] = tuple(values["class_names"])
         values["anchor_sizes"] = tuple(values["anchor_sizes"])
+        values["grouped_classes"] = tuple(values.get("grouped_classes", ()))
         return cls(**values)
 
 
@@ -79,7 +93,63 @@ def build_detector(config: DetectorConfig) -> FasterRCNN:
     channels = model.backbone.out_channels
     model.roi_heads.box_head = TwoMLPHead(channels * resolution**2, config.representation_size)
     model.roi_heads.box_predictor = FastRCNNPredictor(config.representation_size, num_classes)
+    group = [config.class_names.index(name) + 1 for name in config.grouped_classes]
+    if group:
+        model.roi_heads.postprocess_detections = types.MethodType(
+            lambda heads, *args: grouped_postprocess(heads, *args, group=group), model.roi_heads
+        )
     return model
+
+
+def grouped_postprocess(
+    heads,
+    class_logits: torch.Tensor,
+    box_regression: torch.Tensor,
+    proposals: list[torch.Tensor],
+    image_shapes: list[tuple[int, int]],
+    *,
+    group: list[int],
+) -> tuple[list[torch.Tensor], list[torch.Tensor], list[torch.Tensor]]:
+    """torchvision's ``RoIHeads.postprocess_detections`` with the labels of ``group`` scored as one
+    (module docstring). class_logits: (R, C) over every image's R proposals; box_regression
+    (R, 4 C); proposals: per image (r, 4) boxes of the network's input, pixels. Returns per image
+    the boxes (d, 4), scores (d,) and labels (d,), best first, at most ``detections_per_img``."""
+    device = class_logits.device
+    classes = class_logits.shape[-1]
+    per_image = [len(boxes) for boxes in proposals]
+    decoded = heads.box_coder.decode(box_regression, proposals).reshape(-1, classes, 4)
+    probabilities = F.softmax(class_logits, -1)
+    group_index = torch.tensor(group, device=device)
+    others = torch.tensor([c for c in range(1, classes) if c not in group], device=device, dtype=torch.long)
+    all_boxes, all_scores, all_labels = [], [], []
+    for boxes, scores, shape in zip(
+        decoded.split(per_image, 0), probabilities.split(per_image, 0), image_shapes, strict=True
+    ):
+        boxes = box_ops.clip_boxes_to_image(boxes, shape)
+        group_scores = scores[:, group_index]
+        best = group_scores.argmax(dim=1)
+        group_labels = group_index[best]
+        rows = torch.arange(len(boxes), device=device)
+        candidate_boxes = [boxes[rows, group_labels]]
+        candidate_scores = [group_scores.sum(dim=1)]
+        candidate_labels = [group_labels]
+        if len(others):
+            candidate_boxes.append(boxes[:, others].reshape(-1, 4))
+            candidate_scores.append(scores[:, others].reshape(-1))
+            candidate_labels.append(others.view(1, -1).expand(len(boxes), -1).reshape(-1))
+        boxes = torch.cat(candidate_boxes)
+        scores = torch.cat(candidate_scores)
+        labels = torch.cat(candidate_labels)
+        keep = torch.where(scores > heads.score_thresh)[0]
+        boxes, scores, labels = boxes[keep], scores[keep], labels[keep]
+        keep = box_ops.remove_small_boxes(boxes, min_size=1e-2)
+        boxes, scores, labels = boxes[keep], scores[keep], labels[keep]
+        nms_group = torch.where(torch.isin(labels, group_index), torch.zeros_like(labels), labels)
+        keep = box_ops.batched_nms(boxes, scores, nms_group, heads.nms_thresh)[: heads.detections_per_img]
+        all_boxes.append(boxes[keep])
+        all_scores.append(scores[keep])
+        all_labels.append(labels[keep])
+    return all_boxes, all_scores, all_labels
 
 
 @torch.no_grad()
