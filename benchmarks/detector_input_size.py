@@ -14,6 +14,13 @@ For each ``--sizes`` long side (short side 9/16 of it, the rig's aspect), on eve
   of the matched boxes with the right class, unmatched aircraft boxes per image;
 - the process CPU seconds per image (one torch thread).
 
+``--scores per-class,grouped`` measures each size also with the aircraft classes scored as one
+(:class:`~patriot.models.detector.DetectorConfig` ``grouped_classes``: a region's score is the sum
+of the aircraft types' probabilities), on the same images:
+
+    .venv/bin/python benchmarks/detector_input_size.py --sizes 512 --scores per-class,grouped \\
+        --out benchmarks/results/detector_grouped_scores.json
+
 The chosen size is the one with the highest aircraft AP (COCO's summary of recall and precision
 over the scores, so no threshold enters the choice). With ``--write CKPT`` a copy of the
 checkpoint with that input size in its config, and the choice in its history, is written
@@ -52,6 +59,7 @@ from patriot.synth.scenario import AIRCRAFT_CLASSES
 
 PIPELINE_SCORE = 0.3  # the top-down pipelines' aircraft score (pipelines.topdown.DetectorStage)
 MATCH_IOU = 0.5
+SCORINGS = {"per-class": False, "grouped": True}  # --scores: DetectorConfig.grouped_classes off / on
 ASPECT = 9 / 16  # short side per long side: the rig's 16:9 frames
 
 
@@ -159,8 +167,11 @@ def measure(checkpoint: Path, data: CocoSet, max_size: int, grouped: bool = Fals
 
 
 def choose(rows: list[SizeRow]) -> SizeRow:
-    """The size with the highest aircraft AP (the smaller size on a tie: it costs less)."""
-    return max(rows, key=lambda row: (row.ap_aircraft, -row.max_size))
+    """The size with the highest aircraft AP (the smaller size on a tie: it costs less), among the
+    per-class rows where there are any (grouped scores are judged on recall, not AP: their one
+    class a region makes the per-class AP no fair comparison)."""
+    pool = [row for row in rows if not row.grouped] or rows
+    return max(pool, key=lambda row: (row.ap_aircraft, -row.max_size))
 
 
 def write_sized(checkpoint: Path, chosen: SizeRow, rows: list[SizeRow], val: Path, out: Path) -> None:
@@ -174,7 +185,7 @@ def write_sized(checkpoint: Path, chosen: SizeRow, rows: list[SizeRow], val: Pat
         "rule": "highest COCO box AP over the aircraft classes",
         "min_size": config.min_size,
         "max_size": config.max_size,
-        "ap_aircraft_by_max_size": {str(row.max_size): row.ap_aircraft for row in rows},
+        "ap_aircraft_by_max_size": {str(row.max_size): row.ap_aircraft for row in rows if not row.grouped},
     }
     save_checkpoint(
         out,
@@ -190,6 +201,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", type=Path, default=Path("src/patriot/weights/detector.pt"))
     parser.add_argument("--val", type=Path, default=Path("runs/dataC/val"), help="a COCO validation dataset")
     parser.add_argument("--sizes", default="512,640,768", help="long sides to try, px (default 512,640,768)")
+    parser.add_argument(
+        "--scores",
+        default="per-class",
+        help="aircraft scoring to try, comma-separated: per-class (torchvision's) and/or grouped "
+        "(the aircraft classes scored as one; default per-class)",
+    )
     parser.add_argument("--write", type=Path, help="write the checkpoint at the chosen size here")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/detector_input_size.json"))
     args = parser.parse_args(argv)
@@ -206,6 +223,13 @@ def main(argv: list[str] | None = None) -> int:
             f"benchmarks/detector_input_size.py: --sizes {args.sizes!r}: each at least 64 px", file=sys.stderr
         )
         return 2
+    scorings = args.scores.split(",")
+    if not scorings or any(name not in SCORINGS for name in scorings):
+        print(
+            f"benchmarks/detector_input_size.py: --scores {args.scores!r}: choose from {', '.join(SCORINGS)}",
+            file=sys.stderr,
+        )
+        return 2
     if args.write is not None and args.write.resolve() == args.checkpoint.resolve():
         print("benchmarks/detector_input_size.py: --write would replace --checkpoint", file=sys.stderr)
         return 2
@@ -215,8 +239,9 @@ def main(argv: list[str] | None = None) -> int:
         data = load_coco(args.val)
         rows = []
         for size in sizes:
-            rows.append(measure(args.checkpoint, data, size))
-            print(json.dumps(dataclasses.asdict(rows[-1])), file=sys.stderr, flush=True)
+            for scoring in scorings:
+                rows.append(measure(args.checkpoint, data, size, grouped=SCORINGS[scoring]))
+                print(json.dumps(dataclasses.asdict(rows[-1])), file=sys.stderr, flush=True)
     except PatriotError as error:
         print(f"benchmarks/detector_input_size.py: {error}", file=sys.stderr)
         return 2

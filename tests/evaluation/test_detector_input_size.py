@@ -30,8 +30,8 @@ def bench():
     return module
 
 
-def row(bench, max_size: int, ap: float):
-    return bench.SizeRow(max_size, round(max_size * 9 / 16), ap, ap, ap, {}, 0.5, 0.8, 1.0, 0.1)
+def row(bench, max_size: int, ap: float, grouped: bool = False):
+    return bench.SizeRow(max_size, round(max_size * 9 / 16), grouped, ap, ap, ap, {}, 0.5, 0.8, 1.0, 0.1)
 
 
 def test_a_sized_detector_takes_a_1080p_frame_at_the_chosen_size(bench):
@@ -46,6 +46,11 @@ def test_a_sized_detector_takes_a_1080p_frame_at_the_chosen_size(bench):
 def test_the_choice_is_the_highest_aircraft_ap_and_the_smaller_size_on_a_tie(bench):
     assert bench.choose([row(bench, 512, 0.14), row(bench, 640, 0.18), row(bench, 768, 0.17)]).max_size == 640
     assert bench.choose([row(bench, 768, 0.2), row(bench, 640, 0.2)]).max_size == 640
+
+
+def test_grouped_rows_do_not_enter_the_size_choice(bench):
+    rows = [row(bench, 512, 0.14), row(bench, 640, 0.12), row(bench, 640, 0.3, grouped=True)]
+    assert bench.choose(rows) is rows[0]
 
 
 def test_the_written_copy_changes_the_input_size_and_the_history_only(bench, tmp_path):

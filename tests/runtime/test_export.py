@@ -165,3 +165,21 @@ def test_export_command_writes_a_checked_model(weights, tmp_path, capsys):
     assert code == 0 and out.is_file()
     assert "checked on" in capsys.readouterr().out
     assert main(["export", "hrnet", "--checkpoint", str(weights / "encdec.pt"), "--out", str(out)]) == 2
+
+
+def test_a_detector_with_grouped_class_scores_exports_and_round_trips(weights, frame, tmp_path):
+    """The grouped scores' post-processing (:func:`patriot.models.detector.grouped_postprocess`)
+    is part of the graph: its export gives torch's boxes within the same limit."""
+    import dataclasses
+
+    from patriot.models.checkpoint import save_checkpoint
+
+    saved = load_checkpoint(weights / "detector.pt")
+    config = dataclasses.replace(
+        saved.model_config(), grouped_classes=tuple(saved.model_config().class_names[:2])
+    )
+    path = tmp_path / "grouped.pt"
+    save_checkpoint(path, dataclasses.replace(saved, config=config.to_json()))
+    inputs, scale = export.check_inputs("detector", config, *frame)
+    result = export.export_network("detector", path, tmp_path / "grouped.onnx", inputs, box_scale=scale)
+    assert result.box_error_px <= export.BOX_TOLERANCE_PX

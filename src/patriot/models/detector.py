@@ -116,10 +116,14 @@ def grouped_postprocess(
     the boxes (d, 4), scores (d,) and labels (d,), best first, at most ``detections_per_img``."""
     device = class_logits.device
     classes = class_logits.shape[-1]
-    per_image = [len(boxes) for boxes in proposals]
+    per_image = [boxes.shape[0] for boxes in proposals]  # shape, not len: traced as a size in ONNX
     decoded = heads.box_coder.decode(box_regression, proposals).reshape(-1, classes, 4)
     probabilities = F.softmax(class_logits, -1)
     group_index = torch.tensor(group, device=device)
+    in_group = torch.zeros(
+        classes, dtype=torch.bool, device=device
+    )  # a lookup, not torch.isin: ONNX has no isin
+    in_group[group_index] = True
     others = torch.tensor([c for c in range(1, classes) if c not in group], device=device, dtype=torch.long)
     all_boxes, all_scores, all_labels = [], [], []
     for boxes, scores, shape in zip(
@@ -129,14 +133,14 @@ def grouped_postprocess(
         group_scores = scores[:, group_index]
         best = group_scores.argmax(dim=1)
         group_labels = group_index[best]
-        rows = torch.arange(len(boxes), device=device)
+        rows = torch.arange(boxes.shape[0], device=device)
         candidate_boxes = [boxes[rows, group_labels]]
         candidate_scores = [group_scores.sum(dim=1)]
         candidate_labels = [group_labels]
         if len(others):
             candidate_boxes.append(boxes[:, others].reshape(-1, 4))
             candidate_scores.append(scores[:, others].reshape(-1))
-            candidate_labels.append(others.view(1, -1).expand(len(boxes), -1).reshape(-1))
+            candidate_labels.append(others.view(1, -1).expand(boxes.shape[0], -1).reshape(-1))
         boxes = torch.cat(candidate_boxes)
         scores = torch.cat(candidate_scores)
         labels = torch.cat(candidate_labels)
@@ -144,7 +148,7 @@ def grouped_postprocess(
         boxes, scores, labels = boxes[keep], scores[keep], labels[keep]
         keep = box_ops.remove_small_boxes(boxes, min_size=1e-2)
         boxes, scores, labels = boxes[keep], scores[keep], labels[keep]
-        nms_group = torch.where(torch.isin(labels, group_index), torch.zeros_like(labels), labels)
+        nms_group = torch.where(in_group[labels], torch.zeros_like(labels), labels)
         keep = box_ops.batched_nms(boxes, scores, nms_group, heads.nms_thresh)[: heads.detections_per_img]
         all_boxes.append(boxes[keep])
         all_scores.append(scores[keep])
