@@ -128,3 +128,52 @@ def test_a_measurement_after_a_gap_the_track_coasted_behind_a_turn_is_followed(m
     seen = straight(4.6) + np.array([0.0, 3.5, math.radians(20.0)])
     track.update(PoseMeasurement(*seen, np.diag([0.3**2, 0.3**2, math.radians(2.0) ** 2])))
     assert np.linalg.norm(track.mean[:2] - seen[:2]) < 1.0, track.mean
+
+
+def parked(t: float) -> np.ndarray:
+    """Parked at (100 m, 20 m), heading 30°."""
+    return np.array([100.0, 20.0, math.radians(30.0)])
+
+
+def parked_track(motion: str, rng: np.random.Generator, steps: int = 40):
+    """A filter measured still every DT for ``steps`` steps: parked by then (asserted)."""
+    track = MOTION_MODELS[motion](measured(parked(0.0), rng), FilterConfig())
+    for _ in range(steps):
+        track.predict(DT)
+        track.update(measured(parked(0.0), rng))
+    assert track.stationary
+    return track
+
+
+@pytest.mark.parametrize("motion", sorted(MOTION_MODELS))
+@pytest.mark.parametrize(
+    "wrong", [np.array([0.0, 3.0, 0.0]), np.array([0.0, 0.0, math.radians(12.0)])], ids=["3 m", "12 deg"]
+)
+def test_one_wrong_fit_of_a_parked_aircraft_leaves_it_parked_where_it_is(motion, wrong):
+    """One pose 3 m off (30 σ of the measurement) or 12° off (24 σ): held, the track stays parked
+    and within 0.1 m and 0.3° of the truth (a parked track's running mean is a few centimetres
+    and a tenth of a degree good after 8 s of 0.1 m / 0.5° measurements), also after the step."""
+    rng = np.random.default_rng(3)
+    track = parked_track(motion, rng)
+    for offset in (wrong, np.zeros(3), np.zeros(3)):
+        track.predict(DT)
+        track.update(measured(parked(0.0) + offset, rng))
+        assert track.stationary
+        assert np.linalg.norm(track.mean[:2] - parked(0.0)[:2]) < 0.1, track.mean
+        assert abs(wrap_deg(math.degrees(track.mean[2] - parked(0.0)[2]))) < 0.3, track.mean
+
+
+@pytest.mark.parametrize("motion", sorted(MOTION_MODELS))
+def test_a_parked_aircraft_moved_for_good_is_followed_from_the_second_step(motion):
+    """Measured 3 m off from one step on (it was towed while unseen, or the track had been placed
+    wrong): the second such pose ends the parked mode and from the third the track is within
+    0.5 m of the new place."""
+    rng = np.random.default_rng(4)
+    track = parked_track(motion, rng)
+    moved = parked(0.0) + np.array([0.0, 3.0, 0.0])
+    for step in range(6):
+        track.predict(DT)
+        track.update(measured(moved, rng))
+        if step >= 2:
+            assert np.linalg.norm(track.mean[:2] - moved[:2]) < 0.5, (step, track.mean)
+    assert not track.stationary

@@ -25,7 +25,11 @@ rate. A change of motion is a persistent bias that crosses it within a few frame
   counts in the bias average as an innovation on the gate), and only if the next measurement is
   beyond the gate too is it a jump of the pose, taken as the yaw's correction is: the pose widens
   by it, the velocity does not. One wrong measurement leaves the track as it was; a jump that
-  lasts is followed from its second step.
+  lasts is followed from its second step. A parked track holds a single pose beyond the jump gate
+  after any start an aircraft makes from rest (in position as above; in heading after
+  ``max_yaw_rate_dps`` × the time) the same way: one wrong fit of a parked aircraft (another
+  aircraft's keypoints, an outline fitted back to front) does not end the parked mode; a second
+  one in a row does, and the track follows.
   A track whose velocity stays below ``stationary_speed_mps`` and ``stationary_yaw_rate_dps``, or
   not significantly different from zero (chi-square at ``still_confidence``), for
   ``stationary_after_s`` and at least ``stationary_after_updates`` measurements in a row (at one
@@ -441,17 +445,22 @@ class ConstantVelocityPoseFilter:
         chol = np.linalg.cholesky(innovation_cov[:2, :2])
         white_position = np.linalg.solve(chol, innovation[:2])
         distance2 = float(white_position @ white_position)
-        beyond = not self._stationary and distance2 > self._jump_gate[0]
+        beyond = distance2 > self._jump_gate[0]
         implausible = beyond and self._beyond_any_manoeuvre(innovation[:2], chol)
-        held = implausible and not self._jump_held
+        # parked: a heading no aircraft turns to from rest in the time waits for a second one too
+        suspect = implausible or (self._stationary and self._yaw_beyond_any_turn(innovation, innovation_cov))
+        held = suspect and not self._jump_held
         self._jump_held = held
         if held:
-            on_gate = white_position * math.sqrt(self._jump_gate[0] / distance2)
-            self._bias_position = alpha * on_gate + (1.0 - alpha) * self._bias_position
+            if not self._stationary:
+                on_gate = white_position * math.sqrt(self._jump_gate[0] / distance2)
+                self._bias_position = alpha * on_gate + (1.0 - alpha) * self._bias_position
             return BiasTest(position=False, yaw=False, held=True, jump=False)
         self._bias_position = alpha * white_position + (1.0 - alpha) * self._bias_position
         gate = self._parked_gate if self._stationary else self._manoeuvre_gate
-        position_biased = beyond or float(self._bias_position @ self._bias_position) > gate[0]
+        position_biased = (beyond and not self._stationary) or float(
+            self._bias_position @ self._bias_position
+        ) > gate[0]
         jump = not self._stationary
         yaw_biased = False
         if len(innovation) == 3:
@@ -463,6 +472,15 @@ class ConstantVelocityPoseFilter:
         if yaw_biased:
             self._bias_yaw = 0.0
         return BiasTest(position=position_biased, yaw=yaw_biased, held=False, jump=implausible)
+
+    def _yaw_beyond_any_turn(self, innovation: np.ndarray, innovation_cov: np.ndarray) -> bool:
+        """Whether the heading innovation (``innovation[2]``, rad) is beyond the jump gate even after
+        the most an aircraft turns since the last measurement (``max_yaw_rate_dps`` × the time)."""
+        if len(innovation) < 3:
+            return False
+        reach = math.radians(self.config.max_yaw_rate_dps) * max(self._since_update_s, 1e-3)
+        rest = max(abs(float(innovation[2])) - reach, 0.0)
+        return rest**2 / float(innovation_cov[2, 2]) > self._jump_gate[1]
 
     def _beyond_any_manoeuvre(self, miss: np.ndarray, chol: np.ndarray) -> bool:
         """Whether a position ``miss`` (2,) m is beyond the jump gate even after the largest
