@@ -43,7 +43,10 @@ at IoU 0.1) per camera frame. Writes JSON atomically to ``--out``.
         benchmarks/scenarios/val-crew-waist.json
 
 (each dataset ``patriot render SCENARIO --out DIR --cameras pano_1 pano_2 fixed_fwd``, full size;
-add ``--boxes-cache DIR --suite-ghosts GHOSTS_JSON`` to score the evidence rules).
+add ``--boxes-cache DIR --suite-ghosts GHOSTS_JSON`` to score the evidence rules). Without
+``--boxes-cache`` the whole pipeline runs (its aircraft hide the people behind them in the birth
+evidence; ``--aircraft-occluders off`` leaves them out) into
+``people_step_blame_pipeline.json`` and ``people_step_blame_pipeline_no_aircraft_occluders.json``.
 """
 
 from __future__ import annotations
@@ -230,16 +233,23 @@ class RecordedStep:
 
 
 def record(
-    dataset: RenderedDataset, device: str, height_gate: str = "default"
+    dataset: RenderedDataset, device: str, height_gate: str = "default", aircraft_occlude: bool = True
 ) -> tuple[list[RecordedStep], Lifecycle, float]:
     """Run the ``hrnet`` pipeline (outline off; the person boxes' height check as ``height_gate``
     says, :func:`people_ghosts.height_gate_config`) over ``dataset`` with the run's tracker, keeping
     every step's people boxes and estimate → (the steps, the person rule the run uses, the people
-    detector's boxes that match no labelled person per camera frame)."""
+    detector's boxes that match no labelled person per camera frame). ``aircraft_occlude``: the
+    birth evidence's aircraft occluders (:class:`~patriot.pipelines.person_evidence.
+    PersonEvidenceConfig`) on or off."""
     pipeline = build_pipeline("hrnet", outline=False, device=device, share_detections=False)
     if pipeline.detector.people is None:
         raise PatriotError("no people.pt in the weights directory")
-    pipeline.ground.config = height_gate_config(height_gate)
+    config = height_gate_config(height_gate)
+    if config.person_evidence is not None:
+        config = replace(
+            config, person_evidence=replace(config.person_evidence, aircraft_occlude=aircraft_occlude)
+        )
+    pipeline.ground.config = config
     recorder = RecordingPeopleStage(pipeline.detector.people)
     pipeline.detector.people = recorder
     tracker = default_tracker(pipeline)
@@ -450,6 +460,13 @@ def main(argv: list[str] | None = None) -> int:
         default=REPO / "benchmarks/results/people_ghosts.json",
         help="benchmarks/people_ghosts.py's result: a rule must hold ghosts there too (default: the committed one)",
     )
+    parser.add_argument(
+        "--aircraft-occluders",
+        choices=("on", "off"),
+        default="on",
+        help="without --boxes-cache: whether the aircraft hide the people behind them in the birth "
+        "evidence (default on, as the pipeline runs)",
+    )
     parser.add_argument("--iou", type=float, default=0.3, help="IoU a detection needs (default 0.3)")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument("--device", default="cpu")
@@ -488,7 +505,7 @@ def main(argv: list[str] | None = None) -> int:
         cameras = args.cameras.split(",") if args.cameras else None
         datasets = [restricted(RenderedDataset(path), cameras) for path in args.data]
         made = [
-            record(dataset, args.device, args.height_gate)
+            record(dataset, args.device, args.height_gate, args.aircraft_occluders == "on")
             if args.boxes_cache is None
             else record_from_boxes(dataset, args.device, args.height_gate, args.evidence, args.boxes_cache)
             for dataset in datasets
@@ -537,6 +554,7 @@ def main(argv: list[str] | None = None) -> int:
         "person_evidence": None
         if args.boxes_cache is None or evidence_config(args.evidence) is None
         else asdict(evidence_config(args.evidence)),
+        "aircraft_occluders": None if args.boxes_cache is not None else args.aircraft_occluders,
         "datasets": [
             {
                 "scenario": str(s.resolve().relative_to(REPO)) if s else None,

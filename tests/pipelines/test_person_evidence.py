@@ -11,8 +11,10 @@ import pytest
 
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera, look_at_rotation
+from patriot.geometry.outline import silhouette_mask
 from patriot.pipelines.ground_assets import GroundAssetPlacer, GroundBox
-from patriot.pipelines.person_evidence import PersonEvidenceConfig, camera_views
+from patriot.pipelines.person_evidence import PersonEvidenceConfig, aircraft_occluders, camera_views
+from patriot.records import DeckPose
 from patriot.tracking.lifecycle import DETECTED_PERSON_LIFECYCLE, Lifecycle
 from patriot.tracking.tracker import DeckTracker, TrackerConfig
 from tests.geometry.test_person_height import body_points, opencv_pixels
@@ -157,3 +159,45 @@ def test_the_shipped_rule_confirms_two_cameras_sooner_and_never_the_point_one_mi
     seen_twice = first_reported(fused_person(("aft", "port")), rule)
     assert seen_twice == rule.evidence_hits < rule.confirm_hits
     assert first_reported(fused_person(("aft",)), rule) is None
+
+
+def aircraft_across_the_line_of_sight(cam: Camera, spot: np.ndarray = SPOT, before_m: float = 5.0):
+    """A spread F/A-18 ``before_m`` in front of ``spot`` on the line from ``cam`` to it, its
+    fuselage across that line."""
+    towards = cam.center[:2] - spot
+    towards /= np.linalg.norm(towards)
+    at = spot + before_m * towards
+    yaw = math.degrees(math.atan2(towards[1], towards[0])) + 90.0
+    return DeckPose("AC1", "fa18", float(at[0]), float(at[1]), yaw, 1.0, wings="spread")
+
+
+def test_a_person_behind_an_aircraft_is_hidden_from_that_camera_not_missed():
+    """The aft camera's line of sight to the spot passes through an aircraft parked in front of
+    it: the person's foot pixel lies inside the aircraft's projected silhouette (the outline
+    stage's rasterised mesh, :func:`patriot.geometry.outline.silhouette_mask`, the image-space
+    reference for the 3-D segment test), so that camera's empty view is no miss."""
+    cam = CAMERAS["aft"]
+    aircraft = aircraft_across_the_line_of_sight(cam)
+    (occluder,) = aircraft_occluders([aircraft])
+    (view,) = camera_views(cam, SPOT[None], PersonEvidenceConfig())
+    mask = silhouette_mask(occluder, cam, (cam.height, cam.width))
+    foot = np.round(view.foot_px).astype(int)
+    assert mask[foot[1], foot[0]] > 0
+    assert view.viewed and not camera_views(cam, SPOT[None], PersonEvidenceConfig(), [occluder])[0].viewed
+
+    boxes = [GroundBox("port", "person", person_box(CAMERAS["port"]), SCORE, source="port#0")]
+    alone, _ = GroundAssetPlacer()(boxes, CAMERAS)
+    hidden, _ = GroundAssetPlacer()(boxes, CAMERAS, aircraft=[aircraft])
+    miss = math.log(1.0 - PersonEvidenceConfig().detection_probability)
+    assert alone[0].birth_evidence == pytest.approx(math.log(SCORE / (1 - SCORE)) + miss, abs=1e-3)
+    assert hidden[0].birth_evidence == pytest.approx(math.log(SCORE / (1 - SCORE)), abs=1e-3)
+
+
+def test_an_aircraft_beside_the_line_of_sight_hides_nothing():
+    cam = CAMERAS["aft"]
+    beside = aircraft_across_the_line_of_sight(cam)
+    beside = replace(beside, x=beside.x + 25.0, y=beside.y + 25.0)  # well off the line
+    (occluder,) = aircraft_occluders([beside])
+    assert camera_views(cam, SPOT[None], PersonEvidenceConfig(), [occluder])[0].viewed
+    without_heading = replace(aircraft_across_the_line_of_sight(cam), yaw_deg=None)
+    assert aircraft_occluders([without_heading]) == []  # no heading: no mesh to place

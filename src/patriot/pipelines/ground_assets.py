@@ -39,6 +39,7 @@ A person's facing does not show in a box: people are placed by position only (``
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -203,8 +204,10 @@ class GroundAssetPlacer:
         boxes: list[GroundBox],
         cameras: dict[str, Camera],
         images: dict[str, np.ndarray] | None = None,
+        aircraft: Sequence[DeckPose] = (),
     ) -> tuple[list[DeckPose], list[DeckPose]]:
-        """(fused poses, camera poses) of a time step's boxes."""
+        """(fused poses, camera poses) of a time step's boxes; ``aircraft``: the step's aircraft
+        poses (occluders of the person evidence)."""
         fused, kept = self.fuse(self.camera_poses(boxes, cameras, images))
         if self.config.person_evidence is not None:
             person_boxes = {
@@ -212,7 +215,9 @@ class GroundAssetPlacer:
                 for name in cameras
             }
             members = {(p.camera, p.id): p for p in kept}
-            add_birth_evidence(fused, members, person_boxes, cameras, self.config.person_evidence)
+            add_birth_evidence(
+                fused, members, person_boxes, cameras, self.config.person_evidence, list(aircraft)
+            )
         return add_vehicle_headings(fused, kept, cameras, VEHICLE_SIZES, self.config.heading), kept
 
 
@@ -288,7 +293,7 @@ def add_ground_assets(
     the vehicles refined by their outlines (the estimate's aircraft as occluders; its time as
     ``stage_seconds["vehicle_outline"]``)."""
     start = time.perf_counter()
-    fused, camera_poses = placer(boxes, cameras, images)
+    fused, camera_poses = placer(boxes, cameras, images, estimate.poses)
     estimate.stage_seconds["ground"] = time.perf_counter() - start
     if images and any(p.class_name in VEHICLE_SIZES for p in fused):
         every = add_vehicle_outlines(

@@ -18,11 +18,12 @@ clutter, in nats, summed over the cameras:
   its foot and head, in front of it, at least ``min_height_px`` tall
   (:func:`patriot.geometry.person_height.expected_person_height_px`, OpenCV's projection), and the
   lines of sight to its foot and head clear the island (:func:`patriot.geometry.occlusion.
-  segments_blocked` on the renderer's island mesh). A box is near when its foot point (bottom
-  centre) lies within ``near_heights`` expected body heights of the projected foot: a box there
-  that the height check dropped, or whose foot ray placed it a little off, is no miss. Aircraft and
-  vehicles are not occluders here: a crew member behind one reads as a miss, a cost the rule's
-  choice weighs (``benchmarks/people_step_blame.py``).
+  segments_blocked` on the renderer's island mesh) and the time step's aircraft (each at its
+  fused pose, its type's mesh with its wings: a crew member behind an aircraft or under its wing
+  is hidden there, not missed). A box is near when its foot point (bottom centre) lies within
+  ``near_heights`` expected body heights of the projected foot: a box there that the height check
+  dropped, or whose foot ray placed it a little off, is no miss. Vehicles are not occluders
+  here (their heading is fitted after this step).
 
 ``P_D`` = 0.88 is the people detector's recall in that sense on the validation renders: of the
 camera frames that view a truth person at least 10 px tall, those with a person box near him,
@@ -44,17 +45,20 @@ its last steps (:class:`patriot.tracking.lifecycle.Lifecycle`'s ``confirm_eviden
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
 from scipy.special import logit
 
+from patriot.assets import aircraft_classes
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera, in_image, project_points
 from patriot.geometry.ground_point import PERSON_HEIGHT_M
 from patriot.geometry.occlusion import segments_blocked
 from patriot.geometry.person_height import expected_person_height_px
+from patriot.geometry.pose import planar_pose_to_deck
 from patriot.records import DeckPose
 
 SCORE_CLIP = 1e-3  # a score of 0 or 1 would be infinite evidence: clipped to [1e-3, 1 - 1e-3]
@@ -64,12 +68,14 @@ SCORE_CLIP = 1e-3  # a score of 0 or 1 would be infinite evidence: clipped to [1
 class PersonEvidenceConfig:
     """The evidence's settings: ``detection_probability`` (P_D, in (0, 1)) of a person a camera
     views at least ``min_height_px`` tall; ``near_heights``: how near a box's foot point, in
-    expected body heights, counts as a box on the point; ``deck``: the deck whose island occludes."""
+    expected body heights, counts as a box on the point; ``deck``: the deck whose island occludes;
+    ``aircraft_occlude``: whether the time step's aircraft hide the people behind them too."""
 
     detection_probability: float = 0.88
     min_height_px: float = 10.0
     near_heights: float = 1.0
     deck: str = "nimitz"
+    aircraft_occlude: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 < self.detection_probability < 1.0:
@@ -92,6 +98,29 @@ def island_triangles(deck: str) -> np.ndarray:
     return island_mesh(load_deck(deck)).positions.reshape(-1, 3, 3).astype(float)
 
 
+@cache
+def _aircraft_mesh(class_name: str, wings: str) -> np.ndarray:
+    """(t, 3, 3) triangles of an aircraft type's mesh in its own frame, metres (the renderer's)."""
+    from patriot.synth.meshes import asset_mesh
+
+    return asset_mesh(class_name, wings).positions.astype(float).reshape(-1, 3, 3)
+
+
+def aircraft_occluders(poses: list[DeckPose]) -> list[np.ndarray]:
+    """(t, 3, 3) deck triangles, metres, of each aircraft pose with a heading: its type's mesh
+    with its ``wings`` (spread where unknown) at its pose."""
+    types = set(aircraft_classes())
+    occluders = []
+    for pose in poses:
+        if pose.class_name not in types or pose.yaw_deg is None:
+            continue
+        wings = pose.wings if pose.wings in ("spread", "folded") else "spread"
+        mesh = _aircraft_mesh(pose.class_name, wings)
+        placed = planar_pose_to_deck(mesh.reshape(-1, 3), pose.x, pose.y, math.radians(pose.yaw_deg))
+        occluders.append(placed.reshape(-1, 3, 3))
+    return occluders
+
+
 @dataclass(frozen=True)
 class CameraView:
     """How one camera sees an upright person standing at a deck point: ``foot_px`` (2,) the foot's
@@ -103,8 +132,11 @@ class CameraView:
     viewed: bool
 
 
-def camera_views(camera: Camera, xy: np.ndarray, config: PersonEvidenceConfig) -> list[CameraView]:
-    """For deck points ``xy`` (n, 2) metres: how ``camera`` sees a person standing at each."""
+def camera_views(
+    camera: Camera, xy: np.ndarray, config: PersonEvidenceConfig, occluders: Sequence[np.ndarray] = ()
+) -> list[CameraView]:
+    """For deck points ``xy`` (n, 2) metres: how ``camera`` sees a person standing at each, the
+    island and ``occluders`` ((t, 3, 3) deck triangles each, :func:`aircraft_occluders`) in the way."""
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     n = len(xy)
     if n == 0:
@@ -118,6 +150,13 @@ def camera_views(camera: Camera, xy: np.ndarray, config: PersonEvidenceConfig) -
     clear &= ~segments_blocked(camera.center, head, island_triangles(config.deck))
     tall = np.nan_to_num(height, nan=0.0) >= config.min_height_px
     viewed = inside & clear & tall
+    for triangles in occluders:  # one at a time: each mesh's bounding box skips the far segments
+        tested = np.flatnonzero(viewed)
+        if not len(tested):
+            break
+        hidden = segments_blocked(camera.center, foot[tested], triangles)
+        hidden |= segments_blocked(camera.center, head[tested], triangles)
+        viewed[tested[hidden]] = False
     return [CameraView(pixels[i], float(height[i]), bool(viewed[i])) for i in range(n)]
 
 
@@ -137,17 +176,20 @@ def add_birth_evidence(
     person_boxes: dict[str, np.ndarray],
     cameras: dict[str, Camera],
     config: PersonEvidenceConfig,
+    aircraft: Sequence[DeckPose] = (),
 ) -> None:
     """Set ``birth_evidence`` (nats, module doc) on each fused person pose of ``fused``.
 
     members: the camera poses by (camera, id) (a fused pose's ``cameras`` and ``member_ids``);
     person_boxes: every person box of the step per camera, (m, 4) px, the height
-    check's rejects too; cameras: the step's cameras by name."""
+    check's rejects too; cameras: the step's cameras by name; aircraft: the step's aircraft poses
+    (occluders, :func:`aircraft_occluders`)."""
     people = [p for p in fused if p.class_name == "person"]
     if not people:
         return
     xy = np.array([[p.x, p.y] for p in people])
-    views = {name: camera_views(camera, xy, config) for name, camera in cameras.items()}
+    occluders = aircraft_occluders(list(aircraft)) if config.aircraft_occlude else []
+    views = {name: camera_views(camera, xy, config, occluders) for name, camera in cameras.items()}
     for index, pose in enumerate(people):
         scores = {}
         for key in zip(pose.cameras, pose.member_ids, strict=True):
