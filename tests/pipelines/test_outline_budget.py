@@ -123,7 +123,12 @@ def test_beyond_the_budget_the_aircraft_keep_their_solver_poses(deck):
     refined = refine_estimate_poses(
         OutlineRefiner(config), solved, images, cameras, stages, priors=truth, stage_counts=counts
     )
-    assert counts == {"outline_fits": 10, "outline_cut": counts["outline_cut"], "outline_unrefined": 23}
+    assert counts == {
+        "outline_fits": 10,
+        "outline_cut": counts["outline_cut"],
+        "outline_unrefined": 23,
+        "outline_unexplained": 0,
+    }
     assert stages["outline"] > 0
     for index, (pose, given) in enumerate(zip(refined, solved, strict=True)):
         if index in first:

@@ -14,8 +14,10 @@ overrule it, and one whose median residual tells a wrong shape is not kept (``ou
 airframe is a few percent off its type's model) and that fit kept where its scales depart from
 1 by as much as a real airframe does (:meth:`OutlineRefiner._with_scales`; the config's module
 doc, Shape): the pose then carries ``outline_scales`` and a covariance marginal over them. If
-nothing is trusted, the solver's pose stands. A kept fit is combined with the
-keypoint pose by their information (:meth:`OutlineRefiner._weighed`,
+nothing is trusted, the solver's pose stands. A pose that could serve no track is not searched
+(:meth:`OutlineRefiner.answers_to_nothing`: keypoints no type explains, no track near): its box
+holds no aircraft outline, and every start of the new-aircraft search would fail on it, each time
+step its box returns. A kept fit is combined with the keypoint pose by their information (:meth:`OutlineRefiner._weighed`,
 :mod:`patriot.pipelines.outline_trust`): where the outline pins the pose far tighter than the
 keypoints (an aircraft seen large, in several cameras) the pose is the fit's; where it does not (one
 far camera) the pose lies between the two. A kept pose carries ``outline_px`` (RMS point-to-edge
@@ -135,7 +137,8 @@ class OutlineRefiner:
     ) -> OutlineResult:
         """poses: fused poses (aircraft have ``wings``); images: BGR uint8 per camera;
         priors: the tracker's predicted poses. Returns the poses, in their order, with each
-        aircraft's refined where the fit is trusted (:meth:`_refine_from_starts`), and what it took.
+        aircraft's refined where the fit is trusted (:meth:`_refine_from_starts`), and what it took;
+        a pose that answers to nothing (:meth:`answers_to_nothing`) is left as given.
         The aircraft are searched side by side on ``workers`` threads, stage by stage, within the
         step's budget, in the order of :meth:`_priority` (:mod:`patriot.pipelines.outline_budget`);
         every search sees the fused poses as given (its occluders, its duplicates), none another's
@@ -149,8 +152,12 @@ class OutlineRefiner:
         self.scale_memory.begin_step(priors)
         queued: list[tuple[tuple[int, float], int, Search]] = []
         scale_keys: dict[int, tuple[ScaleKey | None, bool]] = {}
+        work = OutlineWork()
         for index, pose in enumerate(poses):
             if pose.class_name not in self.aircraft or pose.yaw_deg is None:
+                continue
+            if self.answers_to_nothing(pose, track_of[index]):
+                work.unexplained += 1
                 continue
             names = self.views_of(pose, images, cameras)
             if not names:  # nothing to fit it to
@@ -186,7 +193,6 @@ class OutlineRefiner:
             search = self._searching(pose, views, prior, beside_track=beside_track, scales=scales)
             queued.append((self._priority(pose, prior, beside_track), index, search))
         queued.sort(key=lambda item: (item[0], item[1]))
-        work = OutlineWork()
         budget = StepBudget(cfg.max_fits_per_step, cfg.budget_s, start)
         settled = run_searches([search for _, _, search in queued], budget, cfg.workers, work)
         out = list(poses)
@@ -195,6 +201,18 @@ class OutlineRefiner:
             self.scale_memory.record(*scale_keys[index], pose)
         work.seconds = time.perf_counter() - start
         return OutlineResult(out, work)
+
+    @staticmethod
+    def answers_to_nothing(pose: DeckPose, track_index: int | None) -> bool:
+        """Whether a pose's outline could serve no track: the solver found its keypoints explained
+        by no aircraft type (``TypeEvidence.unexplained``: one camera's box on deck markings, a
+        shadow, deck gear), so the tracker starts no track from it, and no track's prediction lies
+        within ``duplicate_prior_m`` (``track_index``: :meth:`nearest_prior_index` there, None), as
+        far as the tracker's association gate reaches (``TrackerConfig.max_gate_m``, 12 m), so it
+        keeps none either. Its search would run every start of a new aircraft's (40 fits) and
+        find nothing, each time step the box comes back."""
+        evidence = pose.type_evidence
+        return track_index is None and evidence is not None and evidence.unexplained
 
     def _weighed(self, given: DeckPose, settled: DeckPose) -> DeckPose:
         """The pose a search settled on, combined with the keypoint pose ``given`` by their

@@ -45,12 +45,15 @@ class OutlineWork:
     fits: fits run (each the search from one start pose); aircraft: aircraft searched (with at least
     one camera view); cut: those whose search the budget stopped after some stages (what they had
     found settles the pose); unrefined: those the budget stopped before any fit (the solver's
-    pose stands); stages_cut: per stage kind, the searches stopped before it; seconds: wall time."""
+    pose stands); unexplained: aircraft poses not searched, their keypoints explained by no type and
+    no track near (:meth:`patriot.pipelines.outline.OutlineRefiner.answers_to_nothing`); stages_cut:
+    per stage kind, the searches stopped before it; seconds: wall time."""
 
     fits: int = 0
     aircraft: int = 0
     cut: int = 0
     unrefined: int = 0
+    unexplained: int = 0
     stages_cut: dict[str, int] = field(default_factory=dict)
     seconds: float = 0.0
 

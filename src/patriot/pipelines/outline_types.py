@@ -202,6 +202,8 @@ def compare_outline_types(
     for index, (pose, refined) in enumerate(zip(fused, result.poses, strict=True)):
         if pose.class_name not in refiner.aircraft or pose.yaw_deg is None:
             continue
+        if refiner.answers_to_nothing(pose, track_of[index]):  # no track to take the evidence
+            continue
         mismatched = types_cfg.compare_mismatched and refined.outline == "mismatch"
         names = compared_types(pose, refiner.nearest_prior(pose, priors), mismatched)
         views_of = refiner.views_of(pose, images, cameras)
