@@ -195,3 +195,25 @@ def test_people_and_headingless_aircraft_keep_the_constant_velocity_filter():
     kinds = [type(entry.filter) for entry in tracker._entries]
     assert kinds == [KinematicPoseFilter, ConstantVelocityPoseFilter, ConstantVelocityPoseFilter]
     assert not tracker._entries[2].filter.has_yaw  # a person: position only
+
+
+@pytest.mark.parametrize("heading_deg, speed", [(30.0, 2.0), (-120.0, -1.5)])
+def test_a_constant_velocity_track_continues_on_the_unicycle_with_its_pose_and_motion(heading_deg, speed):
+    # a track driving (or backing, speed < 0) along its heading: the unicycle filter taking it
+    # over has the same pose, the same velocity and predicts the same next position
+    r = math.radians(heading_deg)
+    velocity = speed * np.array([math.cos(r), math.sin(r)])
+    cov = np.diag([0.01, 0.01, 1e-4])
+    track = ConstantVelocityPoseFilter(PoseMeasurement(0.0, 0.0, r, cov))
+    for k in range(1, 11):
+        track.predict(0.2)
+        x, y = velocity * 0.2 * k
+        track.update(PoseMeasurement(float(x), float(y), r, cov))
+    unicycle = KinematicPoseFilter.continued_from(track)
+    np.testing.assert_allclose(unicycle.mean, track.mean, atol=1e-12)
+    np.testing.assert_allclose(unicycle.covariance, track.covariance, atol=1e-12)
+    np.testing.assert_allclose(unicycle.velocity[:2], track.velocity[:2], atol=1e-9)
+    assert unicycle.speed == pytest.approx(speed, abs=0.05)  # the signed speed along the heading
+    track.predict(0.5)
+    unicycle.predict(0.5)
+    np.testing.assert_allclose(unicycle.mean[:2], track.mean[:2], atol=1e-3)

@@ -194,6 +194,61 @@ def test_a_vehicle_that_backs_up_after_driving_keeps_its_front_against_a_named_r
     assert all(heading_error(p.yaw_deg, 0.0) < 2.0 for p in tracks[-15:])
 
 
+def position_detection(x: float, y: float, rng: np.random.Generator, sigma_m: float) -> DeckPose:
+    """A tractor detection of position only (one camera's box tells no axis), its position
+    off by Gaussian noise of σ ``sigma_m``."""
+    x, y = x + rng.normal(0.0, sigma_m), y + rng.normal(0.0, sigma_m)
+    covariance = np.diag([sigma_m**2, sigma_m**2, math.inf])
+    return DeckPose("d", "tractor", float(x), float(y), None, 0.9, covariance)
+
+
+def run_positions(path, steps: int = 25, dt: float = 0.2, sigma_m: float = 0.05, seed: int = 0):
+    """Feed ``path(t) -> (x, y)`` as position-only detections; the tractor's track each step.
+    σ 5 cm: about the step-to-step scatter of a fused vehicle position on the validation renders."""
+    rng = np.random.default_rng(seed)
+    tracker = DeckTracker(TrackerConfig(confirm_at_start=True))
+    return [
+        tracker.update(i * dt, [position_detection(*path(i * dt), rng, sigma_m)])[0] for i in range(steps)
+    ]
+
+
+@pytest.mark.parametrize("heading_deg", [-135.0, 30.0, 95.0])
+def test_a_vehicle_seen_without_an_axis_is_headed_along_its_travel(heading_deg):
+    # 2.5 m/s along a straight line: the heading is the travel's, within the 5° of the vehicles'
+    # spec once it has driven a couple of metres (white position noise of 5 cm over 0.5 m steps)
+    r = math.radians(heading_deg)
+    tracks = run_positions(lambda t: (230.0 + 2.5 * t * math.cos(r), 5.0 + 2.5 * t * math.sin(r)))
+    assert tracks[0].yaw_deg is None  # one position tells no direction
+    assert all(p.yaw_deg is not None and heading_error(p.yaw_deg, heading_deg) < 5.0 for p in tracks[-15:])
+
+
+def test_a_vehicle_seen_without_an_axis_follows_its_turn():
+    # a quarter circle of 15 m radius at 2.5 m/s: its heading is the path's tangent
+    radius, speed = 15.0, 2.5
+
+    def path(t: float) -> tuple[float, float]:
+        a = speed * t / radius
+        return 230.0 + radius * math.sin(a), radius * (1.0 - math.cos(a))
+
+    tracks = run_positions(path, steps=30)
+    for i, track in enumerate(tracks[-15:], start=15):
+        tangent = math.degrees(speed * i * 0.2 / radius)
+        assert track.yaw_deg is not None and heading_error(track.yaw_deg, tangent) < 5.0
+
+
+def test_a_vehicle_seen_without_an_axis_keeps_its_front_while_it_backs_up():
+    def path(t: float) -> tuple[float, float]:
+        return 230.0 + (2.5 * t if t <= 3.0 else 7.5 - 1.5 * (t - 3.0)), 0.0
+
+    tracks = run_positions(path, steps=35)
+    assert all(heading_error(p.yaw_deg, 0.0) < 5.0 for p in tracks[-12:])
+
+
+def test_a_parked_vehicle_seen_without_an_axis_has_no_heading():
+    tracks = run_positions(lambda t: (230.0, 0.0), steps=25, sigma_m=0.3)
+    assert all(p.yaw_deg is None for p in tracks)
+
+
 def test_the_front_rule_checks_its_thresholds():
     with pytest.raises(PatriotError, match="named_evidence"):
         FrontConfig(named_evidence=0.0)
@@ -201,6 +256,8 @@ def test_the_front_rule_checks_its_thresholds():
         FrontConfig(min_travel_m=-1.0)
     with pytest.raises(PatriotError, match="min_speed_mps"):
         FrontConfig(min_speed_mps=0.0)
+    with pytest.raises(PatriotError, match="travel_sigma_deg"):
+        FrontConfig(travel_sigma_deg=0.0)
 
 
 @pytest.mark.parametrize("model", ["constant_velocity", "kinematic"])

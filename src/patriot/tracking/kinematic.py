@@ -156,6 +156,23 @@ class KinematicPoseFilter(ConstantVelocityPoseFilter):
         kf.P[YAW_RATE, YAW_RATE] = math.radians(cfg.initial_yaw_rate_sigma_dps) ** 2
         self._kf = kf
 
+    @classmethod
+    def continued_from(cls, track: ConstantVelocityPoseFilter) -> KinematicPoseFilter:
+        """This filter continuing a constant-velocity ``track`` that has a heading: its pose and
+        pose covariance, its velocity as the signed speed along the heading (and that speed's
+        variance, the velocity's along the heading), its yaw rate and the rate's variance."""
+        if not track.has_yaw:
+            raise ValueError("KinematicPoseFilter.continued_from needs a track with a heading")
+        state, P = track._kf.x, track._kf.P  # the constant-velocity layout: x, y, yaw, vx, vy, yaw rate
+        yaw = float(wrap_rad(state[2]))
+        new = cls(PoseMeasurement(float(state[0]), float(state[1]), yaw, P[:3, :3].copy()), track.config)
+        along = np.array([math.cos(yaw), math.sin(yaw)])
+        new._kf.x[SPEED] = float(along @ state[3:5])
+        new._kf.x[YAW_RATE] = float(state[5])
+        new._kf.P[SPEED, SPEED] = float(along @ P[3:5, 3:5] @ along)
+        new._kf.P[YAW_RATE, YAW_RATE] = float(P[5, 5])
+        return new
+
     @property
     def velocity(self) -> np.ndarray:
         _, _, yaw, speed, yaw_rate = self._kf.x

@@ -44,7 +44,11 @@ the front of a moving vehicle (and overrides a front named before), a front the 
 (``yaw_axis`` False) is taken only by a vehicle that has never moved and only once the evidence
 of the steps for that end leads the other's, and a track that has a heading keeps its end (a vehicle does not turn by 180° between
 two steps), so one step's wrongly named front neither turns the track round nor, failing the
-heading gate, starts a second one.
+heading gate, starts a second one. A vehicle moves along its body: a moving vehicle's detection
+without an axis takes its direction of travel as one, and once travel has named a vehicle's
+front its track goes on with the unicycle filter (``vehicle_motion``,
+:mod:`patriot.tracking.kinematic`), whose heading follows the path through a turn between
+detections that carry none; parked, it holds the heading it had.
 A detection associates with a track of the same ``kind`` (default :func:`patriot.assets.asset_kind`:
 every aircraft type is one kind, as in the fusion): a detector that calls an F/A-18 an E-2 in one
 camera or frame does not start a second track. A track's class and wing state are the argmax of its
@@ -86,7 +90,7 @@ from patriot.errors import PatriotError
 from patriot.records import DeckPose, Track
 from patriot.tracking.association import assign, association_cost, position_sigma_m
 from patriot.tracking.corrections import Correction, CorrectionMemory
-from patriot.tracking.filters import PoseFilter
+from patriot.tracking.filters import ConstantVelocityPoseFilter, PoseFilter
 from patriot.tracking.fusion import pose_covariance
 from patriot.tracking.keypoint_measurement import KeypointMeasurement
 from patriot.tracking.keypoint_update import (
@@ -95,6 +99,7 @@ from patriot.tracking.keypoint_update import (
     gate_covariance,
     projection_measurement,
 )
+from patriot.tracking.kinematic import KinematicPoseFilter
 from patriot.tracking.measurements import PoseMeasurement
 from patriot.tracking.one_airframe import OverlapHistory, drop_second_sightings
 from patriot.tracking.track_entry import TrackEntry
@@ -412,8 +417,54 @@ class DeckTracker:
             return detection
         return replace(detection, yaw_deg=math.degrees(decision.heading_rad))
 
+    def _travel_axis(self, entry: TrackEntry, detection: DeckPose) -> DeckPose:
+        """A vehicle detection without an axis given the track's direction of travel as one, σ
+        ``front.travel_sigma_deg``, where the track moves (:meth:`VehicleFront.travel_axis`: a
+        vehicle moves along its body); other detections as given, and those of a track on the
+        unicycle filter (its heading already is its travel: :meth:`_follow_travel`)."""
+        cfg = self.config
+        track = entry.filter
+        if (
+            detection.axis_deg is not None
+            or detection.class_name not in self._vehicles
+            or detection.class_name in cfg.position_only_classes
+            or isinstance(track, KinematicPoseFilter)
+        ):
+            return detection
+        vx, vy = (float(v) for v in track.velocity[:2])
+        axis = entry.front.travel_axis(
+            (vx, vy), track.stationary, (float(detection.x), float(detection.y)), cfg.front
+        )
+        if axis is None:
+            return detection
+        covariance = pose_covariance(detection, cfg.default_position_sigma_m, cfg.default_yaw_sigma_deg)
+        covariance[2, :] = covariance[:, 2] = 0.0
+        covariance[2, 2] = math.radians(cfg.front.travel_sigma_deg) ** 2
+        return replace(
+            detection, axis_deg=math.degrees(axis), yaw_axis=True, front_evidence=None, covariance=covariance
+        )
+
+    def _follow_travel(self, entry: TrackEntry, detection: DeckPose) -> None:
+        """A vehicle track whose travel has named its front, on the constant-velocity filter, goes
+        on with the ``vehicle_motion`` filter (:meth:`KinematicPoseFilter.continued_from`: its
+        heading is its direction of travel from then on, also between detections without one)."""
+        cfg = self.config
+        track = entry.filter
+        if (
+            cfg.vehicle_motion != "kinematic"
+            or self.filter_factory is not None
+            or detection.class_name not in self._vehicles
+            or entry.front.source != "travel"
+            or type(track) is not ConstantVelocityPoseFilter
+            or not track.has_yaw
+            or track.stationary
+        ):
+            return
+        entry.filter = KinematicPoseFilter.continued_from(track)
+
     def _correct(self, entry: TrackEntry, detection: DeckPose, t: float) -> None:
         cfg = self.config
+        detection = self._travel_axis(entry, detection)
         if detection.axis_deg is not None and detection.class_name not in cfg.position_only_classes:
             track = entry.filter
             vx, vy = (float(v) for v in track.velocity[:2])
@@ -432,6 +483,7 @@ class DeckTracker:
             if decision.heading_rad is not None:
                 detection = replace(detection, yaw_deg=math.degrees(decision.heading_rad))
         entry.filter.update(self._measurement(detection))
+        self._follow_travel(entry, detection)
         entry.take(detection)
         entry.hits += 1
         entry.last_seen_t = t

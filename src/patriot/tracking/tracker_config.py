@@ -67,6 +67,10 @@ class TrackerConfig:
     overlap of two crossing estimates is not enough).
     ``front``: which end of a vehicle is its front, from its travel or a sustained named front
     (:class:`patriot.tracking.vehicle_front.FrontConfig`).
+    ``vehicle_motion``: the motion model of a vehicle track once its travel has named its front
+    (``MOTION_MODELS``; until then the constant-velocity filter): ``"kinematic"`` (a tractor is
+    non-holonomic, it moves along its body, so its heading follows its path through a turn where
+    its detections carry no heading) or ``"constant_velocity"``.
     """
 
     gate_m: float = 3.0
@@ -102,6 +106,7 @@ class TrackerConfig:
     keypoint_gate_false_alarm: float = 1e-3
     keypoint_updates_measured: bool = True
     front: FrontConfig = field(default_factory=FrontConfig)
+    vehicle_motion: MotionModel = "kinematic"
     lifecycles: dict[str, Lifecycle] = field(default_factory=lambda: {"person": PERSON_LIFECYCLE})
 
     def __post_init__(self) -> None:
@@ -122,11 +127,12 @@ class TrackerConfig:
             raise PatriotError("tracker config: need 0 < merge_overlap <= 1 and merge_after_steps >= 1")
         if not 0.0 < self.keypoint_gate_false_alarm < 1.0:
             raise PatriotError("tracker config: keypoint_gate_false_alarm must be in (0, 1)")
-        if self.aircraft_motion not in MOTION_MODELS:
-            raise PatriotError(
-                f"tracker config: aircraft_motion must be one of {', '.join(MOTION_MODELS)}, "
-                f"got {self.aircraft_motion!r}"
-            )
+        for name in ("aircraft_motion", "vehicle_motion"):
+            if getattr(self, name) not in MOTION_MODELS:
+                raise PatriotError(
+                    f"tracker config: {name} must be one of {', '.join(MOTION_MODELS)}, "
+                    f"got {getattr(self, name)!r}"
+                )
 
     @property
     def gate(self) -> Gate:

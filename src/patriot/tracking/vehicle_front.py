@@ -14,7 +14,11 @@ tractors drive forward most of the time, and back up slowly and briefly. So a tr
   the axis nearer its direction of travel. This overrides a front taken from the outline before
   (the track's heading is turned round where the two disagree), once: a front named by travel is
   kept from then on, also while the vehicle backs up (a vehicle does not turn by 180° between
-  two steps, so each later axis takes the branch nearer the track's predicted heading);
+  two steps, so each later axis takes the branch nearer the track's predicted heading). A
+  vehicle is non-holonomic: it moves along its body, so where a step's detection has no axis (a
+  box seen by one camera tells none, and its outline fit may not be trusted) the direction of
+  travel is the axis (:meth:`VehicleFront.travel_axis`, σ ``travel_sigma_deg``), and a moving
+  vehicle seen by one camera has a heading too;
 - **named**: a vehicle that has never moved takes the front the outline names once the evidence
   for that end leads the evidence for the other by ``named_evidence``: each step that names a
   front adds its ``front_evidence`` (the margin of that end's outline fit over the reversed one's,
@@ -67,11 +71,15 @@ class FrontConfig:
     travel to name the front (1.0: a parked vehicle seen by one camera has its fitted position
     jump by up to 0.4 m between steps, along its body, which the filter reads as up to 2 m/s). ``named_evidence`` (a fraction of the outline, summed over steps): how far the
     evidence for one end must lead the other's before a track that has never moved takes it, or
-    turns round to it (``named_evidence_sweep`` of the benchmark)."""
+    turns round to it (``named_evidence_sweep`` of the benchmark). ``travel_sigma_deg`` [°]: the σ
+    of the axis the direction of travel gives a detection without one (3: the track's velocity at
+    1 m/s or more from positions known to a decimetre or two, steps 0.2 s apart, points within a
+    degree or two of the body's axis on a straight path and lags it by a few degrees in a turn)."""
 
     min_speed_mps: float = 1.0
     min_travel_m: float = 1.0
     named_evidence: float = 0.05
+    travel_sigma_deg: float = 3.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.min_speed_mps) and self.min_speed_mps > 0.0):
@@ -80,6 +88,8 @@ class FrontConfig:
             raise PatriotError(f"front config: min_travel_m must be >= 0, got {self.min_travel_m}")
         if not (math.isfinite(self.named_evidence) and self.named_evidence > 0.0):
             raise PatriotError(f"front config: named_evidence must be > 0, got {self.named_evidence}")
+        if not (math.isfinite(self.travel_sigma_deg) and self.travel_sigma_deg > 0.0):
+            raise PatriotError(f"front config: travel_sigma_deg must be > 0, got {self.travel_sigma_deg}")
 
 
 @dataclass(frozen=True)
@@ -124,12 +134,7 @@ class VehicleFront:
         holds it parked), measured at ``position_xy`` [m]. Updates the evidence and the source."""
         weight = (config.named_evidence if evidence is None else max(float(evidence), 0.0)) if named else 0.0
         self._vote(axis_rad, weight)
-        if self.origin_xy is None:
-            self.origin_xy = (float(position_xy[0]), float(position_xy[1]))
-        speed = math.hypot(*velocity_xy)
-        travelled = math.dist(position_xy, self.origin_xy)
-        moving = not parked and speed >= config.min_speed_mps and travelled >= config.min_travel_m
-        if self.source != "travel" and moving:
+        if self.source != "travel" and self.moving(velocity_xy, parked, position_xy, config):
             travel = math.atan2(velocity_xy[1], velocity_xy[0])
             heading = nearer_branch(axis_rad, travel)
             turn = track_yaw_rad is not None and opposed(heading, track_yaw_rad)
@@ -145,6 +150,35 @@ class VehicleFront:
             self.source = "named"
             return FrontDecision(nearer_branch(axis_rad, self.candidate_rad))
         return FrontDecision(None)
+
+    def moving(
+        self,
+        velocity_xy: tuple[float, float],
+        parked: bool,
+        position_xy: tuple[float, float],
+        config: FrontConfig,
+    ) -> bool:
+        """True when the track moves (velocity ``velocity_xy`` [m/s] at ``min_speed_mps`` or more,
+        not ``parked``) and its measurement ``position_xy`` [m] lies ``min_travel_m`` or more from
+        its first one (the first call's ``position_xy`` is that one)."""
+        if self.origin_xy is None:
+            self.origin_xy = (float(position_xy[0]), float(position_xy[1]))
+        speed = math.hypot(*velocity_xy)
+        travelled = math.dist(position_xy, self.origin_xy)
+        return not parked and speed >= config.min_speed_mps and travelled >= config.min_travel_m
+
+    def travel_axis(
+        self,
+        velocity_xy: tuple[float, float],
+        parked: bool,
+        position_xy: tuple[float, float],
+        config: FrontConfig,
+    ) -> float | None:
+        """The direction of travel (rad, (−π, π]) as a measurement's axis where the track is
+        :meth:`moving`, else None (a parked or slow vehicle's velocity tells no direction)."""
+        if not self.moving(velocity_xy, parked, position_xy, config):
+            return None
+        return math.atan2(velocity_xy[1], velocity_xy[0])
 
     def _leads(self, config: FrontConfig) -> bool:
         """True when the named fronts' evidence points to one end by ``named_evidence`` or more
