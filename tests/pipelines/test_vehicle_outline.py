@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
+from patriot.assets import load_vehicle
 from patriot.cli import main
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
@@ -120,9 +121,28 @@ def test_the_start_headings_and_the_shift_gate():
     config = VehicleOutlineConfig()
     assert start_headings(tractor_pose(0, 0, 10.0), config) == [10.0, 4.0, 16.0, 190.0, 184.0, 196.0]
     assert start_headings(tractor_pose(0, 0, None), config) == [30.0 * i for i in range(12)]
-    assert shift_gate_m(tractor_pose(0, 0, None), config) == config.min_shift_gate_m
+    assert shift_gate_m(tractor_pose(0, 0, 10.0), config) == config.min_shift_gate_m
     covariance = np.diag([0.04, 0.01, 0.001])  # σ 0.2 m along x: 3σ beyond the floor
-    assert shift_gate_m(tractor_pose(0, 0, None, covariance=covariance), config) == pytest.approx(0.6)
+    assert shift_gate_m(tractor_pose(0, 0, 10.0, covariance=covariance), config) == pytest.approx(0.6)
+    # without an axis: half the tractor's length less its width (its asset: 3.7 m × 1.9 m)
+    tractor = load_vehicle("tractor")
+    half_turn = 0.5 * (tractor.length - tractor.width)
+    assert shift_gate_m(tractor_pose(0, 0, None), config) == pytest.approx(half_turn)
+    assert shift_gate_m(tractor_pose(0, 0, None, covariance=covariance), config) == pytest.approx(half_turn)
+    plain = replace(config, axisless_gate=False)
+    assert shift_gate_m(tractor_pose(0, 0, None), plain) == config.min_shift_gate_m
+
+
+def test_a_fit_without_an_axis_may_move_as_far_as_the_body_turns_in_its_box(rendered):
+    # the boxes' position 0.7 m off the tractor and no axis: the sweep's fits land on it
+    # (within 5 cm and 1°, the front named), beyond the 0.5 m that gates a pose with an axis
+    offset = 0.7 / math.sqrt(2.0)
+    pose = tractor_pose(TRACTOR[0] + offset, TRACTOR[1] - offset, None)
+    refined, _ = refine_vehicles([pose], {"tractor"}, rendered[1], rendered[0])
+    assert math.hypot(refined[0].x - TRACTOR[0], refined[0].y - TRACTOR[1]) < 0.05
+    assert abs(math.remainder(refined[0].yaw_deg - TRACTOR[2], 360.0)) < 1.0
+    plain = VehicleOutlineConfig(axisless_gate=False)
+    assert refine_vehicles([pose], {"tractor"}, rendered[1], rendered[0], plain)[0][0].yaw_deg is None
 
 
 def fit(yaw_deg: float, median_px: float) -> OutlineFit:

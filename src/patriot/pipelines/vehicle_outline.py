@@ -17,7 +17,10 @@ found, ``min_inlier_fraction`` of them within 1 px, a median point-to-edge dista
 no farther
 from the boxes' position than they allow (:func:`shift_gate_m`): a small vehicle seen by one
 camera can lock onto its shadow or a deck marking a metre along the viewing ray with as good
-support as at its place. The trusted fit whose outline lies closest on the edges (the lowest
+support as at its place. Where the boxes told no axis, their position was found without knowing
+which way the body lies, and a body turned in its box moves its centre by up to half the
+difference of its length and width (``axisless_gate``): a tractor seen by three cameras, its
+boxes' position 0.6 m off, has its fits land on it, and a gate of 0.5 m refused them all. The trusted fit whose outline lies closest on the edges (the lowest
 median point-to-edge distance: a vehicle's mirror image, or the body slid along its length, can
 hold as many edge points within 1 px as its pose, not as close) gives the pose's position and axis.
 
@@ -57,7 +60,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from patriot.assets import aircraft_classes
+from patriot.assets import aircraft_classes, load_vehicle
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.geometry.outline import (
@@ -89,7 +92,9 @@ class VehicleOutlineConfig:
     and their tracks keep it on up to 29 % of the steps; from 8 on, none). ``max_fits_per_step`` (fits: searches
     from one start pose) and ``budget_s`` (wall seconds from the stage's start): a time step's
     vehicles are fitted largest outline first while both hold; a vehicle reached after either
-    ran out keeps the boxes' pose, marked ``outline="unrefined"`` (None: no bound)."""
+    ran out keeps the boxes' pose, marked ``outline="unrefined"`` (None: no bound).
+    ``axisless_gate``: the shift gate of a pose without an axis is at least half its class's
+    length less its width (:func:`shift_gate_m`)."""
 
     enabled: bool = True
     search_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.0, 2.0)  # the aircraft's schedule
@@ -98,6 +103,7 @@ class VehicleOutlineConfig:
     min_inlier_fraction: float = 0.4
     min_shift_gate_m: float = 0.5
     shift_gate_sigmas: float = 3.0
+    axisless_gate: bool = True
     max_turn_deg: float = 15.0
     axis_turns_deg: tuple[float, ...] = (0.0, -6.0, 6.0)
     sweep_step_deg: float = 30.0
@@ -150,14 +156,32 @@ class VehicleOutlineFit:
 def shift_gate_m(pose: DeckPose, config: VehicleOutlineConfig) -> float:
     """How far (m) an outline fit may move from the boxes' position: ``shift_gate_sigmas`` × the
     larger σ of the pose's position covariance, at least ``min_shift_gate_m`` (a hull fitted to a
-    vehicle's boxes is off by up to a few decimetres on the validation scenario, whatever its σ)."""
+    vehicle's boxes is off by up to a few decimetres on the validation scenario, whatever its σ)
+    and, for a pose without an axis (``axisless_gate``), at least half its class's length less
+    its width (:func:`vehicle_footprint_m`: how far the centre of a body turned within its box
+    can lie from where the boxes put it)."""
+    floor = config.min_shift_gate_m
+    if config.axisless_gate and pose.yaw_deg is None:
+        length, width = vehicle_footprint_m(pose.class_name)
+        floor = max(floor, 0.5 * (length - width))
     if pose.covariance is None:
-        return config.min_shift_gate_m
+        return floor
     block = np.asarray(pose.covariance, dtype=float)[:2, :2]
     if not np.all(np.isfinite(block)):
-        return config.min_shift_gate_m
+        return floor
     sigma = math.sqrt(max(float(np.linalg.eigvalsh(block).max()), 0.0))
-    return max(config.min_shift_gate_m, config.shift_gate_sigmas * sigma)
+    return max(floor, config.shift_gate_sigmas * sigma)
+
+
+@lru_cache(maxsize=8)
+def vehicle_footprint_m(class_name: str) -> tuple[float, float]:
+    """(length, width) of a vehicle class, metres (its asset's size); (0, 0) for a class
+    without one."""
+    try:
+        vehicle = load_vehicle(class_name)
+    except PatriotError:
+        return 0.0, 0.0
+    return float(vehicle.length), float(vehicle.width)
 
 
 def start_headings(pose: DeckPose, config: VehicleOutlineConfig) -> list[float]:
