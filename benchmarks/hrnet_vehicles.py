@@ -19,6 +19,11 @@ then not used; ``--no-labelled`` leaves out the labelled row (the same as the Fa
 run's). The moving clips (``--steps 6``) into ``hrnet_vehicles_people_detector_moving.json``, dusk
 and parked (``--steps 4``) into ``hrnet_vehicles_people_detector_dusk_parked.json``.
 
+``--labelled-only``: the pipeline on the labelled boxes alone (no detector measurement, no
+detector rows), for longer clips: the moving clips rendered with ``--max-frames 12`` at
+``--steps 12`` and the parked ones (``--max-frames 8``) at ``--steps 8``, into
+``hrnet_vehicles_labelled_long.json``.
+
 ``--data``: rendered datasets (``patriot render``; the validation scenarios, e.g.
 ``val_crew_tow_bow.json`` and ``benchmarks/scenarios/vehicles-*.json`` at ``--scale 0.5``), their
 first ``--steps`` time steps. Two measurements per dataset:
@@ -379,6 +384,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--no-labelled", action="store_true", help="no pipeline run on the labelled boxes (the row labelled)"
     )
     parser.add_argument(
+        "--labelled-only",
+        action="store_true",
+        help="the pipeline on the labelled boxes only (the row labelled)",
+    )
+    parser.add_argument(
         "--people-checkpoint",
         type=Path,
         help="a people detector with vehicle classes: its vehicle boxes instead of the Faster R-CNN's",
@@ -394,6 +404,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise PatriotError("--vehicle-score and --box-thresholds must lie in (0, 1]")
         for layout in args.tiles:
             tile_layout(layout)  # a malformed layout is refused before any work
+        if args.labelled_only and (args.no_labelled or args.no_pipeline or args.tiles):
+            raise PatriotError(
+                "--labelled-only runs the labelled row alone: not with --no-labelled, --no-pipeline or --tiles"
+            )
         if args.people_checkpoint is not None:
             stage = build_hrnet(args.people_checkpoint).detector.people
             if not VEHICLES & set(stage.classes):
@@ -414,6 +428,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         dataset = RenderedDataset(path)
         frames = dataset.frames()[: args.steps]
         scenario = json.loads((path / "annotations.json").read_text())["info"]["scenario"]
+        if args.labelled_only:
+            labelled = pipeline_run(dataset, frames, None, args.people_checkpoint, labelled_boxes=True)
+            result["datasets"][scenario] = {"pipeline": {"labelled": labelled}}
+            continue
         probe = build_hrnet(args.people_checkpoint)
         result["datasets"][scenario] = {
             "detector_boxes": detector_boxes(frames, probe, args.box_thresholds),
