@@ -172,13 +172,30 @@ def test_a_vehicle_too_few_pixels_in_the_image_is_not_fitted(rendered):
     resolution = pixels_per_metre(tractor, [cameras[n] for n in CAMERAS])
     # pano_2 (f 1078 px at half size) 60 m from the tractor's middle: 18 px a metre
     assert 15.0 < resolution < 20.0
-    small = VehicleOutlineConfig(min_px_per_m=resolution + 0.1)
+    small = VehicleOutlineConfig(min_px_per_m=resolution + 0.1, small_min_px_per_m=resolution + 0.1)
     poses, fits = refine_vehicles([tractor], {"tractor"}, images, cameras, small)
     assert poses == [tractor] and fits == 0
     poses, fits = refine_vehicles(
         [tractor], {"tractor"}, images, cameras, replace(small, min_px_per_m=resolution - 0.1)
     )
     assert fits == 6 and math.hypot(poses[0].x - TRACTOR[0], poses[0].y - TRACTOR[1]) < 0.05
+
+
+def test_a_vehicle_under_the_size_gate_takes_its_fit_only_where_it_names_its_front_clearly(rendered):
+    cameras, images = rendered
+    tractor = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1], TRACTOR[2] - 3.0, yaw_axis=True)
+    resolution = pixels_per_metre(tractor, [cameras[n] for n in CAMERAS])
+    result = fit_vehicle(tractor, views(rendered, tractor, [tractor]))
+    evidence = result.front_evidence  # this render's fit names the renderer's front
+    assert evidence > 0.0 and abs(math.remainder(math.degrees(result.fit.yaw) - TRACTOR[2], 360.0)) < 1.0
+    below = VehicleOutlineConfig(min_px_per_m=resolution + 0.1, small_min_px_per_m=resolution - 0.1)
+    clear = replace(below, small_front_margin=evidence - 0.01)
+    poses, fits = refine_vehicles([tractor], {"tractor"}, images, cameras, clear)
+    assert fits == 6 and not poses[0].yaw_axis
+    assert math.hypot(poses[0].x - TRACTOR[0], poses[0].y - TRACTOR[1]) < 0.05
+    unclear = replace(below, small_front_margin=evidence + 0.01)
+    poses, fits = refine_vehicles([tractor], {"tractor"}, images, cameras, unclear)
+    assert fits == 6 and poses == [tractor]  # fitted, but the boxes' pose stands
 
 
 def test_the_step_budget_fits_the_largest_vehicles_first_and_marks_the_rest_unrefined(rendered):

@@ -43,7 +43,8 @@ stands.
 
 The silhouettes of the assets nearer to a camera (the aircraft at their fused poses, the other
 vehicles), grown by ``occluder_margin_px``, are blocked for the edge search, as for the aircraft.
-Too small a vehicle in the images (``min_px_per_m``) is not fitted, and a time step's fits keep
+Too small a vehicle in the images (``min_px_per_m``) is not fitted, or only trusted where it names
+its front clearly (``small_min_px_per_m``, ``small_front_margin``), and a time step's fits keep
 within a budget (``max_fits_per_step``, ``budget_s``; :func:`fit_vehicles`). Thresholds are
 chosen on the validation scenarios ``benchmarks/scenarios/vehicles-towing.json``,
 ``vehicles-dusk.json``, ``vehicles-parked-low.json`` and ``vehicles-parked-high.json``
@@ -89,7 +90,13 @@ class VehicleOutlineConfig:
     finest camera) is not fitted, the boxes' pose stands: too few pixels to tell its heading,
     still less its front (8: on the parked validation scenarios rendered at a quarter of full
     size, the fits of vehicles under 8 px a metre name the wrong end on 5 to 30 % of their steps
-    and their tracks keep it on up to 29 % of the steps; from 8 on, none). ``max_fits_per_step`` (fits: searches
+    and their tracks keep it on up to 29 % of the steps; from 8 on, none). A vehicle seen at
+    ``small_min_px_per_m`` or more but under ``min_px_per_m`` is fitted all the same, and its fit
+    is taken only where it names the front by ``small_front_margin`` or more (else the boxes'
+    pose stands): on the parked validation scenarios at half and at a quarter of full size, the
+    fits of vehicles between 5 and 8 px a metre that named the wrong end, or an axis 10° or more
+    off, did so by margins up to 0.05, and those naming the right end within 5° by 0.08 to 0.41;
+    under 5 px a metre a fit named the wrong end by 0.2. ``max_fits_per_step`` (fits: searches
     from one start pose) and ``budget_s`` (wall seconds from the stage's start): a time step's
     vehicles are fitted largest outline first while both hold; a vehicle reached after either
     ran out keeps the boxes' pose, marked ``outline="unrefined"`` (None: no bound).
@@ -113,12 +120,22 @@ class VehicleOutlineConfig:
     occluder_margin_px: int = 2
     covariance_inflation: float = 4.0
     min_px_per_m: float = 8.0  # chosen on the parked validation scenarios at a quarter size
+    small_min_px_per_m: float = 5.0
+    small_front_margin: float = 0.1
     max_fits_per_step: int | None = None
     budget_s: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.min_px_per_m) and self.min_px_per_m >= 0.0):
             raise PatriotError(f"vehicle outline: min_px_per_m must be >= 0, got {self.min_px_per_m}")
+        if not (math.isfinite(self.small_min_px_per_m) and self.small_min_px_per_m >= 0.0):
+            raise PatriotError(
+                f"vehicle outline: small_min_px_per_m must be >= 0, got {self.small_min_px_per_m}"
+            )
+        if not math.isfinite(self.small_front_margin):
+            raise PatriotError(
+                f"vehicle outline: small_front_margin must be finite, got {self.small_front_margin}"
+            )
         if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
             raise PatriotError(
                 f"vehicle outline: max_fits_per_step must be >= 0, got {self.max_fits_per_step}"
@@ -367,7 +384,7 @@ def fit_vehicles(
             views.append(OutlineView(cameras[name], gradients[name], blocked))
         resolution[index] = pixels_per_metre(pose, [cameras[name] for name in names])
         counts[index] = outline_point_count(pose, views)
-        if resolution[index] < config.min_px_per_m:
+        if resolution[index] < min(config.min_px_per_m, config.small_min_px_per_m):
             small.append(index)
         else:
             candidates.append((index, counts[index], views))
@@ -387,6 +404,14 @@ def fit_vehicles(
     return VehicleWork(results, counts, resolution, tuple(small), tuple(sorted(unrefined)))
 
 
+def taken(result: VehicleOutlineFit, px_per_m: float, config: VehicleOutlineConfig) -> bool:
+    """Whether a vehicle's fit ``result`` sets its pose: from ``min_px_per_m`` pixels a metre on,
+    always; below, only where it names the front by ``small_front_margin`` or more."""
+    if px_per_m >= config.min_px_per_m:
+        return True
+    return result.fit is not None and result.front_evidence >= config.small_front_margin
+
+
 def refine_vehicles(
     poses: list[DeckPose],
     vehicle_classes: set[str] | frozenset[str] | dict[str, object],
@@ -403,7 +428,7 @@ def refine_vehicles(
     work = fit_vehicles(poses, vehicle_classes, images, cameras, config)
     out = []
     for index, pose in enumerate(poses):
-        if index in work.results:
+        if index in work.results and taken(work.results[index], work.px_per_m[index], config):
             pose = refined_pose(pose, work.results[index], config)
         elif index in work.unrefined:
             pose = replace(pose, outline="unrefined")
