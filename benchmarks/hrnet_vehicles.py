@@ -20,9 +20,9 @@ run's). The moving clips (``--steps 6``) into ``hrnet_vehicles_people_detector_m
 and parked (``--steps 4``) into ``hrnet_vehicles_people_detector_dusk_parked.json``.
 
 ``--labelled-only``: the pipeline on the labelled boxes alone (no detector measurement, no
-detector rows), for longer clips: the moving clips rendered with ``--max-frames 12`` at
-``--steps 12`` and the parked ones (``--max-frames 8``) at ``--steps 8``, into
-``hrnet_vehicles_labelled_long.json``.
+detector rows), for longer clips: the moving clips (val-crew-tow-bow, towing, dusk) rendered
+with ``--max-frames 12`` at ``--steps 12`` into ``hrnet_vehicles_labelled_long_moving.json``, the
+parked ones (``--max-frames 8``) at ``--steps 8`` into ``hrnet_vehicles_labelled_long_parked.json``.
 
 ``--data``: rendered datasets (``patriot render``; the validation scenarios, e.g.
 ``val_crew_tow_bow.json`` and ``benchmarks/scenarios/vehicles-*.json`` at ``--scale 0.5``), their
