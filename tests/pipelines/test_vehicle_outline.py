@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
+from patriot.assets import load_vehicle
 from patriot.cli import main
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
@@ -120,9 +121,28 @@ def test_the_start_headings_and_the_shift_gate():
     config = VehicleOutlineConfig()
     assert start_headings(tractor_pose(0, 0, 10.0), config) == [10.0, 4.0, 16.0, 190.0, 184.0, 196.0]
     assert start_headings(tractor_pose(0, 0, None), config) == [30.0 * i for i in range(12)]
-    assert shift_gate_m(tractor_pose(0, 0, None), config) == config.min_shift_gate_m
+    assert shift_gate_m(tractor_pose(0, 0, 10.0), config) == config.min_shift_gate_m
     covariance = np.diag([0.04, 0.01, 0.001])  # σ 0.2 m along x: 3σ beyond the floor
-    assert shift_gate_m(tractor_pose(0, 0, None, covariance=covariance), config) == pytest.approx(0.6)
+    assert shift_gate_m(tractor_pose(0, 0, 10.0, covariance=covariance), config) == pytest.approx(0.6)
+    # without an axis: half the tractor's length less its width (its asset: 3.7 m × 1.9 m)
+    tractor = load_vehicle("tractor")
+    half_turn = 0.5 * (tractor.length - tractor.width)
+    assert shift_gate_m(tractor_pose(0, 0, None), config) == pytest.approx(half_turn)
+    assert shift_gate_m(tractor_pose(0, 0, None, covariance=covariance), config) == pytest.approx(half_turn)
+    plain = replace(config, axisless_gate=False)
+    assert shift_gate_m(tractor_pose(0, 0, None), plain) == config.min_shift_gate_m
+
+
+def test_a_fit_without_an_axis_may_move_as_far_as_the_body_turns_in_its_box(rendered):
+    # the boxes' position 0.7 m off the tractor and no axis: the sweep's fits land on it
+    # (within 5 cm and 1°, the front named), beyond the 0.5 m that gates a pose with an axis
+    offset = 0.7 / math.sqrt(2.0)
+    pose = tractor_pose(TRACTOR[0] + offset, TRACTOR[1] - offset, None)
+    refined, _ = refine_vehicles([pose], {"tractor"}, rendered[1], rendered[0])
+    assert math.hypot(refined[0].x - TRACTOR[0], refined[0].y - TRACTOR[1]) < 0.05
+    assert abs(math.remainder(refined[0].yaw_deg - TRACTOR[2], 360.0)) < 1.0
+    plain = VehicleOutlineConfig(axisless_gate=False)
+    assert refine_vehicles([pose], {"tractor"}, rendered[1], rendered[0], plain)[0][0].yaw_deg is None
 
 
 def fit(yaw_deg: float, median_px: float) -> OutlineFit:
@@ -152,13 +172,30 @@ def test_a_vehicle_too_few_pixels_in_the_image_is_not_fitted(rendered):
     resolution = pixels_per_metre(tractor, [cameras[n] for n in CAMERAS])
     # pano_2 (f 1078 px at half size) 60 m from the tractor's middle: 18 px a metre
     assert 15.0 < resolution < 20.0
-    small = VehicleOutlineConfig(min_px_per_m=resolution + 0.1)
+    small = VehicleOutlineConfig(min_px_per_m=resolution + 0.1, small_min_px_per_m=resolution + 0.1)
     poses, fits = refine_vehicles([tractor], {"tractor"}, images, cameras, small)
     assert poses == [tractor] and fits == 0
     poses, fits = refine_vehicles(
         [tractor], {"tractor"}, images, cameras, replace(small, min_px_per_m=resolution - 0.1)
     )
     assert fits == 6 and math.hypot(poses[0].x - TRACTOR[0], poses[0].y - TRACTOR[1]) < 0.05
+
+
+def test_a_vehicle_under_the_size_gate_takes_its_fit_only_where_it_names_its_front_clearly(rendered):
+    cameras, images = rendered
+    tractor = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1], TRACTOR[2] - 3.0, yaw_axis=True)
+    resolution = pixels_per_metre(tractor, [cameras[n] for n in CAMERAS])
+    result = fit_vehicle(tractor, views(rendered, tractor, [tractor]))
+    evidence = result.front_evidence  # this render's fit names the renderer's front
+    assert evidence > 0.0 and abs(math.remainder(math.degrees(result.fit.yaw) - TRACTOR[2], 360.0)) < 1.0
+    below = VehicleOutlineConfig(min_px_per_m=resolution + 0.1, small_min_px_per_m=resolution - 0.1)
+    clear = replace(below, small_front_margin=evidence - 0.01)
+    poses, fits = refine_vehicles([tractor], {"tractor"}, images, cameras, clear)
+    assert fits == 6 and not poses[0].yaw_axis
+    assert math.hypot(poses[0].x - TRACTOR[0], poses[0].y - TRACTOR[1]) < 0.05
+    unclear = replace(below, small_front_margin=evidence + 0.01)
+    poses, fits = refine_vehicles([tractor], {"tractor"}, images, cameras, unclear)
+    assert fits == 6 and poses == [tractor]  # fitted, but the boxes' pose stands
 
 
 def test_the_step_budget_fits_the_largest_vehicles_first_and_marks_the_rest_unrefined(rendered):

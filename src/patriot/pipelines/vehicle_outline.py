@@ -17,7 +17,10 @@ found, ``min_inlier_fraction`` of them within 1 px, a median point-to-edge dista
 no farther
 from the boxes' position than they allow (:func:`shift_gate_m`): a small vehicle seen by one
 camera can lock onto its shadow or a deck marking a metre along the viewing ray with as good
-support as at its place. The trusted fit whose outline lies closest on the edges (the lowest
+support as at its place. Where the boxes told no axis, their position was found without knowing
+which way the body lies, and a body turned in its box moves its centre by up to half the
+difference of its length and width (``axisless_gate``): a tractor seen by three cameras, its
+boxes' position 0.6 m off, has its fits land on it, and a gate of 0.5 m refused them all. The trusted fit whose outline lies closest on the edges (the lowest
 median point-to-edge distance: a vehicle's mirror image, or the body slid along its length, can
 hold as many edge points within 1 px as its pose, not as close) gives the pose's position and axis.
 
@@ -40,7 +43,8 @@ stands.
 
 The silhouettes of the assets nearer to a camera (the aircraft at their fused poses, the other
 vehicles), grown by ``occluder_margin_px``, are blocked for the edge search, as for the aircraft.
-Too small a vehicle in the images (``min_px_per_m``) is not fitted, and a time step's fits keep
+Too small a vehicle in the images (``min_px_per_m``) is not fitted, or only trusted where it names
+its front clearly (``small_min_px_per_m``, ``small_front_margin``), and a time step's fits keep
 within a budget (``max_fits_per_step``, ``budget_s``; :func:`fit_vehicles`). Thresholds are
 chosen on the validation scenarios ``benchmarks/scenarios/vehicles-towing.json``,
 ``vehicles-dusk.json``, ``vehicles-parked-low.json`` and ``vehicles-parked-high.json``
@@ -57,7 +61,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from patriot.assets import aircraft_classes
+from patriot.assets import aircraft_classes, load_vehicle
 from patriot.errors import PatriotError
 from patriot.geometry.camera import Camera
 from patriot.geometry.outline import (
@@ -86,10 +90,18 @@ class VehicleOutlineConfig:
     finest camera) is not fitted, the boxes' pose stands: too few pixels to tell its heading,
     still less its front (8: on the parked validation scenarios rendered at a quarter of full
     size, the fits of vehicles under 8 px a metre name the wrong end on 5 to 30 % of their steps
-    and their tracks keep it on up to 29 % of the steps; from 8 on, none). ``max_fits_per_step`` (fits: searches
+    and their tracks keep it on up to 29 % of the steps; from 8 on, none). A vehicle seen at
+    ``small_min_px_per_m`` or more but under ``min_px_per_m`` is fitted all the same, and its fit
+    is taken only where it names the front by ``small_front_margin`` or more (else the boxes'
+    pose stands): on the parked validation scenarios at half and at a quarter of full size, the
+    fits of vehicles between 5 and 8 px a metre that named the wrong end, or an axis 10° or more
+    off, did so by margins up to 0.05, and those naming the right end within 5° by 0.08 to 0.41;
+    under 5 px a metre a fit named the wrong end by 0.2. ``max_fits_per_step`` (fits: searches
     from one start pose) and ``budget_s`` (wall seconds from the stage's start): a time step's
     vehicles are fitted largest outline first while both hold; a vehicle reached after either
-    ran out keeps the boxes' pose, marked ``outline="unrefined"`` (None: no bound)."""
+    ran out keeps the boxes' pose, marked ``outline="unrefined"`` (None: no bound).
+    ``axisless_gate``: the shift gate of a pose without an axis is at least half its class's
+    length less its width (:func:`shift_gate_m`)."""
 
     enabled: bool = True
     search_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.0, 2.0)  # the aircraft's schedule
@@ -98,6 +110,7 @@ class VehicleOutlineConfig:
     min_inlier_fraction: float = 0.4
     min_shift_gate_m: float = 0.5
     shift_gate_sigmas: float = 3.0
+    axisless_gate: bool = True
     max_turn_deg: float = 15.0
     axis_turns_deg: tuple[float, ...] = (0.0, -6.0, 6.0)
     sweep_step_deg: float = 30.0
@@ -107,12 +120,22 @@ class VehicleOutlineConfig:
     occluder_margin_px: int = 2
     covariance_inflation: float = 4.0
     min_px_per_m: float = 8.0  # chosen on the parked validation scenarios at a quarter size
+    small_min_px_per_m: float = 5.0
+    small_front_margin: float = 0.1
     max_fits_per_step: int | None = None
     budget_s: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.min_px_per_m) and self.min_px_per_m >= 0.0):
             raise PatriotError(f"vehicle outline: min_px_per_m must be >= 0, got {self.min_px_per_m}")
+        if not (math.isfinite(self.small_min_px_per_m) and self.small_min_px_per_m >= 0.0):
+            raise PatriotError(
+                f"vehicle outline: small_min_px_per_m must be >= 0, got {self.small_min_px_per_m}"
+            )
+        if not math.isfinite(self.small_front_margin):
+            raise PatriotError(
+                f"vehicle outline: small_front_margin must be finite, got {self.small_front_margin}"
+            )
         if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
             raise PatriotError(
                 f"vehicle outline: max_fits_per_step must be >= 0, got {self.max_fits_per_step}"
@@ -150,14 +173,32 @@ class VehicleOutlineFit:
 def shift_gate_m(pose: DeckPose, config: VehicleOutlineConfig) -> float:
     """How far (m) an outline fit may move from the boxes' position: ``shift_gate_sigmas`` × the
     larger σ of the pose's position covariance, at least ``min_shift_gate_m`` (a hull fitted to a
-    vehicle's boxes is off by up to a few decimetres on the validation scenario, whatever its σ)."""
+    vehicle's boxes is off by up to a few decimetres on the validation scenario, whatever its σ)
+    and, for a pose without an axis (``axisless_gate``), at least half its class's length less
+    its width (:func:`vehicle_footprint_m`: how far the centre of a body turned within its box
+    can lie from where the boxes put it)."""
+    floor = config.min_shift_gate_m
+    if config.axisless_gate and pose.yaw_deg is None:
+        length, width = vehicle_footprint_m(pose.class_name)
+        floor = max(floor, 0.5 * (length - width))
     if pose.covariance is None:
-        return config.min_shift_gate_m
+        return floor
     block = np.asarray(pose.covariance, dtype=float)[:2, :2]
     if not np.all(np.isfinite(block)):
-        return config.min_shift_gate_m
+        return floor
     sigma = math.sqrt(max(float(np.linalg.eigvalsh(block).max()), 0.0))
-    return max(config.min_shift_gate_m, config.shift_gate_sigmas * sigma)
+    return max(floor, config.shift_gate_sigmas * sigma)
+
+
+@lru_cache(maxsize=8)
+def vehicle_footprint_m(class_name: str) -> tuple[float, float]:
+    """(length, width) of a vehicle class, metres (its asset's size); (0, 0) for a class
+    without one."""
+    try:
+        vehicle = load_vehicle(class_name)
+    except PatriotError:
+        return 0.0, 0.0
+    return float(vehicle.length), float(vehicle.width)
 
 
 def start_headings(pose: DeckPose, config: VehicleOutlineConfig) -> list[float]:
@@ -343,7 +384,7 @@ def fit_vehicles(
             views.append(OutlineView(cameras[name], gradients[name], blocked))
         resolution[index] = pixels_per_metre(pose, [cameras[name] for name in names])
         counts[index] = outline_point_count(pose, views)
-        if resolution[index] < config.min_px_per_m:
+        if resolution[index] < min(config.min_px_per_m, config.small_min_px_per_m):
             small.append(index)
         else:
             candidates.append((index, counts[index], views))
@@ -363,6 +404,14 @@ def fit_vehicles(
     return VehicleWork(results, counts, resolution, tuple(small), tuple(sorted(unrefined)))
 
 
+def taken(result: VehicleOutlineFit, px_per_m: float, config: VehicleOutlineConfig) -> bool:
+    """Whether a vehicle's fit ``result`` sets its pose: from ``min_px_per_m`` pixels a metre on,
+    always; below, only where it names the front by ``small_front_margin`` or more."""
+    if px_per_m >= config.min_px_per_m:
+        return True
+    return result.fit is not None and result.front_evidence >= config.small_front_margin
+
+
 def refine_vehicles(
     poses: list[DeckPose],
     vehicle_classes: set[str] | frozenset[str] | dict[str, object],
@@ -379,7 +428,7 @@ def refine_vehicles(
     work = fit_vehicles(poses, vehicle_classes, images, cameras, config)
     out = []
     for index, pose in enumerate(poses):
-        if index in work.results:
+        if index in work.results and taken(work.results[index], work.px_per_m[index], config):
             pose = refined_pose(pose, work.results[index], config)
         elif index in work.unrefined:
             pose = replace(pose, outline="unrefined")
