@@ -209,3 +209,21 @@ def test_the_shared_task_is_abstract_and_each_task_gives_all_its_parts():
     assert inspect.isabstract(BottomUpTask)
     assert BottomUpTask.__abstractmethods__ == {"make_codecs", "encode", "decode", "copy_topdown"}
     assert not inspect.isabstract(PifPafTask) and not inspect.isabstract(HigherHRNetTask)
+
+
+def test_keypoint_networks_read_several_data_directories_as_one_set(toy, tmp_path):
+    """hrnet and pifpaf take several --data (synthetic and real images in the same batches): the
+    set they train on holds every directory's images, and the command records each directory."""
+    twice = ["--data", str(toy.root), str(toy.root), "--epochs", "1", "--batch-size", "2"]
+    twice += ["--max-steps", "1", "--no-val", "--no-progress", "--threads", "1"]
+    runs = {
+        "hrnet": ["--input-size", "64"],
+        "pifpaf": ["--input-size", "128", "--crop", "64"],
+    }
+    for model, extra in runs.items():
+        out = tmp_path / f"{model}.pt"
+        assert main(["train", model, *twice, *extra, "--out", str(out)]) == 0
+        checkpoint = load_checkpoint(out, model)
+        assert checkpoint.data["train"]["images"] == 2 * len(toy.images)
+        assert checkpoint.data["train"]["annotations"] == 2 * sum(len(a) for a in toy.annotations.values())
+        assert f"--data {toy.root} {toy.root} " in checkpoint.command

@@ -156,7 +156,8 @@ def test_new_train_options_are_one_line_errors_before_any_work(toy, tmp_path, ca
             str(tmp_path / "nowhere") + ": not a dataset directory",
         ),
         (["hrnet", *data, "--classes", "person,tractor"], "--classes: people only"),
-        (["hrnet", "--data", str(toy.root), str(toy.root)], "--data: one directory for hrnet"),
+        (["detector", "--data", str(toy.root), str(toy.root)], "--data: one directory for detector"),
+        (["hrnet", *data, "--val", str(toy.root), str(toy.root)], "--val: one directory for hrnet"),
         (
             ["people", *data, "--classes", "person,tractor", "--init", str(tmp_path / "wide.pt")],
             "its class fuel_truck is not among this run's classes",

@@ -17,6 +17,8 @@ MODEL is one of:
             box head shared). Validation: COCO box AP of each class, recall / false boxes / F1
             over a score ladder; each class's best-F1 score becomes its score threshold. Several
             --data (and --val) directories are read as one set.
+hrnet, higherhrnet, pifpaf and people read several --data directories as one set (each batch drawn
+from all of them: e.g. synthetic and real images mixed); --val is one directory but for people.
 
 Input: --data DIR (and optionally --val DIR) as written by `patriot synth` / `patriot render`:
 DIR/annotations.json (COCO keypoints), DIR/frames/..., DIR/cameras.json. Output: the checkpoint
@@ -60,6 +62,7 @@ DEFAULTS = {
 PEOPLE_CROP = 256  # default training window of the people detector (px)
 PEOPLE_EXTRA_CLASSES = ("tractor", "fuel_truck", "spotting_dolly")  # classes the people detector may add
 BOTTOM_UP = ("higherhrnet", "pifpaf")
+MULTI_DATA = ("hrnet", *BOTTOM_UP, "people")  # the models that read several --data as one set
 # pifpaf's backbones: (field stride, neck width). An HRNet's fields come straight from its stride-4
 # branch, and its neck is the top-down head's width (None) so that --init-backbone can fill it.
 PIFPAF_BACKBONES = {"shufflenet_v2_x1_0": (8, 256), "hrnet_w18_small_v2": (4, None)}
@@ -79,7 +82,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         required=True,
         metavar="DIR",
-        help="training dataset directory (people: one or more, read as one set)",
+        help="training dataset directory (hrnet, higherhrnet, pifpaf, people: one or more, read as one set)",
     )
     parser.add_argument(
         "--out",
@@ -293,7 +296,7 @@ def build_task(args: argparse.Namespace, size: int | None):
         return build_bottom_up_task(args, size)
     if args.model == "people":
         return build_people_task(args, size)
-    train_data = load_coco(args.data)
+    train_data = load_training_data(args.data)
     val_data = load_coco(args.val) if args.val else None
     if args.model == "detector":
         classes = detector_classes(train_data, args.init)
@@ -372,11 +375,13 @@ def build_bottom_up_task(args: argparse.Namespace, size: int):
     from patriot.training.tasks import aircraft_category_names
     from patriot.training.tasks_bottomup import HigherHRNetTask, PifPafTask
 
-    train_data = load_coco(args.data)
+    train_data = load_training_data(args.data)
     val_data = load_coco(args.val) if args.val else None
     classes = tuple(aircraft_category_names(train_data))
     if not classes:
-        raise PatriotError(f"{args.data}: no aircraft categories to train {args.model} on")
+        raise PatriotError(
+            f"{' '.join(map(str, as_list(args.data)))}: no aircraft categories to train {args.model} on"
+        )
     if args.model == "higherhrnet":
         config = HigherHRNetConfig(
             classes=classes,
@@ -409,18 +414,33 @@ def pifpaf_backbone(args: argparse.Namespace) -> str:
 
 
 def check_people_options(args: argparse.Namespace) -> None:
-    """Before any work: several --data / --val and --classes are the people detector's. Other
-    models get their one --data / --val back as a path."""
+    """Before any work: --classes and several --val are the people detector's, several --data
+    the :data:`MULTI_DATA` models'. The others get their one --data back as a path, every model
+    but people its one --val."""
     if args.model == "people":
         people_classes(args.classes)
         return
     if args.classes:
         raise PatriotError(f"--classes: people only ({args.model}'s classes come from its data)")
+    several = {"--data": ", ".join(MULTI_DATA), "--val": "people"}
     for flag, value in (("--data", args.data), ("--val", args.val)):
-        if value is not None and len(as_list(value)) > 1:
-            raise PatriotError(f"{flag}: one directory for {args.model} (several only for people)")
-    args.data = as_list(args.data)[0]
+        if (
+            value is not None
+            and len(as_list(value)) > 1
+            and not (flag == "--data" and args.model in MULTI_DATA)
+        ):
+            raise PatriotError(f"{flag}: one directory for {args.model} (several only for {several[flag]})")
+    args.data = as_list(args.data) if args.model in MULTI_DATA else as_list(args.data)[0]
     args.val = as_list(args.val)[0] if args.val else None
+
+
+def load_training_data(data):
+    """One --data directory or several (:data:`MULTI_DATA`) → one :class:`CocoSet`
+    (:func:`patriot.data.coco_dataset.concatenate_coco`: images renumbered in turn, categories
+    joined by name)."""
+    from patriot.data.coco_dataset import concatenate_coco, load_coco
+
+    return concatenate_coco([load_coco(root) for root in as_list(data)])
 
 
 def check_outputs(args: argparse.Namespace) -> None:
