@@ -9,7 +9,7 @@ bash scripts/setup.sh
 if ! .venv/bin/python -c "import bpy" >/dev/null 2>&1; then
   echo "test: installing bpy 4.5.15 (Blender as a module, ~370 MB) for the Blender back end's tests"
   .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps bpy==4.5.15 \
-    || echo "test: could not install bpy; the Blender back end's tests will be skipped"
+    || echo "test: could not install bpy; the Blender back end's tests will be skipped (failed under CI)"
 fi
 # The board's real-browser test drives Debian's Chromium (never a downloaded browser build).
 if [ ! -x /usr/bin/chromium ] && command -v apt-get >/dev/null && [ "$(id -u)" = 0 ]; then

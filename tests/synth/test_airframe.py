@@ -17,6 +17,7 @@ from patriot.synth.meshes import asset_mesh
 from patriot.synth.meshes.airframe import Airframe, draw_airframe
 from patriot.synth.scenario import load_scenario
 from patriot.synth.scene import pose_matrix
+from tests.blender import require_bpy
 from tests.egl import skip_without_egl
 
 # one parked F/A-18 in front of the island's pano_2 camera
@@ -132,7 +133,7 @@ def test_tie_downs_on_a_moving_aircraft_and_a_canopy_on_an_e2_are_refused():
 
 
 def test_the_blender_back_end_draws_the_same_perturbed_mesh():
-    pytest.importorskip("bpy")
+    require_bpy()
     from patriot.synth.blender_renderer import ship_mesh
 
     airframe = Airframe(1.03, 0.97, 1.02, ("wing_tanks",), True, True, True)

@@ -21,6 +21,7 @@ from patriot.synth.labeller import FrameLabeller
 from patriot.synth.meshes.airframe import Airframe
 from patriot.synth.scenario import Effects, Environment, Keyframe, ScenarioAsset
 from patriot.synth.scene import FIRST_ASSET_ID
+from tests.blender import require_bpy
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 HAS_BPY = bpy_available()
@@ -103,8 +104,7 @@ def test_render_with_blender_without_bpy_is_a_one_line_error(tmp_path, capsys, m
 @pytest.fixture
 def blender():
     """A Blender renderer for one test (bpy has one session per process, so no sharing)."""
-    if not HAS_BPY:
-        pytest.skip("bpy is not installed (pip install --no-deps bpy==4.5.15): Blender back end untested")
+    require_bpy()
     from patriot.synth.blender_renderer import BlenderRenderer
 
     with BlenderRenderer(samples=8) as renderer:
@@ -190,8 +190,7 @@ def test_render_scenario_with_blender_writes_the_labels_gl_writes(renderer, tmp_
     """The built-in scenario's first frame through pano_2 at 192×108, end to end through the CLI."""
     from patriot.io import read_json
 
-    if not HAS_BPY:
-        pytest.skip("bpy is not installed (pip install --no-deps bpy==4.5.15): Blender back end untested")
+    require_bpy()
 
     datasets = {}
     for name in ("gl", "blender"):
