@@ -87,6 +87,44 @@ def keypoint_ap(
     return {f"oks_{name}": round(float(stats[i]), 4) for i, name in enumerate(KEYPOINT_NAMES)}
 
 
+def best_oks(
+    data: CocoSet,
+    image_ids: Sequence[int],
+    results: list[dict[str, Any]],
+    sigmas: np.ndarray,
+    min_visible: int = 6,
+    category_ids: Sequence[int] | None = None,
+) -> list[float]:
+    """Each labelled instance's OKS with its best-matching keypoint result of its image and
+    category (0 where there is none), over the instances of ``category_ids`` (None: every
+    category) with at least ``min_visible`` visible keypoints (COCO v = 2), in annotation order: the OKS matrices pycocotools'
+    ``COCOeval.evaluate`` computes (``computeOks``, the same ``sigmas``, the 20 best-scored
+    results of an image). The AP thresholds start at OKS 0.5; this says how far below them a
+    network's keypoint sets lie."""
+    gt = ground_truth(data, image_ids, keypoints=True)
+    wanted = {
+        ann["id"]
+        for ann in gt.dataset["annotations"]
+        if sum(1 for v in ann["keypoints"][2::3] if v == 2) >= min_visible
+        and (category_ids is None or ann["category_id"] in category_ids)
+    }
+    best = {ann_id: 0.0 for ann_id in wanted}
+    if results:
+        with contextlib.redirect_stdout(io.StringIO()):
+            evaluator = COCOeval(gt, gt.loadRes(results), "keypoints")
+            evaluator.params.imgIds = sorted(gt.getImgIds())
+            evaluator.params.kpt_oks_sigmas = np.asarray(sigmas, dtype=float)
+            evaluator.evaluate()
+        for (image_id, category_id), ious in evaluator.ious.items():
+            if len(ious) == 0:
+                continue
+            for j, ann in enumerate(evaluator._gts[image_id, category_id]):
+                if ann["id"] in best:
+                    best[ann["id"]] = max(best[ann["id"]], float(np.max(np.asarray(ious)[:, j])))
+    order = [ann["id"] for ann in gt.dataset["annotations"] if ann["id"] in best]
+    return [round(best[ann_id], 4) for ann_id in order]
+
+
 def pixel_errors(errors: np.ndarray) -> dict[str, float | None]:
     """Median, 95th percentile and mean of keypoint pixel errors (visible keypoints only)."""
     errors = np.asarray(errors, dtype=float)
