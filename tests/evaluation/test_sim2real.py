@@ -32,6 +32,10 @@ TINY = [
     "hrnet",
     "--epochs",
     "1",
+    "--scratch-epochs",
+    "1",
+    "--mix-scenes",
+    "1",
     "--threads",
     "1",
     "--quiet",
@@ -50,7 +54,7 @@ def tiny_run(tmp_path_factory):
 
 def test_tiny_run_writes_report_metrics_and_plots(tiny_run):
     metrics = json.loads((tiny_run / "metrics.json").read_text())
-    assert set(metrics["regimes"]) == {"synthetic", "real", "synthetic+real"}
+    assert set(metrics["regimes"]) == {"synthetic", "real", "synthetic+real", "synthetic+real-mixed"}
     for row in metrics["regimes"].values():
         assert 0.0 <= row["oks_ap"] <= 1.0
         assert 0.0 <= row["in_spec_pct"] <= 100.0
@@ -83,9 +87,31 @@ def test_tiny_run_writes_report_metrics_and_plots(tiny_run):
         assert set(outcome) == {"refined", "scaled", "mismatch", "unrefined", "no_fit"}
         assert outcome["refined"] + outcome["mismatch"] + outcome["unrefined"] + outcome["no_fit"] > 0
         assert outcome["scaled"] <= outcome["refined"]
-    # the two regimes that train are real checkpoints in DIR; synthetic is the shipped file
+    # the three regimes that train are real checkpoints in DIR; synthetic is the shipped file
     assert (tiny_run / "train" / "hrnet-real.pt").is_file()
     assert (tiny_run / "train" / "hrnet-synthetic_plus_real.pt").is_file()
+    assert (tiny_run / "train" / "hrnet-synthetic_plus_real-mixed.pt").is_file()
+    # the mixed regime trained on the real set and the synthetic mix as one set
+    log = [
+        json.loads(line)
+        for line in (tiny_run / "train" / "hrnet-synthetic_plus_real-mixed.pt.log.jsonl").open()
+    ]
+    command = log[0]["command"]
+    assert str(tiny_run / "data" / "real" / "train") in command
+    assert str(tiny_run / "data" / "synthetic_mix" / "train") in command
+    mix = json.loads((tiny_run / "data" / "synthetic_mix" / "train" / "annotations.json").read_text())
+    assert mix["info"]["renderer"] == "gl" and mix["images"]
+    # each regime's training size comes from its log: the shipped weights' runs, and the runs here
+    training = metrics["training"]["hrnet"]
+    assert training["synthetic"]["steps"] > 1000 and training["synthetic"]["log"] == "hrnet.log.jsonl"
+    for regime in ("real", "synthetic+real", "synthetic+real-mixed"):
+        assert (
+            training[regime]["runs"] == 1
+            and training[regime]["steps"] >= 1
+            and training[regime]["epochs"] == 1
+        )
+    assert training["real"]["init"] is None and training["synthetic+real"]["init"].endswith("hrnet.pt")
+    assert "## Training" in report and "| hrnet | real | " in report
 
 
 def test_a_rerun_resumes_without_redoing_any_stage(tiny_run, capsys):
@@ -93,7 +119,8 @@ def test_a_rerun_resumes_without_redoing_any_stage(tiny_run, capsys):
     assert main(["experiment", "sim2real", "--out", str(tiny_run), *TINY]) == 0
     err = capsys.readouterr().err
     assert "rendering the" not in err and "training hrnet" not in err and "scoring hrnet" not in err
-    assert err.count("(done)") == 3 + 2 + 6  # real set, two clips, two trainings, 3 regimes × 2 clips
+    # real set, synthetic mix, two clips, three trainings, 4 regimes × 2 clips
+    assert err.count("(done)") == 4 + 3 + 8
     assert (tiny_run / "train" / "hrnet-real.pt").stat().st_mtime_ns == before
 
 
@@ -130,6 +157,78 @@ def test_keypoint_scores_of_the_truth_itself_are_perfect(tmp_path):
     assert all(c == 1.0 for c in scores["confidences"])
 
 
+def _coco_oks(truth: np.ndarray, estimate: np.ndarray, area: float, sigmas: np.ndarray) -> float:
+    """COCO's object keypoint similarity, written out from its definition
+    (cocodataset.org/#keypoints-eval): the mean over the labelled keypoints (v > 0) of
+    exp(-d² / (2 s² κ²)), s² the object's area, κ = 2σ."""
+    labelled = truth[:, 2] > 0
+    d2 = ((truth[:, :2] - estimate) ** 2).sum(axis=1)
+    return float(np.exp(-d2 / (2 * area * (2 * sigmas) ** 2))[labelled].mean())
+
+
+def test_keypoint_scores_follow_the_oks_definition_for_offset_and_incomplete_sets(tmp_path):
+    """Keypoint sets made from the clip's labels, each moved sideways by the offset that puts its
+    OKS at 0.57 (the definition, solved with SciPy's brentq): OKS AP 0.2 (matched at the 0.50 and
+    0.55 thresholds only), every aircraft's best OKS 0.57. Then unmoved sets lacking three
+    labelled keypoints each, as a bottom-up network's do (confidence 0): a lacking keypoint counts
+    as a miss, so each best OKS is the definition's with those keypoints at (0, 0)."""
+    from scipy.optimize import brentq
+
+    from patriot.assets import load_aircraft
+    from patriot.data.coco_dataset import load_coco
+    from patriot.synth.dataset import RenderOptions, render_scenario
+
+    out = tmp_path / "clip"
+    render_scenario(clip_scenario(real=False), out, RenderOptions(0.2, ["pano_2"], 2, progress=False))
+    data = load_coco(out)
+    sigmas = np.asarray(load_aircraft("fa18").sigmas)
+    aircraft = ("fa18", "e2", "mh60")
+    labels = [
+        (info, ann, np.reshape(ann["keypoints"], (-1, 3)).astype(float))
+        for image_id, info in sorted(data.images.items())
+        for ann in data.annotations[image_id]
+        if data.categories[ann["category_id"]]["name"] in aircraft
+    ]
+    assert sum(1 for *_, t in labels if (t[:, 2] == 2).sum() >= 6) >= 3
+
+    def scored(make):
+        estimates: dict[int, list[Keypoints]] = {}
+        for info, ann, truth in labels:
+            xy, confidence = make(ann, truth)
+            name = data.categories[ann["category_id"]]["name"]
+            estimates.setdefault(int(info["frame"]), []).append(
+                Keypoints(info["camera"], name, xy, confidence)
+            )
+        return keypoint_scores(out, estimates)
+
+    def shifted(ann, truth):
+        def oks_at(dx):
+            return _coco_oks(truth, truth[:, :2] + [dx, 0.0], ann["area"], sigmas) - 0.57
+
+        dx = brentq(oks_at, 0.0, 1e3)
+        return truth[:, :2] + [dx, 0.0], np.ones(len(truth))
+
+    scores = scored(shifted)
+    assert scores["oks_ap50"] == pytest.approx(1.0) and scores["oks_ap"] == pytest.approx(0.2)
+    # 1e-3: brentq's root to its default xtol, and pycocotools' eps in the area
+    np.testing.assert_allclose(scores["oks_best"], 0.57, atol=1e-3)
+    assert scores["oks_median"] == pytest.approx(0.57, abs=1e-3)
+
+    lacking = {}
+
+    def incomplete(ann, truth):
+        confidence = (truth[:, 2] > 0).astype(float)
+        confidence[np.flatnonzero(truth[:, 2] > 0)[:3]] = 0.0
+        xy = np.where(confidence[:, None] > 0, truth[:, :2], 0.0)
+        lacking[ann["id"]] = _coco_oks(truth, xy, ann["area"], sigmas)
+        return xy, confidence
+
+    scores = scored(incomplete)
+    expected = [lacking[ann["id"]] for _, ann, t in labels if (t[:, 2] == 2).sum() >= 6]
+    np.testing.assert_allclose(scores["oks_best"], expected, atol=1e-4)  # best_oks rounds to 4 decimals
+    assert max(expected) < 0.95  # three keypoints of ≤ 17 missed
+
+
 def _scores(ap: dict[str, float], spec_real: dict[str, float], spec_synth: dict[str, float]) -> dict:
     def record(ap_value, spec, yaw):
         row = {"in_spec_pct": spec, "angle_median_deg": yaw}
@@ -145,21 +244,24 @@ def _scores(ap: dict[str, float], spec_real: dict[str, float], spec_synth: dict[
 
 
 def test_targets_are_met_only_when_the_numbers_say_so():
-    ap = {"synthetic": 0.5, "real": 0.3, "synthetic+real": 0.6}
+    # the mixed regime beats every other, but the targets compare synthetic+real with the other two
+    mixed = "synthetic+real-mixed"
+    ap = {"synthetic": 0.5, "real": 0.3, "synthetic+real": 0.6, mixed: 0.9}
     good = targets(
         _scores(
             ap,
-            {"synthetic": 50, "real": 20, "synthetic+real": 70},
-            {"synthetic": 58, "real": 10, "synthetic+real": 72},
+            {"synthetic": 50, "real": 20, "synthetic+real": 70, mixed: 95},
+            {"synthetic": 58, "real": 10, "synthetic+real": 72, mixed: 96},
         ),
         ("hrnet",),
     )
     assert [t["met"] for t in good] == [True, True, True, True]
+    assert mixed not in good[0]["detail"] and mixed in good[3]["detail"]
     bad = targets(
         _scores(
             {**ap, "real": 0.7},
-            {"synthetic": 40, "real": 20, "synthetic+real": 60},
-            {"synthetic": 51, "real": 10, "synthetic+real": 64},
+            {"synthetic": 40, "real": 20, "synthetic+real": 60, mixed: 95},
+            {"synthetic": 51, "real": 10, "synthetic+real": 64, mixed: 96},
         ),
         ("hrnet",),
     )

@@ -1,5 +1,5 @@
 """The synthetic-vs-real training experiment: a photoreal "real" stand-in domain, the keypoint
-networks trained three ways, scored on a held-out "real" test clip and its synthetic twin.
+networks trained four ways, scored on a held-out "real" test clip and its synthetic twin.
 
   patriot experiment sim2real --out DIR
 
@@ -9,23 +9,30 @@ whose options changed is done again with every stage after it):
                                (blender-fast: 4 samples, denoised; weathered paint, puddles) with
                                perturbed airframes (part scales 2-4 % off, stores, antennas,
                                chocks) and random camera effects; or --real-data DIR instead
+  DIR/data/synthetic_mix/train --mix-scenes random scenes through the OpenGL renderer, nominal
+                               airframes (data D's generator), for the mixed regime
   DIR/data/real_test           the "real" test clip: synth/scenarios/sim2real/clip.json (three
                                aircraft, crew, a tractor) in Cycles, perturbed airframes, a
                                noisier, blurred, JPEG-compressed camera
   DIR/data/synthetic_test      the same clip through the OpenGL renderer, nominal airframes
-  DIR/train/NETWORK-REGIME.pt  real: from scratch on the real set; synthetic+real: the shipped
-                               weights (trained on synthetic data only: the synthetic regime)
-                               fine-tuned on it (patriot train --init)
+  DIR/train/NETWORK-REGIME.pt  real: from scratch on the real set (--scratch-epochs);
+                               synthetic+real: the shipped weights (trained on synthetic data
+                               only: the synthetic regime) fine-tuned on it (patriot train
+                               --init, --epochs); synthetic+real-mixed: the shipped weights
+                               fine-tuned on the real set and the synthetic mix in the same
+                               batches (patriot train --data REAL MIX --init, --epochs)
   DIR/scores/CLIP/*.json       per clip, network and regime: keypoint OKS AP, pixel errors,
                                detections per image and their confidence, pose rows without the
                                outline refinement, with it on the nominal mesh and on the true one
   DIR/report.md, DIR/metrics.json ({"regimes": {"synthetic": {"oks_ap", "in_spec_pct", ...},
-                               "real": ..., "synthetic+real": ...}, "targets": [...]}), DIR/plots/
+                               "real": ..., "synthetic+real": ..., "synthetic+real-mixed": ...},
+                               "training": {...}, "targets": [...]}), DIR/plots/
 An existing DIR is used only when it is empty or a PATRIOT output; any other is refused unless
 --force. Needs bpy for the Cycles renders (pip install --no-deps bpy==4.5.15).
 
-The defaults are small, for a CPU (about 40 min on two cores): 20 scenes × 3 cameras of real
-training images at scale 0.3, a 10-frame × 2-camera test clip, 6 epochs. The full size of the
+The defaults are small, for a CPU: 20 scenes × 3 cameras of real training images at scale 0.3
+(the Cycles renders: about 25 min on two cores), a 10-frame × 2-camera test clip, 6 epochs of
+fine-tuning and 20 from scratch. The full size of the
 prototype's experiment is about a tenth of the synthetic set, e.g. --real-scenes 115 (≈ 340
 images beside data D's 3429) --scale 0.5 --epochs 30 --test-frames 0 (every frame).
 
@@ -107,7 +114,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=sorted(NETWORKS),
         help="keypoint networks, the first one's numbers head metrics.json (default hrnet pifpaf)",
     )
-    parser.add_argument("--epochs", type=int, default=d.epochs, help=f"training epochs (default {d.epochs})")
+    parser.add_argument(
+        "--epochs",
+        type=int,
+        default=d.epochs,
+        help=f"epochs of the fine-tuning regimes, synthetic+real and the mixed one (default {d.epochs})",
+    )
+    parser.add_argument(
+        "--scratch-epochs",
+        type=int,
+        default=d.scratch_epochs,
+        help=f"epochs of the real regime, from scratch (default {d.scratch_epochs})",
+    )
+    parser.add_argument(
+        "--mix-scenes",
+        type=int,
+        default=d.mix_scenes,
+        metavar="N",
+        help="random scenes of the synthetic images the mixed regime trains on beside the real set, "
+        f"× --cameras-per-scene (default {d.mix_scenes})",
+    )
     parser.add_argument(
         "--scratch-lr",
         type=float,
@@ -155,6 +181,8 @@ def run(args: argparse.Namespace) -> int:
         test_cameras=tuple(args.test_cameras),
         networks=tuple(dict.fromkeys(args.networks)),
         epochs=args.epochs,
+        scratch_epochs=args.scratch_epochs,
+        mix_scenes=args.mix_scenes,
         scratch_lr=args.scratch_lr,
         finetune_lr=args.finetune_lr,
         warmup_steps=args.warmup_steps,

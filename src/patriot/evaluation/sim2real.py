@@ -9,14 +9,18 @@ camera effects. The stages, each kept in ``DIR`` so that a rerun resumes after t
 1. ``DIR/data/real/{train,val}``: the "real" training set, ``patriot synth --renderer
    blender-fast --perturb-airframes`` (or a COCO keypoints dataset given instead, e.g. footage
    labelled in CVAT or Label Studio and brought in by ``patriot import``);
+   ``DIR/data/synthetic_mix/train``: synthetic images to mix with it, ``patriot synth`` (the
+   OpenGL renderer, nominal airframes: the generator of data D, other scenes);
 2. ``DIR/data/real_test``: the held-out "real" test clip, the scripted scenario
    ``synth/scenarios/sim2real/clip.json`` (three aircraft, one passing another, crew, a tractor)
    rendered in Cycles with its perturbed airframes and :data:`REAL_CAMERA_EFFECTS`;
    ``DIR/data/synthetic_test``: the same clip through the OpenGL renderer with nominal airframes
    and the scenario's own effects (the synthetic domain the shipped networks were trained in);
-3. ``DIR/train/<network>-<regime>.pt``: each network trained three ways — ``synthetic`` (the
-   shipped weights, trained on synthetic data D only), ``real`` (from scratch on the real set) and
-   ``synthetic+real`` (the shipped weights fine-tuned on the real set, ``patriot train --init``);
+3. ``DIR/train/<network>-<regime>.pt``: each network trained four ways — ``synthetic`` (the
+   shipped weights, trained on synthetic data D only), ``real`` (from scratch on the real set,
+   ``scratch_epochs``), ``synthetic+real`` (the shipped weights fine-tuned on the real set,
+   ``patriot train --init``) and ``synthetic+real-mixed`` (the shipped weights fine-tuned on the
+   real set and the synthetic mix together, every batch drawn from both);
 4. ``DIR/scores/<clip>/<network>-<regime>.json``: each trained network's pipeline on each test
    clip: keypoint OKS AP (pycocotools, the keypoint file's sigmas) and pixel errors of its
    keypoints, its detections per image and their confidence, and the pose rows without the
@@ -44,7 +48,11 @@ from patriot.errors import PatriotError
 from patriot.io import read_json, write_json
 from patriot.outputs import OutputDir, mark_output_dir, prepare_output_dir
 
-REGIMES = ("synthetic", "real", "synthetic+real")
+REGIMES = ("synthetic", "real", "synthetic+real", "synthetic+real-mixed")
+FINE_TUNED = ("synthetic+real", "synthetic+real-mixed")  # the regimes that start from the shipped weights
+MIX_SEED_OFFSET = 1000  # the synthetic mix's scenes: seed + this, so none is a real scene's twin
+# what a score record holds: a stage scored by older code is scored again
+SCORING = {"keypoints": ["oks_ap", "oks_ap50", "oks_median", "detections"], "version": 2}
 CLIPS = ("real_test", "synthetic_test")
 # Camera effects of the "real" test clip: a noisier sensor, a little motion blur, under-exposure
 # and stronger JPEG than the synthetic clip's (the scenario's own: noise 2, JPEG 90)
@@ -99,7 +107,9 @@ class Sim2RealConfig:
     test_frames: int | None = 10
     test_cameras: tuple[str, ...] = ("pano_1", "pano_2")
     networks: tuple[str, ...] = ("hrnet", "pifpaf")
-    epochs: int = 6
+    epochs: int = 6  # the fine-tuning regimes'
+    scratch_epochs: int = 20  # the real regime's, from scratch
+    mix_scenes: int = 20  # random scenes of the synthetic mix (× cameras_per_scene images)
     scratch_lr: float = 1e-3
     finetune_lr: float = 3e-4
     warmup_steps: int = 5
@@ -123,6 +133,10 @@ class Sim2RealConfig:
             raise PatriotError(f"--test-frames must be at least 2, got {self.test_frames}")
         if self.epochs < 1:
             raise PatriotError(f"--epochs must be at least 1, got {self.epochs}")
+        if self.scratch_epochs < 1:
+            raise PatriotError(f"--scratch-epochs must be at least 1, got {self.scratch_epochs}")
+        if self.mix_scenes < 1:
+            raise PatriotError(f"--mix-scenes must be at least 1, got {self.mix_scenes}")
         for name, lr in (("--scratch-lr", self.scratch_lr), ("--finetune-lr", self.finetune_lr)):
             if not (math.isfinite(lr) and lr > 0):
                 raise PatriotError(f"{name} must be a positive number, got {lr}")
@@ -237,6 +251,16 @@ class Experiment:
             "renderer": c.renderer,
         }
 
+    def mix_key(self) -> dict[str, Any]:
+        c = self.config
+        return {
+            "scenes": c.mix_scenes,
+            "cameras_per_scene": c.cameras_per_scene,
+            "scale": c.scale,
+            "seed": c.seed + MIX_SEED_OFFSET,
+            "renderer": "gl",
+        }
+
     def clip_key(self, clip: str) -> dict[str, Any]:
         c = self.config
         return {
@@ -253,25 +277,29 @@ class Experiment:
         c = self.config
         if regime == "synthetic":
             return {"network": network, "weights": NETWORKS[network].shipped}
-        return {
+        key = {
             "network": network,
             "regime": regime,
             "data": self.real_key(),
-            "epochs": c.epochs,
-            "lr": c.finetune_lr if regime == "synthetic+real" else c.scratch_lr,
+            "epochs": c.epochs if regime in FINE_TUNED else c.scratch_epochs,
+            "lr": c.finetune_lr if regime in FINE_TUNED else c.scratch_lr,
             "warmup_steps": c.warmup_steps,
             "seed": c.seed,
             "recipe": asdict(NETWORKS[network]),
         }
+        if regime == "synthetic+real-mixed":
+            key["mix"] = self.mix_key()
+        return key
 
     def run(self) -> tuple[dict[str, dict[str, dict[str, Any]]], dict[str, Any]]:
         """Every stage (those done with the same inputs skipped); returns the scores per clip,
         network and regime, and the datasets' summary (what the report is written from)."""
         mark_output_dir(self.target)
         train_dir, val_dir = self.real_data()
+        mix_dir = self.synthetic_mix()
         clips = {clip: self.test_clip(clip) for clip in CLIPS}
         checkpoints = {
-            (network, regime): self.trained(network, regime, train_dir, val_dir)
+            (network, regime): self.trained(network, regime, train_dir, val_dir, mix_dir)
             for network in self.config.networks
             for regime in REGIMES
         }
@@ -281,7 +309,12 @@ class Experiment:
                 scores.setdefault(clip, {}).setdefault(network, {})[regime] = self.scored(
                     clip, clip_dir, network, regime, checkpoint
                 )
-        return scores, self.dataset_summary(train_dir, val_dir)
+        summary = self.dataset_summary(train_dir, val_dir, mix_dir)
+        summary["training"] = {
+            network: {regime: training_summary(checkpoints[(network, regime)]) for regime in REGIMES}
+            for network in self.config.networks
+        }
+        return scores, summary
 
     # --------------------------------------------------------------------------------- stage 1, 2
 
@@ -316,6 +349,34 @@ class Experiment:
             say(f"[1/5] real training set: {out} (done)")
         return out / "train", out / "val"
 
+    def synthetic_mix(self) -> Path:
+        """The synthetic images the mixed regime trains on beside the real set: ``patriot synth``
+        with the OpenGL renderer and nominal airframes (data D's generator), its own scenes."""
+        c = self.config
+        out = self.root / "data" / "synthetic_mix"
+        key = self.mix_key()
+        if self.stages.done("synthetic_mix", key):
+            say(f"[1/5] synthetic mix: {out} (done)")
+            return out / "train"
+        from patriot.synth.randomize import SynthOptions, synthesize
+
+        say(
+            f"[1/5] rendering the synthetic mix: {c.mix_scenes} scenes × ≤ {c.cameras_per_scene} cameras with gl"
+        )
+        options = SynthOptions(
+            scenes=c.mix_scenes,
+            seed=key["seed"],
+            val_fraction=0.0,
+            scale=c.scale,
+            max_burst=1,
+            cameras_per_scene=c.cameras_per_scene,
+            renderer="gl",
+            progress=c.progress,
+        )
+        synthesize(prepare_output_dir(out, "synth", force=True), options)
+        self.stages.mark("synthetic_mix", key)
+        return out / "train"
+
     def test_clip(self, clip: str) -> Path:
         from patriot.synth.dataset import RenderOptions, render_scenario
         from patriot.synth.scenario import Effects
@@ -342,7 +403,9 @@ class Experiment:
 
     # ------------------------------------------------------------------------------------ stage 3
 
-    def trained(self, network: str, regime: str, train_dir: Path, val_dir: Path | None) -> Path:
+    def trained(
+        self, network: str, regime: str, train_dir: Path, val_dir: Path | None, mix_dir: Path
+    ) -> Path:
         from patriot.pipelines.weights import weights_dir
 
         recipe = NETWORKS[network]
@@ -358,15 +421,16 @@ class Experiment:
         if not self.stages.done(f"train/{name}.started", key):  # other inputs: start afresh
             checkpoint.unlink(missing_ok=True)
             self.stages.mark(f"train/{name}.started", key)
+        data = [str(train_dir), str(mix_dir)] if regime == "synthetic+real-mixed" else [str(train_dir)]
         args = [
             "train",
             recipe.model,
             "--data",
-            str(train_dir),
+            *data,
             "--out",
             str(checkpoint),
             "--epochs",
-            str(c.epochs),
+            str(key["epochs"]),
             "--batch-size",
             str(recipe.batch_size),
             "--lr",
@@ -383,7 +447,7 @@ class Experiment:
             *recipe.extra,
         ]
         args += ["--val", str(val_dir)] if val_dir is not None else ["--no-val"]
-        if regime == "synthetic+real":
+        if regime in FINE_TUNED:
             args += ["--init", str(weights_dir() / recipe.shipped)]
         if c.threads:
             args += ["--threads", str(c.threads)]
@@ -407,6 +471,7 @@ class Experiment:
             "clip": self.clip_key(clip),
             "train": self.train_key(network, regime),
             "seed": self.config.seed,
+            "scoring": SCORING,
         }
         if self.stages.done(f"scores/{name}", key) and path.is_file():
             say(f"[4/5] {name}: (done)")
@@ -419,7 +484,7 @@ class Experiment:
         self.stages.mark(f"scores/{name}", key)
         return record
 
-    def dataset_summary(self, train_dir: Path, val_dir: Path | None) -> dict[str, Any]:
+    def dataset_summary(self, train_dir: Path, val_dir: Path | None, mix_dir: Path) -> dict[str, Any]:
         def count(root: Path | None) -> dict[str, int] | None:
             if root is None:
                 return None
@@ -433,6 +498,7 @@ class Experiment:
         return {
             "real_train": {"dir": where(train_dir), **(count(train_dir) or {})},
             "real_val": None if val_dir is None else {"dir": where(val_dir), **(count(val_dir) or {})},
+            "synthetic_mix": {"dir": where(mix_dir), **(count(mix_dir) or {})},
             **{
                 clip: {"dir": where(self.root / "data" / clip), **(count(self.root / "data" / clip) or {})}
                 for clip in CLIPS
@@ -517,12 +583,14 @@ def outline_outcomes(fused: list) -> dict[str, int]:
 
 def keypoint_scores(clip_dir: Path, keypoints: dict[int, list]) -> dict[str, Any]:
     """OKS AP (pycocotools, the aircraft keypoint file's sigmas) of a run's aircraft keypoint sets
-    against the clip's COCO labels, each set scored by the mean confidence of its found keypoints;
-    and per image the number of sets and the truth aircraft (≥ 6 visible keypoints), with every
-    set's score (the detections-and-confidence figure)."""
+    against the clip's COCO labels, each set scored by the mean confidence of its found keypoints
+    (a keypoint the set lacks is at (0, 0), as COCO scores it: a miss); each truth aircraft's OKS
+    with its best set (``oks_best``, its median ``oks_median``; :func:`best_oks`); and per image
+    the number of sets and the truth aircraft (≥ 6 visible keypoints), with every set's score (the
+    detections-and-confidence figure)."""
     from patriot.assets import aircraft_classes, load_aircraft
     from patriot.data.coco_dataset import load_coco
-    from patriot.evaluation.coco_scores import keypoint_ap
+    from patriot.evaluation.coco_scores import best_oks, keypoint_ap
 
     data = load_coco(clip_dir)
     aircraft = set(aircraft_classes())
@@ -559,12 +627,16 @@ def keypoint_scores(clip_dir: Path, keypoints: dict[int, list]) -> dict[str, Any
     }
     sigmas = load_aircraft("fa18").sigmas
     ap = keypoint_ap(data, sorted(data.images), results, sigmas)
+    aircraft_ids = [k for k, c in data.categories.items() if c["name"] in aircraft]
+    oks = best_oks(data, sorted(data.images), results, sigmas, min_visible=6, category_ids=aircraft_ids)
     counts = [len(per_image[i]) for i in sorted(per_image)]
     truths = [truth_per_image.get(i, 0) for i in sorted(per_image)]
     scores = [s for i in sorted(per_image) for s in per_image[i]]
     return {
         "oks_ap": ap["oks_AP"],
         "oks_ap50": ap["oks_AP50"],
+        "oks_median": round(float(np.median(oks)), 4) if oks else None,
+        "oks_best": oks,
         "images": len(counts),
         "detections_per_image": round(float(np.mean(counts)), 3) if counts else None,
         "truth_aircraft_per_image": round(float(np.mean(truths)), 3) if truths else None,
@@ -581,3 +653,46 @@ def run_experiment(
     """Run (or resume) the experiment's stages, training through ``train`` (the ``patriot train``
     verb: its arguments → its exit status); returns :meth:`Experiment.run`'s scores and datasets."""
     return Experiment(config, train).run()
+
+
+def training_summary(checkpoint: Path) -> dict[str, Any] | None:
+    """How big the training behind ``checkpoint`` was, from its log (``CKPT.log.jsonl``; the
+    shipped weights' ``weights/<name>.log.jsonl``, every run that made them in turn): finished
+    runs, their optimizer steps and epochs summed, the last run's batch size and peak lr, the
+    first and last logged training loss, and the last validation's OKS AP and median pixel error.
+    None when there is no log."""
+    from patriot.io import read_jsonl
+    from patriot.training.engine import log_path
+
+    checkpoint = Path(checkpoint)
+    path = log_path(checkpoint)
+    if not path.is_file():
+        path = checkpoint.with_suffix(".log.jsonl")  # a shipped file's log
+    if not path.is_file():
+        return None
+    events = list(read_jsonl(path))
+    starts = [e for e in events if e.get("event") == "start"]
+    done = [e for e in events if e.get("event") == "done"]
+    losses = [e["loss"] for e in events if "loss" in e and "event" not in e]
+    config = starts[-1]["config"] if starts else {}
+    # a resumed run logs "start" again: its epochs count once, from the start before its "done"
+    epochs, last_start = 0, None
+    for event in events:
+        if event.get("event") == "start":
+            last_start = event
+        elif event.get("event") == "done" and last_start is not None:
+            epochs += int(last_start["config"]["epochs"])
+    metrics = done[-1].get("metrics", {}) if done else {}
+    return {
+        "log": path.name,
+        "runs": len(done),
+        "steps": sum(int(e["step"]) for e in done),
+        "epochs": epochs,
+        "batch_size": config.get("batch_size"),
+        "lr": config.get("lr"),
+        "init": config.get("init"),
+        "loss_first": round(float(losses[0]), 4) if losses else None,
+        "loss_last": round(float(losses[-1]), 4) if losses else None,
+        "val_oks_ap": metrics.get("oks_AP"),
+        "val_px_median": metrics.get("px_median"),
+    }

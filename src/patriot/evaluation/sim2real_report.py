@@ -5,7 +5,8 @@
 
     {"primary_network": "hrnet", "clip": "real_test",
      "regimes": {"synthetic": {"oks_ap", "in_spec_pct", "px_median", "networks": {...}}, "real": ...,
-                 "synthetic+real": ...},
+                 "synthetic+real": ..., "synthetic+real-mixed": ...},
+     "training": {network: {regime: {"steps", "epochs", "lr", ...}}},
      "targets": [{"target", "met", "detail"}], "datasets": {...}, "options": {...}}
 
 A regime's ``oks_ap`` and ``in_spec_pct`` are the primary network's (the first of ``--networks``)
@@ -27,6 +28,7 @@ from patriot.evaluation.plots import COLOURS, save_figure
 from patriot.evaluation.sim2real import CLIPS, IN_SPEC, REGIMES, Sim2RealConfig
 from patriot.io import atomic_open, write_json
 
+TARGET_REGIMES = ("synthetic", "real", "synthetic+real")  # the three the targets compare
 POSE_ROWS = {
     "keypoints": "keypoints only",
     "outline_nominal": "+ outline, nominal mesh",
@@ -51,6 +53,7 @@ def regime_summary(scores: dict[str, dict[str, dict[str, Any]]], network: str, r
         out[clip] = {
             "oks_ap": keypoints["oks_ap"],
             "oks_ap50": keypoints["oks_ap50"],
+            "oks_median": keypoints.get("oks_median"),
             "px_median": record["px"]["median_px"],
             "px_p95": record["px"]["p95_px"],
             "detections_per_image": keypoints["detections_per_image"],
@@ -65,10 +68,11 @@ def targets(scores: dict[str, dict[str, dict[str, Any]]], networks: tuple[str, .
     """The experiment's targets, each stated as met or not with the numbers behind it."""
     found = []
     for network in networks:
-        real = {r: scores["real_test"][network][r] for r in REGIMES}
-        synthetic = {r: scores["synthetic_test"][network][r] for r in REGIMES}
-        ap = {r: real[r]["keypoints"]["oks_ap"] for r in REGIMES}
-        spec = {r: real[r]["poses"]["outline_nominal"]["in_spec_pct"] or 0.0 for r in REGIMES}
+        regimes = [r for r in REGIMES if r in scores["real_test"][network]]
+        real = {r: scores["real_test"][network][r] for r in regimes}
+        synthetic = {r: scores["synthetic_test"][network][r] for r in regimes}
+        ap = {r: real[r]["keypoints"]["oks_ap"] for r in regimes}
+        spec = {r: real[r]["poses"]["outline_nominal"]["in_spec_pct"] or 0.0 for r in regimes}
         best_ap = ap["synthetic+real"] > max(ap["synthetic"], ap["real"])
         best_spec = spec["synthetic+real"] > max(spec["synthetic"], spec["real"])
         found.append(
@@ -76,9 +80,9 @@ def targets(scores: dict[str, dict[str, dict[str, Any]]], networks: tuple[str, .
                 "target": f"{network}: synthetic+real beats both others on the real clip in OKS AP and in-spec share",
                 "met": bool(best_ap and best_spec),
                 "detail": "OKS AP "
-                + ", ".join(f"{r} {ap[r]:.3f}" for r in REGIMES)
+                + ", ".join(f"{r} {ap[r]:.3f}" for r in TARGET_REGIMES)
                 + "; in spec "
-                + ", ".join(f"{r} {spec[r]:.1f} %" for r in REGIMES),
+                + ", ".join(f"{r} {spec[r]:.1f} %" for r in TARGET_REGIMES),
             }
         )
         for regime, limit in (("synthetic", 10.0), ("synthetic+real", 3.0)):
@@ -94,7 +98,7 @@ def targets(scores: dict[str, dict[str, dict[str, Any]]], networks: tuple[str, .
             )
         rows = []
         met = True
-        for regime in REGIMES:
+        for regime in regimes:
             outcome = real[regime].get("outline", {}).get("outline_nominal")
             poses = real[regime]["poses"]
             plain, nominal = poses["keypoints"], poses["outline_nominal"]
@@ -164,7 +168,7 @@ def plot_detections(path: Path, scores: dict[str, dict[str, dict[str, Any]]], ne
 
 def plot_in_spec(path: Path, scores: dict[str, dict[str, dict[str, Any]]], network: str) -> None:
     """In-spec share per regime and pose row, on both clips."""
-    figure = Figure(figsize=(9, 3.6))
+    figure = Figure(figsize=(11, 3.6))
     axes = figure.subplots(1, 2, sharey=True)
     for ax, clip in zip(axes, CLIPS, strict=True):
         rows = [r for r in POSE_ROWS if r in scores[clip][network]["synthetic"]["poses"]]
@@ -172,7 +176,7 @@ def plot_in_spec(path: Path, scores: dict[str, dict[str, dict[str, Any]]], netwo
         for j, row in enumerate(rows):
             values = [scores[clip][network][r]["poses"][row]["in_spec_pct"] or 0.0 for r in REGIMES]
             ax.bar(np.arange(len(REGIMES)) + j * width, values, width, color=COLOURS[j], label=POSE_ROWS[row])
-        ax.set_xticks(np.arange(len(REGIMES)) + width * (len(rows) - 1) / 2, REGIMES)
+        ax.set_xticks(np.arange(len(REGIMES)) + width * (len(rows) - 1) / 2, REGIMES, fontsize=7)
         ax.set_title(f"{network} on the {clip.replace('_', ' ')} clip")
         ax.legend(fontsize=7)
     axes[0].set_ylabel("% of aircraft-frames in spec (1 m, 0.5°)")
@@ -197,6 +201,8 @@ def write_sim2real_report(
             "networks": per_network,
         }
     found = targets(scores, networks)
+    datasets = dict(datasets)
+    training = datasets.pop("training", {})
     options = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(config).items()}
     options.pop("progress")
     options.pop("force")
@@ -205,6 +211,7 @@ def write_sim2real_report(
         "clip": "real_test",
         "pose_row": "outline_nominal",
         "regimes": regimes,
+        "training": training,
         "targets": found,
         "datasets": datasets,
         "options": options,
@@ -234,6 +241,8 @@ def command_line(config: Sim2RealConfig) -> str:
         "test_cameras": "--test-cameras",
         "networks": "--networks",
         "epochs": "--epochs",
+        "scratch_epochs": "--scratch-epochs",
+        "mix_scenes": "--mix-scenes",
         "scratch_lr": "--scratch-lr",
         "finetune_lr": "--finetune-lr",
         "warmup_steps": "--warmup-steps",
@@ -253,7 +262,7 @@ def command_line(config: Sim2RealConfig) -> str:
 def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: tuple[str, ...]) -> str:
     data = metrics["datasets"]
     lines = [
-        '# Synthetic vs "real": the keypoint networks trained three ways',
+        '# Synthetic vs "real": the keypoint networks trained four ways',
         "",
         f"Command: `{metrics['command']}`",
         "",
@@ -271,6 +280,9 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
             if data.get("real_val")
             else ", no validation split"
         ),
+        f"- synthetic mix: {data.get('synthetic_mix', {}).get('images', '?')} images "
+        f"({data.get('synthetic_mix', {}).get('annotations', '?')} annotations) of other random scenes "
+        "through the OpenGL renderer, nominal airframes (data D's generator)",
         f"- real test clip: {data['real_test'].get('images', '?')} images of the scripted clip "
         "`synth/scenarios/sim2real/clip.json` (three aircraft, one taxiing past the others, crew, a "
         "tractor), Cycles, perturbed airframes",
@@ -279,17 +291,44 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
         "",
         "Regimes: **synthetic** — the shipped weights (`src/patriot/weights/`), trained on synthetic data "
         "D only; **real** — from scratch on the real training set; **synthetic+real** — the shipped "
-        "weights fine-tuned on the real training set (`patriot train --init`). The hrnet pipeline finds "
+        "weights fine-tuned on the real training set (`patriot train --init`); **synthetic+real-mixed** "
+        "— the shipped weights fine-tuned on the real training set and the synthetic mix together "
+        "(`patriot train --data REAL MIX`: every batch drawn from both). The hrnet pipeline finds "
         "its aircraft with the shipped detector in every regime; pifpaf is the ShuffleNetV2 one "
         "(`pifpaf_shufflenet.pt`). Keypoint OKS AP: pycocotools with the keypoint file's sigmas, each "
         "keypoint set of the pipeline's keypoint-only run scored by its mean keypoint confidence; pixel "
-        f"errors: visible keypoints of matched instances. In spec: {IN_SPEC}, "
-        "over every aircraft-frame of the clip.",
+        "errors: visible keypoints of matched instances; median OKS: of each truth aircraft (≥ 6 visible "
+        "keypoints) with its best keypoint set, 0 where it has none (pycocotools' OKS matrix; the AP "
+        "thresholds start at 0.5, and a keypoint a set lacks counts as missed, as COCO scores it). "
+        f"In spec: {IN_SPEC}, over every aircraft-frame of the clip.",
+        "",
+        "## Training",
+        "",
+        "Each regime's training, from its log (the synthetic regime's: the shipped weights' runs on data D, "
+        "summed): optimizer steps and epochs, batch size and peak learning rate of its last run, the first "
+        "and last logged training loss, and its last validation (the real validation split; the shipped "
+        "weights': data C) OKS AP and median keypoint error.",
+        "",
+        "| network | regime | steps | epochs | batch | peak lr | loss first → last | val OKS AP | val median px |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for network in networks:
+        for regime in REGIMES:
+            run = metrics.get("training", {}).get(network, {}).get(regime)
+            if not run:
+                lines.append(f"| {network} | {regime} | – | – | – | – | – | – | – |")
+                continue
+            lines.append(
+                f"| {network} | {regime} | {run['steps']} | {run['epochs']} | {_fmt(run['batch_size'])} | "
+                f"{_fmt(run['lr'])} | {_fmt(run['loss_first'], 3)} → {_fmt(run['loss_last'], 3)} | "
+                f"{_fmt(run['val_oks_ap'], 3)} | {_fmt(run['val_px_median'], 1)} |"
+            )
+    lines += [
         "",
         "## Keypoints",
         "",
-        "| network | regime | clip | OKS AP | AP50 | median px | p95 px | detections / image | truth / image | median confidence |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| network | regime | clip | OKS AP | AP50 | median OKS | median px | p95 px | detections / image | truth / image | median confidence |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for network in networks:
         for regime in REGIMES:
@@ -297,7 +336,8 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
                 row = metrics["regimes"][regime]["networks"][network][clip]
                 lines.append(
                     f"| {network} | {regime} | {clip.replace('_test', '')} | {_fmt(row['oks_ap'], 3)} | "
-                    f"{_fmt(row['oks_ap50'], 3)} | {_fmt(row['px_median'], 1)} | {_fmt(row['px_p95'], 1)} | "
+                    f"{_fmt(row['oks_ap50'], 3)} | {_fmt(row.get('oks_median'), 2)} | "
+                    f"{_fmt(row['px_median'], 1)} | {_fmt(row['px_p95'], 1)} | "
                     f"{_fmt(row['detections_per_image'], 2)} | {_fmt(row['truth_aircraft_per_image'], 2)} | "
                     f"{_fmt(row['confidence_median'], 2)} |"
                 )
