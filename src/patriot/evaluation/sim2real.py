@@ -659,8 +659,8 @@ def training_summary(checkpoint: Path) -> dict[str, Any] | None:
     """How big the training behind ``checkpoint`` was, from its log (``CKPT.log.jsonl``; the
     shipped weights' ``weights/<name>.log.jsonl``, every run that made them in turn): finished
     runs, their optimizer steps and epochs summed, the last run's batch size and peak lr, the
-    first and last logged training loss, and the last validation's OKS AP and median pixel error.
-    None when there is no log."""
+    first and last logged training loss, the file its last run started from (``init``), and the
+    last validation's OKS AP and median pixel error. None when there is no log."""
     from patriot.io import read_jsonl
     from patriot.training.engine import log_path
 
@@ -690,7 +690,9 @@ def training_summary(checkpoint: Path) -> dict[str, Any] | None:
         "epochs": epochs,
         "batch_size": config.get("batch_size"),
         "lr": config.get("lr"),
-        "init": config.get("init"),
+        "init": Path(config["init"]).name
+        if config.get("init")
+        else None,  # the file, not this machine's path
         "loss_first": round(float(losses[0]), 4) if losses else None,
         "loss_last": round(float(losses[-1]), 4) if losses else None,
         "val_oks_ap": metrics.get("oks_AP"),

@@ -50,10 +50,14 @@ def regime_summary(scores: dict[str, dict[str, dict[str, Any]]], network: str, r
     for clip in CLIPS:
         record = scores[clip][network][regime]
         keypoints = record["keypoints"]
+        best = [o for o in keypoints.get("oks_best", []) if o > 0]  # the truth aircraft some set found
         out[clip] = {
             "oks_ap": keypoints["oks_ap"],
             "oks_ap50": keypoints["oks_ap50"],
             "oks_median": keypoints.get("oks_median"),
+            "oks_median_found": round(float(np.median(best)), 4) if best else None,
+            "aircraft_found": len(best),
+            "aircraft_labelled": len(keypoints.get("oks_best", [])),
             "px_median": record["px"]["median_px"],
             "px_p95": record["px"]["p95_px"],
             "detections_per_image": keypoints["detections_per_image"],
@@ -298,8 +302,9 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
         "(`pifpaf_shufflenet.pt`). Keypoint OKS AP: pycocotools with the keypoint file's sigmas, each "
         "keypoint set of the pipeline's keypoint-only run scored by its mean keypoint confidence; pixel "
         "errors: visible keypoints of matched instances; median OKS: of each truth aircraft (≥ 6 visible "
-        "keypoints) with its best keypoint set, 0 where it has none (pycocotools' OKS matrix; the AP "
-        "thresholds start at 0.5, and a keypoint a set lacks counts as missed, as COCO scores it). "
+        "keypoints) with its best keypoint set, 0 where it has none, and over the found ones (OKS > 0; "
+        "found / labelled) (pycocotools' OKS matrix; the AP thresholds start at 0.5, and a keypoint a "
+        "set lacks counts as missed, as COCO scores it). "
         f"In spec: {IN_SPEC}, over every aircraft-frame of the clip.",
         "",
         "## Training",
@@ -320,15 +325,15 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
                 continue
             lines.append(
                 f"| {network} | {regime} | {run['steps']} | {run['epochs']} | {_fmt(run['batch_size'])} | "
-                f"{_fmt(run['lr'])} | {_fmt(run['loss_first'], 3)} → {_fmt(run['loss_last'], 3)} | "
+                f"{'–' if run['lr'] is None else format(run['lr'], 'g')} | {_fmt(run['loss_first'], 3)} → {_fmt(run['loss_last'], 3)} | "
                 f"{_fmt(run['val_oks_ap'], 3)} | {_fmt(run['val_px_median'], 1)} |"
             )
     lines += [
         "",
         "## Keypoints",
         "",
-        "| network | regime | clip | OKS AP | AP50 | median OKS | median px | p95 px | detections / image | truth / image | median confidence |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| network | regime | clip | OKS AP | AP50 | median OKS | median OKS, found (found / labelled) | median px | p95 px | detections / image | truth / image | median confidence |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for network in networks:
         for regime in REGIMES:
@@ -337,6 +342,8 @@ def report_markdown(metrics: dict[str, Any], scores: dict[str, Any], networks: t
                 lines.append(
                     f"| {network} | {regime} | {clip.replace('_test', '')} | {_fmt(row['oks_ap'], 3)} | "
                     f"{_fmt(row['oks_ap50'], 3)} | {_fmt(row.get('oks_median'), 2)} | "
+                    f"{_fmt(row.get('oks_median_found'), 2)} ({row.get('aircraft_found')} / "
+                    f"{row.get('aircraft_labelled')}) | "
                     f"{_fmt(row['px_median'], 1)} | {_fmt(row['px_p95'], 1)} | "
                     f"{_fmt(row['detections_per_image'], 2)} | {_fmt(row['truth_aircraft_per_image'], 2)} | "
                     f"{_fmt(row['confidence_median'], 2)} |"
