@@ -634,6 +634,58 @@ def vehicle_size_gate_table() -> str:
     return markdown(header, rows)
 
 
+VEHICLES_LABELLED_LONG = (
+    "hrnet_vehicles_labelled_long_moving.json",
+    "hrnet_vehicles_labelled_long_parked.json",
+)
+
+
+def vehicles_labelled_long_table() -> str:
+    """``benchmarks/hrnet_vehicles.py --labelled-only`` on the moving and the parked validation
+    clips: per clip the vehicle steps within 1 m and 5° and the first stage that lost the others
+    (placement: no fused pose within 1 m; fit: no fused axis within 5°; tracker: the track)."""
+    rows, total = [], {"vehicle_steps": 0, "in_spec": 0, "placement": 0, "fit": 0, "tracker": 0}
+    for name in VEHICLES_LABELLED_LONG:
+        data = benchmark(name)
+        for clip, result in data["datasets"].items():
+            labelled = result["pipeline"]["labelled"]
+            lost = labelled["first_lost_stage"]
+            steps = labelled["vehicle_steps"]
+            for key, value in (
+                ("vehicle_steps", steps),
+                *((k, lost[k]) for k in ("in_spec", "placement", "fit", "tracker")),
+            ):
+                total[key] += value
+            share = 100.0 * lost["in_spec"] / max(steps, 1)
+            rows.append(
+                (
+                    f"`{clip}`",
+                    str(data["steps"]),
+                    str(steps),
+                    f"{lost['in_spec']} ({share:.1f} %)",
+                    f"{lost['placement']} / {lost['fit']} / {lost['tracker']}",
+                )
+            )
+    share = 100.0 * total["in_spec"] / max(total["vehicle_steps"], 1)
+    rows.append(
+        (
+            "all",
+            "",
+            str(total["vehicle_steps"]),
+            f"{total['in_spec']} ({share:.1f} %)",
+            f"{total['placement']} / {total['fit']} / {total['tracker']}",
+        )
+    )
+    header = (
+        "clip",
+        "steps",
+        "vehicle steps",
+        "within 1 m and 5°",
+        "lost: no fused pose within 1 m / no fused axis within 5° / the track",
+    )
+    return markdown(header, rows)
+
+
 CREW_LOAD_VEHICLE_RESULTS = ("crew_load_vehicles.json", "crew_load_vehicles_budget.json")
 
 

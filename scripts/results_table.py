@@ -357,6 +357,7 @@ RESULTS_DOC_BLOCKS = (
     GeneratedBlock("vehicle-front-sweep", doc_tables.vehicle_front_sweep_table),
     GeneratedBlock("vehicle-size-gate", doc_tables.vehicle_size_gate_table),
     GeneratedBlock("crew-load-vehicles", doc_tables.crew_load_vehicles_table),
+    GeneratedBlock("vehicles-labelled-long", doc_tables.vehicles_labelled_long_table),
     GeneratedBlock("sim2real", doc_tables.sim2real_table),
 )
 
