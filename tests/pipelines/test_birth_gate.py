@@ -10,7 +10,12 @@ import pytest
 
 from patriot.assets import load_aircraft
 from patriot.geometry.deck_pose_batch import DeckPoseProblem, solve_deck_poses, weighted_residuals
-from patriot.geometry.fit_acceptance import KEYPOINT_SIGMA_PX, fit_acceptance
+from patriot.geometry.fit_acceptance import (
+    KEYPOINT_SIGMA_PX,
+    REFERENCE_WIDTH_PX,
+    fit_acceptance,
+    model_error_variance,
+)
 from patriot.geometry.pose import KeypointObservation, observe_keypoints
 from patriot.pipelines.runner import default_tracker
 from patriot.pipelines.solving import solve_keypoint_sets
@@ -122,3 +127,65 @@ def test_an_unexplained_detection_keeps_a_track_but_never_starts_one():
     for step in range(1, 10):
         (kept,) = tracker.update(0.1 * step, [_pose(100.0, 0.9, True)])
         assert kept.id == born.id and kept.predicted is False
+
+
+def off_model_set(rig, rng, length_scale: float, span_scale: float):
+    """The folded F/A-18's keypoints as a real airframe puts them: its model stretched by
+    ``length_scale`` along and ``span_scale`` across (the renderer's airframe departures), seen
+    by the camera that sees most of them, with the network's noise at confidence 0.7 (the gate's
+    own σ: :data:`KEYPOINT_SIGMA_PX` at 960 px, scaled to the camera's width)."""
+    model = load_aircraft("fa18").points("folded") * np.array([length_scale, span_scale, 1.0])
+    x, y, yaw = TRUTH
+    views = observe_keypoints(rig, model, x, y, math.radians(yaw), noise_px=0.0, rng=rng, min_visible=10)
+    view = max(views, key=lambda o: np.count_nonzero(o.weights))
+    seen = view.weights > 0
+    pixels = np.nan_to_num(view.pixels)
+    noise_px = KEYPOINT_SIGMA_PX * view.camera.width / REFERENCE_WIDTH_PX
+    pixels[seen] += rng.normal(0.0, noise_px / math.sqrt(0.7), size=(int(seen.sum()), 2))
+    return Keypoints(view.camera.name, "fa18", pixels, np.where(seen, 0.7, 0.0), "det"), {
+        c.name: c for c in rig
+    }
+
+
+SOLVES = 40
+
+
+def test_an_airframe_a_few_per_cent_off_its_model_is_still_an_aircraft(rig):
+    """An airframe 3.5 % longer and 3 % wider than its type's model (the renderer's perturbed
+    airframes reach 2–4 %), seen by one camera (pano_4, the aircraft ~450 px long) at the gate's
+    own keypoint noise, solved with the nominal model 40 times: with the model's own error in
+    the test its fit explains its keypoints as often as a nominal airframe's does; without it
+    (``model_error_px2`` left out) one in ten is refused. Keypoints scattered 12 px about it are
+    still refused every time (far more than a few per cent of the aircraft's size)."""
+    rng = np.random.default_rng(5)
+    nominal = load_aircraft("fa18").points("folded")
+    with_error = without_error = 0
+    for _ in range(SOLVES):
+        keypoints, cameras = off_model_set(rig, rng, 1.035, 1.03)
+        observation = _observation(keypoints, cameras)
+        problem = DeckPoseProblem([observation], nominal)
+        (solution,) = solve_deck_poses([problem])
+        inliers = solution.inlier_mask[0][observation.used]
+        residuals = weighted_residuals(problem, solution)
+        width = observation.camera.width
+        error = model_error_variance(
+            observation.pixels[observation.used], observation.weights[observation.used]
+        )
+        with_error += fit_acceptance(residuals, inliers, width, model_error_px2=error).explained
+        without_error += fit_acceptance(residuals, inliers, width).explained
+    # with the model's error: refused at the false-alarm rate (0.1 %), so all 40 pass (one
+    # tolerated for a borderline solve); without it 4 of 40 are refused (at most 37 pass here)
+    assert with_error >= SOLVES - 1
+    assert without_error <= SOLVES - 3
+
+    reported, fused = detections_over_steps(rig, 12.0, 0.35)
+    assert all(pose.type_evidence.unexplained for pose in fused) and not any(reported)
+
+
+def test_the_model_error_grows_with_the_distance_from_the_centre():
+    """Keypoints 10 and 100 px from their centroid at confidence 1: the model error's variance is
+    (3 % × distance)², 0.09 and 9 px²; at confidence 0.5 half that (the residuals' weighting)."""
+    pixels = np.array([[110.0, 0.0], [90.0, 0.0], [200.0, 0.0], [0.0, 0.0]])
+    variance = model_error_variance(pixels, np.ones(4))
+    assert variance == pytest.approx([0.09, 0.09, 9.0, 9.0])
+    assert model_error_variance(pixels, np.full(4, 0.5)) == pytest.approx(variance / 2)

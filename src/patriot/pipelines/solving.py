@@ -60,7 +60,7 @@ from patriot.geometry.deck_pose_batch import (
     solve_deck_poses,
     weighted_residuals,
 )
-from patriot.geometry.fit_acceptance import KEYPOINT_SIGMA_PX, fit_acceptance
+from patriot.geometry.fit_acceptance import KEYPOINT_SIGMA_PX, fit_acceptance, model_error_variance
 from patriot.geometry.pnp_svd import solve_pnp_svd
 from patriot.geometry.pose import KeypointObservation, PoseSolution
 from patriot.pipelines.base import FrameEstimate
@@ -209,8 +209,11 @@ def explains_keypoints(group: SolveGroup, solution: PoseSolution, wings: str) ->
     inliers = np.concatenate(
         [mask[o.used] for o, mask in zip(group.observations, solution.inlier_mask, strict=True)]
     )
+    model_error = np.concatenate(
+        [model_error_variance(o.pixels[o.used], o.weights[o.used]) for o in group.observations]
+    )
     width = max(o.camera.width for o in group.observations)
-    return fit_acceptance(residuals, inliers, width).explained
+    return fit_acceptance(residuals, inliers, width, model_error_px2=model_error).explained
 
 
 def candidate_types(members: list[DeckPose], track_types: dict[str, tuple[str, ...]] | None) -> list[str]:
