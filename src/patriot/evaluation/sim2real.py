@@ -662,10 +662,10 @@ def training_summary(checkpoint: Path) -> dict[str, Any] | None:
     first and last logged training loss, the file its last run started from (``init``), and the
     last validation's OKS AP and median pixel error. None when there is no log."""
     from patriot.io import read_jsonl
-    from patriot.training.engine import log_path
+    from patriot.models.checkpoint import training_log_path
 
     checkpoint = Path(checkpoint)
-    path = log_path(checkpoint)
+    path = training_log_path(checkpoint)
     if not path.is_file():
         path = checkpoint.with_suffix(".log.jsonl")  # a shipped file's log
     if not path.is_file():

@@ -162,6 +162,12 @@ def load_checkpoint(
         raise PatriotError(f"{path}: checkpoint lacks {exc.args[0]!r}") from None
 
 
+def training_log_path(checkpoint: str | Path) -> Path:
+    """Where the training run that writes ``checkpoint`` keeps its log: ``CKPT.log.jsonl`` beside it."""
+    checkpoint = Path(checkpoint)
+    return checkpoint.with_name(checkpoint.name + ".log.jsonl")
+
+
 def load_model(
     path: str | Path, expected: str, device: torch.device | str = "cpu"
 ) -> tuple[nn.Module, Checkpoint]:

@@ -42,6 +42,7 @@ from patriot.models.checkpoint import (
     load_weights,
     plain,
     save_checkpoint,
+    training_log_path,
 )
 
 
@@ -163,8 +164,7 @@ class LogFile:
             handle.write(json.dumps(record, separators=(",", ":")) + "\n")
 
 
-def log_path(out: Path) -> Path:
-    return out.with_name(out.name + ".log.jsonl")
+log_path = training_log_path  # where a run writing ``out`` logs (models.checkpoint)
 
 
 def _start_from(model: nn.Module, model_config: Any, path: str, task: TrainingTask) -> None:
