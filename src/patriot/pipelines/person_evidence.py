@@ -59,6 +59,7 @@ from patriot.geometry.ground_point import PERSON_HEIGHT_M
 from patriot.geometry.occlusion import segments_blocked
 from patriot.geometry.person_height import expected_person_height_px
 from patriot.geometry.pose import planar_pose_to_deck
+from patriot.pipelines.outline import outline_model
 from patriot.records import DeckPose
 
 SCORE_CLIP = 1e-3  # a score of 0 or 1 would be infinite evidence: clipped to [1e-3, 1 - 1e-3]
@@ -98,14 +99,6 @@ def island_triangles(deck: str) -> np.ndarray:
     return island_mesh(load_deck(deck)).positions.reshape(-1, 3, 3).astype(float)
 
 
-@cache
-def _aircraft_mesh(class_name: str, wings: str) -> np.ndarray:
-    """(t, 3, 3) triangles of an aircraft type's mesh in its own frame, metres (the renderer's)."""
-    from patriot.synth.meshes import asset_mesh
-
-    return asset_mesh(class_name, wings).positions.astype(float).reshape(-1, 3, 3)
-
-
 def aircraft_occluders(poses: list[DeckPose]) -> list[np.ndarray]:
     """(t, 3, 3) deck triangles, metres, of each aircraft pose with a heading: its type's mesh
     with its ``wings`` (spread where unknown) at its pose."""
@@ -115,7 +108,7 @@ def aircraft_occluders(poses: list[DeckPose]) -> list[np.ndarray]:
         if pose.class_name not in types or pose.yaw_deg is None:
             continue
         wings = pose.wings if pose.wings in ("spread", "folded") else "spread"
-        mesh = _aircraft_mesh(pose.class_name, wings)
+        mesh = outline_model(pose.class_name, wings).triangles  # the renderer's mesh, cached there
         placed = planar_pose_to_deck(mesh.reshape(-1, 3), pose.x, pose.y, math.radians(pose.yaw_deg))
         occluders.append(placed.reshape(-1, 3, 3))
     return occluders
