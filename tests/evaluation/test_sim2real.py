@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from patriot.cli import main
-from patriot.evaluation.sim2real import REGIMES, clip_scenario, keypoint_scores
+from patriot.evaluation.sim2real import REGIMES, clip_scenario
 from patriot.evaluation.sim2real_report import targets
+from patriot.evaluation.sim2real_scoring import keypoint_scores
 from patriot.records import DeckPose, Keypoints, PosesRecord
 from patriot.synth.blender_renderer import bpy_available
 
@@ -336,7 +337,7 @@ def test_out_refuses_a_directory_patriot_did_not_write(tmp_path, capsys):
 
 
 def test_outline_outcomes_sort_each_fused_aircraft_pose():
-    from patriot.evaluation.sim2real import outline_outcomes
+    from patriot.evaluation.sim2real_scoring import outline_outcomes
 
     poses = [
         DeckPose("A", "fa18", 0, 0, 0, 1, outline_px=0.4, outline_median_px=0.3),
