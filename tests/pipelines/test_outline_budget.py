@@ -128,6 +128,7 @@ def test_beyond_the_budget_the_aircraft_keep_their_solver_poses(deck):
         "outline_cut": counts["outline_cut"],
         "outline_unrefined": 23,
         "outline_unexplained": 0,
+        "outline_held": 0,
     }
     assert stages["outline"] > 0
     for index, (pose, given) in enumerate(zip(refined, solved, strict=True)):

@@ -61,6 +61,7 @@ from patriot.geometry.pose import planar_pose_to_deck
 from patriot.pipelines.outline_budget import OutlineWork, Search, Stage, StepBudget, run_searches
 from patriot.pipelines.outline_config import OutlineConfig
 from patriot.pipelines.outline_scale_memory import ScaleKey, ScaleMemory
+from patriot.pipelines.outline_search_memory import SearchKey, SearchMemory, SearchOutcome
 from patriot.pipelines.outline_trust import fuse_outline_with_keypoints
 from patriot.records import DeckPose, wrap_deg, wrap_rad
 
@@ -117,6 +118,9 @@ class OutlineRefiner:
         self.models = models or nominal_model
         self.aircraft = set(aircraft_classes())
         self.scale_memory = ScaleMemory(self.config.scale_confirmations, self.config.scale_skip_steps)
+        self.search_memory = SearchMemory(
+            self.config.search_hold_steps, self.config.search_hold_m, self.config.search_hold_deg
+        )
 
     def __call__(
         self,
@@ -150,8 +154,10 @@ class OutlineRefiner:
         silhouettes: dict[tuple[str, int], np.ndarray] = {}  # each aircraft drawn once per camera
         track_of = [self.nearest_prior_index(p, priors, cfg.duplicate_prior_m) for p in poses]
         self.scale_memory.begin_step(priors)
+        self.search_memory.begin_step(priors)
         queued: list[tuple[tuple[int, float], int, Search]] = []
         scale_keys: dict[int, tuple[ScaleKey | None, bool]] = {}
+        searched: dict[int, tuple[SearchKey | None, bool, SearchOutcome, DeckPose | None]] = {}
         work = OutlineWork()
         for index, pose in enumerate(poses):
             if pose.class_name not in self.aircraft or pose.yaw_deg is None:
@@ -190,7 +196,15 @@ class OutlineRefiner:
             key = ScaleMemory.key(pose, prior)
             scales = self.scale_memory.fits_scales(key)
             scale_keys[index] = (key, scales)
-            search = self._searching(pose, views, prior, beside_track=beside_track, scales=scales)
+            search_key = SearchMemory.key(pose, prior)
+            wide = self.search_memory.searches_wide(search_key, pose, prior)
+            if not wide:
+                work.held += 1
+            outcome = SearchOutcome()
+            searched[index] = (search_key, wide, outcome, prior)
+            search = self._searching(
+                pose, views, prior, beside_track=beside_track, scales=scales, wide=wide, outcome=outcome
+            )
             queued.append((self._priority(pose, prior, beside_track), index, search))
         queued.sort(key=lambda item: (item[0], item[1]))
         budget = StepBudget(cfg.max_fits_per_step, cfg.budget_s, start)
@@ -199,6 +213,8 @@ class OutlineRefiner:
         for (_, index, _), pose in zip(queued, settled, strict=True):
             out[index] = self._weighed(poses[index], pose)
             self.scale_memory.record(*scale_keys[index], pose)
+            search_key, wide, outcome, prior = searched[index]
+            self.search_memory.record(search_key, wide, outcome, poses[index], prior)
         work.seconds = time.perf_counter() - start
         return OutlineResult(out, work)
 
@@ -338,6 +354,8 @@ class OutlineRefiner:
         *,
         beside_track: bool = False,
         scales: bool = True,
+        wide: bool = True,
+        outcome: SearchOutcome | None = None,
     ) -> Search:
         """The search for ``pose``'s outline, stage by stage (:class:`Stage`: each yielded before
         it runs, sent True to run it; ``views`` are made when the first one runs). The first
@@ -353,7 +371,10 @@ class OutlineRefiner:
         1 px; where all fits found fall short of that, the pose without its heading if it is near
         the prior in position. Else the pose itself. Sent False before a stage, the search ends
         there with what its fits so far settle on (:meth:`_stopped`). ``scales``: whether its fits
-        run the scale fit (:mod:`patriot.pipelines.outline_scale_memory`)."""
+        run the scale fit (:mod:`patriot.pipelines.outline_scale_memory`). Not ``wide`` (a track
+        held by :mod:`patriot.pipelines.outline_search_memory`): no turns, slide or sweep.
+        ``outcome``, where given, is told how the search ended."""
+        outcome = outcome if outcome is not None else SearchOutcome()
         fits: list[tuple[DeckPose, int] | None] = []
         if not (yield Stage("own", 1)):
             return self._stopped(pose, fits, prior)
@@ -371,6 +392,7 @@ class OutlineRefiner:
             elif second is not None or own is not None:
                 own, mismatched = second or own, True
         if mismatched:  # a supported fit from the solver's own pose, of the wrong shape: no retries
+            outcome.ended = True
             return self._fallback(pose, own[0])
         fits = [own]
         if prior is not None and (own is None or not self._agrees(own[0], prior)):
@@ -378,12 +400,14 @@ class OutlineRefiner:
                 return self._stopped(pose, fits, prior)
             fits.append(self._refine_one(_moved_to(pose, prior), seen, pose, scales))
         retry = self.config.retry_turns_deg
+        if not wide:
+            return self._ended(pose, fits, prior, outcome)
         if all(fit is None for fit in fits) and retry:
             if not (yield Stage("turns", len(retry))):
                 return self._stopped(pose, fits, prior)
             fits += self._turned_fits(pose, retry, seen, pose, scales)
         if beside_track:  # a second estimate of a tracked aircraft, not a new one: no wide search
-            return self._settled(pose, fits, prior)
+            return self._ended(pose, fits, prior, outcome)
         shifted = self._along_ray(pose, seen) if prior is None else []
         if all(fit is None for fit in fits) and shifted:  # a new aircraft: slide along the ray
             if not (yield Stage("slide", len(shifted) * (1 + len(retry)))):
@@ -396,6 +420,18 @@ class OutlineRefiner:
                 return self._stopped(pose, fits, prior)
             base = pose if prior is None else _moved_to(pose, prior)
             fits += self._turned_fits(base, sweep, seen, pose, scales)
+        return self._ended(pose, fits, prior, outcome)
+
+    def _ended(
+        self,
+        pose: DeckPose,
+        fits: list[tuple[DeckPose, int] | None],
+        prior: DeckPose | None,
+        outcome: SearchOutcome,
+    ) -> DeckPose:
+        """:meth:`_settled` of a search that ran every stage it asked for, told to ``outcome``."""
+        outcome.ended = True
+        outcome.found_nothing = all(fit is None for fit in fits)
         return self._settled(pose, fits, prior)
 
     def _stopped(

@@ -46,7 +46,9 @@ class OutlineWork:
     one camera view); cut: those whose search the budget stopped after some stages (what they had
     found settles the pose); unrefined: those the budget stopped before any fit (the solver's
     pose stands); unexplained: aircraft poses not searched, their keypoints explained by no type and
-    no track near (:meth:`patriot.pipelines.outline.OutlineRefiner.answers_to_nothing`); stages_cut:
+    no track near (:meth:`patriot.pipelines.outline.OutlineRefiner.answers_to_nothing`); held:
+    tracked aircraft whose search was held to its narrow fits, their wide search having found
+    nothing where they stand (:mod:`patriot.pipelines.outline_search_memory`); stages_cut:
     per stage kind, the searches stopped before it; seconds: wall time."""
 
     fits: int = 0
@@ -54,6 +56,7 @@ class OutlineWork:
     cut: int = 0
     unrefined: int = 0
     unexplained: int = 0
+    held: int = 0
     stages_cut: dict[str, int] = field(default_factory=dict)
     seconds: float = 0.0
 

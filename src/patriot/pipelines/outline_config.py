@@ -256,6 +256,26 @@ class OutlineConfig:
     the tracker hands to another airframe. 10 steps, 2 s at the rigs' 5 Hz, is a tenth of the
     scale fit's cost on a tracked nominal airframe (``benchmarks/live_profile.py``)."""
 
+    search_hold_steps: int = 10
+    """Time steps a tracked aircraft whose wide search (retry turns, heading sweep) found no
+    trusted fit is held to the narrow fits (from its pose and its prediction) while it stays where
+    it was (:mod:`patriot.pipelines.outline_search_memory`); ≤ 0: every search may go wide.
+    10 steps, 2 s at the rigs' 5 Hz, as ``scale_skip_steps``: the longest a change the bounds do
+    not see (an occluder moving off, the light) waits for a wide search, and a tenth of the wide
+    search's fits on an aircraft whose outline nothing fits."""
+
+    search_hold_m: float = 0.5
+    """Distance (m) the prediction and the keypoint pose may each move from where a held track's
+    wide search failed before it searches wide again: ``prior_agreement_m``, the distance within
+    which the refiner takes a fit for the prediction's own place, a third of the reach of one fit
+    (``max_shift_m``), so each start lies well within the reach of a start that failed."""
+
+    search_hold_deg: float = 2.0
+    """Turn (deg) the prediction and the keypoint pose may each make from where a held track's
+    wide search failed (as ``search_hold_m``): half the 4° spacing of the search's turned starts
+    (``retry_turns_deg``, ``sweep_turns_deg``), so each new start lies nearer to one that failed
+    than those starts lie to each other."""
+
     scale_prior_edge_noise_px: float = 0.5
     """σ (px) of one outline point's distance to its edge with a matching model, which with
     ``covariance_inflation`` sets how much the scale prior weighs beside the points: the prior
@@ -302,6 +322,11 @@ class OutlineConfig:
         if not self.scale_prior_edge_noise_px > 0:
             raise ValueError(
                 f"scale_prior_edge_noise_px must be above 0, got {self.scale_prior_edge_noise_px}"
+            )
+        if not (self.search_hold_m >= 0 and self.search_hold_deg >= 0):
+            raise ValueError(
+                f"search_hold_m and search_hold_deg must be 0 or more, got {self.search_hold_m} and "
+                f"{self.search_hold_deg}"
             )
         if self.budget_s is not None and self.budget_s < 0:
             raise ValueError(f"budget_s must be 0 or more, got {self.budget_s}")

@@ -27,7 +27,9 @@ def refine_estimate_poses(
     ``stage_seconds["outline"]`` and, with ``stage_counts``, its work there: ``outline_fits`` (fits
     run), ``outline_cut`` and ``outline_unrefined`` (aircraft whose search the budget stopped
     after some fits, or before any: :class:`OutlineWork`), ``outline_unexplained`` (aircraft
-    poses not searched: :meth:`OutlineRefiner.answers_to_nothing`), ``outline_type_fits`` (the rival types'
+    poses not searched: :meth:`OutlineRefiner.answers_to_nothing`), ``outline_held`` (tracked
+    aircraft held to their narrow fits: :mod:`patriot.pipelines.outline_search_memory`),
+    ``outline_type_fits`` (the rival types'
     fits, with the comparison on: :mod:`patriot.pipelines.outline_types`); the poses unchanged without a refiner or images."""
     if refiner is None or images is None:
         return poses
@@ -40,6 +42,7 @@ def refine_estimate_poses(
         stage_counts["outline_cut"] = result.work.cut
         stage_counts["outline_unrefined"] = result.work.unrefined
         stage_counts["outline_unexplained"] = result.work.unexplained
+        stage_counts["outline_held"] = result.work.held
         if refiner.config.types.enabled:
             stage_counts["outline_type_fits"] = type_fits
     return refined
