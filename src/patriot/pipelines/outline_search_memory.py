@@ -1,7 +1,7 @@
 """Which tracked aircraft may skip the outline's wide search this time step.
 
 Where no fit from a tracked aircraft's pose or its prediction is trusted, its search goes on to
-the wide starts (:meth:`patriot.pipelines.outline.OutlineRefiner._searching`): the small
+the wide starts (:meth:`patriot.pipelines.outline_search.OutlineSearch._searching`): the small
 turns of the pose, then the heading sweep about the prediction, about twenty fits. An aircraft
 whose outline no start fits (low-contrast paint under blur and compression, a model that is not
 its shape) fails that search at every time step while it stands where it stood: the same starts
