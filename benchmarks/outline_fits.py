@@ -13,7 +13,10 @@ own stage clocks and the tracker's), and the tracked aircraft in spec (SPEC 5: 1
 aircraft a step, against the clip's truth; ``outline_ms_per_step`` is the outline stage's median
 milliseconds over a whole time step (all its cameras). With ``--poses DIR`` each detector's
 tracked records go to ``DIR/LABEL.jsonl`` (SPEC poses lines), to compare two code versions' poses
-step by step. The fits do not depend on the machine; the times
+step by step. With ``--without-search-memory`` each detector runs first with the outline's search
+memory off (``search_hold_steps=0``, :mod:`patriot.pipelines.outline_search_memory`), labelled
+``LABEL/no-search-memory``, so that the memory's fits and milliseconds compare within one run.
+The fits do not depend on the machine; the times
 depend on it and on its load, so compare detectors within one run (``machine`` records the load).
 Prints JSON and writes it atomically to ``--out``. Not run in CI (minutes).
 
@@ -43,6 +46,7 @@ from patriot.evaluation.experiment import aircraft_truth
 from patriot.evaluation.ground_metrics import records_of_classes
 from patriot.evaluation.pose_metrics import evaluate_poses
 from patriot.io import write_json, write_jsonl
+from patriot.pipelines.outline_config import OutlineConfig
 from patriot.pipelines.registry import build_pipeline
 from patriot.pipelines.runner import default_tracker, process_step
 
@@ -79,12 +83,17 @@ def sha256(path: Path) -> str:
 
 
 def run_detector(
-    dataset: RenderedDataset, label: str, checkpoint: Path, frames: int, poses_dir: Path | None = None
+    dataset: RenderedDataset,
+    label: str,
+    checkpoint: Path,
+    frames: int,
+    poses_dir: Path | None = None,
+    outline: OutlineConfig | bool = True,
 ) -> DetectorRun:
     """The hrnet pipeline with ``checkpoint`` as its detector over ``dataset``'s first ``frames``
     steps, tracked by the tracker every run uses; its tracked records to ``poses_dir/LABEL.jsonl``
-    where given."""
-    pipeline = build_pipeline("hrnet", detector_checkpoint=checkpoint)
+    where given. ``outline``: the refiner's settings (True: the defaults)."""
+    pipeline = build_pipeline("hrnet", detector_checkpoint=checkpoint, outline=outline)
     tracker = default_tracker(pipeline)
     cameras = dataset.camera_by_name
     steps = dataset.frames()[:frames]
@@ -111,7 +120,7 @@ def run_detector(
             if stage != "read_images":
                 per_stage.setdefault(stage, []).append(1000.0 * seconds / seen)
     if poses_dir is not None:
-        write_jsonl(poses_dir / f"{label}.jsonl", records)
+        write_jsonl(poses_dir / f"{label.replace('/', '-')}.jsonl", records)
     tracked = records_of_classes(tracked, frozenset(aircraft_classes()))  # the pose table's classes
     scores = evaluate_poses([truth[r.frame] for r in tracked], tracked).overall
     detector = pipeline.detector.config  # type: ignore[attr-defined]
@@ -155,6 +164,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/outline_fits.json"))
     parser.add_argument(
+        "--without-search-memory",
+        action="store_true",
+        help="also run each detector with the outline's search memory off, first",
+    )
+    parser.add_argument(
         "--poses", type=Path, default=None, help="a directory for each detector's tracked records"
     )
     args = parser.parse_args(argv)
@@ -171,7 +185,14 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     try:
         dataset = RenderedDataset(args.data)
-        runs = [run_detector(dataset, label, path, args.frames, args.poses) for label, path in args.detector]
+        variants: list[tuple[str, OutlineConfig | bool]] = [("", True)]
+        if args.without_search_memory:
+            variants.insert(0, ("/no-search-memory", OutlineConfig(search_hold_steps=0)))
+        runs = [
+            run_detector(dataset, label + suffix, path, args.frames, args.poses, outline)
+            for label, path in args.detector
+            for suffix, outline in variants
+        ]
     except PatriotError as error:
         print(f"benchmarks/outline_fits.py: {error}", file=sys.stderr)
         return 2
