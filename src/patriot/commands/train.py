@@ -197,6 +197,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "compression (on top of the colour jitter, blur and noise; default 0: none)",
     )
     parser.add_argument(
+        "--repeat-factor",
+        type=float,
+        metavar="T",
+        help="detector: repeat-factor sampling (LVIS): each epoch shows an image max(1, sqrt(T / f)) "
+        "times over its rarest class, f the fraction of training images with that class, rounded "
+        "at random per epoch and seed; T a fraction of images in (0, 1] (default: each image once)",
+    )
+    parser.add_argument(
         "--confidence-loss",
         choices=CONFIDENCE_LOSS_NAMES,
         default="balanced",
@@ -267,6 +275,8 @@ def canonical_command(args: argparse.Namespace, config, size: int | None) -> str
         parts += ["--min-size", str(args.min_size), "--max-size", str(args.max_size)]
         if args.camera_effects:
             parts += ["--camera-effects", f"{args.camera_effects:g}"]
+        if args.repeat_factor is not None:
+            parts += ["--repeat-factor", f"{args.repeat_factor:g}"]
     if args.model == "pifpaf":
         parts += ["--confidence-loss", args.confidence_loss, "--backbone", pifpaf_backbone(args)]
     if args.model == "higherhrnet":
@@ -485,6 +495,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         init=str(args.init) if args.init else None,
         init_backbone=str(args.init_backbone) if args.init_backbone else None,
+        repeat_factor=args.repeat_factor,
     )
     if config.epochs < 1 or config.batch_size < 1:
         raise PatriotError("--epochs and --batch-size must be at least 1")
@@ -497,6 +508,12 @@ def run(args: argparse.Namespace) -> int:
     if args.camera_effects and args.model != "detector":
         raise PatriotError(
             f"--camera-effects: detector only ({args.model}'s augmentation is fixed by its recipe)"
+        )
+    if args.repeat_factor is not None and args.model != "detector":
+        raise PatriotError(f"--repeat-factor: detector only ({args.model} trains on crops or windows)")
+    if args.repeat_factor is not None and not 0.0 < args.repeat_factor <= 1.0:
+        raise PatriotError(
+            f"--repeat-factor {args.repeat_factor:g}: a fraction of images, above 0 and at most 1"
         )
     if args.backbone and args.model != "pifpaf":
         raise PatriotError(f"--backbone: pifpaf only ({args.model}'s backbone is fixed by its recipe)")

@@ -175,6 +175,9 @@ def jpeg_round_trip(image_bgr: np.ndarray, quality: int) -> np.ndarray:
     return cv2.imdecode(encoded, cv2.IMREAD_COLOR)
 
 
-def sample_rng(seed: int, epoch: int, index: int) -> np.random.Generator:
-    """The generator of one sample's augmentation: a function of (seed, epoch, index) only."""
-    return np.random.default_rng([int(seed), int(epoch), int(index)])
+def sample_rng(seed: int, epoch: int, index: int, copy: int = 0) -> np.random.Generator:
+    """The generator of one sample's augmentation: a function of (seed, epoch, index) only, and
+    of ``copy`` for an image shown more than once in an epoch (repeat-factor sampling; copy 0 is
+    the image's first showing and draws what it would without repeats)."""
+    key = [int(seed), int(epoch), int(index)] + ([int(copy)] if copy else [])
+    return np.random.default_rng(key)

@@ -196,7 +196,9 @@ class DetectionDataset(Dataset):
     """Whole images for Faster R-CNN. Item ``(epoch, index)`` → (image (3, H, W) float RGB in [0, 1],
     target {"boxes": (n, 4) float xyxy px, "labels": (n,) int64 (1 + class index),
     "image_id": int, "affine": (2, 3) original image → network input}), the image resized to fit ``max_size``×``min_size`` (what the model's own
-    transform would do), zoomed/shifted/mirrored and recoloured when augmenting."""
+    transform would do), zoomed/shifted/mirrored and recoloured when augmenting. A key
+    ``(epoch, index, copy)`` is the copy-th showing of the image in a repeat-factor epoch, with its
+    own augmentation."""
 
     def __init__(
         self,
@@ -222,9 +224,17 @@ class DetectionDataset(Dataset):
     def __len__(self) -> int:
         return len(self.image_ids)
 
-    def __getitem__(self, key: tuple[int, int]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        epoch, index = key
-        rng = sample_rng(self.seed, epoch, index)
+    def image_categories(self) -> list[set[str]]:
+        """Per dataset index, the names of the trained classes the image has boxes of."""
+        names = {k: c["name"] for k, c in self.data.categories.items() if k in self.label_of}
+        return [
+            {names[a["category_id"]] for a in self.data.annotations[i] if a["category_id"] in names}
+            for i in self.image_ids
+        ]
+
+    def __getitem__(self, key: tuple[int, ...]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        epoch, index, copy = (*key, 0) if len(key) == 2 else key
+        rng = sample_rng(self.seed, epoch, index, copy)
         image_id = self.image_ids[index]
         original = self.data.read_image(image_id)
         fitted = fit_size(original.shape[1], original.shape[0], self.min_size, self.max_size)

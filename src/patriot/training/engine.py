@@ -2,7 +2,8 @@
 epoch, a checkpoint every N steps, every few minutes and at each epoch's end, and an exact
 ``--resume``.
 
-Exactness: the data order of epoch e is ``default_rng([seed, e]).permutation(n)``, each sample's
+Exactness: the data order of epoch e is ``default_rng([seed, e]).permutation(n)`` (with
+``repeat_factor``, a permutation of the epoch's repeated samples, :mod:`patriot.training.repeat_factor`), each sample's
 augmentation is seeded by (seed, epoch, index) (:mod:`patriot.data.augment`), the DataLoader has
 its own generator (it draws nothing from torch's global RNG), and a checkpoint stores the weights,
 optimizer, scheduler, torch RNG and (epoch, batch, step). So a run of N steps and a run of k steps +
@@ -44,6 +45,7 @@ from patriot.models.checkpoint import (
     save_checkpoint,
     training_log_path,
 )
+from patriot.training.repeat_factor import RepeatFactors, epoch_samples, repeat_factors
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,8 @@ class TrainConfig:
     init: str | None = None  # weights (a checkpoint of the same model and configuration) to start from
     # another model's checkpoint whose backbone starts this one (the task's start_from_backbone)
     init_backbone: str | None = None
+    # repeat-factor sampling threshold t (a fraction of images; None: each image once an epoch)
+    repeat_factor: float | None = None
 
     # options that must match for a resume to be exact
     RESUME_FIELDS = (
@@ -82,6 +86,7 @@ class TrainConfig:
         "warmup_steps",
         "final_lr_fraction",
         "seed",
+        "repeat_factor",
     )
 
 
@@ -135,6 +140,31 @@ def epoch_batches(n: int, batch_size: int, seed: int, epoch: int) -> list[list[i
     return [order[i : i + batch_size].tolist() for i in range(0, n - batch_size + 1, batch_size)]
 
 
+def epoch_keys(
+    n: int, batch_size: int, seed: int, epoch: int, factors: np.ndarray | None = None
+) -> list[list[tuple[int, ...]]]:
+    """The batches of dataset keys of one epoch: ``(epoch, index)`` in :func:`epoch_batches`'s
+    order, or with repeat ``factors`` ((n,) float ≥ 1) ``(epoch, index, copy)`` for each repeated
+    sample (:func:`patriot.training.repeat_factor.epoch_samples`), batched by the same rule."""
+    if factors is None:
+        return [[(epoch, i) for i in batch] for batch in epoch_batches(n, batch_size, seed, epoch)]
+    samples = [(epoch, index, copy) for index, copy in epoch_samples(factors, seed, epoch)]
+    if len(samples) <= batch_size:
+        return [samples]
+    return [samples[i : i + batch_size] for i in range(0, len(samples) - batch_size + 1, batch_size)]
+
+
+def sampling_factors(task: TrainingTask, config: TrainConfig) -> RepeatFactors | None:
+    """The task's repeat factors for ``config.repeat_factor`` (None when off); a one-line error for
+    a task whose items have no categories to balance."""
+    if config.repeat_factor is None:
+        return None
+    categories = getattr(task, "image_categories", None)
+    if categories is None:
+        raise PatriotError(f"--repeat-factor: {task.name} has no per-image categories to balance")
+    return repeat_factors(categories(), config.repeat_factor)
+
+
 @contextmanager
 def stop_on_signals() -> Iterator[threading.Event]:
     """An event set by SIGINT/SIGTERM while inside (main thread only; elsewhere never set)."""
@@ -182,7 +212,9 @@ def _start_from(model: nn.Module, model_config: Any, path: str, task: TrainingTa
     def shape(config: dict) -> dict:
         return {k: v for k, v in plain(config).items() if k not in task.init_may_differ}
 
-    if shape(saved.config) != shape(model_config.to_json()):
+    # read through the config dataclass, so fields added since the start weights were saved take
+    # their defaults (what loading those weights anywhere else gives them)
+    if shape(saved.model_config().to_json()) != shape(model_config.to_json()):
         raise PatriotError(f"--init {path}: a {task.name} with another configuration than this run's")
     load_weights(model, saved.state_dict, path)
 
@@ -217,11 +249,19 @@ def train(
     n = len(task.train_set)
     if n == 0:
         raise PatriotError(f"no training samples for {task.name} in the data")
-    steps_per_epoch = len(epoch_batches(n, config.batch_size, config.seed, 0))
-    total_steps = steps_per_epoch * config.epochs
+    balance = sampling_factors(task, config)
+    factors = None if balance is None else balance.factors
+    if balance is not None:
+        print(f"train {task.name}: repeat factors {json.dumps(balance.summary())}", file=sys.stderr)
+
+    def batches_of(epoch: int) -> list[list[tuple[int, ...]]]:
+        return epoch_keys(n, config.batch_size, config.seed, epoch, factors)
+
+    # epochs differ in length under repeat factors (stochastic rounding): the schedule counts each
+    schedule_steps = sum(len(batches_of(e)) for e in range(config.epochs))  # independent of max_steps
+    total_steps = schedule_steps
     if config.max_steps is not None:
         total_steps = min(total_steps, config.max_steps)
-    schedule_steps = steps_per_epoch * config.epochs  # independent of max_steps, so resuming fits
     schedule = WarmupCosine(
         schedule_steps, min(config.warmup_steps, schedule_steps // 5 + 1), config.final_lr_fraction
     )
@@ -252,7 +292,10 @@ def train(
         history, metrics = state.history, state.metrics
     log = LogFile(log_path(out))
     if step == 0:
-        log.write({"event": "start", "task": task.name, "command": command, "config": _config_json(config)})
+        start = {"event": "start", "task": task.name, "command": command, "config": _config_json(config)}
+        if balance is not None:
+            start["repeat_factors"] = balance.summary()
+        log.write(start)
     else:
         log.write({"event": "resume", "step": step, "epoch": epoch, "command": command})
 
@@ -275,6 +318,7 @@ def train(
                 "epoch": epoch,
                 "batch_in_epoch": batch_in_epoch,
                 "elapsed_s": elapsed,
+                "repeat_factors": None if balance is None else balance.summary(),
                 "finished": step >= total_steps or epoch >= config.epochs,
             },
             **task.metadata(),
@@ -295,8 +339,8 @@ def train(
     checkpoint: Checkpoint | None = None
     with stop_on_signals() as stop:
         while step < total_steps and epoch < config.epochs:
-            batches = epoch_batches(n, config.batch_size, config.seed, epoch)
-            keys = [[(epoch, i) for i in batch] for batch in batches[batch_in_epoch:]]
+            batches = batches_of(epoch)
+            keys = batches[batch_in_epoch:]
             loader = DataLoader(
                 task.train_set,
                 batch_sampler=keys,

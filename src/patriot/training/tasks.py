@@ -125,6 +125,10 @@ class DetectorTask:
     def model_config(self) -> DetectorConfig:
         return self.config
 
+    def image_categories(self) -> list[set[str]]:
+        """The classes of each training image, for repeat-factor sampling (engine ``repeat_factor``)."""
+        return self.train_set.image_categories()
+
     def build_model(self) -> nn.Module:
         return build_detector(self.config)
 
