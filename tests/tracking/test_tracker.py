@@ -446,11 +446,11 @@ def test_a_parked_aircraft_measured_once_a_second_is_still_parked(trajectory, me
 def test_an_aircraft_that_arrives_taxiing_is_confirmed_at_a_slow_rate(trajectory, measure, step_s):
     """An aircraft appears mid-run taxiing at 4 m/s and is measured every ``step_s`` seconds: 4–8 m
     between sightings, beyond the 3 m base gate of a tentative track, whose gate grows with the
-    time since its last sighting (``gate_speed_mps``). Without that growth it is never confirmed."""
+    time since its last sighting (``tentative_speed_mps``). Without that growth it is never confirmed."""
     path = trajectory([(0, 200, 0, 0), (30, 320, 0, 0)])
     steps = np.arange(0.0, 20.0, step_s)
-    for speed, confirmed_expected in ((5.0, True), (0.0, False)):
-        tracker = DeckTracker(TrackerConfig(gate_speed_mps=speed))
+    for speed, confirmed_expected in ((10.0, True), (0.0, False)):
+        tracker = DeckTracker(TrackerConfig(tentative_speed_mps=speed))
         reported = [tracker.update(t, [measure(path(t))]) for t in steps]
         ids = {pose.id for poses in reported for pose in poses}
         assert (len(ids) == 1) is confirmed_expected, (speed, ids)
@@ -482,7 +482,9 @@ def test_a_turn_between_slow_steps_keeps_the_track(trajectory, measure):
     path = trajectory([(0, 200, 0, 0), (6, 230, 0, 0), (9, 240, 5, 45), (12, 244, 15, 90), (20, 244, 45, 90)])
     grown = _slow_loop_counts(path, measure, TrackerConfig(confirm_at_start=True))
     assert grown == {"num_switches": 0, "num_misses": 0, "num_false_positives": 0}
-    fixed = TrackerConfig(confirm_at_start=True, gate_speed_mps=0.0, gate_yaw_rate_dps=0.0)
+    fixed = TrackerConfig(
+        confirm_at_start=True, gate_speed_mps=0.0, gate_yaw_rate_dps=0.0, tentative_speed_mps=0.0
+    )
     assert _slow_loop_counts(path, measure, fixed)["num_misses"] >= 3
 
 

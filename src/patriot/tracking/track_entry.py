@@ -29,7 +29,8 @@ class TrackEntry:
     ``side_number``: the side number an operator gave the track (None: none given), reported with
     it; ``front``: a vehicle track's front evidence (:mod:`patriot.tracking.vehicle_front`);
     ``birth_nats``: a tentative track's birth evidence of each step lived, nats (0: unmeasured;
-    :class:`patriot.tracking.lifecycle.Lifecycle`'s ``confirm_evidence``)."""
+    :class:`patriot.tracking.lifecycle.Lifecycle`'s ``confirm_evidence``); ``last_seen_xy``: where its
+    measurement at ``last_seen_t`` put it, (x, y) [m] (None: not recorded)."""
 
     id: str
     serial: int
@@ -47,6 +48,7 @@ class TrackEntry:
     side_number: str | None = None
     front: VehicleFront = field(default_factory=VehicleFront)
     birth_nats: list[float] = field(default_factory=list)
+    last_seen_xy: tuple[float, float] | None = None
 
     @property
     def class_name(self) -> str:
@@ -59,6 +61,16 @@ class TrackEntry:
         wings = wing_state(detection.wings)
         if wings is not None:
             self.wings_seen.append(wings)
+
+    def seen(self, t: float, xy: tuple[float, float] | None = None) -> None:
+        """Record a measurement at ``t`` [s]: its time and where it put the asset, ``xy`` [m] (a
+        detection's position, taken even where the filter held it as an outlier: the asset was
+        there), else the filter's (x, y) after it."""
+        self.last_seen_t = t
+        if xy is None:
+            mean = self.filter.mean
+            xy = (float(mean[0]), float(mean[1]))
+        self.last_seen_xy = (float(xy[0]), float(xy[1]))
 
     def observe(self) -> None:
         """Update the belief with this step's evidence, if any (a measured step)."""
@@ -83,6 +95,7 @@ class TrackEntry:
         self.belief.absorb(other.belief)
         if other.last_seen_t > self.last_seen_t:
             self.filter, self.last_seen_t, self.state = other.filter, other.last_seen_t, other.state
+            self.last_seen_xy = other.last_seen_xy
         self.hits = max(self.hits, other.hits)
         self.confidence = max(self.confidence, other.confidence)
 

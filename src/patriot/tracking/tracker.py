@@ -11,8 +11,9 @@ Each :meth:`DeckTracker.update` call (one time step):
 4. second pass (ByteTrack, Zhang et al. 2022): those tracks left unmatched ↔ low-confidence
    detections, so a poorly seen aircraft keeps its track, while a low-confidence detection alone
    never starts one;
-5. tentative tracks ↔ the high-confidence detections left; each one still left starts a
-   tentative track;
+5. tentative tracks ↔ the high-confidence detections left (a tentative track's distance gate
+   grows with the fastest an asset moves, ``tentative_speed_mps``: its velocity is a guess);
+   each one still left starts a tentative track;
 6. keypoints no pose was solved from (``keypoints``: :class:`patriot.records.KeypointMeasurement`,
    an aircraft seen by too few of them, e.g. abeam the island) update the established aircraft
    tracks they gate with, as reprojection residuals of the predicted pose
@@ -34,6 +35,8 @@ Each :meth:`DeckTracker.update` call (one time step):
    marking that a detector reports now and then starts no person track; such a rule may confirm
    by the detections' birth evidence (``DeckPose.birth_evidence``, summed over the last steps)
    rather than by hits alone.
+   A track confirmed this step that a moving track, coasting since it lost its aircraft, could
+   have become continues that track (``continue_lost``, :mod:`patriot.tracking.continuation`).
 
 Measurement noise is each detection's ``covariance`` when it has one, else ``sigma / confidence``
 (``default_*_sigma``). Classes in ``position_only_classes`` (people) are tracked by position alone.
@@ -89,6 +92,7 @@ from patriot.assets import aircraft_classes, load_aircraft, vehicle_classes
 from patriot.errors import PatriotError
 from patriot.records import DeckPose, Track
 from patriot.tracking.association import assign, association_cost, position_sigma_m
+from patriot.tracking.continuation import continue_lost_tracks
 from patriot.tracking.corrections import Correction, CorrectionMemory
 from patriot.tracking.filters import ConstantVelocityPoseFilter, PoseFilter
 from patriot.tracking.fusion import pose_covariance
@@ -193,6 +197,7 @@ class DeckTracker:
         for row in tentative:  # a tentative track's velocity is a guess: no gate growth from it
             predicted[row].covariance = None
         matched: set[int] = set()
+        was_tentative = {self._entries[row].serial for row in tentative}
 
         def match(
             rows: list[int], pool: list[DeckPose], columns: list[int], confirming: bool = False
@@ -201,9 +206,8 @@ class DeckTracker:
             detections = [pool[c] for c in columns]
             noise = [self._measurement(d).covariance for d in detections] if cfg.gate_on_innovation else None
             unseen = [t - self._entries[r].last_seen_t for r in rows]
-            cost = association_cost(
-                [predicted[r] for r in rows], detections, cfg.gate, cfg.kind, noise, unseen
-            )
+            gate = cfg.tentative_gate if confirming else cfg.gate
+            cost = association_cost([predicted[r] for r in rows], detections, gate, cfg.kind, noise, unseen)
             if confirming:  # a tentative track counts hits at its class's birth confidence only
                 floor = np.array([cfg.birth_confidence(self._entries[r].class_name) for r in rows])
                 weak = np.array([d.confidence for d in detections])[None, :] < floor[:, None]
@@ -224,6 +228,13 @@ class DeckTracker:
             matched |= self._keypoint_updates(keypoints, t, established, measured)
 
         self._entries = [e for row, e in enumerate(self._entries) if row in matched or self._miss(e, t)]
+        if cfg.continue_lost:
+            confirmed_now = {
+                e.serial for e in self._entries if e.serial in was_tentative and e.state == "confirmed"
+            }
+            self._entries = continue_lost_tracks(
+                self._entries, confirmed_now, t, cfg.gate_m, cfg.tentative_speed_mps, cfg.kind
+            )
         born = [
             self._birth(high[col], t, confirmed=first_step and cfg.confirms_at_start(high[col].class_name))
             for col in high_left
@@ -321,7 +332,7 @@ class DeckTracker:
             entry.filter.update_projection(projection_measurement(chosen, models[row]))
             confidence = float(np.mean([m.confidence for m in chosen]))
             entry.hits += 1
-            entry.last_seen_t = t
+            entry.seen(t)
             alpha = cfg.confidence_smoothing
             entry.confidence = alpha * confidence + (1.0 - alpha) * entry.confidence
             if entry.state == "coasting":
@@ -376,6 +387,7 @@ class DeckTracker:
             belief=TypeBelief.start(detection.class_name, self.config.type_belief),
             front=front,
         )
+        entry.seen(t, (float(detection.x), float(detection.y)))
         entry.take(detection)
         entry.observe()
         entry.birth_nats.append(birth_nats(detection))
@@ -486,7 +498,7 @@ class DeckTracker:
         self._follow_travel(entry, detection)
         entry.take(detection)
         entry.hits += 1
-        entry.last_seen_t = t
+        entry.seen(t, (float(detection.x), float(detection.y)))
         alpha = cfg.confidence_smoothing
         entry.confidence = alpha * float(detection.confidence) + (1.0 - alpha) * entry.confidence
         if entry.state == "tentative":

@@ -40,6 +40,15 @@ class TrackerConfig:
     ``gate_speed_mps`` / ``gate_yaw_rate_dps``: the gates' growth per second a track goes
     unmeasured (:mod:`patriot.tracking.association`), what an asset can do that the motion model
     does not predict: a deck taxi speed (≈ 10 kt) and a taxiing turn rate.
+    ``tentative_speed_mps``: the fastest an asset moves on the deck (≈ 20 kt, above the 8.5 m/s
+    of the fastest taxi in the shipped scenarios, the built-in one's): a tentative track's velocity
+    is a guess, so its distance gate grows by this much a second since its last hit, and not up
+    to ``max_gate_m`` only: at five steps a second that is 2 m, at one step every 1.2 s (a slow
+    live loop) 12 m, where an aircraft taxiing at 8.5 m/s has moved 10 m and would otherwise start
+    a new tentative track at every step and never be confirmed.
+    ``continue_lost``: a track confirmed this step that a moving, coasting track of the same kind
+    could have become (:mod:`patriot.tracking.continuation`) continues that track (its id, its
+    type belief) instead of starting a new one beside a ghost.
     ``confirm_at_start``: tracks born at the very first step are confirmed at once (as ByteTrack
     does), so the assets on deck when tracking starts are reported from the first frame.
     ``aircraft_motion``: the motion model of an aircraft track (``MOTION_MODELS``):
@@ -78,6 +87,8 @@ class TrackerConfig:
     gate_sigmas: float = 4.0
     max_gate_m: float = 12.0
     gate_speed_mps: float = 5.0
+    tentative_speed_mps: float = 10.0
+    continue_lost: bool = True
     gate_yaw_rate_dps: float = 20.0
     gate_on_innovation: bool = True
     high_confidence: float = 0.5
@@ -133,6 +144,20 @@ class TrackerConfig:
                     f"tracker config: {name} must be one of {', '.join(MOTION_MODELS)}, "
                     f"got {getattr(self, name)!r}"
                 )
+
+    @property
+    def tentative_gate(self) -> Gate:
+        """The gate of a tentative track (``tentative_speed_mps``, module doc of
+        :mod:`patriot.tracking.association`): its distance gate is ``gate_m`` plus that speed times
+        the time since its last hit, with no cap."""
+        return Gate(
+            self.gate_m,
+            self.gate_deg,
+            self.gate_sigmas,
+            math.inf,
+            self.tentative_speed_mps,
+            self.gate_yaw_rate_dps,
+        )
 
     @property
     def gate(self) -> Gate:
