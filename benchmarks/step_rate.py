@@ -6,14 +6,20 @@ takes the newest frames and drops the rest), once with the default tracker and o
 Per stride and tracker: the seconds between steps, the tracked aircraft steps in spec (SPEC 5:
 1 m, 0.5°), the truth aircraft steps with no track within 5 m (``missed``), false aircraft a step
 and identity switches and IDF1 (py-motmetrics, :func:`patriot.tracking.metrics.tracking_metrics`, 1 m),
-against the clip's truth at the steps processed. Deterministic (no clocks); the settings of the
-tracker for slow rates are chosen on the validation clip ``benchmarks/scenarios/live_validation.json``.
-Prints JSON and writes it atomically to ``--out``. Not run in CI (minutes).
+against the clip's truth at the steps processed. Deterministic (no clocks). The slow-step rules'
+speed (``tentative_speed_mps``) is a bound, the fastest taxi of the shipped scenarios with a margin,
+not a swept setting; the validation clip ``benchmarks/scenarios/live_validation.json`` checks that the
+rules cost nothing. Prints JSON and writes it atomically to ``--out``. Not run in CI (minutes).
 
     patriot render benchmarks/scenarios/live_validation.json --out /tmp/live-val --scale 0.5
     PYTHONPATH=src .venv/bin/python benchmarks/step_rate.py --data /tmp/live-val --pipeline oracle \\
         --strides 1 3 6 10 --set continue_lost=false,tentative_speed_mps=5 \\
         --out benchmarks/results/step_rate_validation_oracle.json
+
+and the same on the built-in clip (960×540, the live benchmark's) into
+``step_rate_builtin_oracle.json`` and, with ``--pipeline hrnet --strides 6``,
+``step_rate_builtin_hrnet.json``. On the validation clip every stride is 100 % in spec with or
+without the rules; the built-in clip has the faster taxi (8.5 m/s).
 """
 
 from __future__ import annotations
