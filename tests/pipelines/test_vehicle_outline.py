@@ -17,11 +17,12 @@ from patriot.assets import load_vehicle
 from patriot.cli import main
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
-from patriot.geometry.outline import OutlineFit, OutlineView, edge_gradients
+from patriot.geometry.outline import OutlineFit, OutlineView, edge_gradients, view_inliers
 from patriot.pipelines.vehicle_outline import (
     VehicleOutlineConfig,
     VehicleOutlineFit,
     fit_vehicle,
+    front_cameras,
     occluder_mask,
     outline_point_count,
     pixels_per_metre,
@@ -217,7 +218,62 @@ def test_the_step_budget_fits_the_largest_vehicles_first_and_marks_the_rest_unre
     assert fits == 0 and [p.outline for p in poses] == ["unrefined", "unrefined"]
 
 
+def camera_px_per_m(camera, x: float, y: float, height_m: float) -> float:
+    """Pixels a metre at (x, y, height_m) in ``camera``: sqrt(fx fy) over the range, written
+    out here from the intrinsics and the camera's centre."""
+    focal = math.sqrt(camera.K[0, 0] * camera.K[1, 1])
+    return focal / float(np.linalg.norm(camera.center - np.array([x, y, height_m])))
+
+
+def test_the_ends_are_scored_in_the_cameras_fine_enough_to_tell_them(rendered):
+    cameras, _ = rendered
+    tractor = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1], TRACTOR[2] - 3.0, yaw_axis=True)
+    seen = views(rendered, tractor, [tractor])
+    height = load_vehicle("tractor").height
+    resolution = {n: camera_px_per_m(cameras[n], tractor.x, tractor.y, 0.5 * height) for n in CAMERAS}
+    fine, coarse = sorted(CAMERAS, key=resolution.get, reverse=True)
+    assert resolution[fine] > resolution[coarse]
+    between = VehicleOutlineConfig(front_view_min_px_per_m=0.5 * (resolution[fine] + resolution[coarse]))
+    assert front_cameras(tractor, seen, between) == {fine}
+    # the fit's per-camera inliers add up to the pooled share it reports
+    result = fit_vehicle(tractor, seen)
+    counts = view_inliers(result.fit)
+    assert set(counts) == set(CAMERAS)
+    assert sum(i for i, _ in counts.values()) == result.fit.inliers
+    searched = sum(s for _, s in counts.values())
+    assert sum(i for i, _ in counts.values()) / searched == pytest.approx(result.fit.inlier_fraction)
+    # with the coarser camera left out of the scores, they are the finer camera's own fits'
+    scored = fit_vehicle(tractor, seen, between)
+    alone = fit_vehicle(tractor, [v for v in seen if v.camera.name == fine])
+    assert scored.end_scores == pytest.approx(alone.end_scores)
+    assert scored.fits == 12  # six starts in both cameras, six in the finer alone
+    # the pose is still placed from both: the same fit as without the gate
+    assert (scored.fit.x, scored.fit.y, scored.fit.yaw) == pytest.approx(
+        (result.fit.x, result.fit.y, result.fit.yaw)
+    )
+
+
+def test_a_vehicle_no_camera_sees_finely_enough_to_tell_its_front_gets_its_axis_only(rendered):
+    cameras, images = rendered
+    tractor = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1], TRACTOR[2] - 3.0, yaw_axis=True)
+    finest = pixels_per_metre(tractor, [cameras[n] for n in CAMERAS])
+    coarse_only = VehicleOutlineConfig(front_view_min_px_per_m=finest + 0.1)
+    poses, _ = refine_vehicles([tractor], {"tractor"}, images, cameras, coarse_only)
+    refined = poses[0]
+    # placed and turned by the outline as before (within 5 cm and 1° of the renderer's truth),
+    # its front not named: an axis in (−90°, 90°]
+    assert refined.yaw_axis and refined.front_evidence is None and -90.0 < refined.yaw_deg <= 90.0
+    assert math.hypot(refined.x - TRACTOR[0], refined.y - TRACTOR[1]) < 0.05
+    assert abs(math.remainder(refined.yaw_deg - TRACTOR[2], 180.0)) < 1.0
+
+
 def test_the_vehicle_fit_checks_its_settings():
-    for field, value in (("min_px_per_m", -1.0), ("max_fits_per_step", -1), ("budget_s", -0.1)):
+    for field, value in (
+        ("min_px_per_m", -1.0),
+        ("max_fits_per_step", -1),
+        ("budget_s", -0.1),
+        ("small_min_inlier_fraction", 1.5),
+        ("front_view_min_px_per_m", -1.0),
+    ):
         with pytest.raises(PatriotError, match=field):
             VehicleOutlineConfig(**{field: value})

@@ -466,6 +466,24 @@ def fit_outline(
     )
 
 
+def view_inliers(fit: OutlineFit, inlier_px: float = 1.0) -> dict[str, tuple[int, int]]:
+    """Per camera name of ``fit``'s matches: (its outline points within ``inlier_px`` of their
+    edge at the fitted pose, its outline points searched): the share of each view's outline that
+    the fit holds, which :attr:`OutlineFit.inlier_fraction` pools over the views."""
+    params = np.array([fit.x, fit.y, fit.yaw])
+    if fit.scale_covariance is not None:
+        params = np.concatenate([params, [fit.length_scale, fit.span_scale]])
+    out: dict[str, tuple[int, int]] = {}
+    for match in fit.matches:
+        residuals = np.sum((_posed_points(match, params) - match.targets) * match.normals, axis=1)
+        inliers, searched = out.get(match.camera.name, (0, 0))
+        out[match.camera.name] = (
+            inliers + int(np.sum(np.abs(residuals) <= inlier_px)),
+            searched + match.searched,
+        )
+    return out
+
+
 def _covariance_with_prior(
     jacobian: np.ndarray, residuals: np.ndarray, prior_jacobian: np.ndarray
 ) -> np.ndarray:

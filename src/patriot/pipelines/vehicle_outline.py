@@ -38,8 +38,12 @@ fit's end over the other (``front_evidence``, a fraction of the outline; the oth
 is 0 where none of its fits stayed within the shift gate) is the step's evidence for that end: a
 heading (``yaw_axis`` False) where it reaches ``front_margin``, else (the cues disagree, or
 hardly differ) an axis (``yaw_axis`` True: not sure); the tracker adds up the evidence of the
-steps (:mod:`patriot.tracking.vehicle_front`). Where no fit is trusted the pose from the boxes
-stands.
+steps (:mod:`patriot.tracking.vehicle_front`). The ends are scored on the outline points of the
+cameras that see the vehicle finely enough to tell them (``front_view_min_px_per_m``): where a
+coarser camera sees it too, its few points, which can favour the reversed mesh on their own,
+would be pooled with the finer camera's and turn the margin round, so the fits are run again in
+the finer cameras alone and score the ends there (and no front is named where their closest fit
+faces the other end). Where no fit is trusted the pose from the boxes stands.
 
 The silhouettes of the assets nearer to a camera (the aircraft at their fused poses, the other
 vehicles), grown by ``occluder_margin_px``, are blocked for the edge search, as for the aircraft.
@@ -74,6 +78,7 @@ from patriot.geometry.outline import (
     mesh_edge_points,
     outline_points,
     silhouette_mask,
+    view_inliers,
 )
 from patriot.geometry.pose import planar_pose_to_deck
 from patriot.pipelines.outline import outline_model
@@ -96,7 +101,19 @@ class VehicleOutlineConfig:
     pose stands): on the parked validation scenarios at half and at a quarter of full size, the
     fits of vehicles between 5 and 8 px a metre that named the wrong end, or an axis 10° or more
     off, did so by margins up to 0.05, and those naming the right end within 5° by 0.08 to 0.41;
-    under 5 px a metre a fit named the wrong end by 0.2. ``max_fits_per_step`` (fits: searches
+    under 5 px a metre a fit named the wrong end by 0.2. A fit in that band is also taken only
+    where it holds ``small_min_inlier_fraction`` of its outline points within 1 px of an edge
+    (on the parked validation scenarios at a quarter of full size every fit between 5 and 8 px a
+    metre holds 0.61 to 0.98, those it takes 0.66 or more: a small outline of a few dozen points
+    that a body of another shape lies on holds about half of them, and its front and even its axis
+    are guesses). ``front_view_min_px_per_m``: the
+    ends' scores that name the front (:class:`VehicleOutlineFit`) count the outline points of the
+    cameras that see the vehicle at that many pixels a metre or more (:func:`pixels_per_metre`
+    of each camera) and no others; a coarser camera's points still place the fit (5: the size
+    gate's floor; on the parked validation scenarios at half size a tractor seen at 14 px a metre
+    by one camera, whose fit there holds the two ends about as well, and at 4.3 by another, whose
+    fit alone names the wrong end by 0.095, had the wrong end named by 0.02 to 0.09 with the
+    points of both pooled, on every step). ``max_fits_per_step`` (fits: searches
     from one start pose) and ``budget_s`` (wall seconds from the stage's start): a time step's
     vehicles are fitted largest outline first while both hold; a vehicle reached after either
     ran out keeps the boxes' pose, marked ``outline="unrefined"`` (None: no bound).
@@ -122,6 +139,8 @@ class VehicleOutlineConfig:
     min_px_per_m: float = 8.0  # chosen on the parked validation scenarios at a quarter size
     small_min_px_per_m: float = 5.0
     small_front_margin: float = 0.1
+    small_min_inlier_fraction: float = 0.6
+    front_view_min_px_per_m: float = 5.0
     max_fits_per_step: int | None = None
     budget_s: float | None = None
 
@@ -135,6 +154,17 @@ class VehicleOutlineConfig:
         if not math.isfinite(self.small_front_margin):
             raise PatriotError(
                 f"vehicle outline: small_front_margin must be finite, got {self.small_front_margin}"
+            )
+        if not (
+            math.isfinite(self.small_min_inlier_fraction) and 0.0 <= self.small_min_inlier_fraction <= 1.0
+        ):
+            raise PatriotError(
+                "vehicle outline: small_min_inlier_fraction must be in [0, 1], "
+                f"got {self.small_min_inlier_fraction}"
+            )
+        if not (math.isfinite(self.front_view_min_px_per_m) and self.front_view_min_px_per_m >= 0.0):
+            raise PatriotError(
+                f"vehicle outline: front_view_min_px_per_m must be >= 0, got {self.front_view_min_px_per_m}"
             )
         if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
             raise PatriotError(
@@ -156,8 +186,9 @@ def vehicle_outline_model(class_name: str) -> OutlineModel:
 @dataclass(frozen=True)
 class VehicleOutlineFit:
     """A vehicle's outline result: ``fit`` (the trusted fit of the lowest median point-to-edge
-    distance, None: none), ``end_scores`` (the best inlier fraction of the fits within the shift
-    gate facing the end ``fit`` faces and the other end, 0 without one) and ``fits`` (fits run)."""
+    distance, None: none), ``end_scores`` (the best inlier fraction, over the cameras that can tell
+    the front (``front_view_min_px_per_m``), of the fits within the shift gate facing the end
+    ``fit`` faces and the other end, 0 without one) and ``fits`` (fits run)."""
 
     fit: OutlineFit | None
     end_scores: tuple[float, float]
@@ -212,14 +243,46 @@ def start_headings(pose: DeckPose, config: VehicleOutlineConfig) -> list[float]:
 def fit_vehicle(
     pose: DeckPose, views: list[OutlineView], config: VehicleOutlineConfig | None = None
 ) -> VehicleOutlineFit:
-    """The outline fits of vehicle ``pose`` from each of :func:`start_headings` (module docstring)."""
+    """The outline fits of vehicle ``pose`` from each of :func:`start_headings` (module docstring).
+    Where some of ``views`` see it too coarsely to tell its front (:func:`front_cameras`), the
+    ends are scored by the fits in the other views alone, run again from the same starts; no
+    front where their closest fit faces the other end from the fit of all the views."""
     config = config or VehicleOutlineConfig()
+    trusted, placed = _fits(pose, views, config)
+    runs = len(start_headings(pose, config))
+    if not trusted:
+        return VehicleOutlineFit(None, (0.0, 0.0), runs)
+    best = min(trusted, key=lambda fit: fit.median_px)
+    telling = front_cameras(pose, views, config)
+    if len(telling) < len({view.camera.name for view in views}):
+        fine = [view for view in views if view.camera.name in telling]
+        trusted, placed = _fits(pose, fine, config) if fine else ([], [])
+        runs += len(start_headings(pose, config)) if fine else 0
+        if not trusted or not _facing(min(trusted, key=lambda fit: fit.median_px), best):
+            return VehicleOutlineFit(best, (0.0, 0.0), runs)
+    scores = [front_score(fit, telling) for fit in placed]
+    facing = [_facing(fit, best) for fit in placed]
+    same = max((f for f, ok in zip(scores, facing, strict=True) if ok), default=0.0)
+    other = max((f for f, ok in zip(scores, facing, strict=True) if not ok), default=0.0)
+    return VehicleOutlineFit(best, (same, other), runs)
+
+
+def _facing(fit: OutlineFit, reference: OutlineFit) -> bool:
+    """True when ``fit`` faces the end ``reference`` faces (headings within 90°)."""
+    return abs(wrap_deg(math.degrees(fit.yaw - reference.yaw))) <= 90.0
+
+
+def _fits(
+    pose: DeckPose, views: list[OutlineView], config: VehicleOutlineConfig
+) -> tuple[list[OutlineFit], list[OutlineFit]]:
+    """(trusted, placed): the fits of ``pose`` in ``views`` from each of :func:`start_headings`
+    that the shift gate keeps (placed), and of those the ones that also pass the turn and shape
+    checks (trusted; module docstring)."""
     model = vehicle_outline_model(pose.class_name)
     trusted: list[OutlineFit] = []
     placed: list[OutlineFit] = []
     gate_m = shift_gate_m(pose, config)
-    starts = start_headings(pose, config)
-    for heading in starts:
+    for heading in start_headings(pose, config):
         fit = fit_outline(
             model,
             (pose.x, pose.y, math.radians(heading)),
@@ -242,13 +305,26 @@ def fit_vehicle(
             continue
         if np.all(np.isfinite(fit.covariance)):
             trusted.append(fit)
-    if not trusted:
-        return VehicleOutlineFit(None, (0.0, 0.0), len(starts))
-    best = min(trusted, key=lambda fit: fit.median_px)
-    facing = [abs(wrap_deg(math.degrees(fit.yaw - best.yaw))) <= 90.0 for fit in placed]
-    same = max((f.inlier_fraction for f, ok in zip(placed, facing, strict=True) if ok), default=0.0)
-    other = max((f.inlier_fraction for f, ok in zip(placed, facing, strict=True) if not ok), default=0.0)
-    return VehicleOutlineFit(best, (same, other), len(starts))
+    return trusted, placed
+
+
+def front_cameras(pose: DeckPose, views: list[OutlineView], config: VehicleOutlineConfig) -> frozenset[str]:
+    """The names of the cameras of ``views`` that see the vehicle ``pose`` at
+    ``front_view_min_px_per_m`` pixels a metre or more (:func:`pixels_per_metre`): those whose
+    outline may name its front."""
+    return frozenset(
+        view.camera.name
+        for view in views
+        if pixels_per_metre(pose, [view.camera]) >= config.front_view_min_px_per_m
+    )
+
+
+def front_score(fit: OutlineFit, cameras: frozenset[str]) -> float:
+    """The share of ``fit``'s outline points in ``cameras`` that lie within 1 px of an edge
+    (:func:`patriot.geometry.outline.view_inliers`; 0 where those cameras searched none)."""
+    counts = [count for name, count in view_inliers(fit).items() if name in cameras]
+    searched = sum(s for _, s in counts)
+    return sum(i for i, _ in counts) / searched if searched else 0.0
 
 
 def refined_pose(pose: DeckPose, result: VehicleOutlineFit, config: VehicleOutlineConfig) -> DeckPose:
@@ -406,10 +482,15 @@ def fit_vehicles(
 
 def taken(result: VehicleOutlineFit, px_per_m: float, config: VehicleOutlineConfig) -> bool:
     """Whether a vehicle's fit ``result`` sets its pose: from ``min_px_per_m`` pixels a metre on,
-    always; below, only where it names the front by ``small_front_margin`` or more."""
+    always; below, only where it names the front by ``small_front_margin`` or more and holds
+    ``small_min_inlier_fraction`` of its outline within 1 px."""
     if px_per_m >= config.min_px_per_m:
         return True
-    return result.fit is not None and result.front_evidence >= config.small_front_margin
+    return (
+        result.fit is not None
+        and result.front_evidence >= config.small_front_margin
+        and result.fit.inlier_fraction >= config.small_min_inlier_fraction
+    )
 
 
 def refine_vehicles(
