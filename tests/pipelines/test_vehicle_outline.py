@@ -167,6 +167,21 @@ def test_the_front_is_named_where_the_closest_fits_end_also_holds_more_of_the_ou
     assert refined_pose(pose, VehicleOutlineFit(None, (0.0, 0.0), 6), config) is pose
 
 
+def test_a_front_is_named_only_where_its_margin_stands_out_of_the_shares_noise():
+    config = VehicleOutlineConfig()
+    pose = tractor_pose(0.0, 0.0, 20.0, yaw_axis=True)
+    # ends at 0.72 / 0.65 (mean p 0.685): over n points the margin's noise is sqrt(2 p (1 - p) / n),
+    # here written out: 0.0681 over 93 points (the margin 0.07 is 1.03 of it), 0.0340 over 373 (2.06)
+    few = VehicleOutlineFit(fit(-160.0, 0.2), (0.72, 0.65), 6, front_points=93)
+    many = replace(few, front_points=373)
+    assert few.front_noise() == pytest.approx(math.sqrt(2 * 0.685 * 0.315 / 93))
+    assert refined_pose(pose, few, config).yaw_axis  # 1.03 sigma: not sure
+    named = refined_pose(pose, many, config)  # 2.06 sigma
+    assert not named.yaw_axis and named.yaw_deg == pytest.approx(-160.0)
+    # no points counted for the scores: no front
+    assert refined_pose(pose, replace(few, front_points=0), config).yaw_axis
+
+
 def test_a_vehicle_too_few_pixels_in_the_image_is_not_fitted(rendered):
     cameras, images = rendered
     tractor = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1], TRACTOR[2] - 3.0, yaw_axis=True)
@@ -274,6 +289,7 @@ def test_the_vehicle_fit_checks_its_settings():
         ("budget_s", -0.1),
         ("small_min_inlier_fraction", 1.5),
         ("front_view_min_px_per_m", -1.0),
+        ("front_margin_sigmas", -1.0),
     ):
         with pytest.raises(PatriotError, match=field):
             VehicleOutlineConfig(**{field: value})

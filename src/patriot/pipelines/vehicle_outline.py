@@ -43,7 +43,11 @@ cameras that see the vehicle finely enough to tell them (``front_view_min_px_per
 coarser camera sees it too, its few points, which can favour the reversed mesh on their own,
 would be pooled with the finer camera's and turn the margin round, so the fits are run again in
 the finer cameras alone and score the ends there (and no front is named where their closest fit
-faces the other end). Where no fit is trusted the pose from the boxes stands.
+faces the other end). A margin is a difference of two shares of a few dozen to a few hundred
+points, and a front is named only where it is also ``front_margin_sigmas`` times its sampling
+noise (:meth:`VehicleOutlineFit.front_noise`): a vehicle seen by one camera at 14 px a metre has
+about 90 outline points there, and a margin of 0.065 is within the noise. Where no fit is
+trusted the pose from the boxes stands.
 
 The silhouettes of the assets nearer to a camera (the aircraft at their fused poses, the other
 vehicles), grown by ``occluder_margin_px``, are blocked for the edge search, as for the aircraft.
@@ -113,7 +117,13 @@ class VehicleOutlineConfig:
     gate's floor; on the parked validation scenarios at half size a tractor seen at 14 px a metre
     by one camera, whose fit there holds the two ends about as well, and at 4.3 by another, whose
     fit alone names the wrong end by 0.095, had the wrong end named by 0.02 to 0.09 with the
-    points of both pooled, on every step). ``max_fits_per_step`` (fits: searches
+    points of both pooled, on every step). ``front_margin_sigmas``: a front is named only where
+    the margin is also that many times its own sampling noise, √(2 p (1 − p) / n) for n outline
+    points scored at a share p (the two ends' mean): the fewer the pixels a metre, the fewer the
+    points and the larger the margin a front needs (1.5: on the parked validation scenarios at
+    half size, with the labelled boxes, the one wrong front, that tractor's from its finer
+    camera alone, led by 0.065 over 94 points at 0.68, 1.0 times its noise; the right fronts led
+    by 1.9 (the fuel truck, 0.099 over 190 points) to 5 times theirs). ``max_fits_per_step`` (fits: searches
     from one start pose) and ``budget_s`` (wall seconds from the stage's start): a time step's
     vehicles are fitted largest outline first while both hold; a vehicle reached after either
     ran out keeps the boxes' pose, marked ``outline="unrefined"`` (None: no bound).
@@ -141,6 +151,7 @@ class VehicleOutlineConfig:
     small_front_margin: float = 0.1
     small_min_inlier_fraction: float = 0.6
     front_view_min_px_per_m: float = 5.0
+    front_margin_sigmas: float = 1.5
     max_fits_per_step: int | None = None
     budget_s: float | None = None
 
@@ -161,6 +172,10 @@ class VehicleOutlineConfig:
             raise PatriotError(
                 "vehicle outline: small_min_inlier_fraction must be in [0, 1], "
                 f"got {self.small_min_inlier_fraction}"
+            )
+        if not (math.isfinite(self.front_margin_sigmas) and self.front_margin_sigmas >= 0.0):
+            raise PatriotError(
+                f"vehicle outline: front_margin_sigmas must be >= 0, got {self.front_margin_sigmas}"
             )
         if not (math.isfinite(self.front_view_min_px_per_m) and self.front_view_min_px_per_m >= 0.0):
             raise PatriotError(
@@ -188,11 +203,24 @@ class VehicleOutlineFit:
     """A vehicle's outline result: ``fit`` (the trusted fit of the lowest median point-to-edge
     distance, None: none), ``end_scores`` (the best inlier fraction, over the cameras that can tell
     the front (``front_view_min_px_per_m``), of the fits within the shift gate facing the end
-    ``fit`` faces and the other end, 0 without one) and ``fits`` (fits run)."""
+    ``fit`` faces and the other end, 0 without one), ``fits`` (fits run) and ``front_points``
+    (the outline points those scores count, the best fit's of the end ``fit`` faces; None: not
+    counted, no noise bound on the margin)."""
 
     fit: OutlineFit | None
     end_scores: tuple[float, float]
     fits: int
+    front_points: int | None = None
+
+    def front_noise(self) -> float:
+        """The sampling noise of :attr:`front_evidence`: √(2 p (1 − p) / n) for the
+        ``front_points`` n at the ends' mean share p (0 where not counted; inf without points)."""
+        if self.front_points is None:
+            return 0.0
+        if self.front_points <= 0:
+            return math.inf
+        share = min(max(0.5 * (self.end_scores[0] + self.end_scores[1]), 0.0), 1.0)
+        return math.sqrt(2.0 * share * (1.0 - share) / self.front_points)
 
     @property
     def front_evidence(self) -> float:
@@ -260,11 +288,20 @@ def fit_vehicle(
         runs += len(start_headings(pose, config)) if fine else 0
         if not trusted or not _facing(min(trusted, key=lambda fit: fit.median_px), best):
             return VehicleOutlineFit(best, (0.0, 0.0), runs)
-    scores = [front_score(fit, telling) for fit in placed]
+    scored = [(front_score(fit, telling), fit) for fit in placed]
     facing = [_facing(fit, best) for fit in placed]
-    same = max((f for f, ok in zip(scores, facing, strict=True) if ok), default=0.0)
-    other = max((f for f, ok in zip(scores, facing, strict=True) if not ok), default=0.0)
-    return VehicleOutlineFit(best, (same, other), runs)
+    same = max(
+        ((f, fit) for (f, fit), ok in zip(scored, facing, strict=True) if ok), default=None, key=_first
+    )
+    other = max((f for (f, _), ok in zip(scored, facing, strict=True) if not ok), default=0.0)
+    if same is None:
+        return VehicleOutlineFit(best, (0.0, other), runs, 0)
+    points = sum(s for name, (_, s) in view_inliers(same[1]).items() if name in telling)
+    return VehicleOutlineFit(best, (same[0], other), runs, points)
+
+
+def _first(pair: tuple[float, OutlineFit]) -> float:
+    return pair[0]
 
 
 def _facing(fit: OutlineFit, reference: OutlineFit) -> bool:
@@ -329,14 +366,18 @@ def front_score(fit: OutlineFit, cameras: frozenset[str]) -> float:
 
 def refined_pose(pose: DeckPose, result: VehicleOutlineFit, config: VehicleOutlineConfig) -> DeckPose:
     """``pose`` at the outline fit's (x, y, yaw) with its covariance × ``covariance_inflation``:
-    a heading where the end the fit faces scores ``front_margin`` or more above the other (with
+    a heading where the end the fit faces scores ``front_margin`` or more above the other, and
+    ``front_margin_sigmas`` times the margin's noise (:meth:`VehicleOutlineFit.front_noise`; with
     that margin as ``front_evidence``), else an axis in (−90°, 90°]; the pose unchanged without a
     trusted fit."""
     fit = result.fit
     if fit is None:
         return pose
     heading = wrap_deg(math.degrees(fit.yaw))
-    front_known = result.front_evidence >= config.front_margin
+    evidence = result.front_evidence
+    front_known = (
+        evidence >= config.front_margin and evidence >= config.front_margin_sigmas * result.front_noise()
+    )
     if not front_known:
         heading = math.remainder(heading, 180.0)
         heading = 90.0 if heading == -90.0 else heading
