@@ -51,7 +51,10 @@ first ``--steps`` time steps. Two measurements per dataset:
    5°, whatever the stages before: a track coasts through a step without boxes). Then the report's rows
    (:func:`patriot.evaluation.ground_metrics.evaluate_ground`: within 1 m and 5°, false vehicles a
    step) of the fused and of the tracked vehicles, the tracked share (truth vehicle steps with a
-   tracked vehicle within the 5 m match gate) and the aircraft's row
+   tracked vehicle within the 5 m match gate), of those the steps whose tracked vehicle has no
+   heading (``tracked_heading_unknown_steps``) and whose heading is more than
+   :data:`WRONG_END_DEG` off (``tracked_wrong_end_steps``, per vehicle too: a confident wrong
+   answer), and the aircraft's row
    (:func:`patriot.evaluation.pose_metrics.evaluate_poses`: within 1 m and 0.5°; None without
    aircraft), which a vehicle threshold must leave as it is. The same with the detector's vehicle boxes replaced by the
    labelled boxes (score 1; the row ``labelled``): what the stages after the detector make of
@@ -229,6 +232,11 @@ def _nearest(truth: DeckPose, poses: Sequence[DeckPose]) -> list[tuple[float, fl
     return out
 
 
+WRONG_END_DEG = 90.0
+"""A tracked vehicle's heading more than this off the truth's points the wrong end forward: a
+confident wrong answer (where "unknown", a null heading, is allowed)."""
+
+
 def tracked_errors(truth: Sequence[DeckPose], tracked: Sequence[DeckPose]) -> dict[str, tuple[float, float]]:
     """Truth vehicle id → (distance m, heading error °; inf without a heading) of its tracked
     vehicle, matched one to one within :data:`GATE_M` (Hungarian on distance)."""
@@ -322,6 +330,8 @@ def pipeline_run(
     stages: Counter[str] = Counter()
     fused_records, tracked_records = [], []
     tracked_steps = vehicle_steps = 0
+    unknown_heading = 0
+    wrong_end: Counter[str] = Counter()
     for frame_set in frames:
         images = load_images(frame_set.image_paths)
         if labelled is not None:
@@ -338,6 +348,9 @@ def pipeline_run(
         for pose in truth:
             vehicle_steps += 1
             tracked_steps += pose.id in errors
+            heading = errors.get(pose.id, (0.0, 0.0))[1]
+            unknown_heading += pose.id in errors and math.isinf(heading)
+            wrong_end[pose.id] += math.isfinite(heading) and heading > WRONG_END_DEG
             stages[
                 first_lost_stage(pose, pose.id in boxed, pose.id in detected, fused, errors.get(pose.id))
             ] += 1
@@ -366,6 +379,9 @@ def pipeline_run(
         "vehicle_steps": vehicle_steps,
         "first_lost_stage": {name: stages.get(name, 0) for name in STAGES},
         "tracked_share_pct": _pct(tracked_steps, vehicle_steps),
+        "tracked_heading_unknown_steps": unknown_heading,
+        "tracked_wrong_end_steps": sum(wrong_end.values()),
+        "tracked_wrong_end_by_vehicle": {name: n for name, n in sorted(wrong_end.items()) if n},
         "fused": vehicle_rows(fused_records),
         "tracked": vehicle_rows(tracked_records),
         "aircraft_tracked_in_spec_pct": aircraft_in_spec,

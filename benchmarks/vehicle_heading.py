@@ -26,7 +26,9 @@ points the wrong way (more than 90° off). The tracker's front rule
 evidence for one end must lead before a vehicle that has never moved takes it) on the ``outline``
 poses: ``named_evidence_sweep``, where its threshold is chosen; and the outline fit with each of
 ``--front-margin`` (the step's least evidence to name a front), with the default tracker:
-``front_margin_sweep``; and with each of ``--min-px-per-m`` (the pixels a metre a vehicle must
+``front_margin_sweep``; with each of ``--front-margin-sigmas`` (how many times its sampling noise
+a step's margin must also be), with the default tracker: ``front_margin_sigmas_sweep`` (with
+per step and tracked the steps whose front is named wrong); and with each of ``--min-px-per-m`` (the pixels a metre a vehicle must
 span in its finest camera to be fitted, fewer: the ``joint`` pose stands), per frame and tracked:
 ``min_px_per_m_sweep``, with the per-frame axis and front of the ``outline`` way by its vehicle's
 pixels a metre (``outline_by_px_per_m``), where the size gate is chosen (on a render of a
@@ -44,7 +46,8 @@ Prints JSON and writes it atomically to ``--out``. Not run in CI.
 
 and the same for ``vehicles-parked-high.json``; at ``--scale 0.25`` into
 ``vehicle_size_parked_{low,high}_quarter.json``. The sweeps' flags for the committed files:
-``--named-evidence 0.02 0.05 0.1 0.2 0.4 --front-margin 0.0 0.02 0.05 --min-px-per-m 0 6 7 8 9 10``.
+``--named-evidence 0.02 0.05 0.1 0.2 0.4 --front-margin 0.0 0.02 0.05 --min-px-per-m 0 6 7 8 9 10``
+(and the default ``--front-margin-sigmas``).
 
 ``--data``: an existing render of the scenario instead of rendering it (into a temporary folder,
 ``--scale`` of full size, ``--cameras``; the committed moving-vehicle files are of such renders,
@@ -231,6 +234,13 @@ def main(argv: list[str] | None = None) -> int:
         "--front-margin", type=float, nargs="+", default=[0.0, 0.01, 0.02, 0.05], help="the fit's sweep"
     )
     parser.add_argument(
+        "--front-margin-sigmas",
+        type=float,
+        nargs="+",
+        default=[0.0, 1.0, 1.5, 2.0, 3.0],
+        help="the fit's noise-bound sweep",
+    )
+    parser.add_argument(
         "--min-px-per-m",
         type=float,
         nargs="+",
@@ -243,6 +253,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"vehicle_heading: no scenario file {args.scenario}")
     if any(not n > 0 for n in args.named_evidence):
         raise SystemExit("vehicle_heading: --named-evidence must be > 0")
+    if any(not z >= 0 for z in args.front_margin_sigmas):
+        raise SystemExit("vehicle_heading: --front-margin-sigmas must be >= 0")
     if any(not m >= 0 for m in args.front_margin):
         raise SystemExit("vehicle_heading: --front-margin must be >= 0")
     if any(not g >= 0 for g in args.min_px_per_m):
@@ -273,6 +285,9 @@ def main(argv: list[str] | None = None) -> int:
         gate_frame_errors: dict[float, list[tuple[float, float]]] = {g: [] for g in gates}
         by_points: list[tuple[float, float, float, bool | None]] = []
         margin_errors: dict[float, dict[str, list[tuple[float, float]]]] = {m: {} for m in margins}
+        sigmas = {z: default_tracker() for z in args.front_margin_sigmas}
+        sigma_errors: dict[float, dict[str, list[tuple[float, float]]]] = {z: {} for z in sigmas}
+        sigma_pairs: dict[float, list[tuple[DeckPose, DeckPose]]] = {z: [] for z in sigmas}
         frame_errors = {way: [] for way in WAYS}
         outline_pairs: list[tuple[DeckPose, DeckPose]] = []
         tracked_errors: dict[str, dict[str, list[tuple[float, float]]]] = {way: {} for way in TRACKED}
@@ -299,6 +314,9 @@ def main(argv: list[str] | None = None) -> int:
                 for margin in margins:
                     config_m = replace(outline_config, front_margin=margin)
                     by_way[f"margin {margin}"] = refined_pose(pose, result, config_m) if fitted else pose
+                for z in sigmas:
+                    config_z = replace(outline_config, front_margin_sigmas=z)
+                    by_way[f"sigmas {z}"] = refined_pose(pose, result, config_z) if fitted else pose
                 by_way["outline"] = refined_pose(pose, result, outline_config) if fitted else pose
                 by_way["points"] = resolution
                 for gate in gates:
@@ -319,6 +337,10 @@ def main(argv: list[str] | None = None) -> int:
                         named = pose.yaw_deg is not None and not pose.yaw_axis
                         right = abs(wrap_deg(pose.yaw_deg - true.yaw_deg)) < 90.0 if named else None
                         by_points.append((count, *frame_errors[way][-1], right))
+            for z in sigmas:
+                poses = [by_way[f"sigmas {z}"] for by_way in ways]
+                for truth_id, pose in matched(truth, poses).items():
+                    sigma_pairs[z].append((pose, next(t for t in truth if t.id == truth_id)))
             for gate in gates:
                 poses = [by_way[f"gate {gate}"] for by_way in ways]
                 for truth_id, pose in matched(truth, poses).items():
@@ -327,6 +349,7 @@ def main(argv: list[str] | None = None) -> int:
             runs = [(tracker, way, tracked_errors[way]) for way, tracker in trackers.items()]
             runs += [(tracker, "outline", sweep_errors[n]) for n, tracker in sweep.items()]
             runs += [(tracker, f"margin {m}", margin_errors[m]) for m, tracker in margins.items()]
+            runs += [(tracker, f"sigmas {z}", sigma_errors[z]) for z, tracker in sigmas.items()]
             runs += [(tracker, f"gate {g}", gate_errors[g]) for g, tracker in gates.items()]
             for tracker, way, errors_by_vehicle in runs:
                 detections = [replace(p) for p in others] + [replace(by_way[way]) for by_way in ways]
@@ -356,6 +379,7 @@ def main(argv: list[str] | None = None) -> int:
                 "min_speed_mps": default_tracker().config.front.min_speed_mps,
                 "named_evidence": default_tracker().config.front.named_evidence,
                 "front_margin": outline_config.front_margin,
+                "front_margin_sigmas": outline_config.front_margin_sigmas,
                 "min_px_per_m": outline_config.min_px_per_m,
             },
             "frames": len(dataset),
@@ -367,6 +391,13 @@ def main(argv: list[str] | None = None) -> int:
             "tracked": {way: tracked_summary(tracked_errors[way], steps) for way in TRACKED},
             "named_evidence_sweep": {str(n): tracked_summary(sweep_errors[n], steps) for n in sweep},
             "front_margin_sweep": {str(m): tracked_summary(margin_errors[m], steps) for m in margins},
+            "front_margin_sigmas_sweep": {
+                str(z): {
+                    "per_frame_fronts": fronts(sigma_pairs[z], total),
+                    "tracked": tracked_summary(sigma_errors[z], steps),
+                }
+                for z in sigmas
+            },
             "min_px_per_m_sweep": {
                 str(g): {
                     "per_frame_axis": summary(gate_frame_errors[g], total),
