@@ -642,18 +642,24 @@ VEHICLES_LABELLED_LONG = (
 
 def vehicles_labelled_long_table() -> str:
     """``benchmarks/hrnet_vehicles.py --labelled-only`` on the moving and the parked validation
-    clips: per clip the vehicle steps within 1 m and 5° and the first stage that lost the others
-    (placement: no fused pose within 1 m; fit: no fused axis within 5°; tracker: the track)."""
+    clips: per clip the vehicle steps within 1 m and 5°, the first stage that lost the others
+    (placement: no fused pose within 1 m; fit: no fused axis within 5°; tracker: the track), and
+    the tracked steps with no heading and with one more than 90° off (the wrong end in front)."""
     rows, total = [], {"vehicle_steps": 0, "in_spec": 0, "placement": 0, "fit": 0, "tracker": 0}
+    total |= {"unknown": 0, "wrong": 0}
     for name in VEHICLES_LABELLED_LONG:
         data = benchmark(name)
         for clip, result in data["datasets"].items():
             labelled = result["pipeline"]["labelled"]
             lost = labelled["first_lost_stage"]
             steps = labelled["vehicle_steps"]
+            unknown = labelled["tracked_heading_unknown_steps"]
+            wrong = labelled["tracked_wrong_end_steps"]
             for key, value in (
                 ("vehicle_steps", steps),
                 *((k, lost[k]) for k in ("in_spec", "placement", "fit", "tracker")),
+                ("unknown", unknown),
+                ("wrong", wrong),
             ):
                 total[key] += value
             share = 100.0 * lost["in_spec"] / max(steps, 1)
@@ -664,6 +670,7 @@ def vehicles_labelled_long_table() -> str:
                     str(steps),
                     f"{lost['in_spec']} ({share:.1f} %)",
                     f"{lost['placement']} / {lost['fit']} / {lost['tracker']}",
+                    f"{unknown} / {wrong}",
                 )
             )
     share = 100.0 * total["in_spec"] / max(total["vehicle_steps"], 1)
@@ -674,6 +681,7 @@ def vehicles_labelled_long_table() -> str:
             str(total["vehicle_steps"]),
             f"{total['in_spec']} ({share:.1f} %)",
             f"{total['placement']} / {total['fit']} / {total['tracker']}",
+            f"{total['unknown']} / {total['wrong']}",
         )
     )
     header = (
@@ -682,6 +690,7 @@ def vehicles_labelled_long_table() -> str:
         "vehicle steps",
         "within 1 m and 5°",
         "lost: no fused pose within 1 m / no fused axis within 5° / the track",
+        "tracked with no heading / the wrong end (> 90° off)",
     )
     return markdown(header, rows)
 
