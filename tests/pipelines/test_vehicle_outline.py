@@ -17,11 +17,12 @@ from patriot.assets import load_vehicle
 from patriot.cli import main
 from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
-from patriot.geometry.outline import OutlineFit, OutlineView, edge_gradients
+from patriot.geometry.outline import OutlineFit, OutlineView, edge_gradients, view_inliers
 from patriot.pipelines.vehicle_outline import (
     VehicleOutlineConfig,
     VehicleOutlineFit,
     fit_vehicle,
+    front_cameras,
     occluder_mask,
     outline_point_count,
     pixels_per_metre,
@@ -166,6 +167,21 @@ def test_the_front_is_named_where_the_closest_fits_end_also_holds_more_of_the_ou
     assert refined_pose(pose, VehicleOutlineFit(None, (0.0, 0.0), 6), config) is pose
 
 
+def test_a_front_is_named_only_where_its_margin_stands_out_of_the_shares_noise():
+    config = VehicleOutlineConfig()
+    pose = tractor_pose(0.0, 0.0, 20.0, yaw_axis=True)
+    # ends at 0.72 / 0.65 (mean p 0.685): over n points the margin's noise is sqrt(2 p (1 - p) / n),
+    # here written out: 0.0681 over 93 points (the margin 0.07 is 1.03 of it), 0.0340 over 373 (2.06)
+    few = VehicleOutlineFit(fit(-160.0, 0.2), (0.72, 0.65), 6, front_points=93)
+    many = replace(few, front_points=373)
+    assert few.front_noise() == pytest.approx(math.sqrt(2 * 0.685 * 0.315 / 93))
+    assert refined_pose(pose, few, config).yaw_axis  # 1.03 sigma: not sure
+    named = refined_pose(pose, many, config)  # 2.06 sigma
+    assert not named.yaw_axis and named.yaw_deg == pytest.approx(-160.0)
+    # no points counted for the scores: no front
+    assert refined_pose(pose, replace(few, front_points=0), config).yaw_axis
+
+
 def test_a_vehicle_too_few_pixels_in_the_image_is_not_fitted(rendered):
     cameras, images = rendered
     tractor = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1], TRACTOR[2] - 3.0, yaw_axis=True)
@@ -217,7 +233,63 @@ def test_the_step_budget_fits_the_largest_vehicles_first_and_marks_the_rest_unre
     assert fits == 0 and [p.outline for p in poses] == ["unrefined", "unrefined"]
 
 
+def camera_px_per_m(camera, x: float, y: float, height_m: float) -> float:
+    """Pixels a metre at (x, y, height_m) in ``camera``: sqrt(fx fy) over the range, written
+    out here from the intrinsics and the camera's centre."""
+    focal = math.sqrt(camera.K[0, 0] * camera.K[1, 1])
+    return focal / float(np.linalg.norm(camera.center - np.array([x, y, height_m])))
+
+
+def test_the_ends_are_scored_in_the_cameras_fine_enough_to_tell_them(rendered):
+    cameras, _ = rendered
+    tractor = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1], TRACTOR[2] - 3.0, yaw_axis=True)
+    seen = views(rendered, tractor, [tractor])
+    height = load_vehicle("tractor").height
+    resolution = {n: camera_px_per_m(cameras[n], tractor.x, tractor.y, 0.5 * height) for n in CAMERAS}
+    fine, coarse = sorted(CAMERAS, key=resolution.get, reverse=True)
+    assert resolution[fine] > resolution[coarse]
+    between = VehicleOutlineConfig(front_view_min_px_per_m=0.5 * (resolution[fine] + resolution[coarse]))
+    assert front_cameras(tractor, seen, between) == {fine}
+    # the fit's per-camera inliers add up to the pooled share it reports
+    result = fit_vehicle(tractor, seen)
+    counts = view_inliers(result.fit)
+    assert set(counts) == set(CAMERAS)
+    assert sum(i for i, _ in counts.values()) == result.fit.inliers
+    searched = sum(s for _, s in counts.values())
+    assert sum(i for i, _ in counts.values()) / searched == pytest.approx(result.fit.inlier_fraction)
+    # with the coarser camera left out of the scores, they are the finer camera's own fits'
+    scored = fit_vehicle(tractor, seen, between)
+    alone = fit_vehicle(tractor, [v for v in seen if v.camera.name == fine])
+    assert scored.end_scores == pytest.approx(alone.end_scores)
+    assert scored.fits == 12  # six starts in both cameras, six in the finer alone
+    # the pose is still placed from both: the same fit as without the gate
+    assert (scored.fit.x, scored.fit.y, scored.fit.yaw) == pytest.approx(
+        (result.fit.x, result.fit.y, result.fit.yaw)
+    )
+
+
+def test_a_vehicle_no_camera_sees_finely_enough_to_tell_its_front_gets_its_axis_only(rendered):
+    cameras, images = rendered
+    tractor = tractor_pose(TRACTOR[0] + 0.2, TRACTOR[1], TRACTOR[2] - 3.0, yaw_axis=True)
+    finest = pixels_per_metre(tractor, [cameras[n] for n in CAMERAS])
+    coarse_only = VehicleOutlineConfig(front_view_min_px_per_m=finest + 0.1)
+    poses, _ = refine_vehicles([tractor], {"tractor"}, images, cameras, coarse_only)
+    refined = poses[0]
+    # placed and turned by the outline as before (within 5 cm and 1° of the renderer's truth),
+    # its front not named: an axis in (−90°, 90°]
+    assert refined.yaw_axis and refined.front_evidence is None and -90.0 < refined.yaw_deg <= 90.0
+    assert math.hypot(refined.x - TRACTOR[0], refined.y - TRACTOR[1]) < 0.05
+    assert abs(math.remainder(refined.yaw_deg - TRACTOR[2], 180.0)) < 1.0
+
+
 def test_the_vehicle_fit_checks_its_settings():
-    for field, value in (("min_px_per_m", -1.0), ("max_fits_per_step", -1), ("budget_s", -0.1)):
+    for field, value in (
+        ("min_px_per_m", -1.0),
+        ("max_fits_per_step", -1),
+        ("budget_s", -0.1),
+        ("small_min_inlier_fraction", 1.5),
+        ("front_view_min_px_per_m", -1.0),
+        ("front_margin_sigmas", -1.0),
+    ):
         with pytest.raises(PatriotError, match=field):
             VehicleOutlineConfig(**{field: value})

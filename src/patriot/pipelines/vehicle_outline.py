@@ -38,8 +38,16 @@ fit's end over the other (``front_evidence``, a fraction of the outline; the oth
 is 0 where none of its fits stayed within the shift gate) is the step's evidence for that end: a
 heading (``yaw_axis`` False) where it reaches ``front_margin``, else (the cues disagree, or
 hardly differ) an axis (``yaw_axis`` True: not sure); the tracker adds up the evidence of the
-steps (:mod:`patriot.tracking.vehicle_front`). Where no fit is trusted the pose from the boxes
-stands.
+steps (:mod:`patriot.tracking.vehicle_front`). The ends are scored on the outline points of the
+cameras that see the vehicle finely enough to tell them (``front_view_min_px_per_m``): where a
+coarser camera sees it too, its few points, which can favour the reversed mesh on their own,
+would be pooled with the finer camera's and turn the margin round, so the fits are run again in
+the finer cameras alone and score the ends there (and no front is named where their closest fit
+faces the other end). A margin is a difference of two shares of a few dozen to a few hundred
+points, and a front is named only where it is also ``front_margin_sigmas`` times its sampling
+noise (:meth:`VehicleOutlineFit.front_noise`): a vehicle seen by one camera at 14 px a metre has
+about 90 outline points there, and a margin of 0.065 is within the noise. Where no fit is
+trusted the pose from the boxes stands.
 
 The silhouettes of the assets nearer to a camera (the aircraft at their fused poses, the other
 vehicles), grown by ``occluder_margin_px``, are blocked for the edge search, as for the aircraft.
@@ -74,6 +82,7 @@ from patriot.geometry.outline import (
     mesh_edge_points,
     outline_points,
     silhouette_mask,
+    view_inliers,
 )
 from patriot.geometry.pose import planar_pose_to_deck
 from patriot.pipelines.outline import outline_model
@@ -96,7 +105,25 @@ class VehicleOutlineConfig:
     pose stands): on the parked validation scenarios at half and at a quarter of full size, the
     fits of vehicles between 5 and 8 px a metre that named the wrong end, or an axis 10° or more
     off, did so by margins up to 0.05, and those naming the right end within 5° by 0.08 to 0.41;
-    under 5 px a metre a fit named the wrong end by 0.2. ``max_fits_per_step`` (fits: searches
+    under 5 px a metre a fit named the wrong end by 0.2. A fit in that band is also taken only
+    where it holds ``small_min_inlier_fraction`` of its outline points within 1 px of an edge
+    (on the parked validation scenarios at a quarter of full size every fit between 5 and 8 px a
+    metre holds 0.61 to 0.98, those it takes 0.66 or more: a small outline of a few dozen points
+    that a body of another shape lies on holds about half of them, and its front and even its axis
+    are guesses). ``front_view_min_px_per_m``: the
+    ends' scores that name the front (:class:`VehicleOutlineFit`) count the outline points of the
+    cameras that see the vehicle at that many pixels a metre or more (:func:`pixels_per_metre`
+    of each camera) and no others; a coarser camera's points still place the fit (5: the size
+    gate's floor; on the parked validation scenarios at half size a tractor seen at 14 px a metre
+    by one camera, whose fit there holds the two ends about as well, and at 4.3 by another, whose
+    fit alone names the wrong end by 0.095, had the wrong end named by 0.02 to 0.09 with the
+    points of both pooled, on every step). ``front_margin_sigmas``: a front is named only where
+    the margin is also that many times its own sampling noise, √(2 p (1 − p) / n) for n outline
+    points scored at a share p (the two ends' mean): the fewer the pixels a metre, the fewer the
+    points and the larger the margin a front needs (1.5: on the parked validation scenarios at
+    half size, with the labelled boxes, the one wrong front, that tractor's from its finer
+    camera alone, led by 0.065 over 94 points at 0.68, 1.0 times its noise; the right fronts led
+    by 1.9 (the fuel truck, 0.099 over 190 points) to 5 times theirs). ``max_fits_per_step`` (fits: searches
     from one start pose) and ``budget_s`` (wall seconds from the stage's start): a time step's
     vehicles are fitted largest outline first while both hold; a vehicle reached after either
     ran out keeps the boxes' pose, marked ``outline="unrefined"`` (None: no bound).
@@ -122,6 +149,9 @@ class VehicleOutlineConfig:
     min_px_per_m: float = 8.0  # chosen on the parked validation scenarios at a quarter size
     small_min_px_per_m: float = 5.0
     small_front_margin: float = 0.1
+    small_min_inlier_fraction: float = 0.6
+    front_view_min_px_per_m: float = 5.0
+    front_margin_sigmas: float = 1.5
     max_fits_per_step: int | None = None
     budget_s: float | None = None
 
@@ -135,6 +165,21 @@ class VehicleOutlineConfig:
         if not math.isfinite(self.small_front_margin):
             raise PatriotError(
                 f"vehicle outline: small_front_margin must be finite, got {self.small_front_margin}"
+            )
+        if not (
+            math.isfinite(self.small_min_inlier_fraction) and 0.0 <= self.small_min_inlier_fraction <= 1.0
+        ):
+            raise PatriotError(
+                "vehicle outline: small_min_inlier_fraction must be in [0, 1], "
+                f"got {self.small_min_inlier_fraction}"
+            )
+        if not (math.isfinite(self.front_margin_sigmas) and self.front_margin_sigmas >= 0.0):
+            raise PatriotError(
+                f"vehicle outline: front_margin_sigmas must be >= 0, got {self.front_margin_sigmas}"
+            )
+        if not (math.isfinite(self.front_view_min_px_per_m) and self.front_view_min_px_per_m >= 0.0):
+            raise PatriotError(
+                f"vehicle outline: front_view_min_px_per_m must be >= 0, got {self.front_view_min_px_per_m}"
             )
         if self.max_fits_per_step is not None and self.max_fits_per_step < 0:
             raise PatriotError(
@@ -156,12 +201,26 @@ def vehicle_outline_model(class_name: str) -> OutlineModel:
 @dataclass(frozen=True)
 class VehicleOutlineFit:
     """A vehicle's outline result: ``fit`` (the trusted fit of the lowest median point-to-edge
-    distance, None: none), ``end_scores`` (the best inlier fraction of the fits within the shift
-    gate facing the end ``fit`` faces and the other end, 0 without one) and ``fits`` (fits run)."""
+    distance, None: none), ``end_scores`` (the best inlier fraction, over the cameras that can tell
+    the front (``front_view_min_px_per_m``), of the fits within the shift gate facing the end
+    ``fit`` faces and the other end, 0 without one), ``fits`` (fits run) and ``front_points``
+    (the outline points those scores count, the best fit's of the end ``fit`` faces; None: not
+    counted, no noise bound on the margin)."""
 
     fit: OutlineFit | None
     end_scores: tuple[float, float]
     fits: int
+    front_points: int | None = None
+
+    def front_noise(self) -> float:
+        """The sampling noise of :attr:`front_evidence`: √(2 p (1 − p) / n) for the
+        ``front_points`` n at the ends' mean share p (0 where not counted; inf without points)."""
+        if self.front_points is None:
+            return 0.0
+        if self.front_points <= 0:
+            return math.inf
+        share = min(max(0.5 * (self.end_scores[0] + self.end_scores[1]), 0.0), 1.0)
+        return math.sqrt(2.0 * share * (1.0 - share) / self.front_points)
 
     @property
     def front_evidence(self) -> float:
@@ -212,14 +271,55 @@ def start_headings(pose: DeckPose, config: VehicleOutlineConfig) -> list[float]:
 def fit_vehicle(
     pose: DeckPose, views: list[OutlineView], config: VehicleOutlineConfig | None = None
 ) -> VehicleOutlineFit:
-    """The outline fits of vehicle ``pose`` from each of :func:`start_headings` (module docstring)."""
+    """The outline fits of vehicle ``pose`` from each of :func:`start_headings` (module docstring).
+    Where some of ``views`` see it too coarsely to tell its front (:func:`front_cameras`), the
+    ends are scored by the fits in the other views alone, run again from the same starts; no
+    front where their closest fit faces the other end from the fit of all the views."""
     config = config or VehicleOutlineConfig()
+    trusted, placed = _fits(pose, views, config)
+    runs = len(start_headings(pose, config))
+    if not trusted:
+        return VehicleOutlineFit(None, (0.0, 0.0), runs)
+    best = min(trusted, key=lambda fit: fit.median_px)
+    telling = front_cameras(pose, views, config)
+    if len(telling) < len({view.camera.name for view in views}):
+        fine = [view for view in views if view.camera.name in telling]
+        trusted, placed = _fits(pose, fine, config) if fine else ([], [])
+        runs += len(start_headings(pose, config)) if fine else 0
+        if not trusted or not _facing(min(trusted, key=lambda fit: fit.median_px), best):
+            return VehicleOutlineFit(best, (0.0, 0.0), runs)
+    scored = [(front_score(fit, telling), fit) for fit in placed]
+    facing = [_facing(fit, best) for fit in placed]
+    same = max(
+        ((f, fit) for (f, fit), ok in zip(scored, facing, strict=True) if ok), default=None, key=_first
+    )
+    other = max((f for (f, _), ok in zip(scored, facing, strict=True) if not ok), default=0.0)
+    if same is None:
+        return VehicleOutlineFit(best, (0.0, other), runs, 0)
+    points = sum(s for name, (_, s) in view_inliers(same[1]).items() if name in telling)
+    return VehicleOutlineFit(best, (same[0], other), runs, points)
+
+
+def _first(pair: tuple[float, OutlineFit]) -> float:
+    return pair[0]
+
+
+def _facing(fit: OutlineFit, reference: OutlineFit) -> bool:
+    """True when ``fit`` faces the end ``reference`` faces (headings within 90°)."""
+    return abs(wrap_deg(math.degrees(fit.yaw - reference.yaw))) <= 90.0
+
+
+def _fits(
+    pose: DeckPose, views: list[OutlineView], config: VehicleOutlineConfig
+) -> tuple[list[OutlineFit], list[OutlineFit]]:
+    """(trusted, placed): the fits of ``pose`` in ``views`` from each of :func:`start_headings`
+    that the shift gate keeps (placed), and of those the ones that also pass the turn and shape
+    checks (trusted; module docstring)."""
     model = vehicle_outline_model(pose.class_name)
     trusted: list[OutlineFit] = []
     placed: list[OutlineFit] = []
     gate_m = shift_gate_m(pose, config)
-    starts = start_headings(pose, config)
-    for heading in starts:
+    for heading in start_headings(pose, config):
         fit = fit_outline(
             model,
             (pose.x, pose.y, math.radians(heading)),
@@ -242,25 +342,42 @@ def fit_vehicle(
             continue
         if np.all(np.isfinite(fit.covariance)):
             trusted.append(fit)
-    if not trusted:
-        return VehicleOutlineFit(None, (0.0, 0.0), len(starts))
-    best = min(trusted, key=lambda fit: fit.median_px)
-    facing = [abs(wrap_deg(math.degrees(fit.yaw - best.yaw))) <= 90.0 for fit in placed]
-    same = max((f.inlier_fraction for f, ok in zip(placed, facing, strict=True) if ok), default=0.0)
-    other = max((f.inlier_fraction for f, ok in zip(placed, facing, strict=True) if not ok), default=0.0)
-    return VehicleOutlineFit(best, (same, other), len(starts))
+    return trusted, placed
+
+
+def front_cameras(pose: DeckPose, views: list[OutlineView], config: VehicleOutlineConfig) -> frozenset[str]:
+    """The names of the cameras of ``views`` that see the vehicle ``pose`` at
+    ``front_view_min_px_per_m`` pixels a metre or more (:func:`pixels_per_metre`): those whose
+    outline may name its front."""
+    return frozenset(
+        view.camera.name
+        for view in views
+        if pixels_per_metre(pose, [view.camera]) >= config.front_view_min_px_per_m
+    )
+
+
+def front_score(fit: OutlineFit, cameras: frozenset[str]) -> float:
+    """The share of ``fit``'s outline points in ``cameras`` that lie within 1 px of an edge
+    (:func:`patriot.geometry.outline.view_inliers`; 0 where those cameras searched none)."""
+    counts = [count for name, count in view_inliers(fit).items() if name in cameras]
+    searched = sum(s for _, s in counts)
+    return sum(i for i, _ in counts) / searched if searched else 0.0
 
 
 def refined_pose(pose: DeckPose, result: VehicleOutlineFit, config: VehicleOutlineConfig) -> DeckPose:
     """``pose`` at the outline fit's (x, y, yaw) with its covariance × ``covariance_inflation``:
-    a heading where the end the fit faces scores ``front_margin`` or more above the other (with
+    a heading where the end the fit faces scores ``front_margin`` or more above the other, and
+    ``front_margin_sigmas`` times the margin's noise (:meth:`VehicleOutlineFit.front_noise`; with
     that margin as ``front_evidence``), else an axis in (−90°, 90°]; the pose unchanged without a
     trusted fit."""
     fit = result.fit
     if fit is None:
         return pose
     heading = wrap_deg(math.degrees(fit.yaw))
-    front_known = result.front_evidence >= config.front_margin
+    evidence = result.front_evidence
+    front_known = (
+        evidence >= config.front_margin and evidence >= config.front_margin_sigmas * result.front_noise()
+    )
     if not front_known:
         heading = math.remainder(heading, 180.0)
         heading = 90.0 if heading == -90.0 else heading
@@ -406,10 +523,15 @@ def fit_vehicles(
 
 def taken(result: VehicleOutlineFit, px_per_m: float, config: VehicleOutlineConfig) -> bool:
     """Whether a vehicle's fit ``result`` sets its pose: from ``min_px_per_m`` pixels a metre on,
-    always; below, only where it names the front by ``small_front_margin`` or more."""
+    always; below, only where it names the front by ``small_front_margin`` or more and holds
+    ``small_min_inlier_fraction`` of its outline within 1 px."""
     if px_per_m >= config.min_px_per_m:
         return True
-    return result.fit is not None and result.front_evidence >= config.small_front_margin
+    return (
+        result.fit is not None
+        and result.front_evidence >= config.small_front_margin
+        and result.fit.inlier_fraction >= config.small_min_inlier_fraction
+    )
 
 
 def refine_vehicles(
