@@ -3,8 +3,11 @@
 # Each command checkpoints every 200 steps / 5 minutes and resumes exactly: rerun this script after
 # an interruption and it continues where it stopped. Finished models are exported (float16, no
 # training state) to $WEIGHTS (default src/patriot/weights/, where `patriot track --pipeline
-# hrnet|encdec` finds them). The shipped detector, hrnet and encdec are one run each of this recipe
-# from scratch on data D (below; src/patriot/weights/README.md gives their validation).
+# hrnet|encdec` finds them). The shipped hrnet and encdec are one run each of this recipe from
+# scratch on data D, the detector two runs (the second from the first's export, FROM); below, and
+# src/patriot/weights/README.md gives their validation. A detector's export then gets the input
+# size of the highest aircraft box AP on $VAL (benchmarks/detector_input_size.py, its JSON in
+# runs/train/).
 #
 # Usage: references/train_topdown.sh [detector] [hrnet] [encdec]   (default: all three)
 # Environment: THREADS (torch CPU threads, default 2), DEVICE (default auto: cuda when present),
@@ -24,6 +27,8 @@
 # --val-fraction 0.05`; validated on the validation set of `references/make_data.sh 200 runs/dataC`),
 # run on the 2-core CPU on one thread each beside other work:
 #   SEED=2 DATA=runs/dataD VAL=runs/dataC/val DETECTOR_EPOCHS=5 THREADS=1 references/train_topdown.sh detector
+#   SEED=3 DATA=runs/dataD VAL=runs/dataC/val DETECTOR_EPOCHS=2 LR=1.5e-4 WARMUP=50 RUN=det2 \
+#     FROM=src/patriot/weights/detector.pt THREADS=1 references/train_topdown.sh detector
 #   SEED=2 DATA=runs/dataD VAL=runs/dataC/val HRNET_EPOCHS=10 THREADS=1 references/train_topdown.sh hrnet
 #   SEED=2 DATA=runs/dataD VAL=runs/dataC/val ENCDEC_EPOCHS=11 THREADS=1 references/train_topdown.sh encdec
 set -euo pipefail
@@ -57,6 +62,11 @@ for model in $MODELS; do
   fi
   .venv/bin/patriot "${args[@]}" "${COMMON[@]}" "${init[@]}" --out "$out" --export "$WEIGHTS/$name.pt"
   cp "$out.log.jsonl" "$WEIGHTS/$name.log.jsonl"
+  if [ "$model" = detector ]; then
+    .venv/bin/python benchmarks/detector_input_size.py --checkpoint "$WEIGHTS/detector.pt" --val "$VAL" \
+      --write "runs/train/detector$RUN-sized.pt" --out "runs/train/detector$RUN-input-size.json"
+    mv "runs/train/detector$RUN-sized.pt" "$WEIGHTS/detector.pt"
+  fi
 done
 }
 main "$@"; exit

@@ -1,10 +1,10 @@
 """A tiled detector pass for the small classes (people, tractors).
 
-The detector sees a 1920×1080 frame at its input size (512×288 for the shipped weights), so a deck
-crew member 100 m from the island, about 40 px tall in the frame, is about 10 px tall in the
+The detector sees a 1920×1080 frame at its input size (640×360 for the shipped weights), so a deck
+crew member 100 m from the island, about 40 px tall in the frame, is about 13 px tall in the
 detector's input. Cutting the frame into ``columns × rows`` overlapping tiles and feeding each
 tile at the same input size makes everything in it larger by the frame-to-tile ratio (at 15 %
-overlap and the shipped 512×288 input: 1.85× with 2×2 tiles, 2.7× with 3×3). The aircraft still
+overlap: 1.85× with 2×2 tiles, 2.7× with 3×3). The aircraft still
 come from the full-frame pass: they are large, and a tile would cut them.
 
 Each tile's person and vehicle boxes are shifted back to frame pixels. A box touching a tile edge

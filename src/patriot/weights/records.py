@@ -49,16 +49,18 @@ SHIPPED_WEIGHTS: dict[str, WeightsRecord] = {
     for record in (
         WeightsRecord(
             file="detector.pt",
-            sha256="547a3e3602901835c49775cf259f18266d7f140c57ecf123d3f7213ff99cbc8c",
+            sha256="dafcf6f0f9bbd9a99465d24462f2934536ce016f5370eeb17c0bdec5b05cd55f",
             model="detector",
-            network="Faster R-CNN MobileNetV3-FPN, 288×512 input",
-            command="patriot train detector --data runs/dataD/train --out runs/train/detector-scratchD.pt "
-            "--val runs/dataC/val --epochs 5 --batch-size 2 --lr 0.0003 --seed 2 --weight-decay 0.0001 "
-            "--warmup-steps 100 --min-size 288 --max-size 512",
-            recipe="SEED=2 DATA=runs/dataD VAL=runs/dataC/val DETECTOR_EPOCHS=5 references/train_topdown.sh detector",
+            network="Faster R-CNN MobileNetV3-FPN, trained at 288×512, run at 360×640",
+            command="patriot train detector --data runs/dataD/train --out runs/train/detector-det2.pt "
+            "--val runs/dataC/val --epochs 2 --batch-size 2 --lr 0.00015 --seed 3 --weight-decay 0.0001 "
+            "--warmup-steps 50 --min-size 288 --max-size 512 --init src/patriot/weights/detector.pt",
+            recipe="5 epochs from scratch (seed 2), 2 more from that export (seed 3, lr 1.5e-4, 50 warm-up "
+            "steps), then the input size of the highest aircraft box AP on the validation images "
+            "(benchmarks/detector_input_size.py): references/train_topdown.sh",
             data=DATA_D,
-            validation_data=DATA_C_VAL,
-            validation={"bbox_AP": 0.085, "bbox_AP50": 0.206, "bbox_AP75": 0.0493, "bbox_AP_large": 0.576},
+            validation_data=DATA_C_VAL + ", at the training input size 288×512, every class",
+            validation={"bbox_AP": 0.122, "bbox_AP50": 0.263, "bbox_AP75": 0.0935, "bbox_AP_large": 0.669},
             log="detector.log.jsonl",
         ),
         WeightsRecord(
