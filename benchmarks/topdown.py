@@ -2,6 +2,9 @@
 camera frame of each stage (detector, keypoints / yaw network, solver + fusion) on a rendered clip,
 with the detector run over all cameras of a time step in one batch and one camera at a time.
 
+Each time step goes through the pipeline and the run's default tracker as ``patriot track`` runs it
+(:func:`patriot.pipelines.runner.process_step`: the tracks' predictions are the outline
+refinement's priors; without them every aircraft would get a new aircraft's search every step).
 Times come from the pipelines' own stage clocks (``FrameEstimate.stage_seconds``) over the first
 ``--frames`` time steps (after one warm-up step), divided by the cameras per time step. Prints JSON
 and writes it atomically to ``--out``. Not run in CI (it needs trained weights and minutes).
@@ -26,7 +29,7 @@ from patriot.data.rendered import RenderedDataset
 from patriot.errors import PatriotError
 from patriot.io import write_json
 from patriot.pipelines.registry import build_pipeline
-from patriot.pipelines.runner import load_images
+from patriot.pipelines.runner import default_tracker, load_images, process_step
 from patriot.runtime import DEFAULT_RUNTIME, RUNTIMES
 
 
@@ -38,9 +41,10 @@ def time_pipeline(
     steps = dataset.frames()[: frames + 1]
     per_stage: dict[str, list[float]] = {}
     label = f"{name} ({'batched' if batch_cameras else 'one camera at a time'})"
+    tracker = default_tracker(pipeline)
     for index, frame_set in enumerate(tqdm(steps, desc=label, unit="step")):
         images = load_images(frame_set.image_paths)
-        estimate = pipeline.process(frame_set, dataset.camera_by_name, images)
+        estimate = process_step(frame_set, dataset.camera_by_name, pipeline, tracker, images).estimate
         if index == 0:
             continue  # warm-up: oneDNN primitive creation
         cameras = len(images)
