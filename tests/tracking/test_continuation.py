@@ -88,3 +88,21 @@ def test_reachable_is_gate_plus_speed_times_the_time_unseen():
     assert not reachable(entry, (0.0, 23.1), 12.0, 3.0, 10.0)
     entry.last_seen_xy = None
     assert not reachable(entry, (0.0, 0.0), 12.0, 3.0, 10.0)
+
+
+def test_a_crew_member_confirmed_near_a_hidden_one_is_not_taken_for_them(trajectory, measure):
+    """People are tracked by position alone and walk at a few metres a second: a person confirmed
+    6 m from where a walking crew member went out of sight (well within what an aircraft could
+    cover in the time) starts a track of their own."""
+    walker = trajectory([(0, 100.0, 0.0, 0), (30, 130.0, 0.0, 0)])
+    other = trajectory([(0, 105.0, 3.0, 90), (30, 105.0, 33.0, 90)])
+    tracker = DeckTracker(TrackerConfig(confirm_at_start=True))
+    for t in np.arange(0.0, 6.0, 0.2):
+        detections = [measure(walker(t), class_name="person", detection_id="a")] if t < 3.0 else []
+        if t >= 3.0:
+            detections.append(measure(other(t), class_name="person", detection_id="b"))
+        poses = tracker.update(float(t), detections)
+    people = [p for p in poses if p.state != "tentative"]
+    assert len({p.id for p in people}) == 2
+    walker_track = min(people, key=lambda p: math.hypot(p.x - walker(6.0)[0], p.y))
+    assert walker_track.state == "coasting"

@@ -8,7 +8,9 @@ confirm. Without this rule the deck then shows two aircraft for one (the coastin
 its coast ends, and the new track under a new id). With it, the new track's filter goes on under
 the lost track's id, with both type beliefs (:meth:`patriot.tracking.track_entry.TrackEntry.absorb`).
 
-A coasting track may continue into a newly confirmed one when
+The tracker applies it to aircraft and vehicles (``TrackerConfig.continue_lost``), not to the
+classes it tracks by position alone (people). A coasting track may continue into a newly
+confirmed one when
 
 - both are of one kind (every aircraft type is one kind: :func:`patriot.assets.asset_kind`);
 - the coasting track is older, was moving (a parked aircraft hidden behind another stays where

@@ -230,7 +230,11 @@ class DeckTracker:
         self._entries = [e for row, e in enumerate(self._entries) if row in matched or self._miss(e, t)]
         if cfg.continue_lost:
             confirmed_now = {
-                e.serial for e in self._entries if e.serial in was_tentative and e.state == "confirmed"
+                e.serial
+                for e in self._entries
+                if e.serial in was_tentative
+                and e.state == "confirmed"
+                and e.class_name not in cfg.position_only_classes
             }
             self._entries = continue_lost_tracks(
                 self._entries, confirmed_now, t, cfg.gate_m, cfg.tentative_speed_mps, cfg.kind

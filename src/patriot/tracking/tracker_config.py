@@ -48,7 +48,9 @@ class TrackerConfig:
     a new tentative track at every step and never be confirmed.
     ``continue_lost``: a track confirmed this step that a moving, coasting track of the same kind
     could have become (:mod:`patriot.tracking.continuation`) continues that track (its id, its
-    type belief) instead of starting a new one beside a ghost.
+    type belief) instead of starting a new one beside a ghost; aircraft and vehicles only (the
+    classes tracked by position alone, people, walk at a few metres a second, and a crew member
+    confirmed near a hidden one is as likely another crew member).
     ``confirm_at_start``: tracks born at the very first step are confirmed at once (as ByteTrack
     does), so the assets on deck when tracking starts are reported from the first frame.
     ``aircraft_motion``: the motion model of an aircraft track (``MOTION_MODELS``):
