@@ -12,29 +12,13 @@ import pytest
 import torch
 
 from patriot.cli import main
-from patriot.data.coco_dataset import load_coco
 from patriot.errors import PatriotError
 from patriot.models.checkpoint import export_checkpoint, load_checkpoint
-from patriot.training.engine import TrainConfig, epoch_batches, train
+from patriot.training.engine import epoch_batches, train
 from patriot.training.tasks import DetectorTask, KeypointTask, YawTask
-from tests.models.tiny import TINY_DETECTOR, TINY_ENCDEC, TINY_HRNET, toy_dataset
-
-
-@pytest.fixture(scope="module")
-def toy(tmp_path_factory):
-    return load_coco(toy_dataset(tmp_path_factory.mktemp("toy") / "ds"))
-
-
-def config(**changes) -> TrainConfig:
-    values = dict(
-        epochs=2, batch_size=2, lr=1e-3, warmup_steps=2, validate=False, progress=False, log_every=1
-    )
-    values.update(changes)
-    return TrainConfig(**values)
-
-
-def same_weights(a: dict, b: dict) -> bool:
-    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+from tests.models.tiny import TINY_DETECTOR, TINY_ENCDEC, TINY_HRNET
+from tests.training.helpers import same_weights
+from tests.training.helpers import short_config as config
 
 
 def test_epoch_order_is_a_function_of_seed_and_epoch():

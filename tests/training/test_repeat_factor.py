@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-import torch
 
 from patriot.cli import main
 from patriot.data.augment import sample_rng
@@ -18,7 +17,8 @@ from patriot.models.checkpoint import export_checkpoint, load_checkpoint, save_c
 from patriot.training.engine import TrainConfig, epoch_batches, epoch_keys, train
 from patriot.training.repeat_factor import epoch_repeats, epoch_samples, repeat_factors
 from patriot.training.tasks import DetectorTask
-from tests.models.tiny import TINY_DETECTOR, toy_dataset
+from tests.models.tiny import TINY_DETECTOR
+from tests.training.helpers import same_weights, short_config
 
 # a COCO file of 5 images: fa18 in 4 of them, e2 in 2, mh60 in 1, image 5 with no box
 IMAGE_CLASSES = {1: ["fa18"], 2: ["fa18", "e2"], 3: ["fa18", "fa18"], 4: ["fa18", "e2", "mh60"], 5: []}
@@ -95,21 +95,9 @@ def test_off_it_is_the_plain_epoch_and_copy_zero_the_plain_augmentation():
     assert not np.array_equal(sample_rng(3, 0, 7, 1).random(4), plain)
 
 
-@pytest.fixture(scope="module")
-def toy(tmp_path_factory):
-    return load_coco(toy_dataset(tmp_path_factory.mktemp("toy") / "ds"))
-
-
 def config(**changes) -> TrainConfig:
-    values = dict(
-        epochs=2, batch_size=2, lr=1e-3, warmup_steps=2, validate=False, progress=False, log_every=1
-    )
-    values.update(changes, repeat_factor=changes.get("repeat_factor", 1.0))
-    return TrainConfig(**values)
-
-
-def same_weights(a: dict, b: dict) -> bool:
-    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    """The short training config, with repeat factors at threshold 1.0 unless ``changes`` say."""
+    return short_config(**{"repeat_factor": 1.0, **changes})
 
 
 def test_detector_resume_with_repeat_factors_is_exact(toy, tmp_path):
