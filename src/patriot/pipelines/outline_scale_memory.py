@@ -23,10 +23,26 @@ dropped.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from patriot.records import DeckPose
 
-ScaleKey = tuple[str, str, str]  # (track id, class name, wing state)
+TrackKey = tuple[str, str, str]  # (track id, class name, wing state)
+ScaleKey = TrackKey
+
+
+def track_key(pose: DeckPose, prior: DeckPose | None) -> TrackKey | None:
+    """The record a pose's fits belong to in a per-track memory: its prediction's track, its type
+    and wing state; None for a pose without a tracked prediction."""
+    if prior is None or prior.id is None:
+        return None
+    return (str(prior.id), pose.class_name, str(pose.wings))
+
+
+def of_live_tracks(records: dict[TrackKey, Any], priors: list[DeckPose]) -> dict[TrackKey, Any]:
+    """``records`` less those of tracks that are not among this step's predictions ``priors``."""
+    alive = {str(p.id) for p in priors if p.id is not None}
+    return {key: value for key, value in records.items() if key[0] in alive}
 
 
 @dataclass
@@ -51,18 +67,11 @@ class ScaleMemory:
     def enabled(self) -> bool:
         return self.confirmations > 0 and self.skip_steps > 0
 
-    @staticmethod
-    def key(pose: DeckPose, prior: DeckPose | None) -> ScaleKey | None:
-        """The record a pose's fit belongs to: its prediction's track, its type and wing state;
-        None for a pose without a tracked prediction."""
-        if prior is None or prior.id is None:
-            return None
-        return (str(prior.id), pose.class_name, str(pose.wings))
+    key = staticmethod(track_key)
 
     def begin_step(self, priors: list[DeckPose]) -> None:
         """Forget the tracks that are not among this step's predictions."""
-        alive = {str(p.id) for p in priors if p.id is not None}
-        self.checks = {key: value for key, value in self.checks.items() if key[0] in alive}
+        self.checks = of_live_tracks(self.checks, priors)
 
     def fits_scales(self, key: ScaleKey | None) -> bool:
         """Whether this step's fits of the track run the scale fit."""

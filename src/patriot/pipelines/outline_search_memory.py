@@ -32,9 +32,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from patriot.pipelines.outline_scale_memory import TrackKey, of_live_tracks, track_key
 from patriot.records import DeckPose, wrap_deg
 
-SearchKey = tuple[str, str, str]  # (track id, class name, wing state)
+SearchKey = TrackKey
 
 
 @dataclass
@@ -81,18 +82,11 @@ class SearchMemory:
     def enabled(self) -> bool:
         return self.hold_steps > 0
 
-    @staticmethod
-    def key(pose: DeckPose, prior: DeckPose | None) -> SearchKey | None:
-        """The record a pose's search belongs to: its prediction's track, its type and wing state;
-        None for a pose without a tracked prediction."""
-        if prior is None or prior.id is None:
-            return None
-        return (str(prior.id), pose.class_name, str(pose.wings))
+    key = staticmethod(track_key)
 
     def begin_step(self, priors: list[DeckPose]) -> None:
         """Forget the tracks that are not among this step's predictions."""
-        alive = {str(p.id) for p in priors if p.id is not None}
-        self.failed = {key: value for key, value in self.failed.items() if key[0] in alive}
+        self.failed = of_live_tracks(self.failed, priors)
 
     def searches_wide(self, key: SearchKey | None, pose: DeckPose, prior: DeckPose | None) -> bool:
         """Whether this step's search of ``pose`` (with its prediction ``prior``) may run the wide
